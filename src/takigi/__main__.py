@@ -1,0 +1,3 @@
+from takigi.cli import main
+
+raise SystemExit(main())

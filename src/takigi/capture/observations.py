@@ -1,0 +1,106 @@
+"""The observation interface every later stage reads (the fit, plots, benchmarks).
+
+An `Observations` is a set of reflectance factors (docs/conventions.md) of shape
+(lights, H, W, 3), with their per-pixel variance, the light direction of each image and
+the view direction of each image, all in the sample frame. It is read tile by tile: a
+spatial tile with all its lights at once, so a capture larger than memory (an OGM
+capture at 3888x2529 is ~130 GB) streams.
+
+Two implementations share this interface:
+- `ArrayObservations` (here): data already in memory, from `from_arrays`.
+- the zarr observation store written by the HDR merge (takigi.capture.store).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Iterator, Protocol
+
+import numpy as np
+
+from takigi.errors import InputError
+from takigi.frames import normalize
+
+
+class Observations(Protocol):
+    light_dirs: np.ndarray   # (L, 3) float64 unit vectors, sample -> light
+    view_dirs: np.ndarray    # (L, 3) float64 unit vectors, sample -> camera
+    shape: tuple[int, int, int, int]  # (L, H, W, 3)
+    metadata: dict
+
+    def read_tile(self, y0: int, y1: int, x0: int, x1: int) -> tuple[np.ndarray, np.ndarray]:
+        """(obs, var), each float32 (L, y1-y0, x1-x0, 3). var = inf marks a missing value."""
+        ...
+
+
+def iter_tiles(height: int, width: int, tile: int) -> Iterator[tuple[int, int, int, int]]:
+    """(y0, y1, x0, x1) of square tiles covering an H x W image, row-major."""
+    for y0 in range(0, height, tile):
+        for x0 in range(0, width, tile):
+            yield y0, min(y0 + tile, height), x0, min(x0 + tile, width)
+
+
+@dataclass
+class ArrayObservations:
+    observations: np.ndarray
+    variance: np.ndarray
+    light_dirs: np.ndarray
+    view_dirs: np.ndarray
+    metadata: dict = field(default_factory=dict)
+
+    @property
+    def shape(self) -> tuple[int, int, int, int]:
+        return tuple(self.observations.shape)  # type: ignore[return-value]
+
+    def read_tile(self, y0: int, y1: int, x0: int, x1: int):
+        return (np.asarray(self.observations[:, y0:y1, x0:x1], dtype=np.float32),
+                np.asarray(self.variance[:, y0:y1, x0:x1], dtype=np.float32))
+
+
+def from_arrays(observations, light_dirs, view_dir=(0.0, 0.0, 1.0), variance=None,
+                metadata: dict | None = None) -> ArrayObservations:
+    """Wrap in-memory reflectance factors as Observations.
+
+    observations: (lights, H, W, 3) reflectance factors (docs/conventions.md);
+    light_dirs: (lights, 3) unit vectors from the sample towards each light, sample frame;
+    view_dir: (3,) or (lights, 3), sample towards camera (default overhead);
+    variance: same shape as observations, or None for unit variance (unweighted fit).
+    """
+    obs = np.asarray(observations, dtype=np.float32)
+    if obs.ndim != 4 or obs.shape[-1] != 3:
+        raise InputError(f"observations must have shape (lights, H, W, 3), got {obs.shape}",
+                         entry="observations")
+    n = obs.shape[0]
+    ld = np.asarray(light_dirs, dtype=np.float64)
+    if ld.shape != (n, 3):
+        raise InputError(f"light_dirs must have shape ({n}, 3) to match observations, got {ld.shape}",
+                         entry="light_dirs")
+    _check_unit(ld, "light_dirs")
+    vd = np.asarray(view_dir, dtype=np.float64)
+    if vd.shape == (3,):
+        vd = np.broadcast_to(vd, (n, 3)).copy()
+    if vd.shape != (n, 3):
+        raise InputError(f"view_dir must have shape (3,) or ({n}, 3), got {vd.shape}", entry="view_dir")
+    _check_unit(vd, "view_dir")
+    if variance is None:
+        var = np.ones_like(obs)
+    else:
+        var = np.asarray(variance, dtype=np.float32)
+        if var.shape != obs.shape:
+            raise InputError(f"variance must have the shape of observations {obs.shape}, got {var.shape}",
+                             entry="variance")
+    return ArrayObservations(obs, var, normalize(ld), normalize(vd), dict(metadata or {}))
+
+
+def _check_unit(v: np.ndarray, name: str) -> None:
+    if not np.all(np.isfinite(v)):
+        raise InputError("contains NaN or infinite values", entry=name)
+    norms = np.linalg.norm(v, axis=-1)
+    bad = np.flatnonzero(np.abs(norms - 1.0) > 1e-3)
+    if bad.size:
+        raise InputError(f"row {bad[0]} has length {norms[bad[0]]:.4g}; directions must be unit vectors",
+                         entry=name)
+    below = np.flatnonzero(v[:, 2] <= 0.0)
+    if below.size:
+        raise InputError(f"row {below[0]} points below the sample (z <= 0); directions point away "
+                         "from the surface, z > 0", entry=name)
