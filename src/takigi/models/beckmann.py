@@ -1,0 +1,235 @@
+"""`beckmann`: normalised, reciprocal anisotropic microfacet BRDF (Beckmann distribution).
+
+Sources, each formula cited where it is implemented below:
+- Walter, Marschner, Li, Torrance, "Microfacet models for refraction through rough
+  surfaces", EGSR 2007 (W07): the microfacet BRDF f = F G D / (4 |l.n| |v.n|) (eq. 20),
+  the Beckmann D (eq. 25) and its Smith G1 with the rational approximation (eq. 27).
+- Heitz, "Understanding the masking-shadowing function in microfacet-based BRDFs",
+  JCGT 3(2) 2014 (H14): the anisotropic Beckmann D in slope space (eq. 86 form
+  D = P22(slope) / cos^4 theta_m) and the exact Smith Lambda (eq. 80 / 86).
+- Mitsuba 3 `src/bsdfs/roughconductor.cpp` + `include/mitsuba/render/microfacet.h`: the
+  same D with alpha_u = sigma_x, alpha_v = sigma_y, separable G = G1(l) G1(v) using the
+  W07 rational G1 (what `smith_g1` computes for Beckmann), value = F D G / (4 cos_o).
+  With `material = "none"` Mitsuba uses F = 1; that is this module's default.
+- Schlick, "An inexpensive BRDF model for physically-based rendering", CGF 13(3) 1994:
+  F = F0 + (1 - F0)(1 - l.h)^5, here with F0 = rho_s per channel (option fresnel=True).
+
+The BRDF, with all angles about the micro-facet normal N and lobe frame (T, B, N) of
+takigi.models.geometry:
+
+    f_r = rho_d / pi + rho_s * F * D(h) G(l, v) / (4 (l.N) (v.N))           [1/sr]
+    D(h) = exp(-(hx^2/sigma_x^2 + hy^2/sigma_y^2) / hz^2) / (pi sigma_x sigma_y hz^4)
+
+and the reflectance factor returned by `reflectance` (docs/conventions.md):
+
+    R = pi f_r (l.N) = rho_d (l.N) + rho_s * pi F D G / (4 (v.N))
+
+Zero where l.N <= 0 or v.N <= 0. Options: shadowing (default True: Smith G, rational W07
+approximation, as Mitsuba; False: G = 1), fresnel (default False: F = 1, as Mitsuba's
+`material="none"`; True: Schlick with F0 = rho_s, so F scales towards 1 at grazing).
+
+Properties the tests check: reciprocity f_r(l, v) = f_r(v, l); white furnace
+int f_r cos d omega <= 1 for rho_d = 0, rho_s = 1; D normalised, int D (h.N) d omega_h = 1.
+
+Lobe mass in slope space (issue 4): D(h) hz^4 is a normalised Gaussian density in the
+lobe-frame slopes (hx/hz, hy/hz) (H14 eq. 86: P22 integrates to 1), so the specular
+lobe's mass is MASS_CONSTANT * rho_s with MASS_CONSTANT = 1; equivalently its
+*amplitude* is rho_s / (pi sigma_x sigma_y). In the paper's unnormalised form
+(takigi.models.paper) the mass is pi rho_s sigma_x sigma_y.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+from scipy.special import erf
+
+from takigi.models import geometry as geo
+
+NAME = "beckmann"
+MODEL_ID = 1
+MASS_CONSTANT = 1.0
+DEFAULT_OPTIONS = {"shadowing": True, "fresnel": False}
+# W07 eq. (27): rational fit of the Beckmann G1, exact to ~0.4 % (Mitsuba uses it too).
+_G1_A_MAX = 1.6
+
+
+def lobe_mass(rho_s, sigma_x, sigma_y):
+    """Slope-space mass of the specular lobe: rho_s (per channel); see module docstring."""
+    return MASS_CONSTANT * np.asarray(rho_s) * np.ones_like(np.asarray(sigma_x) * np.asarray(sigma_y))[..., None]
+
+
+def distribution(h_local, sigma_x, sigma_y):
+    """Anisotropic Beckmann D(m), m given in lobe-frame coordinates (..., 3) [1/sr].
+
+    W07 eq. (25), anisotropic form as H14 eq. (86): P22(slope) / cos^4(theta_m)."""
+    hx, hy, hz = h_local[..., 0], h_local[..., 1], h_local[..., 2]
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        e = (hx * hx / sigma_x ** 2 + hy * hy / sigma_y ** 2) / (hz * hz)
+        d = np.exp(-e) / (np.pi * sigma_x * sigma_y * hz ** 4)
+    return np.where(hz > 0, d, 0.0)
+
+
+def smith_g1(w_local, sigma_x, sigma_y, exact: bool = False):
+    """Smith masking G1(w) for the anisotropic Beckmann distribution (w in the lobe frame).
+
+    a = cos(theta) / (tan-projected roughness) = w_z / sqrt((sigma_x w_x)^2 + (sigma_y w_y)^2).
+    exact=False: W07 eq. (27) rational approximation (as Mitsuba 3); exact=True: H14
+    Lambda(a) = (erf(a) - 1) / 2 + exp(-a^2) / (2 a sqrt(pi)), G1 = 1 / (1 + Lambda)."""
+    wx, wy, wz = w_local[..., 0], w_local[..., 1], w_local[..., 2]
+    q = (sigma_x * wx) ** 2 + (sigma_y * wy) ** 2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        a = wz / np.sqrt(q)
+        if exact:
+            lam = (erf(a) - 1.0) / 2.0 + np.exp(-a * a) / (2.0 * a * np.sqrt(np.pi))
+            g = 1.0 / (1.0 + lam)
+        else:
+            g = np.where(a >= _G1_A_MAX, 1.0,
+                         (3.535 * a + 2.181 * a * a) / (1.0 + 2.276 * a + 2.577 * a * a))
+    g = np.where(q == 0, 1.0, g)
+    return np.where(wz > 0, g, 0.0)
+
+
+def _specular_terms(light, view, normal, psi, sigma_x, sigma_y, shadowing, fresnel_weight):
+    l = np.asarray(light, dtype=np.float64)
+    v = np.asarray(view, dtype=np.float64)
+    n = np.asarray(normal, dtype=np.float64)
+    t, b = geo.tangent_frame(n, psi)
+    h = geo.half_vector(l, v)
+    sx = np.asarray(sigma_x, dtype=np.float64)
+    sy = np.asarray(sigma_y, dtype=np.float64)
+    d = distribution(np.stack(geo.local(h, t, b, n), axis=-1), sx, sy)
+    if shadowing:
+        g = (smith_g1(np.stack(geo.local(l, t, b, n), axis=-1), sx, sy)
+             * smith_g1(np.stack(geo.local(v, t, b, n), axis=-1), sx, sy))
+    else:
+        g = 1.0
+    ci = np.sum(l * n, axis=-1)
+    co = np.sum(v * n, axis=-1)
+    lit = (ci > 0) & (co > 0)
+    w5 = (1.0 - np.clip(np.sum(l * h, axis=-1), 0.0, 1.0)) ** 5 if fresnel_weight else None
+    return d * g, ci, co, lit, w5
+
+
+def _check_options(options):
+    unknown = set(options) - set(DEFAULT_OPTIONS)
+    if unknown:
+        raise TypeError(f"model 'beckmann' has options {sorted(DEFAULT_OPTIONS)}, got {sorted(unknown)}")
+    return {**DEFAULT_OPTIONS, **options}
+
+
+def brdf(light, view, normal, psi, sigma_x, sigma_y, rho_d, rho_s, **options):
+    """f_r (..., 3) in 1/sr (W07 eq. 20 plus a Lambertian term), for checks against Mitsuba."""
+    o = _check_options(options)
+    dg, ci, co, lit, w5 = _specular_terms(light, view, normal, psi, sigma_x, sigma_y,
+                                          o["shadowing"], o["fresnel"])
+    rho_s = np.asarray(rho_s, dtype=np.float64)
+    f = rho_s if w5 is None else rho_s + (1.0 - rho_s) * w5[..., None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        spec = np.where(lit, dg / (4.0 * ci * co), 0.0)
+    return np.asarray(rho_d) / np.pi * lit[..., None] + f * spec[..., None]
+
+
+def reflectance(light, view, normal, psi, sigma_x, sigma_y, rho_d, rho_s, **options):
+    """Reflectance factor R = pi f_r (l.N) (..., 3); inputs broadcast (module docstring)."""
+    o = _check_options(options)
+    dg, ci, co, lit, w5 = _specular_terms(light, view, normal, psi, sigma_x, sigma_y,
+                                          o["shadowing"], o["fresnel"])
+    rho_s = np.asarray(rho_s, dtype=np.float64)
+    f = rho_s if w5 is None else rho_s + (1.0 - rho_s) * w5[..., None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        spec = np.where(lit, np.pi * dg / (4.0 * co), 0.0)
+    return np.asarray(rho_d) * np.where(lit, ci, 0.0)[..., None] + f * spec[..., None]
+
+
+@njit(cache=True)
+def _g1_grad(wz, wx, wy, dwz, dwx, dwy, sx, sy, dg):
+    """Rational W07 G1 and its derivatives (a, b, psi, log sx, log sy) into dg[5]."""
+    for k in range(5):
+        dg[k] = 0.0
+    if wz <= 0.0:
+        return 0.0
+    q = sx * sx * wx * wx + sy * sy * wy * wy
+    if q <= 0.0:
+        return 1.0
+    a = wz / np.sqrt(q)
+    if a >= _G1_A_MAX:
+        return 1.0
+    num = 3.535 * a + 2.181 * a * a
+    den = 1.0 + 2.276 * a + 2.577 * a * a
+    g = num / den
+    dgda = ((3.535 + 4.362 * a) * den - num * (2.276 + 5.154 * a)) / (den * den)
+    for k in range(3):
+        dq = 2.0 * sx * sx * wx * dwx[k] + 2.0 * sy * sy * wy * dwy[k]
+        dg[k] = dgda * a * (dwz[k] / wz - dq / (2.0 * q))
+    dg[3] = dgda * a * (-(sx * sx * wx * wx) / q)
+    dg[4] = dgda * a * (-(sy * sy * wy * wy) / q)
+    return g
+
+
+@njit(cache=True)
+def _local_w(w, fr, out):
+    """out (3, 4): (x, y, z) of w in the frame and their d/da, d/db, d/dpsi."""
+    for k in range(4):
+        if k == 0:
+            rT, rB, rN = geo.ROW_T, geo.ROW_B, geo.ROW_N
+        else:
+            rT, rB, rN = geo.ROW_DT + k - 1, geo.ROW_DB + k - 1, geo.ROW_DN + k - 1
+        out[0, k] = w[0] * fr[rT, 0] + w[1] * fr[rT, 1] + w[2] * fr[rT, 2]
+        out[1, k] = w[0] * fr[rB, 0] + w[1] * fr[rB, 1] + w[2] * fr[rB, 2]
+        out[2, k] = w[0] * fr[rN, 0] + w[1] * fr[rN, 1] + w[2] * fr[rN, 2]
+
+
+@njit(cache=True)
+def basis_grad(l, v, h, fr, sx, sy, opt_g, opt_f, g, out):
+    """Kernel form: R_c = rho_d,c * A + rho_s,c * B + C, out = [A, B, C, dA(5), dB(5), dC(5)],
+    derivatives with respect to (a, b, psi, log sigma_x, log sigma_y). opt_g > 0: Smith
+    shadowing; opt_f > 0: Schlick Fresnel (B = (1 - w) S, C = w S, w = (1 - l.h)^5)."""
+    for i in range(18):
+        out[i] = 0.0
+    dEx, dEy = geo.local_grad(l, v, h, fr, sx, sy, g)
+    ci, co, hz = g[geo.G_CI, 0], g[geo.G_CO, 0], g[geo.G_HZ, 0]
+    if ci <= 0.0 or co <= 0.0:
+        return
+    out[0] = ci
+    out[3] = g[geo.G_CI, 1]
+    out[4] = g[geo.G_CI, 2]
+    if hz <= 0.0:
+        return
+    hz2 = hz * hz
+    D = np.exp(-g[geo.G_E, 0]) / (np.pi * sx * sy * hz2 * hz2)
+    dlnD = np.empty(5)
+    for k in range(3):
+        dlnD[k] = -g[geo.G_E, k + 1] - 4.0 * g[geo.G_HZ, k + 1] / hz
+    dlnD[3] = -dEx - 1.0
+    dlnD[4] = -dEy - 1.0
+    G = 1.0
+    dG = np.zeros(5)
+    if opt_g > 0.0:
+        wl = np.empty((3, 4))
+        wv = np.empty((3, 4))
+        _local_w(l, fr, wl)
+        _local_w(v, fr, wv)
+        dgl = np.empty(5)
+        dgv = np.empty(5)
+        gl = _g1_grad(wl[2, 0], wl[0, 0], wl[1, 0], wl[2, 1:], wl[0, 1:], wl[1, 1:], sx, sy, dgl)
+        gv = _g1_grad(wv[2, 0], wv[0, 0], wv[1, 0], wv[2, 1:], wv[0, 1:], wv[1, 1:], sx, sy, dgv)
+        G = gl * gv
+        for k in range(5):
+            dG[k] = dgl[k] * gv + gl * dgv[k]
+    c = np.pi / (4.0 * co)
+    S = c * D * G
+    dS = np.empty(5)
+    for k in range(5):
+        dco = g[geo.G_CO, k + 1] / co if k < 3 else 0.0
+        dS[k] = S * (dlnD[k] - dco) + c * D * dG[k]
+    if opt_f > 0.0:
+        lh = l[0] * h[0] + l[1] * h[1] + l[2] * h[2]
+        w5 = (1.0 - min(max(lh, 0.0), 1.0)) ** 5
+    else:
+        w5 = 0.0
+    out[1] = (1.0 - w5) * S
+    out[2] = w5 * S
+    for k in range(5):
+        out[8 + k] = (1.0 - w5) * dS[k]
+        out[13 + k] = w5 * dS[k]

@@ -1,0 +1,157 @@
+"""Shared texel geometry for the reflectance models: tangent frame, half vector, local coords.
+
+The tangent frame (docs/models.md, "Tangent frame"), which the GLSL shader reproduces:
+
+    T0 = (cos psi, sin psi, 0)                 # the thread direction in the sample plane
+    T  = normalize(T0 - (T0 . N) N)            # Gram-Schmidt of T0 against the normal N
+    B  = N x T                                 # right-handed (T, B, N)
+
+N is the micro-facet (mean) normal of the texel, unit, z > 0 in the sample frame. Because
+T0 lies in the sample plane and N.z > 0, T0 is never parallel to N and T is always
+defined. The half vector is h = normalize(l + v) (docs/conventions.md); its local
+coordinates are (h.T, h.B, h.N) and theta_h, phi_h are its angles in that frame.
+
+Fit parameterisation of the geometry (takigi.fit): N = normalize(a, b, 1), so (a, b) =
+(N.x / N.z, N.y / N.z) are the normal's slopes and keep N.z > 0 without bounds; psi free
+(period pi); sigma = exp(log sigma). `frame_grad` returns the frame and its derivatives
+with respect to (a, b, psi), for the analytic Jacobians of the models' kernels.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from takigi.frames import normalize
+
+# Rows of the packed frame array `fr` (shape (12, 3)) used by the numba kernels.
+ROW_N, ROW_T, ROW_B = 0, 1, 2
+ROW_DN, ROW_DT, ROW_DB = 3, 6, 9   # each followed by d/da, d/db, d/dpsi
+
+
+def tangent_frame(normal, psi):
+    """(T, B) of the lobe frame, each (..., 3), from unit normals (..., 3) and psi (...) radians."""
+    n = normalize(normal)
+    psi = np.asarray(psi, dtype=np.float64)
+    t0 = np.stack([np.cos(psi), np.sin(psi), np.zeros_like(psi)], axis=-1)
+    t0, n = np.broadcast_arrays(t0, n)
+    t = t0 - np.sum(t0 * n, axis=-1, keepdims=True) * n
+    t = normalize(t)
+    b = np.cross(n, t)
+    return t, b
+
+
+def half_vector(light, view):
+    """h = normalize(l + v), (..., 3)."""
+    return normalize(np.asarray(light, dtype=np.float64) + np.asarray(view, dtype=np.float64))
+
+
+def local(w, t, b, n):
+    """Coordinates (x, y, z) of directions w in the frame (t, b, n); three arrays (...)."""
+    return (np.sum(w * t, axis=-1), np.sum(w * b, axis=-1), np.sum(w * n, axis=-1))
+
+
+def normal_from_slopes(a, b):
+    """N = normalize(a, b, 1): the fit's normal parameterisation."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    return normalize(np.stack([a, b, np.ones_like(a)], axis=-1))
+
+
+def slopes_from_normal(n):
+    n = np.asarray(n, dtype=np.float64)
+    return n[..., 0] / n[..., 2], n[..., 1] / n[..., 2]
+
+
+@njit(cache=True, fastmath=False)
+def _dot(u, v):
+    return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
+
+
+@njit(cache=True)
+def frame_grad(a, b, psi, fr):
+    """Fill fr (12, 3): N, T, B and d/da, d/db, d/dpsi of N, T, B (see module docstring)."""
+    inv = 1.0 / np.sqrt(1.0 + a * a + b * b)
+    N0, N1, N2 = a * inv, b * inv, inv
+    fr[0, 0], fr[0, 1], fr[0, 2] = N0, N1, N2
+    # dN/du = (I - N N^T) / |u| with u = (a, b, 1)
+    for k in range(2):
+        for j in range(3):
+            e = 1.0 if j == k else 0.0
+            fr[ROW_DN + k, j] = (e - fr[0, j] * fr[0, k]) * inv
+    fr[ROW_DN + 2, 0] = 0.0
+    fr[ROW_DN + 2, 1] = 0.0
+    fr[ROW_DN + 2, 2] = 0.0
+    c, s = np.cos(psi), np.sin(psi)
+    t00, t01 = c, s                      # T0 = (c, s, 0)
+    tn = t00 * N0 + t01 * N1             # T0 . N
+    tx, ty, tz = t00 - tn * N0, t01 - tn * N1, -tn * N2
+    tl = np.sqrt(tx * tx + ty * ty + tz * tz)
+    fr[1, 0], fr[1, 1], fr[1, 2] = tx / tl, ty / tl, tz / tl
+    dt = np.empty(3)
+    for k in range(3):
+        if k < 2:
+            d0x, d0y = 0.0, 0.0
+        else:
+            d0x, d0y = -s, c
+        dNk0, dNk1, dNk2 = fr[ROW_DN + k, 0], fr[ROW_DN + k, 1], fr[ROW_DN + k, 2]
+        dtn = d0x * N0 + d0y * N1 + t00 * dNk0 + t01 * dNk1
+        dt[0] = d0x - dtn * N0 - tn * dNk0
+        dt[1] = d0y - dtn * N1 - tn * dNk1
+        dt[2] = -dtn * N2 - tn * dNk2
+        proj = fr[1, 0] * dt[0] + fr[1, 1] * dt[1] + fr[1, 2] * dt[2]
+        for j in range(3):
+            fr[ROW_DT + k, j] = (dt[j] - fr[1, j] * proj) / tl
+    # B = N x T
+    fr[2, 0] = N1 * fr[1, 2] - N2 * fr[1, 1]
+    fr[2, 1] = N2 * fr[1, 0] - N0 * fr[1, 2]
+    fr[2, 2] = N0 * fr[1, 1] - N1 * fr[1, 0]
+    for k in range(3):
+        dn = fr[ROW_DN + k]
+        dtk = fr[ROW_DT + k]
+        T = fr[1]
+        fr[ROW_DB + k, 0] = (dn[1] * T[2] - dn[2] * T[1]) + (N1 * dtk[2] - N2 * dtk[1])
+        fr[ROW_DB + k, 1] = (dn[2] * T[0] - dn[0] * T[2]) + (N2 * dtk[0] - N0 * dtk[2])
+        fr[ROW_DB + k, 2] = (dn[0] * T[1] - dn[1] * T[0]) + (N0 * dtk[1] - N1 * dtk[0])
+
+
+# Packed local quantities `g` (shape (6, 4)) filled by `local_grad`: for each of
+# hx = h.T, hy = h.B, hz = h.N, ci = l.N, co = v.N, E (the lobe exponent) the value in
+# column 0 and d/da, d/db, d/dpsi in columns 1..3; E's d/dlog(sigma_x), d/dlog(sigma_y)
+# are returned separately (they are the only sigma dependence of the geometry).
+G_HX, G_HY, G_HZ, G_CI, G_CO, G_E = 0, 1, 2, 3, 4, 5
+
+
+@njit(cache=True)
+def local_grad(l, v, h, fr, sx, sy, g):
+    """Local coordinates of h, l, v in the lobe frame and the lobe exponent
+
+        E = (hx^2 / sigma_x^2 + hy^2 / sigma_y^2) / hz^2 = tan^2(theta_h) (cos^2 phi_h / sigma_x^2
+                                                          + sin^2 phi_h / sigma_y^2),
+
+    with their derivatives (see G_* above). Returns (dE/dlog sigma_x, dE/dlog sigma_y).
+    Only valid where hz > 0 (callers check)."""
+    for k in range(4):
+        if k == 0:
+            rT, rB, rN = ROW_T, ROW_B, ROW_N
+        else:
+            rT, rB, rN = ROW_DT + k - 1, ROW_DB + k - 1, ROW_DN + k - 1
+        g[G_HX, k] = h[0] * fr[rT, 0] + h[1] * fr[rT, 1] + h[2] * fr[rT, 2]
+        g[G_HY, k] = h[0] * fr[rB, 0] + h[1] * fr[rB, 1] + h[2] * fr[rB, 2]
+        g[G_HZ, k] = h[0] * fr[rN, 0] + h[1] * fr[rN, 1] + h[2] * fr[rN, 2]
+        g[G_CI, k] = l[0] * fr[rN, 0] + l[1] * fr[rN, 1] + l[2] * fr[rN, 2]
+        g[G_CO, k] = v[0] * fr[rN, 0] + v[1] * fr[rN, 1] + v[2] * fr[rN, 2]
+    hx, hy, hz = g[G_HX, 0], g[G_HY, 0], g[G_HZ, 0]
+    if hz <= 0.0:
+        for k in range(4):
+            g[G_E, k] = 0.0
+        return 0.0, 0.0
+    ix2 = 1.0 / (sx * sx)
+    iy2 = 1.0 / (sy * sy)
+    ihz2 = 1.0 / (hz * hz)
+    E = (hx * hx * ix2 + hy * hy * iy2) * ihz2
+    g[G_E, 0] = E
+    for k in range(1, 4):
+        g[G_E, k] = (2.0 * hx * g[G_HX, k] * ix2 + 2.0 * hy * g[G_HY, k] * iy2) * ihz2 \
+            - 2.0 * E * g[G_HZ, k] / hz
+    return -2.0 * hx * hx * ix2 * ihz2, -2.0 * hy * hy * iy2 * ihz2

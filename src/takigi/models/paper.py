@@ -1,0 +1,108 @@
+"""`paper`: equation (1) of Tanaka et al. (METHOD.md section 2), as the paper writes it.
+
+Source: Tanaka, Wakita, Hachimura, Tanaka, "Reproducing Takigi Noh by anisotropic
+reflectance rendering of woven fabrics under dynamic lighting", section 3.2, eq. (1),
+which cites Ashikhmin, Premoze and Shirley, "A microfacet-based BRDF generator",
+SIGGRAPH 2000:
+
+    R = rho_d cos(theta_i) + rho_s D / (cos(theta_i) cos(theta_r))
+    D = exp(-tan^2(theta_h) (cos^2(phi_h) / sigma_x^2 + sin^2(phi_h) / sigma_y^2))
+
+Convention (docs/conventions.md, docs/models.md): the value of eq. (1) *is* the
+reflectance factor R = pi f_r cos(theta_i) that the OGM measures relative to the white
+board; the paper fits eq. (1) directly to those normalised measurements. Angles are taken
+about the micro-facet normal N: cos(theta_i) = l.N, cos(theta_r) = v.N, and (theta_h,
+phi_h) are the half vector's angles in the lobe frame (T, B, N) of takigi.models.geometry.
+
+Guard at grazing angles (the paper gives none): R = 0 where l.N <= 0 or v.N <= 0 (light or
+camera below the facet), and the specular denominator uses max(cos, COS_MIN) with
+COS_MIN = 0.05 (87.13 degrees), just past the OGM's largest elevation of 87 degrees
+(cos 87 = 0.0523), so measured OGM geometry over a flat texel is never clamped and
+1/cos never exceeds 20.
+
+Implied BRDF: f_r = rho_d / pi + rho_s D / (pi cos^2(theta_i) cos(theta_r)) -- not
+reciprocal and not energy-bounded; this module exists to reproduce the paper.
+
+Lobe mass in slope space (for the pyramid, issue 4): D is an unnormalised Gaussian in the
+lobe-frame slopes (hx/hz, hy/hz), whose integral over the slope plane is
+pi sigma_x sigma_y, so the mass of the specular lobe is  MASS_CONSTANT * rho_s sigma_x
+sigma_y  with MASS_CONSTANT = pi (per colour channel).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from takigi.models import geometry as geo
+
+NAME = "paper"
+MODEL_ID = 0
+COS_MIN = 0.05
+MASS_CONSTANT = np.pi
+DEFAULT_OPTIONS: dict = {}
+
+
+def lobe_mass(rho_s, sigma_x, sigma_y):
+    """Slope-space mass of the specular lobe: pi rho_s sigma_x sigma_y (per channel)."""
+    return MASS_CONSTANT * np.asarray(rho_s) * (np.asarray(sigma_x) * np.asarray(sigma_y))[..., None]
+
+
+def distribution(h_local, sigma_x, sigma_y):
+    """The paper's D for half vectors given in lobe-frame coordinates (..., 3)."""
+    hx, hy, hz = h_local[..., 0], h_local[..., 1], h_local[..., 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tan2 = (hx * hx + hy * hy) / (hz * hz)
+        phi = np.arctan2(hy, hx)
+        d = np.exp(-tan2 * (np.cos(phi) ** 2 / sigma_x ** 2 + np.sin(phi) ** 2 / sigma_y ** 2))
+    return np.where(hz > 0, d, 0.0)
+
+
+def reflectance(light, view, normal, psi, sigma_x, sigma_y, rho_d, rho_s, **options):
+    """Reflectance factor R (..., 3) of eq. (1); inputs broadcast (module docstring)."""
+    if options:
+        raise TypeError(f"model 'paper' takes no options, got {sorted(options)}")
+    l = np.asarray(light, dtype=np.float64)
+    v = np.asarray(view, dtype=np.float64)
+    n = np.asarray(normal, dtype=np.float64)
+    t, b = geo.tangent_frame(n, psi)
+    h = geo.half_vector(l, v)
+    hl = np.stack(geo.local(h, t, b, n), axis=-1)
+    ci = np.sum(l * n, axis=-1)
+    co = np.sum(v * n, axis=-1)
+    sx = np.asarray(sigma_x, dtype=np.float64)
+    sy = np.asarray(sigma_y, dtype=np.float64)
+    d = distribution(hl, sx, sy)
+    spec = d / (np.maximum(ci, COS_MIN) * np.maximum(co, COS_MIN))
+    lit = (ci > 0) & (co > 0)
+    r = (np.asarray(rho_d) * np.where(lit, ci, 0.0)[..., None]
+         + np.asarray(rho_s) * np.where(lit, spec, 0.0)[..., None])
+    return r
+
+
+@njit(cache=True)
+def basis_grad(l, v, h, fr, sx, sy, opt_g, opt_f, g, out):
+    """Kernel form: R_c = rho_d,c * A + rho_s,c * B + C, with out = [A, B, C, dA(5), dB(5), dC(5)],
+    derivatives with respect to (a, b, psi, log sigma_x, log sigma_y) (geometry module).
+    opt_g / opt_f are unused here (shared signature with beckmann)."""
+    for i in range(18):
+        out[i] = 0.0
+    dEx, dEy = geo.local_grad(l, v, h, fr, sx, sy, g)
+    ci, co, hz = g[geo.G_CI, 0], g[geo.G_CO, 0], g[geo.G_HZ, 0]
+    if ci <= 0.0 or co <= 0.0:
+        return
+    out[0] = ci
+    out[3] = g[geo.G_CI, 1]
+    out[4] = g[geo.G_CI, 2]
+    if hz <= 0.0:
+        return
+    cim = ci if ci > COS_MIN else COS_MIN
+    com = co if co > COS_MIN else COS_MIN
+    bv = np.exp(-g[geo.G_E, 0]) / (cim * com)
+    out[1] = bv
+    for k in range(3):
+        dci = g[geo.G_CI, k + 1] / cim if ci > COS_MIN else 0.0
+        dco = g[geo.G_CO, k + 1] / com if co > COS_MIN else 0.0
+        out[8 + k] = bv * (-g[geo.G_E, k + 1] - dci - dco)
+    out[11] = -bv * dEx
+    out[12] = -bv * dEy
