@@ -1,0 +1,279 @@
+"""`takigi.fit.fit`: per-texel reflectance fit over an observation store, tile by tile.
+
+The Python loop is over tiles; inside a tile every texel's Levenberg-Marquardt runs in
+compiled code, one texel per thread (takigi.fit.kernel). Memory is bounded by one tile:
+(lights x tile^2 x 3) observations plus their weights and the model's prediction.
+
+Resume: with `out`, every finished tile is saved as `<out>.partial/tiles/<y0>_<x0>.npz`
+(atomic); a rerun with the same settings loads them and fits only the rest. Each texel's
+fit depends only on its own data, so a resumed fit equals an uninterrupted one bit for bit.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from takigi import __version__
+from takigi.atomic import atomic_file, commit_dir, partial_dir, write_text_atomic
+from takigi.capture.observations import iter_tiles
+from takigi.errors import InputError
+from takigi.fit import kernel
+from takigi.fit.init import SIGMA_DEFAULT, initialise, light_solid_angles
+from takigi.material import Material
+from takigi.models import geometry as geo, get_model
+
+# Per-texel flags (bit field, diagnostics.exr "flags"; docs/fit.md)
+FLAG_TOO_FEW = 1         # fewer than MIN_VALID usable lights: parameters are NaN
+FLAG_DARK = 2            # no signal above noise: rho_d = rho_s = 0, N = +z, lobe nominal
+FLAG_NAN = 4             # some observations were NaN/inf: excluded
+FLAG_NEGATIVE = 8        # some observations were negative beyond noise: excluded
+FLAG_NOT_CONVERGED = 16  # LM hit max_iter: parameters are the best found
+FLAG_NO_LOBE = 32        # initialisation found no specular lobe (sigma, psi weakly determined)
+
+N_PARAMS = 11            # 5 geometric + 6 colour
+MIN_VALID = 16           # lights with all three channels usable, per texel
+NEG_SIGMAS = 5.0
+DARK_ABS = 1e-5          # reflectance factor below which an unweighted texel is dark
+
+
+def holdout_mask(n_lights: int, holdout: float) -> np.ndarray:
+    """True for held-out lights: a fixed selection, every k-th light by store index.
+
+    holdout 0.2 -> k = 5: lights with index % 5 == 4. On the OGM grid (72 azimuths per
+    elevation, 72 % 5 = 2) this takes every 25 deg of azimuth at each elevation with a
+    shifting offset, so held-out lights cover all elevations and azimuths."""
+    if holdout <= 0:
+        return np.zeros(n_lights, dtype=bool)
+    if not 0 < holdout < 0.5:
+        raise InputError(f"must be in (0, 0.5), got {holdout}", entry="--holdout")
+    k = int(round(1.0 / holdout))
+    return (np.arange(n_lights) % k) == (k - 1)
+
+
+def _digest(*arrays) -> str:
+    h = hashlib.sha1()
+    for a in arrays:
+        h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()
+
+
+def fit(capture, model: str = "beckmann", *, out: str | os.PathLike | None = None, tile: int = 32,
+        holdout: float = 0.0, max_iter: int = 100, options: dict | None = None, quiet: bool = False,
+        source: str | None = None, _stop_after_tiles: int | None = None) -> Material:
+    """Fit the reflectance model to every texel of `capture` (an Observations).
+
+    model: "beckmann" (default) or "paper"; options: the model's options (docs/models.md);
+    out: a material directory to write (resumable); tile: tile edge in texels;
+    holdout: fraction of lights left out of the fit and used to measure relighting error
+    (fixed selection, `holdout_mask`). Returns the Material, with metadata["summary"]."""
+    from takigi.progress import progress
+
+    m = get_model(model)
+    opts = {**m.DEFAULT_OPTIONS, **(options or {})}
+    bad = set(opts) - set(m.DEFAULT_OPTIONS)
+    if bad:
+        raise InputError(f"model {model!r} has no options {sorted(bad)}; it has {sorted(m.DEFAULT_OPTIONS)}",
+                         entry="options")
+    opt_g = float(bool(opts.get("shadowing", False)))
+    opt_f = float(bool(opts.get("fresnel", False)))
+    L, H, W, _ = capture.shape
+    hold = holdout_mask(L, holdout)
+    use = ~hold
+    if use.sum() < MIN_VALID:
+        raise InputError(f"the store has {L} lights ({use.sum()} used for the fit); the {model!r} model "
+                         f"has {N_PARAMS} parameters per texel and the fit needs at least {MIN_VALID} lights. "
+                         "Capture more light directions", path=source, entry="light_dirs")
+    if tile < 1:
+        raise InputError(f"must be >= 1, got {tile}", entry="tile")
+    ld = np.asarray(capture.light_dirs, dtype=np.float64)
+    vd = np.asarray(capture.view_dirs, dtype=np.float64)
+    hd = ld + vd
+    hd /= np.linalg.norm(hd, axis=1, keepdims=True)
+    omega = light_solid_angles(ld[use])
+    config = {"format": "takigi-fit-partial-1", "model": model, "options": opts, "tile": tile,
+              "holdout": holdout, "max_iter": max_iter, "shape": [L, H, W],
+              "directions": _digest(ld, vd), "takigi": __version__}
+    tiles = list(iter_tiles(H, W, tile))
+    part = None
+    if out is not None:
+        part = partial_dir(out)
+        cfg_path = part / "fit_config.json"
+        if cfg_path.is_file():
+            old = json.loads(cfg_path.read_text())
+            if old != json.loads(json.dumps(config)):
+                diff = sorted(k for k in config if old.get(k) != json.loads(json.dumps(config)).get(k))
+                raise InputError(f"an interrupted fit with different settings ({', '.join(diff)}) is there; "
+                                 "rerun with the same settings to resume, or delete it to start over",
+                                 path=part)
+        (part / "tiles").mkdir(parents=True, exist_ok=True)
+        write_text_atomic(cfg_path, json.dumps(config, indent=2, sort_keys=True) + "\n")
+
+    maps = {"theta": np.full((H, W, 5), np.nan), "rho": np.full((H, W, 6), np.nan),
+            "cost": np.full((H, W), np.nan), "iterations": np.zeros((H, W), np.uint32),
+            "status": np.zeros((H, W), np.uint8), "flags": np.zeros((H, W), np.uint16),
+            "residual": np.full((H, W), np.nan), "chi2": np.full((H, W), np.nan),
+            "n_obs": np.zeros((H, W), np.uint32)}
+    hold_sums = np.zeros(3)
+    t0 = time.perf_counter()
+    fitted_now = 0
+    resumed = 0
+    with progress(f"fitting {model}", total=len(tiles), quiet=quiet) as advance:
+        for (y0, y1, x0, x1) in tiles:
+            tpath = None if part is None else part / "tiles" / f"{y0}_{x0}.npz"
+            if tpath is not None and tpath.is_file():
+                with np.load(tpath) as z:
+                    res = {k: z[k] for k in z.files}
+                resumed += 1
+            else:
+                obs, var = capture.read_tile(y0, y1, x0, x1)
+                res = fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter)
+                fitted_now += 1
+                if tpath is not None:
+                    with atomic_file(tpath) as tmp:
+                        with open(tmp, "wb") as fh:
+                            np.savez(fh, **res)
+            h, w = y1 - y0, x1 - x0
+            for k in maps:
+                maps[k][y0:y1, x0:x1] = res[k].reshape((h, w) + maps[k].shape[2:])
+            hold_sums += res["hold"]
+            advance()
+            if _stop_after_tiles is not None and fitted_now >= _stop_after_tiles:
+                raise KeyboardInterrupt("stopped by _stop_after_tiles (test hook)")
+    elapsed = time.perf_counter() - t0
+
+    th = maps["theta"]
+    normal = geo.normal_from_slopes(th[..., 0], th[..., 1])
+    mat = Material(rho_d=maps["rho"][..., :3].astype(np.float32), rho_s=maps["rho"][..., 3:].astype(np.float32),
+                   normal=normal.astype(np.float32), psi=np.mod(th[..., 2], np.pi).astype(np.float32),
+                   sigma_x=np.exp(th[..., 3]).astype(np.float32), sigma_y=np.exp(th[..., 4]).astype(np.float32),
+                   model=model, residual=maps["residual"].astype(np.float32),
+                   converged=(maps["status"] == kernel.STATUS_CONVERGED).astype(np.uint8),
+                   flags=maps["flags"], metadata={"options": opts})
+    mat.metadata["_maps"] = {"chi2": maps["chi2"], "iterations": maps["iterations"], "n_obs": maps["n_obs"],
+                             "cost": maps["cost"]}
+    summary = _summary(maps, hold_sums, config, elapsed, fitted_now, resumed, source, hold)
+    mat.metadata["summary"] = summary
+    if part is not None:
+        from takigi.material_io import write_material_files
+        write_material_files(part, mat, summary)
+        for f in (part / "tiles").glob("*.npz"):
+            f.unlink()
+        (part / "tiles").rmdir()
+        (part / "fit_config.json").unlink()
+        commit_dir(out)
+    return mat
+
+
+def _summary(maps, hold_sums, config, elapsed, fitted_now, resumed, source, hold):
+    flags = maps["flags"]
+    ok = (flags & (FLAG_TOO_FEW | FLAG_DARK)) == 0
+    names = {"too_few_lights": FLAG_TOO_FEW, "dark": FLAG_DARK, "nan_observations": FLAG_NAN,
+             "negative_observations": FLAG_NEGATIVE, "not_converged": FLAG_NOT_CONVERGED,
+             "no_lobe_found": FLAG_NO_LOBE}
+    fin = lambda a: float(np.nanmedian(a)) if np.any(np.isfinite(a)) else None  # noqa: E731
+    s = {"source": source, "settings": config, "texels": int(flags.size), "fitted_texels": int(ok.sum()),
+         "flag_counts": {k: int(((flags & v) != 0).sum()) for k, v in names.items()},
+         "converged_fraction": float((maps["status"][ok] == kernel.STATUS_CONVERGED).mean()) if ok.any() else None,
+         "median_cost": fin(np.where(ok, maps["cost"], np.nan)),
+         "median_relative_rmse": fin(np.where(ok, maps["residual"], np.nan)),
+         "median_chi2": fin(np.where(ok, maps["chi2"], np.nan)),
+         "median_iterations": float(np.median(maps["iterations"][ok])) if ok.any() else None,
+         "seconds_this_run": elapsed, "tiles_fitted_this_run": fitted_now, "tiles_resumed": resumed}
+    if hold.any():
+        s["holdout"] = {"lights": int(hold.sum()), "selection": f"light index % {int(round(len(hold) / hold.sum()))} "
+                        f"== {int(round(len(hold) / hold.sum())) - 1}",
+                        "relative_rmse": float(np.sqrt(hold_sums[0] / hold_sums[1])) if hold_sums[1] > 0 else None,
+                        "observations": int(hold_sums[2])}
+    return s
+
+
+def prepare_weights(obs, var):
+    """Weights 1/var for usable observations and per-texel flags (P,) for NaN / negative ones.
+
+    obs, var (P, L, 3). Unusable: var inf / NaN / <= 0, obs NaN / inf, or obs < -5 sigma
+    (with unit variance everywhere, the unweighted mode, any obs < 0)."""
+    finite_o = np.isfinite(obs)
+    good_var = np.isfinite(var) & (var > 0)
+    unweighted = bool(np.all(var[good_var] == 1.0)) if good_var.any() else False
+    with np.errstate(invalid="ignore", divide="ignore"):
+        sig = np.sqrt(np.where(good_var, var, 1.0))
+        neg = finite_o & good_var & ((obs < 0) if unweighted else (obs < -NEG_SIGMAS * sig))
+        w = np.where(good_var & finite_o & ~neg, 1.0 / np.where(good_var, var, 1.0), 0.0).astype(np.float32)
+    flags = np.zeros(obs.shape[0], np.uint16)
+    flags |= np.where((~finite_o & good_var).any(axis=(1, 2)), FLAG_NAN, 0).astype(np.uint16)
+    flags |= np.where(neg.any(axis=(1, 2)), FLAG_NEGATIVE, 0).astype(np.uint16)
+    y = np.where(w > 0, obs, 0.0).astype(np.float32)
+    return y, w, flags, unweighted
+
+
+def fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter):
+    """Fit one tile. obs, var (L, h, w, 3) as read_tile returns them. Returns a dict of
+    per-texel arrays (P = h*w, row-major) and hold = (sse, sum obs^2, n) on held-out lights."""
+    L, h, w, _ = obs.shape
+    P = h * w
+    o = np.ascontiguousarray(np.moveaxis(np.asarray(obs), 0, 2).reshape(P, L, 3))
+    v = np.ascontiguousarray(np.moveaxis(np.asarray(var), 0, 2).reshape(P, L, 3))
+    y_all, w_all, flags, unweighted = prepare_weights(o, v)
+    y = np.ascontiguousarray(y_all[:, use])
+    wt = np.ascontiguousarray(w_all[:, use])
+    valid = np.all(wt > 0, axis=2)
+    n_valid = valid.sum(axis=1)
+    too_few = n_valid < MIN_VALID
+    if unweighted:
+        dark = np.max(np.where(wt > 0, y, 0.0), axis=(1, 2)) < DARK_ABS
+    else:
+        # consistent with zero reflectance under the noise model: chi^2 of R = 0 within 5 sd
+        nobs = (wt > 0).sum(axis=(1, 2))
+        chi0 = np.sum(wt * y.astype(np.float64) ** 2, axis=(1, 2))
+        dark = chi0 <= nobs + 5.0 * np.sqrt(2.0 * np.maximum(nobs, 1))
+    dark &= ~too_few
+    flags |= np.where(too_few, FLAG_TOO_FEW, 0).astype(np.uint16)
+    flags |= np.where(dark, FLAG_DARK, 0).astype(np.uint16)
+    active = ~(too_few | dark)
+    l_use, v_use, h_use = ld[use], vd[use], hd[use]
+    theta = np.zeros((P, 5))
+    if active.any():
+        th0, has_lobe = initialise(y[active], valid[active], l_use, v_use, omega, m.NAME)
+        theta[active] = th0
+        flags[np.flatnonzero(active)[~has_lobe]] |= FLAG_NO_LOBE
+    rho = np.zeros((P, 6))
+    cost = np.zeros(P)
+    iters = np.zeros(P, np.int64)
+    status = np.zeros(P, np.int64)
+    kernel.lm_tile(y, wt, l_use, v_use, h_use, theta, m.MODEL_ID, opt_g, opt_f, max_iter, active,
+                   rho, cost, iters, status)
+    flags |= np.where(active & (status == kernel.STATUS_MAXITER), FLAG_NOT_CONVERGED, 0).astype(np.uint16)
+    # dark texels: black, flat, nominal lobe; too-few: NaN (documented in docs/fit.md)
+    theta[dark] = [0.0, 0.0, 0.0, np.log(SIGMA_DEFAULT), np.log(SIGMA_DEFAULT)]
+    rho[dark] = 0.0
+    theta[too_few] = np.nan
+    rho[too_few] = np.nan
+    cost[~active] = np.nan
+    # residual maps on the fitted lights
+    pred = np.zeros((P, int(use.sum()), 3))
+    kernel.model_tile(l_use, v_use, h_use, np.nan_to_num(theta), np.nan_to_num(rho), m.MODEL_ID, opt_g, opt_f, pred)
+    mask = wt > 0
+    sse = np.sum(np.where(mask, (pred - y) ** 2, 0.0), axis=(1, 2))
+    sso = np.sum(np.where(mask, y.astype(np.float64) ** 2, 0.0), axis=(1, 2))
+    nobs = mask.sum(axis=(1, 2))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        residual = np.where(too_few, np.nan, np.sqrt(sse / sso))
+        chi2 = np.where(too_few, np.nan, 2.0 * cost / np.maximum(nobs - N_PARAMS, 1))
+    hold_sums = np.zeros(3)
+    if hold.any():
+        yh, wh = y_all[:, hold], w_all[:, hold]
+        ph = np.zeros((P, int(hold.sum()), 3))
+        kernel.model_tile(ld[hold], vd[hold], hd[hold], np.nan_to_num(theta), np.nan_to_num(rho), m.MODEL_ID,
+                          opt_g, opt_f, ph)
+        mh = (wh > 0) & ~too_few[:, None, None]
+        hold_sums[:] = (np.sum(np.where(mh, (ph - yh) ** 2, 0.0)), np.sum(np.where(mh, yh.astype(np.float64) ** 2, 0.0)),
+                        mh.sum())
+    return {"theta": theta, "rho": rho, "cost": cost, "iterations": iters.astype(np.uint32),
+            "status": status.astype(np.uint8), "flags": flags, "residual": residual, "chi2": chi2,
+            "n_obs": nobs.astype(np.uint32), "hold": hold_sums}
