@@ -17,6 +17,7 @@ from takigi.errors import TakigiError
 # Modules that contribute subcommands, in the order `takigi --help` lists them.
 COMMAND_MODULES: list[str] = [
     "takigi.plots.cli",
+    "takigi.btf.cli",
 ]
 
 

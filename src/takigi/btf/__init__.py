@@ -1,0 +1,15 @@
+"""Multi-resolution BTF with K specular lobes per texel (issue 4; paper section 3.2).
+
+Public API:
+- build_pyramid(material, lobes=2) -> BTF          all levels, hierarchical EM in slope space
+- naive_pyramid(material) -> BTF                   the parameter-averaging mipmap baseline
+- evaluate_level(btf, level, light_dirs, view_dir) reflectance factors of one level
+- write_btf(btf, path) / read_btf(path)            the zarr store (docs/formats/btf.md)
+- export_web(btf, dir) / read_web(dir)             float16 RGBA textures + btf.json
+- write_material_set / read_material_set           materials.json
+- quality_table(material, ...)                     relative L2 error per level and method
+Docs: docs/btf.md (method, results), docs/formats/btf.md (formats).
+"""
+
+from takigi.btf.pyramid import BTF, BTFLevel, build_pyramid, naive_pyramid, level_sizes  # noqa: F401
+from takigi.btf.evaluate import evaluate_level  # noqa: F401

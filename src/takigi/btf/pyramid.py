@@ -1,0 +1,276 @@
+"""The multi-resolution BTF: levels of K lobe slots per texel (issue 4, item 2).
+
+Paper section 3.2 (METHOD.md section 3, after Takeda and Tanaka 2008): each coarser level
+is built so that a coarse texel keeps several specular directions. Level 0 is the fitted
+material (one lobe per texel). Level l+1 gathers the K slots of each 2 x 2 group of level-l
+texels (wrapping at the borders: swatches tile) and reduces them to K slots by
+hierarchical EM in slope space (takigi.btf.reduce, takigi.btf.lobes).
+
+Diffuse part of a coarse texel: the mean colour rho_d of its children (reflectance
+averages linearly over area) and the rho_d-luminance-weighted mean n_bar of the children's
+shortened diffuse normals t_i n_i; the texel stores n_hat = n_bar / |n_bar| and its length
+t = |n_bar| (Toksvig, "Mipmapping normal maps", JGT 2005). Where no child normal faces away
+from the light, rho_d t max(l.n_hat, 0) is the exact footprint mean (for grey rho_d).
+
+The in-memory form (`BTF`, `BTFLevel`) mirrors the on-disk store (docs/formats/btf.md).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from takigi.btf import lobes as lb
+from takigi.btf.reduce import EMPTY_VAR, reduce_level
+from takigi.errors import InputError
+from takigi.material import Material
+
+MAX_LOBES = 4
+
+
+@dataclass
+class BTFLevel:
+    """One level: (H, W) texels with K lobe slots each (docs/formats/btf.md)."""
+    rho_d: np.ndarray            # (H, W, 3)
+    diffuse_normal: np.ndarray   # (H, W, 3) unit
+    diffuse_length: np.ndarray   # (H, W) Toksvig length t <= 1
+    weight: np.ndarray           # (H, W, K) mass share, 0 = empty slot
+    slope_mean: np.ndarray       # (H, W, K, 2) slope of the lobe normal
+    sigma: np.ndarray            # (H, W, K, 2) sigma_x, sigma_y (lobe frame)
+    psi: np.ndarray              # (H, W, K) radians, [0, pi)
+    rho_s: np.ndarray            # (H, W, K, 3) the model's rho_s for the slot
+
+    ARRAYS = ("rho_d", "diffuse_normal", "diffuse_length", "weight", "slope_mean", "sigma", "psi", "rho_s")
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return tuple(self.rho_d.shape[:2])  # type: ignore[return-value]
+
+    @property
+    def lobes(self) -> int:
+        return int(self.weight.shape[2])
+
+    def lobe_normals(self) -> np.ndarray:
+        """(H, W, K, 3) unit lobe normals N_k = normalize(m_x, m_y, 1)."""
+        m = self.slope_mean.astype(np.float64)
+        n = np.concatenate([m, np.ones(m.shape[:-1] + (1,))], axis=-1)
+        return n / np.linalg.norm(n, axis=-1, keepdims=True)
+
+    def astype(self, dtype) -> "BTFLevel":
+        return BTFLevel(**{k: getattr(self, k).astype(dtype) for k in self.ARRAYS})
+
+
+@dataclass
+class BTF:
+    levels: list[BTFLevel]
+    model: str
+    model_options: dict = field(default_factory=dict)
+    wrap: bool = True
+    source: dict = field(default_factory=dict)
+
+    @property
+    def lobes(self) -> int:
+        return self.levels[0].lobes
+
+    @property
+    def sizes(self) -> list[tuple[int, int]]:
+        return [lv.shape for lv in self.levels]
+
+
+# --------------------------------------------------------------------------- helpers
+def level_sizes(height: int, width: int) -> list[tuple[int, int]]:
+    """Sizes of all levels, halving (rounded up) down to 1 x 1."""
+    sizes = [(height, width)]
+    while sizes[-1] != (1, 1):
+        h, w = sizes[-1]
+        sizes.append(((h + 1) // 2, (w + 1) // 2))
+    return sizes
+
+
+def box_reduce(a: np.ndarray) -> np.ndarray:
+    """Mean of each 2 x 2 group over the first two axes, wrapping at the borders.
+
+    Output texel (y, x) averages inputs ((2y + dy) mod H, (2x + dx) mod W), dy, dx in {0, 1}
+    -- the same grouping as reduce.reduce_level."""
+    H, W = a.shape[:2]
+    ys = np.arange((H + 1) // 2) * 2
+    xs = np.arange((W + 1) // 2) * 2
+    y0, y1 = ys % H, (ys + 1) % H
+    x0, x1 = xs % W, (xs + 1) % W
+    return 0.25 * (a[y0][:, x0] + a[y0][:, x1] + a[y1][:, x0] + a[y1][:, x1])
+
+
+def _pack(cov):
+    return np.stack([cov[..., 0, 0], cov[..., 0, 1], cov[..., 1, 1]], axis=-1)
+
+
+def _unpack(c):
+    out = np.empty(c.shape[:-1] + (2, 2))
+    out[..., 0, 0] = c[..., 0]
+    out[..., 0, 1] = out[..., 1, 0] = c[..., 1]
+    out[..., 1, 1] = c[..., 2]
+    return out
+
+
+def _check_material(material: Material):
+    from takigi.models import get_model
+    model = get_model(material.model)
+    H, W = material.shape
+    expect = {"rho_d": (H, W, 3), "rho_s": (H, W, 3), "normal": (H, W, 3), "psi": (H, W),
+              "sigma_x": (H, W), "sigma_y": (H, W)}
+    for name, shape in expect.items():
+        a = np.asarray(getattr(material, name))
+        if a.shape != shape:
+            raise InputError(f"has shape {a.shape}, expected {shape} (all maps share the size of psi)",
+                             entry=f"material.{name}")
+        if not np.all(np.isfinite(a)):
+            raise InputError("contains NaN or infinite values; refit or mask those texels", entry=f"material.{name}")
+    if np.any(np.asarray(material.normal)[..., 2] <= 0):
+        raise InputError("has normals with z <= 0; normals must point out of the sample", entry="material.normal")
+    if np.any(np.asarray(material.sigma_x) <= 0) or np.any(np.asarray(material.sigma_y) <= 0):
+        raise InputError("sigma must be > 0", entry="material.sigma_x/sigma_y")
+    return model
+
+
+# --------------------------------------------------------------------------- level 0
+def level0_from_material(material: Material, lobes: int) -> BTFLevel:
+    """Level 0 of a BTF: the fitted lobe in slot 0, slots 1..K-1 empty."""
+    H, W = material.shape
+    K = lobes
+    weight = np.zeros((H, W, K), np.float32)
+    slope = np.zeros((H, W, K, 2), np.float32)
+    sigma = np.ones((H, W, K, 2), np.float32)
+    psi = np.zeros((H, W, K), np.float32)
+    rho_s = np.zeros((H, W, K, 3), np.float32)
+    n = np.asarray(material.normal, dtype=np.float64)
+    n = n / np.linalg.norm(n, axis=-1, keepdims=True)
+    has = lb.luminance(material.rho_s) > 0
+    weight[..., 0] = has
+    slope[..., 0, :] = n[..., :2] / n[..., 2:3]
+    sigma[..., 0, 0] = material.sigma_x
+    sigma[..., 0, 1] = material.sigma_y
+    psi[..., 0] = np.mod(material.psi, np.pi)
+    rho_s[..., 0, :] = material.rho_s
+    return BTFLevel(rho_d=np.asarray(material.rho_d, np.float32), diffuse_normal=n.astype(np.float32),
+                    diffuse_length=np.ones((H, W), np.float32), weight=weight, slope_mean=slope,
+                    sigma=sigma, psi=psi, rho_s=rho_s)
+
+
+def reduce_diffuse(rho_d, normal, length):
+    """Diffuse part of the next level (module docstring): (rho_d, n_hat, t)."""
+    nbar = normal.astype(np.float64) * length[..., None]
+    wgt = np.maximum(lb.luminance(rho_d), 0.0)
+    num = box_reduce(nbar * wgt[..., None])
+    den = box_reduce(wgt)
+    plain = box_reduce(nbar)
+    nb = np.where(den[..., None] > 1e-12, num / np.maximum(den, 1e-30)[..., None], plain)
+    t = np.linalg.norm(nb, axis=-1)
+    nh = nb / np.where(t > 0, t, 1.0)[..., None]
+    nh = np.where(t[..., None] > 0, nh, np.array([0.0, 0.0, 1.0]))
+    return box_reduce(rho_d.astype(np.float64)), nh, t
+
+
+def _level_from_slope(model, rho_d, nh, t, mean, cov, mass, weight) -> BTFLevel:
+    """Store form of a level from its slope-space lobes."""
+    H, W, K = weight.shape
+    filled = weight > 0
+    n, psi, sx, sy, rho_s = lb.from_slope(model, mean, _unpack(cov), mass)
+    wsum = weight.sum(axis=-1, keepdims=True)
+    share = np.where(wsum > 0, weight / np.where(wsum > 0, wsum, 1.0), 0.0)
+    return BTFLevel(
+        rho_d=rho_d.astype(np.float32), diffuse_normal=nh.astype(np.float32),
+        diffuse_length=t.astype(np.float32), weight=share.astype(np.float32),
+        slope_mean=np.where(filled[..., None], mean, 0.0).astype(np.float32),
+        sigma=np.where(filled[..., None], np.stack([sx, sy], -1), 1.0).astype(np.float32),
+        psi=np.where(filled, psi, 0.0).astype(np.float32),
+        rho_s=np.where(filled[..., None], rho_s, 0.0).astype(np.float32))
+
+
+def slope_form(model, level: BTFLevel):
+    """(mean (H,W,K,2), packed cov (H,W,K,3), mass (H,W,K,3)) of a level's slots, float64;
+    empty slots get mass 0."""
+    n = level.lobe_normals()
+    mean, cov, mass = lb.to_slope(model, n, level.psi, level.sigma[..., 0], level.sigma[..., 1], level.rho_s)
+    mass = np.where(level.weight[..., None] > 0, mass, 0.0)
+    return mean, _pack(cov), mass
+
+
+# --------------------------------------------------------------------------- build
+def build_pyramid(material: Material, lobes: int = 2, iterations: int = 20,
+                  model_options: dict | None = None, levels: int | None = None,
+                  timings: dict | None = None) -> BTF:
+    """All levels of the multi-resolution BTF of a fitted material.
+
+    lobes: K, slots per texel (1..4; 1 = LEAN moment matching). iterations: EM iteration
+    cap per texel. levels: stop after this many levels (default: down to 1 x 1).
+    timings: if a dict, filled with seconds per stage."""
+    if not isinstance(lobes, (int, np.integer)) or not 1 <= lobes <= MAX_LOBES:
+        raise InputError(f"must be an integer in 1..{MAX_LOBES}, got {lobes!r}", entry="lobes")
+    model = _check_material(material)
+    t0 = time.perf_counter()
+    H, W = material.shape
+    sizes = level_sizes(H, W)
+    if levels is not None:
+        sizes = sizes[:max(1, int(levels))]
+    lv0 = level0_from_material(material, lobes)
+    mean, cov, mass = slope_form(model, lv0)
+    t1 = time.perf_counter()
+    out = [lv0]
+    rho_d, nh, t = lv0.rho_d.astype(np.float64), lv0.diffuse_normal.astype(np.float64), lv0.diffuse_length.astype(np.float64)
+    t_reduce = 0.0
+    t_store = 0.0
+    for (h2, w2) in sizes[1:]:
+        a = time.perf_counter()
+        om = np.zeros((h2, w2, lobes, 2))
+        oc = np.zeros((h2, w2, lobes, 3))
+        oms = np.zeros((h2, w2, lobes, 3))
+        ow = np.zeros((h2, w2, lobes))
+        reduce_level(np.ascontiguousarray(mean), np.ascontiguousarray(cov), np.ascontiguousarray(mass),
+                     lobes, iterations, om, oc, oms, ow)
+        rho_d, nh, t = reduce_diffuse(rho_d, nh, t)
+        b = time.perf_counter()
+        out.append(_level_from_slope(model, rho_d, nh, t, om, oc, oms, ow))
+        t_store += time.perf_counter() - b
+        t_reduce += b - a
+        mean, cov, mass = om, oc, oms
+    if timings is not None:
+        timings.update({"level0": t1 - t0, "reduce": t_reduce, "convert": t_store,
+                        "total": time.perf_counter() - t0})
+    from takigi import __version__
+    opts = dict(model.DEFAULT_OPTIONS)
+    opts.update(model_options or material.metadata.get("options", {}) or {})
+    src = {"material": str(material.metadata.get("path", "")), "lobes": lobes, "iterations": iterations,
+           "takigi": __version__}
+    return BTF(levels=out, model=material.model, model_options=opts, wrap=True, source=src)
+
+
+def naive_pyramid(material: Material, levels: int | None = None) -> BTF:
+    """The baseline: a mipmap that box-averages each parameter map (trilinear mipmapping).
+
+    rho_d, rho_s, sigma_x, sigma_y averaged; the normal averaged and renormalised; psi
+    averaged as the doubled angle (psi has period pi), which is kinder to the baseline than
+    averaging raw angles. One lobe per texel, diffuse length 1."""
+    model = _check_material(material)
+    H, W = material.shape
+    sizes = level_sizes(H, W)
+    if levels is not None:
+        sizes = sizes[:max(1, int(levels))]
+    maps = {"rho_d": np.asarray(material.rho_d, np.float64), "rho_s": np.asarray(material.rho_s, np.float64),
+            "normal": np.asarray(material.normal, np.float64),
+            "c2": np.cos(2 * np.asarray(material.psi, np.float64)), "s2": np.sin(2 * np.asarray(material.psi, np.float64)),
+            "sx": np.asarray(material.sigma_x, np.float64), "sy": np.asarray(material.sigma_y, np.float64)}
+    out = []
+    for i in range(len(sizes)):
+        if i:
+            maps = {k: box_reduce(v) for k, v in maps.items()}
+        n = maps["normal"] / np.linalg.norm(maps["normal"], axis=-1, keepdims=True)
+        m = Material(rho_d=maps["rho_d"], rho_s=maps["rho_s"], normal=n,
+                     psi=np.mod(0.5 * np.arctan2(maps["s2"], maps["c2"]), np.pi),
+                     sigma_x=maps["sx"], sigma_y=maps["sy"], model=material.model)
+        out.append(level0_from_material(m, 1))
+    opts = dict(model.DEFAULT_OPTIONS)
+    opts.update(material.metadata.get("options", {}) or {})
+    return BTF(levels=out, model=material.model, model_options=opts, wrap=True,
+               source={"baseline": "naive parameter averaging"})

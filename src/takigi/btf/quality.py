@@ -1,0 +1,93 @@
+"""The quality metric of the pyramid (issue 4, item 3).
+
+Ground truth of a coarse texel: the mean of the level-0 model's reflectance over its
+footprint, per light/view pair (reflectance averages linearly over area), computed by the
+same wrapped 2 x 2 grouping as the pyramid (for power-of-two sizes this is exactly the
+mean over the 2^l x 2^l footprint). A method's error at level l is the relative L2 error
+
+    e_l = || R_method,l - T_l ||_2 / || T_l ||_2
+
+over all texels of the level, all direction pairs and the three channels.
+
+Direction set (`dense_directions`): lights on a Fibonacci hemisphere up to 80 degrees and a
+set of views (overhead, 30 degrees at four azimuths, 60 degrees at two); every light is
+paired with every view. It is streamed in chunks so level 0 is never held for all pairs.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from takigi.btf.evaluate import evaluate_texels
+from takigi.btf.pyramid import BTF, box_reduce
+from takigi.frames import dir_from_angles_deg
+
+VIEWS_DEG = ((0, 0), (30, 0), (30, 90), (30, 180), (30, 270), (60, 45), (60, 225))
+
+
+def fibonacci_hemisphere(n: int, theta_max_deg: float = 80.0) -> np.ndarray:
+    """n unit directions spread evenly (in solid angle) over theta <= theta_max."""
+    i = np.arange(n) + 0.5
+    cmin = np.cos(np.deg2rad(theta_max_deg))
+    z = 1.0 - (1.0 - cmin) * i / n
+    phi = np.pi * (1.0 + 5 ** 0.5) * i
+    r = np.sqrt(1.0 - z * z)
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=-1)
+
+
+def dense_directions(n_lights: int = 512, views_deg=VIEWS_DEG):
+    """(light (P, 3), view (P, 3)) for every pair of a Fibonacci light set and the views."""
+    lights = fibonacci_hemisphere(n_lights)
+    views = dir_from_angles_deg(np.array([v[0] for v in views_deg], float), np.array([v[1] for v in views_deg], float))
+    L = np.repeat(lights[None], len(views), 0).reshape(-1, 3)
+    V = np.repeat(views[:, None], len(lights), 1).reshape(-1, 3)
+    return L, V
+
+
+def relative_errors(reference: BTF, methods: dict[str, BTF], levels, n_lights: int = 512,
+                    views_deg=VIEWS_DEG, chunk: int = 64) -> dict[str, dict[int, float]]:
+    """{method: {level: relative L2 error}} against the footprint mean of `reference`'s level 0.
+
+    `reference` supplies the level-0 model (all methods must share its model); every BTF in
+    `methods` must have the levels asked for."""
+    from takigi.models import get_model
+    model = get_model(reference.model)
+    opts = reference.model_options
+    L, V = dense_directions(n_lights, views_deg)
+    levels = sorted(levels)
+    num = {name: {lv: 0.0 for lv in levels} for name in methods}
+    den = {lv: 0.0 for lv in levels}
+    for a in range(0, L.shape[0], chunk):
+        l, v = L[a:a + chunk], V[a:a + chunk]
+        T = evaluate_texels(reference.levels[0], model, l, v, opts)
+        for lv in range(1, levels[-1] + 1):
+            T = box_reduce(T)
+            if lv in levels:
+                den[lv] += float(np.sum(T * T))
+                for name, btf in methods.items():
+                    R = evaluate_texels(btf.levels[lv], model, l, v, opts)
+                    num[name][lv] += float(np.sum((R - T) ** 2))
+        if 0 in levels:
+            T0 = evaluate_texels(reference.levels[0], model, l, v, opts)
+            den[0] += float(np.sum(T0 * T0))
+            for name, btf in methods.items():
+                R = evaluate_texels(btf.levels[0], model, l, v, opts)
+                num[name][0] += float(np.sum((R - T0) ** 2))
+    return {name: {lv: (num[name][lv] / den[lv]) ** 0.5 if den[lv] > 0 else float("nan") for lv in levels}
+            for name in methods}
+
+
+def format_table(errors: dict[str, dict[int, float]], baseline: str = "naive") -> str:
+    """Markdown table: one row per level, a column per method, plus each method's ratio to
+    the baseline."""
+    names = list(errors)
+    levels = sorted(next(iter(errors.values())))
+    head = "| level | " + " | ".join(names) + " | " + " | ".join(f"{n}/{baseline}" for n in names if n != baseline) + " |"
+    sep = "|" + "---|" * (1 + len(names) + len([n for n in names if n != baseline]))
+    rows = [head, sep]
+    for lv in levels:
+        vals = " | ".join(f"{errors[n][lv]:.4f}" for n in names)
+        ratios = " | ".join(f"{errors[n][lv] / errors[baseline][lv]:.3f}" if errors[baseline][lv] > 0 else "-"
+                            for n in names if n != baseline)
+        rows.append(f"| {lv} | {vals} | {ratios} |")
+    return "\n".join(rows)
