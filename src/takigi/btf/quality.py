@@ -45,36 +45,44 @@ def dense_directions(n_lights: int = 512, views_deg=VIEWS_DEG):
 
 
 def relative_errors(reference: BTF, methods: dict[str, BTF], levels, n_lights: int = 512,
-                    views_deg=VIEWS_DEG, chunk: int = 64) -> dict[str, dict[int, float]]:
+                    views_deg=VIEWS_DEG, chunk: int = 64, per_texel: dict | None = None
+                    ) -> dict[str, dict[int, float]]:
     """{method: {level: relative L2 error}} against the footprint mean of `reference`'s level 0.
 
     `reference` supplies the level-0 model (all methods must share its model); every BTF in
-    `methods` must have the levels asked for."""
+    `methods` must have the levels asked for. If `per_texel` is a dict it is filled with
+    {method: {level: (H_l, W_l) array}} of each coarse texel's own relative L2 error (over
+    directions and channels), for robust summaries (the median) beside the pooled error,
+    which a few bright, narrow lobes can dominate."""
     from takigi.models import get_model
     model = get_model(reference.model)
     opts = reference.model_options
     L, V = dense_directions(n_lights, views_deg)
     levels = sorted(levels)
-    num = {name: {lv: 0.0 for lv in levels} for name in methods}
-    den = {lv: 0.0 for lv in levels}
+    sizes = reference.sizes
+    num = {name: {lv: np.zeros(sizes[lv]) for lv in levels} for name in methods}
+    den = {lv: np.zeros(sizes[lv]) for lv in levels}
     for a in range(0, L.shape[0], chunk):
         l, v = L[a:a + chunk], V[a:a + chunk]
         T = evaluate_texels(reference.levels[0], model, l, v, opts)
-        for lv in range(1, levels[-1] + 1):
-            T = box_reduce(T)
+        for lv in range(0, levels[-1] + 1):
+            if lv:
+                T = box_reduce(T)
             if lv in levels:
-                den[lv] += float(np.sum(T * T))
+                den[lv] += np.sum(T * T, axis=(2, 3))
                 for name, btf in methods.items():
                     R = evaluate_texels(btf.levels[lv], model, l, v, opts)
-                    num[name][lv] += float(np.sum((R - T) ** 2))
-        if 0 in levels:
-            T0 = evaluate_texels(reference.levels[0], model, l, v, opts)
-            den[0] += float(np.sum(T0 * T0))
-            for name, btf in methods.items():
-                R = evaluate_texels(btf.levels[0], model, l, v, opts)
-                num[name][0] += float(np.sum((R - T0) ** 2))
-    return {name: {lv: (num[name][lv] / den[lv]) ** 0.5 if den[lv] > 0 else float("nan") for lv in levels}
-            for name in methods}
+                    num[name][lv] += np.sum((R - T) ** 2, axis=(2, 3))
+    if per_texel is not None:
+        for name in methods:
+            per_texel[name] = {lv: np.sqrt(num[name][lv] / np.where(den[lv] > 0, den[lv], np.nan)) for lv in levels}
+    return {name: {lv: float(np.sqrt(num[name][lv].sum() / den[lv].sum())) if den[lv].sum() > 0 else float("nan")
+                   for lv in levels} for name in methods}
+
+
+def median_errors(per_texel: dict) -> dict[str, dict[int, float]]:
+    """Median over coarse texels of the per-texel relative L2 error."""
+    return {name: {lv: float(np.nanmedian(a)) for lv, a in d.items()} for name, d in per_texel.items()}
 
 
 def format_table(errors: dict[str, dict[int, float]], baseline: str = "naive") -> str:

@@ -1,0 +1,118 @@
+"""Quality of the multi-resolution BTF on the simulated kinran swatch (issue 4, "must show").
+
+Chain: virtual gonioreflectometer (takigi.sim) -> observations -> the real fit
+(takigi.fit.fit, beckmann) -> pyramids -> relative L2 error per level against the footprint
+mean of the fitted level 0 (takigi.btf.quality). Methods: naive parameter averaging (the
+trilinear-mipmap baseline), K = 1 (LEAN moment matching), K = 2 (EM), K = 3.
+
+The observations come from the capture path (simulate a capture folder, HDR merge, store)
+when takigi.capture provides it, else from the simulator's noise-free renderer wrapped by
+takigi.capture.from_arrays; the script prints which. The fitted material is cached under
+out/cache/btf_quality/ (delete it to refit).
+
+    python bench/bench_btf_quality.py [--size 64] [--lights-theta-step 6] [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def protocol(theta_step: float, phi_step: float, theta_max: float = 87.0):
+    """OGM-like light directions (paper section 3.1: theta 0..87 step 3, phi step 5), reduced."""
+    from takigi.frames import dir_from_angles_deg
+    th = np.arange(0.0, theta_max + 1e-9, theta_step)
+    dirs = [dir_from_angles_deg(0.0, 0.0)]
+    for t in th[1:]:
+        for p in np.arange(0.0, 360.0 - 1e-9, phi_step):
+            dirs.append(dir_from_angles_deg(t, p))
+    return np.array(dirs)
+
+
+def fitted_kinran(size: int, seed: int, theta_step: float, phi_step: float, cache: Path):
+    from takigi.material_io import read_material, write_material_files
+    key = hashlib.sha1(json.dumps([size, seed, theta_step, phi_step, 1]).encode()).hexdigest()[:12]
+    d = cache / f"kinran_{size}_{key}"
+    if (d / "material.exr").exists():
+        m = read_material(d)
+        return m, json.loads((d / "chain.json").read_text())
+    from takigi.capture import from_arrays
+    from takigi.fit import fit
+    from takigi.sim import noise_free, simulate_swatch
+    t0 = time.perf_counter()
+    sw = simulate_swatch("kinran", size=size, seed=seed)
+    lights = protocol(theta_step, phi_step)
+    obs = noise_free(sw, lights)
+    path = "sim.noise_free -> capture.from_arrays -> fit.fit(beckmann)"
+    capture = from_arrays(obs, lights)
+    t1 = time.perf_counter()
+    m = fit(capture, model="beckmann", quiet=True)
+    t2 = time.perf_counter()
+    info = {"path": path, "lights": int(len(lights)), "size": size, "seed": seed,
+            "simulate_s": t1 - t0, "fit_s": t2 - t1}
+    write_material_files(d, m)
+    (d / "chain.json").write_text(json.dumps(info, indent=1))
+    return read_material(d), info
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--size", type=int, default=64, help="swatch size in texels (default 64)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--lights-theta-step", type=float, default=6.0, help="degrees (paper: 3)")
+    ap.add_argument("--lights-phi-step", type=float, default=10.0, help="degrees (paper: 5)")
+    ap.add_argument("--eval-lights", type=int, default=512, help="Fibonacci lights of the metric (x 7 views)")
+    ap.add_argument("--cache", default=str(ROOT / "out" / "cache" / "btf_quality"))
+    ap.add_argument("--plot", default=None, help="write the error plot (PNG) here")
+    ap.add_argument("--quick", action="store_true", help="small run for a smoke test (size 32, 128 eval lights)")
+    args = ap.parse_args(argv)
+    if args.quick:
+        args.size, args.eval_lights = 32, 128
+    from takigi.btf import build_pyramid, naive_pyramid
+    from takigi.btf.quality import format_table, median_errors, relative_errors
+    mat, info = fitted_kinran(args.size, args.seed, args.lights_theta_step, args.lights_phi_step, Path(args.cache))
+    print(f"level 0: simulated kinran {args.size}x{args.size}, {info['lights']} lights, via {info['path']}")
+    print(f"         (simulate {info['simulate_s']:.1f} s, fit {info['fit_s']:.1f} s; cached in {args.cache})")
+    t = time.perf_counter()
+    methods = {"naive": naive_pyramid(mat)}
+    for K in (1, 2, 3):
+        methods[f"K={K}"] = build_pyramid(mat, lobes=K)
+    tb = time.perf_counter() - t
+    levels = [lv for lv in (1, 2, 3, 4) if lv < len(methods["K=2"].levels)]
+    t = time.perf_counter()
+    per: dict = {}
+    err = relative_errors(methods["K=2"], methods, levels, n_lights=args.eval_lights, per_texel=per)
+    te = time.perf_counter() - t
+    print(f"pyramids built in {tb:.2f} s; metric over {args.eval_lights} lights x 7 views in {te:.1f} s")
+    print()
+    print("relative L2 error of each level's reflectance against the footprint mean of level 0")
+    print(format_table(err, baseline="naive"))
+    print()
+    print("median over coarse texels of each texel's relative L2 error (robust to a few bright texels)")
+    print(format_table(median_errors(per), baseline="naive"))
+    ok = True
+    for lv in (2, 3):
+        if lv in err["K=2"]:
+            a = err["K=2"][lv] <= 0.5 * err["naive"][lv]
+            b = err["K=2"][lv] < err["K=1"][lv]
+            print(f"level {lv}: K=2 <= 0.5 x naive: {'yes' if a else 'NO'} "
+                  f"({err['K=2'][lv] / err['naive'][lv]:.3f}); K=2 < K=1: {'yes' if b else 'NO'}")
+            ok &= a and b
+    if args.plot:
+        from takigi.plots.btf import plot_errors
+        plot_errors(err, args.plot)
+        print(f"plot: {args.plot}")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
