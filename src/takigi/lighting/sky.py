@@ -1,0 +1,316 @@
+"""A physically based clear sky from day through civil twilight into night, in absolute units.
+
+Model (named, with its valid range):
+- **Single scattering** in a spherical, layered atmosphere, integrated numerically along each
+  view ray (Nishita et al., "Display of the Earth taking into account atmospheric scattering",
+  SIGGRAPH 1993), with the parameters of Bruneton and Neyret ("Precomputed atmospheric
+  scattering", EGSR 2008): Rayleigh beta_R(lambda) = 5.802e-6 (680/lambda)^4.05 ... scaled to
+  33.1e-6 /m at 440 nm, scale height 8 km; Mie scattering 3.996e-6 /m, extinction 4.44e-6 /m,
+  scale height 1.2 km, Cornette-Shanks phase with g = 0.8; ozone absorption (Chappuis band) with
+  a 300 DU column in a tent profile peaking at 25 km (Bruneton 2017 reference implementation's
+  profile), cross sections tabulated below (approximate values read from the Serdyuchenko et al.
+  2014 / Gorshelev 2014 293 K spectrum at 20 nm; ~10 % accuracy).
+- The sunlit part of each view ray is found exactly (a sample in the Earth's shadow gets no
+  sunlight), so the model keeps working with the sun **below** the horizon: this is what
+  makes twilight. Valid range: sun elevation >= -6 degrees (civil twilight). Multiple
+  scattering is NOT modelled (approximation): by day it adds ~10-20 % near the horizon; in
+  late civil twilight it becomes comparable to single scattering, so the model's sky is too
+  dark by an unknown factor of order 2 at sun elevation -6 degrees (not validated here), and
+  below -6 degrees the night floor dominates.
+- Spectral: 21 wavelengths 380-780 nm; extraterrestrial sun = 5778 K blackbody scaled to the
+  solar constant 1361 W m^-2 (approximation of the measured spectrum; within ~10 % per 20 nm
+  band in the visible), integrated with CIE 1931 CMFs to linear Rec.709 (colour.py).
+- **Moon**: moonlit sky = the same single-scattering sky for the moon's direction scaled by the
+  ratio of moon to sun illuminance (moonlight is reflected sunlight; spectrum approximated as
+  solar). Moon illuminance outside the atmosphere from its phase angle alpha by Krisciunas and
+  Schaefer (1991, PASP 103, eq. 8-9): V = -12.73 + 0.026 |alpha| + 4e-9 alpha^4,
+  E = 10^(-0.4 (V + 16.57)) foot-candles ... expressed in lux as E = 2.54e-6 10^(-0.4 V) lx
+  (the V = 0 illuminance; Allen 1973), times (384400 km / distance)^2.
+- **Night floor**: airglow + integrated starlight + zodiacal light as a constant radiance of
+  luminance `night_floor_cd_m2` (default 1.7e-4 cd/m^2 = 22.0 mag/arcsec^2 in V, the natural
+  zenith background adopted by Falchi et al. 2016, "The new world atlas of artificial night sky
+  brightness", Science Advances; a city site such as Kyoto is 10-50x brighter: set it), with
+  the colour of a 4000 K blackbody (approximation).
+- Ground: below the horizon a Lambertian ground of albedo `ground_albedo` lit by the sky and
+  sun's horizontal irradiance (one bounce, no shadowing).
+
+Units: radiance in W m^-2 sr^-1 per Rec.709 channel (Y x 683 = cd/m^2).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from takigi.lighting import colour
+from takigi.lighting.panorama import Panorama, pixel_directions, row_solid_angles
+
+R_EARTH = 6360e3
+R_TOP = 6420e3
+LAMBDA_NM = np.arange(380.0, 781.0, 20.0)
+D_LAMBDA = 20.0
+SOLAR_CONSTANT = 1361.0
+T_SUN = 5778.0
+SUN_SOLID_ANGLE = 6.794e-5   # sr, the solar disk (semi-diameter 0.2666 deg)
+
+# ozone absorption cross section (m^2 / molecule), 380..780 nm every 20 nm (approximate, see above)
+_O3_CROSS = np.array([0.0, 0.0, 0.01, 0.05, 0.19, 0.39, 0.85, 1.58, 2.3, 3.2, 4.1, 4.8, 5.0,
+                      4.2, 3.3, 2.4, 1.6, 1.0, 0.6, 0.35, 0.2]) * 1e-25
+
+
+@dataclass
+class AtmosphereParams:
+    rayleigh_440: float = 33.1e-6      # 1/m at 440 nm (Bruneton and Neyret 2008)
+    rayleigh_height: float = 8000.0
+    mie_scattering: float = 3.996e-6
+    mie_extinction: float = 4.440e-6
+    mie_height: float = 1200.0
+    mie_g: float = 0.8
+    ozone_du: float = 300.0
+    ground_albedo: float = 0.15
+    night_floor_cd_m2: float = 1.7e-4
+    site_elevation_m: float = 0.0
+
+
+def solar_spectrum() -> np.ndarray:
+    """Extraterrestrial solar spectral irradiance W m^-2 nm^-1 at LAMBDA_NM (blackbody approx.)."""
+    sigma = 5.670374419e-8
+    bb = colour.planck(LAMBDA_NM, T_SUN)            # W m^-2 sr^-1 nm^-1
+    # irradiance at 1 AU = pi B * (R_sun/AU)^2 ; scale so the total over all wavelengths = solar constant
+    return np.pi * bb * SOLAR_CONSTANT / (sigma * T_SUN ** 4)
+
+
+class Atmosphere:
+    """Precomputed coefficients and the transmittance table of one atmosphere."""
+
+    def __init__(self, params: AtmosphereParams | None = None):
+        self.p = params or AtmosphereParams()
+        p = self.p
+        self.beta_r = p.rayleigh_440 * (440.0 / LAMBDA_NM) ** 4.05
+        # ozone tent profile: peak density at 25 km, zero at 10 and 40 km; column = ozone_du
+        column = p.ozone_du * 2.687e20      # molecules / m^2 (1 DU = 2.687e20 m^-2)
+        self.ozone_peak = column / 15e3     # tent of half-width 15 km has integral peak * 15 km
+        self.beta_o = _O3_CROSS
+        self.r_cam = R_EARTH + p.site_elevation_m + 1.0
+        self._build_transmittance()
+
+    def densities(self, h: np.ndarray):
+        h = np.maximum(h, 0.0)
+        rho_r = np.exp(-h / self.p.rayleigh_height)
+        rho_m = np.exp(-h / self.p.mie_height)
+        rho_o = np.maximum(0.0, 1.0 - np.abs(h - 25e3) / 15e3) * self.ozone_peak
+        return rho_r, rho_m, rho_o
+
+    def extinction(self, rho_r, rho_m, rho_o):
+        """(..., n_lambda) extinction coefficient from densities (...)."""
+        return (rho_r[..., None] * self.beta_r + (rho_m * self.p.mie_extinction)[..., None]
+                + rho_o[..., None] * self.beta_o)
+
+    def _build_transmittance(self, n_h: int = 64, n_mu: int = 256, steps: int = 96):
+        # heights with quadratic spacing (finer near the ground), mu in [-1, 1]
+        self.lut_h = (np.linspace(0, 1, n_h) ** 2) * (R_TOP - R_EARTH)
+        self.lut_mu = np.linspace(-1, 1, n_mu)
+        r = R_EARTH + self.lut_h[:, None]
+        mu = self.lut_mu[None, :]
+        # distance to the top of the atmosphere along (r, mu)
+        dist = -r * mu + np.sqrt(np.maximum(r * r * (mu * mu - 1) + R_TOP * R_TOP, 0))
+        s = (np.arange(steps) + 0.5) / steps
+        ds = dist / steps
+        rr = np.sqrt(r[..., None] ** 2 + (dist[..., None] * s) ** 2 + 2 * r[..., None] * mu[..., None] * dist[..., None] * s)
+        ext = self.extinction(*self.densities(rr - R_EARTH))       # (n_h, n_mu, steps, L)
+        self.lut_tau = ext.sum(axis=2) * ds[..., None]              # (n_h, n_mu, L)
+
+    def tau_to_top(self, h: np.ndarray, mu: np.ndarray) -> np.ndarray:
+        """(..., L) optical depth from height h along zenith-cosine mu to space (bilinear lookup)."""
+        fh = np.sqrt(np.clip(h / (R_TOP - R_EARTH), 0, 1)) * (len(self.lut_h) - 1)
+        fm = (np.clip(mu, -1, 1) + 1) / 2 * (len(self.lut_mu) - 1)
+        i0 = np.minimum(fh.astype(int), len(self.lut_h) - 2)
+        j0 = np.minimum(fm.astype(int), len(self.lut_mu) - 2)
+        a = (fh - i0)[..., None]
+        b = (fm - j0)[..., None]
+        t = self.lut_tau
+        return ((1 - a) * (1 - b) * t[i0, j0] + a * (1 - b) * t[i0 + 1, j0]
+                + (1 - a) * b * t[i0, j0 + 1] + a * b * t[i0 + 1, j0 + 1])
+
+    def sky_radiance(self, view: np.ndarray, light_dir: np.ndarray, steps: int = 40) -> np.ndarray:
+        """(V, L) single-scattered spectral radiance per unit extraterrestrial irradiance (1/sr/nm
+        scale factor times E(lambda)) for view directions (V, 3) in the scene frame (Y up), light
+        (sun or moon) direction (3,). View rays below the horizon return the atmosphere between
+        camera and ground."""
+        c = np.array([0.0, self.r_cam, 0.0])              # Earth centre at origin
+        v = np.asarray(view, dtype=np.float64)
+        ld = np.asarray(light_dir, dtype=np.float64)
+        b = v @ c
+        disc = b * b - (c @ c - R_TOP ** 2)
+        t_top = -b + np.sqrt(np.maximum(disc, 0))
+        disc_g = b * b - (c @ c - R_EARTH ** 2)
+        hits = (disc_g > 0) & (b < 0)
+        t_ground = np.where(hits, -b - np.sqrt(np.maximum(disc_g, 0)), np.inf)
+        t_end = np.minimum(t_top, t_ground)
+        # samples with spacing growing towards the far end (most scattering is near the camera)
+        u = (np.arange(steps) + 0.5) / steps
+        w = u ** 2
+        dw = 2 * u / steps
+        t = t_end[:, None] * w[None, :]
+        dt = t_end[:, None] * dw[None, :]
+        pos = c[None, None, :] + t[..., None] * v[:, None, :]
+        r = np.linalg.norm(pos, axis=-1)
+        h = r - R_EARTH
+        rho_r, rho_m, rho_o = self.densities(h)
+        ext = self.extinction(rho_r, rho_m, rho_o)                       # (V, S, L)
+        tau_cam = np.cumsum(ext * dt[..., None], axis=1) - 0.5 * ext * dt[..., None]
+        mu_l = (pos @ ld) / r
+        # Earth's shadow: the ray towards the light from pos hits the ground
+        shadow = (mu_l < 0) & (r * r * (1 - mu_l * mu_l) < R_EARTH ** 2)
+        tau_l = self.tau_to_top(h, mu_l)
+        trans = np.exp(-(tau_cam + tau_l)) * (~shadow)[..., None]
+        cos_t = v @ ld
+        pr = 3.0 / (16 * np.pi) * (1 + cos_t ** 2)
+        g = self.p.mie_g
+        pm = 3.0 / (8 * np.pi) * (1 - g * g) * (1 + cos_t ** 2) / ((2 + g * g) * (1 + g * g - 2 * g * cos_t) ** 1.5)
+        scat = (rho_r[..., None] * self.beta_r * pr[:, None, None]
+                + (rho_m * self.p.mie_scattering)[..., None] * pm[:, None, None])
+        return np.sum(trans * scat * dt[..., None], axis=1)
+
+    def ground_transmittance(self, light_dir: np.ndarray) -> np.ndarray:
+        """(L,) transmittance from the site to space towards light_dir (0 below the geometric horizon)."""
+        mu = float(light_dir[1])
+        r = self.r_cam
+        if mu < 0 and r * r * (1 - mu * mu) < R_EARTH ** 2:
+            return np.zeros(len(LAMBDA_NM))
+        return np.exp(-self.tau_to_top(np.array(self.p.site_elevation_m), np.array(mu)))
+
+
+def moon_illuminance_lux(phase_angle_deg: float, distance_km: float) -> float:
+    """Moonlight illuminance outside the atmosphere (lux), Krisciunas and Schaefer (1991) eq. 8-9."""
+    a = abs(phase_angle_deg)
+    v = -12.73 + 0.026 * a + 4e-9 * a ** 4
+    return 2.54e-6 * 10 ** (-0.4 * v) * (384400.0 / distance_km) ** 2
+
+
+@dataclass
+class SkyFrame:
+    panorama: Panorama                   # W m^-2 sr^-1, the sky dome (+ ground), no sun/moon disk
+    sun_rgb: np.ndarray                  # (3,) irradiance at normal incidence of the sun disk, W m^-2
+    moon_rgb: np.ndarray
+    sun_dir: np.ndarray
+    moon_dir: np.ndarray
+    zenith_luminance_cd_m2: float
+
+
+def render_sky(sun_dir, moon_dir, moon_phase_angle_deg: float, moon_distance_km: float,
+               atmosphere: Atmosphere | None = None, height: int = 64) -> SkyFrame:
+    """An equirectangular (2h x h) sky panorama in W m^-2 sr^-1 plus the sun and moon disk
+    irradiances, for given directions (scene frame, unit, towards the body)."""
+    atm = atmosphere or Atmosphere()
+    w = 2 * height
+    dirs = pixel_directions(height, w).reshape(-1, 3)
+    up = dirs[:, 1] >= 0
+    e_sun = solar_spectrum()
+    spec = np.zeros((dirs.shape[0], len(LAMBDA_NM)))
+    sun_dir = np.asarray(sun_dir, float)
+    moon_dir = np.asarray(moon_dir, float)
+    spec[up] += atm.sky_radiance(dirs[up], sun_dir) * e_sun
+    sun_lux = colour.K_M * float(colour.spectrum_to_rgb(e_sun, LAMBDA_NM, D_LAMBDA) @ [0.2126, 0.7152, 0.0722])
+    k_moon = moon_illuminance_lux(moon_phase_angle_deg, moon_distance_km) / sun_lux
+    if moon_dir[1] > -0.1:
+        spec[up] += atm.sky_radiance(dirs[up], moon_dir) * e_sun * k_moon
+    # night floor (constant radiance with a 4000 K colour), luminance night_floor_cd_m2
+    floor = colour.planck(LAMBDA_NM, 4000.0)
+    floor_y = float(floor @ colour.cmf(LAMBDA_NM)[:, 1] * D_LAMBDA)
+    spec[up] += floor * (atm.p.night_floor_cd_m2 / colour.K_M / floor_y)
+    rgb = colour.spectrum_to_rgb(spec, LAMBDA_NM, D_LAMBDA)
+    sun_rgb = colour.spectrum_to_rgb(e_sun * atm.ground_transmittance(sun_dir), LAMBDA_NM, D_LAMBDA)
+    moon_rgb = colour.spectrum_to_rgb(e_sun * k_moon * atm.ground_transmittance(moon_dir), LAMBDA_NM, D_LAMBDA)
+    sun_rgb = np.maximum(sun_rgb, 0) * (sun_dir[1] > -0.0047)    # disk gone once its top has set
+    moon_rgb = np.maximum(moon_rgb, 0) * (moon_dir[1] > -0.0047)
+    rgb = np.maximum(rgb, 0)
+    # ground: Lambertian, lit by the upper hemisphere and the disks
+    sa = np.broadcast_to(row_solid_angles(height, w)[:, None], (height, w)).reshape(-1)
+    e_h = (rgb[up] * (sa[up] * dirs[up, 1])[:, None]).sum(axis=0)
+    e_h = e_h + sun_rgb * max(sun_dir[1], 0) + moon_rgb * max(moon_dir[1], 0)
+    rgb[~up] = atm.p.ground_albedo / np.pi * e_h
+    pano = Panorama(rgb=rgb.reshape(height, w, 3).astype(np.float32), path=None)
+    zen = atm.sky_radiance(np.array([[0.0, 1.0, 0.0]]), sun_dir)[0] * e_sun
+    zen_y = colour.K_M * float(colour.spectrum_to_rgb(zen, LAMBDA_NM, D_LAMBDA) @ [0.2126, 0.7152, 0.0722])
+    zen_y += atm.p.night_floor_cd_m2
+    return SkyFrame(pano, sun_rgb, moon_rgb, sun_dir, moon_dir, zen_y)
+
+
+def params_dict(p: AtmosphereParams) -> dict:
+    return {"name": "single_scattering_rayleigh_mie_ozone", "valid_sun_elevation_deg": ">= -6 (civil twilight); "
+            "below, the night floor dominates", **asdict(p)}
+
+
+def sky_lightset(frame: SkyFrame, n: int = 20):
+    """The frame's light set: sun and moon disks (when up) + the sky dome sampled by lloyd_sh
+    into the remaining lights (SH9 correction of the dome included). Units W m^-2."""
+    from takigi.lighting.lightset import LightSet
+    from takigi.lighting.sampling import lloyd_sh
+
+    disks = []
+    for kind, e, d, radius in (("sun", frame.sun_rgb, frame.sun_dir, 0.2666),
+                               ("moon", frame.moon_rgb, frame.moon_dir, 0.259)):
+        if np.any(e > 0):
+            disks.append((kind, e, d, radius))
+    n_sky = max(1, n - len(disks))
+    dome = lloyd_sh(frame.panorama.rgb, n_sky)
+    dirs = [dome.directions] + [np.asarray(d, float)[None] for _, _, d, _ in disks]
+    irr = [dome.irradiance] + [np.asarray(e, float)[None] for _, e, _, _ in disks]
+    sa = [dome.solid_angle] + [np.array([np.pi * np.radians(r) ** 2]) for *_, r in disks]
+    sp = [dome.spread] + [np.array([np.radians(r) / np.sqrt(2)]) for *_, r in disks]
+    kinds = ["sky"] * n_sky + [k for k, *_ in disks]
+    return LightSet(np.concatenate(dirs), np.concatenate(irr), np.concatenate(sa), np.concatenate(sp),
+                    sh9=dome.sh9, method="sky", units="W m^-2", kinds=kinds,
+                    source={"kind": "sky", "width": frame.panorama.width, "height": frame.panorama.height})
+
+
+def sky_series(start: _dt.datetime, until: _dt.datetime | None, step_min: float, lat_deg: float, lon_deg: float,
+               params: AtmosphereParams | None = None, n_lights: int = 20, height: int = 64,
+               pressure_mbar: float = 1010.0, temperature_c: float = 20.0):
+    """(frames, document): a takigi.skyseries document (docs/formats/lights.md section 2) from
+    `start` to `until` (inclusive) every `step_min` minutes, and the SkyFrames."""
+    from takigi.errors import InputError
+    from takigi.lighting import astro
+    from takigi.lighting.moon import moon_position
+    from takigi.lighting.sun import sun_position
+
+    params = params or AtmosphereParams()
+    astro.check_site(lat_deg, lon_deg, params.site_elevation_m, pressure_mbar, temperature_c)
+    if until is None:
+        until = start
+    if until < start:
+        raise InputError(f"end time {until.isoformat()} is before the start {start.isoformat()}", entry="--until")
+    if not np.isfinite(step_min) or step_min <= 0:
+        raise InputError(f"step must be > 0 minutes, got {step_min}", entry="--step-min")
+    n_frames = int(np.floor((until - start).total_seconds() / 60.0 / step_min + 1e-9)) + 1
+    if n_frames > 2000:
+        raise InputError(f"{n_frames} frames requested; use a larger step (at most 2000 frames)", entry="--step-min")
+    atm = Atmosphere(params)
+    frames, docs = [], []
+    for k in range(n_frames):
+        t = start + _dt.timedelta(minutes=k * step_min)
+        sp = sun_position(t, lat_deg, lon_deg, params.site_elevation_m, pressure_mbar, temperature_c)
+        mp = moon_position(t, lat_deg, lon_deg, params.site_elevation_m, pressure_mbar, temperature_c)
+        f = render_sky(np.array(sp.direction()), np.array(mp.direction()), mp.phase_angle_deg, mp.distance_km,
+                       atm, height)
+        ls = sky_lightset(f, n_lights)
+        frames.append(f)
+        docs.append({"time_local": t.isoformat(), "time_utc": t.astimezone(_dt.timezone.utc).isoformat(),
+                     "t_s": k * step_min * 60.0,
+                     "sun": {"azimuth_deg": round(sp.azimuth_deg, 5), "elevation_deg": round(sp.elevation_deg, 5),
+                             "direction": [round(x, 7) for x in sp.direction()]},
+                     "moon": {"azimuth_deg": round(mp.azimuth_deg, 5), "elevation_deg": round(mp.elevation_deg, 5),
+                              "direction": [round(x, 7) for x in mp.direction()],
+                              "phase_angle_deg": round(mp.phase_angle_deg, 3),
+                              "illuminated_fraction": round(mp.illuminated_fraction, 4)},
+                     "sky_luminance_zenith_cd_m2": float(f"{f.zenith_luminance_cd_m2:.5g}"),
+                     "lightset": ls.to_dict()})
+    off = start.utcoffset().total_seconds() / 3600.0
+    doc = {"format": "takigi.skyseries", "version": 1,
+           "site": {"lat_deg": lat_deg, "lon_deg": lon_deg, "elevation_m": params.site_elevation_m,
+                    "utc_offset_h": off, "pressure_mbar": pressure_mbar, "temperature_c": temperature_c},
+           "model": params_dict(params), "frames": docs}
+    return frames, doc
