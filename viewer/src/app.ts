@@ -1,0 +1,203 @@
+// The firelit stage: assembles the bundle's parts, the BTF costume, lights, flames, PCSS
+// shadows, floor reflection, tone mapping, cameras and the panel (docs/viewer.md).
+import * as THREE from 'three';
+import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
+import type { Bundle, CameraPreset } from './bundle';
+import { buildAtlas, type BtfAtlas } from './btfAtlas';
+import { createBtfMaterial } from './btfMaterial';
+import { LightRig, type FireMode, type StaticMode } from './lights';
+import { Flame } from './fire';
+import { AnalyticSurface } from './floor';
+import { registerChunks } from './shaders';
+
+export const TONE_MAPPINGS: Record<string, THREE.ToneMapping> = {
+  agx: THREE.AgXToneMapping, neutral: THREE.NeutralToneMapping, aces: THREE.ACESFilmicToneMapping, none: THREE.NoToneMapping,
+};
+
+export interface ViewerOptions {
+  width?: number; height?: number; pixelRatio?: number; preserveDrawingBuffer?: boolean;
+  toneMapping?: string; exposure?: number; camera?: string; shadows?: boolean; reflection?: boolean;
+  fireMode?: FireMode; staticMode?: StaticMode; seed?: number;
+}
+
+export class App {
+  readonly renderer: THREE.WebGLRenderer;
+  readonly scene = new THREE.Scene();
+  readonly camera: THREE.PerspectiveCamera;
+  readonly controls: OrbitControls;
+  readonly rig: LightRig;
+  readonly atlas: BtfAtlas;
+  readonly flames: Flame[] = [];
+  readonly fabric: THREE.Mesh[] = [];
+  readonly btfMaterial: THREE.ShaderMaterial;
+  physicalMaterial: THREE.MeshPhysicalMaterial | null = null;
+  costumeMode: 'btf' | 'physical' = 'btf';
+  floor: AnalyticSurface | null = null;
+  floorMesh: THREE.Mesh | null = null;
+  mixer: THREE.AnimationMixer | null = null;
+  time = 0;
+  seed: number;
+  reflectionOn: boolean;
+  private idMaterials: Map<THREE.Object3D, THREE.Material | THREE.Material[]> | null = null;
+
+  constructor(public bundle: Bundle, container: HTMLElement, public opts: ViewerOptions = {}) {
+    registerChunks();
+    const w = opts.width ?? container.clientWidth ?? 1280, h = opts.height ?? container.clientHeight ?? 720;
+    this.renderer = new THREE.WebGLRenderer({ antialias: false, preserveDrawingBuffer: opts.preserveDrawingBuffer ?? false, powerPreference: 'high-performance' });
+    this.renderer.setPixelRatio(opts.pixelRatio ?? Math.min(window.devicePixelRatio, 2));
+    this.renderer.setSize(w, h);
+    this.renderer.outputColorSpace = THREE.SRGBColorSpace;
+    this.renderer.toneMapping = TONE_MAPPINGS[opts.toneMapping ?? 'agx'] ?? THREE.AgXToneMapping;
+    this.renderer.toneMappingExposure = opts.exposure ?? 1;
+    this.renderer.shadowMap.enabled = opts.shadows ?? true;
+    this.renderer.shadowMap.type = THREE.BasicShadowMap;   // its getShadow is replaced by PCSS (pcss.glsl)
+    container.appendChild(this.renderer.domElement);
+    this.seed = opts.seed ?? Number(bundle.seeds.fire ?? 0);
+    this.reflectionOn = opts.reflection ?? true;
+
+    const b = bundle;
+    // background: the panorama (bundle environment.background)
+    if (b.background) {
+      this.scene.background = b.background;
+      this.scene.backgroundIntensity = b.backgroundExposure;
+      this.scene.backgroundRotation.set(0, THREE.MathUtils.degToRad(b.backgroundRotate), 0);
+    } else this.scene.background = new THREE.Color(0x05060a);
+
+    this.scene.add(b.stage.scene, b.performer.scene, b.bonfires.scene);
+    const stageCenter = new THREE.Vector3(0, b.floorHeight + 1.0, 0);
+    this.rig = new LightRig(b.panorama, b.sky, b.fire, stageCenter);
+    if (opts.fireMode) this.rig.state.fireMode = opts.fireMode;
+    if (opts.staticMode && (opts.staticMode === 'panorama' ? b.panorama : b.sky)) this.rig.state.staticMode = opts.staticMode;
+    this.scene.add(this.rig.group);
+
+    // costume: BTF atlas + material on the fabric meshes
+    this.atlas = buildAtlas(b.btfs);
+    const matIndex = new Map(b.btfs.map((m, i) => [m.name, i]));
+    const slotMaterial = new Array(8).fill(0), slotScale = Array.from({ length: 8 }, () => new THREE.Vector2(1, 1)), slotPattern = new Array(8).fill(false);
+    for (const s of b.slots) { slotMaterial[s.index] = matIndex.get(s.material)!; slotScale[s.index] = s.scale; slotPattern[s.index] = s.diffuse === 'pattern'; }
+    this.btfMaterial = createBtfMaterial({ atlas: this.atlas, rig: this.rig, mask: b.mask, pattern: b.pattern, slotMaterial, slotScale, slotPattern });
+    for (const name of b.fabricMeshes) {
+      b.performer.scene.getObjectByName(name)!.traverse((o) => {
+        if ((o as THREE.Mesh).isMesh) { const m = o as THREE.Mesh; m.material = this.btfMaterial; this.fabric.push(m); }
+      });
+    }
+    b.performer.scene.traverse((o) => { if ((o as THREE.Mesh).isMesh) { o.castShadow = true; o.receiveShadow = true; o.frustumCulled = false; } });
+    b.stage.scene.traverse((o) => { if ((o as THREE.Mesh).isMesh) { o.castShadow = true; o.receiveShadow = true; } });
+    b.bonfires.scene.traverse((o) => { if ((o as THREE.Mesh).isMesh) { o.castShadow = false; o.receiveShadow = true; } });
+
+    // analytic stage materials (the hinoki floor), with the planar reflection on butai_floor
+    const floorNode = b.stage.scene.getObjectByName('butai_floor')!;
+    for (const a of b.analytic) {
+      let surface: AnalyticSurface | null = null;
+      b.stage.scene.traverse((o) => {
+        const m = o as THREE.Mesh;
+        if (!m.isMesh) return;
+        const mats = Array.isArray(m.material) ? m.material : [m.material];
+        if (!mats.some((x) => x.name === a.gltfMaterial)) return;
+        let underFloor = false;
+        for (let p: THREE.Object3D | null = m; p; p = p.parent) if (p === floorNode) underFloor = true;
+        if (!surface) {
+          const box = new THREE.Box3().setFromObject(floorNode);
+          const size = Math.max(box.max.x - box.min.x, box.max.z - box.min.z) * 1.05;
+          const res = Math.min(1024, Math.max(256, Math.round((opts.height ?? h) * 0.75)));
+          surface = new AnalyticSurface(mats[0] as THREE.MeshStandardMaterial, a, this.rig, underFloor ? { y: box.max.y, size, resolution: res } : null);
+          if (surface.reflector) { this.floor = surface; this.floorMesh = m; }
+        }
+        m.material = surface.material;
+      });
+    }
+
+    // flames
+    for (const site of b.fireSites) {
+      const f = new Flame(site, b.fire.fires[site.fireIndex], this.seed);
+      this.flames.push(f);
+      this.scene.add(f.mesh);
+    }
+
+    // animation: the performer's glTF animation (if any) on the viewer clock
+    if (b.performer.animations.length) {
+      this.mixer = new THREE.AnimationMixer(b.performer.scene);
+      this.mixer.clipAction(b.performer.animations[0]).play();
+    }
+
+    // camera
+    this.camera = new THREE.PerspectiveCamera(45, w / h, 0.05, 200);
+    this.controls = new OrbitControls(this.camera, this.renderer.domElement);
+    this.controls.enableDamping = false;
+    this.setCamera(opts.camera ?? b.defaultCamera);
+    this.scene.fog = null;
+  }
+
+  cameraPresets(): CameraPreset[] { return this.bundle.cameras; }
+
+  setCamera(name: string): void {
+    const c = this.bundle.cameras.find((x) => x.name === name) ?? this.bundle.cameras[0];
+    this.camera.fov = c.fov; this.camera.near = c.near; this.camera.far = c.far;
+    this.camera.position.copy(c.position);
+    this.controls.target.copy(c.target);
+    this.camera.lookAt(c.target);
+    this.camera.updateProjectionMatrix();
+    this.controls.update();
+  }
+
+  setSize(w: number, h: number): void {
+    this.renderer.setSize(w, h);
+    this.camera.aspect = w / h;
+    this.camera.updateProjectionMatrix();
+  }
+
+  /** The costume drawn with three.js's MeshPhysicalMaterial (anisotropy): the benchmark baseline. */
+  setCostumeMode(mode: 'btf' | 'physical'): void {
+    if (mode === 'physical' && !this.physicalMaterial) {
+      this.physicalMaterial = new THREE.MeshPhysicalMaterial({
+        name: 'baseline-physical', map: this.bundle.pattern, roughness: 0.35, metalness: 0.7,
+        anisotropy: 0.8, anisotropyRotation: 0, side: THREE.DoubleSide });
+    }
+    this.costumeMode = mode;
+    for (const m of this.fabric) m.material = mode === 'btf' ? this.btfMaterial : this.physicalMaterial!;
+  }
+
+  /** Advance everything to viewer time t (seconds): lights, flicker, flames, animation. */
+  setTime(t: number): void {
+    this.time = t;
+    this.rig.update(t);
+    for (const f of this.flames) f.update(t, this.rig.state.fireMode === 'off' ? 0 : this.rig.signal(f.site.fireIndex, t) * this.rig.state.fireScale);
+    if (this.mixer) this.mixer.setTime(t);
+    this.scene.updateMatrixWorld(true);
+  }
+
+  render(): void {
+    if (this.floor && this.reflectionOn) this.floor.updateReflection(this.renderer, this.scene, this.camera, this.floorMesh ? [this.floorMesh] : []);
+    if (this.floor) this.floor.material.uniforms.uReflStrength.value = this.reflectionOn ? 1 : 0;
+    this.renderer.render(this.scene, this.camera);
+  }
+
+  /** ID pass for tests: costume = (1, slot * 32 / 255, 0), other performer parts = white,
+   *  stage = green, bonfire baskets = (0, 0.5, 0.5), visible flame = blue, background black. */
+  renderIds(): void {
+    const saved = new Map<THREE.Object3D, THREE.Material | THREE.Material[]>();
+    const flat = (c: number[]) => new THREE.MeshBasicMaterial({ color: new THREE.Color().setRGB(c[0], c[1], c[2], THREE.SRGBColorSpace), side: THREE.DoubleSide });
+    const stageM = flat([0, 1, 0]), baskets = flat([0, 0.5, 0.5]), body = flat([1, 1, 1]);
+    const costume = new THREE.ShaderMaterial({
+      uniforms: { uMask: { value: this.bundle.mask } }, side: THREE.DoubleSide, toneMapped: false,
+      vertexShader: `#include <common>\n#include <skinning_pars_vertex>\nvarying vec2 vUv;\nvoid main(){ vUv = uv;\n#include <skinbase_vertex>\n#include <begin_vertex>\n#include <skinning_vertex>\n#include <project_vertex>\n}`,
+      fragmentShader: `uniform sampler2D uMask; varying vec2 vUv; void main(){ float s = floor(texture2D(uMask, vUv).r * 255.0 + 0.5); gl_FragColor = vec4(1.0, s * 32.0 / 255.0, 0.0, 1.0); }`,
+    });
+    const swap = (root: THREE.Object3D, m: THREE.Material) => root.traverse((o) => { const x = o as THREE.Mesh; if (x.isMesh) { saved.set(x, x.material); x.material = m; } });
+    swap(this.bundle.stage.scene, stageM);
+    swap(this.bundle.bonfires.scene, baskets);
+    swap(this.bundle.performer.scene, body);
+    for (const m of this.fabric) m.material = costume;
+    const fireMats = this.flames.map((f) => {
+      const m = f.material.clone(); m.defines = { ...m.defines, TAKIGI_ID: 1 }; m.blending = THREE.NormalBlending; m.transparent = false; m.depthWrite = true;
+      m.uniforms = f.material.uniforms; m.toneMapped = false; saved.set(f.mesh, f.material); f.mesh.material = m; return m;
+    });
+    const bg = this.scene.background, tm = this.renderer.toneMapping, sh = this.renderer.shadowMap.enabled;
+    this.scene.background = new THREE.Color(0, 0, 0);
+    this.renderer.toneMapping = THREE.NoToneMapping;
+    this.renderer.render(this.scene, this.camera);
+    this.scene.background = bg; this.renderer.toneMapping = tm; this.renderer.shadowMap.enabled = sh;
+    for (const [o, m] of saved) (o as THREE.Mesh).material = m;
+    [stageM, baskets, body, costume, ...fireMats].forEach((m) => m.dispose());
+  }
+}

@@ -1,0 +1,71 @@
+// The costume's BTF material: a ShaderMaterial built from the named chunks (src/shaders.ts)
+// that still uses three.js's lights (for shadow maps), fog, tone mapping and colour space
+// (docs/viewer.md, "Shader"). Also the analytic variant for `materials.analytic` surfaces
+// (the polished hinoki floor): one constant-parameter "texel" with rho_d from the glTF base
+// colour texture, the same model chunks, plus the planar reflection.
+import * as THREE from 'three';
+import { PROGRAMS, registerChunks } from './shaders';
+import { MAX_LEVELS, MAX_MATS, type BtfAtlas } from './btfAtlas';
+import { MAX_DYN, MAX_FIRES, MAX_STATIC, type LightRig } from './lights';
+
+export interface SlotUniform { scale: THREE.Vector2 }
+
+export function btfDefines(K: number): Record<string, string | number> {
+  return { BTF_K: K, BTF_MAX_MATS: MAX_MATS, BTF_MAX_LEVELS: MAX_LEVELS, BTF_MAX_STATIC: MAX_STATIC, BTF_MAX_DYN: MAX_DYN, BTF_MAX_FIRES: MAX_FIRES };
+}
+
+export function atlasUniforms(atlas: BtfAtlas) {
+  return {
+    uBtfAtlas: { value: atlas.texture },
+    uBtfRect: { value: atlas.rects },
+    uBtfNumLevels: { value: atlas.numLevels },
+    uBtfModel: { value: atlas.models },
+    uBtfForceLevel: { value: -1 },
+    uBtfLodBias: { value: 0 },
+  };
+}
+
+export interface BtfMaterialOptions {
+  atlas: BtfAtlas;
+  rig: LightRig;
+  mask: THREE.Texture;        // slot index, r * 255
+  pattern: THREE.Texture;     // sRGB pattern colour
+  slotMaterial: number[];     // slot index -> atlas material index
+  slotScale: THREE.Vector2[]; // slot index -> btf_uv_scale
+  slotPattern: boolean[];     // slot index -> diffuse = "pattern"
+}
+
+/** Costume material (mask-selected BTF). Slots map onto atlas materials in the shader. */
+export function createBtfMaterial(o: BtfMaterialOptions): THREE.ShaderMaterial {
+  registerChunks();
+  const frag = PROGRAMS.btf_frag;
+  const u: Record<string, THREE.IUniform> = {
+    ...THREE.UniformsUtils.merge([THREE.UniformsLib.lights, THREE.UniformsLib.fog]),
+    ...atlasUniforms(o.atlas),
+    ...o.rig.uniforms,
+    uMask: { value: o.mask },
+    uPattern: { value: o.pattern },
+    uSlotMaterial: { value: pad(o.slotMaterial, MAX_MATS, 0) },
+    uBtfTileScale: { value: pad(o.slotScale, MAX_MATS, new THREE.Vector2(1, 1)) },
+    uSlotPattern: { value: pad(o.slotPattern.map((b) => (b ? 1 : 0)), MAX_MATS, 0) },
+  };
+  // rig uniforms must stay shared (same objects), UniformsUtils.merge would clone them
+  Object.assign(u, o.rig.uniforms);
+  const m = new THREE.ShaderMaterial({
+    name: 'takigi-btf',
+    uniforms: u,
+    vertexShader: PROGRAMS.btf_vert,
+    fragmentShader: frag,
+    defines: btfDefines(o.atlas.lobes),
+    lights: true,
+    fog: true,
+    side: THREE.DoubleSide,
+  });
+  return m;
+}
+
+function pad<T>(a: T[], n: number, fill: T): T[] {
+  const out = a.slice(0, n);
+  while (out.length < n) out.push(fill);
+  return out;
+}

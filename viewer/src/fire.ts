@@ -1,0 +1,55 @@
+// Procedural volumetric flames in the baskets (Fuller et al. 2007, see shaders/fire_frag.glsl),
+// driven by the same flicker s(t) as the fire's light (docs/formats/lights.md).
+import * as THREE from 'three';
+import { PROGRAMS, registerChunks } from './shaders';
+import type { Fire } from './lights';
+import type { FireSite } from './bundle';
+
+export class Flame {
+  readonly mesh: THREE.Mesh;
+  readonly material: THREE.ShaderMaterial;
+  constructor(public site: FireSite, public fire: Fire, seed: number) {
+    registerChunks();
+    const r = site.diameter * 0.5 * 0.9;
+    const h = fire.flameHeight;
+    // Mean radiance of the flame so its brightness matches its light: L ~ I / A, A the
+    // projected area of the flame (~0.55 D H for a teardrop of diameter D and height H).
+    const area = 0.55 * (2 * r) * h;
+    const Lmean = fire.intensity.clone().multiplyScalar(1 / area);
+    this.material = new THREE.ShaderMaterial({
+      name: 'takigi-flame',
+      uniforms: {
+        uFireTime: { value: 0 }, uFireSignal: { value: 1 }, uFireSeed: { value: (seed * 7919 + site.fireIndex * 104729) >>> 0 },
+        uFireRadiance: { value: Lmean }, uFireInvModel: { value: new THREE.Matrix4() }, uFirePuffHz: { value: fire.puffHz },
+      },
+      vertexShader: PROGRAMS.fire_vert,
+      fragmentShader: PROGRAMS.fire_frag,
+      transparent: true,
+      depthWrite: false,
+      blending: THREE.AdditiveBlending,
+      side: THREE.BackSide,      // ray-march from the back faces: works with the camera inside the box too
+    });
+    // box [-1,1] x [0,1.6] x [-1,1] in object space, scaled to the basket
+    const g = new THREE.BoxGeometry(2, 1.6, 2);
+    g.translate(0, 0.8, 0);
+    this.mesh = new THREE.Mesh(g, this.material);
+    this.mesh.name = `flame_${site.name}`;
+    this.mesh.scale.set(r, h, r);
+    // the flame rises from just below the rim; flame_center_m is its centre
+    const base = site.center.clone();
+    base.y = Math.min(site.rimHeight - 0.05, site.center.y - 0.5 * h);
+    this.mesh.position.copy(base);
+    this.mesh.renderOrder = 10;
+    this.mesh.frustumCulled = false;
+    this.mesh.castShadow = false;
+    this.mesh.updateMatrixWorld(true);
+  }
+
+  update(t: number, s: number): void {
+    const u = this.material.uniforms;
+    u.uFireTime.value = t;
+    u.uFireSignal.value = s;
+    this.mesh.updateMatrixWorld(true);
+    u.uFireInvModel.value.copy(this.mesh.matrixWorld).invert();
+  }
+}

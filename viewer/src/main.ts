@@ -1,0 +1,139 @@
+// Viewer entry: load the bundle named by ?bundle= (default: the one `takigi view` serves at
+// bundle/), build the stage, run the loop or, with ?mode=render, wait to be driven by
+// `takigi render` (docs/viewer.md, "URL parameters" and "window.takigi").
+import * as THREE from 'three';
+import GUI from 'lil-gui';
+import { loadBundle } from './bundle';
+import { App, TONE_MAPPINGS } from './app';
+import { showError } from './errors';
+import type { FireMode, StaticMode } from './lights';
+
+const q = new URLSearchParams(location.search);
+const mode = q.get('mode') === 'render' ? 'render' : 'interactive';
+const num = (k: string, d: number) => (q.has(k) ? Number(q.get(k)) : d);
+
+interface TakigiApi {
+  ready: Promise<void>;
+  error?: string;
+  app?: App;
+  renderAt(t: number): string;
+  renderIdsAt(t: number): string;
+  setOption(key: string, value: unknown): void;
+  timeFrames(n: number, t0?: number): { ms_per_frame: number; frames: number };
+  frameMs(): number;
+}
+
+const w = window as unknown as { takigi: TakigiApi };
+let resolveReady!: () => void, rejectReady!: (e: unknown) => void;
+const ready = new Promise<void>((res, rej) => { resolveReady = res; rejectReady = rej; });
+ready.catch(() => undefined);
+let app: App | null = null;
+let emaMs = 0;
+
+function need(): App { if (!app) throw new Error(w.takigi.error ?? 'viewer not ready'); return app; }
+
+w.takigi = {
+  ready,
+  renderAt(t: number) { const a = need(); a.setTime(t); a.render(); return a.renderer.domElement.toDataURL('image/png'); },
+  renderIdsAt(t: number) { const a = need(); a.setTime(t); a.renderIds(); return a.renderer.domElement.toDataURL('image/png'); },
+  setOption(key: string, value: unknown) {
+    const a = need();
+    switch (key) {
+      case 'toneMapping': a.renderer.toneMapping = TONE_MAPPINGS[String(value)] ?? THREE.AgXToneMapping; a.scene.traverse((o) => { const m = (o as THREE.Mesh).material as THREE.Material; if (m) m.needsUpdate = true; }); break;
+      case 'exposure': a.renderer.toneMappingExposure = Number(value); break;
+      case 'camera': a.setCamera(String(value)); break;
+      case 'costume': a.setCostumeMode(value === 'physical' ? 'physical' : 'btf'); break;
+      case 'fireMode': a.rig.state.fireMode = value as FireMode; break;
+      case 'staticMode': a.rig.state.staticMode = value as StaticMode; break;
+      case 'btfLevel': a.btfMaterial.uniforms.uBtfForceLevel.value = Number(value); break;
+      case 'reflection': a.reflectionOn = Boolean(value); break;
+      case 'shadows': a.renderer.shadowMap.enabled = Boolean(value); a.scene.traverse((o) => { const m = (o as THREE.Mesh).material as THREE.Material; if (m) m.needsUpdate = true; }); break;
+      default: throw new Error(`unknown option ${key}`);
+    }
+  },
+  timeFrames(n: number, t0 = 0) {
+    // Frame time: n frames at successive times, each finished by a 1-pixel readback so the
+    // GPU work is inside the measurement (gl.finish alone may return early).
+    const a = need();
+    const gl = a.renderer.getContext();
+    const px = new Uint8Array(4);
+    a.setTime(t0); a.render(); gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px);  // warm-up (compiles)
+    const start = performance.now();
+    for (let i = 0; i < n; i++) { a.setTime(t0 + (i + 1) / 60); a.render(); gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px); }
+    return { ms_per_frame: (performance.now() - start) / n, frames: n };
+  },
+  frameMs() { return emaMs; },
+};
+
+async function start(): Promise<void> {
+  const bundleUrl = q.get('bundle') ?? 'bundle/';
+  const container = document.getElementById('stage')!;
+  const bundle = await loadBundle(bundleUrl);
+  const render = mode === 'render';
+  app = new App(bundle, container, {
+    width: q.has('w') ? num('w', 1280) : undefined, height: q.has('h') ? num('h', 720) : undefined,
+    pixelRatio: render || q.has('w') ? 1 : undefined, preserveDrawingBuffer: render,
+    toneMapping: q.get('tonemap') ?? 'agx', exposure: num('exposure', 1), camera: q.get('camera') ?? undefined,
+    fireMode: (q.get('fire') as FireMode) ?? undefined, staticMode: (q.get('static') as StaticMode) ?? undefined,
+    seed: q.has('seed') ? num('seed', 0) : undefined, shadows: q.get('shadows') !== '0', reflection: q.get('reflection') !== '0',
+  });
+  w.takigi.app = app;
+  const a = app;
+  a.setTime(num('t', 0));
+  a.render();
+  // three.js reports shader compile errors on the console; make a failed program an error
+  // the page shows, not a silent black costume.
+  const gl = a.renderer.getContext();
+  if (gl.isContextLost()) throw new Error('the WebGL context was lost while compiling the shaders');
+  resolveReady();
+  if (render) return;
+
+  if (q.get('gui') !== '0') buildGui(a);
+  window.addEventListener('resize', () => { if (!q.has('w')) a.setSize(container.clientWidth, container.clientHeight); });
+  const ft = document.getElementById('frametime')!;
+  const t0 = performance.now();
+  let last = t0;
+  const loop = () => {
+    const now = performance.now();
+    const dt = now - last; last = now;
+    emaMs = emaMs ? 0.95 * emaMs + 0.05 * dt : dt;
+    if (!paused) a.setTime(a.time + dt / 1000);
+    a.controls.update();
+    a.render();
+    ft.textContent = `${emaMs.toFixed(1)} ms  ${(1000 / emaMs).toFixed(0)} fps  t=${a.time.toFixed(2)} s`;
+    requestAnimationFrame(loop);
+  };
+  requestAnimationFrame(loop);
+}
+
+let paused = false;
+
+function buildGui(a: App): void {
+  const gui = new GUI({ title: 'takigi' });
+  const p = {
+    toneMapping: 'agx', exposure: a.renderer.toneMappingExposure, camera: a.bundle.defaultCamera,
+    staticMode: a.rig.state.staticMode, fireMode: a.rig.state.fireMode, fireScale: 1, staticScale: 1,
+    btfLevel: -1, shadows: a.renderer.shadowMap.enabled, reflection: a.reflectionOn, costume: 'btf', paused: false,
+  };
+  const img = gui.addFolder('Image');
+  img.add(p, 'toneMapping', { 'AgX': 'agx', 'Khronos Neutral': 'neutral', 'ACES': 'aces', 'none': 'none' }).onChange((v: string) => w.takigi.setOption('toneMapping', v));
+  img.add(p, 'exposure', 0.01, 16, 0.01).onChange((v: number) => w.takigi.setOption('exposure', v));
+  img.add(p, 'camera', a.cameraPresets().map((c) => c.name)).onChange((v: string) => a.setCamera(v));
+  const li = gui.addFolder('Light');
+  const statics: string[] = [];
+  if (a.bundle.panorama) statics.push('panorama');
+  if (a.bundle.sky) statics.push('sky');
+  li.add(p, 'staticMode', statics).name('static light').onChange((v: StaticMode) => (a.rig.state.staticMode = v));
+  li.add(p, 'staticScale', 0, 4, 0.01).name('static x').onChange((v: number) => (a.rig.state.staticScale = v));
+  li.add(p, 'fireMode', { 'near-field fires': 'near_field', "paper's 20 frames": 'paper_frames', 'off': 'off' }).name('bonfire light').onChange((v: FireMode) => (a.rig.state.fireMode = v));
+  li.add(p, 'fireScale', 0, 4, 0.01).name('bonfire x').onChange((v: number) => (a.rig.state.fireScale = v));
+  if (a.bundle.sky) li.add(a.rig.state, 'skyTime', 0, Math.max(...a.bundle.sky.map((f) => f.t)), 1).name('sky time (s)');
+  const sc = gui.addFolder('Scene');
+  sc.add(p, 'shadows').name('PCSS shadows').onChange((v: boolean) => w.takigi.setOption('shadows', v));
+  sc.add(p, 'reflection').name('floor reflection').onChange((v: boolean) => (a.reflectionOn = v));
+  sc.add(p, 'btfLevel', -1, 10, 1).name('BTF level (-1 auto)').onChange((v: number) => w.takigi.setOption('btfLevel', v));
+  sc.add(p, 'costume', { 'BTF (takigi)': 'btf', 'MeshPhysical (baseline)': 'physical' }).onChange((v: string) => a.setCostumeMode(v as 'btf' | 'physical'));
+  sc.add(p, 'paused').onChange((v: boolean) => (paused = v));
+}
+
+start().catch((e) => { const msg = showError(e); rejectReady(new Error(msg)); });

@@ -1,0 +1,32 @@
+// btf_common: the texel frame shared by every reflectance model (docs/viewer.md, "Shader").
+// Tangent frame exactly as src/takigi/models/geometry.py (docs/models.md, "Tangent frame"):
+//   T0 = (cos psi, sin psi, 0); T = normalize(T0 - (T0.N) N); B = N x T.
+// All vectors here are in the sample (texel) frame: z = macro normal, x = u = weft, y = v = warp.
+
+#define BTF_PI 3.141592653589793
+
+void btfTangentFrame( const in vec3 N, const in float psi, out vec3 T, out vec3 B ) {
+	vec3 T0 = vec3( cos( psi ), sin( psi ), 0.0 );
+	T = normalize( T0 - dot( T0, N ) * N );
+	B = cross( N, T );
+}
+
+// One light as the shader sees it: direction towards the light (sample frame), RGB
+// irradiance at normal incidence E, angular spread (radians, 0 = point light, lights.md).
+struct BtfLight {
+	vec3 dir;
+	vec3 E;
+	float spread;
+};
+
+// The parameters of one texel of one level (docs/formats/btf.md, "What a texel holds").
+struct BtfTexel {
+	vec3 rho_d;
+	float t;            // diffuse_length (Toksvig), 1 at level 0
+	vec3 n;             // mean diffuse normal
+	vec4 weight;        // slot weights; 0 = empty slot
+	vec4 geom[ BTF_K ]; // slope_x, slope_y, sigma_x, sigma_y
+	vec4 color[ BTF_K ];// rho_s.rgb (slot share included), psi
+	int model;          // 0 = paper, 1 = beckmann
+	vec2 options;       // beckmann (shadowing, fresnel) as 0/1
+};
