@@ -274,3 +274,11 @@ def naive_pyramid(material: Material, levels: int | None = None) -> BTF:
     opts.update(material.metadata.get("options", {}) or {})
     return BTF(levels=out, model=material.model, model_options=opts, wrap=True,
                source={"baseline": "naive parameter averaging"})
+
+
+def material_from_level0(btf: BTF) -> Material:
+    """The fitted material a BTF's level 0 holds (slot 0), e.g. to rebuild with another K."""
+    lv = btf.levels[0]
+    return Material(rho_d=lv.rho_d.copy(), rho_s=lv.rho_s[..., 0, :].copy(), normal=lv.lobe_normals()[..., 0, :],
+                    psi=lv.psi[..., 0].copy(), sigma_x=lv.sigma[..., 0, 0].copy(), sigma_y=lv.sigma[..., 0, 1].copy(),
+                    model=btf.model, metadata={"options": dict(btf.model_options)})
