@@ -19,6 +19,7 @@ COMMAND_MODULES: list[str] = [
     "takigi.fit.cli",
     "takigi.plots.cli",
     "takigi.btf.cli",
+    "takigi.lighting.cli",
 ]
 
 
