@@ -20,6 +20,7 @@ COMMAND_MODULES: list[str] = [
     "takigi.plots.cli",
     "takigi.btf.cli",
     "takigi.lighting.cli",
+    "takigi.view.cli",
 ]
 
 
