@@ -1,0 +1,66 @@
+"""`takigi view BUNDLE` and `takigi render BUNDLE` (docs/viewer.md): thin layers over
+takigi.view.server and takigi.view.render."""
+
+from __future__ import annotations
+
+import argparse
+import webbrowser
+
+from takigi.view.render import FIRE_MODES, STATIC_MODES, TONE_MAPPINGS, render_frame, render_sequence
+from takigi.view.server import ViewerServer
+
+
+def register(sub) -> None:
+    p = sub.add_parser("view", help="serve a scene bundle and the browser viewer on 127.0.0.1",
+                       description="Serve BUNDLE and the built viewer on 127.0.0.1 only and print the URL. "
+                                   "Paths outside the bundle and the viewer are refused.")
+    p.add_argument("bundle", help="scene bundle directory (holds bundle.json)")
+    p.add_argument("--port", type=int, default=8765, help="port on 127.0.0.1 (0 = any free port; default 8765)")
+    p.add_argument("--open", action="store_true", help="also open the URL in the default browser")
+    p.add_argument("--verbose", action="store_true", help="log every request")
+    p.set_defaults(func=_view)
+
+    r = sub.add_parser("render", help="render PNG frames of a scene bundle in headless Chromium",
+                       description="Render frame(s) of BUNDLE through headless Chromium (SwiftShader WebGL2). "
+                                   "Deterministic for a given time, seed, size, camera and options.")
+    r.add_argument("bundle", help="scene bundle directory (holds bundle.json)")
+    r.add_argument("--time", type=float, default=0.0, help="viewer time in seconds (first frame of a sequence)")
+    r.add_argument("--out", required=True, help="PNG file, or the output directory when --frames > 1")
+    r.add_argument("--frames", type=int, default=1, help="number of frames (> 1: a sequence into --out as a directory)")
+    r.add_argument("--fps", type=float, default=30.0, help="frames per second of a sequence (default 30)")
+    r.add_argument("--seed", type=int, default=None, help="seed of the flame noise (default: the bundle's fire seed)")
+    r.add_argument("--width", type=int, default=1280)
+    r.add_argument("--height", type=int, default=720)
+    r.add_argument("--camera", default=None, help="camera preset name (default: the bundle's default_camera)")
+    r.add_argument("--tonemap", choices=TONE_MAPPINGS, default="agx", help="tone mapping (default agx)")
+    r.add_argument("--exposure", type=float, default=1.0, help="exposure multiplier before tone mapping")
+    r.add_argument("--fire", choices=FIRE_MODES, default=None, help="bonfire light form (default near_field)")
+    r.add_argument("--static", choices=STATIC_MODES, default=None, help="static light: panorama set or sky series")
+    r.add_argument("--quiet", action="store_true")
+    r.set_defaults(func=_render)
+
+
+def _view(args: argparse.Namespace) -> int:
+    srv = ViewerServer(args.bundle, port=args.port, verbose=args.verbose)
+    print(f"takigi view: serving {srv.bundle_dir} at {srv.url}  (Ctrl-C to stop)", flush=True)
+    if args.open:
+        webbrowser.open(srv.url)
+    try:
+        srv.serve_forever()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        srv.close()
+    return 0
+
+
+def _render(args: argparse.Namespace) -> int:
+    kw = dict(width=args.width, height=args.height, seed=args.seed, camera=args.camera, tonemap=args.tonemap,
+              exposure=args.exposure, fire=args.fire, static=args.static, quiet=args.quiet)
+    if args.frames != 1:
+        out = render_sequence(args.bundle, args.out, args.time, args.frames, args.fps, **kw)
+        print(f"takigi render: {args.frames} frames in {out}")
+    else:
+        out = render_frame(args.bundle, args.time, args.out, **kw)
+        print(f"takigi render: {out}")
+    return 0
