@@ -21,10 +21,11 @@ def kernel_eval(model, l, v, n, psi, sx, sy, opt_g=1.0, opt_f=0.0):
     geo.frame_grad(float(a), float(b), float(psi), fr)
     g = np.zeros((6, 4))
     out = np.zeros(18)
+    work, work3 = np.zeros(32), np.zeros((2, 3, 4))
     res = []
     for li, vi in zip(l, v):
         h = normalize(li + vi)
-        model.basis_grad(li, vi, h, fr, sx, sy, opt_g, opt_f, g, out)
+        model.basis_grad(li, vi, h, fr, sx, sy, opt_g, opt_f, g, work, work3, out)
         res.append(out.copy())
     return np.array(res)
 

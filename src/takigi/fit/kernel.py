@@ -43,7 +43,7 @@ STATUS_CONVERGED = 1
 STATUS_NOSIGNAL = 2
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=geo.FASTMATH)
 def _basis(model_id, l, v, h, theta, opt_g, opt_f, fr, g, work, work3, basis):
     geo.frame_grad(theta[0], theta[1], theta[2], fr)
     sx = np.exp(theta[3])
@@ -55,7 +55,7 @@ def _basis(model_id, l, v, h, theta, opt_g, opt_f, fr, g, work, work3, basis):
             beckmann.basis_grad(l[i], v[i], h[i], fr, sx, sy, opt_g, opt_f, g, work, work3, basis[i])
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=geo.FASTMATH)
 def _solve_colour(y, w, basis, rho, gram, free):
     """Weighted NNLS for (rho_d,c, rho_s,c) per channel; returns the cost 1/2 sum w r^2.
 
@@ -118,7 +118,7 @@ def _solve_colour(y, w, basis, rho, gram, free):
     return 0.5 * total
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=geo.FASTMATH)
 def _normal_equations(y, w, basis, rho, gram, free, JtJ, Jtr):
     """Kaufman-projected J^T J and J^T r of the reduced problem (module docstring)."""
     for k in range(N_GEOM):
@@ -173,7 +173,7 @@ def _normal_equations(y, w, basis, rho, gram, free, JtJ, Jtr):
             JtJ[k, m] = JtJ[m, k]
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=geo.FASTMATH)
 def _cholesky_solve(Aw, rhs, x):
     """Solve the SPD system Aw x = rhs in place (Aw overwritten); False if not SPD."""
     n = rhs.shape[0]
@@ -201,7 +201,7 @@ def _cholesky_solve(Aw, rhs, x):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=geo.FASTMATH)
 def _clamp(theta):
     theta[0] = min(max(theta[0], -SLOPE_MAX), SLOPE_MAX)
     theta[1] = min(max(theta[1], -SLOPE_MAX), SLOPE_MAX)
@@ -209,7 +209,7 @@ def _clamp(theta):
     theta[4] = min(max(theta[4], LOG_SIGMA_MIN), LOG_SIGMA_MAX)
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=geo.FASTMATH)
 def lm_texel(y, w, l, v, h, theta, model_id, opt_g, opt_f, max_iter, rho_out):
     """Fit one texel in place (theta (5,) in: initial, out: final). Returns (cost, iters, status)."""
     L = y.shape[0]
@@ -288,7 +288,7 @@ def lm_texel(y, w, l, v, h, theta, model_id, opt_g, opt_f, max_iter, rho_out):
     return cost, it, status
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, fastmath=geo.FASTMATH)
 def lm_tile(y, w, l, v, h, theta, model_id, opt_g, opt_f, max_iter, active, rho, cost, iters, status):
     """Fit all texels p with active[p] of a tile: y, w (P, L, 3); theta (P, 5) in/out;
     rho (P, 6) out; cost, iters, status (P,) out. One texel per thread (prange)."""
@@ -301,7 +301,7 @@ def lm_tile(y, w, l, v, h, theta, model_id, opt_g, opt_f, max_iter, active, rho,
         status[p] = st
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, fastmath=geo.FASTMATH)
 def model_tile(l, v, h, theta, rho, model_id, opt_g, opt_f, out):
     """Evaluate the model R (P, L, 3) for fitted texels (kernel form); used for residual maps."""
     for p in prange(theta.shape[0]):
@@ -314,3 +314,29 @@ def model_tile(l, v, h, theta, rho, model_id, opt_g, opt_f, out):
         for i in range(l.shape[0]):
             for c in range(3):
                 out[p, i, c] = rho[p, c] * basis[i, 0] + rho[p, 3 + c] * basis[i, 1] + basis[i, 2]
+
+
+@njit(cache=True, fastmath=geo.FASTMATH)
+def full_model_jacobian(l, v, h, q, model_id, opt_g, opt_f, R, J):
+    """R (L, 3) and its Jacobian J (L, 3, 11) in all 11 parameters
+    q = (a, b, psi, log sx, log sy, rho_d RGB, rho_s RGB): the un-projected problem, for
+    general-purpose solvers (the scipy baseline of bench/bench_fit.py) and tests."""
+    fr = np.empty((12, 3))
+    g = np.empty((6, 4))
+    work = np.empty(32)
+    work3 = np.empty((2, 3, 4))
+    L = l.shape[0]
+    basis = np.empty((L, 18))
+    _basis(model_id, l, v, h, q[:5], opt_g, opt_f, fr, g, work, work3, basis)
+    for i in range(L):
+        b = basis[i]
+        for c in range(3):
+            rd = q[5 + c]
+            rs = q[8 + c]
+            R[i, c] = rd * b[0] + rs * b[1] + b[2]
+            for k in range(11):
+                J[i, c, k] = 0.0
+            for k in range(N_GEOM):
+                J[i, c, k] = rd * b[3 + k] + rs * b[8 + k] + b[13 + k]
+            J[i, c, 5 + c] = b[0]
+            J[i, c, 8 + c] = b[1]

@@ -142,7 +142,7 @@ def reflectance(light, view, normal, psi, sigma_x, sigma_y, rho_d, rho_s, **opti
     return np.asarray(rho_d) * np.where(lit, ci, 0.0)[..., None] + f * spec[..., None]
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=geo.FASTMATH)
 def _g1_grad(wz, wx, wy, dwz, dwx, dwy, sx, sy, dg):
     """Rational W07 G1 and its derivatives (a, b, psi, log sx, log sy) into dg[5]."""
     for k in range(5):
@@ -167,7 +167,7 @@ def _g1_grad(wz, wx, wy, dwz, dwx, dwy, sx, sy, dg):
     return g
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=geo.FASTMATH)
 def _local_w(w, fr, out):
     """out (3, 4): (x, y, z) of w in the frame and their d/da, d/db, d/dpsi."""
     for k in range(4):
@@ -180,11 +180,12 @@ def _local_w(w, fr, out):
         out[2, k] = w[0] * fr[rN, 0] + w[1] * fr[rN, 1] + w[2] * fr[rN, 2]
 
 
-@njit(cache=True)
-def basis_grad(l, v, h, fr, sx, sy, opt_g, opt_f, g, out):
+@njit(cache=True, fastmath=geo.FASTMATH)
+def basis_grad(l, v, h, fr, sx, sy, opt_g, opt_f, g, work, work3, out):
     """Kernel form: R_c = rho_d,c * A + rho_s,c * B + C, out = [A, B, C, dA(5), dB(5), dC(5)],
     derivatives with respect to (a, b, psi, log sigma_x, log sigma_y). opt_g > 0: Smith
-    shadowing; opt_f > 0: Schlick Fresnel (B = (1 - w) S, C = w S, w = (1 - l.h)^5)."""
+    shadowing; opt_f > 0: Schlick Fresnel (B = (1 - w) S, C = w S, w = (1 - l.h)^5).
+    g (6, 4), work (>= 25,), work3 (2, 3, 4): caller-owned scratch (no allocation here)."""
     for i in range(18):
         out[i] = 0.0
     dEx, dEy = geo.local_grad(l, v, h, fr, sx, sy, g)
@@ -194,24 +195,26 @@ def basis_grad(l, v, h, fr, sx, sy, opt_g, opt_f, g, out):
     out[0] = ci
     out[3] = g[geo.G_CI, 1]
     out[4] = g[geo.G_CI, 2]
-    if hz <= 0.0:
+    if hz <= 0.0 or g[geo.G_E, 0] > geo.E_SKIP:
         return
     hz2 = hz * hz
     D = np.exp(-g[geo.G_E, 0]) / (np.pi * sx * sy * hz2 * hz2)
-    dlnD = np.empty(5)
+    dlnD = work[0:5]
     for k in range(3):
         dlnD[k] = -g[geo.G_E, k + 1] - 4.0 * g[geo.G_HZ, k + 1] / hz
     dlnD[3] = -dEx - 1.0
     dlnD[4] = -dEy - 1.0
     G = 1.0
-    dG = np.zeros(5)
+    dG = work[5:10]
+    for k in range(5):
+        dG[k] = 0.0
     if opt_g > 0.0:
-        wl = np.empty((3, 4))
-        wv = np.empty((3, 4))
+        wl = work3[0]
+        wv = work3[1]
         _local_w(l, fr, wl)
         _local_w(v, fr, wv)
-        dgl = np.empty(5)
-        dgv = np.empty(5)
+        dgl = work[10:15]
+        dgv = work[15:20]
         gl = _g1_grad(wl[2, 0], wl[0, 0], wl[1, 0], wl[2, 1:], wl[0, 1:], wl[1, 1:], sx, sy, dgl)
         gv = _g1_grad(wv[2, 0], wv[0, 0], wv[1, 0], wv[2, 1:], wv[0, 1:], wv[1, 1:], sx, sy, dgv)
         G = gl * gv
@@ -219,7 +222,7 @@ def basis_grad(l, v, h, fr, sx, sy, opt_g, opt_f, g, out):
             dG[k] = dgl[k] * gv + gl * dgv[k]
     c = np.pi / (4.0 * co)
     S = c * D * G
-    dS = np.empty(5)
+    dS = work[20:25]
     for k in range(5):
         dco = g[geo.G_CO, k + 1] / co if k < 3 else 0.0
         dS[k] = S * (dlnD[k] - dco) + c * D * dG[k]

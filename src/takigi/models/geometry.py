@@ -27,6 +27,12 @@ from takigi.frames import normalize
 # Rows of the packed frame array `fr` (shape (12, 3)) used by the numba kernels.
 ROW_N, ROW_T, ROW_B = 0, 1, 2
 ROW_DN, ROW_DT, ROW_DB = 3, 6, 9   # each followed by d/da, d/db, d/dpsi
+# LLVM fast-math flags of all kernels: contraction, reassociation, reciprocal and
+# approximate functions; NOT nnan/ninf (the kernels compare against 0 and inf weights).
+FASTMATH = {"contract", "reassoc", "arcp", "afn", "nsz"}
+# Specular terms are skipped where the lobe exponent E > E_SKIP: exp(-40) = 4e-18 of the
+# lobe's peak, below float64 resolution of any observation that also has a diffuse part.
+E_SKIP = 40.0
 
 
 def tangent_frame(normal, psi):
@@ -63,12 +69,12 @@ def slopes_from_normal(n):
     return n[..., 0] / n[..., 2], n[..., 1] / n[..., 2]
 
 
-@njit(cache=True, fastmath=False)
+@njit(cache=True, fastmath=FASTMATH)
 def _dot(u, v):
     return u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def frame_grad(a, b, psi, fr):
     """Fill fr (12, 3): N, T, B and d/da, d/db, d/dpsi of N, T, B (see module docstring)."""
     inv = 1.0 / np.sqrt(1.0 + a * a + b * b)
@@ -122,7 +128,7 @@ def frame_grad(a, b, psi, fr):
 G_HX, G_HY, G_HZ, G_CI, G_CO, G_E = 0, 1, 2, 3, 4, 5
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FASTMATH)
 def local_grad(l, v, h, fr, sx, sy, g):
     """Local coordinates of h, l, v in the lobe frame and the lobe exponent
 

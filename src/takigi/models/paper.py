@@ -80,11 +80,11 @@ def reflectance(light, view, normal, psi, sigma_x, sigma_y, rho_d, rho_s, **opti
     return r
 
 
-@njit(cache=True)
-def basis_grad(l, v, h, fr, sx, sy, opt_g, opt_f, g, out):
+@njit(cache=True, fastmath=geo.FASTMATH)
+def basis_grad(l, v, h, fr, sx, sy, opt_g, opt_f, g, work, work3, out):
     """Kernel form: R_c = rho_d,c * A + rho_s,c * B + C, with out = [A, B, C, dA(5), dB(5), dC(5)],
     derivatives with respect to (a, b, psi, log sigma_x, log sigma_y) (geometry module).
-    opt_g / opt_f are unused here (shared signature with beckmann)."""
+    opt_g / opt_f / work / work3 are unused here (shared signature with beckmann)."""
     for i in range(18):
         out[i] = 0.0
     dEx, dEy = geo.local_grad(l, v, h, fr, sx, sy, g)
@@ -94,7 +94,7 @@ def basis_grad(l, v, h, fr, sx, sy, opt_g, opt_f, g, out):
     out[0] = ci
     out[3] = g[geo.G_CI, 1]
     out[4] = g[geo.G_CI, 2]
-    if hz <= 0.0:
+    if hz <= 0.0 or g[geo.G_E, 0] > geo.E_SKIP:
         return
     cim = ci if ci > COS_MIN else COS_MIN
     com = co if co > COS_MIN else COS_MIN

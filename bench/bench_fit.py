@@ -1,0 +1,153 @@
+"""Fit throughput: takigi's batched LM against scipy.optimize.least_squares per texel.
+
+Both solve the same problem on the same texels (full OGM protocol, 2,160 lights x 3
+channels): the `beckmann` model (Smith G on, F = 1), the same initialisation
+(takigi.fit.init, colour from the linear solve at the initial geometry), the same analytic
+Jacobian (takigi.fit.kernel.full_model_jacobian; scipy gets all 11 parameters with
+rho >= 0 as bounds, method "trf"), residuals weighted by 1/variance. scipy runs on a
+subset (--scipy-texels) of the takigi texels; its throughput is texels / its own time
+(per-texel cost does not depend on how many texels, so this extrapolates linearly).
+Costs are 1/2 sum w r^2 per texel, medians over the common subset.
+
+    python bench/bench_fit.py                 # 32 x 32 texels, scipy on 48 of them
+    python bench/bench_fit.py --size 64 --scipy-texels 64
+
+Prints a table with texels/s for both, the speed ratio, both median costs, and the peak
+resident memory (RSS) above the baseline during each solver's run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import threading
+import time
+
+import numpy as np
+import psutil
+from scipy.optimize import least_squares
+
+from takigi.fit import core, fit, kernel
+from takigi.fit.init import initialise, light_solid_angles
+from takigi.fit.synthetic import ogm_light_dirs, random_parameters, render
+from takigi.models import get_model
+
+
+class PeakRSS:
+    """Peak RSS above the starting RSS, sampled every 5 ms in a thread."""
+
+    def __enter__(self):
+        self.proc = psutil.Process()
+        self.base = self.proc.memory_info().rss
+        self.peak = self.base
+        self.stop = False
+        self.t = threading.Thread(target=self._run, daemon=True)
+        self.t.start()
+        return self
+
+    def _run(self):
+        while not self.stop:
+            self.peak = max(self.peak, self.proc.memory_info().rss)
+            time.sleep(0.005)
+
+    def __exit__(self, *exc):
+        self.stop = True
+        self.t.join()
+        self.peak = max(self.peak, self.proc.memory_info().rss)
+
+    @property
+    def mib(self):
+        return (self.peak - self.base) / 2 ** 20
+
+
+def scipy_fit_texel(y, var, ld, vd, hd, q0, model_id, opt_g, opt_f):
+    sw = 1.0 / np.sqrt(var)
+    sw = np.where(np.isfinite(sw), sw, 0.0)
+    L = len(ld)
+    R = np.empty((L, 3))
+    J = np.empty((L, 3, 11))
+
+    def fun(q):
+        kernel.full_model_jacobian(ld, vd, hd, q, model_id, opt_g, opt_f, R, J)
+        return ((R - y) * sw).ravel()
+
+    def jac(q):
+        kernel.full_model_jacobian(ld, vd, hd, q, model_id, opt_g, opt_f, R, J)
+        return (J * sw[..., None]).reshape(-1, 11)
+
+    lo = np.array([-kernel.SLOPE_MAX, -kernel.SLOPE_MAX, -np.inf, kernel.LOG_SIGMA_MIN, kernel.LOG_SIGMA_MIN]
+                  + [0.0] * 6)
+    hi = np.array([kernel.SLOPE_MAX, kernel.SLOPE_MAX, np.inf, kernel.LOG_SIGMA_MAX, kernel.LOG_SIGMA_MAX]
+                  + [np.inf] * 6)
+    # strictly inside the bounds, as trf requires (a colour at its bound 0 starts at 1e-9)
+    q0 = np.minimum(np.maximum(q0, lo + 1e-9), hi - 1e-9)
+    res = least_squares(fun, q0, jac=jac, bounds=(lo, hi), method="trf", x_scale="jac")
+    return res.cost, res.nfev
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--size", type=int, default=32, help="texels per side (takigi fits size^2)")
+    ap.add_argument("--scipy-texels", type=int, default=48)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    rng = np.random.default_rng(args.seed)
+    ld = ogm_light_dirs()
+    gt = random_parameters((args.size, args.size), rng)
+    cap = render(gt, ld, rng=rng)
+    m = get_model("beckmann")
+    # compile (numba caches to disk; this only loads or compiles once)
+    fit(render(random_parameters((2, 2), rng), ld, rng=rng), tile=2, quiet=True)
+
+    with PeakRSS() as mem_t:
+        t0 = time.perf_counter()
+        mat = fit(cap, "beckmann", tile=32, quiet=True)
+        t_takigi = time.perf_counter() - t0
+    n = args.size ** 2
+    cost_t = mat.metadata["_maps"]["cost"].ravel()
+
+    # same texels, same initialisation for scipy
+    sel = rng.choice(n, size=min(args.scipy_texels, n), replace=False)
+    obs, var = cap.read_tile(0, args.size, 0, args.size)
+    P = n
+    o = np.moveaxis(obs, 0, 2).reshape(P, len(ld), 3).astype(np.float64)
+    v = np.moveaxis(var, 0, 2).reshape(P, len(ld), 3).astype(np.float64)
+    vd = cap.view_dirs
+    hd = (ld + vd) / np.linalg.norm(ld + vd, axis=1, keepdims=True)
+    omega = light_solid_angles(ld)
+    th0, _ = initialise(o[sel], np.all(np.isfinite(v[sel]), axis=2), ld, vd, omega, "beckmann")
+    # colour at the initial geometry: the same linear solve takigi starts from (0 LM iterations)
+    rho0 = np.zeros((len(sel), 6))
+    c0 = np.zeros(len(sel))
+    it0 = np.zeros(len(sel), np.int64)
+    st0 = np.zeros(len(sel), np.int64)
+    kernel.lm_tile(np.ascontiguousarray(o[sel]), np.ascontiguousarray(1 / v[sel]), ld, vd, hd, th0.copy(),
+                   m.MODEL_ID, 1.0, 0.0, 0, np.ones(len(sel), bool), rho0, c0, it0, st0)
+    costs_s = []
+    nfev = []
+    with PeakRSS() as mem_s:
+        t0 = time.perf_counter()
+        for j, p in enumerate(sel):
+            c, nf = scipy_fit_texel(o[p], v[p], ld, vd, hd, np.concatenate([th0[j], rho0[j]]), m.MODEL_ID, 1.0, 0.0)
+            costs_s.append(c)
+            nfev.append(nf)
+        t_scipy = time.perf_counter() - t0
+    costs_s = np.array(costs_s)
+    rate_t = n / t_takigi
+    rate_s = len(sel) / t_scipy
+    print(f"bench_fit: beckmann, {len(ld)} lights x 3 channels, {os.cpu_count()} cores, "
+          f"median init cost {np.median(c0):.4g}")
+    print(f"{'solver':44s} {'texels':>7s} {'seconds':>9s} {'texels/s':>10s} {'median cost (subset)':>21s} {'peak RSS MiB':>13s}")
+    print(f"{'takigi batched varpro LM (numba, all cores)':44s} {n:7d} {t_takigi:9.2f} {rate_t:10.1f} "
+          f"{np.median(cost_t[sel]):21.2f} {mem_t.mib:13.1f}")
+    print(f"{'scipy least_squares trf per texel (baseline)':44s} {len(sel):7d} {t_scipy:9.2f} {rate_s:10.2f} "
+          f"{np.median(costs_s):21.2f} {mem_s.mib:13.1f}")
+    print(f"speed ratio takigi / scipy: {rate_t / rate_s:.1f}x   "
+          f"median cost ratio takigi / scipy: {np.median(cost_t[sel]) / np.median(costs_s):.6f}   "
+          f"texels where takigi cost <= scipy cost (1e-6 rel): {np.mean(cost_t[sel] <= costs_s * (1 + 1e-6)):.2f}   "
+          f"scipy median nfev {np.median(nfev):.0f}, takigi median iterations "
+          f"{np.median(mat.metadata['_maps']['iterations'].ravel()[sel]):.0f}")
+
+
+if __name__ == "__main__":
+    main()
