@@ -117,8 +117,9 @@ def read_panorama(path: str | os.PathLike, *, rotate_deg: float = 0.0, exposure:
     """Read an equirectangular .hdr or .exr panorama and check it.
 
     Raises InputError (naming the file) for a missing/unreadable/truncated file, an image
-    that is not 2:1, or NaN/inf/negative pixels (`allow_negative=True` clamps small negative
-    values, e.g. DWAB ringing, to 0 instead).
+    that is not 2:1, or NaN/inf/negative pixels. Negative values no lower than -1 % of the
+    mean radiance or 1e-5 of the peak (lossy DWAB ringing) are set to 0 silently; `allow_negative=True` clamps
+    any negative value to 0 instead of failing.
     """
     path = Path(path)
     if not path.is_file():
@@ -156,7 +157,12 @@ def check_panorama_pixels(rgb: np.ndarray, path, allow_negative: bool = False) -
                          f"column {i}); repair the file (e.g. re-export with clamping)", path=path)
     neg = rgb < 0
     if neg.any():
-        if not allow_negative:
+        # lossy codecs (EXR DWAB/B44) ring slightly below 0 near bright edges, in proportion
+        # to the edge contrast: values no lower than -max(1e-5 x peak, 1 % of the mean) are
+        # taken as that noise and set to 0
+        pos = np.maximum(rgb, 0)
+        tolerance = max(1e-5 * float(pos.max()), 0.01 * float(pos.mean()))
+        if not allow_negative and float(rgb.min()) < -tolerance:
             j, i, _ = np.argwhere(neg)[0]
             raise InputError(f"{int(neg.any(axis=2).sum())} pixels are negative (min {float(rgb.min()):.4g}, "
                              f"first at row {j}, column {i}); radiance cannot be negative: repair the file "
@@ -322,3 +328,26 @@ def downsample(rgb: np.ndarray, factor: int) -> np.ndarray:
     p = (rgb * sa).reshape(h // factor, factor, w // factor, factor, 3).sum(axis=(1, 3))
     sa2 = row_solid_angles(h // factor, w // factor)[:, None, None]
     return (p / sa2).astype(np.float32)
+
+
+def write_rgbe(path: str | os.PathLike, rgb: np.ndarray) -> None:
+    """Write (H, W, 3) linear RGB as a flat (uncompressed) Radiance .hdr, atomically.
+
+    RGBE encoding (Ward 1991): shared exponent e = frexp(max(r, g, b)), mantissas
+    floor(c / 2^e * 256); black below 1e-32.
+    """
+    from takigi.atomic import atomic_file
+
+    rgb = np.asarray(rgb, dtype=np.float32)
+    h, w = rgb.shape[:2]
+    m = rgb.max(axis=2)
+    mant, e = np.frexp(m)
+    scale = np.where(m > 1e-32, mant * 256.0 / np.maximum(m, 1e-38), 0.0)
+    out = np.zeros((h, w, 4), dtype=np.uint8)
+    out[..., :3] = np.clip(np.floor(rgb * scale[..., None]), 0, 255).astype(np.uint8)
+    out[..., 3] = np.where(m > 1e-32, e + 128, 0).astype(np.uint8)
+    header = f"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y {h} +X {w}\n".encode("ascii")
+    with atomic_file(path, suffix=".hdr") as tmp:
+        with open(tmp, "wb") as f:
+            f.write(header)
+            f.write(out.tobytes())
