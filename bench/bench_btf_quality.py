@@ -10,7 +10,7 @@ when takigi.capture provides it, else from the simulator's noise-free renderer w
 takigi.capture.from_arrays; the script prints which. The fitted material is cached under
 out/cache/btf_quality/ (delete it to refit).
 
-    python bench/bench_btf_quality.py [--size 64] [--lights-theta-step 6] [--quick]
+    python bench/bench_btf_quality.py [--size 128] [--plot PNG] [--fig6 PNG] [--quick]
 """
 
 from __future__ import annotations
@@ -66,19 +66,21 @@ def fitted_kinran(size: int, seed: int, theta_step: float, phi_step: float, cach
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--size", type=int, default=64, help="swatch size in texels (default 64)")
+    ap.add_argument("--size", type=int, default=128, help="swatch size in texels (default 128)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--lights-theta-step", type=float, default=6.0, help="degrees (paper: 3)")
     ap.add_argument("--lights-phi-step", type=float, default=10.0, help="degrees (paper: 5)")
     ap.add_argument("--eval-lights", type=int, default=512, help="Fibonacci lights of the metric (x 7 views)")
     ap.add_argument("--cache", default=str(ROOT / "out" / "cache" / "btf_quality"))
     ap.add_argument("--plot", default=None, help="write the error plot (PNG) here")
+    ap.add_argument("--fig6", default=None, help="write the figure-6 plot (PNG, level 3) here")
     ap.add_argument("--quick", action="store_true", help="small run for a smoke test (size 32, 128 eval lights)")
     args = ap.parse_args(argv)
     if args.quick:
         args.size, args.eval_lights = 32, 128
     from takigi.btf import build_pyramid, naive_pyramid
-    from takigi.btf.quality import format_table, median_errors, relative_errors
+    from takigi.btf.quality import (coarse_mask, format_table, median_errors, plausible_texels, pooled_errors,
+                                    texel_sums)
     mat, info = fitted_kinran(args.size, args.seed, args.lights_theta_step, args.lights_phi_step, Path(args.cache))
     print(f"level 0: simulated kinran {args.size}x{args.size}, {info['lights']} lights, via {info['path']}")
     print(f"         (simulate {info['simulate_s']:.1f} s, fit {info['fit_s']:.1f} s; cached in {args.cache})")
@@ -89,16 +91,27 @@ def main(argv=None) -> int:
     tb = time.perf_counter() - t
     levels = [lv for lv in (1, 2, 3, 4) if lv < len(methods["K=2"].levels)]
     t = time.perf_counter()
-    per: dict = {}
-    err = relative_errors(methods["K=2"], methods, levels, n_lights=args.eval_lights, per_texel=per)
+    valid = plausible_texels(mat)
+    num, den = texel_sums(methods["K=2"], methods, levels, n_lights=args.eval_lights)
+    keep = coarse_mask(valid, levels, methods["K=2"].sizes)
+    err = pooled_errors(num, den, keep)
+    err_all = pooled_errors(num, den)
+    med = median_errors(num, den)
     te = time.perf_counter() - t
     print(f"pyramids built in {tb:.2f} s; metric over {args.eval_lights} lights x 7 views in {te:.1f} s")
     print()
-    print("relative L2 error of each level's reflectance against the footprint mean of level 0")
+    kept = {lv: float(np.mean(keep[lv])) for lv in levels}
+    print(f"relative L2 error of each level's reflectance against the footprint mean of level 0,")
+    print(f"over coarse texels whose footprint has only plausible level-0 lobes (mass <= 2 mirrors;")
+    print(f"{int((~valid).sum())} of {valid.size} level-0 texels implausible; coarse texels kept: "
+          + ", ".join(f"level {lv} {100 * kept[lv]:.0f}%" for lv in levels) + ")")
     print(format_table(err, baseline="naive"))
     print()
-    print("median over coarse texels of each texel's relative L2 error (robust to a few bright texels)")
-    print(format_table(median_errors(per), baseline="naive"))
+    print("the same over all texels (dominated by the implausible lobes' huge values)")
+    print(format_table(err_all, baseline="naive"))
+    print()
+    print("median over all coarse texels of each texel's relative L2 error")
+    print(format_table(med, baseline="naive"))
     ok = True
     for lv in (2, 3):
         if lv in err["K=2"]:
@@ -109,8 +122,12 @@ def main(argv=None) -> int:
             ok &= a and b
     if args.plot:
         from takigi.plots.btf import plot_errors
-        plot_errors(err, args.plot)
+        plot_errors(err, args.plot, median=med, title="kinran (simulated, fitted)")
         print(f"plot: {args.plot}")
+    if args.fig6:
+        from takigi.plots.btf import plot_slope_distribution
+        plot_slope_distribution(methods["K=2"], 3, None, args.fig6)
+        print(f"figure 6: {args.fig6}")
     return 0 if ok else 1
 
 

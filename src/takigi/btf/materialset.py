@@ -101,3 +101,20 @@ def read_material_set(path: str | os.PathLike, check_files: bool = True) -> list
             raise InputError(f"btf {e.btf!r} does not exist", path=path, entry=e.name)
         out.append(e)
     return out
+
+
+def build_material_set(materials: dict, out_dir: str | os.PathLike, lobes: int = 2) -> Path:
+    """Build and export every weave of a costume and write `out_dir/materials.json`.
+
+    materials: {name: (Material, threads_per_cm, tile_threads)} (numbers or (u, v) pairs).
+    Writes `out_dir/<name>/` (web export, docs/formats/btf.md part 2) for each, then the set.
+    Returns the path of materials.json."""
+    from takigi.btf.pyramid import build_pyramid
+    from takigi.btf.web import DESCRIPTOR, export_web
+    out_dir = Path(out_dir)
+    entries = []
+    for name, (material, tpc, tiles) in materials.items():
+        entry = make_entry(name, f"{name}/{DESCRIPTOR}", tpc, tiles, path=out_dir / "materials.json")
+        export_web(build_pyramid(material, lobes=lobes), out_dir / name)
+        entries.append(entry)
+    return write_material_set(entries, out_dir / "materials.json")

@@ -44,16 +44,11 @@ def dense_directions(n_lights: int = 512, views_deg=VIEWS_DEG):
     return L, V
 
 
-def relative_errors(reference: BTF, methods: dict[str, BTF], levels, n_lights: int = 512,
-                    views_deg=VIEWS_DEG, chunk: int = 64, per_texel: dict | None = None
-                    ) -> dict[str, dict[int, float]]:
-    """{method: {level: relative L2 error}} against the footprint mean of `reference`'s level 0.
-
-    `reference` supplies the level-0 model (all methods must share its model); every BTF in
-    `methods` must have the levels asked for. If `per_texel` is a dict it is filled with
-    {method: {level: (H_l, W_l) array}} of each coarse texel's own relative L2 error (over
-    directions and channels), for robust summaries (the median) beside the pooled error,
-    which a few bright, narrow lobes can dominate."""
+def texel_sums(reference: BTF, methods: dict[str, BTF], levels, n_lights: int = 512,
+               views_deg=VIEWS_DEG, chunk: int = 64):
+    """Per coarse texel sums over directions and channels: (num {method: {level: (H_l, W_l)}}
+    of squared error, den {level: (H_l, W_l)} of squared truth), truth = footprint mean of
+    `reference`'s level 0 (module docstring). All methods must share the reference's model."""
     from takigi.models import get_model
     model = get_model(reference.model)
     opts = reference.model_options
@@ -73,16 +68,60 @@ def relative_errors(reference: BTF, methods: dict[str, BTF], levels, n_lights: i
                 for name, btf in methods.items():
                     R = evaluate_texels(btf.levels[lv], model, l, v, opts)
                     num[name][lv] += np.sum((R - T) ** 2, axis=(2, 3))
-    if per_texel is not None:
-        for name in methods:
-            per_texel[name] = {lv: np.sqrt(num[name][lv] / np.where(den[lv] > 0, den[lv], np.nan)) for lv in levels}
-    return {name: {lv: float(np.sqrt(num[name][lv].sum() / den[lv].sum())) if den[lv].sum() > 0 else float("nan")
-                   for lv in levels} for name in methods}
+    return num, den
 
 
-def median_errors(per_texel: dict) -> dict[str, dict[int, float]]:
-    """Median over coarse texels of the per-texel relative L2 error."""
-    return {name: {lv: float(np.nanmedian(a)) for lv, a in d.items()} for name, d in per_texel.items()}
+def coarse_mask(valid: np.ndarray | None, levels, sizes) -> dict[int, np.ndarray]:
+    """{level: (H_l, W_l) bool}: coarse texels whose whole footprint is `valid` (all if None)."""
+    out = {}
+    vm = None if valid is None else np.asarray(valid, dtype=np.float64)
+    for lv in range(0, max(levels) + 1):
+        if vm is not None and lv:
+            vm = box_reduce(vm)
+        if lv in levels:
+            out[lv] = np.ones(sizes[lv], bool) if vm is None else vm > 1.0 - 1e-9
+    return out
+
+
+def pooled_errors(num, den, keep=None) -> dict[str, dict[int, float]]:
+    """{method: {level: sqrt(sum num / sum den)}} over the kept coarse texels."""
+    out = {}
+    for name, d in num.items():
+        out[name] = {}
+        for lv, n in d.items():
+            k = np.ones(n.shape, bool) if keep is None else keep[lv]
+            D = den[lv][k].sum()
+            out[name][lv] = float(np.sqrt(n[k].sum() / D)) if D > 0 else float("nan")
+    return out
+
+
+def median_errors(num, den) -> dict[str, dict[int, float]]:
+    """Median over coarse texels of each texel's own relative L2 error."""
+    return {name: {lv: float(np.nanmedian(np.sqrt(n / np.where(den[lv] > 0, den[lv], np.nan))))
+                   for lv, n in d.items()} for name, d in num.items()}
+
+
+def relative_errors(reference: BTF, methods: dict[str, BTF], levels, n_lights: int = 512,
+                    views_deg=VIEWS_DEG, chunk: int = 64, valid: np.ndarray | None = None
+                    ) -> dict[str, dict[int, float]]:
+    """{method: {level: relative L2 error}} against the footprint mean of `reference`'s level 0,
+    pooled over coarse texels (only those whose footprint is all `valid`, if given)."""
+    num, den = texel_sums(reference, methods, levels, n_lights, views_deg, chunk)
+    return pooled_errors(num, den, coarse_mask(valid, sorted(levels), reference.sizes))
+
+
+def plausible_texels(material, max_mass: float = 2.0) -> np.ndarray:
+    """(H, W) bool: level-0 texels whose specular lobe is physically plausible, i.e. whose
+    slope-space mass (the model's `lobe_mass`, luminance) is at most `max_mass` times that of
+    a perfect mirror facet (beckmann rho_s = 1). A fit can put an unbounded rho_s on a lobe
+    whose peak no measured light reaches (e.g. a normal tilted past 45 degrees under the
+    paper's overhead camera); such texels dominate any pooled L2 error at other views."""
+    from takigi.btf.lobes import luminance
+    from takigi.models import get_model
+    model = get_model(material.model)
+    mass = model.lobe_mass(np.asarray(material.rho_s, np.float64), np.asarray(material.sigma_x, np.float64),
+                           np.asarray(material.sigma_y, np.float64))
+    return luminance(mass) <= max_mass
 
 
 def format_table(errors: dict[str, dict[int, float]], baseline: str = "naive") -> str:
