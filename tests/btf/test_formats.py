@@ -130,3 +130,16 @@ def test_cli_build_info_export_and_material_set(random_mat, tmp_path, capsys):
     assert main(["btf", "build", str(tmp_path / "mat"), "-o", str(tmp_path / "x.zarr"), "--lobes", "7"]) == 2
     assert "lobes" in capsys.readouterr().err
     assert main(["btf", "info", str(tmp_path / "nope.zarr")]) == 2
+
+
+def test_non_physical_lobes_fail_export_clearly_and_clamp(random_mat, tmp_path):
+    mat = random_mat(8, 8)
+    mat.rho_s[2, 3] = 1e9
+    btf = build_pyramid(mat)
+    with pytest.raises(InputError, match="max-mass"):
+        export_web(btf, tmp_path / "w")
+    assert not (tmp_path / "w").exists() and not (tmp_path / "w.partial").exists()
+    btf = build_pyramid(mat, max_mass=2.0)
+    assert btf.source["clamped_texels"] == 1
+    assert float(btf.levels[0].rho_s[2, 3, 0] @ [0.2126, 0.7152, 0.0722]) == pytest.approx(2.0, rel=1e-5)
+    read_web(export_web(btf, tmp_path / "w"))

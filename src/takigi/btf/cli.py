@@ -18,6 +18,9 @@ def register(sub) -> None:
     b.add_argument("-o", "--out", required=True, metavar="BTF", help="output zarr store, e.g. kinran.btf.zarr")
     b.add_argument("--lobes", type=int, default=2, metavar="K", help="lobe slots per texel, 1..4 (default 2; 1 = LEAN)")
     b.add_argument("--iterations", type=int, default=20, help="EM iteration cap per texel (default 20)")
+    b.add_argument("--max-mass", type=float, default=None, metavar="M",
+                   help="clamp level-0 lobes whose slope-space mass exceeds M perfect mirrors (e.g. 2; "
+                        "for fits that left non-physical lobes); default: no clamp")
     b.add_argument("--web", metavar="DIR", help="also write the web export to DIR")
     b.set_defaults(func=_build)
 
@@ -47,7 +50,9 @@ def _build(args) -> int:
     mat = read_material(args.material)
     mat.metadata["path"] = str(args.material)
     timings: dict = {}
-    btf = build_pyramid(mat, lobes=args.lobes, iterations=args.iterations, timings=timings)
+    btf = build_pyramid(mat, lobes=args.lobes, iterations=args.iterations, timings=timings, max_mass=args.max_mass)
+    if btf.source.get("clamped_texels"):
+        print(f"clamped {btf.source['clamped_texels']} level-0 lobes to mass {args.max_mass}")
     write_btf(btf, args.out)
     print(f"{args.out}: {len(btf.levels)} levels {btf.sizes[0]} .. {btf.sizes[-1]}, K = {btf.lobes}, "
           f"model {btf.model}; pyramid built in {timings['total']:.2f} s")

@@ -198,17 +198,42 @@ def slope_form(model, level: BTFLevel):
 
 
 # --------------------------------------------------------------------------- build
+def clamp_lobe_mass(material: Material, max_mass: float) -> tuple[Material, int]:
+    """A copy of `material` whose lobes' slope-space mass (luminance of the model's
+    `lobe_mass`) is at most `max_mass` (in perfect-mirror units: beckmann rho_s = 1), the
+    colour kept; and the number of texels changed. For fits that left non-physical lobes
+    (huge rho_s on a peak no measured light reached)."""
+    from takigi.models import get_model
+    model = get_model(material.model)
+    rs = np.asarray(material.rho_s, np.float64)
+    mass = lb.luminance(model.lobe_mass(rs, np.asarray(material.sigma_x, np.float64),
+                                        np.asarray(material.sigma_y, np.float64)))
+    over = mass > max_mass
+    scale = np.where(over, max_mass / np.where(over, mass, 1.0), 1.0)
+    out = Material(**{k: getattr(material, k) for k in ("rho_d", "normal", "psi", "sigma_x", "sigma_y")},
+                   rho_s=(rs * scale[..., None]).astype(np.float32), model=material.model,
+                   metadata=dict(material.metadata))
+    return out, int(over.sum())
+
+
 def build_pyramid(material: Material, lobes: int = 2, iterations: int = 20,
                   model_options: dict | None = None, levels: int | None = None,
-                  timings: dict | None = None) -> BTF:
+                  timings: dict | None = None, max_mass: float | None = None) -> BTF:
     """All levels of the multi-resolution BTF of a fitted material.
 
     lobes: K, slots per texel (1..4; 1 = LEAN moment matching). iterations: EM iteration
     cap per texel. levels: stop after this many levels (default: down to 1 x 1).
-    timings: if a dict, filled with seconds per stage."""
+    timings: if a dict, filled with seconds per stage. max_mass: if given, first clamp
+    level-0 lobes to this slope-space mass (`clamp_lobe_mass`); the count is recorded in
+    the BTF's source as `clamped_texels`."""
     if not isinstance(lobes, (int, np.integer)) or not 1 <= lobes <= MAX_LOBES:
         raise InputError(f"must be an integer in 1..{MAX_LOBES}, got {lobes!r}", entry="lobes")
     model = _check_material(material)
+    clamped = 0
+    if max_mass is not None:
+        if not max_mass > 0:
+            raise InputError(f"must be > 0, got {max_mass!r}", entry="max_mass")
+        material, clamped = clamp_lobe_mass(material, float(max_mass))
     t0 = time.perf_counter()
     H, W = material.shape
     sizes = level_sizes(H, W)
@@ -242,7 +267,7 @@ def build_pyramid(material: Material, lobes: int = 2, iterations: int = 20,
     opts = dict(model.DEFAULT_OPTIONS)
     opts.update(model_options or material.metadata.get("options", {}) or {})
     src = {"material": str(material.metadata.get("path", "")), "lobes": lobes, "iterations": iterations,
-           "takigi": __version__}
+           "max_mass": max_mass, "clamped_texels": clamped, "takigi": __version__}
     return BTF(levels=out, model=material.model, model_options=opts, wrap=True, source=src)
 
 

@@ -64,8 +64,9 @@ def unpack_level(tex: dict[str, np.ndarray], K: int) -> BTFLevel:
 def _check_half_range(name, a, level):
     big = np.abs(a) > 65504.0
     if np.any(big):
-        raise InputError(f"value {float(np.abs(a).max()):.4g} exceeds the float16 range (65504); "
-                         "the BTF has an out-of-range parameter", entry=f"level {level}: {name}")
+        raise InputError(f"value {float(np.abs(a).max()):.4g} exceeds the float16 range (65504): the fit left "
+                         "a non-physical lobe; rebuild with `takigi btf build --max-mass 2` (build_pyramid("
+                         "max_mass=2)) to clamp such lobes", entry=f"level {level}: {name}")
 
 
 def export_web(btf: BTF, out_dir: str | os.PathLike, source: dict | None = None) -> Path:
@@ -74,6 +75,14 @@ def export_web(btf: BTF, out_dir: str | os.PathLike, source: dict | None = None)
     part = partial_dir(out_dir)
     shutil.rmtree(part, ignore_errors=True)
     part.mkdir(parents=True)
+    try:
+        return _export(btf, out_dir, part, source)
+    except BaseException:
+        shutil.rmtree(part, ignore_errors=True)
+        raise
+
+
+def _export(btf: BTF, out_dir: Path, part: Path, source) -> Path:
     K = btf.lobes
     levels = []
     for i, lv in enumerate(btf.levels):
