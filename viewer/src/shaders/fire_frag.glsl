@@ -45,17 +45,20 @@ void main() {
 	vec3 acc = vec3( 0.0 );
 	for ( int i = 0; i < STEPS; i ++ ) {
 		vec3 p = ro + rd * ( ta + ( float( i ) + jitter ) * dt );
-		float y = p.y / height;
+		float y = p.y / height;        // 0 at the basket, 1 at the tip of a mean flame
 		// rising turbulence: the noise field moves up at ~1.6 heights/s, puffs at the basket's rate
 		vec3 q = vec3( p.x * 2.2, p.y * 2.0 - uFireTime * 1.6, p.z * 2.2 );
 		float turb = takigiTurbulence( q, uFireSeed );
-		float wob = 0.12 * sin( 6.2831853 * uFirePuffHz * uFireTime + p.y * 3.0 );
-		float r = length( p.xz + vec2( wob, 0.0 ) + ( turb - 0.5 ) * 0.55 * y );
-		// flame-shape profile: a teardrop narrowing with height, ragged by the turbulence
-		float radius = 0.85 * ( 1.0 - y ) * ( 0.55 + 0.45 * sqrt( max( 1.0 - y, 0.0 ) ) );
-		float yd = y + ( turb - 0.5 ) * 0.35;
-		float dens = smoothstep( radius, radius * 0.35, r ) * smoothstep( 1.0, 0.55, yd ) * smoothstep( -0.02, 0.08, y );
-		float T = clamp( dens * ( 1.15 - 0.8 * y ), 0.0, 1.0 );
+		float wob = 0.12 * sin( 6.2831853 * uFirePuffHz * uFireTime + p.y * 3.0 ) * y;
+		// Fuller et al.'s flame-shape lookup at a turbulence-displaced position: the
+		// horizontal displacement grows with height, the vertical one makes the tip ragged
+		vec2 xz = p.xz + vec2( wob, 0.0 ) + ( turb - 0.5 ) * 0.6 * y;
+		float yd = y + ( turb - 0.5 ) * 0.45;
+		float radius = 0.9 * sqrt( max( 1.0 - yd, 0.0 ) ) * ( 0.6 + 0.4 * ( 1.0 - yd ) );  // teardrop profile
+		if ( radius <= 1e-3 ) continue;
+		float r = length( xz );
+		float dens = ( 1.0 - smoothstep( 0.3 * radius, radius, r ) ) * smoothstep( 0.0, 0.06, y );
+		float T = clamp( dens * ( 1.2 - 0.9 * yd ), 0.0, 1.0 );
 		acc += takigiFireColor( T ) * dens * dt;
 	}
 	// acc ~ path length through the flame; a ray through the core has ~1.0 (box units)
