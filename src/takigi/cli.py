@@ -21,6 +21,7 @@ COMMAND_MODULES: list[str] = [
     "takigi.btf.cli",
     "takigi.lighting.cli",
     "takigi.view.cli",
+    "takigi.scene.cli",
 ]
 
 

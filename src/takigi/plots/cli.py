@@ -9,6 +9,7 @@ PLOT_MODULES: list[str] = [
     "takigi.plots.lighting",
     "takigi.plots.material",
     "takigi.plots.btf",
+    "takigi.plots.scene",
 ]
 
 

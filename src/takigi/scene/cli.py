@@ -1,0 +1,58 @@
+"""`takigi scene build|validate|info`: the scene bundle (docs/formats/bundle.md, docs/scene.md)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub) -> None:
+    p = sub.add_parser("scene", help="the scene bundle: Noh stage, performer, bonfires, materials, lights",
+                       description="Build and check the scene bundle the browser viewer reads "
+                                   "(docs/formats/bundle.md).")
+    cmds = p.add_subparsers(dest="scene_command", metavar="COMMAND", required=True)
+
+    b = cmds.add_parser("build", help="write a complete bundle; every part has a built-in default",
+                        description="Write a scene bundle directory. With no options every part is generated "
+                                    "(the BTF materials by the project's own pipeline, cached after the first "
+                                    "build under $TAKIGI_CACHE or ~/.cache/takigi).")
+    b.add_argument("-o", "--out", default="out/bundle", help="bundle directory to write (default out/bundle)")
+    b.add_argument("--stage-width", type=float, default=5.91,
+                   help="main-stage span between pillar centres, metres (default 5.91 = 3 ken)")
+    b.add_argument("--stage", help="your own stage .glb instead of the generated one")
+    b.add_argument("--performer", help="your own performer .glb (meshes 'garment' and 'under_kimono' with UVs "
+                                       "and tangents, and a skin)")
+    b.add_argument("--mask", help="your own colour-coded fabric mask PNG (4:3, slot colours; docs/scene.md)")
+    b.add_argument("--pattern", help="pattern-colour PNG for --mask (sRGB, same size)")
+    b.add_argument("--panorama", help="HDR panorama (.hdr/.exr) for the static light and background, instead of "
+                                      "the generated Kyoto dusk sky")
+    b.add_argument("--exposure", type=float, default=1.0, help="factor on the panorama's values (default 1)")
+    b.add_argument("--rotate-deg", type=float, default=0.0, help="turn the panorama about +Y, degrees")
+    b.add_argument("--btf", help="your own material set (materials.json or its folder, takigi btf material-set)")
+    b.add_argument("--seed", type=int, default=0, help="seed of the stage, pattern and BTF swatches (default 0)")
+    b.add_argument("--fire-seed", type=int, default=7, help="seed of the bonfire flicker (default 7)")
+    b.add_argument("-q", "--quiet", action="store_true", help="no progress messages")
+    b.set_defaults(func=_build)
+
+    v = cmds.add_parser("validate", help="check a bundle: files, glTF parts, mask, materials, lights")
+    v.add_argument("bundle", help="bundle directory")
+    v.set_defaults(func=_validate)
+
+
+def _build(args: argparse.Namespace) -> int:
+    from takigi.scene.bundle import BundleOptions, build_bundle
+
+    opts = BundleOptions(stage_width_m=args.stage_width, stage=args.stage, performer=args.performer,
+                         mask=args.mask, pattern=args.pattern, panorama=args.panorama,
+                         panorama_exposure=args.exposure, panorama_rotate_deg=args.rotate_deg, btf=args.btf,
+                         seed=args.seed, fire_seed=args.fire_seed, quiet=args.quiet)
+    out = build_bundle(args.out, opts)
+    print(f"{out}: scene bundle written")
+    return 0
+
+
+def _validate(args: argparse.Namespace) -> int:
+    from takigi.scene.bundle import validate_bundle
+
+    doc = validate_bundle(args.bundle)
+    print(f"{args.bundle}: valid takigi bundle version {doc['version']} ({len(doc['files'])} files)")
+    return 0

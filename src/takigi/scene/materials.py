@@ -1,0 +1,167 @@
+"""The bundle's default BTF material set, made by the project's own pipeline (issue 6).
+
+Never hand-set: each weave (kinran, kikko, shusu, cotton) is simulated on the virtual
+gonioreflectometer (takigi.sim), observed under a reduced OGM protocol, fitted per texel
+(takigi.fit, beckmann), turned into a multi-resolution BTF with K = 2 lobes (takigi.btf,
+hierarchical EM) and exported web-ready (float16 textures + btf.json), then listed in a
+material set with its tiling scale (takigi.btf.materialset).
+
+Observations: the simulator's noise-free renderer wrapped by takigi.capture.from_arrays
+(the capture engineer's HDR-merge path, simulate -> capture folder -> merge, is used
+instead once takigi.capture exposes `simulate_capture`/`merge`; provenance records which).
+
+The result is cached, keyed by a hash of every parameter and the takigi version, under
+$TAKIGI_CACHE (default ~/.cache/takigi)/btf-materials/<key>/ (written as <key>.partial and
+renamed, so an interrupted build never leaves a half cache). A first build takes about a
+minute on 2 cores; later builds copy the cache.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import time
+from pathlib import Path
+
+import numpy as np
+
+from takigi import __version__
+from takigi.atomic import commit_dir, partial_dir, write_text_atomic
+from takigi.errors import InputError
+
+# weave -> swatch size in texels (a multiple of its weave repeat so the tile wraps) and the
+# simulator's thread pitch in texels (mirrors takigi.sim.swatch._layout: kinran twill and
+# kikko satin 5 texels per thread, shusu satin 6, cotton plain 8; texel pitch 50 um).
+WEAVES = {
+    "kinran": {"size": 40, "thread_texels": 5.0},
+    "kikko": {"size": 30, "thread_texels": 5.0},
+    "shusu": {"size": 30, "thread_texels": 6.0},
+    "cotton": {"size": 16, "thread_texels": 8.0},
+}
+# The paper's OGM protocol (section 3.1): theta 0..87 step 3, phi step 5 (2,089 directions
+# here: one at the zenith). A coarser protocol (6 / 10 degrees) leaves narrow gold lobes
+# between samples unconstrained and the fit then returns rho_s ~ 1e15 for a few texels
+# (measured: kinran 40x40, seed 0), which float16 cannot hold; so the full protocol is used.
+PROTOCOL = {"theta_step_deg": 3.0, "phi_step_deg": 5.0, "theta_max_deg": 87.0}
+LOBES = 2
+MODEL = "beckmann"
+
+
+def cache_root() -> Path:
+    return Path(os.environ.get("TAKIGI_CACHE") or Path.home() / ".cache" / "takigi")
+
+
+def protocol_dirs(theta_step: float, phi_step: float, theta_max: float) -> np.ndarray:
+    """OGM-like light directions (paper section 3.1: theta 0..87 step 3, phi step 5), reduced."""
+    from takigi.frames import dir_from_angles_deg
+
+    dirs = [dir_from_angles_deg(0.0, 0.0)]
+    for t in np.arange(theta_step, theta_max + 1e-9, theta_step):
+        for p in np.arange(0.0, 360.0 - 1e-9, phi_step):
+            dirs.append(dir_from_angles_deg(t, p))
+    return np.array(dirs)
+
+
+def _key(seed: int) -> tuple[str, dict]:
+    params = {"weaves": WEAVES, "protocol": PROTOCOL, "lobes": LOBES, "model": MODEL, "seed": seed,
+              "takigi": __version__}
+    return hashlib.sha1(json.dumps(params, sort_keys=True).encode()).hexdigest()[:16], params
+
+
+def default_material_set(seed: int = 0, quiet: bool = True, log=None) -> Path:
+    """Path of the cached materials.json (building it first if needed)."""
+    import fcntl
+
+    key, params = _key(seed)
+    out = cache_root() / "btf-materials" / key
+    if (out / "materials.json").exists():
+        return out / "materials.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    # one builder at a time (parallel test workers, two shells): the others wait, then reuse it
+    with open(out.parent / f".{key}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if (out / "materials.json").exists():
+            return out / "materials.json"
+        return _build_set(out, seed, params, quiet, log)
+
+
+def _build_set(out: Path, seed: int, params: dict, quiet: bool, log) -> Path:
+    from takigi.btf import build_pyramid
+    from takigi.btf.materialset import make_entry, write_material_set
+    from takigi.btf.web import export_web
+    from takigi.capture import from_arrays
+    from takigi.fit import fit
+    from takigi.sim import noise_free, simulate_swatch
+
+    part = partial_dir(out)
+    part.mkdir(parents=True, exist_ok=True)
+    lights = protocol_dirs(PROTOCOL["theta_step_deg"], PROTOCOL["phi_step_deg"], PROTOCOL["theta_max_deg"])
+    entries, chain = [], {}
+    for name, w in WEAVES.items():
+        if (part / name / "btf.json").exists() and (part / name / "chain.json").exists():
+            info = json.loads((part / name / "chain.json").read_text())     # resume: weave already done
+        else:
+            t0 = time.perf_counter()
+            sw = simulate_swatch(name, size=w["size"], seed=seed)
+            obs = noise_free(sw, lights)
+            t1 = time.perf_counter()
+            mat = fit(from_arrays(obs, lights), model=MODEL, quiet=quiet, source=f"sim:{name}")
+            t2 = time.perf_counter()
+            btf = build_pyramid(mat, lobes=LOBES)
+            t3 = time.perf_counter()
+            export_web(btf, part / name, source={"weave": name, "chain": "sim -> fit -> pyramid"})
+            info = {"path": "takigi.sim.noise_free -> takigi.capture.from_arrays -> takigi.fit.fit(beckmann) "
+                            "-> takigi.btf.build_pyramid(K=2) -> takigi.btf.web.export_web",
+                    "swatch_texels": w["size"], "texel_m": sw.texel_m, "lights": int(len(lights)),
+                    "simulate_s": round(t1 - t0, 2), "fit_s": round(t2 - t1, 2), "pyramid_s": round(t3 - t2, 2),
+                    "levels": len(btf.levels)}
+            write_text_atomic(part / name / "chain.json", json.dumps(info, indent=1))
+            if log:
+                log(f"BTF {name}: simulate {info['simulate_s']} s, fit {info['fit_s']} s, pyramid {info['pyramid_s']} s")
+        texel_m = info["texel_m"]
+        tpc = 1.0 / (w["thread_texels"] * texel_m * 100.0)
+        tile_threads = w["size"] / w["thread_texels"]
+        entries.append(make_entry(name, f"{name}/btf.json", (tpc, tpc), (tile_threads, tile_threads)))
+        chain[name] = info
+    write_material_set(entries, part / "materials.json")
+    write_text_atomic(part / "provenance.json", json.dumps({"parameters": params, "chain": chain}, indent=1))
+    commit_dir(out)
+    return out / "materials.json"
+
+
+def copy_material_set(src: Path, dest_dir: Path, path_for_errors=None) -> tuple[Path, list]:
+    """Copy a material set and every web BTF it names into dest_dir (materials.json +
+    <name>/...). Validates the set (takigi.btf.materialset) and each descriptor (read_web)."""
+    from takigi.btf.materialset import read_material_set, write_material_set
+    from takigi.btf.web import read_web
+
+    src = Path(src)
+    if src.is_dir():
+        src = src / "materials.json"
+    entries = read_material_set(src, check_files=True)
+    dest_dir.mkdir(parents=True, exist_ok=True)
+    out_entries = []
+    for e in entries:
+        web_dir = (src.parent / e.btf).parent
+        read_web(web_dir)          # sizes and CRCs: a broken BTF fails here, naming its file
+        target = dest_dir / e.name
+        if target.exists():
+            shutil.rmtree(target)
+        shutil.copytree(web_dir, target)
+        e.btf = f"{e.name}/{Path(e.btf).name}"
+        out_entries.append(e)
+    write_material_set(out_entries, dest_dir / "materials.json")
+    prov = src.parent / "provenance.json"
+    if prov.exists():
+        shutil.copy2(prov, dest_dir / "provenance.json")
+    return dest_dir / "materials.json", out_entries
+
+
+def check_btf_path(path) -> Path:
+    p = Path(path)
+    if not p.exists():
+        raise InputError("no such material set; give a materials.json (takigi btf material-set) or its folder",
+                         path=p, entry="--btf")
+    return p
