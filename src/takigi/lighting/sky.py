@@ -119,8 +119,9 @@ class Atmosphere:
         s = (np.arange(steps) + 0.5) / steps
         ds = dist / steps
         rr = np.sqrt(r[..., None] ** 2 + (dist[..., None] * s) ** 2 + 2 * r[..., None] * mu[..., None] * dist[..., None] * s)
-        ext = self.extinction(*self.densities(rr - R_EARTH))       # (n_h, n_mu, steps, L)
-        self.lut_tau = ext.sum(axis=2) * ds[..., None]              # (n_h, n_mu, L)
+        # column densities of the three species (midpoint rule), then per wavelength
+        cols = [d.sum(axis=2) * ds for d in self.densities(rr - R_EARTH)]   # 3 x (n_h, n_mu)
+        self.lut_tau = self.extinction(*cols)                                # (n_h, n_mu, L)
 
     def tau_to_top(self, h: np.ndarray, mu: np.ndarray) -> np.ndarray:
         """(..., L) optical depth from height h along zenith-cosine mu to space (bilinear lookup)."""
