@@ -6,7 +6,8 @@
 //
 // JOB: {"url": "...", "width": 320, "height": 180, "timeout_ms": 120000,
 //       "wait": "window.takigi.ready"            (a JS expression awaited after load),
-//       "steps": [{"expr": "window.takigi.renderAt(1.5)", "save_data_url": "/tmp/f.png"}, ...]}
+//       "steps": [{"expr": "window.takigi.renderAt(1.5)", "save_data_url": "/tmp/f.png"},
+//                 {"goto": "http://...", "wait": "..."} (loads another page; result {wait_error, page_text}), ...]}
 // Prints one JSON object: {"ok", "results": [...], "console": [{type, text}], "page_errors": [...],
 //                          "error": "..." (when not ok)}.
 import { chromium } from 'playwright-core';
@@ -42,6 +43,15 @@ try {
     }
   }
   for (const step of job.steps ?? []) {
+    if (step.goto) {                       // a new page load (e.g. another bundle): {goto, wait}
+      await page.goto(step.goto, { waitUntil: 'load' });
+      let err = null;
+      if (step.wait) {
+        try { await page.evaluate(`(async () => { await (${step.wait}); return true; })()`); } catch (e) { err = String(e?.message ?? e); }
+      }
+      out.results.push({ wait_error: err, page_text: await page.evaluate(`document.getElementById('takigi-error')?.textContent ?? ''`) });
+      continue;
+    }
     let value = await page.evaluate(`(async () => (${step.expr}))()`);
     if (step.save_data_url) {
       const b64 = String(value).replace(/^data:image\/png;base64,/, '');
