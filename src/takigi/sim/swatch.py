@@ -58,8 +58,8 @@ MATERIALS: dict[str, dict] = {
                        sigma_across=0.26, fuzz_deg=0.6),
     "silk_ivory": dict(rho_d=(0.62, 0.58, 0.46), rho_s=(0.09, 0.09, 0.09), sigma_along=0.10,
                        sigma_across=0.22, fuzz_deg=0.5),
-    "cotton":     dict(rho_d=(0.56, 0.50, 0.41), rho_s=(0.025, 0.025, 0.025), sigma_along=0.35,
-                       sigma_across=0.50, fuzz_deg=2.0),
+    "cotton":     dict(rho_d=(0.56, 0.50, 0.41), rho_s=(0.05, 0.05, 0.05), sigma_along=0.22,
+                       sigma_across=0.32, fuzz_deg=1.0),
 }
 MATERIAL_NAMES = tuple(MATERIALS)
 

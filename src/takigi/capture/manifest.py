@@ -1,0 +1,232 @@
+"""The capture manifest (docs/formats/capture.md): a versioned JSON file in a capture folder
+listing every image with its light direction, view direction and exposure, optional white
+reference and dark frames, the camera/sensor metadata and the sample's physical size.
+
+`load_manifest` validates everything a merge needs before any pixel is read, and groups
+the images into *stacks*: one per light position, holding its exposures.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from takigi.atomic import write_text_atomic
+from takigi.errors import InputError
+from takigi.frames import dir_from_angles_deg
+
+FORMAT = "takigi.capture"
+VERSION = 1
+MANIFEST_NAME = "manifest.json"
+RESPONSES = ("linear", "srgb", "recover")
+
+DEFAULT_CAMERA = {"bit_depth": 8, "black_level": 0, "white_level": None, "response": "recover",
+                  "full_well_e": 20000.0, "read_noise_e": 5.0, "saturation": 0.98, "near_black_dn": 2.0}
+
+
+@dataclass
+class Frame:
+    file: Path
+    exposure_s: float
+    entry: str                       # "images[12]", for error messages
+    dark: Path | None = None
+
+
+@dataclass
+class Stack:
+    """One light position: its exposures (sorted by exposure time) and white reference."""
+    key: str
+    light_dir: np.ndarray
+    view_dir: np.ndarray
+    frames: list[Frame]
+    white: Frame | None = None
+    theta_deg: float | None = None
+    phi_deg: float | None = None
+
+
+@dataclass
+class Manifest:
+    path: Path
+    root: Path
+    stacks: list[Stack]
+    camera: dict
+    sample: dict
+    white_reference: dict
+    raw: dict = field(default_factory=dict)
+
+    @property
+    def light_dirs(self) -> np.ndarray:
+        return np.stack([s.light_dir for s in self.stacks])
+
+    @property
+    def view_dirs(self) -> np.ndarray:
+        return np.stack([s.view_dir for s in self.stacks])
+
+
+def _direction(obj, what, path, entry):
+    """A unit vector from {"<what>_dir": [x,y,z]} or {"<what>": {"theta_deg", "phi_deg"}}."""
+    vec, ang = obj.get(f"{what}_dir"), obj.get(what)
+    if vec is not None and ang is not None:
+        raise InputError(f"give either '{what}_dir' or '{what}', not both", path=path, entry=entry)
+    if vec is not None:
+        try:
+            v = np.asarray(vec, dtype=np.float64)
+        except (TypeError, ValueError):
+            v = np.zeros(0)
+        if v.shape != (3,) or not np.all(np.isfinite(v)) or np.linalg.norm(v) == 0:
+            raise InputError(f"'{what}_dir' must be 3 finite numbers, not all zero, got {vec!r}",
+                             path=path, entry=entry)
+        v = v / np.linalg.norm(v)
+        key = f"v{v[0]:.9f},{v[1]:.9f},{v[2]:.9f}"
+        angles = (None, None)
+    elif ang is not None:
+        if not isinstance(ang, dict) or "theta_deg" not in ang or "phi_deg" not in ang:
+            raise InputError(f"'{what}' must be {{\"theta_deg\": ..., \"phi_deg\": ...}} (degrees), got {ang!r}",
+                             path=path, entry=entry)
+        try:
+            t, p = float(ang["theta_deg"]), float(ang["phi_deg"])
+        except (TypeError, ValueError):
+            raise InputError(f"'{what}' angles must be numbers, got {ang!r}", path=path, entry=entry) from None
+        if not (np.isfinite(t) and np.isfinite(p)):
+            raise InputError(f"'{what}' angles must be finite, got {ang!r}", path=path, entry=entry)
+        v = dir_from_angles_deg(t, p)
+        key = f"a{t:.6f},{p % 360.0:.6f}"
+        angles = (t, p % 360.0)
+    else:
+        return None, None, (None, None)
+    if v[2] <= 1e-9:
+        raise InputError(f"the {what} direction {v.round(4).tolist()} is at or below the sample plane "
+                         "(z <= 0); directions point away from the surface", path=path, entry=entry)
+    return v, key, angles
+
+
+def _exposure(obj, path, entry, name="exposure_s"):
+    if name not in obj:
+        raise InputError(f"no '{name}'; add the exposure time in seconds", path=path, entry=entry)
+    try:
+        e = float(obj[name])
+    except (TypeError, ValueError):
+        raise InputError(f"'{name}' must be a number of seconds, got {obj[name]!r}", path=path, entry=entry) from None
+    if not (np.isfinite(e) and e > 0):
+        raise InputError(f"'{name}' must be > 0 seconds, got {obj[name]!r}", path=path, entry=entry)
+    return e
+
+
+def load_manifest(path: str | os.PathLike, check_files: bool = True) -> Manifest:
+    """Read and validate a capture manifest (a manifest.json or the folder holding one)."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / MANIFEST_NAME
+    if not path.exists():
+        raise InputError(f"no capture manifest here; create one with `takigi capture import-ogm`, "
+                         f"`import-lp` or `simulate`", path=path)
+    try:
+        doc = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"not a readable JSON manifest ({exc})", path=path) from None
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+        raise InputError(f"not a takigi capture manifest: 'format' must be {FORMAT!r}", path=path)
+    if doc.get("version") != VERSION:
+        raise InputError(f"manifest version {doc.get('version')!r} is not supported; this takigi reads "
+                         f"version {VERSION}", path=path, entry="version")
+    root = path.parent
+    camera = {**DEFAULT_CAMERA, **(doc.get("camera") or {})}
+    bd = camera["bit_depth"]
+    if bd not in (8, 10, 12, 14, 16, 32):
+        raise InputError(f"bit_depth must be 8, 10, 12, 14, 16 or 32 (float), got {bd!r}", path=path,
+                         entry="camera.bit_depth")
+    if camera["white_level"] is None:
+        camera["white_level"] = 1.0 if bd == 32 else float(2 ** bd - 1)
+    resp = camera["response"]
+    if not (resp in RESPONSES or (isinstance(resp, dict) and "file" in resp)):
+        raise InputError(f"response must be one of {', '.join(RESPONSES)} or {{\"file\": ...}}, got {resp!r}",
+                         path=path, entry="camera.response")
+    if float(camera["white_level"]) <= float(camera["black_level"]):
+        raise InputError("white_level must exceed black_level", path=path, entry="camera.white_level")
+    default_view, _, _ = _direction(doc, "view", path, "view")
+    if default_view is None:
+        default_view = np.array([0.0, 0.0, 1.0])
+    images = doc.get("images")
+    if not isinstance(images, list) or not images:
+        raise InputError("'images' must be a non-empty list of image entries", path=path, entry="images")
+    stacks: dict[str, Stack] = {}
+    seen: dict[tuple, str] = {}
+    for i, im in enumerate(images):
+        entry = f"images[{i}]"
+        if not isinstance(im, dict) or "file" not in im:
+            raise InputError("entry needs a 'file'", path=path, entry=entry)
+        entry = f"images[{i}] ({im['file']})"
+        light, lkey, (th, ph) = _direction(im, "light", path, entry)
+        if light is None:
+            raise InputError("no light direction; add 'light': {\"theta_deg\", \"phi_deg\"} or 'light_dir': [x, y, z]",
+                             path=path, entry=entry)
+        view, vkey, _ = _direction(im, "view", path, entry)
+        if view is None:
+            view, vkey = default_view, "default"
+        exp = _exposure(im, path, entry)
+        f = root / im["file"]
+        if check_files and not f.is_file():
+            raise InputError(f"image file {f} is missing; fix the path or remove the entry", path=path, entry=entry)
+        dark = root / im["dark"] if im.get("dark") else None
+        if dark is not None and check_files and not dark.is_file():
+            raise InputError(f"dark frame {dark} is missing", path=path, entry=entry)
+        key = lkey + "|" + vkey
+        dup = seen.get((key, exp))
+        if dup is not None:
+            raise InputError(f"duplicate: same light direction, view and exposure as {dup}; remove one",
+                             path=path, entry=entry)
+        seen[(key, exp)] = entry
+        st = stacks.get(key)
+        if st is None:
+            st = stacks[key] = Stack(key, light, view, [], None, th, ph)
+        st.frames.append(Frame(f, exp, entry, dark))
+        w = im.get("white")
+        if w is not None:
+            if not isinstance(w, dict) or "file" not in w:
+                raise InputError("'white' must be {\"file\": ..., \"exposure_s\": ...}", path=path, entry=entry)
+            wexp = _exposure(w, path, entry + ".white")
+            wf = root / w["file"]
+            if check_files and not wf.is_file():
+                raise InputError(f"white reference {wf} is missing", path=path, entry=entry)
+            wd = root / w["dark"] if w.get("dark") else None
+            new = Frame(wf, wexp, entry + ".white", wd)
+            if st.white is not None and (st.white.file != new.file or st.white.exposure_s != wexp):
+                raise InputError(f"a different white reference than {st.white.entry} for the same light "
+                                 "direction; give one white reference per direction", path=path, entry=entry)
+            st.white = new
+    out = list(stacks.values())
+    for st in out:
+        st.frames.sort(key=lambda fr: fr.exposure_s)
+    has_white = [s.white is not None for s in out]
+    if any(has_white) and not all(has_white):
+        s = out[has_white.index(False)]
+        raise InputError("some light directions have a white reference and this one has none; give "
+                         "every direction one, or none (then set camera.white_rate_e_per_s)",
+                         path=path, entry=s.frames[0].entry)
+    if not any(has_white) and not camera.get("white_rate_e_per_s"):
+        raise InputError("no white references and no camera.white_rate_e_per_s (electrons per second "
+                         "from a perfect white diffuser at normal incidence): reflectance factors "
+                         "cannot be calibrated; add one of them", path=path, entry="camera")
+    return Manifest(path=path, root=root, stacks=out, camera=camera, sample=dict(doc.get("sample") or {}),
+                    white_reference={"reflectance": 1.0, "smoothing_px": 0.0, **(doc.get("white_reference") or {})},
+                    raw=doc)
+
+
+def write_manifest(folder: str | os.PathLike, images: list[dict], camera: dict, sample: dict,
+                   white_reference: dict | None = None, view_dir=None, extra: dict | None = None) -> Path:
+    """Write <folder>/manifest.json atomically; returns its path."""
+    doc = {"format": FORMAT, "version": VERSION, "sample": sample, "camera": camera}
+    if white_reference:
+        doc["white_reference"] = white_reference
+    if view_dir is not None:
+        doc["view_dir"] = [float(x) for x in view_dir]
+    if extra:
+        doc.update(extra)
+    doc["images"] = images
+    path = Path(folder) / MANIFEST_NAME
+    write_text_atomic(path, json.dumps(doc, indent=1))
+    return path

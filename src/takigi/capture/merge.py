@@ -1,0 +1,313 @@
+"""HDR merge: per light direction, exposures -> linear irradiance + variance -> reflectance factors.
+
+For each light position (a *stack* of the manifest) and each pixel and channel:
+
+1. code values z_j (exposure t_j) -> linear fraction of saturation x_j by the camera
+   response (takigi.capture.response; recovered with Debevec-Malik for non-linear 8-bit),
+   minus the dark frame's if given; electrons e_j = x_j * full_well.
+2. noise model (shot + read + quantisation, after Granados, Ajdin, Wand, Theobalt, Seidel,
+   Lensch, "Optimal HDR reconstruction with linear digital cameras", CVPR 2010, eq. 4-6):
+   var(e_j) = E t_j + sigma_read^2 + sigma_q,j^2, with E the irradiance in electrons per
+   second and sigma_q,j = (electrons per code step at z_j) / sqrt(12);
+3. samples with z_j >= saturation * white_level (saturated) or z_j - black <= near_black_dn
+   (near-black) are dropped; the rest combine with inverse-variance weights
+   w_j = t_j^2 / var(e_j) into E = sum w_j (e_j / t_j) / sum w_j, var(E) = 1 / sum w_j.
+   Two passes: the first takes var from the measured e_j, the second from the first E
+   (Granados et al.'s iteration). A pixel black in every exposure keeps its longest
+   unsaturated exposure; one saturated in every exposure gets var = inf (missing) and,
+   as value, the lower bound saturation / shortest time.
+4. reflectance factor (docs/conventions.md): with the direction's white reference W (a
+   white diffuser of reflectance rho_w shot under the same light, merged the same way and
+   smoothed by a Gaussian of white_reference.smoothing_px to suppress its noise),
+   R = rho_w cos(theta_i) E / E_W, so a perfect white diffuser reads cos(theta_i);
+   without white references R = E / camera.white_rate_e_per_s. var(R) combines both
+   relative variances.
+
+Merging streams: one stack is in memory at a time (plus one being read ahead), and the
+store receives one batch of lights at a time (takigi.capture.store).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.ndimage import gaussian_filter
+
+from takigi.capture.images import read_image
+from takigi.capture.manifest import Manifest, Stack, load_manifest
+from takigi.capture.response import recover_debevec, sample_pixels, srgb_table
+from takigi.capture.store import StoreWriter
+from takigi.errors import InputError
+from takigi.progress import progress
+
+
+@dataclass
+class Sensor:
+    """What the merge needs of the camera (manifest 'camera')."""
+    table: np.ndarray | None      # (levels, 3) code -> linear fraction, or None for linear
+    black: float
+    white: float
+    full_well: float
+    read_noise: float
+    saturation: float
+    near_black: float
+    is_float: bool = False
+
+    def linear(self, z: np.ndarray) -> np.ndarray:
+        """Code values (H, W, 3) -> fraction of saturation x, float32."""
+        if self.table is not None:
+            return _lut(self.table, z.astype(np.intp))
+        return ((z.astype(np.float32) - np.float32(self.black)) / np.float32(self.white - self.black))
+
+    def quant_var_e(self, z: np.ndarray) -> np.ndarray:
+        """Quantisation variance in electrons^2 at code values z."""
+        if self.is_float:
+            return np.zeros(z.shape, np.float32)
+        if self.table is not None:
+            step = _lut(self.step_table, z.astype(np.intp))
+        else:
+            step = np.float32(1.0 / (self.white - self.black))
+        return (step * np.float32(self.full_well)) ** 2 / np.float32(12.0)
+
+    @property
+    def step_table(self) -> np.ndarray:
+        t = self.table
+        s = np.gradient(t, axis=0)
+        return np.maximum(s, 1e-6)
+
+
+def _lut(table: np.ndarray, zi: np.ndarray) -> np.ndarray:
+    """table (levels, 3) looked up per channel at integer codes zi (..., 3) -> float32."""
+    t = table.astype(np.float32)
+    out = np.empty(zi.shape, np.float32)
+    for c in range(3):
+        out[..., c] = t[np.clip(zi[..., c], 0, len(t) - 1), c]
+    return out
+
+
+def _sensor(m: Manifest, table) -> Sensor:
+    cam = m.camera
+    return Sensor(table=table, black=float(cam["black_level"]), white=float(cam["white_level"]),
+                  full_well=float(cam["full_well_e"]), read_noise=float(cam["read_noise_e"]),
+                  saturation=float(cam["saturation"]), near_black=float(cam["near_black_dn"]),
+                  is_float=int(cam["bit_depth"]) == 32)
+
+
+def _read_checked(frame, shape, camera) -> np.ndarray:
+    a = read_image(frame.file)
+    if shape is not None and a.shape != shape:
+        raise InputError(f"image is {a.shape[1]} x {a.shape[0]} but the capture's images are "
+                         f"{shape[1]} x {shape[0]}; every image of a capture must have one size",
+                         path=frame.file, entry=frame.entry)
+    bd = int(camera["bit_depth"])
+    if bd == 8 and a.dtype != np.uint8:
+        raise InputError(f"camera.bit_depth is 8 but the file holds {a.dtype} pixels; fix the manifest's "
+                         "camera.bit_depth", path=frame.file, entry=frame.entry)
+    if bd in (10, 12, 14, 16) and a.dtype != np.uint16:
+        raise InputError(f"camera.bit_depth is {bd} but the file holds {a.dtype} pixels", path=frame.file,
+                         entry=frame.entry)
+    if bd == 32 and a.dtype.kind != "f":
+        raise InputError(f"camera.bit_depth is 32 (float) but the file holds {a.dtype} pixels",
+                         path=frame.file, entry=frame.entry)
+    if bd != 32 and a.max(initial=0) > camera["white_level"]:
+        raise InputError(f"pixel value {int(a.max())} exceeds camera.white_level {camera['white_level']}; "
+                         "fix camera.white_level", path=frame.file, entry=frame.entry)
+    return a
+
+
+def recover_response(m: Manifest, n_stacks: int = 48, per_stack: int = 60, smoothness: float = 50.0,
+                     seed: int = 0) -> np.ndarray:
+    """Debevec-Malik inverse response from pixels of up to n_stacks stacks spread over the capture."""
+    levels = int(m.camera["white_level"]) + 1
+    rng = np.random.default_rng(seed)
+    pick = np.unique(np.linspace(0, len(m.stacks) - 1, min(n_stacks, len(m.stacks))).astype(int))
+    ex = [fr.exposure_s for fr in m.stacks[pick[0]].frames]
+    codes = []
+    shape = None
+    for i in pick:
+        st = m.stacks[i]
+        if [fr.exposure_s for fr in st.frames] != ex:
+            continue      # Debevec-Malik needs one set of exposure times
+        imgs = [_read_checked(fr, shape, m.camera) for fr in st.frames]
+        shape = imgs[0].shape
+        codes.append(np.stack(imgs))
+    if len(ex) < 2:
+        raise InputError("camera.response is 'recover' but stacks have a single exposure; a response "
+                         "can only be recovered from several exposures: set camera.response to 'srgb', "
+                         "'linear' or a response file", path=m.path, entry="camera.response")
+    samples = sample_pixels(codes, per_stack, rng)
+    return recover_debevec(samples, np.asarray(ex), smoothness=smoothness, levels=levels)
+
+
+def resolve_response(m: Manifest) -> np.ndarray | None:
+    cam = m.camera
+    resp = cam["response"]
+    bd = int(cam["bit_depth"])
+    if resp == "linear" or bd == 32:
+        return None
+    if resp == "srgb":
+        if bd != 8:
+            raise InputError("response 'srgb' applies to 8-bit images only", path=m.path, entry="camera.response")
+        return srgb_table()
+    if resp == "recover":
+        if bd != 8:
+            raise InputError("response recovery is for non-linear 8-bit images; RAW and 16-bit linear "
+                             "data are 'linear'", path=m.path, entry="camera.response")
+        return recover_response(m)
+    f = m.root / resp["file"]
+    try:
+        table = np.asarray(json.loads(f.read_text())["table"], dtype=np.float64)
+    except (OSError, KeyError, ValueError, TypeError) as exc:
+        raise InputError(f"cannot read the response table ({exc}); expected JSON {{\"table\": "
+                         "[[r, g, b], ...]}} with one row per code value", path=f) from None
+    levels = int(cam["white_level"]) + 1
+    if table.shape != (levels, 3):
+        raise InputError(f"response table must have {levels} rows of 3 values, got {table.shape}", path=f)
+    return table
+
+
+def merge_frames(codes: list[np.ndarray], exposures: list[float], sensor: Sensor,
+                 darks: list[np.ndarray | None] | None = None):
+    """Merge one stack -> (E electrons/s (H,W,3) float32, var float32, n_used int8, all_saturated bool)."""
+    j = len(codes)
+    z = np.stack(codes)                                           # (J, H, W, 3)
+    t = np.asarray(exposures, np.float32)[:, None, None, None]
+    fw = np.float32(sensor.full_well)
+    if sensor.is_float:
+        x = z.astype(np.float32) / np.float32(sensor.white)
+        sat = x >= np.float32(sensor.saturation)
+        dark = np.zeros_like(sat)
+    else:
+        x = np.stack([sensor.linear(c) for c in codes])
+        sat = z >= np.float32(sensor.saturation * sensor.white)
+        dark = (z.astype(np.float32) - np.float32(sensor.black)) <= np.float32(sensor.near_black)
+    if darks is not None:
+        for k, d in enumerate(darks):
+            if d is not None:
+                x[k] -= (d.astype(np.float32) / np.float32(sensor.white) if sensor.is_float else sensor.linear(d))
+    e = x * fw
+    q = np.stack([sensor.quant_var_e(c) for c in codes])
+    r2 = np.float32(sensor.read_noise ** 2)
+    valid = ~sat & ~dark
+    # pixels dark in every exposure keep their longest unsaturated exposure
+    none = ~valid.any(axis=0)
+    unsat_any = (~sat).any(axis=0)
+    fallback = none & unsat_any
+    if fallback.any():
+        last = j - 1 - np.argmax((~sat)[::-1], axis=0)            # longest unsaturated exposure
+        valid = valid | (fallback[None] & (np.arange(j)[:, None, None, None] == last[None]))
+    rate = e / t
+    var_e = np.maximum(e, 0) + r2 + q
+    w = np.where(valid, t * t / var_e, 0).astype(np.float32)
+    sw = w.sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        est = (w * rate).sum(axis=0) / sw
+        var_e = np.maximum(est[None] * t, 0) + r2 + q             # second pass: noise from the estimate
+        w = np.where(valid, t * t / var_e, 0).astype(np.float32)
+        sw = w.sum(axis=0)
+        est = (w * rate).sum(axis=0) / sw
+        var = 1.0 / sw
+    all_sat = ~unsat_any
+    if all_sat.any():
+        est = np.where(all_sat, fw * np.float32(sensor.saturation) / t[0], est)
+        var = np.where(all_sat, np.float32(np.inf), var)
+    return est.astype(np.float32), var.astype(np.float32), valid.sum(axis=0).astype(np.int8), bool(all_sat.all())
+
+
+def merge_stack(m: Manifest, st: Stack, sensor: Sensor, shape):
+    """Reflectance factors (H, W, 3) and variance of one stack (module docstring)."""
+    codes = [_read_checked(fr, shape, m.camera) for fr in st.frames]
+    darks = [(_read_checked(Frame_(fr.dark, fr.entry + ".dark"), codes[0].shape, m.camera)
+              if fr.dark is not None else None) for fr in st.frames]
+    e, var, _, all_sat = merge_frames(codes, [fr.exposure_s for fr in st.frames], sensor,
+                                      darks if any(d is not None for d in darks) else None)
+    if all_sat:
+        raise InputError(f"all {len(codes)} exposures of this light direction are saturated everywhere "
+                         f"({', '.join(fr.file.name for fr in st.frames)}); add shorter exposures or dim the lamp",
+                         path=m.path, entry=st.frames[0].entry)
+    if st.white is not None:
+        wc = _read_checked(st.white, codes[0].shape, m.camera)
+        wd = (_read_checked(Frame_(st.white.dark, st.white.entry + ".dark"), wc.shape, m.camera)
+              if st.white.dark is not None else None)
+        ew, varw, _, wsat = merge_frames([wc], [st.white.exposure_s], sensor, [wd] if wd is not None else None)
+        if wsat:
+            raise InputError("the white reference is saturated everywhere; shoot it with a shorter exposure",
+                             path=st.white.file, entry=st.white.entry)
+        s = float(m.white_reference.get("smoothing_px", 0.0))
+        if s > 0:
+            # Gaussian smoothing of a low-frequency fall-off field; its variance shrinks by
+            # the filter's sum of squared weights, ~1 / (4 pi s^2) in 2-D
+            finite = np.isfinite(varw)
+            ew = np.stack([gaussian_filter(ew[..., c], s, mode="nearest") for c in range(3)], -1)
+            varw = np.where(finite, varw / np.float32(4 * np.pi * s * s), np.inf).astype(np.float32)
+        scale = np.float32(m.white_reference.get("reflectance", 1.0) * st.light_dir[2])
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r = scale * e / ew
+            # var(a / b) ~ var(a) / b^2 + a^2 var(b) / b^4 (first order)
+            vr = scale * scale * (var / (ew * ew) + e * e * varw / (ew * ew * ew * ew))
+            vr = np.where(np.isfinite(var) & np.isfinite(varw) & (ew > 0), vr, np.inf)
+        r = np.where(ew > 0, r, 0.0)
+    else:
+        k = np.float32(1.0 / float(m.camera["white_rate_e_per_s"]))
+        r, vr = e * k, var * k * k
+    return r.astype(np.float32), vr.astype(np.float32)
+
+
+@dataclass
+class Frame_:
+    file: Path
+    entry: str
+
+
+def merge_capture(manifest, out, dtype: str = "float16", tile: int = 64, light_chunk: int | None = None,
+                  quiet: bool = False, resume: bool = True, workers: int = 2) -> Path:
+    """Merge a capture (manifest path or folder) into an observation store at `out`.
+
+    Streams: one stack in memory at a time (plus one read ahead), one batch of lights in
+    the store's buffer. Resumes a matching `<out>.partial`. Returns the committed path."""
+    m = manifest if isinstance(manifest, Manifest) else load_manifest(manifest)
+    first = _read_checked(m.stacks[0].frames[0], None, m.camera)
+    shape = first.shape
+    table = resolve_response(m)
+    sensor = _sensor(m, table)
+    meta = {"source": "takigi capture merge", "manifest": str(m.path), "sample": m.sample,
+            "camera": {k: v for k, v in m.camera.items()},
+            "response": None if table is None else table.round(8).tolist(),
+            "white_reference": m.white_reference,
+            "lights": [{"key": s.key, "theta_deg": s.theta_deg, "phi_deg": s.phi_deg,
+                        "exposures_s": [f.exposure_s for f in s.frames]} for s in m.stacks]}
+    h, w = shape[:2]
+    writer = StoreWriter(out, m.light_dirs, m.view_dirs, h, w, dtype=dtype, tile=tile,
+                         light_chunk=light_chunk, metadata=meta, resume=resume)
+    fmax = np.float32(np.finfo(np.dtype(dtype)).max)
+    pending = writer.pending()
+    todo = [(b, i) for b in pending for i in range(*writer.batch_range(b))]
+    with progress("merging", total=len(todo), quiet=quiet) as advance, \
+            ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
+        futures = {}
+
+        def submit(k):
+            if k < len(todo) and k not in futures:
+                futures[k] = pool.submit(merge_stack, m, m.stacks[todo[k][1]], sensor, shape)
+
+        for k in range(min(len(todo), max(1, workers))):
+            submit(k)
+        buf_o = buf_v = None
+        for k, (b, i) in enumerate(todo):
+            submit(k + max(1, workers))
+            r, v = futures.pop(k).result()
+            l0, l1 = writer.batch_range(b)
+            if buf_o is None or buf_o.shape[0] != l1 - l0:
+                buf_o = np.empty((l1 - l0, h, w, 3), np.float32)
+                buf_v = np.empty((l1 - l0, h, w, 3), np.float32)
+            buf_o[i - l0] = np.minimum(r, fmax)
+            buf_v[i - l0] = v
+            if i == l1 - 1:
+                writer.write_batch(b, buf_o, buf_v)
+            advance()
+    return writer.commit()

@@ -1,0 +1,158 @@
+"""The observation store (docs/formats/capture.md, "Observation store"): a zarr v3 group
+
+    obs        (L, H, W, 3) float16 or float32   reflectance factors (docs/conventions.md)
+    var        (L, H, W, 3) float32              their variance; inf = missing (saturated)
+    light_dirs (L, 3) float64                    unit, sample frame, sample -> light
+    view_dirs  (L, 3) float64                    unit, sample frame, sample -> camera
+    attrs: format "takigi.observations", version 1, complete, light_chunk, tile, metadata
+
+chunked (light_chunk, tile, tile, 3): a spatial tile with all its lights is L / light_chunk
+chunk reads, and the merge writes one batch of light_chunk lights at a time (holding only
+that batch in memory: light_chunk is chosen from a memory budget). The store is built in
+`<store>.partial` and renamed when complete (takigi.atomic); the attrs record the batches
+already written, so an interrupted merge resumes at the first missing batch.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+import zarr
+
+from takigi.atomic import commit_dir, partial_dir
+from takigi.errors import InputError
+
+FORMAT = "takigi.observations"
+VERSION = 1
+
+
+def choose_light_chunk(n_lights: int, height: int, width: int, obs_bytes: int = 2,
+                       budget_bytes: int = 256 * 2 ** 20, cap: int = 256) -> int:
+    per_light = height * width * 3 * (obs_bytes + 4)
+    return int(max(1, min(n_lights, cap, budget_bytes // per_light)))
+
+
+def _fingerprint(light_dirs, view_dirs, shape, dtype) -> str:
+    h = hashlib.sha256()
+    h.update(np.ascontiguousarray(light_dirs, np.float64).tobytes())
+    h.update(np.ascontiguousarray(view_dirs, np.float64).tobytes())
+    h.update(repr((tuple(shape), str(dtype))).encode())
+    return h.hexdigest()[:16]
+
+
+class StoreWriter:
+    """Writes a store batch by batch into <path>.partial; resumes a matching partial."""
+
+    def __init__(self, path, light_dirs, view_dirs, height, width, dtype="float16", tile=64,
+                 light_chunk=None, metadata=None, resume=True):
+        self.path = Path(path)
+        self.part = partial_dir(self.path)
+        ld = np.asarray(light_dirs, np.float64)
+        vd = np.asarray(view_dirs, np.float64)
+        n = len(ld)
+        dtype = np.dtype(dtype)
+        if dtype not in (np.float16, np.float32):
+            raise InputError(f"store dtype must be float16 or float32, got {dtype}", entry="dtype")
+        self.shape = (n, int(height), int(width), 3)
+        self.light_chunk = light_chunk or choose_light_chunk(n, height, width, dtype.itemsize)
+        self.tile = int(tile)
+        fp = _fingerprint(ld, vd, self.shape, dtype)
+        self.n_batches = -(-n // self.light_chunk)
+        self.done: set[int] = set()
+        if self.part.exists() and resume:
+            try:
+                g = zarr.open_group(str(self.part), mode="r+")
+                ok = (g.attrs.get("fingerprint") == fp and g.attrs.get("light_chunk") == self.light_chunk)
+            except Exception:   # unreadable leftovers of a crash: start again
+                ok = False
+            if ok:
+                self.group = g
+                self.done = set(int(b) for b in g.attrs.get("batches_done", []))
+            else:
+                shutil.rmtree(self.part)
+        elif self.part.exists():
+            shutil.rmtree(self.part)
+        if not self.part.exists():
+            g = zarr.open_group(str(self.part), mode="w")
+            chunks = (self.light_chunk, self.tile, self.tile, 3)
+            g.create_array("obs", shape=self.shape, chunks=chunks, dtype=dtype, fill_value=np.nan)
+            g.create_array("var", shape=self.shape, chunks=chunks, dtype=np.float32, fill_value=np.inf)
+            g.create_array("light_dirs", data=ld)
+            g.create_array("view_dirs", data=vd)
+            g.attrs.update({"format": FORMAT, "version": VERSION, "complete": False, "fingerprint": fp,
+                            "light_chunk": self.light_chunk, "tile": self.tile, "batches_done": [],
+                            "units": "reflectance factor (docs/conventions.md)",
+                            "metadata": metadata or {}})
+            self.group = g
+        self.obs = self.group["obs"]
+        self.var = self.group["var"]
+
+    def batch_range(self, b: int) -> tuple[int, int]:
+        return b * self.light_chunk, min(self.shape[0], (b + 1) * self.light_chunk)
+
+    def pending(self) -> list[int]:
+        return [b for b in range(self.n_batches) if b not in self.done]
+
+    def write_batch(self, b: int, obs: np.ndarray, var: np.ndarray) -> None:
+        l0, l1 = self.batch_range(b)
+        self.obs[l0:l1] = obs
+        self.var[l0:l1] = var
+        self.done.add(b)
+        self.group.attrs["batches_done"] = sorted(self.done)
+
+    def commit(self, extra_metadata: dict | None = None) -> Path:
+        missing = self.pending()
+        if missing:
+            raise RuntimeError(f"store has unwritten batches {missing[:5]}")
+        if extra_metadata:
+            self.group.attrs["metadata"] = {**self.group.attrs.get("metadata", {}), **extra_metadata}
+        self.group.attrs["complete"] = True
+        return commit_dir(self.path)
+
+
+class StoreObservations:
+    """A committed store opened read-only; implements takigi.capture.Observations."""
+
+    def __init__(self, path):
+        self.path = Path(path)
+        g = zarr.open_group(str(self.path), mode="r")
+        self._obs, self._var = g["obs"], g["var"]
+        self.light_dirs = np.asarray(g["light_dirs"][:], np.float64)
+        self.view_dirs = np.asarray(g["view_dirs"][:], np.float64)
+        self.metadata = dict(g.attrs.get("metadata", {}))
+        self.tile = int(g.attrs.get("tile", 64))
+
+    @property
+    def shape(self) -> tuple[int, int, int, int]:
+        return tuple(self._obs.shape)  # type: ignore[return-value]
+
+    def read_tile(self, y0: int, y1: int, x0: int, x1: int):
+        return (np.asarray(self._obs[:, y0:y1, x0:x1], dtype=np.float32),
+                np.asarray(self._var[:, y0:y1, x0:x1], dtype=np.float32))
+
+
+def open_store(path: str | os.PathLike) -> StoreObservations:
+    """Open a complete observation store written by the merge (module docstring)."""
+    path = Path(path)
+    if not path.exists():
+        part = partial_dir(path)
+        hint = (f"; {part} holds an unfinished merge: run `takigi capture merge` again to resume it"
+                if part.exists() else "; create it with `takigi capture merge`")
+        raise InputError(f"no observation store here{hint}", path=path)
+    try:
+        g = zarr.open_group(str(path), mode="r")
+        attrs = dict(g.attrs)
+    except Exception as exc:
+        raise InputError(f"not a readable zarr observation store ({exc})", path=path) from None
+    if attrs.get("format") != FORMAT:
+        raise InputError(f"not a takigi observation store (format must be {FORMAT!r})", path=path)
+    if attrs.get("version") != VERSION:
+        raise InputError(f"store version {attrs.get('version')!r} is not supported (this takigi reads "
+                         f"{VERSION})", path=path)
+    if not attrs.get("complete"):
+        raise InputError("the store is incomplete (an interrupted merge); run the merge again", path=path)
+    return StoreObservations(path)
