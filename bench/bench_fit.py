@@ -60,6 +60,9 @@ class PeakRSS:
         return (self.peak - self.base) / 2 ** 20
 
 
+CONST_VIEW = True   # the OGM camera is fixed overhead: both solvers use the G1(v) shortcut
+
+
 def scipy_fit_texel(y, var, ld, vd, hd, q0, model_id, opt_g, opt_f):
     sw = 1.0 / np.sqrt(var)
     sw = np.where(np.isfinite(sw), sw, 0.0)
@@ -68,11 +71,11 @@ def scipy_fit_texel(y, var, ld, vd, hd, q0, model_id, opt_g, opt_f):
     J = np.empty((L, 3, 11))
 
     def fun(q):
-        kernel.full_model_jacobian(ld, vd, hd, q, model_id, opt_g, opt_f, R, J)
+        kernel.full_model_jacobian(ld, vd, hd, q, model_id, opt_g, opt_f, CONST_VIEW, R, J)
         return ((R - y) * sw).ravel()
 
     def jac(q):
-        kernel.full_model_jacobian(ld, vd, hd, q, model_id, opt_g, opt_f, R, J)
+        kernel.full_model_jacobian(ld, vd, hd, q, model_id, opt_g, opt_f, CONST_VIEW, R, J)
         return (J * sw[..., None]).reshape(-1, 11)
 
     lo = np.array([-kernel.SLOPE_MAX, -kernel.SLOPE_MAX, -np.inf, kernel.LOG_SIGMA_MIN, kernel.LOG_SIGMA_MIN]
@@ -122,7 +125,7 @@ def main():
     it0 = np.zeros(len(sel), np.int64)
     st0 = np.zeros(len(sel), np.int64)
     kernel.lm_tile(np.ascontiguousarray(o[sel]), np.ascontiguousarray(1 / v[sel]), ld, vd, hd, th0.copy(),
-                   m.MODEL_ID, 1.0, 0.0, 0, np.ones(len(sel), bool), rho0, c0, it0, st0)
+                   m.MODEL_ID, 1.0, 0.0, True, 0, np.ones(len(sel), bool), rho0, c0, it0, st0)
     costs_s = []
     nfev = []
     with PeakRSS() as mem_s:

@@ -194,3 +194,28 @@ def test_beckmann_white_furnace(sx, sy, view_theta):
 def test_lobe_mass():
     assert paper.lobe_mass(np.ones(3), 0.2, 0.1)[0] == pytest.approx(np.pi * 0.02)
     assert beckmann.lobe_mass(np.full(3, 0.5), 0.2, 0.1)[0] == pytest.approx(0.5)
+
+
+@pytest.mark.parametrize("name,opt_g,opt_f", [("paper", 0.0, 0.0), ("beckmann", 1.0, 0.0), ("beckmann", 1.0, 1.0),
+                                              ("beckmann", 0.0, 0.0)])
+@pytest.mark.parametrize("pre", [False, True])
+def test_fast_kernel_matches_basis_grad(name, opt_g, opt_f, pre):
+    """basis_grad_fast (the fit's form) == basis_grad, with and without precomputed G1(v)."""
+    model = get_model(name)
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        n, psi, sx, sy, l, _v = random_config(rng)
+        v = np.tile(dir_from_angles_deg(rng.uniform(0, 50), rng.uniform(0, 360)), (len(l), 1))
+        ref = kernel_eval(model, l, v, n, psi, sx, sy, opt_g, opt_f)
+        a, b = geo.slopes_from_normal(n)
+        fr = np.zeros((12, 3))
+        geo.frame_grad(float(a), float(b), float(psi), fr)
+        gv = np.full(6, -1.0)
+        if pre and name == "beckmann":
+            gv[0] = beckmann.g1_dir(v[0], fr, sx, sy, gv[1:6])
+        work, out = np.zeros(32), np.zeros(18)
+        got = []
+        for li, vi in zip(l, v):
+            model.basis_grad_fast(li, vi, normalize(li + vi), fr, sx, sy, opt_g, opt_f, 40.0, gv, work, out)
+            got.append(out.copy())
+        np.testing.assert_allclose(np.array(got), ref, rtol=1e-9, atol=1e-12 * np.abs(ref).max())

@@ -246,7 +246,8 @@ def fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter):
     cost = np.zeros(P)
     iters = np.zeros(P, np.int64)
     status = np.zeros(P, np.int64)
-    kernel.lm_tile(y, wt, l_use, v_use, h_use, theta, m.MODEL_ID, opt_g, opt_f, max_iter, active,
+    cv = bool(np.all(vd == vd[0]))
+    kernel.lm_tile(y, wt, l_use, v_use, h_use, theta, m.MODEL_ID, opt_g, opt_f, cv, max_iter, active,
                    rho, cost, iters, status)
     flags |= np.where(active & (status == kernel.STATUS_MAXITER), FLAG_NOT_CONVERGED, 0).astype(np.uint16)
     # dark texels: black, flat, nominal lobe; too-few: NaN (documented in docs/fit.md)
@@ -257,7 +258,8 @@ def fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter):
     cost[~active] = np.nan
     # residual maps on the fitted lights
     pred = np.zeros((P, int(use.sum()), 3))
-    kernel.model_tile(l_use, v_use, h_use, np.nan_to_num(theta), np.nan_to_num(rho), m.MODEL_ID, opt_g, opt_f, pred)
+    kernel.model_tile(l_use, v_use, h_use, np.nan_to_num(theta), np.nan_to_num(rho), m.MODEL_ID, opt_g, opt_f, cv,
+                      pred)
     mask = wt > 0
     sse = np.sum(np.where(mask, (pred - y) ** 2, 0.0), axis=(1, 2))
     sso = np.sum(np.where(mask, y.astype(np.float64) ** 2, 0.0), axis=(1, 2))
@@ -270,7 +272,7 @@ def fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter):
         yh, wh = y_all[:, hold], w_all[:, hold]
         ph = np.zeros((P, int(hold.sum()), 3))
         kernel.model_tile(ld[hold], vd[hold], hd[hold], np.nan_to_num(theta), np.nan_to_num(rho), m.MODEL_ID,
-                          opt_g, opt_f, ph)
+                          opt_g, opt_f, cv, ph)
         mh = (wh > 0) & ~too_few[:, None, None]
         hold_sums[:] = (np.sum(np.where(mh, (ph - yh) ** 2, 0.0)), np.sum(np.where(mh, yh.astype(np.float64) ** 2, 0.0)),
                         mh.sum())

@@ -37,6 +37,9 @@ LAMBDA_MAX = 1e10
 LOG_SIGMA_MIN = float(np.log(0.005))
 LOG_SIGMA_MAX = float(np.log(2.0))
 SLOPE_MAX = 3.0   # normal tilt <= 71.6 degrees
+# Specular terms skipped in the fit where the lobe exponent E > 25: exp(-25) = 1.4e-11 of
+# the lobe's peak, far below any HDR noise floor (the models' basis_grad skip at 40).
+E_SKIP_FIT = 25.0
 
 STATUS_MAXITER = 0
 STATUS_CONVERGED = 1
@@ -44,15 +47,20 @@ STATUS_NOSIGNAL = 2
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
-def _basis(model_id, l, v, h, theta, opt_g, opt_f, fr, g, work, work3, basis):
+def _basis(model_id, l, v, h, theta, opt_g, opt_f, const_view, fr, g, work, work3, basis):
+    """Basis A, B, C and derivatives (L, 18) at geometry theta (the models' basis_grad_fast)."""
     geo.frame_grad(theta[0], theta[1], theta[2], fr)
     sx = np.exp(theta[3])
     sy = np.exp(theta[4])
+    gv_pre = work[26:32]
+    gv_pre[0] = -1.0
+    if model_id == 1 and opt_g > 0.0 and const_view and l.shape[0] > 0:
+        gv_pre[0] = beckmann.g1_dir(v[0], fr, sx, sy, gv_pre[1:6])
     for i in range(l.shape[0]):
         if model_id == 0:
-            paper.basis_grad(l[i], v[i], h[i], fr, sx, sy, opt_g, opt_f, g, work, work3, basis[i])
+            paper.basis_grad_fast(l[i], v[i], h[i], fr, sx, sy, opt_g, opt_f, E_SKIP_FIT, gv_pre, work, basis[i])
         else:
-            beckmann.basis_grad(l[i], v[i], h[i], fr, sx, sy, opt_g, opt_f, g, work, work3, basis[i])
+            beckmann.basis_grad_fast(l[i], v[i], h[i], fr, sx, sy, opt_g, opt_f, E_SKIP_FIT, gv_pre, work, basis[i])
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
@@ -210,7 +218,7 @@ def _clamp(theta):
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
-def lm_texel(y, w, l, v, h, theta, model_id, opt_g, opt_f, max_iter, rho_out):
+def lm_texel(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter, rho_out):
     """Fit one texel in place (theta (5,) in: initial, out: final). Returns (cost, iters, status)."""
     L = y.shape[0]
     basis = np.empty((2, L, 18))
@@ -228,7 +236,7 @@ def lm_texel(y, w, l, v, h, theta, model_id, opt_g, opt_f, max_iter, rho_out):
     trial = np.empty(N_GEOM)
     _clamp(theta)
     cur = 0
-    _basis(model_id, l, v, h, theta, opt_g, opt_f, fr, g, work, work3, basis[cur])
+    _basis(model_id, l, v, h, theta, opt_g, opt_f, const_view, fr, g, work, work3, basis[cur])
     cost = _solve_colour(y, w, basis[cur], rho[cur], gram[cur], free[cur])
     lam = 1e-3
     status = STATUS_MAXITER
@@ -265,7 +273,7 @@ def lm_texel(y, w, l, v, h, theta, model_id, opt_g, opt_f, max_iter, rho_out):
             snorm += step[k] * step[k]
         _clamp(trial)
         nxt = 1 - cur
-        _basis(model_id, l, v, h, trial, opt_g, opt_f, fr, g, work, work3, basis[nxt])
+        _basis(model_id, l, v, h, trial, opt_g, opt_f, const_view, fr, g, work, work3, basis[nxt])
         c_new = _solve_colour(y, w, basis[nxt], rho[nxt], gram[nxt], free[nxt])
         if c_new < cost:
             dec = cost - c_new
@@ -289,20 +297,20 @@ def lm_texel(y, w, l, v, h, theta, model_id, opt_g, opt_f, max_iter, rho_out):
 
 
 @njit(parallel=True, cache=True, fastmath=geo.FASTMATH)
-def lm_tile(y, w, l, v, h, theta, model_id, opt_g, opt_f, max_iter, active, rho, cost, iters, status):
+def lm_tile(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter, active, rho, cost, iters, status):
     """Fit all texels p with active[p] of a tile: y, w (P, L, 3); theta (P, 5) in/out;
     rho (P, 6) out; cost, iters, status (P,) out. One texel per thread (prange)."""
     for p in prange(y.shape[0]):
         if not active[p]:
             continue
-        c, it, st = lm_texel(y[p], w[p], l, v, h, theta[p], model_id, opt_g, opt_f, max_iter, rho[p])
+        c, it, st = lm_texel(y[p], w[p], l, v, h, theta[p], model_id, opt_g, opt_f, const_view, max_iter, rho[p])
         cost[p] = c
         iters[p] = it
         status[p] = st
 
 
 @njit(parallel=True, cache=True, fastmath=geo.FASTMATH)
-def model_tile(l, v, h, theta, rho, model_id, opt_g, opt_f, out):
+def model_tile(l, v, h, theta, rho, model_id, opt_g, opt_f, const_view, out):
     """Evaluate the model R (P, L, 3) for fitted texels (kernel form); used for residual maps."""
     for p in prange(theta.shape[0]):
         fr = np.empty((12, 3))
@@ -310,14 +318,14 @@ def model_tile(l, v, h, theta, rho, model_id, opt_g, opt_f, out):
         work = np.empty(32)
         work3 = np.empty((2, 3, 4))
         basis = np.empty((l.shape[0], 18))
-        _basis(model_id, l, v, h, theta[p], opt_g, opt_f, fr, g, work, work3, basis)
+        _basis(model_id, l, v, h, theta[p], opt_g, opt_f, const_view, fr, g, work, work3, basis)
         for i in range(l.shape[0]):
             for c in range(3):
                 out[p, i, c] = rho[p, c] * basis[i, 0] + rho[p, 3 + c] * basis[i, 1] + basis[i, 2]
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
-def full_model_jacobian(l, v, h, q, model_id, opt_g, opt_f, R, J):
+def full_model_jacobian(l, v, h, q, model_id, opt_g, opt_f, const_view, R, J):
     """R (L, 3) and its Jacobian J (L, 3, 11) in all 11 parameters
     q = (a, b, psi, log sx, log sy, rho_d RGB, rho_s RGB): the un-projected problem, for
     general-purpose solvers (the scipy baseline of bench/bench_fit.py) and tests."""
@@ -327,7 +335,7 @@ def full_model_jacobian(l, v, h, q, model_id, opt_g, opt_f, R, J):
     work3 = np.empty((2, 3, 4))
     L = l.shape[0]
     basis = np.empty((L, 18))
-    _basis(model_id, l, v, h, q[:5], opt_g, opt_f, fr, g, work, work3, basis)
+    _basis(model_id, l, v, h, q[:5], opt_g, opt_f, const_view, fr, g, work, work3, basis)
     for i in range(L):
         b = basis[i]
         for c in range(3):

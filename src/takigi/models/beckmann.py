@@ -236,3 +236,113 @@ def basis_grad(l, v, h, fr, sx, sy, opt_g, opt_f, g, work, work3, out):
     for k in range(5):
         out[8 + k] = (1.0 - w5) * dS[k]
         out[13 + k] = w5 * dS[k]
+
+
+@njit(cache=True, fastmath=geo.FASTMATH)
+def g1_dir(w, fr, sx, sy, dg):
+    """Rational W07 G1 of direction w in the lobe frame `fr` and its derivatives in
+    (a, b, psi, log sx, log sy) into dg[5] (same maths as _g1_grad, fused for the fit)."""
+    wx = w[0] * fr[geo.ROW_T, 0] + w[1] * fr[geo.ROW_T, 1] + w[2] * fr[geo.ROW_T, 2]
+    wy = w[0] * fr[geo.ROW_B, 0] + w[1] * fr[geo.ROW_B, 1] + w[2] * fr[geo.ROW_B, 2]
+    wz = w[0] * fr[geo.ROW_N, 0] + w[1] * fr[geo.ROW_N, 1] + w[2] * fr[geo.ROW_N, 2]
+    for k in range(5):
+        dg[k] = 0.0
+    if wz <= 0.0:
+        return 0.0
+    q = sx * sx * wx * wx + sy * sy * wy * wy
+    if q <= 0.0:
+        return 1.0
+    a = wz / np.sqrt(q)
+    if a >= _G1_A_MAX:
+        return 1.0
+    num = 3.535 * a + 2.181 * a * a
+    den = 1.0 + 2.276 * a + 2.577 * a * a
+    dgda_a = a * ((3.535 + 4.362 * a) * den - num * (2.276 + 5.154 * a)) / (den * den)
+    iq = 1.0 / q
+    iwz = 1.0 / wz
+    for k in range(3):
+        rT, rB, rN = geo.ROW_DT + k, geo.ROW_DB + k, geo.ROW_DN + k
+        dwx = w[0] * fr[rT, 0] + w[1] * fr[rT, 1] + w[2] * fr[rT, 2]
+        dwy = w[0] * fr[rB, 0] + w[1] * fr[rB, 1] + w[2] * fr[rB, 2]
+        dwz = w[0] * fr[rN, 0] + w[1] * fr[rN, 1] + w[2] * fr[rN, 2]
+        dq = 2.0 * sx * sx * wx * dwx + 2.0 * sy * sy * wy * dwy
+        dg[k] = dgda_a * (dwz * iwz - 0.5 * dq * iq)
+    dg[3] = -dgda_a * sx * sx * wx * wx * iq
+    dg[4] = -dgda_a * sy * sy * wy * wy * iq
+    return num / den
+
+
+@njit(cache=True, fastmath=geo.FASTMATH)
+def basis_grad_fast(l, v, h, fr, sx, sy, opt_g, opt_f, e_skip, gv_pre, work, out):
+    """The fit's form of `basis_grad` (same outputs, same maths), ordered so that lights
+    outside the lobe (exponent E > e_skip) cost only the diffuse term, and taking G1(v)
+    precomputed in gv_pre = [G1(v), dG1(v)(5)] when gv_pre[0] >= 0 (a fixed camera).
+    work: scratch >= 10."""
+    for i in range(18):
+        out[i] = 0.0
+    N = fr[geo.ROW_N]
+    ci = l[0] * N[0] + l[1] * N[1] + l[2] * N[2]
+    co = v[0] * N[0] + v[1] * N[1] + v[2] * N[2]
+    if ci <= 0.0 or co <= 0.0:
+        return
+    out[0] = ci
+    for k in range(2):
+        r = geo.ROW_DN + k
+        out[3 + k] = l[0] * fr[r, 0] + l[1] * fr[r, 1] + l[2] * fr[r, 2]
+    hz = h[0] * N[0] + h[1] * N[1] + h[2] * N[2]
+    if hz <= 0.0:
+        return
+    T = fr[geo.ROW_T]
+    B = fr[geo.ROW_B]
+    hx = h[0] * T[0] + h[1] * T[1] + h[2] * T[2]
+    hy = h[0] * B[0] + h[1] * B[1] + h[2] * B[2]
+    ix2 = 1.0 / (sx * sx)
+    iy2 = 1.0 / (sy * sy)
+    ihz = 1.0 / hz
+    ihz2 = ihz * ihz
+    E = (hx * hx * ix2 + hy * hy * iy2) * ihz2
+    if E > e_skip:
+        return
+    D = np.exp(-E) * ihz2 * ihz2 / (np.pi * sx * sy)
+    ico = 1.0 / co
+    dlnD = work[0:5]
+    dco = work[5:8]
+    for k in range(3):
+        rT, rB, rN = geo.ROW_DT + k, geo.ROW_DB + k, geo.ROW_DN + k
+        dhx = h[0] * fr[rT, 0] + h[1] * fr[rT, 1] + h[2] * fr[rT, 2]
+        dhy = h[0] * fr[rB, 0] + h[1] * fr[rB, 1] + h[2] * fr[rB, 2]
+        dhz = h[0] * fr[rN, 0] + h[1] * fr[rN, 1] + h[2] * fr[rN, 2]
+        dco[k] = v[0] * fr[rN, 0] + v[1] * fr[rN, 1] + v[2] * fr[rN, 2]
+        dE = (2.0 * hx * dhx * ix2 + 2.0 * hy * dhy * iy2) * ihz2 - 2.0 * E * dhz * ihz
+        dlnD[k] = -dE - 4.0 * dhz * ihz
+    dlnD[3] = 2.0 * hx * hx * ix2 * ihz2 - 1.0
+    dlnD[4] = 2.0 * hy * hy * iy2 * ihz2 - 1.0
+    c = 0.25 * np.pi * ico
+    G = 1.0
+    dG = work[10:15]
+    for k in range(5):
+        dG[k] = 0.0
+    if opt_g > 0.0:
+        dgl = work[15:20]
+        gl = g1_dir(l, fr, sx, sy, dgl)
+        if gv_pre[0] >= 0.0:
+            gv = gv_pre[0]
+            dgv = gv_pre[1:6]
+        else:
+            dgv = work[20:25]
+            gv = g1_dir(v, fr, sx, sy, dgv)
+        G = gl * gv
+        for k in range(5):
+            dG[k] = dgl[k] * gv + gl * dgv[k]
+    S = c * D * G
+    if opt_f > 0.0:
+        lh = l[0] * h[0] + l[1] * h[1] + l[2] * h[2]
+        w5 = (1.0 - min(max(lh, 0.0), 1.0)) ** 5
+    else:
+        w5 = 0.0
+    out[1] = (1.0 - w5) * S
+    out[2] = w5 * S
+    for k in range(5):
+        dS = S * (dlnD[k] - (dco[k] * ico if k < 3 else 0.0)) + c * D * dG[k]
+        out[8 + k] = (1.0 - w5) * dS
+        out[13 + k] = w5 * dS
