@@ -305,7 +305,7 @@ def _load_gltf(path: Path):
     import pygltflib
 
     if not path.exists():
-        raise InputError("missing referenced file; rebuild the bundle or put the file back", path=path)
+        raise InputError("no such file; give the path of a glTF 2.0 binary (.glb)", path=path)
     try:
         g = pygltflib.GLTF2().load(str(path))
     except Exception as exc:  # pygltflib raises assorted errors on bad files

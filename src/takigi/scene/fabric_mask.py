@@ -98,8 +98,10 @@ def default_mask(size: tuple[int, int] = DEFAULT_SIZE) -> tuple[np.ndarray, np.n
             continue
         i0, i1 = int(np.floor(u0 / LAYOUT_M[0] * W)), int(np.ceil((u0 + w) / LAYOUT_M[0] * W))
         j0, j1 = int(np.floor(v0 / LAYOUT_M[1] * H)), int(np.ceil((v0 + h) / LAYOUT_M[1] * H))
-        index[j0:j1, i0:i1] = 3
-        colour[j0:j1, i0:i1] = SLOT_DISPLAY[3]
+        # one texel of margin so texels under the panel's edge vertices are satin too
+        j0, i0 = max(j0 - 1, 0), max(i0 - 1, 0)
+        index[j0:j1 + 1, i0:i1 + 1] = 3
+        colour[j0:j1 + 1, i0:i1 + 1] = SLOT_DISPLAY[3]
     return index, colour
 
 

@@ -1,0 +1,179 @@
+"""`takigi scene build` with no arguments writes a complete default bundle (issue 6, "must show").
+
+Every glTF is loaded with independent readers (trimesh, pygltflib); the BTF part is the
+project's own pipeline, cached under $TAKIGI_CACHE (first build: minutes; then seconds).
+"""
+
+import json
+import os
+import shutil
+
+import numpy as np
+import pygltflib
+import pytest
+import trimesh
+from PIL import Image
+
+from scene_gltf_check import gltf_primitive_arrays, tangent_agreement
+from takigi.cli import main
+from takigi.errors import InputError
+from takigi.scene.bundle import check_user_gltf, validate_bundle
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def bundle(tmp_path_factory):
+    d = tmp_path_factory.mktemp("scene_build")
+    cwd = os.getcwd()
+    os.chdir(d)
+    try:
+        rc = main(["scene", "build"])          # no arguments: out/bundle
+    finally:
+        os.chdir(cwd)
+    assert rc == 0
+    return d / "out" / "bundle"
+
+
+def test_complete_and_valid(bundle):
+    doc = json.loads((bundle / "bundle.json").read_text())
+    assert doc["format"] == "takigi-bundle" and doc["version"] == 1
+    for key in ("stage", "performer", "bonfires", "fabric", "materials", "lights", "environment", "cameras"):
+        assert key in doc
+    for rel in doc["files"]:
+        assert (bundle / rel).is_file()
+    assert {"geometry/stage.glb", "geometry/performer.glb", "geometry/bonfires.glb", "textures/fabric_mask.png",
+            "materials/materials.json", "lights/static.json", "lights/fire.json"} <= set(doc["files"])
+    assert validate_bundle(bundle)["default_camera"] == "shiro_shoin"
+    assert doc["provenance"]["btf"]["chain"]["kinran"]["path"].startswith("takigi.sim")
+    assert not (bundle.parent / "bundle.partial").exists()
+
+
+def test_every_gltf_opens_with_independent_readers(bundle):
+    doc = json.loads((bundle / "bundle.json").read_text())
+    for key in ("stage", "performer", "bonfires"):
+        path = bundle / doc[key]["gltf"]
+        scene = trimesh.load(str(path), force="scene")
+        assert len(scene.geometry) > 0
+        g = pygltflib.GLTF2().load(str(path))
+        assert g.asset.version == "2.0"
+
+
+def _node_world(scene, name):
+    parents = scene.graph.transforms.parents
+    pts = []
+    for node in scene.graph.nodes_geometry:
+        cur, hit = node, node == name
+        while not hit and cur in parents:
+            cur = parents[cur]
+            hit = cur == name
+        if hit:
+            xf, g = scene.graph[node]
+            pts.append(trimesh.transform_points(scene.geometry[g].vertices, xf))
+    return np.concatenate(pts)
+
+
+def test_stage_parts_and_dimensions(bundle):
+    doc = json.loads((bundle / "bundle.json").read_text())
+    scene = trimesh.load(str(bundle / doc["stage"]["gltf"]), force="scene")
+    for n in ("butai_floor", "pillar_shite", "pillar_metsuke", "pillar_waki", "pillar_fue", "roof", "atoza",
+              "kagami_ita", "jiutai_za", "hashigakari", "pine_1", "pine_2", "pine_3", "kizahashi", "shirasu"):
+        assert n in scene.graph.nodes, n
+    c = {n: _node_world(scene, f"pillar_{n}") for n in ("metsuke", "waki", "shite")}
+    c = {n: v[v[:, 1] > 0.5].mean(axis=0) for n, v in c.items()}
+    assert c["waki"][0] - c["metsuke"][0] == pytest.approx(doc["stage"]["span_m"], abs=1e-3)
+    assert c["metsuke"][2] - c["shite"][2] == pytest.approx(5.91, abs=1e-3)
+    assert _node_world(scene, "butai_floor")[:, 1].max() == pytest.approx(doc["stage"]["floor_height_m"], abs=1e-3)
+
+
+def test_garment_tangents_agree_with_uvs(bundle):
+    doc = json.loads((bundle / "bundle.json").read_text())
+    path = bundle / doc["performer"]["gltf"]
+    for node in doc["performer"]["fabric_meshes"]:
+        _, prims = gltf_primitive_arrays(path, node)
+        for p in prims:
+            cos, hand = tangent_agreement(p["POSITION"], p["NORMAL"], p["TEXCOORD_0"], p["TANGENT"], p["indices"])
+            assert np.median(cos) > 0.99 and hand.mean() > 0.99
+    g = pygltflib.GLTF2().load(str(path))
+    assert [g.nodes[j].name for j in g.skins[0].joints] == doc["performer"]["skeleton"]["joints"]
+
+
+def test_every_slot_the_mask_names_exists(bundle):
+    from takigi.btf.materialset import read_material_set
+    from takigi.btf.web import read_web
+
+    doc = json.loads((bundle / "bundle.json").read_text())
+    fab = doc["fabric"]
+    index = np.asarray(Image.open(bundle / fab["mask"]["index"]))
+    slots = {s["index"]: s for s in fab["slots"]}
+    used = set(np.unique(index).tolist())
+    assert used == set(slots)                         # the default design uses every slot
+    entries = {e.name: e for e in read_material_set(bundle / fab["material_set"])}
+    for i in used:
+        name = slots[i]["material"]
+        assert name in entries
+        btf = read_web(bundle / "materials" / entries[name].btf)
+        assert btf.lobes == 2 and len(btf.levels) > 2
+        tile = entries[name].tile_size_m
+        assert slots[i]["btf_uv_scale"][0] == pytest.approx(fab["layout_size_m"][0] / tile[0], rel=1e-3)
+    rgb = np.asarray(Image.open(bundle / fab["mask"]["colors"]).convert("RGB"))
+    for i, s in slots.items():
+        assert np.all(rgb[index == i] == s["mask_color"])
+
+
+def test_baskets_stand_at_the_lighting_fires(bundle):
+    doc = json.loads((bundle / "bundle.json").read_text())
+    fire = json.loads((bundle / doc["lights"]["fire"]["path"]).read_text())
+    scene = trimesh.load(str(bundle / doc["bonfires"]["gltf"]), force="scene")
+    assert len(doc["bonfires"]["fires"]) == len(fire["fires"]) == 4
+    for entry in doc["bonfires"]["fires"]:
+        f = fire["fires"][entry["fire_index"]]
+        assert f["name"] == entry["name"]
+        v = _node_world(scene, entry["node"] + "_basket")
+        assert v[:, [0, 2]].mean(axis=0) == pytest.approx([f["position_m"][0], f["position_m"][2]], abs=0.02)
+        assert 0.5 <= v[:, 1].max() <= 1.3 + 0.02
+        assert f["position_m"][1] > v[:, 1].max() - 0.05       # the flame sits on the basket
+
+
+def test_missing_or_corrupt_file_is_named(bundle, tmp_path):
+    b = tmp_path / "b"
+    shutil.copytree(bundle, b)
+    (b / "textures" / "pattern_color.png").unlink()
+    with pytest.raises(InputError, match="pattern_color.png.*missing referenced file"):
+        validate_bundle(b)
+    shutil.copy2(bundle / "textures" / "pattern_color.png", b / "textures" / "pattern_color.png")
+    data = (b / "geometry" / "stage.glb").read_bytes()
+    (b / "geometry" / "stage.glb").write_bytes(data[: len(data) // 2])
+    with pytest.raises(InputError, match="stage.glb.*truncated"):
+        validate_bundle(b)
+
+
+def _strip(src, dst, node_name, attr):
+    g = pygltflib.GLTF2().load(str(src))
+    for node in g.nodes:
+        if node.name == node_name:
+            for prim in g.meshes[node.mesh].primitives:
+                setattr(prim.attributes, attr, None)
+    g.save_binary(str(dst))
+
+
+def test_user_gltf_without_tangents_or_uvs(bundle, tmp_path):
+    perf = tmp_path / "no_tangents.glb"
+    _strip(bundle / "geometry" / "performer.glb", perf, "garment", "TANGENT")
+    with pytest.raises(InputError, match=r"no_tangents.glb: mesh 'garment' primitive 0: no TANGENT"):
+        check_user_gltf(perf, role="performer")
+    stage = tmp_path / "no_uv_floor.glb"
+    _strip(bundle / "geometry" / "stage.glb", stage, "butai_floor", "TEXCOORD_0")
+    with pytest.raises(InputError, match="butai_floor.*no TEXCOORD_0"):
+        check_user_gltf(stage, role="stage")
+
+
+def test_cli_refuses_bad_mask_and_missing_stage(tmp_path, capsys):
+    bad = tmp_path / "mask.png"
+    Image.fromarray(np.zeros((100, 100, 3), np.uint8)).save(bad)
+    assert main(["scene", "build", "-o", str(tmp_path / "x"), "--mask", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("takigi: error: ") and "mask.png" in err and "4:3" in err
+    assert main(["scene", "build", "-o", str(tmp_path / "y"), "--stage", str(tmp_path / "none.glb")]) == 2
+    assert "none.glb: no such file" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
