@@ -71,7 +71,7 @@ class Sensor:
         if self.table is not None:
             step = _lut(self.step_table, z.astype(np.intp))
         else:
-            step = np.float32(1.0 / (self.white - self.black))
+            step = np.full(z.shape, 1.0 / (self.white - self.black), np.float32)
         return (step * np.float32(self.full_well)) ** 2 / np.float32(12.0)
 
     @property

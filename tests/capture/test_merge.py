@@ -1,0 +1,122 @@
+"""HDR merge and observation store, end to end on simulated captures."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from takigi.capture import from_arrays, iter_tiles
+from takigi.capture.manifest import load_manifest
+from takigi.capture.merge import merge_capture, merge_frames, Sensor
+from takigi.capture.response import srgb_table
+from takigi.capture.store import open_store
+from takigi.errors import InputError
+from takigi.sim import noise_free
+
+
+def _errors(store, sw, manifest):
+    o = open_store(store)
+    obs, var = o.read_tile(0, o.shape[1], 0, o.shape[2])
+    m = load_manifest(manifest)
+    truth = noise_free(sw, m.light_dirs, m.view_dirs)
+    ok = np.isfinite(var) & (truth > 1e-3)
+    return obs, var, truth, ok
+
+
+def test_merge_recovers_reflectance_with_calibrated_variance(tiny_capture, tmp_path):
+    cap, sw = tiny_capture
+    store = tmp_path / "obs.zarr"
+    merge_capture(cap, store, dtype="float32", quiet=True)
+    obs, var, truth, ok = _errors(store, sw, cap)
+    assert ok.mean() > 0.9
+    rel = np.abs(obs[ok] / truth[ok] - 1)
+    assert np.median(rel) < 0.015
+    z = (obs[ok] - truth[ok]) / np.sqrt(var[ok])
+    # the noise model's variance is honest: median |z| of a unit Gaussian is 0.674
+    assert 0.35 < np.median(np.abs(z)) < 1.2
+    o = open_store(store)
+    assert o.shape == (18, 24, 24, 3)
+    assert np.allclose(np.linalg.norm(o.light_dirs, axis=1), 1)
+    assert o.metadata["sample"]["width_px"] == 24
+    assert len(o.metadata["response"]) == 256
+
+
+def test_store_tiles_match_whole_and_chunking(tiny_capture, tmp_path):
+    import zarr
+    cap, _ = tiny_capture
+    store = tmp_path / "obs.zarr"
+    merge_capture(cap, store, tile=16, light_chunk=5, quiet=True)
+    g = zarr.open_group(str(store), mode="r")
+    assert g["obs"].chunks == (5, 16, 16, 3) and g["obs"].dtype == np.float16
+    o = open_store(store)
+    whole, wv = o.read_tile(0, 24, 0, 24)
+    for y0, y1, x0, x1 in iter_tiles(24, 24, 16):
+        a, v = o.read_tile(y0, y1, x0, x1)
+        assert a.dtype == np.float32 and a.shape == (18, y1 - y0, x1 - x0, 3)
+        assert np.array_equal(a, whole[:, y0:y1, x0:x1])
+    arr = from_arrays(whole, o.light_dirs, variance=wv)
+    assert np.array_equal(arr.read_tile(3, 9, 2, 20)[0], whole[:, 3:9, 2:20])
+
+
+def test_interrupted_merge_resumes_and_partial_is_never_complete(tiny_capture, tmp_path, monkeypatch):
+    import takigi.capture.merge as mg
+    from takigi.capture.store import StoreWriter
+    cap, _ = tiny_capture
+    store = tmp_path / "obs.zarr"
+    real = StoreWriter.write_batch
+    calls = {"n": 0}
+
+    def boom(self, b, o, v):
+        if calls["n"] == 2:
+            raise KeyboardInterrupt
+        calls["n"] += 1
+        real(self, b, o, v)
+
+    monkeypatch.setattr(StoreWriter, "write_batch", boom)
+    with pytest.raises(KeyboardInterrupt):
+        merge_capture(cap, store, light_chunk=4, quiet=True)
+    assert not store.exists() and (tmp_path / "obs.zarr.partial").exists()
+    with pytest.raises(InputError, match="unfinished merge"):
+        open_store(store)
+    monkeypatch.setattr(StoreWriter, "write_batch", real)
+    written = []
+    monkeypatch.setattr(StoreWriter, "write_batch", lambda self, b, o, v: (written.append(b), real(self, b, o, v)))
+    merge_capture(cap, store, light_chunk=4, quiet=True)
+    assert written == [2, 3, 4]                  # batches 0 and 1 were kept
+    ref = tmp_path / "ref.zarr"
+    monkeypatch.setattr(StoreWriter, "write_batch", real)
+    merge_capture(cap, ref, light_chunk=4, quiet=True)
+    a, _ = open_store(store).read_tile(0, 24, 0, 24)
+    b, _ = open_store(ref).read_tile(0, 24, 0, 24)
+    assert np.array_equal(a, b)
+    assert not (tmp_path / "obs.zarr.partial").exists()
+
+
+def test_known_srgb_response_and_linear_raw_like(tmp_path):
+    from takigi.capture.protocol import ogm_protocol
+    from takigi.sim import simulate_swatch
+    from takigi.sim.camera import Camera
+    from takigi.sim.capture import simulate_capture
+    sw = simulate_swatch("shusu", 16, seed=1)
+    pr = ogm_protocol(30, 90)
+    for name, cam, resp in [("srgb", Camera(), "srgb"), ("raw14", Camera(bit_depth=14, black_level=512), "linear")]:
+        cap = simulate_capture(tmp_path / name, swatch=sw, protocol=pr, camera=cam, response=resp, quiet=True)
+        merge_capture(cap, tmp_path / f"{name}.zarr", dtype="float32", quiet=True)
+        obs, var, truth, ok = _errors(tmp_path / f"{name}.zarr", sw, cap)
+        assert np.median(np.abs(obs[ok] / truth[ok] - 1)) < 0.012, name
+    m = json.loads((tmp_path / "raw14" / "manifest.json").read_text())
+    assert m["camera"]["bit_depth"] == 14 and m["camera"]["black_level"] == 512
+
+
+def test_merge_frames_drops_saturated_and_marks_missing():
+    s = Sensor(table=srgb_table(), black=0, white=255, full_well=20000, read_noise=5, saturation=0.98,
+               near_black=2)
+    z_short = np.array([[[255, 100, 1]]], np.uint8)
+    z_long = np.array([[[255, 255, 40]]], np.uint8)
+    e, var, used, all_sat = merge_frames([z_short, z_long], [0.01, 0.1], s)
+    assert np.isinf(var[0, 0, 0]) and np.isfinite(var[0, 0, 1:]).all()
+    assert used[0, 0].tolist() == [0, 1, 1]      # saturated long exposure and black short one dropped
+    expect_g = srgb_table()[100, 1] * 20000 / 0.01
+    assert e[0, 0, 1] == pytest.approx(expect_g, rel=1e-5)
+    assert not all_sat
