@@ -40,8 +40,9 @@ FABRIC_MESHES = ["garment", "under_kimono"]
 
 # Kyoto, Nishi Honganji (WGS84, approximate to ~100 m) and a default summer dusk
 SITE = {"lat_deg": 34.9916, "lon_deg": 135.7515, "elevation_m": 30.0, "utc_offset_h": 9.0}
-DEFAULT_SKY = {"date": "2026-08-15", "start": "18:40", "until": "19:20", "step_min": 10.0, "n_lights": 20,
-               "height": 128}
+# (the sky is smooth: a 128 x 64 panorama, as `takigi sky` defaults to, keeps the build fast)
+DEFAULT_SKY = {"date": "2026-08-15", "start": "18:40", "until": "19:20", "step_min": 20.0, "n_lights": 20,
+               "height": 64}
 
 
 @dataclass
