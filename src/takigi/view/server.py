@@ -159,6 +159,13 @@ class _Server(http.server.ThreadingHTTPServer):
     daemon_threads = True
     allow_reuse_address = True
 
+    def handle_error(self, request, client_address):
+        # A browser closing a keep-alive connection is not an error worth a traceback.
+        import sys
+        if isinstance(sys.exc_info()[1], (ConnectionResetError, BrokenPipeError, TimeoutError)):
+            return
+        super().handle_error(request, client_address)
+
 
 class ViewerServer:
     """Serve `bundle_dir` under /bundle/ and the built viewer at / on 127.0.0.1.
