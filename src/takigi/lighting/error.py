@@ -136,18 +136,46 @@ def exact_diffuse(pano: Panorama, samples: Samples, factor: int = 1) -> np.ndarr
     return out
 
 
-def exact_specular(pano: Panorama, samples: Samples, lobes=DEFAULT_LOBES, factor: int = 2) -> np.ndarray:
-    """(n_lobes, n_specular) exact specular radiance over pixels of the panorama downsampled by
-    `factor` (power-preserving box filter; 2 -> 0.7 degree pixels at 1k, below the narrowest
-    lobe's ~2.9 degree width)."""
-    rgb = downsample(pano.rgb, factor)
-    dirs, p = _pixels(rgb, pano.rotate_deg)
+def reference_factor(width: int, sigma_min: float) -> int:
+    """Downsampling factor of the dim remainder in the specular reference: pixels no larger
+    than sigma / 4 rad (the lobe's light-direction width is ~ sqrt(2) sigma)."""
+    f = 1
+    while width // (2 * f) >= 64 and (2 * np.pi / (width / (2 * f))) <= 0.25 * sigma_min:
+        f *= 2
+    return f
+
+
+def reference_pixels(pano: Panorama, factor: int, n_bright: int = 4096):
+    """Point set for the exact sum: the n_bright brightest pixels at full resolution (the sun,
+    lamps: kept exactly where they are), plus the rest of the image box-downsampled by
+    `factor` (power-preserving). An approximation of the all-pixel sum whose error
+    bench/bench_lights_error.py --check-reference measures against factor 1."""
+    dirs_full, p_full = _pixels(pano.rgb, pano.rotate_deg)
+    if factor == 1:
+        keep = p_full > 0
+        return np.ascontiguousarray(dirs_full[keep]), np.ascontiguousarray(p_full[keep])
+    k = min(n_bright, p_full.size)
+    bright = np.argpartition(p_full, -k)[-k:]
+    rest = pano.rgb.copy().reshape(-1, 3)
+    rest[bright] = 0
+    dirs_s, p_s = _pixels(downsample(rest.reshape(pano.rgb.shape), factor), pano.rotate_deg)
+    d = np.concatenate([dirs_full[bright], dirs_s])
+    p = np.concatenate([p_full[bright], p_s])
     keep = p > 0
-    dirs, p = np.ascontiguousarray(dirs[keep]), np.ascontiguousarray(p[keep])
-    zero = np.zeros(p.shape[0])
+    return np.ascontiguousarray(d[keep]), np.ascontiguousarray(p[keep])
+
+
+def exact_specular(pano: Panorama, samples: Samples, lobes=DEFAULT_LOBES, factor: int | None = None) -> np.ndarray:
+    """(n_lobes, n_specular) exact specular radiance, the sum over panorama pixels
+    (`reference_pixels`; factor None = per lobe by `reference_factor`, 1 = every pixel)."""
     out = np.empty((len(lobes), samples.spec_n.shape[0]))
+    cache = {}
     for i, (sx, sy) in enumerate(lobes):
-        _specular(samples.spec_n, samples.spec_t, samples.spec_b, samples.spec_v, dirs, p, zero,
+        f = factor if factor is not None else reference_factor(pano.width, min(sx, sy))
+        if f not in cache:
+            cache[f] = reference_pixels(pano, f)
+        dirs, p = cache[f]
+        _specular(samples.spec_n, samples.spec_t, samples.spec_b, samples.spec_v, dirs, p, np.zeros(p.shape[0]),
                   float(sx), float(sy), out[i])
     return out
 

@@ -33,7 +33,7 @@ import numpy as np
 from takigi.errors import InputError
 from takigi.lighting import sh
 from takigi.lighting.lightset import LightSet
-from takigi.lighting.panorama import Panorama, downsample, pixel_directions, row_solid_angles
+from takigi.lighting.panorama import Panorama, downsample, pixel_directions, rotation_y, row_solid_angles
 
 LUMA = np.array([0.2126, 0.7152, 0.0722])
 METHODS = ("median_cut", "lloyd_sh")
@@ -108,44 +108,90 @@ def median_cut_regions(rgb: np.ndarray, n: int) -> list[tuple[int, int, int, int
     return done + [p for _, _, p in heap]
 
 
-def median_cut(rgb: np.ndarray, n: int, rotate_deg: float = 0.0) -> LightSet:
-    """Debevec (2005) median cut: n point lights (spread 0), no SH correction."""
+def _tables(h: int, w: int):
+    """Per-row (cos el, sin el, pixel solid angle) and per-column (cos az, sin az) of the
+    unrotated equirectangular grid (panorama.py mapping); directions are built on the fly."""
+    el = (0.5 - (np.arange(h) + 0.5) / h) * np.pi
+    az = ((np.arange(w) + 0.5) / w - 0.5) * 2 * np.pi
+    return (np.cos(el), np.sin(el), row_solid_angles(h, w), np.cos(az), np.sin(az))
+
+
+@numba.njit(cache=True)
+def _region_sums(rgb, r0, r1, c0, c1, cel, sel, sa, caz, saz, luma):  # pragma: no cover - compiled
+    """(power RGB, luminance power, luminance-weighted direction sum, solid angle) of a rectangle."""
+    out = np.zeros(9)
+    for j in range(r0, r1):
+        ce, se, o = cel[j], sel[j], sa[j]
+        for i in range(c0, c1):
+            r, g, b = rgb[j, i, 0] * o, rgb[j, i, 1] * o, rgb[j, i, 2] * o
+            y = luma[0] * r + luma[1] * g + luma[2] * b
+            out[0] += r
+            out[1] += g
+            out[2] += b
+            out[3] += y
+            out[4] += y * caz[i] * ce
+            out[5] += y * se
+            out[6] += y * saz[i] * ce
+        out[7] += o * (c1 - c0)
+    return out
+
+
+def median_cut(rgb: np.ndarray, n: int, rotate_deg: float = 0.0, annotate: bool = False) -> LightSet:
+    """Debevec (2005) median cut: n point lights (spread 0), no SH correction.
+
+    annotate=True (an ablation, not the baseline) keeps each region's spread and adds the SH9
+    correction, to separate what the partition contributes from what spread + SH contribute."""
     h, w = rgb.shape[:2]
+    rgb = np.ascontiguousarray(rgb, dtype=np.float32)
     regions = median_cut_regions(rgb, n)
-    sa = row_solid_angles(h, w)
-    power = rgb.astype(np.float64) * sa[:, None, None]
-    dirs = pixel_directions(h, w, rotate_deg)
-    lum = power @ LUMA
-    s_pow = _sat(power)
-    s_dir = _sat(dirs * lum[..., None])
-    s_sa = _sat(np.broadcast_to(sa[:, None], (h, w)))
-    s_lum = _sat(lum)
+    cel, sel, sa, caz, saz = _tables(h, w)
+    rot = rotation_y(rotate_deg)
     out_d, out_e, out_sa, out_sp = [], [], [], []
-    for r in regions:
-        e_rgb = _rect(s_pow, *r)
-        e_y = _rect(s_lum, *r)
-        m = _rect(s_dir, *r)
-        if e_y > 0 and np.linalg.norm(m) > 0:
-            d = m / np.linalg.norm(m)
-            spread = np.sqrt(max(0.0, 1.0 - np.linalg.norm(m) / e_y))
+    for r0, r1, c0, c1 in regions:
+        v = _region_sums(rgb, r0, r1, c0, c1, cel, sel, sa, caz, saz, LUMA)
+        e_y, m = v[3], rot @ v[4:7]
+        nm = np.linalg.norm(m)
+        if e_y > 0 and nm > 0:
+            d = m / nm
+            spread = np.sqrt(max(0.0, 1.0 - nm / e_y))
         else:  # a black region: its geometric centre
-            r0, r1, c0, c1 = r
-            d = dirs[(r0 + r1 - 1) // 2, (c0 + c1 - 1) // 2]
+            jr, ic = (r0 + r1 - 1) // 2, (c0 + c1 - 1) // 2
+            d = rot @ np.array([caz[ic] * cel[jr], sel[jr], saz[ic] * cel[jr]])
             spread = 0.0
         out_d.append(d)
-        out_e.append(e_rgb)
-        out_sa.append(_rect(s_sa, *r))
+        out_e.append(v[:3])
+        out_sa.append(v[7])
         out_sp.append(spread)
-    # the paper-era baseline is point lights: spread is kept in the arrays for analysis only
-    return LightSet(directions=np.array(out_d), irradiance=np.array(out_e), solid_angle=np.array(out_sa),
-                    spread=np.zeros(len(out_d)), method="median_cut", source={},
-                    kinds=["region"] * len(out_d))
+    out_d, out_e = np.array(out_d), np.array(out_e)
+    sh9 = None
+    if annotate:
+        sh9 = panorama_sh9(rgb, rotate_deg) - sh.project_power(out_d, out_e)
+    # the paper-era baseline is point lights (spread 0)
+    return LightSet(directions=out_d, irradiance=out_e, solid_angle=np.array(out_sa),
+                    spread=np.array(out_sp) if annotate else np.zeros(len(out_d)), sh9=sh9,
+                    method="median_cut", source={}, kinds=["region"] * len(out_d))
+
+
+def panorama_sh9(rgb: np.ndarray, rotate_deg: float = 0.0, max_width: int = 512) -> np.ndarray:
+    """(9, 3) radiance SH coefficients of a panorama (R&H 2001 eq. 10 by pixel quadrature), on a
+    power-preserving downsample to <= max_width columns (the order-2 basis is smooth: the
+    quadrature error of a 512 x 256 grid is < 1e-4 of the coefficients)."""
+    h, w = rgb.shape[:2]
+    f = 1
+    while w // f > max_width and h % (2 * f) == 0 and w % (2 * f) == 0:
+        f *= 2
+    small = downsample(rgb, f)
+    hs, ws = small.shape[:2]
+    d = pixel_directions(hs, ws, rotate_deg).reshape(-1, 3)
+    power = small.reshape(-1, 3).astype(np.float64) * np.repeat(row_solid_angles(hs, ws), ws)[:, None]
+    return sh.project_power(d, power)
 
 
 # ----------------------------------------------------------------------------- Lloyd + SH
 
 @numba.njit(parallel=True, cache=True)
 def _assign(dirs, centres, labels):  # pragma: no cover - compiled
+    """Nearest centre (largest dot product) of each direction."""
     n = dirs.shape[0]
     k = centres.shape[0]
     for p in numba.prange(n):
@@ -160,62 +206,81 @@ def _assign(dirs, centres, labels):  # pragma: no cover - compiled
         labels[p] = bi
 
 
-def _cell_stats(dirs, lum, labels, k):
-    m = np.zeros((k, 3))
-    for a in range(3):
-        m[:, a] = np.bincount(labels, weights=dirs[:, a] * lum, minlength=k)
-    e = np.bincount(labels, weights=lum, minlength=k)
-    return m, e
+@numba.njit(parallel=True, cache=True)
+def _lloyd_pass(rgb, centres, cel, sel, sa, caz, saz, luma):  # pragma: no cover - compiled
+    """One assignment + accumulation pass over the grid, directions built on the fly.
+
+    Returns (k, 8): power RGB, luminance power, luminance-weighted direction sum, solid angle
+    per Voronoi cell of `centres` (unrotated frame)."""
+    h, w = rgb.shape[0], rgb.shape[1]
+    k = centres.shape[0]
+    acc = np.zeros((h, k, 8))
+    for j in numba.prange(h):
+        ce, se, o = cel[j], sel[j], sa[j]
+        for i in range(w):
+            dx, dy, dz = caz[i] * ce, se, saz[i] * ce
+            best = -2.0
+            bi = 0
+            for c in range(k):
+                v = dx * centres[c, 0] + dy * centres[c, 1] + dz * centres[c, 2]
+                if v > best:
+                    best = v
+                    bi = c
+            r, g, b = rgb[j, i, 0] * o, rgb[j, i, 1] * o, rgb[j, i, 2] * o
+            y = luma[0] * r + luma[1] * g + luma[2] * b
+            a = acc[j, bi]
+            a[0] += r
+            a[1] += g
+            a[2] += b
+            a[3] += y
+            a[4] += y * dx
+            a[5] += y * dy
+            a[6] += y * dz
+            a[7] += o
+    return acc.sum(axis=0)
+
+
+def _centroids(stats, centres):
+    m = stats[:, 4:7]
+    e = stats[:, 3]
+    norm = np.linalg.norm(m, axis=1)
+    ok = (e > 0) & (norm > 0)
+    out = centres.copy()
+    out[ok] = m[ok] / norm[ok, None]
+    spread = np.zeros(len(centres))
+    spread[ok] = np.sqrt(np.clip(1.0 - norm[ok] / e[ok], 0.0, None))
+    return out, spread
 
 
 def lloyd_sh(rgb: np.ndarray, n: int, rotate_deg: float = 0.0, iterations: int = 12,
              max_width: int = 1024, with_sh: bool = True) -> LightSet:
     """takigi's sampler: median-cut start, Lloyd relaxation on energy, spread, SH9 correction.
 
-    The relaxation runs on a copy box-downsampled (power-preserving) to at most `max_width`
-    columns (an approximation: cell boundaries are resolved to that pixel size); the final
-    cell powers, solid angles and spreads are computed on the full-resolution image.
+    The start and the relaxation run on a copy box-downsampled (power-preserving) to at most
+    `max_width` columns (an approximation: cell boundaries are resolved to that pixel size);
+    the final cell powers, solid angles and spreads are summed on the full-resolution image.
+    Everything runs in the unrotated frame; directions are rotated at the end.
     """
     h, w = rgb.shape[:2]
-    start = median_cut(rgb, n, rotate_deg)
-    centres = start.directions.copy()
+    rgb = np.ascontiguousarray(rgb, dtype=np.float32)
     f = 1
     while w // f > max_width and h % (2 * f) == 0 and w % (2 * f) == 0:
         f *= 2
-    small = downsample(rgb, f)
-    hs, ws = small.shape[:2]
-    d_small = pixel_directions(hs, ws, rotate_deg).reshape(-1, 3)
-    lum_small = ((small.astype(np.float64) @ LUMA) * row_solid_angles(hs, ws)[:, None]).reshape(-1)
-    labels = np.empty(d_small.shape[0], dtype=np.int64)
+    small = np.ascontiguousarray(downsample(rgb, f), dtype=np.float32)
+    centres = median_cut(small, n).directions.copy()
+    t_small = _tables(*small.shape[:2])
     for _ in range(iterations):
-        _assign(d_small, centres, labels)
-        m, e = _cell_stats(d_small, lum_small, labels, n)
-        norm = np.linalg.norm(m, axis=1)
-        ok = (e > 0) & (norm > 0)
-        new = centres.copy()
-        new[ok] = m[ok] / norm[ok, None]
+        stats = _lloyd_pass(small, centres, *t_small, LUMA)
+        new, _ = _centroids(stats, centres)
         moved = np.max(np.arccos(np.clip(np.sum(new * centres, axis=1), -1, 1)))
         centres = new
         if moved < 1e-4:
             break
-    # full-resolution cells
-    dirs = pixel_directions(h, w, rotate_deg).reshape(-1, 3)
-    sa = np.broadcast_to(row_solid_angles(h, w)[:, None], (h, w)).reshape(-1)
-    power = rgb.reshape(-1, 3).astype(np.float64) * sa[:, None]
-    lum = power @ LUMA
-    labels = np.empty(dirs.shape[0], dtype=np.int64)
-    _assign(dirs, centres, labels)
-    m, e_y = _cell_stats(dirs, lum, labels, n)
-    e_rgb = np.stack([np.bincount(labels, weights=power[:, c], minlength=n) for c in range(3)], axis=1)
-    cell_sa = np.bincount(labels, weights=sa, minlength=n)
-    norm = np.linalg.norm(m, axis=1)
-    ok = (e_y > 0) & (norm > 0)
-    out_d = centres.copy()
-    out_d[ok] = m[ok] / norm[ok, None]
-    spread = np.zeros(n)
-    spread[ok] = np.sqrt(np.clip(1.0 - norm[ok] / e_y[ok], 0.0, None))
-    sh9 = None
-    if with_sh:
-        sh9 = sh.project_power(dirs, power) - sh.project_power(out_d, e_rgb)
-    return LightSet(directions=out_d, irradiance=e_rgb, solid_angle=cell_sa, spread=spread, sh9=sh9,
+    stats = _lloyd_pass(rgb, centres, *_tables(h, w), LUMA)
+    out_d, spread = _centroids(stats, centres)
+    rot = rotation_y(rotate_deg)
+    out_d = out_d @ rot.T
+    e_rgb = stats[:, :3].copy()
+    sh9 = panorama_sh9(rgb, rotate_deg) - sh.project_power(out_d, e_rgb) if with_sh else None
+    return LightSet(directions=out_d, irradiance=e_rgb, solid_angle=stats[:, 7].copy(), spread=spread, sh9=sh9,
                     method="lloyd_sh", source={}, kinds=["region"] * n)
