@@ -177,3 +177,39 @@ def test_cli_refuses_bad_mask_and_missing_stage(tmp_path, capsys):
     assert main(["scene", "build", "-o", str(tmp_path / "y"), "--stage", str(tmp_path / "none.glb")]) == 2
     assert "none.glb: no such file" in capsys.readouterr().err
     assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
+
+
+def test_every_part_replaceable_by_the_users_own(bundle, tmp_path):
+    """User stage, performer, mask + pattern, panorama and material set, on a 5.4 m stage."""
+    from takigi.lighting.panorama import write_exr
+    from takigi.scene import fabric_mask as fm
+
+    stage = tmp_path / "my_stage.glb"
+    shutil.copy2(bundle / "geometry" / "stage.glb", stage)
+    perf = tmp_path / "my_performer.glb"
+    shutil.copy2(bundle / "geometry" / "performer.glb", perf)
+    index, _ = fm.default_mask((640, 480))
+    index[:, :100] = 3                                      # a user design: more satin
+    mask = tmp_path / "my_mask.png"
+    Image.fromarray(fm.index_to_colors(index)).save(mask)
+    pattern = tmp_path / "my_pattern.png"
+    Image.fromarray(np.full((480, 640, 3), 128, np.uint8)).save(pattern)
+    pano = np.full((32, 64, 3), 0.2, np.float32)
+    pano[4:7, 40:44] = 500.0                                # a sun
+    pano_path = tmp_path / "sky.exr"
+    write_exr(pano_path, pano)
+    out = tmp_path / "user_bundle"
+    rc = main(["scene", "build", "-q", "-o", str(out), "--stage-width", "5.4", "--stage", str(stage),
+               "--performer", str(perf), "--mask", str(mask), "--pattern", str(pattern),
+               "--panorama", str(pano_path), "--btf", str(bundle / "materials")])
+    assert rc == 0
+    doc = validate_bundle(out)
+    for key in ("stage", "performer"):
+        assert doc[key]["source"] == "user" and doc[key]["gltf"] == f"geometry/my_{key}.glb"
+    assert doc["fabric"]["mask"]["width"] == 640 and doc["fabric"]["material_set_source"] == "user"
+    assert np.array_equal(np.asarray(Image.open(out / doc["fabric"]["mask"]["index"])), index)
+    assert doc["lights"]["static"]["format"] == "takigi.lightset"
+    assert doc["environment"]["background"]["path"] == "environment/background.exr"
+    # the bonfires follow the stage width (takigi.lighting.fire.default_bonfires(5.4))
+    xs = sorted(abs(f["flame_center_m"][0]) for f in doc["bonfires"]["fires"])
+    assert xs[-1] == pytest.approx(2.7 + 1.0, abs=1e-6)
