@@ -1,4 +1,4 @@
-"""`takigi scene build|validate|info`: the scene bundle (docs/formats/bundle.md, docs/scene.md)."""
+"""`takigi scene build|validate`: the scene bundle (docs/formats/bundle.md, docs/scene.md)."""
 
 from __future__ import annotations
 
