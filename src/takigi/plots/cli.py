@@ -6,6 +6,7 @@ import importlib
 
 # Plot modules, in the order `takigi plot --help` lists them.
 PLOT_MODULES: list[str] = [
+    "takigi.plots.capture",
     "takigi.plots.lighting",
     "takigi.plots.material",
     "takigi.plots.btf",

@@ -12,3 +12,5 @@ In-memory API (for the fit and pyramid work):
 from takigi.sim.render import iter_noise_free, noise_free  # noqa: F401
 from takigi.sim.swatch import KINDS, MATERIALS, Swatch, simulate_swatch  # noqa: F401
 from takigi.sim.truth import Truth, load_truth, save_truth, single_lobe_truth  # noqa: F401
+from takigi.sim.demo import demo_capture  # noqa: F401,E402
+from takigi.sim.capture import simulate_capture  # noqa: F401,E402
