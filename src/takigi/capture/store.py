@@ -30,9 +30,11 @@ FORMAT = "takigi.observations"
 VERSION = 1
 
 
-def choose_light_chunk(n_lights: int, height: int, width: int, obs_bytes: int = 2,
-                       budget_bytes: int = 256 * 2 ** 20, cap: int = 256) -> int:
-    per_light = height * width * 3 * (obs_bytes + 4)
+def choose_light_chunk(n_lights: int, height: int, width: int, budget_bytes: int = 256 * 2 ** 20,
+                       cap: int = 256) -> int:
+    """Lights per chunk: as many (<= cap) as fit the merge's float32 obs + var batch buffer
+    in budget_bytes."""
+    per_light = height * width * 3 * 8
     return int(max(1, min(n_lights, cap, budget_bytes // per_light)))
 
 
@@ -58,7 +60,7 @@ class StoreWriter:
         if dtype not in (np.float16, np.float32):
             raise InputError(f"store dtype must be float16 or float32, got {dtype}", entry="dtype")
         self.shape = (n, int(height), int(width), 3)
-        self.light_chunk = light_chunk or choose_light_chunk(n, height, width, dtype.itemsize)
+        self.light_chunk = int(light_chunk or choose_light_chunk(n, height, width))
         self.tile = int(tile)
         fp = _fingerprint(ld, vd, self.shape, dtype)
         self.n_batches = -(-n // self.light_chunk)
