@@ -324,10 +324,27 @@ def downsample(rgb: np.ndarray, factor: int) -> np.ndarray:
     h, w = rgb.shape[:2]
     if h % factor or w % factor:
         raise ValueError(f"downsample factor {factor} does not divide {w}x{h}")
-    sa = row_solid_angles(h, w)[:, None, None]
-    p = (rgb * sa).reshape(h // factor, factor, w // factor, factor, 3).sum(axis=(1, 3))
-    sa2 = row_solid_angles(h // factor, w // factor)[:, None, None]
-    return (p / sa2).astype(np.float32)
+    return _downsample(np.ascontiguousarray(rgb, dtype=np.float32), factor, row_solid_angles(h, w),
+                       row_solid_angles(h // factor, w // factor))
+
+
+@numba.njit(parallel=True, cache=True)
+def _downsample(rgb, f, sa, sa2):  # pragma: no cover - compiled
+    h2, w2 = rgb.shape[0] // f, rgb.shape[1] // f
+    out = np.empty((h2, w2, 3), dtype=np.float32)
+    for j2 in numba.prange(h2):
+        for i2 in range(w2):
+            r = g = b = 0.0
+            for j in range(j2 * f, j2 * f + f):
+                o = sa[j]
+                for i in range(i2 * f, i2 * f + f):
+                    r += rgb[j, i, 0] * o
+                    g += rgb[j, i, 1] * o
+                    b += rgb[j, i, 2] * o
+            out[j2, i2, 0] = r / sa2[j2]
+            out[j2, i2, 1] = g / sa2[j2]
+            out[j2, i2, 2] = b / sa2[j2]
+    return out
 
 
 def write_rgbe(path: str | os.PathLike, rgb: np.ndarray) -> None:

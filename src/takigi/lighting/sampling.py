@@ -172,19 +172,32 @@ def median_cut(rgb: np.ndarray, n: int, rotate_deg: float = 0.0, annotate: bool 
                     method="median_cut", source={}, kinds=["region"] * len(out_d))
 
 
-def panorama_sh9(rgb: np.ndarray, rotate_deg: float = 0.0, max_width: int = 512) -> np.ndarray:
-    """(9, 3) radiance SH coefficients of a panorama (R&H 2001 eq. 10 by pixel quadrature), on a
-    power-preserving downsample to <= max_width columns (the order-2 basis is smooth: the
-    quadrature error of a 512 x 256 grid is < 1e-4 of the coefficients)."""
+def panorama_sh9(rgb: np.ndarray, rotate_deg: float = 0.0) -> np.ndarray:
+    """(9, 3) radiance SH coefficients of a panorama (R&H 2001 eq. 10 by pixel quadrature over
+    every pixel), in the scene frame (the rotation is applied to the basis directions)."""
     h, w = rgb.shape[:2]
-    f = 1
-    while w // f > max_width and h % (2 * f) == 0 and w % (2 * f) == 0:
-        f *= 2
-    small = downsample(rgb, f)
-    hs, ws = small.shape[:2]
-    d = pixel_directions(hs, ws, rotate_deg).reshape(-1, 3)
-    power = small.reshape(-1, 3).astype(np.float64) * np.repeat(row_solid_angles(hs, ws), ws)[:, None]
-    return sh.project_power(d, power)
+    out = _sh9(np.ascontiguousarray(rgb, dtype=np.float32), *_tables(h, w), rotation_y(rotate_deg))
+    return out.sum(axis=0)
+
+
+@numba.njit(parallel=True, cache=True)
+def _sh9(rgb, cel, sel, sa, caz, saz, rot):  # pragma: no cover - compiled
+    h, w = rgb.shape[0], rgb.shape[1]
+    acc = np.zeros((h, 9, 3))
+    for j in numba.prange(h):
+        ce, se, o = cel[j], sel[j], sa[j]
+        for i in range(w):
+            ux, uy, uz = caz[i] * ce, se, saz[i] * ce
+            x = rot[0, 0] * ux + rot[0, 1] * uy + rot[0, 2] * uz
+            y = rot[1, 0] * ux + rot[1, 1] * uy + rot[1, 2] * uz
+            z = rot[2, 0] * ux + rot[2, 1] * uy + rot[2, 2] * uz
+            basis = (0.282095, 0.488603 * y, 0.488603 * z, 0.488603 * x, 1.092548 * x * y,
+                     1.092548 * y * z, 0.315392 * (3 * z * z - 1), 1.092548 * x * z, 0.546274 * (x * x - y * y))
+            for c in range(3):
+                v = rgb[j, i, c] * o
+                for m in range(9):
+                    acc[j, m, c] += basis[m] * v
+    return acc
 
 
 # ----------------------------------------------------------------------------- Lloyd + SH
@@ -253,7 +266,7 @@ def _centroids(stats, centres):
 
 
 def lloyd_sh(rgb: np.ndarray, n: int, rotate_deg: float = 0.0, iterations: int = 12,
-             max_width: int = 1024, with_sh: bool = True) -> LightSet:
+             max_width: int = 512, with_sh: bool = True) -> LightSet:
     """takigi's sampler: median-cut start, Lloyd relaxation on energy, spread, SH9 correction.
 
     The start and the relaxation run on a copy box-downsampled (power-preserving) to at most
