@@ -19,6 +19,7 @@ install: $(STAMP)
 
 ## The main job on built-in default content.
 demo: $(STAMP)
+	bash scripts/viewer-build.sh
 	$(VENV)/bin/takigi demo --out out/demo
 
 ## The whole test suite (slow suites included: they are marked, not skipped).

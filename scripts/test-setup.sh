@@ -8,9 +8,4 @@ if ! command -v chromium >/dev/null 2>&1; then
   (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null) \
     || { echo "[test-setup] could not install chromium; browser tests will fail" >&2; }
 fi
-if [ -f viewer/package-lock.json ]; then
-  if [ ! -d viewer/node_modules ] || [ viewer/package-lock.json -nt viewer/node_modules/.package-lock.json ]; then
-    (cd viewer && npm ci --no-audit --no-fund --loglevel=error)
-  fi
-  (cd viewer && npm run --silent build)
-fi
+bash scripts/viewer-build.sh

@@ -16,6 +16,7 @@ from takigi.errors import TakigiError
 
 # Modules that contribute subcommands, in the order `takigi --help` lists them.
 COMMAND_MODULES: list[str] = [
+    "takigi.demo",
     "takigi.capture.cli",
     "takigi.fit.cli",
     "takigi.plots.cli",
