@@ -14,6 +14,20 @@ export const TONE_MAPPINGS: Record<string, THREE.ToneMapping> = {
   agx: THREE.AgXToneMapping, neutral: THREE.NeutralToneMapping, aces: THREE.ACESFilmicToneMapping, none: THREE.NoToneMapping,
 };
 
+/** Exposure for a night scene from the bundle's own lights: a 0.4-albedo surface at the
+ *  performer's chest, lit by the mean bonfire light (E = I / d^2, s = 1) plus half of the
+ *  static lights, maps to 0.08 before tone mapping (a low key: Takigi Noh is seen at night;
+ *  mid-grey 0.18 would make the dusk look like day). Deterministic: no image statistics. */
+export function autoExposure(b: Bundle): number {
+  const lum = (v: THREE.Vector3) => 0.2126 * v.x + 0.7152 * v.y + 0.0722 * v.z;
+  const p = new THREE.Vector3(...(b.json.performer?.position_m ?? [0, b.floorHeight, 0])).add(new THREE.Vector3(0, 1.0, 0));
+  let E = 0;
+  for (const f of b.fire.fires) E += lum(f.intensity) / Math.max(f.position.distanceToSquared(p), 0.25);
+  const set = b.panorama ?? b.sky?.[0]?.set;
+  if (set) for (const l of set.lights) E += 0.5 * lum(l.E);
+  return E > 0 ? (0.08 * Math.PI) / (0.4 * E) : 1;
+}
+
 export interface ViewerOptions {
   width?: number; height?: number; pixelRatio?: number; preserveDrawingBuffer?: boolean;
   toneMapping?: string; exposure?: number; camera?: string; shadows?: boolean; reflection?: boolean;
@@ -36,6 +50,8 @@ export class App {
   floorMesh: THREE.Mesh | null = null;
   mixer: THREE.AnimationMixer | null = null;
   time = 0;
+  /** The exposure that `exposure = 1` means (autoExposure); the panel and ?exposure= scale it. */
+  baseExposure = 1;
   seed: number;
   reflectionOn: boolean;
   private idMaterials: Map<THREE.Object3D, THREE.Material | THREE.Material[]> | null = null;
@@ -48,7 +64,7 @@ export class App {
     this.renderer.setSize(w, h);
     this.renderer.outputColorSpace = THREE.SRGBColorSpace;
     this.renderer.toneMapping = TONE_MAPPINGS[opts.toneMapping ?? 'agx'] ?? THREE.AgXToneMapping;
-    this.renderer.toneMappingExposure = opts.exposure ?? 1;
+    this.renderer.toneMappingExposure = opts.exposure ?? 1;   // times autoExposure(), set below
     this.renderer.shadowMap.enabled = opts.shadows ?? true;
     this.renderer.shadowMap.type = THREE.BasicShadowMap;   // its getShadow is replaced by PCSS (pcss.glsl)
     container.appendChild(this.renderer.domElement);
@@ -69,6 +85,8 @@ export class App {
     if (opts.fireMode) this.rig.state.fireMode = opts.fireMode;
     if (opts.staticMode && (opts.staticMode === 'panorama' ? b.panorama : b.sky)) this.rig.state.staticMode = opts.staticMode;
     this.scene.add(this.rig.group);
+    this.baseExposure = autoExposure(b);
+    this.renderer.toneMappingExposure = this.baseExposure * (opts.exposure ?? 1);
 
     // costume: BTF atlas + material on the fabric meshes
     this.atlas = buildAtlas(b.btfs);

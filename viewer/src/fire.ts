@@ -5,6 +5,12 @@ import { PROGRAMS, registerChunks } from './shaders';
 import type { Fire } from './lights';
 import type { FireSite } from './bundle';
 
+/** Display gain on the flame's physical radiance. A flame is ~1000x brighter than the
+ *  firelit stage; drawn at its physical radiance every tone mapper clips it to white.
+ *  0.3 keeps the orange of its outer layers (an artistic approximation, the lights keep the
+ *  physical intensity). A ray through the core accumulates ~1.2 box units of emission. */
+export const FLAME_GAIN = 0.3;
+
 export class Flame {
   readonly mesh: THREE.Mesh;
   readonly material: THREE.ShaderMaterial;
@@ -20,7 +26,7 @@ export class Flame {
       name: 'takigi-flame',
       uniforms: {
         uFireTime: { value: 0 }, uFireSignal: { value: 1 }, uFireSeed: { value: (seed * 7919 + site.fireIndex * 104729) >>> 0 },
-        uFireRadiance: { value: Lmean }, uFireInvModel: { value: new THREE.Matrix4() }, uFirePuffHz: { value: fire.puffHz },
+        uFireRadiance: { value: Lmean }, uFireInvModel: { value: new THREE.Matrix4() }, uFirePuffHz: { value: fire.puffHz }, uFireGain: { value: FLAME_GAIN },
       },
       vertexShader: PROGRAMS.fire_vert,
       fragmentShader: PROGRAMS.fire_frag,

@@ -40,7 +40,7 @@ w.takigi = {
     const a = need();
     switch (key) {
       case 'toneMapping': a.renderer.toneMapping = TONE_MAPPINGS[String(value)] ?? THREE.AgXToneMapping; a.scene.traverse((o) => { const m = (o as THREE.Mesh).material as THREE.Material; if (m) m.needsUpdate = true; }); break;
-      case 'exposure': a.renderer.toneMappingExposure = Number(value); break;
+      case 'exposure': a.renderer.toneMappingExposure = a.baseExposure * Number(value); break;
       case 'camera': a.setCamera(String(value)); break;
       case 'costume': a.setCostumeMode(value === 'physical' ? 'physical' : 'btf'); break;
       case 'fireMode': a.rig.state.fireMode = value as FireMode; break;
@@ -111,13 +111,13 @@ let paused = false;
 function buildGui(a: App): void {
   const gui = new GUI({ title: 'takigi' });
   const p = {
-    toneMapping: 'agx', exposure: a.renderer.toneMappingExposure, camera: a.bundle.defaultCamera,
+    toneMapping: 'agx', exposure: a.renderer.toneMappingExposure / a.baseExposure, camera: a.bundle.defaultCamera,
     staticMode: a.rig.state.staticMode, fireMode: a.rig.state.fireMode, fireScale: 1, staticScale: 1,
     btfLevel: -1, shadows: a.renderer.shadowMap.enabled, reflection: a.reflectionOn, costume: 'btf', paused: false,
   };
   const img = gui.addFolder('Image');
   img.add(p, 'toneMapping', { 'AgX': 'agx', 'Khronos Neutral': 'neutral', 'ACES': 'aces', 'none': 'none' }).onChange((v: string) => w.takigi.setOption('toneMapping', v));
-  img.add(p, 'exposure', 0.01, 16, 0.01).onChange((v: number) => w.takigi.setOption('exposure', v));
+  img.add(p, 'exposure', 0.05, 20, 0.01).name('exposure (x auto)').onChange((v: number) => w.takigi.setOption('exposure', v));
   img.add(p, 'camera', a.cameraPresets().map((c) => c.name)).onChange((v: string) => a.setCamera(v));
   const li = gui.addFolder('Light');
   const statics: string[] = [];

@@ -70,7 +70,7 @@ def check_bundle_dir(bundle: str | os.PathLike) -> Path:
         bundle = bundle.parent
     if not bundle.is_dir():
         raise InputError("no such bundle directory; pass the folder that holds bundle.json "
-                         "(`takigi demo` builds the default one)", path=bundle)
+                         "(`takigi scene build` writes one)", path=bundle)
     manifest = bundle / "bundle.json"
     if not manifest.is_file():
         raise InputError("bundle.json missing; this is not a scene bundle "

@@ -14,6 +14,7 @@ uniform uint uFireSeed;
 uniform vec3 uFireRadiance;     // mean emitted radiance at the core, linear RGB, W m^-2 sr^-1
 uniform mat4 uFireInvModel;     // world -> object
 uniform float uFirePuffHz;
+uniform float uFireGain;       // display gain on the physical radiance (src/fire.ts: FLAME_GAIN)
 
 #include <common>
 #include <logdepthbuf_pars_fragment>
@@ -62,7 +63,7 @@ void main() {
 		acc += takigiFireColor( T ) * dens * dt;
 	}
 	// acc ~ path length through the flame; a ray through the core has ~1.0 (box units)
-	vec3 L = acc * uFireRadiance * uFireSignal * 1.6;
+	vec3 L = acc * uFireRadiance * uFireSignal * uFireGain;
 #ifdef TAKIGI_ID
 	// ID pass (tests): the flame's visible footprint in pure blue
 	if ( dot( acc, vec3( 0.2126, 0.7152, 0.0722 ) ) < 0.01 ) discard;
