@@ -120,3 +120,51 @@ def test_merge_frames_drops_saturated_and_marks_missing():
     expect_g = srgb_table()[100, 1] * 20000 / 0.01
     assert e[0, 0, 1] == pytest.approx(expect_g, rel=1e-5)
     assert not all_sat
+
+
+def test_exr_float_capture_is_linear_and_exact(tmp_path):
+    from takigi.capture.images import write_exr
+    from takigi.capture.manifest import write_manifest
+    rng = np.random.default_rng(0)
+    r_true = rng.uniform(0.05, 0.4, (6, 5, 3)).astype(np.float32)
+    images = []
+    for d, (t, p) in enumerate([(0, 0), (60, 45)]):
+        cos = np.cos(np.radians(t))
+        white = np.full((6, 5, 3), 0.5 * cos, np.float32)          # white board: radiance ~ cos(theta)
+        write_exr(tmp_path / f"w{d}.exr", white)
+        for k, ex in enumerate([0.5, 1.0]):
+            write_exr(tmp_path / f"i{d}_{k}.exr", (r_true * cos * 0.5 * ex).astype(np.float32))  # R = rho cos
+            images.append({"file": f"i{d}_{k}.exr", "light": {"theta_deg": t, "phi_deg": p}, "exposure_s": ex,
+                           "white": {"file": f"w{d}.exr", "exposure_s": 1.0}})
+    write_manifest(tmp_path, images, {"bit_depth": 32, "response": "linear", "white_level": 1.0}, {})
+    merge_capture(tmp_path, tmp_path / "o.zarr", dtype="float32", quiet=True)
+    obs, var = open_store(tmp_path / "o.zarr").read_tile(0, 6, 0, 5)
+    assert np.allclose(obs[0], r_true, rtol=1e-5)
+    assert np.allclose(obs[1], r_true * np.cos(np.radians(60)), rtol=1e-5)   # R = rho cos(theta_i)
+
+
+def test_simulate_resumes_after_interruption(tmp_path, monkeypatch):
+    import takigi.sim.capture as sc
+    from takigi.capture.protocol import ogm_protocol
+    from takigi.sim import simulate_swatch
+    sw = simulate_swatch("shusu", 8, seed=0)
+    pr = ogm_protocol(45, 120)
+    real = sc._write_png
+    n = {"k": 0}
+
+    def flaky(path, codes):
+        n["k"] += 1
+        if n["k"] == 20:
+            raise KeyboardInterrupt
+        real(path, codes)
+
+    monkeypatch.setattr(sc, "_write_png", flaky)
+    with pytest.raises(KeyboardInterrupt):
+        sc.simulate_capture(tmp_path / "c", swatch=sw, protocol=pr, quiet=True)
+    assert not (tmp_path / "c").exists() and (tmp_path / "c.partial").exists()
+    monkeypatch.setattr(sc, "_write_png", real)
+    out = sc.simulate_capture(tmp_path / "c", swatch=sw, protocol=pr, quiet=True)
+    ref = sc.simulate_capture(tmp_path / "ref", swatch=sw, protocol=pr, quiet=True)
+    for f in sorted((ref / "images").iterdir()):
+        assert (out / "images" / f.name).read_bytes() == f.read_bytes(), f.name
+    assert len(load_manifest(out).stacks) == len(pr)
