@@ -1,13 +1,17 @@
 """Quality of the multi-resolution BTF on the simulated kinran swatch (issue 4, "must show").
 
+Methods: naive parameter averaging (the trilinear-mipmap baseline), K = 1 (LEAN moment
+matching), K = 2 with mass weights (the literal hierarchical EM), K = 2 and K = 3 with
+peak-height weights (takigi.btf's default for K >= 2, docs/btf.md).
+
 Chain: virtual gonioreflectometer (takigi.sim) -> observations -> the real fit
 (takigi.fit.fit, beckmann) -> pyramids -> relative L2 error per level against the footprint
-mean of the fitted level 0 (takigi.btf.quality). Methods: naive parameter averaging (the
-trilinear-mipmap baseline), K = 1 (LEAN moment matching), K = 2 (EM), K = 3.
+mean of the fitted level 0 (takigi.btf.quality).
 
-The observations come from the capture path (simulate a capture folder, HDR merge, store)
-when takigi.capture provides it, else from the simulator's noise-free renderer wrapped by
-takigi.capture.from_arrays; the script prints which. The fitted material is cached under
+The observations come from the capture path (simulate a capture folder of 8-bit exposure
+brackets, HDR merge, observation store; --chain capture, the default when available) or
+from the simulator's noise-free renderer wrapped by takigi.capture.from_arrays (--chain
+arrays); the script prints which. The fitted material is cached under
 out/cache/btf_quality/ (delete it to refit).
 
     python bench/bench_btf_quality.py [--size 128] [--plot PNG] [--fig6 PNG] [--quick]
@@ -38,26 +42,51 @@ def protocol(theta_step: float, phi_step: float, theta_max: float = 87.0):
     return np.array(dirs)
 
 
-def fitted_kinran(size: int, seed: int, theta_step: float, phi_step: float, cache: Path):
+def _capture_chain_available() -> bool:
+    try:
+        import takigi.capture.merge  # noqa: F401
+        import takigi.capture.store  # noqa: F401
+        import takigi.sim.capture  # noqa: F401
+        return True
+    except ImportError:
+        return False
+
+
+def fitted_kinran(size: int, seed: int, theta_step: float, phi_step: float, cache: Path, chain: str):
+    """The fitted level 0 (cached): chain "capture" = simulate a capture folder (images,
+    white references, manifest) -> HDR merge -> observation store -> fit; chain "arrays" =
+    the simulator's noise-free reflectance -> from_arrays -> fit."""
     from takigi.material_io import read_material, write_material_files
-    key = hashlib.sha1(json.dumps([size, seed, theta_step, phi_step, 1]).encode()).hexdigest()[:12]
-    d = cache / f"kinran_{size}_{key}"
-    if (d / "material.exr").exists():
-        m = read_material(d)
-        return m, json.loads((d / "chain.json").read_text())
-    from takigi.capture import from_arrays
+    key = hashlib.sha1(json.dumps([size, seed, theta_step, phi_step, chain, 1]).encode()).hexdigest()[:12]
+    d = cache / f"kinran_{size}_{chain}_{key}"
+    if (d / "material.exr").exists() and (d / "chain.json").exists():
+        return read_material(d), json.loads((d / "chain.json").read_text())
     from takigi.fit import fit
-    from takigi.sim import noise_free, simulate_swatch
     t0 = time.perf_counter()
-    sw = simulate_swatch("kinran", size=size, seed=seed)
-    lights = protocol(theta_step, phi_step)
-    obs = noise_free(sw, lights)
-    path = "sim.noise_free -> capture.from_arrays -> fit.fit(beckmann)"
-    capture = from_arrays(obs, lights)
+    if chain == "capture":
+        from takigi.capture.merge import merge_capture
+        from takigi.capture.protocol import ogm_protocol
+        from takigi.capture.store import open_store
+        from takigi.sim.capture import simulate_capture
+        proto = ogm_protocol(theta_step_deg=theta_step, phi_step_deg=phi_step)
+        folder = simulate_capture(cache / f"capture_{size}_{key}", kind="kinran", size=size, seed=seed,
+                                  protocol=proto, quiet=True)
+        store = merge_capture(folder, cache / f"store_{size}_{key}.zarr", quiet=True)
+        capture = open_store(store)
+        n_lights = len(proto)
+        path = "sim.simulate_capture -> capture.merge_capture -> capture.open_store -> fit.fit(beckmann)"
+    else:
+        from takigi.capture import from_arrays
+        from takigi.sim import noise_free, simulate_swatch
+        sw = simulate_swatch("kinran", size=size, seed=seed)
+        lights = protocol(theta_step, phi_step)
+        capture = from_arrays(noise_free(sw, lights), lights)
+        n_lights = len(lights)
+        path = "sim.noise_free -> capture.from_arrays -> fit.fit(beckmann)"
     t1 = time.perf_counter()
     m = fit(capture, model="beckmann", quiet=True)
     t2 = time.perf_counter()
-    info = {"path": path, "lights": int(len(lights)), "size": size, "seed": seed,
+    info = {"path": path, "lights": int(n_lights), "size": size, "seed": seed,
             "simulate_s": t1 - t0, "fit_s": t2 - t1}
     write_material_files(d, m)
     (d / "chain.json").write_text(json.dumps(info, indent=1))
@@ -74,6 +103,9 @@ def main(argv=None) -> int:
     ap.add_argument("--cache", default=str(ROOT / "out" / "cache" / "btf_quality"))
     ap.add_argument("--plot", default=None, help="write the error plot (PNG) here")
     ap.add_argument("--fig6", default=None, help="write the figure-6 plot (PNG, level 3) here")
+    ap.add_argument("--chain", choices=("capture", "arrays"), default=None,
+                    help="how level 0's observations are made (default: capture if takigi.capture has the "
+                         "merge and takigi.sim the capture writer, else arrays)")
     ap.add_argument("--quick", action="store_true", help="small run for a smoke test (size 32, 128 eval lights)")
     args = ap.parse_args(argv)
     if args.quick:
@@ -81,13 +113,16 @@ def main(argv=None) -> int:
     from takigi.btf import build_pyramid, naive_pyramid
     from takigi.btf.quality import (coarse_mask, format_table, median_errors, plausible_texels, pooled_errors,
                                     texel_sums)
-    mat, info = fitted_kinran(args.size, args.seed, args.lights_theta_step, args.lights_phi_step, Path(args.cache))
+    chain = args.chain or ("capture" if _capture_chain_available() else "arrays")
+    mat, info = fitted_kinran(args.size, args.seed, args.lights_theta_step, args.lights_phi_step, Path(args.cache),
+                              chain)
     print(f"level 0: simulated kinran {args.size}x{args.size}, {info['lights']} lights, via {info['path']}")
     print(f"         (simulate {info['simulate_s']:.1f} s, fit {info['fit_s']:.1f} s; cached in {args.cache})")
     t = time.perf_counter()
-    methods = {"naive": naive_pyramid(mat)}
-    for K in (1, 2, 3):
-        methods[f"K={K}"] = build_pyramid(mat, lobes=K)
+    methods = {"naive": naive_pyramid(mat), "K=1 LEAN": build_pyramid(mat, lobes=1, weighting="mass"),
+               "K=2 mass": build_pyramid(mat, lobes=2, weighting="mass"),
+               "K=2": build_pyramid(mat, lobes=2, weighting="peak"),
+               "K=3": build_pyramid(mat, lobes=3, weighting="peak")}
     tb = time.perf_counter() - t
     levels = [lv for lv in (1, 2, 3, 4) if lv < len(methods["K=2"].levels)]
     t = time.perf_counter()
@@ -112,14 +147,19 @@ def main(argv=None) -> int:
     print()
     print("median over all coarse texels of each texel's relative L2 error")
     print(format_table(med, baseline="naive"))
+    print()
+    print("methods: naive = box-filtered parameter maps (trilinear mipmap); K=1 LEAN = moment matching;")
+    print("K=2 mass = hierarchical EM with mass weights (literal); K=2, K=3 = EM with peak-height weights (default)")
     ok = True
-    for lv in (2, 3):
-        if lv in err["K=2"]:
-            a = err["K=2"][lv] <= 0.5 * err["naive"][lv]
-            b = err["K=2"][lv] < err["K=1"][lv]
-            print(f"level {lv}: K=2 <= 0.5 x naive: {'yes' if a else 'NO'} "
-                  f"({err['K=2'][lv] / err['naive'][lv]:.3f}); K=2 < K=1: {'yes' if b else 'NO'}")
-            ok &= a and b
+    for name in ("K=2", "K=2 mass"):
+        for lv in (2, 3):
+            if lv in err[name]:
+                a = err[name][lv] <= 0.5 * err["naive"][lv]
+                b = err[name][lv] < err["K=1 LEAN"][lv]
+                print(f"{name:8s} level {lv}: <= 0.5 x naive: {'yes' if a else 'NO'} "
+                      f"({err[name][lv] / err['naive'][lv]:.3f}); < K=1 LEAN: {'yes' if b else 'NO'}")
+                if name == "K=2":
+                    ok &= a and b
     if args.plot:
         from takigi.plots.btf import plot_errors
         plot_errors(err, args.plot, median=med, title="kinran (simulated, fitted)")

@@ -58,10 +58,11 @@ def test_k1_equals_moment_matching_of_the_footprint(random_mat):
 
 
 @pytest.mark.parametrize("K", [2, 3, 4])
-def test_slot_weights_and_mass_are_conserved(random_mat, K):
+@pytest.mark.parametrize("weighting", ["mass", "peak"])
+def test_slot_weights_and_mass_are_conserved(random_mat, K, weighting):
     mat = random_mat(16, 16)
     model = get_model(mat.model)
-    btf = build_pyramid(mat, lobes=K)
+    btf = build_pyramid(mat, lobes=K, weighting=weighting)
     total0 = slope_form(model, btf.levels[0])[2].sum(axis=(2,)).mean(axis=(0, 1))
     for level in range(1, len(btf.levels)):
         lv = btf.levels[level]
@@ -103,13 +104,13 @@ def test_odd_sizes_wrap_at_the_borders(random_mat):
 @pytest.mark.parametrize("name", ["paper", "beckmann"])
 def test_two_lobes_beat_lean_and_naive_on_two_way_strips(strips, name):
     mat = strips(16, 16, model=name, jitter=0.02)
-    methods = {"naive": naive_pyramid(mat)}
-    for K in (1, 2):
-        methods[f"K={K}"] = build_pyramid(mat, lobes=K)
+    methods = {"naive": naive_pyramid(mat), "K=1": build_pyramid(mat, lobes=1),
+               "K=2": build_pyramid(mat, lobes=2), "K=2 mass": build_pyramid(mat, lobes=2, weighting="mass")}
     err = relative_errors(methods["K=2"], methods, [2, 3], n_lights=96, views_deg=((0, 0), (30, 90)))
     for lv in (2, 3):
-        assert err["K=2"][lv] <= 0.5 * err["naive"][lv]
-        assert err["K=2"][lv] < err["K=1"][lv]
+        for k2 in ("K=2", "K=2 mass"):
+            assert err[k2][lv] <= 0.5 * err["naive"][lv]
+            assert err[k2][lv] < err["K=1"][lv]
 
 
 def test_bad_inputs_name_the_parameter(random_mat):
@@ -125,3 +126,32 @@ def test_bad_inputs_name_the_parameter(random_mat):
         build_pyramid(mat)
     with pytest.raises(InputError, match="level"):
         evaluate_level(build_pyramid(random_mat(4, 4)), 7, [[0, 0, 1.0]])
+
+
+def test_peak_weighting_keeps_a_glint_sharp_and_conserves_mass(random_mat):
+    """A sharp bright lobe beside three broad ones: mass-weighted moments (LEAN-like) smear
+    it, peak-height weights keep its width; both keep the total mass."""
+    mat = random_mat(2, 2)
+    mat.normal[:] = [0.0, 0.0, 1.0]
+    mat.psi[:] = 0.0
+    mat.sigma_x[:] = mat.sigma_y[:] = 0.5
+    mat.sigma_x[0, 0] = mat.sigma_y[0, 0] = 0.03
+    mat.rho_s[:] = 0.5
+    model = get_model(mat.model)
+    out = {}
+    for w in ("mass", "peak"):
+        btf = build_pyramid(mat, lobes=1, weighting=w)
+        out[w] = btf.levels[1]
+        m1 = slope_form(model, btf.levels[1])[2].sum(2)
+        np.testing.assert_allclose(m1[0, 0], slope_form(model, btf.levels[0])[2].sum(2).mean((0, 1)), rtol=1e-5)
+        assert btf.source["weighting"] == w
+    assert out["mass"].sigma[0, 0, 0, 0] > 0.4
+    assert out["peak"].sigma[0, 0, 0, 0] < 0.1
+    with pytest.raises(InputError, match="weighting"):
+        build_pyramid(mat, weighting="energy")
+
+
+def test_default_weighting_is_lean_for_one_lobe_and_peak_for_more(random_mat):
+    mat = random_mat(4, 4)
+    assert build_pyramid(mat, lobes=1).source["weighting"] == "mass"
+    assert build_pyramid(mat, lobes=2).source["weighting"] == "peak"

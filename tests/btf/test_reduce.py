@@ -50,7 +50,7 @@ def test_k1_is_moment_matching():
     np.testing.assert_allclose(om[0], m, atol=1e-13)
     np.testing.assert_allclose(oc[0], S, atol=1e-13)
     np.testing.assert_allclose(oms[0], mass.sum(0), atol=1e-13)
-    assert ow[0] == pytest.approx(W)
+    assert ow[0] == pytest.approx(mass.sum(0) @ [0.2126, 0.7152, 0.0722])
 
 
 def test_two_separated_clusters_are_recovered():

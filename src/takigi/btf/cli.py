@@ -18,6 +18,9 @@ def register(sub) -> None:
     b.add_argument("-o", "--out", required=True, metavar="BTF", help="output zarr store, e.g. kinran.btf.zarr")
     b.add_argument("--lobes", type=int, default=2, metavar="K", help="lobe slots per texel, 1..4 (default 2; 1 = LEAN)")
     b.add_argument("--iterations", type=int, default=20, help="EM iteration cap per texel (default 20)")
+    b.add_argument("--weighting", choices=("mass", "peak"), default=None,
+                   help="lobe weights of the EM: mass (literal hierarchical EM; K=1 = LEAN) or peak height "
+                        "(keeps glints sharp); default mass for K=1, peak for K>=2")
     b.add_argument("--max-mass", type=float, default=None, metavar="M",
                    help="clamp level-0 lobes whose slope-space mass exceeds M perfect mirrors (e.g. 2; "
                         "for fits that left non-physical lobes); default: no clamp")
@@ -50,7 +53,8 @@ def _build(args) -> int:
     mat = read_material(args.material)
     mat.metadata["path"] = str(args.material)
     timings: dict = {}
-    btf = build_pyramid(mat, lobes=args.lobes, iterations=args.iterations, timings=timings, max_mass=args.max_mass)
+    btf = build_pyramid(mat, lobes=args.lobes, iterations=args.iterations, timings=timings, max_mass=args.max_mass,
+                        weighting=args.weighting)
     if btf.source.get("clamped_texels"):
         print(f"clamped {btf.source['clamped_texels']} level-0 lobes to mass {args.max_mass}")
     write_btf(btf, args.out)

@@ -218,16 +218,24 @@ def clamp_lobe_mass(material: Material, max_mass: float) -> tuple[Material, int]
 
 def build_pyramid(material: Material, lobes: int = 2, iterations: int = 20,
                   model_options: dict | None = None, levels: int | None = None,
-                  timings: dict | None = None, max_mass: float | None = None) -> BTF:
+                  timings: dict | None = None, max_mass: float | None = None,
+                  weighting: str | None = None) -> BTF:
     """All levels of the multi-resolution BTF of a fitted material.
 
     lobes: K, slots per texel (1..4; 1 = LEAN moment matching). iterations: EM iteration
     cap per texel. levels: stop after this many levels (default: down to 1 x 1).
     timings: if a dict, filled with seconds per stage. max_mass: if given, first clamp
     level-0 lobes to this slope-space mass (`clamp_lobe_mass`); the count is recorded in
-    the BTF's source as `clamped_texels`."""
+    the BTF's source as `clamped_texels`. weighting: "mass" (moments, Runnalls cost and EM
+    objective weighted by lobe mass: the literal hierarchical EM, and K = 1 is exactly LEAN)
+    or "peak" (weighted by peak height mass / sqrt(det Sigma), masses still summed: keeps
+    sharp glints sharp, takigi.btf.reduce); default "mass" for K = 1, "peak" for K >= 2."""
     if not isinstance(lobes, (int, np.integer)) or not 1 <= lobes <= MAX_LOBES:
         raise InputError(f"must be an integer in 1..{MAX_LOBES}, got {lobes!r}", entry="lobes")
+    if weighting is None:
+        weighting = "mass" if lobes == 1 else "peak"
+    if weighting not in ("mass", "peak"):
+        raise InputError(f"must be 'mass' or 'peak', got {weighting!r}", entry="weighting")
     model = _check_material(material)
     clamped = 0
     if max_mass is not None:
@@ -253,7 +261,7 @@ def build_pyramid(material: Material, lobes: int = 2, iterations: int = 20,
         oms = np.zeros((h2, w2, lobes, 3))
         ow = np.zeros((h2, w2, lobes))
         reduce_level(np.ascontiguousarray(mean), np.ascontiguousarray(cov), np.ascontiguousarray(mass),
-                     lobes, iterations, om, oc, oms, ow)
+                     lobes, iterations, om, oc, oms, ow, weighting == "peak")
         rho_d, nh, t = reduce_diffuse(rho_d, nh, t)
         b = time.perf_counter()
         out.append(_level_from_slope(model, rho_d, nh, t, om, oc, oms, ow))
@@ -267,7 +275,7 @@ def build_pyramid(material: Material, lobes: int = 2, iterations: int = 20,
     opts = dict(model.DEFAULT_OPTIONS)
     opts.update(model_options or material.metadata.get("options", {}) or {})
     src = {"material": str(material.metadata.get("path", "")), "lobes": lobes, "iterations": iterations,
-           "max_mass": max_mass, "clamped_texels": clamped, "takigi": __version__}
+           "max_mass": max_mass, "clamped_texels": clamped, "weighting": weighting, "takigi": __version__}
     return BTF(levels=out, model=material.model, model_options=opts, wrap=True, source=src)
 
 

@@ -30,6 +30,15 @@ LEAN mapping's first and second slope moments (Olano and Baker, "LEAN mapping", 
 weighted by lobe mass. Moment matching is associative, so K = 1 at level l equals the
 moment match of every level-0 lobe under the texel's footprint.
 
+Weights. The RGB mass of every output is the sum of its inputs' masses (energy is
+conserved). The weights of the moments, of the Runnalls cost and of the EM objective are
+either the inputs' mass luminance (`peak=False`: the literal hierarchical EM; K = 1 is then
+exactly LEAN) or their *peak height* mass / sqrt(det Sigma) (`peak=True`, the default of
+takigi.btf.build_pyramid for K >= 2). Reflectance error is dominated by the brightest,
+sharpest lobes (a lobe's L2 energy per unit mass is proportional to 1/sqrt(det Sigma));
+mass-weighted moments smear a sharp gold glint over the broad silk lobes beside it, peak-
+weighted moments keep its shape and only add the others' mass (docs/btf.md measures both).
+
 APPROXIMATION: the shape of a merged lobe is fitted to the luminance-weighted mixture, so
 lobes of different colour share one shape; each output keeps the summed RGB mass.
 
@@ -214,7 +223,10 @@ def _reduce_texel(n, iw, im, ic, ims, K, iterations, om, oc, oms, ow,
                 oc[j, 0] = c0 / w
                 oc[j, 1] = c1 / w
                 oc[j, 2] = c2 / w
-    # sort slots by weight, largest first (insertion sort, K <= 4)
+    # output weight = luminance of the output's mass; sort slots by it (insertion sort, K <= 4)
+    for j in range(K):
+        if ow[j] > 0.0:
+            ow[j] = L_R * oms[j, 0] + L_G * oms[j, 1] + L_B * oms[j, 2]
     for a in range(1, K):
         b = a
         while b > 0 and ow[b] > ow[b - 1]:
@@ -228,13 +240,15 @@ def _reduce_texel(n, iw, im, ic, ims, K, iterations, om, oc, oms, ow,
 
 
 @njit(cache=True, parallel=True)
-def reduce_level(mean, cov, mass, K, iterations, out_mean, out_cov, out_mass, out_weight):
+def reduce_level(mean, cov, mass, K, iterations, out_mean, out_cov, out_mass, out_weight, peak=False):
     """One pyramid step: texel (y, x) of the output gathers the lobes of its children
     (2y + dy) mod H, (2x + dx) mod W (wrap-around: the swatch tiles), dy, dx in {0, 1},
     each with a quarter of its mass (reflectance averages over area).
 
     mean (H, W, Kin, 2), cov (H, W, Kin, 3) packed (xx, xy, yy), mass (H, W, Kin, 3);
-    outputs (H2, W2, K, ...) and out_weight (H2, W2, K) luminance weights."""
+    outputs (H2, W2, K, ...) and out_weight (H2, W2, K) luminance of each output's mass.
+    peak: weight each input by its peak height (mass / sqrt(det Sigma)) instead of its mass
+    (module docstring, "Weights")."""
     H, W, Kin = mean.shape[0], mean.shape[1], mean.shape[2]
     H2, W2 = out_mean.shape[0], out_mean.shape[1]
     nmax = 4 * Kin
@@ -261,6 +275,8 @@ def reduce_level(mean, cov, mass, K, iterations, out_mean, out_cov, out_mass, ou
                         # each child covers a quarter of the parent's area: its mass counts 1/4
                         w = 0.25 * (L_R * mass[y, x, k, 0] + L_G * mass[y, x, k, 1] + L_B * mass[y, x, k, 2])
                         if w > 0.0:
+                            if peak:   # weight by the lobe's peak height, mass / sqrt(det Sigma)
+                                w = w / np.sqrt(cov[y, x, k, 0] * cov[y, x, k, 2] - cov[y, x, k, 1] ** 2)
                             iw[n] = w
                             im[n, 0] = mean[y, x, k, 0]
                             im[n, 1] = mean[y, x, k, 1]
@@ -276,8 +292,9 @@ def reduce_level(mean, cov, mass, K, iterations, out_mean, out_cov, out_mass, ou
 def reduce_mixture_reference(weights, means, covs, masses, K, iterations=20):
     """Plain-numpy reference of `_reduce_texel` for one texel.
 
-    weights (n,), means (n, 2), covs (n, 2, 2), masses (n, 3). Returns (w (K,), mean (K, 2),
-    cov (K, 2, 2), mass (K, 3)) sorted by weight, empty slots with weight 0.
+    weights (n,) (the clustering / moment weights: mass luminance, or peak height), means
+    (n, 2), covs (n, 2, 2), masses (n, 3). Returns (w (K,) = luminance of each output's
+    mass, mean (K, 2), cov (K, 2, 2), mass (K, 3)) sorted by w, empty slots with w = 0.
     """
     w = [float(x) for x in weights]
     comps = [(w[i], np.array(means[i], float), np.array(covs[i], float), np.array(masses[i], float), [i])
@@ -331,6 +348,8 @@ def reduce_mixture_reference(weights, means, covs, masses, K, iterations=20):
                 Wj, mu, S = merge(group)
                 nxt.append((Wj, mu, S, sum(g[3] for g in group)))
             out = nxt
+    lum = np.array([L_R, L_G, L_B])
+    out = [(float(o[3] @ lum) if o[0] > 0 else 0.0, o[1], o[2], o[3]) for o in out]
     order = sorted(range(len(out)), key=lambda j: -out[j][0])
     rw = np.zeros(K)
     rm = np.zeros((K, 2))

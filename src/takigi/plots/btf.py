@@ -106,18 +106,21 @@ def plot_slope_distribution(btf, level: int, texel: tuple[int, int] | None, path
     w0 = (mass0[sub][..., 0, :].reshape(-1, 3) @ np.array([0.2126, 0.7152, 0.0722])) / (f * f)
     mean, cov, mass = slope_form(model, btf.levels[level])
     wl = mass[y, x] @ np.array([0.2126, 0.7152, 0.0722])
-    lo = (m0 - 2.5 * np.sqrt(c0[:, [0, 2]])).min(0)
-    hi = (m0 + 2.5 * np.sqrt(c0[:, [0, 2]])).max(0)
+    # view: the lobes' 2.5-sigma boxes, at most slopes +-1.5 (tilts beyond ~56 degrees cut)
+    lo = np.maximum((m0 - 2.5 * np.sqrt(c0[:, [0, 2]])).min(0), -1.5)
+    hi = np.minimum((m0 + 2.5 * np.sqrt(c0[:, [0, 2]])).max(0), 1.5)
     gx, gy = np.meshgrid(np.linspace(lo[0], hi[0], 300), np.linspace(lo[1], hi[1], 300))
     plt = _plt()
     fig, axes = plt.subplots(1, 2, figsize=(11, 5), constrained_layout=True)
     dens = _density(gx, gy, m0, c0, w0)
     fit = _density(gx, gy, mean[y, x], cov[y, x], wl)
-    vmax = max(dens.max(), fit.max())
+    from matplotlib.colors import PowerNorm
+    # square-root colour scale up to the 99.5th percentile: a glint does not blacken the rest
+    vmax = max(np.percentile(dens, 99.5), np.percentile(fit, 99.5), 1e-12)
     for ax, img, title in ((axes[0], dens, f"level-0 lobes under the texel ({f * f} texels)"),
                            (axes[1], fit, f"level {level}: {btf.lobes} EM lobes")):
-        ax.imshow(img, origin="lower", extent=(lo[0], hi[0], lo[1], hi[1]), cmap="magma", vmin=0, vmax=vmax,
-                  aspect="equal")
+        ax.imshow(np.clip(img, 0, vmax), origin="lower", extent=(lo[0], hi[0], lo[1], hi[1]), cmap="magma",
+                  norm=PowerNorm(0.5, vmin=0, vmax=vmax), aspect="equal")
         ax.set_xlabel("slope s_x = h_x / h_z")
         ax.set_ylabel("slope s_y = h_y / h_z")
         ax.set_title(title)
