@@ -3,7 +3,8 @@
     python bench/bench_merge_memory.py                  # 512 x 512 texels, 2,160 lights x 6 exposures
     python bench/bench_merge_memory.py --size 128 --theta-step-deg 9 --phi-step-deg 15   # quick
 
-Simulates a shusu capture (8-bit, one sub-facet per texel to keep the simulation short),
+Simulates a shusu capture (8-bit, one sub-facet per texel and uncompressed PNGs to keep the
+simulation short; ~12 GB on disk at the full size),
 then runs `takigi capture merge` in a fresh subprocess and reads its peak resident set
 size (getrusage RUSAGE_CHILDREN). Baselines measured in the same run:
 - memory: what a non-streaming merge would hold, the whole merged capture in float32
@@ -46,7 +47,7 @@ def main(argv=None):
         t0 = time.perf_counter()
         if not (cap / "manifest.json").exists():
             sw = simulate_swatch("shusu", args.size, seed=0, subsamples=1)
-            simulate_capture(cap, swatch=sw, protocol=pr, response="srgb", quiet=True)
+            simulate_capture(cap, swatch=sw, protocol=pr, response="srgb", quiet=True, png_level=0)
         t_sim = time.perf_counter() - t0
         m = load_manifest(cap)
         files = [f.file for s in m.stacks for f in s.frames] + [s.white.file for s in m.stacks]

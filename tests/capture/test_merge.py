@@ -152,11 +152,11 @@ def test_simulate_resumes_after_interruption(tmp_path, monkeypatch):
     real = sc._write_png
     n = {"k": 0}
 
-    def flaky(path, codes):
+    def flaky(path, codes, level=1):
         n["k"] += 1
         if n["k"] == 20:
             raise KeyboardInterrupt
-        real(path, codes)
+        real(path, codes, level)
 
     monkeypatch.setattr(sc, "_write_png", flaky)
     with pytest.raises(KeyboardInterrupt):
@@ -168,3 +168,32 @@ def test_simulate_resumes_after_interruption(tmp_path, monkeypatch):
     for f in sorted((ref / "images").iterdir()):
         assert (out / "images" / f.name).read_bytes() == f.read_bytes(), f.name
     assert len(load_manifest(out).stacks) == len(pr)
+
+
+def test_ogm_import_with_white_and_dark_frames(tmp_path):
+    from takigi.capture.images import write_png16
+    from takigi.capture.ogm import import_ogm
+    (tmp_path / "images").mkdir()
+    (tmp_path / "white").mkdir()
+    (tmp_path / "dark").mkdir()
+    exps = [0.01, 0.1]
+    rng = np.random.default_rng(0)
+    rho = rng.uniform(0.1, 0.5, (4, 6, 3))
+    dark = np.full((4, 6, 3), 300, np.uint16)
+    for k in range(2):
+        write_png16(tmp_path / "dark" / f"x{k}.png", dark)
+    for t, p in [(0, 0), (30, 0), (30, 90)]:
+        cos = np.cos(np.radians(t))
+        wsig = 0.99 * cos * 3e6 * exps[1]               # white board at exposure index 1 (codes)
+        write_png16(tmp_path / "white" / f"t{t:02d}_p{p:03d}_x1.png", np.round(300 + np.full((4, 6, 3), wsig / 50)).astype(np.uint16))
+        for k, ex in enumerate(exps):
+            sig = rho * cos * 3e6 * ex / 50
+            write_png16(tmp_path / "images" / f"t{t:02d}_p{p:03d}_x{k}.png", np.round(300 + sig).astype(np.uint16))
+    import_ogm(tmp_path, exposures_s=exps, camera={"bit_depth": 16, "response": "linear", "full_well_e": 65535 * 50},
+               white_reference={"reflectance": 0.99})
+    m = load_manifest(tmp_path)
+    assert len(m.stacks) == 3 and all(s.white is not None and s.frames[0].dark is not None for s in m.stacks)
+    merge_capture(tmp_path, tmp_path / "o.zarr", dtype="float32", quiet=True)
+    obs, var = open_store(tmp_path / "o.zarr").read_tile(0, 4, 0, 6)
+    cos = np.cos(np.radians([0, 30, 30]))[:, None, None, None]
+    assert np.allclose(obs, rho[None] * cos, rtol=3e-3)          # dark frames subtracted

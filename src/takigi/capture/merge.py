@@ -39,7 +39,7 @@ import numpy as np
 from scipy.ndimage import gaussian_filter
 
 from takigi.capture.images import read_image
-from takigi.capture.manifest import Manifest, Stack, load_manifest
+from takigi.capture.manifest import Frame, Manifest, Stack, load_manifest
 from takigi.capture.response import recover_debevec, sample_pixels, srgb_table
 from takigi.capture.store import StoreWriter
 from takigi.errors import InputError
@@ -76,9 +76,10 @@ class Sensor:
 
     @property
     def step_table(self) -> np.ndarray:
-        t = self.table
-        s = np.gradient(t, axis=0)
-        return np.maximum(s, 1e-6)
+        """Linear size of one code step at each code (for the quantisation noise)."""
+        if getattr(self, "_steps", None) is None:
+            self._steps = np.maximum(np.gradient(self.table, axis=0), 1e-6)
+        return self._steps
 
 
 def _lut(table: np.ndarray, zi: np.ndarray) -> np.ndarray:
@@ -222,7 +223,7 @@ def merge_frames(codes: list[np.ndarray], exposures: list[float], sensor: Sensor
 def merge_stack(m: Manifest, st: Stack, sensor: Sensor, shape):
     """Reflectance factors (H, W, 3) and variance of one stack (module docstring)."""
     codes = [_read_checked(fr, shape, m.camera) for fr in st.frames]
-    darks = [(_read_checked(Frame_(fr.dark, fr.entry + ".dark"), codes[0].shape, m.camera)
+    darks = [(_read_checked(Frame(fr.dark, fr.exposure_s, fr.entry + ".dark"), codes[0].shape, m.camera)
               if fr.dark is not None else None) for fr in st.frames]
     e, var, _, all_sat = merge_frames(codes, [fr.exposure_s for fr in st.frames], sensor,
                                       darks if any(d is not None for d in darks) else None)
@@ -232,7 +233,7 @@ def merge_stack(m: Manifest, st: Stack, sensor: Sensor, shape):
                          path=m.path, entry=st.frames[0].entry)
     if st.white is not None:
         wc = _read_checked(st.white, codes[0].shape, m.camera)
-        wd = (_read_checked(Frame_(st.white.dark, st.white.entry + ".dark"), wc.shape, m.camera)
+        wd = (_read_checked(Frame(st.white.dark, st.white.exposure_s, st.white.entry + ".dark"), wc.shape, m.camera)
               if st.white.dark is not None else None)
         ew, varw, _, wsat = merge_frames([wc], [st.white.exposure_s], sensor, [wd] if wd is not None else None)
         if wsat:
@@ -256,12 +257,6 @@ def merge_stack(m: Manifest, st: Stack, sensor: Sensor, shape):
         k = np.float32(1.0 / float(m.camera["white_rate_e_per_s"]))
         r, vr = e * k, var * k * k
     return r.astype(np.float32), vr.astype(np.float32)
-
-
-@dataclass
-class Frame_:
-    file: Path
-    entry: str
 
 
 def merge_capture(manifest, out, dtype: str = "float16", tile: int = 64, light_chunk: int | None = None,

@@ -29,6 +29,16 @@ import numpy as np
 from takigi.capture.response import linear_to_srgb
 
 
+_LUT_SIZE = 2 ** 20
+_LUT: list = []
+
+
+def _srgb_lut() -> np.ndarray:
+    if not _LUT:
+        _LUT.append(np.round(linear_to_srgb(np.arange(_LUT_SIZE) / (_LUT_SIZE - 1)) * 255.0).astype(np.uint8))
+    return _LUT[0]
+
+
 @dataclass
 class Camera:
     bit_depth: int = 8                 # 8: sRGB-like 8-bit; 12 or 14: linear RAW-like
@@ -75,6 +85,9 @@ class Camera:
         e = e + noise * np.sqrt(np.maximum(e, 0) + np.float32(self.read_noise_e ** 2))
         e = np.clip(e, 0, self.full_well_e)
         if self.bit_depth == 8:
-            return np.round(linear_to_srgb(e / self.full_well_e) * 255.0).astype(np.uint8)
+            # sRGB encoding through a 2^20-entry table of the linear fraction (approximation:
+            # the linear value is rounded to 1e-6 of the well first, far below the noise)
+            idx = (e * np.float32((_LUT_SIZE - 1) / self.full_well_e) + np.float32(0.5)).astype(np.int32)
+            return _srgb_lut()[idx]
         dn = self.black_level + e / self.gain_e_per_dn
         return np.clip(np.round(dn), 0, self.white_level).astype(np.uint16)

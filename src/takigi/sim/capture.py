@@ -33,26 +33,28 @@ def image_name(theta_deg: float, phi_deg: float, index: int, ext: str = ".png") 
     return f"t{int(round(theta_deg)):02d}_p{int(round(phi_deg)):03d}_x{index}{ext}"
 
 
-def _write_png(path: Path, codes: np.ndarray) -> None:
+def _write_png(path: Path, codes: np.ndarray, level: int = 1) -> None:
     from PIL import Image
 
     from takigi.capture.images import write_png16
 
     with atomic_file(path) as tmp:
         if codes.dtype == np.uint8:
-            Image.fromarray(codes).save(tmp, format="PNG", compress_level=1)
+            Image.fromarray(codes).save(tmp, format="PNG", compress_level=level)
         else:
-            write_png16(tmp, codes)
+            write_png16(tmp, codes, level=level)
 
 
 def simulate_capture(out: str | os.PathLike, kind: str = "kinran", size: int = 128, seed: int = 0,
                      protocol: Protocol | None = None, camera: Camera | None = None, subsamples: int = 3,
                      response: str = "recover", white_reflectance: float = 0.99,
-                     white_smoothing_px: float = 3.0, quiet: bool = False, swatch=None) -> Path:
+                     white_smoothing_px: float = 3.0, quiet: bool = False, swatch=None,
+                     png_level: int = 1) -> Path:
     """Simulate a capture of a procedural swatch into folder `out` (module docstring).
 
     response: what the manifest says of the 8-bit response ("recover": unknown to the
-    merge, which recovers it; "srgb": known). Returns the committed folder."""
+    merge, which recovers it; "srgb": known). png_level: zlib level of the PNGs (0: stored,
+    fastest, largest). Returns the committed folder."""
     from takigi.capture.ogm import import_ogm
     from takigi.sim.render import iter_noise_free
     from takigi.sim.swatch import simulate_swatch
@@ -101,9 +103,10 @@ def simulate_capture(out: str | os.PathLike, kind: str = "kinran", size: int = 1
                 peak = float(wrate.max())
                 ok = np.flatnonzero(peak * exposures <= 0.75 * camera.full_well_e)
                 jw = int(ok[-1]) if ok.size else 0
-                _write_png(part / "white" / image_name(t, p, jw, ext), camera.expose(wrate, exposures[jw], rng))
+                _write_png(part / "white" / image_name(t, p, jw, ext), camera.expose(wrate, exposures[jw], rng),
+                           png_level)
                 for j, ex in enumerate(exposures):
-                    _write_png(part / "images" / image_name(t, p, j, ext), camera.expose(rate, ex, rng))
+                    _write_png(part / "images" / image_name(t, p, j, ext), camera.expose(rate, ex, rng), png_level)
                 advance()
     import_ogm(part, exposures_s=protocol.exposures_s, camera=camera.manifest_camera(response),
                sample={"name": f"simulated {sw.kind}", "width_m": sw.size_m[0], "height_m": sw.size_m[1],
