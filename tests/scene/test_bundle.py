@@ -213,3 +213,21 @@ def test_every_part_replaceable_by_the_users_own(bundle, tmp_path):
     # the bonfires follow the stage width (takigi.lighting.fire.default_bonfires(5.4))
     xs = sorted(abs(f["flame_center_m"][0]) for f in doc["bonfires"]["fires"])
     assert xs[-1] == pytest.approx(2.7 + 1.0, abs=1e-6)
+
+
+def test_material_set_missing_a_slot_material(bundle, tmp_path):
+    from takigi.btf.materialset import read_material_set, write_material_set
+
+    mats = tmp_path / "mats"
+    shutil.copytree(bundle / "materials", mats)
+    only = [e for e in read_material_set(mats / "materials.json") if e.name == "kinran"]
+    write_material_set(only, mats / "materials.json")
+    with pytest.raises(InputError, match="no material 'kikko'.*fabric slot 'kikko'"):
+        from takigi.scene.bundle import BundleOptions, build_bundle
+
+        build_bundle(tmp_path / "b", BundleOptions(btf=str(mats)))
+
+
+def test_stage_width_out_of_range_names_the_option(tmp_path, capsys):
+    assert main(["scene", "build", "-o", str(tmp_path / "b"), "--stage-width", "50"]) == 2
+    assert "--stage-width" in capsys.readouterr().err

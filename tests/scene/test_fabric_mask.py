@@ -18,7 +18,12 @@ def test_default_mask_has_every_slot_and_satin_under_kimono():
     assert index[j, i] == 3
     # linked hexagons: gold outline (kinran) is a connected lattice crossing the garment panels
     body = index[:, : int(0.6 / fm.LAYOUT_M[0] * 1280)]
-    assert 0.05 < np.mean(body == 0) < 0.5 and np.mean(body == 2) > 0.02
+    frac = [np.mean(body == k) for k in range(4)]
+    assert frac[0] > 0.2 and frac[1] > 0.2 and frac[2] > 0.03 and frac[3] == 0
+    # kinran lines link the hexagons inside a kikko band: each kikko cell is enclosed by gold
+    from scipy import ndimage
+    labels, n = ndimage.label(body == 1)
+    assert n > 50
     # the pattern areas carry several colours (their colour is the diffuse colour)
     pat = colour[index == 2]
     assert len(np.unique(pat, axis=0)) >= 3

@@ -6,8 +6,9 @@ material set. The pattern-colour image gives the diffuse colour of the pattern a
 (the paper uses the pattern areas' colour as the diffuse object colour).
 
 Default design (procedural, in metres of fabric so it is continuous on every panel):
-linked hexagons (kikko) -- gold (kinran) outlines around tortoise-shell (kikko) cells,
-with six-petalled roundels (pattern areas, coloured) in every third cell -- on the outer
+linked hexagons -- gold (kinran) outlines around tortoise-shell (kikko) cells, with
+six-petalled roundels (pattern areas, coloured) in every third cell, and every other
+0.36 m band (along the warp) on a gold kinran ground instead of kikko -- on the outer
 garment, and plain satin (shusu) on the under-kimono.
 
 Your own mask: an RGB PNG whose every pixel is one of the SLOTS' `mask_color`, with the
@@ -36,6 +37,7 @@ DEFAULT_SIZE = (1280, 960)          # (width, height): 2.5 mm per texel over LAY
 MIN_SIZE = (320, 240)
 HEX_RADIUS_M = 0.045                # kikko cell circumradius (assumption: ~9 cm across)
 LINE_M = 0.004                      # gold outline half-width
+BAND_M = 0.36                       # height of the alternating kikko / kinran-ground bands (assumption)
 
 # sRGB colours of the pattern-colour image per slot (pattern areas: per roundel, PALETTE)
 SLOT_DISPLAY = {0: (212, 172, 60), 1: (40, 96, 72), 2: (200, 40, 50), 3: (232, 226, 210)}
@@ -79,6 +81,10 @@ def default_mask(size: tuple[int, int] = DEFAULT_SIZE) -> tuple[np.ndarray, np.n
     apothem = R * np.sqrt(3) / 2
     index = np.full((H, W), 1, dtype=np.uint8)            # kikko cell
     index[d_hex > apothem - LINE_M] = 0                    # kinran outline (linked hexagons)
+    # dan-gawari: alternate warp-wise bands where the cells are gold ground (kinran) instead
+    # of tortoise-shell, as karaori alternate their grounds (band height BAND_M)
+    gold_band = (np.floor(Y / BAND_M) % 2) == 1
+    index[gold_band & (index == 1)] = 0
     rho = np.hypot(dx, dy)
     theta = np.arctan2(dy, dx)
     has_roundel = ((cq - cr) % 3) == 0

@@ -1,19 +1,17 @@
 """The bundle's default BTF material set, made by the project's own pipeline (issue 6).
 
-Never hand-set: each weave (kinran, kikko, shusu, cotton) is simulated on the virtual
-gonioreflectometer (takigi.sim), observed under a reduced OGM protocol, fitted per texel
+Never hand-set: each weave (kinran, kikko, shusu, cotton) is captured on the virtual
+gonioreflectometer (takigi.sim.capture.simulate_capture: 8-bit images of 6 exposures per
+light direction under the paper's OGM protocol, with white references, as a real capture
+folder), HDR-merged into an observation store (takigi.capture.merge), fitted per texel
 (takigi.fit, beckmann), turned into a multi-resolution BTF with K = 2 lobes (takigi.btf,
 hierarchical EM) and exported web-ready (float16 textures + btf.json), then listed in a
 material set with its tiling scale (takigi.btf.materialset).
 
-Observations: the simulator's noise-free renderer wrapped by takigi.capture.from_arrays
-(the capture engineer's HDR-merge path, simulate -> capture folder -> merge, is used
-instead once takigi.capture exposes `simulate_capture`/`merge`; provenance records which).
-
 The result is cached, keyed by a hash of every parameter and the takigi version, under
 $TAKIGI_CACHE (default ~/.cache/takigi)/btf-materials/<key>/ (written as <key>.partial and
 renamed, so an interrupted build never leaves a half cache). A first build takes about a
-minute on 2 cores; later builds copy the cache.
+few minutes on 2 cores; later builds copy the cache.
 """
 
 from __future__ import annotations
@@ -25,7 +23,6 @@ import shutil
 import time
 from pathlib import Path
 
-import numpy as np
 
 from takigi import __version__
 from takigi.atomic import commit_dir, partial_dir, write_text_atomic
@@ -53,20 +50,9 @@ def cache_root() -> Path:
     return Path(os.environ.get("TAKIGI_CACHE") or Path.home() / ".cache" / "takigi")
 
 
-def protocol_dirs(theta_step: float, phi_step: float, theta_max: float) -> np.ndarray:
-    """OGM-like light directions (paper section 3.1: theta 0..87 step 3, phi step 5), reduced."""
-    from takigi.frames import dir_from_angles_deg
-
-    dirs = [dir_from_angles_deg(0.0, 0.0)]
-    for t in np.arange(theta_step, theta_max + 1e-9, theta_step):
-        for p in np.arange(0.0, 360.0 - 1e-9, phi_step):
-            dirs.append(dir_from_angles_deg(t, p))
-    return np.array(dirs)
-
-
 def _key(seed: int) -> tuple[str, dict]:
     params = {"weaves": WEAVES, "protocol": PROTOCOL, "lobes": LOBES, "model": MODEL, "seed": seed,
-              "takigi": __version__}
+              "chain": "simulate_capture -> merge -> fit -> pyramid -> web", "takigi": __version__}
     return hashlib.sha1(json.dumps(params, sort_keys=True).encode()).hexdigest()[:16], params
 
 
@@ -88,38 +74,19 @@ def default_material_set(seed: int = 0, quiet: bool = True, log=None) -> Path:
 
 
 def _build_set(out: Path, seed: int, params: dict, quiet: bool, log) -> Path:
-    from takigi.btf import build_pyramid
     from takigi.btf.materialset import make_entry, write_material_set
-    from takigi.btf.web import export_web
-    from takigi.capture import from_arrays
-    from takigi.fit import fit
-    from takigi.sim import noise_free, simulate_swatch
 
     part = partial_dir(out)
     part.mkdir(parents=True, exist_ok=True)
-    lights = protocol_dirs(PROTOCOL["theta_step_deg"], PROTOCOL["phi_step_deg"], PROTOCOL["theta_max_deg"])
     entries, chain = [], {}
     for name, w in WEAVES.items():
         if (part / name / "btf.json").exists() and (part / name / "chain.json").exists():
             info = json.loads((part / name / "chain.json").read_text())     # resume: weave already done
         else:
-            t0 = time.perf_counter()
-            sw = simulate_swatch(name, size=w["size"], seed=seed)
-            obs = noise_free(sw, lights)
-            t1 = time.perf_counter()
-            mat = fit(from_arrays(obs, lights), model=MODEL, quiet=quiet, source=f"sim:{name}")
-            t2 = time.perf_counter()
-            btf = build_pyramid(mat, lobes=LOBES)
-            t3 = time.perf_counter()
-            export_web(btf, part / name, source={"weave": name, "chain": "sim -> fit -> pyramid"})
-            info = {"path": "takigi.sim.noise_free -> takigi.capture.from_arrays -> takigi.fit.fit(beckmann) "
-                            "-> takigi.btf.build_pyramid(K=2) -> takigi.btf.web.export_web",
-                    "swatch_texels": w["size"], "texel_m": sw.texel_m, "lights": int(len(lights)),
-                    "simulate_s": round(t1 - t0, 2), "fit_s": round(t2 - t1, 2), "pyramid_s": round(t3 - t2, 2),
-                    "levels": len(btf.levels)}
-            write_text_atomic(part / name / "chain.json", json.dumps(info, indent=1))
+            info = _one_weave(part, name, w, seed, quiet)
             if log:
-                log(f"BTF {name}: simulate {info['simulate_s']} s, fit {info['fit_s']} s, pyramid {info['pyramid_s']} s")
+                log(f"BTF {name}: simulate capture {info['simulate_s']} s, HDR merge {info['merge_s']} s, "
+                    f"fit {info['fit_s']} s, pyramid {info['pyramid_s']} s")
         texel_m = info["texel_m"]
         tpc = 1.0 / (w["thread_texels"] * texel_m * 100.0)
         tile_threads = w["size"] / w["thread_texels"]
@@ -129,6 +96,46 @@ def _build_set(out: Path, seed: int, params: dict, quiet: bool, log) -> Path:
     write_text_atomic(part / "provenance.json", json.dumps({"parameters": params, "chain": chain}, indent=1))
     commit_dir(out)
     return out / "materials.json"
+
+
+def _one_weave(part: Path, name: str, w: dict, seed: int, quiet: bool) -> dict:
+    """simulate a capture folder -> HDR merge -> observation store -> fit -> pyramid -> web export.
+
+    The capture folder and the store live in <part>/<name>.work/ (each resumes itself if
+    interrupted, takigi.sim.capture / takigi.capture.merge) and are deleted once the web
+    BTF is written; only the web export and chain.json stay in the cache."""
+    from takigi.btf import build_pyramid
+    from takigi.btf.web import export_web
+    from takigi.capture.merge import merge_capture
+    from takigi.capture.protocol import ogm_protocol
+    from takigi.capture.store import open_store
+    from takigi.fit import fit
+    from takigi.sim.capture import simulate_capture
+
+    work = part / f"{name}.work"
+    work.mkdir(parents=True, exist_ok=True)
+    protocol = ogm_protocol(PROTOCOL["theta_step_deg"], PROTOCOL["phi_step_deg"], PROTOCOL["theta_max_deg"])
+    t0 = time.perf_counter()
+    cap = simulate_capture(work / "capture", kind=name, size=w["size"], seed=seed, protocol=protocol, quiet=quiet)
+    t1 = time.perf_counter()
+    store = merge_capture(cap, work / "observations.zarr", quiet=quiet)
+    t2 = time.perf_counter()
+    mat = fit(open_store(store), model=MODEL, quiet=quiet, source=str(store))
+    t3 = time.perf_counter()
+    btf = build_pyramid(mat, lobes=LOBES)
+    t4 = time.perf_counter()
+    sim = json.loads((Path(cap) / "simulation.json").read_text())
+    export_web(btf, part / name, source={"weave": name, "chain": "simulate_capture -> merge -> fit -> pyramid"})
+    info = {"path": "takigi.sim.capture.simulate_capture -> takigi.capture.merge.merge_capture -> "
+                    "takigi.capture.store.open_store -> takigi.fit.fit(beckmann) -> "
+                    "takigi.btf.build_pyramid(K=2) -> takigi.btf.web.export_web",
+            "swatch_texels": w["size"], "texel_m": float(sim["texel_m"]), "lights": int(sim["n_lights"]),
+            "exposures_s": sim["exposures_s"], "simulate_s": round(t1 - t0, 2), "merge_s": round(t2 - t1, 2),
+            "fit_s": round(t3 - t2, 2), "pyramid_s": round(t4 - t3, 2), "levels": len(btf.levels),
+            "fit_summary": mat.metadata.get("summary")}
+    write_text_atomic(part / name / "chain.json", json.dumps(info, indent=1, default=str))
+    shutil.rmtree(work, ignore_errors=True)
+    return info
 
 
 def copy_material_set(src: Path, dest_dir: Path, path_for_errors=None) -> tuple[Path, list]:

@@ -71,7 +71,7 @@ class StageParams:
             if not (lo <= val <= hi):
                 raise InputError(f"{val} is outside the supported range [{lo}, {hi}]; "
                                  "pass a value in range (docs/scene.md lists each dimension)",
-                                 entry=f"stage.{name}")
+                                 entry=f"stage.{name}" + (" (--stage-width)" if name == "span_m" else ""))
         if self.pillar_chamfer_m * 2 >= self.pillar_section_m:
             raise InputError("the chamfer must be less than half the pillar section",
                              entry="stage.pillar_chamfer_m")
