@@ -114,6 +114,8 @@ def main(argv=None) -> int:
             axes[1, j].set_title("specular (mean over 6 lobes)")
             for ax in axes[:, j]:
                 ax.set_xlabel("N lights")
+                ax.set_xticks(ns, [str(n) for n in ns])
+                ax.minorticks_off()
                 ax.axvline(20, color="k", lw=0.5, ls=":")
                 ax.grid(True, which="both", lw=0.3)
         axes[0, 0].set_ylabel("relative RMS error")

@@ -10,7 +10,8 @@ Flicker (seeded, periodic with period loop_s so the viewer loops it without a se
   93, 1993: f = 1.5 D^-1/2, D in m), a Gaussian peak of relative width 0.15.
 - A 1/f background up to f_max (broadband turbulent fluctuation), `puff` = 0.6 of the variance
   in the peak by default.
-- Phases phi_k ~ U(0, 2 pi) from numpy's PCG64 seeded by (seed, fire index). Then scaled to
+- Phases phi_k ~ U(0, 2 pi) and amplitudes a_k sqrt(Exp(1)) (Gaussian coefficients) from
+  numpy's PCG64 seeded by (seed, fire index). Then scaled to
   the relative RMS `rms` (default 0.25: luminosity of small pool fires fluctuates by ~20-30 %),
   clipped at 0.15 and renormalised to mean 1. The JSON carries the samples, so the viewer
   never re-runs this generator: flames and lights use the same s(t) (lights.md section 3).
@@ -104,7 +105,9 @@ def flicker_signal(seed: int, index: int, diameter_m: float, loop_s: float = 10.
     pink = 1.0 / f
     df = 1.0 / loop_s
     psd = puff * peak / (peak.sum() * df) + (1 - puff) * pink / (pink.sum() * df)
-    amp = np.sqrt(2 * psd * df)
+    # complex Gaussian Fourier coefficients (random phase AND Rayleigh amplitude), so the
+    # periodogram scatters about S(f) as a stochastic signal's does
+    amp = np.sqrt(2 * psd * df) * np.sqrt(rng.exponential(1.0, size=k.size))
     phase = rng.uniform(0, 2 * np.pi, size=k.size)
     t = np.arange(n) / sample_rate_hz
     x = (amp[None, :] * np.cos(2 * np.pi * f[None, :] * t[:, None] + phase[None, :])).sum(axis=1)

@@ -240,6 +240,18 @@ def render_sky(sun_dir, moon_dir, moon_phase_angle_deg: float, moon_distance_km:
     return SkyFrame(pano, sun_rgb, moon_rgb, sun_dir, moon_dir, zen_y)
 
 
+def horizontal_illuminance_lux(frame: SkyFrame) -> float:
+    """Illuminance on an unobstructed horizontal surface (sky dome + sun + moon), lux."""
+    p = frame.panorama
+    d = p.directions()
+    up = d[..., 1] > 0
+    luma = np.array([0.2126, 0.7152, 0.0722])
+    e = float(((p.rgb.astype(np.float64) @ luma) * p.solid_angles() * d[..., 1])[up].sum())
+    e += float(frame.sun_rgb @ luma) * max(float(frame.sun_dir[1]), 0.0)
+    e += float(frame.moon_rgb @ luma) * max(float(frame.moon_dir[1]), 0.0)
+    return colour.K_M * e
+
+
 def params_dict(p: AtmosphereParams) -> dict:
     return {"name": "single_scattering_rayleigh_mie_ozone", "valid_sun_elevation_deg": ">= -6 (civil twilight); "
             "below, the night floor dominates", **asdict(p)}
@@ -308,6 +320,7 @@ def sky_series(start: _dt.datetime, until: _dt.datetime | None, step_min: float,
                               "phase_angle_deg": round(mp.phase_angle_deg, 3),
                               "illuminated_fraction": round(mp.illuminated_fraction, 4)},
                      "sky_luminance_zenith_cd_m2": float(f"{f.zenith_luminance_cd_m2:.5g}"),
+                     "horizontal_illuminance_lux": float(f"{horizontal_illuminance_lux(f):.5g}"),
                      "lightset": ls.to_dict()})
     off = start.utcoffset().total_seconds() / 3600.0
     doc = {"format": "takigi.skyseries", "version": 1,

@@ -51,6 +51,10 @@ def _sky(args: argparse.Namespace) -> int:
     write_exr(args.output, frames[0].panorama.rgb)
     if args.lights:
         write_json(args.lights, doc)
+    for f in doc["frames"]:
+        print(f"{f['time_local'][11:19]}  sun {f['sun']['elevation_deg']:7.2f} deg  moon "
+              f"{f['moon']['elevation_deg']:7.2f} deg ({100 * f['moon']['illuminated_fraction']:.0f} % lit)  "
+              f"zenith {f['sky_luminance_zenith_cd_m2']:9.3g} cd/m^2  horizontal {f['horizontal_illuminance_lux']:9.3g} lx")
     f0 = doc["frames"][0]
     print(f"{args.output}: sky at {f0['time_local']} (sun elevation {f0['sun']['elevation_deg']:.2f} deg, "
           f"zenith {f0['sky_luminance_zenith_cd_m2']:.3g} cd/m^2)"
