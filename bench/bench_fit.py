@@ -28,7 +28,7 @@ import psutil
 from scipy.optimize import least_squares
 
 from takigi.fit import core, fit, kernel
-from takigi.fit.init import initialise, light_solid_angles
+from takigi.fit.init import initialise_fast as initialise, light_solid_angles
 from takigi.fit.synthetic import ogm_light_dirs, random_parameters, render
 from takigi.models import get_model
 
@@ -125,7 +125,7 @@ def main():
     it0 = np.zeros(len(sel), np.int64)
     st0 = np.zeros(len(sel), np.int64)
     kernel.lm_tile(np.ascontiguousarray(o[sel]), np.ascontiguousarray(1 / v[sel]), ld, vd, hd, th0.copy(),
-                   m.MODEL_ID, 1.0, 0.0, True, 0, np.ones(len(sel), bool), rho0, c0, it0, st0)
+                   m.MODEL_ID, 1.0, 0.0, True, 0, np.ones(len(sel), bool), rho0, c0, it0, st0, np.zeros((len(sel), 2)))
     costs_s = []
     nfev = []
     with PeakRSS() as mem_s:

@@ -144,3 +144,24 @@ def test_holdout_selection_and_error(synth):
     assert h["relative_rmse"] < 0.05
     with pytest.raises(InputError, match="holdout"):
         holdout_mask(100, 0.7)
+
+
+def test_compiled_init_matches_reference():
+    from takigi.fit.init import initialise, initialise_fast, light_solid_angles
+    for model, kind in (("beckmann", "mixed"), ("paper", "gold")):
+        rng = np.random.default_rng(11)
+        gt = random_parameters((4, 6), rng, kind=kind)
+        cap = render(gt, LD_COARSE, model=model, rng=rng)
+        obs, var = cap.read_tile(0, 4, 0, 6)
+        o = np.moveaxis(obs, 0, 2).reshape(24, len(LD_COARSE), 3)
+        y, w, _, _ = core.prepare_weights(o, np.moveaxis(var, 0, 2).reshape(24, len(LD_COARSE), 3))
+        valid = np.all(w > 0, axis=2)
+        valid[0, :100] = False
+        om = light_solid_angles(LD_COARSE)
+        a, ha = initialise(y, valid, LD_COARSE, cap.view_dirs, om, model)
+        b, hb = initialise_fast(y, valid, LD_COARSE, cap.view_dirs, om, model)
+        np.testing.assert_array_equal(ha, hb)
+        np.testing.assert_allclose(a, b, atol=1e-6)
+        # and the initial normal is already close to the truth
+        from takigi.models.geometry import normal_from_slopes
+        assert np.median(angle_deg(normal_from_slopes(b[:, 0], b[:, 1]), gt["normal"].reshape(-1, 3))) < 5

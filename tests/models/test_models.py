@@ -212,10 +212,32 @@ def test_fast_kernel_matches_basis_grad(name, opt_g, opt_f, pre):
         geo.frame_grad(float(a), float(b), float(psi), fr)
         gv = np.full(6, -1.0)
         if pre and name == "beckmann":
-            gv[0] = beckmann.g1_dir(v[0], fr, sx, sy, gv[1:6])
-        work, out = np.zeros(32), np.zeros(18)
-        got = []
-        for li, vi in zip(l, v):
-            model.basis_grad_fast(li, vi, normalize(li + vi), fr, sx, sy, opt_g, opt_f, 40.0, gv, work, out)
-            got.append(out.copy())
-        np.testing.assert_allclose(np.array(got), ref, rtol=1e-9, atol=1e-12 * np.abs(ref).max())
+            gv[0] = beckmann.g1_dir(*v[0], fr, sx, sy, gv, 1)
+        work, out = np.zeros(32), np.zeros((len(l), 18))
+        h = normalize(l + v)
+        for i in range(len(l)):
+            model.basis_grad_fast(l, v, h, i, fr, sx, sy, opt_g, opt_f, 40.0, gv, work, out)
+        np.testing.assert_allclose(out, ref, rtol=1e-9, atol=1e-12 * np.abs(ref).max())
+
+
+@pytest.mark.parametrize("name,opt_g,opt_f", [("paper", 0.0, 0.0), ("beckmann", 1.0, 0.0), ("beckmann", 1.0, 1.0),
+                                              ("beckmann", 0.0, 0.0)])
+@pytest.mark.parametrize("pre", [False, True])
+def test_basis_lights_matches_basis_grad(name, opt_g, opt_f, pre):
+    """basis_lights (the fit's all-lights loop) == basis_grad light by light."""
+    model = get_model(name)
+    rng = np.random.default_rng(6)
+    for _ in range(5):
+        n, psi, sx, sy, l, v = random_config(rng)
+        if pre:
+            v = np.tile(v[0], (len(l), 1))
+        ref = kernel_eval(model, l, v, n, psi, sx, sy, opt_g, opt_f)
+        a, b = geo.slopes_from_normal(n)
+        fr = np.zeros((12, 3))
+        geo.frame_grad(float(a), float(b), float(psi), fr)
+        gv = np.full(6, -1.0)
+        if pre and name == "beckmann":
+            gv[0] = beckmann.g1_dir(*v[0], fr, sx, sy, gv, 1)
+        out = np.zeros((len(l), 18))
+        model.basis_lights(l, v, normalize(l + v), fr, sx, sy, opt_g, opt_f, 40.0, gv, out)
+        np.testing.assert_allclose(out, ref, rtol=1e-9, atol=1e-12 * np.abs(ref).max())

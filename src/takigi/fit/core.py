@@ -24,7 +24,7 @@ from takigi.atomic import atomic_file, commit_dir, partial_dir, write_text_atomi
 from takigi.capture.observations import iter_tiles
 from takigi.errors import InputError
 from takigi.fit import kernel
-from takigi.fit.init import SIGMA_DEFAULT, initialise, light_solid_angles
+from takigi.fit.init import SIGMA_DEFAULT, initialise_fast, light_solid_angles
 from takigi.material import Material
 from takigi.models import geometry as geo, get_model
 
@@ -239,7 +239,7 @@ def fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter):
     l_use, v_use, h_use = ld[use], vd[use], hd[use]
     theta = np.zeros((P, 5))
     if active.any():
-        th0, has_lobe = initialise(y[active], valid[active], l_use, v_use, omega, m.NAME)
+        th0, has_lobe = initialise_fast(y[active], valid[active], l_use, v_use, omega, m.NAME)
         theta[active] = th0
         flags[np.flatnonzero(active)[~has_lobe]] |= FLAG_NO_LOBE
     rho = np.zeros((P, 6))
@@ -247,8 +247,9 @@ def fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter):
     iters = np.zeros(P, np.int64)
     status = np.zeros(P, np.int64)
     cv = bool(np.all(vd == vd[0]))
+    diag = np.zeros((P, 2))
     kernel.lm_tile(y, wt, l_use, v_use, h_use, theta, m.MODEL_ID, opt_g, opt_f, cv, max_iter, active,
-                   rho, cost, iters, status)
+                   rho, cost, iters, status, diag)
     flags |= np.where(active & (status == kernel.STATUS_MAXITER), FLAG_NOT_CONVERGED, 0).astype(np.uint16)
     # dark texels: black, flat, nominal lobe; too-few: NaN (documented in docs/fit.md)
     theta[dark] = [0.0, 0.0, 0.0, np.log(SIGMA_DEFAULT), np.log(SIGMA_DEFAULT)]
@@ -256,13 +257,11 @@ def fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter):
     theta[too_few] = np.nan
     rho[too_few] = np.nan
     cost[~active] = np.nan
-    # residual maps on the fitted lights
-    pred = np.zeros((P, int(use.sum()), 3))
-    kernel.model_tile(l_use, v_use, h_use, np.nan_to_num(theta), np.nan_to_num(rho), m.MODEL_ID, opt_g, opt_f, cv,
-                      pred)
+    # residual maps on the fitted lights (the LM kernel returns its final sums; the
+    # predictions of the inactive texels are 0, so sse = sso there)
     mask = wt > 0
-    sse = np.sum(np.where(mask, (pred - y) ** 2, 0.0), axis=(1, 2))
     sso = np.sum(np.where(mask, y.astype(np.float64) ** 2, 0.0), axis=(1, 2))
+    sse = np.where(active, diag[:, 0], sso)
     nobs = mask.sum(axis=(1, 2))
     with np.errstate(invalid="ignore", divide="ignore"):
         residual = np.where(too_few, np.nan, np.sqrt(sse / sso))

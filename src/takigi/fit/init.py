@@ -24,6 +24,7 @@
 from __future__ import annotations
 
 import numpy as np
+from numba import njit, prange
 
 TRUNC = 2.0
 _K = (1.0 - (1.0 + TRUNC) * np.exp(-TRUNC)) / (1.0 - np.exp(-TRUNC))
@@ -60,15 +61,13 @@ def initialise(y, valid, light_dirs, view_dirs, omega, model_name: str):
     lz = ld[:, 2]
     cand = valid & (lz >= np.cos(np.deg2rad(75.0)))[None, :]
     q = np.where(cand, Y / np.maximum(lz, 1e-6)[None, :], np.nan)
-    with np.errstate(all="ignore"):
-        lo = np.nanpercentile(q, 10, axis=1)
-        hi = np.nanpercentile(q, 50, axis=1)
+    lo, hi = _row_quantiles(q, (0.10, 0.50))
     sel = cand & (q >= lo[:, None]) & (q <= hi[:, None])
     g = _lstsq_normal(Y, sel, ld)
     with np.errstate(all="ignore"):
-        pred = np.einsum("pk,lk->pl", g, ld)
+        pred = g @ ld.T
         res = Y - np.maximum(pred, 0.0)
-        mad = np.nanmedian(np.abs(np.where(sel, res, np.nan)), axis=1) * 1.4826
+        mad = _row_quantiles(np.abs(np.where(sel, res, np.nan)), (0.5,))[0] * 1.4826
     mad = np.where(np.isfinite(mad), mad, 0.0)
     inl = cand & (np.abs(res) <= 3 * mad[:, None] + 1e-12) & (pred > 0)
     enough = inl.sum(axis=1) >= 6
@@ -79,9 +78,9 @@ def initialise(y, valid, light_dirs, view_dirs, omega, model_name: str):
     albedo = np.where(g[:, 2] > 1e-9, albedo, 0.0)
     # noise of the diffuse fit, re-estimated on the final inliers
     with np.errstate(all="ignore"):
-        pred = np.maximum(np.einsum("pk,lk->pl", n_ps * albedo[:, None], ld), 0.0)
+        pred = np.maximum((n_ps * albedo[:, None]) @ ld.T, 0.0)
         res = Y - pred
-        noise = np.nanmedian(np.abs(np.where(cand, res, np.nan)), axis=1) * 1.4826
+        noise = _row_quantiles(np.abs(np.where(cand, res, np.nan)), (0.5,))[0] * 1.4826
     noise = np.where(np.isfinite(noise), noise, 0.0)
 
     # specular lobe moments in slope space
@@ -127,11 +126,208 @@ def initialise(y, valid, light_dirs, view_dirs, omega, model_name: str):
     return theta, has_lobe
 
 
+def _row_quantiles(x, qs):
+    """Per-row quantiles ignoring NaN: the order statistic at floor(q (n - 1)) of the n
+    finite values of each row (NaN for a row without any). Parallel numba sort per row."""
+    qs = np.asarray(qs, dtype=np.float64)
+    out = np.empty((len(qs), x.shape[0]))
+    _quantiles_kernel(np.ascontiguousarray(x, dtype=np.float64), qs, out)
+    return list(out)
+
+
+@njit(parallel=True, cache=True)
+def _quantiles_kernel(x, qs, out):
+    for p in prange(x.shape[0]):
+        row = x[p]
+        vals = np.empty(row.shape[0])
+        n = 0
+        for i in range(row.shape[0]):
+            if np.isfinite(row[i]):
+                vals[n] = row[i]
+                n += 1
+        if n == 0:
+            for j in range(qs.shape[0]):
+                out[j, p] = np.nan
+            continue
+        for j in range(qs.shape[0]):
+            k = int(np.floor(qs[j] * (n - 1)))
+            out[j, p] = np.partition(vals[:n], k)[k]      # O(n) selection, not a sort
+
+
 def _lstsq_normal(Y, mask, ld):
     """g (P, 3) minimising sum_mask (Y - g.l)^2, batched 3x3 normal equations."""
     m = mask.astype(np.float64)
     Yz = np.where(mask, Y, 0.0)
-    A = np.einsum("pl,li,lj->pij", m, ld, ld)
-    b = np.einsum("pl,li->pi", Yz, ld)
+    A = (m @ (ld[:, :, None] * ld[:, None, :]).reshape(-1, 9)).reshape(-1, 3, 3)   # BLAS, not einsum
+    b = Yz @ ld
     A += np.eye(3)[None] * (1e-9 * np.trace(A, axis1=1, axis2=2)[:, None, None] + 1e-300)
     return np.linalg.solve(A, b[..., None])[..., 0]
+
+
+def initialise_fast(y, valid, light_dirs, view_dirs, omega, model_name: str):
+    """Compiled form of `initialise` (same steps, same order statistics; one texel per
+    thread). `initialise` is the reference; tests/fit hold the two together."""
+    ld = np.ascontiguousarray(light_dirs, dtype=np.float64)
+    vd = np.ascontiguousarray(view_dirs, dtype=np.float64)
+    h = ld + vd
+    h /= np.linalg.norm(h, axis=1, keepdims=True)
+    sxh, syh = h[:, 0] / h[:, 2], h[:, 1] / h[:, 2]
+    area = omega / (4.0 * np.sum(ld * h, axis=1) * h[:, 2] ** 3)
+    conv = ld[:, 2] * vd[:, 2] if model_name == "paper" else vd[:, 2] * h[:, 2] ** 4
+    P = y.shape[0]
+    theta = np.empty((P, 5))
+    has_lobe = np.zeros(P, dtype=np.bool_)
+    _init_kernel(np.ascontiguousarray(y), np.ascontiguousarray(valid), ld, sxh, syh, area, conv,
+                 float(np.cos(np.deg2rad(75.0))), theta, has_lobe)
+    return theta, has_lobe
+
+
+@njit(cache=True)
+def _median_abs(vals, n):
+    if n == 0:
+        return np.nan
+    k = int(np.floor(0.5 * (n - 1)))
+    return np.partition(vals[:n], k)[k]
+
+
+@njit(cache=True)
+def _solve3(Y, use, ld, g):
+    A = np.zeros((3, 3))
+    b = np.zeros(3)
+    for i in range(Y.shape[0]):
+        if use[i]:
+            for r in range(3):
+                b[r] += Y[i] * ld[i, r]
+                for c in range(3):
+                    A[r, c] += ld[i, r] * ld[i, c]
+    tr = A[0, 0] + A[1, 1] + A[2, 2]
+    for r in range(3):
+        A[r, r] += 1e-9 * tr + 1e-300
+    x = np.linalg.solve(A, b)
+    g[0], g[1], g[2] = x[0], x[1], x[2]
+
+
+@njit(parallel=True, cache=True)
+def _init_kernel(y, valid, ld, sxh, syh, area, conv, cos75, theta, has_lobe):
+    L = ld.shape[0]
+    for p in prange(y.shape[0]):
+        Y = np.empty(L)
+        cand = np.zeros(L, dtype=np.bool_)
+        q = np.empty(L)
+        buf = np.empty(L)
+        nq = 0
+        for i in range(L):
+            Y[i] = (y[p, i, 0] + y[p, i, 1] + y[p, i, 2]) / 3.0
+            cand[i] = valid[p, i] and ld[i, 2] >= cos75
+            if cand[i]:
+                q[i] = Y[i] / max(ld[i, 2], 1e-6)
+                buf[nq] = q[i]
+                nq += 1
+        if nq > 0:
+            lo = np.partition(buf[:nq], int(np.floor(0.1 * (nq - 1))))[int(np.floor(0.1 * (nq - 1)))]
+            hi = np.partition(buf[:nq], int(np.floor(0.5 * (nq - 1))))[int(np.floor(0.5 * (nq - 1)))]
+        else:
+            lo = np.nan
+            hi = np.nan
+        sel = np.zeros(L, dtype=np.bool_)
+        for i in range(L):
+            sel[i] = cand[i] and q[i] >= lo and q[i] <= hi
+        g = np.zeros(3)
+        _solve3(Y, sel, ld, g)
+        res = np.empty(L)
+        pred = np.empty(L)
+        nm = 0
+        for i in range(L):
+            pred[i] = g[0] * ld[i, 0] + g[1] * ld[i, 1] + g[2] * ld[i, 2]
+            res[i] = Y[i] - max(pred[i], 0.0)
+            if sel[i]:
+                buf[nm] = abs(res[i])
+                nm += 1
+        mad = _median_abs(buf, nm) * 1.4826
+        if not np.isfinite(mad):
+            mad = 0.0
+        inl = np.zeros(L, dtype=np.bool_)
+        ninl = 0
+        for i in range(L):
+            inl[i] = cand[i] and abs(res[i]) <= 3.0 * mad + 1e-12 and pred[i] > 0.0
+            if inl[i]:
+                ninl += 1
+        if ninl >= 6:
+            _solve3(Y, inl, ld, g)
+        alb = np.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2])
+        if g[2] > 1e-9:
+            n0, n1, n2 = g[0] / alb, g[1] / alb, g[2] / alb
+        else:
+            n0, n1, n2 = 0.0, 0.0, 1.0
+            alb = 0.0
+        nn = 0
+        for i in range(L):
+            d = alb * (n0 * ld[i, 0] + n1 * ld[i, 1] + n2 * ld[i, 2])
+            res[i] = Y[i] - max(d, 0.0)
+            if cand[i]:
+                buf[nn] = abs(res[i])
+                nn += 1
+        noise = _median_abs(buf, nn) * 1.4826
+        if not np.isfinite(noise):
+            noise = 0.0
+        peak = 0.0
+        spec_peak = 0.0
+        dens = pred  # reuse
+        for i in range(L):
+            s = max(res[i], 0.0) if valid[p, i] and np.isfinite(res[i]) else 0.0
+            dens[i] = s * conv[i]
+            peak = max(peak, dens[i])
+            spec_peak = max(spec_peak, s)
+        lobe = spec_peak > 5.0 * noise and spec_peak > 0.02 * alb and peak > 0.0
+        has_lobe[p] = lobe
+        if lobe:
+            thr = np.exp(-TRUNC) * peak
+            us = 0.0
+            mx = 0.0
+            my = 0.0
+            for i in range(L):
+                if dens[i] >= thr:
+                    u = dens[i] * area[i]
+                    us += u
+                    mx += u * sxh[i]
+                    my += u * syh[i]
+            us = max(us, 1e-300)
+            mx /= us
+            my /= us
+            cxx = 0.0
+            cyy = 0.0
+            cxy = 0.0
+            for i in range(L):
+                if dens[i] >= thr:
+                    u = dens[i] * area[i]
+                    dx = sxh[i] - mx
+                    dy = syh[i] - my
+                    cxx += u * dx * dx
+                    cyy += u * dy * dy
+                    cxy += u * dx * dy
+            cxx /= us
+            cyy /= us
+            cxy /= us
+            tr = cxx + cyy
+            disc = np.sqrt(max((cxx - cyy) ** 2 / 4 + cxy * cxy, 0.0))
+            lam1 = tr / 2 + disc
+            lam2 = max(tr / 2 - disc, 0.0)
+            psi = 0.5 * np.arctan2(2 * cxy, cxx - cyy)
+            s1 = min(max(np.sqrt(2 * lam1 / _K), SIGMA_INIT_MIN), SIGMA_INIT_MAX)
+            s2 = min(max(np.sqrt(2 * lam2 / _K), SIGMA_INIT_MIN), SIGMA_INIT_MAX)
+            theta[p, 0] = mx
+            theta[p, 1] = my
+            theta[p, 2] = psi % np.pi
+            theta[p, 3] = np.log(s1)
+            theta[p, 4] = np.log(s2)
+        else:
+            theta[p, 0] = n0 / n2
+            theta[p, 1] = n1 / n2
+            theta[p, 2] = 0.0
+            theta[p, 3] = np.log(SIGMA_DEFAULT)
+            theta[p, 4] = np.log(SIGMA_DEFAULT)
+        for k in range(2):
+            t = theta[p, k]
+            if not np.isfinite(t):
+                t = 0.0
+            theta[p, k] = min(max(t, -3.0), 3.0)

@@ -55,12 +55,12 @@ def _basis(model_id, l, v, h, theta, opt_g, opt_f, const_view, fr, g, work, work
     gv_pre = work[26:32]
     gv_pre[0] = -1.0
     if model_id == 1 and opt_g > 0.0 and const_view and l.shape[0] > 0:
-        gv_pre[0] = beckmann.g1_dir(v[0], fr, sx, sy, gv_pre[1:6])
-    for i in range(l.shape[0]):
-        if model_id == 0:
-            paper.basis_grad_fast(l[i], v[i], h[i], fr, sx, sy, opt_g, opt_f, E_SKIP_FIT, gv_pre, work, basis[i])
-        else:
-            beckmann.basis_grad_fast(l[i], v[i], h[i], fr, sx, sy, opt_g, opt_f, E_SKIP_FIT, gv_pre, work, basis[i])
+        # fixed camera: G1(v) and its derivatives once per evaluation, into work[27:32]
+        gv_pre[0] = beckmann.g1_dir(v[0, 0], v[0, 1], v[0, 2], fr, sx, sy, work, 27)
+    if model_id == 0:
+        paper.basis_lights(l, v, h, fr, sx, sy, opt_g, opt_f, E_SKIP_FIT, gv_pre, basis)
+    else:
+        beckmann.basis_lights(l, v, h, fr, sx, sy, opt_g, opt_f, E_SKIP_FIT, gv_pre, basis)
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
@@ -143,12 +143,12 @@ def _normal_equations(y, w, basis, rho, gram, free, JtJ, Jtr):
             if wi <= 0.0:
                 continue
             sw = np.sqrt(wi)
-            bi = basis[i]
-            r = sw * (y[i, c] - rd * bi[0] - rs * bi[1] - bi[2])
+            # direct indexing, no row views (a view costs an atomic reference count)
+            r = sw * (y[i, c] - rd * basis[i, 0] - rs * basis[i, 1] - basis[i, 2])
             for k in range(N_GEOM):
-                j[k] = -sw * (rd * bi[3 + k] + rs * bi[8 + k] + bi[13 + k])
-            pa = sw * bi[0]
-            pb = sw * bi[1]
+                j[k] = -sw * (rd * basis[i, 3 + k] + rs * basis[i, 8 + k] + basis[i, 13 + k])
+            pa = sw * basis[i, 0]
+            pb = sw * basis[i, 1]
             for k in range(N_GEOM):
                 jk = j[k]
                 Jtr[k] += jk * r
@@ -218,8 +218,9 @@ def _clamp(theta):
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
-def lm_texel(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter, rho_out):
-    """Fit one texel in place (theta (5,) in: initial, out: final). Returns (cost, iters, status)."""
+def lm_texel(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter, rho_out, diag_out):
+    """Fit one texel in place (theta (5,) in: initial, out: final); rho_out (6,) the colour,
+    diag_out (2,) = (sum (R - y)^2, sum y^2) over usable observations. Returns (cost, iters, status)."""
     L = y.shape[0]
     basis = np.empty((2, L, 18))
     fr = np.empty((12, 3))
@@ -293,17 +294,31 @@ def lm_texel(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter,
                 break
     for k in range(6):
         rho_out[k] = rho[cur, k]
+    # fit diagnostics from the final basis: sum (R - y)^2, sum y^2 over usable observations
+    sse = 0.0
+    sso = 0.0
+    for i in range(L):
+        for c in range(3):
+            if w[i, c] > 0.0:
+                r = rho[cur, c] * basis[cur, i, 0] + rho[cur, 3 + c] * basis[cur, i, 1] + basis[cur, i, 2] - y[i, c]
+                sse += r * r
+                sso += y[i, c] * y[i, c]
+    diag_out[0] = sse
+    diag_out[1] = sso
     return cost, it, status
 
 
 @njit(parallel=True, cache=True, fastmath=geo.FASTMATH)
-def lm_tile(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter, active, rho, cost, iters, status):
+def lm_tile(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter, active, rho, cost, iters, status,
+            diag):
     """Fit all texels p with active[p] of a tile: y, w (P, L, 3); theta (P, 5) in/out;
-    rho (P, 6) out; cost, iters, status (P,) out. One texel per thread (prange)."""
+    rho (P, 6) out; cost, iters, status (P,) out; diag (P, 2) out (see lm_texel).
+    One texel per thread (prange)."""
     for p in prange(y.shape[0]):
         if not active[p]:
             continue
-        c, it, st = lm_texel(y[p], w[p], l, v, h, theta[p], model_id, opt_g, opt_f, const_view, max_iter, rho[p])
+        c, it, st = lm_texel(y[p], w[p], l, v, h, theta[p], model_id, opt_g, opt_f, const_view, max_iter, rho[p],
+                             diag[p])
         cost[p] = c
         iters[p] = it
         status[p] = st

@@ -239,14 +239,15 @@ def basis_grad(l, v, h, fr, sx, sy, opt_g, opt_f, g, work, work3, out):
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
-def g1_dir(w, fr, sx, sy, dg):
+def g1_dir(w0, w1, w2, fr, sx, sy, dg, off):
     """Rational W07 G1 of direction w in the lobe frame `fr` and its derivatives in
-    (a, b, psi, log sx, log sy) into dg[5] (same maths as _g1_grad, fused for the fit)."""
-    wx = w[0] * fr[geo.ROW_T, 0] + w[1] * fr[geo.ROW_T, 1] + w[2] * fr[geo.ROW_T, 2]
-    wy = w[0] * fr[geo.ROW_B, 0] + w[1] * fr[geo.ROW_B, 1] + w[2] * fr[geo.ROW_B, 2]
-    wz = w[0] * fr[geo.ROW_N, 0] + w[1] * fr[geo.ROW_N, 1] + w[2] * fr[geo.ROW_N, 2]
+    (a, b, psi, log sx, log sy) into dg[off:off+5] (same maths as _g1_grad, fused for the
+    fit; scalars and offsets instead of array views, which cost a reference count each)."""
+    wx = w0 * fr[geo.ROW_T, 0] + w1 * fr[geo.ROW_T, 1] + w2 * fr[geo.ROW_T, 2]
+    wy = w0 * fr[geo.ROW_B, 0] + w1 * fr[geo.ROW_B, 1] + w2 * fr[geo.ROW_B, 2]
+    wz = w0 * fr[geo.ROW_N, 0] + w1 * fr[geo.ROW_N, 1] + w2 * fr[geo.ROW_N, 2]
     for k in range(5):
-        dg[k] = 0.0
+        dg[off + k] = 0.0
     if wz <= 0.0:
         return 0.0
     q = sx * sx * wx * wx + sy * sy * wy * wy
@@ -262,40 +263,43 @@ def g1_dir(w, fr, sx, sy, dg):
     iwz = 1.0 / wz
     for k in range(3):
         rT, rB, rN = geo.ROW_DT + k, geo.ROW_DB + k, geo.ROW_DN + k
-        dwx = w[0] * fr[rT, 0] + w[1] * fr[rT, 1] + w[2] * fr[rT, 2]
-        dwy = w[0] * fr[rB, 0] + w[1] * fr[rB, 1] + w[2] * fr[rB, 2]
-        dwz = w[0] * fr[rN, 0] + w[1] * fr[rN, 1] + w[2] * fr[rN, 2]
+        dwx = w0 * fr[rT, 0] + w1 * fr[rT, 1] + w2 * fr[rT, 2]
+        dwy = w0 * fr[rB, 0] + w1 * fr[rB, 1] + w2 * fr[rB, 2]
+        dwz = w0 * fr[rN, 0] + w1 * fr[rN, 1] + w2 * fr[rN, 2]
         dq = 2.0 * sx * sx * wx * dwx + 2.0 * sy * sy * wy * dwy
-        dg[k] = dgda_a * (dwz * iwz - 0.5 * dq * iq)
-    dg[3] = -dgda_a * sx * sx * wx * wx * iq
-    dg[4] = -dgda_a * sy * sy * wy * wy * iq
+        dg[off + k] = dgda_a * (dwz * iwz - 0.5 * dq * iq)
+    dg[off + 3] = -dgda_a * sx * sx * wx * wx * iq
+    dg[off + 4] = -dgda_a * sy * sy * wy * wy * iq
     return num / den
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
-def basis_grad_fast(l, v, h, fr, sx, sy, opt_g, opt_f, e_skip, gv_pre, work, out):
-    """The fit's form of `basis_grad` (same outputs, same maths), ordered so that lights
-    outside the lobe (exponent E > e_skip) cost only the diffuse term, and taking G1(v)
-    precomputed in gv_pre = [G1(v), dG1(v)(5)] when gv_pre[0] >= 0 (a fixed camera).
-    work: scratch >= 10."""
-    for i in range(18):
-        out[i] = 0.0
-    N = fr[geo.ROW_N]
-    ci = l[0] * N[0] + l[1] * N[1] + l[2] * N[2]
-    co = v[0] * N[0] + v[1] * N[1] + v[2] * N[2]
+def basis_grad_fast(ld, vd, hd, i, fr, sx, sy, opt_g, opt_f, e_skip, gv_pre, work, out):
+    """The fit's form of `basis_grad` for light i of (L, 3) arrays ld, vd, hd, into row i of
+    out (L, 18): same outputs, same maths, ordered so that lights outside the lobe
+    (exponent E > e_skip) cost only the diffuse term, taking G1(v) precomputed in
+    gv_pre = [G1(v), dG1(v)(5)] when gv_pre[0] >= 0 (a fixed camera). work: scratch >= 25.
+    No array views inside (each would cost an atomic reference count per light)."""
+    for j in range(18):
+        out[i, j] = 0.0
+    l0, l1, l2 = ld[i, 0], ld[i, 1], ld[i, 2]
+    v0, v1, v2 = vd[i, 0], vd[i, 1], vd[i, 2]
+    h0, h1, h2 = hd[i, 0], hd[i, 1], hd[i, 2]
+    rn = geo.ROW_N
+    ci = l0 * fr[rn, 0] + l1 * fr[rn, 1] + l2 * fr[rn, 2]
+    co = v0 * fr[rn, 0] + v1 * fr[rn, 1] + v2 * fr[rn, 2]
     if ci <= 0.0 or co <= 0.0:
         return
-    out[0] = ci
+    out[i, 0] = ci
     for k in range(2):
         r = geo.ROW_DN + k
-        out[3 + k] = l[0] * fr[r, 0] + l[1] * fr[r, 1] + l[2] * fr[r, 2]
-    hz = h[0] * N[0] + h[1] * N[1] + h[2] * N[2]
+        out[i, 3 + k] = l0 * fr[r, 0] + l1 * fr[r, 1] + l2 * fr[r, 2]
+    hz = h0 * fr[rn, 0] + h1 * fr[rn, 1] + h2 * fr[rn, 2]
     if hz <= 0.0:
         return
-    T = fr[geo.ROW_T]
-    B = fr[geo.ROW_B]
-    hx = h[0] * T[0] + h[1] * T[1] + h[2] * T[2]
-    hy = h[0] * B[0] + h[1] * B[1] + h[2] * B[2]
+    rt, rb = geo.ROW_T, geo.ROW_B
+    hx = h0 * fr[rt, 0] + h1 * fr[rt, 1] + h2 * fr[rt, 2]
+    hy = h0 * fr[rb, 0] + h1 * fr[rb, 1] + h2 * fr[rb, 2]
     ix2 = 1.0 / (sx * sx)
     iy2 = 1.0 / (sy * sy)
     ihz = 1.0 / hz
@@ -303,46 +307,175 @@ def basis_grad_fast(l, v, h, fr, sx, sy, opt_g, opt_f, e_skip, gv_pre, work, out
     E = (hx * hx * ix2 + hy * hy * iy2) * ihz2
     if E > e_skip:
         return
+    _fast_specular(ld, vd, hd, i, fr, sx, sy, opt_g, opt_f, gv_pre, work, out, hx, hy, hz, E, co)
+
+
+@njit(cache=True, fastmath=geo.FASTMATH)
+def _fast_specular(ld, vd, hd, i, fr, sx, sy, opt_g, opt_f, gv_pre, work, out, hx, hy, hz, E, co):
+    """Specular part of basis_grad_fast (kept out of line so the common, skipped path stays small)."""
+    l0, l1, l2 = ld[i, 0], ld[i, 1], ld[i, 2]
+    v0, v1, v2 = vd[i, 0], vd[i, 1], vd[i, 2]
+    h0, h1, h2 = hd[i, 0], hd[i, 1], hd[i, 2]
+    ix2 = 1.0 / (sx * sx)
+    iy2 = 1.0 / (sy * sy)
+    ihz = 1.0 / hz
+    ihz2 = ihz * ihz
     D = np.exp(-E) * ihz2 * ihz2 / (np.pi * sx * sy)
     ico = 1.0 / co
-    dlnD = work[0:5]
-    dco = work[5:8]
+    # work[0:5] dlnD, work[5:8] dco, work[10:15] dG, work[15:20] dG1(l), work[20:25] dG1(v)
     for k in range(3):
         rT, rB, rN = geo.ROW_DT + k, geo.ROW_DB + k, geo.ROW_DN + k
-        dhx = h[0] * fr[rT, 0] + h[1] * fr[rT, 1] + h[2] * fr[rT, 2]
-        dhy = h[0] * fr[rB, 0] + h[1] * fr[rB, 1] + h[2] * fr[rB, 2]
-        dhz = h[0] * fr[rN, 0] + h[1] * fr[rN, 1] + h[2] * fr[rN, 2]
-        dco[k] = v[0] * fr[rN, 0] + v[1] * fr[rN, 1] + v[2] * fr[rN, 2]
+        dhx = h0 * fr[rT, 0] + h1 * fr[rT, 1] + h2 * fr[rT, 2]
+        dhy = h0 * fr[rB, 0] + h1 * fr[rB, 1] + h2 * fr[rB, 2]
+        dhz = h0 * fr[rN, 0] + h1 * fr[rN, 1] + h2 * fr[rN, 2]
+        work[5 + k] = v0 * fr[rN, 0] + v1 * fr[rN, 1] + v2 * fr[rN, 2]
         dE = (2.0 * hx * dhx * ix2 + 2.0 * hy * dhy * iy2) * ihz2 - 2.0 * E * dhz * ihz
-        dlnD[k] = -dE - 4.0 * dhz * ihz
-    dlnD[3] = 2.0 * hx * hx * ix2 * ihz2 - 1.0
-    dlnD[4] = 2.0 * hy * hy * iy2 * ihz2 - 1.0
+        work[k] = -dE - 4.0 * dhz * ihz
+    work[3] = 2.0 * hx * hx * ix2 * ihz2 - 1.0
+    work[4] = 2.0 * hy * hy * iy2 * ihz2 - 1.0
     c = 0.25 * np.pi * ico
     G = 1.0
-    dG = work[10:15]
     for k in range(5):
-        dG[k] = 0.0
+        work[10 + k] = 0.0
     if opt_g > 0.0:
-        dgl = work[15:20]
-        gl = g1_dir(l, fr, sx, sy, dgl)
+        gl = g1_dir(l0, l1, l2, fr, sx, sy, work, 15)
         if gv_pre[0] >= 0.0:
             gv = gv_pre[0]
-            dgv = gv_pre[1:6]
+            for k in range(5):
+                work[20 + k] = gv_pre[1 + k]
         else:
-            dgv = work[20:25]
-            gv = g1_dir(v, fr, sx, sy, dgv)
+            gv = g1_dir(v0, v1, v2, fr, sx, sy, work, 20)
         G = gl * gv
         for k in range(5):
-            dG[k] = dgl[k] * gv + gl * dgv[k]
+            work[10 + k] = work[15 + k] * gv + gl * work[20 + k]
     S = c * D * G
     if opt_f > 0.0:
-        lh = l[0] * h[0] + l[1] * h[1] + l[2] * h[2]
+        lh = l0 * h0 + l1 * h1 + l2 * h2
         w5 = (1.0 - min(max(lh, 0.0), 1.0)) ** 5
     else:
         w5 = 0.0
-    out[1] = (1.0 - w5) * S
-    out[2] = w5 * S
+    out[i, 1] = (1.0 - w5) * S
+    out[i, 2] = w5 * S
     for k in range(5):
-        dS = S * (dlnD[k] - (dco[k] * ico if k < 3 else 0.0)) + c * D * dG[k]
-        out[8 + k] = (1.0 - w5) * dS
-        out[13 + k] = w5 * dS
+        dS = S * (work[k] - (work[5 + k] * ico if k < 3 else 0.0)) + c * D * work[10 + k]
+        out[i, 8 + k] = (1.0 - w5) * dS
+        out[i, 13 + k] = w5 * dS
+
+
+@njit(cache=True, fastmath=geo.FASTMATH)
+def basis_lights(ld, vd, hd, fr, sx, sy, opt_g, opt_f, e_skip, gv_pre, out):
+    """`basis_grad_fast` for all lights at once (rows of out (L, 18)), written as one loop
+    with no calls inside: a call with array arguments costs reference counting per light,
+    which dominated the fit. Same maths line by line (tests hold it to basis_grad)."""
+    pi = np.pi
+    rn, rt, rb = geo.ROW_N, geo.ROW_T, geo.ROW_B
+    N0, N1, N2 = fr[rn, 0], fr[rn, 1], fr[rn, 2]
+    T0, T1, T2 = fr[rt, 0], fr[rt, 1], fr[rt, 2]
+    B0, B1, B2 = fr[rb, 0], fr[rb, 1], fr[rb, 2]
+    ix2 = 1.0 / (sx * sx)
+    iy2 = 1.0 / (sy * sy)
+    sx2 = sx * sx
+    sy2 = sy * sy
+    dlnD = np.empty(5)
+    dco = np.zeros(5)
+    dgw = np.empty((2, 5))
+    gw = np.empty(2)
+    dG = np.empty(5)
+    pre = gv_pre[0] >= 0.0
+    for i in range(ld.shape[0]):
+        for j in range(18):
+            out[i, j] = 0.0
+        l0, l1, l2 = ld[i, 0], ld[i, 1], ld[i, 2]
+        v0, v1, v2 = vd[i, 0], vd[i, 1], vd[i, 2]
+        h0, h1, h2 = hd[i, 0], hd[i, 1], hd[i, 2]
+        ci = l0 * N0 + l1 * N1 + l2 * N2
+        co = v0 * N0 + v1 * N1 + v2 * N2
+        if ci <= 0.0 or co <= 0.0:
+            continue
+        out[i, 0] = ci
+        out[i, 3] = l0 * fr[geo.ROW_DN, 0] + l1 * fr[geo.ROW_DN, 1] + l2 * fr[geo.ROW_DN, 2]
+        out[i, 4] = l0 * fr[geo.ROW_DN + 1, 0] + l1 * fr[geo.ROW_DN + 1, 1] + l2 * fr[geo.ROW_DN + 1, 2]
+        hz = h0 * N0 + h1 * N1 + h2 * N2
+        if hz <= 0.0:
+            continue
+        hx = h0 * T0 + h1 * T1 + h2 * T2
+        hy = h0 * B0 + h1 * B1 + h2 * B2
+        ihz = 1.0 / hz
+        ihz2 = ihz * ihz
+        E = (hx * hx * ix2 + hy * hy * iy2) * ihz2
+        if E > e_skip:
+            continue
+        D = np.exp(-E) * ihz2 * ihz2 / (pi * sx * sy)
+        ico = 1.0 / co
+        for k in range(3):
+            rT, rB, rN = geo.ROW_DT + k, geo.ROW_DB + k, geo.ROW_DN + k
+            dhx = h0 * fr[rT, 0] + h1 * fr[rT, 1] + h2 * fr[rT, 2]
+            dhy = h0 * fr[rB, 0] + h1 * fr[rB, 1] + h2 * fr[rB, 2]
+            dhz = h0 * fr[rN, 0] + h1 * fr[rN, 1] + h2 * fr[rN, 2]
+            dco[k] = v0 * fr[rN, 0] + v1 * fr[rN, 1] + v2 * fr[rN, 2]
+            dE = (2.0 * hx * dhx * ix2 + 2.0 * hy * dhy * iy2) * ihz2 - 2.0 * E * dhz * ihz
+            dlnD[k] = -dE - 4.0 * dhz * ihz
+        dlnD[3] = 2.0 * hx * hx * ix2 * ihz2 - 1.0
+        dlnD[4] = 2.0 * hy * hy * iy2 * ihz2 - 1.0
+        c = 0.25 * pi * ico
+        G = 1.0
+        for k in range(5):
+            dG[k] = 0.0
+        if opt_g > 0.0:
+            # W07 rational G1 for w = l (which = 0) and w = v (which = 1), unless precomputed
+            for which in range(2):
+                if which == 1 and pre:
+                    gw[1] = gv_pre[0]
+                    for k in range(5):
+                        dgw[1, k] = gv_pre[1 + k]
+                    continue
+                if which == 0:
+                    w0, w1, w2 = l0, l1, l2
+                else:
+                    w0, w1, w2 = v0, v1, v2
+                wx = w0 * T0 + w1 * T1 + w2 * T2
+                wy = w0 * B0 + w1 * B1 + w2 * B2
+                wz = w0 * N0 + w1 * N1 + w2 * N2
+                for k in range(5):
+                    dgw[which, k] = 0.0
+                q = sx2 * wx * wx + sy2 * wy * wy
+                if wz <= 0.0:
+                    gw[which] = 0.0
+                    continue
+                if q <= 0.0:
+                    gw[which] = 1.0
+                    continue
+                a = wz / np.sqrt(q)
+                if a >= _G1_A_MAX:
+                    gw[which] = 1.0
+                    continue
+                num = 3.535 * a + 2.181 * a * a
+                den = 1.0 + 2.276 * a + 2.577 * a * a
+                dgda_a = a * ((3.535 + 4.362 * a) * den - num * (2.276 + 5.154 * a)) / (den * den)
+                iq = 1.0 / q
+                iwz = 1.0 / wz
+                for k in range(3):
+                    rT, rB, rN = geo.ROW_DT + k, geo.ROW_DB + k, geo.ROW_DN + k
+                    dwx = w0 * fr[rT, 0] + w1 * fr[rT, 1] + w2 * fr[rT, 2]
+                    dwy = w0 * fr[rB, 0] + w1 * fr[rB, 1] + w2 * fr[rB, 2]
+                    dwz = w0 * fr[rN, 0] + w1 * fr[rN, 1] + w2 * fr[rN, 2]
+                    dq = 2.0 * sx2 * wx * dwx + 2.0 * sy2 * wy * dwy
+                    dgw[which, k] = dgda_a * (dwz * iwz - 0.5 * dq * iq)
+                dgw[which, 3] = -dgda_a * sx2 * wx * wx * iq
+                dgw[which, 4] = -dgda_a * sy2 * wy * wy * iq
+                gw[which] = num / den
+            G = gw[0] * gw[1]
+            for k in range(5):
+                dG[k] = dgw[0, k] * gw[1] + gw[0] * dgw[1, k]
+        S = c * D * G
+        if opt_f > 0.0:
+            lh = l0 * h0 + l1 * h1 + l2 * h2
+            w5 = (1.0 - min(max(lh, 0.0), 1.0)) ** 5
+        else:
+            w5 = 0.0
+        out[i, 1] = (1.0 - w5) * S
+        out[i, 2] = w5 * S
+        for k in range(5):
+            dS = S * (dlnD[k] - dco[k] * ico) + c * D * dG[k]
+            out[i, 8 + k] = (1.0 - w5) * dS
+            out[i, 13 + k] = w5 * dS

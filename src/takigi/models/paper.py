@@ -109,30 +109,32 @@ def basis_grad(l, v, h, fr, sx, sy, opt_g, opt_f, g, work, work3, out):
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
-def basis_grad_fast(l, v, h, fr, sx, sy, opt_g, opt_f, e_skip, gv_pre, work, out):
-    """The fit's form of `basis_grad` (same outputs and maths; lights with lobe exponent
-    E > e_skip cost only the diffuse term). gv_pre, work unused (shared signature)."""
-    for i in range(18):
-        out[i] = 0.0
-    N = fr[geo.ROW_N]
-    ci = l[0] * N[0] + l[1] * N[1] + l[2] * N[2]
-    co = v[0] * N[0] + v[1] * N[1] + v[2] * N[2]
+def basis_grad_fast(ld, vd, hd, i, fr, sx, sy, opt_g, opt_f, e_skip, gv_pre, work, out):
+    """The fit's form of `basis_grad` for light i of (L, 3) arrays, into row i of out (L, 18):
+    same outputs and maths; lights with lobe exponent E > e_skip cost only the diffuse term.
+    gv_pre unused (shared signature with beckmann); work: scratch >= 3."""
+    for j in range(18):
+        out[i, j] = 0.0
+    l0, l1, l2 = ld[i, 0], ld[i, 1], ld[i, 2]
+    v0, v1, v2 = vd[i, 0], vd[i, 1], vd[i, 2]
+    h0, h1, h2 = hd[i, 0], hd[i, 1], hd[i, 2]
+    rn = geo.ROW_N
+    ci = l0 * fr[rn, 0] + l1 * fr[rn, 1] + l2 * fr[rn, 2]
+    co = v0 * fr[rn, 0] + v1 * fr[rn, 1] + v2 * fr[rn, 2]
     if ci <= 0.0 or co <= 0.0:
         return
-    out[0] = ci
-    dci = work[0:3]
+    out[i, 0] = ci
     for k in range(3):
         r = geo.ROW_DN + k
-        dci[k] = l[0] * fr[r, 0] + l[1] * fr[r, 1] + l[2] * fr[r, 2]
-    out[3] = dci[0]
-    out[4] = dci[1]
-    hz = h[0] * N[0] + h[1] * N[1] + h[2] * N[2]
+        work[k] = l0 * fr[r, 0] + l1 * fr[r, 1] + l2 * fr[r, 2]
+    out[i, 3] = work[0]
+    out[i, 4] = work[1]
+    hz = h0 * fr[rn, 0] + h1 * fr[rn, 1] + h2 * fr[rn, 2]
     if hz <= 0.0:
         return
-    T = fr[geo.ROW_T]
-    B = fr[geo.ROW_B]
-    hx = h[0] * T[0] + h[1] * T[1] + h[2] * T[2]
-    hy = h[0] * B[0] + h[1] * B[1] + h[2] * B[2]
+    rt, rb = geo.ROW_T, geo.ROW_B
+    hx = h0 * fr[rt, 0] + h1 * fr[rt, 1] + h2 * fr[rt, 2]
+    hy = h0 * fr[rb, 0] + h1 * fr[rb, 1] + h2 * fr[rb, 2]
     ix2 = 1.0 / (sx * sx)
     iy2 = 1.0 / (sy * sy)
     ihz = 1.0 / hz
@@ -143,16 +145,25 @@ def basis_grad_fast(l, v, h, fr, sx, sy, opt_g, opt_f, e_skip, gv_pre, work, out
     cim = ci if ci > COS_MIN else COS_MIN
     com = co if co > COS_MIN else COS_MIN
     bv = np.exp(-E) / (cim * com)
-    out[1] = bv
+    out[i, 1] = bv
     for k in range(3):
         rT, rB, rN = geo.ROW_DT + k, geo.ROW_DB + k, geo.ROW_DN + k
-        dhx = h[0] * fr[rT, 0] + h[1] * fr[rT, 1] + h[2] * fr[rT, 2]
-        dhy = h[0] * fr[rB, 0] + h[1] * fr[rB, 1] + h[2] * fr[rB, 2]
-        dhz = h[0] * fr[rN, 0] + h[1] * fr[rN, 1] + h[2] * fr[rN, 2]
-        dco = v[0] * fr[rN, 0] + v[1] * fr[rN, 1] + v[2] * fr[rN, 2]
+        dhx = h0 * fr[rT, 0] + h1 * fr[rT, 1] + h2 * fr[rT, 2]
+        dhy = h0 * fr[rB, 0] + h1 * fr[rB, 1] + h2 * fr[rB, 2]
+        dhz = h0 * fr[rN, 0] + h1 * fr[rN, 1] + h2 * fr[rN, 2]
+        dco = v0 * fr[rN, 0] + v1 * fr[rN, 1] + v2 * fr[rN, 2]
         dE = (2.0 * hx * dhx * ix2 + 2.0 * hy * dhy * iy2) * ihz2 - 2.0 * E * dhz * ihz
-        a = dci[k] / cim if ci > COS_MIN else 0.0
+        a = work[k] / cim if ci > COS_MIN else 0.0
         b = dco / com if co > COS_MIN else 0.0
-        out[8 + k] = bv * (-dE - a - b)
-    out[11] = bv * 2.0 * hx * hx * ix2 * ihz2
-    out[12] = bv * 2.0 * hy * hy * iy2 * ihz2
+        out[i, 8 + k] = bv * (-dE - a - b)
+    out[i, 11] = bv * 2.0 * hx * hx * ix2 * ihz2
+    out[i, 12] = bv * 2.0 * hy * hy * iy2 * ihz2
+
+
+@njit(cache=True, fastmath=geo.FASTMATH)
+def basis_lights(ld, vd, hd, fr, sx, sy, opt_g, opt_f, e_skip, gv_pre, out):
+    """`basis_grad_fast` for all lights (rows of out (L, 18)), one loop without calls
+    (shared signature with beckmann.basis_lights)."""
+    work = np.empty(3)
+    for i in range(ld.shape[0]):
+        basis_grad_fast(ld, vd, hd, i, fr, sx, sy, opt_g, opt_f, e_skip, gv_pre, work, out)
