@@ -21,6 +21,16 @@ def test_light_cli(tmp_path):
     np.testing.assert_allclose(mc.irradiance.sum(0), 2 * ls.irradiance.sum(0), rtol=1e-6)
 
 
+def test_light_cli_dwab_exr(tmp_path):
+    from lighting_data import EXR
+    src = EXR / "night.exr"
+    if not src.exists():
+        pytest.skip("shared data missing")
+    out = tmp_path / "night.json"
+    assert main(["light", str(src), "-n", "20", "--rotate-deg", "90", "-o", str(out)]) == 0
+    assert read_json(out).source["rotate_deg"] == 90.0
+
+
 def test_light_cli_errors(tmp_path, capsys):
     assert main(["light", str(tmp_path / "missing.hdr"), "-o", str(tmp_path / "x.json")]) == 2
     err = capsys.readouterr().err
@@ -52,7 +62,8 @@ def test_sky_cli_errors(tmp_path, capsys, args, what):
 
 def test_fire_cli_and_plots(tmp_path):
     fj = tmp_path / "fire.json"
-    assert main(["fire", "-o", str(fj), "--seed", "11", "--frames", "8"]) == 0
+    assert main(["fire", "-o", str(fj), "--seed", "11", "--frames", "8", "--panoramas", str(tmp_path / "pf")]) == 0
+    assert sorted(p.name for p in (tmp_path / "pf").iterdir())[-1] == "frame_007.exr"
     doc = json.loads(fj.read_text())
     assert doc["format"] == "takigi.fire" and doc["seed"] == 11
     assert len(doc["panorama_frames"]["irradiance"]) == 8

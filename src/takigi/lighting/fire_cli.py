@@ -19,6 +19,7 @@ def register(sub) -> None:
     p.add_argument("--hrr-kw", type=float, default=40.0, help="heat release rate per fire, kW")
     p.add_argument("--temperature", type=float, default=1850.0, help="flame colour temperature, K")
     p.add_argument("--stage-width", type=float, default=5.91, help="stage main-floor span, m")
+    p.add_argument("--panoramas", help="also write the frames' lighting panoramas here (frame_000.exr, ...; W m^-2 sr^-1)")
     p.set_defaults(func=_fire)
 
 
@@ -29,6 +30,17 @@ def _fire(args: argparse.Namespace) -> int:
     doc = build_fire(seed=args.seed, hrr_kw=args.hrr_kw, temperature_k=args.temperature, loop_s=args.loop_s,
                      sample_rate_hz=args.sample_rate, n_frames=args.frames, frame_rate_hz=args.frame_rate,
                      n_lights=args.lights, stage_width=args.stage_width)
+    if args.panoramas:
+        from pathlib import Path
+
+        from takigi.atomic import commit_dir, partial_dir
+        from takigi.lighting.panorama import write_exr
+
+        part = partial_dir(args.panoramas)
+        part.mkdir(parents=True, exist_ok=True)
+        for k, pano in enumerate(doc["panorama_frames"]["_panoramas"]):
+            write_exr(Path(part) / f"frame_{k:03d}.exr", pano)
+        commit_dir(args.panoramas)
     for k in [k for k in doc["panorama_frames"] if k.startswith("_")]:
         del doc["panorama_frames"][k]
     write_json(args.output, doc)

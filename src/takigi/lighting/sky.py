@@ -273,7 +273,8 @@ def sky_lightset(frame: SkyFrame, n: int = 20):
     dirs = [dome.directions] + [np.asarray(d, float)[None] for _, _, d, _ in disks]
     irr = [dome.irradiance] + [np.asarray(e, float)[None] for _, e, _, _ in disks]
     sa = [dome.solid_angle] + [np.array([np.pi * np.radians(r) ** 2]) for *_, r in disks]
-    sp = [dome.spread] + [np.array([np.radians(r) / np.sqrt(2)]) for *_, r in disks]
+    # a uniform disk of angular radius r: per-axis RMS angle r / 2 (E[x^2] = r^2 / 4)
+    sp = [dome.spread] + [np.array([np.radians(r) / 2]) for *_, r in disks]
     kinds = ["sky"] * n_sky + [k for k, *_ in disks]
     return LightSet(np.concatenate(dirs), np.concatenate(irr), np.concatenate(sa), np.concatenate(sp),
                     sh9=dome.sh9, method="sky", units="W m^-2", kinds=kinds,
