@@ -13,7 +13,8 @@ sub-facets form one lobe (truth.single_lobe):
   (psi, sx, sy) == (psi + 90 deg, sy, sx) nearer the truth
 - psi: angle difference mod 180 (degrees) where truth sigma_x / sigma_y >= 1.5 (either way)
 - relighting: relative RMSE sqrt(sum (R_fit - R_obs)^2 / sum R_obs^2) over all texels on
-  the 432 held-out lights (noisy observations; the noise alone contributes ~1 %)
+  the 432 held-out lights (noisy observations; the noise alone contributes ~1 %), and the
+  same over the single-lobe texels only (holdout_1lobe)
 
 Noise model (an HDR merge of the OGM's 6 exposures, each unsaturated pixel's best exposure
 giving ~constant relative error over the range, with a shot-noise and a read-noise floor):
@@ -31,38 +32,14 @@ import time
 import numpy as np
 
 from takigi.capture.observations import from_arrays
-from takigi.fit import fit
+from takigi.fit import fit, holdout_mask
+from takigi.relighting import relight
 from takigi.fit.synthetic import ogm_light_dirs
+from takigi.fit.accuracy import hdr_noise as noisy, parameter_errors as errors
 from takigi.sim import noise_free, simulate_swatch, single_lobe_truth
 
 TARGETS = {"normal_deg": 2.0, "rho_d": 0.05, "rho_s": 0.05, "sigma_x": 0.10, "sigma_y": 0.10, "psi_deg": 5.0,
            "holdout_rmse": 0.05}
-
-
-def noisy(R, rng):
-    var = (0.01 * R) ** 2 + 2e-5 * np.maximum(R, 0) + 5e-4 ** 2
-    return (R + rng.normal(size=R.shape) * np.sqrt(var)).astype(np.float32), var.astype(np.float32)
-
-
-def errors(mat, truth):
-    sl = truth.single_lobe
-    n_err = np.degrees(np.arccos(np.clip(np.sum(mat.normal * truth.normal, -1), -1, 1)))
-    rel = lambda f, t: np.linalg.norm(f - t, axis=-1) / np.maximum(np.linalg.norm(t, axis=-1), 1e-12)  # noqa: E731
-    dpsi = lambda a, b: np.degrees(np.abs((a - b + np.pi / 2) % np.pi - np.pi / 2))  # noqa: E731
-    psi_a, psi_b = mat.psi, mat.psi + np.pi / 2
-    ratio = np.maximum(truth.sigma_x, truth.sigma_y) / np.minimum(truth.sigma_x, truth.sigma_y)
-    ea = np.abs(mat.sigma_x / truth.sigma_x - 1) + np.abs(mat.sigma_y / truth.sigma_y - 1)
-    eb = np.abs(mat.sigma_y / truth.sigma_x - 1) + np.abs(mat.sigma_x / truth.sigma_y - 1)
-    use_b = np.where(ratio >= 1.25, dpsi(psi_b, truth.psi) < dpsi(psi_a, truth.psi), eb < ea)
-    sx = np.where(use_b, mat.sigma_y, mat.sigma_x)
-    sy = np.where(use_b, mat.sigma_x, mat.sigma_y)
-    psi = np.where(use_b, psi_b, psi_a)
-    aniso = sl & (ratio >= 1.5)
-    med = lambda a, m: float(np.median(a[m])) if m.any() else float("nan")  # noqa: E731
-    return {"normal_deg": med(n_err, sl), "rho_d": med(rel(mat.rho_d, truth.rho_d), sl),
-            "rho_s": med(rel(mat.rho_s, truth.rho_s), sl), "sigma_x": med(np.abs(sx / truth.sigma_x - 1), sl),
-            "sigma_y": med(np.abs(sy / truth.sigma_y - 1), sl), "psi_deg": med(dpsi(psi, truth.psi), aniso),
-            "_single": int(sl.sum()), "_aniso": int(aniso.sum())}
 
 
 def main():
@@ -87,14 +64,21 @@ def main():
         t_fit = time.perf_counter() - t0
         e = errors(mat, truth)
         e["holdout_rmse"] = mat.metadata["summary"]["holdout"]["relative_rmse"]
+        # the same held-out error restricted to single-lobe texels (what one lobe can represent)
+        hm = holdout_mask(len(ld), 0.2)
+        sl = truth.single_lobe
+        pred = relight(mat, ld[hm])[:, sl]
+        o = obs[hm][:, sl]
+        e["holdout_1lobe"] = float(np.sqrt(np.sum((pred - o) ** 2) / np.sum(o.astype(np.float64) ** 2)))
         rows.append((kind, e, t_sim, t_fit, mat.metadata["summary"]))
     print(f"bench_fit_accuracy: {args.size}x{args.size} texels, {len(ld)} lights (fit on 80 %), beckmann; "
           "medians over single-lobe texels")
     cols = list(TARGETS)
-    print(f"{'swatch':8s} {'texels(1-lobe/aniso)':>21s} " + " ".join(f"{c:>12s}" for c in cols) + "  sim s  fit s")
+    print(f"{'swatch':8s} {'texels(1-lobe/aniso)':>21s} " + " ".join(f"{c:>12s}" for c in cols)
+          + f" {'holdout_1lobe':>13s}  sim s  fit s")
     print(f"{'target':8s} {'':>21s} " + " ".join(f"{'<=' + str(TARGETS[c]):>12s}" for c in cols))
     for kind, e, ts, tf, s in rows:
-        vals = " ".join(f"{e[c]:12.4f}" for c in cols)
+        vals = " ".join(f"{e[c]:12.4f}" for c in cols) + f" {e['holdout_1lobe']:13.4f}"
         ok = all(e[c] <= TARGETS[c] for c in cols)
         print(f"{kind:8s} {str(e['_single']) + '/' + str(e['_aniso']):>21s} {vals}  {ts:5.0f}  {tf:5.0f}  "
               f"{'PASS' if ok else 'FAIL'}  (conv {s['converged_fraction']:.3f}, chi2 {s['median_chi2']:.2f}, "
