@@ -37,6 +37,45 @@ def score(ls, samples, ed, es, use_sh=True, use_spread=True):
     return d, s
 
 
+def fire_section(samples, n_frames: int = 20) -> None:
+    """The bonfires' paper form: what temporal coherence costs. Fixed cells (takigi.fire: one
+    Lloyd partition of the time-mean panorama, per-frame powers) against sampling each frame
+    afresh (lloyd_sh per frame, lights jump) and median cut per frame, on the 20 frame panoramas."""
+    from takigi.lighting.fire import build_fire
+    from takigi.lighting.lightset import LightSet
+    from takigi.lighting.panorama import Panorama
+
+    doc = build_fire(n_frames=n_frames, n_lights=20)
+    seq = doc["panorama_frames"]
+    fixed = seq["_lights"]
+    irr = np.array(seq["irradiance"])
+    rows = {"fixed cells (coherent, takigi.fire)": [], "lloyd_sh per frame (lights jump)": [],
+            "median_cut per frame": []}
+    jump = []
+    prev = None
+    for k, rgb in enumerate(seq["_panoramas"]):
+        pano = Panorama(rgb)
+        ed = exact_diffuse(pano, samples)
+        es = exact_specular(pano, samples)
+        ls_fixed = LightSet(fixed.directions, irr[k], fixed.solid_angle, fixed.spread)
+        ls_free = lloyd_sh(rgb, 20, with_sh=False)
+        for name, ls in zip(rows, (ls_fixed, ls_free, median_cut(rgb, 20))):
+            rows[name].append(score(ls, samples, ed, es))
+        if prev is not None:   # how far the free sampler's lights move between frames (matched greedily)
+            c = np.clip(ls_free.directions @ prev.T, -1, 1)
+            jump.append(np.degrees(np.arccos(c.max(axis=1))).max())
+        prev = ls_free.directions
+    print(f"## bonfires: {n_frames} frames of the lighting panorama seen from the stage, 20 lights\n")
+    print("| sampling | diffuse (mean over frames) | spec mean (mean over frames) | spec 0.05 | spec 0.4 |")
+    print("|---|---|---|---|---|")
+    for name, v in rows.items():
+        d = np.mean([x[0] for x in v])
+        sp = np.mean([x[1] for x in v], axis=0)
+        print(f"| {name} | {d:.4f} | {sp.mean():.3f} | {sp[0]:.3f} | {sp[3]:.3f} |")
+    print(f"\nlloyd_sh per frame: the largest frame-to-frame move of a light is {max(jump):.2f} degrees "
+          "(fixed cells: 0 by construction)\n")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--data", default=str(ROOT.parent / "shared" / "data" / "polyhaven-hdri-1k"))
@@ -98,7 +137,8 @@ def main(argv=None) -> int:
               + " ".join(f"{x:.3f}" for x in per_lobe) + f" (mean-error ratio {ls_.mean() / ms.mean():.3f}); "
               f"target <= 0.5: {ok}\n")
     print(f"worst N = 20 ratio over the four panoramas: diffuse {worst_ratio[0]:.3f}, "
-          f"specular (worst lobe) {worst_ratio[1]:.3f}")
+          f"specular (worst lobe) {worst_ratio[1]:.3f}\n")
+    fire_section(samples)
     if a.plot and not a.quick:
         import matplotlib
         matplotlib.use("Agg")

@@ -7,7 +7,7 @@ from takigi.errors import InputError
 from takigi.lighting import sh
 from takigi.lighting.error import (exact_diffuse, exact_specular, fibonacci_sphere, lights_diffuse,
                                    lights_specular, make_samples, relative_rms, _specular)
-from takigi.lighting.lightset import LightSet, read_json, write_json
+from takigi.lighting.lightset import read_json, write_json
 from takigi.lighting.panorama import Panorama, pixel_directions, read_panorama, row_solid_angles
 from takigi.lighting.sampling import LUMA, median_cut, median_cut_regions, sample_panorama
 

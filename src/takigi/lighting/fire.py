@@ -40,7 +40,7 @@ import numpy as np
 from takigi.errors import InputError
 from takigi.lighting import colour
 from takigi.lighting.panorama import pixel_directions, row_solid_angles
-from takigi.lighting.sampling import LUMA, _assign, lloyd_sh
+from takigi.lighting.sampling import _assign, lloyd_sh
 
 FLOOR_Y = 0.9            # stage floor top above the gravel (m)
 

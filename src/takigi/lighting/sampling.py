@@ -33,7 +33,7 @@ import numpy as np
 from takigi.errors import InputError
 from takigi.lighting import sh
 from takigi.lighting.lightset import LightSet
-from takigi.lighting.panorama import Panorama, downsample, pixel_directions, rotation_y, row_solid_angles
+from takigi.lighting.panorama import Panorama, downsample, rotation_y, row_solid_angles
 
 LUMA = np.array([0.2126, 0.7152, 0.0722])
 METHODS = ("median_cut", "lloyd_sh")

@@ -3,29 +3,28 @@
 Model (named, with its valid range):
 - **Single scattering** in a spherical, layered atmosphere, integrated numerically along each
   view ray (Nishita et al., "Display of the Earth taking into account atmospheric scattering",
-  SIGGRAPH 1993), with the parameters of Bruneton and Neyret ("Precomputed atmospheric
-  scattering", EGSR 2008): Rayleigh beta_R(lambda) = 5.802e-6 (680/lambda)^4.05 ... scaled to
-  33.1e-6 /m at 440 nm, scale height 8 km; Mie scattering 3.996e-6 /m, extinction 4.44e-6 /m,
-  scale height 1.2 km, Cornette-Shanks phase with g = 0.8; ozone absorption (Chappuis band) with
-  a 300 DU column in a tent profile peaking at 25 km (Bruneton 2017 reference implementation's
-  profile), cross sections tabulated below (approximate values read from the Serdyuchenko et al.
-  2014 / Gorshelev 2014 293 K spectrum at 20 nm; ~10 % accuracy).
+  SIGGRAPH 1993). Rayleigh: beta_R(lambda) = 33.1e-6 (440 nm / lambda)^4.05 per m, scale height
+  8 km (Bruneton and Neyret, "Precomputed atmospheric scattering", EGSR 2008). Mie: scattering
+  3.996e-6 /m, extinction 4.44e-6 /m, scale height 1.2 km, Cornette-Shanks phase with g = 0.8
+  (the values of Bruneton's 2017 reference implementation). Ozone absorption (Chappuis band):
+  a 300 DU column in a tent profile peaking at 25 km (that implementation's profile), cross
+  sections tabulated below (approximate values read from the 293 K spectrum of Serdyuchenko
+  et al. 2014 at 20 nm; ~10 % accuracy).
 - The sunlit part of each view ray is found exactly (a sample in the Earth's shadow gets no
   sunlight), so the model keeps working with the sun **below** the horizon: this is what
   makes twilight. Valid range: sun elevation >= -6 degrees (civil twilight). Multiple
-  scattering is NOT modelled (approximation): by day it adds ~10-20 % near the horizon; in
-  late civil twilight it becomes comparable to single scattering, so the model's sky is too
-  dark by an unknown factor of order 2 at sun elevation -6 degrees (not validated here), and
-  below -6 degrees the night floor dominates.
+  scattering is NOT modelled (approximation): the sky comes out too dark, a little by day and
+  increasingly through civil twilight, where higher scattering orders carry a growing share
+  of the light; the size of this error is not measured here. Below -6 degrees the night floor
+  dominates.
 - Spectral: 21 wavelengths 380-780 nm; extraterrestrial sun = 5778 K blackbody scaled to the
-  solar constant 1361 W m^-2 (approximation of the measured spectrum; within ~10 % per 20 nm
-  band in the visible), integrated with CIE 1931 CMFs to linear Rec.709 (colour.py).
+  solar constant 1361 W m^-2 (a coarse approximation of the measured spectrum, not compared
+  with ASTM E-490 here), integrated with CIE 1931 CMFs to linear Rec.709 (colour.py).
 - **Moon**: moonlit sky = the same single-scattering sky for the moon's direction scaled by the
   ratio of moon to sun illuminance (moonlight is reflected sunlight; spectrum approximated as
-  solar). Moon illuminance outside the atmosphere from its phase angle alpha by Krisciunas and
-  Schaefer (1991, PASP 103, eq. 8-9): V = -12.73 + 0.026 |alpha| + 4e-9 alpha^4,
-  E = 10^(-0.4 (V + 16.57)) foot-candles ... expressed in lux as E = 2.54e-6 10^(-0.4 V) lx
-  (the V = 0 illuminance; Allen 1973), times (384400 km / distance)^2.
+  solar). Moon illuminance outside the atmosphere from its phase angle alpha (degrees) by
+  Krisciunas and Schaefer (1991, PASP 103, eq. 8-9): V = -12.73 + 0.026 |alpha| + 4e-9 alpha^4,
+  I = 10^(-0.4 (V + 16.57)) foot-candles = 2.54e-6 10^(-0.4 V) lux, times (384400 km / distance)^2.
 - **Night floor**: airglow + integrated starlight + zodiacal light as a constant radiance of
   luminance `night_floor_cd_m2` (default 1.7e-4 cd/m^2 = 22.0 mag/arcsec^2 in V, the natural
   zenith background adopted by Falchi et al. 2016, "The new world atlas of artificial night sky
