@@ -90,6 +90,10 @@ def fitted_kinran(size: int, seed: int, theta_step: float, phi_step: float, cach
             "simulate_s": t1 - t0, "fit_s": t2 - t1}
     write_material_files(d, m)
     (d / "chain.json").write_text(json.dumps(info, indent=1))
+    if chain == "capture":      # the fitted material is the cache; the images and store are large
+        import shutil
+        shutil.rmtree(folder, ignore_errors=True)
+        shutil.rmtree(store, ignore_errors=True)
     return read_material(d), info
 
 
