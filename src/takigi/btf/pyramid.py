@@ -191,10 +191,19 @@ def _level_from_slope(model, rho_d, nh, t, mean, cov, mass, weight) -> BTFLevel:
 def slope_form(model, level: BTFLevel):
     """(mean (H,W,K,2), packed cov (H,W,K,3), mass (H,W,K,3)) of a level's slots, float64;
     empty slots get mass 0."""
-    n = level.lobe_normals()
-    mean, cov, mass = lb.to_slope(model, n, level.psi, level.sigma[..., 0], level.sigma[..., 1], level.rho_s)
-    mass = np.where(level.weight[..., None] > 0, mass, 0.0)
-    return mean, _pack(cov), mass
+    filled = level.weight > 0
+    n = level.lobe_normals()[filled]
+    m, c, ms = lb.to_slope(model, n, level.psi[filled], level.sigma[..., 0][filled], level.sigma[..., 1][filled],
+                           level.rho_s[filled])
+    shape = level.weight.shape
+    mean = np.zeros(shape + (2,))
+    cov = np.zeros(shape + (3,))
+    cov[..., 0] = cov[..., 2] = EMPTY_VAR
+    mass = np.zeros(shape + (3,))
+    mean[filled] = m
+    cov[filled] = _pack(c)
+    mass[filled] = ms
+    return mean, cov, mass
 
 
 # --------------------------------------------------------------------------- build
