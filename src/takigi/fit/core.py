@@ -40,6 +40,7 @@ N_PARAMS = 11            # 5 geometric + 6 colour
 MIN_VALID = 16           # lights with all three channels usable, per texel
 NEG_SIGMAS = 5.0
 DARK_ABS = 1e-5          # reflectance factor below which an unweighted texel is dark
+CHI2_RETRY = 3.0         # reduced chi^2 above which a texel is refitted from other starts
 
 
 def holdout_mask(n_lights: int, holdout: float) -> np.ndarray:
@@ -212,6 +213,41 @@ def prepare_weights(obs, var):
     return y, w, flags, unweighted
 
 
+def _multistart(y, wt, valid, l, v, h, m, opt_g, opt_f, cv, max_iter, active, theta, rho, cost, iters, status,
+                diag):
+    """Refit poorly fitted texels (reduced chi^2 > CHI2_RETRY) from MULTISTARTS other
+    starting points and keep, per texel, the lowest cost (so the result never gets worse).
+
+    The moment-based initialisation puts a texel whose sub-facets form two or more lobes
+    between them; these starts put the lobe on the brightest observation's half vector
+    (narrow and broad) or on the flat normal, where a single lobe may explain more of the
+    data. Deterministic, so resume is unaffected."""
+    nobs = (wt > 0).sum(axis=(1, 2))
+    chi2 = 2.0 * cost / np.maximum(nobs - N_PARAMS, 1)
+    idx = np.flatnonzero(active & (chi2 > CHI2_RETRY))
+    if idx.size == 0:
+        return
+    ys, ws = np.ascontiguousarray(y[idx]), np.ascontiguousarray(wt[idx])
+    Y = np.where(valid[idx], ys.mean(axis=2), -np.inf)
+    peak = np.argmax(Y, axis=1)
+    sa, sb = h[peak, 0] / h[peak, 2], h[peak, 1] / h[peak, 2]
+    starts = []
+    for a, b, sig in ((sa, sb, 0.05), (sa, sb, 0.2), (0.0, 0.0, 0.05)):
+        t = theta[idx].copy()
+        t[:, 0], t[:, 1] = a, b
+        t[:, 2] = 0.0
+        t[:, 3] = t[:, 4] = np.log(sig)
+        starts.append(t)
+    for t in starts:
+        n = len(idx)
+        r2, c2, i2, s2, d2 = np.zeros((n, 6)), np.zeros(n), np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros((n, 2))
+        kernel.lm_tile(ys, ws, l, v, h, t, m.MODEL_ID, opt_g, opt_f, cv, max_iter, np.ones(n, bool), r2, c2, i2, s2, d2)
+        better = c2 < cost[idx]
+        j = idx[better]
+        theta[j], rho[j], cost[j], status[j], diag[j] = t[better], r2[better], c2[better], s2[better], d2[better]
+        iters[j] += i2[better]
+
+
 def fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter):
     """Fit one tile. obs, var (L, h, w, 3) as read_tile returns them. Returns a dict of
     per-texel arrays (P = h*w, row-major) and hold = (sse, sum obs^2, n) on held-out lights."""
@@ -250,6 +286,8 @@ def fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter):
     diag = np.zeros((P, 2))
     kernel.lm_tile(y, wt, l_use, v_use, h_use, theta, m.MODEL_ID, opt_g, opt_f, cv, max_iter, active,
                    rho, cost, iters, status, diag)
+    _multistart(y, wt, valid, l_use, v_use, h_use, m, opt_g, opt_f, cv, max_iter, active, theta, rho, cost, iters,
+                status, diag)
     flags |= np.where(active & (status == kernel.STATUS_MAXITER), FLAG_NOT_CONVERGED, 0).astype(np.uint16)
     # dark texels: black, flat, nominal lobe; too-few: NaN (documented in docs/fit.md)
     theta[dark] = [0.0, 0.0, 0.0, np.log(SIGMA_DEFAULT), np.log(SIGMA_DEFAULT)]
