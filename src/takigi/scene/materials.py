@@ -79,14 +79,28 @@ def _build_set(out: Path, seed: int, params: dict, quiet: bool, log) -> Path:
     part = partial_dir(out)
     part.mkdir(parents=True, exist_ok=True)
     entries, chain = [], {}
-    for name, w in WEAVES.items():
-        if (part / name / "btf.json").exists() and (part / name / "chain.json").exists():
-            info = json.loads((part / name / "chain.json").read_text())     # resume: weave already done
-        else:
-            info = _one_weave(part, name, w, seed, quiet)
+    done = {name for name in WEAVES if (part / name / "btf.json").exists() and (part / name / "chain.json").exists()}
+    todo = [name for name in WEAVES if name not in done]          # resume: weaves already exported are kept
+    jobs = max(1, min(int(os.environ.get("TAKIGI_JOBS", "1")), len(todo)))
+    if jobs > 1:
+        # several weaves at a time (TAKIGI_JOBS=N; default 1): for machines with spare cores.
+        # On the shared 2-core machine two chains at once were not faster (docs/scene.md)
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(jobs, mp_context=mp.get_context("spawn")) as pool:
+            futures = {name: pool.submit(_one_weave, part, name, WEAVES[name], seed, True) for name in todo}
+            for name, fut in futures.items():
+                info = fut.result()
+                if log:
+                    log(_describe(name, info))
+    else:
+        for name in todo:
+            info = _one_weave(part, name, WEAVES[name], seed, quiet)
             if log:
-                log(f"BTF {name}: simulate capture {info['simulate_s']} s, HDR merge {info['merge_s']} s, "
-                    f"fit {info['fit_s']} s, pyramid {info['pyramid_s']} s")
+                log(_describe(name, info))
+    for name, w in WEAVES.items():
+        info = json.loads((part / name / "chain.json").read_text())
         texel_m = info["texel_m"]
         tpc = 1.0 / (w["thread_texels"] * texel_m * 100.0)
         tile_threads = w["size"] / w["thread_texels"]
@@ -96,6 +110,11 @@ def _build_set(out: Path, seed: int, params: dict, quiet: bool, log) -> Path:
     write_text_atomic(part / "provenance.json", json.dumps({"parameters": params, "chain": chain}, indent=1))
     commit_dir(out)
     return out / "materials.json"
+
+
+def _describe(name: str, info: dict) -> str:
+    return (f"BTF {name}: simulate capture {info['simulate_s']} s, HDR merge {info['merge_s']} s, "
+            f"fit {info['fit_s']} s, pyramid {info['pyramid_s']} s")
 
 
 def _one_weave(part: Path, name: str, w: dict, seed: int, quiet: bool) -> dict:
