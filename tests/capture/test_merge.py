@@ -197,3 +197,30 @@ def test_ogm_import_with_white_and_dark_frames(tmp_path):
     obs, var = open_store(tmp_path / "o.zarr").read_tile(0, 4, 0, 6)
     cos = np.cos(np.radians([0, 30, 30]))[:, None, None, None]
     assert np.allclose(obs, rho[None] * cos, rtol=3e-3)          # dark frames subtracted
+
+
+@pytest.mark.parametrize("linear", [False, True])
+def test_merge_kernel_matches_reference(linear):
+    from takigi.capture.merge import merge_frames_reference
+    rng = np.random.default_rng(0)
+    if linear:
+        s = Sensor(table=None, black=64, white=4095, full_well=20000, read_noise=5, saturation=0.98, near_black=8)
+        codes = [rng.integers(0, 4096, (7, 9, 3)).astype(np.uint16) for _ in range(4)]
+        darks = [rng.integers(60, 70, (7, 9, 3)).astype(np.uint16) for _ in range(4)]
+    else:
+        s = Sensor(table=srgb_table(), black=0, white=255, full_well=20000, read_noise=5, saturation=0.98,
+                   near_black=2)
+        codes = [rng.integers(0, 256, (7, 9, 3)).astype(np.uint8) for _ in range(4)]
+        codes[0][0, 0] = 255
+        codes[1][0, 0] = 255
+        codes[2][0, 0] = 255
+        codes[3][0, 0] = 255                      # one pixel saturated everywhere
+        codes[0][1, 1] = codes[1][1, 1] = codes[2][1, 1] = 1
+        codes[3][1, 1] = 2                        # one pixel black everywhere
+        darks = None
+    ex = [0.001, 0.01, 0.1, 1.0]
+    a = merge_frames(codes, ex, s, darks, method="kernel")
+    b = merge_frames_reference(codes, ex, s, darks)
+    assert np.allclose(a[0], b[0], rtol=1e-4, equal_nan=True)
+    assert np.allclose(a[1], b[1], rtol=1e-4)
+    assert np.array_equal(a[2], b[2]) and a[3] == b[3]

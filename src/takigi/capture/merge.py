@@ -36,6 +36,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from numba import njit, prange
 from scipy.ndimage import gaussian_filter
 
 from takigi.capture.images import read_image
@@ -173,8 +174,114 @@ def resolve_response(m: Manifest) -> np.ndarray | None:
 
 
 def merge_frames(codes: list[np.ndarray], exposures: list[float], sensor: Sensor,
-                 darks: list[np.ndarray | None] | None = None):
-    """Merge one stack -> (E electrons/s (H,W,3) float32, var float32, n_used int8, all_saturated bool)."""
+                 darks: list[np.ndarray | None] | None = None, method: str = "kernel"):
+    """Merge one stack -> (E electrons/s (H,W,3) float32, var float32, n_used int8, all_saturated bool).
+
+    method "kernel": a numba loop over pixels (integer codes); "reference": the numpy
+    formulation below (also used for float images). Tests hold the two together."""
+    if method == "kernel" and not sensor.is_float:
+        return _merge_frames_kernel(codes, exposures, sensor, darks)
+    return merge_frames_reference(codes, exposures, sensor, darks)
+
+
+def _tables(sensor: Sensor):
+    """Per-code linear value and quantisation variance (electrons^2), (levels, 3) float32."""
+    cached = getattr(sensor, "_kernel_tables", None)
+    if cached is not None:
+        return cached
+    levels = int(round(sensor.white)) + 1
+    if sensor.table is not None:
+        lin = sensor.table.astype(np.float32)
+        step = sensor.step_table
+    else:
+        z = np.arange(levels, dtype=np.float64)
+        lin = np.repeat(((z - sensor.black) / (sensor.white - sensor.black))[:, None], 3, 1).astype(np.float32)
+        step = np.full((levels, 3), 1.0 / (sensor.white - sensor.black))
+    qv = ((step * sensor.full_well) ** 2 / 12.0).astype(np.float32)
+    sensor._kernel_tables = (lin, qv)
+    return lin, qv
+
+
+@njit(parallel=True, cache=True)
+def _merge_kernel(z, t, lin, qv, sat_code, black, near_black, fw, r2, sat_frac, dark, has_dark,
+                  out_e, out_v, out_n):
+    n_j, n_p = z.shape[0], z.shape[1]
+    n_allsat = 0
+    for p in prange(n_p):
+        for c in range(3):
+            any_valid = False
+            last_unsat = -1
+            for j in range(n_j):
+                zz = z[j, p, c]
+                if zz < sat_code:
+                    last_unsat = j
+                    if zz - black > near_black:
+                        any_valid = True
+            if last_unsat < 0:
+                out_e[p, c] = fw * sat_frac / t[0]
+                out_v[p, c] = np.inf
+                out_n[p, c] = 0
+                continue
+            est = 0.0
+            var = np.inf
+            used = 0
+            for it in range(2):
+                sw = 0.0
+                swr = 0.0
+                used = 0
+                for j in range(n_j):
+                    zz = z[j, p, c]
+                    ok = zz < sat_code and (zz - black > near_black if any_valid else j == last_unsat)
+                    if not ok:
+                        continue
+                    x = lin[zz, c]
+                    if has_dark:
+                        x -= dark[j, p, c]
+                    e = x * fw
+                    q = qv[zz, c]
+                    if it == 0:
+                        ve = max(e, 0.0) + r2 + q
+                    else:
+                        ve = max(est * t[j], 0.0) + r2 + q
+                    w = t[j] * t[j] / ve
+                    sw += w
+                    swr += w * e / t[j]
+                    used += 1
+                est = swr / sw
+                var = 1.0 / sw
+            out_e[p, c] = est
+            out_v[p, c] = var
+            out_n[p, c] = used
+    for p in range(n_p):
+        for c in range(3):
+            if out_n[p, c] == 0:
+                n_allsat += 1
+    return n_allsat
+
+
+def _merge_frames_kernel(codes, exposures, sensor, darks):
+    lin, qv = _tables(sensor)
+    shape = codes[0].shape
+    z = np.stack([c.reshape(-1, 3) for c in codes])
+    t = np.asarray(exposures, np.float64)
+    if darks is not None:
+        dark = np.stack([np.zeros((z.shape[1], 3), np.float32) if d is None else sensor.linear(d).reshape(-1, 3)
+                         for d in darks])
+    else:
+        dark = np.zeros((1, 1, 3), np.float32)
+    n = z.shape[1]
+    e = np.empty((n, 3), np.float32)
+    v = np.empty((n, 3), np.float32)
+    used = np.empty((n, 3), np.int8)
+    n_allsat = _merge_kernel(z, t, lin, qv, float(sensor.saturation * sensor.white), float(sensor.black),
+                             float(sensor.near_black), float(sensor.full_well), float(sensor.read_noise ** 2),
+                             float(sensor.saturation), dark, darks is not None, e, v, used)
+    return e.reshape(shape), v.reshape(shape), used.reshape(shape), n_allsat == n * 3
+
+
+def merge_frames_reference(codes: list[np.ndarray], exposures: list[float], sensor: Sensor,
+                           darks: list[np.ndarray | None] | None = None):
+    """Numpy reference of merge_frames (module docstring, steps 1-3)."""
     j = len(codes)
     z = np.stack(codes)                                           # (J, H, W, 3)
     t = np.asarray(exposures, np.float32)[:, None, None, None]
