@@ -9,7 +9,7 @@ subset (--scipy-texels) of the takigi texels; its throughput is texels / its own
 (per-texel cost does not depend on how many texels, so this extrapolates linearly).
 Costs are 1/2 sum w r^2 per texel, medians over the common subset.
 
-    python bench/bench_fit.py                 # 32 x 32 texels, scipy on 48 of them
+    python bench/bench_fit.py                 # 32 x 32 texels, scipy on 48 of them, best of 3
     python bench/bench_fit.py --size 64 --scipy-texels 64
 
 Prints a table with texels/s for both, the speed ratio, both median costs, and the peak
@@ -93,6 +93,8 @@ def main():
     ap.add_argument("--size", type=int, default=32, help="texels per side (takigi fits size^2)")
     ap.add_argument("--scipy-texels", type=int, default=48)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--repeat", type=int, default=3,
+                    help="best of N timings for each solver (the machine is shared and noisy)")
     args = ap.parse_args()
     rng = np.random.default_rng(args.seed)
     ld = ogm_light_dirs()
@@ -102,10 +104,12 @@ def main():
     # compile (numba caches to disk; this only loads or compiles once)
     fit(render(random_parameters((2, 2), rng), ld, rng=rng), tile=2, quiet=True)
 
+    t_takigi = np.inf
     with PeakRSS() as mem_t:
-        t0 = time.perf_counter()
-        mat = fit(cap, "beckmann", tile=32, quiet=True)
-        t_takigi = time.perf_counter() - t0
+        for _ in range(args.repeat):
+            t0 = time.perf_counter()
+            mat = fit(cap, "beckmann", tile=32, quiet=True)
+            t_takigi = min(t_takigi, time.perf_counter() - t0)
     n = args.size ** 2
     cost_t = mat.metadata["_maps"]["cost"].ravel()
 
@@ -126,20 +130,23 @@ def main():
     st0 = np.zeros(len(sel), np.int64)
     kernel.lm_tile(np.ascontiguousarray(o[sel]), np.ascontiguousarray(1 / v[sel]), ld, vd, hd, th0.copy(),
                    m.MODEL_ID, 1.0, 0.0, True, 0, np.ones(len(sel), bool), rho0, c0, it0, st0, np.zeros((len(sel), 2)))
-    costs_s = []
-    nfev = []
+    t_scipy = np.inf
     with PeakRSS() as mem_s:
-        t0 = time.perf_counter()
-        for j, p in enumerate(sel):
-            c, nf = scipy_fit_texel(o[p], v[p], ld, vd, hd, np.concatenate([th0[j], rho0[j]]), m.MODEL_ID, 1.0, 0.0)
-            costs_s.append(c)
-            nfev.append(nf)
-        t_scipy = time.perf_counter() - t0
+        for _ in range(args.repeat):
+            costs_s = []
+            nfev = []
+            t0 = time.perf_counter()
+            for j, p in enumerate(sel):
+                c, nf = scipy_fit_texel(o[p], v[p], ld, vd, hd, np.concatenate([th0[j], rho0[j]]), m.MODEL_ID,
+                                        1.0, 0.0)
+                costs_s.append(c)
+                nfev.append(nf)
+            t_scipy = min(t_scipy, time.perf_counter() - t0)
     costs_s = np.array(costs_s)
     rate_t = n / t_takigi
     rate_s = len(sel) / t_scipy
-    print(f"bench_fit: beckmann, {len(ld)} lights x 3 channels, {os.cpu_count()} cores, "
-          f"median init cost {np.median(c0):.4g}")
+    print(f"bench_fit: beckmann, {len(ld)} lights x 3 channels, {os.cpu_count()} cores "
+          f"(load average {os.getloadavg()[0]:.1f}), best of {args.repeat}, median init cost {np.median(c0):.4g}")
     print(f"{'solver':44s} {'texels':>7s} {'seconds':>9s} {'texels/s':>10s} {'median cost (subset)':>21s} {'peak RSS MiB':>13s}")
     print(f"{'takigi batched varpro LM (numba, all cores)':44s} {n:7d} {t_takigi:9.2f} {rate_t:10.1f} "
           f"{np.median(cost_t[sel]):21.2f} {mem_t.mib:13.1f}")
