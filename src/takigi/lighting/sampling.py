@@ -219,7 +219,7 @@ def _assign(dirs, centres, labels):  # pragma: no cover - compiled
         labels[p] = bi
 
 
-@numba.njit(parallel=True, cache=True)
+@numba.njit(cache=True)
 def _lloyd_pass(rgb, centres, cel, sel, sa, caz, saz, luma):  # pragma: no cover - compiled
     """One assignment + accumulation pass over the grid, directions built on the fly.
 
@@ -227,8 +227,10 @@ def _lloyd_pass(rgb, centres, cel, sel, sa, caz, saz, luma):  # pragma: no cover
     per Voronoi cell of `centres` (unrotated frame)."""
     h, w = rgb.shape[0], rgb.shape[1]
     k = centres.shape[0]
-    acc = np.zeros((h, k, 8))
-    for j in numba.prange(h):
+    acc = np.zeros((1, k, 8))
+    # serial on purpose: a pass is ~10 ms per 10^5 pixels, and threads only add barrier waits
+    # on a loaded machine
+    for j in range(h):
         ce, se, o = cel[j], sel[j], sa[j]
         for i in range(w):
             dx, dy, dz = caz[i] * ce, se, saz[i] * ce
@@ -241,16 +243,15 @@ def _lloyd_pass(rgb, centres, cel, sel, sa, caz, saz, luma):  # pragma: no cover
                     bi = c
             r, g, b = rgb[j, i, 0] * o, rgb[j, i, 1] * o, rgb[j, i, 2] * o
             y = luma[0] * r + luma[1] * g + luma[2] * b
-            a = acc[j, bi]
-            a[0] += r
-            a[1] += g
-            a[2] += b
-            a[3] += y
-            a[4] += y * dx
-            a[5] += y * dy
-            a[6] += y * dz
-            a[7] += o
-    return acc.sum(axis=0)
+            acc[0, bi, 0] += r
+            acc[0, bi, 1] += g
+            acc[0, bi, 2] += b
+            acc[0, bi, 3] += y
+            acc[0, bi, 4] += y * dx
+            acc[0, bi, 5] += y * dy
+            acc[0, bi, 6] += y * dz
+            acc[0, bi, 7] += o
+    return acc[0]
 
 
 def _centroids(stats, centres):
