@@ -42,7 +42,9 @@ def test_light_cli_errors(tmp_path, capsys):
 def test_sky_cli(tmp_path):
     exr, js = tmp_path / "sky.exr", tmp_path / "sky.json"
     assert main(["sky", "--date", "2026-08-15", "--time", "19:10", "--lat", "34.99", "--lon", "135.75",
-                 "-o", str(exr), "--lights", str(js), "--until", "19:30", "--step-min", "10", "--height", "32"]) == 0
+                 "-o", str(exr), "--lights", str(js), "--until", "19:30", "--step-min", "10", "--height", "32",
+                 "--panoramas", str(tmp_path / "frames")]) == 0
+    assert len(list((tmp_path / "frames").glob("frame_*.exr"))) == 3
     from takigi.lighting.panorama import read_panorama
     p = read_panorama(exr)
     assert p.rgb.shape == (32, 64, 3) and p.rgb.max() > 0

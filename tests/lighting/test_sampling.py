@@ -164,3 +164,19 @@ def test_median_cut_is_point_lights():
     p = read_panorama(hdri("venice_sunset"))
     ls = median_cut(p.rgb, 8)
     assert np.all(ls.spread == 0) and ls.sh9 is None
+
+
+@pytest.mark.parametrize("method", ["median_cut", "lloyd_sh"])
+def test_rotation_rotates_the_lights(method):
+    """Sampling a panorama turned by r about +Y gives the same lights turned by r (and SH)."""
+    from takigi.lighting.panorama import rotation_y
+    p0 = read_panorama(hdri("kiara_1_dawn"))
+    p1 = read_panorama(hdri("kiara_1_dawn"), rotate_deg=37.0)
+    a, b = sample_panorama(p0, 12, method), sample_panorama(p1, 12, method)
+    r = rotation_y(37.0)
+    np.testing.assert_allclose(b.directions, a.directions @ r.T, atol=1e-9)
+    np.testing.assert_allclose(b.irradiance, a.irradiance, rtol=1e-9)
+    if a.sh9 is not None:
+        n = fibonacci_sphere(64)
+        # 6-digit SH constants (three.js values) keep rotation invariance to ~1e-4 only
+        np.testing.assert_allclose(sh.irradiance(b.sh9, n @ r.T), sh.irradiance(a.sh9, n), rtol=2e-4)

@@ -19,6 +19,7 @@ def register(sub) -> None:
     p.add_argument("--temperature", type=float, default=25.0, help="temperature, C (refraction)")
     p.add_argument("-o", "--output", required=True, help="sky panorama of the first frame (.exr)")
     p.add_argument("--lights", help="write the time series of light sets here (takigi.skyseries JSON)")
+    p.add_argument("--panoramas", help="also write every frame's sky panorama here (frame_000.exr, ...)")
     p.add_argument("--until", help="local time HH:MM of the last frame (same date; default: one frame)")
     p.add_argument("--step-min", type=float, default=10.0, help="minutes between frames (default 10)")
     p.add_argument("-n", type=int, default=20, help="lights per frame (default 20)")
@@ -49,6 +50,16 @@ def _sky(args: argparse.Namespace) -> int:
     frames, doc = sky_series(start, until, args.step_min, args.lat, args.lon, params, args.n, args.height,
                              args.pressure, args.temperature)
     write_exr(args.output, frames[0].panorama.rgb)
+    if args.panoramas:
+        from pathlib import Path
+
+        from takigi.atomic import commit_dir, partial_dir
+
+        part = partial_dir(args.panoramas)
+        part.mkdir(parents=True, exist_ok=True)
+        for k, f in enumerate(frames):
+            write_exr(Path(part) / f"frame_{k:03d}.exr", f.panorama.rgb)
+        commit_dir(args.panoramas)
     if args.lights:
         write_json(args.lights, doc)
     for f in doc["frames"]:
