@@ -158,6 +158,8 @@ def test_bad_light_count_and_method():
         sample_panorama(p, 0)
     with pytest.raises(InputError, match="unknown sampling method"):
         sample_panorama(p, 4, "random")
+    with pytest.raises(InputError, match="too many"):
+        sample_panorama(p, 40)
 
 
 def test_median_cut_is_point_lights():

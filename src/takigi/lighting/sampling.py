@@ -43,6 +43,9 @@ def sample_panorama(pano: Panorama, n: int = 20, method: str = "lloyd_sh", **kw)
     """Sample `pano` into `n` lights with `method` (one of METHODS)."""
     if not isinstance(n, (int, np.integer)) or n < 1 or n > 4096:
         raise InputError(f"number of lights must be an integer in 1..4096, got {n!r}", entry="-n")
+    if n > pano.width * pano.height // 16:
+        raise InputError(f"{n} lights is too many for a {pano.width}x{pano.height} panorama (at most "
+                         f"{pano.width * pano.height // 16}); use fewer lights or a larger panorama", entry="-n")
     if method == "median_cut":
         ls = median_cut(pano.rgb, n, rotate_deg=pano.rotate_deg)
     elif method == "lloyd_sh":
