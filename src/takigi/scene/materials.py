@@ -8,7 +8,8 @@ folder), HDR-merged into an observation store (takigi.capture.merge), fitted per
 hierarchical EM) and exported web-ready (float16 textures + btf.json), then listed in a
 material set with its tiling scale (takigi.btf.materialset).
 
-The result is cached, keyed by a hash of every parameter and the takigi version, under
+The result is cached, keyed by a hash of every parameter, the takigi version and the
+source code of the chain's modules (chain_source_hash), under
 $TAKIGI_CACHE (default ~/.cache/takigi)/btf-materials/<key>/ (written as <key>.partial and
 renamed, so an interrupted build never leaves a half cache). A first build takes about a
 few minutes on 2 cores; later builds copy the cache.
@@ -50,9 +51,27 @@ def cache_root() -> Path:
     return Path(os.environ.get("TAKIGI_CACHE") or Path.home() / ".cache" / "takigi")
 
 
+# the code the chain runs: a change in any of these invalidates the cache
+CHAIN_PACKAGES = ("sim", "capture", "fit", "models", "btf")
+CHAIN_MODULES = ("material.py", "material_io.py", "frames.py")
+
+
+def chain_source_hash() -> str:
+    """SHA-1 of the source of every module the BTF chain runs (so the cache follows the code)."""
+    root = Path(__file__).resolve().parents[1]
+    files = sorted(p for pkg in CHAIN_PACKAGES for p in (root / pkg).rglob("*.py"))
+    files += [root / m for m in CHAIN_MODULES if (root / m).exists()]
+    h = hashlib.sha1()
+    for f in files:
+        h.update(str(f.relative_to(root)).encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
 def _key(seed: int) -> tuple[str, dict]:
     params = {"weaves": WEAVES, "protocol": PROTOCOL, "lobes": LOBES, "model": MODEL, "seed": seed,
-              "chain": "simulate_capture -> merge -> fit -> pyramid -> web", "takigi": __version__}
+              "chain": "simulate_capture -> merge -> fit -> pyramid -> web", "takigi": __version__,
+              "source_sha1": chain_source_hash()}
     return hashlib.sha1(json.dumps(params, sort_keys=True).encode()).hexdigest()[:16], params
 
 
