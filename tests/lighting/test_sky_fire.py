@@ -10,7 +10,7 @@ from takigi.lighting.fire import (build_fire, default_bonfires, fire_panorama, f
                                   puffing_frequency, signal_at)
 from takigi.lighting.panorama import row_solid_angles
 from takigi.lighting.sampling import LUMA
-from takigi.lighting.sky import Atmosphere, moon_illuminance_lux, render_sky, sky_series
+from takigi.lighting.sky import Atmosphere, AtmosphereParams, moon_illuminance_lux, render_sky, sky_series
 from takigi.lighting.sun import horizontal_to_scene
 
 
@@ -60,6 +60,24 @@ def test_twilight_illuminance_falls_monotonically(atm):
     # order of magnitude of measured values: ~400-1000 lx at sunset, ~3 lx at the end of civil twilight
     assert 200 < lux[1] < 3000
     assert 0.5 < lux[4] < 20
+
+
+def test_multiple_scattering_brightens_day_and_twilight(atm):
+    ss = Atmosphere(AtmosphereParams(multiple_scattering=False))
+    moon = np.array(horizontal_to_scene(90, -40))
+    for el, lo, hi in ((30, 1.05, 1.8), (-6, 1.2, 4.0)):
+        sun = np.array(horizontal_to_scene(280, el))
+        e_ms = _horizontal_lux(render_sky(sun, moon, 90.0, 384400.0, atm, height=32))
+        e_ss = _horizontal_lux(render_sky(sun, moon, 90.0, 384400.0, ss, height=32))
+        if el > 0:   # compare the diffuse part only (the direct sun is the same)
+            d = float(render_sky(sun, moon, 90.0, 384400.0, ss, height=8).sun_rgb @ LUMA) * 683 * sun[1]
+            e_ms, e_ss = e_ms - d, e_ss - d
+        assert lo < e_ms / e_ss < hi
+    # at -12 degrees single scattering has died out, higher orders still light the sky
+    sun = np.array(horizontal_to_scene(280, -12))
+    z_ms = 683 * float(render_sky(sun, moon, 90.0, 384400.0, atm, height=16).panorama.rgb[0, 0] @ LUMA)
+    z_ss = 683 * float(render_sky(sun, moon, 90.0, 384400.0, ss, height=16).panorama.rgb[0, 0] @ LUMA)
+    assert z_ms > 3 * z_ss
 
 
 def test_daylight_direct_normal_illuminance(atm):

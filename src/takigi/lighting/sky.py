@@ -12,11 +12,16 @@ Model (named, with its valid range):
   et al. 2014 at 20 nm; ~10 % accuracy).
 - The sunlit part of each view ray is found exactly (a sample in the Earth's shadow gets no
   sunlight), so the model keeps working with the sun **below** the horizon: this is what
-  makes twilight. Valid range: sun elevation >= -6 degrees (civil twilight). Multiple
-  scattering is NOT modelled (approximation): the sky comes out too dark, a little by day and
-  increasingly through civil twilight, where higher scattering orders carry a growing share
-  of the light; the size of this error is not measured here. Below -6 degrees the night floor
-  dominates.
+  makes twilight.
+- **Multiple scattering** (orders >= 2) by Hillaire's approximation ("A scalable and production
+  ready sky and atmosphere rendering technique", EGSR 2020, section 5.5): a table over height
+  and sun zenith cosine of Psi = L2 / (1 - f_ms), the second-order radiance from an isotropic
+  phase plus the sunlit Lambertian ground, summed to all orders as a geometric series; added
+  as isotropic in-scattering along each view ray. Its assumption (a point's neighbourhood is
+  lit like the point) is rough where the Earth's shadow passes close by, i.e. in deep twilight.
+  Valid range: sun elevation >= -6 degrees (civil twilight) as a physical model; down to about
+  -12 degrees qualitatively (it keeps the ozone-blue twilight zenith); below, the night floor
+  dominates. `multiple_scattering=False` gives the single-scattering model.
 - Spectral: 21 wavelengths 380-780 nm; extraterrestrial sun = 5778 K blackbody scaled to the
   solar constant 1361 W m^-2 (a coarse approximation of the measured spectrum, not compared
   with ASTM E-490 here), integrated with CIE 1931 CMFs to linear Rec.709 (colour.py).
@@ -71,6 +76,7 @@ class AtmosphereParams:
     ground_albedo: float = 0.15
     night_floor_cd_m2: float = 1.7e-4
     site_elevation_m: float = 0.0
+    multiple_scattering: bool = True   # Hillaire (2020) approximation of all orders >= 2
 
 
 def solar_spectrum() -> np.ndarray:
@@ -94,6 +100,7 @@ class Atmosphere:
         self.beta_o = _O3_CROSS
         self.r_cam = R_EARTH + p.site_elevation_m + 1.0
         self._build_transmittance()
+        self.lut_ms = self._build_multiple_scattering() if self.p.multiple_scattering else None
 
     def densities(self, h: np.ndarray):
         h = np.maximum(h, 0.0)
@@ -121,6 +128,73 @@ class Atmosphere:
         # column densities of the three species (midpoint rule), then per wavelength
         cols = [d.sum(axis=2) * ds for d in self.densities(rr - R_EARTH)]   # 3 x (n_h, n_mu)
         self.lut_tau = self.extinction(*cols)                                # (n_h, n_mu, L)
+
+    def scattering(self, rho_r, rho_m):
+        """(..., L) scattering coefficient (Rayleigh + Mie) from densities (...)."""
+        return rho_r[..., None] * self.beta_r + (rho_m * self.p.mie_scattering)[..., None]
+
+    def _build_multiple_scattering(self, n_h: int = 24, n_mu: int = 48, n_dir: int = 64, steps: int = 24):
+        """Hillaire, "A scalable and production ready sky and atmosphere rendering technique",
+        EGSR 2020, section 5.5: at each (height, sun zenith cosine) the second-order radiance
+        L2 = int L'(x, -w) p_u dw (single scattering arriving from every direction w with an
+        isotropic phase p_u = 1/(4 pi), plus sunlight reflected by the Lambertian ground) and the
+        transfer f_ms = int L_f(x, -w) p_u dw; all higher orders sum to Psi = L2 / (1 - f_ms)
+        (his eq. 9, isotropic-phase approximation). Stored per unit extraterrestrial irradiance."""
+        from takigi.lighting.error import fibonacci_sphere
+
+        hs = (np.linspace(0, 1, n_h) ** 2) * (R_TOP - R_EARTH - 1.0)
+        mus = np.linspace(-1, 1, n_mu)
+        dirs = fibonacci_sphere(n_dir)
+        u = (np.arange(steps) + 0.5) / steps
+        albedo = self.p.ground_albedo
+        lut = np.zeros((n_h, n_mu, len(LAMBDA_NM)))
+        for a, h in enumerate(hs):
+            x = np.array([0.0, R_EARTH + h, 0.0])
+            b = dirs @ x
+            c_top = x @ x - R_TOP ** 2
+            t_top = -b + np.sqrt(np.maximum(b * b - c_top, 0))
+            disc_g = b * b - (x @ x - R_EARTH ** 2)
+            hits = (disc_g > 0) & (b < 0)
+            t_end = np.where(hits, -b - np.sqrt(np.maximum(disc_g, 0)), t_top)       # (D,)
+            t = t_end[:, None] * u[None, :]
+            dt = (t_end / steps)[:, None]
+            pos = x[None, None, :] + t[..., None] * dirs[:, None, :]                 # (D, S, 3)
+            r = np.linalg.norm(pos, axis=-1)
+            rho = self.densities(r - R_EARTH)
+            ext = self.extinction(*rho)
+            sca = self.scattering(rho[0], rho[1])
+            tau = np.cumsum(ext * dt[..., None], axis=1) - 0.5 * ext * dt[..., None]
+            t_cam = np.exp(-tau)                                                      # (D, S, L)
+            l_f = np.sum(t_cam * sca * dt[..., None], axis=1)                         # (D, L)
+            f_ms = l_f.mean(axis=0)            # int L_f p_u dw over the sphere = the mean over dirs
+            gpos = x[None, :] + t_end[:, None] * dirs
+            t_ground = np.exp(-(tau[:, -1] + 0.5 * ext[:, -1] * dt))                  # (D, L) to the ground
+            for k, mu in enumerate(mus):
+                sun = np.array([np.sqrt(max(0.0, 1 - mu * mu)), mu, 0.0])
+                mu_p = (pos @ sun) / r
+                shadow = (mu_p < 0) & (r * r * (1 - mu_p * mu_p) < R_EARTH ** 2)
+                t_sun = np.exp(-self.tau_to_top(r - R_EARTH, mu_p)) * (~shadow)[..., None]
+                l2 = np.sum(t_cam * sca * t_sun * dt[..., None], axis=1) / (4 * np.pi)   # (D, L)
+                # ground bounce: Lambertian, lit by the sun (no sky light: that is a higher order)
+                gn = gpos / np.linalg.norm(gpos, axis=1, keepdims=True)
+                cos_g = gn @ sun
+                t_sun_g = np.exp(-self.tau_to_top(np.zeros(n_dir), cos_g)) * (cos_g > 0)[:, None]
+                l2 = l2 + hits[:, None] * t_ground * albedo / np.pi * np.maximum(cos_g, 0)[:, None] * t_sun_g
+                lut[a, k] = l2.mean(axis=0) / (1.0 - f_ms)
+        self.ms_h, self.ms_mu = hs, mus
+        return lut
+
+    def multiple_scattering(self, h: np.ndarray, mu: np.ndarray) -> np.ndarray:
+        """(..., L) Psi_ms (radiance per unit extraterrestrial irradiance, isotropic), bilinear."""
+        fh = np.sqrt(np.clip(h / (R_TOP - R_EARTH - 1.0), 0, 1)) * (len(self.ms_h) - 1)
+        fm = (np.clip(mu, -1, 1) + 1) / 2 * (len(self.ms_mu) - 1)
+        i0 = np.minimum(fh.astype(int), len(self.ms_h) - 2)
+        j0 = np.minimum(fm.astype(int), len(self.ms_mu) - 2)
+        a = (fh - i0)[..., None]
+        b = (fm - j0)[..., None]
+        t = self.lut_ms
+        return ((1 - a) * (1 - b) * t[i0, j0] + a * (1 - b) * t[i0 + 1, j0]
+                + (1 - a) * b * t[i0, j0 + 1] + a * b * t[i0 + 1, j0 + 1])
 
     def tau_to_top(self, h: np.ndarray, mu: np.ndarray) -> np.ndarray:
         """(..., L) optical depth from height h along zenith-cosine mu to space (bilinear lookup)."""
@@ -172,7 +246,12 @@ class Atmosphere:
         pm = 3.0 / (8 * np.pi) * (1 - g * g) * (1 + cos_t ** 2) / ((2 + g * g) * (1 + g * g - 2 * g * cos_t) ** 1.5)
         scat = (rho_r[..., None] * self.beta_r * pr[:, None, None]
                 + (rho_m * self.p.mie_scattering)[..., None] * pm[:, None, None])
-        return np.sum(trans * scat * dt[..., None], axis=1)
+        out = np.sum(trans * scat * dt[..., None], axis=1)
+        if self.lut_ms is not None:
+            # orders >= 2 (Hillaire 2020): isotropic in-scattering of Psi_ms at each sample
+            ms = self.multiple_scattering(h, mu_l) * self.scattering(rho_r, rho_m)
+            out = out + np.sum(np.exp(-tau_cam) * ms * dt[..., None], axis=1)
+        return out
 
     def ground_transmittance(self, light_dir: np.ndarray) -> np.ndarray:
         """(L,) transmittance from the site to space towards light_dir (0 below the geometric horizon)."""
@@ -252,7 +331,9 @@ def horizontal_illuminance_lux(frame: SkyFrame) -> float:
 
 
 def params_dict(p: AtmosphereParams) -> dict:
-    return {"name": "single_scattering_rayleigh_mie_ozone", "valid_sun_elevation_deg": ">= -6 (civil twilight); "
+    name = ("rayleigh_mie_ozone_single_plus_hillaire2020_multiple_scattering" if p.multiple_scattering
+            else "rayleigh_mie_ozone_single_scattering")
+    return {"name": name, "valid_sun_elevation_deg": ">= -6 (civil twilight); to about -12 qualitatively; "
             "below, the night floor dominates", **asdict(p)}
 
 

@@ -27,6 +27,8 @@ def register(sub) -> None:
     p.add_argument("--night-floor", type=float, default=1.7e-4,
                    help="night-sky luminance floor, cd/m^2 (default 1.7e-4, natural dark sky; cities 10-50x)")
     p.add_argument("--ozone-du", type=float, default=300.0, help="ozone column, Dobson units")
+    p.add_argument("--single-scattering", action="store_true",
+                   help="leave out the multiple-scattering term (Hillaire 2020), for comparison")
     p.set_defaults(func=_sky)
 
 
@@ -46,7 +48,7 @@ def _sky(args: argparse.Namespace) -> int:
     start = astro.parse_local_time(args.date, args.time, args.utc_offset)
     until = None if args.until is None else astro.parse_local_time(args.date, args.until, args.utc_offset)
     params = AtmosphereParams(site_elevation_m=args.elevation, night_floor_cd_m2=args.night_floor,
-                              ozone_du=args.ozone_du)
+                              ozone_du=args.ozone_du, multiple_scattering=not args.single_scattering)
     frames, doc = sky_series(start, until, args.step_min, args.lat, args.lon, params, args.n, args.height,
                              args.pressure, args.temperature)
     write_exr(args.output, frames[0].panorama.rgb)
