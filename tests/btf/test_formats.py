@@ -143,3 +143,13 @@ def test_non_physical_lobes_fail_export_clearly_and_clamp(random_mat, tmp_path):
     assert btf.source["clamped_texels"] == 1
     assert float(btf.levels[0].rho_s[2, 3, 0] @ [0.2126, 0.7152, 0.0722]) == pytest.approx(2.0, rel=1e-5)
     read_web(export_web(btf, tmp_path / "w"))
+
+
+def test_build_material_set_writes_every_weave(random_mat, tmp_path):
+    from takigi.btf import build_material_set
+    p = build_material_set({"kinran": (random_mat(8, 8), 24, 32), "cotton": (random_mat(4, 4), (10, 12), 8)},
+                           tmp_path / "set")
+    entries = read_material_set(p)
+    assert [e.name for e in entries] == ["kinran", "cotton"]
+    assert read_web(tmp_path / "set" / "cotton").sizes[0] == (4, 4)
+    assert entries[1].tile_size_m == pytest.approx((8 / 10 / 100, 8 / 12 / 100))

@@ -103,18 +103,20 @@ def read_material_set(path: str | os.PathLike, check_files: bool = True) -> list
     return out
 
 
-def build_material_set(materials: dict, out_dir: str | os.PathLike, lobes: int = 2) -> Path:
+def build_material_set(materials: dict, out_dir: str | os.PathLike, lobes: int = 2,
+                       max_mass: float | None = None) -> Path:
     """Build and export every weave of a costume and write `out_dir/materials.json`.
 
     materials: {name: (Material, threads_per_cm, tile_threads)} (numbers or (u, v) pairs).
     Writes `out_dir/<name>/` (web export, docs/formats/btf.md part 2) for each, then the set.
-    Returns the path of materials.json."""
+    max_mass: passed to build_pyramid (clamp non-physical fitted lobes, which float16 cannot
+    hold). Returns the path of materials.json."""
     from takigi.btf.pyramid import build_pyramid
     from takigi.btf.web import DESCRIPTOR, export_web
     out_dir = Path(out_dir)
     entries = []
     for name, (material, tpc, tiles) in materials.items():
         entry = make_entry(name, f"{name}/{DESCRIPTOR}", tpc, tiles, path=out_dir / "materials.json")
-        export_web(build_pyramid(material, lobes=lobes), out_dir / name)
+        export_web(build_pyramid(material, lobes=lobes, max_mass=max_mass), out_dir / name)
         entries.append(entry)
     return write_material_set(entries, out_dir / "materials.json")
