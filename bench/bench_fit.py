@@ -95,7 +95,12 @@ def main():
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--repeat", type=int, default=3,
                     help="best of N timings for each solver (the machine is shared and noisy)")
+    ap.add_argument("--threads", type=int, default=0,
+                    help="numba threads for takigi (0: all cores); 1 compares per-core efficiency")
     args = ap.parse_args()
+    if args.threads:
+        import numba
+        numba.set_num_threads(args.threads)
     rng = np.random.default_rng(args.seed)
     ld = ogm_light_dirs()
     gt = random_parameters((args.size, args.size), rng)
@@ -145,10 +150,12 @@ def main():
     costs_s = np.array(costs_s)
     rate_t = n / t_takigi
     rate_s = len(sel) / t_scipy
-    print(f"bench_fit: beckmann, {len(ld)} lights x 3 channels, {os.cpu_count()} cores "
+    import numba
+    print(f"bench_fit: beckmann, {len(ld)} lights x 3 channels, {os.cpu_count()} cores, takigi on "
+          f"{numba.get_num_threads()} threads "
           f"(load average {os.getloadavg()[0]:.1f}), best of {args.repeat}, median init cost {np.median(c0):.4g}")
     print(f"{'solver':44s} {'texels':>7s} {'seconds':>9s} {'texels/s':>10s} {'median cost (subset)':>21s} {'peak RSS MiB':>13s}")
-    print(f"{'takigi batched varpro LM (numba, all cores)':44s} {n:7d} {t_takigi:9.2f} {rate_t:10.1f} "
+    print(f"{'takigi batched varpro LM (numba)':44s} {n:7d} {t_takigi:9.2f} {rate_t:10.1f} "
           f"{np.median(cost_t[sel]):21.2f} {mem_t.mib:13.1f}")
     print(f"{'scipy least_squares trf per texel (baseline)':44s} {len(sel):7d} {t_scipy:9.2f} {rate_s:10.2f} "
           f"{np.median(costs_s):21.2f} {mem_s.mib:13.1f}")

@@ -165,3 +165,30 @@ def test_compiled_init_matches_reference():
         # and the initial normal is already close to the truth
         from takigi.models.geometry import normal_from_slopes
         assert np.median(angle_deg(normal_from_slopes(b[:, 0], b[:, 1]), gt["normal"].reshape(-1, 3))) < 5
+
+
+def test_compiled_prepare_matches_reference():
+    rng = np.random.default_rng(4)
+    L, h, w = 40, 3, 5
+    obs = rng.normal(0.3, 0.3, (L, h, w, 3)).astype(np.float32)
+    var = rng.uniform(1e-4, 1e-2, (L, h, w, 3)).astype(np.float32)
+    obs[3, 1, 2, 0] = np.nan
+    obs[5, 0, 0, 1] = -1.0
+    var[7, 2, 4, 2] = np.inf
+    use = np.arange(L) % 5 != 4
+    for v in (var, np.ones_like(var)):
+        P = h * w
+        y = np.empty((P, use.sum(), 3), np.float32)
+        wt, yh = np.empty_like(y), np.empty((P, (~use).sum(), 3), np.float32)
+        wh, fl, st = np.empty_like(yh), np.empty(P, np.uint16), np.empty((P, 5))
+        core._prepare_tile(obs, v, np.flatnonzero(use), np.flatnonzero(~use), core._is_unweighted(v), y, wt, yh, wh,
+                           fl, st)
+        o2 = np.moveaxis(obs, 0, 2).reshape(P, L, 3)
+        yr, wr, fr, _ = core.prepare_weights(o2, np.moveaxis(v, 0, 2).reshape(P, L, 3))
+        np.testing.assert_array_equal(y, yr[:, use])
+        np.testing.assert_allclose(wt, wr[:, use], rtol=1e-6)
+        np.testing.assert_array_equal(yh, yr[:, ~use])
+        np.testing.assert_array_equal(fl, fr)
+        np.testing.assert_array_equal(st[:, 1], (wr[:, use] > 0).sum(axis=(1, 2)))
+    assert core._is_unweighted(np.ones(4)) and not core._is_unweighted(var)
+    np.testing.assert_allclose(core.light_solid_angles(LD_COARSE).sum(), 2 * np.pi, rtol=0.15)

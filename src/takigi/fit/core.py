@@ -17,6 +17,7 @@ import os
 import time
 from pathlib import Path
 
+import numba
 import numpy as np
 
 from takigi import __version__
@@ -27,6 +28,7 @@ from takigi.fit import kernel
 from takigi.fit.init import SIGMA_DEFAULT, initialise_fast, light_solid_angles
 from takigi.material import Material
 from takigi.models import geometry as geo, get_model
+from numba import njit, prange
 
 # Per-texel flags (bit field, diagnostics.exr "flags"; docs/fit.md)
 FLAG_TOO_FEW = 1         # fewer than MIN_VALID usable lights: parameters are NaN
@@ -213,6 +215,78 @@ def prepare_weights(obs, var):
     return y, w, flags, unweighted
 
 
+@njit(cache=True)
+def _is_unweighted(var):
+    """True if every usable variance (finite, > 0) is exactly 1 (from_arrays without variance)."""
+    flat = var.ravel()
+    seen = False
+    for i in range(flat.shape[0]):
+        x = flat[i]
+        if np.isfinite(x) and x > 0.0:
+            if x != 1.0:
+                return False
+            seen = True
+    return seen
+
+
+@njit(parallel=True, cache=True)
+def _prepare_tile(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, flags, stats):
+    """Compiled `prepare_weights` fused with the tile transpose (L, h, w, 3) -> (P, L, 3):
+    y, w for the fitted lights, yh, wh for the held-out ones, flags (P,), and per texel
+    stats = (lights with all channels usable, usable observations, sum y^2, sum w y^2,
+    max y) over the fitted lights. Same rules as prepare_weights (tests hold them together)."""
+    wd = obs.shape[2]
+    nu = use_idx.shape[0]
+    for p in prange(y.shape[0]):
+        r = p // wd
+        q = p % wd
+        f = 0
+        nvalid = 0
+        nobs = 0
+        sso = 0.0
+        chi0 = 0.0
+        ymax = 0.0
+        for jj in range(nu + hold_idx.shape[0]):
+            li = use_idx[jj] if jj < nu else hold_idx[jj - nu]
+            allok = True
+            for c in range(3):
+                o = np.float64(obs[li, r, q, c])
+                v = np.float64(var[li, r, q, c])
+                good_var = np.isfinite(v) and v > 0.0
+                fin = np.isfinite(o)
+                if good_var and not fin:
+                    f |= FLAG_NAN
+                neg = False
+                if fin and good_var:
+                    neg = o < 0.0 if unweighted else o < -NEG_SIGMAS * np.sqrt(v)
+                if neg:
+                    f |= FLAG_NEGATIVE
+                ok = good_var and fin and not neg
+                wt = 1.0 / v if ok else 0.0
+                val = o if ok else 0.0
+                if jj < nu:
+                    y[p, jj, c] = val
+                    w[p, jj, c] = wt
+                    if ok:
+                        nobs += 1
+                        sso += val * val
+                        chi0 += wt * val * val
+                        ymax = max(ymax, val)
+                    else:
+                        allok = False
+                else:
+                    yh[p, jj - nu, c] = val
+                    wh[p, jj - nu, c] = wt
+            if jj < nu and allok:
+                nvalid += 1
+        flags[p] = f
+        stats[p, 0] = nvalid
+        stats[p, 1] = nobs
+        stats[p, 2] = sso
+        stats[p, 3] = chi0
+        stats[p, 4] = ymax
+
+
 def _multistart(y, wt, valid, l, v, h, m, opt_g, opt_f, cv, max_iter, active, theta, rho, cost, iters, status,
                 diag):
     """Refit poorly fitted texels (reduced chi^2 > CHI2_RETRY) from MULTISTARTS other
@@ -241,7 +315,9 @@ def _multistart(y, wt, valid, l, v, h, m, opt_g, opt_f, cv, max_iter, active, th
     for t in starts:
         n = len(idx)
         r2, c2, i2, s2, d2 = np.zeros((n, 6)), np.zeros(n), np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros((n, 2))
-        kernel.lm_tile(ys, ws, l, v, h, t, m.MODEL_ID, opt_g, opt_f, cv, max_iter, np.ones(n, bool), r2, c2, i2, s2, d2)
+        with numba.parallel_chunksize(4):
+            kernel.lm_tile(ys, ws, l, v, h, t, m.MODEL_ID, opt_g, opt_f, cv, max_iter, np.ones(n, bool), r2, c2, i2,
+                           s2, d2)
         better = c2 < cost[idx]
         j = idx[better]
         theta[j], rho[j], cost[j], status[j], diag[j] = t[better], r2[better], c2[better], s2[better], d2[better]
@@ -253,21 +329,22 @@ def fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter):
     per-texel arrays (P = h*w, row-major) and hold = (sse, sum obs^2, n) on held-out lights."""
     L, h, w, _ = obs.shape
     P = h * w
-    o = np.ascontiguousarray(np.moveaxis(np.asarray(obs), 0, 2).reshape(P, L, 3))
-    v = np.ascontiguousarray(np.moveaxis(np.asarray(var), 0, 2).reshape(P, L, 3))
-    y_all, w_all, flags, unweighted = prepare_weights(o, v)
-    y = np.ascontiguousarray(y_all[:, use])
-    wt = np.ascontiguousarray(w_all[:, use])
+    use_idx, hold_idx = np.flatnonzero(use), np.flatnonzero(hold)
+    y = np.empty((P, len(use_idx), 3), np.float32)
+    wt = np.empty_like(y)
+    yh = np.empty((P, len(hold_idx), 3), np.float32)
+    wh = np.empty_like(yh)
+    flags = np.empty(P, np.uint16)
+    stats = np.empty((P, 5))
+    _prepare_tile(obs, var, use_idx, hold_idx, _is_unweighted(var), y, wt, yh, wh, flags, stats)
     valid = np.all(wt > 0, axis=2)
-    n_valid = valid.sum(axis=1)
-    too_few = n_valid < MIN_VALID
-    if unweighted:
-        dark = np.max(np.where(wt > 0, y, 0.0), axis=(1, 2)) < DARK_ABS
+    too_few = stats[:, 0] < MIN_VALID
+    nobs = stats[:, 1]
+    if _is_unweighted(var):
+        dark = stats[:, 4] < DARK_ABS
     else:
         # consistent with zero reflectance under the noise model: chi^2 of R = 0 within 5 sd
-        nobs = (wt > 0).sum(axis=(1, 2))
-        chi0 = np.sum(wt * y.astype(np.float64) ** 2, axis=(1, 2))
-        dark = chi0 <= nobs + 5.0 * np.sqrt(2.0 * np.maximum(nobs, 1))
+        dark = stats[:, 3] <= nobs + 5.0 * np.sqrt(2.0 * np.maximum(nobs, 1))
     dark &= ~too_few
     flags |= np.where(too_few, FLAG_TOO_FEW, 0).astype(np.uint16)
     flags |= np.where(dark, FLAG_DARK, 0).astype(np.uint16)
@@ -284,8 +361,11 @@ def fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter):
     status = np.zeros(P, np.int64)
     cv = bool(np.all(vd == vd[0]))
     diag = np.zeros((P, 2))
-    kernel.lm_tile(y, wt, l_use, v_use, h_use, theta, m.MODEL_ID, opt_g, opt_f, cv, max_iter, active,
-                   rho, cost, iters, status, diag)
+    # dynamic scheduling in chunks of 4 texels: per-texel LM cost varies, and on a shared
+    # machine a statically assigned chunk waits for its slowest thread
+    with numba.parallel_chunksize(4):
+        kernel.lm_tile(y, wt, l_use, v_use, h_use, theta, m.MODEL_ID, opt_g, opt_f, cv, max_iter, active,
+                       rho, cost, iters, status, diag)
     _multistart(y, wt, valid, l_use, v_use, h_use, m, opt_g, opt_f, cv, max_iter, active, theta, rho, cost, iters,
                 status, diag)
     flags |= np.where(active & (status == kernel.STATUS_MAXITER), FLAG_NOT_CONVERGED, 0).astype(np.uint16)
@@ -297,16 +377,13 @@ def fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter):
     cost[~active] = np.nan
     # residual maps on the fitted lights (the LM kernel returns its final sums; the
     # predictions of the inactive texels are 0, so sse = sso there)
-    mask = wt > 0
-    sso = np.sum(np.where(mask, y.astype(np.float64) ** 2, 0.0), axis=(1, 2))
+    sso = stats[:, 2]
     sse = np.where(active, diag[:, 0], sso)
-    nobs = mask.sum(axis=(1, 2))
     with np.errstate(invalid="ignore", divide="ignore"):
         residual = np.where(too_few, np.nan, np.sqrt(sse / sso))
         chi2 = np.where(too_few, np.nan, 2.0 * cost / np.maximum(nobs - N_PARAMS, 1))
     hold_sums = np.zeros(3)
     if hold.any():
-        yh, wh = y_all[:, hold], w_all[:, hold]
         ph = np.zeros((P, int(hold.sum()), 3))
         kernel.model_tile(ld[hold], vd[hold], hd[hold], np.nan_to_num(theta), np.nan_to_num(rho), m.MODEL_ID,
                           opt_g, opt_f, cv, ph)

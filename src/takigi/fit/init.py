@@ -38,15 +38,23 @@ def light_solid_angles(light_dirs: np.ndarray) -> np.ndarray:
 
     A Gaussian kernel of width ~1.5 x the mean spacing, normalised over the sphere;
     repeated directions (the OGM's 72 lights at theta = 0) share one cell."""
-    l = np.asarray(light_dirs, dtype=np.float64)
+    l = np.ascontiguousarray(light_dirs, dtype=np.float64)
     n = len(l)
     bw = 1.5 * np.sqrt(2.0 * np.pi / max(n, 1))
     out = np.empty(n)
-    for s in range(0, n, 512):
-        cosang = np.clip(l[s:s + 512] @ l.T, -1.0, 1.0)
-        d2 = 2.0 * (1.0 - cosang)               # chord^2 ~ angle^2 for small angles
-        out[s:s + 512] = np.exp(-d2 / (2 * bw * bw)).sum(axis=1) / (2 * np.pi * bw * bw)
+    _kde(l, bw, out)
     return 1.0 / out
+
+
+@njit(parallel=True, cache=True)
+def _kde(l, bw, out):
+    inv = 1.0 / (2.0 * bw * bw)
+    for i in prange(l.shape[0]):
+        s = 0.0
+        for j in range(l.shape[0]):
+            c = min(max(l[i, 0] * l[j, 0] + l[i, 1] * l[j, 1] + l[i, 2] * l[j, 2], -1.0), 1.0)
+            s += np.exp(-2.0 * (1.0 - c) * inv)      # chord^2 ~ angle^2 for small angles
+        out[i] = s * inv / np.pi
 
 
 def initialise(y, valid, light_dirs, view_dirs, omega, model_name: str):
