@@ -1,5 +1,5 @@
-"""Fixtures of the browser tests: the fixture bundle (built once per session) and helpers
-to run jobs in headless chromium against a ViewerServer."""
+"""Fixtures of the browser tests: the default scene bundle (built once per session) and
+helpers to read the frames headless chromium returns."""
 
 from __future__ import annotations
 
@@ -9,12 +9,14 @@ import shutil
 import numpy as np
 import pytest
 
-from tests.browser.fixture_bundle import build_fixture_bundle
 
 
 @pytest.fixture(scope="session")
 def bundle_dir(tmp_path_factory):
-    return build_fixture_bundle(tmp_path_factory.mktemp("bundle") / "bundle")
+    """The default scene bundle, as `takigi scene build` writes it (its BTF materials come
+    from the shared cache $TAKIGI_CACHE after the first build; a fresh machine fits them)."""
+    from takigi.scene.bundle import BundleOptions, build_bundle
+    return build_bundle(tmp_path_factory.mktemp("bundle") / "bundle", BundleOptions(quiet=True))
 
 
 @pytest.fixture()

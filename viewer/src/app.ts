@@ -5,7 +5,7 @@ import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
 import type { Bundle, CameraPreset } from './bundle';
 import { buildAtlas, type BtfAtlas } from './btfAtlas';
 import { createBtfMaterial } from './btfMaterial';
-import { LightRig, type FireMode, type StaticMode } from './lights';
+import { LightRig, type FireMode, type LightSetData, type StaticMode } from './lights';
 import { Flame } from './fire';
 import { AnalyticSurface } from './floor';
 import { registerChunks } from './shaders';
@@ -18,12 +18,11 @@ export const TONE_MAPPINGS: Record<string, THREE.ToneMapping> = {
  *  performer's chest, lit by the mean bonfire light (E = I / d^2, s = 1) plus half of the
  *  static lights, maps to 0.08 before tone mapping (a low key: Takigi Noh is seen at night;
  *  mid-grey 0.18 would make the dusk look like day). Deterministic: no image statistics. */
-export function autoExposure(b: Bundle): number {
+export function autoExposure(b: Bundle, set: LightSetData | null): number {
   const lum = (v: THREE.Vector3) => 0.2126 * v.x + 0.7152 * v.y + 0.0722 * v.z;
   const p = new THREE.Vector3(...(b.json.performer?.position_m ?? [0, b.floorHeight, 0])).add(new THREE.Vector3(0, 1.0, 0));
   let E = 0;
   for (const f of b.fire.fires) E += lum(f.intensity) / Math.max(f.position.distanceToSquared(p), 0.25);
-  const set = b.panorama ?? b.sky?.[0]?.set;
   if (set) for (const l of set.lights) E += 0.5 * lum(l.E);
   return E > 0 ? (0.08 * Math.PI) / (0.4 * E) : 1;
 }
@@ -31,7 +30,7 @@ export function autoExposure(b: Bundle): number {
 export interface ViewerOptions {
   width?: number; height?: number; pixelRatio?: number; preserveDrawingBuffer?: boolean;
   toneMapping?: string; exposure?: number; camera?: string; shadows?: boolean; reflection?: boolean;
-  fireMode?: FireMode; staticMode?: StaticMode; seed?: number;
+  fireMode?: FireMode; staticMode?: StaticMode; seed?: number; skyTime?: number;
 }
 
 export class App {
@@ -84,8 +83,9 @@ export class App {
     this.rig = new LightRig(b.panorama, b.sky, b.fire, stageCenter);
     if (opts.fireMode) this.rig.state.fireMode = opts.fireMode;
     if (opts.staticMode && (opts.staticMode === 'panorama' ? b.panorama : b.sky)) this.rig.state.staticMode = opts.staticMode;
+    if (opts.skyTime !== undefined) this.rig.state.skyTime = opts.skyTime;
     this.scene.add(this.rig.group);
-    this.baseExposure = autoExposure(b);
+    this.baseExposure = autoExposure(b, this.rig.staticSet());
     this.renderer.toneMappingExposure = this.baseExposure * (opts.exposure ?? 1);
 
     // costume: BTF atlas + material on the fabric meshes
@@ -148,6 +148,21 @@ export class App {
 
   cameraPresets(): CameraPreset[] { return this.bundle.cameras; }
 
+  /** The background panorama is one image (bundle.json environment.background, with its
+   *  time_local); under a sky series it is scaled by the total irradiance of the sky frame in
+   *  force over that of the background's own frame, so the backdrop darkens into the night
+   *  with the lights (an approximation: its colour does not change). */
+  backgroundScale(): number {
+    const sky = this.bundle.sky;
+    const cur = this.rig.state.staticMode === 'sky' ? this.rig.skyFrame() : null;
+    if (!sky || !cur) return 1;
+    const tl = String(this.bundle.json.environment?.background?.time_local ?? '');
+    const ref = sky.find((f) => f.timeLocal === tl) ?? sky[0];
+    const tot = (f: { set: LightSetData }) => f.set.lights.reduce((a, l) => a + 0.2126 * l.E.x + 0.7152 * l.E.y + 0.0722 * l.E.z, 0);
+    const r = tot(ref);
+    return r > 0 ? tot(cur) / r : 1;
+  }
+
   setCamera(name: string): void {
     const c = this.bundle.cameras.find((x) => x.name === name) ?? this.bundle.cameras[0];
     this.camera.fov = c.fov; this.camera.near = c.near; this.camera.far = c.far;
@@ -179,6 +194,7 @@ export class App {
   setTime(t: number): void {
     this.time = t;
     this.rig.update(t);
+    this.scene.backgroundIntensity = this.bundle.backgroundExposure * this.backgroundScale();
     for (const f of this.flames) f.update(t, this.rig.state.fireMode === 'off' ? 0 : this.rig.signal(f.site.fireIndex, t) * this.rig.state.fireScale);
     if (this.mixer) this.mixer.setTime(t);
     this.scene.updateMatrixWorld(true);

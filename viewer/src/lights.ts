@@ -19,7 +19,7 @@ export const MAX_FIRES = 8;
 
 export interface DirLight { dir: THREE.Vector3; E: THREE.Vector3; spread: number; kind: string }
 export interface LightSetData { lights: DirLight[]; sh: THREE.Vector3[] | null; units: string }
-export interface SkyFrame { t: number; set: LightSetData }
+export interface SkyFrame { t: number; set: LightSetData; timeLocal: string }
 export interface Fire {
   name: string; position: THREE.Vector3; intensity: THREE.Vector3; radius: number;
   flameHeight: number; basketDiameter: number; puffHz: number; signal: FlickerSignal;
@@ -52,7 +52,7 @@ export function parseStatic(j: any, part: string): { set: LightSetData | null; s
   if (j?.format === 'takigi.skyseries') {
     if (j.version > 1) throw new BundleError(part, `version ${j.version} is newer than this viewer reads (1)`);
     const frames = req<any[]>(j, 'frames', part, 'array').map((f, i) => ({
-      t: Number(f.t_s ?? 0), set: parseLightSet(f.lightset, `${part}: frames[${i}].lightset`) }));
+      t: Number(f.t_s ?? 0), timeLocal: String(f.time_local ?? ''), set: parseLightSet(f.lightset, `${part}: frames[${i}].lightset`) }));
     if (!frames.length) throw new BundleError(part, 'has no frames');
     return { set: null, sky: frames };
   }
@@ -139,7 +139,10 @@ export class LightRig {
 
   constructor(public panorama: LightSetData | null, public sky: SkyFrame[] | null, public fire: FireData, stageCenter: THREE.Vector3) {
     if (!panorama && !sky) throw new BundleError('lights.static', 'no static light set');
-    this.state = { staticMode: panorama ? 'panorama' : 'sky', fireMode: 'near_field', skyTime: 0, staticScale: 1, fireScale: 1 };
+    // A sky series starts at its last frame: night, when the bonfires carry the scene
+    // (Takigi Noh's moment); the panel's sky time goes back to dusk.
+    const skyEnd = sky && sky.length ? Math.max(...sky.map((f) => f.t)) : 0;
+    this.state = { staticMode: panorama ? 'panorama' : 'sky', fireMode: 'near_field', skyTime: skyEnd, staticScale: 1, fireScale: 1 };
     const lum = (v: THREE.Vector3) => 0.2126 * v.x + 0.7152 * v.y + 0.0722 * v.z;
     this.fireOrder = fire.fires.map((_, i) => i).sort((a, b) => lum(fire.fires[b].intensity) - lum(fire.fires[a].intensity));
     // Key sky light: a shadow-casting directional light covering the stage (+-9 m).
@@ -175,16 +178,20 @@ export class LightRig {
     });
   }
 
+  /** The sky frame in force: the last one at or before the sky time (lights.md: light i of
+   *  consecutive sky frames is not the same region, so directions are never interpolated). */
+  skyFrame(): SkyFrame | null {
+    const sky = this.sky ?? [];
+    if (!sky.length) return null;
+    let best = sky[0];
+    for (const f of sky) if (f.t <= this.state.skyTime) best = f;
+    return best;
+  }
+
   /** The static light set in force at the current state. */
   staticSet(): LightSetData {
     if (this.state.staticMode === 'panorama' && this.panorama) return this.panorama;
-    const sky = this.sky ?? [];
-    if (!sky.length) return this.panorama!;
-    // cross-fade is done by picking the nearest frame (lights.md: light i of consecutive
-    // sky frames is not the same region, so directions are never interpolated)
-    let best = sky[0];
-    for (const f of sky) if (f.t <= this.state.skyTime) best = f;
-    return best.set;
+    return this.skyFrame()?.set ?? this.panorama!;
   }
 
   /** Set every uniform and three.js light for viewer time t (seconds). */

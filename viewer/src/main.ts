@@ -45,6 +45,7 @@ w.takigi = {
       case 'costume': a.setCostumeMode(value === 'physical' ? 'physical' : 'btf'); break;
       case 'fireMode': a.rig.state.fireMode = value as FireMode; break;
       case 'staticMode': a.rig.state.staticMode = value as StaticMode; break;
+      case 'skyTime': a.rig.state.skyTime = Number(value); break;
       case 'btfLevel': a.btfMaterial.uniforms.uBtfForceLevel.value = Number(value); break;
       case 'reflection': a.reflectionOn = Boolean(value); break;
       case 'shadows': a.renderer.shadowMap.enabled = Boolean(value); a.scene.traverse((o) => { const m = (o as THREE.Mesh).material as THREE.Material; if (m) m.needsUpdate = true; }); break;
@@ -75,7 +76,7 @@ async function start(): Promise<void> {
     pixelRatio: render || q.has('w') ? 1 : undefined, preserveDrawingBuffer: render,
     toneMapping: q.get('tonemap') ?? 'agx', exposure: num('exposure', 1), camera: q.get('camera') ?? undefined,
     fireMode: (q.get('fire') as FireMode) ?? undefined, staticMode: (q.get('static') as StaticMode) ?? undefined,
-    seed: q.has('seed') ? num('seed', 0) : undefined, shadows: q.get('shadows') !== '0', reflection: q.get('reflection') !== '0',
+    seed: q.has('seed') ? num('seed', 0) : undefined, skyTime: q.has('skytime') ? num('skytime', 0) : undefined, shadows: q.get('shadows') !== '0', reflection: q.get('reflection') !== '0',
   });
   w.takigi.app = app;
   const a = app;

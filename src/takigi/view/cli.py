@@ -36,6 +36,8 @@ def register(sub) -> None:
     r.add_argument("--exposure", type=float, default=1.0, help="exposure multiplier before tone mapping")
     r.add_argument("--fire", choices=FIRE_MODES, default=None, help="bonfire light form (default near_field)")
     r.add_argument("--static", choices=STATIC_MODES, default=None, help="static light: panorama set or sky series")
+    r.add_argument("--sky-time", type=float, default=None,
+                   help="seconds into the sky series (default: its last frame, night)")
     r.add_argument("--quiet", action="store_true")
     r.set_defaults(func=_render)
 
@@ -56,7 +58,8 @@ def _view(args: argparse.Namespace) -> int:
 
 def _render(args: argparse.Namespace) -> int:
     kw = dict(width=args.width, height=args.height, seed=args.seed, camera=args.camera, tonemap=args.tonemap,
-              exposure=args.exposure, fire=args.fire, static=args.static, quiet=args.quiet)
+              exposure=args.exposure, fire=args.fire, static=args.static, sky_time=args.sky_time,
+              quiet=args.quiet)
     if args.frames != 1:
         out = render_sequence(args.bundle, args.out, args.time, args.frames, args.fps, **kw)
         print(f"takigi render: {args.frames} frames in {out}")

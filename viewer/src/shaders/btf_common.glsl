@@ -30,3 +30,21 @@ struct BtfTexel {
 	int model;          // 0 = paper, 1 = beckmann
 	vec2 options;       // beckmann (shadowing, fresnel) as 0/1
 };
+
+// A texel prepared for one view direction: everything that does not depend on the light,
+// computed once per texel instead of once per light (lobe frames, v.N, the view's G1).
+struct BtfPrep {
+	vec3 rho_d;         // rho_d * t
+	vec3 n;
+	float con;          // v.n
+	int model;
+	vec2 options;
+	bool on[ BTF_K ];
+	vec3 N[ BTF_K ];
+	vec3 T[ BTF_K ];
+	vec3 B[ BTF_K ];
+	float co[ BTF_K ];
+	float g1v[ BTF_K ];
+	vec2 sigma[ BTF_K ];
+	vec3 rho_s[ BTF_K ];
+};

@@ -41,16 +41,38 @@ BtfTexel btfFetch( const in int mat, const in int level, const in vec2 uv ) {
 // (rho_s already carries the slot's share: weight is not multiplied in).
 // The texel's model: tx.model 0 = paper, 1 = beckmann (MODEL_ID of src/takigi/models);
 // tx.options = (shadowing, fresnel) of beckmann's model_options.
-vec3 btfTexelReflectance( const in BtfTexel tx, const in vec3 l, const in vec3 v, const in float spread ) {
-	bool paper = tx.model == 0;
-	float d = paper ? paperDiffuse( l, v, tx.n ) : beckmannDiffuse( l, v, tx.n );
-	vec3 R = tx.rho_d * ( tx.t * d );
+BtfPrep btfPrepare( const in BtfTexel tx, const in vec3 v ) {
+	BtfPrep p;
+	p.rho_d = tx.rho_d * tx.t;
+	p.n = tx.n;
+	p.con = dot( v, tx.n );
+	p.model = tx.model;
+	p.options = tx.options;
 	for ( int k = 0; k < BTF_K; k ++ ) {
-		if ( tx.weight[ k ] > 0.0 ) {
-			vec3 Nk = normalize( vec3( tx.geom[ k ].xy, 1.0 ) );
-			R += paper ? paperSpecular( l, v, Nk, tx.color[ k ].a, tx.geom[ k ].zw, spread, tx.color[ k ].rgb )
-			           : beckmannSpecular( l, v, Nk, tx.color[ k ].a, tx.geom[ k ].zw, spread, tx.color[ k ].rgb, tx.options );
-		}
+		p.on[ k ] = tx.weight[ k ] > 0.0;
+		vec3 Nk = normalize( vec3( tx.geom[ k ].xy, 1.0 ) );
+		vec3 T, B;
+		btfTangentFrame( Nk, tx.color[ k ].a, T, B );
+		p.N[ k ] = Nk; p.T[ k ] = T; p.B[ k ] = B;
+		p.co[ k ] = dot( v, Nk );
+		p.sigma[ k ] = tx.geom[ k ].zw;
+		p.rho_s[ k ] = tx.color[ k ].rgb;
+		p.g1v[ k ] = ( tx.model == 1 && tx.options.x > 0.5 ) ? beckmannG1( vec3( dot( v, T ), dot( v, B ), p.co[ k ] ), p.sigma[ k ] ) : 1.0;
+	}
+	return p;
+}
+
+// Reflectance factor R(l, v) of a texel: docs/formats/btf.md, "How a level is evaluated":
+//   R = t * R_model(N = n, rho_d, rho_s = 0) + sum_{k: weight_k > 0} R_model(N_k, psi_k, sigma_k, rho_d = 0, rho_s_k)
+// (rho_s already carries the slot's share: weight is not multiplied in).
+vec3 btfPrepReflectance( const in BtfPrep p, const in vec3 l, const in vec3 v, const in float spread ) {
+	float ci = dot( l, p.n );
+	vec3 R = ( ci > 0.0 && p.con > 0.0 ) ? p.rho_d * ci : vec3( 0.0 );   // both models' diffuse term
+	for ( int k = 0; k < BTF_K; k ++ ) {
+		if ( ! p.on[ k ] ) continue;
+		R += p.model == 0
+			? paperSpecularFramed( l, v, p.T[ k ], p.B[ k ], p.N[ k ], p.co[ k ], p.sigma[ k ], spread, p.rho_s[ k ] )
+			: beckmannSpecularFramed( l, v, p.T[ k ], p.B[ k ], p.N[ k ], p.co[ k ], p.g1v[ k ], p.sigma[ k ], spread, p.rho_s[ k ], p.options );
 	}
 	return R;
 }

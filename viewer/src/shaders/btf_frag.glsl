@@ -38,11 +38,21 @@ uniform vec2 uBtfTileScale[ BTF_MAX_MATS ];   // slot btf_uv_scale: uv_btf = uv 
 #ifndef BTF_ANALYTIC
 #include <btf_fetch>
 #else
-vec3 btfTexelReflectance( const in BtfTexel tx, const in vec3 l, const in vec3 v, const in float spread ) {
-	vec3 R = tx.rho_d * paperDiffuse( l, v, tx.n );
-	vec3 N = vec3( 0.0, 0.0, 1.0 );
-	R += tx.model == 0 ? paperSpecular( l, v, N, tx.color[ 0 ].a, tx.geom[ 0 ].zw, spread, tx.color[ 0 ].rgb )
-	                   : beckmannSpecular( l, v, N, tx.color[ 0 ].a, tx.geom[ 0 ].zw, spread, tx.color[ 0 ].rgb, tx.options );
+BtfPrep btfPrepare( const in BtfTexel tx, const in vec3 v ) {
+	BtfPrep p;
+	p.rho_d = tx.rho_d; p.n = tx.n; p.con = dot( v, tx.n ); p.model = tx.model; p.options = tx.options;
+	vec3 T, B;
+	btfTangentFrame( vec3( 0.0, 0.0, 1.0 ), tx.color[ 0 ].a, T, B );
+	p.on[ 0 ] = true; p.N[ 0 ] = vec3( 0.0, 0.0, 1.0 ); p.T[ 0 ] = T; p.B[ 0 ] = B; p.co[ 0 ] = v.z;
+	p.sigma[ 0 ] = tx.geom[ 0 ].zw; p.rho_s[ 0 ] = tx.color[ 0 ].rgb;
+	p.g1v[ 0 ] = ( tx.model == 1 && tx.options.x > 0.5 ) ? beckmannG1( vec3( dot( v, T ), dot( v, B ), v.z ), p.sigma[ 0 ] ) : 1.0;
+	return p;
+}
+vec3 btfPrepReflectance( const in BtfPrep p, const in vec3 l, const in vec3 v, const in float spread ) {
+	float ci = dot( l, p.n );
+	vec3 R = ( ci > 0.0 && p.con > 0.0 ) ? p.rho_d * ci : vec3( 0.0 );
+	R += p.model == 0 ? paperSpecularFramed( l, v, p.T[ 0 ], p.B[ 0 ], p.N[ 0 ], p.co[ 0 ], p.sigma[ 0 ], spread, p.rho_s[ 0 ] )
+	                  : beckmannSpecularFramed( l, v, p.T[ 0 ], p.B[ 0 ], p.N[ 0 ], p.co[ 0 ], p.g1v[ 0 ], p.sigma[ 0 ], spread, p.rho_s[ 0 ], p.options );
 	return R;
 }
 #endif
@@ -110,12 +120,16 @@ void main() {
 	vec4 r0 = uBtfRect[ mat * BTF_MAX_LEVELS ];
 	float nLevels = uBtfNumLevels[ mat ];
 	float lod = clamp( btfLod( uvBtf, r0.zw ), 0.0, nLevels - 1.0 );
+	// Blend over the middle half of each level interval only (the outer quarters use one
+	// level): the transition stays continuous and most pixels shade one level, not two.
 	float l0 = floor( lod );
-	float f = lod - l0;
-	BtfTexel tx0 = btfFetch( mat, int( l0 ), uvBtf );
+	float f = clamp( ( lod - l0 - 0.25 ) * 2.0, 0.0, 1.0 );
+	if ( l0 + 1.0 >= nLevels ) f = 0.0;
+	int la = f >= 1.0 ? int( l0 ) + 1 : int( l0 );
+	BtfTexel tx0 = btfFetch( mat, la, uvBtf );
 	if ( usePattern ) tx0.rho_d = pattern;
 	vec3 L = btfLevelRadiance( tx0, v, toSample, vBtfWorldPos, shadow );
-	if ( f > 1e-3 && l0 + 1.0 < nLevels ) {
+	if ( f > 0.0 && f < 1.0 ) {
 		BtfTexel tx1 = btfFetch( mat, int( l0 ) + 1, uvBtf );
 		if ( usePattern ) tx1.rho_d = pattern;
 		L = mix( L, btfLevelRadiance( tx1, v, toSample, vBtfWorldPos, shadow ), f );

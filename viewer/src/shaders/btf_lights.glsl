@@ -45,19 +45,20 @@ vec3 btfShIrradiance( const in vec3 n ) {
 // Radiance towards v (sample frame) from one level's texel at scene position P.
 vec3 btfLevelRadiance( const in BtfTexel tx, const in vec3 v, const in mat3 toSample,
 		const in vec3 P, const in vec3 shadow ) {
+	BtfPrep pr = btfPrepare( tx, v );
 	vec3 sum = vec3( 0.0 );
 	for ( int i = 0; i < BTF_MAX_STATIC; i ++ ) {
 		if ( i >= uNumStatic ) break;
 		vec3 l = toSample * uStaticDir[ i ];
 		if ( l.z <= 0.0 ) continue;  // below the cloth's macro surface: the cloth occludes it
 		float s = ( i == uBtfKeyLight ) ? shadow.x : 1.0;
-		sum += s * uStaticE[ i ] * btfTexelReflectance( tx, l, v, uStaticSpread[ i ] );
+		sum += s * uStaticE[ i ] * btfPrepReflectance( pr, l, v, uStaticSpread[ i ] );
 	}
 	for ( int i = 0; i < BTF_MAX_DYN; i ++ ) {
 		if ( i >= uNumDyn ) break;
 		vec3 l = toSample * uDynDir[ i ];
 		if ( l.z <= 0.0 ) continue;
-		sum += uDynE[ i ] * btfTexelReflectance( tx, l, v, uDynSpread[ i ] );
+		sum += uDynE[ i ] * btfPrepReflectance( pr, l, v, uDynSpread[ i ] );
 	}
 	for ( int i = 0; i < BTF_MAX_FIRES; i ++ ) {
 		if ( i >= uNumFires ) break;
@@ -69,7 +70,7 @@ vec3 btfLevelRadiance( const in BtfTexel tx, const in vec3 v, const in mat3 toSa
 		// A sphere of radius r at distance d subtends a cone of half-angle asin(r/d); its
 		// spread (lights.md) is that half-angle / sqrt(2) (a uniform disk's rms per axis).
 		float spread = asin( min( uFireRadius[ i ] * inversesqrt( d2 ), 1.0 ) ) * 0.70710678;
-		sum += s * ( uFireI[ i ] / d2 ) * btfTexelReflectance( tx, l, v, spread );
+		sum += s * ( uFireI[ i ] / d2 ) * btfPrepReflectance( pr, l, v, spread );
 	}
 	// SH correction: diffuse only (lights.md), on the Toksvig-shortened diffuse normal.
 	vec3 nScene = transpose( toSample ) * tx.n;

@@ -23,22 +23,25 @@ float beckmannG1( const in vec3 w, const in vec2 s ) {
 	return ( 3.535 * a + 2.181 * a * a ) / ( 1.0 + 2.276 * a + 2.577 * a * a );
 }
 
-vec3 beckmannSpecular( const in vec3 l, const in vec3 v, const in vec3 N, const in float psi,
-		const in vec2 sigma, const in float spread, const in vec3 rho_s, const in vec2 options ) {
+// Framed form: the lobe frame (T, B, N), co = v.N and the view's G1 precomputed per texel.
+vec3 beckmannSpecularFramed( const in vec3 l, const in vec3 v, const in vec3 T, const in vec3 B, const in vec3 N,
+		const in float co, const in float g1v, const in vec2 sigma, const in float spread, const in vec3 rho_s,
+		const in vec2 options ) {
 	float ci = dot( l, N );
-	float co = dot( v, N );
 	if ( ci <= 0.0 || co <= 0.0 ) return vec3( 0.0 );
 	vec3 h = normalize( l + v );
-	vec3 T, B;
-	btfTangentFrame( N, psi, T, B );
 	float hx = dot( h, T ), hy = dot( h, B ), hz = dot( h, N );
 	if ( hz <= 0.0 ) return vec3( 0.0 );
-	vec2 s = sqrt( sigma * sigma + 0.5 * spread * spread );
+	vec2 s = spread > 0.0 ? sqrt( sigma * sigma + 0.5 * spread * spread ) : sigma;
 	float hz2 = hz * hz;
+	// exponent >= (hx^2 + hy^2) / (hz^2 max s^2): past 30 the lobe is < 1e-13 of its peak
+	if ( hx * hx + hy * hy > 30.0 * hz2 * max( s.x * s.x, s.y * s.y ) ) return vec3( 0.0 );
 	float D = exp( - ( hx * hx / ( s.x * s.x ) + hy * hy / ( s.y * s.y ) ) / hz2 ) / ( BTF_PI * s.x * s.y * hz2 * hz2 );
 	float G = 1.0;
 	if ( options.x > 0.5 ) {   // shadowing
-		G = beckmannG1( vec3( dot( l, T ), dot( l, B ), ci ), s ) * beckmannG1( vec3( dot( v, T ), dot( v, B ), co ), s );
+		// G1(v) uses the widened sigma only for area lights (rare: recompute then)
+		float gv = spread > 0.0 ? beckmannG1( vec3( dot( v, T ), dot( v, B ), co ), s ) : g1v;
+		G = beckmannG1( vec3( dot( l, T ), dot( l, B ), ci ), s ) * gv;
 	}
 	vec3 F = rho_s;
 	if ( options.y > 0.5 ) {   // fresnel
@@ -46,4 +49,13 @@ vec3 beckmannSpecular( const in vec3 l, const in vec3 v, const in vec3 N, const 
 		F = rho_s + ( 1.0 - rho_s ) * w5;
 	}
 	return F * ( BTF_PI * D * G / ( 4.0 * co ) );
+}
+
+vec3 beckmannSpecular( const in vec3 l, const in vec3 v, const in vec3 N, const in float psi,
+		const in vec2 sigma, const in float spread, const in vec3 rho_s, const in vec2 options ) {
+	vec3 T, B;
+	btfTangentFrame( N, psi, T, B );
+	float co = dot( v, N );
+	float g1v = beckmannG1( vec3( dot( v, T ), dot( v, B ), co ), sigma );
+	return beckmannSpecularFramed( l, v, T, B, N, co, g1v, sigma, spread, rho_s, options );
 }
