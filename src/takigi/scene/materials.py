@@ -114,10 +114,20 @@ def _build_set(out: Path, seed: int, params: dict, quiet: bool, log) -> Path:
                 if log:
                     log(_describe(name, info))
     else:
+        import threading
+
+        cleaners = []
         for name in todo:
-            info = _one_weave(part, name, WEAVES[name], seed, quiet)
+            info = _one_weave(part, name, WEAVES[name], seed, quiet, cleanup=False)
             if log:
                 log(_describe(name, info))
+            # deleting the ~15,000 files of a capture folder takes ~45 s on a slow filesystem:
+            # do it in the background while the next weave runs
+            t = threading.Thread(target=shutil.rmtree, args=(part / f"{name}.work",), kwargs={"ignore_errors": True})
+            t.start()
+            cleaners.append(t)
+        for t in cleaners:
+            t.join()
     for name, w in WEAVES.items():
         info = json.loads((part / name / "chain.json").read_text())
         texel_m = info["texel_m"]
@@ -125,6 +135,8 @@ def _build_set(out: Path, seed: int, params: dict, quiet: bool, log) -> Path:
         tile_threads = w["size"] / w["thread_texels"]
         entries.append(make_entry(name, f"{name}/btf.json", (tpc, tpc), (tile_threads, tile_threads)))
         chain[name] = info
+    for leftover in part.glob("*.work"):     # from an interrupted run whose weave was already exported
+        shutil.rmtree(leftover, ignore_errors=True)
     write_material_set(entries, part / "materials.json")
     write_text_atomic(part / "provenance.json", json.dumps({"parameters": params, "chain": chain}, indent=1))
     commit_dir(out)
@@ -136,7 +148,7 @@ def _describe(name: str, info: dict) -> str:
             f"fit {info['fit_s']} s, pyramid {info['pyramid_s']} s")
 
 
-def _one_weave(part: Path, name: str, w: dict, seed: int, quiet: bool) -> dict:
+def _one_weave(part: Path, name: str, w: dict, seed: int, quiet: bool, cleanup: bool = True) -> dict:
     """simulate a capture folder -> HDR merge -> observation store -> fit -> pyramid -> web export.
 
     The capture folder and the store live in <part>/<name>.work/ (each resumes itself if
@@ -172,7 +184,8 @@ def _one_weave(part: Path, name: str, w: dict, seed: int, quiet: bool) -> dict:
             "fit_s": round(t3 - t2, 2), "pyramid_s": round(t4 - t3, 2), "levels": len(btf.levels),
             "fit_summary": mat.metadata.get("summary")}
     write_text_atomic(part / name / "chain.json", json.dumps(info, indent=1, default=str))
-    shutil.rmtree(work, ignore_errors=True)
+    if cleanup:
+        shutil.rmtree(work, ignore_errors=True)
     return info
 
 

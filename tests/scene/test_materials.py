@@ -1,0 +1,39 @@
+"""The default material set's chain (simulate_capture -> merge -> fit -> pyramid -> web), on a
+reduced configuration so it runs in seconds; the full one runs in test_bundle."""
+
+import json
+import os
+
+import pytest
+
+import takigi.scene.materials as M
+
+pytestmark = pytest.mark.slow
+
+
+def test_chain_cache_and_resume(tmp_path, monkeypatch):
+    monkeypatch.setenv("TAKIGI_CACHE", str(tmp_path))
+    monkeypatch.setattr(M, "WEAVES", {"cotton": {"size": 16, "thread_texels": 8.0}})
+    monkeypatch.setattr(M, "PROTOCOL", {"theta_step_deg": 9.0, "phi_step_deg": 15.0, "theta_max_deg": 87.0})
+    path = M.default_material_set()
+    doc = json.loads(path.read_text())
+    (entry,) = doc["materials"]
+    assert entry["name"] == "cotton" and entry["threads_per_cm"] == pytest.approx([25.0, 25.0])
+    assert entry["tile_size_m"] == pytest.approx([16 * 50e-6, 16 * 50e-6])
+    chain = json.loads((path.parent / "provenance.json").read_text())["chain"]["cotton"]
+    assert "merge_capture" in chain["path"] and chain["lights"] > 100
+    assert sorted(os.listdir(path.parent)) == ["cotton", "materials.json", "provenance.json"]   # no work dirs
+    from takigi.btf.web import read_web
+
+    assert read_web(path.parent / "cotton").lobes == 2
+    # a second call is the cache; an interrupted build resumes from the exported weave
+    assert M.default_material_set() == path
+    part = path.parent.with_name(path.parent.name + ".partial")
+    path.parent.rename(part)
+    (part / "materials.json").unlink()
+    again = M.default_material_set()
+    assert json.loads((again.parent / "cotton" / "chain.json").read_text())["simulate_s"] == chain["simulate_s"]
+    # the key follows the chain's source code
+    key1 = M._key(0)[0]
+    monkeypatch.setattr(M, "chain_source_hash", lambda: "0" * 16)
+    assert M._key(0)[0] != key1
