@@ -159,9 +159,13 @@ export class LightRig {
       const f = fire.fires[fi];
       let light: THREE.SpotLight | THREE.PointLight;
       if (rank < 2) {
-        const s = new THREE.SpotLight(0xffffff, 0, 0, Math.PI * 0.42, 0.0, 2);
+        // A spot light only so its shadow map is one 2D map (PCSS); the wide cone (81 deg
+        // half-angle) with a soft edge (penumbra 0.4) stands in for the sphere light's
+        // all-round emission on the glTF stage (approximation: the ground far outside the
+        // cone gets less of this fire than a point light would give; the BTF sums are exact).
+        const s = new THREE.SpotLight(0xffffff, 0, 0, Math.PI * 0.45, 0.4, 2);
         s.castShadow = true;
-        s.shadow.mapSize.set(1024, 1024);
+        s.shadow.mapSize.set(2048, 2048);
         s.shadow.camera.near = 0.25; s.shadow.camera.far = 40;  // = TAKIGI_SPOT_NEAR/FAR (pcss.glsl)
         s.shadow.bias = -0.0008;
         s.target.position.copy(stageCenter);
