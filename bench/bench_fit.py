@@ -27,7 +27,7 @@ import numpy as np
 import psutil
 from scipy.optimize import least_squares
 
-from takigi.fit import core, fit, kernel
+from takigi.fit import fit, kernel
 from takigi.fit.init import initialise_fast as initialise, light_solid_angles
 from takigi.fit.synthetic import ogm_light_dirs, random_parameters, render
 from takigi.models import get_model

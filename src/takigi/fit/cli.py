@@ -84,7 +84,7 @@ def register(sub) -> None:
     p.add_argument("--model", default="beckmann", choices=("beckmann", "paper"))
     p.add_argument("--holdout", type=float, default=0.0,
                    help="fraction of lights held out (index %% round(1/f) == round(1/f)-1) to report relighting error")
-    p.add_argument("--tile", type=int, default=32, help="tile edge in texels (memory: lights x tile^2 x 3 x ~40 B)")
+    p.add_argument("--tile", type=int, default=32, help="tile edge in texels (memory ~ lights x tile^2 x 3 x 30 bytes)")
     p.add_argument("--max-iter", type=int, default=100)
     p.add_argument("--no-shadowing", action="store_true", help="beckmann: G = 1 instead of Smith")
     p.add_argument("--fresnel", action="store_true", help="beckmann: Schlick Fresnel with F0 = rho_s")

@@ -15,10 +15,10 @@ import hashlib
 import json
 import os
 import time
-from pathlib import Path
 
 import numba
 import numpy as np
+from numba import njit, prange
 
 from takigi import __version__
 from takigi.atomic import atomic_file, commit_dir, partial_dir, write_text_atomic
@@ -28,7 +28,6 @@ from takigi.fit import kernel
 from takigi.fit.init import SIGMA_DEFAULT, initialise_fast, light_solid_angles
 from takigi.material import Material
 from takigi.models import geometry as geo, get_model
-from numba import njit, prange
 
 # Per-texel flags (bit field, diagnostics.exr "flags"; docs/fit.md)
 FLAG_TOO_FEW = 1         # fewer than MIN_VALID usable lights: parameters are NaN
@@ -289,7 +288,7 @@ def _prepare_tile(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, flags, 
 
 def _multistart(y, wt, valid, l, v, h, m, opt_g, opt_f, cv, max_iter, active, theta, rho, cost, iters, status,
                 diag):
-    """Refit poorly fitted texels (reduced chi^2 > CHI2_RETRY) from MULTISTARTS other
+    """Refit poorly fitted texels (reduced chi^2 > CHI2_RETRY) from three other
     starting points and keep, per texel, the lowest cost (so the result never gets worse).
 
     The moment-based initialisation puts a texel whose sub-facets form two or more lobes
