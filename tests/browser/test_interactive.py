@@ -9,7 +9,12 @@ import sys
 import time
 import urllib.request
 
+import json
+
+import numpy as np
 import pytest
+
+from takigi.lighting.fire import signal_at
 
 from takigi.view.browser import console_errors, run_job
 from takigi.view.server import ViewerServer
@@ -17,6 +22,7 @@ from tests.browser.conftest import WAIT_READY
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]   # ~30 s under SwiftShader
 
+TIMES = [0.0, 0.013, 1.5, 7.77, 9.999, 10.0, 23.456]
 FRAMES = "new Promise(r => { let n = 0; const f = () => (++n > 3 ? r() : requestAnimationFrame(f)); requestAnimationFrame(f); })"
 
 
@@ -33,6 +39,7 @@ def test_interactive_page_runs_with_panel(bundle_dir):
             {"expr": "(window.takigi.setOption('fireMode', 'near_field'), window.takigi.setOption('camera', 'orbit'), 0)"},
             {"expr": FRAMES},
             {"expr": "window.takigi.app.rig.uniforms.uNumFires.value"},
+            {"expr": f"[0, 1, 2, 3].map(i => {TIMES}.map(t => window.takigi.app.rig.signal(i, t)))"},
         ]}, timeout_s=300)
     assert out.get("wait_error") is None and out["page_text"] == ""
     assert console_errors(out) == []
@@ -40,6 +47,11 @@ def test_interactive_page_runs_with_panel(bundle_dir):
     assert r[1] is True and "ms" in r[2] and "fps" in r[2] and r[3] is True
     assert r[6] == 20            # the paper's 20 bonfire-panorama lights are summed
     assert r[9] == 4             # near-field: the four bonfires
+    # the viewer's flicker s(t) is the Python side's (lights.md binding interpolation)
+    doc = json.loads((bundle_dir / "lights/fire.json").read_text())
+    for i, f in enumerate(doc["fires"]):
+        ref = signal_at(np.asarray(f["signal"]), doc["sample_rate_hz"], np.asarray(TIMES))
+        np.testing.assert_allclose(r[10][i], ref, rtol=1e-12)
 
 
 def test_takigi_view_serves_on_localhost(bundle_dir):

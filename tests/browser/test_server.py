@@ -90,3 +90,30 @@ def test_missing_viewer_build_is_explained(tiny, tmp_path):
     b, _, _ = tiny
     with pytest.raises(InputError, match="npm run build"):
         ViewerServer(b, viewer_dir=tmp_path / "no_dist")
+
+
+def test_render_sequence_resumes(tmp_path, monkeypatch):
+    """A sequence renders only the frames missing from <out>.partial/ and is then renamed."""
+    import takigi.view.render as R
+    b = tmp_path / "b"
+    b.mkdir()
+    (b / "bundle.json").write_text("{}")
+    asked = []
+
+    def fake(bundle, times, paths, **kw):
+        asked.append(list(times))
+        for p in paths:
+            p.write_bytes(b"png")
+        return paths
+    monkeypatch.setattr(R, "render_frames", fake)
+    out = tmp_path / "seq"
+    part = tmp_path / "seq.partial"
+    part.mkdir()
+    (part / "frame_00001.png").write_bytes(b"done before")
+    got = R.render_sequence(b, out, start=2.0, frames=3, fps=4.0)
+    assert got == out and not part.exists()
+    assert asked == [[2.0, 2.5]]                         # frame 1 (t = 2.25) was kept
+    assert sorted(p.name for p in out.iterdir()) == ["frame_00000.png", "frame_00001.png", "frame_00002.png"]
+    assert (out / "frame_00001.png").read_bytes() == b"done before"
+    with pytest.raises(InputError, match="--fps"):
+        R.render_sequence(b, tmp_path / "x", start=0.0, frames=2, fps=0.0)
