@@ -1,9 +1,9 @@
-"""A small scene bundle in the documented format (docs/formats/bundle.md), built with the
-other parts' library functions (stage, performer, fabric mask, simulated swatches -> BTF
-pyramid -> web export, bonfires and their flicker, a panorama light set), for the browser
-tests. Sizes are small so SwiftShader renders it quickly; the structure is the real one.
-
-Until `takigi scene build` lands this is the tests' bundle; it uses no file from shared/.
+"""A small scene bundle in the documented format (docs/formats/bundle.md), built in ~3 s with
+the other parts' library functions (stage, performer, fabric mask, simulated swatches -> BTF
+pyramid -> web export, bonfires and their flicker, a *panorama* light set), without the
+default bundle's fit pipeline. The browser tests use the default bundle (`takigi scene
+build`); this one is `bench/bench_viewer.py --fixture`'s, and exercises the panorama
+(`takigi.lightset`) path the default bundle (a sky series) does not. Uses nothing from shared/.
 """
 
 from __future__ import annotations
