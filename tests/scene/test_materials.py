@@ -15,6 +15,8 @@ def test_chain_cache_and_resume(tmp_path, monkeypatch):
     monkeypatch.setenv("TAKIGI_CACHE", str(tmp_path))
     monkeypatch.setattr(M, "WEAVES", {"cotton": {"size": 16, "thread_texels": 8.0}})
     monkeypatch.setattr(M, "PROTOCOL", {"theta_step_deg": 9.0, "phi_step_deg": 15.0, "theta_max_deg": 87.0})
+    real_hash = M.chain_source_hash()
+    monkeypatch.setattr(M, "chain_source_hash", lambda: real_hash)   # others may edit the tree meanwhile
     path = M.default_material_set()
     doc = json.loads(path.read_text())
     (entry,) = doc["materials"]
@@ -37,3 +39,4 @@ def test_chain_cache_and_resume(tmp_path, monkeypatch):
     key1 = M._key(0)[0]
     monkeypatch.setattr(M, "chain_source_hash", lambda: "0" * 16)
     assert M._key(0)[0] != key1
+    assert len(real_hash) == 16 and all(c in "0123456789abcdef" for c in real_hash)
