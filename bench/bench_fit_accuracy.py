@@ -22,6 +22,7 @@ giving ~constant relative error over the range, with a shot-noise and a read-noi
 
     python bench/bench_fit_accuracy.py                # kinran and shusu, 128 x 128
     python bench/bench_fit_accuracy.py --size 48      # quicker
+    python bench/bench_fit_accuracy.py --chain capture   # camera images -> HDR merge -> store -> fit
 """
 
 from __future__ import annotations
@@ -47,6 +48,11 @@ def main():
     ap.add_argument("--size", type=int, default=128)
     ap.add_argument("--kinds", nargs="+", default=["kinran", "shusu"])
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--chain", choices=("arrays", "capture"), default="arrays",
+                    help="arrays: noise_free + hdr_noise -> from_arrays; capture: the full chain "
+                         "sim.simulate_capture (camera model, 6 exposures, 8-bit PNGs) -> "
+                         "capture.merge_capture (response recovery, HDR merge) -> zarr store -> fit")
+    ap.add_argument("--workdir", default=None, help="where --chain capture writes its folders (default: a temp dir)")
     args = ap.parse_args()
     ld = ogm_light_dirs()
     rows = []
@@ -55,12 +61,28 @@ def main():
         t0 = time.perf_counter()
         sw = simulate_swatch(kind, size=args.size, seed=args.seed)
         truth = single_lobe_truth(sw)
-        R = noise_free(sw, ld)
-        obs, var = noisy(R, rng)
-        del R
+        if args.chain == "arrays":
+            R = noise_free(sw, ld)
+            obs, var = noisy(R, rng)
+            del R
+            cap = from_arrays(obs, ld, variance=var)
+        else:
+            import tempfile
+            from pathlib import Path
+            from takigi.capture.merge import merge_capture
+            from takigi.capture.protocol import ogm_protocol
+            from takigi.capture.store import open_store
+            from takigi.sim.capture import simulate_capture
+            work = Path(args.workdir or tempfile.mkdtemp(prefix="takigi_acc_"))
+            proto = ogm_protocol()
+            folder = simulate_capture(work / f"capture_{kind}_{args.size}", kind=kind, size=args.size,
+                                      seed=args.seed, protocol=proto, quiet=True, swatch=sw)
+            cap = open_store(merge_capture(folder, work / f"store_{kind}_{args.size}.zarr", quiet=True))
+            assert np.allclose(cap.light_dirs, ld, atol=1e-6), "protocol order differs from ogm_light_dirs"
+            obs, _ = cap.read_tile(0, args.size, 0, args.size)
         t_sim = time.perf_counter() - t0
         t0 = time.perf_counter()
-        mat = fit(from_arrays(obs, ld, variance=var), "beckmann", holdout=0.2, quiet=True)
+        mat = fit(cap, "beckmann", holdout=0.2, quiet=True)
         t_fit = time.perf_counter() - t0
         e = errors(mat, truth)
         e["holdout_rmse"] = mat.metadata["summary"]["holdout"]["relative_rmse"]
@@ -71,8 +93,8 @@ def main():
         o = obs[hm][:, sl]
         e["holdout_1lobe"] = float(np.sqrt(np.sum((pred - o) ** 2) / np.sum(o.astype(np.float64) ** 2)))
         rows.append((kind, e, t_sim, t_fit, mat.metadata["summary"]))
-    print(f"bench_fit_accuracy: {args.size}x{args.size} texels, {len(ld)} lights (fit on 80 %), beckmann; "
-          "medians over single-lobe texels")
+    print(f"bench_fit_accuracy: {args.size}x{args.size} texels, {len(ld)} lights (fit on 80 %), beckmann, "
+          f"chain {args.chain}; medians over single-lobe texels")
     cols = list(TARGETS)
     print(f"{'swatch':8s} {'texels(1-lobe/aniso)':>21s} " + " ".join(f"{c:>12s}" for c in cols)
           + f" {'holdout_1lobe':>13s}  sim s  fit s")
