@@ -14,7 +14,12 @@ from the simulator's noise-free renderer wrapped by takigi.capture.from_arrays (
 arrays); the script prints which. The fitted material is cached under
 out/cache/btf_quality/ (delete it to refit).
 
-    python bench/bench_btf_quality.py [--size 128] [--plot PNG] [--fig6 PNG] [--quick]
+    python bench/bench_btf_quality.py [--size 128] [--lights-theta-step 3] [--lights-phi-step 5]
+                                      [--chain capture|arrays] [--plot PNG] [--fig6 PNG] [--quick]
+
+The default (128 x 128, the paper's full protocol) takes ~15 minutes the first time on 2
+shared cores (simulate + merge ~6 min, fit ~6 min, metric ~5 min); later runs reuse the
+fitted material (~5 min). --quick: 32 x 32, reduced protocol, ~1 minute.
 """
 
 from __future__ import annotations
@@ -101,8 +106,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--size", type=int, default=128, help="swatch size in texels (default 128)")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--lights-theta-step", type=float, default=6.0, help="degrees (paper: 3)")
-    ap.add_argument("--lights-phi-step", type=float, default=10.0, help="degrees (paper: 5)")
+    ap.add_argument("--lights-theta-step", type=float, default=3.0,
+                    help="degrees (default 3, the paper's OGM protocol: 2,160 lights)")
+    ap.add_argument("--lights-phi-step", type=float, default=5.0, help="degrees (default 5, the paper's)")
     ap.add_argument("--eval-lights", type=int, default=512, help="Fibonacci lights of the metric (x 7 views)")
     ap.add_argument("--cache", default=str(ROOT / "out" / "cache" / "btf_quality"))
     ap.add_argument("--plot", default=None, help="write the error plot (PNG) here")
@@ -114,6 +120,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.quick:
         args.size, args.eval_lights = 32, 128
+        args.lights_theta_step, args.lights_phi_step = 6.0, 10.0
     from takigi.btf import build_pyramid, naive_pyramid
     from takigi.btf.quality import (coarse_mask, format_table, median_errors, plausible_texels, pooled_errors,
                                     texel_sums)
