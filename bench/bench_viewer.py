@@ -103,8 +103,13 @@ def main(argv=None) -> int:
     print(f"| three.js MeshPhysicalMaterial, anisotropy (baseline) | {phys:.1f} | {', '.join(f'{x:.1f}' for x in times['physical'])} |")
     print(f"| takigi BTF shader (K lobes, 2 levels blended, all light sets) | {btf:.1f} | {', '.join(f'{x:.1f}' for x in times['btf'])} |")
     print()
-    ratio = btf / phys
-    print(f"ratio BTF / MeshPhysical = {ratio:.2f}  (target <= 1.5: {'met' if ratio <= 1.5 else 'NOT met'})")
+    # Each round measures both modes back to back, so the per-round ratio cancels the load
+    # drift of a shared machine; its median is the headline.
+    pairs = [b / p for b, p in zip(times["btf"], times["physical"])]
+    ratio = statistics.median(pairs)
+    print(f"per-round ratios BTF / MeshPhysical: {', '.join(f'{x:.2f}' for x in pairs)}; "
+          f"ratio of medians {btf / phys:.2f}")
+    print(f"ratio BTF / MeshPhysical (median of rounds) = {ratio:.2f}  (target <= 1.5: {'met' if ratio <= 1.5 else 'NOT met'})")
     return 0
 
 
