@@ -68,17 +68,17 @@ def main(argv=None):
     shutil.rmtree(store, ignore_errors=True)
     try:
         sw = simulate_swatch("kinran", size, seed=0)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         simulate_capture(cap, swatch=sw, protocol=pr, response="recover", quiet=True)
-        t_sim = time.perf_counter() - t0
-        t0 = time.perf_counter()
+        t_sim, c_sim = time.perf_counter() - t0, time.process_time() - c0
+        t0, c0 = time.perf_counter(), time.process_time()
         merge_capture(cap, store, dtype="float32", quiet=True)
-        t_ours = time.perf_counter() - t0
+        t_ours, c_ours = time.perf_counter() - t0, time.process_time() - c0
         obs, var = open_store(store).read_tile(0, size, 0, size)
         m = load_manifest(cap)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         cv = opencv_merge(m, obs.shape[1:], float(m.white_reference["smoothing_px"]))
-        t_cv = time.perf_counter() - t0
+        t_cv, c_cv = time.perf_counter() - t0, time.process_time() - c0
         truth = noise_free(sw, m.light_dirs, m.view_dirs)
         unsat = np.stack([read_image(st.frames[0].file) < 250 for st in m.stacks])
         ok = unsat & (truth > 0)
@@ -88,12 +88,12 @@ def main(argv=None):
         n_img = sum(len(s.frames) for s in m.stacks)
         print(f"kinran {size}x{size} texels, {len(m.stacks)} lights x {len(pr.exposures_s)} exposures = "
               f"{n_img} 8-bit images; {ok.mean():.1%} of texel-lights unsaturated in >= 1 exposure")
-        print(f"simulate: {t_sim:.1f} s")
-        print(f"{'method':<42}{'median rel err':>15}{'p90 rel err':>13}{'time s':>9}")
+        print(f"simulate: {t_sim:.1f} s wall, {c_sim:.1f} s CPU (all threads)")
+        print(f"{'method':<42}{'median rel err':>15}{'p90 rel err':>13}{'wall s':>9}{'CPU s':>9}")
         print(f"{'takigi (Debevec-Malik + noise-aware)':<42}{np.median(e_ours):>15.4%}"
-              f"{np.percentile(e_ours, 90):>13.4%}{t_ours:>9.1f}")
+              f"{np.percentile(e_ours, 90):>13.4%}{t_ours:>9.1f}{c_ours:>9.1f}")
         print(f"{'OpenCV CalibrateDebevec + MergeDebevec':<42}{np.median(e_cv):>15.4%}"
-              f"{np.percentile(e_cv, 90):>13.4%}{t_cv:>9.1f}")
+              f"{np.percentile(e_cv, 90):>13.4%}{t_cv:>9.1f}{c_cv:>9.1f}")
         print(f"ratio OpenCV / takigi median error: {np.median(e_cv) / np.median(e_ours):.2f}x; "
               f"target takigi <= 1%: {'met' if np.median(e_ours) <= 0.01 else 'NOT met'}")
     finally:
