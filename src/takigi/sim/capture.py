@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import os
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -49,7 +50,7 @@ def simulate_capture(out: str | os.PathLike, kind: str = "kinran", size: int = 1
                      protocol: Protocol | None = None, camera: Camera | None = None, subsamples: int = 3,
                      response: str = "recover", white_reflectance: float = 0.99,
                      white_smoothing_px: float = 3.0, quiet: bool = False, swatch=None,
-                     png_level: int = 1) -> Path:
+                     png_level: int = 1, workers: int = 2) -> Path:
     """Simulate a capture of a procedural swatch into folder `out` (module docstring).
 
     response: what the manifest says of the 8-bit response ("recover": unknown to the
@@ -89,24 +90,28 @@ def simulate_capture(out: str | os.PathLike, kind: str = "kinran", size: int = 1
     done = [all((part / "images" / image_name(t, p, j, ext)).exists() for j in range(len(exposures)))
             for t, p in zip(protocol.theta_deg, protocol.phi_deg)]
     todo = np.flatnonzero(~np.asarray(done))
-    with progress("simulating", total=len(todo), quiet=quiet) as advance:
+    def shoot(li, r_light):
+        """The white reference and every exposure of light li (own RNG: order-independent)."""
+        t, p = protocol.theta_deg[li], protocol.phi_deg[li]
+        rng = np.random.default_rng([sw.seed, li])
+        fall = camera.falloff(light_dirs[li], h, w, sw.size_m)[..., None]
+        rate = r_light * fall * k
+        # white reference: the longest protocol exposure that keeps it below 75 % of the well
+        wrate = white_reflectance * light_dirs[li][2] * fall * k * np.ones((1, 1, 3))
+        ok = np.flatnonzero(float(wrate.max()) * exposures <= 0.75 * camera.full_well_e)
+        jw = int(ok[-1]) if ok.size else 0
+        _write_png(part / "white" / image_name(t, p, jw, ext), camera.expose(wrate, exposures[jw], rng), png_level)
+        for j, ex in enumerate(exposures):
+            _write_png(part / "images" / image_name(t, p, j, ext), camera.expose(rate, ex, rng), png_level)
+
+    # numpy and zlib release the GIL: two threads keep both cores busy
+    with progress("simulating", total=len(todo), quiet=quiet) as advance, \
+            ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
         # the lights still to do, in batches, through the shared renderer
         for first, batch in iter_noise_free(sw, light_dirs[todo], (0.0, 0.0, 1.0)):
-            for b in range(len(batch)):
-                li = int(todo[first + b])
-                t, p = protocol.theta_deg[li], protocol.phi_deg[li]
-                rng = np.random.default_rng([sw.seed, li])
-                fall = camera.falloff(light_dirs[li], h, w, sw.size_m)[..., None]
-                rate = batch[b] * fall * k
-                # white reference: the longest protocol exposure that keeps it below 75 % of the well
-                wrate = white_reflectance * light_dirs[li][2] * fall * k * np.ones((1, 1, 3))
-                peak = float(wrate.max())
-                ok = np.flatnonzero(peak * exposures <= 0.75 * camera.full_well_e)
-                jw = int(ok[-1]) if ok.size else 0
-                _write_png(part / "white" / image_name(t, p, jw, ext), camera.expose(wrate, exposures[jw], rng),
-                           png_level)
-                for j, ex in enumerate(exposures):
-                    _write_png(part / "images" / image_name(t, p, j, ext), camera.expose(rate, ex, rng), png_level)
+            jobs = [pool.submit(shoot, int(todo[first + b]), batch[b]) for b in range(len(batch))]
+            for job in jobs:
+                job.result()
                 advance()
     import_ogm(part, exposures_s=protocol.exposures_s, camera=camera.manifest_camera(response),
                sample={"name": f"simulated {sw.kind}", "width_m": sw.size_m[0], "height_m": sw.size_m[1],
