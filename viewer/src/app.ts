@@ -53,7 +53,8 @@ export class App {
   baseExposure = 1;
   seed: number;
   reflectionOn: boolean;
-  private idMaterials: Map<THREE.Object3D, THREE.Material | THREE.Material[]> | null = null;
+  /** Compile/link logs of programs that failed (renderer.debug.onShaderError). */
+  readonly shaderErrors: string[] = [];
 
   constructor(public bundle: Bundle, container: HTMLElement, public opts: ViewerOptions = {}) {
     registerChunks();
@@ -66,6 +67,11 @@ export class App {
     this.renderer.toneMappingExposure = opts.exposure ?? 1;   // times autoExposure(), set below
     this.renderer.shadowMap.enabled = opts.shadows ?? true;
     this.renderer.shadowMap.type = THREE.BasicShadowMap;   // its getShadow is replaced by PCSS (pcss.glsl)
+    // A shader that fails to compile must become the page's error, not a black costume.
+    this.renderer.debug.onShaderError = (gl, program, vs, fs) => {
+      const log = [gl.getProgramInfoLog(program), gl.getShaderInfoLog(vs), gl.getShaderInfoLog(fs)].filter(Boolean).join('\n');
+      this.shaderErrors.push(log.slice(0, 2000));
+    };
     container.appendChild(this.renderer.domElement);
     this.seed = opts.seed ?? Number(bundle.seeds.fire ?? 0);
     this.reflectionOn = opts.reflection ?? true;

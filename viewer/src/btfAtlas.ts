@@ -5,7 +5,7 @@
 // atlas (level 0 at the left, coarser levels stacked in a column to its right); materials
 // are stacked vertically.
 import * as THREE from 'three';
-import { BundleError, } from './errors';
+import { BundleError } from './errors';
 import { fetchBytes, fetchJson, req } from './fetching';
 
 export const MAX_LEVELS = 16;
@@ -84,7 +84,6 @@ export function buildAtlas(mats: BtfWeb[]): BtfAtlas {
     m.levels.forEach((lv, li) => {
       let x = 0, yy = y;
       if (li > 0) { x = cx; yy = cy; cy += lv.height; colW = Math.max(colW, lv.width); }
-      if (li > 0 && cy > y + Math.max(h0, 1) + 1) { /* column overflow cannot happen: sum of halves <= h0 */ }
       places.push({ m: mi, l: li, x, y: yy });
       rects[mi * MAX_LEVELS + li].set(x, yy, lv.width, lv.height);
     });

@@ -82,10 +82,10 @@ async function start(): Promise<void> {
   const a = app;
   a.setTime(num('t', 0));
   a.render();
-  // three.js reports shader compile errors on the console; make a failed program an error
-  // the page shows, not a silent black costume.
+  // a failed program or a lost context is an error the page shows, not a silent black costume
   const gl = a.renderer.getContext();
   if (gl.isContextLost()) throw new Error('the WebGL context was lost while compiling the shaders');
+  if (a.shaderErrors.length) throw new Error(`a shader failed to compile (a bug in takigi; please report it):\n${a.shaderErrors[0]}`);
   resolveReady();
   if (render) return;
 
