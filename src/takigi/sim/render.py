@@ -24,6 +24,8 @@ import numpy as np
 from numba import njit, prange
 
 from takigi.frames import normalize
+from takigi.models.beckmann import basis_grad as _beckmann_basis_grad
+from takigi.models.geometry import frame_grad as _frame_grad
 
 
 def _dirs(d, n=None):
@@ -71,16 +73,47 @@ def _make_kernel(basis_grad):
 _KERNELS: dict = {}
 
 
-@njit
-def _frames(a, b, psi, frs, frame_grad):
+# The beckmann kernel at module level so numba caches it on disk (cache=True does not
+# apply to closures); the factory above serves other models, compiled per process.
+@njit(parallel=True, cache=True)
+def _kern_beckmann(lights, views, frs, sx, sy, rho_d, rho_s, opt_g, opt_f, out):
+    n_l = lights.shape[0]
+    n_t = out.shape[1]
+    n_s = frs.shape[0] // n_t
+    for t in prange(n_t):
+        g = np.empty((6, 4))
+        o = np.empty(18)
+        h = np.empty(3)
+        wk = np.empty(25)
+        wk3 = np.empty((2, 3, 4))
+        for ib in range(n_l):
+            l = lights[ib]
+            v = views[ib]
+            hx, hy, hz = l[0] + v[0], l[1] + v[1], l[2] + v[2]
+            nn = np.sqrt(hx * hx + hy * hy + hz * hz)
+            h[0], h[1], h[2] = hx / nn, hy / nn, hz / nn
+            a0 = 0.0
+            a1 = 0.0
+            a2 = 0.0
+            for s in range(n_s):
+                p = t * n_s + s
+                _beckmann_basis_grad(l, v, h, frs[p], sx[p], sy[p], opt_g, opt_f, g, wk, wk3, o)
+                a0 += rho_d[p, 0] * o[0] + rho_s[p, 0] * o[1] + o[2]
+                a1 += rho_d[p, 1] * o[0] + rho_s[p, 1] * o[1] + o[2]
+                a2 += rho_d[p, 2] * o[0] + rho_s[p, 2] * o[1] + o[2]
+            out[ib, t, 0] = a0 / n_s
+            out[ib, t, 1] = a1 / n_s
+            out[ib, t, 2] = a2 / n_s
+
+
+@njit(cache=True)
+def _frames(a, b, psi, frs):
     for p in range(a.shape[0]):
-        frame_grad(a[p], b[p], psi[p], frs[p])
+        _frame_grad(a[p], b[p], psi[p], frs[p])
 
 
 def _packed(swatch):
     """Sub-facet parameters flattened texel-major (texel, sub-facet), frames precomputed."""
-    from takigi.models import geometry as geo
-
     cache = getattr(swatch, "_packed_cache", None)
     if cache is not None:
         return cache
@@ -91,7 +124,7 @@ def _packed(swatch):
 
     n = flat(swatch.normal)
     frs = np.empty((len(n), 12, 3))
-    _frames(n[:, 0] / n[:, 2], n[:, 1] / n[:, 2], flat(swatch.psi), frs, geo.frame_grad)
+    _frames(n[:, 0] / n[:, 2], n[:, 1] / n[:, 2], flat(swatch.psi), frs)
     cache = (frs, flat(swatch.sigma_x), flat(swatch.sigma_y), flat(swatch.rho_d), flat(swatch.rho_s))
     swatch._packed_cache = cache
     return cache
@@ -125,7 +158,7 @@ def iter_noise_free(swatch, light_dirs, view_dirs=(0.0, 0.0, 1.0), batch: int | 
     opt_f = 1.0 if o.get("fresnel", False) else 0.0
     kern = _KERNELS.get(model)
     if kern is None:
-        kern = _KERNELS[model] = _make_kernel(mod.basis_grad)
+        kern = _KERNELS[model] = _kern_beckmann if model == "beckmann" else _make_kernel(mod.basis_grad)
     frs, sx, sy, rho_d, rho_s = _packed(swatch)
     batch = batch or max(1, min(len(lights), int(8_000_000 // (h * w * 3))))
     out = np.empty((batch, h * w, 3))
