@@ -72,7 +72,7 @@ def plot_region_reflectance(obs, regions: dict[str, np.ndarray], path) -> Path:
     means = region_means(obs, regions)
     theta, phi = angles_deg_from_dir(obs.light_dirs)
     k = len(regions)
-    fig = plt.figure(figsize=(4 * (k + 1), 4))
+    fig = plt.figure(figsize=(4.6 * (k + 1) + 1.0, 4.4), layout="constrained")
     vals = np.concatenate([m for m in means.values()])
     pos = vals[vals > 0]
     norm = LogNorm(vmin=max(pos.min(), pos.max() * 1e-4), vmax=pos.max()) if pos.size else None
@@ -80,8 +80,9 @@ def plot_region_reflectance(obs, regions: dict[str, np.ndarray], path) -> Path:
         ax = fig.add_subplot(1, k + 1, i + 1, projection="polar")
         sc = ax.scatter(np.deg2rad(phi), theta, s=6, c=np.maximum(m, 1e-9), cmap="inferno", norm=norm)
         ax.set_rmax(90)
+        ax.tick_params(labelsize=7)
         ax.set_title(f"{name} ({int(regions[name].sum())} texels)", fontsize=9)
-    fig.colorbar(sc, ax=fig.axes[:k], shrink=0.7, label="mean reflectance factor")
+    fig.colorbar(sc, ax=fig.axes[:k], shrink=0.7, location="left", label="mean reflectance factor")
     ax = fig.add_subplot(1, k + 1, k + 1)
     ut = np.unique(np.round(theta, 6))
     for name, m in means.items():
