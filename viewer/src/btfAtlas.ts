@@ -67,6 +67,7 @@ export interface BtfAtlas {
   numLevels: number[];         // MAX_MATS
   models: THREE.Vector3[];     // (model id, shadowing, fresnel)
   lobes: number;               // K of the atlas (max over materials)
+  numMaterials: number;
   size: [number, number];
 }
 
@@ -122,5 +123,5 @@ export function buildAtlas(mats: BtfWeb[]): BtfAtlas {
     return m.model === 'paper' ? new THREE.Vector3(0, 0, 0)
       : new THREE.Vector3(1, o.shadowing === false ? 0 : 1, o.fresnel === true ? 1 : 0);
   });
-  return { texture: tex, rects, numLevels, models, lobes: K, size: [width, height] };
+  return { texture: tex, rects, numLevels, models, lobes: K, numMaterials: mats.length, size: [width, height] };
 }

@@ -10,8 +10,18 @@ import { MAX_DYN, MAX_FIRES, MAX_STATIC, type LightRig } from './lights';
 
 export interface SlotUniform { scale: THREE.Vector2 }
 
-export function btfDefines(K: number): Record<string, string | number> {
-  return { BTF_K: K, BTF_MAX_MATS: MAX_MATS, BTF_MAX_LEVELS: MAX_LEVELS, BTF_MAX_STATIC: MAX_STATIC, BTF_MAX_DYN: MAX_DYN, BTF_MAX_FIRES: MAX_FIRES };
+/** Program defines. `models`: the reflectance models the program must evaluate (the
+ *  atlas's; a model no material uses is compiled out). */
+export function btfDefines(K: number, models: ('paper' | 'beckmann')[] = ['paper', 'beckmann']): Record<string, string | number> {
+  const d: Record<string, string | number> = { BTF_K: K, BTF_MAX_MATS: MAX_MATS, BTF_MAX_LEVELS: MAX_LEVELS, BTF_MAX_STATIC: MAX_STATIC, BTF_MAX_DYN: MAX_DYN, BTF_MAX_FIRES: MAX_FIRES };
+  if (models.includes('paper')) d.BTF_USE_PAPER = 1;
+  if (models.includes('beckmann') || !models.length) d.BTF_USE_BECKMANN = 1;
+  return d;
+}
+
+export function atlasModels(atlas: BtfAtlas): ('paper' | 'beckmann')[] {
+  const used = atlas.models.slice(0, atlas.numMaterials).map((m) => (m.x < 0.5 ? 'paper' : 'beckmann'));
+  return [...new Set(used)] as ('paper' | 'beckmann')[];
 }
 
 export function atlasUniforms(atlas: BtfAtlas) {
@@ -56,7 +66,7 @@ export function createBtfMaterial(o: BtfMaterialOptions): THREE.ShaderMaterial {
     uniforms: u,
     vertexShader: PROGRAMS.btf_vert,
     fragmentShader: frag,
-    defines: btfDefines(o.atlas.lobes),
+    defines: btfDefines(o.atlas.lobes, atlasModels(o.atlas)),
     lights: true,
     fog: true,
     side: THREE.DoubleSide,

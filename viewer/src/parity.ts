@@ -5,7 +5,7 @@
 // (docs/viewer.md, "Parity test").
 import * as THREE from 'three';
 import { buildAtlas, loadBtfWeb, type BtfAtlas } from './btfAtlas';
-import { atlasUniforms, btfDefines } from './btfMaterial';
+import { atlasModels, atlasUniforms, btfDefines } from './btfMaterial';
 import { makeLightUniforms, MAX_STATIC } from './lights';
 import { registerChunks } from './shaders';
 import { showError } from './errors';
@@ -54,7 +54,7 @@ async function main() {
       uMode: { value: 0 }, uLevel: { value: 0 }, uViewDir: { value: new THREE.Vector3(0, 0, 1) }, uUvPerPixel: { value: new THREE.Vector2(1, 1) },
       uView: { value: new THREE.Vector2() },
     },
-    defines: btfDefines(atlas.lobes),
+    defines: btfDefines(atlas.lobes, atlasModels(atlas)),
     vertexShader: 'void main() { gl_Position = vec4( position.xy, 0.0, 1.0 ); }',
     fragmentShader: FRAG,
     toneMapped: false,

@@ -70,9 +70,16 @@ vec3 btfPrepReflectance( const in BtfPrep p, const in vec3 l, const in vec3 v, c
 	vec3 R = ( ci > 0.0 && p.con > 0.0 ) ? p.rho_d * ci : vec3( 0.0 );   // both models' diffuse term
 	for ( int k = 0; k < BTF_K; k ++ ) {
 		if ( ! p.on[ k ] ) continue;
-		R += p.model == 0
-			? paperSpecularFramed( l, v, p.T[ k ], p.B[ k ], p.N[ k ], p.co[ k ], p.sigma[ k ], spread, p.rho_s[ k ] )
-			: beckmannSpecularFramed( l, v, p.T[ k ], p.B[ k ], p.N[ k ], p.co[ k ], p.g1v[ k ], p.sigma[ k ], spread, p.rho_s[ k ], p.options );
+		// BTF_USE_PAPER / BTF_USE_BECKMANN: the models the atlas holds (btfMaterial.ts); a
+		// model no material uses is compiled out.
+#if defined( BTF_USE_PAPER ) && defined( BTF_USE_BECKMANN )
+		if ( p.model == 0 ) R += paperSpecularFramed( l, v, p.T[ k ], p.B[ k ], p.N[ k ], p.co[ k ], p.sigma[ k ], spread, p.rho_s[ k ] );
+		else R += beckmannSpecularFramed( l, v, p.T[ k ], p.B[ k ], p.N[ k ], p.co[ k ], p.g1v[ k ], p.sigma[ k ], spread, p.rho_s[ k ], p.options );
+#elif defined( BTF_USE_PAPER )
+		R += paperSpecularFramed( l, v, p.T[ k ], p.B[ k ], p.N[ k ], p.co[ k ], p.sigma[ k ], spread, p.rho_s[ k ] );
+#else
+		R += beckmannSpecularFramed( l, v, p.T[ k ], p.B[ k ], p.N[ k ], p.co[ k ], p.g1v[ k ], p.sigma[ k ], spread, p.rho_s[ k ], p.options );
+#endif
 	}
 	return R;
 }
