@@ -23,14 +23,20 @@ import os
 import threading
 import time
 
-import numpy as np
-import psutil
-from scipy.optimize import least_squares
+# BLAS single-threaded (before numpy loads): OpenBLAS threads make scipy's many small SVDs
+# slower, not faster (measured 61-74 -> 136 texels/s on the 2-core machine), so this is
+# the stronger baseline. takigi's kernels do not use BLAS.
+for _v in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
 
-from takigi.fit import fit, kernel
-from takigi.fit.init import initialise_fast as initialise, light_solid_angles
-from takigi.fit.synthetic import ogm_light_dirs, random_parameters, render
-from takigi.models import get_model
+import numpy as np  # noqa: E402
+import psutil  # noqa: E402
+from scipy.optimize import least_squares  # noqa: E402
+
+from takigi.fit import fit, kernel  # noqa: E402
+from takigi.fit.init import initialise_fast as initialise, light_solid_angles  # noqa: E402
+from takigi.fit.synthetic import ogm_light_dirs, random_parameters, render  # noqa: E402
+from takigi.models import get_model  # noqa: E402
 
 
 class PeakRSS:
