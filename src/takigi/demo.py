@@ -64,14 +64,9 @@ def run(args: argparse.Namespace) -> int:
     if args.no_serve:
         _step(3, f"done; serve it later with `takigi view {bundle_dir}`")
         return 0
+    from takigi.view.cli import serve
     from takigi.view.server import ViewerServer
 
     srv = ViewerServer(bundle_dir, port=args.port)
     _step(3, f"viewer: open {srv.url}  (Ctrl-C to stop)")
-    try:
-        srv.serve_forever()
-    except KeyboardInterrupt:
-        pass
-    finally:
-        srv.close()
-    return 0
+    return serve(srv)

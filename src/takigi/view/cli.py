@@ -45,7 +45,12 @@ def register(sub) -> None:
 def _view(args: argparse.Namespace) -> int:
     srv = ViewerServer(args.bundle, port=args.port, verbose=args.verbose)
     print(f"takigi view: serving {srv.bundle_dir} at {srv.url}  (Ctrl-C to stop)", flush=True)
-    if args.open:
+    return serve(srv, open_browser=args.open)
+
+
+def serve(srv: ViewerServer, open_browser: bool = False) -> int:
+    """Serve until Ctrl-C, then close the socket (also used by `takigi demo`)."""
+    if open_browser:
         webbrowser.open(srv.url)
     try:
         srv.serve_forever()

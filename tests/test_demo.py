@@ -1,0 +1,44 @@
+"""The README's main command end to end: `takigi demo` simulates and merges a capture,
+builds the default bundle and serves the viewer on 127.0.0.1."""
+
+import json
+import re
+import signal
+import subprocess
+import sys
+import time
+import urllib.request
+
+import pytest
+
+
+@pytest.mark.slow
+def test_demo_builds_and_serves(tmp_path):
+    out = tmp_path / "demo"
+    proc = subprocess.Popen([sys.executable, "-m", "takigi", "demo", "--out", str(out), "--size", "16",
+                             "--port", "0", "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            text=True)
+    lines, url = [], None
+    deadline = time.monotonic() + 1200
+    try:
+        for line in proc.stdout:
+            lines.append(line)
+            m = re.search(r"open (http://127\.0\.0\.1:\d+/)", line)
+            if m:
+                url = m.group(1)
+                break
+            assert time.monotonic() < deadline, "demo took too long"
+        text = "".join(lines)
+        assert url, f"demo never printed the viewer URL:\n{text}"
+        # step 1 printed a merge summary with its error against the noise-free simulation
+        err = float(re.search(r"noise-free simulation ([\d.]+)%", text).group(1))
+        assert err < 5.0
+        assert (out / "capture" / "plots").is_dir() and any((out / "capture" / "plots").iterdir())
+        page = urllib.request.urlopen(url, timeout=30).read().decode()
+        assert "<canvas" in page or "<script" in page
+        bundle = json.loads(urllib.request.urlopen(url + "bundle/bundle.json", timeout=30).read())
+        assert bundle["format"] and bundle["stage"]["gltf"]
+    finally:
+        proc.send_signal(signal.SIGINT)
+        rc = proc.wait(timeout=30)
+    assert rc == 0
