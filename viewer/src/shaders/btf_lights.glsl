@@ -68,9 +68,9 @@ vec3 btfLevelRadiance( const in BtfTexel tx, const in vec3 v, const in mat3 toSa
 		if ( l.z <= 0.0 ) continue;
 		float s = ( i == 0 ) ? shadow.y : ( ( i == 1 ) ? shadow.z : 1.0 );
 		// A sphere of radius r at distance d subtends a cone of half-angle asin(r/d) ~ r/d
-		// (small angle: r/d < 0.2 on the stage, error < 0.7 %); its spread (lights.md) is that
-		// half-angle / sqrt(2).
-		float spread = min( uFireRadius[ i ] * inversesqrt( d2 ), 1.0 ) * 0.70710678;
+		// (small angle: r/d < 0.2 on the stage, error < 0.7 %); its spread (lights.md: the
+		// per-axis RMS of a uniform disk of angular radius r) is that half-angle / 2.
+		float spread = min( uFireRadius[ i ] * inversesqrt( d2 ), 1.0 ) * 0.5;
 		sum += s * ( uFireI[ i ] / d2 ) * btfPrepReflectance( pr, l, v, spread );
 	}
 	// SH correction: diffuse only (lights.md), on the Toksvig-shortened diffuse normal.
