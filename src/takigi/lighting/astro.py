@@ -141,6 +141,20 @@ def check_site(lat_deg: float, lon_deg: float, elevation_m: float = 0.0, pressur
         raise InputError(f"temperature {temperature_c} C is outside -90..60 C", entry="--temperature")
 
 
+def site_centuries_tt(t: _dt.datetime, lat_deg: float, lon_deg: float, elevation_m: float,
+                      pressure_mbar: float | None, temperature_c: float,
+                      delta_t: float | None) -> tuple[float, float, float]:
+    """Check the site, then (jd_ut, T, delta_t): the Julian day of `t` and Julian centuries
+    of terrestrial time since J2000 (delta_t estimated from the date when None), the common
+    start of the sun and moon algorithms."""
+    check_site(lat_deg, lon_deg, elevation_m, 1010.0 if pressure_mbar is None else pressure_mbar,
+               temperature_c)
+    if delta_t is None:
+        delta_t = delta_t_estimate(t.year + (t.timetuple().tm_yday - 0.5) / 365.25)
+    jd = julian_day(t)
+    return jd, centuries_tt(jd, delta_t), delta_t
+
+
 def parse_local_time(date: str, time: str, utc_offset_h: float) -> _dt.datetime:
     """An aware datetime from 'YYYY-MM-DD', 'HH:MM[:SS]' and a UTC offset in hours; InputError
     names the bad part (impossible dates such as 2026-02-30 included)."""

@@ -122,12 +122,8 @@ class MoonPosition:
 def moon_position(t: _dt.datetime, lat_deg: float, lon_deg: float, elevation_m: float = 0.0,
                   pressure_mbar: float | None = 1010.0, temperature_c: float = 10.0,
                   delta_t: float | None = None) -> MoonPosition:
-    astro.check_site(lat_deg, lon_deg, elevation_m, 1010.0 if pressure_mbar is None else pressure_mbar,
-                     temperature_c)
-    if delta_t is None:
-        delta_t = astro.delta_t_estimate(t.year + (t.timetuple().tm_yday - 0.5) / 365.25)
-    jd = astro.julian_day(t)
-    T = astro.centuries_tt(jd, delta_t)
+    jd, T, delta_t = astro.site_centuries_tt(t, lat_deg, lon_deg, elevation_m, pressure_mbar, temperature_c,
+                                             delta_t)
     g = moon_geocentric(T)
     nut = astro.nutation(T)
     lam = g.lon_deg + nut.dpsi_deg
