@@ -44,6 +44,15 @@ def test_kernel_matches_model_reference():
     assert k.max() > 1.0                     # a gold specular peak
 
 
+def test_other_model_renders_through_its_reference():
+    sw = simulate_swatch("kikko", 8, seed=1)
+    pr = ogm_protocol(15, 40)
+    k = noise_free(sw, pr.light_dirs, model="paper")
+    r = noise_free(sw, pr.light_dirs, model="paper", method="reference")
+    assert np.array_equal(k, r)
+    assert not np.allclose(k, noise_free(sw, pr.light_dirs))   # not silently beckmann
+
+
 def test_white_diffuser_reads_cos_theta():
     sw = simulate_swatch("cotton", 8, seed=0)
     sw.rho_s[:] = 0.0

@@ -37,44 +37,8 @@ def _dirs(d, n=None):
     return np.ascontiguousarray(normalize(d))
 
 
-def _make_kernel(basis_grad):
-    @njit(parallel=True)
-    def kern(lights, views, frs, sx, sy, rho_d, rho_s, opt_g, opt_f, out):
-        n_l = lights.shape[0]
-        n_t = out.shape[1]
-        n_s = frs.shape[0] // n_t
-        for t in prange(n_t):
-            g = np.empty((6, 4))
-            o = np.empty(18)
-            h = np.empty(3)
-            wk = np.empty(25)
-            wk3 = np.empty((2, 3, 4))
-            for ib in range(n_l):
-                l = lights[ib]
-                v = views[ib]
-                hx, hy, hz = l[0] + v[0], l[1] + v[1], l[2] + v[2]
-                nn = np.sqrt(hx * hx + hy * hy + hz * hz)
-                h[0], h[1], h[2] = hx / nn, hy / nn, hz / nn
-                a0 = 0.0
-                a1 = 0.0
-                a2 = 0.0
-                for s in range(n_s):
-                    p = t * n_s + s
-                    basis_grad(l, v, h, frs[p], sx[p], sy[p], opt_g, opt_f, g, wk, wk3, o)
-                    a0 += rho_d[p, 0] * o[0] + rho_s[p, 0] * o[1] + o[2]
-                    a1 += rho_d[p, 1] * o[0] + rho_s[p, 1] * o[1] + o[2]
-                    a2 += rho_d[p, 2] * o[0] + rho_s[p, 2] * o[1] + o[2]
-                out[ib, t, 0] = a0 / n_s
-                out[ib, t, 1] = a1 / n_s
-                out[ib, t, 2] = a2 / n_s
-    return kern
-
-
-_KERNELS: dict = {}
-
-
-# The beckmann kernel at module level so numba caches it on disk (cache=True does not
-# apply to closures); the factory above serves other models, compiled per process.
+# The compiled sum serves the simulator's model, beckmann (module docstring); other models
+# take the numpy reference path. Module level so numba caches it on disk.
 @njit(parallel=True, cache=True)
 def _kern_beckmann(lights, views, frs, sx, sy, rho_d, rho_s, opt_g, opt_f, out):
     n_l = lights.shape[0]
@@ -133,7 +97,10 @@ def _packed(swatch):
 def iter_noise_free(swatch, light_dirs, view_dirs=(0.0, 0.0, 1.0), batch: int | None = None,
                     model: str = "beckmann", method: str = "kernel",
                     **options) -> Iterator[tuple[int, np.ndarray]]:
-    """Yield (first_light_index, R (B, H, W, 3) float32) over batches of lights."""
+    """Yield (first_light_index, R (B, H, W, 3) float32) over batches of lights.
+
+    method="kernel" runs the compiled beckmann sum; a model other than beckmann always uses
+    the numpy reference (same result, slower)."""
     from takigi.models import get_model
 
     mod = get_model(model)
@@ -142,7 +109,7 @@ def iter_noise_free(swatch, light_dirs, view_dirs=(0.0, 0.0, 1.0), batch: int | 
     if views.shape != lights.shape:
         raise ValueError(f"view_dirs must be (3,) or ({len(lights)}, 3), got {views.shape}")
     s, h, w = swatch.psi.shape
-    if method == "reference":
+    if method == "reference" or (method == "kernel" and model != "beckmann"):
         batch = batch or max(1, int(2_000_000 // (s * h * w)))
         args = (swatch.normal[None], swatch.psi[None], swatch.sigma_x[None], swatch.sigma_y[None],
                 swatch.rho_d[None], swatch.rho_s[None])
@@ -156,15 +123,12 @@ def iter_noise_free(swatch, light_dirs, view_dirs=(0.0, 0.0, 1.0), batch: int | 
     o = {**mod.DEFAULT_OPTIONS, **options}
     opt_g = 1.0 if o.get("shadowing", False) else 0.0
     opt_f = 1.0 if o.get("fresnel", False) else 0.0
-    kern = _KERNELS.get(model)
-    if kern is None:
-        kern = _KERNELS[model] = _kern_beckmann if model == "beckmann" else _make_kernel(mod.basis_grad)
     frs, sx, sy, rho_d, rho_s = _packed(swatch)
     batch = batch or max(1, min(len(lights), int(8_000_000 // (h * w * 3))))
     out = np.empty((batch, h * w, 3))
     for i in range(0, len(lights), batch):
         n = min(batch, len(lights) - i)
-        kern(lights[i:i + n], views[i:i + n], frs, sx, sy, rho_d, rho_s, opt_g, opt_f, out[:n])
+        _kern_beckmann(lights[i:i + n], views[i:i + n], frs, sx, sy, rho_d, rho_s, opt_g, opt_f, out[:n])
         yield i, out[:n].reshape(n, h, w, 3).astype(np.float32)
 
 
