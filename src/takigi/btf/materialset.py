@@ -16,6 +16,7 @@ from pathlib import Path
 
 from takigi.atomic import write_text_atomic
 from takigi.errors import InputError
+from takigi.jsonio import read_json_object
 
 FORMAT = "takigi-material-set"
 VERSION = 1
@@ -79,13 +80,8 @@ def write_material_set(entries: list[MaterialEntry], path: str | os.PathLike, ch
 
 def read_material_set(path: str | os.PathLike, check_files: bool = True) -> list[MaterialEntry]:
     path = Path(path)
-    try:
-        doc = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputError("no such material set; write one with `takigi btf material-set`", path=path) from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"is not valid JSON ({exc})", path=path) from None
-    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+    doc = read_json_object(path, "write a material set with `takigi btf material-set`")
+    if doc.get("format") != FORMAT:
         raise InputError(f"'format' must be {FORMAT!r}", path=path)
     if doc.get("version") != VERSION:
         raise InputError(f"version {doc.get('version')!r} is not supported (expected {VERSION})", path=path)

@@ -18,6 +18,7 @@ import numpy as np
 from takigi.atomic import commit_dir, partial_dir
 from takigi.btf.pyramid import BTF, BTFLevel, level_sizes
 from takigi.errors import InputError
+from takigi.jsonio import read_json_object
 
 FORMAT = "takigi-btf-web"
 VERSION = 1
@@ -109,14 +110,9 @@ def _export(btf: BTF, out_dir: Path, part: Path, source) -> Path:
 def read_web(path: str | os.PathLike) -> BTF:
     """Decode a web export (the directory or its btf.json) back to a BTF (float16 values)."""
     path = Path(path)
-    desc_path = path / DESCRIPTOR if path.is_dir() else path
-    if not desc_path.exists():
-        raise InputError(f"no {DESCRIPTOR} here; write one with `takigi btf export-web BTF -o DIR`", path=desc_path)
-    try:
-        desc = json.loads(desc_path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"is not valid JSON ({exc}); the descriptor is corrupt, export again", path=desc_path) from None
-    if not isinstance(desc, dict) or desc.get("format") != FORMAT:
+    desc_path = path if path.suffix == ".json" else path / DESCRIPTOR
+    desc = read_json_object(desc_path, "write one with `takigi btf export-web BTF -o DIR`")
+    if desc.get("format") != FORMAT:
         raise InputError(f"'format' must be {FORMAT!r}; not a takigi web BTF descriptor", path=desc_path)
     if desc.get("version") != VERSION:
         raise InputError(f"version {desc.get('version')!r} is not supported (expected {VERSION}); export again",

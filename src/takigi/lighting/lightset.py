@@ -16,6 +16,7 @@ import numpy as np
 
 from takigi.atomic import write_text_atomic
 from takigi.errors import InputError
+from takigi.jsonio import read_json_object
 
 FORMAT = "takigi.lightset"
 VERSION = 1
@@ -96,11 +97,5 @@ def write_json(path: str | os.PathLike, obj: dict | LightSet) -> None:
 
 def read_json(path: str | os.PathLike) -> LightSet:
     """Read a `takigi.lightset` file; InputError names what is wrong."""
-    try:
-        with open(path, encoding="utf-8") as f:
-            d = json.load(f)
-    except FileNotFoundError:
-        raise InputError("no such light-set file", path=path) from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"not valid JSON ({exc}); the file is truncated or not a light set", path=path) from None
+    d = read_json_object(path, "write a light set with `takigi light`, `takigi sky` or `takigi fire`")
     return LightSet.from_dict(d, path=path)

@@ -26,6 +26,7 @@ from takigi.atomic import commit_dir, partial_dir, write_text_atomic
 from takigi.errors import InputError
 from takigi.scene import fabric_mask as fm
 from takigi.scene.performer import LAYOUT_M
+from takigi.jsonio import read_json_object
 
 FORMAT = "takigi-bundle"
 VERSION = 1
@@ -288,13 +289,8 @@ def read_bundle(path: str | os.PathLike) -> dict:
     """bundle.json of a bundle directory, format and version checked."""
     path = Path(path)
     idx = path / INDEX if path.is_dir() else path
-    if not idx.exists():
-        raise InputError(f"no {INDEX}: not a scene bundle; build one with `takigi scene build -o DIR`", path=idx)
-    try:
-        doc = json.loads(idx.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"is not valid JSON ({exc}); the bundle is corrupt, build it again", path=idx) from None
-    if not isinstance(doc, dict) or doc.get("format") != FORMAT:
+    doc = read_json_object(idx, "not a complete scene bundle; build one with `takigi scene build -o DIR`")
+    if doc.get("format") != FORMAT:
         raise InputError(f"'format' must be {FORMAT!r}", path=idx, entry="format")
     if not isinstance(doc.get("version"), int) or doc["version"] > VERSION:
         raise InputError(f"bundle version {doc.get('version')!r} is newer than this takigi reads ({VERSION}); "
@@ -461,10 +457,7 @@ def validate_bundle(path: str | os.PathLike) -> dict:
     for key, fmt in (("static", None), ("fire", "takigi.fire")):
         entry = doc["lights"].get(key, {})
         p = ref(f"lights.{key}.path", entry.get("path"))
-        try:
-            ld = json.loads(p.read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise InputError(f"is not valid JSON ({exc})", path=p) from None
+        ld = read_json_object(p, "build the bundle again")
         want = fmt or entry.get("format")
         if ld.get("format") != want or want not in ("takigi.lightset", "takigi.skyseries", "takigi.fire"):
             raise InputError(f"format is {ld.get('format')!r}, bundle.json says {want!r} (docs/formats/lights.md)",

@@ -13,7 +13,6 @@ the page). The server binds 127.0.0.1 only: a scene bundle is private working da
 from __future__ import annotations
 
 import http.server
-import json
 import os
 import posixpath
 import threading
@@ -21,6 +20,7 @@ import urllib.parse
 from pathlib import Path
 
 from takigi.errors import InputError
+from takigi.jsonio import read_json_object
 
 HOST = "127.0.0.1"
 
@@ -75,12 +75,7 @@ def check_bundle_dir(bundle: str | os.PathLike) -> Path:
     if not manifest.is_file():
         raise InputError("bundle.json missing; this is not a scene bundle "
                          "(see docs/formats/bundle.md)", path=bundle)
-    try:
-        doc = json.loads(manifest.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"not valid JSON ({exc}); rebuild the bundle", path=manifest) from None
-    if not isinstance(doc, dict):
-        raise InputError("top level must be a JSON object; rebuild the bundle", path=manifest)
+    read_json_object(manifest, "rebuild the bundle")
     return bundle.resolve()
 
 
