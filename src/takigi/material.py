@@ -12,6 +12,13 @@ All maps are (H, W) or (H, W, 3) float32 in the sample frame (docs/conventions.m
 - sigma_y (H, W)     lobe spread along the lobe y axis
 - model   str        reflectance model name: "paper" or "beckmann"
 Optional diagnostics: residual (H, W), converged (H, W) uint8, flags (H, W) uint16.
+
+Extra specular lobes (optional, `extra_lobes`): a texel whose sub-texel micro-facets form
+several lobes (a gold strip's flat top and its tilted edge under one texel) may carry up
+to J more lobes beside the primary one above. R = rho_d (l.N) + sum over all lobes of the
+model's specular term with that lobe's (normal, psi, sigma_x, sigma_y, rho_s). The diffuse
+term always uses the primary lobe's normal. Empty slots have rho_s = 0 (and nominal
+geometry: normal (0, 0, 1), psi 0, sigma 0.3), so they add nothing.
 """
 
 from __future__ import annotations
@@ -21,6 +28,38 @@ from dataclasses import dataclass, field
 import numpy as np
 
 PARAMETER_MAPS = ("rho_d", "rho_s", "normal", "psi", "sigma_x", "sigma_y")
+LOBE_MAPS = ("rho_s", "normal", "psi", "sigma_x", "sigma_y")
+EMPTY_LOBE = {"normal": (0.0, 0.0, 1.0), "psi": 0.0, "sigma": 0.3}
+
+
+@dataclass
+class ExtraLobes:
+    """J extra specular lobe slots per texel (slot j is lobe j + 2), float32, sample frame:
+    rho_s (J, H, W, 3), normal (J, H, W, 3) unit z > 0, psi (J, H, W) radians,
+    sigma_x, sigma_y (J, H, W) > 0. rho_s == 0 (all channels) marks an empty slot."""
+    rho_s: np.ndarray
+    normal: np.ndarray
+    psi: np.ndarray
+    sigma_x: np.ndarray
+    sigma_y: np.ndarray
+
+    @property
+    def slots(self) -> int:
+        return int(self.psi.shape[0])
+
+    def filled(self) -> np.ndarray:
+        """(J, H, W) bool: slots holding a lobe."""
+        return np.any(np.asarray(self.rho_s) != 0, axis=-1)
+
+    @classmethod
+    def empty(cls, slots: int, shape: tuple[int, int]) -> "ExtraLobes":
+        H, W = shape
+        normal = np.zeros((slots, H, W, 3), np.float32)
+        normal[..., :] = EMPTY_LOBE["normal"]
+        return cls(rho_s=np.zeros((slots, H, W, 3), np.float32), normal=normal,
+                   psi=np.full((slots, H, W), EMPTY_LOBE["psi"], np.float32),
+                   sigma_x=np.full((slots, H, W), EMPTY_LOBE["sigma"], np.float32),
+                   sigma_y=np.full((slots, H, W), EMPTY_LOBE["sigma"], np.float32))
 
 
 @dataclass
@@ -36,7 +75,23 @@ class Material:
     converged: np.ndarray | None = None
     flags: np.ndarray | None = None
     metadata: dict = field(default_factory=dict)
+    extra_lobes: ExtraLobes | None = None
 
     @property
     def shape(self) -> tuple[int, int]:
         return tuple(self.psi.shape)  # type: ignore[return-value]
+
+    def lobe_count(self) -> np.ndarray:
+        """(H, W) uint8: specular lobes per texel (1 + filled extra slots)."""
+        n = np.ones(self.shape, np.uint8)
+        if self.extra_lobes is not None:
+            n += self.extra_lobes.filled().sum(axis=0).astype(np.uint8)
+        return n
+
+    def lobes(self):
+        """[(rho_s, normal, psi, sigma_x, sigma_y), ...]: the primary lobe, then each extra slot."""
+        out = [tuple(getattr(self, k) for k in LOBE_MAPS)]
+        if self.extra_lobes is not None:
+            e = self.extra_lobes
+            out += [tuple(getattr(e, k)[j] for k in LOBE_MAPS) for j in range(e.slots)]
+        return out
