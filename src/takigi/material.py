@@ -51,6 +51,31 @@ class ExtraLobes:
         """(J, H, W) bool: slots holding a lobe."""
         return np.any(np.asarray(self.rho_s) != 0, axis=-1)
 
+    def check(self, shape: tuple[int, int], strict: bool = False) -> None:
+        """InputError naming `material.extra_lobes.<field>` unless every field has the shape
+        of J slots of an (H, W) = `shape` material. strict: also every value finite, normals
+        with z > 0 and sigma > 0 (what the pyramid needs; a fit's NaN texels fail it)."""
+        from takigi.errors import InputError
+        H, W = shape
+        J = np.asarray(self.psi).shape[0] if np.ndim(self.psi) == 3 else -1
+        want = {"rho_s": (J, H, W, 3), "normal": (J, H, W, 3), "psi": (J, H, W), "sigma_x": (J, H, W),
+                "sigma_y": (J, H, W)}
+        for name, shp in want.items():
+            a = np.asarray(getattr(self, name))
+            if J < 0 or a.shape != shp:
+                raise InputError(f"has shape {a.shape}, expected {shp} (J slots of the {H} x {W} material; "
+                                 "J from psi)", entry=f"material.extra_lobes.{name}")
+            if strict and not np.all(np.isfinite(a)):
+                raise InputError("contains NaN or infinite values; refit or mask those texels",
+                                 entry=f"material.extra_lobes.{name}")
+        if strict:
+            if np.any(np.asarray(self.normal)[..., 2] <= 0):
+                raise InputError("has normals with z <= 0; normals must point out of the sample (an empty slot "
+                                 "holds (0, 0, 1))", entry="material.extra_lobes.normal")
+            for name in ("sigma_x", "sigma_y"):
+                if np.any(np.asarray(getattr(self, name)) <= 0):
+                    raise InputError("sigma must be > 0 (an empty slot holds 0.3)", entry=f"material.extra_lobes.{name}")
+
     @classmethod
     def empty(cls, slots: int, shape: tuple[int, int]) -> "ExtraLobes":
         H, W = shape
@@ -95,3 +120,18 @@ class Material:
             e = self.extra_lobes
             out += [tuple(getattr(e, k)[j] for k in LOBE_MAPS) for j in range(e.slots)]
         return out
+
+    def select(self, index) -> "Material":
+        """A Material of the texels `index` selects on the (H, W) axes (a pair of slices, or
+        np.ix_(rows, cols)): every parameter map, diagnostic map and extra-lobe slot cut
+        alike, so a crop keeps all lobes. Metadata is shallow-copied without "_maps"."""
+        index = tuple(index) if isinstance(index, (tuple, list)) else (index,)
+        cut = lambda a: None if a is None else np.asarray(a)[index]  # noqa: E731
+        extra = None
+        if self.extra_lobes is not None:
+            e = self.extra_lobes
+            extra = ExtraLobes(**{k: np.asarray(getattr(e, k))[(slice(None),) + index] for k in LOBE_MAPS})
+        meta = {k: v for k, v in self.metadata.items() if k != "_maps"}
+        return Material(**{k: cut(getattr(self, k)) for k in PARAMETER_MAPS}, model=self.model,
+                        residual=cut(self.residual), converged=cut(self.converged), flags=cut(self.flags),
+                        metadata=meta, extra_lobes=extra)

@@ -3,6 +3,13 @@
 `relight(material, light_dirs, view_dir)` returns reflectance factors R (docs/conventions.md),
 shape (lights, H, W, 3), by evaluating the material's model (takigi.models, numpy reference)
 per texel. Texels whose fit failed (FLAG_TOO_FEW: NaN parameters) come out NaN.
+
+A material with extra specular lobes (takigi.material.ExtraLobes) is summed as its
+contract says: R = R_model(primary lobe, rho_d) + sum over filled extra slots of
+R_model(lobe j, rho_d = 0), so the diffuse term (on the primary normal) is counted once.
+An empty slot (rho_s = 0 in every channel) adds exactly nothing -- it is masked rather
+than evaluated, because with the beckmann `fresnel` option a lobe of rho_s = 0 is not zero
+(Schlick's F = rho_s + (1 - rho_s)(1 - l.h)^5).
 """
 
 from __future__ import annotations
@@ -51,9 +58,21 @@ def relight(material, light_dirs, view_dir=(0.0, 0.0, 1.0)) -> np.ndarray:
     H, W = mat.shape
     out = np.empty((len(ls), H, W, 3), dtype=np.float32)
     normal = np.asarray(mat.normal, dtype=np.float64)
+    extra = []
+    if mat.extra_lobes is not None:
+        e = mat.extra_lobes
+        e.check(mat.shape)
+        filled = e.filled()
+        extra = [(filled[j], np.asarray(e.normal[j], dtype=np.float64), e.psi[j], e.sigma_x[j], e.sigma_y[j],
+                  e.rho_s[j]) for j in range(e.slots) if np.any(filled[j])]
+    zero = np.zeros(3)
     for i, l in enumerate(ls):
         with np.errstate(invalid="ignore"):
-            out[i] = m.reflectance(l, v, normal, mat.psi, mat.sigma_x, mat.sigma_y, mat.rho_d, mat.rho_s, **opts)
+            r = m.reflectance(l, v, normal, mat.psi, mat.sigma_x, mat.sigma_y, mat.rho_d, mat.rho_s, **opts)
+            for on, n_j, psi_j, sx_j, sy_j, rs_j in extra:
+                spec = m.reflectance(l, v, n_j, psi_j, sx_j, sy_j, zero, rs_j, **opts)
+                r = r + np.where(on[..., None], spec, 0.0)
+        out[i] = r
     return out
 
 

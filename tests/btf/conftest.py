@@ -44,3 +44,32 @@ def strips():
 @pytest.fixture
 def random_mat():
     return random_material
+
+
+def multi_lobe_material(H=8, W=8, model="beckmann", seed=2, slots=1, fill=0.6, empty_primary=0.0):
+    """A random material with `slots` extra lobe slots (takigi.material.ExtraLobes), each
+    filled in a random `fill` share of the texels (tilted normals, own psi and sigma), the
+    rest empty with the contract's nominal geometry; `empty_primary` share of texels get
+    a primary rho_s of 0."""
+    from takigi.material import ExtraLobes
+    rng = np.random.default_rng(seed)
+    mat = random_material(H, W, model=model, seed=seed)
+    mat.rho_s[rng.uniform(size=(H, W)) < empty_primary] = 0.0
+    e = ExtraLobes.empty(slots, (H, W))
+    for j in range(slots):
+        on = rng.uniform(size=(H, W)) < fill
+        n = rng.normal(size=(H, W, 3)) * [0.3, 0.3, 1.0]
+        n[..., 2] = np.abs(n[..., 2]) + 0.6
+        n /= np.linalg.norm(n, axis=-1, keepdims=True)
+        e.rho_s[j][on] = rng.uniform(0.05, 0.8, (int(on.sum()), 3))
+        e.normal[j][on] = n[on]
+        e.psi[j][on] = rng.uniform(0, np.pi, int(on.sum()))
+        e.sigma_x[j][on] = rng.uniform(0.05, 0.3, int(on.sum()))
+        e.sigma_y[j][on] = rng.uniform(0.05, 0.3, int(on.sum()))
+    mat.extra_lobes = e
+    return mat
+
+
+@pytest.fixture
+def multi_mat():
+    return multi_lobe_material

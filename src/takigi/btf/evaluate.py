@@ -5,8 +5,14 @@ docs/formats/btf.md, "How a level is evaluated":
     R(l, v) = t * R_model(l, v; n_hat, rho_d, rho_s = 0)
             + sum_{k: weight_k > 0} R_model(l, v; N_k, psi_k, sigma_x_k, sigma_y_k, rho_d = 0, rho_s_k)
 
-At level 0 (t = 1, one filled slot) this is exactly the model's reflectance of the fitted
-material (tested). R is a reflectance factor (docs/conventions.md).
+At level 0 (t = 1, the material's lobes in the slots) this is exactly takigi.relight of the
+fitted material, extra lobes included, wherever a texel has at most K lobes (tested). R is
+a reflectance factor (docs/conventions.md).
+
+The diffuse term is evaluated as both models define it, rho_d max(l.n, 0) where v.n > 0
+too (as the viewer's btfPrepReflectance does), and an empty slot (weight 0) adds nothing:
+the model is not called with rho_s = 0, which with beckmann's `fresnel` option would add
+Schlick's (1 - l.h)^5 term of a lobe that is not there.
 """
 
 from __future__ import annotations
@@ -38,16 +44,21 @@ def evaluate_texels(level: BTFLevel, model, light, view, options=None, rows=slic
     nh = level.diffuse_normal[sl].astype(np.float64)[:, :, None, :]
     t = level.diffuse_length[sl].astype(np.float64)[:, :, None, None]
     zeros3 = np.zeros(3)
-    R = t * model.reflectance(l, v, nh, 0.0, 1.0, 1.0, rho_d, zeros3, **opts)
+    ci = np.sum(l * nh, axis=-1)
+    co = np.sum(v * nh, axis=-1)
+    R = t * rho_d * np.where((ci > 0) & (co > 0), ci, 0.0)[..., None]   # both models' diffuse term
     normals = level.lobe_normals()[sl]
     for k in range(level.lobes):
         w = level.weight[sl][..., k]
         if not np.any(w > 0):
             continue
-        rs = np.where((w > 0)[..., None], level.rho_s[sl][..., k, :], 0.0).astype(np.float64)[:, :, None, :]
-        R = R + model.reflectance(l, v, normals[:, :, k][:, :, None, :], level.psi[sl][..., k][..., None],
-                                  level.sigma[sl][..., k, 0][..., None], level.sigma[sl][..., k, 1][..., None],
-                                  zeros3, rs, **opts)
+        on = (w > 0)[:, :, None, None]
+        rs = np.where(on[:, :, 0], level.rho_s[sl][..., k, :], 0.0).astype(np.float64)[:, :, None, :]
+        with np.errstate(invalid="ignore"):
+            spec = model.reflectance(l, v, normals[:, :, k][:, :, None, :], level.psi[sl][..., k][..., None],
+                                     level.sigma[sl][..., k, 0][..., None], level.sigma[sl][..., k, 1][..., None],
+                                     zeros3, rs, **opts)
+        R = R + np.where(on, spec, 0.0)
     return R
 
 

@@ -131,29 +131,89 @@ def _check_material(material: Material):
         raise InputError("has normals with z <= 0; normals must point out of the sample", entry="material.normal")
     if np.any(np.asarray(material.sigma_x) <= 0) or np.any(np.asarray(material.sigma_y) <= 0):
         raise InputError("sigma must be > 0", entry="material.sigma_x/sigma_y")
+    if material.extra_lobes is not None:
+        material.extra_lobes.check((H, W), strict=True)
+        if material.extra_lobes.slots + 1 > MAX_LOBES:
+            raise InputError(f"has {material.extra_lobes.slots} slots; a texel holds at most {MAX_LOBES} lobes "
+                             f"(the primary + {MAX_LOBES - 1})", entry="material.extra_lobes")
     return model
 
 
 # --------------------------------------------------------------------------- level 0
-def level0_from_material(material: Material, lobes: int) -> BTFLevel:
-    """Level 0 of a BTF: the fitted lobe in slot 0, slots 1..K-1 empty."""
+def _stacked_lobes(material: Material):
+    """All lobes of each texel, (H, W, n, ...) float64: rho_s, normal (unit), psi, sigma_x,
+    sigma_y; n = 1 + extra slots; lobe 0 is the primary lobe."""
+    lobes = material.lobes()
+    st = lambda i: np.stack([np.asarray(lo[i], np.float64) for lo in lobes], axis=2)  # noqa: E731
+    n = st(1)
+    return st(0), n / np.linalg.norm(n, axis=-1, keepdims=True), st(2), st(3), st(4)
+
+
+def level0_from_material(material: Material, lobes: int, iterations: int = 20,
+                         weighting: str = "peak") -> BTFLevel:
+    """Level 0 of a BTF with K = `lobes` slots: every lobe of the fitted material.
+
+    A lobe is filled where its rho_s luminance is > 0. Slot weight = the lobe's share of
+    the texel's slope-space mass luminance (as the reduced levels define it, so a one-lobe
+    texel has weight 1). Placement, per texel:
+    - its lobes fit with the primary in slot 0 (filled extra slots <= K - 1): slot 0 holds
+      the primary lobe (weight 0 if its rho_s is 0, geometry kept), slots 1.. the filled
+      extra lobes in slot order -- exactly the material's parameters;
+    - else, if it has at most K filled lobes (an empty primary and K extras): those lobes in
+      slots 0.., exact as well;
+    - else (more lobes than K): its lobes reduced to K by the pyramid's own slope-space
+      machinery (takigi.btf.reduce: Runnalls merge then hierarchical EM, `iterations` cap,
+      `weighting` "mass" or "peak" as build_pyramid), slots sorted by weight. APPROXIMATION:
+      only there does level 0 differ from the material (the merge's, docs/btf.md).
+    Diffuse: rho_d, the primary normal, length 1."""
+    from takigi.btf.reduce import reduce_texel_lobes
+    from takigi.models import get_model
+    model = get_model(material.model)
     H, W = material.shape
     K = lobes
+    rs, nn, ps, sx, sy = _stacked_lobes(material)
+    mean, cov, mass = lb.to_slope(model, nn, ps, sx, sy, rs)            # (H, W, n, ...)
+    filled = lb.luminance(rs) > 0
+    mlum = np.where(filled, lb.luminance(mass), 0.0)
+    tot = mlum.sum(axis=-1)
+    share = np.where(filled, mlum / np.where(tot > 0, tot, 1.0)[..., None], 0.0)
+    # which lobe goes to which slot: a stable sort of the lobes, kept (primary reserved) first
+    reserve = filled[..., 1:].sum(axis=-1) <= K - 1
+    keep = filled.copy()
+    keep[..., 0] |= reserve
+    direct = keep.sum(axis=-1) <= K
+    order = np.argsort(~keep, axis=-1, kind="stable")[..., :K]                 # (H, W, min(n, K))
+    take = lambda a: np.take_along_axis(a, order.reshape(order.shape + (1,) * (a.ndim - 3)), axis=2)  # noqa: E731
+    used = take(keep) & direct[..., None]
+    Kd = order.shape[-1]
     weight = np.zeros((H, W, K), np.float32)
     slope = np.zeros((H, W, K, 2), np.float32)
     sigma = np.ones((H, W, K, 2), np.float32)
     psi = np.zeros((H, W, K), np.float32)
     rho_s = np.zeros((H, W, K, 3), np.float32)
-    n = np.asarray(material.normal, dtype=np.float64)
-    n = n / np.linalg.norm(n, axis=-1, keepdims=True)
-    has = lb.luminance(material.rho_s) > 0
-    weight[..., 0] = has
-    slope[..., 0, :] = n[..., :2] / n[..., 2:3]
-    sigma[..., 0, 0] = material.sigma_x
-    sigma[..., 0, 1] = material.sigma_y
-    psi[..., 0] = np.mod(material.psi, np.pi)
-    rho_s[..., 0, :] = material.rho_s
-    return BTFLevel(rho_d=np.asarray(material.rho_d, np.float32), diffuse_normal=n.astype(np.float32),
+    weight[..., :Kd] = np.where(used, take(share), 0.0)
+    nsl = nn[..., :2] / nn[..., 2:3]
+    slope[..., :Kd, :] = np.where(used[..., None], take(nsl), 0.0)
+    sigma[..., :Kd, :] = np.where(used[..., None], np.stack([take(sx), take(sy)], -1), 1.0)
+    psi[..., :Kd] = np.where(used, np.mod(take(ps), np.pi), 0.0)
+    rho_s[..., :Kd, :] = np.where(used[..., None], take(rs), 0.0)
+    over = ~direct
+    if np.any(over):
+        N = int(over.sum())
+        pc = _pack(cov[over])
+        om, oc, oms, ow = np.zeros((N, K, 2)), np.zeros((N, K, 3)), np.zeros((N, K, 3)), np.zeros((N, K))
+        reduce_texel_lobes(np.ascontiguousarray(mean[over]), np.ascontiguousarray(pc),
+                           np.ascontiguousarray(np.where(filled[over][..., None], mass[over], 0.0)),
+                           K, int(iterations), om, oc, oms, ow, weighting == "peak")
+        red = _level_from_slope(model, np.zeros((N, 1, 3)), np.tile([0.0, 0.0, 1.0], (N, 1, 1)), np.ones((N, 1)),
+                                om[:, None], oc[:, None], oms[:, None], ow[:, None])
+        weight[over] = red.weight[:, 0]
+        slope[over] = red.slope_mean[:, 0]
+        sigma[over] = red.sigma[:, 0]
+        psi[over] = red.psi[:, 0]
+        rho_s[over] = red.rho_s[:, 0]
+    n0 = nn[..., 0, :]
+    return BTFLevel(rho_d=np.asarray(material.rho_d, np.float32), diffuse_normal=n0.astype(np.float32),
                     diffuse_length=np.ones((H, W), np.float32), weight=weight, slope_mean=slope,
                     sigma=sigma, psi=psi, rho_s=rho_s)
 
@@ -210,19 +270,31 @@ def slope_form(model, level: BTFLevel):
 def clamp_lobe_mass(material: Material, max_mass: float) -> tuple[Material, int]:
     """A copy of `material` whose lobes' slope-space mass (luminance of the model's
     `lobe_mass`) is at most `max_mass` (in perfect-mirror units: beckmann rho_s = 1), the
-    colour kept; and the number of texels changed. For fits that left non-physical lobes
-    (huge rho_s on a peak no measured light reached)."""
+    colour kept; and the number of texels changed. Each lobe is clamped on its own (the
+    primary and every extra slot). For fits that left non-physical lobes (huge rho_s on a
+    peak no measured light reached)."""
+    from dataclasses import replace
+
+    from takigi.material import ExtraLobes
     from takigi.models import get_model
     model = get_model(material.model)
-    rs = np.asarray(material.rho_s, np.float64)
-    mass = lb.luminance(model.lobe_mass(rs, np.asarray(material.sigma_x, np.float64),
-                                        np.asarray(material.sigma_y, np.float64)))
-    over = mass > max_mass
-    scale = np.where(over, max_mass / np.where(over, mass, 1.0), 1.0)
-    out = Material(**{k: getattr(material, k) for k in ("rho_d", "normal", "psi", "sigma_x", "sigma_y")},
-                   rho_s=(rs * scale[..., None]).astype(np.float32), model=material.model,
-                   metadata=dict(material.metadata))
-    return out, int(over.sum())
+
+    def clamp(rho_s, sigma_x, sigma_y):
+        rs = np.asarray(rho_s, np.float64)
+        mass = lb.luminance(model.lobe_mass(rs, np.asarray(sigma_x, np.float64), np.asarray(sigma_y, np.float64)))
+        over = mass > max_mass
+        scale = np.where(over, max_mass / np.where(over, mass, 1.0), 1.0)
+        return (rs * scale[..., None]).astype(np.float32), over
+
+    rho_s, changed = clamp(material.rho_s, material.sigma_x, material.sigma_y)
+    extra = material.extra_lobes
+    if extra is not None:
+        ers, eover = clamp(extra.rho_s, extra.sigma_x, extra.sigma_y)
+        extra = ExtraLobes(rho_s=ers, normal=extra.normal, psi=extra.psi, sigma_x=extra.sigma_x,
+                           sigma_y=extra.sigma_y)
+        changed = changed | eover.any(axis=0)
+    out = replace(material, rho_s=rho_s, extra_lobes=extra, metadata=dict(material.metadata))
+    return out, int(changed.sum())
 
 
 def build_pyramid(material: Material, lobes: int = 2, iterations: int = 20,
@@ -256,7 +328,7 @@ def build_pyramid(material: Material, lobes: int = 2, iterations: int = 20,
     sizes = level_sizes(H, W)
     if levels is not None:
         sizes = sizes[:max(1, int(levels))]
-    lv0 = level0_from_material(material, lobes)
+    lv0 = level0_from_material(material, lobes, iterations, weighting)
     mean, cov, mass = slope_form(model, lv0)
     t1 = time.perf_counter()
     out = [lv0]
@@ -293,25 +365,43 @@ def naive_pyramid(material: Material, levels: int | None = None) -> BTF:
 
     rho_d, rho_s, sigma_x, sigma_y averaged; the normal averaged and renormalised; psi
     averaged as the doubled angle (psi has period pi), which is kinder to the baseline than
-    averaging raw angles. One lobe per texel, diffuse length 1."""
+    averaging raw angles. One lobe per texel, diffuse length 1. A material with J extra
+    lobe slots gets 1 + J slots per texel, each slot's maps averaged on their own (what
+    mipmapping every lobe texture does; an empty slot averages in as rho_s = 0), so its
+    level 0 is still the material itself."""
+    from takigi.material import ExtraLobes
     model = _check_material(material)
     H, W = material.shape
     sizes = level_sizes(H, W)
     if levels is not None:
         sizes = sizes[:max(1, int(levels))]
-    maps = {"rho_d": np.asarray(material.rho_d, np.float64), "rho_s": np.asarray(material.rho_s, np.float64),
-            "normal": np.asarray(material.normal, np.float64),
-            "c2": np.cos(2 * np.asarray(material.psi, np.float64)), "s2": np.sin(2 * np.asarray(material.psi, np.float64)),
-            "sx": np.asarray(material.sigma_x, np.float64), "sy": np.asarray(material.sigma_y, np.float64)}
+
+    def maps_of(rho_s, normal, psi, sx, sy):
+        psi = np.asarray(psi, np.float64)
+        return {"rho_s": np.asarray(rho_s, np.float64), "normal": np.asarray(normal, np.float64),
+                "c2": np.cos(2 * psi), "s2": np.sin(2 * psi), "sx": np.asarray(sx, np.float64),
+                "sy": np.asarray(sy, np.float64)}
+
+    def lobe_of(m):
+        n = m["normal"] / np.linalg.norm(m["normal"], axis=-1, keepdims=True)
+        return m["rho_s"], n, np.mod(0.5 * np.arctan2(m["s2"], m["c2"]), np.pi), m["sx"], m["sy"]
+
+    rho_d = np.asarray(material.rho_d, np.float64)
+    slots = [maps_of(*lo) for lo in material.lobes()]
+    K = len(slots)
     out = []
     for i in range(len(sizes)):
         if i:
-            maps = {k: box_reduce(v) for k, v in maps.items()}
-        n = maps["normal"] / np.linalg.norm(maps["normal"], axis=-1, keepdims=True)
-        m = Material(rho_d=maps["rho_d"], rho_s=maps["rho_s"], normal=n,
-                     psi=np.mod(0.5 * np.arctan2(maps["s2"], maps["c2"]), np.pi),
-                     sigma_x=maps["sx"], sigma_y=maps["sy"], model=material.model)
-        out.append(level0_from_material(m, 1))
+            rho_d = box_reduce(rho_d)
+            slots = [{k: box_reduce(v) for k, v in m.items()} for m in slots]
+        r, n, p, sx, sy = lobe_of(slots[0])
+        extra = None
+        if K > 1:
+            ex = [lobe_of(m) for m in slots[1:]]
+            extra = ExtraLobes(*(np.stack([e[j] for e in ex]) for j in range(5)))
+        m = Material(rho_d=rho_d, rho_s=r, normal=n, psi=p, sigma_x=sx, sigma_y=sy, model=material.model,
+                     extra_lobes=extra)
+        out.append(level0_from_material(m, K))
     opts = dict(model.DEFAULT_OPTIONS)
     opts.update(material.metadata.get("options", {}) or {})
     return BTF(levels=out, model=material.model, model_options=opts, wrap=True,
@@ -319,8 +409,44 @@ def naive_pyramid(material: Material, levels: int | None = None) -> BTF:
 
 
 def material_from_level0(btf: BTF) -> Material:
-    """The fitted material a BTF's level 0 holds (slot 0), e.g. to rebuild with another K."""
+    """The fitted material a BTF's level 0 holds, e.g. to rebuild with another K.
+
+    Normal = the level's diffuse normal (the primary lobe's, exact at level 0). Where slot 0
+    is the primary lobe (its normal is the diffuse normal: level0_from_material's usual
+    placement) it is the primary lobe and slots 1..K-1 become extra lobes; where it is not
+    (a texel whose primary was empty, or whose lobes were merged to fit K), the primary
+    lobe is empty (rho_s 0) and slots 0..K-1 are all extra lobes, so R is unchanged. Extra
+    slots: ExtraLobes with J = K - 1 (or K where some texel needs it); None if no texel has
+    a filled extra slot. Empty slots get the contract's nominal geometry."""
+    from takigi.material import EMPTY_LOBE, ExtraLobes
     lv = btf.levels[0]
-    return Material(rho_d=lv.rho_d.copy(), rho_s=lv.rho_s[..., 0, :].copy(), normal=lv.lobe_normals()[..., 0, :],
-                    psi=lv.psi[..., 0].copy(), sigma_x=lv.sigma[..., 0, 0].copy(), sigma_y=lv.sigma[..., 0, 1].copy(),
-                    model=btf.model, metadata={"options": dict(btf.model_options)})
+    H, W = lv.shape
+    K = lv.lobes
+    nd = lv.diffuse_normal.astype(np.float64)
+    nd = nd / np.linalg.norm(nd, axis=-1, keepdims=True)
+    ln = lv.lobe_normals()
+    prim = np.all(np.abs(ln[..., 0, :] - nd) < 1e-5, axis=-1)
+    on = lv.weight > 0
+    pr = prim[..., None]
+    rho_s = np.where(pr, lv.rho_s[..., 0, :], 0.0).astype(np.float32)
+    psi = np.where(prim, lv.psi[..., 0], EMPTY_LOBE["psi"]).astype(np.float32)
+    sx = np.where(prim, lv.sigma[..., 0, 0], EMPTY_LOBE["sigma"]).astype(np.float32)
+    sy = np.where(prim, lv.sigma[..., 0, 1], EMPTY_LOBE["sigma"]).astype(np.float32)
+    J = K - 1 if prim.all() else K
+    extra = ExtraLobes.empty(J, (H, W)) if J > 0 else None
+    if extra is not None:
+        for j in range(J):
+            src = np.where(prim, j + 1, j)                         # slot feeding extra lobe j
+            ok = (src < K)
+            s_ = np.minimum(src, K - 1)[..., None]
+            pick = lambda a: np.take_along_axis(a, s_.reshape(s_.shape + (1,) * (a.ndim - 3)), axis=2)[:, :, 0]  # noqa: E731
+            f = ok & pick(on)
+            extra.rho_s[j] = np.where(f[..., None], pick(lv.rho_s), 0.0)
+            extra.normal[j] = np.where(f[..., None], pick(ln), EMPTY_LOBE["normal"])
+            extra.psi[j] = np.where(f, pick(lv.psi), EMPTY_LOBE["psi"])
+            extra.sigma_x[j] = np.where(f, pick(lv.sigma[..., 0]), EMPTY_LOBE["sigma"])
+            extra.sigma_y[j] = np.where(f, pick(lv.sigma[..., 1]), EMPTY_LOBE["sigma"])
+        if not extra.filled().any():
+            extra = None
+    return Material(rho_d=lv.rho_d.copy(), rho_s=rho_s, normal=nd.astype(np.float32), psi=psi, sigma_x=sx,
+                    sigma_y=sy, model=btf.model, metadata={"options": dict(btf.model_options)}, extra_lobes=extra)

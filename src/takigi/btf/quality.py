@@ -115,13 +115,16 @@ def plausible_texels(material, max_mass: float = 2.0) -> np.ndarray:
     slope-space mass (the model's `lobe_mass`, luminance) is at most `max_mass` times that of
     a perfect mirror facet (beckmann rho_s = 1). A fit can put an unbounded rho_s on a lobe
     whose peak no measured light reaches (e.g. a normal tilted past 45 degrees under the
-    paper's overhead camera); such texels dominate any pooled L2 error at other views."""
+    paper's overhead camera); such texels dominate any pooled L2 error at other views.
+    With extra lobes (Material.extra_lobes) every lobe of the texel must pass."""
     from takigi.btf.lobes import luminance
     from takigi.models import get_model
     model = get_model(material.model)
-    mass = model.lobe_mass(np.asarray(material.rho_s, np.float64), np.asarray(material.sigma_x, np.float64),
-                           np.asarray(material.sigma_y, np.float64))
-    return luminance(mass) <= max_mass
+    ok = np.ones(material.shape, bool)
+    for rho_s, _n, _psi, sx, sy in material.lobes():
+        mass = model.lobe_mass(np.asarray(rho_s, np.float64), np.asarray(sx, np.float64), np.asarray(sy, np.float64))
+        ok &= luminance(mass) <= max_mass
+    return ok
 
 
 def format_table(errors: dict[str, dict[int, float]], baseline: str = "naive") -> str:

@@ -358,3 +358,44 @@ def reduce_mixture_reference(weights, means, covs, masses, K, iterations=20):
     for s, j in enumerate(order):
         rw[s], rm[s], rc[s], rms[s] = out[j]
     return rw, rm, rc, rms
+
+
+@njit(cache=True, parallel=True)
+def reduce_texel_lobes(mean, cov, mass, K, iterations, out_mean, out_cov, out_mass, out_weight, peak=False):
+    """Reduce each texel's own lobes to K (level 0 of a multi-lobe material, takigi.btf.pyramid):
+    the same Runnalls start + hierarchical EM as `reduce_level` (`_reduce_texel`), applied to
+    the n lobes of one texel instead of the 4 Kin lobes of a 2 x 2 group, at full mass (no
+    area factor: the lobes share one texel's footprint).
+
+    mean (N, n, 2), cov (N, n, 3) packed (xx, xy, yy), mass (N, n, 3): N texels of n lobe
+    slots each, mass 0 = empty slot; outputs (N, K, ...) and out_weight (N, K) as
+    `reduce_level`'s, sorted by weight. peak: weight by peak height (module docstring)."""
+    N, n = mean.shape[0], mean.shape[1]
+    for p in prange(N):
+        iw = np.empty(n)
+        im = np.empty((n, 2))
+        ic = np.empty((n, 3))
+        ims = np.empty((n, 3))
+        cw = np.empty(n)
+        cm = np.empty((n, 2))
+        cc = np.empty((n, 3))
+        cms = np.empty((n, 3))
+        lab = np.empty(n, dtype=np.int64)
+        alive = np.empty(n, dtype=np.bool_)
+        tm = np.empty(2)
+        tc = np.empty(3)
+        c = 0
+        for k in range(n):
+            w = L_R * mass[p, k, 0] + L_G * mass[p, k, 1] + L_B * mass[p, k, 2]
+            if w > 0.0:
+                if peak:
+                    w = w / np.sqrt(cov[p, k, 0] * cov[p, k, 2] - cov[p, k, 1] ** 2)
+                iw[c] = w
+                im[c, 0] = mean[p, k, 0]
+                im[c, 1] = mean[p, k, 1]
+                for q in range(3):
+                    ic[c, q] = cov[p, k, q]
+                    ims[c, q] = mass[p, k, q]
+                c += 1
+        _reduce_texel(c, iw, im, ic, ims, K, iterations, out_mean[p], out_cov[p], out_mass[p], out_weight[p],
+                      cw, cm, cc, cms, lab, alive, tm, tc)

@@ -1,5 +1,7 @@
 """`takigi plot material MATERIAL`: parameter maps (the paper's figure 5), the residual map,
-and measured-vs-fitted reflectance curves for chosen texels or regions (figure 4, right)."""
+the lobe count per texel (and lobe 2's normal and mass share where the material has extra
+lobes), and measured-vs-fitted reflectance curves for chosen texels or regions (figure 4,
+right; the fitted curve is takigi.relight, so it sums every lobe)."""
 
 from __future__ import annotations
 
@@ -10,15 +12,14 @@ import numpy as np
 from takigi.errors import InputError
 
 
-def plot_maps(material, path) -> Path:
-    """One PNG with rho_d, rho_s, normal, psi, sigma_x, sigma_y, residual and flags maps."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from takigi.atomic import atomic_file
+def map_panels(material) -> list[tuple[str, np.ndarray, str | None]]:
+    """(title, image, colour map or None for RGB) of every map `plot_maps` draws: rho_d, rho_s,
+    normal, psi, sigma_x, sigma_y, residual, flags, and the lobe count per texel; with extra
+    lobes (Material.extra_lobes) also lobe 2's normal and its share of the texel's specular
+    mass (luminance of the model's lobe_mass; NaN where the texel has no lobe 2)."""
+    from takigi.btf.lobes import luminance
+    from takigi.models import get_model
     m = material
-    fig, axes = plt.subplots(2, 4, figsize=(16, 8), constrained_layout=True)
     rgb = lambda a: np.clip(np.nan_to_num(a) / max(np.nanpercentile(a, 99), 1e-6), 0, 1)  # noqa: E731
     panels = [("rho_d (scaled to p99)", rgb(m.rho_d), None), ("rho_s (scaled to p99)", rgb(m.rho_s), None),
               ("normal (xyz -> rgb)", np.clip((np.nan_to_num(m.normal) + 1) / 2, 0, 1), None),
@@ -26,6 +27,39 @@ def plot_maps(material, path) -> Path:
               ("sigma_y", m.sigma_y, "viridis"),
               ("residual (relative RMSE)", m.residual if m.residual is not None else np.zeros(m.shape), "magma"),
               ("flags (bit field, docs/fit.md)", m.flags if m.flags is not None else np.zeros(m.shape), "tab10")]
+    slots = 1 + (m.extra_lobes.slots if m.extra_lobes is not None else 0)
+    panels.append((f"specular lobes per texel (1..{slots})", m.lobe_count().astype(np.float64), "viridis"))
+    if m.extra_lobes is not None and m.extra_lobes.slots:
+        e = m.extra_lobes
+        on = e.filled()[0]
+        panels.append(("lobe 2 normal (xyz -> rgb; black: none)",
+                       np.where(on[..., None], np.clip((np.nan_to_num(e.normal[0]) + 1) / 2, 0, 1), 0.0), None))
+        model = get_model(m.model)
+        mass = [np.where(np.any(np.asarray(r) != 0, axis=-1),
+                         luminance(model.lobe_mass(np.asarray(r, np.float64), np.asarray(sx, np.float64),
+                                                   np.asarray(sy, np.float64))), 0.0)
+                for r, _n, _p, sx, sy in m.lobes()]
+        tot = np.sum(mass, axis=0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            share = np.where(on & (tot > 0), mass[1] / tot, np.nan)
+        panels.append(("lobe 2 share of specular mass", share, "magma"))
+    return panels
+
+
+def plot_maps(material, path) -> Path:
+    """One PNG of every map of `map_panels` (figure 5 of the paper, plus diagnostics)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from takigi.atomic import atomic_file
+    m = material
+    panels = map_panels(m)
+    cols = 4
+    rows = -(-len(panels) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(16, 4 * rows), constrained_layout=True, squeeze=False)
+    for ax in axes.ravel()[len(panels):]:
+        ax.set_axis_off()
     for ax, (title, img, cmap) in zip(axes.ravel(), panels):
         im = ax.imshow(img, cmap=cmap, interpolation="nearest")
         ax.set_title(title)
@@ -85,10 +119,11 @@ def plot_curves(material, capture, regions, path) -> Path:
 
 
 def _crop(m, y0, y1, x0, x1):
-    from takigi.material import Material
-    s = (slice(y0, y1), slice(x0, x1))
-    return Material(rho_d=m.rho_d[s], rho_s=m.rho_s[s], normal=m.normal[s], psi=m.psi[s], sigma_x=m.sigma_x[s],
-                    sigma_y=m.sigma_y[s], model=m.model, metadata={"options": m.metadata.get("options", {})})
+    """The texels y0:y1, x0:x1 with all their lobes (so the fitted curves, via relight, include
+    the extra lobes)."""
+    sub = m.select((slice(y0, y1), slice(x0, x1)))
+    sub.metadata = {"options": m.metadata.get("options", {})}
+    return sub
 
 
 def _cmd(args) -> int:
