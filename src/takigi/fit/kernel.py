@@ -309,11 +309,11 @@ def lm_texel(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter,
 
 
 @njit(parallel=True, cache=True, fastmath=geo.FASTMATH)
-def lm_tile(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter, active, rho, cost, iters, status,
-            diag):
-    """Fit all texels p with active[p] of a tile: y, w (P, L, 3); theta (P, 5) in/out;
-    rho (P, 6) out; cost, iters, status (P,) out; diag (P, 2) out (see lm_texel).
-    One texel per thread (prange)."""
+def lm_tile_reference(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter, active, rho, cost, iters,
+                      status, diag):
+    """The reference form of `lm_tile` (same arguments and results): lm_texel on the
+    (L, 18) basis of the models' basis_lights. Kept for the tests, which hold the fast
+    structure-of-arrays path to it."""
     for p in prange(y.shape[0]):
         if not active[p]:
             continue
@@ -363,3 +363,488 @@ def full_model_jacobian(l, v, h, q, model_id, opt_g, opt_f, const_view, R, J):
                 J[i, c, k] = rd * b[3 + k] + rs * b[8 + k] + b[13 + k]
             J[i, c, 5 + c] = b[0]
             J[i, c, 8 + c] = b[1]
+
+
+# --- the fast path: structure of arrays, values-only trial steps, fused normal equations ---
+#
+# Same problem, same variable projection and Kaufman Jacobian, same step control as
+# lm_texel; what differs is how the sums over lights are formed:
+# - the models' `spec_rows` give A, S and (only where needed) their derivatives as rows
+#   over lights (branch-free, vectorised loops); the basis of the colour solve is A,
+#   B = (1 - w) S, C = w S with the per-light Schlick weight w (0 without Fresnel);
+# - a trial step needs only A and S (the cost at the trial point): derivatives are
+#   evaluated once per *accepted* step, so a rejected step costs a fraction of one;
+# - the normal equations are sums over lights of products of the 7 non-zero derivative
+#   components (dA/da, dA/db, dS (5)) with per-light weights that combine the three
+#   channels first (exact: JtJ = sum_i [dA dA^T W_dd + (dA dS^T + dS dA^T) W_ds +
+#   dS dS^T W_ss], W_** = sum_c w_c (coefficients)), instead of per channel and parameter.
+# Tests (tests/fit/test_kernel_soa.py) hold cost, gradient and JtJ to the reference.
+
+N_BLOCK = 4          # texels per parallel work item (scratch is allocated once per item)
+
+
+@njit(cache=True, fastmath=geo.FASTMATH)
+def _rows_at(model_id, gs, theta, opt_g, const_view, fr, gvw, rows, grad):
+    """rows (geo.RW_*) of the models' spec_rows at geometry theta (frame into fr)."""
+    geo.frame_grad(theta[0], theta[1], theta[2], fr)
+    sx = np.exp(theta[3])
+    sy = np.exp(theta[4])
+    gvw[0] = -1.0
+    if model_id == 1 and opt_g > 0.0 and const_view and gs.shape[1] > 0:
+        gvw[0] = beckmann.g1_dir(gs[3, 0], gs[4, 0], gs[5, 0], fr, sx, sy, gvw, 1)
+    if model_id == 0:
+        paper.spec_rows(gs, fr, sx, sy, opt_g, E_SKIP_FIT, gvw, rows, grad)
+    else:
+        beckmann.spec_rows(gs, fr, sx, sy, opt_g, E_SKIP_FIT, gvw, rows, grad)
+
+
+@njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
+def _colour_sums(ys, ws, wys, fw, rows, sums):
+    """Per channel (sum wAA, sum wAB, sum wBB, sum wA(y-C), sum wB(y-C), sum w(y-C)^2) into
+    sums (3, 6), with B = (1 - fw) S, C = fw S; ys, ws, wys (3, L) = y, w, w y."""
+    rA = rows[geo.RW_A]
+    rS = rows[geo.RW_S]
+    y0, y1, y2 = ys[0], ys[1], ys[2]
+    w0, w1, w2 = ws[0], ws[1], ws[2]
+    q0, q1, q2 = wys[0], wys[1], wys[2]
+    a00 = a01 = a02 = a03 = a04 = a05 = 0.0
+    a10 = a11 = a12 = a13 = a14 = a15 = 0.0
+    a20 = a21 = a22 = a23 = a24 = a25 = 0.0
+    for i in range(rA.shape[0]):
+        A = rA[i]
+        S = rS[i]
+        f = fw[i]
+        C = f * S
+        B = S - C
+        wa = w0[i] * A
+        wb = w0[i] * B
+        r = q0[i] - w0[i] * C
+        a00 += wa * A
+        a01 += wa * B
+        a02 += wb * B
+        a03 += A * r
+        a04 += B * r
+        a05 += r * (y0[i] - C)
+        wa = w1[i] * A
+        wb = w1[i] * B
+        r = q1[i] - w1[i] * C
+        a10 += wa * A
+        a11 += wa * B
+        a12 += wb * B
+        a13 += A * r
+        a14 += B * r
+        a15 += r * (y1[i] - C)
+        wa = w2[i] * A
+        wb = w2[i] * B
+        r = q2[i] - w2[i] * C
+        a20 += wa * A
+        a21 += wa * B
+        a22 += wb * B
+        a23 += A * r
+        a24 += B * r
+        a25 += r * (y2[i] - C)
+    sums[0, 0], sums[0, 1], sums[0, 2], sums[0, 3], sums[0, 4], sums[0, 5] = a00, a01, a02, a03, a04, a05
+    sums[1, 0], sums[1, 1], sums[1, 2], sums[1, 3], sums[1, 4], sums[1, 5] = a10, a11, a12, a13, a14, a15
+    sums[2, 0], sums[2, 1], sums[2, 2], sums[2, 3], sums[2, 4], sums[2, 5] = a20, a21, a22, a23, a24, a25
+
+
+@njit(cache=True, fastmath=geo.FASTMATH)
+def _colour_from_sums(sums, rho, gram, free):
+    """The NNLS colour solve of _solve_colour from precomputed sums (3, 6); returns the cost."""
+    total = 0.0
+    for c in range(3):
+        saa, sab, sbb, say, sby, syy = sums[c, 0], sums[c, 1], sums[c, 2], sums[c, 3], sums[c, 4], sums[c, 5]
+        gram[c, 0] = saa
+        gram[c, 1] = sab
+        gram[c, 2] = sbb
+        best = syy
+        bd = 0.0
+        bs = 0.0
+        fd = 0.0
+        fs = 0.0
+        det = saa * sbb - sab * sab
+        if det > 1e-14 * (saa * sbb + 1e-300):
+            d = (sbb * say - sab * sby) / det
+            s = (saa * sby - sab * say) / det
+            if d >= 0.0 and s >= 0.0:
+                q = syy - 2.0 * (d * say + s * sby) + d * d * saa + 2.0 * d * s * sab + s * s * sbb
+                if q < best:
+                    best, bd, bs, fd, fs = q, d, s, 1.0, 1.0
+        if fd == 0.0 and saa > 0.0:
+            d = say / saa
+            if d > 0.0:
+                q = syy - d * say
+                if q < best:
+                    best, bd, bs, fd, fs = q, d, 0.0, 1.0, 0.0
+        if (fd == 0.0 or fs == 0.0) and sbb > 0.0:
+            s = sby / sbb
+            if s > 0.0:
+                q = syy - s * sby
+                if q < best:
+                    best, bd, bs, fd, fs = q, 0.0, s, 0.0, 1.0
+        rho[c] = bd
+        rho[3 + c] = bs
+        free[c, 0] = fd
+        free[c, 1] = fs
+        total += max(best, 0.0)
+    return 0.5 * total
+
+
+@njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
+def _ne_combined(ws, wys, fw, rows, rho, acc):
+    """Channel-combined sums of the normal equations into acc (35,):
+    [0:3] sum W_dd dA_k dA_m (00, 01, 11); [3:13] sum W_ds dA_k dS_m (k = 0, 1; m = 0..4);
+    [13:28] sum W_ss dS_k dS_m (upper triangle, row-major); [28:30] sum dA_k U_d;
+    [30:35] sum dS_k U_s, with e_c = rs_c (1 - fw) + fw, r_c = y_c - rd_c A - e_c S,
+    W_dd = sum_c w_c rd_c^2, W_ds = sum_c w_c rd_c e_c, W_ss = sum_c w_c e_c^2,
+    U_d = sum_c w_c rd_c r_c, U_s = sum_c w_c e_c r_c."""
+    rd0, rd1, rd2 = rho[0], rho[1], rho[2]
+    rs0, rs1, rs2 = rho[3], rho[4], rho[5]
+    w0, w1, w2 = ws[0], ws[1], ws[2]
+    q0, q1, q2 = wys[0], wys[1], wys[2]
+    rA, rS = rows[geo.RW_A], rows[geo.RW_S]
+    ra0, ra1 = rows[geo.RW_DA], rows[geo.RW_DA + 1]
+    rt0, rt1, rt2, rt3, rt4 = (rows[geo.RW_DS], rows[geo.RW_DS + 1], rows[geo.RW_DS + 2], rows[geo.RW_DS + 3],
+                               rows[geo.RW_DS + 4])
+    d00 = d01 = d11 = 0.0
+    x00 = x01 = x02 = x03 = x04 = x10 = x11 = x12 = x13 = x14 = 0.0
+    ga0 = ga1 = gs0 = gs1 = gs2 = gs3 = gs4 = 0.0
+    for i in range(rA.shape[0]):
+        A = rA[i]
+        S = rS[i]
+        f = fw[i]
+        e0 = rs0 + f * (1.0 - rs0)
+        e1 = rs1 + f * (1.0 - rs1)
+        e2 = rs2 + f * (1.0 - rs2)
+        wa, wb, wc = w0[i], w1[i], w2[i]
+        u0 = q0[i] - wa * (rd0 * A + e0 * S)
+        u1 = q1[i] - wb * (rd1 * A + e1 * S)
+        u2 = q2[i] - wc * (rd2 * A + e2 * S)
+        Wdd = wa * rd0 * rd0 + wb * rd1 * rd1 + wc * rd2 * rd2
+        Wds = wa * rd0 * e0 + wb * rd1 * e1 + wc * rd2 * e2
+        Ud = rd0 * u0 + rd1 * u1 + rd2 * u2
+        Us = e0 * u0 + e1 * u1 + e2 * u2
+        a0, a1 = ra0[i], ra1[i]
+        s0, s1, s2, s3, s4 = rt0[i], rt1[i], rt2[i], rt3[i], rt4[i]
+        d00 += Wdd * a0 * a0
+        d01 += Wdd * a0 * a1
+        d11 += Wdd * a1 * a1
+        p0 = Wds * a0
+        p1 = Wds * a1
+        x00 += p0 * s0
+        x01 += p0 * s1
+        x02 += p0 * s2
+        x03 += p0 * s3
+        x04 += p0 * s4
+        x10 += p1 * s0
+        x11 += p1 * s1
+        x12 += p1 * s2
+        x13 += p1 * s3
+        x14 += p1 * s4
+        ga0 += a0 * Ud
+        ga1 += a1 * Ud
+        gs0 += s0 * Us
+        gs1 += s1 * Us
+        gs2 += s2 * Us
+        gs3 += s3 * Us
+        gs4 += s4 * Us
+    acc[0], acc[1], acc[2] = d00, d01, d11
+    acc[3], acc[4], acc[5], acc[6], acc[7] = x00, x01, x02, x03, x04
+    acc[8], acc[9], acc[10], acc[11], acc[12] = x10, x11, x12, x13, x14
+    acc[28], acc[29] = ga0, ga1
+    acc[30], acc[31], acc[32], acc[33], acc[34] = gs0, gs1, gs2, gs3, gs4
+    # the dS dS^T block in a second pass (fewer live accumulators per loop)
+    t00 = t01 = t02 = t03 = t04 = t11 = t12 = t13 = t14 = t22 = t23 = t24 = t33 = t34 = t44 = 0.0
+    for i in range(rA.shape[0]):
+        f = fw[i]
+        e0 = rs0 + f * (1.0 - rs0)
+        e1 = rs1 + f * (1.0 - rs1)
+        e2 = rs2 + f * (1.0 - rs2)
+        Wss = w0[i] * e0 * e0 + w1[i] * e1 * e1 + w2[i] * e2 * e2
+        s0, s1, s2, s3, s4 = rt0[i], rt1[i], rt2[i], rt3[i], rt4[i]
+        p0 = Wss * s0
+        p1 = Wss * s1
+        p2 = Wss * s2
+        p3 = Wss * s3
+        t00 += p0 * s0
+        t01 += p0 * s1
+        t02 += p0 * s2
+        t03 += p0 * s3
+        t04 += p0 * s4
+        t11 += p1 * s1
+        t12 += p1 * s2
+        t13 += p1 * s3
+        t14 += p1 * s4
+        t22 += p2 * s2
+        t23 += p2 * s3
+        t24 += p2 * s4
+        t33 += p3 * s3
+        t34 += p3 * s4
+        t44 += Wss * s4 * s4
+    acc[13], acc[14], acc[15], acc[16], acc[17] = t00, t01, t02, t03, t04
+    acc[18], acc[19], acc[20], acc[21] = t11, t12, t13, t14
+    acc[22], acc[23], acc[24] = t22, t23, t24
+    acc[25], acc[26] = t33, t34
+    acc[27] = t44
+
+
+@njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
+def _ne_channel(wc, fw, rows, rsc, out):
+    """Per-channel sums for the Kaufman projection into out (14,): [0:2] sum w A dA_k,
+    [2:7] sum w A e dS_k, [7:9] sum w B dA_k, [9:14] sum w B e dS_k (B = (1 - fw) S,
+    e = rs_c (1 - fw) + fw)."""
+    rA, rS = rows[geo.RW_A], rows[geo.RW_S]
+    ra0, ra1 = rows[geo.RW_DA], rows[geo.RW_DA + 1]
+    rt0, rt1, rt2, rt3, rt4 = (rows[geo.RW_DS], rows[geo.RW_DS + 1], rows[geo.RW_DS + 2], rows[geo.RW_DS + 3],
+                               rows[geo.RW_DS + 4])
+    pa0 = pa1 = qa0 = qa1 = qa2 = qa3 = qa4 = 0.0
+    pb0 = pb1 = qb0 = qb1 = qb2 = qb3 = qb4 = 0.0
+    for i in range(rA.shape[0]):
+        f = fw[i]
+        e = rsc + f * (1.0 - rsc)
+        wA = wc[i] * rA[i]
+        wB = wc[i] * (rS[i] - f * rS[i])
+        wAe = wA * e
+        wBe = wB * e
+        a0, a1 = ra0[i], ra1[i]
+        s0, s1, s2, s3, s4 = rt0[i], rt1[i], rt2[i], rt3[i], rt4[i]
+        pa0 += wA * a0
+        pa1 += wA * a1
+        qa0 += wAe * s0
+        qa1 += wAe * s1
+        qa2 += wAe * s2
+        qa3 += wAe * s3
+        qa4 += wAe * s4
+        pb0 += wB * a0
+        pb1 += wB * a1
+        qb0 += wBe * s0
+        qb1 += wBe * s1
+        qb2 += wBe * s2
+        qb3 += wBe * s3
+        qb4 += wBe * s4
+    out[0], out[1], out[2], out[3], out[4], out[5], out[6] = pa0, pa1, qa0, qa1, qa2, qa3, qa4
+    out[7], out[8], out[9], out[10], out[11], out[12], out[13] = pb0, pb1, qb0, qb1, qb2, qb3, qb4
+
+
+@njit(cache=True, fastmath=geo.FASTMATH)
+def _normal_equations_soa(ws, wys, fw, rows, rho, gram, free, acc, pc, M, JtJ, Jtr):
+    """Kaufman-projected J^T J and J^T r (as _normal_equations) from the SoA rows."""
+    _ne_combined(ws, wys, fw, rows, rho, acc)
+    for k in range(N_GEOM):
+        for m in range(N_GEOM):
+            JtJ[k, m] = 0.0
+    # symmetric cross terms: entry (k, m) gets X_km + X_mk (X_km = 0 for k >= 2)
+    for k in range(N_GEOM):
+        for m in range(k, N_GEOM):
+            v = 0.0
+            if k < 2:
+                v += acc[3 + 5 * k + m]
+            if m < 2:
+                v += acc[3 + 5 * m + k]
+            JtJ[k, m] = v
+    JtJ[0, 0] += acc[0]
+    JtJ[0, 1] += acc[1]
+    JtJ[1, 1] += acc[2]
+    t = 13
+    for k in range(N_GEOM):
+        for m in range(k, N_GEOM):
+            JtJ[k, m] += acc[t]
+            t += 1
+    Jtr[0] = -(acc[28] + acc[30])
+    Jtr[1] = -(acc[29] + acc[31])
+    Jtr[2] = -acc[32]
+    Jtr[3] = -acc[33]
+    Jtr[4] = -acc[34]
+    for c in range(3):
+        _ne_channel(ws[c], fw, rows, rho[3 + c], pc)
+        rd = rho[c]
+        for k in range(N_GEOM):
+            M[c, 0, k] = -((rd * pc[k] if k < 2 else 0.0) + pc[2 + k])
+            M[c, 1, k] = -((rd * pc[7 + k] if k < 2 else 0.0) + pc[9 + k])
+        fd = free[c, 0] > 0.0
+        fs = free[c, 1] > 0.0
+        saa, sab, sbb = gram[c, 0], gram[c, 1], gram[c, 2]
+        if fd and fs:
+            det = saa * sbb - sab * sab
+            if det > 0.0:
+                i00, i01, i11 = sbb / det, -sab / det, saa / det
+                for k in range(N_GEOM):
+                    for m in range(k, N_GEOM):
+                        JtJ[k, m] -= (M[c, 0, k] * (i00 * M[c, 0, m] + i01 * M[c, 1, m])
+                                      + M[c, 1, k] * (i01 * M[c, 0, m] + i11 * M[c, 1, m]))
+        elif fd and saa > 0.0:
+            for k in range(N_GEOM):
+                for m in range(k, N_GEOM):
+                    JtJ[k, m] -= M[c, 0, k] * M[c, 0, m] / saa
+        elif fs and sbb > 0.0:
+            for k in range(N_GEOM):
+                for m in range(k, N_GEOM):
+                    JtJ[k, m] -= M[c, 1, k] * M[c, 1, m] / sbb
+    for k in range(N_GEOM):
+        for m in range(k):
+            JtJ[k, m] = JtJ[m, k]
+
+
+@njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
+def _load_texel(y, w, ys, ws, wys):
+    """Transpose one texel's (L, 3) float32 observations and weights to (3, L) float64."""
+    for i in range(y.shape[0]):
+        for c in range(3):
+            yy = np.float64(y[i, c])
+            ww = np.float64(w[i, c])
+            ys[c, i] = yy
+            ws[c, i] = ww
+            wys[c, i] = ww * yy
+
+
+@njit(cache=True, fastmath=geo.FASTMATH)
+def lm_texel_soa(y, w, gs, fw, theta, model_id, opt_g, const_view, max_iter, rho_out, diag_out, scratch):
+    """lm_texel on the fast path (same problem, step control and results up to rounding).
+    gs (9, L) light geometry (geo.light_soa), fw (L,) Fresnel weights (models' fresnel_row),
+    scratch (3 * 3 + 2 * ROWS_VALUE + ROWS_GRAD, L) float64 caller-owned."""
+    L = y.shape[0]
+    ys = scratch[0:3]
+    ws = scratch[3:6]
+    wys = scratch[6:9]
+    vrows = (scratch[9:11], scratch[11:13])
+    grows = scratch[13:22]
+    _load_texel(y, w, ys, ws, wys)
+    fr = np.empty((12, 3))
+    gvw = np.empty(6)
+    sums = np.empty((3, 6))
+    rho = np.empty((2, 6))
+    gram = np.empty((2, 3, 3))
+    free = np.empty((2, 3, 2))
+    acc = np.empty(35)
+    pc = np.empty(14)
+    M = np.empty((3, 2, N_GEOM))
+    JtJ = np.empty((N_GEOM, N_GEOM))
+    Aw = np.empty((N_GEOM, N_GEOM))
+    Jtr = np.empty(N_GEOM)
+    step = np.empty(N_GEOM)
+    trial = np.empty(N_GEOM)
+    _clamp(theta)
+    cur = 0
+    _rows_at(model_id, gs, theta, opt_g, const_view, fr, gvw, vrows[cur], False)
+    _colour_sums(ys, ws, wys, fw, vrows[cur], sums)
+    cost = _colour_from_sums(sums, rho[cur], gram[cur], free[cur])
+    lam = 1e-3
+    status = STATUS_MAXITER
+    it = 0
+    need_ne = True
+    while it < max_iter:
+        it += 1
+        if need_ne:
+            _rows_at(model_id, gs, theta, opt_g, const_view, fr, gvw, grows, True)
+            _normal_equations_soa(ws, wys, fw, grows, rho[cur], gram[cur], free[cur], acc, pc, M, JtJ, Jtr)
+            need_ne = False
+        dmax = 0.0
+        for k in range(N_GEOM):
+            dmax = max(dmax, JtJ[k, k])
+        if dmax <= 0.0:
+            status = STATUS_NOSIGNAL
+            break
+        for k in range(N_GEOM):
+            for m in range(N_GEOM):
+                Aw[k, m] = JtJ[k, m]
+            Aw[k, k] += lam * max(JtJ[k, k], 1e-12 * dmax)
+            Jtr[k] = -Jtr[k]
+        ok = _cholesky_solve(Aw, Jtr, step)
+        for k in range(N_GEOM):
+            Jtr[k] = -Jtr[k]
+        if not ok:
+            lam *= 10.0
+            if lam > LAMBDA_MAX:
+                status = STATUS_CONVERGED
+                break
+            continue
+        snorm = 0.0
+        for k in range(N_GEOM):
+            trial[k] = theta[k] + step[k]
+            snorm += step[k] * step[k]
+        _clamp(trial)
+        nxt = 1 - cur
+        _rows_at(model_id, gs, trial, opt_g, const_view, fr, gvw, vrows[nxt], False)
+        _colour_sums(ys, ws, wys, fw, vrows[nxt], sums)
+        c_new = _colour_from_sums(sums, rho[nxt], gram[nxt], free[nxt])
+        if c_new < cost:
+            dec = cost - c_new
+            cost = c_new
+            for k in range(N_GEOM):
+                theta[k] = trial[k]
+            cur = nxt
+            need_ne = True
+            lam = max(lam * 0.3, 1e-9)
+            if dec <= FTOL * cost or np.sqrt(snorm) <= XTOL:
+                status = STATUS_CONVERGED
+                break
+        else:
+            lam *= 10.0
+            if lam > LAMBDA_MAX or np.sqrt(snorm) <= XTOL:
+                status = STATUS_CONVERGED
+                break
+    for k in range(6):
+        rho_out[k] = rho[cur, k]
+    _diagnostics(ys, ws, fw, vrows[cur], rho[cur], diag_out)
+    return cost, it, status
+
+
+@njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
+def _diagnostics(ys, ws, fw, rows, rho, diag_out):
+    """diag_out = (sum (R - y)^2, sum y^2) over usable observations (w > 0)."""
+    rA, rS = rows[geo.RW_A], rows[geo.RW_S]
+    sse = 0.0
+    sso = 0.0
+    for c in range(3):
+        rd = rho[c]
+        rs = rho[3 + c]
+        yc = ys[c]
+        wc = ws[c]
+        for i in range(rA.shape[0]):
+            f = fw[i]
+            r = rd * rA[i] + (rs + f * (1.0 - rs)) * rS[i] - yc[i]
+            u = 1.0 if wc[i] > 0.0 else 0.0
+            sse += u * r * r
+            sso += u * yc[i] * yc[i]
+    diag_out[0] = sse
+    diag_out[1] = sso
+
+
+@njit(cache=True)
+def light_rows(l, v, h, model_id, opt_f):
+    """gs (9, L) and the per-light Fresnel weights fw (L,) for the fast path."""
+    L = l.shape[0]
+    gs = np.empty((9, L))
+    for i in range(L):
+        for j in range(3):
+            gs[j, i] = l[i, j]
+            gs[3 + j, i] = v[i, j]
+            gs[6 + j, i] = h[i, j]
+    fw = np.empty(L)
+    if model_id == 0:
+        paper.fresnel_row(l, h, opt_f, fw)
+    else:
+        beckmann.fresnel_row(l, h, opt_f, fw)
+    return gs, fw
+
+
+@njit(parallel=True, cache=True, fastmath=geo.FASTMATH)
+def lm_tile(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter, active, rho, cost, iters, status,
+            diag):
+    """Fit all texels p with active[p] of a tile: y, w (P, L, 3); theta (P, 5) in/out;
+    rho (P, 6) out; cost, iters, status (P,) out; diag (P, 2) out (see lm_texel).
+    Blocks of N_BLOCK texels per parallel work item (prange), each with its own scratch."""
+    P = y.shape[0]
+    L = y.shape[1]
+    gs, fw = light_rows(l, v, h, model_id, opt_f)
+    nb = (P + N_BLOCK - 1) // N_BLOCK
+    for b in prange(nb):
+        scratch = np.empty((9 + 2 * geo.ROWS_VALUE + geo.ROWS_GRAD, L))
+        for p in range(b * N_BLOCK, min(P, (b + 1) * N_BLOCK)):
+            if not active[p]:
+                continue
+            c, it, st = lm_texel_soa(y[p], w[p], gs, fw, theta[p], model_id, opt_g, const_view, max_iter, rho[p],
+                                     diag[p], scratch)
+            cost[p] = c
+            iters[p] = it
+            status[p] = st

@@ -479,3 +479,199 @@ def basis_lights(ld, vd, hd, fr, sx, sy, opt_g, opt_f, e_skip, gv_pre, out):
             dS = S * (dlnD[k] - dco[k] * ico) + c * D * dG[k]
             out[i, 8 + k] = (1.0 - w5) * dS
             out[i, 13 + k] = w5 * dS
+
+
+# --- structure-of-arrays form for the fit (takigi.fit.kernel) ----------------------------
+# The same maths as basis_lights, arranged for SIMD: lights are the inner, branch-free loop
+# (masks are selects), the frame is held in registers (geo.frame_tuple), exp is
+# geo.exp_neg. Outputs are rows (geo.RW_*) of S = pi D G / (4 v.N), the specular term
+# without Fresnel; with Schlick F the fit's basis is B = (1 - w) S, C = w S with the
+# per-light weight w of `fresnel_row` (l.h does not depend on the texel's parameters).
+
+@njit(cache=True, fastmath=geo.FASTMATH)
+def fresnel_row(ld, hd, opt_f, out):
+    """Schlick weight w = (1 - clamp(l.h, 0, 1))^5 per light into out (L,) (0 if opt_f == 0)."""
+    for i in range(ld.shape[0]):
+        lh = ld[i, 0] * hd[i, 0] + ld[i, 1] * hd[i, 1] + ld[i, 2] * hd[i, 2]
+        out[i] = (1.0 - min(max(lh, 0.0), 1.0)) ** 5 if opt_f > 0.0 else 0.0
+
+
+@njit(cache=True, fastmath=geo.FASTMATH, inline="always", error_model="numpy")
+def _g1_value(wx, wy, wz, sx2, sy2):
+    """W07 eq. (27) rational G1 (as g1_dir) from local coordinates; branch-free."""
+    q = max(sx2 * wx * wx + sy2 * wy * wy, 1e-300)
+    a = wz / np.sqrt(q)
+    g = (3.535 * a + 2.181 * a * a) / (1.0 + 2.276 * a + 2.577 * a * a)
+    g = 1.0 if a >= _G1_A_MAX else g
+    return g if wz > 0.0 else 0.0
+
+
+@njit(cache=True, fastmath=geo.FASTMATH, inline="always", error_model="numpy")
+def _g1_grad_soa(w0, w1, w2, F, sx2, sy2):
+    """W07 rational G1 of direction w and its derivatives in (a, b, psi, log sx, log sy)
+    (the maths of g1_dir), branch-free, frame F = geo.frame_tuple(fr)."""
+    wx = w0 * F[3] + w1 * F[4] + w2 * F[5]
+    wy = w0 * F[6] + w1 * F[7] + w2 * F[8]
+    wz = w0 * F[0] + w1 * F[1] + w2 * F[2]
+    q = max(sx2 * wx * wx + sy2 * wy * wy, 1e-300)
+    iq = 1.0 / q
+    a = wz * np.sqrt(iq)
+    num = 3.535 * a + 2.181 * a * a
+    den = 1.0 + 2.276 * a + 2.577 * a * a
+    iden = 1.0 / den
+    g = num * iden
+    dgda_a = a * ((3.535 + 4.362 * a) * den - num * (2.276 + 5.154 * a)) * iden * iden
+    use = wz > 0.0 and a < _G1_A_MAX
+    dgda_a = dgda_a if use else 0.0
+    g = g if use else (1.0 if wz > 0.0 else 0.0)
+    iwz = 1.0 / (wz if wz > 0.0 else 1.0)
+    # rows of the frame derivatives in F: dN_k at 9 + 3k, dT_k at 18 + 3k, dB_k at 27 + 3k
+    dwx0 = w0 * F[18] + w1 * F[19] + w2 * F[20]
+    dwx1 = w0 * F[21] + w1 * F[22] + w2 * F[23]
+    dwx2 = w0 * F[24] + w1 * F[25] + w2 * F[26]
+    dwy0 = w0 * F[27] + w1 * F[28] + w2 * F[29]
+    dwy1 = w0 * F[30] + w1 * F[31] + w2 * F[32]
+    dwy2 = w0 * F[33] + w1 * F[34] + w2 * F[35]
+    dwz0 = w0 * F[9] + w1 * F[10] + w2 * F[11]
+    dwz1 = w0 * F[12] + w1 * F[13] + w2 * F[14]
+    dwz2 = w0 * F[15] + w1 * F[16] + w2 * F[17]
+    cx = sx2 * wx * iq
+    cy = sy2 * wy * iq
+    d0 = dgda_a * (dwz0 * iwz - (cx * dwx0 + cy * dwy0))
+    d1 = dgda_a * (dwz1 * iwz - (cx * dwx1 + cy * dwy1))
+    d2 = dgda_a * (dwz2 * iwz - (cx * dwx2 + cy * dwy2))
+    d3 = -dgda_a * cx * wx
+    d4 = -dgda_a * cy * wy
+    return g, d0, d1, d2, d3, d4
+
+
+@njit(cache=True, fastmath=geo.FASTMATH, inline="always", error_model="numpy")
+def _spec_grad_light(l0, l1, l2, v0, v1, v2, h0, h1, h2, F, sx, sy, ix2, iy2, cnorm, e_skip, opt_g,
+                     gv, dgv0, dgv1, dgv2, dgv3, dgv4):
+    """One light of spec_rows with derivatives: (A, S, dA/da, dA/db, dS(5)); G1(v) given."""
+    ci = l0 * F[0] + l1 * F[1] + l2 * F[2]
+    co = v0 * F[0] + v1 * F[1] + v2 * F[2]
+    hz = h0 * F[0] + h1 * F[1] + h2 * F[2]
+    hx = h0 * F[3] + h1 * F[4] + h2 * F[5]
+    hy = h0 * F[6] + h1 * F[7] + h2 * F[8]
+    lit = ci > 0.0 and co > 0.0
+    dci0 = l0 * F[9] + l1 * F[10] + l2 * F[11]
+    dci1 = l0 * F[12] + l1 * F[13] + l2 * F[14]
+    ihz = 1.0 / (hz if hz > 0.0 else 1.0)
+    ihz2 = ihz * ihz
+    ex2 = hx * hx * ix2 * ihz2
+    ey2 = hy * hy * iy2 * ihz2
+    E = ex2 + ey2
+    inl = lit and hz > 0.0 and E <= e_skip
+    D = geo.exp_neg(E) * ihz2 * ihz2 * cnorm            # cnorm = 1 / (pi sx sy)
+    ico = 1.0 / (co if co > 0.0 else 1.0)
+    c = 0.25 * np.pi * ico
+    # d/da, d/db, d/dpsi of hx, hy, hz (frame derivative rows) and of co
+    dhx0 = h0 * F[18] + h1 * F[19] + h2 * F[20]
+    dhx1 = h0 * F[21] + h1 * F[22] + h2 * F[23]
+    dhx2 = h0 * F[24] + h1 * F[25] + h2 * F[26]
+    dhy0 = h0 * F[27] + h1 * F[28] + h2 * F[29]
+    dhy1 = h0 * F[30] + h1 * F[31] + h2 * F[32]
+    dhy2 = h0 * F[33] + h1 * F[34] + h2 * F[35]
+    dhz0 = h0 * F[9] + h1 * F[10] + h2 * F[11]
+    dhz1 = h0 * F[12] + h1 * F[13] + h2 * F[14]
+    dhz2 = h0 * F[15] + h1 * F[16] + h2 * F[17]
+    dco0 = v0 * F[9] + v1 * F[10] + v2 * F[11]
+    dco1 = v0 * F[12] + v1 * F[13] + v2 * F[14]
+    dco2 = v0 * F[15] + v1 * F[16] + v2 * F[17]
+    px = 2.0 * hx * ix2 * ihz2
+    py = 2.0 * hy * iy2 * ihz2
+    q = (2.0 * E - 4.0) * ihz
+    # dlnD_k = -dE_k - 4 dhz_k / hz, dE_k = px dhx_k + py dhy_k - 2 E dhz_k / hz
+    dl0 = q * dhz0 - (px * dhx0 + py * dhy0)
+    dl1 = q * dhz1 - (px * dhx1 + py * dhy1)
+    dl2 = q * dhz2 - (px * dhx2 + py * dhy2)
+    dl3 = 2.0 * ex2 - 1.0
+    dl4 = 2.0 * ey2 - 1.0
+    if opt_g > 0.0:
+        gl, dgl0, dgl1, dgl2, dgl3, dgl4 = _g1_grad_soa(l0, l1, l2, F, sx * sx, sy * sy)
+    else:
+        gl, dgl0, dgl1, dgl2, dgl3, dgl4 = 1.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    G = gl * gv
+    S = c * D * G
+    cD = c * D
+    dS0 = S * (dl0 - dco0 * ico) + cD * (dgl0 * gv + gl * dgv0)
+    dS1 = S * (dl1 - dco1 * ico) + cD * (dgl1 * gv + gl * dgv1)
+    dS2 = S * (dl2 - dco2 * ico) + cD * (dgl2 * gv + gl * dgv2)
+    dS3 = S * dl3 + cD * (dgl3 * gv + gl * dgv3)
+    dS4 = S * dl4 + cD * (dgl4 * gv + gl * dgv4)
+    if not inl:
+        S, dS0, dS1, dS2, dS3, dS4 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    if not lit:
+        ci, dci0, dci1 = 0.0, 0.0, 0.0
+    return ci, S, dci0, dci1, dS0, dS1, dS2, dS3, dS4
+
+
+@njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
+def spec_rows(gs, fr, sx, sy, opt_g, e_skip, gv_pre, out, grad):
+    """SoA basis for all lights: gs (9, L) light geometry (geo.light_soa), frame fr from
+    geo.frame_grad; out rows geo.RW_*: A, S (and with grad, dA/da, dA/db, dS (5)).
+    gv_pre as in basis_lights (gv_pre[0] >= 0: G1(v) and its derivatives precomputed, a
+    fixed camera). Lights with E > e_skip (<= geo.EXP_NEG_MAX) get S = 0, as basis_lights.
+    Tests hold it to basis_lights (B + C = S, dB + dC = dS)."""
+    F = geo.frame_tuple(fr)
+    L = gs.shape[1]
+    ix2 = 1.0 / (sx * sx)
+    iy2 = 1.0 / (sy * sy)
+    sx2 = sx * sx
+    sy2 = sy * sy
+    cnorm = 1.0 / (np.pi * sx * sy)
+    pre = gv_pre[0] >= 0.0 or opt_g <= 0.0
+    if opt_g > 0.0 and gv_pre[0] >= 0.0:
+        gv, dgv0, dgv1, dgv2, dgv3, dgv4 = gv_pre[0], gv_pre[1], gv_pre[2], gv_pre[3], gv_pre[4], gv_pre[5]
+    else:
+        gv, dgv0, dgv1, dgv2, dgv3, dgv4 = 1.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    lx, ly, lz = gs[0], gs[1], gs[2]
+    vx, vy, vz = gs[3], gs[4], gs[5]
+    hx_, hy_, hz_ = gs[6], gs[7], gs[8]
+    rA, rS = out[geo.RW_A], out[geo.RW_S]
+    if not grad:
+        for i in range(L):
+            l0, l1, l2 = lx[i], ly[i], lz[i]
+            v0, v1, v2 = vx[i], vy[i], vz[i]
+            h0, h1, h2 = hx_[i], hy_[i], hz_[i]
+            ci = l0 * F[0] + l1 * F[1] + l2 * F[2]
+            co = v0 * F[0] + v1 * F[1] + v2 * F[2]
+            hz = h0 * F[0] + h1 * F[1] + h2 * F[2]
+            hx = h0 * F[3] + h1 * F[4] + h2 * F[5]
+            hy = h0 * F[6] + h1 * F[7] + h2 * F[8]
+            lit = ci > 0.0 and co > 0.0
+            ihz = 1.0 / (hz if hz > 0.0 else 1.0)
+            ihz2 = ihz * ihz
+            E = (hx * hx * ix2 + hy * hy * iy2) * ihz2
+            inl = lit and hz > 0.0 and E <= e_skip
+            G = 1.0
+            if opt_g > 0.0:
+                G = _g1_value(l0 * F[3] + l1 * F[4] + l2 * F[5], l0 * F[6] + l1 * F[7] + l2 * F[8], ci, sx2, sy2)
+                if pre:
+                    G *= gv
+                else:
+                    G *= _g1_value(v0 * F[3] + v1 * F[4] + v2 * F[5], v0 * F[6] + v1 * F[7] + v2 * F[8], co,
+                                   sx2, sy2)
+            S = 0.25 * np.pi / (co if co > 0.0 else 1.0) * geo.exp_neg(E) * ihz2 * ihz2 * cnorm * G
+            rA[i] = ci if lit else 0.0
+            rS[i] = S if inl else 0.0
+        return
+    ra0, ra1 = out[geo.RW_DA], out[geo.RW_DA + 1]
+    rs0, rs1, rs2, rs3, rs4 = (out[geo.RW_DS], out[geo.RW_DS + 1], out[geo.RW_DS + 2], out[geo.RW_DS + 3],
+                               out[geo.RW_DS + 4])
+    if pre:
+        for i in range(L):
+            A, S, a0, a1, s0, s1, s2, s3, s4 = _spec_grad_light(
+                lx[i], ly[i], lz[i], vx[i], vy[i], vz[i], hx_[i], hy_[i], hz_[i], F, sx, sy, ix2, iy2, cnorm,
+                e_skip, opt_g, gv, dgv0, dgv1, dgv2, dgv3, dgv4)
+            rA[i], rS[i], ra0[i], ra1[i] = A, S, a0, a1
+            rs0[i], rs1[i], rs2[i], rs3[i], rs4[i] = s0, s1, s2, s3, s4
+    else:
+        for i in range(L):
+            g, d0, d1, d2, d3, d4 = _g1_grad_soa(vx[i], vy[i], vz[i], F, sx2, sy2)
+            A, S, a0, a1, s0, s1, s2, s3, s4 = _spec_grad_light(
+                lx[i], ly[i], lz[i], vx[i], vy[i], vz[i], hx_[i], hy_[i], hz_[i], F, sx, sy, ix2, iy2, cnorm,
+                e_skip, opt_g, g, d0, d1, d2, d3, d4)
+            rA[i], rS[i], ra0[i], ra1[i] = A, S, a0, a1
+            rs0[i], rs1[i], rs2[i], rs3[i], rs4[i] = s0, s1, s2, s3, s4

@@ -20,7 +20,9 @@ with respect to (a, b, psi), for the analytic Jacobians of the models' kernels.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from llvmlite import ir as llvm_ir
+from numba import njit, types
+from numba.extending import intrinsic
 
 from takigi.frames import normalize
 
@@ -161,3 +163,67 @@ def local_grad(l, v, h, fr, sx, sy, g):
         g[G_E, k] = (2.0 * hx * g[G_HX, k] * ix2 + 2.0 * hy * g[G_HY, k] * iy2) * ihz2 \
             - 2.0 * E * g[G_HZ, k] / hz
     return -2.0 * hx * hx * ix2 * ihz2, -2.0 * hy * hy * iy2 * ihz2
+
+
+# --- vectorisable pieces for the fit's structure-of-arrays kernels -----------------------
+# Rows of the light-geometry array `gs` (9, L) the SoA kernels read: l, v, h (x, y, z each).
+GS_L, GS_V, GS_H = 0, 3, 6
+# Rows of the SoA basis `rows` (ROWS_GRAD, L) written by the models' `spec_rows`:
+# A (diffuse basis, = l.N where lit), S (the specular term without Fresnel), dA/da, dA/db
+# (A does not depend on psi or sigma), dS/d(a, b, psi, log sigma_x, log sigma_y).
+RW_A, RW_S, RW_DA, RW_DS = 0, 1, 2, 4
+ROWS_VALUE, ROWS_GRAD = 2, 9
+_LN2_HI = 0.693147180369123816490          # Cody-Waite split of ln 2 (fdlibm)
+_LN2_LO = 1.90821492927058770002e-10
+_INV_LN2 = 1.44269504088896338700
+EXP_NEG_MAX = 43.0                         # exp_neg clamps its argument here (2^-62 ~ 2e-19)
+
+
+def light_soa(ld, vd, hd):
+    """The (9, L) float64 light-geometry array `gs` (rows l, v, h) of the SoA kernels."""
+    return np.ascontiguousarray(np.concatenate([np.asarray(ld, np.float64).T, np.asarray(vd, np.float64).T,
+                                                np.asarray(hd, np.float64).T]))
+
+
+@intrinsic
+def _f64_from_bits(typingctx, bits):
+    """Reinterpret an int64 as the float64 with the same bits (an LLVM bitcast, vectorisable)."""
+    sig = types.float64(types.int64)
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], llvm_ir.DoubleType())
+    return sig, codegen
+
+
+# exp on [-ln2/2, ln2/2]: the degree-10 Chebyshev interpolant (near-minimax; max relative
+# error 1.1e-15 there), converted to monomial coefficients for Horner's rule.
+_EXP_C = tuple(float(c) for c in np.polynomial.chebyshev.cheb2poly(
+    np.polynomial.chebyshev.chebinterpolate(lambda t: np.exp(t * 0.5 * np.log(2.0)), 10))
+    / (0.5 * np.log(2.0)) ** np.arange(11))
+_E0, _E1, _E2, _E3, _E4, _E5, _E6, _E7, _E8, _E9, _E10 = _EXP_C
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always", error_model="numpy")
+def exp_neg(E):
+    """exp(-E) for 0 <= E <= EXP_NEG_MAX (clamped outside), written so that a loop calling it
+    vectorises (np.exp does not: numba has no vector math library here).
+
+    Range reduction E = n ln2 + r, |r| <= ln2 / 2 (Cody-Waite two-part ln 2, as fdlibm),
+    exp(-r) by the degree-10 Chebyshev interpolant above, and 2^-n (0 <= n <= 62) built
+    from its exponent bits. Relative error < 2e-15 (tests compare with np.exp)."""
+    x = min(max(E, 0.0), EXP_NEG_MAX)
+    n = np.floor(x * _INV_LN2 + 0.5)
+    t = n * _LN2_HI - x + n * _LN2_LO          # = -r
+    p = _E0 + t * (_E1 + t * (_E2 + t * (_E3 + t * (_E4 + t * (_E5 + t * (_E6 + t * (
+        _E7 + t * (_E8 + t * (_E9 + t * _E10)))))))))
+    return p * _f64_from_bits((np.int64(1023) - np.int64(n)) << 52)
+
+
+@njit(cache=True, fastmath=FASTMATH)
+def frame_tuple(fr):
+    """The frame array fr (12, 3) as a flat tuple (36 scalars, row-major) so that the SoA
+    loops keep it in registers (no loads that might alias the output arrays)."""
+    return (fr[0, 0], fr[0, 1], fr[0, 2], fr[1, 0], fr[1, 1], fr[1, 2], fr[2, 0], fr[2, 1], fr[2, 2],
+            fr[3, 0], fr[3, 1], fr[3, 2], fr[4, 0], fr[4, 1], fr[4, 2], fr[5, 0], fr[5, 1], fr[5, 2],
+            fr[6, 0], fr[6, 1], fr[6, 2], fr[7, 0], fr[7, 1], fr[7, 2], fr[8, 0], fr[8, 1], fr[8, 2],
+            fr[9, 0], fr[9, 1], fr[9, 2], fr[10, 0], fr[10, 1], fr[10, 2], fr[11, 0], fr[11, 1], fr[11, 2])

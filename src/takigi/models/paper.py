@@ -167,3 +167,100 @@ def basis_lights(ld, vd, hd, fr, sx, sy, opt_g, opt_f, e_skip, gv_pre, out):
     work = np.empty(3)
     for i in range(ld.shape[0]):
         basis_grad_fast(ld, vd, hd, i, fr, sx, sy, opt_g, opt_f, e_skip, gv_pre, work, out)
+
+
+# --- structure-of-arrays form for the fit (takigi.fit.kernel; see beckmann.spec_rows) ------
+
+@njit(cache=True, fastmath=geo.FASTMATH)
+def fresnel_row(ld, hd, opt_f, out):
+    """No Fresnel factor in eq. (1): the per-light weight is 0 (shared form with beckmann)."""
+    for i in range(ld.shape[0]):
+        out[i] = 0.0
+
+
+@njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
+def spec_rows(gs, fr, sx, sy, opt_g, e_skip, gv_pre, out, grad):
+    """SoA basis of eq. (1) for all lights (the maths of basis_lights, branch-free lights
+    loop): gs (9, L) from geo.light_soa; out rows geo.RW_*: A = l.N, S = exp(-E) /
+    (max(l.N, COS_MIN) max(v.N, COS_MIN)) (and with grad their derivatives). opt_g, gv_pre
+    unused (shared signature with beckmann.spec_rows)."""
+    F = geo.frame_tuple(fr)
+    ix2 = 1.0 / (sx * sx)
+    iy2 = 1.0 / (sy * sy)
+    lx, ly, lz = gs[0], gs[1], gs[2]
+    vx, vy, vz = gs[3], gs[4], gs[5]
+    hx_, hy_, hz_ = gs[6], gs[7], gs[8]
+    rA, rS = out[geo.RW_A], out[geo.RW_S]
+    if not grad:
+        for i in range(gs.shape[1]):
+            l0, l1, l2 = lx[i], ly[i], lz[i]
+            v0, v1, v2 = vx[i], vy[i], vz[i]
+            h0, h1, h2 = hx_[i], hy_[i], hz_[i]
+            ci = l0 * F[0] + l1 * F[1] + l2 * F[2]
+            co = v0 * F[0] + v1 * F[1] + v2 * F[2]
+            hz = h0 * F[0] + h1 * F[1] + h2 * F[2]
+            hx = h0 * F[3] + h1 * F[4] + h2 * F[5]
+            hy = h0 * F[6] + h1 * F[7] + h2 * F[8]
+            lit = ci > 0.0 and co > 0.0
+            ihz = 1.0 / (hz if hz > 0.0 else 1.0)
+            E = (hx * hx * ix2 + hy * hy * iy2) * ihz * ihz
+            inl = lit and hz > 0.0 and E <= e_skip
+            S = geo.exp_neg(E) / (max(ci, COS_MIN) * max(co, COS_MIN))
+            rA[i] = ci if lit else 0.0
+            rS[i] = S if inl else 0.0
+        return
+    ra0, ra1 = out[geo.RW_DA], out[geo.RW_DA + 1]
+    rs0, rs1, rs2, rs3, rs4 = (out[geo.RW_DS], out[geo.RW_DS + 1], out[geo.RW_DS + 2], out[geo.RW_DS + 3],
+                               out[geo.RW_DS + 4])
+    for i in range(gs.shape[1]):
+        l0, l1, l2 = lx[i], ly[i], lz[i]
+        v0, v1, v2 = vx[i], vy[i], vz[i]
+        h0, h1, h2 = hx_[i], hy_[i], hz_[i]
+        ci = l0 * F[0] + l1 * F[1] + l2 * F[2]
+        co = v0 * F[0] + v1 * F[1] + v2 * F[2]
+        hz = h0 * F[0] + h1 * F[1] + h2 * F[2]
+        hx = h0 * F[3] + h1 * F[4] + h2 * F[5]
+        hy = h0 * F[6] + h1 * F[7] + h2 * F[8]
+        lit = ci > 0.0 and co > 0.0
+        ihz = 1.0 / (hz if hz > 0.0 else 1.0)
+        ihz2 = ihz * ihz
+        ex2 = hx * hx * ix2 * ihz2
+        ey2 = hy * hy * iy2 * ihz2
+        E = ex2 + ey2
+        inl = lit and hz > 0.0 and E <= e_skip
+        cim = max(ci, COS_MIN)
+        com = max(co, COS_MIN)
+        S = geo.exp_neg(E) / (cim * com)
+        # derivative rows of the frame in F: dN_k at 9 + 3k, dT_k at 18 + 3k, dB_k at 27 + 3k
+        dci0 = l0 * F[9] + l1 * F[10] + l2 * F[11]
+        dci1 = l0 * F[12] + l1 * F[13] + l2 * F[14]
+        dci2 = l0 * F[15] + l1 * F[16] + l2 * F[17]
+        dco0 = v0 * F[9] + v1 * F[10] + v2 * F[11]
+        dco1 = v0 * F[12] + v1 * F[13] + v2 * F[14]
+        dco2 = v0 * F[15] + v1 * F[16] + v2 * F[17]
+        dhx0 = h0 * F[18] + h1 * F[19] + h2 * F[20]
+        dhx1 = h0 * F[21] + h1 * F[22] + h2 * F[23]
+        dhx2 = h0 * F[24] + h1 * F[25] + h2 * F[26]
+        dhy0 = h0 * F[27] + h1 * F[28] + h2 * F[29]
+        dhy1 = h0 * F[30] + h1 * F[31] + h2 * F[32]
+        dhy2 = h0 * F[33] + h1 * F[34] + h2 * F[35]
+        dhz0 = h0 * F[9] + h1 * F[10] + h2 * F[11]
+        dhz1 = h0 * F[12] + h1 * F[13] + h2 * F[14]
+        dhz2 = h0 * F[15] + h1 * F[16] + h2 * F[17]
+        px = 2.0 * hx * ix2 * ihz2
+        py = 2.0 * hy * iy2 * ihz2
+        q = 2.0 * E * ihz
+        # d ln S / d theta_k = -dE_k - [ci > COS_MIN] dci_k / ci - [co > COS_MIN] dco_k / co
+        ici = 1.0 / cim if ci > COS_MIN else 0.0
+        ico = 1.0 / com if co > COS_MIN else 0.0
+        dS0 = S * (q * dhz0 - (px * dhx0 + py * dhy0) - dci0 * ici - dco0 * ico)
+        dS1 = S * (q * dhz1 - (px * dhx1 + py * dhy1) - dci1 * ici - dco1 * ico)
+        dS2 = S * (q * dhz2 - (px * dhx2 + py * dhy2) - dci2 * ici - dco2 * ico)
+        dS3 = S * 2.0 * ex2
+        dS4 = S * 2.0 * ey2
+        if not inl:
+            S, dS0, dS1, dS2, dS3, dS4 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        if not lit:
+            ci, dci0, dci1 = 0.0, 0.0, 0.0
+        rA[i], rS[i], ra0[i], ra1[i] = ci, S, dci0, dci1
+        rs0[i], rs1[i], rs2[i], rs3[i], rs4[i] = dS0, dS1, dS2, dS3, dS4

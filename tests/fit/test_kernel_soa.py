@@ -1,0 +1,164 @@
+"""The fit's fast structure-of-arrays path (takigi.fit.kernel.lm_tile) against its reference
+(lm_tile_reference on the models' basis_lights): the vectorisable exp, the SoA basis rows,
+the colour solve, the normal equations, and whole fits for both models, both options and a
+varying view."""
+
+import numpy as np
+import pytest
+from numba import njit
+
+from takigi.fit import kernel
+from takigi.fit.synthetic import ogm_light_dirs, random_parameters, render
+from takigi.frames import dir_from_angles_deg, normalize
+from takigi.models import beckmann, geometry as geo, get_model
+
+LD = ogm_light_dirs(theta_step=6.0, phi_step=10.0)   # 540 lights
+
+
+@njit
+def _exp_loop(E, out):
+    for i in range(E.shape[0]):
+        out[i] = geo.exp_neg(E[i])
+
+
+def test_exp_neg_matches_numpy():
+    E = np.concatenate([np.linspace(0.0, geo.EXP_NEG_MAX, 200001), [1e-300, 1e-12, 0.5 * np.log(2.0)]])
+    out = np.empty_like(E)
+    _exp_loop(E, out)
+    np.testing.assert_allclose(out, np.exp(-E), rtol=3e-15, atol=0)
+    big = np.array([geo.EXP_NEG_MAX + 1.0, 1e6, -1.0])     # clamped to the documented range
+    ob = np.empty(3)
+    _exp_loop(big, ob)
+    np.testing.assert_allclose(ob, [np.exp(-geo.EXP_NEG_MAX), np.exp(-geo.EXP_NEG_MAX), 1.0], rtol=3e-15)
+
+
+def _geometry(rng, const_view):
+    if const_view:
+        vd = np.tile(dir_from_angles_deg(rng.uniform(0, 30), rng.uniform(0, 360)), (len(LD), 1))
+    else:
+        vd = dir_from_angles_deg(rng.uniform(0, 50, len(LD)), rng.uniform(0, 360, len(LD)))
+    return vd, normalize(LD + vd)
+
+
+CASES = [("paper", 0.0, 0.0), ("beckmann", 1.0, 0.0), ("beckmann", 1.0, 1.0), ("beckmann", 0.0, 0.0),
+         ("beckmann", 0.0, 1.0)]
+
+
+@pytest.mark.parametrize("name,opt_g,opt_f", CASES)
+@pytest.mark.parametrize("const_view", [True, False])
+def test_spec_rows_match_basis_lights(name, opt_g, opt_f, const_view):
+    """A, S and their derivatives == basis_lights' A and B + C (B = (1 - w) S, C = w S)."""
+    m = get_model(name)
+    rng = np.random.default_rng(21)
+    for _ in range(4):
+        vd, hd = _geometry(rng, const_view)
+        a, b = rng.normal(0, 0.25, 2)
+        psi, sx, sy = rng.uniform(0, np.pi), *rng.uniform(0.05, 0.5, 2)
+        fr = np.zeros((12, 3))
+        geo.frame_grad(a, b, psi, fr)
+        gv = np.full(6, -1.0)
+        if const_view and name == "beckmann" and opt_g:
+            gv[0] = beckmann.g1_dir(*vd[0], fr, sx, sy, gv, 1)
+        ref = np.zeros((len(LD), 18))
+        m.basis_lights(LD, vd, hd, fr, sx, sy, opt_g, opt_f, kernel.E_SKIP_FIT, gv, ref)
+        gs, fw = kernel.light_rows(LD, vd, hd, m.MODEL_ID, opt_f)
+        rows = np.zeros((geo.ROWS_GRAD, len(LD)))
+        m.spec_rows(gs, fr, sx, sy, opt_g, kernel.E_SKIP_FIT, gv, rows, True)
+        vals = np.zeros((geo.ROWS_VALUE, len(LD)))
+        m.spec_rows(gs, fr, sx, sy, opt_g, kernel.E_SKIP_FIT, gv, vals, False)
+        S = ref[:, 1] + ref[:, 2]
+        want = np.stack([ref[:, 0], S, ref[:, 3], ref[:, 4]] + [ref[:, 8 + k] + ref[:, 13 + k] for k in range(5)])
+        scale = np.abs(want).max(axis=1, keepdims=True) + 1e-300
+        assert np.abs(rows - want).max(axis=1).max() <= 1e-12 * scale.max()
+        np.testing.assert_allclose(rows, want, rtol=1e-11, atol=1e-13 * scale.max())
+        np.testing.assert_allclose(vals, rows[:2], rtol=1e-13, atol=1e-15 * scale.max())
+        np.testing.assert_allclose((1 - fw) * rows[1], ref[:, 1], rtol=1e-11, atol=1e-13 * scale.max())
+        np.testing.assert_allclose(fw * rows[1], ref[:, 2], rtol=1e-11, atol=1e-13 * scale.max())
+        assert (rows[1] > 0).mean() > 0.1          # the lobe is actually exercised
+
+
+@pytest.mark.parametrize("name,opt_g,opt_f", CASES)
+def test_colour_and_normal_equations_match_reference(name, opt_g, opt_f):
+    m = get_model(name)
+    rng = np.random.default_rng(22)
+    vd, hd = _geometry(rng, True)
+    L = len(LD)
+    theta = np.array([0.1, -0.05, 0.6, np.log(0.2), np.log(0.1)])
+    y = rng.uniform(0, 1, (L, 3))
+    w = rng.uniform(0.5, 2, (L, 3))
+    w[::7, 1] = 0.0
+    y[::7, 1] = 0.0
+    basis = np.empty((L, 18))
+    fr = np.empty((12, 3))
+    kernel._basis(m.MODEL_ID, LD, vd, hd, theta, opt_g, opt_f, True, fr, np.empty((6, 4)), np.empty(32),
+                  np.empty((2, 3, 4)), basis)
+    rho, gram, free = np.empty(6), np.empty((3, 3)), np.empty((3, 2))
+    cost = kernel._solve_colour(y, w, basis, rho, gram, free)
+    gs, fw = kernel.light_rows(LD, vd, hd, m.MODEL_ID, opt_f)
+    rows = np.empty((geo.ROWS_GRAD, L))
+    kernel._rows_at(m.MODEL_ID, gs, theta, opt_g, True, fr, np.empty(6), rows, True)
+    sums = np.empty((3, 6))
+    ys, ws, wys = (np.ascontiguousarray(a.T) for a in (y, w, w * y))
+    kernel._colour_sums(ys, ws, wys, fw, rows, sums)
+    rho2, gram2, free2 = np.empty(6), np.empty((3, 3)), np.empty((3, 2))
+    cost2 = kernel._colour_from_sums(sums, rho2, gram2, free2)
+    assert cost2 == pytest.approx(cost, rel=1e-12)
+    np.testing.assert_allclose(rho2, rho, rtol=1e-10, atol=1e-14)
+    np.testing.assert_array_equal(free2, free)
+    # normal equations at a colour with every parameter free, and at the NNLS colour
+    for r, f in ((np.array([0.3, 0.2, 0.1, 0.5, 0.4, 0.3]), np.ones((3, 2))), (rho, free)):
+        JtJ, Jtr = np.empty((5, 5)), np.empty(5)
+        kernel._normal_equations(y, w, basis, r, gram, f, JtJ, Jtr)
+        J2, r2 = np.empty((5, 5)), np.empty(5)
+        kernel._normal_equations_soa(ws, wys, fw, rows, r, gram, f, np.empty(35), np.empty(14),
+                                     np.empty((3, 2, 5)), J2, r2)
+        np.testing.assert_allclose(J2, JtJ, rtol=1e-9, atol=1e-11 * np.abs(JtJ).max())
+        np.testing.assert_allclose(r2, Jtr, rtol=1e-9, atol=1e-11 * np.abs(Jtr).max())
+
+
+@pytest.mark.parametrize("name,opt_g,opt_f,const_view", [("beckmann", 1.0, 0.0, True), ("beckmann", 1.0, 0.0, False),
+                                                         ("beckmann", 0.0, 1.0, True), ("paper", 0.0, 0.0, True),
+                                                         ("paper", 0.0, 0.0, False)])
+def test_lm_tile_matches_reference(name, opt_g, opt_f, const_view):
+    """Whole fits: the fast path reaches the reference's cost (it may stop one step
+    earlier or later on the stopping rule, so costs agree to ~1e-6, not bit for bit)."""
+    from takigi.fit import core
+    from takigi.fit.init import initialise_fast, light_solid_angles
+    rng = np.random.default_rng(23)
+    gt = random_parameters((4, 4), rng, kind="gold" if name == "paper" else "mixed")
+    view = (0.0, 0.0, 1.0)
+    opts = {} if name == "paper" else {"shadowing": bool(opt_g), "fresnel": bool(opt_f)}
+    cap = render(gt, LD, view_dir=view, model=name, rng=rng, **opts)
+    obs, var = cap.read_tile(0, 4, 0, 4)
+    P = 16
+    o = np.moveaxis(obs, 0, 2).reshape(P, len(LD), 3)
+    y, w, _, _ = core.prepare_weights(o, np.moveaxis(var, 0, 2).reshape(P, len(LD), 3))
+    vd = np.asarray(cap.view_dirs, dtype=np.float64)
+    if not const_view:   # a camera that moves slightly per light (the same data, another geometry)
+        vd = normalize(vd + rng.normal(0, 0.02, vd.shape))
+    hd = normalize(LD + vd)
+    th0, _ = initialise_fast(y, np.all(w > 0, axis=2), LD, vd, light_solid_angles(LD), name)
+    out = {}
+    for fn in (kernel.lm_tile_reference, kernel.lm_tile):
+        th = th0.copy()
+        rho, cost, it, st, dg = np.zeros((P, 6)), np.zeros(P), np.zeros(P, np.int64), np.zeros(P, np.int64), np.zeros((P, 2))
+        fn(y, w, LD, vd, hd, th, get_model(name).MODEL_ID, opt_g, opt_f, const_view, 100, np.ones(P, bool), rho, cost,
+           it, st, dg)
+        out[fn] = (cost, rho, dg, st, it)
+    (c0, r0, d0, s0, i0), (c1, r1, d1, s1, i1) = out[kernel.lm_tile_reference], out[kernel.lm_tile]
+    assert np.median(np.abs(c1 / c0 - 1)) < 1e-7
+    assert np.all(c1 <= c0 * (1 + 1e-4))
+    assert np.mean(s1 == kernel.STATUS_CONVERGED) >= np.mean(s0 == kernel.STATUS_CONVERGED) - 0.07
+    np.testing.assert_allclose(d1[:, 1], d0[:, 1], rtol=1e-6)   # sum y^2 (the reference squares in float32)
+    same = np.abs(c1 / c0 - 1) < 1e-7           # texels where both stopped at the same point
+    assert same.mean() >= 0.75
+    np.testing.assert_allclose(d1[same, 0], d0[same, 0], rtol=1e-4)
+    # and the fast path's first colour solve (max_iter 0) equals the reference's
+    for fn in (kernel.lm_tile_reference, kernel.lm_tile):
+        th = th0.copy()
+        rho, cost, it, st, dg = np.zeros((P, 6)), np.zeros(P), np.zeros(P, np.int64), np.zeros(P, np.int64), np.zeros((P, 2))
+        fn(y, w, LD, vd, hd, th, get_model(name).MODEL_ID, opt_g, opt_f, const_view, 0, np.ones(P, bool), rho, cost,
+           it, st, dg)
+        out[fn] = (cost, rho)
+    np.testing.assert_allclose(out[kernel.lm_tile][0], out[kernel.lm_tile_reference][0], rtol=1e-11)
+    np.testing.assert_allclose(out[kernel.lm_tile][1], out[kernel.lm_tile_reference][1], rtol=1e-9, atol=1e-12)
