@@ -415,7 +415,9 @@ def material_from_level0(btf: BTF) -> Material:
     is the primary lobe (its normal is the diffuse normal: level0_from_material's usual
     placement) it is the primary lobe and slots 1..K-1 become extra lobes; where it is not
     (a texel whose primary was empty, or whose lobes were merged to fit K), the primary
-    lobe is empty (rho_s 0) and slots 0..K-1 are all extra lobes, so R is unchanged. Extra
+    lobe is empty (rho_s 0) and slots 0..K-1 are all extra lobes, so R is unchanged (a web
+    export's float16 rounds slopes and diffuse normals apart, so from `read_web` this is
+    the form nearly every texel takes; R is still the one the viewer computes). Extra
     slots: ExtraLobes with J = K - 1 (or K where some texel needs it); None if no texel has
     a filled extra slot. Empty slots get the contract's nominal geometry."""
     from takigi.material import EMPTY_LOBE, ExtraLobes
