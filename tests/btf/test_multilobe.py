@@ -188,3 +188,15 @@ def test_cli_build_export_web_and_material_set_keep_the_lobes(multi_mat, tmp_pat
     entry = read_material_set(path)[0]
     web = read_web(path.parent / entry.btf)
     assert (web.levels[0].weight > 0).sum(-1).max() == 2
+
+
+def test_figure6_draws_every_level0_lobe_of_a_multi_lobe_material(multi_mat, tmp_path):
+    """plots.btf's figure 6 takes every filled level-0 slot, and its LEAN / naive comparisons
+    rebuild from all lobes (Material.select), not slot 0 alone."""
+    from takigi.plots.btf import plot_slope_distribution
+    mat = multi_mat(8, 8, slots=2, fill=0.6)
+    btf = build_pyramid(mat, lobes=2)
+    out = plot_slope_distribution(btf, 2, (0, 0), tmp_path / "fig6.png")
+    assert out.stat().st_size > 10_000
+    sub = material_from_level0(btf).select(np.ix_(range(4), range(4)))
+    assert sub.extra_lobes is not None and sub.lobe_count().max() >= 2

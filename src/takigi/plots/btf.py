@@ -101,9 +101,9 @@ def plot_slope_distribution(btf, level: int, texel: tuple[int, int] | None, path
     xs = [(x * f + i) % W0 for i in range(f)]
     mean0, cov0, mass0 = slope_form(model, btf.levels[0])
     sub = np.ix_(ys, xs)
-    m0 = mean0[sub][..., 0, :].reshape(-1, 2)
-    c0 = cov0[sub][..., 0, :].reshape(-1, 3)
-    w0 = (mass0[sub][..., 0, :].reshape(-1, 3) @ np.array([0.2126, 0.7152, 0.0722])) / (f * f)
+    w0 = (mass0[sub].reshape(-1, 3) @ np.array([0.2126, 0.7152, 0.0722])) / (f * f)
+    on = (w0 > 0) | ~np.any(w0 > 0)  # every filled level-0 slot (a fit may give a texel extra lobes)
+    m0, c0, w0 = mean0[sub].reshape(-1, 2)[on], cov0[sub].reshape(-1, 3)[on], w0[on]
     mean, cov, mass = slope_form(model, btf.levels[level])
     wl = mass[y, x] @ np.array([0.2126, 0.7152, 0.0722])
     # view: the lobes' 2.5-sigma boxes, at most slopes +-1.5 (tilts beyond ~56 degrees cut)
@@ -131,8 +131,7 @@ def plot_slope_distribution(btf, level: int, texel: tuple[int, int] | None, path
                          label=f"EM lobe {k} (w {btf.levels[level].weight[y, x, k]:.2f})")
     if compare:
         mat = material_from_level0(btf)
-        sub_mat = type(mat)(**{k: getattr(mat, k)[np.ix_(ys, xs)] for k in
-                               ("rho_d", "rho_s", "normal", "psi", "sigma_x", "sigma_y")}, model=mat.model)
+        sub_mat = mat.select(np.ix_(ys, xs))          # all lobes of the footprint
         for name, other, style in (("K = 1 (LEAN)", build_pyramid(sub_mat, lobes=1, levels=level + 1), "lime"),
                                    ("naive mipmap", naive_pyramid(sub_mat, levels=level + 1), "white")):
             mo, co, _ = slope_form(model, other.levels[level])
