@@ -123,7 +123,7 @@ def main(argv=None) -> int:
         args.lights_theta_step, args.lights_phi_step = 6.0, 10.0
     from takigi.btf import build_pyramid, naive_pyramid
     from takigi.btf.quality import (coarse_mask, format_table, median_errors, plausible_texels, pooled_errors,
-                                    texel_sums)
+                                    texel_sums, truth_btf)
     chain = args.chain or ("capture" if _capture_chain_available() else "arrays")
     mat, info = fitted_kinran(args.size, args.seed, args.lights_theta_step, args.lights_phi_step, Path(args.cache),
                               chain)
@@ -138,7 +138,7 @@ def main(argv=None) -> int:
     levels = [lv for lv in (1, 2, 3, 4) if lv < len(methods["K=2"].levels)]
     t = time.perf_counter()
     valid = plausible_texels(mat)
-    num, den = texel_sums(methods["K=2"], methods, levels, n_lights=args.eval_lights)
+    num, den = texel_sums(truth_btf(mat), methods, levels, n_lights=args.eval_lights)   # level 0 = every fitted lobe
     keep = coarse_mask(valid, levels, methods["K=2"].sizes)
     err = pooled_errors(num, den, keep)
     err_all = pooled_errors(num, den)

@@ -200,3 +200,16 @@ def test_figure6_draws_every_level0_lobe_of_a_multi_lobe_material(multi_mat, tmp
     assert out.stat().st_size > 10_000
     sub = material_from_level0(btf).select(np.ix_(range(4), range(4)))
     assert sub.extra_lobes is not None and sub.lobe_count().max() >= 2
+
+
+def test_quality_truth_holds_every_fitted_lobe(multi_mat):
+    """truth_btf: level 0 = the material (relight) even where a K = 2 level 0 merged 3 lobes."""
+    from takigi.btf.quality import relative_errors, truth_btf
+    mat = multi_mat(8, 8, slots=2, fill=0.6)
+    truth = truth_btf(mat)
+    assert truth.lobes == 3 and len(truth.levels) == 1
+    np.testing.assert_allclose(evaluate_level(truth, 0, L[:12], VIEWS[1]), _relight(mat, VIEWS[1]), rtol=2e-6, atol=1e-7)
+    k2, k3 = build_pyramid(mat, lobes=2), build_pyramid(mat, lobes=3)
+    err = relative_errors(truth, {"K=2": k2, "K=3": k3}, [0, 1, 2], n_lights=24)
+    assert err["K=3"][0] < 1e-6 < err["K=2"][0]      # K = 2 merged the 3-lobe texels at level 0
+    assert all(err[m][lv] > 0 for m in err for lv in (1, 2))

@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from takigi.btf.evaluate import evaluate_texels
-from takigi.btf.pyramid import BTF, box_reduce
+from takigi.btf.pyramid import BTF, box_reduce, level_sizes
 from takigi.frames import dir_from_angles_deg
 
 VIEWS_DEG = ((0, 0), (30, 0), (30, 90), (30, 180), (30, 270), (60, 45), (60, 225))
@@ -54,7 +54,7 @@ def texel_sums(reference: BTF, methods: dict[str, BTF], levels, n_lights: int = 
     opts = reference.model_options
     L, V = dense_directions(n_lights, views_deg)
     levels = sorted(levels)
-    sizes = reference.sizes
+    sizes = level_sizes(*reference.levels[0].shape)      # the reference may hold level 0 only
     num = {name: {lv: np.zeros(sizes[lv]) for lv in levels} for name in methods}
     den = {lv: np.zeros(sizes[lv]) for lv in levels}
     for a in range(0, L.shape[0], chunk):
@@ -69,6 +69,15 @@ def texel_sums(reference: BTF, methods: dict[str, BTF], levels, n_lights: int = 
                     R = evaluate_texels(btf.levels[lv], model, l, v, opts)
                     num[name][lv] += np.sum((R - T) ** 2, axis=(2, 3))
     return num, den
+
+
+def truth_btf(material) -> BTF:
+    """A one-level BTF whose level 0 is exactly `material` (takigi.relight), extra lobes and
+    all: K = the largest lobe count of any texel, so no texel's lobes are merged. The
+    reference of `texel_sums` / `relative_errors` for a multi-lobe fit, where a K = 2
+    pyramid's level 0 has already merged the texels that hold 3 lobes."""
+    from takigi.btf.pyramid import build_pyramid
+    return build_pyramid(material, lobes=max(1, int(material.lobe_count().max())), levels=1)
 
 
 def coarse_mask(valid: np.ndarray | None, levels, sizes) -> dict[int, np.ndarray]:
@@ -107,7 +116,7 @@ def relative_errors(reference: BTF, methods: dict[str, BTF], levels, n_lights: i
     """{method: {level: relative L2 error}} against the footprint mean of `reference`'s level 0,
     pooled over coarse texels (only those whose footprint is all `valid`, if given)."""
     num, den = texel_sums(reference, methods, levels, n_lights, views_deg, chunk)
-    return pooled_errors(num, den, coarse_mask(valid, sorted(levels), reference.sizes))
+    return pooled_errors(num, den, coarse_mask(valid, sorted(levels), level_sizes(*reference.levels[0].shape)))
 
 
 def plausible_texels(material, max_mass: float = 2.0) -> np.ndarray:
