@@ -213,3 +213,15 @@ def test_quality_truth_holds_every_fitted_lobe(multi_mat):
     err = relative_errors(truth, {"K=2": k2, "K=3": k3}, [0, 1, 2], n_lights=24)
     assert err["K=3"][0] < 1e-6 < err["K=2"][0]      # K = 2 merged the 3-lobe texels at level 0
     assert all(err[m][lv] > 0 for m in err for lv in (1, 2))
+
+
+def test_empty_extra_slots_give_the_single_lobe_level0(random_mat):
+    """The general placement with all extra slots empty equals the single-lobe fast path."""
+    from takigi.material import ExtraLobes
+    mat = random_mat(8, 8)
+    mat.rho_s[2, 3] = 0.0
+    a = level0_from_material(mat, 2)
+    mat.extra_lobes = ExtraLobes.empty(2, mat.shape)
+    b = level0_from_material(mat, 2)
+    for k in a.ARRAYS:
+        np.testing.assert_allclose(getattr(b, k), getattr(a, k), rtol=1e-6, atol=1e-7, err_msg=k)

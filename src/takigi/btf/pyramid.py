@@ -149,6 +149,28 @@ def _stacked_lobes(material: Material):
     return st(0), n / np.linalg.norm(n, axis=-1, keepdims=True), st(2), st(3), st(4)
 
 
+def _level0_single(material: Material, K: int) -> BTFLevel:
+    """level0_from_material of a single-lobe material (the fast path: its one lobe in slot 0,
+    weight 1 where filled, slots 1..K-1 empty)."""
+    H, W = material.shape
+    weight = np.zeros((H, W, K), np.float32)
+    slope = np.zeros((H, W, K, 2), np.float32)
+    sigma = np.ones((H, W, K, 2), np.float32)
+    psi = np.zeros((H, W, K), np.float32)
+    rho_s = np.zeros((H, W, K, 3), np.float32)
+    n = np.asarray(material.normal, dtype=np.float64)
+    n = n / np.linalg.norm(n, axis=-1, keepdims=True)
+    weight[..., 0] = lb.luminance(material.rho_s) > 0
+    slope[..., 0, :] = n[..., :2] / n[..., 2:3]
+    sigma[..., 0, 0] = material.sigma_x
+    sigma[..., 0, 1] = material.sigma_y
+    psi[..., 0] = np.mod(material.psi, np.pi)
+    rho_s[..., 0, :] = material.rho_s
+    return BTFLevel(rho_d=np.asarray(material.rho_d, np.float32), diffuse_normal=n.astype(np.float32),
+                    diffuse_length=np.ones((H, W), np.float32), weight=weight, slope_mean=slope,
+                    sigma=sigma, psi=psi, rho_s=rho_s)
+
+
 def level0_from_material(material: Material, lobes: int, iterations: int = 20,
                          weighting: str = "peak") -> BTFLevel:
     """Level 0 of a BTF with K = `lobes` slots: every lobe of the fitted material.
@@ -168,6 +190,8 @@ def level0_from_material(material: Material, lobes: int, iterations: int = 20,
     Diffuse: rho_d, the primary normal, length 1."""
     from takigi.btf.reduce import reduce_texel_lobes
     from takigi.models import get_model
+    if material.extra_lobes is None or material.extra_lobes.slots == 0:
+        return _level0_single(material, lobes)
     model = get_model(material.model)
     H, W = material.shape
     K = lobes

@@ -1,0 +1,107 @@
+"""What extra specular lobes (Material.extra_lobes) cost the pyramid build, against the
+baseline of the same material with its primary lobe only, measured in the same run.
+
+Level 0: a random material (every texel a different lobe, as bench_btf_speed) whose extra
+slots are filled in a share `--fill` of the texels with their own random lobes. Rows:
+- baseline: build_pyramid(single-lobe material, K = 2) and its level 0 alone;
+- 2 lobes, K = 2: every texel's lobes fit (level 0 is placement only);
+- 3 lobes, K = 2: texels with 3 lobes are reduced to 2 at level 0 by the pyramid's EM
+  (takigi.btf.reduce.reduce_texel_lobes); the coarser levels start from 2 slots as ever;
+- 3 lobes, K = 3: placement only, 3 slots all the way.
+Also the level-0 reflectance error of the K = 2 build of the 3-lobe material against
+takigi.relight (the price of the reduction) on a few lights. Best of --repeat runs.
+
+    python bench/bench_btf_multilobe.py [--size 512] [--fill 0.5] [--repeat 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+
+def multi_lobe(size: int, slots: int, fill: float, seed: int = 0):
+    from bench_btf_speed import random_material
+
+    from takigi.material import ExtraLobes
+    mat = random_material(size, seed)
+    if slots == 0:
+        return mat
+    rng = np.random.default_rng(seed + 1)
+    e = ExtraLobes.empty(slots, (size, size))
+    for j in range(slots):
+        on = rng.uniform(size=(size, size)) < fill
+        k = int(on.sum())
+        n = rng.normal(size=(k, 3)) * [0.3, 0.3, 1.0]
+        n[:, 2] = np.abs(n[:, 2]) + 0.5
+        e.normal[j][on] = n / np.linalg.norm(n, axis=-1, keepdims=True)
+        e.rho_s[j][on] = rng.uniform(0.01, 1, (k, 3))
+        e.psi[j][on] = rng.uniform(0, np.pi, k)
+        e.sigma_x[j][on] = rng.uniform(0.03, 0.4, k)
+        e.sigma_y[j][on] = rng.uniform(0.03, 0.4, k)
+    mat.extra_lobes = e
+    return mat
+
+
+def best(fn, repeat):
+    ts = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        out = fn()
+        ts.append(time.perf_counter() - t)
+    return min(ts), out
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--size", type=int, default=512)
+    ap.add_argument("--fill", type=float, default=0.5, help="share of texels whose extra slot is filled")
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args(argv)
+    import takigi
+    from takigi.btf import build_pyramid, evaluate_level
+    from takigi.btf.pyramid import level0_from_material
+
+    mats = {"1 lobe": multi_lobe(args.size, 0, args.fill), "2 lobes": multi_lobe(args.size, 1, args.fill),
+            "3 lobes": multi_lobe(args.size, 2, args.fill)}
+    build_pyramid(multi_lobe(8, 2, 1.0), lobes=2)          # compile the numba kernels outside the timings
+    rows = [("1 lobe", 2, "baseline"), ("2 lobes", 2, ""), ("3 lobes", 2, "level 0 reduced where 3 > K"),
+            ("3 lobes", 3, "")]
+    res = []
+    for name, K, note in rows:
+        m = mats[name]
+        t0, _ = best(lambda: level0_from_material(m, K), args.repeat)
+        tt, btf = best(lambda: build_pyramid(m, lobes=K), args.repeat)
+        res.append((name, K, note, t0, tt, btf))
+    base_l0, base_total = res[0][3], res[0][4]
+    print(f"level 0: {args.size} x {args.size}, extra slots filled in {100 * args.fill:.0f}% of texels; "
+          f"best of {args.repeat}")
+    print("| material | K | texels with > K lobes | level 0 (s) | ratio | whole pyramid (s) | ratio | note |")
+    print("|---|---|---|---|---|---|---|---|")
+    for name, K, note, t0, tt, btf in res:
+        over = float(np.mean(mats[name].lobe_count() > K))
+        print(f"| {name} | {K} | {100 * over:.1f}% | {t0:.3f} | {t0 / base_l0:.2f} | {tt:.2f} | {tt / base_total:.2f} "
+              f"| {note} |")
+    # what the level-0 reduction costs in reflectance (K = 2 of the 3-lobe material) vs K = 3 (exact)
+    m = mats["3 lobes"]
+    crop = m.select((slice(0, 64), slice(0, 64)))
+    lights = np.array([[0.0, 0.0, 1.0], [0.5, 0.2, 0.84], [-0.3, 0.6, 0.74], [0.7, -0.4, 0.59]])
+    view = (0.2, -0.1, 0.97)
+    ref = np.moveaxis(takigi.relight(crop, lights, view).astype(np.float64), 0, 2)
+    print()
+    print("level-0 reflectance vs takigi.relight, 64 x 64 crop, 4 lights: relative L2 error")
+    for K in (2, 3):
+        got = evaluate_level(build_pyramid(crop, lobes=K, levels=1), 0, lights, view)
+        e = np.sqrt(np.sum((got - ref) ** 2) / np.sum(ref ** 2))
+        print(f"  3 lobes, K = {K}: {e:.2e}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
