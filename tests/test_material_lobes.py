@@ -161,3 +161,13 @@ def test_material_plot_shows_lobe_count_and_lobe_two(tmp_path):
     # the curves' crop keeps the extra lobes, so its relight (the fitted curve) sums them
     sub = _crop(mat, 2, 5, 1, 4)
     np.testing.assert_array_equal(takigi.relight(sub, LIGHTS), takigi.relight(mat, LIGHTS)[:, 2:5, 1:4])
+
+
+def test_plot_material_cli_reads_and_draws_extra_lobes(tmp_path, capsys):
+    from takigi.cli import main
+    mat = multi_lobe_material(8, 8, slots=1, fill=0.5)
+    write_material_files(tmp_path / "m", mat)
+    assert main(["plot", "material", str(tmp_path / "m"), "-o", str(tmp_path / "maps.png")]) == 0
+    from PIL import Image
+    img = np.asarray(Image.open(tmp_path / "maps.png").convert("RGB"))
+    assert img.shape[0] > 0.6 * img.shape[1] and img.std() > 10      # 11 panels in 3 rows, not blank
