@@ -225,3 +225,16 @@ def test_empty_extra_slots_give_the_single_lobe_level0(random_mat):
     b = level0_from_material(mat, 2)
     for k in a.ARRAYS:
         np.testing.assert_allclose(getattr(b, k), getattr(a, k), rtol=1e-6, atol=1e-7, err_msg=k)
+
+
+@pytest.mark.parametrize("name", ["paper", "beckmann"])
+def test_slope_mass_is_to_slopes_mass(name):
+    """|det J| = 1 / N_z^3 for any psi (lobes.slope_mass), as to_slope computes it."""
+    rng = np.random.default_rng(3)
+    n = rng.normal(size=(500, 3)) * [0.5, 0.5, 1.0]
+    n[:, 2] = np.abs(n[:, 2]) + 0.3
+    psi, sx, sy = rng.uniform(0, np.pi, 500), rng.uniform(0.03, 0.4, 500), rng.uniform(0.03, 0.4, 500)
+    rs = rng.uniform(0, 1, (500, 3))
+    model = get_model(name)
+    _, _, mass = lb.to_slope(model, n, psi, sx, sy, rs)
+    np.testing.assert_allclose(lb.slope_mass(model, n, sx, sy, rs), mass, rtol=1e-12)

@@ -117,5 +117,16 @@ def from_slope(model, mean, cov, mass):
     return n, psi, sx, sy, rho_s
 
 
+def slope_mass(model, normal, sigma_x, sigma_y, rho_s):
+    """The slope-space mass of `to_slope` (..., 3) without building the lobe frame:
+    |det J| = 1 / N_z^3 for every psi. Proof: the columns of J are the xy parts of
+    T' = T - (T_z/N_z) N and B' = B - (B_z/N_z) N (both with z = 0) over N_z, and
+    det[T'_xy, B'_xy] = (T' x B')_z = N_z + (T_z^2 + B_z^2)/N_z = 1/N_z, because
+    T x B = N, T x N = -B, N x B = -T and T_z^2 + B_z^2 + N_z^2 = 1 (orthonormal frame)."""
+    n = normalize(normal)
+    return np.asarray(model.lobe_mass(np.asarray(rho_s, dtype=np.float64), np.asarray(sigma_x, dtype=np.float64),
+                                      np.asarray(sigma_y, dtype=np.float64)), dtype=np.float64) / n[..., 2:3] ** 3
+
+
 def luminance(rgb):
     return np.asarray(rgb, dtype=np.float64) @ LUMA

@@ -196,9 +196,8 @@ def level0_from_material(material: Material, lobes: int, iterations: int = 20,
     H, W = material.shape
     K = lobes
     rs, nn, ps, sx, sy = _stacked_lobes(material)
-    mean, cov, mass = lb.to_slope(model, nn, ps, sx, sy, rs)            # (H, W, n, ...)
     filled = lb.luminance(rs) > 0
-    mlum = np.where(filled, lb.luminance(mass), 0.0)
+    mlum = np.where(filled, lb.luminance(lb.slope_mass(model, nn, sx, sy, rs)), 0.0)   # (H, W, n)
     tot = mlum.sum(axis=-1)
     share = np.where(filled, mlum / np.where(tot > 0, tot, 1.0)[..., None], 0.0)
     # which lobe goes to which slot: a stable sort of the lobes, kept (primary reserved) first
@@ -224,10 +223,11 @@ def level0_from_material(material: Material, lobes: int, iterations: int = 20,
     over = ~direct
     if np.any(over):
         N = int(over.sum())
-        pc = _pack(cov[over])
+        mean, cov, mass = lb.to_slope(model, nn[over], ps[over], sx[over], sy[over], rs[over])   # (N, n, ...)
+        pc = _pack(cov)
         om, oc, oms, ow = np.zeros((N, K, 2)), np.zeros((N, K, 3)), np.zeros((N, K, 3)), np.zeros((N, K))
-        reduce_texel_lobes(np.ascontiguousarray(mean[over]), np.ascontiguousarray(pc),
-                           np.ascontiguousarray(np.where(filled[over][..., None], mass[over], 0.0)),
+        reduce_texel_lobes(np.ascontiguousarray(mean), np.ascontiguousarray(pc),
+                           np.ascontiguousarray(np.where(filled[over][..., None], mass, 0.0)),
                            K, int(iterations), om, oc, oms, ow, weighting == "peak")
         red = _level_from_slope(model, np.zeros((N, 1, 3)), np.tile([0.0, 0.0, 1.0], (N, 1, 1)), np.ones((N, 1)),
                                 om[:, None], oc[:, None], oms[:, None], ow[:, None])
