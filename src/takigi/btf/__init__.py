@@ -3,12 +3,16 @@
 Public API:
 - build_pyramid(material, lobes=2) -> BTF          all levels, hierarchical EM in slope space
 - naive_pyramid(material) -> BTF                   the parameter-averaging mipmap baseline
+- pyramid.level0_from_material(material, K)        level 0: every fitted lobe (Material.extra_lobes
+                                                   too) in K slots, EM-merged only where > K
+- pyramid.material_from_level0(btf) -> Material    back, extra lobes from slots 1..K-1
 - evaluate_level(btf, level, light_dirs, view_dir) reflectance factors of one level
 - write_btf(btf, path) / read_btf(path)            the zarr store (docs/formats/btf.md)
 - export_web(btf, dir) / read_web(dir)             float16 RGBA textures + btf.json
 - write_material_set / read_material_set           materials.json
 - build_material_set({name: (material, threads_per_cm, tile_threads)}, dir)  all weaves + materials.json
 - relative_errors(reference, methods, levels)      relative L2 error per level and method
+- quality.truth_btf(material) -> BTF               the metric's reference: level 0 = all lobes, exact
 Docs: docs/btf.md (method, results), docs/formats/btf.md (formats).
 """
 

@@ -172,7 +172,7 @@ def _level0_single(material: Material, K: int) -> BTFLevel:
 
 
 def level0_from_material(material: Material, lobes: int, iterations: int = 20,
-                         weighting: str = "peak") -> BTFLevel:
+                         weighting: str | None = None) -> BTFLevel:
     """Level 0 of a BTF with K = `lobes` slots: every lobe of the fitted material.
 
     A lobe is filled where its rho_s luminance is > 0. Slot weight = the lobe's share of
@@ -185,7 +185,8 @@ def level0_from_material(material: Material, lobes: int, iterations: int = 20,
       slots 0.., exact as well;
     - else (more lobes than K): its lobes reduced to K by the pyramid's own slope-space
       machinery (takigi.btf.reduce: Runnalls merge then hierarchical EM, `iterations` cap,
-      `weighting` "mass" or "peak" as build_pyramid), slots sorted by weight. APPROXIMATION:
+      `weighting` "mass" or "peak", default as build_pyramid's: "mass" for K = 1, else
+      "peak"), slots sorted by weight. APPROXIMATION:
       only there does level 0 differ from the material (the merge's, docs/btf.md).
     Diffuse: rho_d, the primary normal, length 1."""
     from takigi.btf.reduce import reduce_texel_lobes
@@ -195,6 +196,8 @@ def level0_from_material(material: Material, lobes: int, iterations: int = 20,
     model = get_model(material.model)
     H, W = material.shape
     K = lobes
+    if weighting is None:
+        weighting = "mass" if K == 1 else "peak"
     rs, nn, ps, sx, sy = _stacked_lobes(material)
     filled = lb.luminance(rs) > 0
     mlum = np.where(filled, lb.luminance(lb.slope_mass(model, nn, sx, sy, rs)), 0.0)   # (H, W, n)
