@@ -238,3 +238,16 @@ def test_slope_mass_is_to_slopes_mass(name):
     model = get_model(name)
     _, _, mass = lb.to_slope(model, n, psi, sx, sy, rs)
     np.testing.assert_allclose(lb.slope_mass(model, n, sx, sy, rs), mass, rtol=1e-12)
+
+
+def test_build_reports_the_texels_it_merged_at_level0(multi_mat, tmp_path, capsys):
+    from takigi.cli import main
+    from takigi.material_io import write_material_files
+    mat = multi_mat(8, 8, slots=2, fill=0.6)
+    n3 = int((mat.lobe_count() == 3).sum())
+    btf = build_pyramid(mat, lobes=2, levels=1)
+    assert btf.source["level0_max_lobes"] == 3 and btf.source["level0_merged_texels"] == n3 > 0
+    assert build_pyramid(mat, lobes=3, levels=1).source["level0_merged_texels"] == 0
+    write_material_files(tmp_path / "m", mat)
+    assert main(["btf", "build", str(tmp_path / "m"), "-o", str(tmp_path / "b.zarr")]) == 0
+    assert f"{n3} level-0 texels hold up to 3 lobes, more than K = 2" in capsys.readouterr().out

@@ -57,6 +57,10 @@ def _build(args) -> int:
                         weighting=args.weighting)
     if btf.source.get("clamped_texels"):
         print(f"clamped {btf.source['clamped_texels']} level-0 lobes to mass {args.max_mass}")
+    if btf.source.get("level0_merged_texels"):
+        print(f"{btf.source['level0_merged_texels']} level-0 texels hold up to {btf.source['level0_max_lobes']} "
+              f"lobes, more than K = {args.lobes}: merged to K by EM (use --lobes "
+              f"{btf.source['level0_max_lobes']} to keep level 0 exact)")
     write_btf(btf, args.out)
     print(f"{args.out}: {len(btf.levels)} levels {btf.sizes[0]} .. {btf.sizes[-1]}, K = {btf.lobes}, "
           f"model {btf.model}; pyramid built in {timings['total']:.2f} s")

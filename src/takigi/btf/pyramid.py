@@ -149,6 +149,12 @@ def _stacked_lobes(material: Material):
     return st(0), n / np.linalg.norm(n, axis=-1, keepdims=True), st(2), st(3), st(4)
 
 
+def filled_lobes(material: Material) -> np.ndarray:
+    """(H, W) int: lobes of each texel with rho_s luminance > 0 (the primary one counted only
+    if filled) -- what level 0 must hold; texels with more than K are merged."""
+    return sum((lb.luminance(lo[0]) > 0).astype(np.int64) for lo in material.lobes())
+
+
 def _level0_single(material: Material, K: int) -> BTFLevel:
     """level0_from_material of a single-lobe material (the fast path: its one lobe in slot 0,
     weight 1 where filled, slots 1..K-1 empty)."""
@@ -382,8 +388,11 @@ def build_pyramid(material: Material, lobes: int = 2, iterations: int = 20,
     from takigi import __version__
     opts = dict(model.DEFAULT_OPTIONS)
     opts.update(model_options or material.metadata.get("options", {}) or {})
+    nfill = filled_lobes(material)
     src = {"material": str(material.metadata.get("path", "")), "lobes": lobes, "iterations": iterations,
-           "max_mass": max_mass, "clamped_texels": clamped, "weighting": weighting, "takigi": __version__}
+           "max_mass": max_mass, "clamped_texels": clamped, "weighting": weighting, "takigi": __version__,
+           "level0_max_lobes": int(nfill.max()) if nfill.size else 0,
+           "level0_merged_texels": int((nfill > lobes).sum())}
     return BTF(levels=out, model=material.model, model_options=opts, wrap=True, source=src)
 
 
