@@ -48,7 +48,9 @@ def relight(material, light_dirs, view_dir=(0.0, 0.0, 1.0)) -> np.ndarray:
     """R (lights, H, W, 3) float32 for directions in the sample frame (towards light / camera).
 
     light_dirs (lights, 3) or (3,); view_dir (3,). Directions need not be unit (they are
-    normalised); below-horizon directions give R = 0 (the models' cosines)."""
+    normalised); below-horizon directions give R = 0 (the models' cosines). Every lobe
+    counts: the primary one with rho_d, then each filled slot of `material.extra_lobes`
+    specular-only (module docstring)."""
     mat = _as_material(material)
     m = get_model(mat.model)
     opts = dict(mat.metadata.get("options", {})) if mat.metadata else {}
