@@ -14,7 +14,11 @@ sub-facets form one lobe (truth.single_lobe):
 - psi: angle difference mod 180 (degrees) where truth sigma_x / sigma_y >= 1.5 (either way)
 - relighting: relative RMSE sqrt(sum (R_fit - R_obs)^2 / sum R_obs^2) over all texels on
   the 432 held-out lights (noisy observations; the noise alone contributes ~1 %), and the
-  same over the single-lobe texels only (holdout_1lobe)
+  same over the single-lobe texels only (holdout_1lobe), predicted with all fitted lobes
+  by the models' numpy reference (takigi.fit.extra_lobes.reference_reflectance)
+- lobes: how many texels the fit gave 1, 2, 3 specular lobes (--lobes, docs/fit.md
+  "Multi-lobe texels"); with several --lobes values each is fitted on the same data and
+  the held-out ratio to the first is printed
 
 Noise model (an HDR merge of the OGM's 6 exposures, each unsaturated pixel's best exposure
 giving ~constant relative error over the range, with a shot-noise and a read-noise floor):
@@ -23,6 +27,7 @@ giving ~constant relative error over the range, with a shot-noise and a read-noi
     python bench/bench_fit_accuracy.py                # kinran and shusu, 128 x 128
     python bench/bench_fit_accuracy.py --size 48      # quicker
     python bench/bench_fit_accuracy.py --chain capture   # camera images -> HDR merge -> store -> fit
+    python bench/bench_fit_accuracy.py --lobes 1 3       # single-lobe baseline and multi-lobe, same data
 """
 
 from __future__ import annotations
@@ -34,7 +39,7 @@ import numpy as np
 
 from takigi.capture.observations import from_arrays
 from takigi.fit import fit, holdout_mask
-from takigi.relighting import relight
+from takigi.fit.extra_lobes import reference_reflectance
 from takigi.fit.synthetic import ogm_light_dirs
 from takigi.fit.accuracy import hdr_noise as noisy, parameter_errors as errors
 from takigi.sim import noise_free, simulate_swatch, single_lobe_truth
@@ -53,6 +58,8 @@ def main():
                          "sim.simulate_capture (camera model, 6 exposures, 8-bit PNGs) -> "
                          "capture.merge_capture (response recovery, HDR merge) -> zarr store -> fit")
     ap.add_argument("--workdir", default=None, help="where --chain capture writes its folders (default: a temp dir)")
+    ap.add_argument("--lobes", type=int, nargs="+", default=[3],
+                    help="at most this many lobes per texel (takigi fit --lobes); several values: one fit each")
     args = ap.parse_args()
     ld = ogm_light_dirs()
     rows = []
@@ -81,30 +88,40 @@ def main():
             assert np.allclose(cap.light_dirs, ld, atol=1e-6), "protocol order differs from ogm_light_dirs"
             obs, _ = cap.read_tile(0, args.size, 0, args.size)
         t_sim = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        mat = fit(cap, "beckmann", holdout=0.2, quiet=True)
-        t_fit = time.perf_counter() - t0
-        e = errors(mat, truth)
-        e["holdout_rmse"] = mat.metadata["summary"]["holdout"]["relative_rmse"]
-        # the same held-out error restricted to single-lobe texels (what one lobe can represent)
-        hm = holdout_mask(len(ld), 0.2)
-        sl = truth.single_lobe
-        pred = relight(mat, ld[hm])[:, sl]
-        o = obs[hm][:, sl]
-        e["holdout_1lobe"] = float(np.sqrt(np.sum((pred - o) ** 2) / np.sum(o.astype(np.float64) ** 2)))
-        rows.append((kind, e, t_sim, t_fit, mat.metadata["summary"]))
+        for lobes in args.lobes:
+            t0 = time.perf_counter()
+            mat = fit(cap, "beckmann", holdout=0.2, quiet=True, lobes=lobes)
+            t_fit = time.perf_counter() - t0
+            e = errors(mat, truth)
+            e["holdout_rmse"] = mat.metadata["summary"]["holdout"]["relative_rmse"]
+            # the same held-out error restricted to single-lobe texels (what one lobe can represent)
+            hm = holdout_mask(len(ld), 0.2)
+            sl = truth.single_lobe
+            pred = reference_reflectance(mat, ld[hm])[:, sl]
+            o = obs[hm][:, sl]
+            e["holdout_1lobe"] = float(np.sqrt(np.sum((pred - o) ** 2) / np.sum(o.astype(np.float64) ** 2)))
+            # lobe counts over all fitted texels and over the single-lobe texels
+            e["_lobes_all"] = mat.metadata["summary"]["lobe_counts"]
+            e["_lobes_1lobe"] = np.bincount(mat.lobe_count()[sl], minlength=lobes + 1)[1:].tolist()
+            rows.append((kind, lobes, e, t_sim, t_fit, mat.metadata["summary"]))
     print(f"bench_fit_accuracy: {args.size}x{args.size} texels, {len(ld)} lights (fit on 80 %), beckmann, "
           f"chain {args.chain}; medians over single-lobe texels")
     cols = list(TARGETS)
-    print(f"{'swatch':8s} {'texels(1-lobe/aniso)':>21s} " + " ".join(f"{c:>12s}" for c in cols)
+    print(f"{'swatch':8s} {'lobes':>5s} {'texels(1-lobe/aniso)':>21s} " + " ".join(f"{c:>12s}" for c in cols)
           + f" {'holdout_1lobe':>13s}  sim s  fit s")
-    print(f"{'target':8s} {'':>21s} " + " ".join(f"{'<=' + str(TARGETS[c]):>12s}" for c in cols))
-    for kind, e, ts, tf, s in rows:
+    print(f"{'target':8s} {'':>5s} {'':>21s} " + " ".join(f"{'<=' + str(TARGETS[c]):>12s}" for c in cols))
+    base = {}
+    for kind, lobes, e, ts, tf, s in rows:
         vals = " ".join(f"{e[c]:12.4f}" for c in cols) + f" {e['holdout_1lobe']:13.4f}"
         ok = all(e[c] <= TARGETS[c] for c in cols)
-        print(f"{kind:8s} {str(e['_single']) + '/' + str(e['_aniso']):>21s} {vals}  {ts:5.0f}  {tf:5.0f}  "
+        print(f"{kind:8s} {lobes:5d} {str(e['_single']) + '/' + str(e['_aniso']):>21s} {vals}  {ts:5.0f}  {tf:5.0f}  "
               f"{'PASS' if ok else 'FAIL'}  (conv {s['converged_fraction']:.3f}, chi2 {s['median_chi2']:.2f}, "
               f"flags {s['flag_counts']})")
+        b = base.setdefault(kind, (lobes, e["holdout_rmse"], tf))
+        print(f"{'':8s} {'':5s} lobe counts (1, 2, ...): all texels {list(e['_lobes_all'].values())}, "
+              f"single-lobe texels {e['_lobes_1lobe']}"
+              + (f"; held-out / lobes={b[0]}: {e['holdout_rmse'] / b[1]:.3f}, fit time / lobes={b[0]}: "
+                 f"{tf / b[2]:.2f}x" if b[0] != lobes else ""))
 
 
 if __name__ == "__main__":

@@ -42,9 +42,10 @@ def _cmd_fit(args) -> int:
     if args.fresnel:
         opts["fresnel"] = True
     mat = fit(cap, args.model, out=args.output, tile=args.tile, holdout=args.holdout, max_iter=args.max_iter,
-              options=opts, quiet=args.quiet, source=str(args.store))
+              options=opts, quiet=args.quiet, source=str(args.store), lobes=args.lobes)
     s = mat.metadata["summary"]
-    line = {k: s[k] for k in ("fitted_texels", "converged_fraction", "median_relative_rmse", "median_chi2")}
+    line = {k: s[k] for k in ("fitted_texels", "converged_fraction", "median_relative_rmse", "median_chi2",
+                              "lobe_counts")}
     if "holdout" in s:
         line["holdout_relative_rmse"] = s["holdout"]["relative_rmse"]
     print(json.dumps(line))
@@ -86,6 +87,9 @@ def register(sub) -> None:
                    help="fraction of lights held out (index %% round(1/f) == round(1/f)-1) to report relighting error")
     p.add_argument("--tile", type=int, default=32, help="tile edge in texels (memory ~ lights x tile^2 x 3 x 30 bytes)")
     p.add_argument("--max-iter", type=int, default=100)
+    p.add_argument("--lobes", type=int, default=3, choices=(1, 2, 3),
+                   help="at most this many specular lobes per texel, added where the data demand them "
+                        "(1: the paper's single-lobe fit; docs/fit.md 'Multi-lobe texels')")
     p.add_argument("--no-shadowing", action="store_true", help="beckmann: G = 1 instead of Smith")
     p.add_argument("--fresnel", action="store_true", help="beckmann: Schlick Fresnel with F0 = rho_s")
     p.add_argument("-q", "--quiet", action="store_true")

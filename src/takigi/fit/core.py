@@ -24,9 +24,9 @@ from takigi import __version__
 from takigi.atomic import atomic_file, commit_dir, partial_dir, write_text_atomic
 from takigi.capture.observations import iter_tiles
 from takigi.errors import InputError
-from takigi.fit import kernel
+from takigi.fit import extra_lobes, kernel
 from takigi.fit.init import SIGMA_DEFAULT, initialise_fast, light_solid_angles
-from takigi.material import Material
+from takigi.material import ExtraLobes, Material
 from takigi.models import geometry as geo, get_model
 
 # Per-texel flags (bit field, diagnostics.exr "flags"; docs/fit.md)
@@ -67,13 +67,15 @@ def _digest(*arrays) -> str:
 
 def fit(capture, model: str = "beckmann", *, out: str | os.PathLike | None = None, tile: int = 32,
         holdout: float = 0.0, max_iter: int = 100, options: dict | None = None, quiet: bool = False,
-        source: str | None = None, _stop_after_tiles: int | None = None) -> Material:
+        source: str | None = None, lobes: int = 3, _stop_after_tiles: int | None = None) -> Material:
     """Fit the reflectance model to every texel of `capture` (an Observations).
 
     model: "beckmann" (default) or "paper"; options: the model's options (docs/models.md);
     out: a material directory to write (resumable); tile: tile edge in texels;
     holdout: fraction of lights left out of the fit and used to measure relighting error
-    (fixed selection, `holdout_mask`). Returns the Material, with metadata["summary"]."""
+    (fixed selection, `holdout_mask`); lobes: at most this many specular lobes per texel,
+    added where the data demand them (takigi.fit.extra_lobes; 1 = the paper's single-lobe
+    fit). Returns the Material, with metadata["summary"] (and extra_lobes if lobes > 1)."""
     from takigi.progress import progress
 
     m = get_model(model)
@@ -93,13 +95,17 @@ def fit(capture, model: str = "beckmann", *, out: str | os.PathLike | None = Non
                          "Capture more light directions", path=source, entry="light_dirs")
     if tile < 1:
         raise InputError(f"must be >= 1, got {tile}", entry="tile")
+    if not 1 <= int(lobes) <= extra_lobes.MAX_LOBES or int(lobes) != lobes:
+        raise InputError(f"must be an integer in 1..{extra_lobes.MAX_LOBES}, got {lobes}", entry="lobes")
+    lobes = int(lobes)
+    J = lobes - 1
     ld = np.asarray(capture.light_dirs, dtype=np.float64)
     vd = np.asarray(capture.view_dirs, dtype=np.float64)
     hd = ld + vd
     hd /= np.linalg.norm(hd, axis=1, keepdims=True)
     omega = light_solid_angles(ld[use])
     config = {"format": "takigi-fit-partial-1", "model": model, "options": opts, "tile": tile,
-              "holdout": holdout, "max_iter": max_iter, "shape": [L, H, W],
+              "holdout": holdout, "max_iter": max_iter, "lobes": lobes, "shape": [L, H, W],
               "directions": _digest(ld, vd), "takigi": __version__}
     tiles = list(iter_tiles(H, W, tile))
     part = None
@@ -120,7 +126,8 @@ def fit(capture, model: str = "beckmann", *, out: str | os.PathLike | None = Non
             "cost": np.full((H, W), np.nan), "iterations": np.zeros((H, W), np.uint32),
             "status": np.zeros((H, W), np.uint8), "flags": np.zeros((H, W), np.uint16),
             "residual": np.full((H, W), np.nan), "chi2": np.full((H, W), np.nan),
-            "n_obs": np.zeros((H, W), np.uint32)}
+            "n_obs": np.zeros((H, W), np.uint32), "theta_x": np.zeros((H, W, J, 5)),
+            "rho_x": np.zeros((H, W, J, 3)), "lobes": np.ones((H, W), np.uint8)}
     hold_sums = np.zeros(3)
     t0 = time.perf_counter()
     fitted_now = 0
@@ -134,7 +141,7 @@ def fit(capture, model: str = "beckmann", *, out: str | os.PathLike | None = Non
                 resumed += 1
             else:
                 obs, var = capture.read_tile(y0, y1, x0, x1)
-                res = fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter)
+                res = fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter, lobes)
                 fitted_now += 1
                 if tpath is not None:
                     with atomic_file(tpath) as tmp:
@@ -156,7 +163,8 @@ def fit(capture, model: str = "beckmann", *, out: str | os.PathLike | None = Non
                    sigma_x=np.exp(th[..., 3]).astype(np.float32), sigma_y=np.exp(th[..., 4]).astype(np.float32),
                    model=model, residual=maps["residual"].astype(np.float32),
                    converged=(maps["status"] == kernel.STATUS_CONVERGED).astype(np.uint8),
-                   flags=maps["flags"], metadata={"options": opts})
+                   flags=maps["flags"], metadata={"options": opts},
+                   extra_lobes=_extra_lobes(maps, J) if J else None)
     mat.metadata["_maps"] = {"chi2": maps["chi2"], "iterations": maps["iterations"], "n_obs": maps["n_obs"],
                              "cost": maps["cost"]}
     summary = _summary(maps, hold_sums, config, elapsed, fitted_now, resumed, source, hold)
@@ -170,6 +178,21 @@ def fit(capture, model: str = "beckmann", *, out: str | os.PathLike | None = Non
         (part / "fit_config.json").unlink()
         commit_dir(out)
     return mat
+
+
+def _extra_lobes(maps, J):
+    """takigi.material.ExtraLobes from the fit's extra-lobe maps; unfilled slots as ExtraLobes.empty."""
+    H, W = maps["lobes"].shape
+    e = ExtraLobes.empty(J, (H, W))
+    for j in range(J):
+        on = maps["lobes"] > j + 1
+        t = maps["theta_x"][:, :, j]
+        e.rho_s[j][on] = maps["rho_x"][:, :, j][on]
+        e.normal[j][on] = geo.normal_from_slopes(t[..., 0], t[..., 1])[on]
+        e.psi[j][on] = np.mod(t[..., 2], np.pi)[on]
+        e.sigma_x[j][on] = np.exp(t[..., 3])[on]
+        e.sigma_y[j][on] = np.exp(t[..., 4])[on]
+    return e
 
 
 def _summary(maps, hold_sums, config, elapsed, fitted_now, resumed, source, hold):
@@ -186,7 +209,8 @@ def _summary(maps, hold_sums, config, elapsed, fitted_now, resumed, source, hold
          "median_relative_rmse": fin(np.where(ok, maps["residual"], np.nan)),
          "median_chi2": fin(np.where(ok, maps["chi2"], np.nan)),
          "median_iterations": float(np.median(maps["iterations"][ok])) if ok.any() else None,
-         "seconds_this_run": elapsed, "tiles_fitted_this_run": fitted_now, "tiles_resumed": resumed}
+         "seconds_this_run": elapsed, "tiles_fitted_this_run": fitted_now, "tiles_resumed": resumed,
+         "lobe_counts": {str(k): int(((maps["lobes"] == k) & ok).sum()) for k in range(1, config["lobes"] + 1)}}
     if hold.any():
         s["holdout"] = {"lights": int(hold.sum()), "selection": f"light index % {int(round(len(hold) / hold.sum()))} "
                         f"== {int(round(len(hold) / hold.sum())) - 1}",
@@ -286,6 +310,76 @@ def _prepare_tile(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, flags, 
         stats[p, 4] = ymax
 
 
+PREP_BLOCK = 64     # lights per block in _prepare_tile_rows (the block's obs/var lines stay in L1/L2)
+
+
+@njit(parallel=True, cache=True, error_model="numpy")
+def _prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, flags, stats, valid):
+    """`_prepare_tile` (same outputs, same rules; tests hold them together) plus valid (P, L)
+    = all three channels usable, in a cache-friendly order: one tile row per work item and,
+    within it, blocks of PREP_BLOCK lights, so that the block's rows of obs / var stay in
+    cache while each texel's outputs are written as one contiguous run (the texel-major
+    order read one scattered 12-byte record per light). Branch-free per observation."""
+    ht = obs.shape[1]
+    wd = obs.shape[2]
+    nu = use_idx.shape[0]
+    nt = nu + hold_idx.shape[0]
+    neg2 = NEG_SIGMAS * NEG_SIGMAS
+    for r in prange(ht):
+        for q in range(wd):
+            p = r * wd + q
+            flags[p] = 0
+            for k in range(5):
+                stats[p, k] = 0.0
+        for j0 in range(0, nt, PREP_BLOCK):
+            j1 = min(j0 + PREP_BLOCK, nt)
+            for q in range(wd):
+                p = r * wd + q
+                f_nan = False
+                f_neg = False
+                nvalid = 0
+                nobs = 0
+                sso = 0.0
+                chi0 = 0.0
+                ymax = stats[p, 4]
+                for jj in range(j0, j1):
+                    li = use_idx[jj] if jj < nu else hold_idx[jj - nu]
+                    allok = True
+                    for c in range(3):
+                        o = np.float64(obs[li, r, q, c])
+                        v = np.float64(var[li, r, q, c])
+                        good_var = v > 0.0 and v < np.inf            # finite and positive (NaN fails)
+                        fin = abs(o) < np.inf                         # finite (NaN fails)
+                        f_nan |= good_var and not fin
+                        # o < -5 sigma  <=>  o^2 > 25 var for negative o (no square root)
+                        neg = fin and good_var and o < 0.0 and (unweighted or o * o > neg2 * v)
+                        f_neg |= neg
+                        ok = good_var and fin and not neg
+                        wt = 1.0 / v if ok else 0.0
+                        val = o if ok else 0.0
+                        if jj < nu:
+                            y[p, jj, c] = val
+                            w[p, jj, c] = wt
+                            nobs += 1 if ok else 0
+                            sso += val * val
+                            chi0 += wt * val * val
+                            ymax = max(ymax, val)
+                            allok = allok and ok
+                        else:
+                            yh[p, jj - nu, c] = val
+                            wh[p, jj - nu, c] = wt
+                    if jj < nu:
+                        # as np.all(w > 0, axis=2) on the float32 weights
+                        valid[p, jj] = w[p, jj, 0] > 0 and w[p, jj, 1] > 0 and w[p, jj, 2] > 0
+                        nvalid += 1 if allok else 0
+                flags[p] |= (FLAG_NAN if f_nan else 0) | (FLAG_NEGATIVE if f_neg else 0)
+                stats[p, 0] += nvalid
+                stats[p, 1] += nobs
+                stats[p, 2] += sso
+                stats[p, 3] += chi0
+                stats[p, 4] = ymax
+
+
 def _multistart(y, wt, valid, l, v, h, m, opt_g, opt_f, cv, max_iter, active, theta, rho, cost, iters, status,
                 diag):
     """Refit poorly fitted texels (reduced chi^2 > CHI2_RETRY) from three other
@@ -314,7 +408,7 @@ def _multistart(y, wt, valid, l, v, h, m, opt_g, opt_f, cv, max_iter, active, th
     for t in starts:
         n = len(idx)
         r2, c2, i2, s2, d2 = np.zeros((n, 6)), np.zeros(n), np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros((n, 2))
-        with numba.parallel_chunksize(4):
+        with numba.parallel_chunksize(1):
             kernel.lm_tile(ys, ws, l, v, h, t, m.MODEL_ID, opt_g, opt_f, cv, max_iter, np.ones(n, bool), r2, c2, i2,
                            s2, d2)
         better = c2 < cost[idx]
@@ -323,7 +417,7 @@ def _multistart(y, wt, valid, l, v, h, m, opt_g, opt_f, cv, max_iter, active, th
         iters[j] += i2[better]
 
 
-def fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter):
+def fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter, lobes=1):
     """Fit one tile. obs, var (L, h, w, 3) as read_tile returns them. Returns a dict of
     per-texel arrays (P = h*w, row-major) and hold = (sse, sum obs^2, n) on held-out lights."""
     L, h, w, _ = obs.shape
@@ -335,11 +429,12 @@ def fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter):
     wh = np.empty_like(yh)
     flags = np.empty(P, np.uint16)
     stats = np.empty((P, 5))
-    _prepare_tile(obs, var, use_idx, hold_idx, _is_unweighted(var), y, wt, yh, wh, flags, stats)
-    valid = np.all(wt > 0, axis=2)
+    valid = np.empty((P, len(use_idx)), np.bool_)
+    unweighted = _is_unweighted(var)
+    _prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, y, wt, yh, wh, flags, stats, valid)
     too_few = stats[:, 0] < MIN_VALID
     nobs = stats[:, 1]
-    if _is_unweighted(var):
+    if unweighted:
         dark = stats[:, 4] < DARK_ABS
     else:
         # consistent with zero reflectance under the noise model: chi^2 of R = 0 within 5 sd
@@ -351,7 +446,10 @@ def fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter):
     l_use, v_use, h_use = ld[use], vd[use], hd[use]
     theta = np.zeros((P, 5))
     if active.any():
-        th0, has_lobe = initialise_fast(y[active], valid[active], l_use, v_use, omega, m.NAME)
+        if active.all():    # no copy of the tile's observations in the common case
+            th0, has_lobe = initialise_fast(y, valid, l_use, v_use, omega, m.NAME)
+        else:
+            th0, has_lobe = initialise_fast(y[active], valid[active], l_use, v_use, omega, m.NAME)
         theta[active] = th0
         flags[np.flatnonzero(active)[~has_lobe]] |= FLAG_NO_LOBE
     rho = np.zeros((P, 6))
@@ -360,13 +458,15 @@ def fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter):
     status = np.zeros(P, np.int64)
     cv = bool(np.all(vd == vd[0]))
     diag = np.zeros((P, 2))
-    # dynamic scheduling in chunks of 4 texels: per-texel LM cost varies, and on a shared
-    # machine a statically assigned chunk waits for its slowest thread
-    with numba.parallel_chunksize(4):
+    # dynamic scheduling, one work item (kernel.N_BLOCK texels) at a time: per-texel LM cost
+    # varies, and on a shared machine a statically assigned chunk waits for its slowest thread
+    with numba.parallel_chunksize(1):
         kernel.lm_tile(y, wt, l_use, v_use, h_use, theta, m.MODEL_ID, opt_g, opt_f, cv, max_iter, active,
                        rho, cost, iters, status, diag)
     _multistart(y, wt, valid, l_use, v_use, h_use, m, opt_g, opt_f, cv, max_iter, active, theta, rho, cost, iters,
                 status, diag)
+    theta_x, rho_x, n_lobes = extra_lobes.add_lobes(y, wt, valid, l_use, v_use, h_use, m, opt_g, opt_f, cv, active,
+                                                    nobs, theta, rho, cost, iters, status, diag, lobes)
     flags |= np.where(active & (status == kernel.STATUS_MAXITER), FLAG_NOT_CONVERGED, 0).astype(np.uint16)
     # dark texels: black, flat, nominal lobe; too-few: NaN (documented in docs/fit.md)
     theta[dark] = [0.0, 0.0, 0.0, np.log(SIGMA_DEFAULT), np.log(SIGMA_DEFAULT)]
@@ -380,15 +480,18 @@ def fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter):
     sse = np.where(active, diag[:, 0], sso)
     with np.errstate(invalid="ignore", divide="ignore"):
         residual = np.where(too_few, np.nan, np.sqrt(sse / sso))
-        chi2 = np.where(too_few, np.nan, 2.0 * cost / np.maximum(nobs - N_PARAMS, 1))
+        chi2 = np.where(too_few, np.nan, 2.0 * cost / np.maximum(nobs - extra_lobes.n_params(n_lobes), 1))
     hold_sums = np.zeros(3)
     if hold.any():
         ph = np.zeros((P, int(hold.sum()), 3))
         kernel.model_tile(ld[hold], vd[hold], hd[hold], np.nan_to_num(theta), np.nan_to_num(rho), m.MODEL_ID,
                           opt_g, opt_f, cv, ph)
+        ph += extra_lobes.extra_prediction(ld[hold], vd[hold], hd[hold], theta_x, rho_x, n_lobes, m.MODEL_ID,
+                                           opt_g, opt_f, cv)
         mh = (wh > 0) & ~too_few[:, None, None]
         hold_sums[:] = (np.sum(np.where(mh, (ph - yh) ** 2, 0.0)), np.sum(np.where(mh, yh.astype(np.float64) ** 2, 0.0)),
                         mh.sum())
     return {"theta": theta, "rho": rho, "cost": cost, "iterations": iters.astype(np.uint32),
             "status": status.astype(np.uint8), "flags": flags, "residual": residual, "chi2": chi2,
-            "n_obs": nobs.astype(np.uint32), "hold": hold_sums}
+            "n_obs": nobs.astype(np.uint32), "hold": hold_sums, "theta_x": theta_x, "rho_x": rho_x,
+            "lobes": n_lobes}

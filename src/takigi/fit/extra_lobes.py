@@ -1,0 +1,564 @@
+"""Multi-lobe level-0 fit: up to K specular lobes per texel, added greedily where the data demand it.
+
+Why: the simulator (and a real gold strip's edge) renders a texel as the mean of several
+sub-facets; where their normals differ, one lobe sharing one normal cannot represent the
+texel (docs/fit.md, "Multi-lobe texels"). The model of one texel with K lobes is the
+contract of takigi.material (``ExtraLobes``):
+
+    R_c = rho_d,c A_1 + sum_k (rho_s,k,c B_k + C_k)                       (k = 1..K)
+
+with A, B, C the model's basis at lobe k's geometry theta_k = (a_k, b_k, psi_k,
+log sigma_x,k, log sigma_y,k) (takigi.models, ``basis_lights`` through ``kernel._basis``;
+C is the colour-independent part of Schlick's Fresnel, 0 without it). Lobe 1's normal is
+also the diffuse normal; the other lobes only add specular terms.
+
+Fit of one texel (`lm_texel_k`): variable projection (Golub and Pereyra 1973) as in
+takigi.fit.kernel, with 5 K geometry parameters by Levenberg-Marquardt and, per channel,
+the K + 1 colour parameters (rho_d, rho_s,1..K) by exact weighted non-negative least
+squares: every subset of the K + 1 columns is solved by Cholesky and the feasible
+(all >= 0) solution of least cost is kept; for K + 1 <= 4 that is at most 15 small solves
+and it is exactly the NNLS optimum (the optimum is the unconstrained solution on its own
+positive set). LM uses Kaufman's projected Jacobian (Kaufman, BIT 15, 1975):
+J_K^T J_K = J^T J - M_F^T G_FF^-1 M_F over the free colour columns F. Marquardt damping,
+acceptance and convergence rules as kernel.lm_texel.
+
+Greedy addition (`add_lobes`, called once from core.fit_tile after the multi-start): for
+texels whose reduced chi^2 is above CHI2_EXTRA, lobe k+1 starts on the half vector of the
+largest positive residual of the k-lobe fit (sigma SIGMA_STARTS), and all lobes are refitted
+jointly. The extra lobe is kept only if (both):
+- the Bayesian information criterion prefers it: chi^2 drop 2 (c_k - c_k+1) > 8 ln n_obs
+  (5 geometry + 3 colour parameters more; Schwarz 1978), and
+- the cost drops by at least MIN_REL_DROP relative: merged HDR variances can be far too
+  small (median reduced chi^2 113-170 through the capture chain), which would make any
+  information criterion accept lobes that fit the noise model's error;
+- and every lobe has rho_s > 0 in some channel (a lobe NNLS switched off is not a lobe).
+Otherwise the texel keeps the fewer-lobe fit unchanged, so the result is never worse and
+texels without an extra lobe are bit-identical to the single-lobe fit. Everything is
+deterministic (no random starts), so a resumed fit stays bit-identical.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+from numba import njit, prange
+
+from takigi.fit import kernel
+from takigi.models import geometry as geo
+
+MAX_LOBES = 3            # K <= 3: the colour enumeration covers 2^(K+1) - 1 <= 15 subsets
+CHI2_EXTRA = 3.0         # reduced chi^2 above which a texel is offered one more lobe
+MIN_REL_DROP = 0.2       # an extra lobe must lower the cost by at least 20 %
+SIGMA_STARTS = (0.05, 0.15)
+MAX_ITER_EXTRA = 40      # LM iteration cap per start of the K-lobe refit
+FTOL_EXTRA = 1e-7        # relative cost decrease that ends the K-lobe LM (kernel.FTOL is 1e-9:
+                         # the last digits of a lobe the criterion then weighs do not matter)
+PARAMS_PER_LOBE = 8      # 5 geometry + 3 colour (chi^2 degrees of freedom, BIC)
+N_PARAMS_1 = 11          # one lobe: 5 geometry + 6 colour (core.N_PARAMS)
+# In a K >= 2 lobe fit every lobe is at least this wide (slope units): the OGM's half
+# vectors lie ~1.5 deg (0.026) apart, so a narrower lobe can sit between the lights, where
+# the data do not determine it (unbounded, a joint refit made lobe 1 a needle of sigma
+# 0.005 fitting one light that predicted 4e7 on a held-out one)
+SIGMA_MIN_EXTRA = 0.03
+LOG_SIGMA_MIN_EXTRA = float(np.log(SIGMA_MIN_EXTRA))
+SIGMA_EMPTY = 0.3        # nominal geometry of an empty slot (takigi.material.EMPTY_LOBE)
+
+
+def n_params(lobes):
+    """Fitted parameters per texel with `lobes` lobes: 11 + 8 (lobes - 1)."""
+    return N_PARAMS_1 + PARAMS_PER_LOBE * (np.asarray(lobes) - 1)
+
+
+@njit(cache=True, fastmath=geo.FASTMATH)
+def _bases(model_id, l, v, h, theta, K, opt_g, opt_f, cv, fr, g, work, work3, basis):
+    """basis[k] (L, 18) = the model's basis and derivatives at lobe k's geometry theta[5k:5k+5]."""
+    for k in range(K):
+        kernel._basis(model_id, l, v, h, theta[5 * k:5 * k + 5], opt_g, opt_f, cv, fr, g, work, work3, basis[k])
+
+
+@njit(cache=True, fastmath=geo.FASTMATH)
+def _col(basis, k, i):
+    """Colour column k of observation i: A of lobe 1 (k = 0), else B of lobe k."""
+    return basis[0, i, 0] if k == 0 else basis[k - 1, i, 1]
+
+
+@njit(cache=True, fastmath=geo.FASTMATH)
+def _solve_colour_k(y, w, basis, K, rho, gram, free, sub, rhs, x):
+    """Exact weighted NNLS per channel for (rho_d, rho_s,1..K) by enumerating the positive
+    set. rho (3, K+1) out; gram (3, K+1, K+1) out (full Gram matrix per channel); free
+    (3, K+1) out (1 where the parameter is > 0). Returns cost 1/2 sum w r^2."""
+    n = K + 1
+    total = 0.0
+    G = np.empty((n, n))
+    b = np.empty(n)
+    for c in range(3):
+        for p in range(n):
+            b[p] = 0.0
+            for q in range(n):
+                G[p, q] = 0.0
+        syy = 0.0
+        for i in range(y.shape[0]):
+            wi = w[i, c]
+            if wi <= 0.0:
+                continue
+            r = np.float64(y[i, c])
+            for k in range(K):
+                r -= basis[k, i, 2]
+            syy += wi * r * r
+            for p in range(n):
+                cp = _col(basis, p, i)
+                if cp == 0.0:
+                    continue
+                b[p] += wi * cp * r
+                for q in range(p, n):
+                    G[p, q] += wi * cp * _col(basis, q, i)
+        for p in range(n):
+            for q in range(p):
+                G[p, q] = G[q, p]
+            for q in range(n):
+                gram[c, p, q] = G[p, q]
+        best = syy
+        best_mask = 0
+        for p in range(n):
+            rho[c, p] = 0.0
+        for mask in range(1, 1 << n):
+            m = 0
+            okd = True
+            for p in range(n):
+                if mask & (1 << p):
+                    if G[p, p] <= 0.0:
+                        okd = False
+                    m += 1
+            if not okd:
+                continue
+            # sub-system on the columns of mask
+            ii = 0
+            for p in range(n):
+                if mask & (1 << p):
+                    jj = 0
+                    for q in range(n):
+                        if mask & (1 << q):
+                            sub[ii, jj] = G[p, q]
+                            jj += 1
+                    rhs[ii] = b[p]
+                    ii += 1
+            if not kernel._cholesky_solve(sub[:m, :m], rhs[:m], x[:m]):
+                continue
+            feas = True
+            for p in range(m):
+                if not (x[p] > 0.0):
+                    feas = False
+            if not feas:
+                continue
+            # cost at x computed directly (robust to ill-conditioned sub-systems)
+            q2 = syy
+            ii = 0
+            for p in range(n):
+                if mask & (1 << p):
+                    q2 -= 2.0 * x[ii] * b[p]
+                    jj = 0
+                    for q in range(n):
+                        if mask & (1 << q):
+                            q2 += x[ii] * G[p, q] * x[jj]
+                            jj += 1
+                    ii += 1
+            if q2 < best:
+                best = q2
+                best_mask = mask
+                ii = 0
+                for p in range(n):
+                    if mask & (1 << p):
+                        rho[c, p] = x[ii]
+                        ii += 1
+                    else:
+                        rho[c, p] = 0.0
+        for p in range(n):
+            free[c, p] = 1.0 if best_mask & (1 << p) else 0.0
+            if not best_mask & (1 << p):
+                rho[c, p] = 0.0
+        total += max(best, 0.0)
+    return 0.5 * total
+
+
+@njit(cache=True, fastmath=geo.FASTMATH)
+def _dot(X, p, Y, q, t0, t1):
+    """sum_t X[p, t] Y[q, t] over t0 <= t < t1 (contiguous rows: vectorised by LLVM)."""
+    s = 0.0
+    for t in range(t0, t1):
+        s += X[p, t] * Y[q, t]
+    return s
+
+
+@njit(cache=True, fastmath=geo.FASTMATH)
+def _normal_equations_k(y, w, basis, K, rho, gram, free, JtJ, Jtr, M, Jc, Pc, Rv, sub, rhs, x):
+    """Kaufman-projected J^T J (5K, 5K) and J^T r (5K,) of the reduced K-lobe problem.
+
+    The Jacobian is built column-major, Jc (5K, 3L) (row p = parameter p, column c L + i =
+    observation i of channel c; 0 where unusable), with the weighted colour columns
+    Pc (K+1, 3L) and weighted residuals Rv (3L,); J^T J, J^T r and M = Phi^T J per channel
+    are then contiguous dot products."""
+    L = y.shape[0]
+    n = K + 1
+    ng = 5 * K
+    for c in range(3):
+        rd = rho[c, 0]
+        off = c * L
+        for i in range(L):
+            col = off + i
+            wi = w[i, c]
+            if wi <= 0.0:
+                for p in range(ng):
+                    Jc[p, col] = 0.0
+                for p in range(n):
+                    Pc[p, col] = 0.0
+                Rv[col] = 0.0
+                continue
+            sw = np.sqrt(wi)
+            r = np.float64(y[i, c]) - rd * basis[0, i, 0]
+            for k in range(K):
+                r -= rho[c, k + 1] * basis[k, i, 1] + basis[k, i, 2]
+            Rv[col] = sw * r
+            Pc[0, col] = sw * basis[0, i, 0]
+            for k in range(K):
+                Pc[k + 1, col] = sw * basis[k, i, 1]
+                rs = rho[c, k + 1]
+                for m in range(5):
+                    jv = rs * basis[k, i, 8 + m] + basis[k, i, 13 + m]
+                    if k == 0:
+                        jv += rd * basis[0, i, 3 + m]
+                    Jc[5 * k + m, col] = -sw * jv
+    T = 3 * L
+    for p in range(ng):
+        Jtr[p] = _dot(Jc, p, Rv.reshape((1, T)), 0, 0, T)
+        for q in range(p, ng):
+            JtJ[p, q] = _dot(Jc, p, Jc, q, 0, T)
+    for c in range(3):
+        off = c * L
+        for p in range(n):
+            if free[c, p] > 0.0:
+                for q in range(ng):
+                    M[p, q] = _dot(Pc, p, Jc, q, off, off + L)
+        # projection onto the complement of the free colour columns: JtJ -= M_F^T G_FF^-1 M_F
+        nf = 0
+        for p in range(n):
+            if free[c, p] > 0.0:
+                nf += 1
+        if nf == 0:
+            continue
+        for q in range(ng):
+            ii = 0
+            for p in range(n):
+                if free[c, p] > 0.0:
+                    jj = 0
+                    for p2 in range(n):
+                        if free[c, p2] > 0.0:
+                            sub[ii, jj] = gram[c, p, p2]
+                            jj += 1
+                    rhs[ii] = M[p, q]
+                    ii += 1
+            if not kernel._cholesky_solve(sub[:nf, :nf], rhs[:nf], x[:nf]):
+                continue
+            # column q of G_FF^-1 M_F in x; subtract M_F[:, pp]^T x for pp <= q (upper triangle)
+            for pp in range(q + 1):
+                s = 0.0
+                ii = 0
+                for p in range(n):
+                    if free[c, p] > 0.0:
+                        s += M[p, pp] * x[ii]
+                        ii += 1
+                JtJ[pp, q] -= s
+    for p in range(ng):
+        for q in range(p):
+            JtJ[p, q] = JtJ[q, p]
+
+
+@njit(cache=True, fastmath=geo.FASTMATH)
+def _clamp_k(theta, K):
+    """kernel._clamp's box on every lobe, and sigma >= SIGMA_MIN_EXTRA on all K lobes."""
+    for k in range(K):
+        kernel._clamp(theta[5 * k:5 * k + 5])
+        theta[5 * k + 3] = max(theta[5 * k + 3], LOG_SIGMA_MIN_EXTRA)
+        theta[5 * k + 4] = max(theta[5 * k + 4], LOG_SIGMA_MIN_EXTRA)
+
+
+@njit(cache=True, fastmath=geo.FASTMATH)
+def lm_texel_k(y, w, l, v, h, theta, K, model_id, opt_g, opt_f, cv, max_iter, rho_out, diag_out):
+    """Fit one texel with K lobes in place: theta (5K,) in: start, out: final; rho_out (3, K+1)
+    the colour (rho_d, rho_s,1..K per channel); diag_out (2,) = (sum (R - y)^2, sum y^2) over
+    usable observations. Returns (cost, iterations, status) as kernel.lm_texel."""
+    L = y.shape[0]
+    n = K + 1
+    ng = 5 * K
+    basis = np.empty((2, K, L, 18))
+    fr = np.empty((12, 3))
+    g = np.empty((6, 4))
+    work = np.empty(32)
+    work3 = np.empty((2, 3, 4))
+    rho = np.empty((2, 3, n))
+    gram = np.empty((2, 3, n, n))
+    free = np.empty((2, 3, n))
+    sub = np.empty((n, n))
+    rhs = np.empty(n)
+    xs = np.empty(n)
+    JtJ = np.empty((ng, ng))
+    Aw = np.empty((ng, ng))
+    Jtr = np.empty(ng)
+    step = np.empty(ng)
+    trial = np.empty(ng)
+    M = np.empty((n, ng))
+    Jc = np.empty((ng, 3 * L))
+    Pc = np.empty((n, 3 * L))
+    Rv = np.empty(3 * L)
+    _clamp_k(theta, K)
+    cur = 0
+    _bases(model_id, l, v, h, theta, K, opt_g, opt_f, cv, fr, g, work, work3, basis[cur])
+    cost = _solve_colour_k(y, w, basis[cur], K, rho[cur], gram[cur], free[cur], sub, rhs, xs)
+    lam = 1e-3
+    status = kernel.STATUS_MAXITER
+    it = 0
+    need_ne = True
+    while it < max_iter:
+        it += 1
+        if need_ne:
+            _normal_equations_k(y, w, basis[cur], K, rho[cur], gram[cur], free[cur], JtJ, Jtr, M, Jc, Pc, Rv,
+                                sub, rhs, xs)
+            need_ne = False
+        dmax = 0.0
+        for p in range(ng):
+            dmax = max(dmax, JtJ[p, p])
+        if dmax <= 0.0:
+            status = kernel.STATUS_NOSIGNAL
+            break
+        for p in range(ng):
+            for q in range(ng):
+                Aw[p, q] = JtJ[p, q]
+            # floor 1e-12 dmax: a lobe that is zero on every light has a zero block
+            Aw[p, p] += lam * max(JtJ[p, p], 1e-12 * dmax)
+            Jtr[p] = -Jtr[p]
+        ok = kernel._cholesky_solve(Aw, Jtr, step)
+        for p in range(ng):
+            Jtr[p] = -Jtr[p]
+        if not ok:
+            lam *= 10.0
+            if lam > kernel.LAMBDA_MAX:
+                status = kernel.STATUS_CONVERGED
+                break
+            continue
+        snorm = 0.0
+        for p in range(ng):
+            trial[p] = theta[p] + step[p]
+            snorm += step[p] * step[p]
+        _clamp_k(trial, K)
+        nxt = 1 - cur
+        _bases(model_id, l, v, h, trial, K, opt_g, opt_f, cv, fr, g, work, work3, basis[nxt])
+        c_new = _solve_colour_k(y, w, basis[nxt], K, rho[nxt], gram[nxt], free[nxt], sub, rhs, xs)
+        if c_new < cost:
+            dec = cost - c_new
+            cost = c_new
+            for p in range(ng):
+                theta[p] = trial[p]
+            cur = nxt
+            need_ne = True
+            lam = max(lam * 0.3, 1e-9)
+            if dec <= FTOL_EXTRA * cost or np.sqrt(snorm) <= kernel.XTOL:
+                status = kernel.STATUS_CONVERGED
+                break
+        else:
+            lam *= 10.0
+            if lam > kernel.LAMBDA_MAX or np.sqrt(snorm) <= kernel.XTOL:
+                status = kernel.STATUS_CONVERGED
+                break
+    for c in range(3):
+        for p in range(n):
+            rho_out[c, p] = rho[cur, c, p]
+    sse = 0.0
+    sso = 0.0
+    for i in range(L):
+        for c in range(3):
+            if w[i, c] > 0.0:
+                r = rho[cur, c, 0] * basis[cur, 0, i, 0] - y[i, c]
+                for k in range(K):
+                    r += rho[cur, c, k + 1] * basis[cur, k, i, 1] + basis[cur, k, i, 2]
+                sse += r * r
+                sso += np.float64(y[i, c]) * y[i, c]
+    diag_out[0] = sse
+    diag_out[1] = sso
+    return cost, it, status
+
+
+@njit(parallel=True, cache=True, fastmath=geo.FASTMATH)
+def lm_tile_k(y, w, l, v, h, theta, K, model_id, opt_g, opt_f, cv, max_iter, rho, cost, iters, status, diag):
+    """lm_texel_k for every row p: y, w (n, L, 3); theta (n, 5K) in/out; rho (n, 3, K+1);
+    cost, iters, status (n,); diag (n, 2). One texel per thread (prange)."""
+    for p in prange(y.shape[0]):
+        c, it, st = lm_texel_k(y[p], w[p], l, v, h, theta[p], K, model_id, opt_g, opt_f, cv, max_iter, rho[p],
+                               diag[p])
+        cost[p] = c
+        iters[p] = it
+        status[p] = st
+
+
+@njit(parallel=True, cache=True, fastmath=geo.FASTMATH)
+def predict_tile_k(l, v, h, theta, rho, K, model_id, opt_g, opt_f, cv, out):
+    """R (n, L, 3) of K-lobe texels: theta (n, 5K), rho (n, 3, K+1) as lm_texel_k."""
+    for p in prange(theta.shape[0]):
+        fr = np.empty((12, 3))
+        g = np.empty((6, 4))
+        work = np.empty(32)
+        work3 = np.empty((2, 3, 4))
+        basis = np.empty((K, l.shape[0], 18))
+        _bases(model_id, l, v, h, theta[p], K, opt_g, opt_f, cv, fr, g, work, work3, basis)
+        for i in range(l.shape[0]):
+            for c in range(3):
+                r = rho[p, c, 0] * basis[0, i, 0]
+                for k in range(K):
+                    r += rho[p, c, k + 1] * basis[k, i, 1] + basis[k, i, 2]
+                out[p, i, c] = r
+
+
+def pack(theta, rho, theta_x, rho_x, K):
+    """Per-texel (n, 5K) geometry and (n, 3, K+1) colour of the first K lobes from the
+    fit's arrays: theta (n, 5), rho (n, 6) = (rho_d RGB, rho_s RGB), theta_x (n, J, 5),
+    rho_x (n, J, 3)."""
+    n = theta.shape[0]
+    t = np.empty((n, 5 * K))
+    t[:, :5] = theta
+    r = np.zeros((n, 3, K + 1))
+    r[:, :, 0] = rho[:, :3]
+    r[:, :, 1] = rho[:, 3:]
+    for k in range(1, K):
+        t[:, 5 * k:5 * k + 5] = theta_x[:, k - 1]
+        r[:, :, k + 1] = rho_x[:, k - 1]
+    return t, r
+
+
+def extra_prediction(l, v, h, theta_x, rho_x, lobes, model_id, opt_g, opt_f, cv):
+    """The extra lobes' specular terms (P, L, 3) (0 for texels with one lobe), to add to
+    the single-lobe prediction of kernel.model_tile: theta_x (P, J, 5), rho_x (P, J, 3)."""
+    P, J = theta_x.shape[:2]
+    out = np.zeros((P, l.shape[0], 3))
+    for j in range(J):
+        sel = np.flatnonzero(lobes > j + 1)
+        if sel.size == 0:
+            continue
+        t = np.ascontiguousarray(theta_x[sel, j])
+        r = np.zeros((sel.size, 3, 2))
+        r[:, :, 1] = rho_x[sel, j]
+        pj = np.zeros((sel.size, l.shape[0], 3))
+        predict_tile_k(l, v, h, t, r, 1, model_id, opt_g, opt_f, cv, pj)
+        out[sel] += pj
+    return out
+
+
+def _residual_peak(y, w, valid, pred, h):
+    """Slopes (a, b) of the half vector of each texel's largest positive residual (channel
+    mean of y - R over lights with all channels usable)."""
+    res = np.where(valid, (y - pred).mean(axis=2), -np.inf)
+    peak = np.argmax(res, axis=1)
+    return h[peak, 0] / h[peak, 2], h[peak, 1] / h[peak, 2]
+
+
+def _demanded(c0, c1, rho_k, nobs):
+    """The criterion for keeping lobe K (module docstring): BIC, MIN_REL_DROP, all lobes on.
+    c0, c1 (n,) costs with K - 1 and K lobes; rho_k (n, 3, K + 1) the K-lobe colour."""
+    lobe_on = np.all(np.any(rho_k[:, :, 1:] > 0, axis=1), axis=1)
+    return (lobe_on & (2.0 * (c0 - c1) > PARAMS_PER_LOBE * np.log(np.maximum(nobs, 2)))
+            & (c1 <= (1.0 - MIN_REL_DROP) * c0))
+
+
+def add_lobes(y, wt, valid, l, v, h, m, opt_g, opt_f, cv, active, nobs, theta, rho, cost, iters, status, diag,
+              lobes, max_iter=MAX_ITER_EXTRA):
+    """Greedy lobe addition for one tile (module docstring). In: the single-lobe fit's
+    arrays (P = texels): theta (P, 5), rho (P, 6), cost, iters, status (P,), diag (P, 2),
+    updated in place where lobes are added (lobe 1 and the diffuse term are refitted
+    jointly with the others). Returns (theta_x (P, J, 5), rho_x (P, J, 3), n_lobes (P,) uint8)
+    with J = lobes - 1 slots; empty slots are rho 0 with nominal geometry."""
+    if not 1 <= lobes <= MAX_LOBES:
+        raise ValueError(f"lobes must be in 1..{MAX_LOBES}, got {lobes}")
+    P = y.shape[0]
+    J = lobes - 1
+    theta_x = np.zeros((P, J, 5))
+    theta_x[..., 3:] = np.log(SIGMA_EMPTY)
+    rho_x = np.zeros((P, J, 3))
+    n_lobes = np.ones(P, np.uint8)
+    nobs = np.asarray(nobs, np.float64)
+    for K in range(2, lobes + 1):
+        with np.errstate(invalid="ignore", divide="ignore"):
+            chi2 = 2.0 * cost / np.maximum(nobs - n_params(K - 1), 1)
+        idx = np.flatnonzero(active & (n_lobes == K - 1) & (chi2 > CHI2_EXTRA))
+        if idx.size == 0:
+            break
+        ys, ws = np.ascontiguousarray(y[idx]), np.ascontiguousarray(wt[idx])
+        t_prev, r_prev = pack(theta[idx], rho[idx], theta_x[idx], rho_x[idx], K - 1)
+        pred = np.zeros(ys.shape)
+        predict_tile_k(l, v, h, t_prev, r_prev, K - 1, m.MODEL_ID, opt_g, opt_f, cv, pred)
+        sa, sb = _residual_peak(ys, ws, valid[idx], pred, h)
+        n = idx.size
+        best_t = np.zeros((n, 5 * K))
+        best_r = np.zeros((n, 3, K + 1))
+        best_c = np.full(n, np.inf)
+        best_s = np.zeros(n, np.int64)
+        best_d = np.zeros((n, 2))
+        it_sum = np.zeros(n, np.int64)
+        todo = np.ones(n, bool)
+        for sig in SIGMA_STARTS:
+            sel = np.flatnonzero(todo)
+            if sel.size == 0:
+                break
+            t = np.empty((sel.size, 5 * K))
+            ns = sel.size
+            t[:, :5 * (K - 1)] = t_prev[sel]
+            t[:, 5 * (K - 1):] = np.stack([sa[sel], sb[sel], np.zeros(ns), np.full(ns, np.log(sig)),
+                                           np.full(ns, np.log(sig))], 1)
+            r2, c2, i2 = np.zeros((ns, 3, K + 1)), np.zeros(ns), np.zeros(ns, np.int64)
+            s2, d2 = np.zeros(ns, np.int64), np.zeros((ns, 2))
+            with numba.parallel_chunksize(2):
+                lm_tile_k(np.ascontiguousarray(ys[sel]), np.ascontiguousarray(ws[sel]), l, v, h, t, K, m.MODEL_ID,
+                          opt_g, opt_f, cv, max_iter, r2, c2, i2, s2, d2)
+            it_sum[sel] += i2
+            better = c2 < best_c[sel]
+            b = sel[better]
+            best_t[b], best_r[b], best_c[b] = t[better], r2[better], c2[better]
+            best_s[b], best_d[b] = s2[better], d2[better]
+            keep = _demanded(cost[idx], best_c, best_r, nobs[idx])
+            todo &= ~keep
+        iters[idx] += it_sum
+        j = idx[keep]
+        if j.size == 0:
+            continue
+        bt, br = best_t[keep], best_r[keep]
+        theta[j] = bt[:, :5]
+        rho[j, :3] = br[:, :, 0]
+        rho[j, 3:] = br[:, :, 1]
+        for k in range(1, K):
+            theta_x[j, k - 1] = bt[:, 5 * k:5 * k + 5]
+            rho_x[j, k - 1] = br[:, :, k + 1]
+        cost[j] = best_c[keep]
+        status[j] = best_s[keep]
+        diag[j] = best_d[keep]
+        n_lobes[j] = K
+    return theta_x, rho_x, n_lobes
+
+
+def reference_reflectance(material, light_dirs, view_dir=(0.0, 0.0, 1.0)):
+    """R (lights, H, W, 3) of a fitted Material with all its lobes, from the model's numpy
+    reference (`reflectance`; takigi.material's ExtraLobes contract): the primary lobe with
+    the diffuse term, plus each filled extra slot's specular term. Independent of the
+    compiled kernels, for tests and bench/bench_fit_accuracy.py."""
+    from takigi.models import get_model
+    m = get_model(material.model)
+    opts = dict(material.metadata.get("options", {}))
+    l = np.asarray(light_dirs, np.float64)[:, None, None, :]
+    v = np.asarray(view_dir, np.float64)
+    zero = np.zeros(material.shape + (3,))
+    out = None
+    for k, (rs, n, psi, sx, sy) in enumerate(material.lobes()):
+        rd = material.rho_d if k == 0 else zero
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            r = m.reflectance(l, v, np.asarray(n, np.float64)[None], np.asarray(psi, np.float64)[None],
+                              np.asarray(sx, np.float64)[None], np.asarray(sy, np.float64)[None],
+                              np.asarray(rd, np.float64)[None], np.asarray(rs, np.float64)[None], **opts)
+        if k > 0:
+            r = np.where(np.any(np.asarray(rs) != 0, axis=-1)[None, ..., None], r, 0.0)
+        out = r if out is None else out + r
+    return out
