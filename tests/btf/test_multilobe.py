@@ -251,3 +251,24 @@ def test_build_reports_the_texels_it_merged_at_level0(multi_mat, tmp_path, capsy
     write_material_files(tmp_path / "m", mat)
     assert main(["btf", "build", str(tmp_path / "m"), "-o", str(tmp_path / "b.zarr")]) == 0
     assert f"{n3} level-0 texels hold up to 3 lobes, more than K = 2" in capsys.readouterr().out
+
+
+def test_two_facet_texels_keep_both_glints_at_every_level(strips):
+    """Every texel holds two gold facets tilted +-20 degrees (primary + one extra lobe, which
+    is which alternating in 2 x 2 blocks): K = 2 keeps both directions at every level
+    (measured 0.013, 0.008, 0.006 at levels 1-3); the naive mipmap of each slot's maps mixes
+    +20 and -20 facets from level 2 on (2.3); K = 1 merges them into one lobe already at
+    level 0 (0.90)."""
+    from takigi.btf.quality import relative_errors, truth_btf
+    from takigi.material import ExtraLobes
+    mat = strips(16, 16, tilt_deg=20.0, jitter=0.02, seed=4)
+    flip = mat.normal * np.array([-1.0, 1.0, 1.0], np.float32)          # the other facet of each texel
+    e = ExtraLobes(rho_s=mat.rho_s[None].copy(), normal=flip[None], psi=mat.psi[None].copy(),
+                   sigma_x=mat.sigma_x[None].copy(), sigma_y=mat.sigma_y[None].copy())
+    mat.extra_lobes = e
+    methods = {"K=2": build_pyramid(mat, lobes=2), "K=1": build_pyramid(mat, lobes=1), "naive": naive_pyramid(mat)}
+    err = relative_errors(truth_btf(mat), methods, [0, 1, 2, 3], n_lights=48)
+    assert err["K=2"][0] < 1e-6 and err["naive"][0] < 1e-6
+    for lv in (1, 2, 3):
+        assert err["K=2"][lv] < 0.1 < err["K=1"][lv], err
+        assert err["K=2"][lv] <= 0.5 * err["naive"][lv], err
