@@ -9,7 +9,11 @@ slots are filled in a share `--fill` of the texels with their own random lobes. 
   (takigi.btf.reduce.reduce_texel_lobes); the coarser levels start from 2 slots as ever;
 - 3 lobes, K = 3: placement only, 3 slots all the way.
 Also the level-0 reflectance error of the K = 2 build of the 3-lobe material against
-takigi.relight (the price of the reduction) on a few lights. Best of --repeat runs.
+takigi.relight (the price of the reduction) on a few lights, and the pyramid quality on
+two-facet gold texels (primary + one extra lobe tilted +-20 degrees, which is which
+alternating in 2 x 2 blocks): relative L2 error per level against the footprint mean of
+the exact level 0 (takigi.btf.quality.truth_btf), naive mipmap as the baseline. Best of
+--repeat runs.
 
     python bench/bench_btf_multilobe.py [--size 512] [--fill 0.5] [--repeat 3]
 """
@@ -46,6 +50,26 @@ def multi_lobe(size: int, slots: int, fill: float, seed: int = 0):
         e.sigma_x[j][on] = rng.uniform(0.03, 0.4, k)
         e.sigma_y[j][on] = rng.uniform(0.03, 0.4, k)
     mat.extra_lobes = e
+    return mat
+
+
+def two_facet(size: int, tilt_deg: float = 20.0, seed: int = 4):
+    """Gold texels with two facets tilted +-tilt about y (primary + one extra lobe)."""
+    from takigi.material import ExtraLobes, Material
+    rng = np.random.default_rng(seed)
+    y, x = np.mgrid[0:size, 0:size]
+    sgn = np.where((x // 2 + y // 2) % 2 == 0, 1.0, -1.0)
+    a = np.tan(np.deg2rad(tilt_deg))
+    n = np.stack([sgn * a + 0.02 * rng.normal(size=(size, size)), 0.02 * rng.normal(size=(size, size)),
+                  np.ones((size, size))], -1)
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    f = np.float32
+    rho_s = np.broadcast_to(np.array([0.95, 0.72, 0.30], f), (size, size, 3)).copy()
+    full = lambda v: np.full((size, size), v, f)  # noqa: E731
+    mat = Material(rho_d=np.broadcast_to(np.array([0.10, 0.075, 0.03], f), (size, size, 3)).copy(), rho_s=rho_s,
+                   normal=n.astype(f), psi=full(0.3), sigma_x=full(0.07), sigma_y=full(0.11), model="beckmann")
+    mat.extra_lobes = ExtraLobes(rho_s=rho_s[None].copy(), normal=(n * [-1.0, 1.0, 1.0]).astype(f)[None],
+                                 psi=full(0.3)[None], sigma_x=full(0.07)[None], sigma_y=full(0.11)[None])
     return mat
 
 
@@ -100,6 +124,13 @@ def main(argv=None) -> int:
         got = evaluate_level(build_pyramid(crop, lobes=K, levels=1), 0, lights, view)
         e = np.sqrt(np.sum((got - ref) ** 2) / np.sum(ref ** 2))
         print(f"  3 lobes, K = {K}: {e:.2e}")
+    from takigi.btf import naive_pyramid
+    from takigi.btf.quality import format_table, relative_errors, truth_btf
+    tf = two_facet(64)
+    methods = {"naive": naive_pyramid(tf), "K=1 LEAN": build_pyramid(tf, lobes=1), "K=2": build_pyramid(tf, lobes=2)}
+    print()
+    print("two-facet gold texels 64 x 64 (2 lobes each): relative L2 error per level, 256 lights x 7 views")
+    print(format_table(relative_errors(truth_btf(tf), methods, [0, 1, 2, 3, 4], n_lights=256), baseline="naive"))
     return 0
 
 
