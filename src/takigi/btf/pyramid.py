@@ -477,7 +477,10 @@ def material_from_level0(btf: BTF) -> Material:
             src = np.where(prim, j + 1, j)                         # slot feeding extra lobe j
             ok = (src < K)
             s_ = np.minimum(src, K - 1)[..., None]
-            pick = lambda a: np.take_along_axis(a, s_.reshape(s_.shape + (1,) * (a.ndim - 3)), axis=2)[:, :, 0]  # noqa: E731
+
+            def pick(a, s_=s_):
+                return np.take_along_axis(a, s_.reshape(s_.shape + (1,) * (a.ndim - 3)), axis=2)[:, :, 0]
+
             f = ok & pick(on)
             extra.rho_s[j] = np.where(f[..., None], pick(lv.rho_s), 0.0)
             extra.normal[j] = np.where(f[..., None], pick(ln), EMPTY_LOBE["normal"])
