@@ -55,12 +55,12 @@ FTOL_EXTRA = 1e-7        # relative cost decrease that ends the K-lobe LM (kerne
                          # the last digits of a lobe the criterion then weighs do not matter)
 PARAMS_PER_LOBE = 8      # 5 geometry + 3 colour (chi^2 degrees of freedom, BIC)
 N_PARAMS_1 = 11          # one lobe: 5 geometry + 6 colour (core.N_PARAMS)
-# In a K >= 2 lobe fit every lobe is at least this wide (slope units): the OGM's half
-# vectors lie ~1.5 deg (0.026) apart, so a narrower lobe can sit between the lights, where
-# the data do not determine it (unbounded, a joint refit made lobe 1 a needle of sigma
-# 0.005 fitting one light that predicted 4e7 on a held-out one)
-SIGMA_MIN_EXTRA = 0.03
-LOG_SIGMA_MIN_EXTRA = float(np.log(SIGMA_MIN_EXTRA))
+# In a K >= 2 lobe fit every lobe is at least SPACING_FACTOR x the median angular spacing
+# of the fitted lights' half vectors wide (slope units ~ radians; `sigma_floor`): a narrower
+# lobe can sit between the lights, where the data do not determine it (unbounded, a joint
+# refit made lobe 1 a needle of sigma 0.005 fitting one light that predicted 4e7 on a
+# held-out one). Full OGM protocol with --holdout 0.2: spacing 0.026 -> floor 0.033.
+SPACING_FACTOR = 1.25
 SIGMA_EMPTY = 0.3        # nominal geometry of an empty slot (takigi.material.EMPTY_LOBE)
 
 
@@ -273,19 +273,19 @@ def _normal_equations_k(y, w, basis, K, rho, gram, free, JtJ, Jtr, M, Jc, Pc, Rv
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
-def _clamp_k(theta, K):
-    """kernel._clamp's box on every lobe, and sigma >= SIGMA_MIN_EXTRA on all K lobes."""
+def _clamp_k(theta, K, log_smin):
+    """kernel._clamp's box on every lobe, and log sigma >= log_smin on all K lobes."""
     for k in range(K):
         kernel._clamp(theta[5 * k:5 * k + 5])
-        theta[5 * k + 3] = max(theta[5 * k + 3], LOG_SIGMA_MIN_EXTRA)
-        theta[5 * k + 4] = max(theta[5 * k + 4], LOG_SIGMA_MIN_EXTRA)
+        theta[5 * k + 3] = max(theta[5 * k + 3], log_smin)
+        theta[5 * k + 4] = max(theta[5 * k + 4], log_smin)
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
-def lm_texel_k(y, w, l, v, h, theta, K, model_id, opt_g, opt_f, cv, max_iter, rho_out, diag_out):
-    """Fit one texel with K lobes in place: theta (5K,) in: start, out: final; rho_out (3, K+1)
-    the colour (rho_d, rho_s,1..K per channel); diag_out (2,) = (sum (R - y)^2, sum y^2) over
-    usable observations. Returns (cost, iterations, status) as kernel.lm_texel."""
+def lm_texel_k(y, w, l, v, h, theta, K, model_id, opt_g, opt_f, cv, max_iter, log_smin, rho_out, diag_out):
+    """Fit one texel with K lobes in place (every lobe's log sigma >= log_smin): theta (5K,)
+    in: start, out: final; rho_out (3, K+1) the colour (rho_d, rho_s,1..K per channel);
+    diag_out (2,) = (sum (R - y)^2, sum y^2) over usable observations. Returns (cost, iterations, status) as kernel.lm_texel."""
     L = y.shape[0]
     n = K + 1
     ng = 5 * K
@@ -309,7 +309,7 @@ def lm_texel_k(y, w, l, v, h, theta, K, model_id, opt_g, opt_f, cv, max_iter, rh
     Jc = np.empty((ng, 3 * L))
     Pc = np.empty((n, 3 * L))
     Rv = np.empty(3 * L)
-    _clamp_k(theta, K)
+    _clamp_k(theta, K, log_smin)
     cur = 0
     _bases(model_id, l, v, h, theta, K, opt_g, opt_f, cv, fr, g, work, work3, basis[cur])
     cost = _solve_colour_k(y, w, basis[cur], K, rho[cur], gram[cur], free[cur], sub, rhs, xs)
@@ -348,7 +348,7 @@ def lm_texel_k(y, w, l, v, h, theta, K, model_id, opt_g, opt_f, cv, max_iter, rh
         for p in range(ng):
             trial[p] = theta[p] + step[p]
             snorm += step[p] * step[p]
-        _clamp_k(trial, K)
+        _clamp_k(trial, K, log_smin)
         nxt = 1 - cur
         _bases(model_id, l, v, h, trial, K, opt_g, opt_f, cv, fr, g, work, work3, basis[nxt])
         c_new = _solve_colour_k(y, w, basis[nxt], K, rho[nxt], gram[nxt], free[nxt], sub, rhs, xs)
@@ -387,12 +387,13 @@ def lm_texel_k(y, w, l, v, h, theta, K, model_id, opt_g, opt_f, cv, max_iter, rh
 
 
 @njit(parallel=True, cache=True, fastmath=geo.FASTMATH)
-def lm_tile_k(y, w, l, v, h, theta, K, model_id, opt_g, opt_f, cv, max_iter, rho, cost, iters, status, diag):
+def lm_tile_k(y, w, l, v, h, theta, K, model_id, opt_g, opt_f, cv, max_iter, log_smin, rho, cost, iters, status,
+              diag):
     """lm_texel_k for every row p: y, w (n, L, 3); theta (n, 5K) in/out; rho (n, 3, K+1);
     cost, iters, status (n,); diag (n, 2). One texel per thread (prange)."""
     for p in prange(y.shape[0]):
-        c, it, st = lm_texel_k(y[p], w[p], l, v, h, theta[p], K, model_id, opt_g, opt_f, cv, max_iter, rho[p],
-                               diag[p])
+        c, it, st = lm_texel_k(y[p], w[p], l, v, h, theta[p], K, model_id, opt_g, opt_f, cv, max_iter, log_smin,
+                               rho[p], diag[p])
         cost[p] = c
         iters[p] = it
         status[p] = st
@@ -450,6 +451,17 @@ def extra_prediction(l, v, h, theta_x, rho_x, lobes, model_id, opt_g, opt_f, cv)
     return out
 
 
+def sigma_floor(h):
+    """The smallest lobe width of the K-lobe fit: SPACING_FACTOR x the median angle between
+    each fitted light's half vector h (L, 3) and its nearest neighbour (radians)."""
+    from scipy.spatial import cKDTree
+    if len(h) < 2:
+        return float(np.exp(kernel.LOG_SIGMA_MIN))
+    d, _ = cKDTree(h).query(h, k=2)
+    ang = 2.0 * np.arcsin(np.clip(d[:, 1] / 2.0, 0.0, 1.0))
+    return float(max(SPACING_FACTOR * np.median(ang), np.exp(kernel.LOG_SIGMA_MIN)))
+
+
 def _residual_peak(y, w, valid, pred, h):
     """Slopes (a, b) of the half vector of each texel's largest positive residual (channel
     mean of y - R over lights with all channels usable)."""
@@ -482,6 +494,7 @@ def add_lobes(y, wt, valid, l, v, h, m, opt_g, opt_f, cv, active, nobs, theta, r
     rho_x = np.zeros((P, J, 3))
     n_lobes = np.ones(P, np.uint8)
     nobs = np.asarray(nobs, np.float64)
+    log_smin = float(np.log(sigma_floor(h)))
     for K in range(2, lobes + 1):
         with np.errstate(invalid="ignore", divide="ignore"):
             chi2 = 2.0 * cost / np.maximum(nobs - n_params(K - 1), 1)
@@ -514,7 +527,7 @@ def add_lobes(y, wt, valid, l, v, h, m, opt_g, opt_f, cv, active, nobs, theta, r
             s2, d2 = np.zeros(ns, np.int64), np.zeros((ns, 2))
             with numba.parallel_chunksize(2):
                 lm_tile_k(np.ascontiguousarray(ys[sel]), np.ascontiguousarray(ws[sel]), l, v, h, t, K, m.MODEL_ID,
-                          opt_g, opt_f, cv, max_iter, r2, c2, i2, s2, d2)
+                          opt_g, opt_f, cv, max_iter, log_smin, r2, c2, i2, s2, d2)
             it_sum[sel] += i2
             better = c2 < best_c[sel]
             b = sel[better]
