@@ -411,7 +411,7 @@ def _multistart(y, wt, valid, l, v, h, m, opt_g, opt_f, cv, max_iter, active, th
         with numba.parallel_chunksize(1):
             kernel.lm_tile(ys, ws, l, v, h, t, m.MODEL_ID, opt_g, opt_f, cv, max_iter, np.ones(n, bool), r2, c2, i2,
                            s2, d2)
-        better = c2 < cost[idx]
+        better = (c2 < cost[idx]) & (s2 == kernel.STATUS_CONVERGED)
         j = idx[better]
         theta[j], rho[j], cost[j], status[j], diag[j] = t[better], r2[better], c2[better], s2[better], d2[better]
         iters[j] += i2[better]

@@ -191,11 +191,46 @@ def initialise_fast(y, valid, light_dirs, view_dirs, omega, model_name: str):
 
 
 @njit(cache=True)
+def _select(a, n, k):
+    """The k-th smallest (0-based) of a[:n], reordering a[:n] in place so that a[:k] <= a[k]
+    <= a[k+1:n] (Hoare's quickselect with median-of-three pivots; no allocation, unlike
+    np.partition, which copies). The same order statistic np.partition gives."""
+    lo = 0
+    hi = n - 1
+    while hi > lo:
+        mid = (lo + hi) >> 1
+        if a[mid] < a[lo]:
+            a[mid], a[lo] = a[lo], a[mid]
+        if a[hi] < a[lo]:
+            a[hi], a[lo] = a[lo], a[hi]
+        if a[hi] < a[mid]:
+            a[hi], a[mid] = a[mid], a[hi]
+        pivot = a[mid]
+        i = lo
+        j = hi
+        while i <= j:
+            while a[i] < pivot:
+                i += 1
+            while a[j] > pivot:
+                j -= 1
+            if i <= j:
+                a[i], a[j] = a[j], a[i]
+                i += 1
+                j -= 1
+        if k <= j:
+            hi = j
+        elif k >= i:
+            lo = i
+        else:
+            return a[k]
+    return a[k]
+
+
+@njit(cache=True)
 def _median_abs(vals, n):
     if n == 0:
         return np.nan
-    k = int(np.floor(0.5 * (n - 1)))
-    return np.partition(vals[:n], k)[k]
+    return _select(vals, n, int(np.floor(0.5 * (n - 1))))
 
 
 @njit(cache=True)
@@ -211,131 +246,164 @@ def _solve3(Y, use, ld, g):
     tr = A[0, 0] + A[1, 1] + A[2, 2]
     for r in range(3):
         A[r, r] += 1e-9 * tr + 1e-300
-    x = np.linalg.solve(A, b)
-    g[0], g[1], g[2] = x[0], x[1], x[2]
+    # Cramer's rule (3 x 3, symmetric positive definite after the ridge): no LAPACK call
+    c00 = A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1]
+    c01 = A[1, 2] * A[2, 0] - A[1, 0] * A[2, 2]
+    c02 = A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0]
+    det = A[0, 0] * c00 + A[0, 1] * c01 + A[0, 2] * c02
+    if not det > 0.0:
+        x = np.linalg.solve(A, b)
+        g[0], g[1], g[2] = x[0], x[1], x[2]
+        return
+    c11 = A[0, 0] * A[2, 2] - A[0, 2] * A[2, 0]
+    c12 = A[0, 1] * A[2, 0] - A[0, 0] * A[2, 1]
+    c22 = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
+    c10 = A[0, 2] * A[2, 1] - A[0, 1] * A[2, 2]
+    c20 = A[0, 1] * A[1, 2] - A[0, 2] * A[1, 1]
+    c21 = A[0, 2] * A[1, 0] - A[0, 0] * A[1, 2]
+    g[0] = (c00 * b[0] + c10 * b[1] + c20 * b[2]) / det
+    g[1] = (c01 * b[0] + c11 * b[1] + c21 * b[2]) / det
+    g[2] = (c02 * b[0] + c12 * b[1] + c22 * b[2]) / det
+
+
+INIT_BLOCK = 8      # texels per parallel work item of _init_kernel (scratch allocated once per item)
 
 
 @njit(parallel=True, cache=True)
 def _init_kernel(y, valid, ld, sxh, syh, area, conv, cos75, theta, has_lobe):
     L = ld.shape[0]
-    for p in prange(y.shape[0]):
+    P = y.shape[0]
+    for blk in prange((P + INIT_BLOCK - 1) // INIT_BLOCK):
         Y = np.empty(L)
         cand = np.zeros(L, dtype=np.bool_)
         q = np.empty(L)
         buf = np.empty(L)
-        nq = 0
-        for i in range(L):
-            Y[i] = (y[p, i, 0] + y[p, i, 1] + y[p, i, 2]) / 3.0
-            cand[i] = valid[p, i] and ld[i, 2] >= cos75
-            if cand[i]:
-                q[i] = Y[i] / max(ld[i, 2], 1e-6)
-                buf[nq] = q[i]
-                nq += 1
-        if nq > 0:
-            lo = np.partition(buf[:nq], int(np.floor(0.1 * (nq - 1))))[int(np.floor(0.1 * (nq - 1)))]
-            hi = np.partition(buf[:nq], int(np.floor(0.5 * (nq - 1))))[int(np.floor(0.5 * (nq - 1)))]
-        else:
-            lo = np.nan
-            hi = np.nan
         sel = np.zeros(L, dtype=np.bool_)
-        for i in range(L):
-            sel[i] = cand[i] and q[i] >= lo and q[i] <= hi
-        g = np.zeros(3)
-        _solve3(Y, sel, ld, g)
         res = np.empty(L)
         pred = np.empty(L)
-        nm = 0
-        for i in range(L):
-            pred[i] = g[0] * ld[i, 0] + g[1] * ld[i, 1] + g[2] * ld[i, 2]
-            res[i] = Y[i] - max(pred[i], 0.0)
-            if sel[i]:
-                buf[nm] = abs(res[i])
-                nm += 1
-        mad = _median_abs(buf, nm) * 1.4826
-        if not np.isfinite(mad):
-            mad = 0.0
         inl = np.zeros(L, dtype=np.bool_)
-        ninl = 0
+        g = np.zeros(3)
+        for p in range(blk * INIT_BLOCK, min(P, (blk + 1) * INIT_BLOCK)):
+            _init_texel(p, y, valid, ld, sxh, syh, area, conv, cos75, theta, has_lobe, Y, cand, q, buf, sel, res,
+                        pred, inl, g)
+
+
+@njit(cache=True)
+def _init_texel(p, y, valid, ld, sxh, syh, area, conv, cos75, theta, has_lobe, Y, cand, q, buf, sel, res, pred, inl,
+                g):
+    """One texel of _init_kernel (scratch arrays of length L passed in)."""
+    L = ld.shape[0]
+    nq = 0
+    for i in range(L):
+        Y[i] = (y[p, i, 0] + y[p, i, 1] + y[p, i, 2]) / 3.0
+        cand[i] = valid[p, i] and ld[i, 2] >= cos75
+        if cand[i]:
+            q[i] = Y[i] / max(ld[i, 2], 1e-6)
+            buf[nq] = q[i]
+            nq += 1
+    if nq > 0:
+        # the 50th percentile first; then the 10th among the values at or below it
+        k50 = int(np.floor(0.5 * (nq - 1)))
+        hi = _select(buf, nq, k50)
+        lo = _select(buf, k50 + 1, int(np.floor(0.1 * (nq - 1))))
+    else:
+        lo = np.nan
+        hi = np.nan
+    for i in range(L):
+        sel[i] = cand[i] and q[i] >= lo and q[i] <= hi
+    g[0] = g[1] = g[2] = 0.0
+    _solve3(Y, sel, ld, g)
+    nm = 0
+    for i in range(L):
+        pred[i] = g[0] * ld[i, 0] + g[1] * ld[i, 1] + g[2] * ld[i, 2]
+        res[i] = Y[i] - max(pred[i], 0.0)
+        if sel[i]:
+            buf[nm] = abs(res[i])
+            nm += 1
+    mad = _median_abs(buf, nm) * 1.4826
+    if not np.isfinite(mad):
+        mad = 0.0
+    ninl = 0
+    for i in range(L):
+        inl[i] = cand[i] and abs(res[i]) <= 3.0 * mad + 1e-12 and pred[i] > 0.0
+        if inl[i]:
+            ninl += 1
+    if ninl >= 6:
+        _solve3(Y, inl, ld, g)
+    alb = np.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2])
+    if g[2] > 1e-9:
+        n0, n1, n2 = g[0] / alb, g[1] / alb, g[2] / alb
+    else:
+        n0, n1, n2 = 0.0, 0.0, 1.0
+        alb = 0.0
+    nn = 0
+    for i in range(L):
+        d = alb * (n0 * ld[i, 0] + n1 * ld[i, 1] + n2 * ld[i, 2])
+        res[i] = Y[i] - max(d, 0.0)
+        if cand[i]:
+            buf[nn] = abs(res[i])
+            nn += 1
+    noise = _median_abs(buf, nn) * 1.4826
+    if not np.isfinite(noise):
+        noise = 0.0
+    peak = 0.0
+    spec_peak = 0.0
+    dens = pred  # reuse
+    for i in range(L):
+        s = max(res[i], 0.0) if valid[p, i] and np.isfinite(res[i]) else 0.0
+        dens[i] = s * conv[i]
+        peak = max(peak, dens[i])
+        spec_peak = max(spec_peak, s)
+    lobe = spec_peak > 5.0 * noise and spec_peak > 0.02 * alb and peak > 0.0
+    has_lobe[p] = lobe
+    if lobe:
+        thr = np.exp(-TRUNC) * peak
+        us = 0.0
+        mx = 0.0
+        my = 0.0
         for i in range(L):
-            inl[i] = cand[i] and abs(res[i]) <= 3.0 * mad + 1e-12 and pred[i] > 0.0
-            if inl[i]:
-                ninl += 1
-        if ninl >= 6:
-            _solve3(Y, inl, ld, g)
-        alb = np.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2])
-        if g[2] > 1e-9:
-            n0, n1, n2 = g[0] / alb, g[1] / alb, g[2] / alb
-        else:
-            n0, n1, n2 = 0.0, 0.0, 1.0
-            alb = 0.0
-        nn = 0
+            if dens[i] >= thr:
+                u = dens[i] * area[i]
+                us += u
+                mx += u * sxh[i]
+                my += u * syh[i]
+        us = max(us, 1e-300)
+        mx /= us
+        my /= us
+        cxx = 0.0
+        cyy = 0.0
+        cxy = 0.0
         for i in range(L):
-            d = alb * (n0 * ld[i, 0] + n1 * ld[i, 1] + n2 * ld[i, 2])
-            res[i] = Y[i] - max(d, 0.0)
-            if cand[i]:
-                buf[nn] = abs(res[i])
-                nn += 1
-        noise = _median_abs(buf, nn) * 1.4826
-        if not np.isfinite(noise):
-            noise = 0.0
-        peak = 0.0
-        spec_peak = 0.0
-        dens = pred  # reuse
-        for i in range(L):
-            s = max(res[i], 0.0) if valid[p, i] and np.isfinite(res[i]) else 0.0
-            dens[i] = s * conv[i]
-            peak = max(peak, dens[i])
-            spec_peak = max(spec_peak, s)
-        lobe = spec_peak > 5.0 * noise and spec_peak > 0.02 * alb and peak > 0.0
-        has_lobe[p] = lobe
-        if lobe:
-            thr = np.exp(-TRUNC) * peak
-            us = 0.0
-            mx = 0.0
-            my = 0.0
-            for i in range(L):
-                if dens[i] >= thr:
-                    u = dens[i] * area[i]
-                    us += u
-                    mx += u * sxh[i]
-                    my += u * syh[i]
-            us = max(us, 1e-300)
-            mx /= us
-            my /= us
-            cxx = 0.0
-            cyy = 0.0
-            cxy = 0.0
-            for i in range(L):
-                if dens[i] >= thr:
-                    u = dens[i] * area[i]
-                    dx = sxh[i] - mx
-                    dy = syh[i] - my
-                    cxx += u * dx * dx
-                    cyy += u * dy * dy
-                    cxy += u * dx * dy
-            cxx /= us
-            cyy /= us
-            cxy /= us
-            tr = cxx + cyy
-            disc = np.sqrt(max((cxx - cyy) ** 2 / 4 + cxy * cxy, 0.0))
-            lam1 = tr / 2 + disc
-            lam2 = max(tr / 2 - disc, 0.0)
-            psi = 0.5 * np.arctan2(2 * cxy, cxx - cyy)
-            s1 = min(max(np.sqrt(2 * lam1 / _K), SIGMA_INIT_MIN), SIGMA_INIT_MAX)
-            s2 = min(max(np.sqrt(2 * lam2 / _K), SIGMA_INIT_MIN), SIGMA_INIT_MAX)
-            theta[p, 0] = mx
-            theta[p, 1] = my
-            theta[p, 2] = psi % np.pi
-            theta[p, 3] = np.log(s1)
-            theta[p, 4] = np.log(s2)
-        else:
-            theta[p, 0] = n0 / n2
-            theta[p, 1] = n1 / n2
-            theta[p, 2] = 0.0
-            theta[p, 3] = np.log(SIGMA_DEFAULT)
-            theta[p, 4] = np.log(SIGMA_DEFAULT)
-        for k in range(2):
-            t = theta[p, k]
-            if not np.isfinite(t):
-                t = 0.0
-            theta[p, k] = min(max(t, -3.0), 3.0)
+            if dens[i] >= thr:
+                u = dens[i] * area[i]
+                dx = sxh[i] - mx
+                dy = syh[i] - my
+                cxx += u * dx * dx
+                cyy += u * dy * dy
+                cxy += u * dx * dy
+        cxx /= us
+        cyy /= us
+        cxy /= us
+        tr = cxx + cyy
+        disc = np.sqrt(max((cxx - cyy) ** 2 / 4 + cxy * cxy, 0.0))
+        lam1 = tr / 2 + disc
+        lam2 = max(tr / 2 - disc, 0.0)
+        psi = 0.5 * np.arctan2(2 * cxy, cxx - cyy)
+        s1 = min(max(np.sqrt(2 * lam1 / _K), SIGMA_INIT_MIN), SIGMA_INIT_MAX)
+        s2 = min(max(np.sqrt(2 * lam2 / _K), SIGMA_INIT_MIN), SIGMA_INIT_MAX)
+        theta[p, 0] = mx
+        theta[p, 1] = my
+        theta[p, 2] = psi % np.pi
+        theta[p, 3] = np.log(s1)
+        theta[p, 4] = np.log(s2)
+    else:
+        theta[p, 0] = n0 / n2
+        theta[p, 1] = n1 / n2
+        theta[p, 2] = 0.0
+        theta[p, 3] = np.log(SIGMA_DEFAULT)
+        theta[p, 4] = np.log(SIGMA_DEFAULT)
+    for k in range(2):
+        t = theta[p, k]
+        if not np.isfinite(t):
+            t = 0.0
+        theta[p, k] = min(max(t, -3.0), 3.0)

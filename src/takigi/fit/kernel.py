@@ -381,6 +381,9 @@ def full_model_jacobian(l, v, h, q, model_id, opt_g, opt_f, const_view, R, J):
 # Tests (tests/fit/test_kernel_soa.py) hold cost, gradient and JtJ to the reference.
 
 N_BLOCK = 4          # texels per parallel work item (scratch is allocated once per item)
+# Stop (converged) at a point where the undamped Gauss-Newton step predicts a relative cost
+# decrease below PRED_TOL (fast path only; the reference stops on FTOL after the step).
+PRED_TOL = 1e-9
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
@@ -738,6 +741,20 @@ def lm_texel_soa(y, w, gs, fw, theta, model_id, opt_g, const_view, max_iter, rho
             _rows_at(model_id, gs, theta, opt_g, const_view, fr, gvw, grows, True)
             _normal_equations_soa(ws, wys, fw, grows, rho[cur], gram[cur], free[cur], acc, pc, M, JtJ, Jtr)
             need_ne = False
+            # Gauss-Newton's predicted decrease 1/2 g^T (J^T J)^-1 g: when even the undamped
+            # step promises less than PRED_TOL relative, the point is a minimum to that
+            # tolerance; stop without evaluating a trial (which would cost a model pass)
+            for k in range(N_GEOM):
+                for m in range(N_GEOM):
+                    Aw[k, m] = JtJ[k, m]
+            if PRED_TOL > 0.0 and _cholesky_solve(Aw, Jtr, step):
+                pred = 0.0
+                for k in range(N_GEOM):
+                    pred += 0.5 * Jtr[k] * step[k]
+                if pred <= PRED_TOL * cost:
+                    status = STATUS_CONVERGED
+                    it -= 1          # no trial step was evaluated in this iteration
+                    break
         dmax = 0.0
         for k in range(N_GEOM):
             dmax = max(dmax, JtJ[k, k])

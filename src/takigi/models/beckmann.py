@@ -607,6 +607,152 @@ def _spec_grad_light(l0, l1, l2, v0, v1, v2, h0, h1, h2, F, sx, sy, ix2, iy2, cn
     return ci, S, dci0, dci1, dS0, dS1, dS2, dS3, dS4
 
 
+# W07 eq. (27) written in (w_z, s) with s = sqrt(q), a = w_z / s, so that G1, its derivative
+# and 1/h_z share one division per light (the fast path of spec_rows):
+#   G1 = (C1 wz s + C2 wz^2) / D',  D' = q + D1 wz s + D2 wz^2,
+#   dG1/dtheta = K (2 q dwz - wz dq),  K = (C1 q + 2 C2 wz s + E2 wz^2) / (2 s D'^2),
+# from n'd - n d' = C1 + 2 C2 a + (C2 D1 - C1 D2) a^2 for n = C1 a + C2 a^2, d = 1 + D1 a + D2 a^2.
+_C1, _C2, _D1, _D2 = 3.535, 2.181, 2.276, 2.577
+_E2 = _C2 * _D1 - _C1 * _D2
+
+
+@njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
+def _rows_fixed_view(gs, fr, sx, sy, e_skip, gv_pre, out, grad):
+    """spec_rows for the common case: Smith G on and a fixed camera (G1(v), v.N constant).
+
+    Derivatives of local coordinates come from the frame's own rotation: with
+    dN = mu T + nu B, dT = alpha B - mu N, dB = -alpha T - nu N (orthonormality), a direction
+    with local coordinates (x_T, x_B, x_N) has d x_N = mu x_T + nu x_B,
+    d x_T = alpha x_B - mu x_N, d x_B = -alpha x_T - nu x_N: 6 dot products per light
+    instead of 24. Same maths as basis_lights otherwise."""
+    F = geo.frame_tuple(fr)
+    # mu_k = dN_k . T, nu_k = dN_k . B, alpha_k = dT_k . B  (k = a, b, psi; dN_psi = 0)
+    m0 = F[9] * F[3] + F[10] * F[4] + F[11] * F[5]
+    m1 = F[12] * F[3] + F[13] * F[4] + F[14] * F[5]
+    n0 = F[9] * F[6] + F[10] * F[7] + F[11] * F[8]
+    n1 = F[12] * F[6] + F[13] * F[7] + F[14] * F[8]
+    al0 = F[18] * F[6] + F[19] * F[7] + F[20] * F[8]
+    al1 = F[21] * F[6] + F[22] * F[7] + F[23] * F[8]
+    al2 = F[24] * F[6] + F[25] * F[7] + F[26] * F[8]
+    L = gs.shape[1]
+    ix2 = 1.0 / (sx * sx)
+    iy2 = 1.0 / (sy * sy)
+    sx2 = sx * sx
+    sy2 = sy * sy
+    cnorm = 1.0 / (np.pi * sx * sy)
+    v0, v1, v2 = gs[3, 0], gs[4, 0], gs[5, 0]
+    co = v0 * F[0] + v1 * F[1] + v2 * F[2]
+    vx = v0 * F[3] + v1 * F[4] + v2 * F[5]
+    vy = v0 * F[6] + v1 * F[7] + v2 * F[8]
+    cop = co > 0.0
+    ico = 1.0 / co if cop else 0.0
+    dco0 = (m0 * vx + n0 * vy) * ico
+    dco1 = (m1 * vx + n1 * vy) * ico
+    gv, dgv0, dgv1, dgv2, dgv3, dgv4 = gv_pre[0], gv_pre[1], gv_pre[2], gv_pre[3], gv_pre[4], gv_pre[5]
+    kS = 0.25 * np.pi * ico * cnorm * gv          # S = kS exp(-E) G1(l) / hz^4
+    kD = 0.25 * np.pi * ico * cnorm               # c D = kD exp(-E) / hz^4
+    lx_, ly_, lz_ = gs[0], gs[1], gs[2]
+    hx_, hy_, hz_ = gs[6], gs[7], gs[8]
+    rA, rS = out[geo.RW_A], out[geo.RW_S]
+    if not grad:
+        for i in range(L):
+            l0, l1, l2 = lx_[i], ly_[i], lz_[i]
+            h0, h1, h2 = hx_[i], hy_[i], hz_[i]
+            ci = l0 * F[0] + l1 * F[1] + l2 * F[2]
+            lx = l0 * F[3] + l1 * F[4] + l2 * F[5]
+            ly = l0 * F[6] + l1 * F[7] + l2 * F[8]
+            hz = h0 * F[0] + h1 * F[1] + h2 * F[2]
+            hx = h0 * F[3] + h1 * F[4] + h2 * F[5]
+            hy = h0 * F[6] + h1 * F[7] + h2 * F[8]
+            lit = ci > 0.0 and cop
+            hzs = hz if hz > 0.0 else 1.0
+            q = max(sx2 * lx * lx + sy2 * ly * ly, 1e-300)
+            s = np.sqrt(q)
+            cz = ci if ci > 0.0 else 0.0
+            Dp = q + _D1 * cz * s + _D2 * cz * cz
+            R = 1.0 / (Dp * hzs * hzs)                 # the one division
+            ihz2 = R * Dp
+            gl = (_C1 * cz * s + _C2 * cz * cz) * R * hzs * hzs
+            gl = 1.0 if cz >= _G1_A_MAX * s else gl
+            E = (hx * hx * ix2 + hy * hy * iy2) * ihz2
+            inl = lit and hz > 0.0 and E <= e_skip
+            S = kS * geo.exp_neg(E) * ihz2 * ihz2 * gl
+            rA[i] = ci if lit else 0.0
+            rS[i] = S if inl else 0.0
+        return
+    ra0, ra1 = out[geo.RW_DA], out[geo.RW_DA + 1]
+    rs0, rs1, rs2, rs3, rs4 = (out[geo.RW_DS], out[geo.RW_DS + 1], out[geo.RW_DS + 2], out[geo.RW_DS + 3],
+                               out[geo.RW_DS + 4])
+    for i in range(L):
+        l0, l1, l2 = lx_[i], ly_[i], lz_[i]
+        h0, h1, h2 = hx_[i], hy_[i], hz_[i]
+        ci = l0 * F[0] + l1 * F[1] + l2 * F[2]
+        lx = l0 * F[3] + l1 * F[4] + l2 * F[5]
+        ly = l0 * F[6] + l1 * F[7] + l2 * F[8]
+        hz = h0 * F[0] + h1 * F[1] + h2 * F[2]
+        hx = h0 * F[3] + h1 * F[4] + h2 * F[5]
+        hy = h0 * F[6] + h1 * F[7] + h2 * F[8]
+        lit = ci > 0.0 and cop
+        dci0 = m0 * lx + n0 * ly
+        dci1 = m1 * lx + n1 * ly
+        hzs = hz if hz > 0.0 else 1.0
+        # G1(l) and 1/hz with one division
+        q = max(sx2 * lx * lx + sy2 * ly * ly, 1e-300)
+        s = np.sqrt(q)
+        cz = ci if ci > 0.0 else 0.0
+        Dp = q + _D1 * cz * s + _D2 * cz * cz
+        R = 1.0 / (s * Dp * Dp * hzs)
+        ihz = R * s * Dp * Dp
+        full = cz >= _G1_A_MAX * s
+        gl = (_C1 * cz * s + _C2 * cz * cz) * R * s * Dp * hzs
+        K = 0.5 * (_C1 * q + 2.0 * _C2 * cz * s + _E2 * cz * cz) * R * hzs
+        gl = 1.0 if full else gl
+        K = 0.0 if full else K
+        dlx0 = al0 * ly - m0 * ci
+        dlx1 = al1 * ly - m1 * ci
+        dlx2 = al2 * ly
+        dly0 = -al0 * lx - n0 * ci
+        dly1 = -al1 * lx - n1 * ci
+        dly2 = -al2 * lx
+        ux = 2.0 * sx2 * lx
+        uy = 2.0 * sy2 * ly
+        dgl0 = K * (2.0 * q * dci0 - cz * (ux * dlx0 + uy * dly0))
+        dgl1 = K * (2.0 * q * dci1 - cz * (ux * dlx1 + uy * dly1))
+        dgl2 = -K * cz * (ux * dlx2 + uy * dly2)
+        dgl3 = -K * cz * ux * lx
+        dgl4 = -K * cz * uy * ly
+        # D and its log-derivatives
+        ihz2 = ihz * ihz
+        ex2 = hx * hx * ix2 * ihz2
+        ey2 = hy * hy * iy2 * ihz2
+        E = ex2 + ey2
+        inl = lit and hz > 0.0 and E <= e_skip
+        cD = kD * geo.exp_neg(E) * ihz2 * ihz2
+        dhz0 = m0 * hx + n0 * hy
+        dhz1 = m1 * hx + n1 * hy
+        dhx0 = al0 * hy - m0 * hz
+        dhx1 = al1 * hy - m1 * hz
+        dhx2 = al2 * hy
+        dhy0 = -al0 * hx - n0 * hz
+        dhy1 = -al1 * hx - n1 * hz
+        dhy2 = -al2 * hx
+        px = 2.0 * hx * ix2 * ihz2
+        py = 2.0 * hy * iy2 * ihz2
+        qq = (2.0 * E - 4.0) * ihz
+        S = cD * gl * gv
+        dS0 = S * (qq * dhz0 - (px * dhx0 + py * dhy0) - dco0) + cD * (dgl0 * gv + gl * dgv0)
+        dS1 = S * (qq * dhz1 - (px * dhx1 + py * dhy1) - dco1) + cD * (dgl1 * gv + gl * dgv1)
+        dS2 = -S * (px * dhx2 + py * dhy2) + cD * (dgl2 * gv + gl * dgv2)
+        dS3 = S * (2.0 * ex2 - 1.0) + cD * (dgl3 * gv + gl * dgv3)
+        dS4 = S * (2.0 * ey2 - 1.0) + cD * (dgl4 * gv + gl * dgv4)
+        if not inl:
+            S, dS0, dS1, dS2, dS3, dS4 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        if not lit:
+            ci, dci0, dci1 = 0.0, 0.0, 0.0
+        rA[i], rS[i], ra0[i], ra1[i] = ci, S, dci0, dci1
+        rs0[i], rs1[i], rs2[i], rs3[i], rs4[i] = dS0, dS1, dS2, dS3, dS4
+
+
 @njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
 def spec_rows(gs, fr, sx, sy, opt_g, e_skip, gv_pre, out, grad):
     """SoA basis for all lights: gs (9, L) light geometry (geo.light_soa), frame fr from
@@ -614,6 +760,9 @@ def spec_rows(gs, fr, sx, sy, opt_g, e_skip, gv_pre, out, grad):
     gv_pre as in basis_lights (gv_pre[0] >= 0: G1(v) and its derivatives precomputed, a
     fixed camera). Lights with E > e_skip (<= geo.EXP_NEG_MAX) get S = 0, as basis_lights.
     Tests hold it to basis_lights (B + C = S, dB + dC = dS)."""
+    if opt_g > 0.0 and gv_pre[0] >= 0.0:
+        _rows_fixed_view(gs, fr, sx, sy, e_skip, gv_pre, out, grad)
+        return
     F = geo.frame_tuple(fr)
     L = gs.shape[1]
     ix2 = 1.0 / (sx * sx)
