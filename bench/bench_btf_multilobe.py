@@ -15,7 +15,14 @@ alternating in 2 x 2 blocks): relative L2 error per level against the footprint 
 the exact level 0 (takigi.btf.quality.truth_btf), naive mipmap as the baseline. Best of
 --repeat runs.
 
-    python bench/bench_btf_multilobe.py [--size 512] [--fill 0.5] [--repeat 3]
+Last, the real chain (`--fit N`, default 24; 0 skips): the simulator's kinran N x N under
+a reduced OGM protocol (theta step 6, phi step 10), 1 % + 1e-3 Gaussian noise with that
+variance, `takigi.fit.fit(lobes=3)` written to disk and read back, then takigi.relight
+with and without the extra lobes against the simulator's noise-free reflectance (what
+dropping the extra lobes would cost), and level 0 of K = 2 and K = 3 builds (store and
+float16 web export) against relight.
+
+    python bench/bench_btf_multilobe.py [--size 512] [--fill 0.5] [--repeat 3] [--fit 24]
 """
 
 from __future__ import annotations
@@ -87,6 +94,7 @@ def main(argv=None) -> int:
     ap.add_argument("--size", type=int, default=512)
     ap.add_argument("--fill", type=float, default=0.5, help="share of texels whose extra slot is filled")
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--fit", type=int, default=24, metavar="N", help="real-chain section size (0: skip)")
     args = ap.parse_args(argv)
     import takigi
     from takigi.btf import build_pyramid, evaluate_level
@@ -131,7 +139,61 @@ def main(argv=None) -> int:
     print()
     print("two-facet gold texels 64 x 64 (2 lobes each): relative L2 error per level, 256 lights x 7 views")
     print(format_table(relative_errors(truth_btf(tf), methods, [0, 1, 2, 3, 4], n_lights=256), baseline="naive"))
+    if args.fit:
+        fitted_chain(args.fit)
     return 0
+
+
+def fitted_chain(size: int) -> None:
+    """The real chain: simulate -> fit(lobes=3) -> material_io -> relight / build / web (docstring)."""
+    import inspect
+    import tempfile
+
+    import takigi
+    from takigi.btf import build_pyramid, evaluate_level, export_web, read_web
+    from takigi.capture import from_arrays
+    from takigi.fit import fit
+    from takigi.frames import dir_from_angles_deg
+    from takigi.material_io import read_material
+    from takigi.sim import noise_free, simulate_swatch
+    print()
+    if "lobes" not in inspect.signature(fit).parameters:
+        print("real chain: this takigi.fit has no `lobes` (multi-lobe fit); skipped")
+        return
+    th, ph = np.meshgrid(np.arange(0.0, 88.0, 6.0), np.arange(0.0, 360.0, 10.0), indexing="ij")
+    keep = (th > 0) | (ph == 0)                       # one direction at the zenith
+    lights = dir_from_angles_deg(th[keep], ph[keep])
+    R = np.asarray(noise_free(simulate_swatch("kinran", size=size, seed=0), lights), np.float64)
+    var = (0.01 * R) ** 2 + 1e-3 ** 2
+    obs = R + np.random.default_rng(0).normal(size=R.shape) * np.sqrt(var)
+    cap = from_arrays(obs.astype(np.float32), lights, variance=var.astype(np.float32))
+    with tempfile.TemporaryDirectory() as tmp:
+        t = time.perf_counter()
+        fit(cap, model="beckmann", quiet=True, lobes=3, out=Path(tmp) / "mat")
+        tf = time.perf_counter() - t
+        m = read_material(Path(tmp) / "mat")
+        counts = np.bincount(m.lobe_count().ravel(), minlength=4)[1:4]
+        print(f"real chain: simulated kinran {size} x {size}, {len(lights)} lights, fit(lobes=3) {tf:.1f} s; "
+              f"texels with 1 / 2 / 3 lobes: {' / '.join(str(int(c)) for c in counts)}")
+        single = read_material(Path(tmp) / "mat")
+        single.extra_lobes = None
+        Rm = takigi.relight(m, lights)
+        print("| relight of the fitted material | relative L2 vs noise-free R |")
+        print("|---|---|")
+        for name, r in (("all lobes", Rm), ("primary lobe only (extra lobes dropped)", takigi.relight(single, lights))):
+            print(f"| {name} | {np.sqrt(np.sum((r - R) ** 2) / np.sum(R ** 2)):.4f} |")
+        ref = np.moveaxis(Rm.astype(np.float64), 0, 2)
+        print()
+        print("| K | level-0 texels merged (> K lobes) | level 0 vs relight, store | web float16 |")
+        print("|---|---|---|---|")
+        for K in (2, 3):
+            btf = build_pyramid(m, lobes=K)
+            export_web(btf, Path(tmp) / f"web{K}")
+            errs = []
+            for b in (btf, read_web(Path(tmp) / f"web{K}")):
+                ev = evaluate_level(b, 0, lights, (0.0, 0.0, 1.0))
+                errs.append(np.sqrt(np.sum((ev - ref) ** 2) / np.sum(ref ** 2)))
+            print(f"| {K} | {btf.source['level0_merged_texels']} | {errs[0]:.2e} | {errs[1]:.2e} |")
 
 
 if __name__ == "__main__":
