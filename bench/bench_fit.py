@@ -1,16 +1,21 @@
 """Fit throughput: takigi's batched LM against scipy.optimize.least_squares per texel.
 
 Both solve the same problem on the same texels (full OGM protocol, 2,160 lights x 3
-channels): the `beckmann` model (Smith G on, F = 1), the same initialisation
-(takigi.fit.init, colour from the linear solve at the initial geometry), the same analytic
-Jacobian (takigi.fit.kernel.full_model_jacobian; scipy gets all 11 parameters with
-rho >= 0 as bounds, method "trf"), residuals weighted by 1/variance. scipy runs on a
+channels): the single-lobe `beckmann` model (Smith G on, F = 1; takigi's fit with
+lobes=1), the same initialisation (takigi.fit.init, colour from the linear solve at the
+initial geometry), the same compiled model and analytic Jacobian
+(takigi.fit.kernel.model_values for the residuals, kernel.full_model_jacobian for the
+Jacobian: the vectorised rows takigi's own LM uses; scipy gets all 11 parameters with
+rho >= 0 as bounds, method "trf", x_scale "jac", default tolerances), residuals weighted
+by 1/variance. takigi is timed over its whole `fit()` (tile preparation, initialisation,
+LM, multi-start); scipy over its LM alone. scipy runs on a
 subset (--scipy-texels) of the takigi texels; its throughput is texels / its own time
 (per-texel cost does not depend on how many texels, so this extrapolates linearly).
 Costs are 1/2 sum w r^2 per texel, medians over the common subset.
 
     python bench/bench_fit.py                 # 32 x 32 texels, scipy on 48 of them, best of 3
     python bench/bench_fit.py --size 64 --scipy-texels 64
+    python bench/bench_fit.py --profile       # also: where takigi's time goes, per texel, one thread
 
 Prints a table with texels/s for both, the speed ratio, both median costs, and the peak
 resident memory (RSS) above the baseline during each solver's run.
@@ -19,6 +24,7 @@ resident memory (RSS) above the baseline during each solver's run.
 from __future__ import annotations
 
 import argparse
+import inspect
 import os
 import threading
 import time
@@ -77,7 +83,7 @@ def scipy_fit_texel(y, var, ld, vd, hd, q0, model_id, opt_g, opt_f):
     J = np.empty((L, 3, 11))
 
     def fun(q):
-        kernel.full_model_jacobian(ld, vd, hd, q, model_id, opt_g, opt_f, CONST_VIEW, R, J)
+        kernel.model_values(ld, vd, hd, q, model_id, opt_g, opt_f, CONST_VIEW, R)
         return ((R - y) * sw).ravel()
 
     def jac(q):
@@ -103,6 +109,8 @@ def main():
                     help="best of N timings for each solver (the machine is shared and noisy)")
     ap.add_argument("--threads", type=int, default=0,
                     help="numba threads for takigi (0: all cores); 1 compares per-core efficiency")
+    ap.add_argument("--profile", action="store_true",
+                    help="also time fit_tile's pieces per texel on one thread (preparation, initialisation, LM)")
     args = ap.parse_args()
     if args.threads:
         import numba
@@ -112,14 +120,16 @@ def main():
     gt = random_parameters((args.size, args.size), rng)
     cap = render(gt, ld, rng=rng)
     m = get_model("beckmann")
+    # the single-lobe fit (the model scipy solves), where fit() offers more lobes
+    single = {"lobes": 1} if "lobes" in inspect.signature(fit).parameters else {}
     # compile (numba caches to disk; this only loads or compiles once)
-    fit(render(random_parameters((2, 2), rng), ld, rng=rng), tile=2, quiet=True)
+    fit(render(random_parameters((2, 2), rng), ld, rng=rng), tile=2, quiet=True, **single)
 
     t_takigi = np.inf
     with PeakRSS() as mem_t:
         for _ in range(args.repeat):
             t0 = time.perf_counter()
-            mat = fit(cap, "beckmann", tile=32, quiet=True)
+            mat = fit(cap, "beckmann", tile=32, quiet=True, **single)
             t_takigi = min(t_takigi, time.perf_counter() - t0)
     n = args.size ** 2
     cost_t = mat.metadata["_maps"]["cost"].ravel()
@@ -170,6 +180,50 @@ def main():
           f"texels where takigi cost <= scipy cost (1e-6 rel): {np.mean(cost_t[sel] <= costs_s * (1 + 1e-6)):.2f}   "
           f"scipy median nfev {np.median(nfev):.0f}, takigi median iterations "
           f"{np.median(mat.metadata['_maps']['iterations'].ravel()[sel]):.0f}")
+    if args.profile:
+        profile(cap, ld, m)
+
+
+def profile(cap, ld, m):
+    """Per-texel time of fit_tile's pieces on one numba thread (best of 3, process CPU time
+    is not used: wall time of each call, so run it on a quiet machine)."""
+    import numba
+    from takigi.fit import core
+    numba.set_num_threads(1)
+    H = cap.shape[1]
+    obs, var = cap.read_tile(0, H, 0, H)
+    vd = np.asarray(cap.view_dirs, dtype=np.float64)
+    hd = (ld + vd) / np.linalg.norm(ld + vd, axis=1, keepdims=True)
+    use = np.ones(len(ld), bool)
+    omega = light_solid_angles(ld)
+    P = H * H
+    L = len(ld)
+
+    def best(f):
+        t = np.inf
+        for _ in range(3):
+            t0 = time.perf_counter()
+            r = f()
+            t = min(t, time.perf_counter() - t0)
+        return t / P * 1e6, r
+    y, w = np.empty((P, L, 3), np.float32), np.empty((P, L, 3), np.float32)
+    yh, wh = np.empty((P, 0, 3), np.float32), np.empty((P, 0, 3), np.float32)
+    fl, st, valid = np.empty(P, np.uint16), np.empty((P, 5)), np.empty((P, L), bool)
+    t_prep, _ = best(lambda: core._prepare_tile_rows(obs, var, np.arange(L), np.arange(0), False, y, w, yh, wh, fl,
+                                                      st, valid))
+    t_init, (th0, _) = best(lambda: initialise(y, valid, ld, vd, omega, "beckmann"))
+
+    def lm():
+        th = th0.copy()
+        out = (np.zeros((P, 6)), np.zeros(P), np.zeros(P, np.int64), np.zeros(P, np.int64), np.zeros((P, 2)))
+        with numba.parallel_chunksize(1):
+            kernel.lm_tile(y, w, ld, vd, hd, th, m.MODEL_ID, 1.0, 0.0, True, 100, np.ones(P, bool), *out)
+        return out
+    t_lm, out = best(lm)
+    t_all, _ = best(lambda: core.fit_tile(obs, var, ld, vd, hd, use, ~use, omega, m, 1.0, 0.0, 100))
+    print(f"profile, one thread, microseconds per texel (best of 3, {P} texels): tile preparation {t_prep:.1f}, "
+          f"initialisation {t_init:.1f}, LM {t_lm:.1f} (mean {out[2].mean():.2f} iterations), "
+          f"whole fit_tile {t_all:.1f} (incl. multi-start)")
 
 
 if __name__ == "__main__":

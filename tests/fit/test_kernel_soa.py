@@ -162,3 +162,34 @@ def test_lm_tile_matches_reference(name, opt_g, opt_f, const_view):
         out[fn] = (cost, rho)
     np.testing.assert_allclose(out[kernel.lm_tile][0], out[kernel.lm_tile_reference][0], rtol=1e-11)
     np.testing.assert_allclose(out[kernel.lm_tile][1], out[kernel.lm_tile_reference][1], rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("name,opt_g,opt_f", CASES)
+def test_full_model_jacobian_matches_basis_and_differences(name, opt_g, opt_f):
+    """The 11-parameter R and Jacobian (scipy's baseline) == the reference basis, and J ==
+    central differences of R; model_values == R."""
+    m = get_model(name)
+    rng = np.random.default_rng(24)
+    vd, hd = _geometry(rng, True)
+    L = len(LD)
+    q = np.array([0.1, -0.05, 0.6, np.log(0.2), np.log(0.1), 0.3, 0.2, 0.1, 0.5, 0.4, 0.3])
+    R, J = np.empty((L, 3)), np.empty((L, 3, 11))
+    kernel.full_model_jacobian(LD, vd, hd, q, m.MODEL_ID, opt_g, opt_f, True, R, J)
+    basis = np.empty((L, 18))
+    kernel._basis(m.MODEL_ID, LD, vd, hd, q[:5], opt_g, opt_f, True, np.empty((12, 3)), np.empty((6, 4)),
+                  np.empty(32), np.empty((2, 3, 4)), basis)
+    Rref = q[5:8] * basis[:, :1] + q[8:11] * basis[:, 1:2] + basis[:, 2:3]
+    np.testing.assert_allclose(R, Rref, rtol=1e-11, atol=1e-14)
+    R2 = np.empty((L, 3))
+    kernel.model_values(LD, vd, hd, q, m.MODEL_ID, opt_g, opt_f, True, R2)
+    np.testing.assert_allclose(R2, R, rtol=1e-12, atol=1e-15)
+    Rp, Rm, Jd = np.empty((L, 3)), np.empty((L, 3)), np.empty((L, 3, 11))
+    for k in range(11):
+        e = np.zeros(11)
+        e[k] = 1e-6
+        kernel.full_model_jacobian(LD, vd, hd, q + e, m.MODEL_ID, opt_g, opt_f, True, Rp, Jd)
+        kernel.full_model_jacobian(LD, vd, hd, q - e, m.MODEL_ID, opt_g, opt_f, True, Rm, Jd)
+        num = (Rp - Rm) / 2e-6
+        # the E > E_SKIP_FIT cut and the G1 branch at a = 1.6 make R non-smooth at a few lights
+        ok = np.abs(num - J[:, :, k]) <= 1e-5 * (np.abs(J[:, :, k]) + np.abs(R).max())
+        assert ok.mean() > 0.995, (k, ok.mean())

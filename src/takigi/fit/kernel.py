@@ -339,32 +339,6 @@ def model_tile(l, v, h, theta, rho, model_id, opt_g, opt_f, const_view, out):
                 out[p, i, c] = rho[p, c] * basis[i, 0] + rho[p, 3 + c] * basis[i, 1] + basis[i, 2]
 
 
-@njit(cache=True, fastmath=geo.FASTMATH)
-def full_model_jacobian(l, v, h, q, model_id, opt_g, opt_f, const_view, R, J):
-    """R (L, 3) and its Jacobian J (L, 3, 11) in all 11 parameters
-    q = (a, b, psi, log sx, log sy, rho_d RGB, rho_s RGB): the un-projected problem, for
-    general-purpose solvers (the scipy baseline of bench/bench_fit.py) and tests."""
-    fr = np.empty((12, 3))
-    g = np.empty((6, 4))
-    work = np.empty(32)
-    work3 = np.empty((2, 3, 4))
-    L = l.shape[0]
-    basis = np.empty((L, 18))
-    _basis(model_id, l, v, h, q[:5], opt_g, opt_f, const_view, fr, g, work, work3, basis)
-    for i in range(L):
-        b = basis[i]
-        for c in range(3):
-            rd = q[5 + c]
-            rs = q[8 + c]
-            R[i, c] = rd * b[0] + rs * b[1] + b[2]
-            for k in range(11):
-                J[i, c, k] = 0.0
-            for k in range(N_GEOM):
-                J[i, c, k] = rd * b[3 + k] + rs * b[8 + k] + b[13 + k]
-            J[i, c, 5 + c] = b[0]
-            J[i, c, 8 + c] = b[1]
-
-
 # --- the fast path: structure of arrays, values-only trial steps, fused normal equations ---
 #
 # Same problem, same variable projection and Kaufman Jacobian, same step control as
@@ -384,6 +358,7 @@ N_BLOCK = 4          # texels per parallel work item (scratch is allocated once 
 # Stop (converged) at a point where the undamped Gauss-Newton step predicts a relative cost
 # decrease below PRED_TOL (fast path only; the reference stops on FTOL after the step).
 PRED_TOL = 1e-9
+SCRATCH_ROWS = 9 + 2 * geo.ROWS_GRAD    # y, w, w y (3 rows each) + rows at the current and trial point
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
@@ -704,13 +679,16 @@ def _load_texel(y, w, ys, ws, wys):
 def lm_texel_soa(y, w, gs, fw, theta, model_id, opt_g, const_view, max_iter, rho_out, diag_out, scratch):
     """lm_texel on the fast path (same problem, step control and results up to rounding).
     gs (9, L) light geometry (geo.light_soa), fw (L,) Fresnel weights (models' fresnel_row),
-    scratch (3 * 3 + 2 * ROWS_VALUE + ROWS_GRAD, L) float64 caller-owned."""
+    scratch (SCRATCH_ROWS, L) float64 caller-owned.
+
+    Every model evaluation (the start and each trial) computes the rows with derivatives:
+    an accepted trial's rows then give the normal equations at the new point directly,
+    and nearly every trial is accepted (a rejected one costs the derivatives in vain)."""
     L = y.shape[0]
     ys = scratch[0:3]
     ws = scratch[3:6]
     wys = scratch[6:9]
-    vrows = (scratch[9:11], scratch[11:13])
-    grows = scratch[13:22]
+    grows = (scratch[9:18], scratch[18:27])
     _load_texel(y, w, ys, ws, wys)
     fr = np.empty((12, 3))
     gvw = np.empty(6)
@@ -728,8 +706,8 @@ def lm_texel_soa(y, w, gs, fw, theta, model_id, opt_g, const_view, max_iter, rho
     trial = np.empty(N_GEOM)
     _clamp(theta)
     cur = 0
-    _rows_at(model_id, gs, theta, opt_g, const_view, fr, gvw, vrows[cur], False)
-    _colour_sums(ys, ws, wys, fw, vrows[cur], sums)
+    _rows_at(model_id, gs, theta, opt_g, const_view, fr, gvw, grows[cur], True)
+    _colour_sums(ys, ws, wys, fw, grows[cur], sums)
     cost = _colour_from_sums(sums, rho[cur], gram[cur], free[cur])
     lam = 1e-3
     status = STATUS_MAXITER
@@ -738,8 +716,7 @@ def lm_texel_soa(y, w, gs, fw, theta, model_id, opt_g, const_view, max_iter, rho
     while it < max_iter:
         it += 1
         if need_ne:
-            _rows_at(model_id, gs, theta, opt_g, const_view, fr, gvw, grows, True)
-            _normal_equations_soa(ws, wys, fw, grows, rho[cur], gram[cur], free[cur], acc, pc, M, JtJ, Jtr)
+            _normal_equations_soa(ws, wys, fw, grows[cur], rho[cur], gram[cur], free[cur], acc, pc, M, JtJ, Jtr)
             need_ne = False
             # Gauss-Newton's predicted decrease 1/2 g^T (J^T J)^-1 g: when even the undamped
             # step promises less than PRED_TOL relative, the point is a minimum to that
@@ -781,8 +758,8 @@ def lm_texel_soa(y, w, gs, fw, theta, model_id, opt_g, const_view, max_iter, rho
             snorm += step[k] * step[k]
         _clamp(trial)
         nxt = 1 - cur
-        _rows_at(model_id, gs, trial, opt_g, const_view, fr, gvw, vrows[nxt], False)
-        _colour_sums(ys, ws, wys, fw, vrows[nxt], sums)
+        _rows_at(model_id, gs, trial, opt_g, const_view, fr, gvw, grows[nxt], True)
+        _colour_sums(ys, ws, wys, fw, grows[nxt], sums)
         c_new = _colour_from_sums(sums, rho[nxt], gram[nxt], free[nxt])
         if c_new < cost:
             dec = cost - c_new
@@ -802,7 +779,7 @@ def lm_texel_soa(y, w, gs, fw, theta, model_id, opt_g, const_view, max_iter, rho
                 break
     for k in range(6):
         rho_out[k] = rho[cur, k]
-    _diagnostics(ys, ws, fw, vrows[cur], rho[cur], diag_out)
+    _diagnostics(ys, ws, fw, grows[cur], rho[cur], diag_out)
     return cost, it, status
 
 
@@ -856,7 +833,7 @@ def lm_tile(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter, 
     gs, fw = light_rows(l, v, h, model_id, opt_f)
     nb = (P + N_BLOCK - 1) // N_BLOCK
     for b in prange(nb):
-        scratch = np.empty((9 + 2 * geo.ROWS_VALUE + geo.ROWS_GRAD, L))
+        scratch = np.empty((SCRATCH_ROWS, L))
         for p in range(b * N_BLOCK, min(P, (b + 1) * N_BLOCK)):
             if not active[p]:
                 continue
@@ -865,3 +842,46 @@ def lm_tile(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter, 
             cost[p] = c
             iters[p] = it
             status[p] = st
+
+
+@njit(cache=True, fastmath=geo.FASTMATH)
+def full_model_jacobian(l, v, h, q, model_id, opt_g, opt_f, const_view, R, J):
+    """R (L, 3) and its Jacobian J (L, 3, 11) in all 11 parameters
+    q = (a, b, psi, log sx, log sy, rho_d RGB, rho_s RGB): the un-projected problem, for
+    general-purpose solvers (the scipy baseline of bench/bench_fit.py) and tests. Evaluated
+    with the fast path's SoA rows (R = rho_d A + e S, e = rho_s (1 - w) + w)."""
+    L = l.shape[0]
+    gs, fw = light_rows(l, v, h, model_id, opt_f)
+    rows = np.empty((geo.ROWS_GRAD, L))
+    _rows_at(model_id, gs, q[:5], opt_g, const_view, np.empty((12, 3)), np.empty(6), rows, True)
+    for i in range(L):
+        A = rows[geo.RW_A, i]
+        S = rows[geo.RW_S, i]
+        f = fw[i]
+        for c in range(3):
+            rd = q[5 + c]
+            e = q[8 + c] + f * (1.0 - q[8 + c])
+            R[i, c] = rd * A + e * S
+            for k in range(11):
+                J[i, c, k] = 0.0
+            J[i, c, 0] = rd * rows[geo.RW_DA, i] + e * rows[geo.RW_DS, i]
+            J[i, c, 1] = rd * rows[geo.RW_DA + 1, i] + e * rows[geo.RW_DS + 1, i]
+            for k in range(2, N_GEOM):
+                J[i, c, k] = e * rows[geo.RW_DS + k, i]
+            J[i, c, 5 + c] = A
+            J[i, c, 8 + c] = S - f * S
+
+
+@njit(cache=True, fastmath=geo.FASTMATH)
+def model_values(l, v, h, q, model_id, opt_g, opt_f, const_view, R):
+    """R (L, 3) of full_model_jacobian without the Jacobian (a residual function's cost)."""
+    L = l.shape[0]
+    gs, fw = light_rows(l, v, h, model_id, opt_f)
+    rows = np.empty((geo.ROWS_VALUE, L))
+    _rows_at(model_id, gs, q[:5], opt_g, const_view, np.empty((12, 3)), np.empty(6), rows, False)
+    for i in range(L):
+        A = rows[geo.RW_A, i]
+        S = rows[geo.RW_S, i]
+        f = fw[i]
+        for c in range(3):
+            R[i, c] = q[5 + c] * A + (q[8 + c] + f * (1.0 - q[8 + c])) * S
