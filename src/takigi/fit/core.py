@@ -381,15 +381,19 @@ def _prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, fl
 
 
 def _multistart(y, wt, valid, l, v, h, m, opt_g, opt_f, cv, max_iter, active, theta, rho, cost, iters, status,
-                diag):
+                diag, nobs=None):
     """Refit poorly fitted texels (reduced chi^2 > CHI2_RETRY) from three other
-    starting points and keep, per texel, the lowest cost (so the result never gets worse).
+    starting points and keep, per texel, the lowest cost among the converged refits (so the
+    result never gets worse; a refit that runs out of iterations is creeping along a
+    degenerate valley, e.g. a lobe narrower than the light spacing, and is not taken).
+    nobs (P,): usable observations per texel (counted from wt if not given).
 
     The moment-based initialisation puts a texel whose sub-facets form two or more lobes
     between them; these starts put the lobe on the brightest observation's half vector
     (narrow and broad) or on the flat normal, where a single lobe may explain more of the
     data. Deterministic, so resume is unaffected."""
-    nobs = (wt > 0).sum(axis=(1, 2))
+    if nobs is None:
+        nobs = (wt > 0).sum(axis=(1, 2))
     chi2 = 2.0 * cost / np.maximum(nobs - N_PARAMS, 1)
     idx = np.flatnonzero(active & (chi2 > CHI2_RETRY))
     if idx.size == 0:
@@ -464,7 +468,7 @@ def fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter, 
         kernel.lm_tile(y, wt, l_use, v_use, h_use, theta, m.MODEL_ID, opt_g, opt_f, cv, max_iter, active,
                        rho, cost, iters, status, diag)
     _multistart(y, wt, valid, l_use, v_use, h_use, m, opt_g, opt_f, cv, max_iter, active, theta, rho, cost, iters,
-                status, diag)
+                status, diag, nobs)
     theta_x, rho_x, n_lobes = extra_lobes.add_lobes(y, wt, valid, l_use, v_use, h_use, m, opt_g, opt_f, cv, active,
                                                     nobs, theta, rho, cost, iters, status, diag, lobes)
     flags |= np.where(active & (status == kernel.STATUS_MAXITER), FLAG_NOT_CONVERGED, 0).astype(np.uint16)
