@@ -26,6 +26,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from takigi.models import geometry as geo
+
 TRUNC = 2.0
 _K = (1.0 - (1.0 + TRUNC) * np.exp(-TRUNC)) / (1.0 - np.exp(-TRUNC))
 SIGMA_INIT_MIN = 0.02
@@ -46,14 +48,19 @@ def light_solid_angles(light_dirs: np.ndarray) -> np.ndarray:
     return 1.0 / out
 
 
-@njit(parallel=True, cache=True)
+@njit(parallel=True, cache=True, error_model="numpy", fastmath=geo.FASTMATH)
 def _kde(l, bw, out):
     inv = 1.0 / (2.0 * bw * bw)
+    lx = np.ascontiguousarray(l[:, 0])
+    ly = np.ascontiguousarray(l[:, 1])
+    lz = np.ascontiguousarray(l[:, 2])
     for i in prange(l.shape[0]):
         s = 0.0
-        for j in range(l.shape[0]):
-            c = min(max(l[i, 0] * l[j, 0] + l[i, 1] * l[j, 1] + l[i, 2] * l[j, 2], -1.0), 1.0)
-            s += np.exp(-2.0 * (1.0 - c) * inv)      # chord^2 ~ angle^2 for small angles
+        for j in range(l.shape[0]):    # vectorised: geo.exp_neg instead of np.exp
+            c = min(max(lx[i] * lx[j] + ly[i] * ly[j] + lz[i] * lz[j], -1.0), 1.0)
+            e = 2.0 * (1.0 - c) * inv      # chord^2 ~ angle^2 for small angles
+            # exp_neg is exact to 2e-15 up to EXP_NEG_MAX; beyond, the kernel is < 2e-19: 0
+            s += geo.exp_neg(e) if e <= geo.EXP_NEG_MAX else 0.0
         out[i] = s * inv / np.pi
 
 
