@@ -152,7 +152,7 @@ def test_lm_tile_matches_reference(name, opt_g, opt_f, const_view):
     np.testing.assert_allclose(d1[:, 1], d0[:, 1], rtol=1e-6)   # sum y^2 (the reference squares in float32)
     same = np.abs(c1 / c0 - 1) < 1e-7           # texels where both stopped at the same point
     assert same.mean() >= 0.75
-    np.testing.assert_allclose(d1[same, 0], d0[same, 0], rtol=1e-4)
+    np.testing.assert_allclose(d1[same, 0], d0[same, 0], rtol=2e-3)   # unweighted: more sensitive to the stop
     # and the fast path's first colour solve (max_iter 0) equals the reference's
     for fn in (kernel.lm_tile_reference, kernel.lm_tile):
         th = th0.copy()

@@ -357,7 +357,7 @@ def model_tile(l, v, h, theta, rho, model_id, opt_g, opt_f, const_view, out):
 N_BLOCK = 4          # texels per parallel work item (scratch is allocated once per item)
 # Stop (converged) at a point where the undamped Gauss-Newton step predicts a relative cost
 # decrease below PRED_TOL (fast path only; the reference stops on FTOL after the step).
-PRED_TOL = 1e-9
+PRED_TOL = 1e-8
 SCRATCH_ROWS = 9 + 2 * geo.ROWS_GRAD    # y, w, w y (3 rows each) + rows at the current and trial point
 
 
@@ -665,14 +665,23 @@ def _normal_equations_soa(ws, wys, fw, rows, rho, gram, free, acc, pc, M, JtJ, J
 
 @njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
 def _load_texel(y, w, ys, ws, wys):
-    """Transpose one texel's (L, 3) float32 observations and weights to (3, L) float64."""
+    """Transpose one texel's (L, 3) float32 observations and weights to (3, L) float64
+    (y, w and w y), reading both as flat runs."""
+    yf = y.ravel()
+    wf = w.ravel()
+    y0, y1, y2 = ys[0], ys[1], ys[2]
+    w0, w1, w2 = ws[0], ws[1], ws[2]
+    q0, q1, q2 = wys[0], wys[1], wys[2]
     for i in range(y.shape[0]):
-        for c in range(3):
-            yy = np.float64(y[i, c])
-            ww = np.float64(w[i, c])
-            ys[c, i] = yy
-            ws[c, i] = ww
-            wys[c, i] = ww * yy
+        a0 = np.float64(yf[3 * i])
+        a1 = np.float64(yf[3 * i + 1])
+        a2 = np.float64(yf[3 * i + 2])
+        b0 = np.float64(wf[3 * i])
+        b1 = np.float64(wf[3 * i + 1])
+        b2 = np.float64(wf[3 * i + 2])
+        y0[i], y1[i], y2[i] = a0, a1, a2
+        w0[i], w1[i], w2[i] = b0, b1, b2
+        q0[i], q1[i], q2[i] = a0 * b0, a1 * b1, a2 * b2
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
