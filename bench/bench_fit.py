@@ -39,7 +39,7 @@ import numpy as np  # noqa: E402
 import psutil  # noqa: E402
 from scipy.optimize import least_squares  # noqa: E402
 
-from takigi.fit import fit, kernel  # noqa: E402
+from takigi.fit import core, fit, kernel  # noqa: E402
 from takigi.fit.init import initialise_fast as initialise, light_solid_angles  # noqa: E402
 from takigi.fit.synthetic import ogm_light_dirs, random_parameters, render  # noqa: E402
 from takigi.models import get_model  # noqa: E402
@@ -76,7 +76,8 @@ CONST_VIEW = True   # the OGM camera is fixed overhead: both solvers use the G1(
 
 
 def scipy_fit_texel(y, var, ld, vd, hd, q0, model_id, opt_g, opt_f):
-    sw = 1.0 / np.sqrt(var)
+    # the fit's weights: 1 / (var + error_floor^2) (takigi.fit.core.ERROR_FLOOR, fit()'s default)
+    sw = 1.0 / np.sqrt(var + core.ERROR_FLOOR ** 2)
     sw = np.where(np.isfinite(sw), sw, 0.0)
     L = len(ld)
     R = np.empty((L, 3))

@@ -154,8 +154,9 @@ def _two_lobe_capture(ld, rng, shape=(2, 2)):
 def test_recovers_a_two_lobe_texel():
     rng = np.random.default_rng(11)
     cap, lob, obs = _two_lobe_capture(LD, rng)
-    one = fit(cap, "beckmann", holdout=0.2, tile=2, quiet=True, lobes=1)
-    mat = fit(cap, "beckmann", holdout=0.2, tile=2, quiet=True, lobes=3)
+    # error_floor 0: pure inverse-variance weights, so chi^2 ~ 1 tests the noise model
+    one = fit(cap, "beckmann", holdout=0.2, tile=2, quiet=True, lobes=1, error_floor=0.0)
+    mat = fit(cap, "beckmann", holdout=0.2, tile=2, quiet=True, lobes=3, error_floor=0.0)
     assert np.all(mat.lobe_count() == 2), mat.lobe_count()
     s = mat.metadata["summary"]
     assert s["lobe_counts"] == {"1": 0, "2": 4, "3": 0}

@@ -42,6 +42,12 @@ MIN_VALID = 16           # lights with all three channels usable, per texel
 NEG_SIGMAS = 5.0
 DARK_ABS = 1e-5          # reflectance factor below which an unweighted texel is dark
 CHI2_RETRY = 3.0         # reduced chi^2 above which a texel is refitted from other starts
+# Discrepancy floor (reflectance factor, 0.2 % of a white diffuser) added in quadrature to
+# each observation's HDR standard deviation. Merged dark observations (shadowed, grazing)
+# are measured to ~1e-5, far better than one analytic lobe per texel can represent them
+# (sub-texel shadowing, facets' soft terminator); without a floor they dominate the
+# weighted fit and pull the lobe off the bright data (docs/fit.md, "Weights": measured).
+ERROR_FLOOR = 2e-3
 
 
 def holdout_mask(n_lights: int, holdout: float) -> np.ndarray:
@@ -67,7 +73,8 @@ def _digest(*arrays) -> str:
 
 def fit(capture, model: str = "beckmann", *, out: str | os.PathLike | None = None, tile: int = 32,
         holdout: float = 0.0, max_iter: int = 100, options: dict | None = None, quiet: bool = False,
-        source: str | None = None, lobes: int = 3, _stop_after_tiles: int | None = None) -> Material:
+        source: str | None = None, lobes: int = 3, error_floor: float = None,
+        _stop_after_tiles: int | None = None) -> Material:
     """Fit the reflectance model to every texel of `capture` (an Observations).
 
     model: "beckmann" (default) or "paper"; options: the model's options (docs/models.md);
@@ -75,7 +82,10 @@ def fit(capture, model: str = "beckmann", *, out: str | os.PathLike | None = Non
     holdout: fraction of lights left out of the fit and used to measure relighting error
     (fixed selection, `holdout_mask`); lobes: at most this many specular lobes per texel,
     added where the data demand them (takigi.fit.extra_lobes; 1 = the paper's single-lobe
-    fit). Returns the Material, with metadata["summary"] (and extra_lobes if lobes > 1)."""
+    fit); error_floor: a discrepancy floor (reflectance-factor units, default ERROR_FLOOR)
+    added in quadrature to every observation's standard deviation, weights
+    1 / (var + error_floor^2) (docs/fit.md, "Weights"; 0 = pure inverse variance).
+    Returns the Material, with metadata["summary"] (and extra_lobes if lobes > 1)."""
     from takigi.progress import progress
 
     m = get_model(model)
@@ -99,13 +109,17 @@ def fit(capture, model: str = "beckmann", *, out: str | os.PathLike | None = Non
         raise InputError(f"must be an integer in 1..{extra_lobes.MAX_LOBES}, got {lobes}", entry="lobes")
     lobes = int(lobes)
     J = lobes - 1
+    error_floor = ERROR_FLOOR if error_floor is None else error_floor
+    if not (np.isfinite(error_floor) and error_floor >= 0):
+        raise InputError(f"must be a finite number >= 0 (reflectance factor), got {error_floor}", entry="error_floor")
+    error_floor = float(error_floor)
     ld = np.asarray(capture.light_dirs, dtype=np.float64)
     vd = np.asarray(capture.view_dirs, dtype=np.float64)
     hd = ld + vd
     hd /= np.linalg.norm(hd, axis=1, keepdims=True)
     omega = light_solid_angles(ld[use])
     config = {"format": "takigi-fit-partial-1", "model": model, "options": opts, "tile": tile,
-              "holdout": holdout, "max_iter": max_iter, "lobes": lobes, "shape": [L, H, W],
+              "holdout": holdout, "max_iter": max_iter, "lobes": lobes, "error_floor": error_floor, "shape": [L, H, W],
               "directions": _digest(ld, vd), "takigi": __version__}
     tiles = list(iter_tiles(H, W, tile))
     part = None
@@ -141,7 +155,7 @@ def fit(capture, model: str = "beckmann", *, out: str | os.PathLike | None = Non
                 resumed += 1
             else:
                 obs, var = capture.read_tile(y0, y1, x0, x1)
-                res = fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter, lobes)
+                res = fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter, lobes, error_floor)
                 fitted_now += 1
                 if tpath is not None:
                     with atomic_file(tpath) as tmp:
@@ -219,8 +233,9 @@ def _summary(maps, hold_sums, config, elapsed, fitted_now, resumed, source, hold
     return s
 
 
-def prepare_weights(obs, var):
-    """Weights 1/var for usable observations and per-texel flags (P,) for NaN / negative ones.
+def prepare_weights(obs, var, floor2=0.0):
+    """Weights 1/(var + floor2) for usable observations and per-texel flags (P,) for NaN /
+    negative ones (floor2: the squared error floor, `fit`'s error_floor; 0 in the unweighted mode).
 
     obs, var (P, L, 3). Unusable: var inf / NaN / <= 0, obs NaN / inf, or obs < -5 sigma
     (with unit variance everywhere, the unweighted mode, any obs < 0)."""
@@ -230,7 +245,8 @@ def prepare_weights(obs, var):
     with np.errstate(invalid="ignore", divide="ignore"):
         sig = np.sqrt(np.where(good_var, var, 1.0))
         neg = finite_o & good_var & ((obs < 0) if unweighted else (obs < -NEG_SIGMAS * sig))
-        w = np.where(good_var & finite_o & ~neg, 1.0 / np.where(good_var, var, 1.0), 0.0).astype(np.float32)
+        f2 = 0.0 if unweighted else floor2
+        w = np.where(good_var & finite_o & ~neg, 1.0 / (np.where(good_var, var, 1.0) + f2), 0.0).astype(np.float32)
     flags = np.zeros(obs.shape[0], np.uint16)
     flags |= np.where((~finite_o & good_var).any(axis=(1, 2)), FLAG_NAN, 0).astype(np.uint16)
     flags |= np.where(neg.any(axis=(1, 2)), FLAG_NEGATIVE, 0).astype(np.uint16)
@@ -253,13 +269,15 @@ def _is_unweighted(var):
 
 
 @njit(parallel=True, cache=True)
-def _prepare_tile(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, flags, stats):
+def _prepare_tile(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, flags, stats, floor2=0.0):
     """Compiled `prepare_weights` fused with the tile transpose (L, h, w, 3) -> (P, L, 3):
     y, w for the fitted lights, yh, wh for the held-out ones, flags (P,), and per texel
     stats = (lights with all channels usable, usable observations, sum y^2, sum w y^2,
-    max y) over the fitted lights. Same rules as prepare_weights (tests hold them together)."""
+    max y) over the fitted lights; sum w y^2 with the measurement's own 1/var (no floor: it
+    decides `dark`). Same rules as prepare_weights (tests hold them together)."""
     wd = obs.shape[2]
     nu = use_idx.shape[0]
+    f2 = 0.0 if unweighted else floor2
     for p in prange(y.shape[0]):
         r = p // wd
         q = p % wd
@@ -285,7 +303,7 @@ def _prepare_tile(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, flags, 
                 if neg:
                     f |= FLAG_NEGATIVE
                 ok = good_var and fin and not neg
-                wt = 1.0 / v if ok else 0.0
+                wt = 1.0 / (v + f2) if ok else 0.0
                 val = o if ok else 0.0
                 if jj < nu:
                     y[p, jj, c] = val
@@ -293,7 +311,7 @@ def _prepare_tile(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, flags, 
                     if ok:
                         nobs += 1
                         sso += val * val
-                        chi0 += wt * val * val
+                        chi0 += val * val / v
                         ymax = max(ymax, val)
                     else:
                         allok = False
@@ -310,74 +328,67 @@ def _prepare_tile(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, flags, 
         stats[p, 4] = ymax
 
 
-PREP_BLOCK = 64     # lights per block in _prepare_tile_rows (the block's obs/var lines stay in L1/L2)
-
-
 @njit(parallel=True, cache=True, error_model="numpy")
-def _prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, flags, stats, valid):
+def _prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, flags, stats, valid, floor2=0.0):
     """`_prepare_tile` (same outputs, same rules; tests hold them together) plus valid (P, L)
-    = all three channels usable, in a cache-friendly order: one tile row per work item and,
-    within it, blocks of PREP_BLOCK lights, so that the block's rows of obs / var stay in
-    cache while each texel's outputs are written as one contiguous run (the texel-major
-    order read one scattered 12-byte record per light). Branch-free per observation."""
+    = all three channels usable, in a cache-friendly order: one tile row per work item,
+    lights outer and the row's texels inner, so every read of obs / var is a contiguous run
+    (the texel-major order read one scattered 12-byte record per light) and each texel's
+    outputs grow as one contiguous run per array. Per-texel sums in small row arrays."""
     ht = obs.shape[1]
     wd = obs.shape[2]
     nu = use_idx.shape[0]
     nt = nu + hold_idx.shape[0]
     neg2 = NEG_SIGMAS * NEG_SIGMAS
+    f2 = 0.0 if unweighted else floor2
     for r in prange(ht):
-        for q in range(wd):
-            p = r * wd + q
-            flags[p] = 0
-            for k in range(5):
-                stats[p, k] = 0.0
-        for j0 in range(0, nt, PREP_BLOCK):
-            j1 = min(j0 + PREP_BLOCK, nt)
+        acc = np.zeros((5, wd))
+        fl = np.zeros(wd, np.int64)
+        for jj in range(nt):
+            li = use_idx[jj] if jj < nu else hold_idx[jj - nu]
+            fit_light = jj < nu
             for q in range(wd):
                 p = r * wd + q
-                f_nan = False
-                f_neg = False
-                nvalid = 0
-                nobs = 0
-                sso = 0.0
-                chi0 = 0.0
-                ymax = stats[p, 4]
-                for jj in range(j0, j1):
-                    li = use_idx[jj] if jj < nu else hold_idx[jj - nu]
-                    allok = True
-                    for c in range(3):
-                        o = np.float64(obs[li, r, q, c])
-                        v = np.float64(var[li, r, q, c])
-                        good_var = v > 0.0 and v < np.inf            # finite and positive (NaN fails)
-                        fin = abs(o) < np.inf                         # finite (NaN fails)
-                        f_nan |= good_var and not fin
-                        # o < -5 sigma  <=>  o^2 > 25 var for negative o (no square root)
-                        neg = fin and good_var and o < 0.0 and (unweighted or o * o > neg2 * v)
-                        f_neg |= neg
-                        ok = good_var and fin and not neg
-                        wt = 1.0 / v if ok else 0.0
-                        val = o if ok else 0.0
-                        if jj < nu:
-                            y[p, jj, c] = val
-                            w[p, jj, c] = wt
-                            nobs += 1 if ok else 0
-                            sso += val * val
-                            chi0 += wt * val * val
-                            ymax = max(ymax, val)
-                            allok = allok and ok
+                allok = True
+                f = 0
+                for c in range(3):
+                    o = np.float64(obs[li, r, q, c])
+                    v = np.float64(var[li, r, q, c])
+                    good_var = v > 0.0 and v < np.inf            # finite and positive (NaN fails)
+                    fin = abs(o) < np.inf                         # finite (NaN fails)
+                    if good_var and not fin:
+                        f |= FLAG_NAN
+                    # o < -5 sigma  <=>  o^2 > 25 var for negative o (no square root)
+                    neg = fin and good_var and o < 0.0 and (unweighted or o * o > neg2 * v)
+                    if neg:
+                        f |= FLAG_NEGATIVE
+                    ok = good_var and fin and not neg
+                    wt = 1.0 / (v + f2) if ok else 0.0
+                    val = o if ok else 0.0
+                    if fit_light:
+                        y[p, jj, c] = val
+                        w[p, jj, c] = wt
+                        if ok:
+                            acc[1, q] += 1.0
+                            acc[2, q] += val * val
+                            acc[3, q] += val * val / v
+                            acc[4, q] = max(acc[4, q], val)
                         else:
-                            yh[p, jj - nu, c] = val
-                            wh[p, jj - nu, c] = wt
-                    if jj < nu:
-                        # as np.all(w > 0, axis=2) on the float32 weights
-                        valid[p, jj] = w[p, jj, 0] > 0 and w[p, jj, 1] > 0 and w[p, jj, 2] > 0
-                        nvalid += 1 if allok else 0
-                flags[p] |= (FLAG_NAN if f_nan else 0) | (FLAG_NEGATIVE if f_neg else 0)
-                stats[p, 0] += nvalid
-                stats[p, 1] += nobs
-                stats[p, 2] += sso
-                stats[p, 3] += chi0
-                stats[p, 4] = ymax
+                            allok = False
+                    else:
+                        yh[p, jj - nu, c] = val
+                        wh[p, jj - nu, c] = wt
+                fl[q] |= f
+                if fit_light:
+                    # as np.all(w > 0, axis=2) on the float32 weights
+                    valid[p, jj] = w[p, jj, 0] > 0 and w[p, jj, 1] > 0 and w[p, jj, 2] > 0
+                    if allok:
+                        acc[0, q] += 1.0
+        for q in range(wd):
+            p = r * wd + q
+            flags[p] = fl[q]
+            for k in range(5):
+                stats[p, k] = acc[k, q]
 
 
 def _multistart(y, wt, valid, l, v, h, m, opt_g, opt_f, cv, max_iter, active, theta, rho, cost, iters, status,
@@ -421,8 +432,9 @@ def _multistart(y, wt, valid, l, v, h, m, opt_g, opt_f, cv, max_iter, active, th
         iters[j] += i2[better]
 
 
-def fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter, lobes=1):
-    """Fit one tile. obs, var (L, h, w, 3) as read_tile returns them. Returns a dict of
+def fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter, lobes=1, error_floor=ERROR_FLOOR):
+    """Fit one tile. obs, var (L, h, w, 3) as read_tile returns them; weights
+    1 / (var + error_floor^2) (`fit`). Returns a dict of
     per-texel arrays (P = h*w, row-major) and hold = (sse, sum obs^2, n) on held-out lights."""
     L, h, w, _ = obs.shape
     P = h * w
@@ -435,7 +447,8 @@ def fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter, 
     stats = np.empty((P, 5))
     valid = np.empty((P, len(use_idx)), np.bool_)
     unweighted = _is_unweighted(var)
-    _prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, y, wt, yh, wh, flags, stats, valid)
+    _prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, y, wt, yh, wh, flags, stats, valid,
+                       float(error_floor) ** 2)
     too_few = stats[:, 0] < MIN_VALID
     nobs = stats[:, 1]
     if unweighted:
