@@ -42,7 +42,8 @@ def _cmd_fit(args) -> int:
     if args.fresnel:
         opts["fresnel"] = True
     mat = fit(cap, args.model, out=args.output, tile=args.tile, holdout=args.holdout, max_iter=args.max_iter,
-              options=opts, quiet=args.quiet, source=str(args.store), lobes=args.lobes)
+              options=opts, quiet=args.quiet, source=str(args.store), lobes=args.lobes,
+              error_floor=args.error_floor)
     s = mat.metadata["summary"]
     line = {k: s[k] for k in ("fitted_texels", "converged_fraction", "median_relative_rmse", "median_chi2",
                               "lobe_counts")}
@@ -90,6 +91,10 @@ def register(sub) -> None:
     p.add_argument("--lobes", type=int, default=3, choices=(1, 2, 3),
                    help="at most this many specular lobes per texel, added where the data demand them "
                         "(1: the paper's single-lobe fit; docs/fit.md 'Multi-lobe texels')")
+    p.add_argument("--error-floor", type=float, default=None, metavar="R",
+                   help="discrepancy floor (reflectance factor) added in quadrature to each observation's "
+                        "standard deviation; default 2e-3, 0 = pure inverse-variance weights "
+                        "(docs/fit.md 'Weights')")
     p.add_argument("--no-shadowing", action="store_true", help="beckmann: G = 1 instead of Smith")
     p.add_argument("--fresnel", action="store_true", help="beckmann: Schlick Fresnel with F0 = rho_s")
     p.add_argument("-q", "--quiet", action="store_true")
