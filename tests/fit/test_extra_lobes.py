@@ -134,7 +134,8 @@ def _two_lobe_capture(ld, rng, shape=(2, 2)):
     rendered with the model's numpy reference plus 1 % relative noise."""
     H, W = shape
     n1 = geo.normal_from_slopes(rng.uniform(-0.05, 0.05, (H, W)), rng.uniform(-0.05, 0.05, (H, W)))
-    a2, b2 = rng.uniform(0.3, 0.4, (H, W)) * np.array([1, -1])[rng.integers(0, 2, (H, W))], rng.uniform(-0.1, 0.1, (H, W))
+    a2 = rng.uniform(0.3, 0.4, (H, W)) * np.array([1, -1])[rng.integers(0, 2, (H, W))]
+    b2 = rng.uniform(-0.1, 0.1, (H, W))
     n2 = geo.normal_from_slopes(a2, b2)
     lob = [dict(normal=n1, psi=rng.uniform(0, np.pi, (H, W)), sx=rng.uniform(0.08, 0.12, (H, W)),
                 sy=rng.uniform(0.05, 0.07, (H, W)), rd=rng.uniform(0.05, 0.2, (H, W, 3)),

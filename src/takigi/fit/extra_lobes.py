@@ -19,13 +19,18 @@ squares: every subset of the K + 1 columns is solved by Cholesky and the feasibl
 (all >= 0) solution of least cost is kept; for K + 1 <= 4 that is at most 15 small solves
 and it is exactly the NNLS optimum (the optimum is the unconstrained solution on its own
 positive set). LM uses Kaufman's projected Jacobian (Kaufman, BIT 15, 1975):
-J_K^T J_K = J^T J - M_F^T G_FF^-1 M_F over the free colour columns F. Marquardt damping,
-acceptance and convergence rules as kernel.lm_texel.
+J_K^T J_K = J^T J - M_F^T G_FF^-1 M_F over the free colour columns F. Marquardt damping
+and acceptance as kernel.lm_texel; it stops at a relative cost decrease < FTOL_EXTRA or
+after MAX_ITER_EXTRA iterations.
+
+Every lobe of a K-lobe fit is at least `sigma_floor` wide (SPACING_FACTOR x the median
+half-vector spacing of the fitted lights): narrower lobes can sit between the lights.
 
 Greedy addition (`add_lobes`, called once from core.fit_tile after the multi-start): for
 texels whose reduced chi^2 is above CHI2_EXTRA, lobe k+1 starts on the half vector of the
-largest positive residual of the k-lobe fit (sigma SIGMA_STARTS), and all lobes are refitted
-jointly. The extra lobe is kept only if (both):
+largest positive residual of the k-lobe fit (sigma SIGMA_STARTS[0]; SIGMA_STARTS[1] only
+where the first start is not kept), the other lobes at their fitted values, and all lobes
+are refitted jointly. The extra lobe is kept only if (all):
 - the Bayesian information criterion prefers it: chi^2 drop 2 (c_k - c_k+1) > 8 ln n_obs
   (5 geometry + 3 colour parameters more; Schwarz 1978), and
 - the cost drops by at least MIN_REL_DROP relative: merged HDR variances can be far too
@@ -285,7 +290,8 @@ def _clamp_k(theta, K, log_smin):
 def lm_texel_k(y, w, l, v, h, theta, K, model_id, opt_g, opt_f, cv, max_iter, log_smin, rho_out, diag_out):
     """Fit one texel with K lobes in place (every lobe's log sigma >= log_smin): theta (5K,)
     in: start, out: final; rho_out (3, K+1) the colour (rho_d, rho_s,1..K per channel);
-    diag_out (2,) = (sum (R - y)^2, sum y^2) over usable observations. Returns (cost, iterations, status) as kernel.lm_texel."""
+    diag_out (2,) = (sum (R - y)^2, sum y^2) over usable observations. Returns (cost,
+    iterations, status) as kernel.lm_texel."""
     L = y.shape[0]
     n = K + 1
     ng = 5 * K
