@@ -240,16 +240,29 @@ def _median_abs(vals, n):
     return _select(vals, n, int(np.floor(0.5 * (n - 1))))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", fastmath=geo.FASTMATH)
 def _solve3(Y, use, ld, g):
-    A = np.zeros((3, 3))
-    b = np.zeros(3)
-    for i in range(Y.shape[0]):
-        if use[i]:
-            for r in range(3):
-                b[r] += Y[i] * ld[i, r]
-                for c in range(3):
-                    A[r, c] += ld[i, r] * ld[i, c]
+    """g minimising sum_use (Y - g.l)^2 (3 x 3 normal equations, ridge 1e-9 trace)."""
+    a00 = a01 = a02 = a11 = a12 = a22 = b0 = b1 = b2 = 0.0
+    for i in range(Y.shape[0]):     # branch-free: a light not in use adds exact zeros
+        m = 1.0 if use[i] else 0.0
+        x0, x1, x2 = ld[i, 0], ld[i, 1], ld[i, 2]
+        my = m * Y[i]
+        b0 += my * x0
+        b1 += my * x1
+        b2 += my * x2
+        a00 += m * x0 * x0
+        a01 += m * x0 * x1
+        a02 += m * x0 * x2
+        a11 += m * x1 * x1
+        a12 += m * x1 * x2
+        a22 += m * x2 * x2
+    A = np.empty((3, 3))
+    A[0, 0], A[0, 1], A[0, 2] = a00, a01, a02
+    A[1, 0], A[1, 1], A[1, 2] = a01, a11, a12
+    A[2, 0], A[2, 1], A[2, 2] = a02, a12, a22
+    b = np.empty(3)
+    b[0], b[1], b[2] = b0, b1, b2
     tr = A[0, 0] + A[1, 1] + A[2, 2]
     for r in range(3):
         A[r, r] += 1e-9 * tr + 1e-300
@@ -295,7 +308,7 @@ def _init_kernel(y, valid, ld, sxh, syh, area, conv, cos75, theta, has_lobe):
                         pred, inl, g)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy", fastmath=geo.FASTMATH)
 def _init_texel(p, y, valid, ld, sxh, syh, area, conv, cos75, theta, has_lobe, Y, cand, q, buf, sel, res, pred, inl,
                 g):
     """One texel of _init_kernel (scratch arrays of length L passed in)."""
@@ -369,11 +382,10 @@ def _init_texel(p, y, valid, ld, sxh, syh, area, conv, cos75, theta, has_lobe, Y
         mx = 0.0
         my = 0.0
         for i in range(L):
-            if dens[i] >= thr:
-                u = dens[i] * area[i]
-                us += u
-                mx += u * sxh[i]
-                my += u * syh[i]
+            u = dens[i] * area[i] if dens[i] >= thr else 0.0
+            us += u
+            mx += u * sxh[i]
+            my += u * syh[i]
         us = max(us, 1e-300)
         mx /= us
         my /= us
@@ -381,13 +393,12 @@ def _init_texel(p, y, valid, ld, sxh, syh, area, conv, cos75, theta, has_lobe, Y
         cyy = 0.0
         cxy = 0.0
         for i in range(L):
-            if dens[i] >= thr:
-                u = dens[i] * area[i]
-                dx = sxh[i] - mx
-                dy = syh[i] - my
-                cxx += u * dx * dx
-                cyy += u * dy * dy
-                cxy += u * dx * dy
+            u = dens[i] * area[i] if dens[i] >= thr else 0.0
+            dx = sxh[i] - mx
+            dy = syh[i] - my
+            cxx += u * dx * dx
+            cyy += u * dy * dy
+            cxy += u * dx * dy
         cxx /= us
         cyy /= us
         cxy /= us
