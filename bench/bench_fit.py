@@ -6,7 +6,8 @@ lobes=1), the same initialisation (takigi.fit.init, colour from the linear solve
 initial geometry), the same compiled model and analytic Jacobian
 (takigi.fit.kernel.model_values for the residuals, kernel.full_model_jacobian for the
 Jacobian: the vectorised rows takigi's own LM uses; scipy gets all 11 parameters with
-rho >= 0 as bounds, method "trf", x_scale "jac", default tolerances), residuals weighted
+rho >= 0 as bounds, x_scale "jac", default tolerances; both bounded methods, "trf" and
+"dogbox", are run and the faster is the baseline), residuals weighted
 by 1/variance. takigi is timed over its whole `fit()` (tile preparation, initialisation,
 LM, multi-start); scipy over its LM alone. scipy runs on a
 subset (--scipy-texels) of the takigi texels; its throughput is texels / its own time
@@ -75,7 +76,7 @@ class PeakRSS:
 CONST_VIEW = True   # the OGM camera is fixed overhead: both solvers use the G1(v) shortcut
 
 
-def scipy_fit_texel(y, var, ld, vd, hd, q0, model_id, opt_g, opt_f):
+def scipy_fit_texel(y, var, ld, vd, hd, q0, model_id, opt_g, opt_f, method="trf"):
     # the fit's weights: 1 / (var + error_floor^2) (takigi.fit.core.ERROR_FLOOR, fit()'s default)
     sw = 1.0 / np.sqrt(var + core.ERROR_FLOOR ** 2)
     sw = np.where(np.isfinite(sw), sw, 0.0)
@@ -97,7 +98,7 @@ def scipy_fit_texel(y, var, ld, vd, hd, q0, model_id, opt_g, opt_f):
                   + [np.inf] * 6)
     # strictly inside the bounds, as trf requires (a colour at its bound 0 starts at 1e-9)
     q0 = np.minimum(np.maximum(q0, lo + 1e-9), hi - 1e-9)
-    res = least_squares(fun, q0, jac=jac, bounds=(lo, hi), method="trf", x_scale="jac")
+    res = least_squares(fun, q0, jac=jac, bounds=(lo, hi), method=method, x_scale="jac")
     return res.cost, res.nfev
 
 
@@ -150,33 +151,39 @@ def main():
     c0 = np.zeros(len(sel))
     it0 = np.zeros(len(sel), np.int64)
     st0 = np.zeros(len(sel), np.int64)
-    kernel.lm_tile(np.ascontiguousarray(o[sel]), np.ascontiguousarray(1 / v[sel]), ld, vd, hd, th0.copy(),
-                   m.MODEL_ID, 1.0, 0.0, True, 0, np.ones(len(sel), bool), rho0, c0, it0, st0, np.zeros((len(sel), 2)))
-    t_scipy = np.inf
-    with PeakRSS() as mem_s:
-        for _ in range(args.repeat):
-            costs_s = []
-            nfev = []
-            t0 = time.perf_counter()
-            for j, p in enumerate(sel):
-                c, nf = scipy_fit_texel(o[p], v[p], ld, vd, hd, np.concatenate([th0[j], rho0[j]]), m.MODEL_ID,
-                                        1.0, 0.0)
-                costs_s.append(c)
-                nfev.append(nf)
-            t_scipy = min(t_scipy, time.perf_counter() - t0)
-    costs_s = np.array(costs_s)
+    kernel.lm_tile(np.ascontiguousarray(o[sel]), np.ascontiguousarray(1 / (v[sel] + core.ERROR_FLOOR ** 2)), ld, vd,
+                   hd, th0.copy(), m.MODEL_ID, 1.0, 0.0, True, 0, np.ones(len(sel), bool), rho0, c0, it0, st0,
+                   np.zeros((len(sel), 2)))
+    # scipy's two bounded methods; the faster one is the baseline (dogbox was faster here)
+    runs = {}
+    for method in ("trf", "dogbox"):
+        t_s = np.inf
+        with PeakRSS() as mem:
+            for _ in range(args.repeat):
+                cs, nf_s = [], []
+                t0 = time.perf_counter()
+                for j, p in enumerate(sel):
+                    c, nf = scipy_fit_texel(o[p], v[p], ld, vd, hd, np.concatenate([th0[j], rho0[j]]), m.MODEL_ID,
+                                            1.0, 0.0, method)
+                    cs.append(c)
+                    nf_s.append(nf)
+                t_s = min(t_s, time.perf_counter() - t0)
+        runs[method] = (t_s, np.array(cs), nf_s, mem.mib)
+    base = min(runs, key=lambda k: runs[k][0])
+    t_scipy, costs_s, nfev, _ = runs[base]
     rate_t = n / t_takigi
     rate_s = len(sel) / t_scipy
     import numba
     print(f"bench_fit: beckmann, {len(ld)} lights x 3 channels, {os.cpu_count()} cores, takigi on "
           f"{numba.get_num_threads()} threads "
           f"(load average {os.getloadavg()[0]:.1f}), best of {args.repeat}, median init cost {np.median(c0):.4g}")
-    print(f"{'solver':44s} {'texels':>7s} {'seconds':>9s} {'texels/s':>10s} {'median cost (subset)':>21s} {'peak RSS MiB':>13s}")
-    print(f"{'takigi batched varpro LM (numba)':44s} {n:7d} {t_takigi:9.2f} {rate_t:10.1f} "
+    print(f"{'solver':48s} {'texels':>7s} {'seconds':>9s} {'texels/s':>10s} {'median cost (subset)':>21s} {'peak RSS MiB':>13s}")
+    print(f"{'takigi batched varpro LM (numba)':48s} {n:7d} {t_takigi:9.2f} {rate_t:10.1f} "
           f"{np.median(cost_t[sel]):21.2f} {mem_t.mib:13.1f}")
-    print(f"{'scipy least_squares trf per texel (baseline)':44s} {len(sel):7d} {t_scipy:9.2f} {rate_s:10.2f} "
-          f"{np.median(costs_s):21.2f} {mem_s.mib:13.1f}")
-    print(f"speed ratio takigi / scipy: {rate_t / rate_s:.1f}x   "
+    for method, (t_s, cs, _, mib) in runs.items():
+        name = f"scipy least_squares {method} per texel" + (" (baseline)" if method == base else "")
+        print(f"{name:48s} {len(sel):7d} {t_s:9.2f} {len(sel) / t_s:10.2f} {np.median(cs):21.2f} {mib:13.1f}")
+    print(f"speed ratio takigi / scipy {base}: {rate_t / rate_s:.1f}x   "
           f"median cost ratio takigi / scipy: {np.median(cost_t[sel]) / np.median(costs_s):.6f}   "
           f"texels where takigi cost <= scipy cost (1e-6 rel): {np.mean(cost_t[sel] <= costs_s * (1 + 1e-6)):.2f}   "
           f"scipy median nfev {np.median(nfev):.0f}, takigi median iterations "
