@@ -447,8 +447,11 @@ def fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter, 
     stats = np.empty((P, 5))
     valid = np.empty((P, len(use_idx)), np.bool_)
     unweighted = _is_unweighted(var)
-    _prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, y, wt, yh, wh, flags, stats, valid,
-                       float(error_floor) ** 2)
+    # dynamic scheduling (one row / block per grab) here too: on a shared machine a
+    # statically split parallel region waits for its slowest thread
+    with numba.parallel_chunksize(1):
+        _prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, y, wt, yh, wh, flags, stats, valid,
+                           float(error_floor) ** 2)
     too_few = stats[:, 0] < MIN_VALID
     nobs = stats[:, 1]
     if unweighted:
@@ -463,10 +466,11 @@ def fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter, 
     l_use, v_use, h_use = ld[use], vd[use], hd[use]
     theta = np.zeros((P, 5))
     if active.any():
-        if active.all():    # no copy of the tile's observations in the common case
-            th0, has_lobe = initialise_fast(y, valid, l_use, v_use, omega, m.NAME)
-        else:
-            th0, has_lobe = initialise_fast(y[active], valid[active], l_use, v_use, omega, m.NAME)
+        with numba.parallel_chunksize(1):
+            if active.all():    # no copy of the tile's observations in the common case
+                th0, has_lobe = initialise_fast(y, valid, l_use, v_use, omega, m.NAME)
+            else:
+                th0, has_lobe = initialise_fast(y[active], valid[active], l_use, v_use, omega, m.NAME)
         theta[active] = th0
         flags[np.flatnonzero(active)[~has_lobe]] |= FLAG_NO_LOBE
     rho = np.zeros((P, 6))

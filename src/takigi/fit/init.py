@@ -23,6 +23,7 @@
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from numba import njit, prange
 
@@ -44,7 +45,8 @@ def light_solid_angles(light_dirs: np.ndarray) -> np.ndarray:
     n = len(l)
     bw = 1.5 * np.sqrt(2.0 * np.pi / max(n, 1))
     out = np.empty(n)
-    _kde(l, bw, out)
+    with numba.parallel_chunksize(8):     # dynamic: robust to a busy core
+        _kde(l, bw, out)
     return 1.0 / out
 
 
