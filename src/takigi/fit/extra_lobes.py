@@ -34,8 +34,9 @@ are refitted jointly. The extra lobe is kept only if (all):
 - the Bayesian information criterion prefers it: chi^2 drop 2 (c_k - c_k+1) > 8 ln n_obs
   (5 geometry + 3 colour parameters more; Schwarz 1978), and
 - the cost drops by at least MIN_REL_DROP relative: merged HDR variances can be far too
-  small (median reduced chi^2 113-170 through the capture chain), which would make any
-  information criterion accept lobes that fit the noise model's error;
+  small (an earlier merge gave median reduced chi^2 113-170 through the capture chain),
+  which would make an information criterion alone accept lobes that fit the noise
+  model's error;
 - and every lobe has rho_s > 0 in some channel (a lobe NNLS switched off is not a lobe).
 Otherwise the texel keeps the fewer-lobe fit unchanged, so the result is never worse and
 texels without an extra lobe are bit-identical to the single-lobe fit. Everything is
