@@ -129,7 +129,7 @@ def test_colour_is_the_exact_nnls_and_projection_is_kaufmans():
     np.testing.assert_allclose(JtJ, expect, rtol=1e-6, atol=1e-8 * np.abs(expect).max())
 
 
-def _two_lobe_capture(ld, rng, shape=(2, 2)):
+def _two_lobe_capture(ld, rng, shape=(2, 2), model="beckmann", **opts):
     """Texels of two separated beckmann lobes (flat + tilted sub-facet, as a gold strip's edge)
     rendered with the model's numpy reference plus 1 % relative noise."""
     H, W = shape
@@ -143,10 +143,13 @@ def _two_lobe_capture(ld, rng, shape=(2, 2)):
            dict(normal=n2, psi=rng.uniform(0, np.pi, (H, W)), sx=rng.uniform(0.06, 0.09, (H, W)),
                 sy=rng.uniform(0.06, 0.09, (H, W)), rd=np.zeros((H, W, 3)),
                 rs=rng.uniform(0.2, 0.4, (H, W, 1)) * np.array([1.0, 0.8, 0.4]))]
-    m = get_model("beckmann")
+    m = get_model(model)
+    if model == "paper":        # the paper's rho_s is the lobe's amplitude, not its mass
+        for o in lob:
+            o["rs"] = o["rs"] * 0.3
     l = ld[:, None, None, :]
     R = sum(m.reflectance(l, np.array([0.0, 0.0, 1.0]), o["normal"][None], o["psi"][None], o["sx"][None],
-                          o["sy"][None], o["rd"][None], o["rs"][None]) for o in lob)
+                          o["sy"][None], o["rd"][None], o["rs"][None], **opts) for o in lob)
     var = (0.01 * R) ** 2 + 1e-3 ** 2
     obs = R + rng.normal(size=R.shape) * np.sqrt(var)
     return from_arrays(obs.astype(np.float32), ld, variance=var.astype(np.float32)), lob, obs
@@ -182,6 +185,23 @@ def test_recovers_a_two_lobe_texel():
     assert rr == pytest.approx(s["holdout"]["relative_rmse"], rel=1e-3)
     # reduced chi^2 counts 11 + 8 parameters per 2-lobe texel, and sits at the noise level
     assert 0.8 < s["median_chi2"] < 1.3
+
+
+@pytest.mark.parametrize("model,opts", [("paper", {}), ("beckmann", {"shadowing": False, "fresnel": True})])
+def test_two_lobe_texel_other_model_and_options(model, opts):
+    rng = np.random.default_rng(12)
+    cap, lob, obs = _two_lobe_capture(LD_COARSE, rng, (1, 2), model, **opts)
+    mat = fit(cap, model, holdout=0.2, tile=2, quiet=True, lobes=2, options=opts)
+    assert np.all(mat.lobe_count() == 2)
+    ang = lambda a, b: np.degrees(np.arccos(np.clip(np.sum(a * b, -1), -1, 1)))  # noqa: E731
+    assert np.all(ang(mat.normal, lob[0]["normal"]) < 1.0)
+    assert np.all(ang(mat.extra_lobes.normal[0], lob[1]["normal"]) < 1.0)
+    s = mat.metadata["summary"]
+    assert s["holdout"]["relative_rmse"] < 0.02
+    hm = holdout_mask(len(LD_COARSE), 0.2)
+    pred = el.reference_reflectance(mat, LD_COARSE[hm])
+    assert np.sqrt(np.sum((pred - obs[hm]) ** 2) / np.sum(obs[hm] ** 2)) == pytest.approx(
+        s["holdout"]["relative_rmse"], rel=1e-3)
 
 
 def test_single_lobe_texels_get_no_extra_lobe_and_are_unchanged():

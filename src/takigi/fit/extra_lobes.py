@@ -23,8 +23,10 @@ J_K^T J_K = J^T J - M_F^T G_FF^-1 M_F over the free colour columns F. Marquardt 
 and acceptance as kernel.lm_texel; it stops at a relative cost decrease < FTOL_EXTRA or
 after MAX_ITER_EXTRA iterations.
 
-Every lobe of a K-lobe fit is at least `sigma_floor` wide (SPACING_FACTOR x the median
-half-vector spacing of the fitted lights): narrower lobes can sit between the lights.
+Every extra lobe of a K-lobe fit is at least `sigma_floor` wide (SPACING_FACTOR x the
+median half-vector spacing of the fitted lights): narrower lobes can sit between the
+lights. Lobe 1 may not get narrower than the smaller of that floor and its own start
+(the fewer-lobe fit), so a narrow primary lobe the data supported stays representable.
 
 Greedy addition (`add_lobes`, called once from core.fit_tile after the multi-start): for
 texels whose reduced chi^2 is above CHI2_EXTRA, lobe k+1 starts on the half vector of the
@@ -61,11 +63,12 @@ FTOL_EXTRA = 1e-7        # relative cost decrease that ends the K-lobe LM (kerne
                          # the last digits of a lobe the criterion then weighs do not matter)
 PARAMS_PER_LOBE = 8      # 5 geometry + 3 colour (chi^2 degrees of freedom, BIC)
 N_PARAMS_1 = 11          # one lobe: 5 geometry + 6 colour (core.N_PARAMS)
-# In a K >= 2 lobe fit every lobe is at least SPACING_FACTOR x the median angular spacing
+# In a K >= 2 lobe fit every extra lobe is at least SPACING_FACTOR x the median angular spacing
 # of the fitted lights' half vectors wide (slope units ~ radians; `sigma_floor`): a narrower
 # lobe can sit between the lights, where the data do not determine it (unbounded, a joint
 # refit made lobe 1 a needle of sigma 0.005 fitting one light that predicted 4e7 on a
-# held-out one). Full OGM protocol with --holdout 0.2: spacing 0.026 -> floor 0.033.
+# held-out one; lobe 1: the smaller of this and its start). Full OGM protocol with
+# --holdout 0.2: spacing 0.026 -> floor 0.033.
 SPACING_FACTOR = 1.25
 SIGMA_EMPTY = 0.3        # nominal geometry of an empty slot (takigi.material.EMPTY_LOBE)
 
@@ -279,17 +282,20 @@ def _normal_equations_k(y, w, basis, K, rho, gram, free, JtJ, Jtr, M, Jc, Pc, Rv
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
-def _clamp_k(theta, K, log_smin):
-    """kernel._clamp's box on every lobe, and log sigma >= log_smin on all K lobes."""
+def _clamp_k(theta, K, log_smin, log_smin1):
+    """kernel._clamp's box on every lobe, and log sigma >= log_smin on lobes 2..K,
+    >= log_smin1 on lobe 1."""
     for k in range(K):
         kernel._clamp(theta[5 * k:5 * k + 5])
-        theta[5 * k + 3] = max(theta[5 * k + 3], log_smin)
-        theta[5 * k + 4] = max(theta[5 * k + 4], log_smin)
+        f = log_smin1 if k == 0 else log_smin
+        theta[5 * k + 3] = max(theta[5 * k + 3], f)
+        theta[5 * k + 4] = max(theta[5 * k + 4], f)
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
 def lm_texel_k(y, w, l, v, h, theta, K, model_id, opt_g, opt_f, cv, max_iter, log_smin, rho_out, diag_out):
-    """Fit one texel with K lobes in place (every lobe's log sigma >= log_smin): theta (5K,)
+    """Fit one texel with K lobes in place (log sigma >= log_smin on lobes 2..K, on lobe 1
+    >= the smaller of log_smin and its start): theta (5K,)
     in: start, out: final; rho_out (3, K+1) the colour (rho_d, rho_s,1..K per channel);
     diag_out (2,) = (sum (R - y)^2, sum y^2) over usable observations. Returns (cost,
     iterations, status) as kernel.lm_texel."""
@@ -316,7 +322,9 @@ def lm_texel_k(y, w, l, v, h, theta, K, model_id, opt_g, opt_f, cv, max_iter, lo
     Jc = np.empty((ng, 3 * L))
     Pc = np.empty((n, 3 * L))
     Rv = np.empty(3 * L)
-    _clamp_k(theta, K, log_smin)
+    # lobe 1 may stay as narrow as the fewer-lobe fit made it, but not become narrower
+    log_smin1 = min(log_smin, min(theta[3], theta[4]))
+    _clamp_k(theta, K, log_smin, log_smin1)
     cur = 0
     _bases(model_id, l, v, h, theta, K, opt_g, opt_f, cv, fr, g, work, work3, basis[cur])
     cost = _solve_colour_k(y, w, basis[cur], K, rho[cur], gram[cur], free[cur], sub, rhs, xs)
@@ -355,7 +363,7 @@ def lm_texel_k(y, w, l, v, h, theta, K, model_id, opt_g, opt_f, cv, max_iter, lo
         for p in range(ng):
             trial[p] = theta[p] + step[p]
             snorm += step[p] * step[p]
-        _clamp_k(trial, K, log_smin)
+        _clamp_k(trial, K, log_smin, log_smin1)
         nxt = 1 - cur
         _bases(model_id, l, v, h, trial, K, opt_g, opt_f, cv, fr, g, work, work3, basis[nxt])
         c_new = _solve_colour_k(y, w, basis[nxt], K, rho[nxt], gram[nxt], free[nxt], sub, rhs, xs)
