@@ -255,6 +255,15 @@ def test_resume_with_extra_lobes_is_identical(tmp_path, kinran):
     np.testing.assert_array_equal(mat.metadata["_maps"]["chi2"], ref.metadata["_maps"]["chi2"])
     assert mat.metadata["summary"]["holdout"] == ref.metadata["summary"]["holdout"]
     assert mat.metadata["summary"]["lobe_counts"] == ref.metadata["summary"]["lobe_counts"]
+    # the written material keeps every lobe, and relighting it renders all of them
+    from takigi.material_io import read_material
+    from takigi.relighting import relight
+    back = read_material(out)
+    np.testing.assert_array_equal(back.lobe_count(), ref.lobe_count())
+    for k in ("rho_s", "normal", "sigma_x", "sigma_y"):
+        np.testing.assert_array_equal(getattr(back.extra_lobes, k), getattr(ref.extra_lobes, k), err_msg=k)
+    ld = LD_COARSE[::37]
+    np.testing.assert_allclose(relight(back, ld), el.reference_reflectance(ref, ld), rtol=1e-4, atol=1e-5)
 
 
 def test_bad_lobes_and_cli(tmp_path, kinran, capsys):
