@@ -145,7 +145,7 @@ def test_lm_tile_matches_reference(name, opt_g, opt_f, const_view):
         fn(y, w, LD, vd, hd, th, get_model(name).MODEL_ID, opt_g, opt_f, const_view, 100, np.ones(P, bool), rho, cost,
            it, st, dg)
         out[fn] = (cost, rho, dg, st, it)
-    (c0, r0, d0, s0, i0), (c1, r1, d1, s1, i1) = out[kernel.lm_tile_reference], out[kernel.lm_tile]
+    (c0, _, d0, s0, _), (c1, _, d1, s1, _) = out[kernel.lm_tile_reference], out[kernel.lm_tile]
     assert np.median(np.abs(c1 / c0 - 1)) < 1e-7
     assert np.all(c1 <= c0 * (1 + 1e-4))
     assert np.mean(s1 == kernel.STATUS_CONVERGED) >= np.mean(s0 == kernel.STATUS_CONVERGED) - 0.07

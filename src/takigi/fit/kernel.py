@@ -693,7 +693,6 @@ def lm_texel_soa(y, w, gs, fw, theta, model_id, opt_g, const_view, max_iter, rho
     Every model evaluation (the start and each trial) computes the rows with derivatives:
     an accepted trial's rows then give the normal equations at the new point directly,
     and nearly every trial is accepted (a rejected one costs the derivatives in vain)."""
-    L = y.shape[0]
     ys = scratch[0:3]
     ws = scratch[3:6]
     wys = scratch[6:9]
