@@ -328,67 +328,108 @@ def _prepare_tile(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, flags, 
         stats[p, 4] = ymax
 
 
+PREP_ROWS = 4        # tile rows per work item of _prepare_tile_rows (one contiguous run per light)
+PREP_LIGHTS = 16     # lights per block of _prepare_tile_rows
+
+
+@njit(cache=True, error_model="numpy")
+def _prep_block(obs, var, idx, j0, nj, r0, r1, unweighted, neg2, f2, tv, tw, tok, acc, with_stats):
+    """Weights and values of lights idx[j0:j0+nj] on tile rows r0:r1, one flat, branch-free
+    (vectorisable) run over the rows' (r1 - r0) x w x 3 values per light (contiguous in
+    the light-major tile), into tv, tw, tok (nj, n) float32 (value, weight, 1 where usable).
+    acc (6, n) per value: usable count, sum y^2, sum y^2 / var, max y (with_stats only: the
+    fitted lights), NaN count, negative count (all lights). The rules of prepare_weights,
+    elementwise (selects, no branches)."""
+    for j in range(nj):
+        of = obs[idx[j0 + j], r0:r1].ravel()
+        vf = var[idx[j0 + j], r0:r1].ravel()
+        for e in range(of.shape[0]):
+            o = np.float64(of[e])
+            v = np.float64(vf[e])
+            good_var = (v > 0.0) & (v < np.inf)               # finite and positive (NaN fails)
+            fin = abs(o) < np.inf                             # finite (NaN fails)
+            # o < -5 sigma  <=>  o^2 > 25 var for negative o (no square root)
+            neg = fin & good_var & (o < 0.0) & (unweighted | (o * o > neg2 * v))
+            ok = good_var & fin & ~neg
+            vv = v if ok else 1.0
+            val = o if ok else 0.0
+            okf = 1.0 if ok else 0.0
+            tv[j, e] = val
+            tw[j, e] = 1.0 / (vv + f2) if ok else 0.0
+            tok[j, e] = okf
+            acc[4, e] += 1.0 if good_var & ~fin else 0.0
+            acc[5, e] += 1.0 if neg else 0.0
+            if with_stats:
+                acc[0, e] += okf
+                acc[1, e] += val * val
+                acc[2, e] += val * val / vv
+                acc[3, e] = val if val > acc[3, e] else acc[3, e]
+
+
 @njit(parallel=True, cache=True, error_model="numpy")
 def _prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, flags, stats, valid, floor2=0.0):
     """`_prepare_tile` (same outputs, same rules; tests hold them together) plus valid (P, L)
-    = all three channels usable, in a cache-friendly order: one tile row per work item,
-    lights outer and the row's texels inner, so every read of obs / var is a contiguous run
-    (the texel-major order read one scattered 12-byte record per light) and each texel's
-    outputs grow as one contiguous run per array. Per-texel sums in small row arrays."""
+    = all three channels usable, blocked for the memory system and the vector units. The
+    tile is light-major (L, h, w, 3): a work item takes PREP_ROWS tile rows, so each light's
+    share is one contiguous run (a single row's run, 12 w bytes at a stride of the whole
+    light plane, defeats the hardware prefetcher: measured 20 -> 6 us per texel for the
+    reads alone); per block of PREP_LIGHTS lights the weights are computed branch-free over
+    that run into small float32 blocks, then written out texel by texel (each texel's block
+    of lights is one contiguous run of its y / w). Per-value sums are combined per texel at
+    the end (the sums' order differs from the reference's in rounding only)."""
     ht = obs.shape[1]
     wd = obs.shape[2]
     nu = use_idx.shape[0]
-    nt = nu + hold_idx.shape[0]
+    nh = hold_idx.shape[0]
     neg2 = NEG_SIGMAS * NEG_SIGMAS
     f2 = 0.0 if unweighted else floor2
-    for r in prange(ht):
-        acc = np.zeros((5, wd))
-        fl = np.zeros(wd, np.int64)
-        for jj in range(nt):
-            li = use_idx[jj] if jj < nu else hold_idx[jj - nu]
-            fit_light = jj < nu
-            for q in range(wd):
-                p = r * wd + q
-                allok = True
-                f = 0
-                for c in range(3):
-                    o = np.float64(obs[li, r, q, c])
-                    v = np.float64(var[li, r, q, c])
-                    good_var = v > 0.0 and v < np.inf            # finite and positive (NaN fails)
-                    fin = abs(o) < np.inf                         # finite (NaN fails)
-                    if good_var and not fin:
-                        f |= FLAG_NAN
-                    # o < -5 sigma  <=>  o^2 > 25 var for negative o (no square root)
-                    neg = fin and good_var and o < 0.0 and (unweighted or o * o > neg2 * v)
-                    if neg:
-                        f |= FLAG_NEGATIVE
-                    ok = good_var and fin and not neg
-                    wt = 1.0 / (v + f2) if ok else 0.0
-                    val = o if ok else 0.0
-                    if fit_light:
-                        y[p, jj, c] = val
-                        w[p, jj, c] = wt
-                        if ok:
-                            acc[1, q] += 1.0
-                            acc[2, q] += val * val
-                            acc[3, q] += val * val / v
-                            acc[4, q] = max(acc[4, q], val)
-                        else:
-                            allok = False
+    n = PREP_ROWS * wd * 3
+    for g in prange((ht + PREP_ROWS - 1) // PREP_ROWS):
+        r0 = g * PREP_ROWS
+        r1 = min(ht, r0 + PREP_ROWS)
+        nt = (r1 - r0) * wd          # texels of this work item, from p0
+        p0 = r0 * wd
+        acc = np.zeros((6, n))
+        nvalid = np.zeros(nt)
+        tv = np.empty((PREP_LIGHTS, n), np.float32)
+        tw = np.empty((PREP_LIGHTS, n), np.float32)
+        tok = np.empty((PREP_LIGHTS, n), np.float32)
+        for part in range(2):
+            idx = use_idx if part == 0 else hold_idx
+            m = nu if part == 0 else nh
+            for j0 in range(0, m, PREP_LIGHTS):
+                nj = min(PREP_LIGHTS, m - j0)
+                _prep_block(obs, var, idx, j0, nj, r0, r1, unweighted, neg2, f2, tv, tw, tok, acc, part == 0)
+                for q in range(nt):
+                    p = p0 + q
+                    if part == 0:
+                        cnt = 0.0
+                        for j in range(nj):
+                            for c in range(3):
+                                y[p, j0 + j, c] = tv[j, 3 * q + c]
+                                w[p, j0 + j, c] = tw[j, 3 * q + c]
+                            # as np.all(w > 0, axis=2) on the float32 weights
+                            valid[p, j0 + j] = (tw[j, 3 * q] > 0) & (tw[j, 3 * q + 1] > 0) & (tw[j, 3 * q + 2] > 0)
+                            cnt += tok[j, 3 * q] * tok[j, 3 * q + 1] * tok[j, 3 * q + 2]
+                        nvalid[q] += cnt
                     else:
-                        yh[p, jj - nu, c] = val
-                        wh[p, jj - nu, c] = wt
-                fl[q] |= f
-                if fit_light:
-                    # as np.all(w > 0, axis=2) on the float32 weights
-                    valid[p, jj] = w[p, jj, 0] > 0 and w[p, jj, 1] > 0 and w[p, jj, 2] > 0
-                    if allok:
-                        acc[0, q] += 1.0
-        for q in range(wd):
-            p = r * wd + q
-            flags[p] = fl[q]
-            for k in range(5):
-                stats[p, k] = acc[k, q]
+                        for j in range(nj):
+                            for c in range(3):
+                                yh[p, j0 + j, c] = tv[j, 3 * q + c]
+                                wh[p, j0 + j, c] = tw[j, 3 * q + c]
+        for q in range(nt):
+            p = p0 + q
+            f = 0
+            if acc[4, 3 * q] + acc[4, 3 * q + 1] + acc[4, 3 * q + 2] > 0.0:
+                f |= FLAG_NAN
+            if acc[5, 3 * q] + acc[5, 3 * q + 1] + acc[5, 3 * q + 2] > 0.0:
+                f |= FLAG_NEGATIVE
+            flags[p] = f
+            stats[p, 0] = nvalid[q]
+            stats[p, 1] = acc[0, 3 * q] + acc[0, 3 * q + 1] + acc[0, 3 * q + 2]
+            stats[p, 2] = acc[1, 3 * q] + acc[1, 3 * q + 1] + acc[1, 3 * q + 2]
+            stats[p, 3] = acc[2, 3 * q] + acc[2, 3 * q + 1] + acc[2, 3 * q + 2]
+            stats[p, 4] = max(acc[3, 3 * q], max(acc[3, 3 * q + 1], acc[3, 3 * q + 2]))
 
 
 def _multistart(y, wt, valid, l, v, h, m, opt_g, opt_f, cv, max_iter, active, theta, rho, cost, iters, status,

@@ -199,11 +199,17 @@ def initialise_fast(y, valid, light_dirs, view_dirs, omega, model_name: str):
     return theta, has_lobe
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _select(a, n, k):
-    """The k-th smallest (0-based) of a[:n], reordering a[:n] in place so that a[:k] <= a[k]
-    <= a[k+1:n] (Hoare's quickselect with median-of-three pivots; no allocation, unlike
-    np.partition, which copies). The same order statistic np.partition gives."""
+    """The k-th smallest (0-based) of a[:n] (finite values), reordering a[:n] in place so
+    that a[:k] <= a[k] <= a[k+1:n]; no allocation, unlike np.partition, which copies. The
+    same order statistic np.partition gives (tests/fit/test_speed_select.py).
+
+    Quickselect (Hoare 1961) with a median-of-three pivot and a branch-free Lomuto
+    partition: each element is swapped unconditionally and the boundary advances by the
+    comparison's 0/1 (the branchy Hoare scheme mispredicts about every other comparison on
+    these data; measured ~2x slower). Values equal to the pivot are gathered by a second
+    branch-free pass when k lies right of it, so many equal values stay O(n)."""
     lo = 0
     hi = n - 1
     while hi > lo:
@@ -212,26 +218,32 @@ def _select(a, n, k):
             a[mid], a[lo] = a[lo], a[mid]
         if a[hi] < a[lo]:
             a[hi], a[lo] = a[lo], a[hi]
-        if a[hi] < a[mid]:
+        if a[mid] < a[hi]:
             a[hi], a[mid] = a[mid], a[hi]
-        pivot = a[mid]
-        i = lo
-        j = hi
-        while i <= j:
-            while a[i] < pivot:
-                i += 1
-            while a[j] > pivot:
-                j -= 1
-            if i <= j:
-                a[i], a[j] = a[j], a[i]
-                i += 1
-                j -= 1
-        if k <= j:
-            hi = j
-        elif k >= i:
-            lo = i
-        else:
-            return a[k]
+        # a[hi] is now the median of the three: the pivot
+        pivot = a[hi]
+        j = lo
+        for i in range(lo, hi):
+            t = a[i]
+            a[i] = a[j]
+            a[j] = t
+            j += 1 if t < pivot else 0
+        a[hi] = a[j]
+        a[j] = pivot                     # a[lo:j] < pivot = a[j] <= a[j+1:hi+1]
+        if k == j:
+            return pivot
+        if k < j:
+            hi = j - 1
+            continue
+        m = j + 1
+        for i in range(j + 1, hi + 1):   # gather the values equal to the pivot at a[j+1:m]
+            t = a[i]
+            a[i] = a[m]
+            a[m] = t
+            m += 1 if t == pivot else 0
+        if k < m:
+            return pivot
+        lo = m
     return a[k]
 
 
