@@ -13,7 +13,8 @@ from takigi.fit.synthetic import ogm_light_dirs
 @pytest.mark.parametrize("unit_var", [False, True])
 def test_prepare_rows_matches_reference(unit_var):
     rng = np.random.default_rng(9)
-    L, h, w = 150, 4, 7          # more lights than one PREP_BLOCK, a hold-out split across blocks
+    # fitted lights over 3 PREP_LIGHTS blocks (the last partial), 5 rows: a partial PREP_ROWS group
+    L, h, w = 330, 5, 7
     obs = rng.normal(0.3, 0.3, (L, h, w, 3)).astype(np.float32)
     var = rng.uniform(1e-4, 1e-2, (L, h, w, 3)).astype(np.float32)
     obs[3, 1, 2, 0] = np.nan
@@ -22,6 +23,8 @@ def test_prepare_rows_matches_reference(unit_var):
     var[7, 2, 4, 2] = np.inf
     var[90, 3, 1, 0] = 0.0
     var[:, 3, 3] = np.nan                       # a texel with nothing usable
+    obs[300, 4, 5, 1] = np.nan                  # in the partial row group, a fitted light of the last block
+    obs[4, 4, 6, 0] = -1.0                      # a held-out light
     if unit_var:
         var = np.where(np.isfinite(var), 1.0, var).astype(np.float32)
     use = np.arange(L) % 5 != 4
@@ -45,6 +48,7 @@ def test_prepare_rows_matches_reference(unit_var):
     np.testing.assert_allclose(s0[:, 2:], s1[:, 2:], rtol=1e-12)  # sums (blocked order)
     np.testing.assert_array_equal(valid, np.all(w0 > 0, axis=2))
     assert f1[0] & core.FLAG_NEGATIVE and (f1 & core.FLAG_NAN).any() and s1[3 * w + 3, 0] == 0
+    assert f1[4 * w + 5] & core.FLAG_NAN and f1[4 * w + 6] & core.FLAG_NEGATIVE
 
 
 def test_light_solid_angles_match_numpy_kernel_density():

@@ -329,7 +329,7 @@ def _prepare_tile(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, flags, 
 
 
 PREP_ROWS = 4        # tile rows per work item of _prepare_tile_rows (one contiguous run per light)
-PREP_LIGHTS = 16     # lights per block of _prepare_tile_rows
+PREP_LIGHTS = 128    # lights per block of _prepare_tile_rows (measured: 16 -> 128 is 53 -> 35 us per texel)
 
 
 @njit(cache=True, error_model="numpy")
