@@ -28,6 +28,7 @@ giving ~constant relative error over the range, with a shot-noise and a read-noi
     python bench/bench_fit_accuracy.py --size 48      # quicker
     python bench/bench_fit_accuracy.py --chain capture   # camera images -> HDR merge -> store -> fit
     python bench/bench_fit_accuracy.py --lobes 1 3       # single-lobe baseline and multi-lobe, same data
+    python bench/bench_fit_accuracy.py --chain capture --error-floor 0 2e-3 --workdir W   # weights with/without floor
 """
 
 from __future__ import annotations
@@ -57,7 +58,11 @@ def main():
                     help="arrays: noise_free + hdr_noise -> from_arrays; capture: the full chain "
                          "sim.simulate_capture (camera model, 6 exposures, 8-bit PNGs) -> "
                          "capture.merge_capture (response recovery, HDR merge) -> zarr store -> fit")
-    ap.add_argument("--workdir", default=None, help="where --chain capture writes its folders (default: a temp dir)")
+    ap.add_argument("--workdir", default=None,
+                    help="where --chain capture writes its folders (default: a temp dir); a complete store "
+                         "already there (store_<kind>_<size>.zarr) is reused instead of simulated again")
+    ap.add_argument("--error-floor", type=float, nargs="+", default=[None],
+                    help="takigi fit --error-floor (default: the fit's); several values: one fit each")
     ap.add_argument("--lobes", type=int, nargs="+", default=[3],
                     help="at most this many lobes per texel (takigi fit --lobes); several values: one fit each")
     args = ap.parse_args()
@@ -82,15 +87,20 @@ def main():
             from takigi.sim.capture import simulate_capture
             work = Path(args.workdir or tempfile.mkdtemp(prefix="takigi_acc_"))
             proto = ogm_protocol()
-            folder = simulate_capture(work / f"capture_{kind}_{args.size}", kind=kind, size=args.size,
-                                      seed=args.seed, protocol=proto, quiet=True, swatch=sw)
-            cap = open_store(merge_capture(folder, work / f"store_{kind}_{args.size}.zarr", quiet=True))
+            store = work / f"store_{kind}_{args.size}.zarr"
+            if store.is_dir():
+                print(f"reusing {store}")
+            else:
+                folder = simulate_capture(work / f"capture_{kind}_{args.size}", kind=kind, size=args.size,
+                                          seed=args.seed, protocol=proto, quiet=True, swatch=sw)
+                merge_capture(folder, store, quiet=True)
+            cap = open_store(store)
             assert np.allclose(cap.light_dirs, ld, atol=1e-6), "protocol order differs from ogm_light_dirs"
             obs, _ = cap.read_tile(0, args.size, 0, args.size)
         t_sim = time.perf_counter() - t0
-        for lobes in args.lobes:
+        for lobes, floor in [(n, f) for f in args.error_floor for n in args.lobes]:
             t0 = time.perf_counter()
-            mat = fit(cap, "beckmann", holdout=0.2, quiet=True, lobes=lobes)
+            mat = fit(cap, "beckmann", holdout=0.2, quiet=True, lobes=lobes, error_floor=floor)
             t_fit = time.perf_counter() - t0
             e = errors(mat, truth)
             e["holdout_rmse"] = mat.metadata["summary"]["holdout"]["relative_rmse"]
@@ -112,16 +122,18 @@ def main():
     print(f"{'target':8s} {'':>5s} {'':>21s} " + " ".join(f"{'<=' + str(TARGETS[c]):>12s}" for c in cols))
     base = {}
     for kind, lobes, e, ts, tf, s in rows:
+        floor = s["settings"]["error_floor"]
         vals = " ".join(f"{e[c]:12.4f}" for c in cols) + f" {e['holdout_1lobe']:13.4f}"
         ok = all(e[c] <= TARGETS[c] for c in cols)
         print(f"{kind:8s} {lobes:5d} {str(e['_single']) + '/' + str(e['_aniso']):>21s} {vals}  {ts:5.0f}  {tf:5.0f}  "
-              f"{'PASS' if ok else 'FAIL'}  (conv {s['converged_fraction']:.3f}, chi2 {s['median_chi2']:.2f}, "
+              f"{'PASS' if ok else 'FAIL'}  (error floor {floor:g}, conv {s['converged_fraction']:.3f}, "
+              f"chi2 {s['median_chi2']:.2f}, "
               f"flags {s['flag_counts']})")
-        b = base.setdefault(kind, (lobes, e["holdout_rmse"], tf))
+        b = base.setdefault(kind, (lobes, e["holdout_rmse"], tf, floor))
         print(f"{'':8s} {'':5s} lobe counts (1, 2, ...): all texels {list(e['_lobes_all'].values())}, "
               f"single-lobe texels {e['_lobes_1lobe']}"
-              + (f"; held-out / lobes={b[0]}: {e['holdout_rmse'] / b[1]:.3f}, fit time / lobes={b[0]}: "
-                 f"{tf / b[2]:.2f}x" if b[0] != lobes else ""))
+              + (f"; held-out / first row (lobes={b[0]}, floor {b[3]:g}): {e['holdout_rmse'] / b[1]:.3f}, "
+                 f"fit time / first row: {tf / b[2]:.2f}x" if (b[0], b[3]) != (lobes, floor) else ""))
 
 
 if __name__ == "__main__":
