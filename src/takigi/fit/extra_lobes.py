@@ -477,6 +477,40 @@ def sigma_floor(h):
     return float(max(SPACING_FACTOR * np.median(ang), np.exp(kernel.LOG_SIGMA_MIN)))
 
 
+def widen_needles(y, wt, l, v, h, m, opt_g, opt_f, cv, max_iter, active, theta_start, theta, rho, cost, iters,
+                  status, diag):
+    """Refit single-lobe texels whose lobe ended narrower than the light set resolves.
+
+    A lobe narrower than `sigma_floor` and than its own start (the moment estimate) has
+    shrunk between the lights: one bright light fits exactly and its neighbours see
+    nothing, so (sigma, rho_s) is not determined by the data (measured: a sigma 0.008,
+    rho_s 31 lobe on one simulated kinran texel predicted 1e3 on held-out lights and made
+    the pooled held-out error 544 %). Those texels are refitted from their start with
+    lobe 1 >= min(floor, start), the rule of the K-lobe fit (module docstring), and take
+    that fit even at a higher cost (a regularisation, documented in docs/fit.md).
+    theta_start (P, 5) the LM's starts; the other arrays as core.fit_tile's, updated in
+    place. Returns the indices refitted."""
+    floor = float(np.log(sigma_floor(h)))
+    smin = np.minimum(theta[:, 3], theta[:, 4])
+    start = np.minimum(theta_start[:, 3], theta_start[:, 4])
+    idx = np.flatnonzero(active & (smin < floor - 1e-9) & (smin < start - 1e-9))
+    if idx.size == 0:
+        return idx
+    n = idx.size
+    t = np.ascontiguousarray(theta_start[idx])
+    r2, c2, i2 = np.zeros((n, 3, 2)), np.zeros(n), np.zeros(n, np.int64)
+    s2, d2 = np.zeros(n, np.int64), np.zeros((n, 2))
+    with numba.parallel_chunksize(1):
+        lm_tile_k(np.ascontiguousarray(y[idx]), np.ascontiguousarray(wt[idx]), l, v, h, t, 1, m.MODEL_ID, opt_g,
+                  opt_f, cv, max_iter, floor, r2, c2, i2, s2, d2)
+    theta[idx] = t
+    rho[idx, :3] = r2[:, :, 0]
+    rho[idx, 3:] = r2[:, :, 1]
+    cost[idx], status[idx], diag[idx] = c2, s2, d2
+    iters[idx] += i2
+    return idx
+
+
 def _residual_peak(y, w, valid, pred, h):
     """Slopes (a, b) of the half vector of each texel's largest positive residual (channel
     mean of y - R over lights with all channels usable)."""
