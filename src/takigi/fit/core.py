@@ -520,6 +520,7 @@ def fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter, 
     status = np.zeros(P, np.int64)
     cv = bool(np.all(vd == vd[0]))
     diag = np.zeros((P, 2))
+    theta_start = theta.copy()
     # dynamic scheduling, one work item (kernel.N_BLOCK texels) at a time: per-texel LM cost
     # varies, and on a shared machine a statically assigned chunk waits for its slowest thread
     with numba.parallel_chunksize(1):
@@ -527,6 +528,9 @@ def fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter, 
                        rho, cost, iters, status, diag)
     _multistart(y, wt, valid, l_use, v_use, h_use, m, opt_g, opt_f, cv, max_iter, active, theta, rho, cost, iters,
                 status, diag, nobs)
+    # lobes that shrank between the lights: refit within the light set's resolution (docs/fit.md step 5)
+    extra_lobes.widen_needles(y, wt, l_use, v_use, h_use, m, opt_g, opt_f, cv, max_iter, active, theta_start, theta,
+                              rho, cost, iters, status, diag)
     theta_x, rho_x, n_lobes = extra_lobes.add_lobes(y, wt, valid, l_use, v_use, h_use, m, opt_g, opt_f, cv, active,
                                                     nobs, theta, rho, cost, iters, status, diag, lobes)
     flags |= np.where(active & (status == kernel.STATUS_MAXITER), FLAG_NOT_CONVERGED, 0).astype(np.uint16)

@@ -70,6 +70,7 @@ N_PARAMS_1 = 11          # one lobe: 5 geometry + 6 colour (core.N_PARAMS)
 # held-out one; lobe 1: the smaller of this and its start). Full OGM protocol with
 # --holdout 0.2: spacing 0.026 -> floor 0.033.
 SPACING_FACTOR = 1.25
+NEEDLE_FRACTION = 0.5    # widen_needles: single-lobe fits narrower than this x the floor (and their start)
 SIGMA_EMPTY = 0.3        # nominal geometry of an empty slot (takigi.material.EMPTY_LOBE)
 
 
@@ -481,8 +482,8 @@ def widen_needles(y, wt, l, v, h, m, opt_g, opt_f, cv, max_iter, active, theta_s
                   status, diag):
     """Refit single-lobe texels whose lobe ended narrower than the light set resolves.
 
-    A lobe narrower than `sigma_floor` and than its own start (the moment estimate) has
-    shrunk between the lights: one bright light fits exactly and its neighbours see
+    A lobe narrower than NEEDLE_FRACTION x `sigma_floor` and than its own start (the moment
+    estimate) has shrunk between the lights: one bright light fits exactly and its neighbours see
     nothing, so (sigma, rho_s) is not determined by the data (measured: a sigma 0.008,
     rho_s 31 lobe on one simulated kinran texel predicted 1e3 on held-out lights and made
     the pooled held-out error 544 %). Those texels are refitted from their start with
@@ -493,7 +494,10 @@ def widen_needles(y, wt, l, v, h, m, opt_g, opt_f, cv, max_iter, active, theta_s
     floor = float(np.log(sigma_floor(h)))
     smin = np.minimum(theta[:, 3], theta[:, 4])
     start = np.minimum(theta_start[:, 3], theta_start[:, 4])
-    idx = np.flatnonzero(active & (smin < floor - 1e-9) & (smin < start - 1e-9))
+    # shrunk from its start to under half the light spacing: a true lobe that narrow is
+    # itself not resolved by the lights, and between NEEDLE_FRACTION x floor and the floor
+    # a narrow primary lobe can still be what the data support (a 0.05 lobe on a 0.065 grid)
+    idx = np.flatnonzero(active & (smin < floor + np.log(NEEDLE_FRACTION)) & (smin < start - 1e-9))
     if idx.size == 0:
         return idx
     n = idx.size
