@@ -33,6 +33,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from timing import best
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
@@ -78,15 +79,6 @@ def two_facet(size: int, tilt_deg: float = 20.0, seed: int = 4):
     mat.extra_lobes = ExtraLobes(rho_s=rho_s[None].copy(), normal=(n * [-1.0, 1.0, 1.0]).astype(f)[None],
                                  psi=full(0.3)[None], sigma_x=full(0.07)[None], sigma_y=full(0.11)[None])
     return mat
-
-
-def best(fn, repeat):
-    ts = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        out = fn()
-        ts.append(time.perf_counter() - t)
-    return min(ts), out
 
 
 def main(argv=None) -> int:

@@ -15,25 +15,16 @@ from __future__ import annotations
 
 import argparse
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
+from timing import best
 
 from takigi.lighting.fire import build_fire
 from takigi.lighting.panorama import read_panorama, write_exr, write_rgbe
 from takigi.lighting.sampling import lloyd_sh, median_cut
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def best(fn, repeat):
-    ts = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        out = fn()
-        ts.append(time.perf_counter() - t)
-    return min(ts), out
 
 
 def main(argv=None) -> int:
