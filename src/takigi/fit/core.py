@@ -73,7 +73,7 @@ def _digest(*arrays) -> str:
 
 def fit(capture, model: str = "beckmann", *, out: str | os.PathLike | None = None, tile: int = 32,
         holdout: float = 0.0, max_iter: int = 100, options: dict | None = None, quiet: bool = False,
-        source: str | None = None, lobes: int = 3, error_floor: float = None,
+        source: str | None = None, lobes: int = 3, error_floor: float | None = None,
         _stop_after_tiles: int | None = None) -> Material:
     """Fit the reflectance model to every texel of `capture` (an Observations).
 
