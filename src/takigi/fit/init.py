@@ -247,6 +247,21 @@ def _select(a, n, k):
     return a[k]
 
 
+@njit(cache=True, error_model="numpy", fastmath=geo.FASTMATH)
+def _lambert_mad(Y, ld, scale, n0, n1, n2, mask, pred, res, buf):
+    """Robust sigma (1.4826 MAD, 0 if undefined) of the Lambertian residuals
+    res = Y - max(pred, 0), pred = scale (n . l), over the lights in mask; fills pred, res."""
+    nm = 0
+    for i in range(Y.shape[0]):
+        pred[i] = scale * (n0 * ld[i, 0] + n1 * ld[i, 1] + n2 * ld[i, 2])
+        res[i] = Y[i] - max(pred[i], 0.0)
+        if mask[i]:
+            buf[nm] = abs(res[i])
+            nm += 1
+    mad = _median_abs(buf, nm) * 1.4826
+    return mad if np.isfinite(mad) else 0.0
+
+
 @njit(cache=True)
 def _median_abs(vals, n):
     if n == 0:
@@ -347,16 +362,7 @@ def _init_texel(p, y, valid, ld, sxh, syh, area, conv, cos75, theta, has_lobe, Y
         sel[i] = cand[i] and q[i] >= lo and q[i] <= hi
     g[0] = g[1] = g[2] = 0.0
     _solve3(Y, sel, ld, g)
-    nm = 0
-    for i in range(L):
-        pred[i] = g[0] * ld[i, 0] + g[1] * ld[i, 1] + g[2] * ld[i, 2]
-        res[i] = Y[i] - max(pred[i], 0.0)
-        if sel[i]:
-            buf[nm] = abs(res[i])
-            nm += 1
-    mad = _median_abs(buf, nm) * 1.4826
-    if not np.isfinite(mad):
-        mad = 0.0
+    mad = _lambert_mad(Y, ld, 1.0, g[0], g[1], g[2], sel, pred, res, buf)
     ninl = 0
     for i in range(L):
         inl[i] = cand[i] and abs(res[i]) <= 3.0 * mad + 1e-12 and pred[i] > 0.0
@@ -370,16 +376,7 @@ def _init_texel(p, y, valid, ld, sxh, syh, area, conv, cos75, theta, has_lobe, Y
     else:
         n0, n1, n2 = 0.0, 0.0, 1.0
         alb = 0.0
-    nn = 0
-    for i in range(L):
-        d = alb * (n0 * ld[i, 0] + n1 * ld[i, 1] + n2 * ld[i, 2])
-        res[i] = Y[i] - max(d, 0.0)
-        if cand[i]:
-            buf[nn] = abs(res[i])
-            nn += 1
-    noise = _median_abs(buf, nn) * 1.4826
-    if not np.isfinite(noise):
-        noise = 0.0
+    noise = _lambert_mad(Y, ld, alb, n0, n1, n2, cand, pred, res, buf)
     peak = 0.0
     spec_peak = 0.0
     dens = pred  # reuse

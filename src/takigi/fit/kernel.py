@@ -68,62 +68,23 @@ def _solve_colour(y, w, basis, rho, gram, free):
     """Weighted NNLS for (rho_d,c, rho_s,c) per channel; returns the cost 1/2 sum w r^2.
 
     gram (3, 3): per channel (sum wAA, sum wAB, sum wBB); free (3, 2): 1 where the
-    parameter is not at its bound 0 (for the Kaufman projection)."""
-    total = 0.0
+    parameter is not at its bound 0 (for the Kaufman projection). The sums over lights,
+    then `_colour_from_sums`' closed-form active set."""
+    sums = np.zeros((3, 6))
     for c in range(3):
-        saa = 0.0
-        sab = 0.0
-        sbb = 0.0
-        say = 0.0
-        sby = 0.0
-        syy = 0.0
         for i in range(y.shape[0]):
             wi = w[i, c]
             if wi > 0.0:
                 A = basis[i, 0]
                 B = basis[i, 1]
                 r = y[i, c] - basis[i, 2]
-                saa += wi * A * A
-                sab += wi * A * B
-                sbb += wi * B * B
-                say += wi * A * r
-                sby += wi * B * r
-                syy += wi * r * r
-        gram[c, 0] = saa
-        gram[c, 1] = sab
-        gram[c, 2] = sbb
-        # candidates: both free, d only, s only, none; keep the best feasible
-        best = syy
-        bd = 0.0
-        bs = 0.0
-        fd = 0.0
-        fs = 0.0
-        det = saa * sbb - sab * sab
-        if det > 1e-14 * (saa * sbb + 1e-300):
-            d = (sbb * say - sab * sby) / det
-            s = (saa * sby - sab * say) / det
-            if d >= 0.0 and s >= 0.0:
-                q = syy - 2.0 * (d * say + s * sby) + d * d * saa + 2.0 * d * s * sab + s * s * sbb
-                if q < best:
-                    best, bd, bs, fd, fs = q, d, s, 1.0, 1.0
-        if fd == 0.0 and saa > 0.0:
-            d = say / saa
-            if d > 0.0:
-                q = syy - d * say
-                if q < best:
-                    best, bd, bs, fd, fs = q, d, 0.0, 1.0, 0.0
-        if (fd == 0.0 or fs == 0.0) and sbb > 0.0:
-            s = sby / sbb
-            if s > 0.0:
-                q = syy - s * sby
-                if q < best:
-                    best, bd, bs, fd, fs = q, 0.0, s, 0.0, 1.0
-        rho[c] = bd
-        rho[3 + c] = bs
-        free[c, 0] = fd
-        free[c, 1] = fs
-        total += max(best, 0.0)
-    return 0.5 * total
+                sums[c, 0] += wi * A * A
+                sums[c, 1] += wi * A * B
+                sums[c, 2] += wi * B * B
+                sums[c, 3] += wi * A * r
+                sums[c, 4] += wi * B * r
+                sums[c, 5] += wi * r * r
+    return _colour_from_sums(sums, rho, gram, free)
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
