@@ -23,6 +23,8 @@
 
 from __future__ import annotations
 
+from collections import namedtuple
+
 import numba
 import numpy as np
 from numba import njit, prange
@@ -194,7 +196,9 @@ def initialise_fast(y, valid, light_dirs, view_dirs, omega, model_name: str):
     P = y.shape[0]
     theta = np.empty((P, 5))
     has_lobe = np.zeros(P, dtype=np.bool_)
-    _init_kernel(np.ascontiguousarray(y), np.ascontiguousarray(valid), ld, sxh, syh, area, conv,
+    # the light directions as three contiguous columns: the per-light passes vectorise
+    lcols = np.ascontiguousarray(ld.T)
+    _init_kernel(np.ascontiguousarray(y), np.ascontiguousarray(valid), lcols, sxh, syh, area, conv,
                  float(np.cos(np.deg2rad(75.0))), theta, has_lobe)
     return theta, has_lobe
 
@@ -247,144 +251,272 @@ def _select(a, n, k):
     return a[k]
 
 
-@njit(cache=True, error_model="numpy", fastmath=geo.FASTMATH)
-def _lambert_mad(Y, ld, scale, n0, n1, n2, mask, pred, res, buf):
-    """Robust sigma (1.4826 MAD, 0 if undefined) of the Lambertian residuals
-    res = Y - max(pred, 0), pred = scale (n . l), over the lights in mask; fills pred, res."""
-    nm = 0
-    for i in range(Y.shape[0]):
-        pred[i] = scale * (n0 * ld[i, 0] + n1 * ld[i, 1] + n2 * ld[i, 2])
-        res[i] = Y[i] - max(pred[i], 0.0)
-        if mask[i]:
-            buf[nm] = abs(res[i])
-            nm += 1
-    mad = _median_abs(buf, nm) * 1.4826
-    return mad if np.isfinite(mad) else 0.0
-
-
-@njit(cache=True)
-def _median_abs(vals, n):
-    if n == 0:
-        return np.nan
-    return _select(vals, n, int(np.floor(0.5 * (n - 1))))
+N_BUCKETS = 1024    # histogram buckets of _select_pair (measured: the target bucket holds ~1 % of the values)
+_INF_KEY = 0x7F800000    # the order key of float32 +inf
 
 
 @njit(cache=True, error_model="numpy", fastmath=geo.FASTMATH)
-def _solve3(Y, use, ld, g):
-    """g minimising sum_use (Y - g.l)^2 (3 x 3 normal equations, ridge 1e-9 trace)."""
-    a00 = a01 = a02 = a11 = a12 = a22 = b0 = b1 = b2 = 0.0
-    for i in range(Y.shape[0]):     # branch-free: a light not in use adds exact zeros
-        m = 1.0 if use[i] else 0.0
-        x0, x1, x2 = ld[i, 0], ld[i, 1], ld[i, 2]
-        my = m * Y[i]
-        b0 += my * x0
-        b1 += my * x1
-        b2 += my * x2
-        a00 += m * x0 * x0
-        a01 += m * x0 * x1
-        a02 += m * x0 * x2
-        a11 += m * x1 * x1
-        a12 += m * x1 * x2
-        a22 += m * x2 * x2
-    A = np.empty((3, 3))
-    A[0, 0], A[0, 1], A[0, 2] = a00, a01, a02
-    A[1, 0], A[1, 1], A[1, 2] = a01, a11, a12
-    A[2, 0], A[2, 1], A[2, 2] = a02, a12, a22
-    b = np.empty(3)
-    b[0], b[1], b[2] = b0, b1, b2
-    tr = A[0, 0] + A[1, 1] + A[2, 2]
-    for r in range(3):
-        A[r, r] += 1e-9 * tr + 1e-300
-    # Cramer's rule (3 x 3, symmetric positive definite after the ridge): no LAPACK call
-    c00 = A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1]
-    c01 = A[1, 2] * A[2, 0] - A[1, 0] * A[2, 2]
-    c02 = A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0]
-    det = A[0, 0] * c00 + A[0, 1] * c01 + A[0, 2] * c02
+def _select_pair(v, n, k1, k2, s):
+    """(k1-th, k2-th) smallest (0-based, k1 <= k2 < the number of finite values) of v[:n],
+    v free of NaN (+inf allowed: entries left out, above every rank asked); v is not
+    changed. The same order statistics as _select / np.partition (exact: the histogram
+    only narrows where to look; tests/fit/test_speed_select.py).
+
+    A histogram select (radix-select style, cf. Alabi et al. 2012, "Fast k-selection
+    algorithms for graphics processing units"): each value's order key is the bit
+    pattern of float32(v) made monotone as a signed integer (rounding to float32 is
+    monotone, so x <= x' gives key(x) <= key(x'); the keys are log-spaced like the
+    floats); N_BUCKETS buckets of equal key width span the finite keys; one counting
+    pass finds the bucket of each rank; the values of those (about 1 % each) are copied
+    out and _select runs on them alone. Four branch-free passes (three vectorise) and one
+    rarely-taken gather instead of quickselect's ~3.4 n data-dependent swaps: measured 12
+    -> 3.7 us for the two ranks of 1,872 values. (-0.0 keys below +0.0: they compare
+    equal, so only a zero's sign can differ.) s: scratch (_Scratch)."""
+    kf = s.kf
+    key = s.key
+    for i in range(n):
+        kf[i] = np.float32(v[i])
+    ki = kf[:n].view(np.int32)
+    kmin = np.int32(0x7FFFFFFF)
+    kmax = np.int32(-0x7FFFFFFF)
+    for i in range(n):      # vectorised: integer select-reductions
+        b = ki[i]
+        k = b ^ ((b >> 31) & 0x7FFFFFFF)          # float order -> signed integer order
+        key[i] = k
+        kmin = k if k < kmin else kmin
+        kk = k if k < _INF_KEY else np.int32(-0x7FFFFFFF)       # +inf: not in the range
+        kmax = kk if kk > kmax else kmax
+    span = np.int64(kmax) - np.int64(kmin)
+    shift = 0
+    while (span >> shift) >= N_BUCKETS:
+        shift += 1
+    for i in range(n):
+        d = (np.int64(key[i]) - kmin) >> shift
+        key[i] = d if d < N_BUCKETS else N_BUCKETS - 1           # +inf: the last bucket
+    cnt = s.cnt
+    for j in range(N_BUCKETS):
+        cnt[j] = 0
+    for i in range(n):
+        cnt[np.uint32(key[i])] += 1
+    c = 0
+    t1 = -1
+    t2 = -1
+    c1 = 0
+    c2 = 0
+    for j in range(N_BUCKETS):
+        cn = c + cnt[j]
+        if t1 < 0 and k1 < cn:
+            t1 = j
+            c1 = c
+        if k2 < cn:
+            t2 = j
+            c2 = c
+            break
+        c = cn
+    b1 = s.b1
+    b2 = s.b2
+    m1 = 0
+    m2 = 0
+    for i in range(n):
+        b = key[i]
+        if (b == t1) | (b == t2):       # rare (two buckets' share of the values): predicted
+            if b == t1:
+                b1[m1] = v[i]
+                m1 += 1
+            if b == t2:
+                b2[m2] = v[i]
+                m2 += 1
+    return _select(b1, m1, k1 - c1), _select(b2, m2, k2 - c2)
+
+
+@njit(cache=True, error_model="numpy", fastmath=geo.FASTMATH)
+def _max_nonneg(a, n):
+    """max(0, a[:n]) for NaN-free a: eight independent accumulators (a single running max
+    is one long dependency chain, and without no-NaN fast-math LLVM does not vectorise
+    it: measured 2.5 -> 0.7 us for 2,160 values)."""
+    acc = np.zeros(8)
+    n8 = n // 8 * 8
+    for i0 in range(0, n8, 8):
+        for j in range(8):
+            x = a[i0 + j]
+            acc[j] = x if x > acc[j] else acc[j]
+    m = 0.0
+    for j in range(8):
+        m = acc[j] if acc[j] > m else m
+    for i in range(n8, n):
+        m = a[i] if a[i] > m else m
+    return m
+
+
+@njit(cache=True, error_model="numpy", fastmath=geo.FASTMATH)
+def _solve3(a00, a01, a02, a11, a12, a22, b0, b1, b2, g):
+    """g = A^-1 b for the symmetric normal equations A (upper triangle a..) of a 3-parameter
+    linear least-squares fit, with the ridge 1e-9 trace(A) (Cramer's rule; LAPACK where
+    A is not positive definite after the ridge)."""
+    rid = 1e-9 * (a00 + a11 + a22) + 1e-300
+    a00 += rid
+    a11 += rid
+    a22 += rid
+    c00 = a11 * a22 - a12 * a12
+    c01 = a12 * a02 - a01 * a22
+    c02 = a01 * a12 - a11 * a02
+    det = a00 * c00 + a01 * c01 + a02 * c02
     if not det > 0.0:
+        A = np.empty((3, 3))
+        A[0, 0], A[0, 1], A[0, 2] = a00, a01, a02
+        A[1, 0], A[1, 1], A[1, 2] = a01, a11, a12
+        A[2, 0], A[2, 1], A[2, 2] = a02, a12, a22
+        b = np.empty(3)
+        b[0], b[1], b[2] = b0, b1, b2
         x = np.linalg.solve(A, b)
         g[0], g[1], g[2] = x[0], x[1], x[2]
         return
-    c11 = A[0, 0] * A[2, 2] - A[0, 2] * A[2, 0]
-    c12 = A[0, 1] * A[2, 0] - A[0, 0] * A[2, 1]
-    c22 = A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]
-    c10 = A[0, 2] * A[2, 1] - A[0, 1] * A[2, 2]
-    c20 = A[0, 1] * A[1, 2] - A[0, 2] * A[1, 1]
-    c21 = A[0, 2] * A[1, 0] - A[0, 0] * A[1, 2]
-    g[0] = (c00 * b[0] + c10 * b[1] + c20 * b[2]) / det
-    g[1] = (c01 * b[0] + c11 * b[1] + c21 * b[2]) / det
-    g[2] = (c02 * b[0] + c12 * b[1] + c22 * b[2]) / det
+    c11 = a00 * a22 - a02 * a02
+    c12 = a01 * a02 - a00 * a12
+    c22 = a00 * a11 - a01 * a01
+    g[0] = (c00 * b0 + c01 * b1 + c02 * b2) / det
+    g[1] = (c01 * b0 + c11 * b1 + c12 * b2) / det
+    g[2] = (c02 * b0 + c12 * b1 + c22 * b2) / det
 
 
 INIT_BLOCK = 8      # texels per parallel work item of _init_kernel (scratch allocated once per item)
 
 
+# per-work-item scratch of _init_kernel (arrays of length L, cnt of N_BUCKETS, g of 3)
+_Scratch = namedtuple("_Scratch", "Y q okv res pred v kf key cnt b1 b2 g")
+
+
+@njit(cache=True)
+def _scratch(L):
+    return _Scratch(np.empty(L), np.empty(L), np.empty(L), np.empty(L), np.empty(L), np.empty(L),
+                    np.empty(L, np.float32), np.empty(L, np.int32), np.empty(N_BUCKETS, np.int32),
+                    np.empty(L), np.empty(L), np.zeros(3))
+
+
 @njit(parallel=True, cache=True)
-def _init_kernel(y, valid, ld, sxh, syh, area, conv, cos75, theta, has_lobe):
-    L = ld.shape[0]
+def _init_kernel(y, valid, lcols, sxh, syh, area, conv, cos75, theta, has_lobe):
     P = y.shape[0]
     for blk in prange((P + INIT_BLOCK - 1) // INIT_BLOCK):
-        Y = np.empty(L)
-        cand = np.zeros(L, dtype=np.bool_)
-        q = np.empty(L)
-        buf = np.empty(L)
-        sel = np.zeros(L, dtype=np.bool_)
-        res = np.empty(L)
-        pred = np.empty(L)
-        inl = np.zeros(L, dtype=np.bool_)
-        g = np.zeros(3)
+        s = _scratch(lcols.shape[1])
         for p in range(blk * INIT_BLOCK, min(P, (blk + 1) * INIT_BLOCK)):
-            _init_texel(p, y, valid, ld, sxh, syh, area, conv, cos75, theta, has_lobe, Y, cand, q, buf, sel, res,
-                        pred, inl, g)
+            _init_texel(p, y, valid, lcols, sxh, syh, area, conv, cos75, theta, has_lobe, s)
 
 
 @njit(cache=True, error_model="numpy", fastmath=geo.FASTMATH)
-def _init_texel(p, y, valid, ld, sxh, syh, area, conv, cos75, theta, has_lobe, Y, cand, q, buf, sel, res, pred, inl,
-                g):
-    """One texel of _init_kernel (scratch arrays of length L passed in)."""
-    L = ld.shape[0]
-    nq = 0
+def _init_texel(p, y, valid, lcols, sxh, syh, area, conv, cos75, theta, has_lobe, s):
+    """One texel of _init_kernel: `initialise`'s steps in nine passes over the lights, each
+    branch-free (selects, 0/1 weights, counts kept as floats) so that it vectorises, the
+    texel's observations read once; the order statistics by _select_pair. A light outside
+    a step's set carries +inf in that step's value array (v, q), so no pass compacts."""
+    L = lcols.shape[1]
+    lx = lcols[0]
+    ly = lcols[1]
+    lz = lcols[2]
+    Y, q, okv, res, pred, v = s.Y, s.q, s.okv, s.res, s.pred, s.v
+    inf = np.inf
+    yp = y[p]
+    vp = valid[p]
+    nq = 0.0
     for i in range(L):
-        Y[i] = (y[p, i, 0] + y[p, i, 1] + y[p, i, 2]) / 3.0
-        cand[i] = valid[p, i] and ld[i, 2] >= cos75
-        if cand[i]:
-            q[i] = Y[i] / max(ld[i, 2], 1e-6)
-            buf[nq] = q[i]
-            nq += 1
+        yi = (yp[i, 0] + yp[i, 1] + yp[i, 2]) / 3.0
+        ok = vp[i]
+        c = ok & (lz[i] >= cos75)
+        Y[i] = yi
+        okv[i] = 1.0 if ok else 0.0
+        q[i] = yi / max(lz[i], 1e-6) if c else inf        # candidates (finite: valid observations)
+        nq += 1.0 if c else 0.0
     if nq > 0:
-        # the 50th percentile first; then the 10th among the values at or below it
-        k50 = int(np.floor(0.5 * (nq - 1)))
-        hi = _select(buf, nq, k50)
-        lo = _select(buf, k50 + 1, int(np.floor(0.1 * (nq - 1))))
+        n = int(nq)
+        # the 10th and 50th percentiles of the candidates' apparent albedo
+        lo, hi = _select_pair(q, L, int(np.floor(0.1 * (n - 1))), int(np.floor(0.5 * (n - 1))), s)
     else:
         lo = np.nan
         hi = np.nan
+    # 1. Lambertian fit on the lights between the two percentiles
+    a00 = a01 = a02 = a11 = a12 = a22 = b0 = b1 = b2 = 0.0
     for i in range(L):
-        sel[i] = cand[i] and q[i] >= lo and q[i] <= hi
+        mf = 1.0 if (q[i] >= lo) & (q[i] <= hi) else 0.0
+        x0, x1, x2 = lx[i], ly[i], lz[i]
+        my = mf * Y[i]
+        b0 += my * x0
+        b1 += my * x1
+        b2 += my * x2
+        a00 += mf * x0 * x0
+        a01 += mf * x0 * x1
+        a02 += mf * x0 * x2
+        a11 += mf * x1 * x1
+        a12 += mf * x1 * x2
+        a22 += mf * x2 * x2
+    g = s.g
     g[0] = g[1] = g[2] = 0.0
-    _solve3(Y, sel, ld, g)
-    mad = _lambert_mad(Y, ld, 1.0, g[0], g[1], g[2], sel, pred, res, buf)
-    ninl = 0
+    _solve3(a00, a01, a02, a11, a12, a22, b0, b1, b2, g)
+    g0, g1, g2 = g[0], g[1], g[2]
+    # robust sigma of its residuals over the same lights
+    nm = 0.0
     for i in range(L):
-        inl[i] = cand[i] and abs(res[i]) <= 3.0 * mad + 1e-12 and pred[i] > 0.0
-        if inl[i]:
-            ninl += 1
+        pr = g0 * lx[i] + g1 * ly[i] + g2 * lz[i]
+        r = Y[i] - max(pr, 0.0)
+        pred[i] = pr
+        res[i] = r
+        ar = abs(r)
+        m = (q[i] >= lo) & (q[i] <= hi) & (ar < inf)
+        v[i] = ar if m else inf
+        nm += 1.0 if m else 0.0
+    mad = 0.0
+    if nm > 0:
+        k = int(np.floor(0.5 * (int(nm) - 1)))
+        mad = _select_pair(v, L, k, k, s)[0] * 1.4826
+        if not np.isfinite(mad):
+            mad = 0.0
+    # 2. re-fit on the inliers
+    thr = 3.0 * mad + 1e-12
+    a00 = a01 = a02 = a11 = a12 = a22 = b0 = b1 = b2 = 0.0
+    ninl = 0.0
+    for i in range(L):
+        mf = 1.0 if (q[i] < inf) & (abs(res[i]) <= thr) & (pred[i] > 0.0) else 0.0
+        x0, x1, x2 = lx[i], ly[i], lz[i]
+        my = mf * Y[i]
+        b0 += my * x0
+        b1 += my * x1
+        b2 += my * x2
+        a00 += mf * x0 * x0
+        a01 += mf * x0 * x1
+        a02 += mf * x0 * x2
+        a11 += mf * x1 * x1
+        a12 += mf * x1 * x2
+        a22 += mf * x2 * x2
+        ninl += mf
     if ninl >= 6:
-        _solve3(Y, inl, ld, g)
+        _solve3(a00, a01, a02, a11, a12, a22, b0, b1, b2, g)
     alb = np.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2])
     if g[2] > 1e-9:
         n0, n1, n2 = g[0] / alb, g[1] / alb, g[2] / alb
     else:
         n0, n1, n2 = 0.0, 0.0, 1.0
         alb = 0.0
-    noise = _lambert_mad(Y, ld, alb, n0, n1, n2, cand, pred, res, buf)
-    peak = 0.0
-    spec_peak = 0.0
-    dens = pred  # reuse
+    # 3. noise of the diffuse fit over the candidates, and the specular residual density
+    nm = 0.0
+    spec = res
+    dens = pred
     for i in range(L):
-        s = max(res[i], 0.0) if valid[p, i] and np.isfinite(res[i]) else 0.0
-        dens[i] = s * conv[i]
-        peak = max(peak, dens[i])
-        spec_peak = max(spec_peak, s)
+        pr = alb * (n0 * lx[i] + n1 * ly[i] + n2 * lz[i])
+        r = Y[i] - max(pr, 0.0)
+        ar = abs(r)
+        fin = ar < inf
+        m = (q[i] < inf) & fin
+        v[i] = ar if m else inf
+        nm += 1.0 if m else 0.0
+        sp = max(r, 0.0) if (okv[i] > 0.0) & fin else 0.0
+        spec[i] = sp
+        dens[i] = sp * conv[i]
+    noise = 0.0
+    if nm > 0:
+        k = int(np.floor(0.5 * (int(nm) - 1)))
+        noise = _select_pair(v, L, k, k, s)[0] * 1.4826
+        if not np.isfinite(noise):
+            noise = 0.0
+    peak = _max_nonneg(dens, L)
+    spec_peak = _max_nonneg(spec, L)
     lobe = spec_peak > 5.0 * noise and spec_peak > 0.02 * alb and peak > 0.0
     has_lobe[p] = lobe
     if lobe:
