@@ -430,13 +430,16 @@ def _colour_from_sums(sums, rho, gram, free):
 
 
 @njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
-def _ne_combined(ws, wys, fw, rows, rho, acc):
+def _ne_combined(ws, wys, fw, rows, rho, acc, one=1.0):
     """Channel-combined sums of the normal equations into acc (35,):
     [0:3] sum W_dd dA_k dA_m (00, 01, 11); [3:13] sum W_ds dA_k dS_m (k = 0, 1; m = 0..4);
     [13:28] sum W_ss dS_k dS_m (upper triangle, row-major); [28:30] sum dA_k U_d;
     [30:35] sum dS_k U_s, with e_c = rs_c (1 - fw) + fw, r_c = y_c - rd_c A - e_c S,
     W_dd = sum_c w_c rd_c^2, W_ds = sum_c w_c rd_c e_c, W_ss = sum_c w_c e_c^2,
-    U_d = sum_c w_c rd_c r_c, U_s = sum_c w_c e_c r_c."""
+    U_d = sum_c w_c rd_c r_c, U_s = sum_c w_c e_c r_c.
+    Generic in precision: `one` (1.0 or np.float32(1.0)) and the arrays' and rho's type set
+    the arithmetic and the accumulators (float32 in the mixed-precision LM)."""
+    zero = one - one
     rd0, rd1, rd2 = rho[0], rho[1], rho[2]
     rs0, rs1, rs2 = rho[3], rho[4], rho[5]
     w0, w1, w2 = ws[0], ws[1], ws[2]
@@ -445,16 +448,16 @@ def _ne_combined(ws, wys, fw, rows, rho, acc):
     ra0, ra1 = rows[geo.RW_DA], rows[geo.RW_DA + 1]
     rt0, rt1, rt2, rt3, rt4 = (rows[geo.RW_DS], rows[geo.RW_DS + 1], rows[geo.RW_DS + 2], rows[geo.RW_DS + 3],
                                rows[geo.RW_DS + 4])
-    d00 = d01 = d11 = 0.0
-    x00 = x01 = x02 = x03 = x04 = x10 = x11 = x12 = x13 = x14 = 0.0
-    ga0 = ga1 = gs0 = gs1 = gs2 = gs3 = gs4 = 0.0
+    d00 = d01 = d11 = zero
+    x00 = x01 = x02 = x03 = x04 = x10 = x11 = x12 = x13 = x14 = zero
+    ga0 = ga1 = gs0 = gs1 = gs2 = gs3 = gs4 = zero
     for i in range(rA.shape[0]):
         A = rA[i]
         S = rS[i]
         f = fw[i]
-        e0 = rs0 + f * (1.0 - rs0)
-        e1 = rs1 + f * (1.0 - rs1)
-        e2 = rs2 + f * (1.0 - rs2)
+        e0 = rs0 + f * (one - rs0)
+        e1 = rs1 + f * (one - rs1)
+        e2 = rs2 + f * (one - rs2)
         wa, wb, wc = w0[i], w1[i], w2[i]
         u0 = q0[i] - wa * (rd0 * A + e0 * S)
         u1 = q1[i] - wb * (rd1 * A + e1 * S)
@@ -493,12 +496,12 @@ def _ne_combined(ws, wys, fw, rows, rho, acc):
     acc[28], acc[29] = ga0, ga1
     acc[30], acc[31], acc[32], acc[33], acc[34] = gs0, gs1, gs2, gs3, gs4
     # the dS dS^T block in a second pass (fewer live accumulators per loop)
-    t00 = t01 = t02 = t03 = t04 = t11 = t12 = t13 = t14 = t22 = t23 = t24 = t33 = t34 = t44 = 0.0
+    t00 = t01 = t02 = t03 = t04 = t11 = t12 = t13 = t14 = t22 = t23 = t24 = t33 = t34 = t44 = zero
     for i in range(rA.shape[0]):
         f = fw[i]
-        e0 = rs0 + f * (1.0 - rs0)
-        e1 = rs1 + f * (1.0 - rs1)
-        e2 = rs2 + f * (1.0 - rs2)
+        e0 = rs0 + f * (one - rs0)
+        e1 = rs1 + f * (one - rs1)
+        e2 = rs2 + f * (one - rs2)
         Wss = w0[i] * e0 * e0 + w1[i] * e1 * e1 + w2[i] * e2 * e2
         s0, s1, s2, s3, s4 = rt0[i], rt1[i], rt2[i], rt3[i], rt4[i]
         p0 = Wss * s0
@@ -528,19 +531,20 @@ def _ne_combined(ws, wys, fw, rows, rho, acc):
 
 
 @njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
-def _ne_channel(wc, fw, rows, rsc, out):
+def _ne_channel(wc, fw, rows, rsc, out, one=1.0):
     """Per-channel sums for the Kaufman projection into out (14,): [0:2] sum w A dA_k,
     [2:7] sum w A e dS_k, [7:9] sum w B dA_k, [9:14] sum w B e dS_k (B = (1 - fw) S,
-    e = rs_c (1 - fw) + fw)."""
+    e = rs_c (1 - fw) + fw); generic in precision as _ne_combined."""
+    zero = one - one
     rA, rS = rows[geo.RW_A], rows[geo.RW_S]
     ra0, ra1 = rows[geo.RW_DA], rows[geo.RW_DA + 1]
     rt0, rt1, rt2, rt3, rt4 = (rows[geo.RW_DS], rows[geo.RW_DS + 1], rows[geo.RW_DS + 2], rows[geo.RW_DS + 3],
                                rows[geo.RW_DS + 4])
-    pa0 = pa1 = qa0 = qa1 = qa2 = qa3 = qa4 = 0.0
-    pb0 = pb1 = qb0 = qb1 = qb2 = qb3 = qb4 = 0.0
+    pa0 = pa1 = qa0 = qa1 = qa2 = qa3 = qa4 = zero
+    pb0 = pb1 = qb0 = qb1 = qb2 = qb3 = qb4 = zero
     for i in range(rA.shape[0]):
         f = fw[i]
-        e = rsc + f * (1.0 - rsc)
+        e = rsc + f * (one - rsc)
         wA = wc[i] * rA[i]
         wB = wc[i] * (rS[i] - f * rS[i])
         wAe = wA * e
@@ -568,7 +572,14 @@ def _ne_channel(wc, fw, rows, rsc, out):
 @njit(cache=True, fastmath=geo.FASTMATH)
 def _normal_equations_soa(ws, wys, fw, rows, rho, gram, free, acc, pc, M, JtJ, Jtr):
     """Kaufman-projected J^T J and J^T r (as _normal_equations) from the SoA rows."""
-    _ne_combined(ws, wys, fw, rows, rho, acc)
+    _normal_equations_k(ws, wys, fw, rows, rho, rho, 1.0, gram, free, acc, pc, M, JtJ, Jtr)
+
+
+@njit(cache=True, fastmath=geo.FASTMATH)
+def _normal_equations_k(ws, wys, fw, rows, rho, rk, one, gram, free, acc, pc, M, JtJ, Jtr):
+    """_normal_equations_soa with the sums over lights in the precision of ws, wys, fw, rows,
+    rk (= rho in that precision) and one (1.0 or np.float32(1.0)); the 5 x 5 assembly in float64."""
+    _ne_combined(ws, wys, fw, rows, rk, acc, one)
     for k in range(N_GEOM):
         for m in range(N_GEOM):
             JtJ[k, m] = 0.0
@@ -595,7 +606,7 @@ def _normal_equations_soa(ws, wys, fw, rows, rho, gram, free, acc, pc, M, JtJ, J
     Jtr[3] = -acc[33]
     Jtr[4] = -acc[34]
     for c in range(3):
-        _ne_channel(ws[c], fw, rows, rho[3 + c], pc)
+        _ne_channel(ws[c], fw, rows, rk[3 + c], pc, one)
         rd = rho[c]
         for k in range(N_GEOM):
             M[c, 0, k] = -((rd * pc[k] if k < 2 else 0.0) + pc[2 + k])
@@ -752,6 +763,188 @@ def lm_texel_soa(y, w, gs, fw, theta, model_id, opt_g, const_view, max_iter, rho
     return cost, it, status
 
 
+# --- mixed precision: float32 steps, float64 cost ------------------------------------------
+#
+# For the common configuration (beckmann, Smith G on, a fixed camera) lm_tile runs
+# lm_texel_mixed: the rows (A, S and derivatives) of every step and the sums of the normal
+# equations in float32, 8 lights per AVX2 vector instead of 4; the colour solve's sums in
+# float64 from those rows; and the reported cost, colour and diagnostics from float64 rows
+# at the final point. Why the float32 steps lose nothing (docs/fit.md, "Mixed precision"):
+# the rows' rounding (~3e-7 relative) perturbs the gradient, and so the point where it
+# vanishes, by a cost excess of second order in that rounding (~1e-12 relative); what it
+# does perturb at first order is the cost itself (~1e-6 relative at an SNR of ~300), so step
+# decisions below that level are not taken on the float32 cost: when the undamped
+# Gauss-Newton step predicts a relative decrease below MIXED_NOISE_REL, the float32 phase
+# stops and that one step is tried on the float64 cost (kept only if it lowers it).
+MIXED_NOISE_REL = 1e-5
+SCRATCH32_ROWS = 6 + 2 * geo.ROWS_GRAD    # w, w y (3 rows each) + rows at the current and trial point
+_ONE32 = np.float32(1.0)
+
+
+@njit(cache=True, fastmath=geo.FASTMATH)
+def _rows_at32(gs, gs32, theta, fr, gvw, rows32):
+    """Float32 rows with derivatives (beckmann.rows_fixed_view_f32) at geometry theta."""
+    geo.frame_grad(theta[0], theta[1], theta[2], fr)
+    sx = np.exp(theta[3])
+    sy = np.exp(theta[4])
+    gvw[0] = beckmann.g1_dir(gs[3, 0], gs[4, 0], gs[5, 0], fr, sx, sy, gvw, 1)
+    beckmann.rows_fixed_view_f32(gs32, fr, sx, sy, E_SKIP_FIT, gvw, rows32)
+
+
+@njit(cache=True, fastmath=geo.FASTMATH)
+def _final_f64(ys, ws, wys, gs, fw, theta, opt_g, fr, gvw, rows, sums, rho, gram, free):
+    """Float64 value rows (no derivatives) at theta and the colour solve there; the cost."""
+    _rows_at(1, gs, theta, opt_g, True, fr, gvw, rows, False)
+    _colour_sums(ys, ws, wys, fw, rows, sums)
+    return _colour_from_sums(sums, rho, gram, free)
+
+
+@njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
+def _load_texel_mixed(y, w, ys, ws, wys, ws32, wys32):
+    """_load_texel, and w, w y also in float32 (ws32, wys32 (3, L)), in one pass."""
+    yf = y.ravel()
+    wf = w.ravel()
+    for i in range(y.shape[0]):
+        for c in range(3):
+            a = np.float64(yf[3 * i + c])
+            b = np.float64(wf[3 * i + c])
+            ys[c, i] = a
+            ws[c, i] = b
+            wys[c, i] = a * b
+            ws32[c, i] = wf[3 * i + c]
+            wys32[c, i] = np.float32(a * b)
+
+
+@njit(cache=True, fastmath=geo.FASTMATH)
+def lm_texel_mixed(y, w, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, diag_out, scratch, scratch32):
+    """lm_texel_soa for beckmann with Smith G on and a fixed camera, in mixed precision (see
+    above): same variable projection, Kaufman Jacobian and step control; gs32, fw32 the
+    float32 copies of gs, fw; scratch32 (SCRATCH32_ROWS, L) float32. The returned cost,
+    rho_out and diag_out are float64 evaluations at the returned theta."""
+    ys = scratch[0:3]
+    ws = scratch[3:6]
+    wys = scratch[6:9]
+    rows64 = scratch[9:9 + geo.ROWS_GRAD]
+    rows64b = scratch[9 + geo.ROWS_GRAD:9 + 2 * geo.ROWS_GRAD]
+    ws32 = scratch32[0:3]
+    wys32 = scratch32[3:6]
+    _load_texel_mixed(y, w, ys, ws, wys, ws32, wys32)
+    grows = (scratch32[6:6 + geo.ROWS_GRAD], scratch32[6 + geo.ROWS_GRAD:6 + 2 * geo.ROWS_GRAD])
+    fr = np.empty((12, 3))
+    gvw = np.empty(6)
+    sums = np.empty((3, 6))
+    rho = np.empty((2, 6))
+    rho32 = np.empty(6, np.float32)
+    gram = np.empty((2, 3, 3))
+    free = np.empty((2, 3, 2))
+    acc = np.empty(35)
+    pc = np.empty(14)
+    M = np.empty((3, 2, N_GEOM))
+    JtJ = np.empty((N_GEOM, N_GEOM))
+    Aw = np.empty((N_GEOM, N_GEOM))
+    Jtr = np.empty(N_GEOM)
+    step = np.empty(N_GEOM)
+    gn = np.empty(N_GEOM)
+    trial = np.empty(N_GEOM)
+    _clamp(theta)
+    cur = 0
+    _rows_at32(gs, gs32, theta, fr, gvw, grows[cur])
+    _colour_sums(ys, ws, wys, fw, grows[cur], sums)
+    cost = _colour_from_sums(sums, rho[cur], gram[cur], free[cur])
+    lam = 1e-3
+    status = STATUS_MAXITER
+    it = 0
+    need_ne = True
+    polish = False
+    while it < max_iter:
+        it += 1
+        if need_ne:
+            for k in range(6):
+                rho32[k] = np.float32(rho[cur, k])
+            _normal_equations_k(ws32, wys32, fw32, grows[cur], rho[cur], rho32, _ONE32, gram[cur], free[cur], acc,
+                                pc, M, JtJ, Jtr)
+            need_ne = False
+            for k in range(N_GEOM):
+                for m in range(N_GEOM):
+                    Aw[k, m] = JtJ[k, m]
+            if _cholesky_solve(Aw, Jtr, gn):
+                pred = 0.0
+                for k in range(N_GEOM):
+                    pred += 0.5 * Jtr[k] * gn[k]
+                if pred <= PRED_TOL * cost:
+                    status = STATUS_CONVERGED
+                    it -= 1
+                    break
+                if pred <= MIXED_NOISE_REL * cost:
+                    # below the float32 cost's resolution: the Gauss-Newton step, judged in float64
+                    polish = True
+                    status = STATUS_CONVERGED
+                    break
+        dmax = 0.0
+        for k in range(N_GEOM):
+            dmax = max(dmax, JtJ[k, k])
+        if dmax <= 0.0:
+            status = STATUS_NOSIGNAL
+            break
+        for k in range(N_GEOM):
+            for m in range(N_GEOM):
+                Aw[k, m] = JtJ[k, m]
+            Aw[k, k] += lam * max(JtJ[k, k], 1e-12 * dmax)
+            Jtr[k] = -Jtr[k]
+        ok = _cholesky_solve(Aw, Jtr, step)
+        for k in range(N_GEOM):
+            Jtr[k] = -Jtr[k]
+        if not ok:
+            lam *= 10.0
+            if lam > LAMBDA_MAX:
+                status = STATUS_CONVERGED
+                break
+            continue
+        snorm = 0.0
+        for k in range(N_GEOM):
+            trial[k] = theta[k] + step[k]
+            snorm += step[k] * step[k]
+        _clamp(trial)
+        nxt = 1 - cur
+        _rows_at32(gs, gs32, trial, fr, gvw, grows[nxt])
+        _colour_sums(ys, ws, wys, fw, grows[nxt], sums)
+        c_new = _colour_from_sums(sums, rho[nxt], gram[nxt], free[nxt])
+        if c_new < cost:
+            cost = c_new
+            for k in range(N_GEOM):
+                theta[k] = trial[k]
+            cur = nxt
+            need_ne = True
+            lam = max(lam * 0.3, 1e-9)
+            if np.sqrt(snorm) <= XTOL:
+                status = STATUS_CONVERGED
+                break
+        else:
+            lam *= 10.0
+            if lam > LAMBDA_MAX or np.sqrt(snorm) <= XTOL:
+                status = STATUS_CONVERGED
+                break
+    # the reported cost, colour and diagnostics: float64 at the final point
+    cost = _final_f64(ys, ws, wys, gs, fw, theta, opt_g, fr, gvw, rows64, sums, rho[0], gram[0], free[0])
+    if polish:
+        for k in range(N_GEOM):
+            trial[k] = theta[k] - gn[k]
+        _clamp(trial)
+        c_new = _final_f64(ys, ws, wys, gs, fw, trial, opt_g, fr, gvw, rows64b, sums, rho[1], gram[1], free[1])
+        it += 1
+        if c_new < cost:
+            cost = c_new
+            for k in range(N_GEOM):
+                theta[k] = trial[k]
+            for k in range(6):
+                rho[0, k] = rho[1, k]
+            rows64 = rows64b
+    for k in range(6):
+        rho_out[k] = rho[0, k]
+    _diagnostics(ys, ws, fw, rows64, rho[0], diag_out)
+    return cost, it, status
+
+
 @njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
 def _diagnostics(ys, ws, fw, rows, rho, diag_out):
     """diag_out = (sum (R - y)^2, sum y^2) over usable observations (w > 0)."""
@@ -793,21 +986,31 @@ def light_rows(l, v, h, model_id, opt_f):
 
 @njit(parallel=True, cache=True, fastmath=geo.FASTMATH)
 def lm_tile(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter, active, rho, cost, iters, status,
-            diag):
+            diag, mixed=True):
     """Fit all texels p with active[p] of a tile: y, w (P, L, 3); theta (P, 5) in/out;
     rho (P, 6) out; cost, iters, status (P,) out; diag (P, 2) out (see lm_texel).
-    Blocks of N_BLOCK texels per parallel work item (prange), each with its own scratch."""
+    Blocks of N_BLOCK texels per parallel work item (prange), each with its own scratch.
+    mixed: beckmann with Smith G on and a fixed camera runs lm_texel_mixed (float32 steps,
+    float64 cost); False, or any other configuration: lm_texel_soa (float64 throughout)."""
     P = y.shape[0]
     L = y.shape[1]
     gs, fw = light_rows(l, v, h, model_id, opt_f)
+    use_mixed = mixed and model_id == 1 and opt_g > 0.0 and const_view and L > 0
+    gs32 = gs.astype(np.float32)
+    fw32 = fw.astype(np.float32)
     nb = (P + N_BLOCK - 1) // N_BLOCK
     for b in prange(nb):
         scratch = np.empty((SCRATCH_ROWS, L))
+        scratch32 = np.empty((SCRATCH32_ROWS if use_mixed else 0, L), np.float32)
         for p in range(b * N_BLOCK, min(P, (b + 1) * N_BLOCK)):
             if not active[p]:
                 continue
-            c, it, st = lm_texel_soa(y[p], w[p], gs, fw, theta[p], model_id, opt_g, const_view, max_iter, rho[p],
-                                     diag[p], scratch)
+            if use_mixed:
+                c, it, st = lm_texel_mixed(y[p], w[p], gs, gs32, fw, fw32, theta[p], opt_g, max_iter, rho[p],
+                                           diag[p], scratch, scratch32)
+            else:
+                c, it, st = lm_texel_soa(y[p], w[p], gs, fw, theta[p], model_id, opt_g, const_view, max_iter,
+                                         rho[p], diag[p], scratch)
             cost[p] = c
             iters[p] = it
             status[p] = st

@@ -219,6 +219,45 @@ def exp_neg(E):
     return p * _f64_from_bits((np.int64(1023) - np.int64(n)) << 52)
 
 
+@intrinsic
+def _f32_from_bits(typingctx, bits):
+    """Reinterpret an int32 as the float32 with the same bits (an LLVM bitcast, vectorisable)."""
+    sig = types.float32(types.int32)
+
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], llvm_ir.FloatType())
+    return sig, codegen
+
+
+# float32 exp for the fit's mixed-precision LM (takigi.fit.kernel, docs/fit.md "Mixed
+# precision"): the same range reduction in float32 with the float32 Cody-Waite split of ln 2
+# (cephes expf: the high part 0.693359375 has 9 significant bits, so n ln2_hi is exact),
+# and the degree-6 Chebyshev interpolant (max relative error 1.5e-9 on [-ln2/2, ln2/2],
+# below float32's 6e-8).
+_LN2_HI_F32 = np.float32(0.693359375)
+_LN2_LO_F32 = np.float32(-2.12194440e-4)
+_INV_LN2_F32 = np.float32(1.44269504088896341)
+_EXP_NEG_MAX_F32 = np.float32(EXP_NEG_MAX)
+_F32_ZERO = np.float32(0.0)
+_F32_HALF = np.float32(0.5)
+_EXP_C32 = tuple(np.float32(c) for c in np.polynomial.chebyshev.cheb2poly(
+    np.polynomial.chebyshev.chebinterpolate(lambda t: np.exp(t * 0.5 * np.log(2.0)), 6))
+    / (0.5 * np.log(2.0)) ** np.arange(7))
+_F0, _F1, _F2, _F3, _F4, _F5, _F6 = _EXP_C32
+
+
+@njit(cache=True, fastmath=FASTMATH, inline="always", error_model="numpy")
+def exp_neg32(E):
+    """exp(-E) in float32 for float32 0 <= E <= EXP_NEG_MAX (clamped outside): exp_neg's
+    algorithm at float32 (8 lanes per AVX2 vector instead of 4). Relative error < 3e-7
+    (tests compare with np.exp)."""
+    x = min(max(E, _F32_ZERO), _EXP_NEG_MAX_F32)
+    n = np.floor(x * _INV_LN2_F32 + _F32_HALF)
+    t = (n * _LN2_HI_F32 - x) + n * _LN2_LO_F32          # = -r
+    p = _F0 + t * (_F1 + t * (_F2 + t * (_F3 + t * (_F4 + t * (_F5 + t * _F6)))))
+    return p * _f32_from_bits((np.int32(127) - np.int32(n)) << np.int32(23))
+
+
 @njit(cache=True, fastmath=FASTMATH)
 def frame_tuple(fr):
     """The frame array fr (12, 3) as a flat tuple (36 scalars, row-major) so that the SoA

@@ -1,0 +1,144 @@
+"""The fit's mixed-precision LM (kernel.lm_texel_mixed: float32 steps, float64 cost) against
+the float64 fast path (lm_tile(..., mixed=False)) and its pieces against theirs: the float32
+exp, the float32 rows, the float32 normal equations."""
+
+import numpy as np
+import pytest
+from numba import njit
+
+from takigi.fit import core, kernel
+from takigi.fit.init import initialise_fast, light_solid_angles
+from takigi.fit.synthetic import ogm_light_dirs, random_parameters, render
+from takigi.frames import dir_from_angles_deg, normalize
+from takigi.models import beckmann, geometry as geo
+
+LD = ogm_light_dirs(theta_step=6.0, phi_step=10.0)   # 540 lights
+
+
+@njit
+def _exp32_loop(E, out):
+    for i in range(E.shape[0]):
+        out[i] = geo.exp_neg32(E[i])
+
+
+def test_exp_neg32_matches_numpy():
+    E = np.concatenate([np.linspace(0.0, geo.EXP_NEG_MAX, 200001), [1e-30, 0.5 * np.log(2.0)]]).astype(np.float32)
+    out = np.empty_like(E)
+    _exp32_loop(E, out)
+    assert out.dtype == np.float32
+    np.testing.assert_allclose(out, np.exp(-E.astype(np.float64)), rtol=3e-7, atol=0)
+    big = np.array([geo.EXP_NEG_MAX + 1.0, 1e6, -1.0], np.float32)   # clamped to the documented range
+    ob = np.empty_like(big)
+    _exp32_loop(big, ob)
+    np.testing.assert_allclose(ob, [np.exp(-geo.EXP_NEG_MAX)] * 2 + [1.0], rtol=3e-7)
+
+
+def _rows_pair(rng, view):
+    vd = np.tile(view, (len(LD), 1))
+    hd = normalize(LD + vd)
+    gs = geo.light_soa(LD, vd, hd)
+    a, b = rng.normal(0, 0.25, 2)
+    psi, sx, sy = rng.uniform(0, np.pi), *rng.uniform(0.05, 0.5, 2)
+    fr = np.zeros((12, 3))
+    geo.frame_grad(a, b, psi, fr)
+    gv = np.empty(6)
+    gv[0] = beckmann.g1_dir(vd[0, 0], vd[0, 1], vd[0, 2], fr, sx, sy, gv, 1)
+    r64 = np.zeros((geo.ROWS_GRAD, len(LD)))
+    r32 = np.zeros((geo.ROWS_GRAD, len(LD)), np.float32)
+    beckmann._rows_fixed_view(gs, fr, sx, sy, kernel.E_SKIP_FIT, gv, r64, True)
+    beckmann.rows_fixed_view_f32(gs.astype(np.float32), fr, sx, sy, kernel.E_SKIP_FIT, gv, r32)
+    return gs, r64, r32
+
+
+def test_rows_f32_match_rows_f64():
+    """Every row to float32 rounding: |err| <= 3e-6 of the largest value of its kind
+    (A and dA against A's scale, S and dS against S's: a derivative that vanishes, e.g.
+    dS/dpsi of a round lobe, is then compared at the scale of S)."""
+    rng = np.random.default_rng(31)
+    for view in ((0.0, 0.0, 1.0), dir_from_angles_deg(20.0, 40.0)):
+        for _ in range(5):
+            _, r64, r32 = _rows_pair(rng, view)
+            sa = np.abs(r64[:geo.RW_S]).max()
+            ss = np.abs(r64[geo.RW_S]).max()
+            for k in range(geo.ROWS_GRAD):
+                scale = sa if k in (geo.RW_A, geo.RW_DA, geo.RW_DA + 1) else max(ss, np.abs(r64[k]).max())
+                np.testing.assert_allclose(r32[k], r64[k], rtol=0, atol=3e-6 * scale, err_msg=f"row {k}")
+            # the lights the specular skip turns off are the same (both exactly zero)
+            assert np.mean((r32[geo.RW_S] == 0) == (r64[geo.RW_S] == 0)) > 0.995
+
+
+def test_normal_equations_f32_match_f64():
+    rng = np.random.default_rng(32)
+    gs, r64, r32 = _rows_pair(rng, (0.0, 0.0, 1.0))
+    L = len(LD)
+    y = rng.uniform(0.05, 0.6, (3, L)) * r64[geo.RW_A] + 0.3 * r64[geo.RW_S]
+    ws = 1.0 / (0.01 * y + 1e-3) ** 2
+    fw = np.zeros(L)
+    rho = np.array([0.3, 0.2, 0.1, 0.25, 0.3, 0.35])
+    gram, free = np.zeros((3, 3)), np.ones((3, 2))
+    sums = np.zeros((3, 6))
+    kernel._colour_sums(y, ws, ws * y, fw, r64, sums)
+    kernel._colour_from_sums(sums, rho, gram, free)
+    out = []
+    for args in ((ws, ws * y, fw, r64, rho, rho, 1.0),
+                 (ws.astype(np.float32), (ws * y).astype(np.float32), fw.astype(np.float32), r32, rho,
+                  rho.astype(np.float32), np.float32(1.0))):
+        JtJ, Jtr = np.zeros((5, 5)), np.zeros(5)
+        kernel._normal_equations_k(*args, gram, free, np.zeros(35), np.zeros(14), np.zeros((3, 2, 5)), JtJ, Jtr)
+        out.append((JtJ, Jtr))
+    (J64, g64), (J32, g32) = out
+    assert np.linalg.norm(J32 - J64) <= 1e-4 * np.linalg.norm(J64)
+    assert np.linalg.norm(g32 - g64) <= 1e-4 * np.linalg.norm(g64)
+
+
+def _tile(seed, S, view=(0.0, 0.0, 1.0), ld=LD):
+    rng = np.random.default_rng(seed)
+    cap = render(random_parameters((S, S), rng), ld, view_dir=view, rng=rng)
+    obs, var = cap.read_tile(0, S, 0, S)
+    P, L = S * S, len(ld)
+    y, w = np.empty((P, L, 3), np.float32), np.empty((P, L, 3), np.float32)
+    e = np.empty((P, 0, 3), np.float32)
+    valid = np.empty((P, L), bool)
+    core._prepare_tile_rows(obs, var, np.arange(L), np.arange(0), False, y, w, e, e.copy(), np.empty(P, np.uint16),
+                            np.empty((P, 5)), valid, core.ERROR_FLOOR ** 2)
+    vd = np.asarray(cap.view_dirs, np.float64)
+    th0, _ = initialise_fast(y, valid, ld, vd, light_solid_angles(ld), "beckmann")
+    return y, w, vd, normalize(ld + vd), th0
+
+
+def _fit(y, w, vd, hd, th0, mixed, ld=LD, opt_g=1.0, model_id=1, max_iter=100):
+    P = y.shape[0]
+    th = th0.copy()
+    out = (np.zeros((P, 6)), np.zeros(P), np.zeros(P, np.int64), np.zeros(P, np.int64), np.zeros((P, 2)))
+    kernel.lm_tile(y, w, ld, vd, hd, th, model_id, opt_g, 0.0, True, max_iter, np.ones(P, bool), *out, mixed)
+    return th, out
+
+
+@pytest.mark.parametrize("view", [(0.0, 0.0, 1.0), tuple(dir_from_angles_deg(25.0, 70.0))])
+def test_mixed_lm_reaches_the_float64_cost(view):
+    """Whole fits on 2,160 lights (the OGM protocol): the mixed path's float64 cost equals the
+    float64 path's to 1e-9 on the median texel and to 1e-6 on every texel, and its colour,
+    normal and diagnostics agree."""
+    ld = ogm_light_dirs()
+    y, w, vd, hd, th0 = _tile(41, 6, view, ld)
+    (t0, (r0, c0, i0, s0, d0)), (t1, (r1, c1, i1, s1, d1)) = (_fit(y, w, vd, hd, th0, m, ld) for m in (False, True))
+    rel = c1 / c0 - 1
+    assert np.median(np.abs(rel)) < 1e-9
+    assert np.all(rel < 1e-6)
+    assert np.all(s1 == kernel.STATUS_CONVERGED)
+    np.testing.assert_allclose(t1[:, :2], t0[:, :2], atol=1e-4)           # normal slopes
+    np.testing.assert_allclose(r1, r0, rtol=1e-3, atol=1e-5)
+    np.testing.assert_allclose(d1, d0, rtol=1e-4)
+    # the reported cost is the float64 cost at the returned point (max_iter 0: the start)
+    _, (_, cz0, *_) = _fit(y, w, vd, hd, th0, False, ld, max_iter=0)
+    _, (_, cz1, *_) = _fit(y, w, vd, hd, th0, True, ld, max_iter=0)
+    np.testing.assert_allclose(cz1, cz0, rtol=1e-12)
+
+
+def test_mixed_only_where_it_applies():
+    """Smith G off (no fixed-view rows in float32): mixed=True runs the float64 path, bit for bit."""
+    y, w, vd, hd, th0 = _tile(42, 3)
+    (t0, o0), (t1, o1) = (_fit(y, w, vd, hd, th0, m, opt_g=0.0) for m in (False, True))
+    np.testing.assert_array_equal(t0, t1)
+    for a, b in zip(o0, o1):
+        np.testing.assert_array_equal(a, b)
