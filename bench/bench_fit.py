@@ -8,7 +8,10 @@ initial geometry), the same compiled model and analytic Jacobian
 Jacobian: the vectorised rows takigi's own LM uses; scipy gets all 11 parameters with
 rho >= 0 as bounds, x_scale "jac", default tolerances; both bounded methods, "trf" and
 "dogbox", are run and the faster is the baseline), residuals weighted
-by 1/variance. takigi is timed over its whole `fit()` (tile preparation, initialisation,
+by 1 / (variance + error_floor^2), fit()'s default. takigi's LM computes its steps' rows and normal equations in float32 (the
+same formulas; kernel.lm_texel_mixed) and its reported cost in float64; scipy works in
+float64 throughout; both final costs are float64 evaluations of the same objective.
+takigi is timed over its whole `fit()` (tile preparation, initialisation,
 LM, multi-start); scipy over its LM alone. scipy runs on a
 subset (--scipy-texels) of the takigi texels; its throughput is texels / its own time
 (per-texel cost does not depend on how many texels, so this extrapolates linearly).
@@ -221,17 +224,22 @@ def profile(cap, ld, m):
                                                       st, valid))
     t_init, (th0, _) = best(lambda: initialise(y, valid, ld, vd, omega, "beckmann"))
 
-    def lm():
+    def lm(mixed=True):
         th = th0.copy()
         out = (np.zeros((P, 6)), np.zeros(P), np.zeros(P, np.int64), np.zeros(P, np.int64), np.zeros((P, 2)))
         with numba.parallel_chunksize(1):
-            kernel.lm_tile(y, w, ld, vd, hd, th, m.MODEL_ID, 1.0, 0.0, True, 100, np.ones(P, bool), *out)
+            kernel.lm_tile(y, w, ld, vd, hd, th, m.MODEL_ID, 1.0, 0.0, True, 100, np.ones(P, bool), *out, mixed)
         return out
     t_lm, out = best(lm)
+    t_lm64, out64 = best(lambda: lm(False))
+    rel = out[1] / out64[1] - 1.0
     t_all, _ = best(lambda: core.fit_tile(obs, var, ld, vd, hd, use, ~use, omega, m, 1.0, 0.0, 100))
     print(f"profile, one thread, microseconds per texel (best of 3, {P} texels): tile preparation {t_prep:.1f}, "
           f"initialisation {t_init:.1f}, LM {t_lm:.1f} (mean {out[2].mean():.2f} iterations), "
           f"whole fit_tile {t_all:.1f} (incl. multi-start)")
+    print(f"LM precision, same starts: float64 path (mixed=False) {t_lm64:.1f} us, mixed {t_lm:.1f} us "
+          f"({t_lm64 / t_lm:.2f}x); float64 cost, mixed / float64 - 1: median {np.median(rel):.2e}, "
+          f"max {rel.max():.2e}, min {rel.min():.2e}")
 
 
 if __name__ == "__main__":
