@@ -272,29 +272,29 @@ def _select_pair(v, n, k1, k2, s):
     rarely-taken gather instead of quickselect's ~3.4 n data-dependent swaps: measured 12
     -> 3.7 us for the two ranks of 1,872 values. (-0.0 keys below +0.0: they compare
     equal, so only a zero's sign can differ.) s: scratch (_Scratch)."""
-    kf = s.kf
     key = s.key
     for i in range(n):
-        kf[i] = np.float32(v[i])
-    ki = kf[:n].view(np.int32)
+        b = np.float32(v[i]).view(np.int32)      # rounding to float32 is monotone
+        key[i] = b ^ ((b >> 31) & 0x7FFFFFFF)    # float order -> signed integer order
     kmin = np.int32(0x7FFFFFFF)
     kmax = np.int32(-0x7FFFFFFF)
-    for i in range(n):      # vectorised: integer select-reductions
-        b = ki[i]
-        k = b ^ ((b >> 31) & 0x7FFFFFFF)          # float order -> signed integer order
-        key[i] = k
-        kmin = k if k < kmin else kmin
-        kk = k if k < _INF_KEY else np.int32(-0x7FFFFFFF)       # +inf: not in the range
-        kmax = kk if kk > kmax else kmax
-    span = np.int64(kmax) - np.int64(kmin)
+    for i in range(n):      # separate from the loop above: both vectorise (measured 1.1 -> 0.4 us)
+        k = key[i]
+        kmin = min(kmin, k)
+        kmax = max(kmax, k if k < _INF_KEY else np.int32(-0x7FFFFFFF))      # +inf: not in the range
     shift = 0
-    while (span >> shift) >= N_BUCKETS:
+    while (np.int64(kmax) - np.int64(kmin)) >> shift >= N_BUCKETS:
         shift += 1
     for i in range(n):
-        d = (np.int64(key[i]) - kmin) >> shift
-        key[i] = d if d < N_BUCKETS else N_BUCKETS - 1           # +inf: the last bucket
+        k = key[i]
+        d = np.int32(np.uint32(k - kmin) >> shift)
+        # +inf (left out): spread over 8 extra counters, never read; one shared counter
+        # would make its increments a serial chain (measured 5.5 -> 3.5 us on 2,160 values)
+        # (a finite value beyond float32's range has the +inf key: the last bucket)
+        d = d if d < N_BUCKETS else np.int32(N_BUCKETS - 1)
+        key[i] = d if v[i] < np.inf else np.int32(N_BUCKETS + (i & 7))
     cnt = s.cnt
-    for j in range(N_BUCKETS):
+    for j in range(N_BUCKETS + 8):
         cnt[j] = 0
     for i in range(n):
         cnt[np.uint32(key[i])] += 1
@@ -348,6 +348,21 @@ def _max_nonneg(a, n):
     return m
 
 
+@njit(cache=True, error_model="numpy")      # no fast-math: `initialise`'s roundings, exactly
+def _above_noise(v, n, nfin, spec_peak):
+    """spec_peak > 5 noise, noise = 1.4826 median of the nfin finite values of v[:n] (the
+    rest +inf; noise 0 where nfin = 0), as `initialise` decides it, without the median:
+    m -> 5 (1.4826 m) is monotone, so the k-th smallest value m_k passes the test iff at
+    least k + 1 values pass it (k = floor((nfin - 1) / 2)). One counting pass, which
+    vectorises, instead of a selection (measured ~4 -> 0.3 us for 2,160 lights)."""
+    if nfin == 0:
+        return spec_peak > 0.0
+    c = 0
+    for i in range(n):
+        c += 1 if 5.0 * (v[i] * 1.4826) < spec_peak else 0     # +inf never passes
+    return c >= int(np.floor(0.5 * (nfin - 1))) + 1
+
+
 @njit(cache=True, error_model="numpy", fastmath=geo.FASTMATH)
 def _solve3(a00, a01, a02, a11, a12, a22, b0, b1, b2, g):
     """g = A^-1 b for the symmetric normal equations A (upper triangle a..) of a 3-parameter
@@ -382,14 +397,14 @@ def _solve3(a00, a01, a02, a11, a12, a22, b0, b1, b2, g):
 INIT_BLOCK = 8      # texels per parallel work item of _init_kernel (scratch allocated once per item)
 
 
-# per-work-item scratch of _init_kernel (arrays of length L, cnt of N_BUCKETS, g of 3)
-_Scratch = namedtuple("_Scratch", "Y q okv res pred v kf key cnt b1 b2 g")
+# per-work-item scratch of _init_kernel (arrays of length L, cnt of N_BUCKETS + 8, g of 3)
+_Scratch = namedtuple("_Scratch", "Y q okv res pred v key cnt b1 b2 g")
 
 
 @njit(cache=True)
 def _scratch(L):
     return _Scratch(np.empty(L), np.empty(L), np.empty(L), np.empty(L), np.empty(L), np.empty(L),
-                    np.empty(L, np.float32), np.empty(L, np.int32), np.empty(N_BUCKETS, np.int32),
+                    np.empty(L, np.int32), np.empty(N_BUCKETS + 8, np.int32),
                     np.empty(L), np.empty(L), np.zeros(3))
 
 
@@ -414,12 +429,14 @@ def _init_texel(p, y, valid, lcols, sxh, syh, area, conv, cos75, theta, has_lobe
     lz = lcols[2]
     Y, q, okv, res, pred, v = s.Y, s.q, s.okv, s.res, s.pred, s.v
     inf = np.inf
-    yp = y[p]
-    vp = valid[p]
+    # flat views: 2-D indexing y[p, i, c] and bool loads keep this loop scalar (measured
+    # 7 -> 2 us per texel)
+    yp = y[p].ravel()
+    vp = valid[p].view(np.uint8)
     nq = 0.0
     for i in range(L):
-        yi = (yp[i, 0] + yp[i, 1] + yp[i, 2]) / 3.0
-        ok = vp[i]
+        yi = (yp[3 * i] + yp[3 * i + 1] + yp[3 * i + 2]) / 3.0
+        ok = vp[i] != 0
         c = ok & (lz[i] >= cos75)
         Y[i] = yi
         okv[i] = 1.0 if ok else 0.0
@@ -509,15 +526,11 @@ def _init_texel(p, y, valid, lcols, sxh, syh, area, conv, cos75, theta, has_lobe
         sp = max(r, 0.0) if (okv[i] > 0.0) & fin else 0.0
         spec[i] = sp
         dens[i] = sp * conv[i]
-    noise = 0.0
-    if nm > 0:
-        k = int(np.floor(0.5 * (int(nm) - 1)))
-        noise = _select_pair(v, L, k, k, s)[0] * 1.4826
-        if not np.isfinite(noise):
-            noise = 0.0
     peak = _max_nonneg(dens, L)
     spec_peak = _max_nonneg(spec, L)
-    lobe = spec_peak > 5.0 * noise and spec_peak > 0.02 * alb and peak > 0.0
+    # the noise (1.4826 x the median of v) enters only as spec_peak > 5 noise: decided by
+    # counting, without selecting the median (_above_noise)
+    lobe = _above_noise(v, L, int(nm), spec_peak) and spec_peak > 0.02 * alb and peak > 0.0
     has_lobe[p] = lobe
     if lobe:
         thr = np.exp(-TRUNC) * peak
