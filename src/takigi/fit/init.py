@@ -330,22 +330,30 @@ def _select_pair(v, n, k1, k2, s):
 
 
 @njit(cache=True, error_model="numpy", fastmath=geo.FASTMATH)
-def _max_nonneg(a, n):
-    """max(0, a[:n]) for NaN-free a: eight independent accumulators (a single running max
-    is one long dependency chain, and without no-NaN fast-math LLVM does not vectorise
-    it: measured 2.5 -> 0.7 us for 2,160 values)."""
-    acc = np.zeros(8)
+def _max_nonneg2(a, b, n):
+    """(max(0, a[:n]), max(0, b[:n])) for NaN-free a, b, in one pass with eight independent
+    accumulators each (a single running max is one long dependency chain, and without
+    no-NaN fast-math LLVM does not vectorise it: measured 2.5 -> 0.7 us for 2,160 values)."""
+    ma = np.zeros(8)
+    mb = np.zeros(8)
     n8 = n // 8 * 8
     for i0 in range(0, n8, 8):
         for j in range(8):
             x = a[i0 + j]
-            acc[j] = x if x > acc[j] else acc[j]
-    m = 0.0
-    for j in range(8):
-        m = acc[j] if acc[j] > m else m
+            ma[j] = x if x > ma[j] else ma[j]
+            x = b[i0 + j]
+            mb[j] = x if x > mb[j] else mb[j]
     for i in range(n8, n):
-        m = a[i] if a[i] > m else m
-    return m
+        x = a[i]
+        ma[0] = x if x > ma[0] else ma[0]
+        x = b[i]
+        mb[0] = x if x > mb[0] else mb[0]
+    ra = 0.0
+    rb = 0.0
+    for j in range(8):
+        ra = ma[j] if ma[j] > ra else ra
+        rb = mb[j] if mb[j] > rb else rb
+    return ra, rb
 
 
 @njit(cache=True, error_model="numpy")      # no fast-math: `initialise`'s roundings, exactly
@@ -398,12 +406,12 @@ INIT_BLOCK = 8      # texels per parallel work item of _init_kernel (scratch all
 
 
 # per-work-item scratch of _init_kernel (arrays of length L, cnt of N_BUCKETS + 8, g of 3)
-_Scratch = namedtuple("_Scratch", "Y q okv res pred v key cnt b1 b2 g")
+_Scratch = namedtuple("_Scratch", "Y q v spec dens key cnt b1 b2 g")
 
 
 @njit(cache=True)
 def _scratch(L):
-    return _Scratch(np.empty(L), np.empty(L), np.empty(L), np.empty(L), np.empty(L), np.empty(L),
+    return _Scratch(np.empty(L), np.empty(L), np.empty(L), np.empty(L), np.empty(L),
                     np.empty(L, np.int32), np.empty(N_BUCKETS + 8, np.int32),
                     np.empty(L), np.empty(L), np.zeros(3))
 
@@ -427,7 +435,7 @@ def _init_texel(p, y, valid, lcols, sxh, syh, area, conv, cos75, theta, has_lobe
     lx = lcols[0]
     ly = lcols[1]
     lz = lcols[2]
-    Y, q, okv, res, pred, v = s.Y, s.q, s.okv, s.res, s.pred, s.v
+    Y, q, v, spec, dens = s.Y, s.q, s.v, s.spec, s.dens
     inf = np.inf
     # flat views: 2-D indexing y[p, i, c] and bool loads keep this loop scalar (measured
     # 7 -> 2 us per texel)
@@ -439,7 +447,6 @@ def _init_texel(p, y, valid, lcols, sxh, syh, area, conv, cos75, theta, has_lobe
         ok = vp[i] != 0
         c = ok & (lz[i] >= cos75)
         Y[i] = yi
-        okv[i] = 1.0 if ok else 0.0
         q[i] = yi / max(lz[i], 1e-6) if c else inf        # candidates (finite: valid observations)
         nq += 1.0 if c else 0.0
     if nq > 0:
@@ -472,10 +479,7 @@ def _init_texel(p, y, valid, lcols, sxh, syh, area, conv, cos75, theta, has_lobe
     nm = 0.0
     for i in range(L):
         pr = g0 * lx[i] + g1 * ly[i] + g2 * lz[i]
-        r = Y[i] - max(pr, 0.0)
-        pred[i] = pr
-        res[i] = r
-        ar = abs(r)
+        ar = abs(Y[i] - max(pr, 0.0))
         m = (q[i] >= lo) & (q[i] <= hi) & (ar < inf)
         v[i] = ar if m else inf
         nm += 1.0 if m else 0.0
@@ -490,7 +494,8 @@ def _init_texel(p, y, valid, lcols, sxh, syh, area, conv, cos75, theta, has_lobe
     a00 = a01 = a02 = a11 = a12 = a22 = b0 = b1 = b2 = 0.0
     ninl = 0.0
     for i in range(L):
-        mf = 1.0 if (q[i] < inf) & (abs(res[i]) <= thr) & (pred[i] > 0.0) else 0.0
+        pr = g0 * lx[i] + g1 * ly[i] + g2 * lz[i]      # recomputed: cheaper than a store and a load
+        mf = 1.0 if (q[i] < inf) & (abs(Y[i] - max(pr, 0.0)) <= thr) & (pr > 0.0) else 0.0
         x0, x1, x2 = lx[i], ly[i], lz[i]
         my = mf * Y[i]
         b0 += my * x0
@@ -513,8 +518,6 @@ def _init_texel(p, y, valid, lcols, sxh, syh, area, conv, cos75, theta, has_lobe
         alb = 0.0
     # 3. noise of the diffuse fit over the candidates, and the specular residual density
     nm = 0.0
-    spec = res
-    dens = pred
     for i in range(L):
         pr = alb * (n0 * lx[i] + n1 * ly[i] + n2 * lz[i])
         r = Y[i] - max(pr, 0.0)
@@ -523,41 +526,47 @@ def _init_texel(p, y, valid, lcols, sxh, syh, area, conv, cos75, theta, has_lobe
         m = (q[i] < inf) & fin
         v[i] = ar if m else inf
         nm += 1.0 if m else 0.0
-        sp = max(r, 0.0) if (okv[i] > 0.0) & fin else 0.0
+        sp = max(r, 0.0) if (vp[i] != 0) & fin else 0.0
         spec[i] = sp
         dens[i] = sp * conv[i]
-    peak = _max_nonneg(dens, L)
-    spec_peak = _max_nonneg(spec, L)
+    peak, spec_peak = _max_nonneg2(dens, spec, L)
     # the noise (1.4826 x the median of v) enters only as spec_peak > 5 noise: decided by
     # counting, without selecting the median (_above_noise)
     lobe = _above_noise(v, L, int(nm), spec_peak) and spec_peak > 0.02 * alb and peak > 0.0
     has_lobe[p] = lobe
     if lobe:
         thr = np.exp(-TRUNC) * peak
+        # first and second moments in one pass, about the photometric normal's slopes
+        # (c0, c1): near the lobe's axis, so the shifted second moments lose no precision
+        # when the mean is taken out (cxx = E[dx^2] - E[dx]^2 with |E[dx]| small)
+        c0 = min(max(n0 / n2, -3.0), 3.0)
+        c1 = min(max(n1 / n2, -3.0), 3.0)
         us = 0.0
-        mx = 0.0
-        my = 0.0
+        ex = 0.0
+        ey = 0.0
+        exx = 0.0
+        eyy = 0.0
+        exy = 0.0
         for i in range(L):
             u = dens[i] * area[i] if dens[i] >= thr else 0.0
+            dx = sxh[i] - c0
+            dy = syh[i] - c1
+            ud = u * dx
+            ue = u * dy
             us += u
-            mx += u * sxh[i]
-            my += u * syh[i]
+            ex += ud
+            ey += ue
+            exx += ud * dx
+            eyy += ue * dy
+            exy += ud * dy
         us = max(us, 1e-300)
-        mx /= us
-        my /= us
-        cxx = 0.0
-        cyy = 0.0
-        cxy = 0.0
-        for i in range(L):
-            u = dens[i] * area[i] if dens[i] >= thr else 0.0
-            dx = sxh[i] - mx
-            dy = syh[i] - my
-            cxx += u * dx * dx
-            cyy += u * dy * dy
-            cxy += u * dx * dy
-        cxx /= us
-        cyy /= us
-        cxy /= us
+        ex /= us
+        ey /= us
+        mx = c0 + ex
+        my = c1 + ey
+        cxx = exx / us - ex * ex
+        cyy = eyy / us - ey * ey
+        cxy = exy / us - ex * ey
         tr = cxx + cyy
         disc = np.sqrt(max((cxx - cyy) ** 2 / 4 + cxy * cxy, 0.0))
         lam1 = tr / 2 + disc
