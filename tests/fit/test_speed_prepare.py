@@ -10,45 +10,82 @@ from takigi.fit.init import light_solid_angles
 from takigi.fit.synthetic import ogm_light_dirs
 
 
-@pytest.mark.parametrize("unit_var", [False, True])
-def test_prepare_rows_matches_reference(unit_var):
-    rng = np.random.default_rng(9)
-    # fitted lights over 3 PREP_LIGHTS blocks (the last partial), 5 rows: a partial PREP_ROWS group
-    L, h, w = 330, 5, 7
-    obs = rng.normal(0.3, 0.3, (L, h, w, 3)).astype(np.float32)
-    var = rng.uniform(1e-4, 1e-2, (L, h, w, 3)).astype(np.float32)
-    obs[3, 1, 2, 0] = np.nan
-    obs[70, 2, 6, 2] = np.inf
-    obs[5, 0, 0, 1] = -1.0
-    var[7, 2, 4, 2] = np.inf
-    var[90, 3, 1, 0] = 0.0
-    var[:, 3, 3] = np.nan                       # a texel with nothing usable
-    obs[300, 4, 5, 1] = np.nan                  # in the partial row group, a fitted light of the last block
-    obs[4, 4, 6, 0] = -1.0                      # a held-out light
-    if unit_var:
-        var = np.where(np.isfinite(var), 1.0, var).astype(np.float32)
-    use = np.arange(L) % 5 != 4
-    ui, hi = np.flatnonzero(use), np.flatnonzero(~use)
-    P = h * w
+def _run_both(obs, var, ui, hi):
+    P = obs.shape[1] * obs.shape[2]
     out = []
     for fn in (core._prepare_tile, core._prepare_tile_rows):
         y = np.full((P, len(ui), 3), -7.0, np.float32)
         wt, yh = np.full_like(y, -7.0), np.full((P, len(hi), 3), -7.0, np.float32)
         wh, fl, st = np.full_like(yh, -7.0), np.zeros(P, np.uint16), np.full((P, 5), -7.0)
         args = [obs, var, ui, hi, core._is_unweighted(var), y, wt, yh, wh, fl, st]
+        valid = np.zeros((P, len(ui)), bool)
         if fn is core._prepare_tile_rows:
-            valid = np.zeros((P, len(ui)), bool)
             args.append(valid)
-        fn(*args)
-        out.append((y, wt, yh, wh, fl, st))
-    (y0, w0, yh0, wh0, f0, s0), (y1, w1, yh1, wh1, f1, s1) = out
+        fn(*args, core.ERROR_FLOOR ** 2)
+        out.append((y, wt, yh, wh, fl, st, valid))
+    (y0, w0, yh0, wh0, f0, s0, _), (y1, w1, yh1, wh1, f1, s1, valid) = out
     for a, b in ((y0, y1), (w0, w1), (yh0, yh1), (wh0, wh1), (f0, f1)):
         np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(s0[:, :2], s1[:, :2])          # counts
     np.testing.assert_allclose(s0[:, 2:], s1[:, 2:], rtol=1e-12)  # sums (blocked order)
     np.testing.assert_array_equal(valid, np.all(w0 > 0, axis=2))
-    assert f1[0] & core.FLAG_NEGATIVE and (f1 & core.FLAG_NAN).any() and s1[3 * w + 3, 0] == 0
-    assert f1[4 * w + 5] & core.FLAG_NAN and f1[4 * w + 6] & core.FLAG_NEGATIVE
+    return f1, s1
+
+
+def _tile(rng, L, h, w, mean):
+    obs = rng.normal(mean, 0.3, (L, h, w, 3)).astype(np.float32)
+    var = rng.uniform(1e-4, 1e-2, (L, h, w, 3)).astype(np.float32)
+    return obs, var
+
+
+@pytest.mark.parametrize("unit_var", [False, True])
+def test_prepare_rows_matches_reference(unit_var):
+    rng = np.random.default_rng(9)
+    # 128 texels wide: light blocks of PREP_VALUES // 384 = 128 lights, so the 264 fitted
+    # lights take 3 blocks (the last partial); mean 0.3 +- 0.3: most light runs hold a
+    # negative value (the elementwise rules)
+    L, h, w = 330, 3, 128
+    assert core.PREP_VALUES // (3 * w) < 264
+    obs, var = _tile(rng, L, h, w, 0.3)
+    obs[3, 1, 2, 0] = np.nan
+    obs[70, 2, 6, 2] = np.inf
+    obs[5, 0, 0, 1] = -1.0
+    var[7, 2, 4, 2] = np.inf
+    var[90, 1, 1, 0] = 0.0
+    var[:, 1, 3] = np.nan                       # a texel with nothing usable
+    obs[300, 2, 5, 1] = np.nan                  # a fitted light of the last block
+    obs[4, 2, 6, 0] = -1.0                      # a held-out light
+    if unit_var:
+        var = np.where(np.isfinite(var), 1.0, var).astype(np.float32)
+    use = np.arange(L) % 5 != 4
+    f1, s1 = _run_both(obs, var, np.flatnonzero(use), np.flatnonzero(~use))
+    assert f1[0] & core.FLAG_NEGATIVE and (f1 & core.FLAG_NAN).any() and s1[w + 3, 0] == 0
+    assert f1[2 * w + 5] & core.FLAG_NAN and f1[2 * w + 6] & core.FLAG_NEGATIVE
+
+
+@pytest.mark.parametrize("unit_var", [False, True])
+def test_prepare_rows_plain_runs_match_reference(unit_var):
+    # bright tile: nearly every light's run is "plain" (all usable, no negative value), the
+    # fast path of _prep_block; a few runs broken by NaN / inf / zero variance / negatives,
+    # on a non-contiguous tile (a window of a wider array, as ArrayObservations.read_tile gives)
+    rng = np.random.default_rng(11)
+    L, h, w = 200, 4, 40
+    obs, var = _tile(rng, L, h, w + 3, 2.0)
+    obs, var = obs[:, :, 1:w + 1], var[:, :, 1:w + 1]
+    assert not obs.flags.c_contiguous
+    assert (obs >= 0).reshape(L, h, -1).all(axis=2).mean() > 0.9
+    obs[10, 0, 3, 1] = np.nan
+    obs[11, 1, 5, 0] = -0.5                      # usable: -0.5 > -5 sigma
+    obs[12, 2, 7, 2] = -5.0                      # excluded: < -5 sigma
+    var[13, 3, 9, 0] = 0.0
+    var[14, 0, 11, 1] = np.inf
+    obs[15, 1, 13, 2] = -0.0                     # plain: -0.0 >= 0, kept as -0.0
+    if unit_var:
+        var = np.where(np.isfinite(var), 1.0, var).astype(np.float32)
+    use = np.arange(L) % 7 != 3
+    f1, s1 = _run_both(obs, var, np.flatnonzero(use), np.flatnonzero(~use))
+    assert f1[0 * w + 3] & core.FLAG_NAN and f1[2 * w + 7] & core.FLAG_NEGATIVE
+    assert (f1 == 0).mean() > 0.9
 
 
 def test_light_solid_angles_match_numpy_kernel_density():

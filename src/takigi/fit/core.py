@@ -26,6 +26,7 @@ from takigi.capture.observations import iter_tiles
 from takigi.errors import InputError
 from takigi.fit import extra_lobes, kernel
 from takigi.fit.init import SIGMA_DEFAULT, initialise_fast, light_solid_angles
+from takigi.fit.prefetch import prefetch
 from takigi.material import ExtraLobes, Material
 from takigi.models import geometry as geo, get_model
 
@@ -328,108 +329,174 @@ def _prepare_tile(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, flags, 
         stats[p, 4] = ymax
 
 
-PREP_ROWS = 4        # tile rows per work item of _prepare_tile_rows (one contiguous run per light)
-PREP_LIGHTS = 128    # lights per block of _prepare_tile_rows (measured: 16 -> 128 is 53 -> 35 us per texel)
+PREP_ROWS = 1          # tile rows per work item of _prepare_tile_rows
+PREP_VALUES = 49152    # scratch per array and light block, in values (192 KiB float32): a block holds
+#                        PREP_VALUES // (3 w) lights, 512 for a 32-wide tile (measured: longer runs of
+#                        each texel's y / w rows are written faster; 128 -> 512 lights saved ~5 us/texel)
+PREP_PAD = 16          # scratch row padding (values): rows 7 cache lines apart, so the transpose's
+#                        column reads spread over all L1 sets (384 B rows would share 1 set in 8)
+PREP_AHEAD = 4         # lights prefetched ahead (each light's run is 12 w bytes, one light plane apart)
 
 
 @njit(cache=True, error_model="numpy")
-def _prep_block(obs, var, idx, j0, nj, r0, r1, unweighted, neg2, f2, tv, tw, tok, acc, with_stats):
-    """Weights and values of lights idx[j0:j0+nj] on tile rows r0:r1, one flat, branch-free
-    (vectorisable) run over the rows' (r1 - r0) x w x 3 values per light (contiguous in
-    the light-major tile), into tv, tw, tok (nj, n) float32 (value, weight, 1 where usable).
-    acc (6, n) per value: usable count, sum y^2, sum y^2 / var, max y (with_stats only: the
-    fitted lights), NaN count, negative count (all lights). The rules of prepare_weights,
-    elementwise (selects, no branches)."""
+def _prep_block(of, vf, idx, j0, nj, e0, n, unweighted, neg2, f2, tv, tw, a_sso, a_chi, a_cnt, a_max, a_bad,
+                with_stats):
+    """Values and weights of lights idx[j0:j0+nj] on the flat run e0:e0+n of each light
+    (of, vf: the tile as (L, h w 3), C order) into tv, tw (nj, >= n) float32, with the rules of
+    prepare_weights. Per-value accumulators (n,): a_sso sum y^2, a_chi sum y^2 / var, a_max
+    max y, a_cnt usable count (fitted lights, with_stats only), a_bad FLAG_NAN | FLAG_NEGATIVE
+    (all lights). Returns the number of "plain" lights, whose every value is usable and
+    counted there instead of in a_cnt.
+
+    A light's run is plain when every var is finite and > 0 and every obs finite and >= 0
+    (one vectorised test; 82 % of the runs of the synthetic OGM tile): then no value is
+    excluded or flagged, and the loop is only the copy, the weight and the sums. Other runs
+    take the elementwise rules (selects, no branches). The weight is float64 1 / (var + f2)
+    rounded to float32 in both paths, as in _prepare_tile (bit-identical)."""
+    m = idx.shape[0]
+    st = of.shape[1]
+    one = np.float32(1.0)
+    zero = np.float32(0.0)
+    inf32 = np.float32(np.inf)
+    nplain = 0
     for j in range(nj):
-        of = obs[idx[j0 + j], r0:r1].ravel()
-        vf = var[idx[j0 + j], r0:r1].ravel()
-        for e in range(of.shape[0]):
-            o = np.float64(of[e])
-            v = np.float64(vf[e])
+        if j0 + j + PREP_AHEAD < m:      # the hardware prefetchers do not follow a light-plane stride
+            b = idx[j0 + j + PREP_AHEAD] * st + e0
+            for k in range(0, n + 15, 16):
+                prefetch(of, b + min(k, n - 1))
+                prefetch(vf, b + min(k, n - 1))
+        li = idx[j0 + j]
+        ol = of[li, e0:e0 + n]
+        vl = vf[li, e0:e0 + n]
+        tvj = tv[j]
+        twj = tw[j]
+        plain = True
+        for e in range(n):
+            o = ol[e]
+            v = vl[e]
+            plain &= (v > zero) & (v < inf32) & (o >= zero) & (o < inf32)     # NaN fails every compare
+        if plain:
+            nplain += 1
+            if with_stats:
+                for e in range(n):
+                    o = ol[e]
+                    v = np.float64(vl[e])
+                    tvj[e] = o
+                    twj[e] = 1.0 / (v + f2)
+                    o64 = np.float64(o)
+                    a_sso[e] += o64 * o64
+                    a_chi[e] += o64 * o64 / v
+                    a_max[e] = max(a_max[e], o)
+            else:
+                for e in range(n):
+                    tvj[e] = ol[e]
+                    twj[e] = 1.0 / (np.float64(vl[e]) + f2)
+            continue
+        for e in range(n):
+            o = np.float64(ol[e])
+            v = np.float64(vl[e])
             good_var = (v > 0.0) & (v < np.inf)               # finite and positive (NaN fails)
             fin = abs(o) < np.inf                             # finite (NaN fails)
-            # o < -5 sigma  <=>  o^2 > 25 var for negative o (no square root)
+            # o < -5 sigma  <=>  o^2 > 25 var for negative o (no square root; both sides exact in float64)
             neg = fin & good_var & (o < 0.0) & (unweighted | (o * o > neg2 * v))
             ok = good_var & fin & ~neg
             vv = v if ok else 1.0
             val = o if ok else 0.0
-            okf = 1.0 if ok else 0.0
-            tv[j, e] = val
-            tw[j, e] = 1.0 / (vv + f2) if ok else 0.0
-            tok[j, e] = okf
-            acc[4, e] += 1.0 if good_var & ~fin else 0.0
-            acc[5, e] += 1.0 if neg else 0.0
+            tvj[e] = val
+            twj[e] = 1.0 / (vv + f2) if ok else 0.0
+            a_bad[e] |= (FLAG_NAN if good_var & ~fin else 0) | (FLAG_NEGATIVE if neg else 0)
             if with_stats:
-                acc[0, e] += okf
-                acc[1, e] += val * val
-                acc[2, e] += val * val / vv
-                acc[3, e] = val if val > acc[3, e] else acc[3, e]
+                a_cnt[e] += 1 if ok else 0
+                a_sso[e] += val * val
+                a_chi[e] += val * val / vv
+                a_max[e] = max(a_max[e], np.float32(val))
+    return nplain
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
 def _prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, flags, stats, valid, floor2=0.0):
     """`_prepare_tile` (same outputs, same rules; tests hold them together) plus valid (P, L)
-    = all three channels usable, blocked for the memory system and the vector units. The
-    tile is light-major (L, h, w, 3): a work item takes PREP_ROWS tile rows, so each light's
-    share is one contiguous run (a single row's run, 12 w bytes at a stride of the whole
-    light plane, defeats the hardware prefetcher: measured 20 -> 6 us per texel for the
-    reads alone); per block of PREP_LIGHTS lights the weights are computed branch-free over
-    that run into small float32 blocks, then written out texel by texel (each texel's block
-    of lights is one contiguous run of its y / w). Per-value sums are combined per texel at
-    the end (the sums' order differs from the reference's in rounding only)."""
-    ht = obs.shape[1]
-    wd = obs.shape[2]
+    = all three channels usable, blocked for the memory system. The tile is light-major
+    (L, h, w, 3) (a non-contiguous tile is copied once); a work item is PREP_ROWS tile rows,
+    each light's share one run of 12 w bytes. Per block of lights (PREP_VALUES values per
+    array) `_prep_block` computes values and weights into float32 scratch (reading the runs
+    with a software prefetch PREP_AHEAD lights ahead), then the block is written out texel by
+    texel: each texel's block of lights is one contiguous run of its y / w rows (512 lights,
+    6 KiB, for a 32-wide tile). valid is w > 0 on all channels, the same as "usable" (a usable
+    weight is >= 1 / (FLT_MAX + f2) > 0 in float32), and stats[:, 0] counts it. Per-value sums
+    are combined per texel at the end (their order differs from the reference's in rounding
+    only)."""
+    L, ht, wd, _ = obs.shape
+    of = np.ascontiguousarray(obs).reshape(L, ht * wd * 3)
+    vf = np.ascontiguousarray(var).reshape(L, ht * wd * 3)
     nu = use_idx.shape[0]
     nh = hold_idx.shape[0]
     neg2 = NEG_SIGMAS * NEG_SIGMAS
     f2 = 0.0 if unweighted else floor2
-    n = PREP_ROWS * wd * 3
+    nb = max(16, PREP_VALUES // (PREP_ROWS * wd * 3))       # lights per block
     for g in prange((ht + PREP_ROWS - 1) // PREP_ROWS):
         r0 = g * PREP_ROWS
         r1 = min(ht, r0 + PREP_ROWS)
         nt = (r1 - r0) * wd          # texels of this work item, from p0
+        n = 3 * nt
         p0 = r0 * wd
-        acc = np.zeros((6, n))
-        nvalid = np.zeros(nt)
-        tv = np.empty((PREP_LIGHTS, n), np.float32)
-        tw = np.empty((PREP_LIGHTS, n), np.float32)
-        tok = np.empty((PREP_LIGHTS, n), np.float32)
+        e0 = 3 * p0
+        a_sso = np.zeros(n)
+        a_chi = np.zeros(n)
+        a_cnt = np.zeros(n, np.int64)
+        a_max = np.zeros(n, np.float32)
+        a_bad = np.zeros(n, np.int32)
+        nvalid = np.zeros(nt, np.int64)
+        nplain = 0
+        tv = np.empty((nb, n + PREP_PAD), np.float32)
+        tw = np.empty((nb, n + PREP_PAD), np.float32)
         for part in range(2):
             idx = use_idx if part == 0 else hold_idx
             m = nu if part == 0 else nh
-            for j0 in range(0, m, PREP_LIGHTS):
-                nj = min(PREP_LIGHTS, m - j0)
-                _prep_block(obs, var, idx, j0, nj, r0, r1, unweighted, neg2, f2, tv, tw, tok, acc, part == 0)
+            yy = y if part == 0 else yh
+            ww = w if part == 0 else wh
+            for j0 in range(0, m, nb):
+                nj = min(nb, m - j0)
+                npl = _prep_block(of, vf, idx, j0, nj, e0, n, unweighted, neg2, f2, tv, tw, a_sso, a_chi, a_cnt,
+                                  a_max, a_bad, part == 0)
+                if part == 0:
+                    nplain += npl
                 for q in range(nt):
-                    p = p0 + q
+                    # slices, so every index below is a non-negative loop counter (no wraparound code)
+                    tq = tv[:nj, 3 * q:3 * q + 3]
+                    wq = tw[:nj, 3 * q:3 * q + 3]
+                    ys = yy[p0 + q, j0:j0 + nj]
+                    ws = ww[p0 + q, j0:j0 + nj]
                     if part == 0:
-                        cnt = 0.0
+                        vs = valid[p0 + q, j0:j0 + nj]
+                        cnt = 0
                         for j in range(nj):
-                            for c in range(3):
-                                y[p, j0 + j, c] = tv[j, 3 * q + c]
-                                w[p, j0 + j, c] = tw[j, 3 * q + c]
-                            # as np.all(w > 0, axis=2) on the float32 weights
-                            valid[p, j0 + j] = (tw[j, 3 * q] > 0) & (tw[j, 3 * q + 1] > 0) & (tw[j, 3 * q + 2] > 0)
-                            cnt += tok[j, 3 * q] * tok[j, 3 * q + 1] * tok[j, 3 * q + 2]
+                            ys[j, 0] = tq[j, 0]
+                            ys[j, 1] = tq[j, 1]
+                            ys[j, 2] = tq[j, 2]
+                            a = wq[j, 0]
+                            b = wq[j, 1]
+                            c = wq[j, 2]
+                            ws[j, 0] = a
+                            ws[j, 1] = b
+                            ws[j, 2] = c
+                            vb = (a > 0) & (b > 0) & (c > 0)
+                            vs[j] = vb
+                            cnt += vb
                         nvalid[q] += cnt
                     else:
                         for j in range(nj):
                             for c in range(3):
-                                yh[p, j0 + j, c] = tv[j, 3 * q + c]
-                                wh[p, j0 + j, c] = tw[j, 3 * q + c]
+                                ys[j, c] = tq[j, c]
+                                ws[j, c] = wq[j, c]
         for q in range(nt):
             p = p0 + q
-            f = 0
-            if acc[4, 3 * q] + acc[4, 3 * q + 1] + acc[4, 3 * q + 2] > 0.0:
-                f |= FLAG_NAN
-            if acc[5, 3 * q] + acc[5, 3 * q + 1] + acc[5, 3 * q + 2] > 0.0:
-                f |= FLAG_NEGATIVE
-            flags[p] = f
+            flags[p] = a_bad[3 * q] | a_bad[3 * q + 1] | a_bad[3 * q + 2]
             stats[p, 0] = nvalid[q]
-            stats[p, 1] = acc[0, 3 * q] + acc[0, 3 * q + 1] + acc[0, 3 * q + 2]
-            stats[p, 2] = acc[1, 3 * q] + acc[1, 3 * q + 1] + acc[1, 3 * q + 2]
-            stats[p, 3] = acc[2, 3 * q] + acc[2, 3 * q + 1] + acc[2, 3 * q + 2]
-            stats[p, 4] = max(acc[3, 3 * q], max(acc[3, 3 * q + 1], acc[3, 3 * q + 2]))
+            stats[p, 1] = a_cnt[3 * q] + a_cnt[3 * q + 1] + a_cnt[3 * q + 2] + 3 * nplain
+            stats[p, 2] = a_sso[3 * q] + a_sso[3 * q + 1] + a_sso[3 * q + 2]
+            stats[p, 3] = a_chi[3 * q] + a_chi[3 * q + 1] + a_chi[3 * q + 2]
+            stats[p, 4] = max(a_max[3 * q], max(a_max[3 * q + 1], a_max[3 * q + 2]))
 
 
 def _multistart(y, wt, valid, l, v, h, m, opt_g, opt_f, cv, max_iter, active, theta, rho, cost, iters, status,
