@@ -536,34 +536,32 @@ def _init_texel(p, y, valid, lcols, sxh, syh, area, conv, cos75, theta, has_lobe
     has_lobe[p] = lobe
     if lobe:
         thr = np.exp(-TRUNC) * peak
-        # first and second moments in one pass, about the photometric normal's slopes
-        # (c0, c1): near the lobe's axis, so the shifted second moments lose no precision
-        # when the mean is taken out (cxx = E[dx^2] - E[dx]^2 with |E[dx]| small)
+        # first and second moments in one pass; the second about the photometric normal's
+        # slopes (c0, c1), near the lobe's axis, so that taking the mean out
+        # (cxx = E[dx^2] - (mx - c0)^2) loses no precision
         c0 = min(max(n0 / n2, -3.0), 3.0)
         c1 = min(max(n1 / n2, -3.0), 3.0)
         us = 0.0
-        ex = 0.0
-        ey = 0.0
+        mx = 0.0
+        my = 0.0
         exx = 0.0
         eyy = 0.0
         exy = 0.0
         for i in range(L):
             u = dens[i] * area[i] if dens[i] >= thr else 0.0
+            us += u
+            mx += u * sxh[i]
+            my += u * syh[i]
             dx = sxh[i] - c0
             dy = syh[i] - c1
-            ud = u * dx
-            ue = u * dy
-            us += u
-            ex += ud
-            ey += ue
-            exx += ud * dx
-            eyy += ue * dy
-            exy += ud * dy
+            exx += u * dx * dx
+            eyy += u * dy * dy
+            exy += u * dx * dy
         us = max(us, 1e-300)
-        ex /= us
-        ey /= us
-        mx = c0 + ex
-        my = c1 + ey
+        mx /= us
+        my /= us
+        ex = mx - c0
+        ey = my - c1
         cxx = exx / us - ex * ex
         cyy = eyy / us - ey * ey
         cxy = exy / us - ex * ey
