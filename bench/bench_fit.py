@@ -221,7 +221,7 @@ def profile(cap, ld, m):
     yh, wh = np.empty((P, 0, 3), np.float32), np.empty((P, 0, 3), np.float32)
     fl, st, valid = np.empty(P, np.uint16), np.empty((P, 5)), np.empty((P, L), bool)
     t_prep, _ = best(lambda: core._prepare_tile_rows(obs, var, np.arange(L), np.arange(0), False, y, w, yh, wh, fl,
-                                                      st, valid))
+                                                      st, valid, core.ERROR_FLOOR ** 2))   # fit()'s default weights
     t_init, (th0, _) = best(lambda: initialise(y, valid, ld, vd, omega, "beckmann"))
 
     def lm(mixed=True):
