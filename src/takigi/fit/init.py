@@ -255,6 +255,25 @@ N_BUCKETS = 1024    # histogram buckets of _select_pair (measured: the target bu
 _INF_KEY = 0x7F800000    # the order key of float32 +inf
 
 
+@njit(cache=True, error_model="numpy")
+def _rank_bucket(cnt, k, j, c):
+    """(t, c_t): the bucket t holding rank k and the number of values below it, scanning
+    cnt from bucket j (c values below j): whole groups of 32 buckets first (each a
+    vectorised sum), then bucket by bucket (a plain scan of 1,024 buckets: ~0.5 us)."""
+    while j + 32 <= N_BUCKETS:
+        gs = 0
+        for i in range(j, j + 32):
+            gs += cnt[i]
+        if c + gs > k:
+            break
+        c += gs
+        j += 32
+    while c + cnt[j] <= k:
+        c += cnt[j]
+        j += 1
+    return j, c
+
+
 @njit(cache=True, error_model="numpy", fastmath=geo.FASTMATH)
 def _select_pair(v, n, k1, k2, s):
     """(k1-th, k2-th) smallest (0-based, k1 <= k2 < the number of finite values) of v[:n],
@@ -298,21 +317,8 @@ def _select_pair(v, n, k1, k2, s):
         cnt[j] = 0
     for i in range(n):
         cnt[np.uint32(key[i])] += 1
-    c = 0
-    t1 = -1
-    t2 = -1
-    c1 = 0
-    c2 = 0
-    for j in range(N_BUCKETS):
-        cn = c + cnt[j]
-        if t1 < 0 and k1 < cn:
-            t1 = j
-            c1 = c
-        if k2 < cn:
-            t2 = j
-            c2 = c
-            break
-        c = cn
+    t1, c1 = _rank_bucket(cnt, k1, 0, 0)
+    t2, c2 = _rank_bucket(cnt, k2, t1, c1)
     b1 = s.b1
     b2 = s.b2
     m1 = 0
@@ -327,33 +333,6 @@ def _select_pair(v, n, k1, k2, s):
                 b2[m2] = v[i]
                 m2 += 1
     return _select(b1, m1, k1 - c1), _select(b2, m2, k2 - c2)
-
-
-@njit(cache=True, error_model="numpy", fastmath=geo.FASTMATH)
-def _max_nonneg2(a, b, n):
-    """(max(0, a[:n]), max(0, b[:n])) for NaN-free a, b, in one pass with eight independent
-    accumulators each (a single running max is one long dependency chain, and without
-    no-NaN fast-math LLVM does not vectorise it: measured 2.5 -> 0.7 us for 2,160 values)."""
-    ma = np.zeros(8)
-    mb = np.zeros(8)
-    n8 = n // 8 * 8
-    for i0 in range(0, n8, 8):
-        for j in range(8):
-            x = a[i0 + j]
-            ma[j] = x if x > ma[j] else ma[j]
-            x = b[i0 + j]
-            mb[j] = x if x > mb[j] else mb[j]
-    for i in range(n8, n):
-        x = a[i]
-        ma[0] = x if x > ma[0] else ma[0]
-        x = b[i]
-        mb[0] = x if x > mb[0] else mb[0]
-    ra = 0.0
-    rb = 0.0
-    for j in range(8):
-        ra = ma[j] if ma[j] > ra else ra
-        rb = mb[j] if mb[j] > rb else rb
-    return ra, rb
 
 
 @njit(cache=True, error_model="numpy")      # no fast-math: `initialise`'s roundings, exactly
@@ -406,12 +385,12 @@ INIT_BLOCK = 8      # texels per parallel work item of _init_kernel (scratch all
 
 
 # per-work-item scratch of _init_kernel (arrays of length L, cnt of N_BUCKETS + 8, g of 3)
-_Scratch = namedtuple("_Scratch", "Y q v spec dens key cnt b1 b2 g")
+_Scratch = namedtuple("_Scratch", "Y q v dens key cnt b1 b2 g")
 
 
 @njit(cache=True)
 def _scratch(L):
-    return _Scratch(np.empty(L), np.empty(L), np.empty(L), np.empty(L), np.empty(L),
+    return _Scratch(np.empty(L), np.empty(L), np.empty(L), np.empty(L),
                     np.empty(L, np.int32), np.empty(N_BUCKETS + 8, np.int32),
                     np.empty(L), np.empty(L), np.zeros(3))
 
@@ -435,7 +414,7 @@ def _init_texel(p, y, valid, lcols, sxh, syh, area, conv, cos75, theta, has_lobe
     lx = lcols[0]
     ly = lcols[1]
     lz = lcols[2]
-    Y, q, v, spec, dens = s.Y, s.q, s.v, s.spec, s.dens
+    Y, q, v, dens = s.Y, s.q, s.v, s.dens
     inf = np.inf
     # flat views: 2-D indexing y[p, i, c] and bool loads keep this loop scalar (measured
     # 7 -> 2 us per texel)
@@ -518,6 +497,11 @@ def _init_texel(p, y, valid, lcols, sxh, syh, area, conv, cos75, theta, has_lobe
         alb = 0.0
     # 3. noise of the diffuse fit over the candidates, and the specular residual density
     nm = 0.0
+    # the two peaks as integer maxima of the values' bit patterns (non-negative doubles
+    # order as their int64 patterns): integer max-reductions vectorise, float ones do not
+    # without no-NaN fast-math (a running float max: measured +1.5 us per texel)
+    pk = np.int64(0)
+    pks = np.int64(0)
     for i in range(L):
         pr = alb * (n0 * lx[i] + n1 * ly[i] + n2 * lz[i])
         r = Y[i] - max(pr, 0.0)
@@ -527,9 +511,12 @@ def _init_texel(p, y, valid, lcols, sxh, syh, area, conv, cos75, theta, has_lobe
         v[i] = ar if m else inf
         nm += 1.0 if m else 0.0
         sp = max(r, 0.0) if (vp[i] != 0) & fin else 0.0
-        spec[i] = sp
-        dens[i] = sp * conv[i]
-    peak, spec_peak = _max_nonneg2(dens, spec, L)
+        d = sp * conv[i]
+        dens[i] = d
+        pk = max(pk, np.float64(max(d, 0.0)).view(np.int64))      # max(0, .): `initialise` tests peak > 0 only
+        pks = max(pks, np.float64(sp).view(np.int64))
+    peak = np.int64(pk).view(np.float64)
+    spec_peak = np.int64(pks).view(np.float64)
     # the noise (1.4826 x the median of v) enters only as spec_peak > 5 noise: decided by
     # counting, without selecting the median (_above_noise)
     lobe = _above_noise(v, L, int(nm), spec_peak) and spec_peak > 0.02 * alb and peak > 0.0
