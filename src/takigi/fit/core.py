@@ -356,8 +356,6 @@ def _prep_block(of, vf, idx, j0, nj, e0, n, unweighted, neg2, f2, tv, tw, a_sso,
     m = idx.shape[0]
     st = of.shape[1]
     one = np.float32(1.0)
-    zero = np.float32(0.0)
-    inf32 = np.float32(np.inf)
     nplain = 0
     for j in range(nj):
         if j0 + j + PREP_AHEAD < m:      # the hardware prefetchers do not follow a light-plane stride
@@ -370,22 +368,32 @@ def _prep_block(of, vf, idx, j0, nj, e0, n, unweighted, neg2, f2, tv, tw, a_sso,
         vl = vf[li, e0:e0 + n]
         tvj = tv[j]
         twj = tw[j]
-        plain = True
+        # plain: every obs in [+0, FLT_MAX] and var in [min subnormal, FLT_MAX], tested on the bit
+        # patterns (unsigned max reductions; NaN, inf, negatives and -0.0 fail: -0.0 goes the
+        # elementwise way, where it is usable and kept as -0.0)
+        ou = ol.view(np.uint32)
+        vu = vl.view(np.uint32)
+        mo = np.uint32(0)
+        mv = np.uint32(0)
         for e in range(n):
-            o = ol[e]
-            v = vl[e]
-            plain &= (v > zero) & (v < inf32) & (o >= zero) & (o < inf32)     # NaN fails every compare
-        if plain:
+            mo = max(mo, ou[e])
+            mv = max(mv, np.uint32(vu[e] - np.uint32(1)))
+        if (mo < np.uint32(0x7F800000)) & (mv < np.uint32(0x7F7FFFFF)):
             nplain += 1
             if with_stats:
                 for e in range(n):
                     o = ol[e]
-                    v = np.float64(vl[e])
+                    v32 = vl[e]
+                    v = np.float64(v32)
                     tvj[e] = o
                     twj[e] = 1.0 / (v + f2)
                     o64 = np.float64(o)
                     a_sso[e] += o64 * o64
-                    a_chi[e] += o64 * o64 / v
+                    # 1 / var for the sum: float32 quotient (rel. error <= 2^-24) and one Newton
+                    # step in float64 (error ~2^-48 + rounding): the sum to ~1e-14, not bit-exact
+                    r = np.float64(one / v32)
+                    r = r * (2.0 - v * r)
+                    a_chi[e] += o64 * o64 * r
                     a_max[e] = max(a_max[e], o)
             else:
                 for e in range(n):
