@@ -1,10 +1,12 @@
 """Tile preparation speed: takigi.fit.core._prepare_tile_rows against its previous version.
 
 The baseline is a frozen copy (below) of `_prepare_tile_rows` / `_prep_block` as they were
-at commit 5c51cd4 (float64 weight rule with two divisions per value, a block of 128 lights x
-4 tile rows computed into float32 scratch, then a scalar transpose into y / w). Both run on
-the same tile in the same process, interleaved, one numba thread, best of --repeat; the
-outputs are checked equal (y, w, yh, wh, flags, valid bit for bit; stats sums to 1e-12).
+at commit 5c51cd4 (the elementwise rules on every value, two float64 divisions each, a block
+of 128 lights x 4 tile rows computed into float32 scratch, then a scalar transpose into
+y / w). Both run on the same tile (synthetic OGM capture: takigi.fit.synthetic, 2,160
+lights) in the same process, interleaved, one numba thread, best of --repeat; the outputs
+are checked equal (y, w, yh, wh, flags, valid bit for bit; stats sums to rtol 1e-12).
+The machine is shared: compare the two rows of one run, not runs with each other.
 
     python bench/bench_prepare.py                  # 32 x 32 tile, 2,160 lights, best of 7
     python bench/bench_prepare.py --holdout 8      # every 8th light held out
@@ -132,8 +134,7 @@ def main():
     cap = render(random_parameters((args.size, args.size), rng), ld, rng=rng)
     obs, var = cap.read_tile(0, args.size, 0, args.size)
     L = obs.shape[0]
-    use = np.ones(L, bool) if args.holdout <= 0 else core.holdout_mask(L, 1.0 / args.holdout)
-    use = ~use if args.holdout > 0 else use
+    use = ~core.holdout_mask(L, 1.0 / args.holdout) if args.holdout > 0 else np.ones(L, bool)
     ui, hi = np.flatnonzero(use), np.flatnonzero(~use)
     unw = core._is_unweighted(var)
     f2 = core.ERROR_FLOOR ** 2

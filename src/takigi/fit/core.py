@@ -348,11 +348,13 @@ def _prep_block(of, vf, idx, j0, nj, e0, n, unweighted, neg2, f2, tv, tw, a_sso,
     (all lights). Returns the number of "plain" lights, whose every value is usable and
     counted there instead of in a_cnt.
 
-    A light's run is plain when every var is finite and > 0 and every obs finite and >= 0
-    (one vectorised test; 82 % of the runs of the synthetic OGM tile): then no value is
-    excluded or flagged, and the loop is only the copy, the weight and the sums. Other runs
-    take the elementwise rules (selects, no branches). The weight is float64 1 / (var + f2)
-    rounded to float32 in both paths, as in _prepare_tile (bit-identical)."""
+    A light's run is plain when every var is finite and > 0 and every obs finite and >= +0
+    (one vectorised test on the bit patterns; 82 % of the runs of a synthetic 32 x 32 OGM
+    tile): then no value is excluded or flagged, and the loop is only the copy, the weight
+    and the sums. Other runs take the elementwise rules (selects, no branches). The weight
+    is float64 1 / (var + f2) rounded to float32 in both paths, as in _prepare_tile
+    (bit-identical). Measured alternatives kept out: the weight in float32 (a changed
+    rounding) saved ~0.7 us of ~23 us per texel; a texel-major scratch was slower."""
     m = idx.shape[0]
     st = of.shape[1]
     one = np.float32(1.0)
