@@ -147,24 +147,50 @@ def test_holdout_selection_and_error(synth):
 
 
 def test_compiled_init_matches_reference():
+    """initialise_fast (histogram selections, the noise test by counting) against the numpy
+    reference: the same lobe decisions and the same starting geometry, on both light sets
+    (540 lights; the full 2,160-light protocol) and on edge texels (no valid light, five,
+    pure noise about zero, a constant texel, specular outliers only)."""
     from takigi.fit.init import initialise, initialise_fast, light_solid_angles
-    for model, kind in (("beckmann", "mixed"), ("paper", "gold")):
+    from takigi.models.geometry import normal_from_slopes
+    for model, kind, ld, shape in (("beckmann", "mixed", LD_COARSE, (4, 6)), ("paper", "gold", LD_COARSE, (4, 6)),
+                                   ("beckmann", "mixed", ogm_light_dirs(), (3, 4))):
         rng = np.random.default_rng(11)
-        gt = random_parameters((4, 6), rng, kind=kind)
-        cap = render(gt, LD_COARSE, model=model, rng=rng)
-        obs, var = cap.read_tile(0, 4, 0, 6)
-        o = np.moveaxis(obs, 0, 2).reshape(24, len(LD_COARSE), 3)
-        y, w, _, _ = core.prepare_weights(o, np.moveaxis(var, 0, 2).reshape(24, len(LD_COARSE), 3))
+        gt = random_parameters(shape, rng, kind=kind)
+        cap = render(gt, ld, model=model, rng=rng)
+        obs, var = cap.read_tile(0, shape[0], 0, shape[1])
+        P, L = shape[0] * shape[1], len(ld)
+        o = np.moveaxis(obs, 0, 2).reshape(P, L, 3)
+        y, w, _, _ = core.prepare_weights(o, np.moveaxis(var, 0, 2).reshape(P, L, 3))
         valid = np.all(w > 0, axis=2)
         valid[0, :100] = False
-        om = light_solid_angles(LD_COARSE)
-        a, ha = initialise(y, valid, LD_COARSE, cap.view_dirs, om, model)
-        b, hb = initialise_fast(y, valid, LD_COARSE, cap.view_dirs, om, model)
+        om = light_solid_angles(ld)
+        a, ha = initialise(y, valid, ld, cap.view_dirs, om, model)
+        b, hb = initialise_fast(y, valid, ld, cap.view_dirs, om, model)
         np.testing.assert_array_equal(ha, hb)
         np.testing.assert_allclose(a, b, atol=1e-6)
         # and the initial normal is already close to the truth
-        from takigi.models.geometry import normal_from_slopes
         assert np.median(angle_deg(normal_from_slopes(b[:, 0], b[:, 1]), gt["normal"].reshape(-1, 3))) < 5
+        assert ha.any() and not ha.all() if kind == "mixed" else True
+        # edge texels, as the fit may hand them over
+        ye, ve = y[:5].copy(), valid[:5].copy()
+        ve[0] = False                                         # no valid light
+        ve[1] = False
+        ve[1, np.flatnonzero(ld[:, 2] > 0.5)[:5]] = True      # five
+        ye[2] = rng.normal(0.0, 1e-3, ye[2].shape).astype(ye.dtype)    # noise about zero (both signs)
+        ye[3] = 0.25                                          # constant: every order statistic tied
+        ye[4] = 0.0
+        ye[4, ::37] = 3.0                                     # a few specular outliers, nothing else
+        a, ha = initialise(ye, ve, ld, cap.view_dirs, om, model)
+        b, hb = initialise_fast(ye, ve, ld, cap.view_dirs, om, model)
+        np.testing.assert_array_equal(ha, hb)
+        np.testing.assert_array_equal(ha, [False, False, False, True, True])
+        # the constant texel's lobe comes out isotropic (sigma_x = sigma_y): its psi is
+        # arbitrary (atan2 of rounding noise; the replaced kernel gave a third value)
+        iso = np.abs(a[:, 3] - a[:, 4]) < 1e-9
+        a[iso, 2] = b[iso, 2] = 0.0
+        np.testing.assert_allclose(a, b, atol=1e-6)
+        assert np.all(np.isfinite(b))
 
 
 def test_compiled_prepare_matches_reference():
