@@ -9,7 +9,8 @@ are checked equal (y, w, yh, wh, flags, valid bit for bit; stats sums to rtol 1e
 The machine is shared: compare the two rows of one run, not runs with each other.
 
     python bench/bench_prepare.py                  # 32 x 32 tile, 2,160 lights, best of 7
-    python bench/bench_prepare.py --holdout 8      # every 8th light held out
+    python bench/bench_prepare.py --holdout 5      # every 5th light held out
+    python bench/bench_prepare.py --window         # the tile a window of a 32 x 40 capture
 
 Prints us per texel for both and the ratio (old / new).
 """
@@ -127,11 +128,15 @@ def main():
     ap.add_argument("--repeat", type=int, default=7, help="timed calls per version, interleaved (default 7)")
     ap.add_argument("--holdout", type=int, default=0, help="hold out every N-th light (0: none, the default)")
     ap.add_argument("--threads", type=int, default=1, help="numba threads (default 1)")
+    ap.add_argument("--window", action="store_true",
+                    help="the tile as a window of a wider capture (non-contiguous, as fit() reads tiles of "
+                         "in-memory captures larger than one tile)")
     args = ap.parse_args()
     numba.set_num_threads(args.threads)
     rng = np.random.default_rng(0)
     ld = ogm_light_dirs()
-    cap = render(random_parameters((args.size, args.size), rng), ld, rng=rng)
+    wide = args.size + (8 if args.window else 0)
+    cap = render(random_parameters((args.size, wide), rng), ld, rng=rng)
     obs, var = cap.read_tile(0, args.size, 0, args.size)
     L = obs.shape[0]
     use = ~core.holdout_mask(L, 1.0 / args.holdout) if args.holdout > 0 else np.ones(L, bool)
@@ -155,7 +160,8 @@ def main():
     np.testing.assert_array_equal(a[5][:, :2], b[5][:, :2])
     np.testing.assert_allclose(a[5][:, 2:], b[5][:, 2:], rtol=1e-12)
     print(f"tile preparation, {args.size}x{args.size} texels, {len(ui)} fitted + {len(hi)} held-out lights x 3, "
-          f"{args.threads} numba thread(s), best of {args.repeat} (outputs equal)")
+          f"{args.threads} numba thread(s), best of {args.repeat} (outputs equal)"
+          + (", non-contiguous tile" if not obs.flags.c_contiguous else ""))
     print(f"{'version':<16}{'us/texel':>10}{'ns/value':>10}")
     nval = (len(ui) + len(hi)) * 3
     for k, t in times.items():

@@ -86,6 +86,10 @@ def test_prepare_rows_plain_runs_match_reference(unit_var):
     f1, s1 = _run_both(obs, var, np.flatnonzero(use), np.flatnonzero(~use))
     assert f1[0 * w + 3] & core.FLAG_NAN and f1[2 * w + 7] & core.FLAG_NEGATIVE
     assert (f1 == 0).mean() > 0.9
+    # any other layout (here Fortran order: the channel axis not contiguous) is copied first
+    f2, s2 = _run_both(np.asfortranarray(obs), np.asfortranarray(var), np.flatnonzero(use), np.flatnonzero(~use))
+    np.testing.assert_array_equal(f2, f1)
+    np.testing.assert_array_equal(s2, s1)
 
 
 def test_light_solid_angles_match_numpy_kernel_density():

@@ -26,7 +26,7 @@ from takigi.capture.observations import iter_tiles
 from takigi.errors import InputError
 from takigi.fit import extra_lobes, kernel
 from takigi.fit.init import SIGMA_DEFAULT, initialise_fast, light_solid_angles
-from takigi.fit.prefetch import prefetch
+from takigi.fit.prefetch import prefetch, row
 from takigi.material import ExtraLobes, Material
 from takigi.models import geometry as geo, get_model
 
@@ -329,7 +329,6 @@ def _prepare_tile(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, flags, 
         stats[p, 4] = ymax
 
 
-PREP_ROWS = 1          # tile rows per work item of _prepare_tile_rows
 PREP_VALUES = 49152    # scratch per array and light block, in values (192 KiB float32): a block holds
 #                        PREP_VALUES // (3 w) lights, 512 for a 32-wide tile (measured: longer runs of
 #                        each texel's y / w rows are written faster; 128 -> 512 lights saved ~5 us/texel)
@@ -339,10 +338,9 @@ PREP_AHEAD = 4         # lights prefetched ahead (each light's run is 12 w bytes
 
 
 @njit(cache=True, error_model="numpy")
-def _prep_block(of, vf, idx, j0, nj, e0, n, unweighted, neg2, f2, tv, tw, a_sso, a_chi, a_cnt, a_max, a_bad,
-                with_stats):
-    """Values and weights of lights idx[j0:j0+nj] on the flat run e0:e0+n of each light
-    (of, vf: the tile as (L, h w 3), C order) into tv, tw (nj, >= n) float32, with the rules of
+def _prep_block(obs, var, idx, j0, nj, r, unweighted, neg2, f2, tv, tw, a_sso, a_chi, a_cnt, a_max, a_bad, with_stats):
+    """Values and weights of lights idx[j0:j0+nj] on tile row r (each light's row one
+    contiguous run of n = 3 w values, taken as a view) into tv, tw (nj, >= n) float32, with the rules of
     prepare_weights. Per-value accumulators (n,): a_sso sum y^2, a_chi sum y^2 / var, a_max
     max y, a_cnt usable count (fitted lights, with_stats only), a_bad FLAG_NAN | FLAG_NEGATIVE
     (all lights). Returns the number of "plain" lights, whose every value is usable and
@@ -356,18 +354,19 @@ def _prep_block(of, vf, idx, j0, nj, e0, n, unweighted, neg2, f2, tv, tw, a_sso,
     (bit-identical). Measured alternatives kept out: the weight in float32 (a changed
     rounding) saved ~0.7 us of ~23 us per texel; a texel-major scratch was slower."""
     m = idx.shape[0]
-    st = of.shape[1]
+    n = obs.shape[2] * obs.shape[3]
     one = np.float32(1.0)
     nplain = 0
     for j in range(nj):
         if j0 + j + PREP_AHEAD < m:      # the hardware prefetchers do not follow a light-plane stride
-            b = idx[j0 + j + PREP_AHEAD] * st + e0
+            on = row(obs, idx[j0 + j + PREP_AHEAD], r)
+            vn = row(var, idx[j0 + j + PREP_AHEAD], r)
             for k in range(0, n + 15, 16):
-                prefetch(of, b + min(k, n - 1))
-                prefetch(vf, b + min(k, n - 1))
+                prefetch(on, min(k, n - 1))
+                prefetch(vn, min(k, n - 1))
         li = idx[j0 + j]
-        ol = of[li, e0:e0 + n]
-        vl = vf[li, e0:e0 + n]
+        ol = row(obs, li, r)
+        vl = row(var, li, r)
         tvj = tv[j]
         twj = tw[j]
         # plain: every obs in [+0, FLT_MAX] and var in [min subnormal, FLT_MAX], tested on the bit
@@ -393,9 +392,9 @@ def _prep_block(of, vf, idx, j0, nj, e0, n, unweighted, neg2, f2, tv, tw, a_sso,
                     a_sso[e] += o64 * o64
                     # 1 / var for the sum: float32 quotient (rel. error <= 2^-24) and one Newton
                     # step in float64 (error ~2^-48 + rounding): the sum to ~1e-14, not bit-exact
-                    r = np.float64(one / v32)
-                    r = r * (2.0 - v * r)
-                    a_chi[e] += o64 * o64 * r
+                    rv = np.float64(one / v32)
+                    rv = rv * (2.0 - v * rv)
+                    a_chi[e] += o64 * o64 * rv
                     a_max[e] = max(a_max[e], o)
             else:
                 for e in range(n):
@@ -427,8 +426,9 @@ def _prep_block(of, vf, idx, j0, nj, e0, n, unweighted, neg2, f2, tv, tw, a_sso,
 def _prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, flags, stats, valid, floor2=0.0):
     """`_prepare_tile` (same outputs, same rules; tests hold them together) plus valid (P, L)
     = all three channels usable, blocked for the memory system. The tile is light-major
-    (L, h, w, 3) (a non-contiguous tile is copied once); a work item is PREP_ROWS tile rows,
-    each light's share one run of 12 w bytes. Per block of lights (PREP_VALUES values per
+    (L, h, w, 3), C order or a window of a C array (read in place; other layouts are copied
+    once); a work item is one tile row, each light's share one contiguous run of 12 w bytes.
+    Per block of lights (PREP_VALUES values per
     array) `_prep_block` computes values and weights into float32 scratch (reading the runs
     with a software prefetch PREP_AHEAD lights ahead), then the block is written out texel by
     texel: each texel's block of lights is one contiguous run of its y / w rows (512 lights,
@@ -437,20 +437,20 @@ def _prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, fl
     are combined per texel at the end (their order differs from the reference's in rounding
     only)."""
     L, ht, wd, _ = obs.shape
-    of = np.ascontiguousarray(obs).reshape(L, ht * wd * 3)
-    vf = np.ascontiguousarray(var).reshape(L, ht * wd * 3)
+    isz = obs.itemsize
+    if not (obs.strides[3] == isz and obs.strides[2] == 3 * isz):
+        obs = np.ascontiguousarray(obs)
+    if not (var.strides[3] == isz and var.strides[2] == 3 * isz):
+        var = np.ascontiguousarray(var)
     nu = use_idx.shape[0]
     nh = hold_idx.shape[0]
     neg2 = NEG_SIGMAS * NEG_SIGMAS
     f2 = 0.0 if unweighted else floor2
-    nb = max(16, PREP_VALUES // (PREP_ROWS * wd * 3))       # lights per block
-    for g in prange((ht + PREP_ROWS - 1) // PREP_ROWS):
-        r0 = g * PREP_ROWS
-        r1 = min(ht, r0 + PREP_ROWS)
-        nt = (r1 - r0) * wd          # texels of this work item, from p0
+    nb = max(16, PREP_VALUES // (wd * 3))       # lights per block
+    for r in prange(ht):
+        nt = wd                      # texels of this work item (tile row r), from p0
         n = 3 * nt
-        p0 = r0 * wd
-        e0 = 3 * p0
+        p0 = r * wd
         a_sso = np.zeros(n)
         a_chi = np.zeros(n)
         a_cnt = np.zeros(n, np.int64)
@@ -467,7 +467,7 @@ def _prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, fl
             ww = w if part == 0 else wh
             for j0 in range(0, m, nb):
                 nj = min(nb, m - j0)
-                npl = _prep_block(of, vf, idx, j0, nj, e0, n, unweighted, neg2, f2, tv, tw, a_sso, a_chi, a_cnt,
+                npl = _prep_block(obs, var, idx, j0, nj, r, unweighted, neg2, f2, tv, tw, a_sso, a_chi, a_cnt,
                                   a_max, a_bad, part == 0)
                 if part == 0:
                     nplain += npl
