@@ -150,7 +150,8 @@ def test_compiled_init_matches_reference():
     """initialise_fast (histogram selections, the noise test by counting) against the numpy
     reference: the same lobe decisions and the same starting geometry, on both light sets
     (540 lights; the full 2,160-light protocol) and on edge texels (no valid light, five,
-    pure noise about zero, a constant texel, specular outliers only)."""
+    pure noise about zero, a constant texel, specular outliers only, NaN at lights flagged
+    valid; +inf there is out of contract: the reference's nan_to_num would make it a peak)."""
     from takigi.fit.init import initialise, initialise_fast, light_solid_angles
     from takigi.models.geometry import normal_from_slopes
     for model, kind, ld, shape in (("beckmann", "mixed", LD_COARSE, (4, 6)), ("paper", "gold", LD_COARSE, (4, 6)),
@@ -173,7 +174,7 @@ def test_compiled_init_matches_reference():
         assert np.median(angle_deg(normal_from_slopes(b[:, 0], b[:, 1]), gt["normal"].reshape(-1, 3))) < 5
         assert ha.any() and not ha.all() if kind == "mixed" else True
         # edge texels, as the fit may hand them over
-        ye, ve = y[:5].copy(), valid[:5].copy()
+        ye, ve = y[:6].copy(), valid[:6].copy()
         ve[0] = False                                         # no valid light
         ve[1] = False
         ve[1, np.flatnonzero(ld[:, 2] > 0.5)[:5]] = True      # five
@@ -181,10 +182,11 @@ def test_compiled_init_matches_reference():
         ye[3] = 0.25                                          # constant: every order statistic tied
         ye[4] = 0.0
         ye[4, ::37] = 3.0                                     # a few specular outliers, nothing else
+        ye[5, ::50] = np.nan                                  # NaN at lights flagged valid
         a, ha = initialise(ye, ve, ld, cap.view_dirs, om, model)
         b, hb = initialise_fast(ye, ve, ld, cap.view_dirs, om, model)
         np.testing.assert_array_equal(ha, hb)
-        np.testing.assert_array_equal(ha, [False, False, False, True, True])
+        np.testing.assert_array_equal(ha[:5], [False, False, False, True, True])
         # the constant texel's lobe comes out isotropic (sigma_x = sigma_y): its psi is
         # arbitrary (atan2 of rounding noise; the replaced kernel gave a third value)
         iso = np.abs(a[:, 3] - a[:, 4]) < 1e-9

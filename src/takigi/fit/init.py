@@ -185,7 +185,9 @@ def _lstsq_normal(Y, mask, ld):
 
 def initialise_fast(y, valid, light_dirs, view_dirs, omega, model_name: str):
     """Compiled form of `initialise` (same steps, same order statistics; one texel per
-    thread). `initialise` is the reference; tests/fit hold the two together."""
+    thread). `initialise` is the reference; tests/fit hold the two together. y must be
+    finite where valid (core's tile preparation guarantees it); a non-finite value counts
+    nowhere (NaN as in `initialise`; there +inf would become a specular peak)."""
     ld = np.ascontiguousarray(light_dirs, dtype=np.float64)
     vd = np.ascontiguousarray(view_dirs, dtype=np.float64)
     h = ld + vd
@@ -268,7 +270,7 @@ def _rank_bucket(cnt, k, j, c):
             break
         c += gs
         j += 32
-    while c + cnt[j] <= k:
+    while c + cnt[j] <= k and j < N_BUCKETS - 1:
         c += cnt[j]
         j += 1
     return j, c
@@ -287,9 +289,9 @@ def _select_pair(v, n, k1, k2, s):
     monotone, so x <= x' gives key(x) <= key(x'); the keys are log-spaced like the
     floats); N_BUCKETS buckets of equal key width span the finite keys; one counting
     pass finds the bucket of each rank; the values of those (about 1 % each) are copied
-    out and _select runs on them alone. Four branch-free passes (three vectorise) and one
-    rarely-taken gather instead of quickselect's ~3.4 n data-dependent swaps: measured 12
-    -> 3.7 us for the two ranks of 1,872 values. (-0.0 keys below +0.0: they compare
+    out and _select runs on them alone. Four branch-free passes (three vectorise), a
+    grouped bucket scan and one rarely-taken gather instead of quickselect's ~3.4 n
+    data-dependent swaps: measured 12 -> 3.7 us for the two ranks of 1,872 values. (-0.0 keys below +0.0: they compare
     equal, so only a zero's sign can differ.) s: scratch (_Scratch)."""
     key = s.key
     for i in range(n):
@@ -297,7 +299,7 @@ def _select_pair(v, n, k1, k2, s):
         key[i] = b ^ ((b >> 31) & 0x7FFFFFFF)    # float order -> signed integer order
     kmin = np.int32(0x7FFFFFFF)
     kmax = np.int32(-0x7FFFFFFF)
-    for i in range(n):      # separate from the loop above: both vectorise (measured 1.1 -> 0.4 us)
+    for i in range(n):      # separate from the loop above: both vectorise (measured 0.9 -> 0.4 us)
         k = key[i]
         kmin = min(kmin, k)
         kmax = max(kmax, k if k < _INF_KEY else np.int32(-0x7FFFFFFF))      # +inf: not in the range
@@ -308,7 +310,7 @@ def _select_pair(v, n, k1, k2, s):
         k = key[i]
         d = np.int32(np.uint32(k - kmin) >> shift)
         # +inf (left out): spread over 8 extra counters, never read; one shared counter
-        # would make its increments a serial chain (measured 5.5 -> 3.5 us on 2,160 values)
+        # would make its increments a serial chain (measured 6.1 -> 3.7 us: 2,160 values, 35 % finite)
         # (a finite value beyond float32's range has the +inf key: the last bucket)
         d = d if d < N_BUCKETS else np.int32(N_BUCKETS - 1)
         key[i] = d if v[i] < np.inf else np.int32(N_BUCKETS + (i & 7))
@@ -341,7 +343,7 @@ def _above_noise(v, n, nfin, spec_peak):
     rest +inf; noise 0 where nfin = 0), as `initialise` decides it, without the median:
     m -> 5 (1.4826 m) is monotone, so the k-th smallest value m_k passes the test iff at
     least k + 1 values pass it (k = floor((nfin - 1) / 2)). One counting pass, which
-    vectorises, instead of a selection (measured ~4 -> 0.3 us for 2,160 lights)."""
+    vectorises, instead of a selection (measured 3-4 -> 0.4 us for 2,160 lights)."""
     if nfin == 0:
         return spec_peak > 0.0
     c = 0
@@ -427,8 +429,10 @@ def _init_texel(p, y, valid, lcols, sxh, syh, area, conv, cos75, theta, has_lobe
     nq = 0.0
     for i in range(L):
         yi = (yp[3 * i] + yp[3 * i + 1] + yp[3 * i + 2]) / 3.0
+        fin = abs(yi) < inf
+        yi = yi if fin else 0.0         # a non-finite value counts nowhere (as in `initialise`)
         ok = vp[i] != 0
-        c = ok & (lz[i] >= cos75)
+        c = ok & (lz[i] >= cos75) & fin
         Y[i] = yi
         q[i] = yi / max(lz[i], 1e-6) if c else inf        # candidates (finite: valid observations)
         nq += 1.0 if c else 0.0
