@@ -79,7 +79,9 @@ def test_prepare_rows_plain_runs_match_reference(unit_var):
     obs[12, 2, 7, 2] = -5.0                      # excluded: < -5 sigma
     var[13, 3, 9, 0] = 0.0
     var[14, 0, 11, 1] = np.inf
-    obs[15, 1, 13, 2] = -0.0                     # plain: -0.0 >= 0, kept as -0.0
+    obs[15, 1, 13, 2] = -0.0                     # usable, kept as -0.0
+    var[16, 2, 15, 0] = 1e-40                    # subnormal variance: usable (1 / var > FLT_MAX)
+    var[17, 3, 17, 1] = 3e38                     # huge variance: usable (1 / var subnormal)
     if unit_var:
         var = np.where(np.isfinite(var), 1.0, var).astype(np.float32)
     use = np.arange(L) % 7 != 3

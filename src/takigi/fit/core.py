@@ -346,7 +346,7 @@ def _prep_block(obs, var, idx, j0, nj, r, unweighted, neg2, f2, tv, tw, a_sso, a
     (all lights). Returns the number of "plain" lights, whose every value is usable and
     counted there instead of in a_cnt.
 
-    A light's run is plain when every var is finite and > 0 and every obs finite and >= +0
+    A light's run is plain when every var is in [2^-126, 2^125) and every obs finite and >= +0
     (one vectorised test on the bit patterns; 82 % of the runs of a synthetic 32 x 32 OGM
     tile): then no value is excluded or flagged, and the loop is only the copy, the weight
     and the sums. Other runs take the elementwise rules (selects, no branches). The weight
@@ -369,17 +369,18 @@ def _prep_block(obs, var, idx, j0, nj, r, unweighted, neg2, f2, tv, tw, a_sso, a
         vl = row(var, li, r)
         tvj = tv[j]
         twj = tw[j]
-        # plain: every obs in [+0, FLT_MAX] and var in [min subnormal, FLT_MAX], tested on the bit
-        # patterns (unsigned max reductions; NaN, inf, negatives and -0.0 fail: -0.0 goes the
-        # elementwise way, where it is usable and kept as -0.0)
+        # plain: every obs in [+0, FLT_MAX] and var in [2^-126, 2^125) (1 / var a normal float32,
+        # for the sum's quotient below), tested on the bit patterns (unsigned max reductions;
+        # NaN, inf, negatives, -0.0 and subnormal or huge variances fail: they go the
+        # elementwise way, where -0.0 is usable and kept as -0.0)
         ou = ol.view(np.uint32)
         vu = vl.view(np.uint32)
         mo = np.uint32(0)
         mv = np.uint32(0)
         for e in range(n):
             mo = max(mo, ou[e])
-            mv = max(mv, np.uint32(vu[e] - np.uint32(1)))
-        if (mo < np.uint32(0x7F800000)) & (mv < np.uint32(0x7F7FFFFF)):
+            mv = max(mv, np.uint32(vu[e] - np.uint32(0x00800000)))
+        if (mo < np.uint32(0x7F800000)) & (mv < np.uint32(0x7D800000)):
             nplain += 1
             if with_stats:
                 for e in range(n):
