@@ -47,13 +47,12 @@ deterministic (no random starts), so a resumed fit stays bit-identical.
 
 from __future__ import annotations
 
-import hashlib
-
 import numba
 import numpy as np
 from numba import njit, prange
 
 from takigi.fit import kernel
+from takigi.fit.memo import per_light_set
 from takigi.models import geometry as geo
 
 MAX_LOBES = 3            # K <= 3: the colour enumeration covers 2^(K+1) - 1 <= 15 subsets
@@ -469,24 +468,12 @@ def extra_prediction(l, v, h, theta_x, rho_x, lobes, model_id, opt_g, opt_f, cv)
     return out
 
 
+@per_light_set
 def sigma_floor(h):
     """The smallest lobe width of the K-lobe fit: SPACING_FACTOR x the median angle between
     each fitted light's half vector h (L, 3) and its nearest neighbour (radians). Every tile
-    of a fit has the same lights: the value is kept per light set (a KD-tree per tile cost
-    1.5 ms, ~1 % of a 32 x 32 tile's fit)."""
-    h = np.ascontiguousarray(h, dtype=np.float64)
-    key = hashlib.blake2b(h.tobytes(), digest_size=16).digest() + bytes(str(h.shape), "ascii")
-    if key not in _SIGMA_FLOOR_CACHE:
-        if len(_SIGMA_FLOOR_CACHE) > 64:
-            _SIGMA_FLOOR_CACHE.clear()
-        _SIGMA_FLOOR_CACHE[key] = _sigma_floor(h)
-    return _SIGMA_FLOOR_CACHE[key]
-
-
-_SIGMA_FLOOR_CACHE: dict = {}
-
-
-def _sigma_floor(h):
+    of a fit has the same lights: the value is kept per light set (takigi.fit.memo; a
+    KD-tree per tile cost 1.5 ms, ~1 % of a 32 x 32 tile's fit)."""
     from scipy.spatial import cKDTree
     if len(h) < 2:
         return float(np.exp(kernel.LOG_SIGMA_MIN))

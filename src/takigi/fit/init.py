@@ -29,6 +29,7 @@ import numba
 import numpy as np
 from numba import njit, prange
 
+from takigi.fit.memo import per_light_set
 from takigi.models import geometry as geo
 
 TRUNC = 2.0
@@ -38,11 +39,13 @@ SIGMA_INIT_MAX = 1.0
 SIGMA_DEFAULT = 0.3
 
 
+@per_light_set
 def light_solid_angles(light_dirs: np.ndarray) -> np.ndarray:
     """Solid angle (sr) represented by each light: 1 / (kernel density of the light set).
 
     A Gaussian kernel of width ~1.5 x the mean spacing, normalised over the sphere;
-    repeated directions (the OGM's 72 lights at theta = 0) share one cell."""
+    repeated directions (the OGM's 72 lights at theta = 0) share one cell. O(L^2): 8 ms for
+    the OGM's 2,160 lights, so it is kept per light set (takigi.fit.memo; read-only)."""
     l = np.ascontiguousarray(light_dirs, dtype=np.float64)
     n = len(l)
     bw = 1.5 * np.sqrt(2.0 * np.pi / max(n, 1))
