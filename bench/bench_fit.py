@@ -15,9 +15,10 @@ takigi is timed over its whole `fit()` (tile preparation, initialisation,
 LM, multi-start); scipy over its LM alone. scipy runs on a
 subset (--scipy-texels) of the takigi texels; its throughput is texels / its own time
 (per-texel cost does not depend on how many texels, so this extrapolates linearly).
+The three (takigi, scipy trf, scipy dogbox) take turns, --repeat rounds, best of each.
 Costs are 1/2 sum w r^2 per texel, medians over the common subset.
 
-    python bench/bench_fit.py                 # 32 x 32 texels, scipy on 48 of them, best of 3
+    python bench/bench_fit.py                 # 32 x 32 texels, scipy on 48 of them, best of 5 (taking turns)
     python bench/bench_fit.py --size 64 --scipy-texels 64
     python bench/bench_fit.py --profile       # also: where takigi's time goes, per texel, one thread
 
@@ -110,8 +111,8 @@ def main():
     ap.add_argument("--size", type=int, default=32, help="texels per side (takigi fits size^2)")
     ap.add_argument("--scipy-texels", type=int, default=48)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--repeat", type=int, default=3,
-                    help="best of N timings for each solver (the machine is shared and noisy)")
+    ap.add_argument("--repeat", type=int, default=5,
+                    help="best of N timings for each solver, the solvers taking turns (the machine is shared and noisy)")
     ap.add_argument("--threads", type=int, default=0,
                     help="numba threads for takigi (0: all cores); 1 compares per-core efficiency")
     ap.add_argument("--profile", action="store_true",
@@ -130,15 +131,7 @@ def main():
     # compile (numba caches to disk; this only loads or compiles once)
     fit(render(random_parameters((2, 2), rng), ld, rng=rng), tile=2, quiet=True, **single)
 
-    t_takigi = np.inf
-    with PeakRSS() as mem_t:
-        for _ in range(args.repeat):
-            t0 = time.perf_counter()
-            mat = fit(cap, "beckmann", tile=32, quiet=True, **single)
-            t_takigi = min(t_takigi, time.perf_counter() - t0)
     n = args.size ** 2
-    cost_t = mat.metadata["_maps"]["cost"].ravel()
-
     # same texels, same initialisation for scipy
     sel = rng.choice(n, size=min(args.scipy_texels, n), replace=False)
     obs, var = cap.read_tile(0, args.size, 0, args.size)
@@ -157,21 +150,35 @@ def main():
     kernel.lm_tile(np.ascontiguousarray(o[sel]), np.ascontiguousarray(1 / (v[sel] + core.ERROR_FLOOR ** 2)), ld, vd,
                    hd, th0.copy(), m.MODEL_ID, 1.0, 0.0, True, 0, np.ones(len(sel), bool), rho0, c0, it0, st0,
                    np.zeros((len(sel), 2)))
-    # scipy's two bounded methods; the faster one is the baseline (dogbox was faster here)
-    runs = {}
-    for method in ("trf", "dogbox"):
-        t_s = np.inf
-        with PeakRSS() as mem:
-            for _ in range(args.repeat):
-                cs, nf_s = [], []
+
+    def run_takigi():
+        return fit(cap, "beckmann", tile=32, quiet=True, **single)
+
+    def run_scipy(method):
+        cs, nf_s = [], []
+        for j, p in enumerate(sel):
+            c, nf = scipy_fit_texel(o[p], v[p], ld, vd, hd, np.concatenate([th0[j], rho0[j]]), m.MODEL_ID,
+                                    1.0, 0.0, method)
+            cs.append(c)
+            nf_s.append(nf)
+        return np.array(cs), nf_s
+
+    # the solvers take turns within each repeat, so that each one's best-of-N samples the same
+    # stretches of this shared machine (its speed drifts by tens of per cent over seconds);
+    # scipy's two bounded methods both run, the faster one is the baseline
+    best_t = {"takigi": np.inf, "trf": np.inf, "dogbox": np.inf}
+    mib = dict.fromkeys(best_t, 0.0)
+    out = {}
+    for _ in range(args.repeat):
+        for k in best_t:
+            with PeakRSS() as mem:
                 t0 = time.perf_counter()
-                for j, p in enumerate(sel):
-                    c, nf = scipy_fit_texel(o[p], v[p], ld, vd, hd, np.concatenate([th0[j], rho0[j]]), m.MODEL_ID,
-                                            1.0, 0.0, method)
-                    cs.append(c)
-                    nf_s.append(nf)
-                t_s = min(t_s, time.perf_counter() - t0)
-        runs[method] = (t_s, np.array(cs), nf_s, mem.mib)
+                out[k] = run_takigi() if k == "takigi" else run_scipy(k)
+                best_t[k] = min(best_t[k], time.perf_counter() - t0)
+            mib[k] = max(mib[k], mem.mib)
+    t_takigi, mat, mem_t = best_t["takigi"], out["takigi"], mib["takigi"]
+    cost_t = mat.metadata["_maps"]["cost"].ravel()
+    runs = {k: (best_t[k], out[k][0], out[k][1], mib[k]) for k in ("trf", "dogbox")}
     base = min(runs, key=lambda k: runs[k][0])
     t_scipy, costs_s, nfev, _ = runs[base]
     rate_t = n / t_takigi
@@ -182,7 +189,7 @@ def main():
           f"(load average {os.getloadavg()[0]:.1f}), best of {args.repeat}, median init cost {np.median(c0):.4g}")
     print(f"{'solver':48s} {'texels':>7s} {'seconds':>9s} {'texels/s':>10s} {'median cost (subset)':>21s} {'peak RSS MiB':>13s}")
     print(f"{'takigi batched varpro LM (numba)':48s} {n:7d} {t_takigi:9.2f} {rate_t:10.1f} "
-          f"{np.median(cost_t[sel]):21.2f} {mem_t.mib:13.1f}")
+          f"{np.median(cost_t[sel]):21.2f} {mem_t:13.1f}")
     for method, (t_s, cs, _, mib) in runs.items():
         name = f"scipy least_squares {method} per texel" + (" (baseline)" if method == base else "")
         print(f"{name:48s} {len(sel):7d} {t_s:9.2f} {len(sel) / t_s:10.2f} {np.median(cs):21.2f} {mib:13.1f}")
