@@ -657,6 +657,49 @@ def _load_texel(y, w, ys, ws, wys):
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
+def _gn_decrease(JtJ, Jtr, Aw, gn):
+    """Gauss-Newton's predicted cost decrease 1/2 g^T (J^T J)^-1 g, with the undamped step's
+    negative in gn; -1 where J^T J is not positive definite. Aw: scratch (N_GEOM, N_GEOM)."""
+    for k in range(N_GEOM):
+        for m in range(N_GEOM):
+            Aw[k, m] = JtJ[k, m]
+    if not _cholesky_solve(Aw, Jtr, gn):
+        return -1.0
+    pred = 0.0
+    for k in range(N_GEOM):
+        pred += 0.5 * Jtr[k] * gn[k]
+    return pred
+
+
+@njit(cache=True, fastmath=geo.FASTMATH)
+def _damped_step(JtJ, Jtr, lam, theta, Aw, step, trial):
+    """Marquardt's step: (J^T J + lam diag(J^T J)) step = -J^T r, trial = clamp(theta + step).
+    Returns |step|; -1 where J^T J has no positive diagonal (no signal), -2 where the damped
+    system is not positive definite (raise lam)."""
+    dmax = 0.0
+    for k in range(N_GEOM):
+        dmax = max(dmax, JtJ[k, k])
+    if dmax <= 0.0:
+        return -1.0
+    for k in range(N_GEOM):
+        for m in range(N_GEOM):
+            Aw[k, m] = JtJ[k, m]
+        Aw[k, k] += lam * max(JtJ[k, k], 1e-12 * dmax)
+        Jtr[k] = -Jtr[k]
+    ok = _cholesky_solve(Aw, Jtr, step)
+    for k in range(N_GEOM):
+        Jtr[k] = -Jtr[k]
+    if not ok:
+        return -2.0
+    snorm = 0.0
+    for k in range(N_GEOM):
+        trial[k] = theta[k] + step[k]
+        snorm += step[k] * step[k]
+    _clamp(trial)
+    return np.sqrt(snorm)
+
+
+@njit(cache=True, fastmath=geo.FASTMATH)
 def lm_texel_soa(y, w, gs, fw, theta, model_id, opt_g, const_view, max_iter, rho_out, diag_out, scratch):
     """lm_texel on the fast path (same problem, step control and results up to rounding).
     gs (9, L) light geometry (geo.light_soa), fw (L,) Fresnel weights (models' fresnel_row),
@@ -701,42 +744,21 @@ def lm_texel_soa(y, w, gs, fw, theta, model_id, opt_g, const_view, max_iter, rho
             # Gauss-Newton's predicted decrease 1/2 g^T (J^T J)^-1 g: when even the undamped
             # step promises less than PRED_TOL relative, the point is a minimum to that
             # tolerance; stop without evaluating a trial (which would cost a model pass)
-            for k in range(N_GEOM):
-                for m in range(N_GEOM):
-                    Aw[k, m] = JtJ[k, m]
-            if PRED_TOL > 0.0 and _cholesky_solve(Aw, Jtr, step):
-                pred = 0.0
-                for k in range(N_GEOM):
-                    pred += 0.5 * Jtr[k] * step[k]
-                if pred <= PRED_TOL * cost:
-                    status = STATUS_CONVERGED
-                    it -= 1          # no trial step was evaluated in this iteration
-                    break
-        dmax = 0.0
-        for k in range(N_GEOM):
-            dmax = max(dmax, JtJ[k, k])
-        if dmax <= 0.0:
+            pred = _gn_decrease(JtJ, Jtr, Aw, step) if PRED_TOL > 0.0 else -1.0
+            if 0.0 <= pred <= PRED_TOL * cost:
+                status = STATUS_CONVERGED
+                it -= 1          # no trial step was evaluated in this iteration
+                break
+        step_norm = _damped_step(JtJ, Jtr, lam, theta, Aw, step, trial)
+        if step_norm == -1.0:
             status = STATUS_NOSIGNAL
             break
-        for k in range(N_GEOM):
-            for m in range(N_GEOM):
-                Aw[k, m] = JtJ[k, m]
-            Aw[k, k] += lam * max(JtJ[k, k], 1e-12 * dmax)
-            Jtr[k] = -Jtr[k]
-        ok = _cholesky_solve(Aw, Jtr, step)
-        for k in range(N_GEOM):
-            Jtr[k] = -Jtr[k]
-        if not ok:
+        if step_norm == -2.0:
             lam *= 10.0
             if lam > LAMBDA_MAX:
                 status = STATUS_CONVERGED
                 break
             continue
-        snorm = 0.0
-        for k in range(N_GEOM):
-            trial[k] = theta[k] + step[k]
-            snorm += step[k] * step[k]
-        _clamp(trial)
         nxt = 1 - cur
         _rows_at(model_id, gs, trial, opt_g, const_view, fr, gvw, grows[nxt], True)
         _colour_sums(ys, ws, wys, fw, grows[nxt], sums)
@@ -749,12 +771,12 @@ def lm_texel_soa(y, w, gs, fw, theta, model_id, opt_g, const_view, max_iter, rho
             cur = nxt
             need_ne = True
             lam = max(lam * 0.3, 1e-9)
-            if dec <= FTOL * cost or np.sqrt(snorm) <= XTOL:
+            if dec <= FTOL * cost or step_norm <= XTOL:
                 status = STATUS_CONVERGED
                 break
         else:
             lam *= 10.0
-            if lam > LAMBDA_MAX or np.sqrt(snorm) <= XTOL:
+            if lam > LAMBDA_MAX or step_norm <= XTOL:
                 status = STATUS_CONVERGED
                 break
     for k in range(6):
@@ -864,47 +886,26 @@ def lm_texel_mixed(y, w, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, di
             _normal_equations_k(ws32, wys32, fw32, grows[cur], rho[cur], rho32, _ONE32, gram[cur], free[cur], acc,
                                 pc, M, JtJ, Jtr)
             need_ne = False
-            for k in range(N_GEOM):
-                for m in range(N_GEOM):
-                    Aw[k, m] = JtJ[k, m]
-            if _cholesky_solve(Aw, Jtr, gn):
-                pred = 0.0
-                for k in range(N_GEOM):
-                    pred += 0.5 * Jtr[k] * gn[k]
-                if pred <= PRED_TOL * cost:
-                    status = STATUS_CONVERGED
-                    it -= 1
-                    break
-                if pred <= MIXED_NOISE_REL * cost:
-                    # below the float32 cost's resolution: the Gauss-Newton step, judged in float64
-                    polish = True
-                    status = STATUS_CONVERGED
-                    break
-        dmax = 0.0
-        for k in range(N_GEOM):
-            dmax = max(dmax, JtJ[k, k])
-        if dmax <= 0.0:
+            pred = _gn_decrease(JtJ, Jtr, Aw, gn)
+            if 0.0 <= pred <= PRED_TOL * cost:
+                status = STATUS_CONVERGED
+                it -= 1
+                break
+            if 0.0 <= pred <= MIXED_NOISE_REL * cost:
+                # below the float32 cost's resolution: the Gauss-Newton step, judged in float64
+                polish = True
+                status = STATUS_CONVERGED
+                break
+        step_norm = _damped_step(JtJ, Jtr, lam, theta, Aw, step, trial)
+        if step_norm == -1.0:
             status = STATUS_NOSIGNAL
             break
-        for k in range(N_GEOM):
-            for m in range(N_GEOM):
-                Aw[k, m] = JtJ[k, m]
-            Aw[k, k] += lam * max(JtJ[k, k], 1e-12 * dmax)
-            Jtr[k] = -Jtr[k]
-        ok = _cholesky_solve(Aw, Jtr, step)
-        for k in range(N_GEOM):
-            Jtr[k] = -Jtr[k]
-        if not ok:
+        if step_norm == -2.0:
             lam *= 10.0
             if lam > LAMBDA_MAX:
                 status = STATUS_CONVERGED
                 break
             continue
-        snorm = 0.0
-        for k in range(N_GEOM):
-            trial[k] = theta[k] + step[k]
-            snorm += step[k] * step[k]
-        _clamp(trial)
         nxt = 1 - cur
         _rows_at32(gs, gs32, trial, fr, gvw, grows[nxt])
         _colour_sums(ys, ws, wys, fw, grows[nxt], sums)
@@ -916,12 +917,12 @@ def lm_texel_mixed(y, w, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, di
             cur = nxt
             need_ne = True
             lam = max(lam * 0.3, 1e-9)
-            if np.sqrt(snorm) <= XTOL:
+            if step_norm <= XTOL:
                 status = STATUS_CONVERGED
                 break
         else:
             lam *= 10.0
-            if lam > LAMBDA_MAX or np.sqrt(snorm) <= XTOL:
+            if lam > LAMBDA_MAX or step_norm <= XTOL:
                 status = STATUS_CONVERGED
                 break
     # the reported cost, colour and diagnostics: float64 at the final point
