@@ -142,3 +142,17 @@ def test_mixed_only_where_it_applies():
     np.testing.assert_array_equal(t0, t1)
     for a, b in zip(o0, o1):
         np.testing.assert_array_equal(a, b)
+
+
+def test_weights_beyond_float32_range_take_the_float64_path():
+    """A texel whose weights would overflow the float32 sums (variance ~1e-30 without an error
+    floor) is fitted by the float64 path, bit for bit; its neighbours stay mixed."""
+    y, w, vd, hd, th0 = _tile(43, 3)
+    w = w.copy()
+    w[4] *= np.float32(1e25)                       # weights ~1e30
+    (t0, o0), (t1, o1) = (_fit(y, w, vd, hd, th0, m) for m in (False, True))
+    np.testing.assert_array_equal(t1[4], t0[4])
+    for a, b in zip(o0, o1):
+        np.testing.assert_array_equal(a[4], b[4])
+        assert np.isfinite(b[4]).all()
+    assert not np.array_equal(o0[1][:4], o1[1][:4])   # the others ran the mixed path (rounding differs)

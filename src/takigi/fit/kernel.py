@@ -799,6 +799,9 @@ def lm_texel_soa(y, w, gs, fw, theta, model_id, opt_g, const_view, max_iter, rho
 # Gauss-Newton step predicts a relative decrease below MIXED_NOISE_REL, the float32 phase
 # stops and that one step is tried on the float64 cost (kept only if it lowers it).
 MIXED_NOISE_REL = 1e-5
+# A texel with a weight or |w y| above this runs the float64 path: the float32 sums of the
+# normal equations (~L x w x derivatives^2) must stay far below float32's 3.4e38.
+MIXED_W_MAX = 1e18
 SCRATCH32_ROWS = 6 + 2 * geo.ROWS_GRAD    # w, w y (3 rows each) + rows at the current and trial point
 _ONE32 = np.float32(1.0)
 
@@ -823,9 +826,11 @@ def _final_f64(ys, ws, wys, gs, fw, theta, opt_g, fr, gvw, rows, sums, rho, gram
 
 @njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
 def _load_texel_mixed(y, w, ys, ws, wys, ws32, wys32):
-    """_load_texel, and w, w y also in float32 (ws32, wys32 (3, L)), in one pass."""
+    """_load_texel, and w, w y also in float32 (ws32, wys32 (3, L)), in one pass. Returns
+    the largest weight and |w y| (the float32 sums' range check)."""
     yf = y.ravel()
     wf = w.ravel()
+    big = 0.0
     for i in range(y.shape[0]):
         for c in range(3):
             a = np.float64(yf[3 * i + c])
@@ -835,6 +840,8 @@ def _load_texel_mixed(y, w, ys, ws, wys, ws32, wys32):
             wys[c, i] = a * b
             ws32[c, i] = wf[3 * i + c]
             wys32[c, i] = np.float32(a * b)
+            big = max(big, max(b, abs(a * b)))
+    return big
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
@@ -850,7 +857,10 @@ def lm_texel_mixed(y, w, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, di
     rows64b = scratch[9 + geo.ROWS_GRAD:9 + 2 * geo.ROWS_GRAD]
     ws32 = scratch32[0:3]
     wys32 = scratch32[3:6]
-    _load_texel_mixed(y, w, ys, ws, wys, ws32, wys32)
+    if not _load_texel_mixed(y, w, ys, ws, wys, ws32, wys32) <= MIXED_W_MAX:
+        # weights beyond the float32 sums' range (a variance near zero without an error
+        # floor, or non-finite): the float64 path
+        return lm_texel_soa(y, w, gs, fw, theta, 1, opt_g, True, max_iter, rho_out, diag_out, scratch)
     grows = (scratch32[6:6 + geo.ROWS_GRAD], scratch32[6 + geo.ROWS_GRAD:6 + 2 * geo.ROWS_GRAD])
     fr = np.empty((12, 3))
     gvw = np.empty(6)
