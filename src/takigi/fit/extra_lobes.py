@@ -403,14 +403,459 @@ def lm_texel_k(y, w, l, v, h, theta, K, model_id, opt_g, opt_f, cv, max_iter, lo
     return cost, it, status
 
 
+# --- the fast path: structure of arrays, channel-combined normal equations ---------------
+#
+# Same problem, same NNLS enumeration, Kaufman projection, step control and stopping rule
+# as lm_texel_k above (kept as the reference the tests hold this path to); what differs is
+# how the sums over lights are formed (as kernel.lm_texel_soa does for one lobe):
+# - each lobe's rows (geo.RW_*: A, S and derivatives over lights) come from the models'
+#   `spec_rows` through kernel._rows_at (branch-free, vectorised), the colour columns are
+#   A of lobe 1 and B_k = (1 - fw) S_k, the colour-independent term sum_k C_k = fw sum_k S_k
+#   with the per-light Schlick weight fw (kernel.light_rows; 0 without Fresnel);
+# - the colour Gram matrices and right-hand sides are contiguous weighted dot products
+#   over lights, all three channels per pass;
+# - the normal equations are sums over lights of products of derivative rows with
+#   per-light weights that combine the three channels first (exact, as kernel._ne_combined):
+#   with e_c,k = rs_c,k (1 - fw) + fw the lobe's colour factor, u_c = w_c (y_c - R_c),
+#       J^T J[(k,m), (k',m')] = sum_i W_kk' dS_k,m dS_k',m' + Wd_k' dS_k,m dA_m' [k' = 1]
+#                                       + Wd_k dA_m dS_k',m' [k = 1] + Wdd dA_m dA_m' [k = k' = 1]
+#       W_kk' = sum_c w_c e_c,k e_c,k',  Wd_k = sum_c w_c rd_c e_c,k,  Wdd = sum_c w_c rd_c^2,
+#   J^T r and the per-channel M = Phi^T J likewise, instead of an explicit (5K, 3L) Jacobian;
+# - every trial is evaluated with derivatives, so an accepted one gives the next normal
+#   equations without another model pass (nearly every trial is accepted).
+
+
+@njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
+def _columns_k(rows, K, fw, X, Ct):
+    """Colour columns X (K+1, L): A of lobe 1, B_k = (1 - fw) S_k of lobe k; and the
+    colour-independent term Ct (L,) = fw sum_k S_k (rows (K, ROWS_GRAD, L))."""
+    rA = rows[0, geo.RW_A]
+    x0 = X[0]
+    for i in range(fw.shape[0]):
+        x0[i] = rA[i]
+        Ct[i] = 0.0
+    for k in range(K):
+        rS = rows[k, geo.RW_S]
+        xk = X[k + 1]
+        for i in range(fw.shape[0]):
+            s = rS[i]
+            c = fw[i] * s
+            xk[i] = s - c
+            Ct[i] += c
+
+
+@njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
+def _colour_sums_k(ys, ws, X, Ct, n, R, G, b, syy):
+    """Per channel the Gram matrix G (3, n, n) = sum w X_p X_q, b (3, n) = sum w X_p (y - Ct)
+    and syy (3,) = sum w (y - Ct)^2 over lights; R (3, L) scratch out: w (y - Ct)."""
+    w0, w1, w2 = ws[0], ws[1], ws[2]
+    for c in range(3):
+        yc, wc, rc = ys[c], ws[c], R[c]
+        s = 0.0
+        for i in range(Ct.shape[0]):
+            r = yc[i] - Ct[i]
+            wr = wc[i] * r
+            rc[i] = wr
+            s += wr * r
+        syy[c] = s
+    r0, r1, r2 = R[0], R[1], R[2]
+    for p in range(n):
+        xp = X[p]
+        s0 = s1 = s2 = 0.0
+        for i in range(Ct.shape[0]):
+            x = xp[i]
+            s0 += x * r0[i]
+            s1 += x * r1[i]
+            s2 += x * r2[i]
+        b[0, p], b[1, p], b[2, p] = s0, s1, s2
+        for q in range(p, n):
+            xq = X[q]
+            s0 = s1 = s2 = 0.0
+            for i in range(Ct.shape[0]):
+                x = xp[i] * xq[i]
+                s0 += w0[i] * x
+                s1 += w1[i] * x
+                s2 += w2[i] * x
+            G[0, p, q], G[1, p, q], G[2, p, q] = s0, s1, s2
+            G[0, q, p], G[1, q, p], G[2, q, p] = s0, s1, s2
+
+
+@njit(cache=True, fastmath=geo.FASTMATH)
+def _nnls_k(G, b, syy, n, rho, free, sub, rhs, x):
+    """_solve_colour_k's exact NNLS of one channel from its sums: G (n, n), b (n,), syy;
+    rho, free (n,) out. Returns the channel's sum w r^2 at the optimum (>= 0)."""
+    best = syy
+    best_mask = 0
+    for p in range(n):
+        rho[p] = 0.0
+    for mask in range(1, 1 << n):
+        m = 0
+        okd = True
+        for p in range(n):
+            if mask & (1 << p):
+                if G[p, p] <= 0.0:
+                    okd = False
+                m += 1
+        if not okd:
+            continue
+        ii = 0
+        for p in range(n):
+            if mask & (1 << p):
+                jj = 0
+                for q in range(n):
+                    if mask & (1 << q):
+                        sub[ii, jj] = G[p, q]
+                        jj += 1
+                rhs[ii] = b[p]
+                ii += 1
+        if not kernel._cholesky_solve(sub[:m, :m], rhs[:m], x[:m]):
+            continue
+        feas = True
+        for p in range(m):
+            if not (x[p] > 0.0):
+                feas = False
+        if not feas:
+            continue
+        # cost at x computed directly (robust to ill-conditioned sub-systems)
+        q2 = syy
+        ii = 0
+        for p in range(n):
+            if mask & (1 << p):
+                q2 -= 2.0 * x[ii] * b[p]
+                jj = 0
+                for q in range(n):
+                    if mask & (1 << q):
+                        q2 += x[ii] * G[p, q] * x[jj]
+                        jj += 1
+                ii += 1
+        if q2 < best:
+            best = q2
+            best_mask = mask
+            ii = 0
+            for p in range(n):
+                if mask & (1 << p):
+                    rho[p] = x[ii]
+                    ii += 1
+                else:
+                    rho[p] = 0.0
+    for p in range(n):
+        free[p] = 1.0 if best_mask & (1 << p) else 0.0
+        if not best_mask & (1 << p):
+            rho[p] = 0.0
+    return max(best, 0.0)
+
+
+@njit(cache=True, fastmath=geo.FASTMATH)
+def _colour_k_soa(ys, ws, rows, K, fw, X, Ct, R, rho, gram, free, b, syy, sub, rhs, x):
+    """The K-lobe colour solve (_solve_colour_k) from the SoA rows: X, Ct, R scratch
+    (filled), rho (3, K+1), gram (3, K+1, K+1), free (3, K+1) out. Returns the cost."""
+    n = K + 1
+    _columns_k(rows, K, fw, X, Ct)
+    _colour_sums_k(ys, ws, X, Ct, n, R, gram, b, syy)
+    total = 0.0
+    for c in range(3):
+        total += _nnls_k(gram[c], b[c], syy[c], n, rho[c], free[c], sub, rhs, x)
+    return 0.5 * total
+
+
+@njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
+def _wdot5(W, a, B, out, o):
+    """out[o + m] = sum_i W_i a_i B[m, i] for m < 5 (one pass over lights)."""
+    b0, b1, b2, b3, b4 = B[0], B[1], B[2], B[3], B[4]
+    s0 = s1 = s2 = s3 = s4 = 0.0
+    for i in range(W.shape[0]):
+        t = W[i] * a[i]
+        s0 += t * b0[i]
+        s1 += t * b1[i]
+        s2 += t * b2[i]
+        s3 += t * b3[i]
+        s4 += t * b4[i]
+    out[o], out[o + 1], out[o + 2], out[o + 3], out[o + 4] = s0, s1, s2, s3, s4
+
+
+@njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
+def _wdot2(W, a, B, out, o):
+    """out[o + m] = sum_i W_i a_i B[m, i] for m < 2."""
+    b0, b1 = B[0], B[1]
+    s0 = s1 = 0.0
+    for i in range(W.shape[0]):
+        t = W[i] * a[i]
+        s0 += t * b0[i]
+        s1 += t * b1[i]
+    out[o], out[o + 1] = s0, s1
+
+
+@njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
+def _ne_weights_k(ws, wys, fw, X, Ct, rho, K, E, Wt, U, Wx):
+    """Per-light channel-combined weights of the normal equations (fast-path comment above):
+    E (3K, L) e_c,k (row 3k + c); Wt rows [0] Wdd, [1 + k] Wd_k, [1 + K + pair(k, k')] W_kk'
+    (k <= k', row-major); U rows [0] sum_c rd_c u_c, [1 + k] sum_c e_c,k u_c; Wx (3, L)
+    scratch out: u_c = w_c (y_c - R_c)."""
+    L = fw.shape[0]
+    x0 = X[0]
+    for c in range(3):
+        rd = rho[c, 0]
+        wc, qc, uc = ws[c], wys[c], Wx[c]
+        for i in range(L):
+            uc[i] = qc[i] - wc[i] * (rd * x0[i] + Ct[i])
+        for k in range(K):
+            rs = rho[c, k + 1]
+            xk = X[k + 1]
+            ek = E[3 * k + c]
+            for i in range(L):
+                uc[i] -= wc[i] * rs * xk[i]
+                ek[i] = rs + fw[i] * (1.0 - rs)
+    w0, w1, w2 = ws[0], ws[1], ws[2]
+    u0, u1, u2 = Wx[0], Wx[1], Wx[2]
+    rd0, rd1, rd2 = rho[0, 0], rho[1, 0], rho[2, 0]
+    wdd, ud = Wt[0], U[0]
+    for i in range(L):
+        wdd[i] = w0[i] * rd0 * rd0 + w1[i] * rd1 * rd1 + w2[i] * rd2 * rd2
+        ud[i] = rd0 * u0[i] + rd1 * u1[i] + rd2 * u2[i]
+    t = 1 + K
+    for k in range(K):
+        e0, e1, e2 = E[3 * k], E[3 * k + 1], E[3 * k + 2]
+        wd, uk = Wt[1 + k], U[1 + k]
+        for i in range(L):
+            wd[i] = w0[i] * rd0 * e0[i] + w1[i] * rd1 * e1[i] + w2[i] * rd2 * e2[i]
+            uk[i] = e0[i] * u0[i] + e1[i] * u1[i] + e2[i] * u2[i]
+        for k2 in range(k, K):
+            f0, f1, f2 = E[3 * k2], E[3 * k2 + 1], E[3 * k2 + 2]
+            wk = Wt[t]
+            for i in range(L):
+                wk[i] = w0[i] * e0[i] * f0[i] + w1[i] * e1[i] * f1[i] + w2[i] * e2[i] * f2[i]
+            t += 1
+
+
+@njit(cache=True, fastmath=geo.FASTMATH)
+def _normal_equations_k_soa(ws, wys, fw, rows, X, Ct, K, rho, gram, free, E, Wt, U, Wx, ones, M, acc, JtJ, Jtr,
+                            sub, rhs, x):
+    """Kaufman-projected J^T J (5K, 5K) and J^T r (5K,) as _normal_equations_k, from the SoA
+    rows (K, ROWS_GRAD, L) and the colour columns X, Ct of _colour_k_soa at the same point.
+    E, Wt, U, Wx: scratch rows (_ne_weights_k); ones (L,) all 1; M (3, K+1, 5K); acc (5,)."""
+    n = K + 1
+    ng = 5 * K
+    _ne_weights_k(ws, wys, fw, X, Ct, rho, K, E, Wt, U, Wx)
+    dA = rows[0, geo.RW_DA:geo.RW_DA + 2]
+    for p in range(ng):
+        Jtr[p] = 0.0
+        for q in range(ng):
+            JtJ[p, q] = 0.0
+    # dS dS^T blocks, lobe pairs k <= k2
+    t = 1 + K
+    for k in range(K):
+        dSk = rows[k, geo.RW_DS:geo.RW_DS + 5]
+        for k2 in range(k, K):
+            dS2 = rows[k2, geo.RW_DS:geo.RW_DS + 5]
+            for m in range(5):
+                _wdot5(Wt[t], dSk[m], dS2, acc, 0)
+                for m2 in range(5):
+                    JtJ[5 * k + m, 5 * k2 + m2] += acc[m2]
+                    if k2 != k:
+                        JtJ[5 * k2 + m2, 5 * k + m] += acc[m2]
+            t += 1
+        # cross terms with lobe 1's dA: sum Wd_k dA_m2 dS_k,m at (5k + m, m2) and (m2, 5k + m)
+        for m2 in range(2):
+            _wdot5(Wt[1 + k], dA[m2], dSk, acc, 0)
+            for m in range(5):
+                JtJ[5 * k + m, m2] += acc[m]
+                JtJ[m2, 5 * k + m] += acc[m]
+        _wdot5(ones, U[1 + k], dSk, acc, 0)
+        for m in range(5):
+            Jtr[5 * k + m] -= acc[m]
+    for m in range(2):
+        _wdot2(Wt[0], dA[m], dA, acc, 0)
+        JtJ[m, 0] += acc[0]
+        JtJ[m, 1] += acc[1]
+    _wdot2(ones, U[0], dA, acc, 0)
+    Jtr[0] -= acc[0]
+    Jtr[1] -= acc[1]
+    # M = Phi^T J per channel on the free colour columns: -sum w X_p (e_k dS_k + [k = 1] rd dA)
+    for c in range(3):
+        rd = rho[c, 0]
+        wc = ws[c]
+        nf = 0
+        for p in range(n):
+            if free[c, p] > 0.0:
+                nf += 1
+                for i in range(wc.shape[0]):
+                    Wx[0, i] = wc[i] * X[p, i]
+                for k in range(K):
+                    _wdot5(Wx[0], E[3 * k + c], rows[k, geo.RW_DS:geo.RW_DS + 5], acc, 0)
+                    for m in range(5):
+                        M[c, p, 5 * k + m] = -acc[m]
+                _wdot2(Wx[0], ones, dA, acc, 0)
+                M[c, p, 0] -= rd * acc[0]
+                M[c, p, 1] -= rd * acc[1]
+        if nf == 0:
+            continue
+        # projection onto the complement of the free colour columns: JtJ -= M_F^T G_FF^-1 M_F
+        for q in range(ng):
+            ii = 0
+            for p in range(n):
+                if free[c, p] > 0.0:
+                    jj = 0
+                    for p2 in range(n):
+                        if free[c, p2] > 0.0:
+                            sub[ii, jj] = gram[c, p, p2]
+                            jj += 1
+                    rhs[ii] = M[c, p, q]
+                    ii += 1
+            if not kernel._cholesky_solve(sub[:nf, :nf], rhs[:nf], x[:nf]):
+                continue
+            for pp in range(q + 1):
+                s = 0.0
+                ii = 0
+                for p in range(n):
+                    if free[c, p] > 0.0:
+                        s += M[c, p, pp] * x[ii]
+                        ii += 1
+                JtJ[pp, q] -= s
+    for p in range(ng):
+        for q in range(p):
+            JtJ[p, q] = JtJ[q, p]
+
+
+@njit(cache=True, fastmath=geo.FASTMATH)
+def _rows_k(model_id, gs, theta, K, opt_g, cv, fr, gvw, rows):
+    """rows[k] (ROWS_GRAD, L): the models' spec_rows with derivatives at lobe k's geometry."""
+    for k in range(K):
+        kernel._rows_at(model_id, gs, theta[5 * k:5 * k + 5], opt_g, cv, fr, gvw, rows[k], True)
+
+
+@njit(cache=True, fastmath=geo.FASTMATH)
+def lm_texel_k_soa(y, w, gs, fw, theta, K, model_id, opt_g, cv, max_iter, log_smin, rho_out, diag_out):
+    """lm_texel_k on the fast path (fast-path comment above; same arguments and results up
+    to rounding, with the lights as gs (9, L), fw (L,) of kernel.light_rows). y must be
+    finite where w = 0 (as kernel.lm_tile's: core's tile preparation zeroes them)."""
+    L = y.shape[0]
+    n = K + 1
+    ng = 5 * K
+    ys = np.empty((3, L))
+    ws = np.empty((3, L))
+    wys = np.empty((3, L))
+    kernel._load_texel(y, w, ys, ws, wys)
+    rows = np.empty((2, K, geo.ROWS_GRAD, L))
+    X = np.empty((2, n, L))
+    Ct = np.empty((2, L))
+    R = np.empty((3, L))
+    E = np.empty((3 * K, L))
+    Wt = np.empty((1 + K + K * (K + 1) // 2, L))
+    U = np.empty((1 + K, L))
+    Wx = np.empty((3, L))
+    ones = np.ones(L)
+    fr = np.empty((12, 3))
+    gvw = np.empty(6)
+    rho = np.empty((2, 3, n))
+    gram = np.empty((2, 3, n, n))
+    free = np.empty((2, 3, n))
+    b = np.empty((3, n))
+    syy = np.empty(3)
+    sub = np.empty((n, n))
+    rhs = np.empty(n)
+    xs = np.empty(n)
+    acc = np.empty(5)
+    M = np.empty((3, n, ng))
+    JtJ = np.empty((ng, ng))
+    Aw = np.empty((ng, ng))
+    Jtr = np.empty(ng)
+    step = np.empty(ng)
+    trial = np.empty(ng)
+    # lobe 1 may stay as narrow as the fewer-lobe fit made it, but not become narrower
+    log_smin1 = min(log_smin, min(theta[3], theta[4]))
+    _clamp_k(theta, K, log_smin, log_smin1)
+    cur = 0
+    _rows_k(model_id, gs, theta, K, opt_g, cv, fr, gvw, rows[cur])
+    cost = _colour_k_soa(ys, ws, rows[cur], K, fw, X[cur], Ct[cur], R, rho[cur], gram[cur], free[cur], b, syy, sub,
+                         rhs, xs)
+    lam = 1e-3
+    status = kernel.STATUS_MAXITER
+    it = 0
+    need_ne = True
+    while it < max_iter:
+        it += 1
+        if need_ne:
+            _normal_equations_k_soa(ws, wys, fw, rows[cur], X[cur], Ct[cur], K, rho[cur], gram[cur], free[cur], E, Wt,
+                                    U, Wx, ones, M, acc, JtJ, Jtr, sub, rhs, xs)
+            need_ne = False
+        dmax = 0.0
+        for p in range(ng):
+            dmax = max(dmax, JtJ[p, p])
+        if dmax <= 0.0:
+            status = kernel.STATUS_NOSIGNAL
+            break
+        for p in range(ng):
+            for q in range(ng):
+                Aw[p, q] = JtJ[p, q]
+            # floor 1e-12 dmax: a lobe that is zero on every light has a zero block
+            Aw[p, p] += lam * max(JtJ[p, p], 1e-12 * dmax)
+            Jtr[p] = -Jtr[p]
+        ok = kernel._cholesky_solve(Aw, Jtr, step)
+        for p in range(ng):
+            Jtr[p] = -Jtr[p]
+        if not ok:
+            lam *= 10.0
+            if lam > kernel.LAMBDA_MAX:
+                status = kernel.STATUS_CONVERGED
+                break
+            continue
+        snorm = 0.0
+        for p in range(ng):
+            trial[p] = theta[p] + step[p]
+            snorm += step[p] * step[p]
+        _clamp_k(trial, K, log_smin, log_smin1)
+        nxt = 1 - cur
+        _rows_k(model_id, gs, trial, K, opt_g, cv, fr, gvw, rows[nxt])
+        c_new = _colour_k_soa(ys, ws, rows[nxt], K, fw, X[nxt], Ct[nxt], R, rho[nxt], gram[nxt], free[nxt], b, syy,
+                              sub, rhs, xs)
+        if c_new < cost:
+            dec = cost - c_new
+            cost = c_new
+            for p in range(ng):
+                theta[p] = trial[p]
+            cur = nxt
+            need_ne = True
+            lam = max(lam * 0.3, 1e-9)
+            if dec <= FTOL_EXTRA * cost or np.sqrt(snorm) <= kernel.XTOL:
+                status = kernel.STATUS_CONVERGED
+                break
+        else:
+            lam *= 10.0
+            if lam > kernel.LAMBDA_MAX or np.sqrt(snorm) <= kernel.XTOL:
+                status = kernel.STATUS_CONVERGED
+                break
+    for c in range(3):
+        for p in range(n):
+            rho_out[c, p] = rho[cur, c, p]
+    # diagnostics from the final rows: sum (R - y)^2, sum y^2 over usable observations
+    sse = 0.0
+    sso = 0.0
+    Xc = X[cur]
+    Cc = Ct[cur]
+    for c in range(3):
+        yc, wc = ys[c], ws[c]
+        for i in range(L):
+            r = rho[cur, c, 0] * Xc[0, i] + Cc[i] - yc[i]
+            for k in range(K):
+                r += rho[cur, c, k + 1] * Xc[k + 1, i]
+            if wc[i] > 0.0:
+                sse += r * r
+                sso += yc[i] * yc[i]
+    diag_out[0] = sse
+    diag_out[1] = sso
+    return cost, it, status
+
+
 @njit(parallel=True, cache=True, fastmath=geo.FASTMATH)
 def lm_tile_k(y, w, l, v, h, theta, K, model_id, opt_g, opt_f, cv, max_iter, log_smin, rho, cost, iters, status,
               diag):
     """lm_texel_k for every row p: y, w (n, L, 3); theta (n, 5K) in/out; rho (n, 3, K+1);
-    cost, iters, status (n,); diag (n, 2). One texel per thread (prange)."""
+    cost, iters, status (n,); diag (n, 2). One texel per thread (prange), on the fast path
+    (lm_texel_k_soa; lm_texel_k is its reference)."""
+    gs, fw = kernel.light_rows(l, v, h, model_id, opt_f)
     for p in prange(y.shape[0]):
-        c, it, st = lm_texel_k(y[p], w[p], l, v, h, theta[p], K, model_id, opt_g, opt_f, cv, max_iter, log_smin,
-                               rho[p], diag[p])
+        c, it, st = lm_texel_k_soa(y[p], w[p], gs, fw, theta[p], K, model_id, opt_g, cv, max_iter, log_smin,
+                                   rho[p], diag[p])
         cost[p] = c
         iters[p] = it
         status[p] = st

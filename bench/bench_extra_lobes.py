@@ -1,0 +1,124 @@
+"""Speed of the K-lobe LM (takigi.fit.extra_lobes.lm_tile_k) against its earlier form.
+
+Baseline: `lm_tile_k_ref` below, a frozen copy of lm_tile_k as it was before the fast path
+(one texel per thread of extra_lobes.lm_texel_k: the models' AoS basis_lights per lobe, an
+explicit (5K, 3L) Jacobian, O(params^2) dot products per normal-equation build). New: the
+current lm_tile_k (extra_lobes.lm_texel_k_soa). Both run on the same inputs: the calls
+add_lobes makes during `takigi fit --lobes 3` of a simulated kinran swatch (OGM protocol,
+2,160 lights, --holdout 0.2 so 1,728 fitted; HDR-merge noise of bench_fit_accuracy),
+recorded by wrapping lm_tile_k. Timing: interleaved best-of-N per call group (the machine
+is shared), us per texel; the table also prints the cost agreement (relative difference
+of the final costs, median and max) and the fraction of equal statuses.
+
+    python bench/bench_extra_lobes.py               # 16 x 16 swatch, best of 3
+    python bench/bench_extra_lobes.py --size 24 --repeat 5
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from numba import njit, prange
+
+from takigi.fit import extra_lobes as el
+from takigi.models import geometry as geo
+
+
+@njit(parallel=True, cache=True, fastmath=geo.FASTMATH)
+def lm_tile_k_ref(y, w, l, v, h, theta, K, model_id, opt_g, opt_f, cv, max_iter, log_smin, rho, cost, iters, status,
+                  diag):
+    """Frozen copy of lm_tile_k before the fast path: extra_lobes.lm_texel_k (the AoS
+    reference, unchanged) per texel."""
+    for p in prange(y.shape[0]):
+        c, it, st = el.lm_texel_k(y[p], w[p], l, v, h, theta[p], K, model_id, opt_g, opt_f, cv, max_iter, log_smin,
+                                  rho[p], diag[p])
+        cost[p] = c
+        iters[p] = it
+        status[p] = st
+
+
+def record_calls(size=16, kind="kinran", seed=0, lobes=3):
+    """The argument tuples of every lm_tile_k call of fit(..., lobes=lobes) on a simulated
+    swatch (inputs copied before the call)."""
+    from takigi.capture.observations import from_arrays
+    from takigi.fit import fit
+    from takigi.fit.accuracy import hdr_noise
+    from takigi.fit.synthetic import ogm_light_dirs
+    from takigi.sim import noise_free, simulate_swatch
+    ld = ogm_light_dirs()
+    sw = simulate_swatch(kind, size=size, seed=seed)
+    obs, var = hdr_noise(noise_free(sw, ld), np.random.default_rng(seed))
+    cap = from_arrays(obs, ld, variance=var)
+    calls = []
+    orig = el.lm_tile_k
+
+    def rec(*a):
+        calls.append(tuple(x.copy() if isinstance(x, np.ndarray) else x for x in a))
+        return orig(*a)
+    el.lm_tile_k = rec
+    try:
+        fit(cap, "beckmann", holdout=0.2, quiet=True, lobes=lobes)
+    finally:
+        el.lm_tile_k = orig
+    return calls
+
+
+def run(fn, args):
+    """Run an lm_tile_k-shaped function on fresh copies of one call's arguments; returns
+    (theta, rho, cost, iters, status, diag)."""
+    a = [x.copy() if isinstance(x, np.ndarray) else x for x in args]
+    fn(*a)
+    return a[5], a[13], a[14], a[15], a[16], a[17]
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--size", type=int, default=16)
+    ap.add_argument("--kind", default="kinran")
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args()
+    t0 = time.perf_counter()
+    calls = [c for c in record_calls(args.size, args.kind) if c[0].shape[0] > 0]
+    print(f"recorded {len(calls)} lm_tile_k calls in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+    for c in calls[:1]:                      # compile both outside the timing
+        run(lm_tile_k_ref, c)
+        run(el.lm_tile_k, c)
+    groups = {}
+    for c in calls:
+        groups.setdefault(c[6], []).append(c)
+    print(f"bench_extra_lobes: {args.kind} {args.size}x{args.size}, {calls[0][0].shape[1]} lights fitted, "
+          f"best of {args.repeat} interleaved; baseline = frozen lm_tile_k (AoS, explicit Jacobian)")
+    print(f"{'K':>2s} {'texels':>7s} {'old us/texel':>13s} {'new us/texel':>13s} {'speedup':>8s} "
+          f"{'cost rel med':>13s} {'cost rel max':>13s} {'status eq':>10s} {'iters old/new':>14s}")
+    tot_old = tot_new = 0.0
+    for K in sorted(groups):
+        cs = groups[K]
+        n = sum(c[0].shape[0] for c in cs)
+        best_old = best_new = np.inf
+        for _ in range(args.repeat):
+            t = time.perf_counter()
+            outs_old = [run(lm_tile_k_ref, c) for c in cs]
+            best_old = min(best_old, time.perf_counter() - t)
+            t = time.perf_counter()
+            outs_new = [run(el.lm_tile_k, c) for c in cs]
+            best_new = min(best_new, time.perf_counter() - t)
+        co = np.concatenate([o[2] for o in outs_old])
+        cn = np.concatenate([o[2] for o in outs_new])
+        rel = np.abs(cn - co) / np.maximum(np.abs(co), 1e-300)
+        st = np.mean(np.concatenate([o[4] for o in outs_old]) == np.concatenate([o[4] for o in outs_new]))
+        io = np.mean(np.concatenate([o[3] for o in outs_old]))
+        inew = np.mean(np.concatenate([o[3] for o in outs_new]))
+        tot_old += best_old
+        tot_new += best_new
+        print(f"{K:2d} {n:7d} {1e6 * best_old / n:13.0f} {1e6 * best_new / n:13.0f} {best_old / best_new:7.2f}x "
+              f"{np.median(rel):13.2e} {rel.max():13.2e} {st:10.3f} {io:6.1f}/{inew:<6.1f}")
+    print(f"all {'':7s} {'':13s} {'':13s} {tot_old / tot_new:7.2f}x  (total {tot_old:.2f} s -> {tot_new:.2f} s)")
+
+
+if __name__ == "__main__":
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    main()

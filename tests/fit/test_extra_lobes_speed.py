@@ -1,0 +1,121 @@
+"""The K-lobe LM's fast path (extra_lobes.lm_texel_k_soa, what lm_tile_k runs) against its
+reference: the colour solve and normal equations from the SoA rows against the AoS forms
+(_solve_colour_k, _normal_equations_k) at the same point, and whole fits against a frozen
+copy of lm_tile_k before the fast path (bench/bench_extra_lobes.py) on the calls add_lobes
+makes for a simulated kinran swatch."""
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from takigi.fit import extra_lobes as el, kernel
+from takigi.fit.synthetic import ogm_light_dirs
+from takigi.models import geometry as geo, get_model
+
+LD_COARSE = ogm_light_dirs(theta_step=6.0, phi_step=10.0)   # 540 lights
+THETA3 = np.array([0.05, -0.03, 0.4, np.log(0.12), np.log(0.07),
+                   0.35, 0.10, 1.2, np.log(0.09), np.log(0.15),
+                   -0.25, 0.20, 2.0, np.log(0.2), np.log(0.1)])
+RHO3 = np.array([[0.3, 0.5, 0.4, 0.2], [0.2, 0.4, 0.3, 0.2], [0.1, 0.2, 0.2, 0.1]])
+
+
+def _bench():
+    path = Path(__file__).resolve().parents[2] / "bench" / "bench_extra_lobes.py"
+    spec = importlib.util.spec_from_file_location("bench_extra_lobes", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _dirs(ld):
+    vd = np.tile([0.0, 0.0, 1.0], (len(ld), 1))
+    hd = ld + vd
+    return vd, hd / np.linalg.norm(hd, axis=1, keepdims=True)
+
+
+@pytest.mark.parametrize("model,opts", [("beckmann", {"shadowing": True, "fresnel": False}),
+                                        ("beckmann", {"shadowing": False, "fresnel": True}),
+                                        ("paper", {})])
+@pytest.mark.parametrize("K", [1, 2, 3])
+def test_colour_and_normal_equations_match_the_aos_reference(model, opts, K):
+    m = get_model(model)
+    ld = LD_COARSE
+    vd, hd = _dirs(ld)
+    L, n, ng = len(ld), K + 1, 5 * K
+    g, f = float(opts.get("shadowing", False)), float(opts.get("fresnel", False))
+    th = THETA3[:ng].copy()
+    basis = np.empty((K, L, 18))
+    el._bases(m.MODEL_ID, ld, vd, hd, th, K, g, f, True, np.empty((12, 3)), np.empty((6, 4)), np.empty(32),
+              np.empty((2, 3, 4)), basis)
+    rng = np.random.default_rng(K)
+    # colours with negative components: NNLS clips them, so the free sets are partial
+    truth = RHO3[:, :n].copy()
+    truth[1, -1] = -0.2
+    truth[2, 0] = -0.05
+    R = truth[None, :, 0] * basis[0, :, 0, None] + sum(truth[None, :, k + 1] * basis[k, :, 1, None]
+                                                       + basis[k, :, 2, None] for k in range(K))
+    y = (R + rng.normal(0, 0.01, R.shape)).astype(np.float32)
+    w = rng.uniform(0.5, 2.0, y.shape).astype(np.float32)
+    w[rng.random(w.shape) < 0.05] = 0.0           # unusable observations
+    # the reference in float64 weights (with float32 ones its sqrt(w) is rounded to float32)
+    w64 = w.astype(np.float64)
+    rho, gram, free = np.empty((3, n)), np.empty((3, n, n)), np.empty((3, n))
+    sub, rhs, xs = np.empty((n, n)), np.empty(n), np.empty(n)
+    cost = el._solve_colour_k(y, w64, basis, K, rho, gram, free, sub, rhs, xs)
+    # the fast path at the same point
+    gs, fw = kernel.light_rows(ld, vd, hd, m.MODEL_ID, f)
+    ys, ws, wys = np.empty((3, L)), np.empty((3, L)), np.empty((3, L))
+    kernel._load_texel(y, w, ys, ws, wys)
+    rows = np.empty((K, geo.ROWS_GRAD, L))
+    el._rows_k(m.MODEL_ID, gs, th, K, g, True, np.empty((12, 3)), np.empty(6), rows)
+    X, Ct, Rr = np.empty((n, L)), np.empty(L), np.empty((3, L))
+    rho2, gram2, free2 = np.empty((3, n)), np.empty((3, n, n)), np.empty((3, n))
+    cost2 = el._colour_k_soa(ys, ws, rows, K, fw, X, Ct, Rr, rho2, gram2, free2, np.empty((3, n)), np.empty(3),
+                             sub, rhs, xs)
+    assert cost2 == pytest.approx(cost, rel=1e-9)
+    np.testing.assert_array_equal(free2, free)
+    assert 0 < free.sum() < free.size                 # a partial free set is exercised
+    np.testing.assert_allclose(rho2, rho, rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(gram2, gram, rtol=1e-9, atol=1e-12 * np.abs(gram).max())
+    JtJ, Jtr, M = np.empty((ng, ng)), np.empty(ng), np.empty((n, ng))
+    Jc, Rv = np.empty((ng, 3 * L)), np.empty(3 * L)
+    el._normal_equations_k(y, w64, basis, K, rho, gram, free, JtJ, Jtr, M, Jc, np.empty((n, 3 * L)), Rv, sub, rhs, xs)
+    JtJ2, Jtr2 = np.empty((ng, ng)), np.empty(ng)
+    el._normal_equations_k_soa(ws, wys, fw, rows, X, Ct, K, rho, gram, free, np.empty((3 * K, L)),
+                               np.empty((1 + K + K * (K + 1) // 2, L)), np.empty((1 + K, L)), np.empty((3, L)),
+                               np.ones(L), np.empty((3, n, ng)), np.empty(5), JtJ2, Jtr2, sub, rhs, xs)
+    np.testing.assert_allclose(JtJ2, JtJ, rtol=1e-7, atol=1e-9 * np.abs(JtJ).max())
+    # the gradient cancels between lights: compare on the scale of its terms, sum |J| |r|
+    scale = np.abs(Jc) @ np.abs(Rv)
+    assert np.all(np.abs(Jtr2 - Jtr) <= 1e-9 * scale), np.abs(Jtr2 - Jtr) / scale
+    assert np.all(np.abs(Jtr) > 0)
+
+
+@pytest.fixture(scope="module")
+def recorded():
+    bench = _bench()
+    return bench, [c for c in bench.record_calls(size=10, kind="kinran") if c[0].shape[0] > 0]
+
+
+@pytest.mark.slow
+def test_lm_tile_k_matches_the_frozen_reference(recorded):
+    bench, calls = recorded
+    Ks = {c[6] for c in calls}
+    assert {2, 3} <= Ks, Ks                  # both extra-lobe rounds ran
+    for c in calls:
+        th_o, rho_o, cost_o, it_o, st_o, d_o = bench.run(bench.lm_tile_k_ref, c)
+        th_n, rho_n, cost_n, it_n, st_n, d_n = bench.run(el.lm_tile_k, c)
+        rel = (cost_n - cost_o) / cost_o
+        assert np.median(np.abs(rel)) < 1e-6
+        # where both converged (at the iteration cap the path is chaotic: rounding-level
+        # differences grow), the new fit is never worse than 1e-4 relative
+        both = (st_o == kernel.STATUS_CONVERGED) & (st_n == kernel.STATUS_CONVERGED)
+        assert np.all(rel[both] < 1e-4), rel[both].max()
+        assert np.mean(st_n == st_o) >= 0.95
+        # geometry and colour close on the median texel
+        assert np.median(np.abs(th_n - th_o).max(axis=1)) < 1e-5
+        assert np.median(np.abs(rho_n - rho_o).max(axis=(1, 2))) < 1e-6
+        # unweighted diagnostics (sum (R - y)^2, sum y^2) of the median texel
+        np.testing.assert_allclose(np.median(d_n, axis=0), np.median(d_o, axis=0), rtol=1e-4)
