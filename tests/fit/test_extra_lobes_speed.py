@@ -85,7 +85,7 @@ def test_colour_and_normal_equations_match_the_aos_reference(model, opts, K):
     JtJ2, Jtr2 = np.empty((ng, ng)), np.empty(ng)
     el._normal_equations_k_soa(ws, wys, fw, rows, X, Ct, K, rho, gram, free, np.empty((3 * K, L)),
                                np.empty((1 + K + K * (K + 1) // 2, L)), np.empty((1 + K, L)), np.empty((3, L)),
-                               np.ones(L), np.empty((3, n, ng)), np.empty(5), JtJ2, Jtr2, sub, rhs, xs)
+                               np.ones(L), np.empty((3, n, ng)), np.empty(10), JtJ2, Jtr2, sub, rhs, xs)
     np.testing.assert_allclose(JtJ2, JtJ, rtol=1e-7, atol=1e-9 * np.abs(JtJ).max())
     # the gradient cancels between lights: compare on the scale of its terms, sum |J| |r|
     scale = np.abs(Jc) @ np.abs(Rv)

@@ -586,6 +586,52 @@ def _wdot2(W, a, B, out, o):
 
 
 @njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
+def _wdot10(W0, a0, W1, a1, B, out):
+    """out[m] = sum_i W0_i a0_i B[m, i], out[5 + m] = sum_i W1_i a1_i B[m, i] for m < 5: two
+    _wdot5 in one pass over lights (B's rows read once; the passes are bound by memory)."""
+    b0, b1, b2, b3, b4 = B[0], B[1], B[2], B[3], B[4]
+    s0 = s1 = s2 = s3 = s4 = 0.0
+    r0 = r1 = r2 = r3 = r4 = 0.0
+    for i in range(W0.shape[0]):
+        t = W0[i] * a0[i]
+        u = W1[i] * a1[i]
+        c0, c1, c2, c3, c4 = b0[i], b1[i], b2[i], b3[i], b4[i]
+        s0 += t * c0
+        s1 += t * c1
+        s2 += t * c2
+        s3 += t * c3
+        s4 += t * c4
+        r0 += u * c0
+        r1 += u * c1
+        r2 += u * c2
+        r3 += u * c3
+        r4 += u * c4
+    out[0], out[1], out[2], out[3], out[4] = s0, s1, s2, s3, s4
+    out[5], out[6], out[7], out[8], out[9] = r0, r1, r2, r3, r4
+
+
+@njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
+def _wdot7(W, e, B, D, out):
+    """out[m] = sum_i W_i e_i B[m, i] (m < 5), out[5 + m] = sum_i W_i D[m, i] (m < 2)."""
+    b0, b1, b2, b3, b4 = B[0], B[1], B[2], B[3], B[4]
+    d0, d1 = D[0], D[1]
+    s0 = s1 = s2 = s3 = s4 = 0.0
+    r0 = r1 = 0.0
+    for i in range(W.shape[0]):
+        w = W[i]
+        t = w * e[i]
+        s0 += t * b0[i]
+        s1 += t * b1[i]
+        s2 += t * b2[i]
+        s3 += t * b3[i]
+        s4 += t * b4[i]
+        r0 += w * d0[i]
+        r1 += w * d1[i]
+    out[0], out[1], out[2], out[3], out[4] = s0, s1, s2, s3, s4
+    out[5], out[6] = r0, r1
+
+
+@njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
 def _ne_weights_k(ws, wys, fw, X, Ct, rho, K, E, Wt, U, Wx):
     """Per-light channel-combined weights of the normal equations (fast-path comment above):
     E (3K, L) e_c,k (row 3k + c); Wt rows [0] Wdd, [1 + k] Wd_k, [1 + K + pair(k, k')] W_kk'
@@ -632,7 +678,7 @@ def _normal_equations_k_soa(ws, wys, fw, rows, X, Ct, K, rho, gram, free, E, Wt,
                             sub, rhs, x):
     """Kaufman-projected J^T J (5K, 5K) and J^T r (5K,) as _normal_equations_k, from the SoA
     rows (K, ROWS_GRAD, L) and the colour columns X, Ct of _colour_k_soa at the same point.
-    E, Wt, U, Wx: scratch rows (_ne_weights_k); ones (L,) all 1; M (3, K+1, 5K); acc (5,)."""
+    E, Wt, U, Wx: scratch rows (_ne_weights_k); ones (L,) all 1; M (3, K+1, 5K); acc (10,)."""
     n = K + 1
     ng = 5 * K
     _ne_weights_k(ws, wys, fw, X, Ct, rho, K, E, Wt, U, Wx)
@@ -641,28 +687,38 @@ def _normal_equations_k_soa(ws, wys, fw, rows, X, Ct, K, rho, gram, free, E, Wt,
         Jtr[p] = 0.0
         for q in range(ng):
             JtJ[p, q] = 0.0
-    # dS dS^T blocks, lobe pairs k <= k2
+    # dS dS^T blocks, lobe pairs k <= k2, two rows m of lobe k per pass; the fifth row of a
+    # diagonal block shares its pass with J^T r's sum_i U_k dS_k
     t = 1 + K
     for k in range(K):
         dSk = rows[k, geo.RW_DS:geo.RW_DS + 5]
         for k2 in range(k, K):
             dS2 = rows[k2, geo.RW_DS:geo.RW_DS + 5]
-            for m in range(5):
-                _wdot5(Wt[t], dSk[m], dS2, acc, 0)
-                for m2 in range(5):
-                    JtJ[5 * k + m, 5 * k2 + m2] += acc[m2]
-                    if k2 != k:
-                        JtJ[5 * k2 + m2, 5 * k + m] += acc[m2]
+            Wk = Wt[t]
+            for m in range(0, 4, 2):
+                _wdot10(Wk, dSk[m], Wk, dSk[m + 1], dS2, acc)
+                for h in range(2):
+                    for m2 in range(5):
+                        JtJ[5 * k + m + h, 5 * k2 + m2] += acc[5 * h + m2]
+                        if k2 != k:
+                            JtJ[5 * k2 + m2, 5 * k + m + h] += acc[5 * h + m2]
+            if k2 == k:
+                _wdot10(Wk, dSk[4], ones, U[1 + k], dS2, acc)
+                for m in range(5):
+                    Jtr[5 * k + m] -= acc[5 + m]
+            else:
+                _wdot5(Wk, dSk[4], dS2, acc, 0)
+            for m2 in range(5):
+                JtJ[5 * k + 4, 5 * k2 + m2] += acc[m2]
+                if k2 != k:
+                    JtJ[5 * k2 + m2, 5 * k + 4] += acc[m2]
             t += 1
         # cross terms with lobe 1's dA: sum Wd_k dA_m2 dS_k,m at (5k + m, m2) and (m2, 5k + m)
+        _wdot10(Wt[1 + k], dA[0], Wt[1 + k], dA[1], dSk, acc)
         for m2 in range(2):
-            _wdot5(Wt[1 + k], dA[m2], dSk, acc, 0)
             for m in range(5):
-                JtJ[5 * k + m, m2] += acc[m]
-                JtJ[m2, 5 * k + m] += acc[m]
-        _wdot5(ones, U[1 + k], dSk, acc, 0)
-        for m in range(5):
-            Jtr[5 * k + m] -= acc[m]
+                JtJ[5 * k + m, m2] += acc[5 * m2 + m]
+                JtJ[m2, 5 * k + m] += acc[5 * m2 + m]
     for m in range(2):
         _wdot2(Wt[0], dA[m], dA, acc, 0)
         JtJ[m, 0] += acc[0]
@@ -680,13 +736,15 @@ def _normal_equations_k_soa(ws, wys, fw, rows, X, Ct, K, rho, gram, free, E, Wt,
                 nf += 1
                 for i in range(wc.shape[0]):
                     Wx[0, i] = wc[i] * X[p, i]
-                for k in range(K):
+                _wdot7(Wx[0], E[c], rows[0, geo.RW_DS:geo.RW_DS + 5], dA, acc)
+                for m in range(5):
+                    M[c, p, m] = -acc[m]
+                M[c, p, 0] -= rd * acc[5]
+                M[c, p, 1] -= rd * acc[6]
+                for k in range(1, K):
                     _wdot5(Wx[0], E[3 * k + c], rows[k, geo.RW_DS:geo.RW_DS + 5], acc, 0)
                     for m in range(5):
                         M[c, p, 5 * k + m] = -acc[m]
-                _wdot2(Wx[0], ones, dA, acc, 0)
-                M[c, p, 0] -= rd * acc[0]
-                M[c, p, 1] -= rd * acc[1]
         if nf == 0:
             continue
         # projection onto the complement of the free colour columns: JtJ -= M_F^T G_FF^-1 M_F
@@ -754,7 +812,7 @@ def lm_texel_k_soa(y, w, gs, fw, theta, K, model_id, opt_g, cv, max_iter, log_sm
     sub = np.empty((n, n))
     rhs = np.empty(n)
     xs = np.empty(n)
-    acc = np.empty(5)
+    acc = np.empty(10)
     M = np.empty((3, n, ng))
     JtJ = np.empty((ng, ng))
     Aw = np.empty((ng, ng))
