@@ -12,6 +12,8 @@ of the final costs, median and max) and the fraction of equal statuses.
 
     python bench/bench_extra_lobes.py               # 16 x 16 swatch, best of 3
     python bench/bench_extra_lobes.py --size 24 --repeat 5
+    python bench/bench_extra_lobes.py --fit 48       # also: whole fit(lobes=3) of a 48 x 48 swatch
+                                                     # with either lm_tile_k (and lobes=1 for scale)
 """
 
 from __future__ import annotations
@@ -80,6 +82,9 @@ def main():
     ap.add_argument("--size", type=int, default=16)
     ap.add_argument("--kind", default="kinran")
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--fit", type=int, default=0, metavar="SIZE",
+                    help="also time whole fits (lobes=3, holdout 0.2) of a SIZE x SIZE swatch with the old and "
+                         "the new lm_tile_k (interleaved, best of --repeat), and lobes=1 for scale")
     args = ap.parse_args()
     t0 = time.perf_counter()
     calls = [c for c in record_calls(args.size, args.kind) if c[0].shape[0] > 0]
@@ -117,6 +122,39 @@ def main():
         print(f"{K:2d} {n:7d} {1e6 * best_old / n:13.0f} {1e6 * best_new / n:13.0f} {best_old / best_new:7.2f}x "
               f"{np.median(rel):13.2e} {rel.max():13.2e} {st:10.3f} {io:6.1f}/{inew:<6.1f}")
     print(f"all {'':7s} {'':13s} {'':13s} {tot_old / tot_new:7.2f}x  (total {tot_old:.2f} s -> {tot_new:.2f} s)")
+    if args.fit:
+        fit_times(args.fit, args.kind, args.repeat)
+
+
+def fit_times(size, kind, repeat):
+    """Wall time of fit(lobes=3) with the frozen and the current lm_tile_k (add_lobes and
+    widen_needles look lm_tile_k up in the module at each call), and of fit(lobes=1)."""
+    from takigi.capture.observations import from_arrays
+    from takigi.fit import fit
+    from takigi.fit.accuracy import hdr_noise
+    from takigi.fit.synthetic import ogm_light_dirs
+    from takigi.sim import noise_free, simulate_swatch
+    ld = ogm_light_dirs()
+    sw = simulate_swatch(kind, size=size, seed=0)
+    obs, var = hdr_noise(noise_free(sw, ld), np.random.default_rng(0))
+    cap = from_arrays(obs, ld, variance=var)
+    new = el.lm_tile_k
+    best = {"old": np.inf, "new": np.inf, "lobes1": np.inf}
+    hold = {}
+    for _ in range(repeat):
+        for name in best:
+            el.lm_tile_k = lm_tile_k_ref if name == "old" else new
+            try:
+                t = time.perf_counter()
+                mat = fit(cap, "beckmann", holdout=0.2, quiet=True, lobes=1 if name == "lobes1" else 3)
+                best[name] = min(best[name], time.perf_counter() - t)
+            finally:
+                el.lm_tile_k = new
+            hold[name] = mat.metadata["summary"]["holdout"]["relative_rmse"]
+    print(f"fit {kind} {size}x{size}, best of {repeat}: lobes=3 old lm_tile_k {best['old']:.2f} s "
+          f"(held-out {hold['old']:.4f}), new {best['new']:.2f} s (held-out {hold['new']:.4f}), "
+          f"ratio {best['old'] / best['new']:.2f}x; lobes=1 {best['lobes1']:.2f} s "
+          f"(lobes=3 / lobes=1: old {best['old'] / best['lobes1']:.1f}x, new {best['new'] / best['lobes1']:.1f}x)")
 
 
 if __name__ == "__main__":

@@ -21,7 +21,9 @@ and it is exactly the NNLS optimum (the optimum is the unconstrained solution on
 positive set). LM uses Kaufman's projected Jacobian (Kaufman, BIT 15, 1975):
 J_K^T J_K = J^T J - M_F^T G_FF^-1 M_F over the free colour columns F. Marquardt damping
 and acceptance as kernel.lm_texel; it stops at a relative cost decrease < FTOL_EXTRA or
-after MAX_ITER_EXTRA iterations.
+after MAX_ITER_EXTRA iterations. lm_tile_k runs the same fit on the models' SoA rows
+(`lm_texel_k_soa`, channel-combined normal equations; comment above it), which the tests
+hold to lm_texel_k (tests/fit/test_extra_lobes_speed.py; bench/bench_extra_lobes.py).
 
 Every extra lobe of a K-lobe fit is at least `sigma_floor` wide (SPACING_FACTOR x the
 median half-vector spacing of the fitted lights): narrower lobes can sit between the
