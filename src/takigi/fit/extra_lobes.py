@@ -130,66 +130,7 @@ def _solve_colour_k(y, w, basis, K, rho, gram, free, sub, rhs, x):
                 G[p, q] = G[q, p]
             for q in range(n):
                 gram[c, p, q] = G[p, q]
-        best = syy
-        best_mask = 0
-        for p in range(n):
-            rho[c, p] = 0.0
-        for mask in range(1, 1 << n):
-            m = 0
-            okd = True
-            for p in range(n):
-                if mask & (1 << p):
-                    if G[p, p] <= 0.0:
-                        okd = False
-                    m += 1
-            if not okd:
-                continue
-            # sub-system on the columns of mask
-            ii = 0
-            for p in range(n):
-                if mask & (1 << p):
-                    jj = 0
-                    for q in range(n):
-                        if mask & (1 << q):
-                            sub[ii, jj] = G[p, q]
-                            jj += 1
-                    rhs[ii] = b[p]
-                    ii += 1
-            if not kernel._cholesky_solve(sub[:m, :m], rhs[:m], x[:m]):
-                continue
-            feas = True
-            for p in range(m):
-                if not (x[p] > 0.0):
-                    feas = False
-            if not feas:
-                continue
-            # cost at x computed directly (robust to ill-conditioned sub-systems)
-            q2 = syy
-            ii = 0
-            for p in range(n):
-                if mask & (1 << p):
-                    q2 -= 2.0 * x[ii] * b[p]
-                    jj = 0
-                    for q in range(n):
-                        if mask & (1 << q):
-                            q2 += x[ii] * G[p, q] * x[jj]
-                            jj += 1
-                    ii += 1
-            if q2 < best:
-                best = q2
-                best_mask = mask
-                ii = 0
-                for p in range(n):
-                    if mask & (1 << p):
-                        rho[c, p] = x[ii]
-                        ii += 1
-                    else:
-                        rho[c, p] = 0.0
-        for p in range(n):
-            free[c, p] = 1.0 if best_mask & (1 << p) else 0.0
-            if not best_mask & (1 << p):
-                rho[c, p] = 0.0
-        total += max(best, 0.0)
+        total += _nnls_k(G, b, syy, n, rho[c], free[c], sub, rhs, x)
     return 0.5 * total
 
 
