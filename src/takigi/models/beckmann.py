@@ -644,6 +644,15 @@ def _fixed_view_setup(gs, fr, sx, sy):
 
 
 @njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
+def _fixed_view_scalars(gs, fr, sx, sy, e_skip, gv_pre):
+    """The scalars _fixed_view_grad_loop reads (float64): _fixed_view_setup's, G1(v) and its
+    derivatives (gv_pre), the exponent cut-off, and whether the camera sees the texel."""
+    m0, m1, n0, n1, al0, al1, al2, ix2, iy2, sx2, sy2, dco0, dco1, kD, cop = _fixed_view_setup(gs, fr, sx, sy)
+    return (m0, m1, n0, n1, al0, al1, al2, ix2, iy2, sx2, sy2, dco0, dco1, kD, gv_pre[0], gv_pre[1], gv_pre[2],
+            gv_pre[3], gv_pre[4], gv_pre[5], float(e_skip), cop)
+
+
+@njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
 def _rows_fixed_view(gs, fr, sx, sy, e_skip, gv_pre, out, grad):
     """spec_rows for the common case: Smith G on and a fixed camera (G1(v), v.N constant).
 
@@ -653,42 +662,16 @@ def _rows_fixed_view(gs, fr, sx, sy, e_skip, gv_pre, out, grad):
     d x_T = alpha x_B - mu x_N, d x_B = -alpha x_T - nu x_N: 6 dot products per light
     instead of 24. Same maths as basis_lights otherwise."""
     F = geo.frame_tuple(fr)
-    m0, m1, n0, n1, al0, al1, al2, ix2, iy2, sx2, sy2, dco0, dco1, kD, cop = _fixed_view_setup(gs, fr, sx, sy)
+    sc = _fixed_view_scalars(gs, fr, sx, sy, e_skip, gv_pre)
+    if grad:
+        _fixed_view_grad_loop(gs, (F[0], F[1], F[2], F[3], F[4], F[5], F[6], F[7], F[8]), sc, _K64, out)
+        return
+    ix2, iy2, sx2, sy2, kD, gv, cop = sc[7], sc[8], sc[9], sc[10], sc[13], sc[14], sc[21]
     L = gs.shape[1]
-    gv, dgv0, dgv1, dgv2, dgv3, dgv4 = gv_pre[0], gv_pre[1], gv_pre[2], gv_pre[3], gv_pre[4], gv_pre[5]
     kS = kD * gv                                  # S = kS exp(-E) G1(l) / hz^4
     lx_, ly_, lz_ = gs[0], gs[1], gs[2]
     hx_, hy_, hz_ = gs[6], gs[7], gs[8]
     rA, rS = out[geo.RW_A], out[geo.RW_S]
-    if not grad:
-        for i in range(L):
-            l0, l1, l2 = lx_[i], ly_[i], lz_[i]
-            h0, h1, h2 = hx_[i], hy_[i], hz_[i]
-            ci = l0 * F[0] + l1 * F[1] + l2 * F[2]
-            lx = l0 * F[3] + l1 * F[4] + l2 * F[5]
-            ly = l0 * F[6] + l1 * F[7] + l2 * F[8]
-            hz = h0 * F[0] + h1 * F[1] + h2 * F[2]
-            hx = h0 * F[3] + h1 * F[4] + h2 * F[5]
-            hy = h0 * F[6] + h1 * F[7] + h2 * F[8]
-            lit = ci > 0.0 and cop
-            hzs = hz if hz > 0.0 else 1.0
-            q = max(sx2 * lx * lx + sy2 * ly * ly, 1e-300)
-            s = np.sqrt(q)
-            cz = ci if ci > 0.0 else 0.0
-            Dp = q + _D1 * cz * s + _D2 * cz * cz
-            R = 1.0 / (Dp * hzs * hzs)                 # the one division
-            ihz2 = R * Dp
-            gl = (_C1 * cz * s + _C2 * cz * cz) * R * hzs * hzs
-            gl = 1.0 if cz >= _G1_A_MAX * s else gl
-            E = (hx * hx * ix2 + hy * hy * iy2) * ihz2
-            inl = lit and hz > 0.0 and E <= e_skip
-            S = kS * geo.exp_neg(E) * ihz2 * ihz2 * gl
-            rA[i] = ci if lit else 0.0
-            rS[i] = S if inl else 0.0
-        return
-    ra0, ra1 = out[geo.RW_DA], out[geo.RW_DA + 1]
-    rs0, rs1, rs2, rs3, rs4 = (out[geo.RW_DS], out[geo.RW_DS + 1], out[geo.RW_DS + 2], out[geo.RW_DS + 3],
-                               out[geo.RW_DS + 4])
     for i in range(L):
         l0, l1, l2 = lx_[i], ly_[i], lz_[i]
         h0, h1, h2 = hx_[i], hy_[i], hz_[i]
@@ -699,99 +682,43 @@ def _rows_fixed_view(gs, fr, sx, sy, e_skip, gv_pre, out, grad):
         hx = h0 * F[3] + h1 * F[4] + h2 * F[5]
         hy = h0 * F[6] + h1 * F[7] + h2 * F[8]
         lit = ci > 0.0 and cop
-        dci0 = m0 * lx + n0 * ly
-        dci1 = m1 * lx + n1 * ly
         hzs = hz if hz > 0.0 else 1.0
-        # G1(l) and 1/hz with one division
         q = max(sx2 * lx * lx + sy2 * ly * ly, 1e-300)
         s = np.sqrt(q)
         cz = ci if ci > 0.0 else 0.0
         Dp = q + _D1 * cz * s + _D2 * cz * cz
-        R = 1.0 / (s * Dp * Dp * hzs)
-        ihz = R * s * Dp * Dp
-        full = cz >= _G1_A_MAX * s
-        gl = (_C1 * cz * s + _C2 * cz * cz) * R * s * Dp * hzs
-        K = 0.5 * (_C1 * q + 2.0 * _C2 * cz * s + _E2 * cz * cz) * R * hzs
-        gl = 1.0 if full else gl
-        K = 0.0 if full else K
-        dlx0 = al0 * ly - m0 * ci
-        dlx1 = al1 * ly - m1 * ci
-        dlx2 = al2 * ly
-        dly0 = -al0 * lx - n0 * ci
-        dly1 = -al1 * lx - n1 * ci
-        dly2 = -al2 * lx
-        ux = 2.0 * sx2 * lx
-        uy = 2.0 * sy2 * ly
-        dgl0 = K * (2.0 * q * dci0 - cz * (ux * dlx0 + uy * dly0))
-        dgl1 = K * (2.0 * q * dci1 - cz * (ux * dlx1 + uy * dly1))
-        dgl2 = -K * cz * (ux * dlx2 + uy * dly2)
-        dgl3 = -K * cz * ux * lx
-        dgl4 = -K * cz * uy * ly
-        # D and its log-derivatives
-        ihz2 = ihz * ihz
-        ex2 = hx * hx * ix2 * ihz2
-        ey2 = hy * hy * iy2 * ihz2
-        E = ex2 + ey2
+        R = 1.0 / (Dp * hzs * hzs)                 # the one division
+        ihz2 = R * Dp
+        gl = (_C1 * cz * s + _C2 * cz * cz) * R * hzs * hzs
+        gl = 1.0 if cz >= _G1_A_MAX * s else gl
+        E = (hx * hx * ix2 + hy * hy * iy2) * ihz2
         inl = lit and hz > 0.0 and E <= e_skip
-        cD = kD * geo.exp_neg(E) * ihz2 * ihz2
-        dhz0 = m0 * hx + n0 * hy
-        dhz1 = m1 * hx + n1 * hy
-        dhx0 = al0 * hy - m0 * hz
-        dhx1 = al1 * hy - m1 * hz
-        dhx2 = al2 * hy
-        dhy0 = -al0 * hx - n0 * hz
-        dhy1 = -al1 * hx - n1 * hz
-        dhy2 = -al2 * hx
-        px = 2.0 * hx * ix2 * ihz2
-        py = 2.0 * hy * iy2 * ihz2
-        qq = (2.0 * E - 4.0) * ihz
-        S = cD * gl * gv
-        dS0 = S * (qq * dhz0 - (px * dhx0 + py * dhy0) - dco0) + cD * (dgl0 * gv + gl * dgv0)
-        dS1 = S * (qq * dhz1 - (px * dhx1 + py * dhy1) - dco1) + cD * (dgl1 * gv + gl * dgv1)
-        dS2 = -S * (px * dhx2 + py * dhy2) + cD * (dgl2 * gv + gl * dgv2)
-        dS3 = S * (2.0 * ex2 - 1.0) + cD * (dgl3 * gv + gl * dgv3)
-        dS4 = S * (2.0 * ey2 - 1.0) + cD * (dgl4 * gv + gl * dgv4)
-        if not inl:
-            S, dS0, dS1, dS2, dS3, dS4 = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
-        if not lit:
-            ci, dci0, dci1 = 0.0, 0.0, 0.0
-        rA[i], rS[i], ra0[i], ra1[i] = ci, S, dci0, dci1
-        rs0[i], rs1[i], rs2[i], rs3[i], rs4[i] = dS0, dS1, dS2, dS3, dS4
+        S = kS * geo.exp_neg(E) * ihz2 * ihz2 * gl
+        rA[i] = ci if lit else 0.0
+        rS[i] = S if inl else 0.0
 
 
 _F32 = np.float32
-_Z32, _ONE32, _TWO32, _FOUR32, _HALF32 = _F32(0.0), _F32(1.0), _F32(2.0), _F32(4.0), _F32(0.5)
-_TINY32 = _F32(1e-30)
-_C1_32, _C2_32, _D1_32, _D2_32, _E2_32, _GMAX32 = (_F32(_C1), _F32(_C2), _F32(_D1), _F32(_D2), _F32(_E2),
-                                                    _F32(_G1_A_MAX))
+# the constants of _fixed_view_grad_loop: 0, 1, 2, 4, 1/2, the floor of q, C1, C2, D1, D2, E2,
+# the G1 cut-off; float64 and float32 (whose floor is 1e-30: 1e-300 is 0 there)
+_K64 = (0.0, 1.0, 2.0, 4.0, 0.5, 1e-300, _C1, _C2, _D1, _D2, _E2, _G1_A_MAX)
+_K32 = tuple(_F32(c) for c in (0.0, 1.0, 2.0, 4.0, 0.5, 1e-30, _C1, _C2, _D1, _D2, _E2, _G1_A_MAX))
 
 
-@njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
-def rows_fixed_view_f32(gs32, fr, sx, sy, e_skip, gv_pre, out32):
-    """_rows_fixed_view with derivatives, in float32: gs32 (9, L) float32 light geometry,
-    out32 (geo.ROWS_GRAD, L) float32. The same formulas line for line (the per-evaluation
-    scalars in float64 by _fixed_view_setup, then rounded); every operation in the loop is
-    float32, so AVX2 runs 8 lights per vector instead of 4. For the fit's mixed-precision
-    LM (takigi.fit.kernel.lm_texel_mixed), which uses these rows for its steps and the
-    float64 rows for its reported cost. Tests hold it to _rows_fixed_view (relative 1e-5)."""
-    F64 = geo.frame_tuple(fr)
-    F = (_F32(F64[0]), _F32(F64[1]), _F32(F64[2]), _F32(F64[3]), _F32(F64[4]), _F32(F64[5]), _F32(F64[6]),
-         _F32(F64[7]), _F32(F64[8]))
-    m0d, m1d, n0d, n1d, al0d, al1d, al2d, ix2d, iy2d, sx2d, sy2d, dco0d, dco1d, kDd, cop = _fixed_view_setup(
-        gs32, fr, sx, sy)
-    m0, m1, n0, n1 = _F32(m0d), _F32(m1d), _F32(n0d), _F32(n1d)
-    al0, al1, al2 = _F32(al0d), _F32(al1d), _F32(al2d)
-    ix2, iy2, sx2, sy2 = _F32(ix2d), _F32(iy2d), _F32(sx2d), _F32(sy2d)
-    dco0, dco1, kD = _F32(dco0d), _F32(dco1d), _F32(kDd)
-    gv, dgv0, dgv1, dgv2 = _F32(gv_pre[0]), _F32(gv_pre[1]), _F32(gv_pre[2]), _F32(gv_pre[3])
-    dgv3, dgv4 = _F32(gv_pre[4]), _F32(gv_pre[5])
-    esk = _F32(e_skip)
-    lx_, ly_, lz_ = gs32[0], gs32[1], gs32[2]
-    hx_, hy_, hz_ = gs32[6], gs32[7], gs32[8]
-    rA, rS, ra0, ra1 = out32[geo.RW_A], out32[geo.RW_S], out32[geo.RW_DA], out32[geo.RW_DA + 1]
-    rs0, rs1, rs2, rs3, rs4 = (out32[geo.RW_DS], out32[geo.RW_DS + 1], out32[geo.RW_DS + 2], out32[geo.RW_DS + 3],
-                               out32[geo.RW_DS + 4])
-    for i in range(gs32.shape[1]):
+@njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy", inline="always")
+def _fixed_view_grad_loop(gs, F, sc, k, out):
+    """The loop of _rows_fixed_view with derivatives, written once for both precisions: the
+    light geometry gs, the frame F (its first 9 entries), the per-evaluation scalars sc
+    (_fixed_view_scalars) and the constants k (_K64 / _K32) are all float64 or all float32,
+    and numba compiles one loop for each (inlined, so that the constants fold)."""
+    m0, m1, n0, n1, al0, al1, al2, ix2, iy2, sx2, sy2, dco0, dco1, kD, gv, dgv0, dgv1, dgv2, dgv3, dgv4, esk, cop = sc
+    zero, one, two, four, half, tiny, c1, c2, d1, d2, e2, gmax = k
+    lx_, ly_, lz_ = gs[0], gs[1], gs[2]
+    hx_, hy_, hz_ = gs[6], gs[7], gs[8]
+    rA, rS, ra0, ra1 = out[geo.RW_A], out[geo.RW_S], out[geo.RW_DA], out[geo.RW_DA + 1]
+    rs0, rs1, rs2, rs3, rs4 = (out[geo.RW_DS], out[geo.RW_DS + 1], out[geo.RW_DS + 2], out[geo.RW_DS + 3],
+                               out[geo.RW_DS + 4])
+    for i in range(gs.shape[1]):
         l0, l1, l2 = lx_[i], ly_[i], lz_[i]
         h0, h1, h2 = hx_[i], hy_[i], hz_[i]
         ci = l0 * F[0] + l1 * F[1] + l2 * F[2]
@@ -800,31 +727,31 @@ def rows_fixed_view_f32(gs32, fr, sx, sy, e_skip, gv_pre, out32):
         hz = h0 * F[0] + h1 * F[1] + h2 * F[2]
         hx = h0 * F[3] + h1 * F[4] + h2 * F[5]
         hy = h0 * F[6] + h1 * F[7] + h2 * F[8]
-        lit = ci > _Z32 and cop
+        lit = ci > zero and cop
         dci0 = m0 * lx + n0 * ly
         dci1 = m1 * lx + n1 * ly
-        hzs = hz if hz > _Z32 else _ONE32
-        q = max(sx2 * lx * lx + sy2 * ly * ly, _TINY32)
+        hzs = hz if hz > zero else one
+        q = max(sx2 * lx * lx + sy2 * ly * ly, tiny)
         s = np.sqrt(q)
-        cz = ci if ci > _Z32 else _Z32
-        Dp = q + _D1_32 * cz * s + _D2_32 * cz * cz
-        R = _ONE32 / (s * Dp * Dp * hzs)
+        cz = ci if ci > zero else zero
+        Dp = q + d1 * cz * s + d2 * cz * cz
+        R = one / (s * Dp * Dp * hzs)
         ihz = R * s * Dp * Dp
-        full = cz >= _GMAX32 * s
-        gl = (_C1_32 * cz * s + _C2_32 * cz * cz) * R * s * Dp * hzs
-        K = _HALF32 * (_C1_32 * q + _TWO32 * _C2_32 * cz * s + _E2_32 * cz * cz) * R * hzs
-        gl = _ONE32 if full else gl
-        K = _Z32 if full else K
+        full = cz >= gmax * s
+        gl = (c1 * cz * s + c2 * cz * cz) * R * s * Dp * hzs
+        K = half * (c1 * q + two * c2 * cz * s + e2 * cz * cz) * R * hzs
+        gl = one if full else gl
+        K = zero if full else K
         dlx0 = al0 * ly - m0 * ci
         dlx1 = al1 * ly - m1 * ci
         dlx2 = al2 * ly
         dly0 = -al0 * lx - n0 * ci
         dly1 = -al1 * lx - n1 * ci
         dly2 = -al2 * lx
-        ux = _TWO32 * sx2 * lx
-        uy = _TWO32 * sy2 * ly
-        dgl0 = K * (_TWO32 * q * dci0 - cz * (ux * dlx0 + uy * dly0))
-        dgl1 = K * (_TWO32 * q * dci1 - cz * (ux * dlx1 + uy * dly1))
+        ux = two * sx2 * lx
+        uy = two * sy2 * ly
+        dgl0 = K * (two * q * dci0 - cz * (ux * dlx0 + uy * dly0))
+        dgl1 = K * (two * q * dci1 - cz * (ux * dlx1 + uy * dly1))
         dgl2 = -K * cz * (ux * dlx2 + uy * dly2)
         dgl3 = -K * cz * ux * lx
         dgl4 = -K * cz * uy * ly
@@ -832,8 +759,8 @@ def rows_fixed_view_f32(gs32, fr, sx, sy, e_skip, gv_pre, out32):
         ex2 = hx * hx * ix2 * ihz2
         ey2 = hy * hy * iy2 * ihz2
         E = ex2 + ey2
-        inl = lit and hz > _Z32 and E <= esk
-        cD = kD * geo.exp_neg32(E) * ihz2 * ihz2
+        inl = lit and hz > zero and E <= esk
+        cD = kD * geo.exp_neg_t(E) * ihz2 * ihz2
         dhz0 = m0 * hx + n0 * hy
         dhz1 = m1 * hx + n1 * hy
         dhx0 = al0 * hy - m0 * hz
@@ -842,21 +769,40 @@ def rows_fixed_view_f32(gs32, fr, sx, sy, e_skip, gv_pre, out32):
         dhy0 = -al0 * hx - n0 * hz
         dhy1 = -al1 * hx - n1 * hz
         dhy2 = -al2 * hx
-        px = _TWO32 * hx * ix2 * ihz2
-        py = _TWO32 * hy * iy2 * ihz2
-        qq = (_TWO32 * E - _FOUR32) * ihz
+        px = two * hx * ix2 * ihz2
+        py = two * hy * iy2 * ihz2
+        qq = (two * E - four) * ihz
         S = cD * gl * gv
         dS0 = S * (qq * dhz0 - (px * dhx0 + py * dhy0) - dco0) + cD * (dgl0 * gv + gl * dgv0)
         dS1 = S * (qq * dhz1 - (px * dhx1 + py * dhy1) - dco1) + cD * (dgl1 * gv + gl * dgv1)
         dS2 = -S * (px * dhx2 + py * dhy2) + cD * (dgl2 * gv + gl * dgv2)
-        dS3 = S * (_TWO32 * ex2 - _ONE32) + cD * (dgl3 * gv + gl * dgv3)
-        dS4 = S * (_TWO32 * ey2 - _ONE32) + cD * (dgl4 * gv + gl * dgv4)
+        dS3 = S * (two * ex2 - one) + cD * (dgl3 * gv + gl * dgv3)
+        dS4 = S * (two * ey2 - one) + cD * (dgl4 * gv + gl * dgv4)
         if not inl:
-            S, dS0, dS1, dS2, dS3, dS4 = _Z32, _Z32, _Z32, _Z32, _Z32, _Z32
+            S, dS0, dS1, dS2, dS3, dS4 = zero, zero, zero, zero, zero, zero
         if not lit:
-            ci, dci0, dci1 = _Z32, _Z32, _Z32
+            ci, dci0, dci1 = zero, zero, zero
         rA[i], rS[i], ra0[i], ra1[i] = ci, S, dci0, dci1
         rs0[i], rs1[i], rs2[i], rs3[i], rs4[i] = dS0, dS1, dS2, dS3, dS4
+
+
+@njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
+def rows_fixed_view_f32(gs32, fr, sx, sy, e_skip, gv_pre, out32):
+    """_rows_fixed_view with derivatives, in float32: gs32 (9, L) float32 light geometry,
+    out32 (geo.ROWS_GRAD, L) float32. The same loop (_fixed_view_grad_loop) on float32
+    scalars (computed in float64 by _fixed_view_setup, then rounded): every operation in it
+    is float32, so AVX2 runs 8 lights per vector instead of 4. For the fit's mixed-precision
+    LM (takigi.fit.kernel.lm_texel_mixed), which uses these rows for its steps and the
+    float64 rows for its reported cost. Tests hold it to _rows_fixed_view."""
+    F = geo.frame_tuple(fr)
+    F32 = (_F32(F[0]), _F32(F[1]), _F32(F[2]), _F32(F[3]), _F32(F[4]), _F32(F[5]), _F32(F[6]), _F32(F[7]),
+           _F32(F[8]))
+    sc = _fixed_view_scalars(gs32, fr, sx, sy, e_skip, gv_pre)
+    sc32 = (_F32(sc[0]), _F32(sc[1]), _F32(sc[2]), _F32(sc[3]), _F32(sc[4]), _F32(sc[5]), _F32(sc[6]),
+            _F32(sc[7]), _F32(sc[8]), _F32(sc[9]), _F32(sc[10]), _F32(sc[11]), _F32(sc[12]), _F32(sc[13]),
+            _F32(sc[14]), _F32(sc[15]), _F32(sc[16]), _F32(sc[17]), _F32(sc[18]), _F32(sc[19]), _F32(sc[20]),
+            sc[21])
+    _fixed_view_grad_loop(gs32, F32, sc32, _K32, out32)
 
 
 @njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")

@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 from llvmlite import ir as llvm_ir
 from numba import njit, types
-from numba.extending import intrinsic
+from numba.extending import intrinsic, overload
 
 from takigi.frames import normalize
 
@@ -256,6 +256,19 @@ def exp_neg32(E):
     t = (n * _LN2_HI_F32 - x) + n * _LN2_LO_F32          # = -r
     p = _F0 + t * (_F1 + t * (_F2 + t * (_F3 + t * (_F4 + t * (_F5 + t * _F6)))))
     return p * _f32_from_bits((np.int32(127) - np.int32(n)) << np.int32(23))
+
+
+def exp_neg_t(E):
+    """exp(-E) in E's precision: exp_neg for float64, exp_neg32 for float32 (for loops that
+    are written once for both precisions, e.g. beckmann._fixed_view_grad_loop)."""
+    return np.exp(-E)
+
+
+@overload(exp_neg_t, inline="always", fastmath=FASTMATH)
+def _exp_neg_t_impl(E):
+    if isinstance(E, types.Float) and E.bitwidth == 32:
+        return lambda E: exp_neg32(E)
+    return lambda E: exp_neg(E)
 
 
 @njit(cache=True, fastmath=FASTMATH)
