@@ -283,31 +283,16 @@ def lm_texel_k(y, w, l, v, h, theta, K, model_id, opt_g, opt_f, cv, max_iter, lo
             _normal_equations_k(y, w, basis[cur], K, rho[cur], gram[cur], free[cur], JtJ, Jtr, M, Jc, Pc, Rv,
                                 sub, rhs, xs)
             need_ne = False
-        dmax = 0.0
-        for p in range(ng):
-            dmax = max(dmax, JtJ[p, p])
-        if dmax <= 0.0:
+        step_norm = kernel._damped_step(JtJ, Jtr, lam, theta, Aw, step, trial)
+        if step_norm == -1.0:
             status = kernel.STATUS_NOSIGNAL
             break
-        for p in range(ng):
-            for q in range(ng):
-                Aw[p, q] = JtJ[p, q]
-            # floor 1e-12 dmax: a lobe that is zero on every light has a zero block
-            Aw[p, p] += lam * max(JtJ[p, p], 1e-12 * dmax)
-            Jtr[p] = -Jtr[p]
-        ok = kernel._cholesky_solve(Aw, Jtr, step)
-        for p in range(ng):
-            Jtr[p] = -Jtr[p]
-        if not ok:
+        if step_norm == -2.0:
             lam *= 10.0
             if lam > kernel.LAMBDA_MAX:
                 status = kernel.STATUS_CONVERGED
                 break
             continue
-        snorm = 0.0
-        for p in range(ng):
-            trial[p] = theta[p] + step[p]
-            snorm += step[p] * step[p]
         _clamp_k(trial, K, log_smin, log_smin1)
         nxt = 1 - cur
         _bases(model_id, l, v, h, trial, K, opt_g, opt_f, cv, fr, g, work, work3, basis[nxt])
@@ -320,12 +305,12 @@ def lm_texel_k(y, w, l, v, h, theta, K, model_id, opt_g, opt_f, cv, max_iter, lo
             cur = nxt
             need_ne = True
             lam = max(lam * 0.3, 1e-9)
-            if dec <= FTOL_EXTRA * cost or np.sqrt(snorm) <= kernel.XTOL:
+            if dec <= FTOL_EXTRA * cost or step_norm <= kernel.XTOL:
                 status = kernel.STATUS_CONVERGED
                 break
         else:
             lam *= 10.0
-            if lam > kernel.LAMBDA_MAX or np.sqrt(snorm) <= kernel.XTOL:
+            if lam > kernel.LAMBDA_MAX or step_norm <= kernel.XTOL:
                 status = kernel.STATUS_CONVERGED
                 break
     for c in range(3):
@@ -779,31 +764,16 @@ def lm_texel_k_soa(y, w, gs, fw, theta, K, model_id, opt_g, cv, max_iter, log_sm
             _normal_equations_k_soa(ws, wys, fw, rows[cur], X[cur], Ct[cur], K, rho[cur], gram[cur], free[cur], E, Wt,
                                     U, Wx, ones, M, acc, JtJ, Jtr, sub, rhs, xs)
             need_ne = False
-        dmax = 0.0
-        for p in range(ng):
-            dmax = max(dmax, JtJ[p, p])
-        if dmax <= 0.0:
+        step_norm = kernel._damped_step(JtJ, Jtr, lam, theta, Aw, step, trial)
+        if step_norm == -1.0:
             status = kernel.STATUS_NOSIGNAL
             break
-        for p in range(ng):
-            for q in range(ng):
-                Aw[p, q] = JtJ[p, q]
-            # floor 1e-12 dmax: a lobe that is zero on every light has a zero block
-            Aw[p, p] += lam * max(JtJ[p, p], 1e-12 * dmax)
-            Jtr[p] = -Jtr[p]
-        ok = kernel._cholesky_solve(Aw, Jtr, step)
-        for p in range(ng):
-            Jtr[p] = -Jtr[p]
-        if not ok:
+        if step_norm == -2.0:
             lam *= 10.0
             if lam > kernel.LAMBDA_MAX:
                 status = kernel.STATUS_CONVERGED
                 break
             continue
-        snorm = 0.0
-        for p in range(ng):
-            trial[p] = theta[p] + step[p]
-            snorm += step[p] * step[p]
         _clamp_k(trial, K, log_smin, log_smin1)
         nxt = 1 - cur
         _rows_k(model_id, gs, trial, K, opt_g, cv, fr, gvw, rows[nxt])
@@ -817,12 +787,12 @@ def lm_texel_k_soa(y, w, gs, fw, theta, K, model_id, opt_g, cv, max_iter, log_sm
             cur = nxt
             need_ne = True
             lam = max(lam * 0.3, 1e-9)
-            if dec <= FTOL_EXTRA * cost or np.sqrt(snorm) <= kernel.XTOL:
+            if dec <= FTOL_EXTRA * cost or step_norm <= kernel.XTOL:
                 status = kernel.STATUS_CONVERGED
                 break
         else:
             lam *= 10.0
-            if lam > kernel.LAMBDA_MAX or np.sqrt(snorm) <= kernel.XTOL:
+            if lam > kernel.LAMBDA_MAX or step_norm <= kernel.XTOL:
                 status = kernel.STATUS_CONVERGED
                 break
     for c in range(3):

@@ -673,29 +673,31 @@ def _gn_decrease(JtJ, Jtr, Aw, gn):
 
 @njit(cache=True, fastmath=geo.FASTMATH)
 def _damped_step(JtJ, Jtr, lam, theta, Aw, step, trial):
-    """Marquardt's step: (J^T J + lam diag(J^T J)) step = -J^T r, trial = clamp(theta + step).
-    Returns |step|; -1 where J^T J has no positive diagonal (no signal), -2 where the damped
-    system is not positive definite (raise lam)."""
+    """Marquardt's step: (J^T J + lam max(diag(J^T J), 1e-12 max diag)) step = -J^T r and
+    trial = theta + step, for any number of parameters (the single- and K-lobe LMs; the
+    floor keeps a parameter without signal, e.g. a lobe zero on every light, damped). The
+    caller clamps trial to its box. Returns |step|; -1 where J^T J has no positive diagonal
+    (no signal), -2 where the damped system is not positive definite (raise lam)."""
+    n = JtJ.shape[0]
     dmax = 0.0
-    for k in range(N_GEOM):
+    for k in range(n):
         dmax = max(dmax, JtJ[k, k])
     if dmax <= 0.0:
         return -1.0
-    for k in range(N_GEOM):
-        for m in range(N_GEOM):
+    for k in range(n):
+        for m in range(n):
             Aw[k, m] = JtJ[k, m]
         Aw[k, k] += lam * max(JtJ[k, k], 1e-12 * dmax)
         Jtr[k] = -Jtr[k]
     ok = _cholesky_solve(Aw, Jtr, step)
-    for k in range(N_GEOM):
+    for k in range(n):
         Jtr[k] = -Jtr[k]
     if not ok:
         return -2.0
     snorm = 0.0
-    for k in range(N_GEOM):
+    for k in range(n):
         trial[k] = theta[k] + step[k]
         snorm += step[k] * step[k]
-    _clamp(trial)
     return np.sqrt(snorm)
 
 
@@ -759,6 +761,7 @@ def lm_texel_soa(y, w, gs, fw, theta, model_id, opt_g, const_view, max_iter, rho
                 status = STATUS_CONVERGED
                 break
             continue
+        _clamp(trial)
         nxt = 1 - cur
         _rows_at(model_id, gs, trial, opt_g, const_view, fr, gvw, grows[nxt], True)
         _colour_sums(ys, ws, wys, fw, grows[nxt], sums)
@@ -916,6 +919,7 @@ def lm_texel_mixed(y, w, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, di
                 status = STATUS_CONVERGED
                 break
             continue
+        _clamp(trial)
         nxt = 1 - cur
         _rows_at32(gs, gs32, trial, fr, gvw, grows[nxt])
         _colour_sums(ys, ws, wys, fw, grows[nxt], sums)
