@@ -77,11 +77,11 @@ def test_normal_equations_f32_match_f64():
     rho = np.array([0.3, 0.2, 0.1, 0.25, 0.3, 0.35])
     gram, free = np.zeros((3, 3)), np.ones((3, 2))
     sums = np.zeros((3, 6))
-    kernel._colour_sums(y, ws, ws * y, fw, r64, sums)
+    kernel._colour_sums(y, ws, fw, r64, sums)
     kernel._colour_from_sums(sums, rho, gram, free)
     out = []
-    for args in ((ws, ws * y, fw, r64, rho, rho, 1.0),
-                 (ws.astype(np.float32), (ws * y).astype(np.float32), fw.astype(np.float32), r32, rho,
+    for args in ((ws, y, fw, r64, rho, rho, 1.0),
+                 (ws.astype(np.float32), y.astype(np.float32), fw.astype(np.float32), r32, rho,
                   rho.astype(np.float32), np.float32(1.0))):
         JtJ, Jtr = np.zeros((5, 5)), np.zeros(5)
         kernel._normal_equations_k(*args, gram, free, np.zeros(35), np.zeros(14), np.zeros((3, 2, 5)), JtJ, Jtr)

@@ -98,8 +98,8 @@ def test_colour_and_normal_equations_match_reference(name, opt_g, opt_f):
     rows = np.empty((geo.ROWS_GRAD, L))
     kernel._rows_at(m.MODEL_ID, gs, theta, opt_g, True, fr, np.empty(6), rows, True)
     sums = np.empty((3, 6))
-    ys, ws, wys = (np.ascontiguousarray(a.T) for a in (y, w, w * y))
-    kernel._colour_sums(ys, ws, wys, fw, rows, sums)
+    ys, ws = (np.ascontiguousarray(a.T) for a in (y, w))
+    kernel._colour_sums(ys, ws, fw, rows, sums)
     rho2, gram2, free2 = np.empty(6), np.empty((3, 3)), np.empty((3, 2))
     cost2 = kernel._colour_from_sums(sums, rho2, gram2, free2)
     assert cost2 == pytest.approx(cost, rel=1e-12)
@@ -110,7 +110,7 @@ def test_colour_and_normal_equations_match_reference(name, opt_g, opt_f):
         JtJ, Jtr = np.empty((5, 5)), np.empty(5)
         kernel._normal_equations(y, w, basis, r, gram, f, JtJ, Jtr)
         J2, r2 = np.empty((5, 5)), np.empty(5)
-        kernel._normal_equations_soa(ws, wys, fw, rows, r, gram, f, np.empty(35), np.empty(14),
+        kernel._normal_equations_soa(ws, ys, fw, rows, r, gram, f, np.empty(35), np.empty(14),
                                      np.empty((3, 2, 5)), J2, r2)
         np.testing.assert_allclose(J2, JtJ, rtol=1e-9, atol=1e-11 * np.abs(JtJ).max())
         np.testing.assert_allclose(r2, Jtr, rtol=1e-9, atol=1e-11 * np.abs(Jtr).max())

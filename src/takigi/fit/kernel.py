@@ -319,7 +319,7 @@ N_BLOCK = 4          # texels per parallel work item (scratch is allocated once 
 # Stop (converged) at a point where the undamped Gauss-Newton step predicts a relative cost
 # decrease below PRED_TOL (fast path only; the reference stops on FTOL after the step).
 PRED_TOL = 1e-8
-SCRATCH_ROWS = 9 + 2 * geo.ROWS_GRAD    # y, w, w y (3 rows each) + rows at the current and trial point
+SCRATCH_ROWS = 2 * geo.ROWS_GRAD    # float64 rows at the current and trial point
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
@@ -338,50 +338,56 @@ def _rows_at(model_id, gs, theta, opt_g, const_view, fr, gvw, rows, grad):
 
 
 @njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
-def _colour_sums(ys, ws, wys, fw, rows, sums):
+def _colour_sums(ys, ws, fw, rows, sums):
     """Per channel (sum wAA, sum wAB, sum wBB, sum wA(y-C), sum wB(y-C), sum w(y-C)^2) into
-    sums (3, 6), with B = (1 - fw) S, C = fw S; ys, ws, wys (3, L) = y, w, w y."""
+    sums (3, 6), with B = (1 - fw) S, C = fw S; ys, ws (3, L) = y, w. Float64 arithmetic
+    whatever the inputs' precision (float32 y, w and rows are converted on load: exact)."""
     rA = rows[geo.RW_A]
     rS = rows[geo.RW_S]
     y0, y1, y2 = ys[0], ys[1], ys[2]
     w0, w1, w2 = ws[0], ws[1], ws[2]
-    q0, q1, q2 = wys[0], wys[1], wys[2]
     a00 = a01 = a02 = a03 = a04 = a05 = 0.0
     a10 = a11 = a12 = a13 = a14 = a15 = 0.0
     a20 = a21 = a22 = a23 = a24 = a25 = 0.0
     for i in range(rA.shape[0]):
-        A = rA[i]
-        S = rS[i]
-        f = fw[i]
+        A = np.float64(rA[i])
+        S = np.float64(rS[i])
+        f = np.float64(fw[i])
         C = f * S
         B = S - C
-        wa = w0[i] * A
-        wb = w0[i] * B
-        r = q0[i] - w0[i] * C
+        w = np.float64(w0[i])
+        wa = w * A
+        wb = w * B
+        u = np.float64(y0[i]) - C
+        r = w * u
         a00 += wa * A
         a01 += wa * B
         a02 += wb * B
         a03 += A * r
         a04 += B * r
-        a05 += r * (y0[i] - C)
-        wa = w1[i] * A
-        wb = w1[i] * B
-        r = q1[i] - w1[i] * C
+        a05 += r * u
+        w = np.float64(w1[i])
+        wa = w * A
+        wb = w * B
+        u = np.float64(y1[i]) - C
+        r = w * u
         a10 += wa * A
         a11 += wa * B
         a12 += wb * B
         a13 += A * r
         a14 += B * r
-        a15 += r * (y1[i] - C)
-        wa = w2[i] * A
-        wb = w2[i] * B
-        r = q2[i] - w2[i] * C
+        a15 += r * u
+        w = np.float64(w2[i])
+        wa = w * A
+        wb = w * B
+        u = np.float64(y2[i]) - C
+        r = w * u
         a20 += wa * A
         a21 += wa * B
         a22 += wb * B
         a23 += A * r
         a24 += B * r
-        a25 += r * (y2[i] - C)
+        a25 += r * u
     sums[0, 0], sums[0, 1], sums[0, 2], sums[0, 3], sums[0, 4], sums[0, 5] = a00, a01, a02, a03, a04, a05
     sums[1, 0], sums[1, 1], sums[1, 2], sums[1, 3], sums[1, 4], sums[1, 5] = a10, a11, a12, a13, a14, a15
     sums[2, 0], sums[2, 1], sums[2, 2], sums[2, 3], sums[2, 4], sums[2, 5] = a20, a21, a22, a23, a24, a25
@@ -430,20 +436,21 @@ def _colour_from_sums(sums, rho, gram, free):
 
 
 @njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
-def _ne_combined(ws, wys, fw, rows, rho, acc, one=1.0):
+def _ne_combined(ws, ys, fw, rows, rho, acc, one=1.0):
     """Channel-combined sums of the normal equations into acc (35,):
     [0:3] sum W_dd dA_k dA_m (00, 01, 11); [3:13] sum W_ds dA_k dS_m (k = 0, 1; m = 0..4);
     [13:28] sum W_ss dS_k dS_m (upper triangle, row-major); [28:30] sum dA_k U_d;
     [30:35] sum dS_k U_s, with e_c = rs_c (1 - fw) + fw, r_c = y_c - rd_c A - e_c S,
     W_dd = sum_c w_c rd_c^2, W_ds = sum_c w_c rd_c e_c, W_ss = sum_c w_c e_c^2,
     U_d = sum_c w_c rd_c r_c, U_s = sum_c w_c e_c r_c.
-    Generic in precision: `one` (1.0 or np.float32(1.0)) and the arrays' and rho's type set
-    the arithmetic and the accumulators (float32 in the mixed-precision LM)."""
+    Generic in precision: `one` (1.0 or np.float32(1.0)) and rho's type set the arithmetic
+    and the accumulators (float32 in the mixed-precision LM); ws, ys (3, L) may be float32
+    in either (the float64 path reads them converted)."""
     zero = one - one
     rd0, rd1, rd2 = rho[0], rho[1], rho[2]
     rs0, rs1, rs2 = rho[3], rho[4], rho[5]
     w0, w1, w2 = ws[0], ws[1], ws[2]
-    q0, q1, q2 = wys[0], wys[1], wys[2]
+    y0, y1, y2 = ys[0], ys[1], ys[2]
     rA, rS = rows[geo.RW_A], rows[geo.RW_S]
     ra0, ra1 = rows[geo.RW_DA], rows[geo.RW_DA + 1]
     rt0, rt1, rt2, rt3, rt4 = (rows[geo.RW_DS], rows[geo.RW_DS + 1], rows[geo.RW_DS + 2], rows[geo.RW_DS + 3],
@@ -459,9 +466,9 @@ def _ne_combined(ws, wys, fw, rows, rho, acc, one=1.0):
         e1 = rs1 + f * (one - rs1)
         e2 = rs2 + f * (one - rs2)
         wa, wb, wc = w0[i], w1[i], w2[i]
-        u0 = q0[i] - wa * (rd0 * A + e0 * S)
-        u1 = q1[i] - wb * (rd1 * A + e1 * S)
-        u2 = q2[i] - wc * (rd2 * A + e2 * S)
+        u0 = wa * (y0[i] - (rd0 * A + e0 * S))
+        u1 = wb * (y1[i] - (rd1 * A + e1 * S))
+        u2 = wc * (y2[i] - (rd2 * A + e2 * S))
         Wdd = wa * rd0 * rd0 + wb * rd1 * rd1 + wc * rd2 * rd2
         Wds = wa * rd0 * e0 + wb * rd1 * e1 + wc * rd2 * e2
         Ud = rd0 * u0 + rd1 * u1 + rd2 * u2
@@ -570,16 +577,16 @@ def _ne_channel(wc, fw, rows, rsc, out, one=1.0):
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
-def _normal_equations_soa(ws, wys, fw, rows, rho, gram, free, acc, pc, M, JtJ, Jtr):
+def _normal_equations_soa(ws, ys, fw, rows, rho, gram, free, acc, pc, M, JtJ, Jtr):
     """Kaufman-projected J^T J and J^T r (as _normal_equations) from the SoA rows."""
-    _normal_equations_k(ws, wys, fw, rows, rho, rho, 1.0, gram, free, acc, pc, M, JtJ, Jtr)
+    _normal_equations_k(ws, ys, fw, rows, rho, rho, 1.0, gram, free, acc, pc, M, JtJ, Jtr)
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
-def _normal_equations_k(ws, wys, fw, rows, rho, rk, one, gram, free, acc, pc, M, JtJ, Jtr):
-    """_normal_equations_soa with the sums over lights in the precision of ws, wys, fw, rows,
-    rk (= rho in that precision) and one (1.0 or np.float32(1.0)); the 5 x 5 assembly in float64."""
-    _ne_combined(ws, wys, fw, rows, rk, acc, one)
+def _normal_equations_k(ws, ys, fw, rows, rho, rk, one, gram, free, acc, pc, M, JtJ, Jtr):
+    """_normal_equations_soa with the sums over lights in the precision of fw, rows, rk (= rho
+    in that precision) and one (1.0 or np.float32(1.0)); the 5 x 5 assembly in float64."""
+    _ne_combined(ws, ys, fw, rows, rk, acc, one)
     for k in range(N_GEOM):
         for m in range(N_GEOM):
             JtJ[k, m] = 0.0
@@ -656,6 +663,26 @@ def _load_texel(y, w, ys, ws, wys):
         q0[i], q1[i], q2[i] = a0 * b0, a1 * b1, a2 * b2
 
 
+@njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
+def _load_texel32(y, w, ys, ws):
+    """One texel's (L, 3) float32 observations and weights transposed to (3, L) float32 ys,
+    ws (the single-lobe LMs read them there, converting to float64 where they sum in
+    float64: exact). Returns the largest weight and |w y| in float64 (the mixed path's range
+    check, MIXED_W_MAX)."""
+    yf = y.ravel()
+    wf = w.ravel()
+    big = 0.0
+    for i in range(y.shape[0]):
+        for c in range(3):
+            a = yf[3 * i + c]
+            b = wf[3 * i + c]
+            ys[c, i] = a
+            ws[c, i] = b
+            b64 = np.float64(b)
+            big = max(big, max(b64, abs(np.float64(a) * b64)))
+    return big
+
+
 @njit(cache=True, fastmath=geo.FASTMATH)
 def _gn_decrease(JtJ, Jtr, Aw, gn):
     """Gauss-Newton's predicted cost decrease 1/2 g^T (J^T J)^-1 g, with the undamped step's
@@ -702,19 +729,16 @@ def _damped_step(JtJ, Jtr, lam, theta, Aw, step, trial):
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
-def lm_texel_soa(y, w, gs, fw, theta, model_id, opt_g, const_view, max_iter, rho_out, diag_out, scratch):
+def lm_texel_soa(ys, ws, gs, fw, theta, model_id, opt_g, const_view, max_iter, rho_out, diag_out, scratch):
     """lm_texel on the fast path (same problem, step control and results up to rounding).
-    gs (9, L) light geometry (geo.light_soa), fw (L,) Fresnel weights (models' fresnel_row),
-    scratch (SCRATCH_ROWS, L) float64 caller-owned.
+    ys, ws (3, L) one texel's observations and weights (_load_texel32; float32, read in
+    float64), gs (9, L) light geometry (geo.light_soa), fw (L,) Fresnel weights (models'
+    fresnel_row), scratch (SCRATCH_ROWS, L) float64 caller-owned.
 
     Every model evaluation (the start and each trial) computes the rows with derivatives:
     an accepted trial's rows then give the normal equations at the new point directly,
     and nearly every trial is accepted (a rejected one costs the derivatives in vain)."""
-    ys = scratch[0:3]
-    ws = scratch[3:6]
-    wys = scratch[6:9]
-    grows = (scratch[9:18], scratch[18:27])
-    _load_texel(y, w, ys, ws, wys)
+    grows = (scratch[0:geo.ROWS_GRAD], scratch[geo.ROWS_GRAD:2 * geo.ROWS_GRAD])
     fr = np.empty((12, 3))
     gvw = np.empty(6)
     sums = np.empty((3, 6))
@@ -732,7 +756,7 @@ def lm_texel_soa(y, w, gs, fw, theta, model_id, opt_g, const_view, max_iter, rho
     _clamp(theta)
     cur = 0
     _rows_at(model_id, gs, theta, opt_g, const_view, fr, gvw, grows[cur], True)
-    _colour_sums(ys, ws, wys, fw, grows[cur], sums)
+    _colour_sums(ys, ws, fw, grows[cur], sums)
     cost = _colour_from_sums(sums, rho[cur], gram[cur], free[cur])
     lam = 1e-3
     status = STATUS_MAXITER
@@ -741,7 +765,7 @@ def lm_texel_soa(y, w, gs, fw, theta, model_id, opt_g, const_view, max_iter, rho
     while it < max_iter:
         it += 1
         if need_ne:
-            _normal_equations_soa(ws, wys, fw, grows[cur], rho[cur], gram[cur], free[cur], acc, pc, M, JtJ, Jtr)
+            _normal_equations_soa(ws, ys, fw, grows[cur], rho[cur], gram[cur], free[cur], acc, pc, M, JtJ, Jtr)
             need_ne = False
             # Gauss-Newton's predicted decrease 1/2 g^T (J^T J)^-1 g: when even the undamped
             # step promises less than PRED_TOL relative, the point is a minimum to that
@@ -764,7 +788,7 @@ def lm_texel_soa(y, w, gs, fw, theta, model_id, opt_g, const_view, max_iter, rho
         _clamp(trial)
         nxt = 1 - cur
         _rows_at(model_id, gs, trial, opt_g, const_view, fr, gvw, grows[nxt], True)
-        _colour_sums(ys, ws, wys, fw, grows[nxt], sums)
+        _colour_sums(ys, ws, fw, grows[nxt], sums)
         c_new = _colour_from_sums(sums, rho[nxt], gram[nxt], free[nxt])
         if c_new < cost:
             dec = cost - c_new
@@ -805,7 +829,7 @@ MIXED_NOISE_REL = 1e-5
 # A texel with a weight or |w y| above this runs the float64 path: the float32 sums of the
 # normal equations (~L x w x derivatives^2) must stay far below float32's 3.4e38.
 MIXED_W_MAX = 1e18
-SCRATCH32_ROWS = 6 + 2 * geo.ROWS_GRAD    # w, w y (3 rows each) + rows at the current and trial point
+SCRATCH32_ROWS = 2 * geo.ROWS_GRAD    # float32 rows at the current and trial point
 _ONE32 = np.float32(1.0)
 
 
@@ -820,51 +844,24 @@ def _rows_at32(gs, gs32, theta, fr, gvw, rows32):
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
-def _final_f64(ys, ws, wys, gs, fw, theta, opt_g, fr, gvw, rows, sums, rho, gram, free):
+def _final_f64(ys, ws, gs, fw, theta, opt_g, fr, gvw, rows, sums, rho, gram, free):
     """Float64 value rows (no derivatives) at theta and the colour solve there; the cost."""
     _rows_at(1, gs, theta, opt_g, True, fr, gvw, rows, False)
-    _colour_sums(ys, ws, wys, fw, rows, sums)
+    _colour_sums(ys, ws, fw, rows, sums)
     return _colour_from_sums(sums, rho, gram, free)
 
 
-@njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
-def _load_texel_mixed(y, w, ys, ws, wys, ws32, wys32):
-    """_load_texel, and w, w y also in float32 (ws32, wys32 (3, L)), in one pass. Returns
-    the largest weight and |w y| (the float32 sums' range check)."""
-    yf = y.ravel()
-    wf = w.ravel()
-    big = 0.0
-    for i in range(y.shape[0]):
-        for c in range(3):
-            a = np.float64(yf[3 * i + c])
-            b = np.float64(wf[3 * i + c])
-            ys[c, i] = a
-            ws[c, i] = b
-            wys[c, i] = a * b
-            ws32[c, i] = wf[3 * i + c]
-            wys32[c, i] = np.float32(a * b)
-            big = max(big, max(b, abs(a * b)))
-    return big
-
-
 @njit(cache=True, fastmath=geo.FASTMATH)
-def lm_texel_mixed(y, w, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, diag_out, scratch, scratch32):
+def lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, diag_out, scratch, scratch32):
     """lm_texel_soa for beckmann with Smith G on and a fixed camera, in mixed precision (see
-    above): same variable projection, Kaufman Jacobian and step control; gs32, fw32 the
-    float32 copies of gs, fw; scratch32 (SCRATCH32_ROWS, L) float32. The returned cost,
-    rho_out and diag_out are float64 evaluations at the returned theta."""
-    ys = scratch[0:3]
-    ws = scratch[3:6]
-    wys = scratch[6:9]
-    rows64 = scratch[9:9 + geo.ROWS_GRAD]
-    rows64b = scratch[9 + geo.ROWS_GRAD:9 + 2 * geo.ROWS_GRAD]
-    ws32 = scratch32[0:3]
-    wys32 = scratch32[3:6]
-    if not _load_texel_mixed(y, w, ys, ws, wys, ws32, wys32) <= MIXED_W_MAX:
-        # weights beyond the float32 sums' range (a variance near zero without an error
-        # floor, or non-finite): the float64 path
-        return lm_texel_soa(y, w, gs, fw, theta, 1, opt_g, True, max_iter, rho_out, diag_out, scratch)
-    grows = (scratch32[6:6 + geo.ROWS_GRAD], scratch32[6 + geo.ROWS_GRAD:6 + 2 * geo.ROWS_GRAD])
+    above): same variable projection, Kaufman Jacobian and step control; ys, ws (3, L)
+    float32 with weights and |w y| <= MIXED_W_MAX (lm_tile checks); gs32, fw32 the float32
+    copies of gs, fw; scratch (SCRATCH_ROWS, L) float64, scratch32 (SCRATCH32_ROWS, L)
+    float32. The returned cost, rho_out and diag_out are float64 evaluations at the returned
+    theta."""
+    rows64 = scratch[0:geo.ROWS_GRAD]
+    rows64b = scratch[geo.ROWS_GRAD:2 * geo.ROWS_GRAD]
+    grows = (scratch32[0:geo.ROWS_GRAD], scratch32[geo.ROWS_GRAD:2 * geo.ROWS_GRAD])
     fr = np.empty((12, 3))
     gvw = np.empty(6)
     sums = np.empty((3, 6))
@@ -884,7 +881,7 @@ def lm_texel_mixed(y, w, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, di
     _clamp(theta)
     cur = 0
     _rows_at32(gs, gs32, theta, fr, gvw, grows[cur])
-    _colour_sums(ys, ws, wys, fw, grows[cur], sums)
+    _colour_sums(ys, ws, fw, grows[cur], sums)
     cost = _colour_from_sums(sums, rho[cur], gram[cur], free[cur])
     lam = 1e-3
     status = STATUS_MAXITER
@@ -896,7 +893,7 @@ def lm_texel_mixed(y, w, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, di
         if need_ne:
             for k in range(6):
                 rho32[k] = np.float32(rho[cur, k])
-            _normal_equations_k(ws32, wys32, fw32, grows[cur], rho[cur], rho32, _ONE32, gram[cur], free[cur], acc,
+            _normal_equations_k(ws, ys, fw32, grows[cur], rho[cur], rho32, _ONE32, gram[cur], free[cur], acc,
                                 pc, M, JtJ, Jtr)
             need_ne = False
             pred = _gn_decrease(JtJ, Jtr, Aw, gn)
@@ -922,7 +919,7 @@ def lm_texel_mixed(y, w, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, di
         _clamp(trial)
         nxt = 1 - cur
         _rows_at32(gs, gs32, trial, fr, gvw, grows[nxt])
-        _colour_sums(ys, ws, wys, fw, grows[nxt], sums)
+        _colour_sums(ys, ws, fw, grows[nxt], sums)
         c_new = _colour_from_sums(sums, rho[nxt], gram[nxt], free[nxt])
         if c_new < cost:
             cost = c_new
@@ -940,12 +937,12 @@ def lm_texel_mixed(y, w, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, di
                 status = STATUS_CONVERGED
                 break
     # the reported cost, colour and diagnostics: float64 at the final point
-    cost = _final_f64(ys, ws, wys, gs, fw, theta, opt_g, fr, gvw, rows64, sums, rho[0], gram[0], free[0])
+    cost = _final_f64(ys, ws, gs, fw, theta, opt_g, fr, gvw, rows64, sums, rho[0], gram[0], free[0])
     if polish:
         for k in range(N_GEOM):
             trial[k] = theta[k] - gn[k]
         _clamp(trial)
-        c_new = _final_f64(ys, ws, wys, gs, fw, trial, opt_g, fr, gvw, rows64b, sums, rho[1], gram[1], free[1])
+        c_new = _final_f64(ys, ws, gs, fw, trial, opt_g, fr, gvw, rows64b, sums, rho[1], gram[1], free[1])
         it += 1
         if c_new < cost:
             cost = c_new
@@ -973,10 +970,11 @@ def _diagnostics(ys, ws, fw, rows, rho, diag_out):
         wc = ws[c]
         for i in range(rA.shape[0]):
             f = fw[i]
-            r = rd * rA[i] + (rs + f * (1.0 - rs)) * rS[i] - yc[i]
+            yi = np.float64(yc[i])
+            r = rd * rA[i] + (rs + f * (1.0 - rs)) * rS[i] - yi
             u = 1.0 if wc[i] > 0.0 else 0.0
             sse += u * r * r
-            sso += u * yc[i] * yc[i]
+            sso += u * yi * yi
     diag_out[0] = sse
     diag_out[1] = sso
 
@@ -1017,14 +1015,20 @@ def lm_tile(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter, 
     for b in prange(nb):
         scratch = np.empty((SCRATCH_ROWS, L))
         scratch32 = np.empty((SCRATCH32_ROWS if use_mixed else 0, L), np.float32)
+        yw = np.empty((6, L), np.float32)
+        ys = yw[0:3]
+        ws = yw[3:6]
         for p in range(b * N_BLOCK, min(P, (b + 1) * N_BLOCK)):
             if not active[p]:
                 continue
-            if use_mixed:
-                c, it, st = lm_texel_mixed(y[p], w[p], gs, gs32, fw, fw32, theta[p], opt_g, max_iter, rho[p],
-                                           diag[p], scratch, scratch32)
+            big = _load_texel32(y[p], w[p], ys, ws)
+            # weights beyond the float32 sums' range (a variance near zero without an error
+            # floor, or non-finite): the float64 path
+            if use_mixed and big <= MIXED_W_MAX:
+                c, it, st = lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta[p], opt_g, max_iter, rho[p], diag[p],
+                                           scratch, scratch32)
             else:
-                c, it, st = lm_texel_soa(y[p], w[p], gs, fw, theta[p], model_id, opt_g, const_view, max_iter,
+                c, it, st = lm_texel_soa(ys, ws, gs, fw, theta[p], model_id, opt_g, const_view, max_iter,
                                          rho[p], diag[p], scratch)
             cost[p] = c
             iters[p] = it
