@@ -141,14 +141,18 @@ def main():
     vd = cap.view_dirs
     hd = (ld + vd) / np.linalg.norm(ld + vd, axis=1, keepdims=True)
     omega = light_solid_angles(ld)
-    th0, _ = initialise(o[sel], np.all(np.isfinite(v[sel]), axis=2), ld, vd, omega, "beckmann")
+    th0, _, alt0 = initialise(o[sel], np.all(np.isfinite(v[sel]), axis=2), ld, vd, omega, "beckmann", alt=True)
+    ys, ws = np.ascontiguousarray(o[sel]), np.ascontiguousarray(1 / (v[sel] + core.ERROR_FLOOR ** 2))
+    on = np.ones(len(sel), bool)
+    # the start fit_tile's LM takes: the lobe moments instead of the flat default where no lobe
+    # stood out but they fit better (kernel.pick_starts)
+    kernel.pick_starts(ys, ws, ld, vd, hd, th0, alt0, m.MODEL_ID, 1.0, 0.0, True, on, np.empty(len(sel), bool))
     # colour at the initial geometry: the same linear solve takigi starts from (0 LM iterations)
     rho0 = np.zeros((len(sel), 6))
     c0 = np.zeros(len(sel))
     it0 = np.zeros(len(sel), np.int64)
     st0 = np.zeros(len(sel), np.int64)
-    kernel.lm_tile(np.ascontiguousarray(o[sel]), np.ascontiguousarray(1 / (v[sel] + core.ERROR_FLOOR ** 2)), ld, vd,
-                   hd, th0.copy(), m.MODEL_ID, 1.0, 0.0, True, 0, np.ones(len(sel), bool), rho0, c0, it0, st0,
+    kernel.lm_tile(ys, ws, ld, vd, hd, th0.copy(), m.MODEL_ID, 1.0, 0.0, True, 0, on, rho0, c0, it0, st0,
                    np.zeros((len(sel), 2)))
 
     def run_takigi():
@@ -229,7 +233,9 @@ def profile(cap, ld, m):
     fl, st, valid = np.empty(P, np.uint16), np.empty((P, 5)), np.empty((P, L), bool)
     t_prep, _ = best(lambda: core._prepare_tile_rows(obs, var, np.arange(L), np.arange(0), False, y, w, yh, wh, fl,
                                                       st, valid, core.ERROR_FLOOR ** 2))   # fit()'s default weights
-    t_init, (th0, _) = best(lambda: initialise(y, valid, ld, vd, omega, "beckmann"))
+    t_init, (th0, _, alt0) = best(lambda: initialise(y, valid, ld, vd, omega, "beckmann", alt=True))
+    # the LM's starts as fit_tile picks them
+    kernel.pick_starts(y, w, ld, vd, hd, th0, alt0, m.MODEL_ID, 1.0, 0.0, True, np.ones(P, bool), np.empty(P, bool))
 
     def lm(mixed=True):
         th = th0.copy()

@@ -166,10 +166,14 @@ def test_compiled_init_matches_reference():
         valid = np.all(w > 0, axis=2)
         valid[0, :100] = False
         om = light_solid_angles(ld)
-        a, ha = initialise(y, valid, ld, cap.view_dirs, om, model)
-        b, hb = initialise_fast(y, valid, ld, cap.view_dirs, om, model)
+        a, ha, aa = initialise(y, valid, ld, cap.view_dirs, om, model, alt=True)
+        b, hb, ba = initialise_fast(y, valid, ld, cap.view_dirs, om, model, alt=True)
         np.testing.assert_array_equal(ha, hb)
         np.testing.assert_allclose(a, b, atol=1e-6)
+        # the second starts: where no lobe stands out but the residual peaks above ALT_NOISE
+        np.testing.assert_array_equal(np.isfinite(aa), np.isfinite(ba))
+        assert not np.isfinite(ba[hb]).any()
+        np.testing.assert_allclose(aa[np.isfinite(aa)], ba[np.isfinite(ba)], atol=1e-6)
         # and the initial normal is already close to the truth
         assert np.median(angle_deg(normal_from_slopes(b[:, 0], b[:, 1]), gt["normal"].reshape(-1, 3))) < 5
         assert ha.any() and not ha.all() if kind == "mixed" else True

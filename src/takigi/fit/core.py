@@ -584,13 +584,16 @@ def fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter, 
     active = ~(too_few | dark)
     l_use, v_use, h_use = ld[use], vd[use], hd[use]
     theta = np.zeros((P, 5))
+    theta_alt = np.full((P, 5), np.nan)
     if active.any():
         with numba.parallel_chunksize(1):
             if active.all():    # no copy of the tile's observations in the common case
-                th0, has_lobe = initialise_fast(y, valid, l_use, v_use, omega, m.NAME)
+                th0, has_lobe, th_alt = initialise_fast(y, valid, l_use, v_use, omega, m.NAME, alt=True)
             else:
-                th0, has_lobe = initialise_fast(y[active], valid[active], l_use, v_use, omega, m.NAME)
+                th0, has_lobe, th_alt = initialise_fast(y[active], valid[active], l_use, v_use, omega, m.NAME,
+                                                        alt=True)
         theta[active] = th0
+        theta_alt[active] = th_alt
         flags[np.flatnonzero(active)[~has_lobe]] |= FLAG_NO_LOBE
     rho = np.zeros((P, 6))
     cost = np.zeros(P)
@@ -598,6 +601,11 @@ def fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter, 
     status = np.zeros(P, np.int64)
     cv = bool(np.all(vd == vd[0]))
     diag = np.zeros((P, 2))
+    # where no lobe stood out but the residual still peaks: start from the lobe's moments if
+    # they fit better than the flat default (init.ALT_NOISE, docs/fit.md step 3)
+    with numba.parallel_chunksize(1):
+        kernel.pick_starts(y, wt, l_use, v_use, h_use, theta, theta_alt, m.MODEL_ID, opt_g, opt_f, cv, active,
+                           np.empty(P, np.bool_))
     theta_start = theta.copy()
     # dynamic scheduling, one work item (kernel.N_BLOCK texels) at a time: per-texel LM cost
     # varies, and on a shared machine a statically assigned chunk waits for its slowest thread

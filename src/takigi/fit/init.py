@@ -37,6 +37,13 @@ _K = (1.0 - (1.0 + TRUNC) * np.exp(-TRUNC)) / (1.0 - np.exp(-TRUNC))
 SIGMA_INIT_MIN = 0.02
 SIGMA_INIT_MAX = 1.0
 SIGMA_DEFAULT = 0.3
+# A residual peak above ALT_NOISE x the noise, but not the 5 x of a lobe that stands out, still
+# gives the lobe's moments as a second start (`theta_alt`): a broad lobe (sigma ~0.35) is
+# partly absorbed into the photometric-stereo albedo, and its residual peak then sits at
+# 2-5 x the diffuse fit's scatter; the LM starts from whichever start has the lower cost
+# (kernel.pick_starts; docs/fit.md step 3). Pure noise reaches ~3.5 x (the largest of
+# ~2,000 normal deviates), so that start is kept only where it fits better.
+ALT_NOISE = 2.0
 
 
 @per_light_set
@@ -71,11 +78,13 @@ def _kde(l, bw, out):
         out[i] = s * inv / np.pi
 
 
-def initialise(y, valid, light_dirs, view_dirs, omega, model_name: str):
+def initialise(y, valid, light_dirs, view_dirs, omega, model_name: str, alt: bool = False):
     """Initial geometry theta (P, 5) = (a, b, psi, log sx, log sy) for a tile.
 
     y (P, L, 3) observations; valid (P, L) bool (all channels usable); light_dirs,
-    view_dirs (L, 3); omega (L,) light solid angles. Also returns has_lobe (P,) bool."""
+    view_dirs (L, 3); omega (L,) light solid angles. Also returns has_lobe (P,) bool, and
+    with alt=True theta_alt (P, 5): the lobe moments where the residual peak is above
+    ALT_NOISE x noise but no lobe stands out (NaN elsewhere; ALT_NOISE)."""
     P, L, _ = y.shape
     ld = np.asarray(light_dirs, dtype=np.float64)
     vd = np.asarray(view_dirs, dtype=np.float64)
@@ -119,8 +128,9 @@ def initialise(y, valid, light_dirs, view_dirs, omega, model_name: str):
     peak = dens.max(axis=1)
     spec_peak = spec.max(axis=1)
     has_lobe = (spec_peak > 5 * noise) & (spec_peak > 0.02 * albedo) & (peak > 0)
+    weak = ~has_lobe & (spec_peak > ALT_NOISE * noise) & (spec_peak > 0.02 * albedo) & (peak > 0)
     top = dens >= np.exp(-TRUNC) * peak[:, None]
-    u = np.where(top & has_lobe[:, None], dens * area[None, :], 0.0)
+    u = np.where(top & (has_lobe | weak)[:, None], dens * area[None, :], 0.0)
     usum = np.maximum(u.sum(axis=1), 1e-300)
     mx = (u * sx_h).sum(axis=1) / usum
     my = (u * sy_h).sum(axis=1) / usum
@@ -145,7 +155,12 @@ def initialise(y, valid, light_dirs, view_dirs, omega, model_name: str):
     theta[:, 3] = np.log(np.where(has_lobe, s1, SIGMA_DEFAULT))
     theta[:, 4] = np.log(np.where(has_lobe, s2, SIGMA_DEFAULT))
     theta[:, :2] = np.clip(np.nan_to_num(theta[:, :2]), -3.0, 3.0)
-    return theta, has_lobe
+    if not alt:
+        return theta, has_lobe
+    theta_alt = np.full((P, 5), np.nan)
+    theta_alt[weak] = np.stack([np.clip(np.nan_to_num(mx), -3.0, 3.0), np.clip(np.nan_to_num(my), -3.0, 3.0),
+                                np.mod(psi, np.pi), np.log(s1), np.log(s2)], axis=1)[weak]
+    return theta, has_lobe, theta_alt
 
 
 def _row_quantiles(x, qs):
@@ -186,9 +201,9 @@ def _lstsq_normal(Y, mask, ld):
     return np.linalg.solve(A, b[..., None])[..., 0]
 
 
-def initialise_fast(y, valid, light_dirs, view_dirs, omega, model_name: str):
-    """Compiled form of `initialise` (same steps, same order statistics; one texel per
-    thread). `initialise` is the reference; tests/fit hold the two together. y must be
+def initialise_fast(y, valid, light_dirs, view_dirs, omega, model_name: str, alt: bool = False):
+    """Compiled form of `initialise` (same steps, same order statistics, same alt; one
+    texel per thread). `initialise` is the reference; tests/fit hold the two together. y must be
     finite where valid (core's tile preparation guarantees it); a non-finite value counts
     nowhere (NaN as in `initialise`; there +inf would become a specular peak)."""
     ld = np.ascontiguousarray(light_dirs, dtype=np.float64)
@@ -201,11 +216,12 @@ def initialise_fast(y, valid, light_dirs, view_dirs, omega, model_name: str):
     P = y.shape[0]
     theta = np.empty((P, 5))
     has_lobe = np.zeros(P, dtype=np.bool_)
+    theta_alt = np.empty((P, 5))
     # the light directions as three contiguous columns: the per-light passes vectorise
     lcols = np.ascontiguousarray(ld.T)
     _init_kernel(np.ascontiguousarray(y), np.ascontiguousarray(valid), lcols, sxh, syh, area, conv,
-                 float(np.cos(np.deg2rad(75.0))), theta, has_lobe)
-    return theta, has_lobe
+                 float(np.cos(np.deg2rad(75.0))), theta, has_lobe, theta_alt)
+    return (theta, has_lobe, theta_alt) if alt else (theta, has_lobe)
 
 
 @njit(cache=True, error_model="numpy")
@@ -401,16 +417,16 @@ def _scratch(L):
 
 
 @njit(parallel=True, cache=True)
-def _init_kernel(y, valid, lcols, sxh, syh, area, conv, cos75, theta, has_lobe):
+def _init_kernel(y, valid, lcols, sxh, syh, area, conv, cos75, theta, has_lobe, theta_alt):
     P = y.shape[0]
     for blk in prange((P + INIT_BLOCK - 1) // INIT_BLOCK):
         s = _scratch(lcols.shape[1])
         for p in range(blk * INIT_BLOCK, min(P, (blk + 1) * INIT_BLOCK)):
-            _init_texel(p, y, valid, lcols, sxh, syh, area, conv, cos75, theta, has_lobe, s)
+            _init_texel(p, y, valid, lcols, sxh, syh, area, conv, cos75, theta, has_lobe, theta_alt, s)
 
 
 @njit(cache=True, error_model="numpy", fastmath=geo.FASTMATH)
-def _init_texel(p, y, valid, lcols, sxh, syh, area, conv, cos75, theta, has_lobe, s):
+def _init_texel(p, y, valid, lcols, sxh, syh, area, conv, cos75, theta, has_lobe, theta_alt, s):
     """One texel of _init_kernel: `initialise`'s steps in six passes over the lights (the
     observations read once; two normal-equation sums; the two residual passes; the lobe
     moments), each branch-free (selects, 0/1 weights, counts kept as floats) so that it
@@ -531,8 +547,13 @@ def _init_texel(p, y, valid, lcols, sxh, syh, area, conv, cos75, theta, has_lobe
     # the noise (1.4826 x the median of v) enters only as spec_peak > 5 noise: decided by
     # counting, without selecting the median (_above_noise)
     lobe = _above_noise(v, L, int(nm), spec_peak) and spec_peak > 0.02 * alb and peak > 0.0
+    # ALT_NOISE x noise < spec_peak  <=>  5 x noise < (5 / ALT_NOISE) x spec_peak
+    weak = (not lobe) and spec_peak > 0.02 * alb and peak > 0.0 and _above_noise(v, L, int(nm),
+                                                                                 (5.0 / ALT_NOISE) * spec_peak)
     has_lobe[p] = lobe
-    if lobe:
+    for k in range(5):
+        theta_alt[p, k] = np.nan
+    if lobe or weak:
         thr = np.exp(-TRUNC) * peak
         # first and second moments in one pass; the second about the photometric normal's
         # slopes (c0, c1), near the lobe's axis, so that taking the mean out
@@ -570,12 +591,13 @@ def _init_texel(p, y, valid, lcols, sxh, syh, area, conv, cos75, theta, has_lobe
         psi = 0.5 * np.arctan2(2 * cxy, cxx - cyy)
         s1 = min(max(np.sqrt(2 * lam1 / _K), SIGMA_INIT_MIN), SIGMA_INIT_MAX)
         s2 = min(max(np.sqrt(2 * lam2 / _K), SIGMA_INIT_MIN), SIGMA_INIT_MAX)
-        theta[p, 0] = mx
-        theta[p, 1] = my
-        theta[p, 2] = psi % np.pi
-        theta[p, 3] = np.log(s1)
-        theta[p, 4] = np.log(s2)
-    else:
+        out = theta if lobe else theta_alt
+        out[p, 0] = min(max(mx, -3.0), 3.0) if np.isfinite(mx) else 0.0
+        out[p, 1] = min(max(my, -3.0), 3.0) if np.isfinite(my) else 0.0
+        out[p, 2] = psi % np.pi
+        out[p, 3] = np.log(s1)
+        out[p, 4] = np.log(s2)
+    if not lobe:
         theta[p, 0] = n0 / n2
         theta[p, 1] = n1 / n2
         theta[p, 2] = 0.0

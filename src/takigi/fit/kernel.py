@@ -1035,6 +1035,42 @@ def lm_tile(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter, 
             status[p] = st
 
 
+@njit(parallel=True, cache=True, fastmath=geo.FASTMATH)
+def pick_starts(y, w, l, v, h, theta, theta_alt, model_id, opt_g, opt_f, const_view, active, took):
+    """Where a texel has a second start (theta_alt[p] finite; takigi.fit.init's ALT_NOISE),
+    replace theta[p] by it if its cost (float64, colour solved, both clamped to the LM's
+    box) is lower; took[p] says which did. y, w (P, L, 3) as lm_tile; other rows untouched."""
+    P = y.shape[0]
+    L = y.shape[1]
+    gs, fw = light_rows(l, v, h, model_id, opt_f)
+    for p in prange(P):
+        took[p] = False
+        if not active[p] or not np.all(np.isfinite(theta_alt[p])):
+            continue
+        yw = np.empty((6, L), np.float32)
+        _load_texel32(y[p], w[p], yw[0:3], yw[3:6])
+        rows = np.empty((geo.ROWS_GRAD, L))
+        fr = np.empty((12, 3))
+        gvw = np.empty(6)
+        sums = np.empty((3, 6))
+        rho = np.empty(6)
+        gram = np.empty((3, 3))
+        free = np.empty((3, 2))
+        costs = np.empty(2)
+        starts = np.empty((2, N_GEOM))
+        for j in range(2):
+            for k in range(N_GEOM):
+                starts[j, k] = theta[p, k] if j == 0 else theta_alt[p, k]
+            _clamp(starts[j])
+            _rows_at(model_id, gs, starts[j], opt_g, const_view, fr, gvw, rows, False)
+            _colour_sums(yw[0:3], yw[3:6], fw, rows, sums)
+            costs[j] = _colour_from_sums(sums, rho, gram, free)
+        if costs[1] < costs[0]:
+            for k in range(N_GEOM):
+                theta[p, k] = theta_alt[p, k]
+            took[p] = True
+
+
 @njit(cache=True, fastmath=geo.FASTMATH)
 def full_model_jacobian(l, v, h, q, model_id, opt_g, opt_f, const_view, R, J):
     """R (L, 3) and its Jacobian J (L, 3, 11) in all 11 parameters

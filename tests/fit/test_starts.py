@@ -1,0 +1,75 @@
+"""The LM's second start (init.ALT_NOISE, kernel.pick_starts): broad lobes whose residual
+peak does not stand out of the photometric-stereo scatter start from their moments where
+those fit better than the flat default."""
+
+import numpy as np
+
+from takigi.fit import core, kernel
+from takigi.fit.init import initialise_fast, light_solid_angles
+from takigi.fit.synthetic import ogm_light_dirs, random_parameters, render
+from takigi.frames import normalize
+
+LD = ogm_light_dirs(theta_step=6.0, phi_step=10.0)   # 540 lights
+
+
+def _broad_tile(seed=3, S=8):
+    rng = np.random.default_rng(seed)
+    gt = random_parameters((S, S), rng)
+    gt["sigma_x"] = rng.uniform(0.3, 0.45, (S, S))               # broad: absorbed into the albedo
+    gt["sigma_y"] = gt["sigma_x"] / rng.uniform(1.2, 1.8, (S, S))
+    cap = render(gt, LD, rng=rng)
+    obs, var = cap.read_tile(0, S, 0, S)
+    P, L = S * S, len(LD)
+    y, w = np.empty((P, L, 3), np.float32), np.empty((P, L, 3), np.float32)
+    e = np.empty((P, 0, 3), np.float32)
+    valid = np.empty((P, L), bool)
+    core._prepare_tile_rows(obs, var, np.arange(L), np.arange(0), False, y, w, e, e.copy(), np.empty(P, np.uint16),
+                            np.empty((P, 5)), valid, core.ERROR_FLOOR ** 2)
+    vd = np.asarray(cap.view_dirs, np.float64)
+    return y, w, valid, vd, normalize(LD + vd)
+
+
+def _lm(y, w, vd, hd, th, max_iter=100):
+    P = y.shape[0]
+    th = th.copy()
+    out = (np.zeros((P, 6)), np.zeros(P), np.zeros(P, np.int64), np.zeros(P, np.int64), np.zeros((P, 2)))
+    kernel.lm_tile(y, w, LD, vd, hd, th, 1, 1.0, 0.0, True, max_iter, np.ones(P, bool), *out)
+    return th, out
+
+
+def test_pick_starts_takes_the_cheaper_start_and_saves_steps():
+    y, w, valid, vd, hd = _broad_tile()
+    P = y.shape[0]
+    th, has, alt = initialise_fast(y, valid, LD, vd, light_solid_angles(LD), "beckmann", alt=True)
+    second = np.all(np.isfinite(alt), axis=1)
+    assert second.sum() >= 5 and not (second & has).any()
+    picked = th.copy()
+    took = np.empty(P, bool)
+    kernel.pick_starts(y, w, LD, vd, hd, picked, alt, 1, 1.0, 0.0, True, np.ones(P, bool), took)
+    assert took.any() and not took[~second].any()
+    np.testing.assert_array_equal(picked[~took], th[~took])
+    np.testing.assert_array_equal(picked[took], alt[took])
+    # the choice is the lower cost at the start (0 LM iterations: the colour solve only)
+    c_def = _lm(y, w, vd, hd, th, 0)[1][1]
+    c_alt = _lm(y, w, vd, hd, np.where(second[:, None], alt, th), 0)[1][1]
+    np.testing.assert_array_equal(took, second & (c_alt < c_def))
+    # from the picked starts the LM needs fewer steps and ends no higher
+    (_, o_def), (_, o_pick) = _lm(y, w, vd, hd, th), _lm(y, w, vd, hd, picked)
+    assert o_pick[2][took].sum() < 0.8 * o_def[2][took].sum()
+    rel = o_pick[1] / o_def[1] - 1
+    assert np.median(rel) <= 1e-9 and np.mean(rel <= 1e-6) >= 0.95
+
+
+def test_pick_starts_leaves_texels_without_a_second_start():
+    y, w, valid, vd, hd = _broad_tile(seed=4, S=4)
+    P = y.shape[0]
+    th = np.tile([0.0, 0.0, 0.0, np.log(0.3), np.log(0.3)], (P, 1))
+    alt = np.full((P, 5), np.nan)
+    alt[1] = [0.1, 0.0, 0.5, np.log(0.3), np.log(0.2)]
+    active = np.ones(P, bool)
+    active[1] = False                       # inactive: untouched even with a second start
+    out = th.copy()
+    took = np.ones(P, bool)
+    kernel.pick_starts(y, w, LD, vd, hd, out, alt, 1, 1.0, 0.0, True, active, took)
+    np.testing.assert_array_equal(out, th)
+    assert not took.any()
