@@ -8,9 +8,11 @@ initial geometry), the same compiled model and analytic Jacobian
 Jacobian: the vectorised rows takigi's own LM uses; scipy gets all 11 parameters with
 rho >= 0 as bounds, x_scale "jac", default tolerances; both bounded methods, "trf" and
 "dogbox", are run and the faster is the baseline), residuals weighted
-by 1 / (variance + error_floor^2), fit()'s default. takigi's LM computes its steps' rows and normal equations in float32 (the
-same formulas; kernel.lm_texel_mixed) and its reported cost in float64; scipy works in
-float64 throughout; both final costs are float64 evaluations of the same objective.
+by 1 / (variance + error_floor^2), fit()'s default. takigi's LM computes its steps' rows and
+normal equations in float32 (the same formulas; kernel.lm_texel_mixed) and judges its last
+step in float64; scipy works in float64 throughout. Both final costs are evaluated by the
+same float64 function (`objective`) at each solver's final parameters (takigi's from its
+material's maps).
 takigi is timed over its whole `fit()` (tile preparation, initialisation,
 LM, multi-start); scipy over its LM alone. scipy runs on a
 subset (--scipy-texels) of the takigi texels; its throughput is texels / its own time
@@ -80,7 +82,10 @@ class PeakRSS:
 CONST_VIEW = True   # the OGM camera is fixed overhead: both solvers use the G1(v) shortcut
 
 
-def scipy_fit_texel(y, var, ld, vd, hd, q0, model_id, opt_g, opt_f, method="trf"):
+def objective(y, var, ld, vd, hd, model_id, opt_g, opt_f):
+    """One texel's weighted residuals and their Jacobian (float64, the 11 parameters
+    a, b, psi, log sx, log sy, rho_d RGB, rho_s RGB): what scipy minimises, and what both
+    solvers' final costs are evaluated with."""
     # the fit's weights: 1 / (var + error_floor^2) (takigi.fit.core.ERROR_FLOOR, fit()'s default)
     sw = 1.0 / np.sqrt(var + core.ERROR_FLOOR ** 2)
     sw = np.where(np.isfinite(sw), sw, 0.0)
@@ -95,6 +100,19 @@ def scipy_fit_texel(y, var, ld, vd, hd, q0, model_id, opt_g, opt_f, method="trf"
     def jac(q):
         kernel.full_model_jacobian(ld, vd, hd, q, model_id, opt_g, opt_f, CONST_VIEW, R, J)
         return (J * sw[..., None]).reshape(-1, 11)
+    return fun, jac
+
+
+def takigi_params(mat, p):
+    """Texel p's fitted parameters as scipy's 11 (float64 of the material's maps)."""
+    r, c = divmod(int(p), mat.shape[1])
+    n = mat.normal[r, c].astype(np.float64)
+    return np.concatenate([[n[0] / n[2], n[1] / n[2], mat.psi[r, c], np.log(mat.sigma_x[r, c]),
+                            np.log(mat.sigma_y[r, c])], mat.rho_d[r, c], mat.rho_s[r, c]]).astype(np.float64)
+
+
+def scipy_fit_texel(y, var, ld, vd, hd, q0, model_id, opt_g, opt_f, method="trf"):
+    fun, jac = objective(y, var, ld, vd, hd, model_id, opt_g, opt_f)
 
     lo = np.array([-kernel.SLOPE_MAX, -kernel.SLOPE_MAX, -np.inf, kernel.LOG_SIGMA_MIN, kernel.LOG_SIGMA_MIN]
                   + [0.0] * 6)
@@ -181,7 +199,12 @@ def main():
                 best_t[k] = min(best_t[k], time.perf_counter() - t0)
             mib[k] = max(mib[k], mem.mib)
     t_takigi, mat, mem_t = best_t["takigi"], out["takigi"], mib["takigi"]
-    cost_t = mat.metadata["_maps"]["cost"].ravel()
+    # takigi's final costs on scipy's subset, evaluated as scipy's are (objective(), float64,
+    # at the material's parameters); its own reported cost agrees to ~1e-6 relative
+    cost_t = np.full(n, np.nan)
+    for p in sel:
+        fun, _ = objective(o[p], v[p], ld, vd, hd, m.MODEL_ID, 1.0, 0.0)
+        cost_t[p] = 0.5 * np.sum(fun(takigi_params(mat, p)) ** 2)
     runs = {k: (best_t[k], out[k][0], out[k][1], mib[k]) for k in ("trf", "dogbox")}
     base = min(runs, key=lambda k: runs[k][0])
     t_scipy, costs_s, nfev, _ = runs[base]
@@ -237,15 +260,17 @@ def profile(cap, ld, m):
     # the LM's starts as fit_tile picks them
     kernel.pick_starts(y, w, ld, vd, hd, th0, alt0, m.MODEL_ID, 1.0, 0.0, True, np.ones(P, bool), np.empty(P, bool))
 
-    def lm(mixed=True):
-        th = th0.copy()
-        out = (np.zeros((P, 6)), np.zeros(P), np.zeros(P, np.int64), np.zeros(P, np.int64), np.zeros((P, 2)))
+    def lm(mixed=True, start=th0, max_iter=100):
+        th = start.copy()
+        out = (np.zeros((P, 6)), np.zeros(P), np.zeros(P, np.int64), np.zeros(P, np.int64), np.zeros((P, 2)), th)
         with numba.parallel_chunksize(1):
-            kernel.lm_tile(y, w, ld, vd, hd, th, m.MODEL_ID, 1.0, 0.0, True, 100, np.ones(P, bool), *out, mixed)
+            kernel.lm_tile(y, w, ld, vd, hd, th, m.MODEL_ID, 1.0, 0.0, True, max_iter, np.ones(P, bool), *out[:5],
+                           mixed)
         return out
     t_lm, out = best(lm)
     t_lm64, out64 = best(lambda: lm(False))
-    rel = out[1] / out64[1] - 1.0
+    # both end points' costs in float64 (0 iterations from the mixed end point: its colour solve)
+    rel = lm(False, out[5], 0)[1] / out64[1] - 1.0
     t_all, _ = best(lambda: core.fit_tile(obs, var, ld, vd, hd, use, ~use, omega, m, 1.0, 0.0, 100))
     print(f"profile, one thread, microseconds per texel (best of 3, {P} texels): tile preparation {t_prep:.1f}, "
           f"initialisation {t_init:.1f}, LM {t_lm:.1f} (mean {out[2].mean():.2f} iterations), "

@@ -116,23 +116,27 @@ def _fit(y, w, vd, hd, th0, mixed, ld=LD, opt_g=1.0, model_id=1, max_iter=100):
 
 @pytest.mark.parametrize("view", [(0.0, 0.0, 1.0), tuple(dir_from_angles_deg(25.0, 70.0))])
 def test_mixed_lm_reaches_the_float64_cost(view):
-    """Whole fits on 2,160 lights (the OGM protocol): the mixed path's float64 cost equals the
-    float64 path's to 1e-9 on the median texel and to 1e-6 on every texel, and its colour,
-    normal and diagnostics agree."""
+    """Whole fits on 2,160 lights (the OGM protocol): the mixed path's end point, evaluated
+    in float64, has the float64 path's cost to 1e-9 on the median texel and to 1e-6 on
+    every texel, and its colour, normal and diagnostics agree; the cost it reports is that
+    float64 cost where it polished, else its float32 rows' to ~1e-6."""
     ld = ogm_light_dirs()
     y, w, vd, hd, th0 = _tile(41, 6, view, ld)
     (t0, (r0, c0, i0, s0, d0)), (t1, (r1, c1, i1, s1, d1)) = (_fit(y, w, vd, hd, th0, m, ld) for m in (False, True))
-    rel = c1 / c0 - 1
+    _, (_, c1_64, *_) = _fit(y, w, vd, hd, t1, False, ld, max_iter=0)     # float64 cost at the mixed end point
+    rel = c1_64 / c0 - 1
     assert np.median(np.abs(rel)) < 1e-9
     assert np.all(rel < 1e-6)
+    assert np.all(np.abs(c1 / c1_64 - 1) < 1e-5)
+    assert np.mean(c1 == c1_64) < 1.0                   # some texels report the float32 phase's cost
     assert np.all(s1 == kernel.STATUS_CONVERGED)
     np.testing.assert_allclose(t1[:, :2], t0[:, :2], atol=1e-4)           # normal slopes
     np.testing.assert_allclose(r1, r0, rtol=1e-3, atol=1e-5)
     np.testing.assert_allclose(d1, d0, rtol=1e-4)
-    # the reported cost is the float64 cost at the returned point (max_iter 0: the start)
+    # max_iter 0: the cost at the start, from the float32 rows there
     _, (_, cz0, *_) = _fit(y, w, vd, hd, th0, False, ld, max_iter=0)
     _, (_, cz1, *_) = _fit(y, w, vd, hd, th0, True, ld, max_iter=0)
-    np.testing.assert_allclose(cz1, cz0, rtol=1e-12)
+    np.testing.assert_allclose(cz1, cz0, rtol=1e-5)
 
 
 def test_mixed_only_where_it_applies():

@@ -139,11 +139,13 @@ def test_lm_tile_matches_reference(name, opt_g, opt_f, const_view):
     hd = normalize(LD + vd)
     th0, _ = initialise_fast(y, np.all(w > 0, axis=2), LD, vd, light_solid_angles(LD), name)
     out = {}
+    # lm_tile in float64 throughout (mixed=False): the mixed-precision path, which the first
+    # case would otherwise take, has its own tests (test_kernel_mixed.py)
     for fn in (kernel.lm_tile_reference, kernel.lm_tile):
         th = th0.copy()
         rho, cost, it, st, dg = np.zeros((P, 6)), np.zeros(P), np.zeros(P, np.int64), np.zeros(P, np.int64), np.zeros((P, 2))
         fn(y, w, LD, vd, hd, th, get_model(name).MODEL_ID, opt_g, opt_f, const_view, 100, np.ones(P, bool), rho, cost,
-           it, st, dg)
+           it, st, dg, *(() if fn is kernel.lm_tile_reference else (False,)))
         out[fn] = (cost, rho, dg, st, it)
     (c0, _, d0, s0, _), (c1, _, d1, s1, _) = out[kernel.lm_tile_reference], out[kernel.lm_tile]
     assert np.median(np.abs(c1 / c0 - 1)) < 1e-7
@@ -161,7 +163,7 @@ def test_lm_tile_matches_reference(name, opt_g, opt_f, const_view):
         th = th0.copy()
         rho, cost, it, st, dg = np.zeros((P, 6)), np.zeros(P), np.zeros(P, np.int64), np.zeros(P, np.int64), np.zeros((P, 2))
         fn(y, w, LD, vd, hd, th, get_model(name).MODEL_ID, opt_g, opt_f, const_view, 0, np.ones(P, bool), rho, cost,
-           it, st, dg)
+           it, st, dg, *(() if fn is kernel.lm_tile_reference else (False,)))
         out[fn] = (cost, rho)
     np.testing.assert_allclose(out[kernel.lm_tile][0], out[kernel.lm_tile_reference][0], rtol=1e-11)
     np.testing.assert_allclose(out[kernel.lm_tile][1], out[kernel.lm_tile_reference][1], rtol=1e-9, atol=1e-12)

@@ -812,13 +812,14 @@ def lm_texel_soa(ys, ws, gs, fw, theta, model_id, opt_g, const_view, max_iter, r
     return cost, it, status
 
 
-# --- mixed precision: float32 steps, float64 cost ------------------------------------------
+# --- mixed precision: float32 steps, float64 decisions ---------------------------------------
 #
 # For the common configuration (beckmann, Smith G on, a fixed camera) lm_tile runs
 # lm_texel_mixed: the rows (A, S and derivatives) of every step and the sums of the normal
 # equations in float32, 8 lights per AVX2 vector instead of 4; the colour solve's sums in
-# float64 from those rows; and the reported cost, colour and diagnostics from float64 rows
-# at the final point. Why the float32 steps lose nothing (docs/fit.md, "Mixed precision"):
+# float64 from those rows; the last (polish) step judged on float64 rows at both points,
+# which then give the reported cost, colour and diagnostics (elsewhere the float32 phase's
+# own, ~1e-6 relative in the cost). Why the float32 steps lose nothing (docs/fit.md, "Mixed precision"):
 # the rows' rounding (~3e-7 relative) perturbs the gradient, and so the point where it
 # vanishes, by a cost excess of second order in that rounding (~1e-12 relative); what it
 # does perturb at first order is the cost itself (~1e-6 relative at an SNR of ~300), so step
@@ -858,7 +859,8 @@ def lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, 
     float32 with weights and |w y| <= MIXED_W_MAX (lm_tile checks); gs32, fw32 the float32
     copies of gs, fw; scratch (SCRATCH_ROWS, L) float64, scratch32 (SCRATCH32_ROWS, L)
     float32. The returned cost, rho_out and diag_out are float64 evaluations at the returned
-    theta."""
+    theta where the polish ran (~40 % of texels), else float64 sums over the float32 rows
+    there (~1e-6 relative)."""
     rows64 = scratch[0:geo.ROWS_GRAD]
     rows64b = scratch[geo.ROWS_GRAD:2 * geo.ROWS_GRAD]
     grows = (scratch32[0:geo.ROWS_GRAD], scratch32[geo.ROWS_GRAD:2 * geo.ROWS_GRAD])
@@ -936,21 +938,29 @@ def lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, 
             if lam > LAMBDA_MAX or step_norm <= XTOL:
                 status = STATUS_CONVERGED
                 break
-    # the reported cost, colour and diagnostics: float64 at the final point
+    if not polish:
+        # stopped in the float32 phase (converged below PRED_TOL, or out of iterations or
+        # descent): the reported cost, colour and diagnostics are that phase's own, the
+        # float64 sums over its float32 rows at theta (cost to ~1e-6 relative; a float64
+        # evaluation here would cost a model pass for digits nothing reads)
+        for k in range(6):
+            rho_out[k] = rho[cur, k]
+        _diagnostics(ys, ws, fw, grows[cur], rho[cur], diag_out)
+        return cost, it, status
+    # the polish: the Gauss-Newton step judged on float64 costs at both points
     cost = _final_f64(ys, ws, gs, fw, theta, opt_g, fr, gvw, rows64, sums, rho[0], gram[0], free[0])
-    if polish:
+    for k in range(N_GEOM):
+        trial[k] = theta[k] - gn[k]
+    _clamp(trial)
+    c_new = _final_f64(ys, ws, gs, fw, trial, opt_g, fr, gvw, rows64b, sums, rho[1], gram[1], free[1])
+    it += 1
+    if c_new < cost:
+        cost = c_new
         for k in range(N_GEOM):
-            trial[k] = theta[k] - gn[k]
-        _clamp(trial)
-        c_new = _final_f64(ys, ws, gs, fw, trial, opt_g, fr, gvw, rows64b, sums, rho[1], gram[1], free[1])
-        it += 1
-        if c_new < cost:
-            cost = c_new
-            for k in range(N_GEOM):
-                theta[k] = trial[k]
-            for k in range(6):
-                rho[0, k] = rho[1, k]
-            rows64 = rows64b
+            theta[k] = trial[k]
+        for k in range(6):
+            rho[0, k] = rho[1, k]
+        rows64 = rows64b
     for k in range(6):
         rho_out[k] = rho[0, k]
     _diagnostics(ys, ws, fw, rows64, rho[0], diag_out)
