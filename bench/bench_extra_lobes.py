@@ -34,10 +34,10 @@ from takigi.models import geometry as geo
 def lm_tile_k_ref(y, w, l, v, h, theta, K, model_id, opt_g, opt_f, cv, max_iter, log_smin, rho, cost, iters, status,
                   diag):
     """Frozen copy of lm_tile_k before the fast path: extra_lobes.lm_texel_k (the AoS
-    reference, unchanged) per texel."""
+    reference, unchanged) per texel, on the (L, 3) view of the planar (3, L) tile rows."""
     for p in prange(y.shape[0]):
-        c, it, st = el.lm_texel_k(y[p], w[p], l, v, h, theta[p], K, model_id, opt_g, opt_f, cv, max_iter, log_smin,
-                                  rho[p], diag[p])
+        c, it, st = el.lm_texel_k(y[p].T, w[p].T, l, v, h, theta[p], K, model_id, opt_g, opt_f, cv, max_iter,
+                                  log_smin, rho[p], diag[p])
         cost[p] = c
         iters[p] = it
         status[p] = st

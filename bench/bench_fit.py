@@ -159,8 +159,10 @@ def main():
     vd = cap.view_dirs
     hd = (ld + vd) / np.linalg.norm(ld + vd, axis=1, keepdims=True)
     omega = light_solid_angles(ld)
-    th0, _, alt0 = initialise(o[sel], np.all(np.isfinite(v[sel]), axis=2), ld, vd, omega, "beckmann", alt=True)
-    ys, ws = np.ascontiguousarray(o[sel]), np.ascontiguousarray(1 / (v[sel] + core.ERROR_FLOOR ** 2))
+    # the fit's planar (P, 3, L) float32 tile layout for takigi's kernels
+    ys, ws = core.to_planar(o[sel]).astype(np.float32), core.to_planar(1 / (v[sel] + core.ERROR_FLOOR ** 2)).astype(
+        np.float32)
+    th0, _, alt0 = initialise(ys, np.all(np.isfinite(v[sel]), axis=2), ld, vd, omega, "beckmann", alt=True)
     on = np.ones(len(sel), bool)
     # the start fit_tile's LM takes: the lobe moments instead of the flat default where no lobe
     # stood out but they fit better (kernel.pick_starts)
@@ -251,7 +253,7 @@ def profile(cap, ld, m):
             r = f()
             t = min(t, time.perf_counter() - t0)
         return t / P * 1e6, r
-    y, w = np.empty((P, L, 3), np.float32), np.empty((P, L, 3), np.float32)
+    y, w = np.empty((P, 3, L), np.float32), np.empty((P, 3, L), np.float32)
     yh, wh = np.empty((P, 0, 3), np.float32), np.empty((P, 0, 3), np.float32)
     fl, st, valid = np.empty(P, np.uint16), np.empty((P, 5)), np.empty((P, L), bool)
     t_prep, _ = best(lambda: core._prepare_tile_rows(obs, var, np.arange(L), np.arange(0), False, y, w, yh, wh, fl,

@@ -55,7 +55,7 @@ def prepared_tile(size, kind, model, seed):
     obs, var = cap.read_tile(0, size, 0, size)
     vd = np.asarray(cap.view_dirs, dtype=np.float64)
     P, L = size * size, len(ld)
-    y, w = np.empty((P, L, 3), np.float32), np.empty((P, L, 3), np.float32)
+    y, w = np.empty((P, 3, L), np.float32), np.empty((P, 3, L), np.float32)     # planar, as fit_tile
     yh, wh = np.empty((P, 0, 3), np.float32), np.empty((P, 0, 3), np.float32)
     fl, st, valid = np.empty(P, np.uint16), np.empty((P, 5)), np.empty((P, L), bool)
     core._prepare_tile_rows(obs, var, np.arange(L), np.arange(0), False, y, w, yh, wh, fl, st, valid,
@@ -74,15 +74,17 @@ def main():
     numba.set_num_threads(1)
     y, valid, ld, vd, omega = prepared_tile(args.size, args.kind, args.model, args.seed)
     P = y.shape[0]
+    y_old = core.to_planar(y)           # (P, 3, L) -> (P, L, 3): the baseline's and the reference's layout
     fns = {"old": old_initialise_fast, "new": initialise_fast}
-    out = {k: f(y, valid, ld, vd, omega, args.model) for k, f in fns.items()}     # compile / load
+    inputs = {"old": y_old, "new": y}
+    out = {k: f(inputs[k], valid, ld, vd, omega, args.model) for k, f in fns.items()}     # compile / load
     best = {k: np.inf for k in fns}
     for _ in range(args.repeat):
         for k, f in fns.items():
             t0 = time.perf_counter()
-            out[k] = f(y, valid, ld, vd, omega, args.model)
+            out[k] = f(inputs[k], valid, ld, vd, omega, args.model)
             best[k] = min(best[k], time.perf_counter() - t0)
-    ref = initialise(y, valid, ld, vd, omega, args.model)
+    ref = initialise(y_old, valid, ld, vd, omega, args.model)
     print(f"bench_init: {args.model} / {args.kind}, {P} texels x {len(ld)} lights x 3 channels, one numba thread, "
           f"best of {args.repeat} interleaved (load average {os.getloadavg()[0]:.1f})")
     print(f"{'initialisation':44s} {'us/texel':>9s} {'has_lobe = ref':>15s} {'max |dtheta| vs ref':>20s}")

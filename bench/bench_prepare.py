@@ -114,9 +114,10 @@ def old_prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh,
             stats[p, 4] = max(acc[3, 3 * q], max(acc[3, 3 * q + 1], acc[3, 3 * q + 2]))
 
 
-def outputs(obs, ui, hi):
+def outputs(obs, ui, hi, planar=False):
+    """Output arrays: the fitted lights' y, w (P, L, 3), or planar (P, 3, L) as core writes them."""
     P = obs.shape[1] * obs.shape[2]
-    y = np.full((P, len(ui), 3), -7.0, np.float32)
+    y = np.full((P, 3, len(ui)) if planar else (P, len(ui), 3), -7.0, np.float32)
     return (y, np.full_like(y, -7.0), np.full((P, len(hi), 3), -7.0, np.float32),
             np.full((P, len(hi), 3), -7.0, np.float32), np.zeros(P, np.uint16), np.full((P, 5), -7.0),
             np.zeros((P, len(ui)), bool))
@@ -145,7 +146,7 @@ def main():
     f2 = core.ERROR_FLOOR ** 2
     P = args.size * args.size
     fns = {"old (5c51cd4)": old_prepare_tile_rows, "new (core)": core._prepare_tile_rows}
-    outs = {k: outputs(obs, ui, hi) for k in fns}
+    outs = {k: outputs(obs, ui, hi, planar=fn is core._prepare_tile_rows) for k, fn in fns.items()}
     times = {k: np.inf for k in fns}
     for k, fn in fns.items():           # compile / warm up
         fn(obs, var, ui, hi, unw, *outs[k][:6], outs[k][6], f2)
@@ -155,6 +156,7 @@ def main():
             fn(obs, var, ui, hi, unw, *outs[k][:6], outs[k][6], f2)
             times[k] = min(times[k], time.perf_counter() - t)
     a, b = outs.values()
+    a = (core.to_planar(a[0]), core.to_planar(a[1])) + tuple(a[2:])     # the old layout as the new
     for i in (0, 1, 2, 3, 4, 6):
         np.testing.assert_array_equal(a[i], b[i])
     np.testing.assert_array_equal(a[5][:, :2], b[5][:, :2])

@@ -24,11 +24,11 @@ def test_weights_include_the_floor_in_both_preparations():
     y, wr, _, _ = core.prepare_weights(o, v, f2)
     np.testing.assert_allclose(wr, 1.0 / (v.astype(np.float64) + f2), rtol=1e-6)
     idx = np.arange(L)
-    yy, ww = np.empty((P, L, 3), np.float32), np.empty((P, L, 3), np.float32)
+    yy, ww = np.empty((P, 3, L), np.float32), np.empty((P, 3, L), np.float32)
     yh, wh = np.empty((P, 0, 3), np.float32), np.empty((P, 0, 3), np.float32)
     fl, st, valid = np.empty(P, np.uint16), np.empty((P, 5)), np.empty((P, L), np.bool_)
     core._prepare_tile_rows(obs, var, idx, idx[:0], False, yy, ww, yh, wh, fl, st, valid, f2)
-    np.testing.assert_allclose(ww, wr, rtol=1e-6)
+    np.testing.assert_allclose(ww, core.to_planar(wr), rtol=1e-6)
     # the dark test's statistic uses the measurement's own variance, not the floor
     np.testing.assert_allclose(st[:, 3], np.sum(o.astype(np.float64) ** 2 / v, axis=(1, 2)), rtol=1e-5)
     # the unweighted mode (unit variance placeholders) ignores the floor

@@ -5,6 +5,7 @@ copy of lm_tile_k before the fast path (bench/bench_extra_lobes.py) on the calls
 makes for a simulated kinran swatch."""
 
 import importlib.util
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -25,8 +26,11 @@ def _bench():
     path = Path(__file__).resolve().parents[2] / "bench" / "bench_extra_lobes.py"
     spec = importlib.util.spec_from_file_location("bench_extra_lobes", path)
     mod = importlib.util.module_from_spec(spec)
+    # registered by name: numba's disk cache of the module's kernels (cache=True) re-imports
+    # it by name when it loads them (else "No module named '<dynamic>'" on a cache hit)
+    sys.modules.setdefault("bench_extra_lobes", mod)
     spec.loader.exec_module(mod)
-    return mod
+    return sys.modules["bench_extra_lobes"]
 
 
 def _dirs(ld):
@@ -67,7 +71,7 @@ def test_colour_and_normal_equations_match_the_aos_reference(model, opts, K):
     # the fast path at the same point
     gs, fw = kernel.light_rows(ld, vd, hd, m.MODEL_ID, f)
     ys, ws, wys = np.empty((3, L)), np.empty((3, L)), np.empty((3, L))
-    kernel._load_texel(y, w, ys, ws, wys)
+    kernel._load_planar64(np.ascontiguousarray(y.T), np.ascontiguousarray(w.T), ys, ws, wys)
     rows = np.empty((K, geo.ROWS_GRAD, L))
     el._rows_k(m.MODEL_ID, gs, th, K, g, True, np.empty((12, 3)), np.empty(6), rows)
     X, Ct, Rr = np.empty((n, L)), np.empty(L), np.empty((3, L))

@@ -167,7 +167,7 @@ def test_compiled_init_matches_reference():
         valid[0, :100] = False
         om = light_solid_angles(ld)
         a, ha, aa = initialise(y, valid, ld, cap.view_dirs, om, model, alt=True)
-        b, hb, ba = initialise_fast(y, valid, ld, cap.view_dirs, om, model, alt=True)
+        b, hb, ba = initialise_fast(core.to_planar(y), valid, ld, cap.view_dirs, om, model, alt=True)
         np.testing.assert_array_equal(ha, hb)
         np.testing.assert_allclose(a, b, atol=1e-6)
         # the second starts: where no lobe stands out but the residual peaks above ALT_NOISE
@@ -188,7 +188,7 @@ def test_compiled_init_matches_reference():
         ye[4, ::37] = 3.0                                     # a few specular outliers, nothing else
         ye[5, ::50] = np.nan                                  # NaN at lights flagged valid
         a, ha = initialise(ye, ve, ld, cap.view_dirs, om, model)
-        b, hb = initialise_fast(ye, ve, ld, cap.view_dirs, om, model)
+        b, hb = initialise_fast(core.to_planar(ye), ve, ld, cap.view_dirs, om, model)
         np.testing.assert_array_equal(ha, hb)
         np.testing.assert_array_equal(ha[:5], [False, False, False, True, True])
         # the constant texel's lobe comes out isotropic (sigma_x = sigma_y): its psi is

@@ -96,7 +96,7 @@ def _tile(seed, S, view=(0.0, 0.0, 1.0), ld=LD):
     cap = render(random_parameters((S, S), rng), ld, view_dir=view, rng=rng)
     obs, var = cap.read_tile(0, S, 0, S)
     P, L = S * S, len(ld)
-    y, w = np.empty((P, L, 3), np.float32), np.empty((P, L, 3), np.float32)
+    y, w = np.empty((P, 3, L), np.float32), np.empty((P, 3, L), np.float32)
     e = np.empty((P, 0, 3), np.float32)
     valid = np.empty((P, L), bool)
     core._prepare_tile_rows(obs, var, np.arange(L), np.arange(0), False, y, w, e, e.copy(), np.empty(P, np.uint16),

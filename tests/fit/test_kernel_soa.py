@@ -137,15 +137,17 @@ def test_lm_tile_matches_reference(name, opt_g, opt_f, const_view):
     if not const_view:   # a camera that moves slightly per light (the same data, another geometry)
         vd = normalize(vd + rng.normal(0, 0.02, vd.shape))
     hd = normalize(LD + vd)
-    th0, _ = initialise_fast(y, np.all(w > 0, axis=2), LD, vd, light_solid_angles(LD), name)
+    yp, wp = core.to_planar(y), core.to_planar(w)          # lm_tile's layout; the reference takes (P, L, 3)
+    th0, _ = initialise_fast(yp, np.all(w > 0, axis=2), LD, vd, light_solid_angles(LD), name)
     out = {}
     # lm_tile in float64 throughout (mixed=False): the mixed-precision path, which the first
     # case would otherwise take, has its own tests (test_kernel_mixed.py)
     for fn in (kernel.lm_tile_reference, kernel.lm_tile):
         th = th0.copy()
         rho, cost, it, st, dg = np.zeros((P, 6)), np.zeros(P), np.zeros(P, np.int64), np.zeros(P, np.int64), np.zeros((P, 2))
-        fn(y, w, LD, vd, hd, th, get_model(name).MODEL_ID, opt_g, opt_f, const_view, 100, np.ones(P, bool), rho, cost,
-           it, st, dg, *(() if fn is kernel.lm_tile_reference else (False,)))
+        ref = fn is kernel.lm_tile_reference
+        fn(*((y, w) if ref else (yp, wp)), LD, vd, hd, th, get_model(name).MODEL_ID, opt_g, opt_f, const_view, 100,
+           np.ones(P, bool), rho, cost, it, st, dg, *(() if ref else (False,)))
         out[fn] = (cost, rho, dg, st, it)
     (c0, _, d0, s0, _), (c1, _, d1, s1, _) = out[kernel.lm_tile_reference], out[kernel.lm_tile]
     assert np.median(np.abs(c1 / c0 - 1)) < 1e-7
@@ -162,8 +164,9 @@ def test_lm_tile_matches_reference(name, opt_g, opt_f, const_view):
     for fn in (kernel.lm_tile_reference, kernel.lm_tile):
         th = th0.copy()
         rho, cost, it, st, dg = np.zeros((P, 6)), np.zeros(P), np.zeros(P, np.int64), np.zeros(P, np.int64), np.zeros((P, 2))
-        fn(y, w, LD, vd, hd, th, get_model(name).MODEL_ID, opt_g, opt_f, const_view, 0, np.ones(P, bool), rho, cost,
-           it, st, dg, *(() if fn is kernel.lm_tile_reference else (False,)))
+        ref = fn is kernel.lm_tile_reference
+        fn(*((y, w) if ref else (yp, wp)), LD, vd, hd, th, get_model(name).MODEL_ID, opt_g, opt_f, const_view, 0,
+           np.ones(P, bool), rho, cost, it, st, dg, *(() if ref else (False,)))
         out[fn] = (cost, rho)
     np.testing.assert_allclose(out[kernel.lm_tile][0], out[kernel.lm_tile_reference][0], rtol=1e-11)
     np.testing.assert_allclose(out[kernel.lm_tile][1], out[kernel.lm_tile_reference][1], rtol=1e-9, atol=1e-12)

@@ -24,6 +24,7 @@ def test_a_needle_lobe_is_refitted_from_its_start_within_the_floor():
     v = np.moveaxis(var, 0, 2).reshape(P, L, 3)
     y, wt, _, _ = core.prepare_weights(y, v, core.ERROR_FLOOR ** 2)
     valid = np.all(wt > 0, axis=2)
+    y, wt = core.to_planar(y), core.to_planar(wt)          # the fit's tile layout
     start, _ = core.initialise_fast(y, valid, LD, vd, core.light_solid_angles(LD), "beckmann")
     theta = start.copy()
     rho, cost = np.zeros((P, 6)), np.zeros(P)

@@ -14,7 +14,8 @@ def _run_both(obs, var, ui, hi):
     P = obs.shape[1] * obs.shape[2]
     out = []
     for fn in (core._prepare_tile, core._prepare_tile_rows):
-        y = np.full((P, len(ui), 3), -7.0, np.float32)
+        # _prepare_tile_rows writes the fitted lights planar, (P, 3, L)
+        y = np.full((P, len(ui), 3) if fn is core._prepare_tile else (P, 3, len(ui)), -7.0, np.float32)
         wt, yh = np.full_like(y, -7.0), np.full((P, len(hi), 3), -7.0, np.float32)
         wh, fl, st = np.full_like(yh, -7.0), np.zeros(P, np.uint16), np.full((P, 5), -7.0)
         args = [obs, var, ui, hi, core._is_unweighted(var), y, wt, yh, wh, fl, st]
@@ -24,11 +25,12 @@ def _run_both(obs, var, ui, hi):
         fn(*args, core.ERROR_FLOOR ** 2)
         out.append((y, wt, yh, wh, fl, st, valid))
     (y0, w0, yh0, wh0, f0, s0, _), (y1, w1, yh1, wh1, f1, s1, valid) = out
+    y0, w0 = core.to_planar(y0), core.to_planar(w0)
     for a, b in ((y0, y1), (w0, w1), (yh0, yh1), (wh0, wh1), (f0, f1)):
         np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(s0[:, :2], s1[:, :2])          # counts
     np.testing.assert_allclose(s0[:, 2:], s1[:, 2:], rtol=1e-12)  # sums (blocked order)
-    np.testing.assert_array_equal(valid, np.all(w0 > 0, axis=2))
+    np.testing.assert_array_equal(valid, np.all(w0 > 0, axis=1))
     return f1, s1
 
 

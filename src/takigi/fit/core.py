@@ -234,6 +234,13 @@ def _summary(maps, hold_sums, config, elapsed, fitted_now, resumed, source, hold
     return s
 
 
+def to_planar(a):
+    """(P, L, 3) per-texel arrays as the fit's planar (P, 3, L) layout (C order): what
+    _prepare_tile_rows writes and initialise_fast, kernel.lm_tile, kernel.pick_starts and
+    extra_lobes.lm_tile_k read."""
+    return np.ascontiguousarray(np.swapaxes(np.asarray(a), 1, 2))
+
+
 def prepare_weights(obs, var, floor2=0.0):
     """Weights 1/(var + floor2) for usable observations and per-texel flags (P,) for NaN /
     negative ones (floor2: the squared error floor, `fit`'s error_floor; 0 in the unweighted mode).
@@ -425,7 +432,8 @@ def _prep_block(obs, var, idx, j0, nj, r, unweighted, neg2, f2, tv, tw, a_sso, a
 
 @njit(parallel=True, cache=True, error_model="numpy")
 def _prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, flags, stats, valid, floor2=0.0):
-    """`_prepare_tile` (same outputs, same rules; tests hold them together) plus valid (P, L)
+    """`_prepare_tile` (same values, same rules; tests hold them together) with the fitted
+    lights' y, w planar, (P, 3, L) (the held-out yh, wh stay (P, Lh, 3)), plus valid (P, L)
     = all three channels usable, blocked for the memory system. The tile is light-major
     (L, h, w, 3), C order or a window of a C array (read in place; other layouts are copied
     once); a work item is one tile row, each light's share one contiguous run of 12 w bytes.
@@ -476,26 +484,30 @@ def _prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, fl
                     # slices, so every index below is a non-negative loop counter (no wraparound code)
                     tq = tv[:nj, 3 * q:3 * q + 3]
                     wq = tw[:nj, 3 * q:3 * q + 3]
-                    ys = yy[p0 + q, j0:j0 + nj]
-                    ws = ww[p0 + q, j0:j0 + nj]
                     if part == 0:
+                        # the fitted lights planar: y[p, c, j] (the LM and init read each
+                        # channel as one contiguous run)
+                        y0, y1, y2 = yy[p0 + q, 0, j0:j0 + nj], yy[p0 + q, 1, j0:j0 + nj], yy[p0 + q, 2, j0:j0 + nj]
+                        w0, w1, w2 = ww[p0 + q, 0, j0:j0 + nj], ww[p0 + q, 1, j0:j0 + nj], ww[p0 + q, 2, j0:j0 + nj]
                         vs = valid[p0 + q, j0:j0 + nj]
                         cnt = 0
                         for j in range(nj):
-                            ys[j, 0] = tq[j, 0]
-                            ys[j, 1] = tq[j, 1]
-                            ys[j, 2] = tq[j, 2]
+                            y0[j] = tq[j, 0]
+                            y1[j] = tq[j, 1]
+                            y2[j] = tq[j, 2]
                             a = wq[j, 0]
                             b = wq[j, 1]
                             c = wq[j, 2]
-                            ws[j, 0] = a
-                            ws[j, 1] = b
-                            ws[j, 2] = c
+                            w0[j] = a
+                            w1[j] = b
+                            w2[j] = c
                             vb = (a > 0) & (b > 0) & (c > 0)
                             vs[j] = vb
                             cnt += vb
                         nvalid[q] += cnt
                     else:
+                        ys = yy[p0 + q, j0:j0 + nj]
+                        ws = ww[p0 + q, j0:j0 + nj]
                         for j in range(nj):
                             for c in range(3):
                                 ys[j, c] = tq[j, c]
@@ -529,7 +541,7 @@ def _multistart(y, wt, valid, l, v, h, m, opt_g, opt_f, cv, max_iter, active, th
     if idx.size == 0:
         return
     ys, ws = np.ascontiguousarray(y[idx]), np.ascontiguousarray(wt[idx])
-    Y = np.where(valid[idx], ys.mean(axis=2), -np.inf)
+    Y = np.where(valid[idx], ys.mean(axis=1), -np.inf)
     peak = np.argmax(Y, axis=1)
     sa, sb = h[peak, 0] / h[peak, 2], h[peak, 1] / h[peak, 2]
     starts = []
@@ -558,7 +570,7 @@ def fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter, 
     L, h, w, _ = obs.shape
     P = h * w
     use_idx, hold_idx = np.flatnonzero(use), np.flatnonzero(hold)
-    y = np.empty((P, len(use_idx), 3), np.float32)
+    y = np.empty((P, 3, len(use_idx)), np.float32)       # planar: (texel, channel, light)
     wt = np.empty_like(y)
     yh = np.empty((P, len(hold_idx), 3), np.float32)
     wh = np.empty_like(yh)

@@ -712,15 +712,16 @@ def _rows_k(model_id, gs, theta, K, opt_g, cv, fr, gvw, rows):
 @njit(cache=True, fastmath=geo.FASTMATH)
 def lm_texel_k_soa(y, w, gs, fw, theta, K, model_id, opt_g, cv, max_iter, log_smin, rho_out, diag_out):
     """lm_texel_k on the fast path (fast-path comment above; same arguments and results up
-    to rounding, with the lights as gs (9, L), fw (L,) of kernel.light_rows). y must be
-    finite where w = 0 (as kernel.lm_tile's: core's tile preparation zeroes them)."""
-    L = y.shape[0]
+    to rounding, with the lights as gs (9, L), fw (L,) of kernel.light_rows, and y, w
+    planar (3, L) float32 as kernel.lm_tile's). y must be finite where w = 0 (core's tile
+    preparation zeroes them)."""
+    L = y.shape[1]
     n = K + 1
     ng = 5 * K
     ys = np.empty((3, L))
     ws = np.empty((3, L))
     wys = np.empty((3, L))
-    kernel._load_texel(y, w, ys, ws, wys)
+    kernel._load_planar64(y, w, ys, ws, wys)
     rows = np.empty((2, K, geo.ROWS_GRAD, L))
     X = np.empty((2, n, L))
     Ct = np.empty((2, L))
@@ -820,7 +821,8 @@ def lm_texel_k_soa(y, w, gs, fw, theta, K, model_id, opt_g, cv, max_iter, log_sm
 @njit(parallel=True, cache=True, fastmath=geo.FASTMATH)
 def lm_tile_k(y, w, l, v, h, theta, K, model_id, opt_g, opt_f, cv, max_iter, log_smin, rho, cost, iters, status,
               diag):
-    """lm_texel_k for every row p: y, w (n, L, 3); theta (n, 5K) in/out; rho (n, 3, K+1);
+    """lm_texel_k for every row p: y, w (n, 3, L) planar float32 (as kernel.lm_tile); theta
+    (n, 5K) in/out; rho (n, 3, K+1);
     cost, iters, status (n,); diag (n, 2). One texel per thread (prange), on the fast path
     (lm_texel_k_soa; lm_texel_k is its reference)."""
     gs, fw = kernel.light_rows(l, v, h, model_id, opt_f)
@@ -935,10 +937,10 @@ def widen_needles(y, wt, l, v, h, m, opt_g, opt_f, cv, max_iter, active, theta_s
     return idx
 
 
-def _residual_peak(y, w, valid, pred, h):
+def _residual_peak(y, valid, pred, h):
     """Slopes (a, b) of the half vector of each texel's largest positive residual (channel
-    mean of y - R over lights with all channels usable)."""
-    res = np.where(valid, (y - pred).mean(axis=2), -np.inf)
+    mean of y - R over lights with all channels usable); y (n, 3, L) planar, pred (n, L, 3)."""
+    res = np.where(valid, y.mean(axis=1, dtype=np.float64) - pred.mean(axis=2), -np.inf)
     peak = np.argmax(res, axis=1)
     return h[peak, 0] / h[peak, 2], h[peak, 1] / h[peak, 2]
 
@@ -976,9 +978,9 @@ def add_lobes(y, wt, valid, l, v, h, m, opt_g, opt_f, cv, active, nobs, theta, r
             break
         ys, ws = np.ascontiguousarray(y[idx]), np.ascontiguousarray(wt[idx])
         t_prev, r_prev = pack(theta[idx], rho[idx], theta_x[idx], rho_x[idx], K - 1)
-        pred = np.zeros(ys.shape)
+        pred = np.zeros((idx.size, ys.shape[2], 3))
         predict_tile_k(l, v, h, t_prev, r_prev, K - 1, m.MODEL_ID, opt_g, opt_f, cv, pred)
-        sa, sb = _residual_peak(ys, ws, valid[idx], pred, h)
+        sa, sb = _residual_peak(ys, valid[idx], pred, h)
         n = idx.size
         best_t = np.zeros((n, 5 * K))
         best_r = np.zeros((n, 3, K + 1))

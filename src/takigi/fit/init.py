@@ -203,7 +203,8 @@ def _lstsq_normal(Y, mask, ld):
 
 def initialise_fast(y, valid, light_dirs, view_dirs, omega, model_name: str, alt: bool = False):
     """Compiled form of `initialise` (same steps, same order statistics, same alt; one
-    texel per thread). `initialise` is the reference; tests/fit hold the two together. y must be
+    texel per thread) on the fit's planar tile: y (P, 3, L), as core's tile preparation
+    writes it (`initialise` takes (P, L, 3)). `initialise` is the reference; tests/fit hold the two together. y must be
     finite where valid (core's tile preparation guarantees it); a non-finite value counts
     nowhere (NaN as in `initialise`; there +inf would become a specular peak)."""
     ld = np.ascontiguousarray(light_dirs, dtype=np.float64)
@@ -441,13 +442,13 @@ def _init_texel(p, y, valid, lcols, sxh, syh, area, conv, cos75, theta, has_lobe
     lz = lcols[2]
     Y, q, v, dens = s.Y, s.q, s.v, s.dens
     inf = np.inf
-    # flat views: 2-D indexing y[p, i, c] and bool loads keep this loop scalar (measured
-    # 7 -> 2 us per texel)
-    yp = y[p].ravel()
+    # 1-D views (planar y: one contiguous run per channel): 2-D indexing and bool loads keep
+    # this loop scalar (measured 7 -> 2 us per texel)
+    y0, y1, y2 = y[p, 0], y[p, 1], y[p, 2]
     vp = valid[p].view(np.uint8)
     nq = 0.0
     for i in range(L):
-        yi = (yp[3 * i] + yp[3 * i + 1] + yp[3 * i + 2]) / 3.0
+        yi = (y0[i] + y1[i] + y2[i]) / 3.0
         fin = abs(yi) < inf
         yi = yi if fin else 0.0         # a non-finite value counts nowhere (as in `initialise`)
         ok = vp[i] != 0

@@ -643,44 +643,36 @@ def _normal_equations_k(ws, ys, fw, rows, rho, rk, one, gram, free, acc, pc, M, 
 
 
 @njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
-def _load_texel(y, w, ys, ws, wys):
-    """Transpose one texel's (L, 3) float32 observations and weights to (3, L) float64
-    (y, w and w y), reading both as flat runs."""
-    yf = y.ravel()
-    wf = w.ravel()
-    y0, y1, y2 = ys[0], ys[1], ys[2]
-    w0, w1, w2 = ws[0], ws[1], ws[2]
-    q0, q1, q2 = wys[0], wys[1], wys[2]
-    for i in range(y.shape[0]):
-        a0 = np.float64(yf[3 * i])
-        a1 = np.float64(yf[3 * i + 1])
-        a2 = np.float64(yf[3 * i + 2])
-        b0 = np.float64(wf[3 * i])
-        b1 = np.float64(wf[3 * i + 1])
-        b2 = np.float64(wf[3 * i + 2])
-        y0[i], y1[i], y2[i] = a0, a1, a2
-        w0[i], w1[i], w2[i] = b0, b1, b2
-        q0[i], q1[i], q2[i] = a0 * b0, a1 * b1, a2 * b2
+def _load_planar64(y, w, ys, ws, wys):
+    """One texel's planar (3, L) float32 observations and weights as float64 y, w and w y
+    (3, L) (the K-lobe LM's sums read them so)."""
+    for c in range(3):
+        yc, wc = y[c], w[c]
+        a, b, q = ys[c], ws[c], wys[c]
+        for i in range(yc.shape[0]):
+            u = np.float64(yc[i])
+            v = np.float64(wc[i])
+            a[i] = u
+            b[i] = v
+            q[i] = u * v
 
 
 @njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
-def _load_texel32(y, w, ys, ws):
-    """One texel's (L, 3) float32 observations and weights transposed to (3, L) float32 ys,
-    ws (the single-lobe LMs read them there, converting to float64 where they sum in
-    float64: exact). Returns the largest weight and |w y| in float64 (the mixed path's range
-    check, MIXED_W_MAX)."""
-    yf = y.ravel()
-    wf = w.ravel()
-    big = 0.0
-    for i in range(y.shape[0]):
-        for c in range(3):
-            a = yf[3 * i + c]
-            b = wf[3 * i + c]
-            ys[c, i] = a
-            ws[c, i] = b
-            b64 = np.float64(b)
-            big = max(big, max(b64, abs(np.float64(a) * b64)))
-    return big
+def _weight_range(ys, ws):
+    """The largest weight and |w y| of one texel's planar (3, L) float32 y, w (the mixed
+    path's range check, MIXED_W_MAX): a max over the values' int32 bit patterns, which
+    order as the non-negative floats do and vectorise (float max reductions do not without
+    no-NaN fast-math); |w y| in float32, where an overflow is +inf and NaN is larger still,
+    so both fail the check. Negative weights (not made by core) do not count."""
+    m = np.int32(0)
+    for c in range(3):
+        yc = ys[c]
+        wc = ws[c]
+        for i in range(yc.shape[0]):
+            b = np.float32(wc[i])
+            q = np.float32(abs(yc[i] * b))
+            m = max(m, max(b.view(np.int32), q.view(np.int32)))
+    return np.float64(np.int32(m).view(np.float32))
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
@@ -731,8 +723,8 @@ def _damped_step(JtJ, Jtr, lam, theta, Aw, step, trial):
 @njit(cache=True, fastmath=geo.FASTMATH)
 def lm_texel_soa(ys, ws, gs, fw, theta, model_id, opt_g, const_view, max_iter, rho_out, diag_out, scratch):
     """lm_texel on the fast path (same problem, step control and results up to rounding).
-    ys, ws (3, L) one texel's observations and weights (_load_texel32; float32, read in
-    float64), gs (9, L) light geometry (geo.light_soa), fw (L,) Fresnel weights (models'
+    ys, ws (3, L) one texel's observations and weights (float32 rows of lm_tile's planar
+    tile, read in float64), gs (9, L) light geometry (geo.light_soa), fw (L,) Fresnel weights (models'
     fresnel_row), scratch (SCRATCH_ROWS, L) float64 caller-owned.
 
     Every model evaluation (the start and each trial) computes the rows with derivatives:
@@ -1010,13 +1002,14 @@ def light_rows(l, v, h, model_id, opt_f):
 @njit(parallel=True, cache=True, fastmath=geo.FASTMATH)
 def lm_tile(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter, active, rho, cost, iters, status,
             diag, mixed=True):
-    """Fit all texels p with active[p] of a tile: y, w (P, L, 3); theta (P, 5) in/out;
+    """Fit all texels p with active[p] of a tile: y, w (P, 3, L) float32, planar (as
+    core's tile preparation writes them; lm_tile_reference takes (P, L, 3)); theta (P, 5) in/out;
     rho (P, 6) out; cost, iters, status (P,) out; diag (P, 2) out (see lm_texel).
     Blocks of N_BLOCK texels per parallel work item (prange), each with its own scratch.
     mixed: beckmann with Smith G on and a fixed camera runs lm_texel_mixed (float32 steps,
     float64 cost); False, or any other configuration: lm_texel_soa (float64 throughout)."""
     P = y.shape[0]
-    L = y.shape[1]
+    L = y.shape[2]
     gs, fw = light_rows(l, v, h, model_id, opt_f)
     use_mixed = mixed and model_id == 1 and opt_g > 0.0 and const_view and L > 0
     gs32 = gs.astype(np.float32)
@@ -1025,16 +1018,14 @@ def lm_tile(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter, 
     for b in prange(nb):
         scratch = np.empty((SCRATCH_ROWS, L))
         scratch32 = np.empty((SCRATCH32_ROWS if use_mixed else 0, L), np.float32)
-        yw = np.empty((6, L), np.float32)
-        ys = yw[0:3]
-        ws = yw[3:6]
         for p in range(b * N_BLOCK, min(P, (b + 1) * N_BLOCK)):
             if not active[p]:
                 continue
-            big = _load_texel32(y[p], w[p], ys, ws)
+            ys = y[p]
+            ws = w[p]
             # weights beyond the float32 sums' range (a variance near zero without an error
             # floor, or non-finite): the float64 path
-            if use_mixed and big <= MIXED_W_MAX:
+            if use_mixed and _weight_range(ys, ws) <= MIXED_W_MAX:
                 c, it, st = lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta[p], opt_g, max_iter, rho[p], diag[p],
                                            scratch, scratch32)
             else:
@@ -1049,16 +1040,14 @@ def lm_tile(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter, 
 def pick_starts(y, w, l, v, h, theta, theta_alt, model_id, opt_g, opt_f, const_view, active, took):
     """Where a texel has a second start (theta_alt[p] finite; takigi.fit.init's ALT_NOISE),
     replace theta[p] by it if its cost (float64, colour solved, both clamped to the LM's
-    box) is lower; took[p] says which did. y, w (P, L, 3) as lm_tile; other rows untouched."""
+    box) is lower; took[p] says which did. y, w (P, 3, L) as lm_tile; other rows untouched."""
     P = y.shape[0]
-    L = y.shape[1]
+    L = y.shape[2]
     gs, fw = light_rows(l, v, h, model_id, opt_f)
     for p in prange(P):
         took[p] = False
         if not active[p] or not np.all(np.isfinite(theta_alt[p])):
             continue
-        yw = np.empty((6, L), np.float32)
-        _load_texel32(y[p], w[p], yw[0:3], yw[3:6])
         rows = np.empty((geo.ROWS_GRAD, L))
         fr = np.empty((12, 3))
         gvw = np.empty(6)
@@ -1073,7 +1062,7 @@ def pick_starts(y, w, l, v, h, theta, theta_alt, model_id, opt_g, opt_f, const_v
                 starts[j, k] = theta[p, k] if j == 0 else theta_alt[p, k]
             _clamp(starts[j])
             _rows_at(model_id, gs, starts[j], opt_g, const_view, fr, gvw, rows, False)
-            _colour_sums(yw[0:3], yw[3:6], fw, rows, sums)
+            _colour_sums(y[p], w[p], fw, rows, sums)
             costs[j] = _colour_from_sums(sums, rho, gram, free)
         if costs[1] < costs[0]:
             for k in range(N_GEOM):
