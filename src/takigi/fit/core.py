@@ -14,6 +14,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import threading
 import time
 
 import numba
@@ -563,6 +564,30 @@ def _multistart(y, wt, valid, l, v, h, m, opt_g, opt_f, cv, max_iter, active, th
         iters[j] += i2[better]
 
 
+_WORKSPACE = threading.local()
+
+
+def _tile_buffers(P, nu, nh):
+    """One tile's prepared-observation scratch: y, w (P, 3, nu), yh, wh (P, nh, 3) float32 and
+    valid (P, nu), as views of buffers kept per thread and reused by its next tile (and next
+    fit) with the same light counts. Fresh 2 x 26 MB arrays per 32 x 32 tile of 2,160 lights
+    cost ~9 us per texel in first-touch page faults, a third of the preparation they hold
+    (measured with cProfile: 30 vs 21 us). The preparation overwrites every element, so
+    nothing carries over; per thread (a threaded Dask worker's tiles do not share); the
+    memory stays with the thread until `free_tile_buffers`."""
+    buf = getattr(_WORKSPACE, "buffers", None)
+    if buf is None or buf[0] != (nu, nh) or buf[1].shape[0] < P:
+        buf = ((nu, nh), np.empty((P, 3, nu), np.float32), np.empty((P, 3, nu), np.float32),
+               np.empty((P, nh, 3), np.float32), np.empty((P, nh, 3), np.float32), np.empty((P, nu), np.bool_))
+        _WORKSPACE.buffers = buf
+    return tuple(b[:P] for b in buf[1:])
+
+
+def free_tile_buffers():
+    """Release this thread's tile scratch (`_tile_buffers`; ~85 MB for 32 x 32 tiles of 2,160 lights)."""
+    _WORKSPACE.buffers = None
+
+
 def fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter, lobes=1, error_floor=ERROR_FLOOR):
     """Fit one tile. obs, var (L, h, w, 3) as read_tile returns them; weights
     1 / (var + error_floor^2) (`fit`). Returns a dict of
@@ -570,13 +595,10 @@ def fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter, 
     L, h, w, _ = obs.shape
     P = h * w
     use_idx, hold_idx = np.flatnonzero(use), np.flatnonzero(hold)
-    y = np.empty((P, 3, len(use_idx)), np.float32)       # planar: (texel, channel, light)
-    wt = np.empty_like(y)
-    yh = np.empty((P, len(hold_idx), 3), np.float32)
-    wh = np.empty_like(yh)
+    # planar: (texel, channel, light); reused scratch, every element written below
+    y, wt, yh, wh, valid = _tile_buffers(P, len(use_idx), len(hold_idx))
     flags = np.empty(P, np.uint16)
     stats = np.empty((P, 5))
-    valid = np.empty((P, len(use_idx)), np.bool_)
     unweighted = _is_unweighted(var)
     # dynamic scheduling (one row / block per grab) here too: on a shared machine a
     # statically split parallel region waits for its slowest thread
