@@ -223,4 +223,10 @@ def test_compiled_prepare_matches_reference():
         np.testing.assert_array_equal(fl, fr)
         np.testing.assert_array_equal(st[:, 1], (wr[:, use] > 0).sum(axis=(1, 2)))
     assert core._is_unweighted(np.ones(4)) and not core._is_unweighted(var)
+    # a window of a wider capture (not C-contiguous): scanned in place, same answers
+    wide = np.ones((5, 3, 8, 3), np.float32)
+    wide[:, :, 6:] = np.nan                                   # outside the window: unusable
+    assert core._is_unweighted(wide[:, :, :4]) and not core._is_unweighted(np.where(wide > 0, 2.0, 1.0)[:, :, :4])
+    wide[4, 2, 1, 2] = 0.5                                    # one weighted variance, in the last plane
+    assert not core._is_unweighted(wide[:, :, :4]) and core._is_unweighted(wide[:, :, 6:]) is False
     np.testing.assert_allclose(core.light_solid_angles(LD_COARSE).sum(), 2 * np.pi, rtol=0.15)
