@@ -121,5 +121,7 @@ def test_lm_tile_k_matches_the_frozen_reference(recorded):
         # geometry and colour close on the median texel
         assert np.median(np.abs(th_n - th_o).max(axis=1)) < 1e-5
         assert np.median(np.abs(rho_n - rho_o).max(axis=(1, 2))) < 1e-6
-        # unweighted diagnostics (sum (R - y)^2, sum y^2) of the median texel
-        np.testing.assert_allclose(np.median(d_n, axis=0), np.median(d_o, axis=0), rtol=1e-4)
+        # unweighted diagnostics (sum (R - y)^2, sum y^2) agree on the median texel (the
+        # median of the per-texel differences: a median of the values over a call of ~10
+        # texels moves with one texel whose 3-lobe fit ends elsewhere, as both may)
+        assert np.all(np.median(np.abs(d_n / d_o - 1), axis=0) < 1e-4)

@@ -106,24 +106,27 @@ def _tile(seed, S, view=(0.0, 0.0, 1.0), ld=LD):
     return y, w, vd, normalize(ld + vd), th0
 
 
-def _fit(y, w, vd, hd, th0, mixed, ld=LD, opt_g=1.0, model_id=1, max_iter=100):
+def _fit(y, w, vd, hd, th0, mixed, ld=LD, opt_g=1.0, model_id=1, max_iter=100, opt_f=0.0):
     P = y.shape[0]
     th = th0.copy()
     out = (np.zeros((P, 6)), np.zeros(P), np.zeros(P, np.int64), np.zeros(P, np.int64), np.zeros((P, 2)))
-    kernel.lm_tile(y, w, ld, vd, hd, th, model_id, opt_g, 0.0, True, max_iter, np.ones(P, bool), *out, mixed)
+    kernel.lm_tile(y, w, ld, vd, hd, th, model_id, opt_g, opt_f, True, max_iter, np.ones(P, bool), *out, mixed)
     return th, out
 
 
-@pytest.mark.parametrize("view", [(0.0, 0.0, 1.0), tuple(dir_from_angles_deg(25.0, 70.0))])
-def test_mixed_lm_reaches_the_float64_cost(view):
+@pytest.mark.parametrize("view,opt_f", [((0.0, 0.0, 1.0), 0.0), (tuple(dir_from_angles_deg(25.0, 70.0)), 0.0),
+                                         ((0.0, 0.0, 1.0), 1.0)])
+def test_mixed_lm_reaches_the_float64_cost(view, opt_f):
     """Whole fits on 2,160 lights (the OGM protocol): the mixed path's end point, evaluated
     in float64, has the float64 path's cost to 1e-9 on the median texel and to 1e-6 on
     every texel, and its colour, normal and diagnostics agree; the cost it reports is that
-    float64 cost where it polished, else its float32 rows' to ~1e-6."""
+    float64 cost where it polished, else its float32 rows' to ~1e-6. Fresnel off (the sums
+    compiled without its weights) and on."""
     ld = ogm_light_dirs()
     y, w, vd, hd, th0 = _tile(41, 6, view, ld)
-    (t0, (r0, c0, i0, s0, d0)), (t1, (r1, c1, i1, s1, d1)) = (_fit(y, w, vd, hd, th0, m, ld) for m in (False, True))
-    _, (_, c1_64, *_) = _fit(y, w, vd, hd, t1, False, ld, max_iter=0)     # float64 cost at the mixed end point
+    (t0, (r0, c0, i0, s0, d0)), (t1, (r1, c1, i1, s1, d1)) = (_fit(y, w, vd, hd, th0, m, ld, opt_f=opt_f)
+                                                              for m in (False, True))
+    _, (_, c1_64, *_) = _fit(y, w, vd, hd, t1, False, ld, max_iter=0, opt_f=opt_f)   # float64 cost at the mixed end
     rel = c1_64 / c0 - 1
     assert np.median(np.abs(rel)) < 1e-9
     assert np.all(rel < 1e-6)
@@ -134,8 +137,8 @@ def test_mixed_lm_reaches_the_float64_cost(view):
     np.testing.assert_allclose(r1, r0, rtol=1e-3, atol=1e-5)
     np.testing.assert_allclose(d1, d0, rtol=1e-4)
     # max_iter 0: the cost at the start, from the float32 rows there
-    _, (_, cz0, *_) = _fit(y, w, vd, hd, th0, False, ld, max_iter=0)
-    _, (_, cz1, *_) = _fit(y, w, vd, hd, th0, True, ld, max_iter=0)
+    _, (_, cz0, *_) = _fit(y, w, vd, hd, th0, False, ld, max_iter=0, opt_f=opt_f)
+    _, (_, cz1, *_) = _fit(y, w, vd, hd, th0, True, ld, max_iter=0, opt_f=opt_f)
     np.testing.assert_allclose(cz1, cz0, rtol=1e-5)
 
 

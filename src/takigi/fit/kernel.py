@@ -352,7 +352,10 @@ def _colour_sums(ys, ws, fw, rows, sums):
     for i in range(rA.shape[0]):
         A = np.float64(rA[i])
         S = np.float64(rS[i])
-        f = np.float64(fw[i])
+        if fw is None:      # no Fresnel: compiled without the per-light weight (pruned)
+            f = 0.0
+        else:
+            f = np.float64(fw[i])
         C = f * S
         B = S - C
         w = np.float64(w0[i])
@@ -461,7 +464,10 @@ def _ne_combined(ws, ys, fw, rows, rho, acc, one=1.0):
     for i in range(rA.shape[0]):
         A = rA[i]
         S = rS[i]
-        f = fw[i]
+        if fw is None:
+            f = zero
+        else:
+            f = fw[i]
         e0 = rs0 + f * (one - rs0)
         e1 = rs1 + f * (one - rs1)
         e2 = rs2 + f * (one - rs2)
@@ -505,7 +511,10 @@ def _ne_combined(ws, ys, fw, rows, rho, acc, one=1.0):
     # the dS dS^T block in a second pass (fewer live accumulators per loop)
     t00 = t01 = t02 = t03 = t04 = t11 = t12 = t13 = t14 = t22 = t23 = t24 = t33 = t34 = t44 = zero
     for i in range(rA.shape[0]):
-        f = fw[i]
+        if fw is None:
+            f = zero
+        else:
+            f = fw[i]
         e0 = rs0 + f * (one - rs0)
         e1 = rs1 + f * (one - rs1)
         e2 = rs2 + f * (one - rs2)
@@ -550,7 +559,10 @@ def _ne_channel(wc, fw, rows, rsc, out, one=1.0):
     pa0 = pa1 = qa0 = qa1 = qa2 = qa3 = qa4 = zero
     pb0 = pb1 = qb0 = qb1 = qb2 = qb3 = qb4 = zero
     for i in range(rA.shape[0]):
-        f = fw[i]
+        if fw is None:
+            f = zero
+        else:
+            f = fw[i]
         e = rsc + f * (one - rsc)
         wA = wc[i] * rA[i]
         wB = wc[i] * (rS[i] - f * rS[i])
@@ -971,7 +983,10 @@ def _diagnostics(ys, ws, fw, rows, rho, diag_out):
         yc = ys[c]
         wc = ws[c]
         for i in range(rA.shape[0]):
-            f = fw[i]
+            if fw is None:
+                f = 0.0
+            else:
+                f = fw[i]
             yi = np.float64(yc[i])
             r = rd * rA[i] + (rs + f * (1.0 - rs)) * rS[i] - yi
             u = 1.0 if wc[i] > 0.0 else 0.0
@@ -1014,6 +1029,9 @@ def lm_tile(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter, 
     use_mixed = mixed and model_id == 1 and opt_g > 0.0 and const_view and L > 0
     gs32 = gs.astype(np.float32)
     fw32 = fw.astype(np.float32)
+    # Fresnel off (every weight 0, the default): the mixed path's sums compiled without it
+    # (fw None: `if fw is None` branches are pruned at compile time)
+    no_fresnel = not np.any(fw != 0.0)
     nb = (P + N_BLOCK - 1) // N_BLOCK
     for b in prange(nb):
         scratch = np.empty((SCRATCH_ROWS, L))
@@ -1026,8 +1044,12 @@ def lm_tile(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter, 
             # weights beyond the float32 sums' range (a variance near zero without an error
             # floor, or non-finite): the float64 path
             if use_mixed and _weight_range(ys, ws) <= MIXED_W_MAX:
-                c, it, st = lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta[p], opt_g, max_iter, rho[p], diag[p],
-                                           scratch, scratch32)
+                if no_fresnel:
+                    c, it, st = lm_texel_mixed(ys, ws, gs, gs32, None, None, theta[p], opt_g, max_iter, rho[p],
+                                               diag[p], scratch, scratch32)
+                else:
+                    c, it, st = lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta[p], opt_g, max_iter, rho[p],
+                                               diag[p], scratch, scratch32)
             else:
                 c, it, st = lm_texel_soa(ys, ws, gs, fw, theta[p], model_id, opt_g, const_view, max_iter,
                                          rho[p], diag[p], scratch)
