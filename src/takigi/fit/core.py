@@ -578,6 +578,20 @@ def _multistart(y, wt, valid, l, v, h, m, opt_g, opt_f, cv, max_iter, active, th
         iters[j] += i2[better]
 
 
+def _weights_in_float32_range(stats, error_floor):
+    """(P,) bool: texels whose weights w = 1 / (var + f^2) and |w y| are bounded by the error
+    floor f > 0 below kernel.MIXED_W_MAX, so that the mixed LM needs no pass to check: w <= 1/f^2
+    (w = 1 in the unweighted mode), w y <= max y x that (stats[:, 4]: the largest usable y),
+    and for a kept negative y >= -5 sqrt(var), |w y| <= 5 sqrt(var) / (var + f^2) <= 2.5 / f."""
+    f = float(error_floor)
+    if not f > 0.0:
+        return np.zeros(stats.shape[0], np.bool_)
+    lim = kernel.MIXED_W_MAX
+    wmax = max(1.0, 1.0 / f ** 2)        # unweighted captures (unit variance, no floor): w = 1
+    with np.errstate(invalid="ignore", over="ignore"):
+        return (wmax <= lim) & (2.5 / f <= lim) & (stats[:, 4] * wmax <= lim)
+
+
 _WORKSPACE = threading.local()
 
 
@@ -659,7 +673,7 @@ def fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter, 
     # varies, and on a shared machine a statically assigned chunk waits for its slowest thread
     with numba.parallel_chunksize(1):
         kernel.lm_tile(y, wt, l_use, v_use, h_use, theta, m.MODEL_ID, opt_g, opt_f, cv, max_iter, active,
-                       rho, cost, iters, status, diag)
+                       rho, cost, iters, status, diag, True, _weights_in_float32_range(stats, error_floor))
     _multistart(y, wt, valid, l_use, v_use, h_use, m, opt_g, opt_f, cv, max_iter, active, theta, rho, cost, iters,
                 status, diag, nobs)
     # lobes that shrank between the lights: refit within the light set's resolution (docs/fit.md step 5)

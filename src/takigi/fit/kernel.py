@@ -1016,13 +1016,15 @@ def light_rows(l, v, h, model_id, opt_f):
 
 @njit(parallel=True, cache=True, fastmath=geo.FASTMATH)
 def lm_tile(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter, active, rho, cost, iters, status,
-            diag, mixed=True):
+            diag, mixed=True, range_ok=None):
     """Fit all texels p with active[p] of a tile: y, w (P, 3, L) float32, planar (as
     core's tile preparation writes them; lm_tile_reference takes (P, L, 3)); theta (P, 5) in/out;
     rho (P, 6) out; cost, iters, status (P,) out; diag (P, 2) out (see lm_texel).
     Blocks of N_BLOCK texels per parallel work item (prange), each with its own scratch.
     mixed: beckmann with Smith G on and a fixed camera runs lm_texel_mixed (float32 steps,
-    float64 cost); False, or any other configuration: lm_texel_soa (float64 throughout)."""
+    float64 cost); False, or any other configuration: lm_texel_soa (float64 throughout).
+    range_ok (P,) bool, optional: texels whose weights and |w y| are known to be <= MIXED_W_MAX
+    (the others, or all without it, are checked with one pass)."""
     P = y.shape[0]
     L = y.shape[2]
     gs, fw = light_rows(l, v, h, model_id, opt_f)
@@ -1042,8 +1044,15 @@ def lm_tile(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter, 
             ys = y[p]
             ws = w[p]
             # weights beyond the float32 sums' range (a variance near zero without an error
-            # floor, or non-finite): the float64 path
-            if use_mixed and _weight_range(ys, ws) <= MIXED_W_MAX:
+            # floor, or non-finite): the float64 path; range_ok[p] True: known to be within
+            # (core.fit_tile's bound from the error floor), no pass over the texel
+            ok = use_mixed
+            if ok:
+                if range_ok is None:
+                    ok = _weight_range(ys, ws) <= MIXED_W_MAX
+                elif not range_ok[p]:
+                    ok = _weight_range(ys, ws) <= MIXED_W_MAX
+            if ok:
                 if no_fresnel:
                     c, it, st = lm_texel_mixed(ys, ws, gs, gs32, None, None, theta[p], opt_g, max_iter, rho[p],
                                                diag[p], scratch, scratch32)
