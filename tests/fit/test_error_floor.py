@@ -84,3 +84,24 @@ def test_resume_refuses_another_floor(tmp_path):
         fit(cap, out=out, tile=2, quiet=True, lobes=1, _stop_after_tiles=1)
     with pytest.raises(InputError, match="error_floor"):
         fit(cap, out=out, tile=2, quiet=True, lobes=1, error_floor=1e-2)
+
+
+def test_float32_range_bound_from_the_floor():
+    """core._weights_in_float32_range: with an error floor f the weights (<= 1/f^2) and |w y|
+    need no per-texel check unless y is huge; without a floor every texel is checked."""
+    stats = np.zeros((3, 5))
+    stats[:, 4] = [0.5, 1e3, 1e13]                    # largest usable y per texel
+    np.testing.assert_array_equal(core._weights_in_float32_range(stats, 2e-3), [True, True, False])
+    assert not core._weights_in_float32_range(stats, 0.0).any()
+    # the bound holds on real prepared weights
+    rng = np.random.default_rng(5)
+    obs = rng.uniform(-0.01, 3.0, (40, 2, 3, 3)).astype(np.float32)
+    var = rng.uniform(1e-12, 1e-3, (40, 2, 3, 3)).astype(np.float32)
+    P, L, f2 = 6, 40, 2e-3 ** 2
+    yy, ww = np.empty((P, 3, L), np.float32), np.empty((P, 3, L), np.float32)
+    st = np.empty((P, 5))
+    core._prepare_tile_rows(obs, var, np.arange(L), np.arange(0), False, yy, ww, np.empty((P, 0, 3), np.float32),
+                            np.empty((P, 0, 3), np.float32), np.empty(P, np.uint16), st, np.empty((P, L), bool), f2)
+    ok = core._weights_in_float32_range(st, 2e-3)
+    assert ok.all()
+    assert ww.max() <= 1 / f2 and np.abs(ww * yy).max(axis=(1, 2)).max() <= max(st[:, 4].max() / f2, 2.5 / 2e-3)
