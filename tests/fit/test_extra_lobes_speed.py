@@ -117,7 +117,10 @@ def test_lm_tile_k_matches_the_frozen_reference(recorded):
         # differences grow), the new fit is never worse than 1e-4 relative
         both = (st_o == kernel.STATUS_CONVERGED) & (st_n == kernel.STATUS_CONVERGED)
         assert np.all(rel[both] < 1e-4), rel[both].max()
-        assert np.mean(st_n == st_o) >= 0.95
+        # the same stopping status on 95 % of the texels, or all but one (calls of ~10-15
+        # texels; the inputs depend on the upstream fit, whose float rounding differs
+        # between freshly compiled and cache-loaded kernels by ~1e-7: docs/fit.md)
+        assert np.mean(st_n == st_o) >= 0.95 or np.sum(st_n != st_o) <= 1
         # geometry and colour close on the median texel
         assert np.median(np.abs(th_n - th_o).max(axis=1)) < 1e-5
         assert np.median(np.abs(rho_n - rho_o).max(axis=(1, 2))) < 1e-6

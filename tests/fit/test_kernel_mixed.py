@@ -94,13 +94,7 @@ def test_normal_equations_f32_match_f64():
 def _tile(seed, S, view=(0.0, 0.0, 1.0), ld=LD):
     rng = np.random.default_rng(seed)
     cap = render(random_parameters((S, S), rng), ld, view_dir=view, rng=rng)
-    obs, var = cap.read_tile(0, S, 0, S)
-    P, L = S * S, len(ld)
-    y, w = np.empty((P, 3, L), np.float32), np.empty((P, 3, L), np.float32)
-    e = np.empty((P, 0, 3), np.float32)
-    valid = np.empty((P, L), bool)
-    core._prepare_tile_rows(obs, var, np.arange(L), np.arange(0), False, y, w, e, e.copy(), np.empty(P, np.uint16),
-                            np.empty((P, 5)), valid, core.ERROR_FLOOR ** 2)
+    y, w, valid, _ = core.prepare_tile(*cap.read_tile(0, S, 0, S))
     vd = np.asarray(cap.view_dirs, np.float64)
     th0, _ = initialise_fast(y, valid, ld, vd, light_solid_angles(ld), "beckmann")
     return y, w, vd, normalize(ld + vd), th0

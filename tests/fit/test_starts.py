@@ -18,13 +18,7 @@ def _broad_tile(seed=3, S=8):
     gt["sigma_x"] = rng.uniform(0.3, 0.45, (S, S))               # broad: absorbed into the albedo
     gt["sigma_y"] = gt["sigma_x"] / rng.uniform(1.2, 1.8, (S, S))
     cap = render(gt, LD, rng=rng)
-    obs, var = cap.read_tile(0, S, 0, S)
-    P, L = S * S, len(LD)
-    y, w = np.empty((P, 3, L), np.float32), np.empty((P, 3, L), np.float32)
-    e = np.empty((P, 0, 3), np.float32)
-    valid = np.empty((P, L), bool)
-    core._prepare_tile_rows(obs, var, np.arange(L), np.arange(0), False, y, w, e, e.copy(), np.empty(P, np.uint16),
-                            np.empty((P, 5)), valid, core.ERROR_FLOOR ** 2)
+    y, w, valid, _ = core.prepare_tile(*cap.read_tile(0, S, 0, S))
     vd = np.asarray(cap.view_dirs, np.float64)
     return y, w, valid, vd, normalize(LD + vd)
 

@@ -242,6 +242,19 @@ def to_planar(a):
     return np.ascontiguousarray(np.swapaxes(np.asarray(a), 1, 2))
 
 
+def prepare_tile(obs, var, error_floor=ERROR_FLOOR):
+    """A tile as fit_tile prepares it for the kernels, all lights fitted: obs, var (L, h, w, 3)
+    -> y, w (P, 3, L) float32 planar, valid (P, L) and stats (P, 5) (`_prepare_tile_rows`)."""
+    L, h, wd, _ = obs.shape
+    P = h * wd
+    y, w = np.empty((P, 3, L), np.float32), np.empty((P, 3, L), np.float32)
+    e = np.empty((P, 0, 3), np.float32)
+    valid, stats = np.empty((P, L), np.bool_), np.empty((P, 5))
+    _prepare_tile_rows(obs, var, np.arange(L), np.arange(0), _is_unweighted(var), y, w, e, e.copy(),
+                       np.empty(P, np.uint16), stats, valid, float(error_floor) ** 2)
+    return y, w, valid, stats
+
+
 def prepare_weights(obs, var, floor2=0.0):
     """Weights 1/(var + floor2) for usable observations and per-texel flags (P,) for NaN /
     negative ones (floor2: the squared error floor, `fit`'s error_floor; 0 in the unweighted mode).

@@ -337,6 +337,17 @@ def _rows_at(model_id, gs, theta, opt_g, const_view, fr, gvw, rows, grad):
         beckmann.spec_rows(gs, fr, sx, sy, opt_g, E_SKIP_FIT, gvw, rows, grad)
 
 
+@njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy", inline="always")
+def _channel_terms(w, y, A, B, C):
+    """One light's terms of _colour_sums for one channel: w AA, w AB, w BB, w A (y - C),
+    w B (y - C), w (y - C)^2."""
+    u = y - C
+    r = w * u
+    wa = w * A
+    wb = w * B
+    return wa * A, wa * B, wb * B, A * r, B * r, r * u
+
+
 @njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
 def _colour_sums(ys, ws, fw, rows, sums):
     """Per channel (sum wAA, sum wAB, sum wBB, sum wA(y-C), sum wB(y-C), sum w(y-C)^2) into
@@ -358,39 +369,12 @@ def _colour_sums(ys, ws, fw, rows, sums):
             f = np.float64(fw[i])
         C = f * S
         B = S - C
-        w = np.float64(w0[i])
-        wa = w * A
-        wb = w * B
-        u = np.float64(y0[i]) - C
-        r = w * u
-        a00 += wa * A
-        a01 += wa * B
-        a02 += wb * B
-        a03 += A * r
-        a04 += B * r
-        a05 += r * u
-        w = np.float64(w1[i])
-        wa = w * A
-        wb = w * B
-        u = np.float64(y1[i]) - C
-        r = w * u
-        a10 += wa * A
-        a11 += wa * B
-        a12 += wb * B
-        a13 += A * r
-        a14 += B * r
-        a15 += r * u
-        w = np.float64(w2[i])
-        wa = w * A
-        wb = w * B
-        u = np.float64(y2[i]) - C
-        r = w * u
-        a20 += wa * A
-        a21 += wa * B
-        a22 += wb * B
-        a23 += A * r
-        a24 += B * r
-        a25 += r * u
+        d0, d1, d2, d3, d4, d5 = _channel_terms(np.float64(w0[i]), np.float64(y0[i]), A, B, C)
+        a00, a01, a02, a03, a04, a05 = a00 + d0, a01 + d1, a02 + d2, a03 + d3, a04 + d4, a05 + d5
+        d0, d1, d2, d3, d4, d5 = _channel_terms(np.float64(w1[i]), np.float64(y1[i]), A, B, C)
+        a10, a11, a12, a13, a14, a15 = a10 + d0, a11 + d1, a12 + d2, a13 + d3, a14 + d4, a15 + d5
+        d0, d1, d2, d3, d4, d5 = _channel_terms(np.float64(w2[i]), np.float64(y2[i]), A, B, C)
+        a20, a21, a22, a23, a24, a25 = a20 + d0, a21 + d1, a22 + d2, a23 + d3, a24 + d4, a25 + d5
     sums[0, 0], sums[0, 1], sums[0, 2], sums[0, 3], sums[0, 4], sums[0, 5] = a00, a01, a02, a03, a04, a05
     sums[1, 0], sums[1, 1], sums[1, 2], sums[1, 3], sums[1, 4], sums[1, 5] = a10, a11, a12, a13, a14, a15
     sums[2, 0], sums[2, 1], sums[2, 2], sums[2, 3], sums[2, 4], sums[2, 5] = a20, a21, a22, a23, a24, a25
