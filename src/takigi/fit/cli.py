@@ -80,7 +80,9 @@ def _cmd_relight(args) -> int:
 
 
 def register(sub) -> None:
-    p = sub.add_parser("fit", help="per-texel reflectance fit of an observation store (BTF level 0)")
+    p = sub.add_parser("fit", help="per-texel reflectance fit of an observation store (BTF level 0)",
+                       epilog="Environment: TAKIGI_VECTOR_WIDTH=256 keeps numba's 256-bit vectors on AVX-512 "
+                              "CPUs (takigi uses 512 there by default; docs/fit.md 'Vector width').")
     p.add_argument("store", help="observation store (directory) or .npz of arrays")
     p.add_argument("-o", "--output", required=True, help="material directory to write (resumes if interrupted)")
     p.add_argument("--model", default="beckmann", choices=("beckmann", "paper"))
