@@ -288,8 +288,8 @@ def lm_texel_k(y, w, l, v, h, theta, K, model_id, opt_g, opt_f, cv, max_iter, lo
             status = kernel.STATUS_NOSIGNAL
             break
         if step_norm == -2.0:
-            lam *= 10.0
-            if lam > kernel.LAMBDA_MAX:
+            _, cost, lam, done = kernel._judge_trial(np.inf, cost, lam, np.inf, FTOL_EXTRA)
+            if done:
                 status = kernel.STATUS_CONVERGED
                 break
             continue
@@ -297,22 +297,15 @@ def lm_texel_k(y, w, l, v, h, theta, K, model_id, opt_g, opt_f, cv, max_iter, lo
         nxt = 1 - cur
         _bases(model_id, l, v, h, trial, K, opt_g, opt_f, cv, fr, g, work, work3, basis[nxt])
         c_new = _solve_colour_k(y, w, basis[nxt], K, rho[nxt], gram[nxt], free[nxt], sub, rhs, xs)
-        if c_new < cost:
-            dec = cost - c_new
-            cost = c_new
+        accepted, cost, lam, done = kernel._judge_trial(c_new, cost, lam, step_norm, FTOL_EXTRA)
+        if accepted:
             for p in range(ng):
                 theta[p] = trial[p]
             cur = nxt
             need_ne = True
-            lam = max(lam * 0.3, 1e-9)
-            if dec <= FTOL_EXTRA * cost or step_norm <= kernel.XTOL:
-                status = kernel.STATUS_CONVERGED
-                break
-        else:
-            lam *= 10.0
-            if lam > kernel.LAMBDA_MAX or step_norm <= kernel.XTOL:
-                status = kernel.STATUS_CONVERGED
-                break
+        if done:
+            status = kernel.STATUS_CONVERGED
+            break
     for c in range(3):
         for p in range(n):
             rho_out[c, p] = rho[cur, c, p]
@@ -770,8 +763,8 @@ def lm_texel_k_soa(y, w, gs, fw, theta, K, model_id, opt_g, cv, max_iter, log_sm
             status = kernel.STATUS_NOSIGNAL
             break
         if step_norm == -2.0:
-            lam *= 10.0
-            if lam > kernel.LAMBDA_MAX:
+            _, cost, lam, done = kernel._judge_trial(np.inf, cost, lam, np.inf, FTOL_EXTRA)
+            if done:
                 status = kernel.STATUS_CONVERGED
                 break
             continue
@@ -780,22 +773,15 @@ def lm_texel_k_soa(y, w, gs, fw, theta, K, model_id, opt_g, cv, max_iter, log_sm
         _rows_k(model_id, gs, trial, K, opt_g, cv, fr, gvw, rows[nxt])
         c_new = _colour_k_soa(ys, ws, rows[nxt], K, fw, X[nxt], Ct[nxt], R, rho[nxt], gram[nxt], free[nxt], b, syy,
                               sub, rhs, xs)
-        if c_new < cost:
-            dec = cost - c_new
-            cost = c_new
+        accepted, cost, lam, done = kernel._judge_trial(c_new, cost, lam, step_norm, FTOL_EXTRA)
+        if accepted:
             for p in range(ng):
                 theta[p] = trial[p]
             cur = nxt
             need_ne = True
-            lam = max(lam * 0.3, 1e-9)
-            if dec <= FTOL_EXTRA * cost or step_norm <= kernel.XTOL:
-                status = kernel.STATUS_CONVERGED
-                break
-        else:
-            lam *= 10.0
-            if lam > kernel.LAMBDA_MAX or step_norm <= kernel.XTOL:
-                status = kernel.STATUS_CONVERGED
-                break
+        if done:
+            status = kernel.STATUS_CONVERGED
+            break
     for c in range(3):
         for p in range(n):
             rho_out[c, p] = rho[cur, c, p]

@@ -209,50 +209,29 @@ def lm_texel(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter,
         if need_ne:
             _normal_equations(y, w, basis[cur], rho[cur], gram[cur], free[cur], JtJ, Jtr)
             need_ne = False
-        dmax = 0.0
-        for k in range(N_GEOM):
-            dmax = max(dmax, JtJ[k, k])
-        if dmax <= 0.0:
+        step_norm = _damped_step(JtJ, Jtr, lam, theta, Aw, step, trial)
+        if step_norm == -1.0:
             status = STATUS_NOSIGNAL
             break
-        for k in range(N_GEOM):
-            for m in range(N_GEOM):
-                Aw[k, m] = JtJ[k, m]
-            Aw[k, k] += lam * max(JtJ[k, k], 1e-12 * dmax)
-            Jtr[k] = -Jtr[k]
-        ok = _cholesky_solve(Aw, Jtr, step)
-        for k in range(N_GEOM):
-            Jtr[k] = -Jtr[k]
-        if not ok:
-            lam *= 10.0
-            if lam > LAMBDA_MAX:
+        if step_norm == -2.0:
+            _, cost, lam, done = _judge_trial(np.inf, cost, lam, np.inf, FTOL)
+            if done:
                 status = STATUS_CONVERGED
                 break
             continue
-        snorm = 0.0
-        for k in range(N_GEOM):
-            trial[k] = theta[k] + step[k]
-            snorm += step[k] * step[k]
         _clamp(trial)
         nxt = 1 - cur
         _basis(model_id, l, v, h, trial, opt_g, opt_f, const_view, fr, g, work, work3, basis[nxt])
         c_new = _solve_colour(y, w, basis[nxt], rho[nxt], gram[nxt], free[nxt])
-        if c_new < cost:
-            dec = cost - c_new
-            cost = c_new
+        accepted, cost, lam, done = _judge_trial(c_new, cost, lam, step_norm, FTOL)
+        if accepted:
             for k in range(N_GEOM):
                 theta[k] = trial[k]
             cur = nxt
             need_ne = True
-            lam = max(lam * 0.3, 1e-9)
-            if dec <= FTOL * cost or np.sqrt(snorm) <= XTOL:
-                status = STATUS_CONVERGED
-                break
-        else:
-            lam *= 10.0
-            if lam > LAMBDA_MAX or np.sqrt(snorm) <= XTOL:
-                status = STATUS_CONVERGED
-                break
+        if done:
+            status = STATUS_CONVERGED
+            break
     for k in range(6):
         rho_out[k] = rho[cur, k]
     # fit diagnostics from the final basis: sum (R - y)^2, sum y^2 over usable observations
@@ -716,6 +695,20 @@ def _damped_step(JtJ, Jtr, lam, theta, Aw, step, trial):
     return np.sqrt(snorm)
 
 
+@njit(cache=True, fastmath=geo.FASTMATH, inline="always")
+def _judge_trial(c_new, cost, lam, step_norm, ftol):
+    """Marquardt's update after a trial of cost c_new from a point of cost `cost` (all the
+    LMs: single- and K-lobe, reference and fast). Accepted (lower cost): lam x 0.3 (floor
+    1e-9), done when the decrease is <= ftol of the new cost (ftol 0: no such test) or the
+    step <= XTOL. Rejected: lam x 10, done when lam > LAMBDA_MAX or the step <= XTOL (a
+    damped system that is not positive definite: step_norm inf). Returns (accepted, cost,
+    lam, done)."""
+    if c_new < cost:
+        return True, c_new, max(lam * 0.3, 1e-9), cost - c_new <= ftol * c_new or step_norm <= XTOL
+    lam = lam * 10.0
+    return False, cost, lam, lam > LAMBDA_MAX or step_norm <= XTOL
+
+
 @njit(cache=True, fastmath=geo.FASTMATH)
 def lm_texel_soa(ys, ws, gs, fw, theta, model_id, opt_g, const_view, max_iter, rho_out, diag_out, scratch):
     """lm_texel on the fast path (same problem, step control and results up to rounding).
@@ -768,8 +761,8 @@ def lm_texel_soa(ys, ws, gs, fw, theta, model_id, opt_g, const_view, max_iter, r
             status = STATUS_NOSIGNAL
             break
         if step_norm == -2.0:
-            lam *= 10.0
-            if lam > LAMBDA_MAX:
+            _, cost, lam, done = _judge_trial(np.inf, cost, lam, np.inf, FTOL)
+            if done:
                 status = STATUS_CONVERGED
                 break
             continue
@@ -778,22 +771,15 @@ def lm_texel_soa(ys, ws, gs, fw, theta, model_id, opt_g, const_view, max_iter, r
         _rows_at(model_id, gs, trial, opt_g, const_view, fr, gvw, grows[nxt], True)
         _colour_sums(ys, ws, fw, grows[nxt], sums)
         c_new = _colour_from_sums(sums, rho[nxt], gram[nxt], free[nxt])
-        if c_new < cost:
-            dec = cost - c_new
-            cost = c_new
+        accepted, cost, lam, done = _judge_trial(c_new, cost, lam, step_norm, FTOL)
+        if accepted:
             for k in range(N_GEOM):
                 theta[k] = trial[k]
             cur = nxt
             need_ne = True
-            lam = max(lam * 0.3, 1e-9)
-            if dec <= FTOL * cost or step_norm <= XTOL:
-                status = STATUS_CONVERGED
-                break
-        else:
-            lam *= 10.0
-            if lam > LAMBDA_MAX or step_norm <= XTOL:
-                status = STATUS_CONVERGED
-                break
+        if done:
+            status = STATUS_CONVERGED
+            break
     for k in range(6):
         rho_out[k] = rho[cur, k]
     _diagnostics(ys, ws, fw, grows[cur], rho[cur], diag_out)
@@ -901,8 +887,8 @@ def lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, 
             status = STATUS_NOSIGNAL
             break
         if step_norm == -2.0:
-            lam *= 10.0
-            if lam > LAMBDA_MAX:
+            _, cost, lam, done = _judge_trial(np.inf, cost, lam, np.inf, 0.0)
+            if done:
                 status = STATUS_CONVERGED
                 break
             continue
@@ -911,21 +897,15 @@ def lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, 
         _rows_at32(gs, gs32, trial, fr, gvw, grows[nxt])
         _colour_sums(ys, ws, fw, grows[nxt], sums)
         c_new = _colour_from_sums(sums, rho[nxt], gram[nxt], free[nxt])
-        if c_new < cost:
-            cost = c_new
+        accepted, cost, lam, done = _judge_trial(c_new, cost, lam, step_norm, 0.0)
+        if accepted:
             for k in range(N_GEOM):
                 theta[k] = trial[k]
             cur = nxt
             need_ne = True
-            lam = max(lam * 0.3, 1e-9)
-            if step_norm <= XTOL:
-                status = STATUS_CONVERGED
-                break
-        else:
-            lam *= 10.0
-            if lam > LAMBDA_MAX or step_norm <= XTOL:
-                status = STATUS_CONVERGED
-                break
+        if done:
+            status = STATUS_CONVERGED
+            break
     if not polish:
         # stopped in the float32 phase (converged below PRED_TOL, or out of iterations or
         # descent): the reported cost, colour and diagnostics are that phase's own, the
