@@ -10,6 +10,8 @@ from takigi.capture.observations import from_arrays
 from takigi.errors import InputError
 from takigi.fit import fit, holdout_mask
 from takigi.fit import core
+from takigi.fit.lightset import LightSet
+from takigi.fit.init import light_solid_angles
 from takigi.fit.synthetic import ogm_light_dirs, random_parameters, render
 from takigi.material_io import read_material
 from takigi.models import get_model
@@ -62,9 +64,8 @@ def test_cost_not_worse_than_scipy_least_squares(synth):
     gt, cap = synth
     m = get_model("beckmann")
     obs, var = cap.read_tile(0, 2, 0, 2)
-    res = core.fit_tile(obs, var, cap.light_dirs, cap.view_dirs,
-                        (cap.light_dirs + cap.view_dirs) / np.linalg.norm(cap.light_dirs + cap.view_dirs, axis=1)[:, None],
-                        np.ones(len(LD), bool), np.zeros(len(LD), bool), core.light_solid_angles(LD), m, 1.0, 0.0, 100)
+    lights = LightSet.build(cap.light_dirs, cap.view_dirs, np.ones(len(LD), bool), m.NAME)
+    res = core.fit_tile(obs, var, lights, m, 1.0, 0.0, 100)
     from takigi.models.geometry import normal_from_slopes
     for p in range(4):
         y, x = divmod(p, 2)
@@ -229,4 +230,4 @@ def test_compiled_prepare_matches_reference():
     assert core._is_unweighted(wide[:, :, :4]) and not core._is_unweighted(np.where(wide > 0, 2.0, 1.0)[:, :, :4])
     wide[4, 2, 1, 2] = 0.5                                    # one weighted variance, in the last plane
     assert not core._is_unweighted(wide[:, :, :4]) and core._is_unweighted(wide[:, :, 6:]) is False
-    np.testing.assert_allclose(core.light_solid_angles(LD_COARSE).sum(), 2 * np.pi, rtol=0.15)
+    np.testing.assert_allclose(light_solid_angles(LD_COARSE).sum(), 2 * np.pi, rtol=0.15)

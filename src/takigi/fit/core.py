@@ -25,8 +25,8 @@ from takigi import __version__
 from takigi.atomic import atomic_file, commit_dir, partial_dir, write_text_atomic
 from takigi.capture.observations import iter_tiles
 from takigi.errors import InputError
-from takigi.fit import extra_lobes, kernel
-from takigi.fit.init import SIGMA_DEFAULT, initialise_fast, light_solid_angles
+from takigi.fit import extra_lobes, kernel, lightset
+from takigi.fit.init import SIGMA_DEFAULT, initialise_fast
 from takigi.fit.prefetch import prefetch, row
 from takigi.material import ExtraLobes, Material
 from takigi.models import geometry as geo, get_model
@@ -117,12 +117,10 @@ def fit(capture, model: str = "beckmann", *, out: str | os.PathLike | None = Non
     error_floor = float(error_floor)
     ld = np.asarray(capture.light_dirs, dtype=np.float64)
     vd = np.asarray(capture.view_dirs, dtype=np.float64)
-    hd = ld + vd
-    hd /= np.linalg.norm(hd, axis=1, keepdims=True)
-    omega = light_solid_angles(ld[use])
     config = {"format": "takigi-fit-partial-1", "model": model, "options": opts, "tile": tile,
               "holdout": holdout, "max_iter": max_iter, "lobes": lobes, "error_floor": error_floor, "shape": [L, H, W],
               "directions": _digest(ld, vd), "takigi": __version__}
+    lights = lightset.cached(config["directions"], ld, vd, use, m.NAME)
     tiles = list(iter_tiles(H, W, tile))
     part = None
     if out is not None:
@@ -157,7 +155,7 @@ def fit(capture, model: str = "beckmann", *, out: str | os.PathLike | None = Non
                 resumed += 1
             else:
                 obs, var = capture.read_tile(y0, y1, x0, x1)
-                res = fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter, lobes, error_floor)
+                res = fit_tile(obs, var, lights, m, opt_g, opt_f, max_iter, lobes, error_floor)
                 fitted_now += 1
                 if tpath is not None:
                     with atomic_file(tpath) as tmp:
@@ -217,13 +215,19 @@ def _summary(maps, hold_sums, config, elapsed, fitted_now, resumed, source, hold
     names = {"too_few_lights": FLAG_TOO_FEW, "dark": FLAG_DARK, "nan_observations": FLAG_NAN,
              "negative_observations": FLAG_NEGATIVE, "not_converged": FLAG_NOT_CONVERGED,
              "no_lobe_found": FLAG_NO_LOBE}
-    fin = lambda a: float(np.nanmedian(a)) if np.any(np.isfinite(a)) else None  # noqa: E731
+
+    def fin(a):
+        """Median over the fitted texels, NaN ignored (np.nanmedian's value); None if nothing is finite."""
+        v = a[ok]
+        v = v[~np.isnan(v)]
+        return float(np.median(v)) if np.isfinite(v).any() else None
+
     s = {"source": source, "settings": config, "texels": int(flags.size), "fitted_texels": int(ok.sum()),
          "flag_counts": {k: int(((flags & v) != 0).sum()) for k, v in names.items()},
          "converged_fraction": float((maps["status"][ok] == kernel.STATUS_CONVERGED).mean()) if ok.any() else None,
-         "median_cost": fin(np.where(ok, maps["cost"], np.nan)),
-         "median_relative_rmse": fin(np.where(ok, maps["residual"], np.nan)),
-         "median_chi2": fin(np.where(ok, maps["chi2"], np.nan)),
+         "median_cost": fin(maps["cost"]),
+         "median_relative_rmse": fin(maps["residual"]),
+         "median_chi2": fin(maps["chi2"]),
          "median_iterations": float(np.median(maps["iterations"][ok])) if ok.any() else None,
          "seconds_this_run": elapsed, "tiles_fitted_this_run": fitted_now, "tiles_resumed": resumed,
          "lobe_counts": {str(k): int(((maps["lobes"] == k) & ok).sum()) for k in range(1, config["lobes"] + 1)}}
@@ -629,23 +633,30 @@ def free_tile_buffers():
     _WORKSPACE.buffers = None
 
 
-def fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter, lobes=1, error_floor=ERROR_FLOOR):
-    """Fit one tile. obs, var (L, h, w, 3) as read_tile returns them; weights
-    1 / (var + error_floor^2) (`fit`). Returns a dict of
-    per-texel arrays (P = h*w, row-major) and hold = (sse, sum obs^2, n) on held-out lights."""
+def fit_tile(obs, var, lights, m, opt_g, opt_f, max_iter, lobes=1, error_floor=ERROR_FLOOR):
+    """Fit one tile. obs, var (L, h, w, 3) as read_tile returns them; lights: the fit's
+    takigi.fit.lightset.LightSet (its lights, fitted / held-out split and their constants);
+    m: the model module; weights 1 / (var + error_floor^2) (`fit`). Returns a dict of
+    per-texel arrays (P = h*w, row-major) and hold = (sse, sum obs^2, n) on held-out lights.
+    A pure function of its arguments (resume and a distributed fit rely on it)."""
+    # dynamic scheduling (one work item per grab) for every kernel below: per-texel cost
+    # varies, and on a shared machine a statically split parallel region waits for its
+    # slowest thread (one context for the whole tile: each costs ~50 us to enter)
+    with numba.parallel_chunksize(1):
+        return _fit_tile(obs, var, lights, m, opt_g, opt_f, max_iter, lobes, error_floor)
+
+
+def _fit_tile(obs, var, lights, m, opt_g, opt_f, max_iter, lobes, error_floor):
     L, h, w, _ = obs.shape
     P = h * w
-    use_idx, hold_idx = np.flatnonzero(use), np.flatnonzero(hold)
+    ls = lights
     # planar: (texel, channel, light); reused scratch, every element written below
-    y, wt, yh, wh, valid = _tile_buffers(P, len(use_idx), len(hold_idx))
+    y, wt, yh, wh, valid = _tile_buffers(P, len(ls.use_idx), len(ls.hold_idx))
     flags = np.empty(P, np.uint16)
     stats = np.empty((P, 5))
     unweighted = _is_unweighted(var)
-    # dynamic scheduling (one row / block per grab) here too: on a shared machine a
-    # statically split parallel region waits for its slowest thread
-    with numba.parallel_chunksize(1):
-        _prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, y, wt, yh, wh, flags, stats, valid,
-                           float(error_floor) ** 2)
+    _prepare_tile_rows(obs, var, ls.use_idx, ls.hold_idx, unweighted, y, wt, yh, wh, flags, stats, valid,
+                       float(error_floor) ** 2)
     too_few = stats[:, 0] < MIN_VALID
     nobs = stats[:, 1]
     if unweighted:
@@ -657,43 +668,39 @@ def fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter, 
     flags |= np.where(too_few, FLAG_TOO_FEW, 0).astype(np.uint16)
     flags |= np.where(dark, FLAG_DARK, 0).astype(np.uint16)
     active = ~(too_few | dark)
-    l_use, v_use, h_use = ld[use], vd[use], hd[use]
-    theta = np.zeros((P, 5))
-    theta_alt = np.full((P, 5), np.nan)
-    if active.any():
-        with numba.parallel_chunksize(1):
-            if active.all():    # no copy of the tile's observations in the common case
-                th0, has_lobe, th_alt = initialise_fast(y, valid, l_use, v_use, omega, m.NAME, alt=True)
-            else:
-                th0, has_lobe, th_alt = initialise_fast(y[active], valid[active], l_use, v_use, omega, m.NAME,
-                                                        alt=True)
-        theta[active] = th0
-        theta_alt[active] = th_alt
-        flags[np.flatnonzero(active)[~has_lobe]] |= FLAG_NO_LOBE
+    l_use, v_use, h_use, cv = ls.l, ls.v, ls.h, ls.const_view
+    if active.all():    # no copy of the tile's observations in the common case
+        theta, has_lobe, theta_alt = initialise_fast(y, valid, None, None, None, m.NAME, alt=True, consts=ls.init)
+        flags[~has_lobe] |= FLAG_NO_LOBE
+    else:
+        theta = np.zeros((P, 5))
+        theta_alt = np.full((P, 5), np.nan)
+        if active.any():
+            th0, has_lobe, th_alt = initialise_fast(y[active], valid[active], None, None, None, m.NAME, alt=True,
+                                                    consts=ls.init)
+            theta[active] = th0
+            theta_alt[active] = th_alt
+            flags[np.flatnonzero(active)[~has_lobe]] |= FLAG_NO_LOBE
     rho = np.zeros((P, 6))
     cost = np.zeros(P)
     iters = np.zeros(P, np.int64)
     status = np.zeros(P, np.int64)
-    cv = bool(np.all(vd == vd[0]))
     diag = np.zeros((P, 2))
     # where no lobe stood out but the residual still peaks: start from the lobe's moments if
     # they fit better than the flat default (init.ALT_NOISE, docs/fit.md step 3)
-    with numba.parallel_chunksize(1):
-        kernel.pick_starts(y, wt, l_use, v_use, h_use, theta, theta_alt, m.MODEL_ID, opt_g, opt_f, cv, active,
-                           np.empty(P, np.bool_))
+    kernel.pick_starts(y, wt, l_use, v_use, h_use, theta, theta_alt, m.MODEL_ID, opt_g, opt_f, cv, active,
+                       np.empty(P, np.bool_))
     theta_start = theta.copy()
-    # dynamic scheduling, one work item (kernel.N_BLOCK texels) at a time: per-texel LM cost
-    # varies, and on a shared machine a statically assigned chunk waits for its slowest thread
-    with numba.parallel_chunksize(1):
-        kernel.lm_tile(y, wt, l_use, v_use, h_use, theta, m.MODEL_ID, opt_g, opt_f, cv, max_iter, active,
-                       rho, cost, iters, status, diag, True, _weights_in_float32_range(stats, error_floor))
+    kernel.lm_tile(y, wt, l_use, v_use, h_use, theta, m.MODEL_ID, opt_g, opt_f, cv, max_iter, active,
+                   rho, cost, iters, status, diag, True, _weights_in_float32_range(stats, error_floor))
     _multistart(y, wt, valid, l_use, v_use, h_use, m, opt_g, opt_f, cv, max_iter, active, theta, rho, cost, iters,
                 status, diag, nobs)
     # lobes that shrank between the lights: refit within the light set's resolution (docs/fit.md step 5)
     extra_lobes.widen_needles(y, wt, l_use, v_use, h_use, m, opt_g, opt_f, cv, max_iter, active, theta_start, theta,
-                              rho, cost, iters, status, diag)
+                              rho, cost, iters, status, diag, ls.log_sigma_floor)
     theta_x, rho_x, n_lobes = extra_lobes.add_lobes(y, wt, valid, l_use, v_use, h_use, m, opt_g, opt_f, cv, active,
-                                                    nobs, theta, rho, cost, iters, status, diag, lobes)
+                                                    nobs, theta, rho, cost, iters, status, diag, lobes,
+                                                    log_floor=ls.log_sigma_floor)
     flags |= np.where(active & (status == kernel.STATUS_MAXITER), FLAG_NOT_CONVERGED, 0).astype(np.uint16)
     # dark texels: black, flat, nominal lobe; too-few: NaN (documented in docs/fit.md)
     theta[dark] = [0.0, 0.0, 0.0, np.log(SIGMA_DEFAULT), np.log(SIGMA_DEFAULT)]
@@ -709,11 +716,11 @@ def fit_tile(obs, var, ld, vd, hd, use, hold, omega, m, opt_g, opt_f, max_iter, 
         residual = np.where(too_few, np.nan, np.sqrt(sse / sso))
         chi2 = np.where(too_few, np.nan, 2.0 * cost / np.maximum(nobs - extra_lobes.n_params(n_lobes), 1))
     hold_sums = np.zeros(3)
-    if hold.any():
-        ph = np.zeros((P, int(hold.sum()), 3))
-        kernel.model_tile(ld[hold], vd[hold], hd[hold], np.nan_to_num(theta), np.nan_to_num(rho), m.MODEL_ID,
+    if len(ls.hold_idx):
+        ph = np.zeros((P, len(ls.hold_idx), 3))
+        kernel.model_tile(ls.l_hold, ls.v_hold, ls.h_hold, np.nan_to_num(theta), np.nan_to_num(rho), m.MODEL_ID,
                           opt_g, opt_f, cv, ph)
-        ph += extra_lobes.extra_prediction(ld[hold], vd[hold], hd[hold], theta_x, rho_x, n_lobes, m.MODEL_ID,
+        ph += extra_lobes.extra_prediction(ls.l_hold, ls.v_hold, ls.h_hold, theta_x, rho_x, n_lobes, m.MODEL_ID,
                                            opt_g, opt_f, cv)
         mh = (wh > 0) & ~too_few[:, None, None]
         hold_sums[:] = (np.sum(np.where(mh, (ph - yh) ** 2, 0.0)), np.sum(np.where(mh, yh.astype(np.float64) ** 2, 0.0)),

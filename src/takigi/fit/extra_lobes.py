@@ -887,7 +887,7 @@ def sigma_floor(h):
 
 
 def widen_needles(y, wt, l, v, h, m, opt_g, opt_f, cv, max_iter, active, theta_start, theta, rho, cost, iters,
-                  status, diag):
+                  status, diag, log_floor=None):
     """Refit single-lobe texels whose lobe ended narrower than the light set resolves.
 
     A lobe narrower than NEEDLE_FRACTION x `sigma_floor` and than its own start (the moment
@@ -898,8 +898,9 @@ def widen_needles(y, wt, l, v, h, m, opt_g, opt_f, cv, max_iter, active, theta_s
     lobe 1 >= min(floor, start), the rule of the K-lobe fit (module docstring), and take
     that fit even at a higher cost (a regularisation, documented in docs/fit.md).
     theta_start (P, 5) the LM's starts; the other arrays as core.fit_tile's, updated in
-    place. Returns the indices refitted."""
-    floor = float(np.log(sigma_floor(h)))
+    place; log_floor: log sigma_floor(h) if already known (takigi.fit.lightset). Returns the
+    indices refitted."""
+    floor = float(np.log(sigma_floor(h))) if log_floor is None else float(log_floor)
     smin = np.minimum(theta[:, 3], theta[:, 4])
     start = np.minimum(theta_start[:, 3], theta_start[:, 4])
     # shrunk from its start to under half the light spacing: a true lobe that narrow is
@@ -940,12 +941,13 @@ def _demanded(c0, c1, rho_k, nobs):
 
 
 def add_lobes(y, wt, valid, l, v, h, m, opt_g, opt_f, cv, active, nobs, theta, rho, cost, iters, status, diag,
-              lobes, max_iter=MAX_ITER_EXTRA):
+              lobes, max_iter=MAX_ITER_EXTRA, log_floor=None):
     """Greedy lobe addition for one tile (module docstring). In: the single-lobe fit's
     arrays (P = texels): theta (P, 5), rho (P, 6), cost, iters, status (P,), diag (P, 2),
     updated in place where lobes are added (lobe 1 and the diffuse term are refitted
     jointly with the others). Returns (theta_x (P, J, 5), rho_x (P, J, 3), n_lobes (P,) uint8)
-    with J = lobes - 1 slots; empty slots are rho 0 with nominal geometry."""
+    with J = lobes - 1 slots; empty slots are rho 0 with nominal geometry. log_floor: log
+    sigma_floor(h) if already known (takigi.fit.lightset)."""
     if not 1 <= lobes <= MAX_LOBES:
         raise ValueError(f"lobes must be in 1..{MAX_LOBES}, got {lobes}")
     P = y.shape[0]
@@ -955,7 +957,7 @@ def add_lobes(y, wt, valid, l, v, h, m, opt_g, opt_f, cv, active, nobs, theta, r
     rho_x = np.zeros((P, J, 3))
     n_lobes = np.ones(P, np.uint8)
     nobs = np.asarray(nobs, np.float64)
-    log_smin = float(np.log(sigma_floor(h)))
+    log_smin = float(np.log(sigma_floor(h))) if log_floor is None else float(log_floor)
     for K in range(2, lobes + 1):
         with np.errstate(invalid="ignore", divide="ignore"):
             chi2 = 2.0 * cost / np.maximum(nobs - n_params(K - 1), 1)

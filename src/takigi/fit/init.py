@@ -44,6 +44,7 @@ SIGMA_DEFAULT = 0.3
 # (kernel.pick_starts; docs/fit.md step 3). Pure noise reaches ~3.5 x (the largest of
 # ~2,000 normal deviates), so that start is kept only where it fits better.
 ALT_NOISE = 2.0
+COS_GRAZING = float(np.cos(np.deg2rad(75.0)))   # step 1: lights with theta_l <= 75 deg
 
 
 @per_light_set
@@ -90,7 +91,7 @@ def initialise(y, valid, light_dirs, view_dirs, omega, model_name: str, alt: boo
     vd = np.asarray(view_dirs, dtype=np.float64)
     Y = np.where(valid, y.mean(axis=2), np.nan).astype(np.float64)
     lz = ld[:, 2]
-    cand = valid & (lz >= np.cos(np.deg2rad(75.0)))[None, :]
+    cand = valid & (lz >= COS_GRAZING)[None, :]
     q = np.where(cand, Y / np.maximum(lz, 1e-6)[None, :], np.nan)
     lo, hi = _row_quantiles(q, (0.10, 0.50))
     sel = cand & (q >= lo[:, None]) & (q <= hi[:, None])
@@ -201,12 +202,12 @@ def _lstsq_normal(Y, mask, ld):
     return np.linalg.solve(A, b[..., None])[..., 0]
 
 
-def initialise_fast(y, valid, light_dirs, view_dirs, omega, model_name: str, alt: bool = False):
-    """Compiled form of `initialise` (same steps, same order statistics, same alt; one
-    texel per thread) on the fit's planar tile: y (P, 3, L), as core's tile preparation
-    writes it (`initialise` takes (P, L, 3)). `initialise` is the reference; tests/fit hold the two together. y must be
-    finite where valid (core's tile preparation guarantees it); a non-finite value counts
-    nowhere (NaN as in `initialise`; there +inf would become a specular peak)."""
+def init_light_constants(light_dirs, view_dirs, omega, model_name: str):
+    """The per-light inputs of `initialise_fast`'s kernel, which depend on the light set
+    alone (a fit computes them once, takigi.fit.lightset): the light directions as three
+    contiguous columns (3, L) (the per-light passes vectorise), the half vectors' slopes
+    sxh, syh (L,), the slope-space area of each light's cell (L,) and the model's
+    half-vector conversion factor (L,), as in `initialise`."""
     ld = np.ascontiguousarray(light_dirs, dtype=np.float64)
     vd = np.ascontiguousarray(view_dirs, dtype=np.float64)
     h = ld + vd
@@ -214,14 +215,26 @@ def initialise_fast(y, valid, light_dirs, view_dirs, omega, model_name: str, alt
     sxh, syh = h[:, 0] / h[:, 2], h[:, 1] / h[:, 2]
     area = omega / (4.0 * np.sum(ld * h, axis=1) * h[:, 2] ** 3)
     conv = ld[:, 2] * vd[:, 2] if model_name == "paper" else vd[:, 2] * h[:, 2] ** 4
+    return np.ascontiguousarray(ld.T), sxh, syh, area, conv
+
+
+def initialise_fast(y, valid, light_dirs, view_dirs, omega, model_name: str, alt: bool = False, consts=None):
+    """Compiled form of `initialise` (same steps, same order statistics, same alt; one
+    texel per thread) on the fit's planar tile: y (P, 3, L), as core's tile preparation
+    writes it (`initialise` takes (P, L, 3)). `initialise` is the reference; tests/fit hold the two together. y must be
+    finite where valid (core's tile preparation guarantees it); a non-finite value counts
+    nowhere (NaN as in `initialise`; there +inf would become a specular peak).
+    consts: `init_light_constants` of these lights if already computed (light_dirs,
+    view_dirs and omega are then not read)."""
+    if consts is None:
+        consts = init_light_constants(light_dirs, view_dirs, omega, model_name)
+    lcols, sxh, syh, area, conv = consts
     P = y.shape[0]
     theta = np.empty((P, 5))
     has_lobe = np.zeros(P, dtype=np.bool_)
     theta_alt = np.empty((P, 5))
-    # the light directions as three contiguous columns: the per-light passes vectorise
-    lcols = np.ascontiguousarray(ld.T)
     _init_kernel(np.ascontiguousarray(y), np.ascontiguousarray(valid), lcols, sxh, syh, area, conv,
-                 float(np.cos(np.deg2rad(75.0))), theta, has_lobe, theta_alt)
+                 COS_GRAZING, theta, has_lobe, theta_alt)
     return (theta, has_lobe, theta_alt) if alt else (theta, has_lobe)
 
 
