@@ -165,16 +165,14 @@ def main():
         np.float32)
     th0, _, alt0 = initialise(ys, np.all(np.isfinite(v[sel]), axis=2), ld, vd, omega, "beckmann", alt=True)
     on = np.ones(len(sel), bool)
-    # the start fit_tile's LM takes: the lobe moments instead of the flat default where no lobe
-    # stood out but they fit better (kernel.pick_starts)
-    kernel.pick_starts(ys, ws, ld, vd, hd, th0, alt0, m.MODEL_ID, 1.0, 0.0, True, on, np.empty(len(sel), bool))
-    # colour at the initial geometry: the same linear solve takigi starts from (0 LM iterations)
+    # the start fit_tile's LM takes (0 LM iterations: its choice between the two starts, the
+    # lobe moments where no lobe stood out but they fit better, and the colour's linear solve there)
     rho0 = np.zeros((len(sel), 6))
     c0 = np.zeros(len(sel))
     it0 = np.zeros(len(sel), np.int64)
     st0 = np.zeros(len(sel), np.int64)
-    kernel.lm_tile(ys, ws, ld, vd, hd, th0.copy(), m.MODEL_ID, 1.0, 0.0, True, 0, on, rho0, c0, it0, st0,
-                   np.zeros((len(sel), 2)))
+    kernel.lm_tile(ys, ws, ld, vd, hd, th0, m.MODEL_ID, 1.0, 0.0, True, 0, on, rho0, c0, it0, st0,
+                   np.zeros((len(sel), 2)), True, None, alt0)
 
     def run_takigi():
         return fit(cap, "beckmann", tile=32, quiet=True, **single)
@@ -260,20 +258,18 @@ def profile(cap, ld, m):
     t_prep, _ = best(lambda: core._prepare_tile_rows(obs, var, np.arange(L), np.arange(0), False, y, w, yh, wh, fl,
                                                       st, valid, core.ERROR_FLOOR ** 2))   # fit()'s default weights
     t_init, (th0, _, alt0) = best(lambda: initialise(y, valid, ld, vd, omega, "beckmann", alt=True))
-    # the LM's starts as fit_tile picks them
-    kernel.pick_starts(y, w, ld, vd, hd, th0, alt0, m.MODEL_ID, 1.0, 0.0, True, np.ones(P, bool), np.empty(P, bool))
 
-    def lm(mixed=True, start=th0, max_iter=100):
+    def lm(mixed=True, start=th0, max_iter=100, alt=alt0):
         th = start.copy()
         out = (np.zeros((P, 6)), np.zeros(P), np.zeros(P, np.int64), np.zeros(P, np.int64), np.zeros((P, 2)), th)
         with numba.parallel_chunksize(1):
             kernel.lm_tile(y, w, ld, vd, hd, th, m.MODEL_ID, 1.0, 0.0, True, max_iter, np.ones(P, bool), *out[:5],
-                           mixed)
+                           mixed, None, alt)
         return out
     t_lm, out = best(lm)
     t_lm64, out64 = best(lambda: lm(False))
     # both end points' costs in float64 (0 iterations from the mixed end point: its colour solve)
-    rel = lm(False, out[5], 0)[1] / out64[1] - 1.0
+    rel = lm(False, out[5], 0, None)[1] / out64[1] - 1.0
     lights = LightSet.build(ld, vd, use, m.NAME)
     t_all, _ = best(lambda: core.fit_tile(obs, var, lights, m, 1.0, 0.0, 100))
     print(f"profile, one thread, microseconds per texel (best of 3, {P} texels): tile preparation {t_prep:.1f}, "

@@ -1,8 +1,9 @@
-"""The LM's second start (init.ALT_NOISE, kernel.pick_starts): broad lobes whose residual
-peak does not stand out of the photometric-stereo scatter start from their moments where
-those fit better than the flat default."""
+"""The LM's second start (init.ALT_NOISE, kernel.lm_tile's theta_alt): broad lobes whose
+residual peak does not stand out of the photometric-stereo scatter start from their moments
+where those fit better than the flat default."""
 
 import numpy as np
+import pytest
 
 from takigi.fit import core, kernel
 from takigi.fit.init import initialise_fast, light_solid_angles
@@ -23,47 +24,52 @@ def _broad_tile(seed=3, S=8):
     return y, w, valid, vd, normalize(LD + vd)
 
 
-def _lm(y, w, vd, hd, th, max_iter=100):
+def _lm(y, w, vd, hd, th, max_iter=100, alt=None, active=None, mixed=True):
+    """lm_tile from th (and the second starts alt); returns (final theta, outputs, took)."""
     P = y.shape[0]
     th = th.copy()
     out = (np.zeros((P, 6)), np.zeros(P), np.zeros(P, np.int64), np.zeros(P, np.int64), np.zeros((P, 2)))
-    kernel.lm_tile(y, w, LD, vd, hd, th, 1, 1.0, 0.0, True, max_iter, np.ones(P, bool), *out)
-    return th, out
+    took = np.ones(P, bool)
+    kernel.lm_tile(y, w, LD, vd, hd, th, 1, 1.0, 0.0, True, max_iter, np.ones(P, bool) if active is None else active,
+                   *out, mixed, None, alt, took)
+    return th, out, took
 
 
-def test_pick_starts_takes_the_cheaper_start_and_saves_steps():
+@pytest.mark.parametrize("mixed", [True, False])
+def test_the_lm_takes_the_cheaper_start_and_saves_steps(mixed):
     y, w, valid, vd, hd = _broad_tile()
-    P = y.shape[0]
     th, has, alt = initialise_fast(y, valid, LD, vd, light_solid_angles(LD), "beckmann", alt=True)
     second = np.all(np.isfinite(alt), axis=1)
     assert second.sum() >= 5 and not (second & has).any()
-    picked = th.copy()
-    took = np.empty(P, bool)
-    kernel.pick_starts(y, w, LD, vd, hd, picked, alt, 1, 1.0, 0.0, True, np.ones(P, bool), took)
+    # 0 iterations: the choice of start and the colour solve there
+    picked, (_, c_pick, *_), took = _lm(y, w, vd, hd, th, 0, alt, mixed=mixed)
     assert took.any() and not took[~second].any()
-    np.testing.assert_array_equal(picked[~took], th[~took])
-    np.testing.assert_array_equal(picked[took], alt[took])
-    # the choice is the lower cost at the start (0 LM iterations: the colour solve only)
-    c_def = _lm(y, w, vd, hd, th, 0)[1][1]
-    c_alt = _lm(y, w, vd, hd, np.where(second[:, None], alt, th), 0)[1][1]
+    np.testing.assert_array_equal(picked[took], alt[took])      # in the LM's box already
+    # the choice is the lower cost at the start
+    c_def = _lm(y, w, vd, hd, th, 0, mixed=mixed)[1][1]
+    c_alt = _lm(y, w, vd, hd, np.where(second[:, None], alt, th), 0, mixed=mixed)[1][1]
     np.testing.assert_array_equal(took, second & (c_alt < c_def))
-    # from the picked starts the LM needs fewer steps and ends no higher
-    (_, o_def), (_, o_pick) = _lm(y, w, vd, hd, th), _lm(y, w, vd, hd, picked)
+    np.testing.assert_array_equal(c_pick, np.minimum(c_def, np.where(second, c_alt, np.inf)))
+    # from the chosen starts the LM needs fewer steps and ends no higher
+    (_, o_def, t0), (_, o_pick, t1) = _lm(y, w, vd, hd, th, mixed=mixed), _lm(y, w, vd, hd, th, alt=alt, mixed=mixed)
+    assert not t0.any()
+    np.testing.assert_array_equal(t1, took)
     assert o_pick[2][took].sum() < 0.8 * o_def[2][took].sum()
     rel = o_pick[1] / o_def[1] - 1
     assert np.median(rel) <= 1e-9 and np.mean(rel <= 1e-6) >= 0.95
+    # texels without a second start run exactly as without theta_alt
+    np.testing.assert_array_equal(o_pick[1][~second], o_def[1][~second])
 
 
-def test_pick_starts_leaves_texels_without_a_second_start():
+def test_texels_without_a_second_start_are_left_alone():
     y, w, valid, vd, hd = _broad_tile(seed=4, S=4)
     P = y.shape[0]
     th = np.tile([0.0, 0.0, 0.0, np.log(0.3), np.log(0.3)], (P, 1))
     alt = np.full((P, 5), np.nan)
     alt[1] = [0.1, 0.0, 0.5, np.log(0.3), np.log(0.2)]
+    alt[2] = [0.1, 0.0, np.nan, np.log(0.3), np.log(0.2)]    # one NaN: no second start
     active = np.ones(P, bool)
     active[1] = False                       # inactive: untouched even with a second start
-    out = th.copy()
-    took = np.ones(P, bool)
-    kernel.pick_starts(y, w, LD, vd, hd, out, alt, 1, 1.0, 0.0, True, active, took)
+    out, _, took = _lm(y, w, vd, hd, th, 0, alt, active)
     np.testing.assert_array_equal(out, th)
     assert not took.any()

@@ -241,7 +241,7 @@ def _summary(maps, hold_sums, config, elapsed, fitted_now, resumed, source, hold
 
 def to_planar(a):
     """(P, L, 3) per-texel arrays as the fit's planar (P, 3, L) layout (C order): what
-    _prepare_tile_rows writes and initialise_fast, kernel.lm_tile, kernel.pick_starts and
+    _prepare_tile_rows writes and initialise_fast, kernel.lm_tile and
     extra_lobes.lm_tile_k read."""
     return np.ascontiguousarray(np.swapaxes(np.asarray(a), 1, 2))
 
@@ -686,13 +686,13 @@ def _fit_tile(obs, var, lights, m, opt_g, opt_f, max_iter, lobes, error_floor):
     iters = np.zeros(P, np.int64)
     status = np.zeros(P, np.int64)
     diag = np.zeros((P, 2))
-    # where no lobe stood out but the residual still peaks: start from the lobe's moments if
-    # they fit better than the flat default (init.ALT_NOISE, docs/fit.md step 3)
-    kernel.pick_starts(y, wt, l_use, v_use, h_use, theta, theta_alt, m.MODEL_ID, opt_g, opt_f, cv, active,
-                       np.empty(P, np.bool_))
+    # where no lobe stood out but the residual still peaks, the lobe's moments are a second
+    # start: the LM starts from whichever fits better (init.ALT_NOISE, docs/fit.md step 3)
+    took = np.empty(P, np.bool_)
     theta_start = theta.copy()
     kernel.lm_tile(y, wt, l_use, v_use, h_use, theta, m.MODEL_ID, opt_g, opt_f, cv, max_iter, active,
-                   rho, cost, iters, status, diag, True, _weights_in_float32_range(stats, error_floor))
+                   rho, cost, iters, status, diag, True, _weights_in_float32_range(stats, error_floor), theta_alt, took)
+    theta_start[took] = theta_alt[took]
     _multistart(y, wt, valid, l_use, v_use, h_use, m, opt_g, opt_f, cv, max_iter, active, theta, rho, cost, iters,
                 status, diag, nobs)
     # lobes that shrank between the lights: refit within the light set's resolution (docs/fit.md step 5)

@@ -41,7 +41,7 @@ SIGMA_DEFAULT = 0.3
 # gives the lobe's moments as a second start (`theta_alt`): a broad lobe (sigma ~0.35) is
 # partly absorbed into the photometric-stereo albedo, and its residual peak then sits at
 # 2-5 x the diffuse fit's scatter; the LM starts from whichever start has the lower cost
-# (kernel.pick_starts; docs/fit.md step 3). Pure noise reaches ~3.5 x (the largest of
+# (kernel.lm_tile's theta_alt; docs/fit.md step 3). Pure noise reaches ~3.5 x (the largest of
 # ~2,000 normal deviates), so that start is kept only where it fits better.
 ALT_NOISE = 2.0
 COS_GRAZING = float(np.cos(np.deg2rad(75.0)))   # step 1: lights with theta_l <= 75 deg

@@ -709,12 +709,43 @@ def _judge_trial(c_new, cost, lam, step_norm, ftol):
     return False, cost, lam, lam > LAMBDA_MAX or step_norm <= XTOL
 
 
+@njit(cache=True, inline="always")
+def _has_start(alt):
+    """alt (5,) holds a second start: every value finite (init's theta_alt is NaN where none)."""
+    ok = True
+    for k in range(N_GEOM):
+        ok &= np.isfinite(alt[k])
+    return ok
+
+
+@njit(cache=True, fastmath=geo.FASTMATH, inline="always")
+def _start_from(alt, trial):
+    """The second start into trial, clamped to the LM's box as the first is."""
+    for k in range(N_GEOM):
+        trial[k] = alt[k]
+    _clamp(trial)
+
+
+@njit(cache=True, fastmath=geo.FASTMATH, inline="always")
+def _better_start(c_alt, cost, trial, theta):
+    """The LM's choice between its two starts (init.ALT_NOISE, docs/fit.md step 3): the
+    second (in trial, its rows and colour in slot 1) where its cost is lower, then copied
+    to theta. Returns (took it, the start's cost, the slot of the start's rows)."""
+    if c_alt < cost:
+        for k in range(N_GEOM):
+            theta[k] = trial[k]
+        return True, c_alt, 1
+    return False, cost, 0
+
+
 @njit(cache=True, fastmath=geo.FASTMATH)
-def lm_texel_soa(ys, ws, gs, fw, theta, model_id, opt_g, const_view, max_iter, rho_out, diag_out, scratch):
+def lm_texel_soa(ys, ws, gs, fw, theta, model_id, opt_g, const_view, max_iter, rho_out, diag_out, scratch, alt):
     """lm_texel on the fast path (same problem, step control and results up to rounding).
     ys, ws (3, L) one texel's observations and weights (float32 rows of lm_tile's planar
     tile, read in float64), gs (9, L) light geometry (geo.light_soa), fw (L,) Fresnel weights (models'
-    fresnel_row), scratch (SCRATCH_ROWS, L) float64 caller-owned.
+    fresnel_row), scratch (SCRATCH_ROWS, L) float64 caller-owned; alt (5,) a second start
+    (NaN: none), taken instead of theta where its cost is lower (`_better_start`).
+    Returns (cost, iterations, status, took the second start).
 
     Every model evaluation (the start and each trial) computes the rows with derivatives:
     an accepted trial's rows then give the normal equations at the new point directly,
@@ -739,6 +770,13 @@ def lm_texel_soa(ys, ws, gs, fw, theta, model_id, opt_g, const_view, max_iter, r
     _rows_at(model_id, gs, theta, opt_g, const_view, fr, gvw, grows[cur], True)
     _colour_sums(ys, ws, fw, grows[cur], sums)
     cost = _colour_from_sums(sums, rho[cur], gram[cur], free[cur])
+    took = False
+    if _has_start(alt):
+        _start_from(alt, trial)
+        _rows_at(model_id, gs, trial, opt_g, const_view, fr, gvw, grows[1], True)
+        _colour_sums(ys, ws, fw, grows[1], sums)
+        c_alt = _colour_from_sums(sums, rho[1], gram[1], free[1])
+        took, cost, cur = _better_start(c_alt, cost, trial, theta)
     lam = 1e-3
     status = STATUS_MAXITER
     it = 0
@@ -783,7 +821,7 @@ def lm_texel_soa(ys, ws, gs, fw, theta, model_id, opt_g, const_view, max_iter, r
     for k in range(6):
         rho_out[k] = rho[cur, k]
     _diagnostics(ys, ws, fw, grows[cur], rho[cur], diag_out)
-    return cost, it, status
+    return cost, it, status, took
 
 
 # --- mixed precision: float32 steps, float64 decisions ---------------------------------------
@@ -827,14 +865,15 @@ def _final_f64(ys, ws, gs, fw, theta, opt_g, fr, gvw, rows, sums, rho, gram, fre
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
-def lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, diag_out, scratch, scratch32):
+def lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, diag_out, scratch, scratch32, alt):
     """lm_texel_soa for beckmann with Smith G on and a fixed camera, in mixed precision (see
     above): same variable projection, Kaufman Jacobian and step control; ys, ws (3, L)
     float32 with weights and |w y| <= MIXED_W_MAX (lm_tile checks); gs32, fw32 the float32
     copies of gs, fw; scratch (SCRATCH_ROWS, L) float64, scratch32 (SCRATCH32_ROWS, L)
-    float32. The returned cost, rho_out and diag_out are float64 evaluations at the returned
+    float32; alt (5,) a second start (NaN: none; `_better_start`, on the float32 rows' costs).
+    The returned cost, rho_out and diag_out are float64 evaluations at the returned
     theta where the polish ran (~40 % of texels), else float64 sums over the float32 rows
-    there (~1e-6 relative)."""
+    there (~1e-6 relative). Returns (cost, iterations, status, took the second start)."""
     rows64 = scratch[0:geo.ROWS_GRAD]
     rows64b = scratch[geo.ROWS_GRAD:2 * geo.ROWS_GRAD]
     grows = (scratch32[0:geo.ROWS_GRAD], scratch32[geo.ROWS_GRAD:2 * geo.ROWS_GRAD])
@@ -859,6 +898,13 @@ def lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, 
     _rows_at32(gs, gs32, theta, fr, gvw, grows[cur])
     _colour_sums(ys, ws, fw, grows[cur], sums)
     cost = _colour_from_sums(sums, rho[cur], gram[cur], free[cur])
+    took = False
+    if _has_start(alt):
+        _start_from(alt, trial)
+        _rows_at32(gs, gs32, trial, fr, gvw, grows[1])
+        _colour_sums(ys, ws, fw, grows[1], sums)
+        c_alt = _colour_from_sums(sums, rho[1], gram[1], free[1])
+        took, cost, cur = _better_start(c_alt, cost, trial, theta)
     lam = 1e-3
     status = STATUS_MAXITER
     it = 0
@@ -914,7 +960,7 @@ def lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, 
         for k in range(6):
             rho_out[k] = rho[cur, k]
         _diagnostics(ys, ws, fw, grows[cur], rho[cur], diag_out)
-        return cost, it, status
+        return cost, it, status, took
     # the polish: the Gauss-Newton step judged on float64 costs at both points
     cost = _final_f64(ys, ws, gs, fw, theta, opt_g, fr, gvw, rows64, sums, rho[0], gram[0], free[0])
     for k in range(N_GEOM):
@@ -932,7 +978,7 @@ def lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, 
     for k in range(6):
         rho_out[k] = rho[0, k]
     _diagnostics(ys, ws, fw, rows64, rho[0], diag_out)
-    return cost, it, status
+    return cost, it, status, took
 
 
 @njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
@@ -980,7 +1026,7 @@ def light_rows(l, v, h, model_id, opt_f):
 
 @njit(parallel=True, cache=True, fastmath=geo.FASTMATH)
 def lm_tile(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter, active, rho, cost, iters, status,
-            diag, mixed=True, range_ok=None):
+            diag, mixed=True, range_ok=None, theta_alt=None, took=None):
     """Fit all texels p with active[p] of a tile: y, w (P, 3, L) float32, planar (as
     core's tile preparation writes them; lm_tile_reference takes (P, L, 3)); theta (P, 5) in/out;
     rho (P, 6) out; cost, iters, status (P,) out; diag (P, 2) out (see lm_texel).
@@ -988,7 +1034,11 @@ def lm_tile(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter, 
     mixed: beckmann with Smith G on and a fixed camera runs lm_texel_mixed (float32 steps,
     float64 cost); False, or any other configuration: lm_texel_soa (float64 throughout).
     range_ok (P,) bool, optional: texels whose weights and |w y| are known to be <= MIXED_W_MAX
-    (the others, or all without it, are checked with one pass)."""
+    (the others, or all without it, are checked with one pass).
+    theta_alt (P, 5), optional: second starts (rows of NaN: none; init's theta_alt): where a
+    texel has one, the LM evaluates both starts and starts from the one of lower cost (float64
+    sums over the path's rows: float32 rows on the mixed path); took (P,) bool out, optional:
+    which texels did (theta holds the final point either way)."""
     P = y.shape[0]
     L = y.shape[2]
     gs, fw = light_rows(l, v, h, model_id, opt_f)
@@ -998,11 +1048,17 @@ def lm_tile(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter, 
     # Fresnel off (every weight 0, the default): the mixed path's sums compiled without it
     # (fw None: `if fw is None` branches are pruned at compile time)
     no_fresnel = not np.any(fw != 0.0)
+    if theta_alt is None:
+        alts = np.full((P, N_GEOM), np.nan)
+    else:
+        alts = theta_alt
     nb = (P + N_BLOCK - 1) // N_BLOCK
     for b in prange(nb):
         scratch = np.empty((SCRATCH_ROWS, L))
         scratch32 = np.empty((SCRATCH32_ROWS if use_mixed else 0, L), np.float32)
         for p in range(b * N_BLOCK, min(P, (b + 1) * N_BLOCK)):
+            if took is not None:
+                took[p] = False
             if not active[p]:
                 continue
             ys = y[p]
@@ -1018,51 +1074,19 @@ def lm_tile(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter, 
                     ok = _weight_range(ys, ws) <= MIXED_W_MAX
             if ok:
                 if no_fresnel:
-                    c, it, st = lm_texel_mixed(ys, ws, gs, gs32, None, None, theta[p], opt_g, max_iter, rho[p],
-                                               diag[p], scratch, scratch32)
+                    c, it, st, tk = lm_texel_mixed(ys, ws, gs, gs32, None, None, theta[p], opt_g, max_iter, rho[p],
+                                                   diag[p], scratch, scratch32, alts[p])
                 else:
-                    c, it, st = lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta[p], opt_g, max_iter, rho[p],
-                                               diag[p], scratch, scratch32)
+                    c, it, st, tk = lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta[p], opt_g, max_iter, rho[p],
+                                                   diag[p], scratch, scratch32, alts[p])
             else:
-                c, it, st = lm_texel_soa(ys, ws, gs, fw, theta[p], model_id, opt_g, const_view, max_iter,
-                                         rho[p], diag[p], scratch)
+                c, it, st, tk = lm_texel_soa(ys, ws, gs, fw, theta[p], model_id, opt_g, const_view, max_iter,
+                                             rho[p], diag[p], scratch, alts[p])
             cost[p] = c
             iters[p] = it
             status[p] = st
-
-
-@njit(parallel=True, cache=True, fastmath=geo.FASTMATH)
-def pick_starts(y, w, l, v, h, theta, theta_alt, model_id, opt_g, opt_f, const_view, active, took):
-    """Where a texel has a second start (theta_alt[p] finite; takigi.fit.init's ALT_NOISE),
-    replace theta[p] by it if its cost (float64, colour solved, both clamped to the LM's
-    box) is lower; took[p] says which did. y, w (P, 3, L) as lm_tile; other rows untouched."""
-    P = y.shape[0]
-    L = y.shape[2]
-    gs, fw = light_rows(l, v, h, model_id, opt_f)
-    for p in prange(P):
-        took[p] = False
-        if not active[p] or not np.all(np.isfinite(theta_alt[p])):
-            continue
-        rows = np.empty((geo.ROWS_GRAD, L))
-        fr = np.empty((12, 3))
-        gvw = np.empty(6)
-        sums = np.empty((3, 6))
-        rho = np.empty(6)
-        gram = np.empty((3, 3))
-        free = np.empty((3, 2))
-        costs = np.empty(2)
-        starts = np.empty((2, N_GEOM))
-        for j in range(2):
-            for k in range(N_GEOM):
-                starts[j, k] = theta[p, k] if j == 0 else theta_alt[p, k]
-            _clamp(starts[j])
-            _rows_at(model_id, gs, starts[j], opt_g, const_view, fr, gvw, rows, False)
-            _colour_sums(y[p], w[p], fw, rows, sums)
-            costs[j] = _colour_from_sums(sums, rho, gram, free)
-        if costs[1] < costs[0]:
-            for k in range(N_GEOM):
-                theta[p, k] = theta_alt[p, k]
-            took[p] = True
+            if took is not None:
+                took[p] = tk
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
