@@ -25,7 +25,8 @@ Costs are 1/2 sum w r^2 per texel, medians over the common subset.
     python bench/bench_fit.py --profile       # also: where takigi's time goes, per texel, one thread
 
 Prints a table with texels/s for both, the speed ratio, both median costs, and the peak
-resident memory (RSS) above the baseline during each solver's run.
+resident memory (RSS) above the baseline during each solver's run (sampled in a separate,
+untimed run of each solver before the timed rounds).
 """
 
 from __future__ import annotations
@@ -190,15 +191,22 @@ def main():
     # stretches of this shared machine (its speed drifts by tens of per cent over seconds);
     # scipy's two bounded methods both run, the faster one is the baseline
     best_t = {"takigi": np.inf, "trf": np.inf, "dogbox": np.inf}
-    mib = dict.fromkeys(best_t, 0.0)
+    # peak memory first, in an untimed run of each (the 5 ms RSS sampler thread takes CPU
+    # time from a solver that uses every core: measured ~1-3 % of takigi's two-thread fit);
+    # takigi's per-thread tile scratch is released before, so that its run allocates it as
+    # a first fit does
+    mib = {}
+    for k in best_t:
+        core.free_tile_buffers()
+        with PeakRSS() as mem:
+            run_takigi() if k == "takigi" else run_scipy(k)
+        mib[k] = mem.mib
     out = {}
     for _ in range(args.repeat):
         for k in best_t:
-            with PeakRSS() as mem:
-                t0 = time.perf_counter()
-                out[k] = run_takigi() if k == "takigi" else run_scipy(k)
-                best_t[k] = min(best_t[k], time.perf_counter() - t0)
-            mib[k] = max(mib[k], mem.mib)
+            t0 = time.perf_counter()
+            out[k] = run_takigi() if k == "takigi" else run_scipy(k)
+            best_t[k] = min(best_t[k], time.perf_counter() - t0)
     t_takigi, mat, mem_t = best_t["takigi"], out["takigi"], mib["takigi"]
     # takigi's final costs on scipy's subset, evaluated as scipy's are (objective(), float64,
     # at the material's parameters); its own reported cost agrees to ~1e-6 relative
