@@ -157,3 +157,70 @@ def test_weights_beyond_float32_range_take_the_float64_path():
         np.testing.assert_array_equal(a[4], b[4])
         assert np.isfinite(b[4]).all()
     assert not np.array_equal(o0[1][:4], o1[1][:4])   # the others ran the mixed path (rounding differs)
+
+
+def _rows_at(gs, theta, dtype):
+    """Rows with derivatives at theta (float64 or float32), as the LM computes them."""
+    fr, gvw = np.empty((12, 3)), np.empty(6)
+    rows = np.empty((geo.ROWS_GRAD, gs.shape[1]), dtype)
+    if dtype == np.float32:
+        kernel._rows_at32(gs, gs.astype(np.float32), theta, fr, gvw, rows)
+    else:
+        kernel._rows_at(1, gs, theta, 1.0, True, fr, gvw, rows, True)
+    return rows
+
+
+def _cost(ys, ws, rows, rho):
+    """1/2 sum w (R - y)^2 in float64 over rows (no Fresnel) with colour rho (6,)."""
+    R = rho[:3, None] * rows[geo.RW_A].astype(np.float64) + rho[3:, None] * rows[geo.RW_S].astype(np.float64)
+    return 0.5 * np.sum(ws.astype(np.float64) * (R - ys.astype(np.float64)) ** 2)
+
+
+def test_polish_change_matches_float64_where_float32_costs_cannot_resolve_it():
+    """The polish step's cost change from float32 rows (kernel.polish_change) against the
+    same change from float64 rows, for steps of 1e-6 to 1e-3 in every parameter and colour
+    on converged texels, and for a step that moves a light across the terminator: within 1 %
+    of the change or of 1e-8 of the cost (the LM's PRED_TOL), whichever is larger, on the
+    median step (3 % at worst), where the float32 costs' own difference is off by more than
+    a tenth at the 1e-6 steps."""
+    rng = np.random.default_rng(5)
+    cap = render(random_parameters((4, 4), rng), LD, rng=rng)
+    y, w, valid, _ = core.prepare_tile(*cap.read_tile(0, 4, 0, 4))
+    vd = np.asarray(cap.view_dirs, np.float64)
+    hd = normalize(LD + vd)
+    gs, _ = kernel.light_rows(LD, vd, hd, 1, 0.0)
+    th, _ = initialise_fast(y, valid, LD, vd, light_solid_angles(LD), "beckmann")
+    P = len(th)
+    out = (np.zeros((P, 6)), np.zeros(P), np.zeros(P, np.int64), np.zeros(P, np.int64), np.zeros((P, 2)))
+    kernel.lm_tile(y, w, LD, vd, hd, th, 1, 1.0, 0.0, True, 100, np.ones(P, bool), *out, False)
+    err, err32, crossed = [], [], 0
+    for p in range(P):
+        steps = [s * rng.normal(size=5) for s in (1e-6, 1e-5, 1e-4, 1e-3)]
+        # across the terminator: a slope step that takes the least lit light to the other side
+        ci = LD @ geo.normal_from_slopes(th[p, 0], th[p, 1])
+        j = np.argmin(np.where(ci > 0, ci, np.inf))
+        for k in (0, 1):
+            d = np.zeros(5)
+            d[k] = 1e-6
+            dci = (LD[j] @ geo.normal_from_slopes(th[p, 0] + d[0], th[p, 1] + d[1]) - ci[j]) / 1e-6
+            if abs(dci) > 1e-3 and 2 * ci[j] / abs(dci) < 0.05:
+                d[k] = -2 * ci[j] / dci
+                steps.append(d)
+                crossed += 1
+        for n, d in enumerate(steps):
+            t0, t1 = th[p], th[p] + d
+            rho0 = out[0][p]
+            rho1 = rho0 * (1 + np.abs(d).max() * rng.normal(size=6))
+            r0, r1 = _rows_at(gs, t0, np.float32), _rows_at(gs, t1, np.float32)
+            got = kernel.polish_change(y[p], w[p], gs, None, r0, r1, rho0, rho1, t0, t1)
+            exact = (_cost(y[p], w[p], _rows_at(gs, t1, np.float64), rho1)
+                     - _cost(y[p], w[p], _rows_at(gs, t0, np.float64), rho0))
+            scale = max(abs(exact), kernel.PRED_TOL * out[1][p])
+            err.append(abs(got - exact) / scale)
+            if n == 0:      # the 1e-6 step
+                err32.append(abs(_cost(y[p], w[p], r1, rho1) - _cost(y[p], w[p], r0, rho0) - exact) / scale)
+    err, err32 = np.array(err), np.array(err32)
+    assert crossed >= P // 2
+    assert err.max() < 3e-2, err
+    assert np.median(err) < 1e-3, np.median(err)
+    assert np.median(err32) > 0.1, np.median(err32)     # float32 costs cannot judge these steps

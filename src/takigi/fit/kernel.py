@@ -829,15 +829,16 @@ def lm_texel_soa(ys, ws, gs, fw, theta, model_id, opt_g, const_view, max_iter, r
 # For the common configuration (beckmann, Smith G on, a fixed camera) lm_tile runs
 # lm_texel_mixed: the rows (A, S and derivatives) of every step and the sums of the normal
 # equations in float32, 8 lights per AVX2 vector instead of 4; the colour solve's sums in
-# float64 from those rows; the last (polish) step judged on float64 rows at both points,
-# which then give the reported cost, colour and diagnostics (elsewhere the float32 phase's
-# own, ~1e-6 relative in the cost). Why the float32 steps lose nothing (docs/fit.md, "Mixed precision"):
+# float64 from those rows (which give the reported cost, colour and diagnostics, the cost
+# to ~1e-6 relative). Why the float32 steps lose nothing (docs/fit.md, "Mixed precision"):
 # the rows' rounding (~3e-7 relative) perturbs the gradient, and so the point where it
 # vanishes, by a cost excess of second order in that rounding (~1e-12 relative); what it
 # does perturb at first order is the cost itself (~1e-6 relative at an SNR of ~300), so step
 # decisions below that level are not taken on the float32 cost: when the undamped
 # Gauss-Newton step predicts a relative decrease below MIXED_NOISE_REL, the float32 phase
-# stops and that one step is tried on the float64 cost (kept only if it lowers it).
+# stops and that one step (the polish) is kept only if it lowers the cost, judged on the cost
+# change computed to a fraction of itself (polish_change; before session 5, on two float64
+# evaluations, which cost 1.3x as much and decided the same on the bench's 1,024 texels).
 MIXED_NOISE_REL = 1e-5
 # A texel with a weight or |w y| above this runs the float64 path: the float32 sums of the
 # normal equations (~L x w x derivatives^2) must stay far below float32's 3.4e38.
@@ -856,26 +857,86 @@ def _rows_at32(gs, gs32, theta, fr, gvw, rows32):
     beckmann.rows_fixed_view_f32(gs32, fr, sx, sy, E_SKIP_FIT, gvw, rows32)
 
 
-@njit(cache=True, fastmath=geo.FASTMATH)
-def _final_f64(ys, ws, gs, fw, theta, opt_g, fr, gvw, rows, sums, rho, gram, free):
-    """Float64 value rows (no derivatives) at theta and the colour solve there; the cost."""
-    _rows_at(1, gs, theta, opt_g, True, fr, gvw, rows, False)
-    _colour_sums(ys, ws, fw, rows, sums)
-    return _colour_from_sums(sums, rho, gram, free)
+@njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
+def polish_change(ys, ws, gs, fw, rows0, rows1, rho0, rho1, theta0, theta1):
+    """The cost change 1/2 sum w [(R1 - y)^2 - (R0 - y)^2] from (float32 rows0 with
+    derivatives, colour rho0) at theta0 to (rows1, rho1) at theta1, for beckmann with a
+    fixed camera (sums in float64), accurate to a small fraction of itself however small
+    the step. R1 - R0 is never formed as a difference of the two evaluations (whose float32
+    rounding, ~3e-7 of R, is as large as the change of a polish step) but as the colour's
+    change times the rows at theta0 plus the new colour times the rows' change: the diffuse
+    row A = max(l . N, 0) in float64 at both normals (exact across the terminator, where
+    it has a kink), the specular row's change by the trapezoidal rule on its derivative
+    rows at both ends, dS ~ (dS/dtheta(0) + dS/dtheta(1)) d / 2 (error of third order in
+    the step d; Atkinson, An Introduction to Numerical Analysis, 5.1). The sum is
+    sum w dR (r0 + dR / 2) with r0 = R0 - y, whose float32 error enters only multiplied by
+    dR. ys, ws (3, L); gs (9, L) float64 light geometry (light_rows); fw (L,) Schlick
+    weights or None. tests/fit/test_kernel_mixed.py holds it to float64 evaluations."""
+    rS0 = rows0[geo.RW_S]
+    # half the step, float32 (the derivative rows' precision: dS to ~1e-7 of itself)
+    h0, h1, h2, h3, h4 = (np.float32(0.5 * (theta1[0] - theta0[0])), np.float32(0.5 * (theta1[1] - theta0[1])),
+                          np.float32(0.5 * (theta1[2] - theta0[2])), np.float32(0.5 * (theta1[3] - theta0[3])),
+                          np.float32(0.5 * (theta1[4] - theta0[4])))
+    # the normals N = (a, b, 1) / |(a, b, 1)| (geometry.frame_grad), zero where the fixed
+    # camera does not see the texel (A = 0 there, as the rows have it)
+    v0, v1, v2 = gs[3, 0], gs[4, 0], gs[5, 0]
+    i0 = 1.0 / np.sqrt(1.0 + theta0[0] * theta0[0] + theta0[1] * theta0[1])
+    i1 = 1.0 / np.sqrt(1.0 + theta1[0] * theta1[0] + theta1[1] * theta1[1])
+    m00, m01, m02 = theta0[0] * i0, theta0[1] * i0, i0
+    m10, m11, m12 = theta1[0] * i1, theta1[1] * i1, i1
+    if v0 * m00 + v1 * m01 + v2 * m02 <= 0.0:
+        m00 = m01 = m02 = 0.0
+    if v0 * m10 + v1 * m11 + v2 * m12 <= 0.0:
+        m10 = m11 = m12 = 0.0
+    dn0, dn1, dn2 = m10 - m00, m11 - m01, m12 - m02
+    rd0, rd1, rd2, rs0, rs1, rs2 = rho0[0], rho0[1], rho0[2], rho0[3], rho0[4], rho0[5]
+    qd0, qd1, qd2, qs0, qs1, qs2 = rho1[0], rho1[1], rho1[2], rho1[3], rho1[4], rho1[5]
+    ed0, ed1, ed2, es0, es1, es2 = qd0 - rd0, qd1 - rd1, qd2 - rd2, qs0 - rs0, qs1 - rs1, qs2 - rs2
+    lx, ly, lz = gs[0], gs[1], gs[2]
+    y0, y1, y2 = ys[0], ys[1], ys[2]
+    w0, w1, w2 = ws[0], ws[1], ws[2]
+    acc = 0.0
+    for i in range(rS0.shape[0]):
+        dS = np.float64((rows0[geo.RW_DS, i] + rows1[geo.RW_DS, i]) * h0 + (rows0[geo.RW_DS + 1, i] + rows1[geo.RW_DS + 1, i]) * h1
+                        + (rows0[geo.RW_DS + 2, i] + rows1[geo.RW_DS + 2, i]) * h2
+                        + (rows0[geo.RW_DS + 3, i] + rows1[geo.RW_DS + 3, i]) * h3
+                        + (rows0[geo.RW_DS + 4, i] + rows1[geo.RW_DS + 4, i]) * h4)
+        c0 = lx[i] * m00 + ly[i] * m01 + lz[i] * m02
+        c1 = lx[i] * m10 + ly[i] * m11 + lz[i] * m12
+        A = max(c0, 0.0)
+        # both lit: the change l . dN without cancellation; across the terminator the values'
+        dA = lx[i] * dn0 + ly[i] * dn1 + lz[i] * dn2 if (c0 > 0.0) & (c1 > 0.0) else max(c1, 0.0) - A
+        S = np.float64(rS0[i])
+        if fw is None:      # no Fresnel: compiled without the per-light weight (pruned)
+            f = 0.0
+        else:
+            f = np.float64(fw[i])
+        fS = f * S
+        fdS = f * dS
+        B = S - fS
+        dB = dS - fdS
+        u = rd0 * A + rs0 * B + fS - np.float64(y0[i])
+        e = ed0 * A + qd0 * dA + es0 * B + qs0 * dB + fdS
+        acc += np.float64(w0[i]) * e * (u + 0.5 * e)
+        u = rd1 * A + rs1 * B + fS - np.float64(y1[i])
+        e = ed1 * A + qd1 * dA + es1 * B + qs1 * dB + fdS
+        acc += np.float64(w1[i]) * e * (u + 0.5 * e)
+        u = rd2 * A + rs2 * B + fS - np.float64(y2[i])
+        e = ed2 * A + qd2 * dA + es2 * B + qs2 * dB + fdS
+        acc += np.float64(w2[i]) * e * (u + 0.5 * e)
+    return acc
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
-def lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, diag_out, scratch, scratch32, alt):
+def lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, diag_out, scratch32, alt):
     """lm_texel_soa for beckmann with Smith G on and a fixed camera, in mixed precision (see
     above): same variable projection, Kaufman Jacobian and step control; ys, ws (3, L)
     float32 with weights and |w y| <= MIXED_W_MAX (lm_tile checks); gs32, fw32 the float32
-    copies of gs, fw; scratch (SCRATCH_ROWS, L) float64, scratch32 (SCRATCH32_ROWS, L)
-    float32; alt (5,) a second start (NaN: none; `_better_start`, on the float32 rows' costs).
-    The returned cost, rho_out and diag_out are float64 evaluations at the returned
-    theta where the polish ran (~40 % of texels), else float64 sums over the float32 rows
-    there (~1e-6 relative). Returns (cost, iterations, status, took the second start)."""
-    rows64 = scratch[0:geo.ROWS_GRAD]
-    rows64b = scratch[geo.ROWS_GRAD:2 * geo.ROWS_GRAD]
+    copies of gs, fw; scratch32 (SCRATCH32_ROWS, L) float32; alt (5,) a second start (NaN:
+    none; `_better_start`, on the float32 rows' costs). The returned cost, rho_out and
+    diag_out are float64 sums over the float32 rows at the returned theta (the cost to
+    ~1e-6 relative; where the polish step was taken, the cost before it plus its
+    polish_change). Returns (cost, iterations, status, took the second start)."""
     grows = (scratch32[0:geo.ROWS_GRAD], scratch32[geo.ROWS_GRAD:2 * geo.ROWS_GRAD])
     fr = np.empty((12, 3))
     gvw = np.empty(6)
@@ -961,23 +1022,26 @@ def lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, 
             rho_out[k] = rho[cur, k]
         _diagnostics(ys, ws, fw, grows[cur], rho[cur], diag_out)
         return cost, it, status, took
-    # the polish: the Gauss-Newton step judged on float64 costs at both points
-    cost = _final_f64(ys, ws, gs, fw, theta, opt_g, fr, gvw, rows64, sums, rho[0], gram[0], free[0])
+    # the polish: the Gauss-Newton step, judged on its cost change computed to a fraction of
+    # itself (polish_change: float32 rows with derivatives at both points, the change formed
+    # without cancellation), which float32 costs cannot resolve at this size
     for k in range(N_GEOM):
         trial[k] = theta[k] - gn[k]
     _clamp(trial)
-    c_new = _final_f64(ys, ws, gs, fw, trial, opt_g, fr, gvw, rows64b, sums, rho[1], gram[1], free[1])
+    nxt = 1 - cur
+    _rows_at32(gs, gs32, trial, fr, gvw, grows[nxt])
+    _colour_sums(ys, ws, fw, grows[nxt], sums)
+    _colour_from_sums(sums, rho[nxt], gram[nxt], free[nxt])
+    change = polish_change(ys, ws, gs, fw, grows[cur], grows[nxt], rho[cur], rho[nxt], theta, trial)
     it += 1
-    if c_new < cost:
-        cost = c_new
+    if change < 0.0:
+        cost += change
         for k in range(N_GEOM):
             theta[k] = trial[k]
-        for k in range(6):
-            rho[0, k] = rho[1, k]
-        rows64 = rows64b
+        cur = nxt
     for k in range(6):
-        rho_out[k] = rho[0, k]
-    _diagnostics(ys, ws, fw, rows64, rho[0], diag_out)
+        rho_out[k] = rho[cur, k]
+    _diagnostics(ys, ws, fw, grows[cur], rho[cur], diag_out)
     return cost, it, status, took
 
 
@@ -1054,7 +1118,8 @@ def lm_tile(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter, 
         alts = theta_alt
     nb = (P + N_BLOCK - 1) // N_BLOCK
     for b in prange(nb):
-        scratch = np.empty((SCRATCH_ROWS, L))
+        # float64 rows for the float64 path, float32 ones for the mixed path (allocated on first use)
+        scratch = np.empty((0, L))
         scratch32 = np.empty((SCRATCH32_ROWS if use_mixed else 0, L), np.float32)
         for p in range(b * N_BLOCK, min(P, (b + 1) * N_BLOCK)):
             if took is not None:
@@ -1075,11 +1140,13 @@ def lm_tile(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter, 
             if ok:
                 if no_fresnel:
                     c, it, st, tk = lm_texel_mixed(ys, ws, gs, gs32, None, None, theta[p], opt_g, max_iter, rho[p],
-                                                   diag[p], scratch, scratch32, alts[p])
+                                                   diag[p], scratch32, alts[p])
                 else:
                     c, it, st, tk = lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta[p], opt_g, max_iter, rho[p],
-                                                   diag[p], scratch, scratch32, alts[p])
+                                                   diag[p], scratch32, alts[p])
             else:
+                if scratch.shape[0] == 0:
+                    scratch = np.empty((SCRATCH_ROWS, L))
                 c, it, st, tk = lm_texel_soa(ys, ws, gs, fw, theta[p], model_id, opt_g, const_view, max_iter,
                                              rho[p], diag[p], scratch, alts[p])
             cost[p] = c
