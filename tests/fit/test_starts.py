@@ -45,20 +45,26 @@ def test_the_lm_takes_the_cheaper_start_and_saves_steps(mixed):
     picked, (_, c_pick, *_), took = _lm(y, w, vd, hd, th, 0, alt, mixed=mixed)
     assert took.any() and not took[~second].any()
     np.testing.assert_array_equal(picked[took], alt[took])      # in the LM's box already
-    # the choice is the lower cost at the start
+    # the choice is the lower cost at the start (each start's cost from a call without a second
+    # start: another compiled specialisation; one compiled in this process and one loaded from
+    # numba's cache can differ at the float32 rows' rounding, ~4e-7 of the cost: docs/fit.md)
     c_def = _lm(y, w, vd, hd, th, 0, mixed=mixed)[1][1]
     c_alt = _lm(y, w, vd, hd, np.where(second[:, None], alt, th), 0, mixed=mixed)[1][1]
-    np.testing.assert_array_equal(took, second & (c_alt < c_def))
-    np.testing.assert_array_equal(c_pick, np.minimum(c_def, np.where(second, c_alt, np.inf)))
-    # from the chosen starts the LM needs fewer steps and ends no higher
-    (_, o_def, t0), (_, o_pick, t1) = _lm(y, w, vd, hd, th, mixed=mixed), _lm(y, w, vd, hd, th, alt=alt, mixed=mixed)
+    clear = np.abs(c_alt / c_def - 1) > 2e-6
+    np.testing.assert_array_equal(took[clear], (second & (c_alt < c_def))[clear])
+    np.testing.assert_allclose(c_pick, np.minimum(c_def, np.where(second, c_alt, np.inf)), rtol=2e-6)
+    # from the chosen starts the LM needs fewer steps and ends no higher (both end points'
+    # costs in float64: the float64 path's colour solve there, 0 iterations)
+    (e_def, o_def, t0), (e_pick, o_pick, t1) = (_lm(y, w, vd, hd, th, mixed=mixed),
+                                                _lm(y, w, vd, hd, th, alt=alt, mixed=mixed))
     assert not t0.any()
     np.testing.assert_array_equal(t1, took)
     assert o_pick[2][took].sum() < 0.8 * o_def[2][took].sum()
-    rel = o_pick[1] / o_def[1] - 1
+    rel = _lm(y, w, vd, hd, e_pick, 0, mixed=False)[1][1] / _lm(y, w, vd, hd, e_def, 0, mixed=False)[1][1] - 1
     assert np.median(rel) <= 1e-9 and np.mean(rel <= 1e-6) >= 0.95
-    # texels without a second start run exactly as without theta_alt
-    np.testing.assert_array_equal(o_pick[1][~second], o_def[1][~second])
+    # texels without a second start run as without theta_alt (up to the rounding of another
+    # compiled specialisation, above)
+    np.testing.assert_allclose(o_pick[1][~second], o_def[1][~second], rtol=2e-6)
 
 
 def test_texels_without_a_second_start_are_left_alone():
