@@ -49,7 +49,7 @@ from scipy.optimize import least_squares  # noqa: E402
 
 from takigi.fit import core, fit, kernel  # noqa: E402
 from takigi.fit.init import initialise_fast as initialise, light_solid_angles  # noqa: E402
-from takigi.fit.lightset import LightSet  # noqa: E402
+from takigi.fit.fitlights import FitLights  # noqa: E402
 from takigi.fit.synthetic import ogm_light_dirs, random_parameters, render  # noqa: E402
 from takigi.models import get_model  # noqa: E402
 
@@ -278,7 +278,7 @@ def profile(cap, ld, m):
     t_lm64, out64 = best(lambda: lm(False))
     # both end points' costs in float64 (0 iterations from the mixed end point: its colour solve)
     rel = lm(False, out[5], 0, None)[1] / out64[1] - 1.0
-    lights = LightSet.build(ld, vd, use, m.NAME)
+    lights = FitLights.build(ld, vd, use, m.NAME)
     t_all, _ = best(lambda: core.fit_tile(obs, var, lights, m, 1.0, 0.0, 100))
     print(f"profile, one thread, microseconds per texel (best of 3, {P} texels): tile preparation {t_prep:.1f}, "
           f"initialisation {t_init:.1f}, LM {t_lm:.1f} (mean {out[2].mean():.2f} iterations), "

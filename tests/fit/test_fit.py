@@ -10,7 +10,7 @@ from takigi.capture.observations import from_arrays
 from takigi.errors import InputError
 from takigi.fit import fit, holdout_mask
 from takigi.fit import core
-from takigi.fit.lightset import LightSet
+from takigi.fit.fitlights import FitLights
 from takigi.fit.init import light_solid_angles
 from takigi.fit.synthetic import ogm_light_dirs, random_parameters, render
 from takigi.material_io import read_material
@@ -64,7 +64,7 @@ def test_cost_not_worse_than_scipy_least_squares(synth):
     gt, cap = synth
     m = get_model("beckmann")
     obs, var = cap.read_tile(0, 2, 0, 2)
-    lights = LightSet.build(cap.light_dirs, cap.view_dirs, np.ones(len(LD), bool), m.NAME)
+    lights = FitLights.build(cap.light_dirs, cap.view_dirs, np.ones(len(LD), bool), m.NAME)
     res = core.fit_tile(obs, var, lights, m, 1.0, 0.0, 100)
     from takigi.models.geometry import normal_from_slopes
     for p in range(4):

@@ -6,7 +6,7 @@ import threading
 import numpy as np
 
 from takigi.fit import core
-from takigi.fit.lightset import LightSet
+from takigi.fit.fitlights import FitLights
 from takigi.fit.synthetic import ogm_light_dirs, random_parameters, render
 from takigi.models import get_model
 
@@ -23,7 +23,7 @@ def _fit(tile, vd, hold_every=0):
     (obs, var) = tile
     L = len(LD)
     hold = (np.arange(L) % hold_every == 0) if hold_every else np.zeros(L, bool)
-    return core.fit_tile(obs, var, LightSet.build(LD, vd, ~hold, "beckmann"), get_model("beckmann"), 1.0, 0.0, 100)
+    return core.fit_tile(obs, var, FitLights.build(LD, vd, ~hold, "beckmann"), get_model("beckmann"), 1.0, 0.0, 100)
 
 
 def _same(a, b):

@@ -25,7 +25,7 @@ from takigi import __version__
 from takigi.atomic import atomic_file, commit_dir, partial_dir, write_text_atomic
 from takigi.capture.observations import iter_tiles
 from takigi.errors import InputError
-from takigi.fit import extra_lobes, kernel, lightset
+from takigi.fit import extra_lobes, fitlights, kernel
 from takigi.fit.init import SIGMA_DEFAULT, initialise_fast
 from takigi.fit.prefetch import prefetch, row
 from takigi.material import ExtraLobes, Material
@@ -120,7 +120,7 @@ def fit(capture, model: str = "beckmann", *, out: str | os.PathLike | None = Non
     config = {"format": "takigi-fit-partial-1", "model": model, "options": opts, "tile": tile,
               "holdout": holdout, "max_iter": max_iter, "lobes": lobes, "error_floor": error_floor, "shape": [L, H, W],
               "directions": _digest(ld, vd), "takigi": __version__}
-    lights = lightset.cached(config["directions"], ld, vd, use, m.NAME)
+    lights = fitlights.cached(config["directions"], ld, vd, use, m.NAME)
     tiles = list(iter_tiles(H, W, tile))
     part = None
     if out is not None:
@@ -635,7 +635,7 @@ def free_tile_buffers():
 
 def fit_tile(obs, var, lights, m, opt_g, opt_f, max_iter, lobes=1, error_floor=ERROR_FLOOR):
     """Fit one tile. obs, var (L, h, w, 3) as read_tile returns them; lights: the fit's
-    takigi.fit.lightset.LightSet (its lights, fitted / held-out split and their constants);
+    takigi.fit.fitlights.FitLights (its lights, fitted / held-out split and their constants);
     m: the model module; weights 1 / (var + error_floor^2) (`fit`). Returns a dict of
     per-texel arrays (P = h*w, row-major) and hold = (sse, sum obs^2, n) on held-out lights.
     A pure function of its arguments (resume and a distributed fit rely on it)."""

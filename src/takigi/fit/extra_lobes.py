@@ -898,7 +898,7 @@ def widen_needles(y, wt, l, v, h, m, opt_g, opt_f, cv, max_iter, active, theta_s
     lobe 1 >= min(floor, start), the rule of the K-lobe fit (module docstring), and take
     that fit even at a higher cost (a regularisation, documented in docs/fit.md).
     theta_start (P, 5) the LM's starts; the other arrays as core.fit_tile's, updated in
-    place; log_floor: log sigma_floor(h) if already known (takigi.fit.lightset). Returns the
+    place; log_floor: log sigma_floor(h) if already known (takigi.fit.fitlights). Returns the
     indices refitted."""
     floor = float(np.log(sigma_floor(h))) if log_floor is None else float(log_floor)
     smin = np.minimum(theta[:, 3], theta[:, 4])
@@ -947,7 +947,7 @@ def add_lobes(y, wt, valid, l, v, h, m, opt_g, opt_f, cv, active, nobs, theta, r
     updated in place where lobes are added (lobe 1 and the diffuse term are refitted
     jointly with the others). Returns (theta_x (P, J, 5), rho_x (P, J, 3), n_lobes (P,) uint8)
     with J = lobes - 1 slots; empty slots are rho 0 with nominal geometry. log_floor: log
-    sigma_floor(h) if already known (takigi.fit.lightset)."""
+    sigma_floor(h) if already known (takigi.fit.fitlights)."""
     if not 1 <= lobes <= MAX_LOBES:
         raise ValueError(f"lobes must be in 1..{MAX_LOBES}, got {lobes}")
     P = y.shape[0]

@@ -204,7 +204,7 @@ def _lstsq_normal(Y, mask, ld):
 
 def init_light_constants(light_dirs, view_dirs, omega, model_name: str):
     """The per-light inputs of `initialise_fast`'s kernel, which depend on the light set
-    alone (a fit computes them once, takigi.fit.lightset): the light directions as three
+    alone (a fit computes them once, takigi.fit.fitlights): the light directions as three
     contiguous columns (3, L) (the per-light passes vectorise), the half vectors' slopes
     sxh, syh (L,), the slope-space area of each light's cell (L,) and the model's
     half-vector conversion factor (L,), as in `initialise`."""

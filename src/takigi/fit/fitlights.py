@@ -1,4 +1,5 @@
-"""The constants of one fit's light set, computed once per fit and shared by all its tiles.
+"""The constants of one fit's lights, computed once per fit and shared by all its tiles
+(the measurement's light directions; not a rendering light set, takigi.lighting.lightset).
 
 Every tile of a fit sees the same light and view directions and the same fitted / held-out
 split, so everything that depends on those alone (the fitted lights' half vectors, their
@@ -26,21 +27,21 @@ MAX_CACHED = 16     # light sets kept by `cached` (a process rarely fits more th
 _CACHE: dict = {}
 
 
-def cached(key, light_dirs, view_dirs, use, model_name: str) -> "LightSet":
-    """LightSet.build, kept per key: the caller's digest of exactly what the light set is
+def cached(key, light_dirs, view_dirs, use, model_name: str) -> "FitLights":
+    """FitLights.build, kept per key: the caller's digest of exactly what the light set is
     built from (core.fit keys it by the directions' digest it computes for its settings, the
     fitted-light mask and the model), so that repeated fits of one protocol build it once."""
     key = (key, np.asarray(use, np.bool_).tobytes(), model_name)
     if key not in _CACHE:
         if len(_CACHE) >= MAX_CACHED:
             _CACHE.clear()
-        _CACHE[key] = LightSet.build(light_dirs, view_dirs, use, model_name)
+        _CACHE[key] = FitLights.build(light_dirs, view_dirs, use, model_name)
     return _CACHE[key]
 
 
 @dataclass(frozen=True, eq=False)
-class LightSet:
-    """One fit's per-light constants (read-only arrays; build with `LightSet.build`).
+class FitLights:
+    """One fit's per-light constants (read-only arrays; build with `FitLights.build`).
 
     use_idx, hold_idx: indices of the fitted and held-out lights; l, v, h (Lu, 3): the fitted
     lights' light, view and half vectors (C order, float64); l_hold, v_hold, h_hold: the
@@ -62,7 +63,7 @@ class LightSet:
     init: tuple
 
     @classmethod
-    def build(cls, light_dirs, view_dirs, use, model_name: str, omega=None) -> "LightSet":
+    def build(cls, light_dirs, view_dirs, use, model_name: str, omega=None) -> "FitLights":
         """From (L, 3) light and view directions, the fitted-light mask `use` (L,) bool (the
         rest are held out) and the model's name. omega: the fitted lights' solid angles if
         already computed (else from light_solid_angles)."""

@@ -1,9 +1,9 @@
-"""takigi.fit.lightset: one fit's per-light constants, built once and shared by its tiles."""
+"""takigi.fit.fitlights: one fit's per-light constants, built once and shared by its tiles."""
 
 import numpy as np
 import pytest
 
-from takigi.fit import extra_lobes, lightset
+from takigi.fit import extra_lobes, fitlights
 from takigi.fit.init import init_light_constants, light_solid_angles
 from takigi.fit.synthetic import ogm_light_dirs
 
@@ -13,7 +13,7 @@ VD = np.tile([0.0, 0.0, 1.0], (len(LD), 1))
 
 def test_constants_are_those_of_the_fitted_lights():
     use = np.arange(len(LD)) % 5 != 4
-    ls = lightset.LightSet.build(LD, VD, use, "beckmann")
+    ls = fitlights.FitLights.build(LD, VD, use, "beckmann")
     h = (LD + VD) / np.linalg.norm(LD + VD, axis=1, keepdims=True)
     np.testing.assert_array_equal(ls.use_idx, np.flatnonzero(use))
     np.testing.assert_array_equal(ls.hold_idx, np.flatnonzero(~use))
@@ -28,7 +28,7 @@ def test_constants_are_those_of_the_fitted_lights():
 
 
 def test_arrays_are_read_only():
-    ls = lightset.LightSet.build(LD, VD, np.ones(len(LD), bool), "beckmann")
+    ls = fitlights.FitLights.build(LD, VD, np.ones(len(LD), bool), "beckmann")
     for a in (ls.l, ls.h, ls.omega, *ls.init):
         with pytest.raises(ValueError):
             a[0] = 0.0
@@ -37,18 +37,18 @@ def test_arrays_are_read_only():
 def test_a_moving_camera_is_not_a_fixed_view():
     vd = VD.copy()
     vd[0] = [0.0, np.sin(0.1), np.cos(0.1)]
-    assert not lightset.LightSet.build(LD, vd, np.ones(len(LD), bool), "beckmann").const_view
+    assert not fitlights.FitLights.build(LD, vd, np.ones(len(LD), bool), "beckmann").const_view
 
 
 def test_cached_builds_once_per_key_mask_and_model():
-    lightset._CACHE.clear()
+    fitlights._CACHE.clear()
     use = np.ones(len(LD), bool)
-    a = lightset.cached("k", LD, VD, use, "beckmann")
-    assert lightset.cached("k", LD, VD, use.copy(), "beckmann") is a
+    a = fitlights.cached("k", LD, VD, use, "beckmann")
+    assert fitlights.cached("k", LD, VD, use.copy(), "beckmann") is a
     hold = use.copy()
     hold[3] = False
-    assert lightset.cached("k", LD, VD, hold, "beckmann") is not a
-    other = lightset.cached("k", LD, VD, use, "paper")
+    assert fitlights.cached("k", LD, VD, hold, "beckmann") is not a
+    other = fitlights.cached("k", LD, VD, use, "paper")
     assert other is not a
     # the half-vector conversion differs between the models (init step 2)
     assert not np.array_equal(other.init[4], a.init[4])
