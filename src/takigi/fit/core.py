@@ -215,20 +215,21 @@ def _summary(maps, hold_sums, config, elapsed, fitted_now, resumed, source, hold
     names = {"too_few_lights": FLAG_TOO_FEW, "dark": FLAG_DARK, "nan_observations": FLAG_NAN,
              "negative_observations": FLAG_NEGATIVE, "not_converged": FLAG_NOT_CONVERGED,
              "no_lobe_found": FLAG_NO_LOBE}
-
-    def fin(a):
-        """Median over the fitted texels, NaN ignored (np.nanmedian's value); None if nothing is finite."""
-        v = a[ok]
-        v = v[~np.isnan(v)]
-        return float(np.median(v)) if np.isfinite(v).any() else None
-
+    # medians over the fitted texels, NaN ignored (np.nanmedian's values), None where nothing
+    # is finite: one np.median call for all four in the usual case of no NaN
+    vals = np.stack([maps["cost"][ok], maps["residual"][ok], maps["chi2"][ok],
+                     maps["iterations"][ok].astype(np.float64)])
+    if vals.size and not np.isnan(vals).any():
+        med = [float(m) if np.isfinite(v).any() else None for m, v in zip(np.median(vals, axis=1), vals)]
+    else:
+        med = [float(np.median(v[~np.isnan(v)])) if np.isfinite(v).any() else None for v in vals]
     s = {"source": source, "settings": config, "texels": int(flags.size), "fitted_texels": int(ok.sum()),
          "flag_counts": {k: int(((flags & v) != 0).sum()) for k, v in names.items()},
          "converged_fraction": float((maps["status"][ok] == kernel.STATUS_CONVERGED).mean()) if ok.any() else None,
-         "median_cost": fin(maps["cost"]),
-         "median_relative_rmse": fin(maps["residual"]),
-         "median_chi2": fin(maps["chi2"]),
-         "median_iterations": float(np.median(maps["iterations"][ok])) if ok.any() else None,
+         "median_cost": med[0],
+         "median_relative_rmse": med[1],
+         "median_chi2": med[2],
+         "median_iterations": med[3],
          "seconds_this_run": elapsed, "tiles_fitted_this_run": fitted_now, "tiles_resumed": resumed,
          "lobe_counts": {str(k): int(((maps["lobes"] == k) & ok).sum()) for k in range(1, config["lobes"] + 1)}}
     if hold.any():
@@ -595,6 +596,33 @@ def _multistart(y, wt, valid, l, v, h, m, opt_g, opt_f, cv, max_iter, active, th
         iters[j] += i2[better]
 
 
+@njit(cache=True)
+def _texel_classes(stats, unweighted, flags):
+    """(too_few, dark, active) (P,) bool from the preparation's stats, with FLAG_TOO_FEW and
+    FLAG_DARK set in flags: too few lights with all channels usable (< MIN_VALID); dark, of
+    the others: unweighted, the largest value below DARK_ABS, else consistent with zero
+    reflectance under the noise model (chi^2 of R = 0 within 5 sd of its n_obs mean);
+    active: neither. One compiled pass (as numpy, eight array operations after the
+    preparation's kernel cost ~0.3 ms of a 32 x 32 tile)."""
+    P = stats.shape[0]
+    too_few = np.empty(P, np.bool_)
+    dark = np.empty(P, np.bool_)
+    active = np.empty(P, np.bool_)
+    for p in range(P):
+        tf = stats[p, 0] < MIN_VALID
+        n = stats[p, 1]
+        if unweighted:
+            dk = stats[p, 4] < DARK_ABS
+        else:
+            dk = stats[p, 3] <= n + 5.0 * np.sqrt(2.0 * max(n, 1.0))
+        dk = dk and not tf
+        too_few[p] = tf
+        dark[p] = dk
+        active[p] = not (tf or dk)
+        flags[p] |= (FLAG_TOO_FEW if tf else 0) | (FLAG_DARK if dk else 0)
+    return too_few, dark, active
+
+
 def _weights_in_float32_range(stats, error_floor):
     """(P,) bool: texels whose weights w = 1 / (var + f^2) and |w y| are bounded by the error
     floor f > 0 below kernel.MIXED_W_MAX, so that the mixed LM needs no pass to check: w <= 1/f^2
@@ -657,17 +685,8 @@ def _fit_tile(obs, var, lights, m, opt_g, opt_f, max_iter, lobes, error_floor):
     unweighted = _is_unweighted(var)
     _prepare_tile_rows(obs, var, ls.use_idx, ls.hold_idx, unweighted, y, wt, yh, wh, flags, stats, valid,
                        float(error_floor) ** 2)
-    too_few = stats[:, 0] < MIN_VALID
     nobs = stats[:, 1]
-    if unweighted:
-        dark = stats[:, 4] < DARK_ABS
-    else:
-        # consistent with zero reflectance under the noise model: chi^2 of R = 0 within 5 sd
-        dark = stats[:, 3] <= nobs + 5.0 * np.sqrt(2.0 * np.maximum(nobs, 1))
-    dark &= ~too_few
-    flags |= np.where(too_few, FLAG_TOO_FEW, 0).astype(np.uint16)
-    flags |= np.where(dark, FLAG_DARK, 0).astype(np.uint16)
-    active = ~(too_few | dark)
+    too_few, dark, active = _texel_classes(stats, unweighted, flags)
     l_use, v_use, h_use, cv = ls.l, ls.v, ls.h, ls.const_view
     if active.all():    # no copy of the tile's observations in the common case
         theta, has_lobe, theta_alt = initialise_fast(y, valid, None, None, None, m.NAME, alt=True, consts=ls.init)
