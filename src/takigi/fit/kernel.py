@@ -316,6 +316,15 @@ def _rows_at(model_id, gs, theta, opt_g, const_view, fr, gvw, rows, grad):
         beckmann.spec_rows(gs, fr, sx, sy, opt_g, E_SKIP_FIT, gvw, rows, grad)
 
 
+@njit(cache=True, inline="always")
+def _fresnel_at(fw, i):
+    """Light i's Schlick weight, float64; 0 for fw None (Fresnel off, the default: the sums
+    that call this are then compiled without the weight, the branch pruned)."""
+    if fw is None:
+        return 0.0
+    return np.float64(fw[i])
+
+
 @njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy", inline="always")
 def _channel_terms(w, y, A, B, C):
     """One light's terms of _colour_sums for one channel: w AA, w AB, w BB, w A (y - C),
@@ -342,10 +351,7 @@ def _colour_sums(ys, ws, fw, rows, sums):
     for i in range(rA.shape[0]):
         A = np.float64(rA[i])
         S = np.float64(rS[i])
-        if fw is None:      # no Fresnel: compiled without the per-light weight (pruned)
-            f = 0.0
-        else:
-            f = np.float64(fw[i])
+        f = _fresnel_at(fw, i)
         C = f * S
         B = S - C
         d0, d1, d2, d3, d4, d5 = _channel_terms(np.float64(w0[i]), np.float64(y0[i]), A, B, C)
@@ -907,10 +913,7 @@ def polish_change(ys, ws, gs, fw, rows0, rows1, rho0, rho1, theta0, theta1):
         # both lit: the change l . dN without cancellation; across the terminator the values'
         dA = lx[i] * dn0 + ly[i] * dn1 + lz[i] * dn2 if (c0 > 0.0) & (c1 > 0.0) else max(c1, 0.0) - A
         S = np.float64(rS0[i])
-        if fw is None:      # no Fresnel: compiled without the per-light weight (pruned)
-            f = 0.0
-        else:
-            f = np.float64(fw[i])
+        f = _fresnel_at(fw, i)
         fS = f * S
         fdS = f * dS
         B = S - fS
@@ -1057,10 +1060,7 @@ def _diagnostics(ys, ws, fw, rows, rho, diag_out):
         yc = ys[c]
         wc = ws[c]
         for i in range(rA.shape[0]):
-            if fw is None:
-                f = 0.0
-            else:
-                f = fw[i]
+            f = _fresnel_at(fw, i)
             yi = np.float64(yc[i])
             r = rd * rA[i] + (rs + f * (1.0 - rs)) * rS[i] - yi
             u = 1.0 if wc[i] > 0.0 else 0.0
