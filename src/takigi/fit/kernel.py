@@ -903,7 +903,8 @@ def polish_change(ys, ws, gs, fw, rows0, rows1, rho0, rho1, theta0, theta1):
     w0, w1, w2 = ws[0], ws[1], ws[2]
     acc = 0.0
     for i in range(rS0.shape[0]):
-        dS = np.float64((rows0[geo.RW_DS, i] + rows1[geo.RW_DS, i]) * h0 + (rows0[geo.RW_DS + 1, i] + rows1[geo.RW_DS + 1, i]) * h1
+        dS = np.float64((rows0[geo.RW_DS, i] + rows1[geo.RW_DS, i]) * h0
+                        + (rows0[geo.RW_DS + 1, i] + rows1[geo.RW_DS + 1, i]) * h1
                         + (rows0[geo.RW_DS + 2, i] + rows1[geo.RW_DS + 2, i]) * h2
                         + (rows0[geo.RW_DS + 3, i] + rows1[geo.RW_DS + 3, i]) * h3
                         + (rows0[geo.RW_DS + 4, i] + rows1[geo.RW_DS + 4, i]) * h4)
