@@ -3,7 +3,7 @@
 import numpy as np
 
 from takigi.fit import core, extra_lobes as el, kernel
-from takigi.fit.init import light_solid_angles
+from takigi.fit.init import initialise_fast, light_solid_angles
 from takigi.fit.synthetic import ogm_light_dirs, random_parameters, render
 from takigi.models import get_model
 
@@ -26,7 +26,7 @@ def test_a_needle_lobe_is_refitted_from_its_start_within_the_floor():
     y, wt, _, _ = core.prepare_weights(y, v, core.ERROR_FLOOR ** 2)
     valid = np.all(wt > 0, axis=2)
     y, wt = core.to_planar(y), core.to_planar(wt)          # the fit's tile layout
-    start, _ = core.initialise_fast(y, valid, LD, vd, light_solid_angles(LD), "beckmann")
+    start, _ = initialise_fast(y, valid, LD, vd, light_solid_angles(LD), "beckmann")
     theta = start.copy()
     rho, cost = np.zeros((P, 6)), np.zeros(P)
     iters, status, diag = np.zeros(P, np.int64), np.zeros(P, np.int64), np.zeros((P, 2))

@@ -26,7 +26,7 @@ from takigi.atomic import atomic_file, commit_dir, partial_dir, write_text_atomi
 from takigi.capture.observations import iter_tiles
 from takigi.errors import InputError
 from takigi.fit import extra_lobes, fitlights, kernel
-from takigi.fit.init import SIGMA_DEFAULT, initialise_fast
+from takigi.fit.init import SIGMA_DEFAULT, initialise_with
 from takigi.fit.prefetch import prefetch, row
 from takigi.material import ExtraLobes, Material
 from takigi.models import geometry as geo, get_model
@@ -215,14 +215,10 @@ def _summary(maps, hold_sums, config, elapsed, fitted_now, resumed, source, hold
     names = {"too_few_lights": FLAG_TOO_FEW, "dark": FLAG_DARK, "nan_observations": FLAG_NAN,
              "negative_observations": FLAG_NEGATIVE, "not_converged": FLAG_NOT_CONVERGED,
              "no_lobe_found": FLAG_NO_LOBE}
-    # medians over the fitted texels, NaN ignored (np.nanmedian's values), None where nothing
-    # is finite: one np.median call for all four in the usual case of no NaN
-    vals = np.stack([maps["cost"][ok], maps["residual"][ok], maps["chi2"][ok],
-                     maps["iterations"][ok].astype(np.float64)])
-    if vals.size and not np.isnan(vals).any():
-        med = [float(m) if np.isfinite(v).any() else None for m, v in zip(np.median(vals, axis=1), vals)]
-    else:
-        med = [float(np.median(v[~np.isnan(v)])) if np.isfinite(v).any() else None for v in vals]
+    # medians over the fitted texels, NaN ignored (np.nanmedian's values, without its
+    # masked copies), None where nothing is finite
+    med = [float(np.median(v[~np.isnan(v)])) if np.isfinite(v).any() else None
+           for v in (maps["cost"][ok], maps["residual"][ok], maps["chi2"][ok], maps["iterations"][ok].astype(float))]
     s = {"source": source, "settings": config, "texels": int(flags.size), "fitted_texels": int(ok.sum()),
          "flag_counts": {k: int(((flags & v) != 0).sum()) for k, v in names.items()},
          "converged_fraction": float((maps["status"][ok] == kernel.STATUS_CONVERGED).mean()) if ok.any() else None,
@@ -689,14 +685,13 @@ def _fit_tile(obs, var, lights, m, opt_g, opt_f, max_iter, lobes, error_floor):
     too_few, dark, active = _texel_classes(stats, unweighted, flags)
     l_use, v_use, h_use, cv = ls.l, ls.v, ls.h, ls.const_view
     if active.all():    # no copy of the tile's observations in the common case
-        theta, has_lobe, theta_alt = initialise_fast(y, valid, None, None, None, m.NAME, alt=True, consts=ls.init)
+        theta, has_lobe, theta_alt = initialise_with(y, valid, ls.init, alt=True)
         flags[~has_lobe] |= FLAG_NO_LOBE
     else:
         theta = np.zeros((P, 5))
         theta_alt = np.full((P, 5), np.nan)
         if active.any():
-            th0, has_lobe, th_alt = initialise_fast(y[active], valid[active], None, None, None, m.NAME, alt=True,
-                                                    consts=ls.init)
+            th0, has_lobe, th_alt = initialise_with(y[active], valid[active], ls.init, alt=True)
             theta[active] = th0
             theta_alt[active] = th_alt
             flags[np.flatnonzero(active)[~has_lobe]] |= FLAG_NO_LOBE

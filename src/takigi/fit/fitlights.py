@@ -63,10 +63,9 @@ class FitLights:
     init: tuple
 
     @classmethod
-    def build(cls, light_dirs, view_dirs, use, model_name: str, omega=None) -> "FitLights":
+    def build(cls, light_dirs, view_dirs, use, model_name: str) -> "FitLights":
         """From (L, 3) light and view directions, the fitted-light mask `use` (L,) bool (the
-        rest are held out) and the model's name. omega: the fitted lights' solid angles if
-        already computed (else from light_solid_angles)."""
+        rest are held out) and the model's name."""
         ld = np.ascontiguousarray(light_dirs, dtype=np.float64)
         vd = np.ascontiguousarray(view_dirs, dtype=np.float64)
         use = np.asarray(use, dtype=np.bool_)
@@ -74,7 +73,7 @@ class FitLights:
         hd /= np.linalg.norm(hd, axis=1, keepdims=True)
         use_idx, hold_idx = np.flatnonzero(use), np.flatnonzero(~use)
         l, v, h = (np.ascontiguousarray(a[use_idx]) for a in (ld, vd, hd))
-        omega = light_solid_angles(l) if omega is None else np.asarray(omega, dtype=np.float64)
+        omega = light_solid_angles(l)
         arrays = dict(use_idx=use_idx, hold_idx=hold_idx, l=l, v=v, h=h, l_hold=np.ascontiguousarray(ld[hold_idx]),
                       v_hold=np.ascontiguousarray(vd[hold_idx]), h_hold=np.ascontiguousarray(hd[hold_idx]),
                       omega=omega)

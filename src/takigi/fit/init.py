@@ -218,16 +218,18 @@ def init_light_constants(light_dirs, view_dirs, omega, model_name: str):
     return np.ascontiguousarray(ld.T), sxh, syh, area, conv
 
 
-def initialise_fast(y, valid, light_dirs, view_dirs, omega, model_name: str, alt: bool = False, consts=None):
+def initialise_fast(y, valid, light_dirs, view_dirs, omega, model_name: str, alt: bool = False):
     """Compiled form of `initialise` (same steps, same order statistics, same alt; one
     texel per thread) on the fit's planar tile: y (P, 3, L), as core's tile preparation
     writes it (`initialise` takes (P, L, 3)). `initialise` is the reference; tests/fit hold the two together. y must be
     finite where valid (core's tile preparation guarantees it); a non-finite value counts
-    nowhere (NaN as in `initialise`; there +inf would become a specular peak).
-    consts: `init_light_constants` of these lights if already computed (light_dirs,
-    view_dirs and omega are then not read)."""
-    if consts is None:
-        consts = init_light_constants(light_dirs, view_dirs, omega, model_name)
+    nowhere (NaN as in `initialise`; there +inf would become a specular peak)."""
+    return initialise_with(y, valid, init_light_constants(light_dirs, view_dirs, omega, model_name), alt)
+
+
+def initialise_with(y, valid, consts, alt: bool = False):
+    """`initialise_fast` with its lights given as their `init_light_constants` (a fit
+    computes those once for all its tiles: takigi.fit.fitlights)."""
     lcols, sxh, syh, area, conv = consts
     P = y.shape[0]
     theta = np.empty((P, 5))

@@ -317,12 +317,13 @@ def _rows_at(model_id, gs, theta, opt_g, const_view, fr, gvw, rows, grad):
 
 
 @njit(cache=True, inline="always")
-def _fresnel_at(fw, i):
-    """Light i's Schlick weight, float64; 0 for fw None (Fresnel off, the default: the sums
-    that call this are then compiled without the weight, the branch pruned)."""
+def _fresnel_at(fw, i, zero):
+    """Light i's Schlick weight fw[i]; `zero` (0 in the caller's precision) for fw None
+    (Fresnel off, the default: the sums that call this are then compiled without the
+    weight, the branch pruned)."""
     if fw is None:
-        return 0.0
-    return np.float64(fw[i])
+        return zero
+    return fw[i]
 
 
 @njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy", inline="always")
@@ -351,7 +352,7 @@ def _colour_sums(ys, ws, fw, rows, sums):
     for i in range(rA.shape[0]):
         A = np.float64(rA[i])
         S = np.float64(rS[i])
-        f = _fresnel_at(fw, i)
+        f = np.float64(_fresnel_at(fw, i, 0.0))
         C = f * S
         B = S - C
         d0, d1, d2, d3, d4, d5 = _channel_terms(np.float64(w0[i]), np.float64(y0[i]), A, B, C)
@@ -433,10 +434,7 @@ def _ne_combined(ws, ys, fw, rows, rho, acc, one=1.0):
     for i in range(rA.shape[0]):
         A = rA[i]
         S = rS[i]
-        if fw is None:
-            f = zero
-        else:
-            f = fw[i]
+        f = _fresnel_at(fw, i, zero)
         e0 = rs0 + f * (one - rs0)
         e1 = rs1 + f * (one - rs1)
         e2 = rs2 + f * (one - rs2)
@@ -480,10 +478,7 @@ def _ne_combined(ws, ys, fw, rows, rho, acc, one=1.0):
     # the dS dS^T block in a second pass (fewer live accumulators per loop)
     t00 = t01 = t02 = t03 = t04 = t11 = t12 = t13 = t14 = t22 = t23 = t24 = t33 = t34 = t44 = zero
     for i in range(rA.shape[0]):
-        if fw is None:
-            f = zero
-        else:
-            f = fw[i]
+        f = _fresnel_at(fw, i, zero)
         e0 = rs0 + f * (one - rs0)
         e1 = rs1 + f * (one - rs1)
         e2 = rs2 + f * (one - rs2)
@@ -528,10 +523,7 @@ def _ne_channel(wc, fw, rows, rsc, out, one=1.0):
     pa0 = pa1 = qa0 = qa1 = qa2 = qa3 = qa4 = zero
     pb0 = pb1 = qb0 = qb1 = qb2 = qb3 = qb4 = zero
     for i in range(rA.shape[0]):
-        if fw is None:
-            f = zero
-        else:
-            f = fw[i]
+        f = _fresnel_at(fw, i, zero)
         e = rsc + f * (one - rsc)
         wA = wc[i] * rA[i]
         wB = wc[i] * (rS[i] - f * rS[i])
@@ -914,7 +906,7 @@ def polish_change(ys, ws, gs, fw, rows0, rows1, rho0, rho1, theta0, theta1):
         # both lit: the change l . dN without cancellation; across the terminator the values'
         dA = lx[i] * dn0 + ly[i] * dn1 + lz[i] * dn2 if (c0 > 0.0) & (c1 > 0.0) else max(c1, 0.0) - A
         S = np.float64(rS0[i])
-        f = _fresnel_at(fw, i)
+        f = np.float64(_fresnel_at(fw, i, 0.0))
         fS = f * S
         fdS = f * dS
         B = S - fS
@@ -1061,7 +1053,7 @@ def _diagnostics(ys, ws, fw, rows, rho, diag_out):
         yc = ys[c]
         wc = ws[c]
         for i in range(rA.shape[0]):
-            f = _fresnel_at(fw, i)
+            f = np.float64(_fresnel_at(fw, i, 0.0))
             yi = np.float64(yc[i])
             r = rd * rA[i] + (rs + f * (1.0 - rs)) * rS[i] - yi
             u = 1.0 if wc[i] > 0.0 else 0.0
@@ -1096,8 +1088,9 @@ def lm_tile(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter, 
     core's tile preparation writes them; lm_tile_reference takes (P, L, 3)); theta (P, 5) in/out;
     rho (P, 6) out; cost, iters, status (P,) out; diag (P, 2) out (see lm_texel).
     Blocks of N_BLOCK texels per parallel work item (prange), each with its own scratch.
-    mixed: beckmann with Smith G on and a fixed camera runs lm_texel_mixed (float32 steps,
-    float64 cost); False, or any other configuration: lm_texel_soa (float64 throughout).
+    mixed: beckmann with Smith G on and a fixed camera runs lm_texel_mixed (float32 rows and
+    normal equations, float64 colour sums and decisions); False, or any other configuration:
+    lm_texel_soa (float64 throughout).
     range_ok (P,) bool, optional: texels whose weights and |w y| are known to be <= MIXED_W_MAX
     (the others, or all without it, are checked with one pass).
     theta_alt (P, 5), optional: second starts (rows of NaN: none; init's theta_alt): where a
@@ -1111,7 +1104,7 @@ def lm_tile(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter, 
     gs32 = gs.astype(np.float32)
     fw32 = fw.astype(np.float32)
     # Fresnel off (every weight 0, the default): the mixed path's sums compiled without it
-    # (fw None: `if fw is None` branches are pruned at compile time)
+    # (fw None: `_fresnel_at` returns 0, its `fw is None` branch pruned at compile time)
     no_fresnel = not np.any(fw != 0.0)
     if theta_alt is None:
         alts = np.full((P, N_GEOM), np.nan)
