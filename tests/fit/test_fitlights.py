@@ -15,6 +15,7 @@ def test_constants_are_those_of_the_fitted_lights():
     use = np.arange(len(LD)) % 5 != 4
     ls = fitlights.FitLights.build(LD, VD, use, "beckmann")
     h = (LD + VD) / np.linalg.norm(LD + VD, axis=1, keepdims=True)
+    # the OGM order (theta-major) is already the fit's (falling z)
     np.testing.assert_array_equal(ls.use_idx, np.flatnonzero(use))
     np.testing.assert_array_equal(ls.hold_idx, np.flatnonzero(~use))
     np.testing.assert_allclose(ls.h, h[use], rtol=0, atol=1e-15)
@@ -25,6 +26,22 @@ def test_constants_are_those_of_the_fitted_lights():
     assert ls.log_sigma_floor == pytest.approx(np.log(extra_lobes.sigma_floor(h[use])), rel=1e-15)
     for a, b in zip(ls.init, init_light_constants(LD[use], VD[use], ls.omega, "beckmann")):
         np.testing.assert_array_equal(a, b)
+
+
+def test_fitted_lights_are_ordered_by_falling_z_ties_in_capture_order():
+    rng = np.random.default_rng(3)
+    perm = rng.permutation(len(LD))
+    ld = LD[perm]
+    use = np.arange(len(LD)) % 7 != 0
+    ls = fitlights.FitLights.build(ld, VD, use, "beckmann")
+    assert sorted(ls.use_idx) == list(np.flatnonzero(use))
+    z = ld[ls.use_idx, 2]
+    assert np.all(np.diff(z) <= 0)
+    for zz in np.unique(z):          # equal z (a ring of the protocol): capture order
+        same = ls.use_idx[z == zz]
+        assert np.all(np.diff(same) > 0)
+    np.testing.assert_array_equal(ls.l, ld[ls.use_idx])
+    np.testing.assert_array_equal(ls.hold_idx, np.flatnonzero(~use))
 
 
 def test_arrays_are_read_only():

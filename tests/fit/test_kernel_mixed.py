@@ -67,6 +67,72 @@ def test_rows_f32_match_rows_f64():
             assert np.mean((r32[geo.RW_S] == 0) == (r64[geo.RW_S] == 0)) > 0.995
 
 
+def _g1_free_case(rng, ld, view, a, b, sx, sy):
+    vd = np.tile(view, (len(ld), 1))
+    gs = geo.light_soa(ld, vd, normalize(ld + vd))
+    fr = np.zeros((12, 3))
+    geo.frame_grad(a, b, rng.uniform(0, np.pi), fr)
+    gv = np.empty(6)
+    gv[0] = beckmann.g1_dir(vd[0, 0], vd[0, 1], vd[0, 2], fr, sx, sy, gv, 1)
+    full = np.zeros((geo.ROWS_GRAD, len(ld)), np.float32)
+    pre = np.zeros((geo.ROWS_GRAD, len(ld)), np.float32)
+    r64 = np.zeros((geo.ROWS_GRAD, len(ld)))
+    gs32 = gs.astype(np.float32)
+    beckmann.rows_fixed_view_f32(gs32, fr, sx, sy, kernel.E_SKIP_FIT, gv, full)
+    beckmann.rows_fixed_view_f32(gs32, fr, sx, sy, kernel.E_SKIP_FIT, gv, pre, kernel.light_zmin(gs))
+    beckmann._rows_fixed_view(gs, fr, sx, sy, kernel.E_SKIP_FIT, gv, r64, True)
+    return gs, fr, full, pre, r64
+
+
+def test_rows_f32_without_the_smith_term_on_the_leading_lights_match_the_full_loop():
+    """The rows with the G1-free prefix (kernel.light_zmin) against the full loop and the
+    float64 rows, to float32 rounding, over tilted normals, extreme widths, a tilted camera
+    and a light order that is not by falling z (a shorter prefix, never a wrong one)."""
+    rng = np.random.default_rng(41)
+    shuffled = LD[rng.permutation(len(LD))]
+    used = 0
+    for ld in (LD, shuffled):
+        for view in ((0.0, 0.0, 1.0), dir_from_angles_deg(20.0, 40.0)):
+            for sx, sy in ((0.005, 0.005), (0.05, 0.2), (0.3, 0.1), (2.0, 0.5), *rng.uniform(0.05, 0.5, (4, 2))):
+                a, b = rng.normal(0, 0.4, 2)
+                gs, fr, full, pre, r64 = _g1_free_case(rng, ld, view, a, b, sx, sy)
+                n = beckmann.g1_free_prefix(kernel.light_zmin(gs), fr[0, 2], *beckmann.g1_cut(sx, sy))
+                used += n
+                sa = np.abs(r64[:geo.RW_S]).max()
+                ss = np.abs(r64[geo.RW_S]).max()
+                for k in range(geo.ROWS_GRAD):
+                    scale = sa if k in (geo.RW_A, geo.RW_DA, geo.RW_DA + 1) else max(ss, np.abs(r64[k]).max())
+                    np.testing.assert_allclose(pre[k], full[k], rtol=0, atol=3e-6 * scale, err_msg=f"row {k}")
+                    if min(sx, sy) >= 0.05:      # (the full loop's own float32 accuracy: test_rows_f32_match_rows_f64)
+                        np.testing.assert_allclose(pre[k], r64[k], rtol=0, atol=3e-6 * scale, err_msg=f"row {k}")
+                # beyond the prefix the loop is the full one, value for value
+                m = n - n % beckmann.G1_BLOCK
+                np.testing.assert_array_equal(pre[:, m:], full[:, m:])
+    assert used > 0
+
+
+def test_g1_free_prefix_holds_only_lights_with_g1_one():
+    """Every light of the prefix has W07's a = cos / (sigma(phi) sin) above the cut-off 1.6
+    (float64, with room to spare for float32 rounding), and the prefix is long where the
+    lobe is narrow and the normal upright (most of the OGM lights)."""
+    rng = np.random.default_rng(42)
+    gs = geo.light_soa(LD, np.tile([0.0, 0.0, 1.0], (len(LD), 1)), LD)
+    zmin = kernel.light_zmin(gs)
+    for _ in range(300):
+        a, b = rng.normal(0, 0.5, 2)
+        sx, sy = np.exp(rng.uniform(np.log(0.005), np.log(2.0), 2))
+        fr = np.zeros((12, 3))
+        geo.frame_grad(a, b, rng.uniform(0, np.pi), fr)
+        n = beckmann.g1_free_prefix(zmin, fr[0, 2], *beckmann.g1_cut(sx, sy))
+        l = LD[:n]
+        cz = l @ fr[0]
+        s = np.sqrt(sx ** 2 * (l @ fr[1]) ** 2 + sy ** 2 * (l @ fr[2]) ** 2)
+        assert np.all(cz >= beckmann._G1_A_MAX * s * (1 + 1e-5))
+    fr = np.zeros((12, 3))
+    geo.frame_grad(0.0, 0.0, 0.3, fr)
+    assert beckmann.g1_free_prefix(zmin, fr[0, 2], *beckmann.g1_cut(0.1, 0.05)) > 0.7 * len(LD)
+
+
 def test_normal_equations_f32_match_f64():
     rng = np.random.default_rng(32)
     gs, r64, r32 = _rows_pair(rng, (0.0, 0.0, 1.0))

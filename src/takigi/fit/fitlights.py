@@ -39,11 +39,22 @@ def cached(key, light_dirs, view_dirs, use, model_name: str) -> "FitLights":
     return _CACHE[key]
 
 
+def fit_order(light_dirs, use):
+    """The indices of the fitted lights (use True) in the order the fit works in: by falling
+    z, ties in capture order (a stable sort; the OGM protocol's theta-major order is already
+    so). The mixed LM's rows skip the Smith term on the leading lights, those near enough the
+    zenith that G1(l) = 1 (beckmann._fixed_view_grad_loop), so the near-zenith lights come
+    first. Every other part of a fit is a sum over lights, indifferent to their order."""
+    idx = np.flatnonzero(use)
+    return idx[np.argsort(-np.asarray(light_dirs, np.float64)[idx, 2], kind="stable")]
+
+
 @dataclass(frozen=True, eq=False)
 class FitLights:
     """One fit's per-light constants (read-only arrays; build with `FitLights.build`).
 
-    use_idx, hold_idx: indices of the fitted and held-out lights; l, v, h (Lu, 3): the fitted
+    use_idx, hold_idx: indices of the fitted lights (in the fit's order, `fit_order`) and of
+    the held-out ones; l, v, h (Lu, 3): the fitted
     lights' light, view and half vectors (C order, float64); l_hold, v_hold, h_hold: the
     held-out ones'; omega (Lu,): the fitted lights' solid angles (init.light_solid_angles);
     const_view: every view direction is the same (the OGM's fixed camera); log_sigma_floor:
@@ -71,7 +82,7 @@ class FitLights:
         use = np.asarray(use, dtype=np.bool_)
         hd = ld + vd
         hd /= np.linalg.norm(hd, axis=1, keepdims=True)
-        use_idx, hold_idx = np.flatnonzero(use), np.flatnonzero(~use)
+        use_idx, hold_idx = fit_order(ld, use), np.flatnonzero(~use)
         l, v, h = (np.ascontiguousarray(a[use_idx]) for a in (ld, vd, hd))
         omega = light_solid_angles(l)
         arrays = dict(use_idx=use_idx, hold_idx=hold_idx, l=l, v=v, h=h, l_hold=np.ascontiguousarray(ld[hold_idx]),

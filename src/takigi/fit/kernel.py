@@ -846,13 +846,14 @@ _ONE32 = np.float32(1.0)
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
-def _rows_at32(gs, gs32, theta, fr, gvw, rows32):
-    """Float32 rows with derivatives (beckmann.rows_fixed_view_f32) at geometry theta."""
+def _rows_at32(gs, gs32, theta, fr, gvw, rows32, zmin=None):
+    """Float32 rows with derivatives (beckmann.rows_fixed_view_f32) at geometry theta; zmin:
+    the running minimum of the lights' z (light_zmin), or None."""
     geo.frame_grad(theta[0], theta[1], theta[2], fr)
     sx = np.exp(theta[3])
     sy = np.exp(theta[4])
     gvw[0] = beckmann.g1_dir(gs[3, 0], gs[4, 0], gs[5, 0], fr, sx, sy, gvw, 1)
-    beckmann.rows_fixed_view_f32(gs32, fr, sx, sy, E_SKIP_FIT, gvw, rows32)
+    beckmann.rows_fixed_view_f32(gs32, fr, sx, sy, E_SKIP_FIT, gvw, rows32, zmin)
 
 
 @njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
@@ -924,7 +925,8 @@ def polish_change(ys, ws, gs, fw, rows0, rows1, rho0, rho1, theta0, theta1):
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
-def lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, diag_out, scratch32, alt):
+def lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, diag_out, scratch32, alt,
+                   zmin=None):
     """lm_texel_soa for beckmann with Smith G on and a fixed camera, in mixed precision (see
     above): same variable projection, Kaufman Jacobian and step control; ys, ws (3, L)
     float32 with weights and |w y| <= MIXED_W_MAX (lm_tile checks); gs32, fw32 the float32
@@ -952,13 +954,13 @@ def lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, 
     trial = np.empty(N_GEOM)
     _clamp(theta)
     cur = 0
-    _rows_at32(gs, gs32, theta, fr, gvw, grows[cur])
+    _rows_at32(gs, gs32, theta, fr, gvw, grows[cur], zmin)
     _colour_sums(ys, ws, fw, grows[cur], sums)
     cost = _colour_from_sums(sums, rho[cur], gram[cur], free[cur])
     took = False
     if _has_start(alt):
         _start_from(alt, trial)
-        _rows_at32(gs, gs32, trial, fr, gvw, grows[1])
+        _rows_at32(gs, gs32, trial, fr, gvw, grows[1], zmin)
         _colour_sums(ys, ws, fw, grows[1], sums)
         c_alt = _colour_from_sums(sums, rho[1], gram[1], free[1])
         took, cost, cur = _better_start(c_alt, cost, trial, theta)
@@ -997,7 +999,7 @@ def lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, 
             continue
         _clamp(trial)
         nxt = 1 - cur
-        _rows_at32(gs, gs32, trial, fr, gvw, grows[nxt])
+        _rows_at32(gs, gs32, trial, fr, gvw, grows[nxt], zmin)
         _colour_sums(ys, ws, fw, grows[nxt], sums)
         c_new = _colour_from_sums(sums, rho[nxt], gram[nxt], free[nxt])
         accepted, cost, lam, done = _judge_trial(c_new, cost, lam, step_norm, 0.0)
@@ -1025,7 +1027,7 @@ def lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, 
         trial[k] = theta[k] - gn[k]
     _clamp(trial)
     nxt = 1 - cur
-    _rows_at32(gs, gs32, trial, fr, gvw, grows[nxt])
+    _rows_at32(gs, gs32, trial, fr, gvw, grows[nxt], zmin)
     _colour_sums(ys, ws, fw, grows[nxt], sums)
     _colour_from_sums(sums, rho[nxt], gram[nxt], free[nxt])
     change = polish_change(ys, ws, gs, fw, grows[cur], grows[nxt], rho[cur], rho[nxt], theta, trial)
@@ -1081,6 +1083,19 @@ def light_rows(l, v, h, model_id, opt_f):
     return gs, fw
 
 
+@njit(cache=True)
+def light_zmin(gs):
+    """The running minimum of the lights' z in gs (9, L): with it the mixed path's rows skip
+    the Smith term on the leading lights where it is 1 (beckmann._fixed_view_grad_loop; a fit
+    orders its lights by falling z, fitlights.FitLights)."""
+    zmin = np.empty(gs.shape[1])
+    m = np.inf
+    for i in range(gs.shape[1]):
+        m = min(m, gs[2, i])
+        zmin[i] = m
+    return zmin
+
+
 @njit(parallel=True, cache=True, fastmath=geo.FASTMATH)
 def lm_tile(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter, active, rho, cost, iters, status,
             diag, mixed=True, range_ok=None, theta_alt=None, took=None):
@@ -1103,6 +1118,7 @@ def lm_tile(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter, 
     use_mixed = mixed and model_id == 1 and opt_g > 0.0 and const_view and L > 0
     gs32 = gs.astype(np.float32)
     fw32 = fw.astype(np.float32)
+    zmin = light_zmin(gs)
     # Fresnel off (every weight 0, the default): the mixed path's sums compiled without it
     # (fw None: `_fresnel_at` returns 0, its `fw is None` branch pruned at compile time)
     no_fresnel = not np.any(fw != 0.0)
@@ -1134,10 +1150,10 @@ def lm_tile(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter, 
             if ok:
                 if no_fresnel:
                     c, it, st, tk = lm_texel_mixed(ys, ws, gs, gs32, None, None, theta[p], opt_g, max_iter, rho[p],
-                                                   diag[p], scratch32, alts[p])
+                                                   diag[p], scratch32, alts[p], zmin)
                 else:
                     c, it, st, tk = lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta[p], opt_g, max_iter, rho[p],
-                                                   diag[p], scratch32, alts[p])
+                                                   diag[p], scratch32, alts[p], zmin)
             else:
                 if scratch.shape[0] == 0:
                     scratch = np.empty((SCRATCH_ROWS, L))

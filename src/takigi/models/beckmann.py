@@ -52,6 +52,14 @@ MASS_CONSTANT = 1.0
 DEFAULT_OPTIONS = {"shadowing": True, "fresnel": False}
 # W07 eq. (27): rational fit of the Beckmann G1, exact to ~0.4 % (Mitsuba uses it too).
 _G1_A_MAX = 1.6
+# The fit's rows skip the Smith term on the leading lights where it is 1
+# (_fixed_view_grad_loop): a multiple of G1_BLOCK lights (one AVX-512 float32 vector)
+# within the angle g1_cut gives; its margins (relative in sigma, absolute in the cosine)
+# are far above float32 rounding (~1e-7), so that every one of them has a >= 1.6 as the
+# full loop computes it.
+G1_BLOCK = 16
+G1_SIGMA_MARGIN = 1e-4
+G1_COS_EPS = 1e-6
 
 
 def lobe_mass(rho_s, sigma_x, sigma_y):
@@ -705,20 +713,77 @@ _K64 = (0.0, 1.0, 2.0, 4.0, 0.5, 1e-300, _C1, _C2, _D1, _D2, _E2, _G1_A_MAX)
 _K32 = tuple(_F32(c) for c in (0.0, 1.0, 2.0, 4.0, 0.5, 1e-30, _C1, _C2, _D1, _D2, _E2, _G1_A_MAX))
 
 
+@njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
+def g1_cut(sx, sy):
+    """(cos a, sin a) of the angle a from the normal within which every light has G1(l) = 1
+    for lobe widths sx, sy: W07's cut-off a_l = cos / (sigma(phi) sin) >= 1.6 holds where
+    cot(theta) >= 1.6 max(sx, sy), since sigma(phi) = sqrt(sx^2 cos^2 + sy^2 sin^2) <= max."""
+    t = _G1_A_MAX * max(sx, sy) * (1.0 + G1_SIGMA_MARGIN)       # cot a
+    r = 1.0 / np.sqrt(1.0 + t * t)
+    return t * r, r
+
+
 @njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy", inline="always")
-def _fixed_view_grad_loop(gs, F, sc, k, out):
+def _fixed_view_grad_loop(gs, F, sc, k, out, zmin=None, g1_cut=(2.0, 0.0)):
     """The loop of _rows_fixed_view with derivatives, written once for both precisions: the
     light geometry gs, the frame F (its first 9 entries), the per-evaluation scalars sc
     (_fixed_view_scalars) and the constants k (_K64 / _K32) are all float64 or all float32,
-    and numba compiles one loop for each (inlined, so that the constants fold)."""
+    and numba compiles one loop for each (inlined, so that the constants fold).
+
+    zmin (optional): the running minimum of the lights' z (kernel.light_zmin); g1_cut = (cos,
+    sin) of the angle a from N within which every light has G1(l) = 1 (g1_cut). The leading
+    lights within a - (N's tilt) of the zenith, and so within a of N (g1_free_prefix, rounded
+    down to whole vectors), take the loop without the Smith term (G1 = 1, dG1 = 0: what the
+    full loop computes there, W07's cut-off), the rest the full loop; the same values up to
+    rounding (tests/fit/test_kernel_mixed.py). A fit orders its lights by falling z
+    (fitlights.fit_order), so that the prefix is as long as the light set allows: on the
+    bench tile 1.13x less LM time (docs/fit.md, "Speed against scipy")."""
+    L = gs.shape[1]
+    n = 0
+    if zmin is not None:
+        n = g1_free_prefix(zmin, np.float64(F[2]), g1_cut[0], g1_cut[1])
+        n -= n % G1_BLOCK       # whole vectors: the run's vector loop has no scalar remainder
+    if n > 0:
+        _grad_run(gs, F, sc, k, out, 0, n, False)
+    _grad_run(gs, F, sc, k, out, n, L, True)
+
+
+@njit(cache=True, error_model="numpy")
+def g1_free_prefix(zmin, nz, ca, sa):
+    """How many leading lights are within the angle a (cos ca, sin sa) of the normal, whose z
+    is nz: those with z >= cos(a - tilt) (tilt = angle(N, zenith); angle(l, N) <= angle(l,
+    zenith) + tilt), by bisection on the running minimum zmin of the lights' z; 0 where a
+    <= tilt. The threshold carries G1_COS_EPS for rounding."""
+    st = np.sqrt(max(0.0, 1.0 - nz * nz))
+    if ca > nz:             # a < tilt
+        return 0
+    thr = ca * nz + sa * st + G1_COS_EPS      # cos(a - tilt)
+    lo = 0
+    hi = zmin.shape[0]
+    while lo < hi:          # first index with zmin < thr (zmin does not increase)
+        mid = (lo + hi) >> 1
+        if zmin[mid] >= thr:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
+def _grad_run(gs, F, sc, k, out, i0, i1, smith):
+    """Lights i0..i1-1 of _fixed_view_grad_loop; smith False: G1(l) = 1 on all of them (the
+    caller knows), its terms left out."""
     m0, m1, n0, n1, al0, al1, al2, ix2, iy2, sx2, sy2, dco0, dco1, kD, gv, dgv0, dgv1, dgv2, dgv3, dgv4, esk, cop = sc
     zero, one, two, four, half, tiny, c1, c2, d1, d2, e2, gmax = k
-    lx_, ly_, lz_ = gs[0], gs[1], gs[2]
-    hx_, hy_, hz_ = gs[6], gs[7], gs[8]
-    rA, rS, ra0, ra1 = out[geo.RW_A], out[geo.RW_S], out[geo.RW_DA], out[geo.RW_DA + 1]
-    rs0, rs1, rs2, rs3, rs4 = (out[geo.RW_DS], out[geo.RW_DS + 1], out[geo.RW_DS + 2], out[geo.RW_DS + 3],
-                               out[geo.RW_DS + 4])
-    for i in range(gs.shape[1]):
+    # slices, so that the index is a counter from 0 (no negative-index wraparound code,
+    # which would keep the loop scalar)
+    lx_, ly_, lz_ = gs[0, i0:i1], gs[1, i0:i1], gs[2, i0:i1]
+    hx_, hy_, hz_ = gs[6, i0:i1], gs[7, i0:i1], gs[8, i0:i1]
+    rA, rS = out[geo.RW_A, i0:i1], out[geo.RW_S, i0:i1]
+    ra0, ra1 = out[geo.RW_DA, i0:i1], out[geo.RW_DA + 1, i0:i1]
+    rs0, rs1, rs2, rs3, rs4 = (out[geo.RW_DS, i0:i1], out[geo.RW_DS + 1, i0:i1], out[geo.RW_DS + 2, i0:i1],
+                               out[geo.RW_DS + 3, i0:i1], out[geo.RW_DS + 4, i0:i1])
+    for i in range(i1 - i0):
         l0, l1, l2 = lx_[i], ly_[i], lz_[i]
         h0, h1, h2 = hx_[i], hy_[i], hz_[i]
         ci = l0 * F[0] + l1 * F[1] + l2 * F[2]
@@ -731,30 +796,35 @@ def _fixed_view_grad_loop(gs, F, sc, k, out):
         dci0 = m0 * lx + n0 * ly
         dci1 = m1 * lx + n1 * ly
         hzs = hz if hz > zero else one
-        q = max(sx2 * lx * lx + sy2 * ly * ly, tiny)
-        s = np.sqrt(q)
-        cz = ci if ci > zero else zero
-        Dp = q + d1 * cz * s + d2 * cz * cz
-        R = one / (s * Dp * Dp * hzs)
-        ihz = R * s * Dp * Dp
-        full = cz >= gmax * s
-        gl = (c1 * cz * s + c2 * cz * cz) * R * s * Dp * hzs
-        K = half * (c1 * q + two * c2 * cz * s + e2 * cz * cz) * R * hzs
-        gl = one if full else gl
-        K = zero if full else K
-        dlx0 = al0 * ly - m0 * ci
-        dlx1 = al1 * ly - m1 * ci
-        dlx2 = al2 * ly
-        dly0 = -al0 * lx - n0 * ci
-        dly1 = -al1 * lx - n1 * ci
-        dly2 = -al2 * lx
-        ux = two * sx2 * lx
-        uy = two * sy2 * ly
-        dgl0 = K * (two * q * dci0 - cz * (ux * dlx0 + uy * dly0))
-        dgl1 = K * (two * q * dci1 - cz * (ux * dlx1 + uy * dly1))
-        dgl2 = -K * cz * (ux * dlx2 + uy * dly2)
-        dgl3 = -K * cz * ux * lx
-        dgl4 = -K * cz * uy * ly
+        if smith:
+            q = max(sx2 * lx * lx + sy2 * ly * ly, tiny)
+            s = np.sqrt(q)
+            cz = ci if ci > zero else zero
+            Dp = q + d1 * cz * s + d2 * cz * cz
+            R = one / (s * Dp * Dp * hzs)
+            ihz = R * s * Dp * Dp
+            full = cz >= gmax * s
+            gl = (c1 * cz * s + c2 * cz * cz) * R * s * Dp * hzs
+            K = half * (c1 * q + two * c2 * cz * s + e2 * cz * cz) * R * hzs
+            gl = one if full else gl
+            K = zero if full else K
+            dlx0 = al0 * ly - m0 * ci
+            dlx1 = al1 * ly - m1 * ci
+            dlx2 = al2 * ly
+            dly0 = -al0 * lx - n0 * ci
+            dly1 = -al1 * lx - n1 * ci
+            dly2 = -al2 * lx
+            ux = two * sx2 * lx
+            uy = two * sy2 * ly
+            dgl0 = K * (two * q * dci0 - cz * (ux * dlx0 + uy * dly0))
+            dgl1 = K * (two * q * dci1 - cz * (ux * dlx1 + uy * dly1))
+            dgl2 = -K * cz * (ux * dlx2 + uy * dly2)
+            dgl3 = -K * cz * ux * lx
+            dgl4 = -K * cz * uy * ly
+        else:
+            ihz = one / hzs
+            gl = one
+            dgl0 = dgl1 = dgl2 = dgl3 = dgl4 = zero
         ihz2 = ihz * ihz
         ex2 = hx * hx * ix2 * ihz2
         ey2 = hy * hy * iy2 * ihz2
@@ -773,11 +843,18 @@ def _fixed_view_grad_loop(gs, F, sc, k, out):
         py = two * hy * iy2 * ihz2
         qq = (two * E - four) * ihz
         S = cD * gl * gv
-        dS0 = S * (qq * dhz0 - (px * dhx0 + py * dhy0) - dco0) + cD * (dgl0 * gv + gl * dgv0)
-        dS1 = S * (qq * dhz1 - (px * dhx1 + py * dhy1) - dco1) + cD * (dgl1 * gv + gl * dgv1)
-        dS2 = -S * (px * dhx2 + py * dhy2) + cD * (dgl2 * gv + gl * dgv2)
-        dS3 = S * (two * ex2 - one) + cD * (dgl3 * gv + gl * dgv3)
-        dS4 = S * (two * ey2 - one) + cD * (dgl4 * gv + gl * dgv4)
+        if smith:
+            dS0 = S * (qq * dhz0 - (px * dhx0 + py * dhy0) - dco0) + cD * (dgl0 * gv + gl * dgv0)
+            dS1 = S * (qq * dhz1 - (px * dhx1 + py * dhy1) - dco1) + cD * (dgl1 * gv + gl * dgv1)
+            dS2 = -S * (px * dhx2 + py * dhy2) + cD * (dgl2 * gv + gl * dgv2)
+            dS3 = S * (two * ex2 - one) + cD * (dgl3 * gv + gl * dgv3)
+            dS4 = S * (two * ey2 - one) + cD * (dgl4 * gv + gl * dgv4)
+        else:
+            dS0 = S * (qq * dhz0 - (px * dhx0 + py * dhy0) - dco0) + cD * dgv0
+            dS1 = S * (qq * dhz1 - (px * dhx1 + py * dhy1) - dco1) + cD * dgv1
+            dS2 = -S * (px * dhx2 + py * dhy2) + cD * dgv2
+            dS3 = S * (two * ex2 - one) + cD * dgv3
+            dS4 = S * (two * ey2 - one) + cD * dgv4
         if not inl:
             S, dS0, dS1, dS2, dS3, dS4 = zero, zero, zero, zero, zero, zero
         if not lit:
@@ -787,13 +864,15 @@ def _fixed_view_grad_loop(gs, F, sc, k, out):
 
 
 @njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
-def rows_fixed_view_f32(gs32, fr, sx, sy, e_skip, gv_pre, out32):
+def rows_fixed_view_f32(gs32, fr, sx, sy, e_skip, gv_pre, out32, zmin=None):
     """_rows_fixed_view with derivatives, in float32: gs32 (9, L) float32 light geometry,
     out32 (geo.ROWS_GRAD, L) float32. The same loop (_fixed_view_grad_loop) on float32
     scalars (computed in float64 by _fixed_view_setup, then rounded): every operation in it
     is float32, so AVX2 runs 8 lights per vector instead of 4. For the fit's mixed-precision
     LM (takigi.fit.kernel.lm_texel_mixed), which uses these rows for its steps and the
-    float64 rows for its reported cost. Tests hold it to _rows_fixed_view."""
+    float64 rows for its reported cost. Tests hold it to _rows_fixed_view. zmin: the running
+    minimum of the lights' z (kernel.light_zmin), to skip the Smith term on the leading lights where
+    it is 1 (_fixed_view_grad_loop); None: the full loop on every light."""
     F = geo.frame_tuple(fr)
     F32 = (_F32(F[0]), _F32(F[1]), _F32(F[2]), _F32(F[3]), _F32(F[4]), _F32(F[5]), _F32(F[6]), _F32(F[7]),
            _F32(F[8]))
@@ -802,7 +881,10 @@ def rows_fixed_view_f32(gs32, fr, sx, sy, e_skip, gv_pre, out32):
             _F32(sc[7]), _F32(sc[8]), _F32(sc[9]), _F32(sc[10]), _F32(sc[11]), _F32(sc[12]), _F32(sc[13]),
             _F32(sc[14]), _F32(sc[15]), _F32(sc[16]), _F32(sc[17]), _F32(sc[18]), _F32(sc[19]), _F32(sc[20]),
             sc[21])
-    _fixed_view_grad_loop(gs32, F32, sc32, _K32, out32)
+    if zmin is None:
+        _fixed_view_grad_loop(gs32, F32, sc32, _K32, out32)
+    else:
+        _fixed_view_grad_loop(gs32, F32, sc32, _K32, out32, zmin, g1_cut(sx, sy))
 
 
 @njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
