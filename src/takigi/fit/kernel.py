@@ -338,10 +338,12 @@ def _channel_terms(w, y, A, B, C):
 
 
 @njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
-def _colour_sums(ys, ws, fw, rows, sums):
+def _colour_sums(ys, ws, fw, rows, sums, syy=None):
     """Per channel (sum wAA, sum wAB, sum wBB, sum wA(y-C), sum wB(y-C), sum w(y-C)^2) into
     sums (3, 6), with B = (1 - fw) S, C = fw S; ys, ws (3, L) = y, w. Float64 arithmetic
-    whatever the inputs' precision (float32 y, w and rows are converted on load: exact)."""
+    whatever the inputs' precision (float32 y, w and rows are converted on load: exact).
+    syy (3,), optional, with fw None (C = 0): the last sum, sum w y^2, precomputed
+    (_weighted_squares; it does not depend on the rows), so that the loop leaves it out."""
     rA = rows[geo.RW_A]
     rS = rows[geo.RW_S]
     y0, y1, y2 = ys[0], ys[1], ys[2]
@@ -349,6 +351,7 @@ def _colour_sums(ys, ws, fw, rows, sums):
     a00 = a01 = a02 = a03 = a04 = a05 = 0.0
     a10 = a11 = a12 = a13 = a14 = a15 = 0.0
     a20 = a21 = a22 = a23 = a24 = a25 = 0.0
+    each = syy is None         # a constant of the compiled loop
     for i in range(rA.shape[0]):
         A = np.float64(rA[i])
         S = np.float64(rS[i])
@@ -356,14 +359,35 @@ def _colour_sums(ys, ws, fw, rows, sums):
         C = f * S
         B = S - C
         d0, d1, d2, d3, d4, d5 = _channel_terms(np.float64(w0[i]), np.float64(y0[i]), A, B, C)
-        a00, a01, a02, a03, a04, a05 = a00 + d0, a01 + d1, a02 + d2, a03 + d3, a04 + d4, a05 + d5
+        a00, a01, a02, a03, a04 = a00 + d0, a01 + d1, a02 + d2, a03 + d3, a04 + d4
+        if each:
+            a05 += d5
         d0, d1, d2, d3, d4, d5 = _channel_terms(np.float64(w1[i]), np.float64(y1[i]), A, B, C)
-        a10, a11, a12, a13, a14, a15 = a10 + d0, a11 + d1, a12 + d2, a13 + d3, a14 + d4, a15 + d5
+        a10, a11, a12, a13, a14 = a10 + d0, a11 + d1, a12 + d2, a13 + d3, a14 + d4
+        if each:
+            a15 += d5
         d0, d1, d2, d3, d4, d5 = _channel_terms(np.float64(w2[i]), np.float64(y2[i]), A, B, C)
-        a20, a21, a22, a23, a24, a25 = a20 + d0, a21 + d1, a22 + d2, a23 + d3, a24 + d4, a25 + d5
+        a20, a21, a22, a23, a24 = a20 + d0, a21 + d1, a22 + d2, a23 + d3, a24 + d4
+        if each:
+            a25 += d5
+    if not each:
+        a05, a15, a25 = syy[0], syy[1], syy[2]
     sums[0, 0], sums[0, 1], sums[0, 2], sums[0, 3], sums[0, 4], sums[0, 5] = a00, a01, a02, a03, a04, a05
     sums[1, 0], sums[1, 1], sums[1, 2], sums[1, 3], sums[1, 4], sums[1, 5] = a10, a11, a12, a13, a14, a15
     sums[2, 0], sums[2, 1], sums[2, 2], sums[2, 3], sums[2, 4], sums[2, 5] = a20, a21, a22, a23, a24, a25
+
+
+@njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
+def _weighted_squares(ys, ws, syy):
+    """syy[c] = sum w_c y_c^2 (float64), _colour_sums' last sum where C = 0."""
+    for c in range(3):
+        yc = ys[c]
+        wc = ws[c]
+        a = 0.0
+        for i in range(yc.shape[0]):
+            y = np.float64(yc[i])
+            a += np.float64(wc[i]) * y * y
+        syy[c] = a
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
@@ -954,14 +978,20 @@ def lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, 
     trial = np.empty(N_GEOM)
     _clamp(theta)
     cur = 0
+    # Fresnel off: sum w y^2 once, not in every colour sum's loop
+    if fw is None:
+        syy = np.empty(3)
+        _weighted_squares(ys, ws, syy)
+    else:
+        syy = None
     _rows_at32(gs, gs32, theta, fr, gvw, grows[cur], zmin)
-    _colour_sums(ys, ws, fw, grows[cur], sums)
+    _colour_sums(ys, ws, fw, grows[cur], sums, syy)
     cost = _colour_from_sums(sums, rho[cur], gram[cur], free[cur])
     took = False
     if _has_start(alt):
         _start_from(alt, trial)
         _rows_at32(gs, gs32, trial, fr, gvw, grows[1], zmin)
-        _colour_sums(ys, ws, fw, grows[1], sums)
+        _colour_sums(ys, ws, fw, grows[1], sums, syy)
         c_alt = _colour_from_sums(sums, rho[1], gram[1], free[1])
         took, cost, cur = _better_start(c_alt, cost, trial, theta)
     lam = 1e-3
@@ -1000,7 +1030,7 @@ def lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, 
         _clamp(trial)
         nxt = 1 - cur
         _rows_at32(gs, gs32, trial, fr, gvw, grows[nxt], zmin)
-        _colour_sums(ys, ws, fw, grows[nxt], sums)
+        _colour_sums(ys, ws, fw, grows[nxt], sums, syy)
         c_new = _colour_from_sums(sums, rho[nxt], gram[nxt], free[nxt])
         accepted, cost, lam, done = _judge_trial(c_new, cost, lam, step_norm, 0.0)
         if accepted:
@@ -1028,7 +1058,7 @@ def lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, 
     _clamp(trial)
     nxt = 1 - cur
     _rows_at32(gs, gs32, trial, fr, gvw, grows[nxt], zmin)
-    _colour_sums(ys, ws, fw, grows[nxt], sums)
+    _colour_sums(ys, ws, fw, grows[nxt], sums, syy)
     _colour_from_sums(sums, rho[nxt], gram[nxt], free[nxt])
     change = polish_change(ys, ws, gs, fw, grows[cur], grows[nxt], rho[cur], rho[nxt], theta, trial)
     it += 1
