@@ -20,7 +20,7 @@ subset (--scipy-texels) of the takigi texels; its throughput is texels / its own
 The three (takigi, scipy trf, scipy dogbox) take turns, --repeat rounds, best of each.
 Costs are 1/2 sum w r^2 per texel, medians over the common subset.
 
-    python bench/bench_fit.py                 # 32 x 32 texels, scipy on 48 of them, best of 5 (taking turns)
+    python bench/bench_fit.py                 # 32 x 32 texels, scipy on 48 of them, best of 9 (taking turns)
     python bench/bench_fit.py --size 64 --scipy-texels 64
     python bench/bench_fit.py --profile       # also: where takigi's time goes, per texel, one thread
 
@@ -131,7 +131,9 @@ def main():
     ap.add_argument("--size", type=int, default=32, help="texels per side (takigi fits size^2)")
     ap.add_argument("--scipy-texels", type=int, default=48)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--repeat", type=int, default=5,
+    # 9 rounds: on the shared 2-core machine the ratio of repeated runs scattered over 75-116x
+    # with 5, 95-113x with 9 (docs/fit.md, session 6)
+    ap.add_argument("--repeat", type=int, default=9,
                     help="best of N timings for each solver, the solvers taking turns (the machine is shared and noisy)")
     ap.add_argument("--threads", type=int, default=0,
                     help="numba threads for takigi (0: all cores); 1 compares per-core efficiency")
