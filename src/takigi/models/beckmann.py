@@ -769,6 +769,15 @@ def g1_free_prefix(zmin, nz, ca, sa):
     return lo
 
 
+@njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy", inline="always")
+def _tangent_rates(m0, m1, n0, n1, al0, al1, al2, xt, xb, xn):
+    """d x_T / d(a, b, psi) and d x_B / d(a, b, psi) of a direction with local coordinates
+    (x_T, x_B, x_N), from the frame's rotation rates (_rows_fixed_view): d x_T = alpha x_B -
+    mu x_N, d x_B = -alpha x_T - nu x_N (mu, nu zero for psi)."""
+    return (al0 * xb - m0 * xn, al1 * xb - m1 * xn, al2 * xb, -al0 * xt - n0 * xn, -al1 * xt - n1 * xn,
+            -al2 * xt)
+
+
 @njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
 def _grad_run(gs, F, sc, k, out, i0, i1, smith):
     """Lights i0..i1-1 of _fixed_view_grad_loop; smith False: G1(l) = 1 on all of them (the
@@ -808,12 +817,7 @@ def _grad_run(gs, F, sc, k, out, i0, i1, smith):
             K = half * (c1 * q + two * c2 * cz * s + e2 * cz * cz) * R * hzs
             gl = one if full else gl
             K = zero if full else K
-            dlx0 = al0 * ly - m0 * ci
-            dlx1 = al1 * ly - m1 * ci
-            dlx2 = al2 * ly
-            dly0 = -al0 * lx - n0 * ci
-            dly1 = -al1 * lx - n1 * ci
-            dly2 = -al2 * lx
+            dlx0, dlx1, dlx2, dly0, dly1, dly2 = _tangent_rates(m0, m1, n0, n1, al0, al1, al2, lx, ly, ci)
             ux = two * sx2 * lx
             uy = two * sy2 * ly
             dgl0 = K * (two * q * dci0 - cz * (ux * dlx0 + uy * dly0))
@@ -833,12 +837,7 @@ def _grad_run(gs, F, sc, k, out, i0, i1, smith):
         cD = kD * geo.exp_neg_t(E) * ihz2 * ihz2
         dhz0 = m0 * hx + n0 * hy
         dhz1 = m1 * hx + n1 * hy
-        dhx0 = al0 * hy - m0 * hz
-        dhx1 = al1 * hy - m1 * hz
-        dhx2 = al2 * hy
-        dhy0 = -al0 * hx - n0 * hz
-        dhy1 = -al1 * hx - n1 * hz
-        dhy2 = -al2 * hx
+        dhx0, dhx1, dhx2, dhy0, dhy1, dhy2 = _tangent_rates(m0, m1, n0, n1, al0, al1, al2, hx, hy, hz)
         px = two * hx * ix2 * ihz2
         py = two * hy * iy2 * ihz2
         qq = (two * E - four) * ihz
