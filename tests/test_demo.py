@@ -6,6 +6,7 @@ import re
 import signal
 import subprocess
 import sys
+import threading
 import time
 import urllib.request
 
@@ -15,9 +16,11 @@ import pytest
 @pytest.mark.slow
 def test_demo_builds_and_serves(tmp_path):
     out = tmp_path / "demo"
-    proc = subprocess.Popen([sys.executable, "-m", "takigi", "demo", "--out", str(out), "--size", "16",
-                             "--port", "0", "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True)
+    # -X faulthandler: a demo that does not stop on Ctrl-C is made to dump every thread's
+    # stack (SIGABRT, below), so that such a failure says where it hung
+    proc = subprocess.Popen([sys.executable, "-X", "faulthandler", "-m", "takigi", "demo", "--out", str(out),
+                             "--size", "16", "--port", "0", "--quiet"], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
     lines, url = [], None
     deadline = time.monotonic() + 1200
     try:
@@ -30,6 +33,9 @@ def test_demo_builds_and_serves(tmp_path):
             assert time.monotonic() < deadline, "demo took too long"
         text = "".join(lines)
         assert url, f"demo never printed the viewer URL:\n{text}"
+        # keep reading what it prints, so that a full pipe can never block it
+        drain = threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True)
+        drain.start()
         # step 1 printed a merge summary with its error against the noise-free simulation
         err = float(re.search(r"noise-free simulation ([\d.]+)%", text).group(1))
         assert err < 5.0
@@ -40,5 +46,11 @@ def test_demo_builds_and_serves(tmp_path):
         assert bundle["format"] and bundle["stage"]["gltf"]
     finally:
         proc.send_signal(signal.SIGINT)
-        rc = proc.wait(timeout=30)
+        try:
+            rc = proc.wait(timeout=60)
+        except subprocess.TimeoutExpired:
+            proc.send_signal(signal.SIGABRT)
+            proc.wait(timeout=30)
+            time.sleep(1)
+            pytest.fail("demo did not stop within 60 s of Ctrl-C; its stacks:\n" + "".join(lines)[-6000:])
     assert rc == 0

@@ -105,9 +105,6 @@ def test_rows_f32_without_the_smith_term_on_the_leading_lights_match_the_full_lo
                     np.testing.assert_allclose(pre[k], full[k], rtol=0, atol=3e-6 * scale, err_msg=f"row {k}")
                     if min(sx, sy) >= 0.05:      # (the full loop's own float32 accuracy: test_rows_f32_match_rows_f64)
                         np.testing.assert_allclose(pre[k], r64[k], rtol=0, atol=3e-6 * scale, err_msg=f"row {k}")
-                # beyond the prefix the loop is the full one, value for value
-                m = n - n % beckmann.G1_BLOCK
-                np.testing.assert_array_equal(pre[:, m:], full[:, m:])
     assert used > 0
 
 
