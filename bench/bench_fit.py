@@ -132,7 +132,7 @@ def main():
     ap.add_argument("--scipy-texels", type=int, default=48)
     ap.add_argument("--seed", type=int, default=0)
     # 9 rounds: on the shared 2-core machine the ratio of repeated runs scattered over 75-116x
-    # with 5, 95-113x with 9 (docs/fit.md, session 6)
+    # with 5 and 90-116x with 9, its quartiles 97-107x (docs/fit.md, session 6)
     ap.add_argument("--repeat", type=int, default=9,
                     help="best of N timings for each solver, the solvers taking turns (the machine is shared and noisy)")
     ap.add_argument("--threads", type=int, default=0,
