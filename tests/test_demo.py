@@ -17,10 +17,17 @@ import pytest
 def test_demo_builds_and_serves(tmp_path):
     out = tmp_path / "demo"
     # -X faulthandler: a demo that does not stop on Ctrl-C is made to dump every thread's
-    # stack (SIGABRT, below), so that such a failure says where it hung
-    proc = subprocess.Popen([sys.executable, "-X", "faulthandler", "-m", "takigi", "demo", "--out", str(out),
-                             "--size", "16", "--port", "0", "--quiet"], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True)
+    # stack (SIGABRT, below), so that such a failure says where it hung.
+    # SIGINT at its default in the child: a test run started as a shell's background job
+    # (`make test &`) ignores SIGINT, the child would inherit that, and Python installs its
+    # Ctrl-C handler only where SIGINT is at its default when it starts
+    old_int = signal.signal(signal.SIGINT, signal.SIG_DFL)
+    try:
+        proc = subprocess.Popen([sys.executable, "-X", "faulthandler", "-m", "takigi", "demo", "--out", str(out),
+                                 "--size", "16", "--port", "0", "--quiet"], stdout=subprocess.PIPE,
+                                stderr=subprocess.STDOUT, text=True)
+    finally:
+        signal.signal(signal.SIGINT, old_int)
     lines, url = [], None
     deadline = time.monotonic() + 1200
     try:
