@@ -342,8 +342,9 @@ def _colour_sums(ys, ws, fw, rows, sums, syy=None):
     """Per channel (sum wAA, sum wAB, sum wBB, sum wA(y-C), sum wB(y-C), sum w(y-C)^2) into
     sums (3, 6), with B = (1 - fw) S, C = fw S; ys, ws (3, L) = y, w. Float64 arithmetic
     whatever the inputs' precision (float32 y, w and rows are converted on load: exact).
-    syy (3,), optional, with fw None (C = 0): the last sum, sum w y^2, precomputed
-    (_weighted_squares; it does not depend on the rows), so that the loop leaves it out."""
+    syy (3,), optional: the last sum, sum w y^2, precomputed (_weighted_squares), used where
+    fw is None (C = 0: the sum does not depend on the rows), so that the loop leaves it out;
+    ignored with Fresnel weights."""
     rA = rows[geo.RW_A]
     rS = rows[geo.RW_S]
     y0, y1, y2 = ys[0], ys[1], ys[2]
@@ -351,7 +352,7 @@ def _colour_sums(ys, ws, fw, rows, sums, syy=None):
     a00 = a01 = a02 = a03 = a04 = a05 = 0.0
     a10 = a11 = a12 = a13 = a14 = a15 = 0.0
     a20 = a21 = a22 = a23 = a24 = a25 = 0.0
-    each = syy is None         # a constant of the compiled loop
+    each = syy is None or fw is not None      # a constant of the compiled loop (syy only where C = 0)
     for i in range(rA.shape[0]):
         A = np.float64(rA[i])
         S = np.float64(rS[i])
@@ -1119,7 +1120,7 @@ def light_rows(l, v, h, model_id, opt_f):
 def light_zmin(gs):
     """The running minimum of the lights' z in gs (9, L): with it the mixed path's rows skip
     the Smith term on the leading lights where it is 1 (beckmann._fixed_view_grad_loop; a fit
-    orders its lights by falling z, fitlights.FitLights)."""
+    orders its lights by falling z, fitlights.fit_order)."""
     zmin = np.empty(gs.shape[1])
     m = np.inf
     for i in range(gs.shape[1]):

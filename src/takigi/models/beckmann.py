@@ -724,13 +724,13 @@ def g1_cut(sx, sy):
 
 
 @njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy", inline="always")
-def _fixed_view_grad_loop(gs, F, sc, k, out, zmin=None, g1_cut=(2.0, 0.0)):
+def _fixed_view_grad_loop(gs, F, sc, k, out, zmin=None, cut=(2.0, 0.0)):
     """The loop of _rows_fixed_view with derivatives, written once for both precisions: the
     light geometry gs, the frame F (its first 9 entries), the per-evaluation scalars sc
     (_fixed_view_scalars) and the constants k (_K64 / _K32) are all float64 or all float32,
     and numba compiles one loop for each (inlined, so that the constants fold).
 
-    zmin (optional): the running minimum of the lights' z (kernel.light_zmin); g1_cut = (cos,
+    zmin (optional): the running minimum of the lights' z (kernel.light_zmin); cut = (cos,
     sin) of the angle a from N within which every light has G1(l) = 1 (g1_cut). The leading
     lights within a - (N's tilt) of the zenith, and so within a of N (g1_free_prefix, rounded
     down to whole vectors), take the loop without the Smith term (G1 = 1, dG1 = 0: what the
@@ -741,7 +741,7 @@ def _fixed_view_grad_loop(gs, F, sc, k, out, zmin=None, g1_cut=(2.0, 0.0)):
     L = gs.shape[1]
     n = 0
     if zmin is not None:
-        n = g1_free_prefix(zmin, np.float64(F[2]), g1_cut[0], g1_cut[1])
+        n = g1_free_prefix(zmin, np.float64(F[2]), cut[0], cut[1])
         n -= n % G1_BLOCK       # whole vectors: the run's vector loop has no scalar remainder
     if n > 0:
         _grad_run(gs, F, sc, k, out, 0, n, False)
