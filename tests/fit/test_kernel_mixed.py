@@ -147,11 +147,27 @@ def test_normal_equations_f32_match_f64():
                  (ws.astype(np.float32), y.astype(np.float32), fw.astype(np.float32), r32, rho,
                   rho.astype(np.float32), np.float32(1.0))):
         JtJ, Jtr = np.zeros((5, 5)), np.zeros(5)
-        kernel._normal_equations_k(*args, gram, free, np.zeros(35), np.zeros(14), np.zeros((3, 2, 5)), JtJ, Jtr)
+        kernel._normal_equations_k(*args, gram, free, np.zeros(35), np.zeros(42), np.zeros((3, 2, 5)), JtJ, Jtr)
         out.append((JtJ, Jtr))
     (J64, g64), (J32, g32) = out
     assert np.linalg.norm(J32 - J64) <= 1e-4 * np.linalg.norm(J64)
     assert np.linalg.norm(g32 - g64) <= 1e-4 * np.linalg.norm(g64)
+    # Fresnel off as the LM runs it (fw None: the channels' sums in _ne_channels_plain), both
+    # precisions, against the general loops with zero weights
+    for (Jref, gref), args in zip(out, ((ws, y, None, r64, rho, rho, 1.0),
+                                        (ws.astype(np.float32), y.astype(np.float32), None, r32, rho,
+                                         rho.astype(np.float32), np.float32(1.0)))):
+        JtJ, Jtr = np.zeros((5, 5)), np.zeros(5)
+        kernel._normal_equations_k(*args, gram, free, np.zeros(35), np.zeros(42), np.zeros((3, 2, 5)), JtJ, Jtr)
+        f64 = args[3].dtype == np.float64
+        # J^T J: the Kaufman projection cancels most of it, so rounding-level changes in the
+        # channels' sums show at ~1e-8 of it in float64
+        assert np.linalg.norm(JtJ - Jref) <= (1e-7 if f64 else 1e-4) * np.linalg.norm(Jref)
+        np.testing.assert_allclose(Jtr, gref, rtol=1e-12 if f64 else 1e-5)  # the same loop, without zero weights
+        # the gradient alone (the LM's convergence test after a small step) is the same sum
+        g = np.zeros(5)
+        kernel._gradient_k(args[0], args[1], args[2], args[3], args[5], g, args[6])
+        np.testing.assert_allclose(g, gref, rtol=1e-12 if f64 else 1e-5, atol=1e-6 * np.abs(gref).max())
 
 
 def _tile(seed, S, view=(0.0, 0.0, 1.0), ld=LD):
@@ -197,6 +213,25 @@ def test_mixed_lm_reaches_the_float64_cost(view, opt_f):
     _, (_, cz0, *_) = _fit(y, w, vd, hd, th0, False, ld, max_iter=0, opt_f=opt_f)
     _, (_, cz1, *_) = _fit(y, w, vd, hd, th0, True, ld, max_iter=0, opt_f=opt_f)
     np.testing.assert_allclose(cz1, cz0, rtol=1e-5)
+
+
+def test_mixed_lm_on_isotropic_lobes_reaches_the_float64_cost():
+    """Isotropic lobes (sigma_x = sigma_y: psi has no signal, J^T J is singular along it) are
+    where a convergence test or a polish step with the previous point's J^T J (after a
+    small step, GRAD_CHECK_REL) can fall short: the mixed end point, in float64, is within
+    1e-8 of the float64 path's cost on every texel."""
+    ld = ogm_light_dirs()
+    rng = np.random.default_rng(44)
+    gt = random_parameters((8, 8), rng)
+    gt["sigma_y"] = gt["sigma_x"].copy()
+    cap = render(gt, ld, rng=rng)
+    y, w, valid, _ = core.prepare_tile(*cap.read_tile(0, 8, 0, 8))
+    vd = np.asarray(cap.view_dirs, np.float64)
+    hd = normalize(ld + vd)
+    th0, _ = initialise_fast(y, valid, ld, vd, light_solid_angles(ld), "beckmann")
+    (t0, (_, c0, *_)), (t1, (_, c1, *_)) = (_fit(y, w, vd, hd, th0, m, ld) for m in (False, True))
+    _, (_, c1_64, *_) = _fit(y, w, vd, hd, t1, False, ld, max_iter=0)
+    assert np.all(c1_64 / c0 - 1 < 1e-8)
 
 
 def test_mixed_only_where_it_applies():

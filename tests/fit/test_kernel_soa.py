@@ -110,7 +110,7 @@ def test_colour_and_normal_equations_match_reference(name, opt_g, opt_f):
         JtJ, Jtr = np.empty((5, 5)), np.empty(5)
         kernel._normal_equations(y, w, basis, r, gram, f, JtJ, Jtr)
         J2, r2 = np.empty((5, 5)), np.empty(5)
-        kernel._normal_equations_soa(ws, ys, fw, rows, r, gram, f, np.empty(35), np.empty(14),
+        kernel._normal_equations_soa(ws, ys, fw, rows, r, gram, f, np.empty(35), np.empty(42),
                                      np.empty((3, 2, 5)), J2, r2)
         np.testing.assert_allclose(J2, JtJ, rtol=1e-9, atol=1e-11 * np.abs(JtJ).max())
         np.testing.assert_allclose(r2, Jtr, rtol=1e-9, atol=1e-11 * np.abs(Jtr).max())

@@ -536,6 +536,48 @@ def _ne_combined(ws, ys, fw, rows, rho, acc, one=1.0):
 
 
 @njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
+def _gradient_k(ws, ys, fw, rows, rho, Jtr, one=1.0):
+    """J^T r alone, as _normal_equations_k computes it (-(sum dA_k U_d + sum dS_k U_s), the
+    Kaufman projection drops out against the residual at the optimal colour), in the
+    precision of rows, rho and `one`: a quarter of the normal equations' passes, for the
+    convergence test with the previous point's J^T J (`lm_texel_mixed`, GRAD_CHECK_REL)."""
+    zero = one - one
+    rd0, rd1, rd2 = rho[0], rho[1], rho[2]
+    rs0, rs1, rs2 = rho[3], rho[4], rho[5]
+    w0, w1, w2 = ws[0], ws[1], ws[2]
+    y0, y1, y2 = ys[0], ys[1], ys[2]
+    rA, rS = rows[geo.RW_A], rows[geo.RW_S]
+    ra0, ra1 = rows[geo.RW_DA], rows[geo.RW_DA + 1]
+    rt0, rt1, rt2, rt3, rt4 = (rows[geo.RW_DS], rows[geo.RW_DS + 1], rows[geo.RW_DS + 2], rows[geo.RW_DS + 3],
+                               rows[geo.RW_DS + 4])
+    ga0 = ga1 = gs0 = gs1 = gs2 = gs3 = gs4 = zero
+    for i in range(rA.shape[0]):
+        A = rA[i]
+        S = rS[i]
+        f = _fresnel_at(fw, i, zero)
+        e0 = rs0 + f * (one - rs0)
+        e1 = rs1 + f * (one - rs1)
+        e2 = rs2 + f * (one - rs2)
+        u0 = w0[i] * (y0[i] - (rd0 * A + e0 * S))
+        u1 = w1[i] * (y1[i] - (rd1 * A + e1 * S))
+        u2 = w2[i] * (y2[i] - (rd2 * A + e2 * S))
+        Ud = rd0 * u0 + rd1 * u1 + rd2 * u2
+        Us = e0 * u0 + e1 * u1 + e2 * u2
+        ga0 += ra0[i] * Ud
+        ga1 += ra1[i] * Ud
+        gs0 += rt0[i] * Us
+        gs1 += rt1[i] * Us
+        gs2 += rt2[i] * Us
+        gs3 += rt3[i] * Us
+        gs4 += rt4[i] * Us
+    Jtr[0] = -(np.float64(ga0) + np.float64(gs0))
+    Jtr[1] = -(np.float64(ga1) + np.float64(gs1))
+    Jtr[2] = -np.float64(gs2)
+    Jtr[3] = -np.float64(gs3)
+    Jtr[4] = -np.float64(gs4)
+
+
+@njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
 def _ne_channel(wc, fw, rows, rsc, out, one=1.0):
     """Per-channel sums for the Kaufman projection into out (14,): [0:2] sum w A dA_k,
     [2:7] sum w A e dS_k, [7:9] sum w B dA_k, [9:14] sum w B e dS_k (B = (1 - fw) S,
@@ -574,6 +616,51 @@ def _ne_channel(wc, fw, rows, rsc, out, one=1.0):
     out[7], out[8], out[9], out[10], out[11], out[12], out[13] = pb0, pb1, qb0, qb1, qb2, qb3, qb4
 
 
+@njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
+def _ne_channels_plain(ws, rows, out, one=1.0):
+    """_ne_channel's sums for all three channels with Fresnel off (B = S, e = rs_c, a
+    factor the caller applies) into out (42,): channel c at 14 c, [0:2] sum w A dA_k,
+    [2:7] sum w A dS_k, [7:9] sum w S dA_k, [9:14] sum w S dS_k. Two passes over the
+    lights, one per basis row (A, then S), each with the three channels' 21 sums, in place
+    of three passes with 14 each: 22 instead of 30 row reads, which come from L2 (a
+    texel's rows are ~80 KB); measured 2.6 -> 2.1 us per call for 2,160 lights."""
+    zero = one - one
+    ra0, ra1 = rows[geo.RW_DA], rows[geo.RW_DA + 1]
+    rt0, rt1, rt2, rt3, rt4 = (rows[geo.RW_DS], rows[geo.RW_DS + 1], rows[geo.RW_DS + 2], rows[geo.RW_DS + 3],
+                               rows[geo.RW_DS + 4])
+    w0, w1, w2 = ws[0], ws[1], ws[2]
+    for part in range(2):
+        src = rows[geo.RW_A] if part == 0 else rows[geo.RW_S]
+        a0 = a1 = a2 = a3 = a4 = a5 = a6 = zero
+        b0 = b1 = b2 = b3 = b4 = b5 = b6 = zero
+        c0 = c1 = c2 = c3 = c4 = c5 = c6 = zero
+        for i in range(src.shape[0]):
+            X = src[i]
+            x0 = w0[i] * X
+            x1 = w1[i] * X
+            x2 = w2[i] * X
+            d = ra0[i]
+            a0, b0, c0 = a0 + x0 * d, b0 + x1 * d, c0 + x2 * d
+            d = ra1[i]
+            a1, b1, c1 = a1 + x0 * d, b1 + x1 * d, c1 + x2 * d
+            d = rt0[i]
+            a2, b2, c2 = a2 + x0 * d, b2 + x1 * d, c2 + x2 * d
+            d = rt1[i]
+            a3, b3, c3 = a3 + x0 * d, b3 + x1 * d, c3 + x2 * d
+            d = rt2[i]
+            a4, b4, c4 = a4 + x0 * d, b4 + x1 * d, c4 + x2 * d
+            d = rt3[i]
+            a5, b5, c5 = a5 + x0 * d, b5 + x1 * d, c5 + x2 * d
+            d = rt4[i]
+            a6, b6, c6 = a6 + x0 * d, b6 + x1 * d, c6 + x2 * d
+        o = 7 * part
+        out[o], out[o + 1], out[o + 2], out[o + 3], out[o + 4], out[o + 5], out[o + 6] = a0, a1, a2, a3, a4, a5, a6
+        o += 14
+        out[o], out[o + 1], out[o + 2], out[o + 3], out[o + 4], out[o + 5], out[o + 6] = b0, b1, b2, b3, b4, b5, b6
+        o += 14
+        out[o], out[o + 1], out[o + 2], out[o + 3], out[o + 4], out[o + 5], out[o + 6] = c0, c1, c2, c3, c4, c5, c6
+
+
 @njit(cache=True, fastmath=geo.FASTMATH)
 def _normal_equations_soa(ws, ys, fw, rows, rho, gram, free, acc, pc, M, JtJ, Jtr):
     """Kaufman-projected J^T J and J^T r (as _normal_equations) from the SoA rows."""
@@ -583,7 +670,8 @@ def _normal_equations_soa(ws, ys, fw, rows, rho, gram, free, acc, pc, M, JtJ, Jt
 @njit(cache=True, fastmath=geo.FASTMATH)
 def _normal_equations_k(ws, ys, fw, rows, rho, rk, one, gram, free, acc, pc, M, JtJ, Jtr):
     """_normal_equations_soa with the sums over lights in the precision of fw, rows, rk (= rho
-    in that precision) and one (1.0 or np.float32(1.0)); the 5 x 5 assembly in float64."""
+    in that precision) and one (1.0 or np.float32(1.0)); the 5 x 5 assembly in float64.
+    Scratch: acc (35,), pc (42,), M (3, 2, N_GEOM)."""
     _ne_combined(ws, ys, fw, rows, rk, acc, one)
     for k in range(N_GEOM):
         for m in range(N_GEOM):
@@ -610,12 +698,22 @@ def _normal_equations_k(ws, ys, fw, rows, rho, rk, one, gram, free, acc, pc, M, 
     Jtr[2] = -acc[32]
     Jtr[3] = -acc[33]
     Jtr[4] = -acc[34]
+    if fw is None:
+        _ne_channels_plain(ws, rows, pc, one)
     for c in range(3):
-        _ne_channel(ws[c], fw, rows, rk[3 + c], pc, one)
         rd = rho[c]
-        for k in range(N_GEOM):
-            M[c, 0, k] = -((rd * pc[k] if k < 2 else 0.0) + pc[2 + k])
-            M[c, 1, k] = -((rd * pc[7 + k] if k < 2 else 0.0) + pc[9 + k])
+        if fw is None:
+            # Fresnel off: e = rs_c, one factor of the channel's sums (_ne_channels_plain)
+            o = 14 * c
+            e = rho[3 + c]
+            for k in range(N_GEOM):
+                M[c, 0, k] = -((rd * pc[o + k] if k < 2 else 0.0) + e * pc[o + 2 + k])
+                M[c, 1, k] = -((rd * pc[o + 7 + k] if k < 2 else 0.0) + e * pc[o + 9 + k])
+        else:
+            _ne_channel(ws[c], fw, rows, rk[3 + c], pc, one)
+            for k in range(N_GEOM):
+                M[c, 0, k] = -((rd * pc[k] if k < 2 else 0.0) + pc[2 + k])
+                M[c, 1, k] = -((rd * pc[7 + k] if k < 2 else 0.0) + pc[9 + k])
         fd = free[c, 0] > 0.0
         fs = free[c, 1] > 0.0
         saa, sab, sbb = gram[c, 0], gram[c, 1], gram[c, 2]
@@ -686,6 +784,19 @@ def _gn_decrease(JtJ, Jtr, Aw, gn):
     for k in range(N_GEOM):
         pred += 0.5 * Jtr[k] * gn[k]
     return pred
+
+
+@njit(cache=True, fastmath=geo.FASTMATH)
+def _model_decrease(JtJ, Jtr, step):
+    """The decrease the Gauss-Newton model predicts for a step: -(g . s + 1/2 s^T J^T J s)."""
+    n = JtJ.shape[0]
+    d = 0.0
+    for k in range(n):
+        q = 0.0
+        for m in range(n):
+            q += JtJ[k, m] * step[m]
+        d -= step[k] * (Jtr[k] + 0.5 * q)
+    return d
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
@@ -781,7 +892,7 @@ def lm_texel_soa(ys, ws, gs, fw, theta, model_id, opt_g, const_view, max_iter, r
     gram = np.empty((2, 3, 3))
     free = np.empty((2, 3, 2))
     acc = np.empty(35)
-    pc = np.empty(14)
+    pc = np.empty(42)
     M = np.empty((3, 2, N_GEOM))
     JtJ = np.empty((N_GEOM, N_GEOM))
     Aw = np.empty((N_GEOM, N_GEOM))
@@ -866,6 +977,26 @@ MIXED_NOISE_REL = 1e-5
 # A texel with a weight or |w y| above this runs the float64 path: the float32 sums of the
 # normal equations (~L x w x derivatives^2) must stay far below float32's 3.4e38.
 MIXED_W_MAX = 1e18
+# After an accepted step that lowered the cost by at most GRAD_CHECK_REL of itself, the next
+# convergence test (is the Gauss-Newton decrease below PRED_TOL, or below MIXED_NOISE_REL:
+# the polish?) takes the gradient at the new point (_gradient_k) with the previous point's
+# J^T J, in place of the whole normal equations: after so small a step J^T J has hardly
+# changed. Only where that predicts convergence or the polish; otherwise the normal
+# equations are formed as before. Measured on the bench's 1,024 texels (1,605 such tests):
+# after steps of <= 1 % decrease the prediction with the previous J^T J is within 5 % of
+# the fresh one in 90 % of the tests, never below 0.95 of it, and both make the same
+# decision in all 893 cases; after steps of 1-5 % they disagreed in 2 of 135.
+GRAD_CHECK_REL = 1e-2
+GRAD_CHECK_MARGIN = 0.5
+GRAD_CHECK_FIT = 0.05
+# A polish that lowered the cost by more than POLISH_AGAIN of itself is followed by the
+# convergence test at its point (normal equations there) rather than taken as the end.
+POLISH_AGAIN = 1e-7
+# A polish that achieved less than POLISH_FIT of its predicted decrease, where that
+# prediction exceeds POLISH_RETRY of the cost (a change float32 costs resolve), is followed
+# by damped LM steps: one Gauss-Newton step from such a point does not reach the minimum.
+POLISH_FIT = 0.5
+POLISH_RETRY = 1e-6
 SCRATCH32_ROWS = 2 * geo.ROWS_GRAD    # float32 rows at the current and trial point
 _ONE32 = np.float32(1.0)
 
@@ -971,7 +1102,7 @@ def lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, 
     gram = np.empty((2, 3, 3))
     free = np.empty((2, 3, 2))
     acc = np.empty(35)
-    pc = np.empty(14)
+    pc = np.empty(42)
     M = np.empty((3, 2, N_GEOM))
     JtJ = np.empty((N_GEOM, N_GEOM))
     Aw = np.empty((N_GEOM, N_GEOM))
@@ -1001,23 +1132,80 @@ def lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, 
     status = STATUS_MAXITER
     it = 0
     need_ne = True
-    polish = False
+    small_step = False      # the last accepted step lowered the cost by <= GRAD_CHECK_REL
+    damped = False          # after a polish that fell short: damped steps only, judged on polish_change
+    offset = 0.0            # the reported cost minus `cost` (taken polish steps)
     while it < max_iter:
         it += 1
         if need_ne:
             for k in range(6):
                 rho32[k] = np.float32(rho[cur, k])
-            _normal_equations_k(ws, ys, fw32, grows[cur], rho[cur], rho32, _ONE32, gram[cur], free[cur], acc,
-                                pc, M, JtJ, Jtr)
+            # after a small step, the test with the previous point's J^T J (GRAD_CHECK_REL),
+            # taken where it predicts convergence or the polish; otherwise the normal equations
+            stale = False
+            if small_step:
+                _gradient_k(ws, ys, fw32, grows[cur], rho32, Jtr, _ONE32)
+                pred = _gn_decrease(JtJ, Jtr, Aw, gn)
+                # (decisive only well clear of PRED_TOL: the two predictions differ by a few %)
+                stale = (0.0 <= pred <= GRAD_CHECK_MARGIN * PRED_TOL * cost) or (
+                    PRED_TOL * cost < GRAD_CHECK_MARGIN * pred <= GRAD_CHECK_MARGIN * MIXED_NOISE_REL * cost)
+            if not stale:
+                _normal_equations_k(ws, ys, fw32, grows[cur], rho[cur], rho32, _ONE32, gram[cur], free[cur], acc,
+                                    pc, M, JtJ, Jtr)
+                pred = _gn_decrease(JtJ, Jtr, Aw, gn)
             need_ne = False
-            pred = _gn_decrease(JtJ, Jtr, Aw, gn)
             if 0.0 <= pred <= PRED_TOL * cost:
                 status = STATUS_CONVERGED
                 it -= 1
                 break
-            if 0.0 <= pred <= MIXED_NOISE_REL * cost:
-                # below the float32 cost's resolution: the Gauss-Newton step, judged in float64
-                polish = True
+            if (not damped) and 0.0 <= pred <= MIXED_NOISE_REL * cost:
+                # below the float32 cost's resolution: the polish, the Gauss-Newton step judged
+                # on its cost change computed to a fraction of itself (polish_change: float32
+                # rows with derivatives at both points, the change formed without
+                # cancellation), which float32 costs cannot resolve at this size
+                for k in range(N_GEOM):
+                    trial[k] = theta[k] - gn[k]
+                _clamp(trial)
+                nxt = 1 - cur
+                _rows_at32(gs, gs32, trial, fr, gvw, grows[nxt], zmin)
+                _colour_sums(ys, ws, fw, grows[nxt], sums, syy)
+                c_pol = _colour_from_sums(sums, rho[nxt], gram[nxt], free[nxt])
+                change = polish_change(ys, ws, gs, fw, grows[cur], grows[nxt], rho[cur], rho[nxt], theta, trial)
+                if stale and change > GRAD_CHECK_MARGIN * PRED_TOL * cost - pred:
+                    # the step from the previous J^T J fell short of its prediction by more
+                    # than the convergence tolerance (J^T J near singular: an isotropic
+                    # lobe's psi): this point again, with its own normal equations
+                    small_step = False
+                    need_ne = True
+                    it -= 1
+                    continue
+                it += 1                 # the polish counts as an iteration
+                if change < 0.0:
+                    # the steps compare float32-row costs, whose rounding differs from point to
+                    # point by ~1e-6 of the cost (more than a polish's change): `cost` goes on
+                    # as the polish point's float32 one, the difference to the cost before
+                    # plus the change (to a fraction of itself) carried in `offset`
+                    offset += cost + change - c_pol
+                    cost = c_pol
+                    for k in range(N_GEOM):
+                        theta[k] = trial[k]
+                    cur = nxt
+                achieved = -min(change, 0.0)
+                if achieved < POLISH_FIT * pred and pred > POLISH_RETRY * cost:
+                    # the Gauss-Newton step fell well short of a decrease that float32 costs
+                    # resolve (a curved valley, e.g. an isotropic lobe's psi): the quadratic
+                    # model does not hold near this minimum; from here on, damped steps
+                    # (Marquardt's schedule) judged on their accurate cost change
+                    damped = True
+                    lam = max(lam, 1e-3) * 10.0
+                    small_step = False
+                    need_ne = change < 0.0 or stale      # a new point, or a J^T J not its own
+                    continue
+                if achieved > POLISH_AGAIN * cost:
+                    # a large step: the test again at its point, with its own normal equations
+                    small_step = False
+                    need_ne = True
+                    continue
                 status = STATUS_CONVERGED
                 break
         step_norm = _damped_step(JtJ, Jtr, lam, theta, Aw, step, trial)
@@ -1035,45 +1223,35 @@ def lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, 
         _rows_at32(gs, gs32, trial, fr, gvw, grows[nxt], zmin)
         _colour_sums(ys, ws, fw, grows[nxt], sums, syy)
         c_new = _colour_from_sums(sums, rho[nxt], gram[nxt], free[nxt])
-        accepted, cost, lam, done = _judge_trial(c_new, cost, lam, step_norm, 0.0)
+        c_old = cost
+        if damped:
+            # after a polish that fell short the decreases left are at the float32 costs'
+            # rounding (~1e-6 of the cost from point to point): judged on polish_change
+            c_judge = cost + polish_change(ys, ws, gs, fw, grows[cur], grows[nxt], rho[cur], rho[nxt], theta, trial)
+        else:
+            c_judge = c_new
+        accepted, cost, lam, done = _judge_trial(c_judge, cost, lam, step_norm, 0.0)
         if accepted:
+            offset += c_judge - c_new          # `cost` goes on as the float32 one (0 unless damped)
+            cost = c_new
             for k in range(N_GEOM):
+                step[k] = trial[k] - theta[k]      # as clamped
                 theta[k] = trial[k]
             cur = nxt
             need_ne = True
+            dec = c_old - c_judge
+            small_step = (not damped) and dec <= GRAD_CHECK_REL * c_judge and abs(
+                dec - _model_decrease(JtJ, Jtr, step)) <= GRAD_CHECK_FIT * dec
         if done:
             status = STATUS_CONVERGED
             break
-    if not polish:
-        # stopped in the float32 phase (converged below PRED_TOL, or out of iterations or
-        # descent): the reported cost, colour and diagnostics are that phase's own, the
-        # float64 sums over its float32 rows at theta (cost to ~1e-6 relative; a float64
-        # evaluation here would cost a model pass for digits nothing reads)
-        for k in range(6):
-            rho_out[k] = rho[cur, k]
-        _diagnostics(ys, ws, fw, grows[cur], rho[cur], diag_out)
-        return cost, it, status, took
-    # the polish: the Gauss-Newton step, judged on its cost change computed to a fraction of
-    # itself (polish_change: float32 rows with derivatives at both points, the change formed
-    # without cancellation), which float32 costs cannot resolve at this size
-    for k in range(N_GEOM):
-        trial[k] = theta[k] - gn[k]
-    _clamp(trial)
-    nxt = 1 - cur
-    _rows_at32(gs, gs32, trial, fr, gvw, grows[nxt], zmin)
-    _colour_sums(ys, ws, fw, grows[nxt], sums, syy)
-    _colour_from_sums(sums, rho[nxt], gram[nxt], free[nxt])
-    change = polish_change(ys, ws, gs, fw, grows[cur], grows[nxt], rho[cur], rho[nxt], theta, trial)
-    it += 1
-    if change < 0.0:
-        cost += change
-        for k in range(N_GEOM):
-            theta[k] = trial[k]
-        cur = nxt
+    # the reported cost, colour and diagnostics: the float64 sums over the float32 rows at
+    # theta (cost to ~1e-6 relative; a float64 evaluation here would cost a model pass for
+    # digits nothing reads), the cost corrected by the polish steps' changes where any was taken
     for k in range(6):
         rho_out[k] = rho[cur, k]
     _diagnostics(ys, ws, fw, grows[cur], rho[cur], diag_out)
-    return cost, it, status, took
+    return cost + offset, it, status, took
 
 
 @njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
