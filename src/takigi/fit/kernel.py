@@ -1090,9 +1090,9 @@ def lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, 
     none; `_better_start`, on the float32 rows' costs); zmin (L,) the lights' running
     minimum z (light_zmin; the rows skip the Smith term where it is 1), or None. The
     returned cost, rho_out and diag_out are float64 sums over the float32 rows at the
-    returned theta (the cost to ~1e-6 relative; where the polish step was taken, the cost
-    before it plus its polish_change). Returns (cost, iterations, status, took the second
-    start)."""
+    returned theta (the cost to ~1e-6 relative; where polish steps, or damped steps after a
+    polish that fell short, were taken, the float32 cost before them plus their
+    polish_change). Returns (cost, iterations, status, took the second start)."""
     grows = (scratch32[0:geo.ROWS_GRAD], scratch32[geo.ROWS_GRAD:2 * geo.ROWS_GRAD])
     fr = np.empty((12, 3))
     gvw = np.empty(6)
