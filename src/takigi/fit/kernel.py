@@ -433,6 +433,24 @@ def _colour_from_sums(sums, rho, gram, free):
     return 0.5 * total
 
 
+@njit(cache=True, inline="always")
+def _grad_rows(rows):
+    """The rows the normal equations and the gradient read: A, S, dA/da, dA/db, dS (5)."""
+    return (rows[geo.RW_A], rows[geo.RW_S], rows[geo.RW_DA], rows[geo.RW_DA + 1], rows[geo.RW_DS],
+            rows[geo.RW_DS + 1], rows[geo.RW_DS + 2], rows[geo.RW_DS + 3], rows[geo.RW_DS + 4])
+
+
+@njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy", inline="always")
+def _weighted_residuals(rho, one, f, A, S, wa, wb, wc, ya, yb, yc):
+    """One light's e_c = rs_c (1 - f) + f and u_c = w_c (y_c - rd_c A - e_c S), c = 0, 1, 2
+    (f: its Schlick weight), in the precision of rho and `one`."""
+    e0 = rho[3] + f * (one - rho[3])
+    e1 = rho[4] + f * (one - rho[4])
+    e2 = rho[5] + f * (one - rho[5])
+    return (e0, e1, e2, wa * (ya - (rho[0] * A + e0 * S)), wb * (yb - (rho[1] * A + e1 * S)),
+            wc * (yc - (rho[2] * A + e2 * S)))
+
+
 @njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
 def _ne_combined(ws, ys, fw, rows, rho, acc, one=1.0):
     """Channel-combined sums of the normal equations into acc (35,):
@@ -449,24 +467,16 @@ def _ne_combined(ws, ys, fw, rows, rho, acc, one=1.0):
     rs0, rs1, rs2 = rho[3], rho[4], rho[5]
     w0, w1, w2 = ws[0], ws[1], ws[2]
     y0, y1, y2 = ys[0], ys[1], ys[2]
-    rA, rS = rows[geo.RW_A], rows[geo.RW_S]
-    ra0, ra1 = rows[geo.RW_DA], rows[geo.RW_DA + 1]
-    rt0, rt1, rt2, rt3, rt4 = (rows[geo.RW_DS], rows[geo.RW_DS + 1], rows[geo.RW_DS + 2], rows[geo.RW_DS + 3],
-                               rows[geo.RW_DS + 4])
+    rA, rS, ra0, ra1, rt0, rt1, rt2, rt3, rt4 = _grad_rows(rows)
     d00 = d01 = d11 = zero
     x00 = x01 = x02 = x03 = x04 = x10 = x11 = x12 = x13 = x14 = zero
     ga0 = ga1 = gs0 = gs1 = gs2 = gs3 = gs4 = zero
     for i in range(rA.shape[0]):
         A = rA[i]
         S = rS[i]
-        f = _fresnel_at(fw, i, zero)
-        e0 = rs0 + f * (one - rs0)
-        e1 = rs1 + f * (one - rs1)
-        e2 = rs2 + f * (one - rs2)
         wa, wb, wc = w0[i], w1[i], w2[i]
-        u0 = wa * (y0[i] - (rd0 * A + e0 * S))
-        u1 = wb * (y1[i] - (rd1 * A + e1 * S))
-        u2 = wc * (y2[i] - (rd2 * A + e2 * S))
+        e0, e1, e2, u0, u1, u2 = _weighted_residuals(rho, one, _fresnel_at(fw, i, zero), A, S, wa, wb, wc, y0[i],
+                                                     y1[i], y2[i])
         Wdd = wa * rd0 * rd0 + wb * rd1 * rd1 + wc * rd2 * rd2
         Wds = wa * rd0 * e0 + wb * rd1 * e1 + wc * rd2 * e2
         Ud = rd0 * u0 + rd1 * u1 + rd2 * u2
@@ -543,24 +553,13 @@ def _gradient_k(ws, ys, fw, rows, rho, Jtr, one=1.0):
     convergence test with the previous point's J^T J (`lm_texel_mixed`, GRAD_CHECK_REL)."""
     zero = one - one
     rd0, rd1, rd2 = rho[0], rho[1], rho[2]
-    rs0, rs1, rs2 = rho[3], rho[4], rho[5]
     w0, w1, w2 = ws[0], ws[1], ws[2]
     y0, y1, y2 = ys[0], ys[1], ys[2]
-    rA, rS = rows[geo.RW_A], rows[geo.RW_S]
-    ra0, ra1 = rows[geo.RW_DA], rows[geo.RW_DA + 1]
-    rt0, rt1, rt2, rt3, rt4 = (rows[geo.RW_DS], rows[geo.RW_DS + 1], rows[geo.RW_DS + 2], rows[geo.RW_DS + 3],
-                               rows[geo.RW_DS + 4])
+    rA, rS, ra0, ra1, rt0, rt1, rt2, rt3, rt4 = _grad_rows(rows)
     ga0 = ga1 = gs0 = gs1 = gs2 = gs3 = gs4 = zero
     for i in range(rA.shape[0]):
-        A = rA[i]
-        S = rS[i]
-        f = _fresnel_at(fw, i, zero)
-        e0 = rs0 + f * (one - rs0)
-        e1 = rs1 + f * (one - rs1)
-        e2 = rs2 + f * (one - rs2)
-        u0 = w0[i] * (y0[i] - (rd0 * A + e0 * S))
-        u1 = w1[i] * (y1[i] - (rd1 * A + e1 * S))
-        u2 = w2[i] * (y2[i] - (rd2 * A + e2 * S))
+        e0, e1, e2, u0, u1, u2 = _weighted_residuals(rho, one, _fresnel_at(fw, i, zero), rA[i], rS[i], w0[i], w1[i],
+                                                     w2[i], y0[i], y1[i], y2[i])
         Ud = rd0 * u0 + rd1 * u1 + rd2 * u2
         Us = e0 * u0 + e1 * u1 + e2 * u2
         ga0 += ra0[i] * Ud
@@ -583,10 +582,7 @@ def _ne_channel(wc, fw, rows, rsc, out, one=1.0):
     [2:7] sum w A e dS_k, [7:9] sum w B dA_k, [9:14] sum w B e dS_k (B = (1 - fw) S,
     e = rs_c (1 - fw) + fw); generic in precision as _ne_combined."""
     zero = one - one
-    rA, rS = rows[geo.RW_A], rows[geo.RW_S]
-    ra0, ra1 = rows[geo.RW_DA], rows[geo.RW_DA + 1]
-    rt0, rt1, rt2, rt3, rt4 = (rows[geo.RW_DS], rows[geo.RW_DS + 1], rows[geo.RW_DS + 2], rows[geo.RW_DS + 3],
-                               rows[geo.RW_DS + 4])
+    rA, rS, ra0, ra1, rt0, rt1, rt2, rt3, rt4 = _grad_rows(rows)
     pa0 = pa1 = qa0 = qa1 = qa2 = qa3 = qa4 = zero
     pb0 = pb1 = qb0 = qb1 = qb2 = qb3 = qb4 = zero
     for i in range(rA.shape[0]):
@@ -625,40 +621,27 @@ def _ne_channels_plain(ws, rows, out, one=1.0):
     of three passes with 14 each: 22 instead of 30 row reads, which come from L2 (a
     texel's rows are ~80 KB); measured 2.6 -> 2.1 us per call for 2,160 lights."""
     zero = one - one
-    ra0, ra1 = rows[geo.RW_DA], rows[geo.RW_DA + 1]
-    rt0, rt1, rt2, rt3, rt4 = (rows[geo.RW_DS], rows[geo.RW_DS + 1], rows[geo.RW_DS + 2], rows[geo.RW_DS + 3],
-                               rows[geo.RW_DS + 4])
+    rA, rS, ra0, ra1, rt0, rt1, rt2, rt3, rt4 = _grad_rows(rows)
     w0, w1, w2 = ws[0], ws[1], ws[2]
     for part in range(2):
-        src = rows[geo.RW_A] if part == 0 else rows[geo.RW_S]
-        a0 = a1 = a2 = a3 = a4 = a5 = a6 = zero
-        b0 = b1 = b2 = b3 = b4 = b5 = b6 = zero
-        c0 = c1 = c2 = c3 = c4 = c5 = c6 = zero
+        src = rA if part == 0 else rS
+        a = b = c = (zero, zero, zero, zero, zero, zero, zero)     # channels 0, 1, 2
         for i in range(src.shape[0]):
             X = src[i]
-            x0 = w0[i] * X
-            x1 = w1[i] * X
-            x2 = w2[i] * X
-            d = ra0[i]
-            a0, b0, c0 = a0 + x0 * d, b0 + x1 * d, c0 + x2 * d
-            d = ra1[i]
-            a1, b1, c1 = a1 + x0 * d, b1 + x1 * d, c1 + x2 * d
-            d = rt0[i]
-            a2, b2, c2 = a2 + x0 * d, b2 + x1 * d, c2 + x2 * d
-            d = rt1[i]
-            a3, b3, c3 = a3 + x0 * d, b3 + x1 * d, c3 + x2 * d
-            d = rt2[i]
-            a4, b4, c4 = a4 + x0 * d, b4 + x1 * d, c4 + x2 * d
-            d = rt3[i]
-            a5, b5, c5 = a5 + x0 * d, b5 + x1 * d, c5 + x2 * d
-            d = rt4[i]
-            a6, b6, c6 = a6 + x0 * d, b6 + x1 * d, c6 + x2 * d
-        o = 7 * part
-        out[o], out[o + 1], out[o + 2], out[o + 3], out[o + 4], out[o + 5], out[o + 6] = a0, a1, a2, a3, a4, a5, a6
-        o += 14
-        out[o], out[o + 1], out[o + 2], out[o + 3], out[o + 4], out[o + 5], out[o + 6] = b0, b1, b2, b3, b4, b5, b6
-        o += 14
-        out[o], out[o + 1], out[o + 2], out[o + 3], out[o + 4], out[o + 5], out[o + 6] = c0, c1, c2, c3, c4, c5, c6
+            d = (ra0[i], ra1[i], rt0[i], rt1[i], rt2[i], rt3[i], rt4[i])
+            a = _add_scaled7(a, w0[i] * X, d)
+            b = _add_scaled7(b, w1[i] * X, d)
+            c = _add_scaled7(c, w2[i] * X, d)
+        for ch, t in enumerate((a, b, c)):
+            o = 14 * ch + 7 * part
+            out[o], out[o + 1], out[o + 2], out[o + 3], out[o + 4], out[o + 5], out[o + 6] = t
+
+
+@njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy", inline="always")
+def _add_scaled7(t, x, d):
+    """t + x d for 7-tuples t, d (register accumulators of _ne_channels_plain)."""
+    return (t[0] + x * d[0], t[1] + x * d[1], t[2] + x * d[2], t[3] + x * d[3], t[4] + x * d[4], t[5] + x * d[5],
+            t[6] + x * d[6])
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
