@@ -218,8 +218,12 @@ def test_mixed_lm_reaches_the_float64_cost(view, opt_f):
 def test_mixed_lm_on_isotropic_lobes_reaches_the_float64_cost():
     """Isotropic lobes (sigma_x = sigma_y: psi has no signal, J^T J is singular along it) are
     where a convergence test or a polish step with the previous point's J^T J (after a
-    small step, GRAD_CHECK_REL) can fall short: the mixed end point, in float64, is within
-    1e-8 of the float64 path's cost on every texel."""
+    small step, GRAD_CHECK_REL) can fall short, and where one Gauss-Newton polish from
+    a predicted decrease of ~1e-6 did (before session 7: 27 of these 64 texels ended more
+    than 1e-8 above the float64 path's cost, up to 8e-6): the mixed end point, in float64,
+    is within 5e-8 of the float64 path's cost on every texel (both stop at tolerances of
+    ~1e-8 of the cost, PRED_TOL and the reference's FTOL, and on these flat valleys their
+    end points differ at that level), within 1e-9 on the median one."""
     ld = ogm_light_dirs()
     rng = np.random.default_rng(44)
     gt = random_parameters((8, 8), rng)
@@ -231,7 +235,9 @@ def test_mixed_lm_on_isotropic_lobes_reaches_the_float64_cost():
     th0, _ = initialise_fast(y, valid, ld, vd, light_solid_angles(ld), "beckmann")
     (t0, (_, c0, *_)), (t1, (_, c1, *_)) = (_fit(y, w, vd, hd, th0, m, ld) for m in (False, True))
     _, (_, c1_64, *_) = _fit(y, w, vd, hd, t1, False, ld, max_iter=0)
-    assert np.all(c1_64 / c0 - 1 < 1e-8)
+    rel = c1_64 / c0 - 1
+    assert rel.max() < 5e-8, (rel.max(), int(rel.argmax()))
+    assert np.median(np.abs(rel)) < 1e-9
 
 
 def test_mixed_only_where_it_applies():
