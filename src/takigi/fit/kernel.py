@@ -968,7 +968,12 @@ MIXED_W_MAX = 1e18
 # equations are formed as before. Measured on the bench's 1,024 texels (1,605 such tests):
 # after steps of <= 1 % decrease the prediction with the previous J^T J is within 5 % of
 # the fresh one in 90 % of the tests, never below 0.95 of it, and both make the same
-# decision in all 893 cases; after steps of 1-5 % they disagreed in 2 of 135.
+# decision in all 893 cases; after steps of 1-5 % they disagreed in 2 of 135. On an
+# isotropic lobe (psi undetermined, a curved valley) it can be 50x too low after such a
+# step: hence the margin (its verdicts are used only below GRAD_CHECK_MARGIN x PRED_TOL, or
+# for a polish above PRED_TOL / GRAD_CHECK_MARGIN), the polish's check against the
+# prediction (redone from the point's own normal equations if it falls short), and
+# GRAD_CHECK_FIT: the step's actual decrease within 5 % of what the model predicted.
 GRAD_CHECK_REL = 1e-2
 GRAD_CHECK_MARGIN = 0.5
 GRAD_CHECK_FIT = 0.05
