@@ -10,19 +10,29 @@ from takigi.fit.init import light_solid_angles
 from takigi.fit.synthetic import ogm_light_dirs
 
 
-def _run_both(obs, var, ui, hi):
+def _run_both(obs, var, ui, hi, aligned=False):
     P = obs.shape[1] * obs.shape[2]
     out = []
     for fn in (core._prepare_tile, core._prepare_tile_rows):
-        # _prepare_tile_rows writes the fitted lights planar, (P, 3, L)
-        y = np.full((P, len(ui), 3) if fn is core._prepare_tile else (P, 3, len(ui)), -7.0, np.float32)
-        wt, yh = np.full_like(y, -7.0), np.full((P, len(hi), 3), -7.0, np.float32)
+        # _prepare_tile_rows writes the fitted lights planar, (P, 3, L); aligned: y, w on
+        # 64-byte lines (as fit_tile's buffers), its streaming stores where L % 16 == 0
+        shape = (P, len(ui), 3) if fn is core._prepare_tile else (P, 3, len(ui))
+        if aligned and fn is core._prepare_tile_rows:
+            y, wt = core.aligned_empty(shape, np.float32), core.aligned_empty(shape, np.float32)
+            y[...] = wt[...] = -7.0
+            assert y.ctypes.data % 64 == 0 and wt.ctypes.data % 64 == 0
+        else:
+            y = np.full(shape, -7.0, np.float32)
+            wt = np.full_like(y, -7.0)
+        yh = np.full((P, len(hi), 3), -7.0, np.float32)
         wh, fl, st = np.full_like(yh, -7.0), np.zeros(P, np.uint16), np.full((P, 5), -7.0)
         args = [obs, var, ui, hi, core._is_unweighted(var), y, wt, yh, wh, fl, st]
         valid = np.zeros((P, len(ui)), bool)
         if fn is core._prepare_tile_rows:
             args.append(valid)
-        fn(*args, core.ERROR_FLOOR ** 2)
+        streamed = fn(*args, core.ERROR_FLOOR ** 2)
+        if fn is core._prepare_tile_rows:
+            assert streamed == (aligned and len(ui) % 16 == 0)
         out.append((y, wt, yh, wh, fl, st, valid))
     (y0, w0, yh0, wh0, f0, s0, _), (y1, w1, yh1, wh1, f1, s1, valid) = out
     y0, w0 = core.to_planar(y0), core.to_planar(w0)
@@ -94,6 +104,55 @@ def test_prepare_rows_plain_runs_match_reference(unit_var):
     f2, s2 = _run_both(np.asfortranarray(obs), np.asfortranarray(var), np.flatnonzero(use), np.flatnonzero(~use))
     np.testing.assert_array_equal(f2, f1)
     np.testing.assert_array_equal(s2, s1)
+
+
+@pytest.mark.parametrize("unit_var", [False, True])
+def test_prepare_rows_streamed_match_reference(unit_var):
+    # y, w on 64-byte lines and 432 fitted lights (a multiple of 16): the planar rows are
+    # written by 16 x 16 register transposes with streaming stores. 40 texels wide: 120
+    # values per light, 7 whole column blocks and 8 values by the element loop; blocks of
+    # 400 lights (PREP_VALUES // 120, down to a multiple of 16), the second partial
+    rng = np.random.default_rng(13)
+    L, h, w = 520, 2, 40
+    assert core.PREP_VALUES // (3 * w) // 16 * 16 == 400
+    obs, var = _tile(rng, L, h, w, 1.0)
+    obs[3, 1, 2, 0] = np.nan
+    obs[450, 0, 39, 2] = -5.0                   # the last block, the element loop's values
+    var[7, 1, 38, 1] = 0.0
+    var[:, 0, 5] = np.nan                        # a texel with nothing usable
+    if unit_var:
+        var = np.where(np.isfinite(var), 1.0, var).astype(np.float32)
+    use = np.sort(rng.choice(L, 432, replace=False))
+    hold = np.setdiff1d(np.arange(L), use)
+    f1, s1 = _run_both(obs, var, use, hold, aligned=True)
+    assert s1[5, 0] == 0 and (f1 != 0).sum() >= 2
+
+
+def test_transpose16_matches_numpy():
+    from numba import njit
+
+    from takigi.fit.transpose import store_fence, transpose16, transpose16_stream
+
+    @njit
+    def blocks(a, out, stream):
+        n, m = a.shape
+        af, of = a.reshape(-1), out.reshape(-1)
+        for i in range(0, n, 16):
+            for j in range(0, m, 16):
+                if stream:
+                    transpose16_stream(af, i * m + j, m, of, j * n + i, n)
+                else:
+                    transpose16(af, i * m + j, m, of, j * n + i, n)
+        store_fence()
+
+    rng = np.random.default_rng(3)
+    for dtype in (np.float32, np.uint8, np.bool_):
+        a = (rng.random((48, 32)) * 200).astype(dtype)
+        for stream in (False, True):
+            out = core.aligned_empty((32, 48), dtype)
+            out[...] = 0
+            blocks(a, out, stream)
+            np.testing.assert_array_equal(out, a.T)
 
 
 def test_light_solid_angles_match_numpy_kernel_density():

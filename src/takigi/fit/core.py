@@ -28,6 +28,7 @@ from takigi.errors import InputError
 from takigi.fit import extra_lobes, fitlights, kernel
 from takigi.fit.init import SIGMA_DEFAULT, initialise_with
 from takigi.fit.prefetch import prefetch, row
+from takigi.fit.transpose import store_fence, transpose16, transpose16_stream
 from takigi.material import ExtraLobes, Material
 from takigi.models import geometry as geo, get_model
 
@@ -248,7 +249,7 @@ def prepare_tile(obs, var, error_floor=ERROR_FLOOR):
     -> y, w (P, 3, L) float32 planar, valid (P, L) and stats (P, 5) (`_prepare_tile_rows`)."""
     L, h, wd, _ = obs.shape
     P = h * wd
-    y, w = np.empty((P, 3, L), np.float32), np.empty((P, 3, L), np.float32)
+    y, w = aligned_empty((P, 3, L), np.float32), aligned_empty((P, 3, L), np.float32)
     e = np.empty((P, 0, 3), np.float32)
     valid, stats = np.empty((P, L), np.bool_), np.empty((P, 5))
     _prepare_tile_rows(obs, var, np.arange(L), np.arange(0), _is_unweighted(var), y, w, e, e.copy(),
@@ -459,21 +460,53 @@ def _prep_block(obs, var, idx, j0, nj, r, unweighted, neg2, f2, tv, tw, a_sso, a
     return nplain
 
 
+@njit(cache=True, error_model="numpy")
+def _write_transposed(t, nj, n, out, row0, L, j0, stream):
+    """out[(row0 + k) L + j0 + j] = t[j, k] for j < nj, k < n (out flat): one block of
+    _prepare_tile_rows' scratch, light-major, into the planar tile's rows. 16 x 16 blocks
+    by register transposes (takigi.fit.transpose), with streaming stores if stream (every
+    16-value run of out then starts a 64-byte line: the caller checks), column block by
+    column block, so that the stores run along 16 rows at a time; the edges element by element."""
+    tf = t.reshape(-1)
+    ld = t.shape[1]
+    nj16 = nj - nj % 16
+    n16 = n - n % 16
+    for kb in range(0, n16, 16):
+        for jb in range(0, nj16, 16):
+            if stream:
+                transpose16_stream(tf, jb * ld + kb, ld, out, (row0 + kb) * L + j0 + jb, L)
+            else:
+                transpose16(tf, jb * ld + kb, ld, out, (row0 + kb) * L + j0 + jb, L)
+    for k in range(n16, n):
+        o = out[(row0 + k) * L + j0:(row0 + k) * L + j0 + nj]
+        for j in range(nj):
+            o[j] = t[j, k]
+    for k in range(n16):
+        o = out[(row0 + k) * L + j0 + nj16:(row0 + k) * L + j0 + nj]
+        for j in range(nj - nj16):
+            o[j] = t[nj16 + j, k]
+
+
 @njit(parallel=True, cache=True, error_model="numpy")
 def _prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, flags, stats, valid, floor2=0.0):
     """`_prepare_tile` (same values, same rules; tests hold them together) with the fitted
-    lights' y, w planar, (P, 3, L) (the held-out yh, wh stay (P, Lh, 3)), plus valid (P, L)
-    = all three channels usable, blocked for the memory system. The tile is light-major
-    (L, h, w, 3), C order or a window of a C array (read in place; other layouts are copied
-    once); a work item is one tile row, each light's share one contiguous run of 12 w bytes.
-    Per block of lights (PREP_VALUES values per
-    array) `_prep_block` computes values and weights into float32 scratch (reading the runs
-    with a software prefetch PREP_AHEAD lights ahead), then the block is written out texel by
-    texel: each texel's block of lights is one contiguous run of its y / w rows (512 lights,
-    6 KiB, for a 32-wide tile). valid is w > 0 on all channels, the same as "usable" (a usable
-    weight is >= 1 / (FLT_MAX + f2) > 0 in float32), and stats[:, 0] counts it. Per-value sums
-    are combined per texel at the end (their order differs from the reference's in rounding
-    only)."""
+    lights' y, w planar, (P, 3, L) C order (the held-out yh, wh stay (P, Lh, 3)), plus valid
+    (P, L) C order = all three channels usable, blocked for the memory system. The tile is
+    light-major (L, h, w, 3), C order or a window of a C array (read in place; other layouts
+    are copied once); a work item is one tile row, each light's share one contiguous run of
+    12 w bytes. Per block of lights (PREP_VALUES values per array, a multiple of 16 lights)
+    `_prep_block` computes values and weights into scratch (reading the runs with a software
+    prefetch PREP_AHEAD lights ahead), light-major. Where y and w start on a 64-byte line and
+    L is a multiple of 16 (then so does every 16-light run: _tile_buffers allocates so, and
+    the OGM's 2,160 lights, or 1,728 with a 0.2 hold-out, are), the block is transposed into
+    y, w in 16 x 16 register blocks with streaming stores (`_write_transposed`; measured
+    ~19 -> ~15 us per texel, docs/fit.md), otherwise written texel by texel (each texel's
+    block one contiguous run of its rows); valid is read off the scratch texel by texel
+    (computing it in _prep_block instead measured ~4 us per texel slower). valid is
+    w > 0 on all channels, the same as "usable" (a usable weight is >= 1 / (FLT_MAX + f2) >
+    0 in float32), and stats[:, 0] counts it. Per-value sums are combined per texel at the
+    end (their order differs from the reference's in rounding only). Returns whether y, w
+    were streamed."""
     L, ht, wd, _ = obs.shape
     isz = obs.itemsize
     if not (obs.strides[3] == isz and obs.strides[2] == 3 * isz):
@@ -484,7 +517,10 @@ def _prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, fl
     nh = hold_idx.shape[0]
     neg2 = NEG_SIGMAS * NEG_SIGMAS
     f2 = 0.0 if unweighted else floor2
-    nb = max(16, PREP_VALUES // (wd * 3))       # lights per block
+    nb = max(16, PREP_VALUES // (wd * 3))       # lights per block, a multiple of 16
+    nb -= nb % 16
+    stream = (y.ctypes.data % 64 == 0) & (w.ctypes.data % 64 == 0) & (nu % 16 == 0)
+    yf, wf = y.reshape(-1), w.reshape(-1)
     for r in prange(ht):
         nt = wd                      # texels of this work item (tile row r), from p0
         n = 3 * nt
@@ -492,55 +528,61 @@ def _prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, fl
         a_sso = np.zeros(n)
         a_chi = np.zeros(n)
         a_cnt = np.zeros(n, np.int64)
+        nvalid = np.zeros(nt, np.int64)
         a_max = np.zeros(n, np.float32)
         a_bad = np.zeros(n, np.int32)
-        nvalid = np.zeros(nt, np.int64)
         nplain = 0
         tv = np.empty((nb, n + PREP_PAD), np.float32)
         tw = np.empty((nb, n + PREP_PAD), np.float32)
         for part in range(2):
             idx = use_idx if part == 0 else hold_idx
             m = nu if part == 0 else nh
-            yy = y if part == 0 else yh
-            ww = w if part == 0 else wh
             for j0 in range(0, m, nb):
                 nj = min(nb, m - j0)
                 npl = _prep_block(obs, var, idx, j0, nj, r, unweighted, neg2, f2, tv, tw, a_sso, a_chi, a_cnt,
                                   a_max, a_bad, part == 0)
                 if part == 0:
                     nplain += npl
-                for q in range(nt):
-                    # slices, so every index below is a non-negative loop counter (no wraparound code)
-                    tq = tv[:nj, 3 * q:3 * q + 3]
-                    wq = tw[:nj, 3 * q:3 * q + 3]
-                    if part == 0:
-                        # the fitted lights planar: y[p, c, j] (the LM and init read each
-                        # channel as one contiguous run)
-                        y0, y1, y2 = yy[p0 + q, 0, j0:j0 + nj], yy[p0 + q, 1, j0:j0 + nj], yy[p0 + q, 2, j0:j0 + nj]
-                        w0, w1, w2 = ww[p0 + q, 0, j0:j0 + nj], ww[p0 + q, 1, j0:j0 + nj], ww[p0 + q, 2, j0:j0 + nj]
+                    # the fitted lights planar: y[p, c, j] (the LM and init read each
+                    # channel as one contiguous run)
+                    if stream:
+                        _write_transposed(tv, nj, n, yf, 3 * p0, nu, j0, True)
+                        _write_transposed(tw, nj, n, wf, 3 * p0, nu, j0, True)
+                    else:
+                        for q in range(nt):
+                            # slices, so every index below is a non-negative loop counter (no wraparound code)
+                            tq = tv[:nj, 3 * q:3 * q + 3]
+                            wq = tw[:nj, 3 * q:3 * q + 3]
+                            y0, y1, y2 = y[p0 + q, 0, j0:j0 + nj], y[p0 + q, 1, j0:j0 + nj], y[p0 + q, 2, j0:j0 + nj]
+                            w0, w1, w2 = w[p0 + q, 0, j0:j0 + nj], w[p0 + q, 1, j0:j0 + nj], w[p0 + q, 2, j0:j0 + nj]
+                            for j in range(nj):
+                                y0[j] = tq[j, 0]
+                                y1[j] = tq[j, 1]
+                                y2[j] = tq[j, 2]
+                                w0[j] = wq[j, 0]
+                                w1[j] = wq[j, 1]
+                                w2[j] = wq[j, 2]
+                    for q in range(nt):
+                        wq = tw[:nj, 3 * q:3 * q + 3]
                         vs = valid[p0 + q, j0:j0 + nj]
                         cnt = 0
                         for j in range(nj):
-                            y0[j] = tq[j, 0]
-                            y1[j] = tq[j, 1]
-                            y2[j] = tq[j, 2]
-                            a = wq[j, 0]
-                            b = wq[j, 1]
-                            c = wq[j, 2]
-                            w0[j] = a
-                            w1[j] = b
-                            w2[j] = c
-                            vb = (a > 0) & (b > 0) & (c > 0)
+                            vb = (wq[j, 0] > 0) & (wq[j, 1] > 0) & (wq[j, 2] > 0)
                             vs[j] = vb
                             cnt += vb
                         nvalid[q] += cnt
-                    else:
-                        ys = yy[p0 + q, j0:j0 + nj]
-                        ws = ww[p0 + q, j0:j0 + nj]
+                else:
+                    for q in range(nt):
+                        tq = tv[:nj, 3 * q:3 * q + 3]
+                        wq = tw[:nj, 3 * q:3 * q + 3]
+                        ys = yh[p0 + q, j0:j0 + nj]
+                        ws = wh[p0 + q, j0:j0 + nj]
                         for j in range(nj):
                             for c in range(3):
                                 ys[j, c] = tq[j, c]
                                 ws[j, c] = wq[j, c]
+        if stream:
+            store_fence()            # the streaming stores visible before the next parallel region reads them
         for q in range(nt):
             p = p0 + q
             flags[p] = a_bad[3 * q] | a_bad[3 * q + 1] | a_bad[3 * q + 2]
@@ -549,6 +591,7 @@ def _prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, fl
             stats[p, 2] = a_sso[3 * q] + a_sso[3 * q + 1] + a_sso[3 * q + 2]
             stats[p, 3] = a_chi[3 * q] + a_chi[3 * q + 1] + a_chi[3 * q + 2]
             stats[p, 4] = max(a_max[3 * q], max(a_max[3 * q + 1], a_max[3 * q + 2]))
+    return stream
 
 
 def _multistart(y, wt, valid, l, v, h, m, opt_g, opt_f, cv, max_iter, active, theta, rho, cost, iters, status,
@@ -636,6 +679,16 @@ def _weights_in_float32_range(stats, error_floor):
 _WORKSPACE = threading.local()
 
 
+def aligned_empty(shape, dtype, align=64):
+    """np.empty(shape, dtype) whose data start on an `align`-byte boundary (numpy aligns
+    large arrays to 16 bytes only): a view into a slightly larger buffer."""
+    dtype = np.dtype(dtype)
+    n = int(np.prod(shape))
+    raw = np.empty(n * dtype.itemsize + align, np.uint8)
+    off = -raw.ctypes.data % align
+    return raw[off:off + n * dtype.itemsize].view(dtype).reshape(shape)
+
+
 def _tile_buffers(P, nu, nh):
     """One tile's prepared-observation scratch: y, w (P, 3, nu), yh, wh (P, nh, 3) float32 and
     valid (P, nu), as views of buffers kept per thread and reused by its next tile (and next
@@ -643,10 +696,11 @@ def _tile_buffers(P, nu, nh):
     cost ~9 us per texel in first-touch page faults, a third of the preparation they hold
     (measured with cProfile: 30 vs 21 us). The preparation overwrites every element, so
     nothing carries over; per thread (a threaded Dask worker's tiles do not share); the
-    memory stays with the thread until `free_tile_buffers`."""
+    memory stays with the thread until `free_tile_buffers`. y and w start on a 64-byte line
+    (aligned_empty), for the preparation's streaming stores."""
     buf = getattr(_WORKSPACE, "buffers", None)
     if buf is None or buf[0] != (nu, nh) or buf[1].shape[0] < P:
-        buf = ((nu, nh), np.empty((P, 3, nu), np.float32), np.empty((P, 3, nu), np.float32),
+        buf = ((nu, nh), aligned_empty((P, 3, nu), np.float32), aligned_empty((P, 3, nu), np.float32),
                np.empty((P, nh, 3), np.float32), np.empty((P, nh, 3), np.float32), np.empty((P, nu), np.bool_))
         _WORKSPACE.buffers = buf
     return tuple(b[:P] for b in buf[1:])
