@@ -487,6 +487,19 @@ def _write_transposed(t, nj, n, out, row0, L, j0, stream):
             o[j] = t[nj16 + j, k]
 
 
+@njit(cache=True, error_model="numpy")
+def _valid_bytes(tw, nj, nt, tb, nvalid):
+    """tb[j, q] = 1 where all three weights tw[j, 3 q:3 q + 3] > 0 (light j of a block,
+    texel q of its tile row), 0 elsewhere, for j < nj; nvalid[q] += the count."""
+    for j in range(nj):
+        t = tw[j]
+        b = tb[j]
+        for q in range(nt):
+            vb = (t[3 * q] > 0) & (t[3 * q + 1] > 0) & (t[3 * q + 2] > 0)
+            b[q] = vb
+            nvalid[q] += vb
+
+
 @njit(parallel=True, cache=True, error_model="numpy")
 def _prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, flags, stats, valid, floor2=0.0):
     """`_prepare_tile` (same values, same rules; tests hold them together) with the fitted
@@ -501,8 +514,9 @@ def _prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, fl
     the OGM's 2,160 lights, or 1,728 with a 0.2 hold-out, are), the block is transposed into
     y, w in 16 x 16 register blocks with streaming stores (`_write_transposed`; measured
     ~19 -> ~15 us per texel, docs/fit.md), otherwise written texel by texel (each texel's
-    block one contiguous run of its rows); valid is read off the scratch texel by texel
-    (computing it in _prep_block instead measured ~4 us per texel slower). valid is
+    block one contiguous run of its rows); valid is read off the weights' scratch light by
+    light and transposed likewise (`_valid_bytes`; computing it in _prep_block instead
+    measured ~4 us per texel slower, texel by texel off the scratch ~1 us). valid is
     w > 0 on all channels, the same as "usable" (a usable weight is >= 1 / (FLT_MAX + f2) >
     0 in float32), and stats[:, 0] counts it. Per-value sums are combined per texel at the
     end (their order differs from the reference's in rounding only). Returns whether y, w
@@ -520,7 +534,7 @@ def _prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, fl
     nb = max(16, PREP_VALUES // (wd * 3))       # lights per block, a multiple of 16
     nb -= nb % 16
     stream = (y.ctypes.data % 64 == 0) & (w.ctypes.data % 64 == 0) & (nu % 16 == 0)
-    yf, wf = y.reshape(-1), w.reshape(-1)
+    yf, wf, vf = y.reshape(-1), w.reshape(-1), valid.reshape(-1).view(np.uint8)
     for r in prange(ht):
         nt = wd                      # texels of this work item (tile row r), from p0
         n = 3 * nt
@@ -534,6 +548,7 @@ def _prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, fl
         nplain = 0
         tv = np.empty((nb, n + PREP_PAD), np.float32)
         tw = np.empty((nb, n + PREP_PAD), np.float32)
+        tb = np.empty((nb, nt), np.uint8)
         for part in range(2):
             idx = use_idx if part == 0 else hold_idx
             m = nu if part == 0 else nh
@@ -562,15 +577,8 @@ def _prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, fl
                                 w0[j] = wq[j, 0]
                                 w1[j] = wq[j, 1]
                                 w2[j] = wq[j, 2]
-                    for q in range(nt):
-                        wq = tw[:nj, 3 * q:3 * q + 3]
-                        vs = valid[p0 + q, j0:j0 + nj]
-                        cnt = 0
-                        for j in range(nj):
-                            vb = (wq[j, 0] > 0) & (wq[j, 1] > 0) & (wq[j, 2] > 0)
-                            vs[j] = vb
-                            cnt += vb
-                        nvalid[q] += cnt
+                    _valid_bytes(tw, nj, nt, tb, nvalid)
+                    _write_transposed(tb, nj, nt, vf, p0, nu, j0, False)
                 else:
                     for q in range(nt):
                         tq = tv[:nj, 3 * q:3 * q + 3]
