@@ -262,7 +262,7 @@ def profile(cap, ld, m):
             r = f()
             t = min(t, time.perf_counter() - t0)
         return t / P * 1e6, r
-    y, w = np.empty((P, 3, L), np.float32), np.empty((P, 3, L), np.float32)
+    y, w = core.aligned_empty((P, 3, L), np.float32), core.aligned_empty((P, 3, L), np.float32)   # as fit_tile
     yh, wh = np.empty((P, 0, 3), np.float32), np.empty((P, 0, 3), np.float32)
     fl, st, valid = np.empty(P, np.uint16), np.empty((P, 5)), np.empty((P, L), bool)
     t_prep, _ = best(lambda: core._prepare_tile_rows(obs, var, np.arange(L), np.arange(0), False, y, w, yh, wh, fl,

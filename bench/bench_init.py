@@ -55,7 +55,7 @@ def prepared_tile(size, kind, model, seed):
     obs, var = cap.read_tile(0, size, 0, size)
     vd = np.asarray(cap.view_dirs, dtype=np.float64)
     P, L = size * size, len(ld)
-    y, w = np.empty((P, 3, L), np.float32), np.empty((P, 3, L), np.float32)     # planar, as fit_tile
+    y, w = core.aligned_empty((P, 3, L), np.float32), core.aligned_empty((P, 3, L), np.float32)   # planar, as fit_tile
     yh, wh = np.empty((P, 0, 3), np.float32), np.empty((P, 0, 3), np.float32)
     fl, st, valid = np.empty(P, np.uint16), np.empty((P, 5)), np.empty((P, L), bool)
     core._prepare_tile_rows(obs, var, np.arange(L), np.arange(0), False, y, w, yh, wh, fl, st, valid,
