@@ -513,10 +513,11 @@ def _prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, fl
     L is a multiple of 16 (then so does every 16-light run: _tile_buffers allocates so, and
     the OGM's 2,160 lights, or 1,728 with a 0.2 hold-out, are), the block is transposed into
     y, w in 16 x 16 register blocks with streaming stores (`_write_transposed`; measured
-    ~19 -> ~15 us per texel, docs/fit.md), otherwise written texel by texel (each texel's
-    block one contiguous run of its rows); valid is read off the weights' scratch light by
+    ~19 -> ~15 us per texel, docs/fit.md), and valid read off the weights' scratch light by
     light and transposed likewise (`_valid_bytes`; computing it in _prep_block instead
-    measured ~4 us per texel slower, texel by texel off the scratch ~1 us). valid is
+    measured ~4 us per texel slower, texel by texel off the scratch ~1 us); otherwise the
+    block is written texel by texel (each texel's block one contiguous run of its rows,
+    valid alongside: there the transposes measured 4 % slower). valid is
     w > 0 on all channels, the same as "usable" (a usable weight is >= 1 / (FLT_MAX + f2) >
     0 in float32), and stats[:, 0] counts it. Per-value sums are combined per texel at the
     end (their order differs from the reference's in rounding only). Returns whether y, w
@@ -563,6 +564,8 @@ def _prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, fl
                     if stream:
                         _write_transposed(tv, nj, n, yf, 3 * p0, nu, j0, True)
                         _write_transposed(tw, nj, n, wf, 3 * p0, nu, j0, True)
+                        _valid_bytes(tw, nj, nt, tb, nvalid)
+                        _write_transposed(tb, nj, nt, vf, p0, nu, j0, False)
                     else:
                         for q in range(nt):
                             # slices, so every index below is a non-negative loop counter (no wraparound code)
@@ -570,15 +573,22 @@ def _prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, fl
                             wq = tw[:nj, 3 * q:3 * q + 3]
                             y0, y1, y2 = y[p0 + q, 0, j0:j0 + nj], y[p0 + q, 1, j0:j0 + nj], y[p0 + q, 2, j0:j0 + nj]
                             w0, w1, w2 = w[p0 + q, 0, j0:j0 + nj], w[p0 + q, 1, j0:j0 + nj], w[p0 + q, 2, j0:j0 + nj]
+                            vs = valid[p0 + q, j0:j0 + nj]
+                            cnt = 0
                             for j in range(nj):
                                 y0[j] = tq[j, 0]
                                 y1[j] = tq[j, 1]
                                 y2[j] = tq[j, 2]
-                                w0[j] = wq[j, 0]
-                                w1[j] = wq[j, 1]
-                                w2[j] = wq[j, 2]
-                    _valid_bytes(tw, nj, nt, tb, nvalid)
-                    _write_transposed(tb, nj, nt, vf, p0, nu, j0, False)
+                                a = wq[j, 0]
+                                b = wq[j, 1]
+                                c = wq[j, 2]
+                                w0[j] = a
+                                w1[j] = b
+                                w2[j] = c
+                                vb = (a > 0) & (b > 0) & (c > 0)
+                                vs[j] = vb
+                                cnt += vb
+                            nvalid[q] += cnt
                 else:
                     for q in range(nt):
                         tq = tv[:nj, 3 * q:3 * q + 3]
