@@ -23,6 +23,13 @@ Costs are 1/2 sum w r^2 per texel, medians over the common subset.
     python bench/bench_fit.py                 # 32 x 32 texels, scipy on 48 of them, best of 9 (taking turns)
     python bench/bench_fit.py --size 64 --scipy-texels 64
     python bench/bench_fit.py --profile       # also: where takigi's time goes, per texel, one thread
+    python bench/bench_fit.py --store OBS.zarr   # the texels of a capture (its top-left --size square)
+
+By default the texels are synthetic: random single-lobe parameters rendered with noise
+(takigi.fit.synthetic), which the LM fits in a median of 2 iterations. --store takes them
+from an observation store instead (`takigi capture merge`; e.g. a simulated kinran, whose
+sub-texel facets make harder texels: a median of ~10 iterations, and takigi's fit() refits
+the poorly fitted ones from three more starts, which scipy is not asked to do).
 
 Prints a table with texels/s for both, the speed ratio, both median costs, and the peak
 resident memory (RSS) above the baseline during each solver's run (sampled in a separate,
@@ -47,6 +54,8 @@ import numpy as np  # noqa: E402
 import psutil  # noqa: E402
 from scipy.optimize import least_squares  # noqa: E402
 
+from takigi.capture.observations import from_arrays  # noqa: E402
+from takigi.capture.store import open_store  # noqa: E402
 from takigi.fit import core, fit, kernel  # noqa: E402
 from takigi.fit.init import initialise_fast as initialise, light_solid_angles  # noqa: E402
 from takigi.fit.fitlights import FitLights  # noqa: E402
@@ -90,7 +99,8 @@ def objective(y, var, ld, vd, hd, model_id, opt_g, opt_f):
     solvers' final costs are evaluated with."""
     # the fit's weights: 1 / (var + error_floor^2) (takigi.fit.core.ERROR_FLOOR, fit()'s default)
     sw = 1.0 / np.sqrt(var + core.ERROR_FLOOR ** 2)
-    sw = np.where(np.isfinite(sw), sw, 0.0)
+    sw = np.where(np.isfinite(sw) & np.isfinite(y), sw, 0.0)
+    y = np.where(sw > 0, y, 0.0)         # an unmeasured observation (NaN) counts nowhere
     L = len(ld)
     R = np.empty((L, 3))
     J = np.empty((L, 3, 11))
@@ -137,6 +147,8 @@ def main():
                     help="best of N timings for each solver, the solvers taking turns (the machine is shared and noisy)")
     ap.add_argument("--threads", type=int, default=0,
                     help="numba threads for takigi (0: all cores); 1 compares per-core efficiency")
+    ap.add_argument("--store", help="fit the top-left --size square of this observation store (a .zarr from "
+                                    "`takigi capture merge`) instead of synthetic texels")
     ap.add_argument("--profile", action="store_true",
                     help="also time fit_tile's pieces per texel on one thread (preparation, initialisation, LM)")
     args = ap.parse_args()
@@ -144,9 +156,17 @@ def main():
         import numba
         numba.set_num_threads(args.threads)
     rng = np.random.default_rng(args.seed)
-    ld = ogm_light_dirs()
-    gt = random_parameters((args.size, args.size), rng)
-    cap = render(gt, ld, rng=rng)
+    if args.store:
+        store = open_store(args.store)
+        if min(store.shape[1:3]) < args.size:
+            raise SystemExit(f"{args.store}: {store.shape[1]} x {store.shape[2]} texels, fewer than --size {args.size}")
+        ld = np.asarray(store.light_dirs, dtype=np.float64)
+        o_w, v_w = store.read_tile(0, args.size, 0, args.size)
+        cap = from_arrays(o_w, ld, store.view_dirs, v_w)
+    else:
+        ld = ogm_light_dirs()
+        gt = random_parameters((args.size, args.size), rng)
+        cap = render(gt, ld, rng=rng)
     m = get_model("beckmann")
     # the single-lobe fit (the model scipy solves), where fit() offers more lobes
     single = {"lobes": 1} if "lobes" in inspect.signature(fit).parameters else {}
