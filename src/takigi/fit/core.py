@@ -549,7 +549,7 @@ def _prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, fl
         nplain = 0
         tv = np.empty((nb, n + PREP_PAD), np.float32)
         tw = np.empty((nb, n + PREP_PAD), np.float32)
-        tb = np.empty((nb, nt), np.uint8)
+        tb = np.empty((nb if stream else 0, nt), np.uint8)     # validity bytes of a block (streamed path)
         for part in range(2):
             idx = use_idx if part == 0 else hold_idx
             m = nu if part == 0 else nh
