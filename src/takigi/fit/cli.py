@@ -88,7 +88,9 @@ def register(sub) -> None:
     p.add_argument("--model", default="beckmann", choices=("beckmann", "paper"))
     p.add_argument("--holdout", type=float, default=0.0,
                    help="fraction of lights held out (index %% round(1/f) == round(1/f)-1) to report relighting error")
-    p.add_argument("--tile", type=int, default=32, help="tile edge in texels (memory ~ lights x tile^2 x 3 x 30 bytes)")
+    p.add_argument("--tile", type=int, default=32,
+                   help="tile edge in texels (memory ~ lights x tile^2 x 3 x 30 bytes, plus one chunk block of a "
+                        "store read at once: lights x 64^2 x 24 bytes by default)")
     p.add_argument("--max-iter", type=int, default=100)
     p.add_argument("--lobes", type=int, default=3, choices=(1, 2, 3),
                    help="at most this many specular lobes per texel, added where the data demand them "

@@ -23,7 +23,7 @@ from numba import njit, prange
 
 from takigi import __version__
 from takigi.atomic import atomic_file, commit_dir, partial_dir, write_text_atomic
-from takigi.capture.observations import iter_tiles
+from takigi.capture.blocks import iter_tiles_by_block, tile_reader
 from takigi.errors import InputError
 from takigi.fit import extra_lobes, fitlights, kernel
 from takigi.fit.init import SIGMA_DEFAULT, initialise_with
@@ -122,7 +122,9 @@ def fit(capture, model: str = "beckmann", *, out: str | os.PathLike | None = Non
               "holdout": holdout, "max_iter": max_iter, "lobes": lobes, "error_floor": error_floor, "shape": [L, H, W],
               "directions": _digest(ld, vd), "takigi": __version__}
     lights = fitlights.cached(config["directions"], ld, vd, use, m.NAME)
-    tiles = list(iter_tiles(H, W, tile))
+    # a store's chunks read once each, not once per fit tile they hold (takigi.capture.blocks)
+    reader, block = tile_reader(capture, tile)
+    tiles = list(iter_tiles_by_block(H, W, tile, block))
     part = None
     if out is not None:
         part = partial_dir(out)
@@ -155,7 +157,7 @@ def fit(capture, model: str = "beckmann", *, out: str | os.PathLike | None = Non
                     res = {k: z[k] for k in z.files}
                 resumed += 1
             else:
-                obs, var = capture.read_tile(y0, y1, x0, x1)
+                obs, var = reader.read_tile(y0, y1, x0, x1)
                 res = fit_tile(obs, var, lights, m, opt_g, opt_f, max_iter, lobes, error_floor)
                 fitted_now += 1
                 if tpath is not None:
@@ -169,6 +171,8 @@ def fit(capture, model: str = "beckmann", *, out: str | os.PathLike | None = Non
             advance()
             if _stop_after_tiles is not None and fitted_now >= _stop_after_tiles:
                 raise KeyboardInterrupt("stopped by _stop_after_tiles (test hook)")
+    if block:
+        reader.release()
     elapsed = time.perf_counter() - t0
 
     th = maps["theta"]
