@@ -108,6 +108,30 @@ def test_rows_f32_without_the_smith_term_on_the_leading_lights_match_the_full_lo
     assert used > 0
 
 
+def test_rows_f64_without_the_smith_term_on_the_leading_lights_match_the_full_loop():
+    """The float64 rows with the G1-free prefix (spec_rows(..., zmin), which the K-lobe LM
+    uses) against the full loop, to float64 rounding, over the cases of the float32 test."""
+    rng = np.random.default_rng(43)
+    shuffled = LD[rng.permutation(len(LD))]
+    used = 0
+    for ld in (LD, shuffled):
+        for view in ((0.0, 0.0, 1.0), dir_from_angles_deg(20.0, 40.0)):
+            for sx, sy in ((0.005, 0.005), (0.05, 0.2), (0.3, 0.1), (2.0, 0.5), *rng.uniform(0.05, 0.5, (4, 2))):
+                a, b = rng.normal(0, 0.4, 2)
+                gs, fr, _, _, r64 = _g1_free_case(rng, ld, view, a, b, sx, sy)
+                gv = np.empty(6)
+                gv[0] = beckmann.g1_dir(gs[3, 0], gs[4, 0], gs[5, 0], fr, sx, sy, gv, 1)
+                pre = np.zeros_like(r64)
+                beckmann.spec_rows(gs, fr, sx, sy, 1.0, kernel.E_SKIP_FIT, gv, pre, True, kernel.light_zmin(gs))
+                used += beckmann.g1_free_prefix(kernel.light_zmin(gs), fr[0, 2], *beckmann.g1_cut(sx, sy))
+                sa = np.abs(r64[:geo.RW_S]).max()
+                ss = np.abs(r64[geo.RW_S]).max()
+                for k in range(geo.ROWS_GRAD):
+                    scale = sa if k in (geo.RW_A, geo.RW_DA, geo.RW_DA + 1) else max(ss, np.abs(r64[k]).max())
+                    np.testing.assert_allclose(pre[k], r64[k], rtol=0, atol=1e-12 * scale, err_msg=f"row {k}")
+    assert used > 0
+
+
 def test_g1_free_prefix_holds_only_lights_with_g1_one():
     """Every light of the prefix has W07's a = cos / (sigma(phi) sin) above the cut-off 1.6
     (float64, with room to spare for float32 rounding), and the prefix is long where the

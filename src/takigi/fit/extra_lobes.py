@@ -696,18 +696,21 @@ def _normal_equations_k_soa(ws, wys, fw, rows, X, Ct, K, rho, gram, free, E, Wt,
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
-def _rows_k(model_id, gs, theta, K, opt_g, cv, fr, gvw, rows):
-    """rows[k] (ROWS_GRAD, L): the models' spec_rows with derivatives at lobe k's geometry."""
+def _rows_k(model_id, gs, theta, K, opt_g, cv, fr, gvw, rows, zmin=None):
+    """rows[k] (ROWS_GRAD, L): the models' spec_rows with derivatives at lobe k's geometry;
+    zmin: kernel.light_zmin(gs) (the Smith term skipped where it is 1), or None."""
     for k in range(K):
-        kernel._rows_at(model_id, gs, theta[5 * k:5 * k + 5], opt_g, cv, fr, gvw, rows[k], True)
+        kernel._rows_at(model_id, gs, theta[5 * k:5 * k + 5], opt_g, cv, fr, gvw, rows[k], True, zmin)
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
-def lm_texel_k_soa(y, w, gs, fw, theta, K, model_id, opt_g, cv, max_iter, log_smin, rho_out, diag_out):
+def lm_texel_k_soa(y, w, gs, fw, theta, K, model_id, opt_g, cv, max_iter, log_smin, rho_out, diag_out, zmin=None):
     """lm_texel_k on the fast path (fast-path comment above; same arguments and results up
     to rounding, with the lights as gs (9, L), fw (L,) of kernel.light_rows, and y, w
     planar (3, L) float32 as kernel.lm_tile's). y must be finite where w = 0 (core's tile
-    preparation zeroes them)."""
+    preparation zeroes them). zmin: kernel.light_zmin(gs), so that the rows skip the Smith
+    term on the leading lights where it is 1 (beckmann._fixed_view_grad_loop: the same
+    values up to rounding), or None."""
     L = y.shape[1]
     n = K + 1
     ng = 5 * K
@@ -745,7 +748,7 @@ def lm_texel_k_soa(y, w, gs, fw, theta, K, model_id, opt_g, cv, max_iter, log_sm
     log_smin1 = min(log_smin, min(theta[3], theta[4]))
     _clamp_k(theta, K, log_smin, log_smin1)
     cur = 0
-    _rows_k(model_id, gs, theta, K, opt_g, cv, fr, gvw, rows[cur])
+    _rows_k(model_id, gs, theta, K, opt_g, cv, fr, gvw, rows[cur], zmin)
     cost = _colour_k_soa(ys, ws, rows[cur], K, fw, X[cur], Ct[cur], R, rho[cur], gram[cur], free[cur], b, syy, sub,
                          rhs, xs)
     lam = 1e-3
@@ -770,7 +773,7 @@ def lm_texel_k_soa(y, w, gs, fw, theta, K, model_id, opt_g, cv, max_iter, log_sm
             continue
         _clamp_k(trial, K, log_smin, log_smin1)
         nxt = 1 - cur
-        _rows_k(model_id, gs, trial, K, opt_g, cv, fr, gvw, rows[nxt])
+        _rows_k(model_id, gs, trial, K, opt_g, cv, fr, gvw, rows[nxt], zmin)
         c_new = _colour_k_soa(ys, ws, rows[nxt], K, fw, X[nxt], Ct[nxt], R, rho[nxt], gram[nxt], free[nxt], b, syy,
                               sub, rhs, xs)
         accepted, cost, lam, done = kernel._judge_trial(c_new, cost, lam, step_norm, FTOL_EXTRA)
@@ -812,9 +815,10 @@ def lm_tile_k(y, w, l, v, h, theta, K, model_id, opt_g, opt_f, cv, max_iter, log
     cost, iters, status (n,); diag (n, 2). One texel per thread (prange), on the fast path
     (lm_texel_k_soa; lm_texel_k is its reference)."""
     gs, fw = kernel.light_rows(l, v, h, model_id, opt_f)
+    zmin = kernel.light_zmin(gs)
     for p in prange(y.shape[0]):
         c, it, st = lm_texel_k_soa(y[p], w[p], gs, fw, theta[p], K, model_id, opt_g, cv, max_iter, log_smin,
-                                   rho[p], diag[p])
+                                   rho[p], diag[p], zmin)
         cost[p] = c
         iters[p] = it
         status[p] = st

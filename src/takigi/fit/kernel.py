@@ -302,8 +302,9 @@ SCRATCH_ROWS = 2 * geo.ROWS_GRAD    # float64 rows at the current and trial poin
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
-def _rows_at(model_id, gs, theta, opt_g, const_view, fr, gvw, rows, grad):
-    """rows (geo.RW_*) of the models' spec_rows at geometry theta (frame into fr)."""
+def _rows_at(model_id, gs, theta, opt_g, const_view, fr, gvw, rows, grad, zmin=None):
+    """rows (geo.RW_*) of the models' spec_rows at geometry theta (frame into fr); zmin:
+    light_zmin of gs, for beckmann's Smith-free prefix (beckmann.spec_rows), or None."""
     geo.frame_grad(theta[0], theta[1], theta[2], fr)
     sx = np.exp(theta[3])
     sy = np.exp(theta[4])
@@ -313,7 +314,7 @@ def _rows_at(model_id, gs, theta, opt_g, const_view, fr, gvw, rows, grad):
     if model_id == 0:
         paper.spec_rows(gs, fr, sx, sy, opt_g, E_SKIP_FIT, gvw, rows, grad)
     else:
-        beckmann.spec_rows(gs, fr, sx, sy, opt_g, E_SKIP_FIT, gvw, rows, grad)
+        beckmann.spec_rows(gs, fr, sx, sy, opt_g, E_SKIP_FIT, gvw, rows, grad, zmin)
 
 
 @njit(cache=True, inline="always")

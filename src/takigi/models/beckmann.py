@@ -661,8 +661,10 @@ def _fixed_view_scalars(gs, fr, sx, sy, e_skip, gv_pre):
 
 
 @njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
-def _rows_fixed_view(gs, fr, sx, sy, e_skip, gv_pre, out, grad):
+def _rows_fixed_view(gs, fr, sx, sy, e_skip, gv_pre, out, grad, zmin=None):
     """spec_rows for the common case: Smith G on and a fixed camera (G1(v), v.N constant).
+    zmin (with grad): the lights' running minimum z, to skip the Smith term on the leading
+    lights where it is 1 (_fixed_view_grad_loop); None: the full loop on every light.
 
     Derivatives of local coordinates come from the frame's own rotation: with
     dN = mu T + nu B, dT = alpha B - mu N, dB = -alpha T - nu N (orthonormality), a direction
@@ -672,7 +674,11 @@ def _rows_fixed_view(gs, fr, sx, sy, e_skip, gv_pre, out, grad):
     F = geo.frame_tuple(fr)
     sc = _fixed_view_scalars(gs, fr, sx, sy, e_skip, gv_pre)
     if grad:
-        _fixed_view_grad_loop(gs, (F[0], F[1], F[2], F[3], F[4], F[5], F[6], F[7], F[8]), sc, _K64, out)
+        if zmin is None:
+            _fixed_view_grad_loop(gs, (F[0], F[1], F[2], F[3], F[4], F[5], F[6], F[7], F[8]), sc, _K64, out)
+        else:
+            _fixed_view_grad_loop(gs, (F[0], F[1], F[2], F[3], F[4], F[5], F[6], F[7], F[8]), sc, _K64, out, zmin,
+                                  g1_cut(sx, sy))
         return
     ix2, iy2, sx2, sy2, kD, gv, cop = sc[7], sc[8], sc[9], sc[10], sc[13], sc[14], sc[21]
     L = gs.shape[1]
@@ -887,14 +893,15 @@ def rows_fixed_view_f32(gs32, fr, sx, sy, e_skip, gv_pre, out32, zmin=None):
 
 
 @njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
-def spec_rows(gs, fr, sx, sy, opt_g, e_skip, gv_pre, out, grad):
+def spec_rows(gs, fr, sx, sy, opt_g, e_skip, gv_pre, out, grad, zmin=None):
     """SoA basis for all lights: gs (9, L) light geometry (geo.light_soa), frame fr from
     geo.frame_grad; out rows geo.RW_*: A, S (and with grad, dA/da, dA/db, dS (5)).
     gv_pre as in basis_lights (gv_pre[0] >= 0: G1(v) and its derivatives precomputed, a
     fixed camera). Lights with E > e_skip (<= geo.EXP_NEG_MAX) get S = 0, as basis_lights.
-    Tests hold it to basis_lights (B + C = S, dB + dC = dS)."""
+    Tests hold it to basis_lights (B + C = S, dB + dC = dS). zmin: the lights' running
+    minimum z (kernel.light_zmin), used on the fixed-camera path with grad (_rows_fixed_view)."""
     if opt_g > 0.0 and gv_pre[0] >= 0.0:
-        _rows_fixed_view(gs, fr, sx, sy, e_skip, gv_pre, out, grad)
+        _rows_fixed_view(gs, fr, sx, sy, e_skip, gv_pre, out, grad, zmin)
         return
     F = geo.frame_tuple(fr)
     L = gs.shape[1]
