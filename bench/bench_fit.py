@@ -24,12 +24,16 @@ Costs are 1/2 sum w r^2 per texel, medians over the common subset.
     python bench/bench_fit.py --size 64 --scipy-texels 64
     python bench/bench_fit.py --profile       # also: where takigi's time goes, per texel, one thread
     python bench/bench_fit.py --store OBS.zarr   # the texels of a capture (its top-left --size square)
+    python bench/bench_fit.py --store OBS.zarr --one-start   # the same work on both sides: one LM run per texel
 
 By default the texels are synthetic: random single-lobe parameters rendered with noise
 (takigi.fit.synthetic), which the LM fits in a median of 2 iterations. --store takes them
 from an observation store instead (`takigi capture merge`; e.g. a simulated kinran, whose
 sub-texel facets make harder texels: a median of ~10 iterations, and takigi's fit() refits
 the poorly fitted ones from three more starts, which scipy is not asked to do).
+--one-start turns fit()'s multi-start refits off (core._multistart; a measurement only, it
+is not an option of fit(), whose results need the refits: docs/fit.md), so that both
+solvers run one LM per texel from the same start.
 
 Prints a table with texels/s for both, the speed ratio, both median costs, and the peak
 resident memory (RSS) above the baseline during each solver's run (sampled in a separate,
@@ -149,9 +153,13 @@ def main():
                     help="numba threads for takigi (0: all cores); 1 compares per-core efficiency")
     ap.add_argument("--store", help="fit the top-left --size square of this observation store (a .zarr from "
                                     "`takigi capture merge`) instead of synthetic texels")
+    ap.add_argument("--one-start", action="store_true",
+                    help="takigi's fit() without its multi-start refits (the work scipy does: one LM run per texel)")
     ap.add_argument("--profile", action="store_true",
                     help="also time fit_tile's pieces per texel on one thread (preparation, initialisation, LM)")
     args = ap.parse_args()
+    if args.one_start:
+        core._multistart = lambda *a, **k: None
     if args.threads:
         import numba
         numba.set_num_threads(args.threads)
@@ -244,7 +252,8 @@ def main():
     import numba
     print(f"bench_fit: beckmann, {len(ld)} lights x 3 channels, {os.cpu_count()} cores, takigi on "
           f"{numba.get_num_threads()} threads "
-          f"(load average {os.getloadavg()[0]:.1f}), best of {args.repeat}, median init cost {np.median(c0):.4g}")
+          f"(load average {os.getloadavg()[0]:.1f}), best of {args.repeat}, median init cost {np.median(c0):.4g}, "
+          f"texels: {args.store or 'synthetic'}" + (", takigi without its multi-start refits" if args.one_start else ""))
     print(f"{'solver':48s} {'texels':>7s} {'seconds':>9s} {'texels/s':>10s} {'median cost (subset)':>21s} {'peak RSS MiB':>13s}")
     print(f"{'takigi batched varpro LM (numba)':48s} {n:7d} {t_takigi:9.2f} {rate_t:10.1f} "
           f"{np.median(cost_t[sel]):21.2f} {mem_t:13.1f}")
