@@ -127,7 +127,7 @@ def takigi_params(mat, p):
                             np.log(mat.sigma_y[r, c])], mat.rho_d[r, c], mat.rho_s[r, c]]).astype(np.float64)
 
 
-def scipy_fit_texel(y, var, ld, vd, hd, q0, model_id, opt_g, opt_f, method="trf"):
+def scipy_fit_texel(y, var, ld, vd, hd, q0, model_id, opt_g, opt_f, method="trf", x_scale="jac", converged=False):
     fun, jac = objective(y, var, ld, vd, hd, model_id, opt_g, opt_f)
 
     lo = np.array([-kernel.SLOPE_MAX, -kernel.SLOPE_MAX, -np.inf, kernel.LOG_SIGMA_MIN, kernel.LOG_SIGMA_MIN]
@@ -136,7 +136,9 @@ def scipy_fit_texel(y, var, ld, vd, hd, q0, model_id, opt_g, opt_f, method="trf"
                   + [np.inf] * 6)
     # strictly inside the bounds, as trf requires (a colour at its bound 0 starts at 1e-9)
     q0 = np.minimum(np.maximum(q0, lo + 1e-9), hi - 1e-9)
-    res = least_squares(fun, q0, jac=jac, bounds=(lo, hi), method=method, x_scale="jac")
+    res = least_squares(fun, q0, jac=jac, bounds=(lo, hi), method=method, x_scale=x_scale)
+    if converged:     # status 0: max_nfev reached (as takigi's STATUS_MAXITER); -1 never (bounded methods)
+        return res.cost, res.nfev, res.status > 0
     return res.cost, res.nfev
 
 
@@ -155,9 +157,14 @@ def main():
                                     "`takigi capture merge`) instead of synthetic texels")
     ap.add_argument("--one-start", action="store_true",
                     help="takigi's fit() without its multi-start refits (the work scipy does: one LM run per texel)")
+    ap.add_argument("--scipy-multistart", action="store_true",
+                    help="give scipy fit()'s multi-start too (the same retry rule and starts), for trf and dogbox "
+                         "with x_scale jac and 1.0, and compare with the fastest that reaches takigi's summed cost")
     ap.add_argument("--profile", action="store_true",
                     help="also time fit_tile's pieces per texel on one thread (preparation, initialisation, LM)")
     args = ap.parse_args()
+    if args.one_start and args.scipy_multistart:
+        raise SystemExit("--one-start and --scipy-multistart ask for opposite comparisons: choose one")
     if args.one_start:
         core._multistart = lambda *a, **k: None
     if args.threads:
@@ -207,6 +214,10 @@ def main():
 
     def run_takigi():
         return fit(cap, "beckmann", tile=32, quiet=True, **single)
+
+    if args.scipy_multistart:
+        multistart_comparison(args, run_takigi, o, v, ld, vd, hd, sel, ys, ws, th0, rho0, m, n)
+        return
 
     def run_scipy(method):
         cs, nf_s = [], []
@@ -267,6 +278,80 @@ def main():
           f"{np.median(mat.metadata['_maps']['iterations'].ravel()[sel]):.0f}")
     if args.profile:
         profile(cap, ld, m)
+
+
+def multistart_comparison(args, run_takigi, o, v, ld, vd, hd, sel, ys, ws, th0, rho0, m, n):
+    """takigi's fit() (with its multi-start) against scipy given the same multi-start: the
+    first fit from the same start as the default bench, then, for the texels whose reduced
+    chi^2 exceeds core.CHI2_RETRY after scipy's own first fit (core.retry_texels), a refit
+    from each of core.retry_starts (the same three geometries, from the data alone; colour
+    from the linear solve there), keeping the lowest cost among the converged refits, as
+    core._multistart keeps. scipy runs in four configurations, trf and dogbox with x_scale
+    "jac" (the default bench's) and 1.0: with "jac", trf's refits mostly stop after ~3
+    evaluations (xtol) far above the minimum. The baseline is the fastest configuration
+    whose summed cost over the subset is within 1 % of takigi's (or lower), the one that
+    reaches takigi's result; the table shows every configuration."""
+    ns = len(sel)
+    on = np.ones(ns, bool)
+    valid = np.all(np.isfinite(v[sel]), axis=2)
+    nobs = np.array([np.sum(np.isfinite(o[p]) & np.isfinite(v[p])) for p in sel])
+    q_retry = []
+    for t in core.retry_starts(ys, valid, hd):
+        r = np.zeros((ns, 6))
+        kernel.lm_tile(ys, ws, ld, vd, hd, t.copy(), m.MODEL_ID, 1.0, 0.0, True, 0, on, r, np.zeros(ns),
+                       np.zeros(ns, np.int64), np.zeros(ns, np.int64), np.zeros((ns, 2)))
+        q_retry.append(np.concatenate([t, r], axis=1))
+    q_first = np.concatenate([th0, rho0], axis=1)
+
+    def run_scipy(method, x_scale):
+        def one(j, q):
+            return scipy_fit_texel(o[sel[j]], v[sel[j]], ld, vd, hd, q, m.MODEL_ID, 1.0, 0.0, method, x_scale, True)
+        first = [one(j, q_first[j]) for j in range(ns)]
+        cost = np.array([f[0] for f in first])
+        nfev = np.array([f[1] for f in first])
+        redo = core.retry_texels(cost, nobs, on)
+        for j in redo:
+            for q in q_retry:
+                c, nf, ok = one(j, q[j])
+                nfev[j] += nf
+                if ok and c < cost[j]:
+                    cost[j] = c
+        return cost, nfev, len(redo)
+
+    configs = [(mth, xs) for mth in ("trf", "dogbox") for xs in ("jac", 1.0)]
+    best = {k: np.inf for k in ["takigi"] + configs}
+    out = {}
+    for _ in range(args.repeat):
+        for k in best:
+            t0 = time.perf_counter()
+            out[k] = run_takigi() if k == "takigi" else run_scipy(*k)
+            best[k] = min(best[k], time.perf_counter() - t0)
+    mat = out["takigi"]
+    ct = np.array([0.5 * np.sum(objective(o[p], v[p], ld, vd, hd, m.MODEL_ID, 1.0, 0.0)[0](takigi_params(mat, p)) ** 2)
+                   for p in sel])
+    rate_t = n / best["takigi"]
+    reach = [k for k in configs if out[k][0].sum() <= 1.01 * ct.sum()]
+    base = min(reach, key=lambda k: best[k]) if reach else None
+    import numba
+    print(f"bench_fit --scipy-multistart: beckmann, {len(ld)} lights x 3 channels, {os.cpu_count()} cores, takigi on "
+          f"{numba.get_num_threads()} threads (load average {os.getloadavg()[0]:.1f}), best of {args.repeat}, "
+          f"texels: {args.store or 'synthetic'}; both with fit()'s multi-start")
+    print(f"{'solver':44s} {'texels':>7s} {'texels/s':>10s} {'ratio':>7s} {'refitted':>9s} {'median cost':>12s} "
+          f"{'summed cost / takigi':>21s} {'median nfev':>12s}")
+    print(f"{'takigi fit() (numba)':44s} {n:7d} {rate_t:10.1f} {'':>7s} {'':>9s} {np.median(ct):12.2f} {1.0:21.4f}")
+    for k in configs:
+        cs, nf, nr = out[k]
+        name = f"scipy {k[0]} x_scale={k[1]} per texel" + (" (baseline)" if k == base else "")
+        print(f"{name:44s} {ns:7d} {ns / best[k]:10.2f} {rate_t / (ns / best[k]):6.1f}x {nr:9d} {np.median(cs):12.2f} "
+              f"{cs.sum() / ct.sum():21.4f} {np.median(nf):12.0f}")
+    if base is None:
+        print("no scipy configuration reached takigi's summed cost within 1 %: no baseline")
+        return
+    cs = out[base][0]
+    print(f"speed ratio takigi / scipy {base[0]} x_scale={base[1]} (the fastest reaching takigi's summed cost "
+          f"within 1 %): {rate_t / (ns / best[base]):.1f}x   median cost ratio takigi / scipy: "
+          f"{np.median(ct) / np.median(cs):.6f}   texels where takigi cost <= scipy cost (1e-6 rel): "
+          f"{np.mean(ct <= cs * (1 + 1e-6)):.2f}")
 
 
 def profile(cap, ld, m):

@@ -616,10 +616,36 @@ def _prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, fl
     return stream
 
 
+def retry_texels(cost, nobs, active):
+    """Indices of the texels `_multistart` refits: active, with reduced chi^2 > CHI2_RETRY
+    after the first LM (cost 1/2 sum w r^2; nobs: usable observations per texel)."""
+    chi2 = 2.0 * cost / np.maximum(nobs - N_PARAMS, 1)
+    return np.flatnonzero(active & (chi2 > CHI2_RETRY))
+
+
+def retry_starts(y, valid, h):
+    """`_multistart`'s three other starting geometries, a list of (n, 5) theta (slopes a, b,
+    psi, log sigma_x, log sigma_y) for texels y (n, 3, L) with valid (n, L); h (L, 3) the
+    half vectors: a narrow (sigma 0.05) and a broad (0.2) isotropic lobe on the brightest
+    valid observation's half vector, and a narrow one on the flat normal. From the data
+    alone (not the first fit), so another solver can be given the same (bench/bench_fit.py)."""
+    Y = np.where(valid, y.mean(axis=1), -np.inf)
+    peak = np.argmax(Y, axis=1)
+    sa, sb = h[peak, 0] / h[peak, 2], h[peak, 1] / h[peak, 2]
+    starts = []
+    for a, b, sig in ((sa, sb, 0.05), (sa, sb, 0.2), (0.0, 0.0, 0.05)):
+        t = np.empty((len(y), 5))
+        t[:, 0], t[:, 1] = a, b
+        t[:, 2] = 0.0
+        t[:, 3] = t[:, 4] = np.log(sig)
+        starts.append(t)
+    return starts
+
+
 def _multistart(y, wt, valid, l, v, h, m, opt_g, opt_f, cv, max_iter, active, theta, rho, cost, iters, status,
                 diag, nobs=None):
-    """Refit poorly fitted texels (reduced chi^2 > CHI2_RETRY) from three other
-    starting points and keep, per texel, the lowest cost among the converged refits (so the
+    """Refit poorly fitted texels (`retry_texels`) from three other starting points
+    (`retry_starts`) and keep, per texel, the lowest cost among the converged refits (so the
     result never gets worse; a refit that runs out of iterations is creeping along a
     degenerate valley, e.g. a lobe narrower than the light spacing, and is not taken).
     nobs (P,): usable observations per texel (counted from wt if not given).
@@ -630,23 +656,12 @@ def _multistart(y, wt, valid, l, v, h, m, opt_g, opt_f, cv, max_iter, active, th
     data. Deterministic, so resume is unaffected."""
     if nobs is None:
         nobs = (wt > 0).sum(axis=(1, 2))
-    chi2 = 2.0 * cost / np.maximum(nobs - N_PARAMS, 1)
-    idx = np.flatnonzero(active & (chi2 > CHI2_RETRY))
+    idx = retry_texels(cost, nobs, active)
     if idx.size == 0:
         return
     ys, ws = np.ascontiguousarray(y[idx]), np.ascontiguousarray(wt[idx])
-    Y = np.where(valid[idx], ys.mean(axis=1), -np.inf)
-    peak = np.argmax(Y, axis=1)
-    sa, sb = h[peak, 0] / h[peak, 2], h[peak, 1] / h[peak, 2]
-    starts = []
-    for a, b, sig in ((sa, sb, 0.05), (sa, sb, 0.2), (0.0, 0.0, 0.05)):
-        t = theta[idx].copy()
-        t[:, 0], t[:, 1] = a, b
-        t[:, 2] = 0.0
-        t[:, 3] = t[:, 4] = np.log(sig)
-        starts.append(t)
-    for t in starts:
-        n = len(idx)
+    n = len(idx)
+    for t in retry_starts(ys, valid[idx], h):
         r2, c2, i2, s2, d2 = np.zeros((n, 6)), np.zeros(n), np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros((n, 2))
         with numba.parallel_chunksize(1):
             kernel.lm_tile(ys, ws, l, v, h, t, m.MODEL_ID, opt_g, opt_f, cv, max_iter, np.ones(n, bool), r2, c2, i2,
