@@ -4,7 +4,7 @@ The observation store (takigi.capture.store) is chunked (light_chunk, tile, tile
 its own spatial `tile` (64 by default), and zarr decodes whole chunks: reading a fit tile
 of 32 x 32 from 64 x 64 chunks decodes every chunk four times. Measured on a simulated
 kinran store (2,160 lights, float16 obs, float32 var, zstd): 183 us per texel for a
-32 x 32 read against 54 us for a 64 x 64 one (docs/fit.md, "Reading the store").
+32 x 32 read against 54 us for a 64 x 64 one (docs/fit.md, "What the fit does").
 
 `BlockReader` reads the aligned block of `block` x `block` texels that holds a tile once
 and serves the tiles inside it from memory; `iter_tiles_by_block` orders the tiles so that
@@ -81,4 +81,3 @@ def tile_reader(capture, tile: int):
     block, else the capture itself; and the block edge (None: tile by tile)."""
     block = read_block_edge(capture, tile)
     return (BlockReader(capture, block) if block else capture), block
-
