@@ -58,10 +58,7 @@ def test_rows_f32_match_rows_f64():
     for view in ((0.0, 0.0, 1.0), dir_from_angles_deg(20.0, 40.0)):
         for _ in range(5):
             _, r64, r32 = _rows_pair(rng, view)
-            sa = np.abs(r64[:geo.RW_S]).max()
-            ss = np.abs(r64[geo.RW_S]).max()
-            for k in range(geo.ROWS_GRAD):
-                scale = sa if k in (geo.RW_A, geo.RW_DA, geo.RW_DA + 1) else max(ss, np.abs(r64[k]).max())
+            for k, scale in enumerate(_row_scales(r64)):
                 np.testing.assert_allclose(r32[k], r64[k], rtol=0, atol=3e-6 * scale, err_msg=f"row {k}")
             # the lights the specular skip turns off are the same (both exactly zero)
             assert np.mean((r32[geo.RW_S] == 0) == (r64[geo.RW_S] == 0)) > 0.995
@@ -81,54 +78,56 @@ def _g1_free_case(rng, ld, view, a, b, sx, sy):
     beckmann.rows_fixed_view_f32(gs32, fr, sx, sy, kernel.E_SKIP_FIT, gv, full)
     beckmann.rows_fixed_view_f32(gs32, fr, sx, sy, kernel.E_SKIP_FIT, gv, pre, kernel.light_zmin(gs))
     beckmann._rows_fixed_view(gs, fr, sx, sy, kernel.E_SKIP_FIT, gv, r64, True)
-    return gs, fr, full, pre, r64
+    return gs, fr, gv, full, pre, r64
 
 
-def test_rows_f32_without_the_smith_term_on_the_leading_lights_match_the_full_loop():
-    """The rows with the G1-free prefix (kernel.light_zmin) against the full loop and the
-    float64 rows, to float32 rounding, over tilted normals, extreme widths, a tilted camera
-    and a light order that is not by falling z (a shorter prefix, never a wrong one)."""
-    rng = np.random.default_rng(41)
+def _g1_free_cases(seed):
+    """(sx, sy, gs, fr, gv, full, pre, r64, n) of _g1_free_case over tilted normals, extreme
+    widths, a tilted camera and a light order that is not by falling z (a shorter prefix,
+    never a wrong one); n: the G1-free prefix's length."""
+    rng = np.random.default_rng(seed)
     shuffled = LD[rng.permutation(len(LD))]
-    used = 0
     for ld in (LD, shuffled):
         for view in ((0.0, 0.0, 1.0), dir_from_angles_deg(20.0, 40.0)):
             for sx, sy in ((0.005, 0.005), (0.05, 0.2), (0.3, 0.1), (2.0, 0.5), *rng.uniform(0.05, 0.5, (4, 2))):
                 a, b = rng.normal(0, 0.4, 2)
-                gs, fr, full, pre, r64 = _g1_free_case(rng, ld, view, a, b, sx, sy)
+                gs, fr, gv, full, pre, r64 = _g1_free_case(rng, ld, view, a, b, sx, sy)
                 n = beckmann.g1_free_prefix(kernel.light_zmin(gs), fr[0, 2], *beckmann.g1_cut(sx, sy))
-                used += n
-                sa = np.abs(r64[:geo.RW_S]).max()
-                ss = np.abs(r64[geo.RW_S]).max()
-                for k in range(geo.ROWS_GRAD):
-                    scale = sa if k in (geo.RW_A, geo.RW_DA, geo.RW_DA + 1) else max(ss, np.abs(r64[k]).max())
-                    np.testing.assert_allclose(pre[k], full[k], rtol=0, atol=3e-6 * scale, err_msg=f"row {k}")
-                    if min(sx, sy) >= 0.05:      # (the full loop's own float32 accuracy: test_rows_f32_match_rows_f64)
-                        np.testing.assert_allclose(pre[k], r64[k], rtol=0, atol=3e-6 * scale, err_msg=f"row {k}")
+                yield sx, sy, gs, fr, gv, full, pre, r64, n
+
+
+def _row_scales(r64):
+    """Each row's comparison scale: A's largest value for A and dA, S's (or the row's own,
+    if larger) for S and dS (a derivative that vanishes is compared at the scale of S)."""
+    sa = np.abs(r64[:geo.RW_S]).max()
+    ss = np.abs(r64[geo.RW_S]).max()
+    return [sa if k in (geo.RW_A, geo.RW_DA, geo.RW_DA + 1) else max(ss, np.abs(r64[k]).max())
+            for k in range(geo.ROWS_GRAD)]
+
+
+def test_rows_f32_without_the_smith_term_on_the_leading_lights_match_the_full_loop():
+    """The rows with the G1-free prefix (kernel.light_zmin) against the full loop and the
+    float64 rows, to float32 rounding (_g1_free_cases)."""
+    used = 0
+    for sx, sy, gs, fr, gv, full, pre, r64, n in _g1_free_cases(41):
+        used += n
+        for k, scale in enumerate(_row_scales(r64)):
+            np.testing.assert_allclose(pre[k], full[k], rtol=0, atol=3e-6 * scale, err_msg=f"row {k}")
+            if min(sx, sy) >= 0.05:      # (the full loop's own float32 accuracy: test_rows_f32_match_rows_f64)
+                np.testing.assert_allclose(pre[k], r64[k], rtol=0, atol=3e-6 * scale, err_msg=f"row {k}")
     assert used > 0
 
 
 def test_rows_f64_without_the_smith_term_on_the_leading_lights_match_the_full_loop():
     """The float64 rows with the G1-free prefix (spec_rows(..., zmin), which the K-lobe LM
-    uses) against the full loop, to float64 rounding, over the cases of the float32 test."""
-    rng = np.random.default_rng(43)
-    shuffled = LD[rng.permutation(len(LD))]
+    uses) against the full loop, to float64 rounding, over the same cases."""
     used = 0
-    for ld in (LD, shuffled):
-        for view in ((0.0, 0.0, 1.0), dir_from_angles_deg(20.0, 40.0)):
-            for sx, sy in ((0.005, 0.005), (0.05, 0.2), (0.3, 0.1), (2.0, 0.5), *rng.uniform(0.05, 0.5, (4, 2))):
-                a, b = rng.normal(0, 0.4, 2)
-                gs, fr, _, _, r64 = _g1_free_case(rng, ld, view, a, b, sx, sy)
-                gv = np.empty(6)
-                gv[0] = beckmann.g1_dir(gs[3, 0], gs[4, 0], gs[5, 0], fr, sx, sy, gv, 1)
-                pre = np.zeros_like(r64)
-                beckmann.spec_rows(gs, fr, sx, sy, 1.0, kernel.E_SKIP_FIT, gv, pre, True, kernel.light_zmin(gs))
-                used += beckmann.g1_free_prefix(kernel.light_zmin(gs), fr[0, 2], *beckmann.g1_cut(sx, sy))
-                sa = np.abs(r64[:geo.RW_S]).max()
-                ss = np.abs(r64[geo.RW_S]).max()
-                for k in range(geo.ROWS_GRAD):
-                    scale = sa if k in (geo.RW_A, geo.RW_DA, geo.RW_DA + 1) else max(ss, np.abs(r64[k]).max())
-                    np.testing.assert_allclose(pre[k], r64[k], rtol=0, atol=1e-12 * scale, err_msg=f"row {k}")
+    for sx, sy, gs, fr, gv, _, _, r64, n in _g1_free_cases(43):
+        used += n
+        pre = np.zeros_like(r64)
+        beckmann.spec_rows(gs, fr, sx, sy, 1.0, kernel.E_SKIP_FIT, gv, pre, True, kernel.light_zmin(gs))
+        for k, scale in enumerate(_row_scales(r64)):
+            np.testing.assert_allclose(pre[k], r64[k], rtol=0, atol=1e-12 * scale, err_msg=f"row {k}")
     assert used > 0
 
 
