@@ -147,6 +147,11 @@ def test_holdout_selection_and_error(synth):
         holdout_mask(100, 0.7)
 
 
+# initialise_fast runs its passes over the lights in float32, the reference in float64: the
+# starts differ by float32 rounding (measured up to 1.7e-5 in theta on 1,024 gold texels)
+INIT_F32_ATOL = 5e-5
+
+
 def test_compiled_init_matches_reference():
     """initialise_fast (histogram selections, the noise test by counting) against the numpy
     reference: the same lobe decisions and the same starting geometry, on both light sets
@@ -170,11 +175,11 @@ def test_compiled_init_matches_reference():
         a, ha, aa = initialise(y, valid, ld, cap.view_dirs, om, model, alt=True)
         b, hb, ba = initialise_fast(core.to_planar(y), valid, ld, cap.view_dirs, om, model, alt=True)
         np.testing.assert_array_equal(ha, hb)
-        np.testing.assert_allclose(a, b, atol=1e-6)
+        np.testing.assert_allclose(a, b, atol=INIT_F32_ATOL)
         # the second starts: where no lobe stands out but the residual peaks above ALT_NOISE
         np.testing.assert_array_equal(np.isfinite(aa), np.isfinite(ba))
         assert not np.isfinite(ba[hb]).any()
-        np.testing.assert_allclose(aa[np.isfinite(aa)], ba[np.isfinite(ba)], atol=1e-6)
+        np.testing.assert_allclose(aa[np.isfinite(aa)], ba[np.isfinite(ba)], atol=INIT_F32_ATOL)
         # and the initial normal is already close to the truth
         assert np.median(angle_deg(normal_from_slopes(b[:, 0], b[:, 1]), gt["normal"].reshape(-1, 3))) < 5
         assert ha.any() and not ha.all() if kind == "mixed" else True
@@ -196,7 +201,7 @@ def test_compiled_init_matches_reference():
         # arbitrary (atan2 of rounding noise; the replaced kernel gave a third value)
         iso = np.abs(a[:, 3] - a[:, 4]) < 1e-9
         a[iso, 2] = b[iso, 2] = 0.0
-        np.testing.assert_allclose(a, b, atol=1e-6)
+        np.testing.assert_allclose(a, b, atol=INIT_F32_ATOL)
         assert np.all(np.isfinite(b))
 
 

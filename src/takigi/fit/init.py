@@ -207,7 +207,8 @@ def init_light_constants(light_dirs, view_dirs, omega, model_name: str):
     alone (a fit computes them once, takigi.fit.fitlights): the light directions as three
     contiguous columns (3, L) (the per-light passes vectorise), the half vectors' slopes
     sxh, syh (L,), the slope-space area of each light's cell (L,) and the model's
-    half-vector conversion factor (L,), as in `initialise`."""
+    half-vector conversion factor (L,), as in `initialise`; float32, as the kernel's passes
+    (_init_texel) run."""
     ld = np.ascontiguousarray(light_dirs, dtype=np.float64)
     vd = np.ascontiguousarray(view_dirs, dtype=np.float64)
     h = ld + vd
@@ -215,7 +216,7 @@ def init_light_constants(light_dirs, view_dirs, omega, model_name: str):
     sxh, syh = h[:, 0] / h[:, 2], h[:, 1] / h[:, 2]
     area = omega / (4.0 * np.sum(ld * h, axis=1) * h[:, 2] ** 3)
     conv = ld[:, 2] * vd[:, 2] if model_name == "paper" else vd[:, 2] * h[:, 2] ** 4
-    return np.ascontiguousarray(ld.T), sxh, syh, area, conv
+    return tuple(np.ascontiguousarray(a, dtype=np.float32) for a in (ld.T, sxh, syh, area, conv))
 
 
 def initialise_fast(y, valid, light_dirs, view_dirs, omega, model_name: str, alt: bool = False):
@@ -421,14 +422,15 @@ def _solve3(a00, a01, a02, a11, a12, a22, b0, b1, b2, g):
 INIT_BLOCK = 8      # texels per parallel work item of _init_kernel (scratch allocated once per item)
 
 
-# per-work-item scratch of _init_kernel (arrays of length L, cnt of N_BUCKETS + 8, g of 3)
+# per-work-item scratch of _init_kernel (arrays of length L, float32 for the passes, float64
+# for _select_pair's gathered values; cnt of N_BUCKETS + 8, g of 3)
 _Scratch = namedtuple("_Scratch", "Y q v dens key cnt b1 b2 g")
 
 
 @njit(cache=True)
 def _scratch(L):
-    return _Scratch(np.empty(L), np.empty(L), np.empty(L), np.empty(L),
-                    np.empty(L, np.int32), np.empty(N_BUCKETS + 8, np.int32),
+    return _Scratch(np.empty(L, np.float32), np.empty(L, np.float32), np.empty(L, np.float32),
+                    np.empty(L, np.float32), np.empty(L, np.int32), np.empty(N_BUCKETS + 8, np.int32),
                     np.empty(L), np.empty(L), np.zeros(3))
 
 
@@ -449,44 +451,55 @@ def _init_texel(p, y, valid, lcols, sxh, syh, area, conv, cos75, theta, has_lobe
     vectorises, plus two histogram selections (_select_pair: the 10th / 50th percentiles,
     the MAD) and one count (_above_noise, in place of the noise median). A light outside a
     step's set carries +inf in that step's value array (q, v), so no pass compacts.
+    The passes run in float32 (the observations are float32; 16 lights per AVX-512 vector
+    instead of 8), the 3 x 3 solves and the lobe's moments after their sums in float64:
+    the starts differ from `initialise`'s (float64 throughout) by float32 rounding, ~1e-6 to
+    2e-5 in theta on the tests' texels, with the same lobe decisions there.
     Measured per texel, one thread, 2,160 lights (python bench/bench_init.py): 46 -> 17 us
-    against the kernel this replaced (a dozen branchy passes and four quickselects)."""
+    against the kernel this replaced (a dozen branchy passes and four quickselects), and
+    float64 -> float32 passes 16.2 -> 11.8 us (the same bench, session 10)."""
     L = lcols.shape[1]
     lx = lcols[0]
     ly = lcols[1]
     lz = lcols[2]
     Y, q, v, dens = s.Y, s.q, s.v, s.dens
-    inf = np.inf
+    # float32 constants throughout the passes: a float64 literal would promote the loop
+    zero = np.float32(0.0)
+    one = np.float32(1.0)
+    inf = np.float32(np.inf)
+    c75 = np.float32(cos75)
     # 1-D views (planar y: one contiguous run per channel): 2-D indexing and bool loads keep
     # this loop scalar (measured 7 -> 2 us per texel)
     y0, y1, y2 = y[p, 0], y[p, 1], y[p, 2]
     vp = valid[p].view(np.uint8)
-    nq = 0.0
+    nq = zero
     for i in range(L):
-        yi = (y0[i] + y1[i] + y2[i]) / 3.0
+        yi = (y0[i] + y1[i] + y2[i]) / np.float32(3.0)
         fin = abs(yi) < inf
-        yi = yi if fin else 0.0         # a non-finite value counts nowhere (as in `initialise`)
+        yi = yi if fin else zero        # a non-finite value counts nowhere (as in `initialise`)
         ok = vp[i] != 0
-        c = ok & (lz[i] >= cos75) & fin
+        c = ok & (lz[i] >= c75) & fin
         Y[i] = yi
-        q[i] = yi / max(lz[i], 1e-6) if c else inf        # candidates (finite: valid observations)
-        nq += 1.0 if c else 0.0
+        q[i] = yi / max(lz[i], np.float32(1e-6)) if c else inf   # candidates (finite: valid observations)
+        nq += one if c else zero
     if nq > 0:
         n = int(nq)
         # the 10th and 50th percentiles of the candidates' apparent albedo
-        lo, hi = _select_pair(q, L, int(np.floor(0.1 * (n - 1))), int(np.floor(0.5 * (n - 1))), s)
+        lo64, hi64 = _select_pair(q, L, int(np.floor(0.1 * (n - 1))), int(np.floor(0.5 * (n - 1))), s)
     else:
-        lo = np.nan
-        hi = np.nan
+        lo64 = np.nan
+        hi64 = np.nan
+    lo = np.float32(lo64)     # exact: order statistics of float32 values
+    hi = np.float32(hi64)
     # 1. Lambertian fit on the lights between the two percentiles
-    a00 = a01 = a02 = a11 = a12 = a22 = b0 = b1 = b2 = 0.0
+    a00 = a01 = a02 = a11 = a12 = a22 = b0 = b1 = b2 = zero
     for i in range(L):
-        mf = 1.0 if (q[i] >= lo) & (q[i] <= hi) else 0.0
+        mf = one if (q[i] >= lo) & (q[i] <= hi) else zero
         x0, x1, x2 = lx[i], ly[i], lz[i]
-        my = mf * Y[i]
-        b0 += my * x0
-        b1 += my * x1
-        b2 += my * x2
+        yw = mf * Y[i]
+        b0 += yw * x0
+        b1 += yw * x1
+        b2 += yw * x2
         a00 += mf * x0 * x0
         a01 += mf * x0 * x1
         a02 += mf * x0 * x2
@@ -495,16 +508,17 @@ def _init_texel(p, y, valid, lcols, sxh, syh, area, conv, cos75, theta, has_lobe
         a22 += mf * x2 * x2
     g = s.g
     g[0] = g[1] = g[2] = 0.0
-    _solve3(a00, a01, a02, a11, a12, a22, b0, b1, b2, g)
-    g0, g1, g2 = g[0], g[1], g[2]
+    _solve3(np.float64(a00), np.float64(a01), np.float64(a02), np.float64(a11), np.float64(a12),
+            np.float64(a22), np.float64(b0), np.float64(b1), np.float64(b2), g)
+    g0, g1, g2 = np.float32(g[0]), np.float32(g[1]), np.float32(g[2])
     # robust sigma of its residuals over the same lights
-    nm = 0.0
+    nm = zero
     for i in range(L):
         pr = g0 * lx[i] + g1 * ly[i] + g2 * lz[i]
-        ar = abs(Y[i] - max(pr, 0.0))
+        ar = abs(Y[i] - max(pr, zero))
         m = (q[i] >= lo) & (q[i] <= hi) & (ar < inf)
         v[i] = ar if m else inf
-        nm += 1.0 if m else 0.0
+        nm += one if m else zero
     mad = 0.0
     if nm > 0:
         k = int(np.floor(0.5 * (int(nm) - 1)))
@@ -512,17 +526,17 @@ def _init_texel(p, y, valid, lcols, sxh, syh, area, conv, cos75, theta, has_lobe
         if not np.isfinite(mad):
             mad = 0.0
     # 2. re-fit on the inliers
-    thr = 3.0 * mad + 1e-12
-    a00 = a01 = a02 = a11 = a12 = a22 = b0 = b1 = b2 = 0.0
-    ninl = 0.0
+    thr = np.float32(3.0 * mad + 1e-12)
+    a00 = a01 = a02 = a11 = a12 = a22 = b0 = b1 = b2 = zero
+    ninl = zero
     for i in range(L):
         pr = g0 * lx[i] + g1 * ly[i] + g2 * lz[i]      # recomputed: cheaper than a store and a load
-        mf = 1.0 if (q[i] < inf) & (abs(Y[i] - max(pr, 0.0)) <= thr) & (pr > 0.0) else 0.0
+        mf = one if (q[i] < inf) & (abs(Y[i] - max(pr, zero)) <= thr) & (pr > zero) else zero
         x0, x1, x2 = lx[i], ly[i], lz[i]
-        my = mf * Y[i]
-        b0 += my * x0
-        b1 += my * x1
-        b2 += my * x2
+        yw = mf * Y[i]
+        b0 += yw * x0
+        b1 += yw * x1
+        b2 += yw * x2
         a00 += mf * x0 * x0
         a01 += mf * x0 * x1
         a02 += mf * x0 * x2
@@ -531,35 +545,37 @@ def _init_texel(p, y, valid, lcols, sxh, syh, area, conv, cos75, theta, has_lobe
         a22 += mf * x2 * x2
         ninl += mf
     if ninl >= 6:
-        _solve3(a00, a01, a02, a11, a12, a22, b0, b1, b2, g)
+        _solve3(np.float64(a00), np.float64(a01), np.float64(a02), np.float64(a11), np.float64(a12),
+                np.float64(a22), np.float64(b0), np.float64(b1), np.float64(b2), g)
     alb = np.sqrt(g[0] * g[0] + g[1] * g[1] + g[2] * g[2])
     if g[2] > 1e-9:
         n0, n1, n2 = g[0] / alb, g[1] / alb, g[2] / alb
     else:
         n0, n1, n2 = 0.0, 0.0, 1.0
         alb = 0.0
+    a0, a1, a2 = np.float32(alb * n0), np.float32(alb * n1), np.float32(alb * n2)
     # 3. noise of the diffuse fit over the candidates, and the specular residual density
-    nm = 0.0
-    # the two peaks as integer maxima of the values' bit patterns (non-negative doubles
-    # order as their int64 patterns): integer max-reductions vectorise, float ones do not
+    nm = zero
+    # the two peaks as integer maxima of the values' bit patterns (non-negative floats
+    # order as their int32 patterns): integer max-reductions vectorise, float ones do not
     # without no-NaN fast-math (a running float max: measured +1.5 us per texel)
-    pk = np.int64(0)
-    pks = np.int64(0)
+    pk = np.int32(0)
+    pks = np.int32(0)
     for i in range(L):
-        pr = alb * (n0 * lx[i] + n1 * ly[i] + n2 * lz[i])
-        r = Y[i] - max(pr, 0.0)
+        pr = a0 * lx[i] + a1 * ly[i] + a2 * lz[i]
+        r = Y[i] - max(pr, zero)
         ar = abs(r)
         fin = ar < inf
         m = (q[i] < inf) & fin
         v[i] = ar if m else inf
-        nm += 1.0 if m else 0.0
-        sp = max(r, 0.0) if (vp[i] != 0) & fin else 0.0
+        nm += one if m else zero
+        sp = max(r, zero) if (vp[i] != 0) & fin else zero
         d = sp * conv[i]
         dens[i] = d
-        pk = max(pk, np.float64(max(d, 0.0)).view(np.int64))      # max(0, .): `initialise` tests peak > 0 only
-        pks = max(pks, np.float64(sp).view(np.int64))
-    peak = np.int64(pk).view(np.float64)
-    spec_peak = np.int64(pks).view(np.float64)
+        pk = max(pk, np.float32(max(d, zero)).view(np.int32))      # max(0, .): `initialise` tests peak > 0 only
+        pks = max(pks, np.float32(sp).view(np.int32))
+    peak = np.float64(np.int32(pk).view(np.float32))
+    spec_peak = np.float64(np.int32(pks).view(np.float32))
     # the noise (1.4826 x the median of v) enters only as spec_peak > 5 noise: decided by
     # counting, without selecting the median (_above_noise)
     lobe = _above_noise(v, L, int(nm), spec_peak) and spec_peak > 0.02 * alb and peak > 0.0
@@ -570,36 +586,32 @@ def _init_texel(p, y, valid, lcols, sxh, syh, area, conv, cos75, theta, has_lobe
     for k in range(5):
         theta_alt[p, k] = np.nan
     if lobe or weak:
-        thr = np.exp(-TRUNC) * peak
+        thr = np.float32(np.exp(-TRUNC) * peak)
         # first and second moments in one pass; the second about the photometric normal's
         # slopes (c0, c1), near the lobe's axis, so that taking the mean out
         # (cxx = E[dx^2] - (mx - c0)^2) loses no precision
-        c0 = min(max(n0 / n2, -3.0), 3.0)
-        c1 = min(max(n1 / n2, -3.0), 3.0)
-        us = 0.0
-        mx = 0.0
-        my = 0.0
-        exx = 0.0
-        eyy = 0.0
-        exy = 0.0
+        c0 = np.float32(min(max(n0 / n2, -3.0), 3.0))
+        c1 = np.float32(min(max(n1 / n2, -3.0), 3.0))
+        # float32 sums (named apart from the float64 moments below: numba types a name once)
+        wu = wx = wy = wxx = wyy = wxy = zero
         for i in range(L):
-            u = dens[i] * area[i] if dens[i] >= thr else 0.0
-            us += u
-            mx += u * sxh[i]
-            my += u * syh[i]
+            u = dens[i] * area[i] if dens[i] >= thr else zero
+            wu += u
+            wx += u * sxh[i]
+            wy += u * syh[i]
             dx = sxh[i] - c0
             dy = syh[i] - c1
-            exx += u * dx * dx
-            eyy += u * dy * dy
-            exy += u * dx * dy
-        us = max(us, 1e-300)
-        mx /= us
-        my /= us
-        ex = mx - c0
-        ey = my - c1
-        cxx = exx / us - ex * ex
-        cyy = eyy / us - ey * ey
-        cxy = exy / us - ex * ey
+            wxx += u * dx * dx
+            wyy += u * dy * dy
+            wxy += u * dx * dy
+        us = max(np.float64(wu), 1e-300)
+        mx = np.float64(wx) / us
+        my = np.float64(wy) / us
+        ex = mx - np.float64(c0)
+        ey = my - np.float64(c1)
+        cxx = np.float64(wxx) / us - ex * ex
+        cyy = np.float64(wyy) / us - ey * ey
+        cxy = np.float64(wxy) / us - ex * ey
         tr = cxx + cyy
         disc = np.sqrt(max((cxx - cyy) ** 2 / 4 + cxy * cxy, 0.0))
         lam1 = tr / 2 + disc
