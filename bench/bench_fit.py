@@ -127,6 +127,26 @@ def takigi_params(mat, p):
                             np.log(mat.sigma_y[r, c])], mat.rho_d[r, c], mat.rho_s[r, c]]).astype(np.float64)
 
 
+def takigi_costs(mat, o, v, sel, ld, vd, hd, m):
+    """takigi's final costs on the texels sel, evaluated as scipy's are (objective(), float64,
+    at the material's parameters; takigi's own reported cost agrees to ~1e-6 relative)."""
+    return np.array([0.5 * np.sum(objective(o[p], v[p], ld, vd, hd, m.MODEL_ID, 1.0, 0.0)[0](takigi_params(mat, p)) ** 2)
+                     for p in sel])
+
+
+def take_turns(runs, repeat):
+    """Best wall time and last result of each of runs {name: f()}, the runs taking turns
+    `repeat` rounds, so that each one's best-of-N samples the same stretches of a shared
+    machine (its speed drifts by tens of per cent over seconds)."""
+    best, out = {k: np.inf for k in runs}, {}
+    for _ in range(repeat):
+        for k, f in runs.items():
+            t0 = time.perf_counter()
+            out[k] = f()
+            best[k] = min(best[k], time.perf_counter() - t0)
+    return best, out
+
+
 def scipy_fit_texel(y, var, ld, vd, hd, q0, model_id, opt_g, opt_f, method="trf", x_scale="jac", converged=False):
     fun, jac = objective(y, var, ld, vd, hd, model_id, opt_g, opt_f)
 
@@ -228,33 +248,23 @@ def main():
             nf_s.append(nf)
         return np.array(cs), nf_s
 
-    # the solvers take turns within each repeat, so that each one's best-of-N samples the same
-    # stretches of this shared machine (its speed drifts by tens of per cent over seconds);
-    # scipy's two bounded methods both run, the faster one is the baseline
-    best_t = {"takigi": np.inf, "trf": np.inf, "dogbox": np.inf}
+    # the solvers take turns (take_turns); scipy's two bounded methods both run, the faster
+    # one is the baseline
+    solvers = {"takigi": run_takigi, "trf": lambda: run_scipy("trf"), "dogbox": lambda: run_scipy("dogbox")}
     # peak memory first, in an untimed run of each (the 5 ms RSS sampler thread takes CPU
     # time from a solver that uses every core: measured ~1-3 % of takigi's two-thread fit);
     # takigi's per-thread tile scratch is released before, so that its run allocates it as
     # a first fit does
     mib = {}
-    for k in best_t:
+    for k, f in solvers.items():
         core.free_tile_buffers()
         with PeakRSS() as mem:
-            run_takigi() if k == "takigi" else run_scipy(k)
+            f()
         mib[k] = mem.mib
-    out = {}
-    for _ in range(args.repeat):
-        for k in best_t:
-            t0 = time.perf_counter()
-            out[k] = run_takigi() if k == "takigi" else run_scipy(k)
-            best_t[k] = min(best_t[k], time.perf_counter() - t0)
+    best_t, out = take_turns(solvers, args.repeat)
     t_takigi, mat, mem_t = best_t["takigi"], out["takigi"], mib["takigi"]
-    # takigi's final costs on scipy's subset, evaluated as scipy's are (objective(), float64,
-    # at the material's parameters); its own reported cost agrees to ~1e-6 relative
     cost_t = np.full(n, np.nan)
-    for p in sel:
-        fun, _ = objective(o[p], v[p], ld, vd, hd, m.MODEL_ID, 1.0, 0.0)
-        cost_t[p] = 0.5 * np.sum(fun(takigi_params(mat, p)) ** 2)
+    cost_t[sel] = takigi_costs(mat, o, v, sel, ld, vd, hd, m)
     runs = {k: (best_t[k], out[k][0], out[k][1], mib[k]) for k in ("trf", "dogbox")}
     base = min(runs, key=lambda k: runs[k][0])
     t_scipy, costs_s, nfev, _ = runs[base]
@@ -319,16 +329,10 @@ def multistart_comparison(args, run_takigi, o, v, ld, vd, hd, sel, ys, ws, th0, 
         return cost, nfev, len(redo)
 
     configs = [(mth, xs) for mth in ("trf", "dogbox") for xs in ("jac", 1.0)]
-    best = {k: np.inf for k in ["takigi"] + configs}
-    out = {}
-    for _ in range(args.repeat):
-        for k in best:
-            t0 = time.perf_counter()
-            out[k] = run_takigi() if k == "takigi" else run_scipy(*k)
-            best[k] = min(best[k], time.perf_counter() - t0)
-    mat = out["takigi"]
-    ct = np.array([0.5 * np.sum(objective(o[p], v[p], ld, vd, hd, m.MODEL_ID, 1.0, 0.0)[0](takigi_params(mat, p)) ** 2)
-                   for p in sel])
+    runs = {"takigi": run_takigi}
+    runs.update({k: (lambda k=k: run_scipy(*k)) for k in configs})
+    best, out = take_turns(runs, args.repeat)
+    ct = takigi_costs(out["takigi"], o, v, sel, ld, vd, hd, m)
     rate_t = n / best["takigi"]
     reach = [k for k in configs if out[k][0].sum() <= 1.01 * ct.sum()]
     base = min(reach, key=lambda k: best[k]) if reach else None

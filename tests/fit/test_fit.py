@@ -148,8 +148,9 @@ def test_holdout_selection_and_error(synth):
 
 
 # initialise_fast runs its passes over the lights in float32, the reference in float64: the
-# starts differ by float32 rounding (measured up to 1.7e-5 in theta on 1,024 gold texels)
-INIT_F32_ATOL = 5e-5
+# starts differ by float32 rounding (measured: 1.5e-6 in theta at most on this test's texels,
+# 1.7e-5 on 1,024 gold texels of the speed bench)
+INIT_F32_ATOL = 1e-5
 
 
 def test_compiled_init_matches_reference():
