@@ -4,13 +4,12 @@ performance as an action.
 
 bpy pins numpy 1.26 and is ~800 MB installed, so it cannot live in the project venv
 (numpy 2): this test runs the import in a separate interpreter named by the environment
-variable TAKIGI_BPY_PYTHON (e.g. `python3.11 -m venv /tmp/bpy && /tmp/bpy/bin/pip install
-bpy==4.5.4`, then TAKIGI_BPY_PYTHON=/tmp/bpy/bin/python), and is skipped, saying so,
-without one (docs/formats/gltf-export.md, "Checked by").
+.venv-bpy, which `make test` makes (scripts/test-setup.sh, requirements-bpy.lock), or one
+named by TAKIGI_BPY_PYTHON; without either it is skipped, saying so
+(docs/formats/gltf-export.md, "Checked by").
 """
 
 import json
-import os
 import subprocess
 
 import pygltflib as g
@@ -19,8 +18,9 @@ import pytest
 from takigi.export.gltf import export_gltf
 from tests.export.test_gltf import _add_animation, _refresh_files
 from tests.browser.fixture_bundle import build_fixture_bundle
+from tests.export.bpy_python import SKIP_REASON, bpy_python
 
-BPY = os.environ.get("TAKIGI_BPY_PYTHON")
+BPY = bpy_python()
 SCRIPT = r"""
 import sys, json, bpy
 bpy.ops.wm.read_factory_settings(use_empty=True)
@@ -40,7 +40,7 @@ print("TAKIGI" + json.dumps({
 """
 
 
-@pytest.mark.skipif(not BPY, reason="TAKIGI_BPY_PYTHON (a Python with bpy) not set; see the module docstring")
+@pytest.mark.skipif(not BPY, reason=SKIP_REASON)
 def test_blender_imports_the_scene(tmp_path):
     root = build_fixture_bundle(tmp_path / "bundle", swatch=16)
     _add_animation(root / "geometry" / "performer.glb")
@@ -55,5 +55,6 @@ def test_blender_imports_the_scene(tmp_path):
     used = {gl.materials[p.material].name for m in gl.meshes for p in m.primitives if p.material is not None}
     assert used <= set(info["materials"]), info          # every material a primitive uses
     assert info["costume_users"] >= 2 and info["aniso_linked"] and info["normal_linked"]
-    assert info["lights"] == ["POINT"] * 4 and info["armatures"] == 1
+    fires = gl.extensions["KHR_lights_punctual"]["lights"]
+    assert fires and info["lights"] == ["POINT"] * len(fires) and info["armatures"] == 1
     assert any(a.startswith("performance") for a in info["actions"]), info["actions"]

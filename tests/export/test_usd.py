@@ -8,7 +8,6 @@ bundle writes nothing."""
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -28,6 +27,7 @@ from takigi.scene.gltf import accessor_array  # noqa: E402
 from tests.browser.fixture_bundle import build_fixture_bundle  # noqa: E402
 from tests.browser.test_performance import _with_performance  # noqa: E402
 from tests.browser.walk_clip import walk_clip  # noqa: E402
+from tests.export.bpy_python import SKIP_REASON, bpy_python  # noqa: E402
 
 MTLX_IDS = {"ND_standard_surface_surfaceshader", "ND_image_color3", "ND_image_float", "ND_image_vector3",
             "ND_normalmap_float", "ND_multiply_float", "ND_geompropvalue_float", "ND_modulo_float"}
@@ -309,7 +309,7 @@ def test_materialx_network_against_materialx_definitions(stage):
     assert ok, msg
 
 
-BPY = os.environ.get("TAKIGI_BPY_PYTHON")
+BPY = bpy_python()
 BLENDER_SCRIPT = r"""
 import sys, json, bpy
 bpy.ops.wm.read_factory_settings(use_empty=True)
@@ -331,7 +331,7 @@ print("TAKIGI" + json.dumps({
 """
 
 
-@pytest.mark.skipif(not BPY, reason="TAKIGI_BPY_PYTHON (a Python with bpy) not set; see tests/export/test_blender.py")
+@pytest.mark.skipif(not BPY, reason=SKIP_REASON)
 def test_blender_imports_the_stage(exported, stage, bundle, clip):
     """Blender 4.5's USD importer (bpy, a separate interpreter as in test_blender.py) finds
     every mesh, the materials, the skeleton as an armature with the performance as an action
