@@ -93,6 +93,9 @@ def cmd_simulate(args):
     _check_ranges(args)
     cam = Camera(bit_depth=args.bit_depth, full_well_e=args.full_well_e, read_noise_e=args.read_noise_e,
                  black_level=0 if args.bit_depth == 8 else 2 ** (args.bit_depth - 5))
+    if args.renderer == "mitsuba":   # the path-traced gonioreflectometer (takigi.sim.mitsuba_cli)
+        from takigi.sim.mitsuba_cli import run
+        return run(args, cam, _protocol(args))
     for name, v in (("--size", args.size), ("--subsamples", args.subsamples)):
         if v < 1:
             raise InputError(f"must be >= 1, got {v}", entry=name)
@@ -184,6 +187,8 @@ def register(sub) -> None:
     p.add_argument("--force", action="store_true",
                    help="replace an existing takigi output of another kind at OUT (never a folder takigi did not write)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    from takigi.sim.mitsuba_cli import add_arguments as add_mitsuba_arguments
+    add_mitsuba_arguments(p)   # --renderer mitsuba and its options
     p.set_defaults(func=cmd_simulate)
 
     p = s.add_parser("merge", help="HDR-merge a capture into a zarr observation store (resumable)")
