@@ -63,6 +63,10 @@ export class App {
   baseExposure = 1;
   seed: number;
   reflectionOn: boolean;
+  /** Near-field fires that light the costume and floor, strongest first (quality tiers, quality.ts). */
+  maxFires = Infinity;
+  /** The quality tier in force (quality.ts; 'high' unless a budget or ?quality= chose another). */
+  tier = 'high';
   /** Compile/link logs of programs that failed (renderer.debug.onShaderError). */
   readonly shaderErrors: string[] = [];
 
@@ -246,6 +250,10 @@ export class App {
   setTime(t: number): void {
     this.time = t;
     this.rig.update(t);
+    if (this.maxFires < this.rig.fireLights.length) {   // a lower quality tier: only the strongest fires light
+      this.rig.uniforms.uNumFires.value = Math.min(this.rig.uniforms.uNumFires.value, this.maxFires);
+      this.rig.fireLights.forEach((l, rank) => { if (rank >= this.maxFires) l.intensity = 0; });
+    }
     this.scene.backgroundIntensity = this.bundle.backgroundExposure * this.backgroundScale();
     for (const f of this.flames) f.update(t, this.rig.state.fireMode === 'off' ? 0 : this.rig.signal(f.site.fireIndex, t) * this.rig.state.fireScale);
     if (this.performance) this.performance.pose(t);
@@ -254,7 +262,12 @@ export class App {
   }
 
   render(): void {
-    if (this.floor && this.reflectionOn) this.floor.updateReflection(this.renderer, this.scene, this.camera, this.reflectiveMeshes);
+    // In a WebXR session one mirror image serves both eyes: it is rendered from the XR camera
+    // (the eyes' centre, the union of their frusta), docs/exhibit.md "Frame budget".
+    const xr = this.renderer.xr;
+    let view: THREE.Camera = this.camera;
+    if (xr.enabled && xr.isPresenting) { xr.updateCamera(this.camera); view = xr.getCamera(); }
+    if (this.floor && this.reflectionOn) this.floor.updateReflection(this.renderer, this.scene, view, this.reflectiveMeshes);
     if (this.floor) this.floor.material.uniforms.uReflStrength.value = this.reflectionOn ? 1 : 0;
     this.renderer.render(this.scene, this.camera);
   }

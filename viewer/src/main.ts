@@ -8,6 +8,7 @@ import { App, TONE_MAPPINGS } from './app';
 import { showError } from './errors';
 import type { FireMode, StaticMode } from './lights';
 import { advanceClock, type Playback } from './performance';
+import { setupModes } from './modes';
 
 const q = new URLSearchParams(location.search);
 const mode = q.get('mode') === 'render' ? 'render' : 'interactive';
@@ -27,6 +28,9 @@ interface TakigiApi {
   skinnedVertices(node: string, prim: number, indices: number[], t: number): number[][];
   /** The interactive clock's playback state (?paused= ?speed= ?loop=, the panel's Performance folder). */
   playback: Playback;
+  /** Exhibit modes (modes.ts, docs/exhibit.md): renderScreenAt(name, t) with ?layout=, exhibit, xr, quality. */
+  renderScreenAt?: (name: string, t: number) => string;
+  exhibit?: unknown; xr?: unknown; quality?: unknown;
 }
 
 const w = window as unknown as { takigi: TakigiApi };
@@ -128,7 +132,8 @@ async function start(): Promise<void> {
   });
   w.takigi.app = app;
   const a = app;
-  a.setTime(num('t', 0));
+  const modes = await setupModes(a, q, render, w.takigi as unknown as Record<string, unknown>);
+  a.setTime(modes.clockTime() ?? num('t', 0));
   a.render();
   // a failed program or a lost context is an error the page shows, not a silent black costume
   const gl = a.renderer.getContext();
@@ -138,19 +143,26 @@ async function start(): Promise<void> {
   if (render) return;
 
   if (q.get('gui') !== '0') buildGui(a);
-  window.addEventListener('resize', () => { if (!q.has('w')) a.setSize(container.clientWidth, container.clientHeight); });
+  window.addEventListener('resize', () => { if (!q.has('w')) { a.setSize(container.clientWidth, container.clientHeight); modes.resized(); } });
   const ft = document.getElementById('frametime')!;
   const t0 = performance.now();
   let last = t0;
-  const loop = () => {
+  // renderer.setAnimationLoop: the window's frames on the desktop, the headset's in a WebXR
+  // session (xr.ts); the clock is the same either way (an exhibit page's: the server's)
+  const loop = (_time: number, frame?: XRFrame) => {
     const now = performance.now();
     const dt = now - last; last = now;
     emaMs = emaMs ? 0.95 * emaMs + 0.05 * dt : dt;
-    if (!playback.paused) a.setTime(advanceClock(a.time, dt / 1000, playback, a.performance?.duration ?? 0));
-    a.controls.update();
+    const shared = modes.clockTime();
+    if (shared !== null) a.setTime(shared);
+    else if (!playback.paused) a.setTime(advanceClock(a.time, dt / 1000, playback, a.performance?.duration ?? 0));
+    if (!modes.exhibit && !a.renderer.xr.isPresenting) a.controls.update();
+    const r0 = performance.now();
     a.render();
-    ft.textContent = `${emaMs.toFixed(1)} ms  ${(1000 / emaMs).toFixed(0)} fps  t=${a.time.toFixed(2)} s`;
-    requestAnimationFrame(loop);
+    modes.afterRender(frame, dt, performance.now() - r0);
+    ft.textContent = `${emaMs.toFixed(1)} ms  ${(1000 / emaMs).toFixed(0)} fps  t=${a.time.toFixed(2)} s${a.tier !== 'high' ? `  ${a.tier}` : ''}`;
+  };
+  a.renderer.setAnimationLoop(loop);
   };
   requestAnimationFrame(loop);
 }

@@ -42,8 +42,13 @@ def register(sub) -> None:
                    help="sky-series seconds per second of --time (default 1; 0 holds the sky at --sky-time)")
     r.add_argument("--still", action="store_true",
                    help="the performer in its bind pose (kamae) at every time: no motion")
+    r.add_argument("--layout", default=None,
+                   help="N-screen layout JSON (docs/exhibit.md): writes OUT/<screen name>.png, one per screen")
     r.add_argument("--quiet", action="store_true")
     r.set_defaults(func=_render)
+
+    from takigi.view.exhibit_cli import register as register_exhibit
+    register_exhibit(sub)
 
 
 def _view(args: argparse.Namespace) -> int:
@@ -71,6 +76,9 @@ def _render(args: argparse.Namespace) -> int:
               sky_rate=args.sky_rate,
               still=args.still,
               quiet=args.quiet)
+    if args.layout is not None:
+        from takigi.view.exhibit_cli import render_layout_args
+        return render_layout_args(args, kw)
     if args.frames != 1:
         out = render_sequence(args.bundle, args.out, args.time, args.frames, args.fps, **kw)
         print(f"takigi render: {args.frames} frames in {out}")

@@ -340,6 +340,17 @@ class _Handler(http.server.BaseHTTPRequestHandler):
         self.do_GET()
 
     def do_GET(self):  # noqa: N802
+        route = self.server.routes.get(urllib.parse.urlsplit(self.path).path)  # type: ignore[attr-defined]
+        if route is not None:            # a dynamic answer (takigi exhibit's clock, layout, reports)
+            query = dict(urllib.parse.parse_qsl(urllib.parse.urlsplit(self.path).query))
+            code, ctype, body = route(query)
+            self.send_response(code)
+            self.send_header("Content-Type", ctype)
+            self.send_header("Content-Length", str(len(body)))
+            self.end_headers()
+            if self.command != "HEAD":
+                self.wfile.write(body)
+            return
         routed = self._route()
         if routed is None:
             self.send_error(400, f"bad path {self.path[:200]!r}")
@@ -498,7 +509,11 @@ class ViewerServer:
     """
 
     def __init__(self, bundle_dir, viewer_dir=None, port: int = 0, verbose: bool = False,
-                 require_bundle: bool = True, limits: ServerLimits | None = None):
+                 require_bundle: bool = True, limits: ServerLimits | None = None,
+                 routes: dict | None = None, host: str = HOST):
+        # routes: {path: fn(query dict) -> (status, content type, bytes)}, answered before files
+        # (takigi.view.exhibit). host: the address to bind; only `takigi exhibit --host` (a LAN
+        # of screen machines) passes another than 127.0.0.1 (docs/exhibit.md, "Security").
         if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
             raise InputError(f"must be a TCP port 0..65535 (0 = any free port), got {port!r}", entry="--port")
         # require_bundle=False serves any directory under /bundle/ (the shader parity test
@@ -511,16 +526,18 @@ class ViewerServer:
             self.bundle_dir = Path(bundle_dir).resolve()
         self.viewer_dir = find_viewer_dist(viewer_dir)
         self.limits = limits or ServerLimits()
+        self.host = host
         try:
-            self.httpd = _Server((HOST, port), _Handler, self.limits)
+            self.httpd = _Server((host, port), _Handler, self.limits)
         except OSError as exc:
-            raise InputError(f"cannot listen on {HOST}:{port} ({exc.strerror}); "
+            raise InputError(f"cannot listen on {host}:{port} ({exc.strerror}); "
                              "choose another --port or 0 for a free one", entry="--port") from None
         self.httpd.bundle_dir = self.bundle_dir  # type: ignore[attr-defined]
         self.httpd.viewer_dir = self.viewer_dir  # type: ignore[attr-defined]
         self.httpd.verbose = verbose  # type: ignore[attr-defined]
         self.httpd.url = self.url  # type: ignore[attr-defined]
-        self.httpd.allowed_hosts = allowed_hosts(self.port)  # type: ignore[attr-defined]
+        self.httpd.allowed_hosts = allowed_hosts(self.port) | ({f"{host}:{self.port}"} if host != HOST else set())  # type: ignore[attr-defined]
+        self.httpd.routes = dict(routes or {})  # type: ignore[attr-defined]
         self._thread: threading.Thread | None = None
 
     @property
@@ -529,7 +546,7 @@ class ViewerServer:
 
     @property
     def url(self) -> str:
-        return f"http://{HOST}:{self.port}/"
+        return f"http://{self.host}:{self.port}/"
 
     def serve_forever(self) -> None:
         self.httpd.serve_forever()

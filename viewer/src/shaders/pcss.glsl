@@ -14,7 +14,9 @@
 	#define TAKIGI_SPOT_NEAR 0.25
 	#define TAKIGI_SPOT_FAR 40.0
 #endif
-#define TAKIGI_PCSS_SAMPLES 16
+#ifndef TAKIGI_PCSS_SAMPLES
+	#define TAKIGI_PCSS_SAMPLES 16   // a material's define overrides it (quality tiers, viewer/src/quality.ts)
+#endif
 #define TAKIGI_PCSS_MAX_UV 0.03
 
 float takigiIgn( vec2 p ) { return fract( 52.9829189 * fract( dot( p, vec2( 0.06711056, 0.00583715 ) ) ) ); }
