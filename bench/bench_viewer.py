@@ -1,24 +1,37 @@
-"""Frame time of the viewer at 1280x720 (issue 7, "must show"): the default scene with the
-takigi BTF costume against the same scene with three.js MeshPhysicalMaterial (anisotropy)
-on the costume, in the same browser run (headless Debian chromium). Target: ratio <= 1.5.
+"""Per-pixel cost of the BTF costume shader against three.js MeshPhysicalMaterial (issue 7,
+issue 21 item 3), in one headless Debian chromium run, for two views:
 
-Everything else (stage, PCSS shadows from the key light and two bonfires, floor reflection,
-flames, tone mapping) is identical in both; only the fabric meshes' material changes
-(window.takigi.setOption('costume', ...)). Modes alternate A B A B ... so drift of the shared
-machine hits both; each frame ends with a 1-pixel readback so the GPU work is inside the
-time. Without a GPU, WebGL2 runs on SwiftShader (CPU): the script prints the renderer, and
-absolute times are SwiftShader's.
+- `audience`: the bundle's default camera (the Shiro-shoin seat; the costume is ~1 % of the
+  pixels, so the frame ratio says little about the shader);
+- `closeup`: the camera 0.6 m from the performer's chest (joint Spine2, bind pose:
+  `motion=off`) on the line towards the audience seat, 40 degree field of view, so the costume
+  fills the frame (the ID pass's costume share is printed).
 
-    python bench/bench_viewer.py [BUNDLE] [--frames 6] [--rounds 3] [--camera NAME] [--width 1280 --height 720]
+Each view is timed with shadows + reflection off and on. Per round the costume is drawn with
+three materials back to back, in alternating order (drift of the shared machine hits all):
+`btf` (takigi's shader), `physical` (MeshPhysicalMaterial, anisotropy 0.8, the pattern map:
+App.setCostumeMode('physical'), the baseline) and `basic` (a skinned constant-colour ShaderMaterial:
+the cost floor of the same geometry, depth and passes). The per-pixel ratio is
 
-BUNDLE defaults to the default bundle from `takigi scene build` when that command exists,
-else the browser tests' fixture bundle (tests/browser/fixture_bundle.py), built under
-out/cache/bench_viewer/; the script prints which.
+    (T_btf - T_basic) / (T_physical - T_basic)
+
+per round (T = ms per frame), its median the headline; the whole-frame ratio T_btf / T_physical
+is printed beside it. Every frame ends with a 1-pixel readPixels so the GPU work is inside the
+time (EXT_disjoint_timer_query is not exposed by SwiftShader); the renderer string is printed
+(without a GPU, WebGL2 runs on SwiftShader on the CPU: absolute times are CPU times).
+
+    python bench/bench_viewer.py [BUNDLE] [--frames 3] [--rounds 3] [--width 640 --height 360]
+                                 [--views audience,closeup] [--settings off,on]
+
+BUNDLE defaults to the default bundle (`takigi.scene.bundle.build_bundle`, cached under
+out/cache/bench_viewer/); `--fixture` takes the browser tests' fixture bundle instead.
 """
 
 from __future__ import annotations
 
 import argparse
+import io
+import json
 import statistics
 import sys
 from pathlib import Path
@@ -26,39 +39,102 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+CLOSEUP_DISTANCE_M = 0.6
+CLOSEUP_JOINT = "Spine2"
+MODES = ("btf", "physical", "basic")
+
+# JS run in the page: the renderer string.
+JS_RENDERER = ("(() => { const gl = window.takigi.app.renderer.getContext(); const e = gl.getExtension('WEBGL_debug_renderer_info');"
+               " return e ? gl.getParameter(e.UNMASKED_RENDERER_WEBGL) : gl.getParameter(gl.RENDERER); })()")
+
+# JS: the costume's material. 'basic' = a constant-colour ShaderMaterial (skinned; built once,
+# kept on the app object); the others go through the viewer's own setCostumeMode.
+JS_COSTUME = """((mode) => { const a = window.takigi.app;
+  if (mode === 'basic') {
+    if (!a._benchBasic) a._benchBasic = new a.btfMaterial.constructor({ side: 2,
+      vertexShader: '#include <common>\\n#include <skinning_pars_vertex>\\nvoid main() {\\n#include <skinbase_vertex>\\n#include <begin_vertex>\\n#include <skinning_vertex>\\n#include <project_vertex>\\n}',
+      fragmentShader: 'void main() { gl_FragColor = vec4( 0.5, 0.4, 0.3, 1.0 ); }' });
+    for (const m of a.fabric) m.material = a._benchBasic; a.costumeMode = 'basic';
+  } else a.setCostumeMode(mode);
+  return mode; })"""
+
+# JS: camera `dist` m from joint `joint` (still pose) on the horizontal line towards the
+# default camera, looking at the joint; returns the eye and target.
+JS_CLOSEUP = """((joint, dist, fov) => { const a = window.takigi.app;
+  a.setCamera(a.bundle.defaultCamera);
+  const p = a.jointWorldPositions([joint], 0)[joint];
+  const c = a.camera.position; let dx = c.x - p[0], dz = c.z - p[2]; const n = Math.hypot(dx, dz) || 1;
+  dx /= n; dz /= n;
+  a.follow = null;
+  a.camera.fov = fov; a.camera.near = 0.05;
+  a.camera.position.set(p[0] + dist * dx, p[1], p[2] + dist * dz);
+  a.controls.target.set(p[0], p[1], p[2]); a.camera.lookAt(p[0], p[1], p[2]);
+  a.camera.updateProjectionMatrix(); a.controls.update();
+  return { eye: a.camera.position.toArray(), target: p }; })"""
+
 
 def default_bundle() -> tuple[Path, str]:
-    from takigi.errors import TakigiError
-    cache = ROOT / "out" / "cache" / "bench_viewer"
-    why = "takigi.scene.bundle not available"
-    try:
-        from takigi.scene.bundle import build_bundle  # the scene engineer's default bundle
-        out = cache / "default_bundle"
-        try:
-            if not (out / "bundle.json").exists():
-                build_bundle(out)
-            return out, "default bundle (takigi.scene.bundle.build_bundle)"
-        except TakigiError as exc:
-            why = f"build_bundle failed: {exc}"
-    except ImportError:
-        pass
+    from takigi.scene.bundle import BundleOptions, build_bundle
+    out = ROOT / "out" / "cache" / "bench_viewer" / "default_bundle"
+    if not (out / "bundle.json").exists():
+        build_bundle(out, BundleOptions(quiet=True))
+    return out, "default bundle (takigi.scene.bundle.build_bundle)"
+
+
+def fixture_bundle() -> tuple[Path, str]:
     from tests.browser.fixture_bundle import build_fixture_bundle
-    out = cache / "fixture_bundle"
+    out = ROOT / "out" / "cache" / "bench_viewer" / "fixture_bundle"
     if not (out / "bundle.json").exists():
         build_fixture_bundle(out, mask_size=(1280, 960), swatch=64)
-    return out, f"fixture bundle (tests/browser/fixture_bundle.py; {why})"
+    return out, "fixture bundle (tests/browser/fixture_bundle.py)"
+
+
+def costume_share(png_data_url: str) -> float:
+    """Fraction of the frame's pixels the ID pass marks as costume (red 255, blue 0)."""
+    import base64
+
+    import numpy as np
+    from PIL import Image
+    img = np.asarray(Image.open(io.BytesIO(base64.b64decode(png_data_url.split(",", 1)[1]))).convert("RGB"))
+    return float(np.mean((img[..., 0] > 250) & (img[..., 2] < 5)))
+
+
+def plan(views, settings, rounds, frames):
+    """Browser steps and, for each timing step, its (view, setting, mode) key."""
+    steps, keys = [{"expr": JS_RENDERER}], []
+    for view in views:
+        if view == "closeup":
+            steps.append({"expr": f"{JS_CLOSEUP}({json.dumps(CLOSEUP_JOINT)}, {CLOSEUP_DISTANCE_M}, 40)"})
+        else:
+            steps.append({"expr": "(window.takigi.app.setCamera(window.takigi.app.bundle.defaultCamera), 'default')"})
+        steps.append({"expr": "window.takigi.renderIdsAt(0)"})
+        for setting in settings:
+            on = "true" if setting == "on" else "false"
+            steps.append({"expr": f"(window.takigi.setOption('shadows', {on}), window.takigi.setOption('reflection', {on}), '{setting}')"})
+            for r in range(rounds):
+                order = MODES if r % 2 == 0 else MODES[::-1]
+                for mode in order:
+                    steps.append({"expr": f"({JS_COSTUME}('{mode}'), window.takigi.timeFrames({frames}, 0))"})
+                    keys.append((view, setting, mode))
+    return steps, keys
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("bundle", nargs="?")
-    ap.add_argument("--frames", type=int, default=6, help="frames per mode per round")
+    ap.add_argument("--frames", type=int, default=3, help="frames per mode per round")
     ap.add_argument("--rounds", type=int, default=3)
-    ap.add_argument("--width", type=int, default=1280)
-    ap.add_argument("--height", type=int, default=720)
-    ap.add_argument("--camera", default=None, help="camera preset (default: the bundle's default_camera)")
-    ap.add_argument("--fixture", action="store_true", help="use the tests' fixture bundle even if the default builds")
+    ap.add_argument("--width", type=int, default=640)
+    ap.add_argument("--height", type=int, default=360)
+    ap.add_argument("--views", default="audience,closeup")
+    ap.add_argument("--settings", default="off,on", help="shadows + reflection: off, on or both")
+    ap.add_argument("--fixture", action="store_true", help="the tests' fixture bundle")
+    ap.add_argument("--json", help="also write the per-round times here (JSON)")
     args = ap.parse_args(argv)
+    views = [v for v in args.views.split(",") if v]
+    settings = [s for s in args.settings.split(",") if s]
+    if not set(views) <= {"audience", "closeup"} or not set(settings) <= {"off", "on"} or not views or not settings:
+        ap.error("--views takes audience,closeup; --settings takes off,on")
 
     from takigi.view.browser import console_errors, run_job
     from takigi.view.render import viewer_query
@@ -66,50 +142,55 @@ def main(argv=None) -> int:
 
     if args.bundle:
         bundle, what = Path(args.bundle), "user bundle"
-    elif args.fixture:
-        from tests.browser.fixture_bundle import build_fixture_bundle
-        bundle = ROOT / "out" / "cache" / "bench_viewer" / "fixture_bundle"
-        if not (bundle / "bundle.json").exists():
-            build_fixture_bundle(bundle, mask_size=(1280, 960), swatch=64)
-        what = "fixture bundle (tests/browser/fixture_bundle.py)"
     else:
-        bundle, what = default_bundle()
-    q = viewer_query(args.width, args.height, camera=args.camera, mode="render")
-    steps = [{"expr": "(() => { const gl = window.takigi.app.renderer.getContext(); const e = gl.getExtension('WEBGL_debug_renderer_info');"
-                      " return e ? gl.getParameter(e.UNMASKED_RENDERER_WEBGL) : gl.getParameter(gl.RENDERER); })()"}]
-    order = []
-    for r in range(args.rounds):
-        for mode in (("btf", "physical") if r % 2 == 0 else ("physical", "btf")):
-            steps.append({"expr": f"(window.takigi.setOption('costume', '{mode}'), window.takigi.timeFrames({args.frames}, {r}))"})
-            order.append(mode)
+        bundle, what = fixture_bundle() if args.fixture else default_bundle()
+    q = viewer_query(args.width, args.height, mode="render", still=True)
+    steps, keys = plan(views, settings, args.rounds, args.frames)
     with ViewerServer(bundle) as srv:
         out = run_job({"url": f"{srv.url}index.html?{q}", "width": args.width, "height": args.height,
-                       "wait": "window.takigi.ready", "steps": steps}, timeout_s=1800)
+                       "wait": "window.takigi.ready", "steps": steps}, timeout_s=3600)
     if out.get("page_text") or out.get("wait_error"):
         print(f"viewer error: {out.get('page_text') or out.get('wait_error')}", file=sys.stderr)
         return 1
+    res = iter(out["results"])
+    renderer = next(res)
+    times: dict = {}
+    share: dict = {}
+    for view in views:
+        next(res)                                     # the camera step
+        share[view] = costume_share(next(res))        # the ID pass
+        for setting in settings:
+            next(res)                                 # the options step
+            for r in range(args.rounds):
+                for mode in (MODES if r % 2 == 0 else MODES[::-1]):
+                    times.setdefault((view, setting, mode), []).append(next(res)["ms_per_frame"])
     errs = console_errors(out)
-    renderer = out["results"][0]
-    times = {"btf": [], "physical": []}
-    for mode, res in zip(order, out["results"][1:]):
-        times[mode].append(res["ms_per_frame"])
-    btf, phys = statistics.median(times["btf"]), statistics.median(times["physical"])
     print(f"bundle: {bundle} ({what})")
-    print(f"renderer: {renderer}; {args.width}x{args.height}, {args.rounds} rounds x {args.frames} frames per mode, "
-          f"camera {args.camera or 'default'}{'; console errors: ' + '; '.join(errs) if errs else ''}")
+    print(f"renderer: {renderer}; {args.width}x{args.height}, {args.rounds} rounds x {args.frames} frames per material"
+          f"{'; console errors: ' + '; '.join(errs) if errs else ''}")
     print()
-    print(f"| costume material | ms/frame (median of rounds) | rounds (ms/frame) |")
-    print(f"|---|---|---|")
-    print(f"| three.js MeshPhysicalMaterial, anisotropy (baseline) | {phys:.1f} | {', '.join(f'{x:.1f}' for x in times['physical'])} |")
-    print(f"| takigi BTF shader (K lobes, 2 levels blended, all light sets) | {btf:.1f} | {', '.join(f'{x:.1f}' for x in times['btf'])} |")
+    print("| view | costume share of pixels | shadows + reflection | basic ms | MeshPhysical ms | BTF ms | "
+          "per-pixel ratio (median of rounds) | per-round | frame ratio |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    summary = {}
+    for view in views:
+        for setting in settings:
+            b, p, t = (times[(view, setting, m)] for m in ("basic", "physical", "btf"))
+            per = [(tb - bb) / max(pp - bb, 1e-9) for tb, pp, bb in zip(t, p, b)]
+            ratio = statistics.median(per)
+            frame = statistics.median([tb / pp for tb, pp in zip(t, p)])
+            summary[(view, setting)] = ratio
+            print(f"| {view} | {share[view]:.1%} | {setting} | {statistics.median(b):.0f} | {statistics.median(p):.0f} | "
+                  f"{statistics.median(t):.0f} | **{ratio:.2f}** | {', '.join(f'{x:.2f}' for x in per)} | {frame:.2f} |")
     print()
-    # Each round measures both modes back to back, so the per-round ratio cancels the load
-    # drift of a shared machine; its median is the headline.
-    pairs = [b / p for b, p in zip(times["btf"], times["physical"])]
-    ratio = statistics.median(pairs)
-    print(f"per-round ratios BTF / MeshPhysical: {', '.join(f'{x:.2f}' for x in pairs)}; "
-          f"ratio of medians {btf / phys:.2f}")
-    print(f"ratio BTF / MeshPhysical (median of rounds) = {ratio:.2f}  (target <= 1.5: {'met' if ratio <= 1.5 else 'NOT met'})")
+    for (view, setting), ratio in summary.items():
+        target = " (target <= 2.5: " + ("met" if ratio <= 2.5 else "NOT met") + ")" if view == "closeup" else ""
+        print(f"per-pixel ratio BTF / MeshPhysical, {view}, shadows+reflection {setting}: {ratio:.2f}{target}")
+    if args.json:
+        from takigi.atomic import atomic_file
+        with atomic_file(args.json) as tmp:
+            Path(tmp).write_text(json.dumps({"renderer": renderer, "share": share,
+                                             "times": {"/".join(k): v for k, v in times.items()}}, indent=1))
     return 0
 
 

@@ -16,6 +16,10 @@ import { flickerAt, type FlickerSignal } from './flicker';
 export const MAX_STATIC = 64;
 export const MAX_DYN = 32;
 export const MAX_FIRES = 8;
+/** A light below this fraction of a pixel's total irradiance is shaded diffuse-only by the
+ *  BTF shader (its lobes fade in up to twice the fraction): docs/viewer.md "Shader cost". */
+export const SPEC_CULL = 0.02;
+const lumOf = (v: THREE.Vector3) => 0.2126 * v.x + 0.7152 * v.y + 0.0722 * v.z;
 
 export interface DirLight { dir: THREE.Vector3; E: THREE.Vector3; spread: number; kind: string }
 export interface LightSetData { lights: DirLight[]; sh: THREE.Vector3[] | null; units: string }
@@ -126,6 +130,9 @@ export function makeLightUniforms() {
     uBtfKeyLight: { value: -1 }, uStaticSH: V(9),
     uDynDir: V(MAX_DYN), uDynE: V(MAX_DYN), uDynSpread: F(MAX_DYN), uNumDyn: { value: 0 },
     uFirePos: V(MAX_FIRES), uFireI: V(MAX_FIRES), uFireRadius: F(MAX_FIRES), uNumFires: { value: 0 },
+    // specular cull (btf_lights.glsl, docs/viewer.md "Shader cost"): the fraction, and the
+    // luminance sum of the static and dynamic lights (set in LightRig.update)
+    uBtfCull: { value: SPEC_CULL }, uLumStaticDyn: { value: 0 },
   };
 }
 
@@ -262,6 +269,11 @@ export class LightRig {
       u.uNumDyn.value = fr.lights.length;
       shOfLights(probeSH, fr.lights.map((l, i) => ({ dir: l.dir, E: u.uDynE.value[i] })));
     } else u.uNumDyn.value = 0;
+    // the lights every pixel shares, for the specular cull's total (btf_lights.glsl)
+    let lumSD = 0;
+    for (let i = 0; i < n; i++) lumSD += lumOf(u.uStaticE.value[i]);
+    for (let i = 0; i < u.uNumDyn.value; i++) lumSD += lumOf(u.uDynE.value[i]);
+    u.uLumStaticDyn.value = lumSD;
     // near-field fires
     const near = st.fireMode === 'near_field';
     u.uNumFires.value = near ? this.fire.fires.length : 0;

@@ -31,7 +31,7 @@ void main() {
 	vec4 r = uBtfRect[ int( uLevel ) ];
 	vec2 uv = ( floor( gl_FragCoord.xy ) + 0.5 ) / r.zw;
 	BtfTexel tx = btfFetch( 0, int( uLevel ), uv );
-	gl_FragColor = vec4( btfLevelRadiance( tx, normalize( uViewDir ), mat3( 1.0 ), vec3( 0.0 ), vec3( 1.0 ) ), 1.0 );
+	gl_FragColor = vec4( btfLevelRadiance( tx, normalize( uViewDir ), mat3( 1.0 ), btfPixelLights( vec3( 0.0 ), vec3( 1.0 ) ), vec3( 1.0 ) ), 1.0 );
 }`;
 
 // A far, tilted plane of the BTF (issue 21 item 2, the filtering test): pixel -> ray from a
@@ -80,8 +80,10 @@ async function main() {
   renderer.setPixelRatio(1);
   const gl = renderer.getContext() as WebGL2RenderingContext;
   const hasFloat = !!gl.getExtension('EXT_color_buffer_float');
-  // the same light-uniform block as the viewer's LightRig (no fires, SH or key light set)
+  // the same light-uniform block as the viewer's LightRig (no fires, SH or key light set;
+  // the specular cull off unless a spec sets it)
   const rigUniforms = makeLightUniforms();
+  rigUniforms.uBtfCull.value = 0;
   const mat = new THREE.ShaderMaterial({
     uniforms: {
       ...atlasUniforms(atlas), ...rigUniforms,
@@ -115,7 +117,7 @@ async function main() {
     if (nearest) defines.BTF_NEAREST = 1;
     return new THREE.ShaderMaterial({
       uniforms: {
-        ...atlasUniforms(atlas), ...makeLightUniforms(),
+        ...atlasUniforms(atlas), ...makeLightUniforms(), uBtfCull: { value: 0 },
         uCam: { value: new THREE.Vector3() }, uSize: { value: new THREE.Vector2() }, uFov: { value: 0.5 },
       },
       defines, vertexShader: 'void main() { gl_Position = vec4( position.xy, 0.0, 1.0 ); }',

@@ -48,3 +48,14 @@ struct BtfPrep {
 	vec2 sigma[ BTF_K ];
 	vec3 rho_s[ BTF_K ];
 };
+
+// What the fires are at one shaded point (btf_lights: btfPixelLights): computed once per
+// pixel, shared by every tap of the filtered fetch.
+struct BtfPixelLights {
+	vec3 fireDir[ BTF_MAX_FIRES ];    // scene frame, towards the fire
+	vec3 fireE[ BTF_MAX_FIRES ];      // I s(t) / d^2 times its shadow factor
+	float fireSpread[ BTF_MAX_FIRES ];
+	float fireSpec[ BTF_MAX_FIRES ];  // specular weight of the cull (0..1)
+	float total;                      // luminance of every light's E, normal incidence
+};
+

@@ -83,12 +83,13 @@ BtfPrep btfPrepare( const in BtfTexel tx, const in vec3 v ) {
 	return p;
 }
 
-// Reflectance factor R(l, v) of a texel: docs/formats/btf.md, "How a level is evaluated":
+// Specular part of the reflectance factor R(l, v) of a texel: docs/formats/btf.md, "How a
+// level is evaluated":
 //   R = t * R_model(N = n, rho_d, rho_s = 0) + sum_{k: weight_k > 0} R_model(N_k, psi_k, sigma_k, rho_d = 0, rho_s_k)
-// (rho_s already carries the slot's share: weight is not multiplied in).
-vec3 btfPrepReflectance( const in BtfPrep p, const in vec3 l, const in vec3 v, const in float spread ) {
-	float ci = dot( l, p.n );
-	vec3 R = ( ci > 0.0 && p.con > 0.0 ) ? p.rho_d * ci : vec3( 0.0 );   // both models' diffuse term
+// (rho_s already carries the slot's share: weight is not multiplied in). The diffuse term
+// t rho_d (l . n) is summed over the lights in btf_lights (its total is clamped there).
+vec3 btfPrepSpecular( const in BtfPrep p, const in vec3 l, const in vec3 v, const in float spread ) {
+	vec3 R = vec3( 0.0 );
 	for ( int k = 0; k < BTF_K; k ++ ) {
 		if ( ! p.on[ k ] ) continue;
 		// BTF_USE_PAPER / BTF_USE_BECKMANN: the models the atlas holds (btfMaterial.ts); a
@@ -107,65 +108,74 @@ vec3 btfPrepReflectance( const in BtfPrep p, const in vec3 l, const in vec3 v, c
 
 // ---------------------------------------------------------------- filtered radiance
 // Defined in btf_lights (included after this chunk).
-vec3 btfLevelRadiance( const in BtfTexel tx, const in vec3 v, const in mat3 toSample, const in vec3 P, const in vec3 shadow );
+vec3 btfLevelRadiance( const in BtfTexel tx, const in vec3 v, const in mat3 toSample, const in BtfPixelLights pl, const in vec3 shadow );
+BtfPixelLights btfPixelLights( const in vec3 P, const in vec3 shadow );
 
-vec3 btfTapRadiance( const in int mat, const in ivec2 p, const in vec3 v, const in mat3 toSample, const in vec3 P,
+vec3 btfTapRadiance( const in int mat, const in ivec2 p, const in vec3 v, const in mat3 toSample, const in BtfPixelLights pl,
 		const in vec3 shadow, const in bool usePattern, const in vec3 pattern ) {
 	BtfTexel tx = btfFetchAt( mat, p );
 	if ( usePattern ) tx.rho_d = pattern;
-	return btfLevelRadiance( tx, v, toSample, P, shadow );
+	return btfLevelRadiance( tx, v, toSample, pl, shadow );
 }
 
 // Bilinear filtering of the *evaluated* radiance at one level: the 4 texels' lobes are each
-// evaluated, then blended with the bilinear weights (taps of weight ~0 are skipped).
+// evaluated, then blended with the bilinear weights (taps of weight ~0 are skipped). A level
+// 1 texel wide (or high) wraps the two taps of a row (column) onto one texel: their weights
+// are merged and the texel is shaded once (the coarsest levels, what a distant costume uses).
 vec3 btfBilinearRadiance( const in int mat, const in int level, const in vec2 uv, const in vec3 v,
-		const in mat3 toSample, const in vec3 P, const in vec3 shadow, const in bool usePattern, const in vec3 pattern ) {
+		const in mat3 toSample, const in BtfPixelLights pl, const in vec3 shadow, const in bool usePattern, const in vec3 pattern ) {
 	ivec2 p0, p1, p2, p3;
 	vec4 w;
 	btfBilinearTaps( mat, level, uv, p0, p1, p2, p3, w );
+	if ( p1 == p0 ) { w.x += w.y; w.y = 0.0; w.z += w.w; w.w = 0.0; }
+	if ( p2 == p0 ) { w.x += w.z; w.z = 0.0; w.y += w.w; w.w = 0.0; }
+	vec4 on = step( vec4( 1e-3 ), w );
 	vec3 L = vec3( 0.0 );
-	if ( w.x > 1e-3 ) L += w.x * btfTapRadiance( mat, p0, v, toSample, P, shadow, usePattern, pattern );
-	if ( w.y > 1e-3 ) L += w.y * btfTapRadiance( mat, p1, v, toSample, P, shadow, usePattern, pattern );
-	if ( w.z > 1e-3 ) L += w.z * btfTapRadiance( mat, p2, v, toSample, P, shadow, usePattern, pattern );
-	if ( w.w > 1e-3 ) L += w.w * btfTapRadiance( mat, p3, v, toSample, P, shadow, usePattern, pattern );
-	return L / max( dot( w, step( vec4( 1e-3 ), w ) ), 1e-6 );
+	if ( on.x > 0.0 ) L += w.x * btfTapRadiance( mat, p0, v, toSample, pl, shadow, usePattern, pattern );
+	if ( on.y > 0.0 ) L += w.y * btfTapRadiance( mat, p1, v, toSample, pl, shadow, usePattern, pattern );
+	if ( on.z > 0.0 ) L += w.z * btfTapRadiance( mat, p2, v, toSample, pl, shadow, usePattern, pattern );
+	if ( on.w > 0.0 ) L += w.w * btfTapRadiance( mat, p3, v, toSample, pl, shadow, usePattern, pattern );
+	return L / max( dot( w, on ), 1e-6 );
 }
 
 // Trilinear: bilinear radiance of levels floor(lod) and floor(lod) + 1 mixed by the lod's
 // fraction (Williams 1983's trilinear mipmap, applied to the evaluated reflectance).
 vec3 btfFilteredRadiance( const in int mat, const in float lod, const in float nLevels, const in vec2 uv,
-		const in vec3 v, const in mat3 toSample, const in vec3 P, const in vec3 shadow, const in bool usePattern,
+		const in vec3 v, const in mat3 toSample, const in BtfPixelLights pl, const in vec3 shadow, const in bool usePattern,
 		const in vec3 pattern ) {
 	float l0 = floor( lod );
 	float f = lod - l0;
 	if ( l0 + 1.0 >= nLevels ) f = 0.0;
 	vec3 L = vec3( 0.0 );
-	if ( f < 0.999 ) L += ( 1.0 - f ) * btfBilinearRadiance( mat, int( l0 ), uv, v, toSample, P, shadow, usePattern, pattern );
-	if ( f > 0.001 ) L += f * btfBilinearRadiance( mat, int( l0 ) + 1, uv, v, toSample, P, shadow, usePattern, pattern );
+	if ( f < 0.999 ) L += ( 1.0 - f ) * btfBilinearRadiance( mat, int( l0 ), uv, v, toSample, pl, shadow, usePattern, pattern );
+	if ( f > 0.001 ) L += f * btfBilinearRadiance( mat, int( l0 ) + 1, uv, v, toSample, pl, shadow, usePattern, pattern );
 	return L / ( ( f < 0.999 ? 1.0 - f : 0.0 ) + ( f > 0.001 ? f : 0.0 ) );
 }
 
 // The unfiltered path (BTF_NEAREST): nearest texel, the two levels blended over the middle
 // half of each level interval only.
 vec3 btfNearestRadiance( const in int mat, const in float lod, const in float nLevels, const in vec2 uv,
-		const in vec3 v, const in mat3 toSample, const in vec3 P, const in vec3 shadow, const in bool usePattern,
+		const in vec3 v, const in mat3 toSample, const in BtfPixelLights pl, const in vec3 shadow, const in bool usePattern,
 		const in vec3 pattern ) {
 	float l0 = floor( lod );
 	float f = clamp( ( lod - l0 - 0.25 ) * 2.0, 0.0, 1.0 );
 	if ( l0 + 1.0 >= nLevels ) f = 0.0;
 	int la = f >= 1.0 ? int( l0 ) + 1 : int( l0 );
-	vec3 L = btfTapRadiance( mat, btfTexelCoord( mat, la, uv ), v, toSample, P, shadow, usePattern, pattern );
+	vec3 L = btfTapRadiance( mat, btfTexelCoord( mat, la, uv ), v, toSample, pl, shadow, usePattern, pattern );
 	if ( f > 0.0 && f < 1.0 )
-		L = mix( L, btfTapRadiance( mat, btfTexelCoord( mat, int( l0 ) + 1, uv ), v, toSample, P, shadow, usePattern, pattern ), f );
+		L = mix( L, btfTapRadiance( mat, btfTexelCoord( mat, int( l0 ) + 1, uv ), v, toSample, pl, shadow, usePattern, pattern ), f );
 	return L;
 }
 
+// Radiance of the costume at scene point P towards v (sample frame): the fires' geometry
+// once per pixel (btfPixelLights), then the filtered (or nearest) taps.
 vec3 btfRadiance( const in int mat, const in float lod, const in float nLevels, const in vec2 uv,
 		const in vec3 v, const in mat3 toSample, const in vec3 P, const in vec3 shadow, const in bool usePattern,
 		const in vec3 pattern ) {
+	BtfPixelLights pl = btfPixelLights( P, shadow );
 #ifdef BTF_NEAREST
-	return btfNearestRadiance( mat, lod, nLevels, uv, v, toSample, P, shadow, usePattern, pattern );
+	return btfNearestRadiance( mat, lod, nLevels, uv, v, toSample, pl, shadow, usePattern, pattern );
 #else
-	return btfFilteredRadiance( mat, lod, nLevels, uv, v, toSample, P, shadow, usePattern, pattern );
+	return btfFilteredRadiance( mat, lod, nLevels, uv, v, toSample, pl, shadow, usePattern, pattern );
 #endif
 }

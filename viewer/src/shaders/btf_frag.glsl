@@ -48,12 +48,9 @@ BtfPrep btfPrepare( const in BtfTexel tx, const in vec3 v ) {
 	p.g1v[ 0 ] = ( tx.model == 1 && tx.options.x > 0.5 ) ? beckmannG1( vec3( dot( v, T ), dot( v, B ), v.z ), p.sigma[ 0 ] ) : 1.0;
 	return p;
 }
-vec3 btfPrepReflectance( const in BtfPrep p, const in vec3 l, const in vec3 v, const in float spread ) {
-	float ci = dot( l, p.n );
-	vec3 R = ( ci > 0.0 && p.con > 0.0 ) ? p.rho_d * ci : vec3( 0.0 );
-	R += p.model == 0 ? paperSpecularFramed( l, v, p.T[ 0 ], p.B[ 0 ], p.N[ 0 ], p.co[ 0 ], p.sigma[ 0 ], spread, p.rho_s[ 0 ] )
-	                  : beckmannSpecularFramed( l, v, p.T[ 0 ], p.B[ 0 ], p.N[ 0 ], p.co[ 0 ], p.g1v[ 0 ], p.sigma[ 0 ], spread, p.rho_s[ 0 ], p.options );
-	return R;
+vec3 btfPrepSpecular( const in BtfPrep p, const in vec3 l, const in vec3 v, const in float spread ) {
+	return p.model == 0 ? paperSpecularFramed( l, v, p.T[ 0 ], p.B[ 0 ], p.N[ 0 ], p.co[ 0 ], p.sigma[ 0 ], spread, p.rho_s[ 0 ] )
+	                    : beckmannSpecularFramed( l, v, p.T[ 0 ], p.B[ 0 ], p.N[ 0 ], p.co[ 0 ], p.g1v[ 0 ], p.sigma[ 0 ], spread, p.rho_s[ 0 ], p.options );
 }
 #endif
 #include <btf_lod>
@@ -113,7 +110,7 @@ void main() {
 	tx.color[ 0 ] = vec4( uAnalyticRhoS, uAnalyticLobe.z );
 	tx.model = int( uAnalyticModel.x + 0.5 );
 	tx.options = uAnalyticModel.yz;
-	vec3 L = btfLevelRadiance( tx, v, toSample, vBtfWorldPos, shadow );
+	vec3 L = btfLevelRadiance( tx, v, toSample, btfPixelLights( vBtfWorldPos, shadow ), shadow );
 #else
 	// Level and blend: the 4 nearest texels of the two nearest levels are shaded and their
 	// *radiance* mixed (bilinear + trilinear, btf_fetch; BTF_NEAREST: nearest texel); mixing
