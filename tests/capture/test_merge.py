@@ -136,7 +136,8 @@ def test_exr_float_capture_is_linear_and_exact(tmp_path):
             write_exr(tmp_path / f"i{d}_{k}.exr", (r_true * cos * 0.5 * ex).astype(np.float32))  # R = rho cos
             images.append({"file": f"i{d}_{k}.exr", "light": {"theta_deg": t, "phi_deg": p}, "exposure_s": ex,
                            "white": {"file": f"w{d}.exr", "exposure_s": 1.0}})
-    write_manifest(tmp_path, images, {"bit_depth": 32, "response": "linear", "white_level": 1.0}, {})
+    write_manifest(tmp_path, images, {"bit_depth": 32, "response": "linear", "white_level": 1.0}, {},
+                   white_reference={"reflectance": 1.0, "smoothing_px": 0})    # a perfect board, exact
     merge_capture(tmp_path, tmp_path / "o.zarr", dtype="float32", quiet=True)
     obs, var = open_store(tmp_path / "o.zarr").read_tile(0, 6, 0, 5)
     assert np.allclose(obs[0], r_true, rtol=1e-5)

@@ -1,4 +1,5 @@
-"""`takigi capture ...`: protocol, import-ogm, import-lp, simulate, merge, info (docs/capture.md)."""
+"""`takigi capture ...`: protocol, import-ogm, import-lp, import-table, calibrate-response, simulate, merge,
+info (docs/capture.md)."""
 
 from __future__ import annotations
 
@@ -6,6 +7,8 @@ import argparse
 import json
 from pathlib import Path
 
+from takigi.capture.cli_import import register as register_import
+from takigi.capture.manifest import DEFAULT_WHITE_REFERENCE
 from takigi.capture.spheres import register_cli as register_spheres
 from takigi.errors import InputError
 
@@ -108,7 +111,12 @@ def cmd_simulate(args):
 def cmd_merge(args):
     from takigi.capture.merge import merge_capture
     from takigi.capture.store import open_store
-    out = merge_capture(args.capture, args.out, dtype=args.dtype, tile=args.tile, light_chunk=args.light_chunk,
+    capture = args.capture
+    if args.response is not None:    # a response file (calibrate-response) in place of the manifest's
+        from takigi.capture.manifest import load_manifest
+        capture = load_manifest(args.capture)
+        capture.camera["response"] = {"file": str(Path(args.response).resolve())}
+    out = merge_capture(capture, args.out, dtype=args.dtype, tile=args.tile, light_chunk=args.light_chunk,
                         quiet=args.quiet, resume=not args.restart, force=args.force)
     print(_store_summary(open_store(out)))
 
@@ -154,9 +162,10 @@ def register(sub) -> None:
     _camera_args(p)
     p.add_argument("--white-rate-e-per-s", type=float, default=None,
                    help="without white references: electrons/s from a perfect white at normal incidence")
-    p.add_argument("--white-reflectance", type=float, default=0.99, help="reflectance of the white board")
-    p.add_argument("--white-smoothing-px", type=float, default=3.0,
-                   help="Gaussian smoothing of the white references, pixels (0: none)")
+    p.add_argument("--white-reflectance", type=float, default=DEFAULT_WHITE_REFERENCE["reflectance"],
+                   help="reflectance of the white board (default %(default)s)")
+    p.add_argument("--white-smoothing-px", type=float, default=DEFAULT_WHITE_REFERENCE["smoothing_px"],
+                   help="Gaussian smoothing of the white references, pixels (default %(default)s; 0: none)")
     p.add_argument("--width-m", type=float, default=None, help="sample width, metres")
     p.add_argument("--height-m", type=float, default=None, help="sample height, metres")
     p.set_defaults(func=cmd_import_ogm)
@@ -171,6 +180,7 @@ def register(sub) -> None:
     p.add_argument("--height-m", type=float, default=None, help="sample height, metres")
     p.set_defaults(func=cmd_import_lp)
     register_spheres(s)  # lights-from-spheres (takigi.capture.spheres)
+    register_import(s)   # import-table, calibrate-response (takigi.capture.cli_import)
 
     p = s.add_parser("simulate", help="virtual gonioreflectometer: write a simulated capture folder + truth")
     p.add_argument("out", help="capture folder to write")
@@ -197,6 +207,8 @@ def register(sub) -> None:
     p.add_argument("--dtype", default="float16", choices=("float16", "float32"), help="stored reflectance type")
     p.add_argument("--tile", type=int, default=64, help="spatial chunk size, texels")
     p.add_argument("--light-chunk", type=int, default=None, help="lights per chunk (default: from a 256 MiB budget)")
+    p.add_argument("--response", default=None, metavar="FILE",
+                   help="a response file (calibrate-response) to use instead of the manifest's camera.response")
     p.add_argument("--restart", action="store_true", help="discard an unfinished merge instead of resuming it")
     p.add_argument("--force", action="store_true",
                    help="replace an existing takigi output of another kind at OUT (never a folder takigi did not write)")

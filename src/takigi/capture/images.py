@@ -131,14 +131,18 @@ def raw_to_rgb(mosaic: np.ndarray, colors: np.ndarray, color_desc: bytes = b"RGB
 
 
 # --- PNG ------------------------------------------------------------------------------
-# Pillow reads 8-bit PNGs; it has no 16-bit RGB mode, so 16-bit PNGs are decoded here
-# (PNG spec, W3C 2003: zlib stream of filtered scanlines, filters None/Sub/Up/Average/Paeth).
+# Pillow reads 8-bit PNGs; it has no 16-bit RGB mode, so 16-bit PNGs go through OpenCV
+# (libpng: cv2.IMREAD_UNCHANGED keeps the 16 bits; its channels come BGR(A)).
+# takigi.capture.png_reference decodes the same files in numpy, for the tests and bench.
 
 def _read_png(path: Path) -> np.ndarray:
-    data = path.read_bytes()
-    if data[:8] != b"\x89PNG\r\n\x1a\n":
+    with open(path, "rb") as fh:
+        head = fh.read(29)
+    if head[:8] != b"\x89PNG\r\n\x1a\n":
         raise InputError("not a PNG file (bad signature)", path=path)
-    bit_depth = data[24]
+    if len(head) < 25:
+        raise InputError("PNG is truncated (no complete IHDR chunk)", path=path)
+    bit_depth = head[24]
     if bit_depth != 16:
         from PIL import Image
         with Image.open(path) as im:
@@ -146,60 +150,23 @@ def _read_png(path: Path) -> np.ndarray:
             if im.mode in ("I", "I;16"):
                 return np.asarray(im)
             return np.asarray(im.convert("RGB"))
-    return _decode_png16(data, path)
+    return _read_png16(path)
 
 
-def _decode_png16(data: bytes, path) -> np.ndarray:
-    pos, idat, w = 8, [], None
-    while pos < len(data):
-        n = int.from_bytes(data[pos:pos + 4], "big")
-        kind = data[pos + 4:pos + 8]
-        body = data[pos + 8:pos + 8 + n]
-        if kind == b"IHDR":
-            w, h = int.from_bytes(body[0:4], "big"), int.from_bytes(body[4:8], "big")
-            colour, interlace = body[9], body[12]
-            if interlace:
-                raise InputError("interlaced 16-bit PNG is not supported; save it non-interlaced", path=path)
-            chans = {0: 1, 2: 3, 4: 2, 6: 4}.get(colour)
-            if chans is None:
-                raise InputError(f"16-bit PNG colour type {colour} is not supported", path=path)
-        elif kind == b"IDAT":
-            idat.append(body)
-        elif kind == b"IEND":
-            break
-        pos += 12 + n
-    if w is None:
-        raise InputError("PNG has no IHDR chunk", path=path)
-    raw = np.frombuffer(zlib.decompress(b"".join(idat)), dtype=np.uint8)
-    bpp = 2 * chans
-    stride = w * bpp
-    rows = raw.reshape(h, stride + 1)
-    out = np.empty((h, stride), dtype=np.uint8)
-    prev = np.zeros(stride, dtype=np.int32)
-    for y in range(h):
-        ftype, line = rows[y, 0], rows[y, 1:].astype(np.int32)
-        if ftype == 0:
-            cur = line
-        elif ftype == 2:
-            cur = (line + prev) & 255
-        else:
-            cur = np.empty(stride, dtype=np.int32)
-            for x in range(stride):   # Sub, Average, Paeth depend on the decoded left byte
-                a = cur[x - bpp] if x >= bpp else 0
-                b = prev[x]
-                c = prev[x - bpp] if x >= bpp else 0
-                if ftype == 1:
-                    p = a
-                elif ftype == 3:
-                    p = (a + b) >> 1
-                else:
-                    pa, pb, pc = abs(b - c), abs(a - c), abs(a + b - 2 * c)
-                    p = a if (pa <= pb and pa <= pc) else (b if pb <= pc else c)
-                cur[x] = (line[x] + p) & 255
-        out[y] = cur
-        prev = cur
-    img = out.view(">u2").reshape(h, w, chans).astype(np.uint16)
-    return img[..., 0] if chans == 1 else img[..., :3]
+def _read_png16(path: Path) -> np.ndarray:
+    import cv2
+
+    # imdecode of the bytes, not imread(path): no surprises with non-ASCII paths
+    a = cv2.imdecode(np.fromfile(path, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
+    if a is None:
+        raise InputError("cannot decode this 16-bit PNG (damaged or truncated); re-export it", path=path)
+    if a.dtype != np.uint16:
+        raise InputError(f"a 16-bit PNG decoded to {a.dtype} pixels; re-export it as 16-bit", path=path)
+    if a.ndim == 3:
+        if a.shape[-1] == 2:              # grey + alpha
+            return a[..., 0]
+        return np.ascontiguousarray(a[..., 2::-1])    # BGR(A) -> RGB
+    return a
 
 
 def write_png16(path: str | os.PathLike, rgb: np.ndarray, level: int = 1) -> None:

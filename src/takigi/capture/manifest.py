@@ -26,6 +26,10 @@ RESPONSES = ("linear", "srgb", "recover")
 
 DEFAULT_CAMERA = {"bit_depth": 8, "black_level": 0, "white_level": None, "response": "recover",
                   "full_well_e": 20000.0, "read_noise_e": 5.0, "saturation": 0.98, "near_black_dn": 2.0}
+# The one set of white-reference defaults: the manifest's, every importer's and the
+# simulator's. Each chosen by a measurement (docs/capture.md, "White-reference defaults";
+# bench/bench_white_defaults.py): 3 px of smoothing and a 99 % board.
+DEFAULT_WHITE_REFERENCE = {"reflectance": 0.99, "smoothing_px": 3.0}
 
 
 @dataclass
@@ -68,24 +72,29 @@ class Manifest:
 
 
 def _direction(obj, what, path, entry):
-    """A unit vector from {"<what>_dir": [x,y,z]} or {"<what>": {"theta_deg", "phi_deg"}}."""
+    """A unit vector from {"<what>_dir": [x,y,z]}, {"<what>": [x,y,z]} or
+    {"<what>": {"theta_deg", "phi_deg"}} (docs/formats/capture.md)."""
     vec, ang = obj.get(f"{what}_dir"), obj.get(what)
     if vec is not None and ang is not None:
         raise InputError(f"give either '{what}_dir' or '{what}', not both", path=path, entry=entry)
+    if isinstance(ang, (list, tuple)):       # '<what>' as a vector, as '<what>_dir'
+        vec, ang = ang, None
     if vec is not None:
         try:
             v = np.asarray(vec, dtype=np.float64)
         except (TypeError, ValueError):
             v = np.zeros(0)
         if v.shape != (3,) or not np.all(np.isfinite(v)) or np.linalg.norm(v) == 0:
-            raise InputError(f"'{what}_dir' must be 3 finite numbers, not all zero, got {vec!r}",
+            raise InputError(f"'{what}_dir' (or '{what}' as a vector) must be 3 finite numbers, not all zero, "
+                             f"got {vec!r}",
                              path=path, entry=entry)
         v = v / np.linalg.norm(v)
         key = f"v{v[0]:.9f},{v[1]:.9f},{v[2]:.9f}"
         angles = (None, None)
     elif ang is not None:
         if not isinstance(ang, dict) or "theta_deg" not in ang or "phi_deg" not in ang:
-            raise InputError(f"'{what}' must be {{\"theta_deg\": ..., \"phi_deg\": ...}} (degrees), got {ang!r}",
+            raise InputError(f"'{what}' must be {{\"theta_deg\": ..., \"phi_deg\": ...}} (degrees) or [x, y, z], "
+                             f"got {ang!r}",
                              path=path, entry=entry)
         try:
             t, p = float(ang["theta_deg"]), float(ang["phi_deg"])
@@ -223,6 +232,13 @@ def load_manifest(path: str | os.PathLike, check_files: bool = True) -> Manifest
     except RecursionError:
         raise InputError("not a readable JSON manifest (nested too deeply); the file is corrupt: write it again",
                          path=path) from None
+    return manifest_from_doc(doc, path, check_files)
+
+
+def manifest_from_doc(doc, path: Path, check_files: bool = True) -> Manifest:
+    """Validate a manifest document (the parsed JSON of the file `path`, whose folder its
+    file names are relative to); errors name `path` and the entry."""
+    path = Path(path)
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
         raise InputError(f"not a takigi capture manifest: 'format' must be {FORMAT!r}", path=path)
     if doc.get("version") != VERSION:
@@ -245,7 +261,7 @@ def load_manifest(path: str | os.PathLike, check_files: bool = True) -> Manifest
         raise InputError(f"response must be one of {', '.join(RESPONSES)} or {{\"file\": ...}}, got {resp!r}",
                          path=path, entry="camera.response")
     _check_camera(camera, path)
-    white_reference = {"reflectance": 1.0, "smoothing_px": 0.0, **(doc.get("white_reference") or {})}
+    white_reference = {**DEFAULT_WHITE_REFERENCE, **(doc.get("white_reference") or {})}
     _check_white_reference(white_reference, path)
     sample = dict(doc.get("sample") or {})
     _check_sample(sample, path)
@@ -257,6 +273,7 @@ def load_manifest(path: str | os.PathLike, check_files: bool = True) -> Manifest
         raise InputError("'images' must be a non-empty list of image entries", path=path, entry="images")
     stacks: dict[str, Stack] = {}
     seen: dict[tuple, str] = {}
+    flagged: list = []
     for i, im in enumerate(images):
         entry = f"images[{i}]"
         if not isinstance(im, dict) or "file" not in im:
@@ -277,6 +294,13 @@ def load_manifest(path: str | os.PathLike, check_files: bool = True) -> Manifest
         if dark is not None and check_files and not dark.is_file():
             raise InputError(f"dark frame {dark} is missing", path=path, entry=entry)
         key = lkey + "|" + vkey
+        w = im.get("white")
+        if w is not None and not isinstance(w, (bool, dict)):
+            raise InputError("'white' must be true (this image is the white board's shot), false, or "
+                             "{\"file\": ..., \"exposure_s\": ...}", path=path, entry=entry)
+        if w is True:            # a white-board shot listed among the images (docs/formats/capture.md)
+            flagged.append((key, Frame(f, exp, entry, dark)))
+            continue
         dup = seen.get((key, exp))
         if dup is not None:
             raise InputError(f"duplicate: same light direction, view and exposure as {dup}; remove one",
@@ -286,9 +310,8 @@ def load_manifest(path: str | os.PathLike, check_files: bool = True) -> Manifest
         if st is None:
             st = stacks[key] = Stack(key, light, view, [], None, th, ph)
         st.frames.append(Frame(f, exp, entry, dark))
-        w = im.get("white")
-        if w is not None:
-            if not isinstance(w, dict) or "file" not in w:
+        if isinstance(w, dict):
+            if "file" not in w:
                 raise InputError("'white' must be {\"file\": ..., \"exposure_s\": ...}", path=path, entry=entry)
             wexp = _exposure(w, path, entry + ".white")
             wf = root / _file_name(w["file"], path, entry, "white.file")
@@ -300,6 +323,16 @@ def load_manifest(path: str | os.PathLike, check_files: bool = True) -> Manifest
                 raise InputError(f"a different white reference than {st.white.entry} for the same light "
                                  "direction; give one white reference per direction", path=path, entry=entry)
             st.white = new
+    for key, fr in flagged:
+        st = stacks.get(key)
+        if st is None:
+            raise InputError("a white-board shot ('white': true) for a light direction and view no image has; "
+                             "add the sample's images of that direction or remove the entry", path=path,
+                             entry=fr.entry)
+        if st.white is not None and (st.white.file != fr.file or st.white.exposure_s != fr.exposure_s):
+            raise InputError(f"a second white reference for this light direction (the first: {st.white.entry}); "
+                             "give one white-board shot per direction", path=path, entry=fr.entry)
+        st.white = fr
     out = list(stacks.values())
     for st in out:
         st.frames.sort(key=lambda fr: fr.exposure_s)
@@ -317,10 +350,32 @@ def load_manifest(path: str | os.PathLike, check_files: bool = True) -> Manifest
                     white_reference=white_reference, raw=doc)
 
 
+def written_by_takigi(path: str | os.PathLike) -> bool:
+    """Whether the manifest file `path` was written by takigi (write_manifest marks every
+    manifest it writes with an 'importer' field; a hand-written one has none)."""
+    try:
+        doc = json.loads(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError):
+        return False
+    return isinstance(doc, dict) and doc.get("format") == FORMAT and isinstance(doc.get("importer"), str)
+
+
+def check_manifest_output(path: str | os.PathLike) -> None:
+    """Refuse to replace a manifest.json (or anything else at its path) takigi did not write."""
+    path = Path(path)
+    if path.is_dir() or (path.exists() and not written_by_takigi(path)):
+        raise InputError("exists and was not written by a takigi importer (no 'importer' field); takigi never "
+                         "replaces it: move it away, or write the new manifest into another folder", path=path)
+
+
 def write_manifest(folder: str | os.PathLike, images: list[dict], camera: dict, sample: dict,
                    white_reference: dict | None = None, view_dir=None, extra: dict | None = None) -> Path:
-    """Write <folder>/manifest.json atomically; returns its path."""
-    doc = {"format": FORMAT, "version": VERSION, "sample": sample, "camera": camera}
+    """Write <folder>/manifest.json atomically; returns its path. An existing manifest is
+    replaced only where takigi wrote it (check_manifest_output); the new one records its
+    importer (extra["importer"], else "api")."""
+    path = Path(folder) / MANIFEST_NAME
+    check_manifest_output(path)
+    doc = {"format": FORMAT, "version": VERSION, "importer": "api", "sample": sample, "camera": camera}
     if white_reference:
         doc["white_reference"] = white_reference
     if view_dir is not None:
@@ -328,6 +383,5 @@ def write_manifest(folder: str | os.PathLike, images: list[dict], camera: dict, 
     if extra:
         doc.update(extra)
     doc["images"] = images
-    path = Path(folder) / MANIFEST_NAME
     write_text_atomic(path, json.dumps(doc, indent=1))
     return path

@@ -35,6 +35,24 @@ def srgb_table(levels: int = 256) -> np.ndarray:
     return np.repeat(x[:, None], 3, axis=1)
 
 
+# Above this many code values (16-bit: 65,536) the curve is solved at knots instead of
+# at every code: a levels x levels system would not fit in memory (34 GB at 16 bits).
+MAX_KNOTS = 1024
+
+
+def response_knots(levels: int, dense: int = 64, ratio: float = 1.01) -> np.ndarray:
+    """Code values at which g is solved: every code up to MAX_KNOTS levels; else every code
+    below `dense`, then codes growing by `ratio` (g = ln x is ~linear in ln z for a
+    gamma-like curve, so geometric spacing keeps the linear interpolation of g within
+    ~(ratio - 1)^2 / 8 of it), and the top code."""
+    if levels <= MAX_KNOTS:
+        return np.arange(levels, dtype=np.float64)
+    n = int(np.ceil(np.log((levels - 1) / dense) / np.log(ratio)))
+    hi = np.round(dense * ratio ** np.arange(1, n + 1))
+    pos = np.unique(np.concatenate([np.arange(dense), hi[hi < levels - 1], [levels - 1]]))
+    return pos.astype(np.float64)
+
+
 def recover_debevec(samples: np.ndarray, exposures_s: np.ndarray, smoothness: float = 20.0,
                     levels: int = 256, reweight: bool = True, full_well_e: float = 20000.0,
                     read_noise_e: float = 5.0) -> np.ndarray:
@@ -42,61 +60,80 @@ def recover_debevec(samples: np.ndarray, exposures_s: np.ndarray, smoothness: fl
     pixels at J exposures (module docstring). Returns x(z), x(levels-1) = 1.
 
     The ln E_i are eliminated in closed form (each is the weighted mean of g(z_ij) - ln t_j),
-    leaving a levels x levels system in g (the Schur complement of Debevec-Malik's normal
-    equations). With reweight=True a second solve replaces the hat weights by the
-    noise model's 1 / sd(ln x) at the first solution's x (shot + read + quantisation,
-    as in takigi.capture.merge), in the spirit of Granados et al. 2010."""
+    leaving a system in g (the Schur complement of Debevec-Malik's normal equations). g is
+    solved at every code up to MAX_KNOTS levels, else at `response_knots` and linearly
+    interpolated between them (each sample's g(z) is then a blend of its two knots). With
+    reweight=True a second solve replaces the hat weights by the noise model's
+    1 / sd(ln x) at the first solution's x (shot + read + quantisation, as in
+    takigi.capture.merge), in the spirit of Granados et al. 2010."""
     samples = np.asarray(samples)
-    n, j, _ = samples.shape
     ln_t = np.log(np.asarray(exposures_s, dtype=np.float64))
-    zs = np.arange(levels)
-    hat = np.minimum(zs, levels - 1 - zs).astype(np.float64) + 1.0
+    pos = response_knots(levels)
+    k = len(pos)
+    if k < levels:
+        # on geometric knots a gamma-like curve (g linear in ln z) has second differences
+        # near 0, so a 10x stronger smoothness costs it no bias and ties sparsely sampled
+        # low codes to the rest of the curve
+        smoothness = 10.0 * smoothness
+    hat = np.minimum(pos, levels - 1 - pos) + 1.0          # Debevec-Malik's hat, at the knots' codes
     table = np.empty((levels, 3))
     for c in range(3):
-        z = samples[..., c].astype(np.int64)                  # (N, J)
+        z = samples[..., c].astype(np.float64)                # (N, J)
+        k0 = np.clip(np.searchsorted(pos, z, side="right") - 1, 0, k - 2)
+        a = (z - pos[k0]) / (pos[k0 + 1] - pos[k0])           # 0 at knot k0, 1 at knot k0 + 1
         w = hat
         for it in range(2 if reweight else 1):
-            g = _solve_g(z, ln_t, w, smoothness, levels)
+            g = _solve_g(k0, a, ln_t, w, smoothness, k)
             if not reweight or it == 1:
                 break
             x = np.exp(g - g[-1])
-            step = np.maximum(np.gradient(x), 1e-9) * full_well_e
+            step = np.maximum(np.gradient(x, pos), 1e-9) * full_well_e     # electrons per code step
             e = np.maximum(x * full_well_e, 1e-3)
             sd_ln = np.sqrt(e + read_noise_e ** 2 + step ** 2 / 12.0) / e
             w = 1.0 / sd_ln
-            w[[0, levels - 1]] = 0.0            # clipped codes carry no value information
-            w[levels - 6:] *= np.linspace(1.0, 0.0, 6)   # near saturation: clipping bias
+            w[[0, k - 1]] = 0.0            # clipped codes carry no value information
+            w[k - 6:] *= np.linspace(1.0, 0.0, 6)   # near saturation: clipping bias
             w = w / w.max() * hat.max()
         g = np.maximum.accumulate(g)
-        table[:, c] = np.exp(g - g[-1])
+        gz = g if k == levels else np.interp(np.arange(levels, dtype=np.float64), pos, g)
+        table[:, c] = np.exp(gz - g[-1])
     table[0] = 0.0
     return table
 
 
-def _solve_g(z, ln_t, w, smoothness, levels):
-    n, j = z.shape
-    wz2 = w[z] ** 2                                           # (N, J) squared data weights
-    # data term sum_ij wz2 (g(z_ij) - lnE_i - ln t_j)^2; normal equations in (g, lnE)
-    a = np.zeros((levels, levels))
-    np.add.at(a, (z.ravel(), z.ravel()), wz2.ravel())
-    bvec = np.zeros(levels)
-    np.add.at(bvec, z.ravel(), (wz2 * ln_t[None, :]).ravel())
+def _solve_g(k0, a, ln_t, w, smoothness, k):
+    """g at the k knots from samples blending knots k0 and k0 + 1 by a (N, J); knot weights w."""
+    n, j = k0.shape
+    k1 = k0 + 1
+    ws = (1.0 - a) * w[k0] + a * w[k1]
+    wz2 = ws ** 2                                             # (N, J) squared data weights
+    b0, b1 = 1.0 - a, a                                       # each sample's blend of its two knots
+    # data term sum_ij wz2 (b0 g(k0) + b1 g(k1) - lnE_i - ln t_j)^2; normal equations in (g, lnE)
+    m = np.zeros((k, k))
+    for p, bp in ((k0, b0), (k1, b1)):
+        for q, bq in ((k0, b0), (k1, b1)):
+            np.add.at(m, (p.ravel(), q.ravel()), (wz2 * bp * bq).ravel())
+    bvec = np.zeros(k)
+    for p, bp in ((k0, b0), (k1, b1)):
+        np.add.at(bvec, p.ravel(), (wz2 * bp * ln_t[None, :]).ravel())
     d = wz2.sum(axis=1)                                       # (N,) diagonal block of lnE
     dn = np.maximum(d, 1e-12)
-    # coupling B[z, i] = -sum_j wz2 [z_ij = z]; eliminate lnE: A - B D^-1 B^T
-    bmat = np.zeros((levels, n))
-    np.add.at(bmat, (z.ravel(), np.repeat(np.arange(n), j)), -wz2.ravel())
+    # coupling B[knot, i] = -sum_j wz2 b [knot of z_ij]; eliminate lnE: M - B D^-1 B^T
+    bmat = np.zeros((k, n))
+    rows = np.repeat(np.arange(n), j)
+    for p, bp in ((k0, b0), (k1, b1)):
+        np.add.at(bmat, (p.ravel(), rows), -(wz2 * bp).ravel())
     rhs_e = -(wz2 * ln_t[None, :]).sum(axis=1)                # lnE rows of A^T b
-    a -= (bmat / dn) @ bmat.T
+    m -= (bmat / dn) @ bmat.T
     bvec -= (bmat / dn) @ rhs_e
-    # smoothness lambda w(z) g''(z) and the gauge g(mid) = 0
-    lap = np.zeros((levels - 2, levels))
-    idx = np.arange(levels - 2)
+    # smoothness lambda w g'' (second differences over the knots) and the gauge g(mid) = 0
+    lap = np.zeros((k - 2, k))
+    idx = np.arange(k - 2)
     lap[idx, idx], lap[idx, idx + 1], lap[idx, idx + 2] = 1.0, -2.0, 1.0
     lap *= (smoothness * w[1:-1])[:, None]
-    a += lap.T @ lap
-    a[levels // 2, levels // 2] += 1.0
-    return np.linalg.solve(a, bvec)
+    m += lap.T @ lap
+    m[k // 2, k // 2] += 1.0
+    return np.linalg.solve(m, bvec)
 
 
 def sample_pixels(stacks_codes: list[np.ndarray], per_stack: int, rng) -> np.ndarray:
