@@ -108,10 +108,12 @@ def simulate_mitsuba_capture(out: str | os.PathLike, kind: str = "kinran", size:
                              max_depth: int = 6, n_heldout: int = 24, heldout_spp: int | None = None,
                              response: str = "recover", white_reflectance: float = 0.99,
                              white_smoothing_px: float = 3.0, quiet: bool = False, png_level: int = 1,
-                             workers: int = 2, force: bool = False) -> Path:
+                             workers: int = 2, force: bool = False, weave=None) -> Path:
     """Path-trace a `kind` swatch (takigi.sim.weave_geometry.KINDS) under every protocol
     light and write a capture folder (module docstring). spp: samples per texel of the
-    capture's renders; heldout_spp: of the truth (default 4 spp). Returns the folder."""
+    capture's renders; heldout_spp: of the truth (default 4 spp); weave: a ready
+    WeaveScene instead of `kind`, `size`, `seed` (e.g. mitsuba_render.lambert_plane, the
+    energy check). Returns the folder."""
     from takigi.capture.ogm import import_ogm
     from takigi.sim.capture import _write_png, image_name
     from takigi.sim.mitsuba_render import SwatchRenderer
@@ -126,7 +128,8 @@ def simulate_mitsuba_capture(out: str | os.PathLike, kind: str = "kinran", size:
     if int(n_heldout) != n_heldout or n_heldout < 1:
         raise InputError(f"must be a whole number >= 1, got {n_heldout}", entry="n_heldout")
     heldout_spp = 4 * spp if heldout_spp is None else heldout_spp
-    weave = build(kind, size, seed)
+    weave = weave if weave is not None else build(kind, size, seed)
+    kind = weave.kind
     renderer = SwatchRenderer(weave, spp=spp, max_depth=max_depth)
     h = w = weave.size
     size_m = (w * TEXEL_M, h * TEXEL_M)
