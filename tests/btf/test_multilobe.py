@@ -249,8 +249,12 @@ def test_build_reports_the_texels_it_merged_at_level0(multi_mat, tmp_path, capsy
     assert btf.source["level0_max_lobes"] == 3 and btf.source["level0_merged_texels"] == n3 > 0
     assert build_pyramid(mat, lobes=3, levels=1).source["level0_merged_texels"] == 0
     write_material_files(tmp_path / "m", mat)
-    assert main(["btf", "build", str(tmp_path / "m"), "-o", str(tmp_path / "b.zarr")]) == 0
+    assert main(["btf", "build", str(tmp_path / "m"), "-o", str(tmp_path / "b.zarr"), "--lobes", "2"]) == 0
     assert f"{n3} level-0 texels hold up to 3 lobes, more than K = 2" in capsys.readouterr().out
+    # the default K is the material's most lobes per texel: nothing merged at level 0
+    assert main(["btf", "build", str(tmp_path / "m"), "-o", str(tmp_path / "c.zarr")]) == 0
+    out = capsys.readouterr().out
+    assert "K = 3" in out and "merged to K" not in out
 
 
 def test_two_facet_texels_keep_both_glints_at_every_level(strips):

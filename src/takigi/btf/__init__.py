@@ -1,7 +1,7 @@
 """Multi-resolution BTF with K specular lobes per texel (issue 4; paper section 3.2).
 
 Public API:
-- build_pyramid(material, lobes=2) -> BTF          all levels, hierarchical EM in slope space
+- build_pyramid(material, lobes=None) -> BTF         all levels, hierarchical EM in slope space
 - naive_pyramid(material) -> BTF                   the parameter-averaging mipmap baseline
 - pyramid.level0_from_material(material, K)        level 0: every fitted lobe (Material.extra_lobes
                                                    too) in K slots, EM-merged only where > K

@@ -18,7 +18,9 @@ def register(sub) -> None:
     b = cmds.add_parser("build", help="build all levels from a fitted material (hierarchical EM, K lobes per texel)")
     b.add_argument("material", metavar="MATERIAL", help="material directory written by `takigi fit`")
     b.add_argument("-o", "--out", required=True, metavar="BTF", help="output zarr store, e.g. kinran.btf.zarr")
-    b.add_argument("--lobes", type=int, default=2, metavar="K", help="lobe slots per texel, 1..4 (default 2; 1 = LEAN)")
+    b.add_argument("--lobes", type=int, default=None, metavar="K",
+                   help="lobe slots per texel, 1..4 (default: the material's most lobes per texel, at least 2, "
+                        "so level 0 keeps every lobe; 1 = LEAN)")
     b.add_argument("--iterations", type=int, default=20, help="EM iteration cap per texel (default 20)")
     b.add_argument("--weighting", choices=("mass", "peak"), default=None,
                    help="lobe weights of the EM: mass (literal hierarchical EM; K=1 = LEAN) or peak height "
@@ -75,7 +77,7 @@ def _build(args) -> int:
         print(f"clamped {btf.source['clamped_texels']} level-0 lobes to mass {args.max_mass}")
     if btf.source.get("level0_merged_texels"):
         print(f"{btf.source['level0_merged_texels']} level-0 texels hold up to {btf.source['level0_max_lobes']} "
-              f"lobes, more than K = {args.lobes}: merged to K by EM (use --lobes "
+              f"lobes, more than K = {btf.lobes}: merged to K by EM (use --lobes "
               f"{btf.source['level0_max_lobes']} to keep level 0 exact)")
     write_btf(btf, args.out, force=args.force)
     print(f"{args.out}: {len(btf.levels)} levels {btf.sizes[0]} .. {btf.sizes[-1]}, K = {btf.lobes}, "

@@ -330,13 +330,25 @@ def clamp_lobe_mass(material: Material, max_mass: float) -> tuple[Material, int]
     return out, int(changed.sum())
 
 
-def build_pyramid(material: Material, lobes: int = 2, iterations: int = 20,
+MIN_DEFAULT_LOBES = 2    # the default K: the material's lobes per texel, at least this many
+
+
+def default_lobes(material: Material) -> int:
+    """The default K of `build_pyramid`: the largest number of filled lobes of a texel of the
+    material (`filled_lobes`), at least MIN_DEFAULT_LOBES and at most MAX_LOBES, so that level 0
+    holds every lobe of the fit (a K below it merges lobes at level 0: a 3-lobe material's
+    level 0 at K = 2 was 20 % off the material, docs/btf.md)."""
+    return int(min(MAX_LOBES, max(MIN_DEFAULT_LOBES, int(filled_lobes(material).max(initial=0)))))
+
+
+def build_pyramid(material: Material, lobes: int | None = None, iterations: int = 20,
                   model_options: dict | None = None, levels: int | None = None,
                   timings: dict | None = None, max_mass: float | None = None,
                   weighting: str | None = None, refine: bool = False) -> BTF:
     """All levels of the multi-resolution BTF of a fitted material.
 
-    lobes: K, slots per texel (1..4; 1 = LEAN moment matching). iterations: EM iteration
+    lobes: K, slots per texel (1..4; 1 = LEAN moment matching); None (default): the
+    material's largest lobe count per texel, at least 2 (`default_lobes`). iterations: EM iteration
     cap per texel. levels: stop after this many levels (default: down to 1 x 1).
     timings: if a dict, filled with seconds per stage. max_mass: if given, first clamp
     level-0 lobes to this slope-space mass (`clamp_lobe_mass`); the count is recorded in
@@ -344,6 +356,9 @@ def build_pyramid(material: Material, lobes: int = 2, iterations: int = 20,
     objective weighted by lobe mass: the literal hierarchical EM, and K = 1 is exactly LEAN)
     or "peak" (weighted by peak height mass / sqrt(det Sigma), masses still summed: keeps
     sharp glints sharp, takigi.btf.reduce); default "mass" for K = 1, "peak" for K >= 2."""
+    if lobes is None:
+        _check_material(material)
+        lobes = default_lobes(material)
     if not isinstance(lobes, (int, np.integer)) or not 1 <= lobes <= MAX_LOBES:
         raise InputError(f"must be an integer in 1..{MAX_LOBES}, got {lobes!r}", entry="lobes")
     if weighting is None:
