@@ -29,7 +29,7 @@ def test_demo_builds_and_serves(tmp_path):
     finally:
         signal.signal(signal.SIGINT, old_int)
     lines, url = [], None
-    deadline = time.monotonic() + 1200
+    deadline = time.monotonic() + 1800     # a hang guard above the suite's 15-minute budget
     try:
         for line in proc.stdout:
             lines.append(line)
@@ -47,19 +47,19 @@ def test_demo_builds_and_serves(tmp_path):
         err = float(re.search(r"noise-free simulation ([\d.]+)%", text).group(1))
         assert err < 5.0
         assert (out / "capture" / "plots").is_dir() and any((out / "capture" / "plots").iterdir())
-        page = urllib.request.urlopen(url, timeout=30).read().decode()
+        page = urllib.request.urlopen(url, timeout=120).read().decode()
         assert "<canvas" in page or "<script" in page
-        bundle = json.loads(urllib.request.urlopen(url + "bundle/bundle.json", timeout=30).read())
+        bundle = json.loads(urllib.request.urlopen(url + "bundle/bundle.json", timeout=120).read())
         assert bundle["format"] and bundle["stage"]["gltf"]
     finally:
         proc.send_signal(signal.SIGINT)
         try:
-            rc = proc.wait(timeout=60)
+            rc = proc.wait(timeout=300)     # a hang guard: a loaded machine is slow to stop
         except subprocess.TimeoutExpired:
             proc.send_signal(signal.SIGABRT)
             proc.wait(timeout=30)
             time.sleep(1)
-            pytest.fail("demo did not stop within 60 s of Ctrl-C; its stacks:\n" + "".join(lines)[-6000:])
+            pytest.fail("demo did not stop within 300 s of Ctrl-C; its stacks:\n" + "".join(lines)[-6000:])
     assert rc == 0
 
 

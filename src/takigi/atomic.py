@@ -155,7 +155,8 @@ BTF_STORE = OutputKind("BTF store", "zarr.json", "takigi-btf")
 BTF_WEB = OutputKind("web BTF export", "btf.json", "takigi-btf-web")
 SIMULATION = OutputKind("simulated capture", "simulation.json", "takigi.simulation")
 BUNDLE = OutputKind("scene bundle", "bundle.json", "takigi-bundle")
-KINDS = (OBSERVATION_STORE, MATERIAL, BTF_STORE, BTF_WEB, SIMULATION, BUNDLE)
+FRAMES = OutputKind("rendered frame sequence", "frames.json", "takigi-frames")
+KINDS = (OBSERVATION_STORE, MATERIAL, BTF_STORE, BTF_WEB, SIMULATION, BUNDLE, FRAMES)
 
 
 def _tag(path: Path, marker: str) -> str | None:
@@ -244,3 +245,87 @@ def check_output(path: str | os.PathLike, kind: OutputKind | None, inputs=(), fo
     if kind is not None and found != kind and not force:
         raise InputError(f"holds a takigi {found.name}, not {what}; pass --force to replace it, or choose "
                          "another output path", path=path)
+
+
+# --- Which files takigi may replace -----------------------------------------------------
+
+def _json_format(path: Path) -> str | None:
+    """A small JSON file's top-level "format" tag, or None."""
+    try:
+        if path.stat().st_size > 16 * 2 ** 20:
+            return None
+        doc = json.loads(path.read_text())
+    except Exception:      # unreadable, not JSON: not takigi's
+        return None
+    return doc.get("format") if isinstance(doc, dict) and isinstance(doc.get("format"), str) else None
+
+
+def _npz_format(path: Path) -> str | None:
+    """The "format" of an .npz's JSON `meta` member (takigi's bakes and clips), or None."""
+    import zipfile
+    try:
+        with zipfile.ZipFile(path) as z:
+            import numpy as np
+            with z.open("meta.npy") as f:
+                meta = np.lib.format.read_array(f, allow_pickle=False)
+        doc = json.loads(str(meta))
+    except Exception:      # not a zip, no meta, not JSON: not takigi's
+        return None
+    return doc.get("format") if isinstance(doc, dict) and isinstance(doc.get("format"), str) else None
+
+
+def _glb_generator(path: Path) -> str:
+    """asset.generator of a binary glTF (.glb: 12-byte header, then the JSON chunk), or ''."""
+    import struct
+    try:
+        with open(path, "rb") as f:
+            head = f.read(20)
+            if len(head) < 20 or head[:4] != b"glTF":
+                return ""
+            n, kind = struct.unpack("<I4s", head[12:20])
+            if kind != b"JSON" or n > 64 * 2 ** 20:
+                return ""
+            doc = json.loads(f.read(n))
+        gen = doc.get("asset", {}).get("generator", "")
+        return gen if isinstance(gen, str) else ""
+    except Exception:      # not a glb: not takigi's
+        return ""
+
+
+def _usd_by_takigi(path: Path) -> bool:
+    """A USD layer takigi's exporter wrote: it carries the primvar `takigi_tangent_w`."""
+    try:
+        from pxr import Sdf
+        layer = Sdf.Layer.FindOrOpen(str(path))
+        return layer is not None and "takigi_tangent_w" in layer.ExportToString()
+    except Exception:      # not a USD layer (or no usd-core): not recognisably takigi's
+        return False
+
+
+@dataclass(frozen=True)
+class FileKind:
+    """A kind of single-file output and how to recognise one takigi wrote (its mark inside)."""
+    name: str
+    ours: object      # callable(Path) -> bool
+
+
+MATERIAL_SET_FILE = FileKind("material set", lambda p: _json_format(p) == "takigi-material-set")
+CLOTH_BAKE_FILE = FileKind("cloth bake", lambda p: _npz_format(p) == "takigi-cloth-bake")
+GLB_EXPORT = FileKind("glTF export", lambda p: _glb_generator(p).startswith("takigi"))
+USD_EXPORT = FileKind("USD export", _usd_by_takigi)
+
+
+def check_output_file(path: str | os.PathLike, kind: FileKind, inputs=()) -> None:
+    """Refuse a file output whose writing would destroy what takigi did not write: an output
+    equal to, holding or inside an input; a directory; an existing file that is not a
+    `kind` file takigi wrote (recognised by its own mark: a format tag, a glTF generator).
+    A missing path or takigi's own earlier output of the kind is fine (a rerun replaces it)."""
+    path = Path(path)
+    check_against_inputs(path, inputs)
+    if path.is_dir():
+        raise InputError(f"is a directory; give the {kind.name}'s file name", path=path)
+    if (path.exists() or path.is_symlink()) and not kind.ours(path):
+        raise InputError(f"exists and is not a {kind.name} takigi wrote (takigi recognises its files by their "
+                         "own mark); takigi replaces only its own outputs: move the file away or choose another "
+                         "output path", path=path)
+

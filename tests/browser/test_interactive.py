@@ -65,12 +65,12 @@ def test_takigi_view_serves_on_localhost(bundle_dir):
         url = line.split(" at ", 1)[1].split()[0]
         for _ in range(50):
             try:
-                html = urllib.request.urlopen(url, timeout=2).read().decode()
+                html = urllib.request.urlopen(url, timeout=120).read().decode()   # a hang guard only
                 break
             except OSError:
                 time.sleep(0.1)
         assert "takigi" in html
-        assert b'"takigi-bundle"' in urllib.request.urlopen(url + "bundle/bundle.json", timeout=2).read()
+        assert b'"takigi-bundle"' in urllib.request.urlopen(url + "bundle/bundle.json", timeout=120).read()
     finally:
         proc.terminate()
-        proc.wait(timeout=10)
+        proc.wait(timeout=120)

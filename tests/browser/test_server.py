@@ -27,7 +27,7 @@ def tiny(tmp_path):
 
 
 def _get(port, path):
-    c = http.client.HTTPConnection(HOST, port, timeout=5)
+    c = http.client.HTTPConnection(HOST, port, timeout=120)    # a hang guard only, never expected to fire
     c.request("GET", path)   # raw path: no client-side normalisation of '..'
     r = c.getresponse()
     # every answer, 200 or error, says what it is and forbids sniffing (tests/test_server_hardening.py)
@@ -115,7 +115,8 @@ def test_render_sequence_resumes(tmp_path, monkeypatch):
     got = R.render_sequence(b, out, start=2.0, frames=3, fps=4.0)
     assert got == out and not part.exists()
     assert asked == [[2.0, 2.5]]                         # frame 1 (t = 2.25) was kept
-    assert sorted(p.name for p in out.iterdir()) == ["frame_00000.png", "frame_00001.png", "frame_00002.png"]
+    assert sorted(p.name for p in out.glob("*.png")) == ["frame_00000.png", "frame_00001.png", "frame_00002.png"]
+    assert json.loads((out / "frames.json").read_text())["format"] == "takigi-frames"    # its takigi mark
     assert (out / "frame_00001.png").read_bytes() == b"done before"
     with pytest.raises(InputError, match="--fps"):
         R.render_sequence(b, tmp_path / "x", start=0.0, frames=2, fps=0.0)

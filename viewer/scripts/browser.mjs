@@ -4,7 +4,7 @@
 //
 //   node viewer/scripts/browser.mjs JOB.json        (or the job as JSON on stdin: '-')
 //
-// JOB: {"url": "...", "width": 320, "height": 180, "timeout_ms": 120000,
+// JOB: {"url": "...", "width": 320, "height": 180, "timeout_ms": 120000, "launch_timeout_ms": 60000,
 //       "wait": "window.takigi.ready"            (a JS expression awaited after load),
 //       "steps": [{"expr": "window.takigi.renderAt(1.5)", "save_data_url": "/tmp/f.png"},
 //                 {"goto": "http://...", "wait": "..."} (loads another page; result {wait_error, page_text}), ...]}
@@ -28,7 +28,7 @@ try {
   context = await chromium.launchPersistentContext(userDir, {
     executablePath: process.env.TAKIGI_CHROMIUM || '/usr/bin/chromium',
     headless: true, args: FLAGS, viewport: { width: job.width ?? 320, height: job.height ?? 180 },
-    deviceScaleFactor: 1, timeout: 60000,
+    deviceScaleFactor: 1, timeout: job.launch_timeout_ms ?? 60000,
   });
   const page = context.pages()[0] ?? await context.newPage();
   page.setDefaultTimeout(job.timeout_ms ?? 120000);

@@ -14,7 +14,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from takigi.atomic import write_text_atomic
+from takigi.atomic import MATERIAL_SET_FILE, check_output_file, write_text_atomic
 from takigi.errors import InputError
 from takigi.jsonio import read_json_object
 
@@ -62,8 +62,10 @@ def make_entry(name, btf, threads_per_cm, tile_threads, path=None) -> MaterialEn
 
 
 def write_material_set(entries: list[MaterialEntry], path: str | os.PathLike, check_files: bool = True) -> Path:
-    """Write materials.json; with check_files, every named btf.json must exist."""
+    """Write materials.json; with check_files, every named btf.json must exist. An existing
+    file at `path` is replaced only if it is a material set (takigi.atomic.check_output_file)."""
     path = Path(path)
+    check_output_file(path, MATERIAL_SET_FILE, inputs=[path.parent / e.btf for e in entries])
     names = [e.name for e in entries]
     dup = {n for n in names if names.count(n) > 1}
     if dup:

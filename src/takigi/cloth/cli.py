@@ -48,10 +48,12 @@ def _bundle_motion(bundle: Path):
 def _bake(args) -> int:
     from takigi.cloth.bake import bake, write_bake
     from takigi.cloth.drive import swing_walk_clip
+    from takigi.atomic import CLOTH_BAKE_FILE, check_output_file
     from takigi.cloth.session import default_setup
 
     bundle = Path(args.bundle)
     motion = args.motion or _bundle_motion(bundle)
+    check_output_file(args.out, CLOTH_BAKE_FILE, inputs=[bundle] + ([motion] if motion else []))
     if args.scripted:
         clip, loop, source = swing_walk_clip(), True, "scripted arm swing and walk (takigi.cloth.drive)"
     else:

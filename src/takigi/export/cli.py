@@ -54,13 +54,17 @@ def register(sub) -> None:
 
 
 def _gltf(args: argparse.Namespace) -> int:
+    from takigi.atomic import GLB_EXPORT, check_output_file
     from takigi.export.gltf import export_gltf
+    check_output_file(args.out, GLB_EXPORT, inputs=[args.bundle])
     print(f"takigi export gltf: wrote {export_gltf(args.bundle, args.out)}")
     return 0
 
 
 def _usd(args: argparse.Namespace) -> int:
+    from takigi.atomic import USD_EXPORT, check_output_file
     from takigi.export.usd import export_usd
+    check_output_file(args.out, USD_EXPORT, inputs=[args.bundle])
     print(f"takigi export usd: wrote {export_usd(args.bundle, args.out, mtlx=not args.no_materialx)}")
     return 0
 

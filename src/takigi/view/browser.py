@@ -50,10 +50,19 @@ def run_job(job: dict, timeout_s: float = 600.0) -> dict:
     """Run `job` in a fresh headless chromium; return the script's JSON result.
 
     Raises TakigiError if the browser could not be driven (not for page errors: those are
-    in the result's `console`, `page_errors`, `page_text` and `wait_error`)."""
+    in the result's `console`, `page_errors`, `page_text` and `wait_error`).
+    TAKIGI_BROWSER_TIMEOUT_FLOOR_S (seconds), where set, is a floor under every timeout of
+    the job (this call's, the page's, chromium's launch): the test suite sets it above its
+    whole time budget, so that on a loaded machine a slow job waits and only a hang fails."""
     env = dict(os.environ, TAKIGI_CHROMIUM=chromium_path())
+    sent = job
+    floor = float(os.environ.get("TAKIGI_BROWSER_TIMEOUT_FLOOR_S") or 0)
+    if floor > 0:
+        timeout_s = max(timeout_s, floor)
+        sent = {**job, "timeout_ms": max(job.get("timeout_ms", 120000), floor * 1000),
+                "launch_timeout_ms": max(job.get("launch_timeout_ms", 60000), floor * 1000)}
     try:
-        proc = subprocess.run([node_path(), str(SCRIPT), "-"], input=json.dumps(job), capture_output=True,
+        proc = subprocess.run([node_path(), str(SCRIPT), "-"], input=json.dumps(sent), capture_output=True,
                               text=True, timeout=timeout_s, cwd=VIEWER_DIR, env=env)
     except subprocess.TimeoutExpired:
         raise TakigiError(f"the headless browser did not finish within {timeout_s:.0f} s ({job.get('url')})") from None
