@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from takigi import __version__
-from takigi.atomic import commit_dir, partial_dir, write_text_atomic
+from takigi.atomic import BUNDLE, check_output, commit_dir, partial_dir, write_text_atomic
 from takigi.errors import InputError
 from takigi.scene import fabric_mask as fm
 from takigi.scene.performer import LAYOUT_M
@@ -127,8 +127,10 @@ def _log(opts: BundleOptions, msg: str) -> None:
         print(f"[scene] {msg}", flush=True)
 
 
-def build_bundle(out: str | os.PathLike, options: BundleOptions | None = None) -> Path:
-    """Write a complete bundle to `out` (directory). Returns its path."""
+def build_bundle(out: str | os.PathLike, options: BundleOptions | None = None, force: bool = False) -> Path:
+    """Write a complete bundle to `out` (directory). Returns its path. `out` may replace only
+    an older bundle (another takigi output with `force`; never a user's folder, never an
+    input: takigi.atomic.check_output)."""
     from takigi.scene.bonfire import build_bonfires, fires_for_stage
     from takigi.scene.materials import copy_material_set, default_material_set
     from takigi.scene.performer import build_performer
@@ -141,6 +143,9 @@ def build_bundle(out: str | os.PathLike, options: BundleOptions | None = None) -
     if opts.mapping is not None and not opts.motion:
         raise InputError("a joint mapping applies to a motion file; give --motion FILE with it", entry="--mapping")
     out = Path(out)
+    check_output(out, BUNDLE, inputs=[p for p in (opts.stage, opts.performer, opts.mask, opts.pattern, opts.panorama,
+                                                  opts.btf, opts.motion, opts.mapping) if isinstance(p, (str, Path))],
+                 force=force)
     part = partial_dir(out)
     shutil.rmtree(part, ignore_errors=True)
     for sub in ("geometry", "textures", "materials", "lights", "environment"):
@@ -317,7 +322,7 @@ def build_bundle(out: str | os.PathLike, options: BundleOptions | None = None) -
         if p.is_file():
             os.chmod(p, 0o644)
     validate_bundle(part)
-    return commit_dir(out)
+    return commit_dir(out, BUNDLE, force=force)
 
 
 # ---------------------------------------------------------------------- reading, validation

@@ -11,11 +11,12 @@ apply to the bundle (takigi.view.options) fail before the browser starts.
 
 from __future__ import annotations
 
+import json
 import math
 import urllib.parse
 from pathlib import Path
 
-from takigi.atomic import commit_dir, partial_dir
+from takigi.atomic import FRAMES, check_output, commit_dir, partial_dir, write_text_atomic
 from takigi.errors import InputError
 from takigi.progress import progress
 from takigi.view.browser import console_errors, run_job
@@ -141,6 +142,7 @@ def render_sequence(bundle, out_dir, start: float, frames: int, fps: float, **kw
         raise InputError(f"must be a positive number, got {fps!r}", entry="--fps")
     start = _check_time(start)
     out_dir = Path(out_dir)
+    check_output(out_dir, FRAMES, inputs=[bundle])      # never a user's folder, never the bundle (takigi.atomic)
     part = partial_dir(out_dir)
     part.mkdir(parents=True, exist_ok=True)
     todo_t, todo_p = [], []
@@ -151,4 +153,6 @@ def render_sequence(bundle, out_dir, start: float, frames: int, fps: float, **kw
             todo_p.append(p)
     if todo_t:
         render_frames(bundle, todo_t, todo_p, **kw)
-    return commit_dir(out_dir)
+    write_text_atomic(part / FRAMES.marker, json.dumps({"format": FRAMES.tag, "frames": frames, "start_s": start,
+                                                         "fps": fps}))
+    return commit_dir(out_dir, FRAMES)
