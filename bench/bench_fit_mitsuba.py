@@ -14,9 +14,10 @@ before the camera at 4x the capture's samples) against the path-traced truth:
 - lobes per texel; non-physical lobes (takigi.fit.physical: mass > 2 mirrors, the
   rho_s ~1e14 of reduced protocols), and the error after dropping them.
 
-    python bench/bench_fit_mitsuba.py                                  # 24 x 24, theta 6 / phi 10 deg
+    python bench/bench_fit_mitsuba.py                                  # 16 x 16, theta 6 / phi 10 deg
     python bench/bench_fit_mitsuba.py --kinds kinran --size 16 --theta-step 9 --phi-step 15
     python bench/bench_fit_mitsuba.py --theta-step 3 --phi-step 5      # the full OGM protocol (slow)
+    python bench/bench_fit_mitsuba.py --noise --size 16                # Monte Carlo noise and time per render
 
 Captures and stores are kept under --workdir (reused when their settings match); a line
 per swatch is appended to --log with the command.
@@ -73,10 +74,36 @@ def run_kind(kind, a, work: Path) -> dict:
     return e
 
 
+def noise_table(a) -> list[str]:
+    """Monte Carlo noise of one render against spp, per swatch and region: the relative RMS
+    difference of two renders with different seeds, / sqrt(2) (the noise of one), at
+    theta 30, phi 20 deg; and the seconds per render."""
+    import numpy as np
+    from takigi.frames import dir_from_angles_deg
+    from takigi.sim.mitsuba_render import SwatchRenderer
+    from takigi.sim.weave_geometry import build
+    rows = ["swatch | spp | s per render | noise all | " + " | ".join(("ground", "feature", "borders"))]
+    l = dir_from_angles_deg(30.0, 20.0)
+    for kind in a.kinds:
+        r = SwatchRenderer(build(kind, a.size, a.seed), spp=16)
+        region, _ = r.region_map()
+        for spp in (16, 64, 256, 1024):
+            t = time.perf_counter()
+            x = r.render(l, seed=1, spp=spp).astype(np.float64)
+            dt = time.perf_counter() - t
+            y = r.render(l, seed=2, spp=spp).astype(np.float64)
+            d2 = (x - y) ** 2 / 2
+            rel = lambda m: float(np.sqrt(d2[m].sum() / (x[m] ** 2).sum())) if m.any() else float("nan")  # noqa: E731
+            cells = [rel(region == k) for k in range(3)]
+            rows.append(f"{kind} | {spp} | {dt:.3f} | {rel(np.ones_like(region, bool)):.4f} | "
+                        + " | ".join(f"{c:.4f}" for c in cells))
+    return rows
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--kinds", nargs="+", default=["kinran", "shusu", "kikko"])
-    p.add_argument("--size", type=int, default=24)
+    p.add_argument("--size", type=int, default=16)
     p.add_argument("--theta-step", type=float, default=6.0)
     p.add_argument("--phi-step", type=float, default=10.0)
     p.add_argument("--spp", type=int, default=256)
@@ -86,13 +113,17 @@ def main(argv=None) -> int:
     p.add_argument("--workdir", default="out/bench_mitsuba")
     p.add_argument("--log", default="bench/results/fit_mitsuba.txt")
     p.add_argument("--quiet", action="store_true")
+    p.add_argument("--noise", action="store_true", help="only the Monte Carlo noise table (noise_table)")
     a = p.parse_args(argv)
     from takigi.sim.mitsuba_accuracy import format_errors
     work = Path(a.workdir)
     work.mkdir(parents=True, exist_ok=True)
     cmd = "python bench/bench_fit_mitsuba.py " + " ".join(sys.argv[1:] if argv is None else argv)
     lines = [f"# {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}  {cmd}"]
-    for kind in a.kinds:
+    if a.noise:
+        lines += noise_table(a)
+        print("\n".join(lines[1:]))
+    for kind in ([] if a.noise else a.kinds):
         e = run_kind(kind, a, work)
         line = (f"{kind} {a.size}x{a.size}, {e['lights']} lights (theta {a.theta_step:g} / phi {a.phi_step:g} deg), "
                 f"{a.spp} spp, {a.heldout} held-out lights at {a.heldout_spp} spp: " + format_errors(e)
