@@ -115,16 +115,23 @@ class SwatchRenderer:
             scene[name] = _mesh(mi, name, np.concatenate([p.vertices for p in parts]),
                                 np.concatenate([p.faces + o for p, o in zip(parts, offs)]),
                                 np.concatenate([p.normals for p in parts]),
-                                np.concatenate([p.texcoords for p in parts]), BSDFS[material])
+                                np.concatenate([p.texcoords for p in parts]), self._bsdf(material))
             self.classes[name] = rc
         far = n + 4 * weave.margin + 100.0
         z = weave.backing_z
         scene["backing"] = _mesh(mi, "backing",
                                  np.array([[-far, -far, z], [far, -far, z], [far, far, z], [-far, far, z]]),
-                                 np.array([[0, 1, 2], [0, 2, 3]]), None, None, BSDFS[weave.backing_material])
+                                 np.array([[0, 1, 2], [0, 2, 3]]), None, None, self._bsdf(weave.backing_material))
         self.classes["backing"] = 0
         self.scene = mi.load_dict(scene)
         self.params = mi.traverse(self.scene)
+
+    def _bsdf(self, name: str) -> dict:
+        if name in self.weave.bsdfs:
+            return self.weave.bsdfs[name]
+        if name not in BSDFS:
+            raise InputError(f"no BSDF {name!r}; known: {', '.join(sorted(BSDFS))}", entry="material")
+        return BSDFS[name]
 
     def _set_light(self, light_dir) -> None:
         d = -np.asarray(light_dir, np.float64)
@@ -199,10 +206,10 @@ def lambert_plane(size: int = 8, albedo: float = 1.0):
     """A WeaveScene of one flat Lambertian plane of `albedo` at z = 0 (the energy check:
     R = albedo cos(theta_i) for every texel)."""
     from takigi.sim.weave_geometry import Part, WeaveScene
-    BSDFS.setdefault(f"lambert_{albedo:g}", {"type": "diffuse",
-                                            "reflectance": {"type": "rgb", "value": [float(albedo)] * 3}})
+    lambert = {"type": "diffuse", "reflectance": {"type": "rgb", "value": [float(albedo)] * 3}}
     far = size + 50.0
     v = np.array([[-far, -far, 0.0], [far, -far, 0.0], [far, far, 0.0], [-far, far, 0.0]], np.float32)
     plane = Part("plane", v, np.array([[0, 1, 2], [0, 2, 3]], np.uint32), np.tile([0, 0, 1], (4, 1)).astype(np.float32),
-                 v[:, :2].copy(), f"lambert_{albedo:g}", 0)
-    return WeaveScene("lambert", int(size), 0, 0.0, parts=[plane], backing_material="white", backing_z=-1.0)
+                 v[:, :2].copy(), "lambert", 0)
+    return WeaveScene("lambert", int(size), 0, 0.0, parts=[plane], backing_material="white", backing_z=-1.0,
+                      bsdfs={"lambert": lambert})

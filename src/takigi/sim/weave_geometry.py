@@ -76,6 +76,7 @@ class WeaveScene:
     regions: tuple[str, ...] = ("ground", "strips", "borders")
     backing_material: str = "backing"
     backing_z: float = -1.0
+    bsdfs: dict = field(default_factory=dict)     # BSDFs of this scene's own, beside mitsuba_render.BSDFS
 
     @property
     def triangle_count(self) -> int:
