@@ -1,0 +1,234 @@
+"""The maiginu as live cloth in the viewer (issue 20, "Where it runs" and "Browser test"):
+
+- two frames 0.5 s apart differ in the costume region (ID pass);
+- the costume stays attached to the figure: the drawn mesh's pinned vertices, in world
+  coordinates, within 0.1 mm of their bones' targets computed here from the clip by
+  takigi.motion.fk (R_j (x - B_j) + p_j, plus the performer node's offset);
+- the browser's cloth after N steps from a checkpoint equals Python's reference
+  (takigi.cloth.session.Run stepped from the start) to 1e-4 m;
+- determinism: the same T twice gives identical cloth bits and identical PNG bytes, in
+  any order; T reached from the start (checkpoints ignored) agrees with T from its checkpoint;
+- ?cloth=off keeps the skinned robe; no console errors.
+
+The bundle: the small fixture bundle (tests/browser/fixture_bundle.py) with the performer
+carrying a 1 s test walk (tests/browser/walk_clip.py) and its live garment written by
+takigi.cloth.bundle_io (checkpoints every 0.5 s). Small canvas, few steps: SwiftShader is slow.
+"""
+
+from __future__ import annotations
+
+import json
+import zlib
+
+import numpy as np
+import pytest
+
+from takigi.cloth.bundle_io import read_cloth, write_cloth
+from takigi.cloth.session import Run, default_setup
+from takigi.motion import fk, quat
+from takigi.scene import fabric_mask as fm
+from takigi.scene import skeleton as sk
+from takigi.scene.animation import performance_entry
+from takigi.scene.performer import build_performer
+from takigi.view.browser import console_errors, run_job
+from takigi.view.options import capabilities, check_options
+from takigi.view.render import viewer_query
+from takigi.view.server import ViewerServer
+from takigi.errors import InputError
+from tests.browser.conftest import WAIT_READY, png_array
+from tests.browser.fixture_bundle import build_fixture_bundle
+from tests.browser.walk_clip import walk_clip
+
+pytestmark = [pytest.mark.browser]
+
+W, H = 160, 120
+T_A, T_B = 0.25, 0.75          # 15 steps after the checkpoints at 0 and 0.5 s
+EVERY_S = 0.5
+
+
+def _refresh_files(bundle, doc):
+    for p in sorted(bundle.rglob("*")):
+        rel = str(p.relative_to(bundle))
+        if p.is_file() and rel != "bundle.json":
+            data = p.read_bytes()
+            doc["files"][rel] = {"bytes": len(data), "crc32": f"{zlib.crc32(data) & 0xFFFFFFFF:08x}"}
+    (bundle / "bundle.json").write_text(json.dumps(doc, indent=1))
+
+
+@pytest.fixture(scope="module")
+def cloth_case(tmp_path_factory):
+    bundle = build_fixture_bundle(tmp_path_factory.mktemp("cloth") / "bundle")
+    clip = walk_clip(duration_s=1.0)
+    doc = json.loads((bundle / "bundle.json").read_text())
+    pos = doc["performer"]["position_m"]
+    _, colour = fm.default_mask((doc["fabric"]["mask"]["width"], doc["fabric"]["mask"]["height"]))
+    gb, _ = build_performer(colour, position=pos, clip=clip)
+    gb.write(bundle / "geometry" / "performer.glb")
+    doc["performance"] = performance_entry(clip, "geometry/performer.glb", "user", None)
+    doc["cloth"] = write_cloth(bundle, clip, every_s=EVERY_S, hold_s=0.0, cache=False)
+    _refresh_files(bundle, doc)
+    return bundle, clip, np.asarray(pos, np.float64)
+
+
+def _job(bundle, query: str, steps: list) -> dict:
+    with ViewerServer(bundle) as srv:
+        return run_job({"url": f"{srv.url}index.html?{query}", "width": W, "height": H, "wait": WAIT_READY,
+                        "steps": steps}, timeout_s=600)
+
+
+X = "Array.from(window.takigi.app.cloth.solver.x)"
+
+
+@pytest.fixture(scope="module")
+def live(cloth_case):
+    bundle, clip, pos = cloth_case
+    c = "window.takigi.app.cloth"
+    steps = [
+        {"expr": f"({c} !== null && "
+                 "window.takigi.app.bundle.performer.scene.getObjectByName('garment').visible === false)"},
+        {"expr": f"window.takigi.renderIdsAt({T_A})"},
+        {"expr": f"window.takigi.renderIdsAt({T_B})"},
+        {"expr": f"(window.takigi.app.setTime({T_A}), {{k: {c}.k, base: {c}.base, x: {X}, "
+                 f"drawn: Array.from({c}.mesh.geometry.attributes.position.array), "
+                 f"world: {c}.mesh.matrixWorld.elements.slice()}})"},
+        {"expr": f"(window.takigi.app.setTime({T_B}), {{k: {c}.k, base: {c}.base, x: {X}, stepMs: {c}.stats.stepMs}})"},
+        {"expr": f"window.takigi.renderAt({T_B})"},
+        {"expr": f"window.takigi.renderAt({T_A})"},
+        {"expr": f"window.takigi.renderAt({T_B})"},
+        {"expr": f"(window.takigi.app.setTime({T_B}), {X})"},
+        # from the start: only the first checkpoint (t = 0), 45 steps to T_B
+        {"expr": f"({c}.checkpointLimit = 1, window.takigi.app.setTime({T_B}), {{base: {c}.base, x: {X}}})"},
+        {"expr": f"(() => {{ const t0 = performance.now(); {c}.writeMesh({c}.solver.x); return performance.now() - t0; }})()"},
+        {"expr": f"({c}.checkpointLimit = Infinity, [181, 195, 225].map(k => {c}.trackPair(k)))"},
+        # the same 15 steps on the tracks from the posed skeleton instead of the baked ones
+        {"expr": f"({c}.trackSource = 'skeleton', {c}.solver = null, window.takigi.app.setTime({T_A}), {X})"},
+    ]
+    out = _job(bundle, viewer_query(W, H, camera="closeup", fire="off"), steps)
+    return out, out["results"]
+
+
+def _costume(ids: np.ndarray) -> np.ndarray:
+    g = ids.astype(int)
+    return (g[..., 0] > 200) & (g[..., 2] < 60) & ~((g[..., 1] > 200))   # (1, slot * 32 / 255, 0)
+
+
+def test_live_cloth_replaces_the_skinned_robe_and_reports_no_errors(live):
+    out, r = live
+    assert r[0] is True
+    assert console_errors(out) == []
+
+
+def test_two_frames_half_a_second_apart_differ_in_the_costume(live):
+    _, r = live
+    a, b = _costume(png_array(r[1])), _costume(png_array(r[2]))
+    assert a.sum() > 300 and b.sum() > 300                # the costume is in view in both
+    changed = (a != b).sum()
+    print(f"costume pixels {a.sum()} / {b.sum()}, changed {changed}")
+    assert changed > 0.05 * a.sum()
+
+
+def test_pinned_vertices_stay_on_their_bones(live, cloth_case):
+    _, r = live
+    bundle, clip, pos = cloth_case
+    data = read_cloth(bundle)
+    A = data["arrays"]
+    pin_idx = A["model.pinIndex"]
+    bones = data["header"]["bones"]
+    # the bind-pose drape of each pinned vertex: offset from its bone plus the bone's bind position
+    x_bind = A["pinOffset"].reshape(-1, 3) + np.array([sk.POSITIONS[bones[b]] for b in A["pinBone"]])
+    t = data["header"]["clock"]["t_start_s"] + r[3]["k"] * data["header"]["clock"]["dt_s"]
+    rot, root = clip.sample(clip.times[0] + t)
+    wpos, wrot = fk.compose(clip.parents, clip.offsets, rot, root)
+    j = np.array([clip.joints.index(bones[b]) for b in A["pinBone"]])
+    R = quat.to_matrix(wrot[j])
+    ref = np.einsum("kab,kb->ka", R, x_bind - np.array([sk.POSITIONS[bones[b]] for b in A["pinBone"]])) + wpos[j]
+    ref_world = ref + pos                                  # the performer node's offset on the stage
+    M = np.array(r[3]["world"]).reshape(4, 4).T           # three.js matrices are column-major
+    drawn = np.array(r[3]["drawn"]).reshape(-1, 3)[pin_idx]
+    world = drawn @ M[:3, :3].T + M[:3, 3]
+    err = np.linalg.norm(world - ref_world, axis=1).max()
+    moved = np.linalg.norm(ref - x_bind, axis=1).max()
+    print(f"pinned vertices: {len(pin_idx)}, max distance from their bones {err * 1000:.4f} mm (moved {moved:.3f} m)")
+    assert moved > 0.01                                   # the bones moved, so the check is not trivial
+    assert err <= 1e-4
+
+
+@pytest.fixture(scope="module")
+def python_states(cloth_case):
+    _, clip, _ = cloth_case
+    run = Run(default_setup(), clip)
+    out = {}
+    for t in (T_A, T_B):
+        run.advance_to(t)
+        out[t] = (run.k, run.solver.x.copy())
+    return out
+
+
+def test_browser_steps_equal_the_python_reference(live, python_states, cloth_case):
+    _, r = live
+    data = read_cloth(cloth_case[0])
+    steps = data["header"]["checkpoints"]["steps"]
+    for t, res in ((T_A, r[3]), (T_B, r[4])):
+        k, ref = python_states[t]
+        assert res["k"] == k
+        n = k - steps[res["base"]]
+        assert n == 15                                   # N steps taken in the browser from the checkpoint
+        x = np.array(res["x"]).reshape(-1, 3)
+        start = data["checkpoints"][res["base"], 0]
+        d = np.abs(x - ref).max()
+        print(f"t = {t}: {n} browser steps from the checkpoint, cloth moved {np.abs(ref - start).max() * 1000:.1f} mm, "
+              f"max |browser - Python| {d:.3g} m; {r[4]['stepMs']:.1f} ms a step")
+        assert np.abs(ref - start).max() > 1e-3           # the steps moved the cloth
+        assert d <= 1e-4
+
+
+def test_same_time_gives_the_same_state_and_frame(live):
+    _, r = live
+    assert r[8] == r[4]["x"]                              # T_B again, after T_A in between: the same bits
+    assert r[5] == r[7]                                   # and the same PNG bytes
+    assert r[5] != r[6]
+
+
+def test_time_from_the_start_agrees_with_time_from_its_checkpoint(live):
+    _, r = live
+    assert r[9]["base"] == 0
+    d = np.abs(np.array(r[9]["x"]) - np.array(r[4]["x"])).max()
+    print(f"T = {T_B} s from the start (45 steps) vs from the 0.5 s checkpoint (15 steps): max difference {d:.3g} m; "
+          f"normals and tangents of the drawn mesh {r[10]:.2f} ms")
+    assert d <= 1e-4
+
+
+def test_cloth_off_keeps_the_skinned_robe(cloth_case):
+    bundle = cloth_case[0]
+    out = _job(bundle, viewer_query(W, H, extra={"cloth": "off"}),
+               [{"expr": "[window.takigi.app.cloth === null, "
+                         "window.takigi.app.bundle.performer.scene.getObjectByName('garment').visible]"}])
+    assert out["results"][0] == [True, True]
+    assert console_errors(out) == []
+
+
+def test_cloth_option_checked_against_the_bundle(cloth_case, tmp_path):
+    bundle = cloth_case[0]
+    assert capabilities(bundle).cloth
+    plain = build_fixture_bundle(tmp_path / "plain")
+    assert not capabilities(plain).cloth
+    with pytest.raises(InputError, match="no live garment"):
+        check_options(plain, cloth="live")
+    with pytest.raises(InputError, match="live or off"):
+        check_options(bundle, cloth="draped")
+    with pytest.raises(InputError, match="holds still"):
+        check_options(bundle, cloth="live", still=True)
+    check_options(bundle, cloth="off")
+
+
+def test_skeleton_tracks_agree_with_the_baked_ones(live, python_states):
+    """The live path (pins' targets and capsules from the posed skeleton, R_j (x - B_j) + p_j)
+    against the reference's numbers the bundle carries; and what the difference does to the
+    cloth in 15 steps (contacts switch: the state is sensitive to its inputs' last bits)."""
+    _, r = live
+    worst = max(np.abs(np.array(p["skeleton"]) - np.array(p["baked"])).max() for p in r[11])
+    d = np.abs(np.array(r[12]).reshape(-1, 3) - python_states[T_A][1]).max()
+    print(f"skeleton vs baked tracks: max {worst:.3g} m; cloth after 15 steps on the skeleton's tracks vs Python: "
+          f"max {d * 1000:.3f} mm")
+    assert worst <= 1e-5
+    assert d <= 5e-3
