@@ -10,6 +10,7 @@ import { Flame } from './fire';
 import { AnalyticSurface } from './floor';
 import { registerChunks } from './shaders';
 import { FollowCamera, Performance, findClip } from './performance';
+import { attachLiveCloth, type ClothData, type LiveCloth } from './cloth/live';
 
 export const TONE_MAPPINGS: Record<string, THREE.ToneMapping> = {
   agx: THREE.AgXToneMapping, neutral: THREE.NeutralToneMapping, aces: THREE.ACESFilmicToneMapping, none: THREE.NoToneMapping,
@@ -34,6 +35,9 @@ export interface ViewerOptions {
   fireMode?: FireMode; staticMode?: StaticMode; seed?: number; skyTime?: number; skyRate?: number;
   /** false: the performer stays in its bind pose (kamae) whatever t (?motion=off). */
   motion?: boolean;
+  /** The live garment (bundle.json cloth, cloth/live.ts; null: the skinned robe) and the most
+   *  cloth steps a frame may take (undefined: every step to t, as render mode needs). */
+  cloth?: ClothData | null; clothMaxSteps?: number;
 }
 
 export class App {
@@ -55,6 +59,8 @@ export class App {
   readonly reflectiveMeshes: THREE.Mesh[] = [];
   /** The performer's animation on the viewer clock (null: the bundle has none). */
   performance: Performance | null = null;
+  /** The maiginu as live cloth (null: the skinned robe). */
+  cloth: LiveCloth | null = null;
   /** Set while a camera preset of kind "follow" is in force. */
   follow: FollowCamera | null = null;
   private followJoint: FollowCamera | null = null;
@@ -162,6 +168,7 @@ export class App {
     if (fj) this.followJoint = new FollowCamera(fj);
     const clip = findClip(b.performer.animations, b.performance?.animation ?? null);
     if (clip && opts.motion !== false) this.performance = new Performance(b.performer.scene, clip, b.performance);
+    if (opts.cloth && this.performance) this.cloth = attachLiveCloth(opts.cloth, b.performer.scene, this.performance, this.btfMaterial, this.fabric, opts.clothMaxSteps);
 
     // camera
     this.camera = new THREE.PerspectiveCamera(45, w / h, 0.05, 200);
@@ -256,6 +263,7 @@ export class App {
     }
     this.scene.backgroundIntensity = this.bundle.backgroundExposure * this.backgroundScale();
     for (const f of this.flames) f.update(t, this.rig.state.fireMode === 'off' ? 0 : this.rig.signal(f.site.fireIndex, t) * this.rig.state.fireScale);
+    if (this.cloth) this.cloth.advanceTo(t);   // poses the skeleton at each step's time; pose(t) follows
     if (this.performance) this.performance.pose(t);
     this.scene.updateMatrixWorld(true);
     if (this.follow) { this.follow.update(this.camera, this.controls.target); this.camera.updateMatrixWorld(true); }

@@ -9,6 +9,7 @@ import { showError } from './errors';
 import type { FireMode, StaticMode } from './lights';
 import { advanceClock, type Playback } from './performance';
 import { setupModes } from './modes';
+import { checkClothOption, clothWanted, loadCloth } from './cloth/live';
 
 const q = new URLSearchParams(location.search);
 const mode = q.get('mode') === 'render' ? 'render' : 'interactive';
@@ -114,6 +115,7 @@ function checkOptions(b: Bundle): void {
   const tm = q.get('tonemap');
   if (tm !== null && !(tm in TONE_MAPPINGS)) throw new OptionError(`tonemap=${tm}`, `use one of ${Object.keys(TONE_MAPPINGS).join(', ')}`);
   if (q.get('motion') === 'off' && !b.performance) throw new OptionError('motion=off', 'the bundle has no performance to hold still');
+  checkClothOption(q, b.json, (p, r) => new OptionError(p, r));
 }
 
 async function start(): Promise<void> {
@@ -121,6 +123,7 @@ async function start(): Promise<void> {
   const container = document.getElementById('stage')!;
   const bundle = await loadBundle(bundleUrl);
   checkOptions(bundle);
+  const cloth = clothWanted(q, bundle.json) ? await loadCloth(bundle.url, bundle.json) : null;
   const render = mode === 'render';
   app = new App(bundle, container, {
     width: q.has('w') ? num('w', 1280) : undefined, height: q.has('h') ? num('h', 720) : undefined,
@@ -128,7 +131,7 @@ async function start(): Promise<void> {
     toneMapping: q.get('tonemap') ?? 'agx', exposure: num('exposure', 1), camera: q.get('camera') ?? undefined,
     fireMode: (q.get('fire') as FireMode) ?? undefined, staticMode: (q.get('static') as StaticMode) ?? undefined,
     seed: q.has('seed') ? num('seed', 0) : undefined, skyTime: q.has('skytime') ? num('skytime', 0) : undefined, skyRate: q.has('skyrate') ? num('skyrate', 1) : undefined, shadows: q.get('shadows') !== '0', reflection: q.get('reflection') !== '0',
-    motion: q.get('motion') !== 'off',
+    motion: q.get('motion') !== 'off', cloth, clothMaxSteps: render ? undefined : 2,
   });
   w.takigi.app = app;
   const a = app;

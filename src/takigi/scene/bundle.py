@@ -64,6 +64,8 @@ class BundleOptions:
     motion: str | None = None         # user motion (BVH / HTR / .clip.npz) instead of the default kata
     mapping: str | dict | None = None  # with motion: {bundle joint: source joint} or a JSON file of it
     clip: object | None = None        # a ready takigi.motion Clip on the bundle skeleton (library use, tests)
+    cloth: bool = True                # the live garment (takigi.cloth.bundle_io) with the generated performer
+    cloth_checkpoint_s: float | None = 2.0   # cloth state checkpoints every S s of the performance (0: start only)
     seed: int = 0
     fire_seed: int = 7
     sky: dict = field(default_factory=lambda: dict(DEFAULT_SKY))
@@ -248,6 +250,10 @@ def build_bundle(out: str | os.PathLike, options: BundleOptions | None = None, f
                                                str(Path(opts.motion).name) if opts.motion else None)
         prov["performance"] = {"motion": str(Path(opts.motion).resolve()) if opts.motion else None,
                                "clip_source": clip.meta.get("source"), "sources": clip.meta.get("sources")}
+        if opts.cloth:   # the maiginu as live cloth (docs/formats/cloth.md "Live cloth in the bundle")
+            from takigi.cloth.bundle_io import write_cloth
+
+            doc["cloth"] = write_cloth(part, clip, opts.cloth_checkpoint_s, log=lambda m: _log(opts, m))
     _log(opts, "performer written")
 
     # ---- bonfires: geometry and their light (one source of truth: takigi.lighting.fire)

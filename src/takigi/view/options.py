@@ -5,7 +5,8 @@ An option that cannot apply to the bundle is an InputError naming the option and
 bundle has, raised before the browser starts: `--static panorama` on a bundle with no
 panorama light set, `--static sky` / `--sky-time` / `--sky-rate` with no sky series (or with
 `--static panorama` chosen), `--camera NAME` not among its presets, `--fire paper_frames`
-where the fire light has no panorama frames, `--still` with no performance. The viewer makes
+where the fire light has no panorama frames, `--still` with no performance, `--cloth live` on a
+bundle without a live garment (bundle.json `cloth`) or with `--still`. The viewer makes
 the same checks on its URL parameters (viewer/src/main.ts, `checkOptions`), so a URL typed by
 hand fails the same way.
 """
@@ -27,6 +28,7 @@ class BundleCapabilities:
     paper_frames: bool        # lights.fire carries panorama_frames
     cameras: tuple[str, ...]
     performance: bool         # bundle.json names a performer animation
+    cloth: bool = False       # bundle.json `cloth`: the live garment (takigi.cloth.bundle_io)
 
     def statics(self) -> str:
         have = [n for n, ok in (("panorama", self.panorama), ("sky", self.sky)) if ok]
@@ -66,12 +68,13 @@ def capabilities(bundle: Path) -> BundleCapabilities:
     perf = doc.get("performance")
     return BundleCapabilities(panorama="takigi.lightset" in formats, sky="takigi.skyseries" in formats,
                               paper_frames=paper, cameras=cams,
-                              performance=isinstance(perf, dict) and bool(perf.get("animation")))
+                              performance=isinstance(perf, dict) and bool(perf.get("animation")),
+                              cloth=isinstance(doc.get("cloth"), dict))
 
 
 def check_options(bundle, *, camera: str | None = None, fire: str | None = None, static: str | None = None,
-                  sky_time: float | None = None, sky_rate: float | None = None, still: bool = False
-                  ) -> BundleCapabilities:
+                  sky_time: float | None = None, sky_rate: float | None = None, still: bool = False,
+                  cloth: str | None = None) -> BundleCapabilities:
     """InputError for the first option that cannot apply to `bundle` (a directory with bundle.json)."""
     bundle = Path(bundle)
     cap = capabilities(bundle)
@@ -99,4 +102,12 @@ def check_options(bundle, *, camera: str | None = None, fire: str | None = None,
     if still and not cap.performance:
         raise InputError("the bundle has no performance to hold still (bundle.json performance); drop --still",
                          path=bundle, entry="--still")
+    if cloth is not None and cloth not in ("live", "off"):
+        raise InputError(f"unknown cloth mode {cloth!r}; use live or off", path=bundle, entry="--cloth")
+    if cloth == "live" and not cap.cloth:
+        raise InputError("the bundle has no live garment (bundle.json cloth); build it with `takigi scene build` "
+                         "(the generated performer, with a performance) or drop --cloth", path=bundle, entry="--cloth live")
+    if cloth == "live" and still:
+        raise InputError("the cloth follows the performance, which --still holds still; drop one of them",
+                         path=bundle, entry="--cloth live")
     return cap

@@ -32,7 +32,8 @@ BATCH = 24   # frames per browser session (a crash loses at most one batch)
 def viewer_query(width: int, height: int, seed: int | None = None, camera: str | None = None,
                  tonemap: str = "agx", exposure: float = 1.0, fire: str | None = None,
                  static: str | None = None, mode: str = "render", extra: dict | None = None,
-                 sky_time: float | None = None, still: bool = False, sky_rate: float | None = None) -> str:
+                 sky_time: float | None = None, still: bool = False, sky_rate: float | None = None,
+                 cloth: str | None = None) -> str:
     """The viewer URL query for these options (docs/viewer.md, "URL parameters")."""
     if tonemap not in TONE_MAPPINGS:
         raise InputError(f"unknown tone mapping {tonemap!r}; use one of {', '.join(TONE_MAPPINGS)}", entry="--tonemap")
@@ -65,6 +66,8 @@ def viewer_query(width: int, height: int, seed: int | None = None, camera: str |
         q["skyrate"] = repr(float(sky_rate))
     if still:
         q["motion"] = "off"          # the performer in its bind pose at every t
+    if cloth is not None:
+        q["cloth"] = cloth           # live (the default where the bundle has one) or off: the skinned robe
     q.update(extra or {})
     return urllib.parse.urlencode(q)
 
@@ -79,7 +82,7 @@ def _check_time(t: float) -> float:
 def render_frames(bundle, times, paths, *, width: int = 1280, height: int = 720, seed: int | None = None,
                   camera: str | None = None, tonemap: str = "agx", exposure: float = 1.0,
                   fire: str | None = None, static: str | None = None, sky_time: float | None = None,
-                  sky_rate: float | None = None, still: bool = False, quiet: bool = False,
+                  sky_rate: float | None = None, still: bool = False, cloth: str | None = None, quiet: bool = False,
                   timeout_s: float = 1800.0) -> list[Path]:
     """Render PNG frames of `bundle` at `times` (seconds) into `paths` (same length).
 
@@ -88,9 +91,10 @@ def render_frames(bundle, times, paths, *, width: int = 1280, height: int = 720,
     bundle = check_bundle_dir(bundle)
     times = [_check_time(t) for t in times]
     query = viewer_query(width, height, seed, camera, tonemap, exposure, fire, static, sky_time=sky_time, still=still,
-                         sky_rate=sky_rate)
+                         sky_rate=sky_rate, cloth=cloth)
     # an option that cannot apply to this bundle fails here, before the browser (docs/viewer.md)
-    check_options(bundle, camera=camera, fire=fire, static=static, sky_time=sky_time, sky_rate=sky_rate, still=still)
+    check_options(bundle, camera=camera, fire=fire, static=static, sky_time=sky_time, sky_rate=sky_rate, still=still,
+                  cloth=cloth)
     paths = [Path(p) for p in paths]
     if len(times) != len(paths):
         raise ValueError("times and paths differ in length")
