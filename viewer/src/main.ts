@@ -162,7 +162,7 @@ async function start(): Promise<void> {
     if (!modes.exhibit && !a.renderer.xr.isPresenting) a.controls.update();
     const r0 = performance.now();
     a.render();
-    modes.afterRender(frame, dt, performance.now() - r0);
+    modes.afterRender(frame, dt, r0);
     ft.textContent = `${emaMs.toFixed(1)} ms  ${(1000 / emaMs).toFixed(0)} fps  t=${a.time.toFixed(2)} s${a.tier !== 'high' ? `  ${a.tier}` : ''}`;
   };
   a.renderer.setAnimationLoop(loop);

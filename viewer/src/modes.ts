@@ -23,7 +23,7 @@ export interface Modes {
   /** This frame's clock time from the shared clock, or null (the desktop clock applies). */
   clockTime(): number | null;
   /** After the frame's render: XR records, exhibit reports, the governor's frame time. */
-  afterRender(frame: XRFrame | undefined, dtMs: number, renderMs: number): void;
+  afterRender(frame: XRFrame | undefined, dtMs: number, renderStart: number): void;
   /** Re-apply the screen's projection after a resize (setSize resets the camera's matrix). */
   resized(): void;
 }
@@ -65,9 +65,12 @@ export async function setupModes(app: App, q: URLSearchParams, render: boolean, 
     exhibit = { layout, screen, clock, last: { t: 0, serverMs: 0, flicker: -1, hips: [] }, reports: 0 };
     if (screen) applyScreen(app.camera, layout, screen);
     const ex = exhibit;
-    api.renderScreenAt = (screenName: string, t: number) => {
-      const s = layout.screens.find((x) => x.name === screenName);
-      if (!s) throw new Error(`no screen ${screenName} in the layout`);
+    // renderScreenAt(name | {bottom_left, bottom_right, top_left, pixels}, t): a rectangle
+    // outside the layout is a test hook (the seam test's whole-wall reference)
+    api.renderScreenAt = (which: string | Record<string, number[]>, t: number) => {
+      const s = typeof which === 'string' ? layout.screens.find((x) => x.name === which)
+        : { name: 'rect', bl: new THREE.Vector3(...which.bottom_left), br: new THREE.Vector3(...which.bottom_right), tl: new THREE.Vector3(...which.top_left), pixels: which.pixels as [number, number] };
+      if (!s) throw new Error(`no screen ${which} in the layout`);
       app.setSize(s.pixels[0], s.pixels[1]);
       applyScreen(app.camera, layout, s);
       app.setTime(t); app.render();
@@ -77,6 +80,17 @@ export async function setupModes(app: App, q: URLSearchParams, render: boolean, 
       layout, screen: screen?.name ?? null,
       state: () => ({ ...ex.last, offsetMs: clock?.offsetMs ?? 0, rttMs: clock?.rttMs ?? 0, reports: ex.reports }),
       report: () => report(),
+      /** Test hook: an unlit red rod (radius r, metres) from a to b, a straight line in the scene. */
+      addRod: (a: number[], b: number[], r: number) => {
+        const A = new THREE.Vector3(...a), B = new THREE.Vector3(...b);
+        const m = new THREE.Mesh(new THREE.CylinderGeometry(r, r, A.distanceTo(B), 12),
+          new THREE.MeshBasicMaterial({ color: 0xff0000, toneMapped: false }));
+        m.position.copy(A).add(B).multiplyScalar(0.5);
+        m.quaternion.setFromUnitVectors(new THREE.Vector3(0, 1, 0), B.clone().sub(A).normalize());
+        m.castShadow = false; m.receiveShadow = false;
+        app.scene.add(m); app.scene.updateMatrixWorld(true);
+        return 1;
+      },
       /** The time this page's clock gives for server instant `serverMs` (tests). */
       timeAt: (serverMs: number) => (clock ? clock.timeAt(serverMs, app.performance?.duration ?? 0) : app.time),
     };
@@ -115,12 +129,12 @@ export async function setupModes(app: App, q: URLSearchParams, render: boolean, 
       exhibit.last.serverMs = serverMs; exhibit.last.t = t;
       return t;
     },
-    afterRender(frame, dtMs, renderMs) {
+    afterRender(frame, dtMs, renderStart) {
       if (exhibit) {
         exhibit.last.flicker = flickerIndex(app, app.time);
         if (hips) { hips.getWorldPosition(v); exhibit.last.hips = [v.x, v.y, v.z]; }
       }
-      xr?.afterRender(frame, renderMs);
+      xr?.afterRender(frame, renderStart);
       if (governor && dtMs > 0) governor.frameDone(dtMs);
     },
     resized() { if (exhibit?.screen) applyScreen(app.camera, exhibit.layout, exhibit.screen); },

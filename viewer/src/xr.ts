@@ -31,7 +31,7 @@ export function audienceSeats(app: App): Seat[] {
   return seats;
 }
 
-export interface XrFrameRecord { presenting: boolean; cameras: { projection: number[]; viewport: number[] }[]; views: number[][] }
+export interface XrFrameRecord { presenting: boolean; cameras: { projection: number[]; viewport: number[]; position: number[] }[]; views: number[][] }
 
 export class XrMode {
   readonly dolly = new THREE.Group();
@@ -120,7 +120,7 @@ export class XrMode {
   }
 
   /** After the frame's render (main.ts loop): record the XR cameras, answer capture and timing requests. */
-  afterRender(frame: XRFrame | undefined, renderMs: number): void {
+  afterRender(frame: XRFrame | undefined, renderStart: number): void {
     const xr = this.app.renderer.xr;
     if (!frame || !xr.isPresenting) return;
     this.frames++;
@@ -129,15 +129,18 @@ export class XrMode {
     const pose = ref ? frame.getViewerPose(ref) : null;
     this.last = {
       presenting: true,
-      cameras: cam.cameras.map((c) => ({ projection: Array.from(c.projectionMatrix.elements), viewport: c.viewport ? [c.viewport.x, c.viewport.y, c.viewport.z, c.viewport.w] : [] })),
+      cameras: cam.cameras.map((c) => ({ projection: Array.from(c.projectionMatrix.elements), viewport: c.viewport ? [c.viewport.x, c.viewport.y, c.viewport.z, c.viewport.w] : [],
+        position: new THREE.Vector3().setFromMatrixPosition(c.matrixWorld).toArray() })),
       views: pose ? pose.views.map((v) => Array.from(v.projectionMatrix)) : [],
     };
     if (this.captureWaiters.length) {
       const url = readCanvas(this.app.renderer);
       this.captureWaiters.splice(0).forEach((f) => f(url));
     }
-    if (this.timing) {
-      this.timing.ms.push(renderMs);
+    if (this.timing) {              // finished by a 1-pixel readback, as window.takigi.timeFrames
+      const gl = this.app.renderer.getContext(), px = new Uint8Array(4);
+      gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px);
+      this.timing.ms.push(performance.now() - renderStart);
       if (this.timing.ms.length >= this.timing.n) { const t = this.timing; this.timing = null; t.done(t.ms); }
     }
   }
@@ -145,7 +148,7 @@ export class XrMode {
   /** The canvas as drawn in the next XR frame (both eyes), a PNG data URL (tests). */
   capture(): Promise<string> { return new Promise((res) => this.captureWaiters.push(res)); }
 
-  /** ms of render + readback of the next n XR frames (the stereo side of the frame-time ratio). */
+  /** ms of render + a 1-pixel readback of each of the next n XR frames (the stereo side of the frame-time ratio). */
   timeFrames(n: number): Promise<number[]> { return new Promise((done) => { this.timing = { n, ms: [], done }; }); }
 }
 

@@ -1,0 +1,116 @@
+"""WebXR immersive-vr with an emulated headset (iwer's Meta Quest 3, viewer/xr-emulate.html)
+in headless Chromium (docs/exhibit.md, "Tests"): a session starts from the page's API, both
+eyes are drawn with the device's projection matrices (three.js's XR camera array against the
+device's XRView.projectionMatrix), the visitor stands at an audience position 1:1 on
+`local-floor`, turning the emulated head changes the image, the loop runs, exiting restores
+the desktop camera; and the stereo / mono frame-time ratio at one per-eye resolution."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from takigi.view.browser import console_errors, run_job
+from takigi.view.server import ViewerServer
+from tests.browser.conftest import png_array
+from tests.browser.fixture_bundle import build_fixture_bundle
+
+pytestmark = pytest.mark.browser
+
+W, H = 160, 90
+FRAMES = ("new Promise(res => { const n0 = window.takigi.xr.state().frames; const f = () => "
+          "{ const s = window.takigi.xr.state(); if (s.frames >= n0 + {n}) res(JSON.stringify(s)); "
+          "else setTimeout(f, 20); }; f(); })")
+
+
+def frames(n: int) -> str:
+    return FRAMES.replace("{n}", str(n))
+
+
+@pytest.fixture(scope="module")
+def xr_run(tmp_path_factory):
+    bundle = build_fixture_bundle(tmp_path_factory.mktemp("xr") / "bundle")
+    d = tmp_path_factory.mktemp("xr_frames")
+    desk = "JSON.stringify(window.takigi.xr.state())"
+    steps = [
+        {"expr": "window.takigi.xr.supported()"},
+        {"expr": "document.getElementById('takigi-enter-vr')?.textContent ?? null"},
+        {"expr": desk},
+        {"expr": "window.takigi.xr.enter().then(() => 'entered')"},
+        {"expr": frames(2)},
+        {"expr": "window.takigi.xr.capture()", "save_data_url": str(d / "front.png")},
+        {"expr": "(() => { const q = window.takigiXrDevice.quaternion; q.set(0, Math.sin(0.35), 0, Math.cos(0.35)); return 1; })()"},
+        {"expr": frames(1)},
+        {"expr": "window.takigi.xr.capture()", "save_data_url": str(d / "turned.png")},
+        {"expr": "(() => { window.dispatchEvent(new KeyboardEvent('keydown', {key: '2'})); return 1; })()"},
+        {"expr": frames(1)},
+        {"expr": "window.takigi.xr.timeFrames(6)"},
+        {"expr": "window.takigi.xr.exit().then(() => JSON.stringify(window.takigi.xr.state()))"},
+        {"expr": f"(() => {{ window.takigi.app.setSize({W // 2}, {H}); window.takigi.timeFrames(6); "
+                 f"const r = window.takigi.timeFrames(6); window.takigi.app.setSize({W}, {H}); return r; }})()"},
+        {"expr": desk},
+    ]
+    with ViewerServer(bundle) as srv:
+        out = run_job({"url": f"{srv.url}xr-emulate.html?w={W}&h={H}&gui=0&paused=1&t=2",
+                       "width": W, "height": H, "wait": "window.takigi.ready", "steps": steps}, timeout_s=900)
+    assert not out.get("wait_error") and not out.get("page_text"), out
+    return out, d
+
+
+def test_session_draws_both_eyes_with_the_device_projections(xr_run):
+    out, _ = xr_run
+    r = out["results"]
+    assert r[0] is True and r[1] == "Enter VR" and r[3] == "entered"
+    st = json.loads(r[4])
+    assert st["presenting"] and st["frames"] >= 2 and st["seat"] == "shomen"
+    cams, views = st["cameras"], st["views"]
+    assert len(cams) == 2 and len(views) == 2
+    for c, v in zip(cams, views):
+        assert np.allclose(c["projection"], v, atol=1e-6)      # three's eye camera = the device's view
+    # the headset's projection (iwer's Quest 3: symmetric, 90 degrees vertical), not the desktop camera's
+    desk = json.loads(r[2])["camera"]["projection"]
+    assert not np.allclose(views[0], desk, atol=1e-3)
+    # side-by-side viewports, each half the canvas
+    assert [c["viewport"] for c in cams] == [[0, 0, W // 2, H], [W // 2, 0, W // 2, H]]
+    # 1:1 local-floor at the shomen seat (floor (0, 0, 7.5) facing the stage): the eyes sit at
+    # the emulated head's height above that floor, an interpupillary distance apart
+    p0, p1 = np.array(cams[0]["position"]), np.array(cams[1]["position"])
+    mid = (p0 + p1) / 2
+    assert abs(mid[0]) < 0.05 and abs(mid[2] - 7.5) < 0.05 and 1.2 < mid[1] < 2.0
+    assert 0.05 < np.linalg.norm(p1 - p0) < 0.08
+
+
+def test_both_eyes_are_drawn_and_the_head_pose_moves_the_view(xr_run):
+    _, d = xr_run
+    front, turned = png_array(d / "front.png").astype(float), png_array(d / "turned.png").astype(float)
+    left, right = front[:, : W // 2], front[:, W // 2:]
+    assert left.mean() > 8 and right.mean() > 8                     # both eyes drawn, not black
+    assert np.abs(left - right).mean() > 0.5                         # parallax: not the same image
+    assert np.abs(front - turned).mean() > 5                         # the head turned: the view moved
+
+
+def test_seat_keys_loop_and_exit_restore_the_desktop_camera(xr_run):
+    out, _ = xr_run
+    r = out["results"]
+    after_key = json.loads(r[10])
+    assert after_key["seat"] == "waki_shomen"
+    p = (np.array(after_key["cameras"][0]["position"]) + np.array(after_key["cameras"][1]["position"])) / 2
+    assert abs(p[0] + 7.5) < 0.05 and abs(p[2] - 0.5) < 0.05         # moved to the west side
+    assert json.loads(r[4])["frames"] < after_key["frames"]          # the loop ran on
+    ended, desk_after, desk_before = json.loads(r[12]), json.loads(r[14]), json.loads(r[2])
+    assert not ended["presenting"]
+    assert np.allclose(desk_after["camera"]["matrixWorld"], desk_before["camera"]["matrixWorld"], atol=1e-6)
+    assert np.allclose(desk_after["camera"]["projection"], desk_before["camera"]["projection"], atol=1e-6)
+    assert not console_errors(out)
+
+
+def test_stereo_to_mono_frame_time(xr_run):
+    """Printed for the record (bench/xr_stereo.py is the measurement); the bound only catches
+    per-frame work done twice or more (shadows, reflection per eye): 2.5x."""
+    out, _ = xr_run
+    stereo = float(np.median(out["results"][11]))
+    mono = out["results"][13]["ms_per_frame"]
+    print(f"stereo {stereo:.1f} ms, mono {mono:.1f} ms at {W // 2}x{H} per eye: ratio {stereo / mono:.2f}")
+    assert stereo / mono < 2.5
