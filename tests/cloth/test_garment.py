@@ -20,7 +20,7 @@ def maiginu():
 
 def test_default_garment_is_fine_and_on_the_fabric_layout(maiginu):
     g = maiginu
-    assert g.n_vertices > 5000                       # thousands, not hundreds
+    assert g.n_vertices >= 2000                      # thousands, not hundreds
     # every vertex inside its panel's rectangle of the layout
     lo = g.fabric_uv_m.min(axis=0)
     hi = g.fabric_uv_m.max(axis=0)
@@ -29,7 +29,7 @@ def test_default_garment_is_fine_and_on_the_fabric_layout(maiginu):
         u0, v0, w, h, _ = pf.PANELS[name]
         inside = ((g.fabric_uv_m[:, 0] >= u0 - 1e-9) & (g.fabric_uv_m[:, 0] <= u0 + w + 1e-9)
                   & (g.fabric_uv_m[:, 1] >= v0 - 1e-9) & (g.fabric_uv_m[:, 1] <= v0 + h + 1e-9))
-        assert inside.sum() >= 1300
+        assert inside.sum() >= 500
     c = g.constraints
     # warp edges run along v only, weft edges along u only, at the grid's spacing
     for kind, axis in (("warp", 1), ("weft", 0)):

@@ -77,21 +77,16 @@ def test_every_thread_within_3_percent(swing_walk):
     assert max(swing_walk["strain_max"]) <= 0.03
 
 
-def test_a_garment_at_rest_slows_down():
-    """Standing still in kamae after the settling: the garment comes to rest, its fastest
-    vertex at least 4 times slower after 4 more seconds (measured: 0.62 -> 0.13 m/s)."""
-    run = Run(default_setup(), drive.swing_walk_clip(stride=0.0, travel_m=0.0), settle_s=2.0, lead_in_s=0.0)
-    run.advance_to(0.0)
-    first = np.linalg.norm(run.solver.v, axis=1).max()
-    run.advance_to(4.0)
-    assert np.linalg.norm(run.solver.v, axis=1).max() < 0.25 * first
-
-
-@pytest.mark.xfail(strict=True, reason="issue 20's target, not met: the fastest vertex 0.62 m/s when the settling "
-                                       "ends, 0.13 m/s 2 s later; the sleeves still slide and swing 4-11 cm per "
-                                       "0.5 s (docs/cloth.md, 'Measurements')")
 def test_a_garment_at_rest_stays_at_rest():
-    """Standing still in kamae: after 2 s of settling, every vertex slower than 1 mm/s."""
+    """Issue 20: standing still in kamae after the settling (2 s hanging, then 2 s more), every
+    vertex slower than 1 mm/s, both as the solver's velocity (the last substep's) and as
+    the displacement over the last step (measured: 0.37 and 0.38 mm/s; before the
+    relaxation hung the drape in equilibrium, 130 mm/s: the sleeves were still falling
+    onto the arms, docs/cloth.md, 'At rest')."""
     run = Run(default_setup(), drive.swing_walk_clip(stride=0.0, travel_m=0.0), settle_s=2.0, lead_in_s=0.0)
-    run.advance_to(2.0)
+    run.advance_to(2.0 - run.dt)
+    before = run.solver.x.copy()
+    run.step()
+    assert abs(run.time - 2.0) < 1e-9
     assert np.linalg.norm(run.solver.v, axis=1).max() < 1e-3
+    assert np.linalg.norm(run.solver.x - before, axis=1).max() / run.dt < 1e-3

@@ -26,7 +26,7 @@ weft (dv = 0), the way a woven panel is cut. From that grid the constraints foll
   Gauss-Seidel passes over 100 rows of warp cannot carry in one step.
 
 The default garment is the bundle's maiginu (takigi.scene.performer: two body panels and
-two double-width sleeves) cut finer, about 2.5 cm between threads of the grid, with its
+two double-width sleeves) cut finer, about 3.5-4 cm between threads of the grid, with its
 sleeves sewn to the body panels along the armhole and the two back panels sewn up the
 centre back, and pins at the collar, the chest cord and the waist.
 """
@@ -216,9 +216,15 @@ def build_tethers(garment: Garment) -> Tethers:
 
 # ---------------------------------------------------------------------- the default maiginu
 
-BODY_GRID = (13, 100)     # (weft columns, warp rows) of a body panel: 2.5 cm x 2.4 cm
-SLEEVE_GRID = (25, 64)    # of a sleeve: 2.5 cm x 2.5 cm
+# (weft columns, warp rows) of a body panel: 3.75 cm x 3.5 cm; of a sleeve: 3.75 cm x 4.0 cm.
+# 2,440 vertices. The earlier 13 x 100 and 25 x 64 (5,800 vertices, 2.5 cm) cost 2.4 times the
+# step and, at the same 16 substeps, stretched more (a Gauss-Seidel sweep carries a correction
+# over a thread of fewer edges in the same passes): docs/cloth.md, "The garment mesh".
+BODY_GRID = (9, 60)
+SLEEVE_GRID = (17, 40)
 SEAM_DEPTH_M = 0.10       # the sleeve is sewn to the body this far down from the shoulder fold (front and back)
+COLLAR_M = 0.075          # the collar pins: the fabric within this of the centre back seam, beside the neck
+WAIST_M = 0.15            # the waist pins: the row over the obi, within this of the centre line
 
 
 def _sleeve(side: float, n_s: int, n_t: int):
@@ -260,7 +266,7 @@ def _panel_uv_m(mesh) -> np.ndarray:
 
 
 def default_garment() -> Garment:
-    """The bundle's maiginu as a simulation mesh (5,800 vertices), its seams, its pins (collar
+    """The bundle's maiginu as a simulation mesh (2,440 vertices), its seams, its pins (collar
     and chest to Spine2 and Spine1, waist to Hips, the sleeves' shoulder points to the upper arms)
     and its tethers."""
     ns, nt = BODY_GRID
@@ -296,7 +302,7 @@ def default_garment() -> Garment:
         sw.append(w.astype(np.float64))
     g = Garment(positions, faces, uv, group, np.concatenate(sj), np.concatenate(sw), tuple(sk.JOINT_NAMES),
                 source="default maiginu")
-    g.constraints = build_constraints(g, _default_seams(positions, offs))
+    g.constraints = build_constraints(g, _default_seams(positions, uv, offs))
     _default_pins(g, offs)
     g.tethers = build_tethers(g)
     return g
@@ -307,7 +313,7 @@ def _grid(offs, part: int, nu: int, nv: int) -> np.ndarray:
     return offs[part] + np.arange(nu * nv).reshape(nv, nu)
 
 
-def _default_seams(positions: np.ndarray, offs) -> np.ndarray:
+def _default_seams(positions: np.ndarray, uv: np.ndarray, offs) -> np.ndarray:
     ns, nt = BODY_GRID
     ms, mt = SLEEVE_GRID
     seams = []
@@ -325,14 +331,14 @@ def _default_seams(positions: np.ndarray, offs) -> np.ndarray:
         col = _grid(offs, sleeve, ms, mt)[:, 0]
         apex = int(np.argmax(positions[edge, 1]))
         fold = (mt - 1) // 2
-        dv_body = 1.0 / (nt - 1)
-        dv_sleeve = 1.0 / (mt - 1)
-        body_len = np.linalg.norm(np.diff(positions[edge], axis=0), axis=1).sum()
-        sleeve_len = pf.PANELS["sleeve_left"][3]
+        # the rows' spacing in the fabric (fabric_uv_m), so that a seam joins equal lengths of
+        # the two edges: sewing 10 cm of sleeve to 12 cm of body stretches the sleeve's edge
+        dv_body = abs(float(uv[edge[1], 1] - uv[edge[0], 1]))
+        dv_sleeve = abs(float(uv[col[1], 1] - uv[col[0], 1]))
         front_body = positions[edge[max(apex - 5, 0)], 2] > positions[edge[min(apex + 5, nt - 1)], 2]
         front_sleeve_low = positions[col[max(fold - 5, 0)], 2] > positions[col[min(fold + 5, mt - 1)], 2]
-        for k in range(1, int(SEAM_DEPTH_M / (sleeve_len * dv_sleeve)) + 1):
-            kb = int(round(k * sleeve_len * dv_sleeve / (body_len * dv_body)))
+        for k in range(1, int(SEAM_DEPTH_M / dv_sleeve) + 1):
+            kb = int(round(k * dv_sleeve / dv_body))
             for sgn in (-1, 1):
                 js = fold + sgn * k
                 # the body row on the same side (front or back) as sleeve row js
@@ -350,15 +356,19 @@ def _default_pins(g: Garment, offs) -> None:
     for part in (0, 1):
         grid = _grid(offs, part, ns, nt)
         apex = int(np.argmax(P[grid[:, 0], 1]))
-        # collar: the shoulder ridge next to the neck (the inner 4 columns, 3 rows)
-        collar += grid[apex - 1:apex + 2, :4].ravel().tolist()
+        # collar: the shoulder ridge next to the neck (the columns within COLLAR_M of the
+        # centre back seam, 3 rows), in metres of fabric so a coarser grid pins the same cloth
+        du = float(g.fabric_uv_m[grid[0, 1], 0] - g.fabric_uv_m[grid[0, 0], 0])
+        n_collar = int(COLLAR_M / du + 1e-6) + 1
+        n_waist = int(WAIST_M / du + 1e-6) + 1
+        collar += grid[apex - 1:apex + 2, :n_collar].ravel().tolist()
         # chest cord (munahimo): the front edge at the breastbone
         front = grid[:apex, 0]
         chest += front[np.abs(P[front, 1] - 1.17) <= 0.03].tolist()
-        # waist (over the obi): the row nearest 0.95 m, front and back, the inner 7 columns
+        # waist (over the obi): the row nearest 0.95 m, front and back, the columns within WAIST_M
         for rows in (np.arange(apex), np.arange(apex, nt)):
             j = rows[int(np.argmin(np.abs(P[grid[rows, 0], 1] - 0.95)))]
-            waist += grid[j, :7].tolist()
+            waist += grid[j, :n_waist].tolist()
     g.add_pin("collar", "Spine2", collar)
     g.add_pin("chest", "Spine1", chest)
     g.add_pin("waist", "Hips", waist)

@@ -119,6 +119,6 @@ def export_case(run: Run, n_steps: int) -> dict:
              "tetherAnchor": sol.ta.tolist(), "tetherLength": sol.tl.tolist(), "group": sol.group.tolist(),
              "capsuleMask": sol.cap_mask.tolist(), "pinIndex": sol.pin_idx.tolist()}
     settings = {"dt": s.dt, "substeps": int(s.substeps), "drag": s.drag, "damping": s.damping, "floorY": s.floor_y,
-                "margin": s.margin, "friction": s.friction,
+                "margin": s.margin, "friction": s.friction, "cullSlack": s.cull_slack,
                 "gravity": list(s.gravity)}
     return {"model": model, "settings": settings, "pins": pins, "caps": caps}

@@ -15,7 +15,8 @@ Terdiman, Chentanez, Jeschke and Mueller, "Small steps in physics simulation", S
         p_i += w_i dlambda n;  p_j -= w_j dlambda n, n = (p_i - p_j) / |p_i - p_j|
     for each tether (vertex i, pinned anchor j, length L), in order: if |p_i - p_j| > L,
         p_i <- p_j + L (p_i - p_j) / |p_i - p_j|   (long range attachments, Kim et al. 2012)
-    for each vertex: out of every capsule acting on it (to radius + margin), above the floor
+    for each vertex: out of every capsule acting on it (to radius + margin; again, up to three
+    passes, while a pass moved it), above the floor
     v <- (p - x) / h;  x <- p;  v <- (1 - friction) v where a capsule or the floor touched
     (contact friction, as the velocity pass of Mueller et al. 2007, "Position based
     dynamics", section 3.5, damps colliding vertices; without it a vertex resting on a
@@ -41,6 +42,7 @@ from takigi.errors import InputError
 
 MIN_DT, MAX_DT = 1.0 / 1000.0, 1.0 / 30.0
 MAX_SUBSTEPS = 64
+COLLISION_PASSES = 3   # passes over the capsules a substep, for a vertex that the previous pass moved
 
 
 @dataclass(frozen=True)
@@ -50,7 +52,10 @@ class Settings:
     damping (a spring of stiffness 1/alpha gets the damping beta / alpha); density: the
     fabric's mass per area (kg/m^2, a heavy brocade); margin:
     the distance kept outside a capsule (m); friction: the fraction of a touching vertex's
-    velocity taken away each substep; floor_y (m); gravity (m/s^2)."""
+    velocity taken away each substep; floor_y (m); gravity (m/s^2); soft_every: shear and
+    bend solved every n-th substep; cull_slack (m): how far a vertex may move in a step
+    before the capsules culled for it at the step's start are tested again (0: no culling;
+    the result is the same either way, see _step)."""
 
     dt: float = 1.0 / 60.0
     substeps: int = 16
@@ -64,6 +69,7 @@ class Settings:
     floor_y: float = 0.0
     gravity: tuple = (0.0, -9.81, 0.0)
     soft_every: int = 1
+    cull_slack: float = 0.03
 
     def check(self) -> None:
         if not (MIN_DT <= self.dt <= MAX_DT):
@@ -82,7 +88,7 @@ class Settings:
                 raise InputError(f"compliance of {k!r} is {a!r}; give a finite value >= 0 (m/N)", entry="compliance")
         if not (0.0 <= self.friction <= 1.0):
             raise InputError(f"friction {self.friction!r} must be from 0 to 1", entry="friction")
-        for name in ("drag", "damping", "density", "margin"):
+        for name in ("drag", "damping", "density", "margin", "cull_slack"):
             val = getattr(self, name)
             if not (np.isfinite(val) and val >= 0) or (name == "density" and val == 0):
                 raise InputError(f"{name} {val!r} must be a finite value > 0" if name == "density"
@@ -143,7 +149,7 @@ def vertex_masses(garment: Garment, density: float) -> np.ndarray:
 @numba.njit(cache=True)
 def _step(x, v, p, w, pairs, rest, alpha, soft0, soft1, soft_every, tv, ta, tl, group, caps0, caps1, cap_mask,
           pin_idx, pin0, pin1,
-          gx, gy, gz, drag, beta, floor_y, margin, friction, h, n_sub):   # pragma: no cover - compiled
+          gx, gy, gz, drag, beta, floor_y, margin, friction, h, n_sub, slack):   # pragma: no cover - compiled
     V = x.shape[0]
     K = pairs.shape[0]
     C = caps0.shape[0]
@@ -168,6 +174,50 @@ def _step(x, v, p, w, pairs, rest, alpha, soft0, soft1, soft_every, tv, ta, tl, 
             inv_den[k] = 0.0
         else:
             inv_den[k] = 1.0 / ((1.0 + gam[k]) * wsum + alpha[k] * (ih * ih))
+    # capsule candidates for the step (a bit per capsule, C <= 62): capsule c can touch vertex i
+    # during the step only if i starts within `slack` of the sphere that bounds the capsule
+    # over the whole step (the capsule moves linearly from caps0 to caps1: its bounding
+    # sphere's centre moves linearly and its radius is at most the larger of the two ends');
+    # a vertex that has moved more than `slack` from its start is tested against all
+    # capsules of its group, so the culling never misses a contact
+    full = np.zeros(V, np.int64)
+    cand = np.zeros(V, np.int64)
+    xs = x.copy()
+    cull = C <= 62 and slack > 0.0
+    for c in range(C):
+        bit = np.int64(1) << np.int64(c) if C <= 62 else np.int64(0)
+        ex0 = caps0[c, 3] - caps0[c, 0]
+        ey0 = caps0[c, 4] - caps0[c, 1]
+        ez0 = caps0[c, 5] - caps0[c, 2]
+        ex1 = caps1[c, 3] - caps1[c, 0]
+        ey1 = caps1[c, 4] - caps1[c, 1]
+        ez1 = caps1[c, 5] - caps1[c, 2]
+        r0 = 0.5 * np.sqrt(ex0 * ex0 + ey0 * ey0 + ez0 * ez0) + caps0[c, 6]
+        r1 = 0.5 * np.sqrt(ex1 * ex1 + ey1 * ey1 + ez1 * ez1) + caps1[c, 6]
+        c0x = caps0[c, 0] + 0.5 * ex0
+        c0y = caps0[c, 1] + 0.5 * ey0
+        c0z = caps0[c, 2] + 0.5 * ez0
+        c1x = caps1[c, 0] + 0.5 * ex1
+        c1y = caps1[c, 1] + 0.5 * ey1
+        c1z = caps1[c, 2] + 0.5 * ez1
+        mx = c1x - c0x
+        my = c1y - c0y
+        mz = c1z - c0z
+        rb = 0.5 * np.sqrt(mx * mx + my * my + mz * mz) + max(r0, r1) + margin + slack
+        rb2 = rb * rb
+        cx = c0x + 0.5 * mx
+        cy = c0y + 0.5 * my
+        cz = c0z + 0.5 * mz
+        for i in range(V):
+            if (group[i] & cap_mask[c]) == 0 or w[i] == 0.0:
+                continue
+            full[i] |= bit
+            sx = x[i, 0] - cx
+            sy = x[i, 1] - cy
+            sz = x[i, 2] - cz
+            if sx * sx + sy * sy + sz * sz < rb2:
+                cand[i] |= bit
+    slack2 = slack * slack
     for s in range(n_sub):
         a = (s + 1.0) / n_sub
         for i in range(V):
@@ -238,43 +288,69 @@ def _step(x, v, p, w, pairs, rest, alpha, soft0, soft1, soft_every, tv, ta, tl, 
             hit[i] = 0
             if w[i] == 0.0:
                 continue
-            for c in range(C):
-                if (group[i] & cap_mask[c]) == 0:
-                    continue
-                sx = p[i, 0] - sphere[c, 0]
-                sy = p[i, 1] - sphere[c, 1]
-                sz = p[i, 2] - sphere[c, 2]
-                if sx * sx + sy * sy + sz * sz >= sphere[c, 3]:
-                    continue
-                ax = caps[c, 0]
-                ay = caps[c, 1]
-                az = caps[c, 2]
-                bx = caps[c, 3] - ax
-                by = caps[c, 4] - ay
-                bz = caps[c, 5] - az
-                r = caps[c, 6] + margin
-                qx = p[i, 0] - ax
-                qy = p[i, 1] - ay
-                qz = p[i, 2] - az
-                bb = bx * bx + by * by + bz * bz
-                t = 0.0
-                if bb > 0.0:
-                    t = (qx * bx + qy * by + qz * bz) / bb
-                    if t < 0.0:
-                        t = 0.0
-                    elif t > 1.0:
-                        t = 1.0
-                dx = qx - t * bx
-                dy = qy - t * by
-                dz = qz - t * bz
-                d2 = dx * dx + dy * dy + dz * dz
-                if d2 >= r * r or d2 < 1e-24:
-                    continue
-                f = r / np.sqrt(d2)
-                p[i, 0] = ax + t * bx + f * dx
-                p[i, 1] = ay + t * by + f * dy
-                p[i, 2] = az + t * bz + f * dz
-                hit[i] = 1
+            m = cand[i]
+            if cull:
+                ux = p[i, 0] - xs[i, 0]
+                uy = p[i, 1] - xs[i, 1]
+                uz = p[i, 2] - xs[i, 2]
+                if ux * ux + uy * uy + uz * uz > slack2:
+                    m = full[i]
+            # up to COLLISION_PASSES passes over the capsules: a vertex pushed out of one capsule
+            # into an overlapping one (the crook of a bent elbow) is pushed again
+            for rep in range(COLLISION_PASSES):
+                pushed = False
+                for c in range(C):
+                    if cull:
+                        if (m >> np.int64(c)) == 0:
+                            break
+                        if ((m >> np.int64(c)) & 1) == 0:
+                            continue
+                    elif (group[i] & cap_mask[c]) == 0:
+                        continue
+                    sx = p[i, 0] - sphere[c, 0]
+                    sy = p[i, 1] - sphere[c, 1]
+                    sz = p[i, 2] - sphere[c, 2]
+                    if sx * sx + sy * sy + sz * sz >= sphere[c, 3]:
+                        continue
+                    ax = caps[c, 0]
+                    ay = caps[c, 1]
+                    az = caps[c, 2]
+                    bx = caps[c, 3] - ax
+                    by = caps[c, 4] - ay
+                    bz = caps[c, 5] - az
+                    r = caps[c, 6] + margin
+                    qx = p[i, 0] - ax
+                    qy = p[i, 1] - ay
+                    qz = p[i, 2] - az
+                    bb = bx * bx + by * by + bz * bz
+                    t = 0.0
+                    if bb > 0.0:
+                        t = (qx * bx + qy * by + qz * bz) / bb
+                        if t < 0.0:
+                            t = 0.0
+                        elif t > 1.0:
+                            t = 1.0
+                    dx = qx - t * bx
+                    dy = qy - t * by
+                    dz = qz - t * bz
+                    d2 = dx * dx + dy * dy + dz * dz
+                    if d2 >= r * r or d2 < 1e-24:
+                        continue
+                    f = r / np.sqrt(d2)
+                    p[i, 0] = ax + t * bx + f * dx
+                    p[i, 1] = ay + t * by + f * dy
+                    p[i, 2] = az + t * bz + f * dz
+                    hit[i] = 1
+                    pushed = True
+                    if cull and m != full[i]:
+                        # pushed out: once farther than slack from its start, all its group's capsules
+                        ux = p[i, 0] - xs[i, 0]
+                        uy = p[i, 1] - xs[i, 1]
+                        uz = p[i, 2] - xs[i, 2]
+                        if ux * ux + uy * uy + uz * uz > slack2:
+                            m = full[i]
+                if not pushed:
+                    break
             if p[i, 1] < floor_y + margin:
                 p[i, 1] = floor_y + margin
                 hit[i] = 1
@@ -340,7 +416,7 @@ class Solver:
               self.cap_mask, self.pin_idx, self.pins, pins, float(s.gravity[0]), float(s.gravity[1]),
               float(s.gravity[2]), float(s.drag if drag is None else drag), float(s.damping), float(s.floor_y),
               float(s.margin), float(s.friction), s.dt / s.substeps,
-              int(s.substeps))
+              int(s.substeps), float(s.cull_slack))
         self.pins = pins.copy()
         self.caps = caps.copy()
         self.steps += 1
@@ -349,21 +425,30 @@ class Solver:
 
 
 def relax(garment: Garment, cap_masks, caps: np.ndarray, settings: Settings = Settings(),
-          iterations: int = 400, ramp: int = 300, hang: int = 150) -> np.ndarray:
-    """The procedural drape made consistent with the fabric before any motion, in two
-    quasi-static phases (steps whose velocity is thrown away after each):
+          iterations: int = 300, ramp: int = 200, sag: int = 480, sag_drag: float = 12.0, hang: int = 150,
+          min_substeps: int = 16) -> np.ndarray:
+    """The procedural drape made consistent with the fabric and hung in equilibrium before
+    any motion, in three phases:
 
-    1. `iterations` steps without gravity and without pins, shear free, while
-       every constraint's rest length moves linearly, over the first `ramp`, from its
-       length in the drape to its length in the fabric (the seams close, the drape's
-       over-long rows shorten, gradually, so no vertex is yanked through a capsule), and
-       the capsules `caps` (C, 7) of the bind pose grow from their axis to their radius
-       (the procedural drape cuts into some of them, the elbows most: a growing capsule
-       pushes the sheet aside as a whole instead of splitting it around itself);
-    2. `hang` steps with the pins held where phase 1 left them and gravity on: the cloth
-       sags onto the body without swinging.
+    1. `iterations` quasi-static steps (velocity thrown away after each) without gravity and
+       without pins, shear free, while every constraint's rest length moves linearly, over
+       the first `ramp`, from its length in the drape to its length in the fabric (the seams
+       close, the drape's over-long rows shorten, gradually, so no vertex is yanked through
+       a capsule), and the capsules `caps` (C, 7) of the bind pose grow from their axis to
+       their radius (the procedural drape cuts into some of them, the elbows most: a growing
+       capsule pushes the sheet aside as a whole instead of splitting it around itself);
+    2. `hang` quasi-static steps with the pins held where phase 1 left them and gravity on
+       (the tethers, which phase 1 has not, pull the cloth in: as dynamics that is a kick of
+       tens of m/s), then `sag` steps (8 s) of dynamics with a heavy drag `sag_drag` (1/s):
+       the sleeves drop ~25 cm from the procedural drape onto the arms, which quasi-static
+       steps (~1.4 mm each) take hundreds of steps to do;
+    3. `hang` quasi-static steps again: what swing is left is removed.
 
-    Returns positions (V, 3), the bind-pose drape the simulation starts from and pins to."""
+    The relaxation runs at `min_substeps` substeps at least, whatever the settings' (its
+    result is the start of every run, not a per-frame cost). Returns positions (V, 3), the
+    bind-pose drape the simulation starts from and pins to."""
+    sub = max(int(settings.substeps), int(min_substeps))
+    settings = replace(settings, substeps=sub, soft_every=1)
     quiet = replace(settings, compliance={**settings.compliance, "shear": 1e3}, drag=0.0,
                     gravity=(0.0, 0.0, 0.0))
     free = replace(garment, pins=[], tethers=None)
@@ -379,9 +464,10 @@ def relax(garment: Garment, cap_masks, caps: np.ndarray, settings: Settings = Se
         sol.caps = grown
         sol.step(np.zeros((0, 3)), grown)
         sol.v[:] = 0.0
-    sag = Solver(replace(garment, positions=sol.x.copy()), cap_masks, replace(settings, drag=0.0), caps0=caps)
-    pins = sag.x[sag.pin_idx].copy()
-    for _ in range(hang):
-        sag.step(pins, caps)
-        sag.v[:] = 0.0
-    return sag.x.copy()
+    hung = Solver(replace(garment, positions=sol.x.copy()), cap_masks, replace(settings, drag=0.0), caps0=caps)
+    pins = hung.x[hung.pin_idx].copy()
+    for k in range(hang + sag + hang):
+        hung.step(pins, caps, drag=sag_drag)
+        if k < hang or k >= hang + sag:
+            hung.v[:] = 0.0
+    return hung.x.copy()

@@ -3,8 +3,11 @@
 // (Macklin, Mueller, Chentanez 2016) with one iteration per substep and the multipliers
 // reset each substep (Macklin et al. 2019, "Small steps in physics simulation"), long
 // range attachments (Kim, Chentanez, Mueller 2012), capsules with an early-out bounding
-// sphere, the floor. Float64Array throughout and the same operations in the same order
+// sphere and a per-step candidate list (culling that never changes the result), the floor. Float64Array throughout and the same operations in the same order
 // as the Python kernel, so the two agree to rounding (tests/cloth/test_ts_port.py).
+
+/** Passes over the capsules a substep for a vertex the previous pass moved (solver.py's COLLISION_PASSES). */
+const COLLISION_PASSES = 3;
 
 /** The garment and its constraints, as the Python Solver holds them. */
 export interface ClothModel {
@@ -37,6 +40,10 @@ export interface ClothSettings {
   margin: number;
   friction: number;
   gravity: [number, number, number];
+  /** m: how far a vertex may move in a step before the capsules culled for it at the
+   * step's start are tested again (0: no culling; the positions are the same either way);
+   * absent: 0.03, the Python default */
+  cullSlack?: number;
 }
 
 export class ClothSolver {
@@ -50,6 +57,9 @@ export class ClothSolver {
   private readonly hit: Uint8Array;
   private readonly gam: Float64Array;
   private readonly invDen: Float64Array;
+  private readonly xs: Float64Array;
+  private readonly candBits: Uint32Array;
+  private readonly fullBits: Uint32Array;
 
   constructor(readonly model: ClothModel, readonly settings: ClothSettings, pins0: Float64Array | null = null,
               caps0: Float64Array | null = null) {
@@ -74,6 +84,10 @@ export class ClothSolver {
     this.hit = new Uint8Array(V);
     this.gam = new Float64Array(model.rest.length);
     this.invDen = new Float64Array(model.rest.length);
+    this.xs = new Float64Array(V * 3);
+    // capsule candidate bits per vertex, two 31-bit words (up to 62 capsules, as the Python kernel)
+    this.candBits = new Uint32Array(V * 2);
+    this.fullBits = new Uint32Array(V * 2);
   }
 
   /** One dt, to where the pins' targets (P * 3) and the capsules (C * 7) are at its end. */
@@ -106,6 +120,39 @@ export class ClothSolver {
       gam[k] = m.compliance[k] * beta * invH;
       const wsum = w[m.pairs[2 * k]] + w[m.pairs[2 * k + 1]];
       invDen[k] = wsum === 0.0 ? 0.0 : 1.0 / ((1.0 + gam[k]) * wsum + m.compliance[k] * invH2);
+    }
+    // capsule candidates for the step, as the Python kernel: capsule c can touch vertex i only
+    // if i starts within `slack` of the sphere bounding the capsule over the whole step; a
+    // vertex farther than `slack` from its start is tested against all its group's capsules
+    const slack = s.cullSlack ?? 0.03;
+    const cull = C <= 62 && slack > 0.0;
+    const slack2 = slack * slack;
+    const cand = this.candBits, full = this.fullBits, xs = this.xs;
+    xs.set(x);
+    cand.fill(0);
+    full.fill(0);
+    if (cull) {
+      for (let c = 0; c < C; c++) {
+        const word = c < 31 ? 0 : 1;
+        const bit = 1 << (c < 31 ? c : c - 31);
+        const o = c * 7;
+        const ex0 = caps0[o + 3] - caps0[o], ey0 = caps0[o + 4] - caps0[o + 1], ez0 = caps0[o + 5] - caps0[o + 2];
+        const ex1 = caps1[o + 3] - caps1[o], ey1 = caps1[o + 4] - caps1[o + 1], ez1 = caps1[o + 5] - caps1[o + 2];
+        const r0 = 0.5 * Math.sqrt(ex0 * ex0 + ey0 * ey0 + ez0 * ez0) + caps0[o + 6];
+        const r1 = 0.5 * Math.sqrt(ex1 * ex1 + ey1 * ey1 + ez1 * ez1) + caps1[o + 6];
+        const c0x = caps0[o] + 0.5 * ex0, c0y = caps0[o + 1] + 0.5 * ey0, c0z = caps0[o + 2] + 0.5 * ez0;
+        const c1x = caps1[o] + 0.5 * ex1, c1y = caps1[o + 1] + 0.5 * ey1, c1z = caps1[o + 2] + 0.5 * ez1;
+        const mx = c1x - c0x, my = c1y - c0y, mz = c1z - c0z;
+        const rb = 0.5 * Math.sqrt(mx * mx + my * my + mz * mz) + Math.max(r0, r1) + margin + slack;
+        const rb2 = rb * rb;
+        const cx = c0x + 0.5 * mx, cy = c0y + 0.5 * my, cz = c0z + 0.5 * mz;
+        for (let i = 0; i < V; i++) {
+          if ((m.group[i] & m.capsuleMask[c]) === 0 || w[i] === 0.0) continue;
+          full[2 * i + word] |= bit;
+          const sx = x[3 * i] - cx, sy = x[3 * i + 1] - cy, sz = x[3 * i + 2] - cz;
+          if (sx * sx + sy * sy + sz * sz < rb2) cand[2 * i + word] |= bit;
+        }
+      }
     }
     for (let sub = 0; sub < nSub; sub++) {
       const a = (sub + 1.0) / nSub;
@@ -173,37 +220,57 @@ export class ClothSolver {
         hit[i] = 0;
         if (w[i] === 0.0) continue;
         const o = i * 3;
-        for (let c = 0; c < C; c++) {
-          if ((m.group[i] & m.capsuleMask[c]) === 0) continue;
-          const sx = p[o] - sphere[c * 4];
-          const sy = p[o + 1] - sphere[c * 4 + 1];
-          const sz = p[o + 2] - sphere[c * 4 + 2];
-          if (sx * sx + sy * sy + sz * sz >= sphere[c * 4 + 3]) continue;
-          const ax = caps[c * 7], ay = caps[c * 7 + 1], az = caps[c * 7 + 2];
-          const bx = caps[c * 7 + 3] - ax;
-          const by = caps[c * 7 + 4] - ay;
-          const bz = caps[c * 7 + 5] - az;
-          const r = caps[c * 7 + 6] + margin;
-          const qx = p[o] - ax;
-          const qy = p[o + 1] - ay;
-          const qz = p[o + 2] - az;
-          const bb = bx * bx + by * by + bz * bz;
-          let t = 0.0;
-          if (bb > 0.0) {
-            t = (qx * bx + qy * by + qz * bz) / bb;
-            if (t < 0.0) t = 0.0;
-            else if (t > 1.0) t = 1.0;
+        let m0 = cand[2 * i], m1 = cand[2 * i + 1];
+        if (cull) {
+          const ux = p[o] - xs[o], uy = p[o + 1] - xs[o + 1], uz = p[o + 2] - xs[o + 2];
+          if (ux * ux + uy * uy + uz * uz > slack2) { m0 = full[2 * i]; m1 = full[2 * i + 1]; }
+        }
+        // up to COLLISION_PASSES passes, while a pass moved the vertex (the crook of an elbow)
+        for (let rep = 0; rep < COLLISION_PASSES; rep++) {
+          let pushed = false;
+          for (let c = 0; c < C; c++) {
+            if (cull) {
+              const mw = c < 31 ? m0 : m1;
+              const sh = c < 31 ? c : c - 31;
+              if (c >= 31 ? (m1 >>> sh) === 0 : (m0 >>> sh) === 0 && m1 === 0) break;
+              if (((mw >>> sh) & 1) === 0) continue;
+            } else if ((m.group[i] & m.capsuleMask[c]) === 0) continue;
+            const sx = p[o] - sphere[c * 4];
+            const sy = p[o + 1] - sphere[c * 4 + 1];
+            const sz = p[o + 2] - sphere[c * 4 + 2];
+            if (sx * sx + sy * sy + sz * sz >= sphere[c * 4 + 3]) continue;
+            const ax = caps[c * 7], ay = caps[c * 7 + 1], az = caps[c * 7 + 2];
+            const bx = caps[c * 7 + 3] - ax;
+            const by = caps[c * 7 + 4] - ay;
+            const bz = caps[c * 7 + 5] - az;
+            const r = caps[c * 7 + 6] + margin;
+            const qx = p[o] - ax;
+            const qy = p[o + 1] - ay;
+            const qz = p[o + 2] - az;
+            const bb = bx * bx + by * by + bz * bz;
+            let t = 0.0;
+            if (bb > 0.0) {
+              t = (qx * bx + qy * by + qz * bz) / bb;
+              if (t < 0.0) t = 0.0;
+              else if (t > 1.0) t = 1.0;
+            }
+            const dx = qx - t * bx;
+            const dy = qy - t * by;
+            const dz = qz - t * bz;
+            const d2 = dx * dx + dy * dy + dz * dz;
+            if (d2 >= r * r || d2 < 1e-24) continue;
+            const f = r / Math.sqrt(d2);
+            p[o] = ax + t * bx + f * dx;
+            p[o + 1] = ay + t * by + f * dy;
+            p[o + 2] = az + t * bz + f * dz;
+            hit[i] = 1;
+            pushed = true;
+            if (cull && (m0 !== full[2 * i] || m1 !== full[2 * i + 1])) {
+              const ux = p[o] - xs[o], uy = p[o + 1] - xs[o + 1], uz = p[o + 2] - xs[o + 2];
+              if (ux * ux + uy * uy + uz * uz > slack2) { m0 = full[2 * i]; m1 = full[2 * i + 1]; }
+            }
           }
-          const dx = qx - t * bx;
-          const dy = qy - t * by;
-          const dz = qz - t * bz;
-          const d2 = dx * dx + dy * dy + dz * dz;
-          if (d2 >= r * r || d2 < 1e-24) continue;
-          const f = r / Math.sqrt(d2);
-          p[o] = ax + t * bx + f * dx;
-          p[o + 1] = ay + t * by + f * dy;
-          p[o + 2] = az + t * bz + f * dz;
-          hit[i] = 1;
+          if (!pushed) break;
         }
         if (p[o + 1] < floorY + margin) {
           p[o + 1] = floorY + margin;
