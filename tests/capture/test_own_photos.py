@@ -326,3 +326,36 @@ def test_png16_through_opencv_is_bit_exact_with_the_reference(tmp_path):
     (tmp_path / "cut.png").write_bytes((tmp_path / "cv.png").read_bytes()[:300])
     with pytest.raises(InputError, match="cut.png"):
         read_image(tmp_path / "cut.png")
+
+
+# --- fuzz: the new readers (tests/fuzz/harness.py; docs/fuzz.md) ----------------------------
+
+@pytest.mark.parametrize("name", ["shots.csv", "shots.json"])
+def test_fuzz_image_table(tmp_path, write_png, name):
+    from takigi.capture.table import table_images
+    from tests.fuzz.harness import fuzz, record
+    _hand_images(tmp_path, write_png)
+    (tmp_path / "shots.csv").write_text(CSV)
+    if name.endswith(".json"):
+        import csv as _csv
+        rows = [{k: v for k, v in r.items() if v} for r in _csv.DictReader(CSV.splitlines())]
+        (tmp_path / name).write_text(json.dumps(rows))
+    report = fuzz(f"image table ({name[-4:]})", tmp_path / name, table_images, 200, seed=21)
+    record(report)
+    assert report.count("traceback") == 0 and report.count("hang") == 0, report.failures()
+    assert report.count("clean") > 0
+
+
+def test_fuzz_response_file(tmp_path, hand_capture):
+    from takigi.capture.calibrate import write_response
+    from takigi.capture.merge import resolve_response
+    from tests.fuzz.harness import fuzz, record
+    folder, doc = hand_capture
+    write_response(folder / "resp.json", srgb_table(), 8, {"test": "srgb"})
+    doc["camera"]["response"] = {"file": "resp.json"}
+    (folder / "manifest.json").write_text(json.dumps(doc))
+    m = load_manifest(folder)
+    report = fuzz("camera response file (JSON)", folder / "resp.json", lambda p: resolve_response(m), 200, seed=22)
+    record(report)
+    assert report.count("traceback") == 0 and report.count("hang") == 0, report.failures()
+    assert report.count("clean") > 0

@@ -166,7 +166,7 @@ def resolve_response(m: Manifest) -> np.ndarray | None:
     f = m.root / resp["file"]
     try:
         table = np.asarray(json.loads(f.read_text())["table"], dtype=np.float64)
-    except (OSError, KeyError, ValueError, TypeError) as exc:
+    except (OSError, KeyError, ValueError, TypeError, RecursionError) as exc:
         raise InputError(f"cannot read the response table ({exc}); expected JSON {{\"table\": "
                          "[[r, g, b], ...]}} with one row per code value", path=f) from None
     levels = int(cam["white_level"]) + 1
