@@ -139,3 +139,32 @@ def test_motion_export_refuses_a_users_file(tmp_path, capsys):
     assert main(["motion", "import", str(bvh), "-o", str(clip)]) == 2
     assert clip.read_bytes() == b"not a clip"
     assert "Traceback" not in capsys.readouterr().err
+
+
+def test_render_frame_refuses_a_users_png_and_replaces_its_own(tmp_path, monkeypatch):
+    from PIL import Image
+
+    import takigi.view.render as R
+    from takigi.atomic import RENDER_FRAME
+    from takigi.pngtext import mark_png, png_software
+    b = tmp_path / "b"
+    b.mkdir()
+    (b / "bundle.json").write_text("{}")
+    mine = tmp_path / "holiday.png"
+    Image.fromarray(np.zeros((4, 4, 3), np.uint8)).save(mine)
+    before = mine.read_bytes()
+    calls = []
+    monkeypatch.setattr(R, "render_frames", lambda bundle, times, paths, **kw: calls.append(paths) or paths)
+    with pytest.raises(InputError, match="not a rendered frame takigi wrote"):
+        R.render_frame(b, 1.0, mine)
+    assert mine.read_bytes() == before and not calls
+    with pytest.raises(InputError, match="inside the input"):
+        R.render_frame(b, 1.0, b / "f.png")
+    # the mark render_frames puts on every frame: a tEXt chunk the PNG still decodes with
+    ours = tmp_path / "frame.png"
+    Image.fromarray(np.full((4, 4, 3), 7, np.uint8)).save(ours)
+    mark_png(ours, "takigi render")
+    assert png_software(ours) == "takigi render" and RENDER_FRAME.ours(ours) and not RENDER_FRAME.ours(mine)
+    assert np.array_equal(np.asarray(Image.open(ours)), np.full((4, 4, 3), 7, np.uint8))
+    R.render_frame(b, 1.0, ours)
+    assert calls == [[ours]]

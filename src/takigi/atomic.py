@@ -315,6 +315,14 @@ GLB_EXPORT = FileKind("glTF export", lambda p: _glb_generator(p).startswith("tak
 USD_EXPORT = FileKind("USD export", _usd_by_takigi)
 
 
+def _rendered_by_takigi(path: Path) -> bool:
+    from takigi.pngtext import png_software
+    return png_software(path).startswith("takigi")
+
+
+RENDER_FRAME = FileKind("rendered frame", _rendered_by_takigi)     # its PNG tEXt "Software: takigi render"
+
+
 def check_output_file(path: str | os.PathLike, kind: FileKind, inputs=()) -> None:
     """Refuse a file output whose writing would destroy what takigi did not write: an output
     equal to, holding or inside an input; a directory; an existing file that is not a

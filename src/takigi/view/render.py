@@ -16,8 +16,10 @@ import math
 import urllib.parse
 from pathlib import Path
 
-from takigi.atomic import FRAMES, check_output, commit_dir, partial_dir, write_text_atomic
+from takigi.atomic import (FRAMES, RENDER_FRAME, check_output, check_output_file, commit_dir, partial_dir,
+                           write_text_atomic)
 from takigi.errors import InputError
+from takigi.pngtext import mark_png
 from takigi.progress import progress
 from takigi.view.browser import console_errors, run_job
 from takigi.view.options import check_options
@@ -119,6 +121,8 @@ def render_frames(bundle, times, paths, *, width: int = 1280, height: int = 720,
             errs = console_errors(out)
             if errs:
                 raise InputError("the viewer reported errors while rendering: " + "; ".join(errs)[:1500], path=bundle)
+            for _, p in chunk:
+                mark_png(p, "takigi render")      # so that a rerun knows the file is takigi's (takigi.pngtext)
             done += [p for _, p in chunk]
             advance(len(chunk))
     return done
@@ -133,7 +137,9 @@ def _cameras(bundle: Path) -> list[dict]:
 
 
 def render_frame(bundle, time: float, out, **kw) -> Path:
-    """One PNG frame at `time` seconds (see render_frames)."""
+    """One PNG frame at `time` seconds (see render_frames). An existing file at `out` is
+    replaced only if it is a frame takigi rendered (takigi.atomic.check_output_file)."""
+    check_output_file(out, RENDER_FRAME, inputs=[bundle])
     return render_frames(bundle, [time], [out], **kw)[0]
 
 
