@@ -168,3 +168,12 @@ def test_render_frame_refuses_a_users_png_and_replaces_its_own(tmp_path, monkeyp
     assert np.array_equal(np.asarray(Image.open(ours)), np.full((4, 4, 3), 7, np.uint8))
     R.render_frame(b, 1.0, ours)
     assert calls == [[ours]]
+
+
+def test_export_maps_and_rti_refuse_an_output_inside_their_input(tmp_path, capsys):
+    mat = _victim(tmp_path / "mat")
+    assert main(["export", "maps", str(mat), "-o", str(mat / "maps")]) == 2
+    assert "inside the input" in capsys.readouterr().err
+    assert main(["export", "rti", str(mat), "-o", str(mat)]) == 2
+    assert "the output is the input" in capsys.readouterr().err
+    assert _intact(mat) and sorted(p.name for p in mat.iterdir()) == ["thesis.txt"]

@@ -70,13 +70,17 @@ def _usd(args: argparse.Namespace) -> int:
 
 
 def _maps(args: argparse.Namespace) -> int:
+    from takigi.atomic import check_against_inputs
     from takigi.export.maps import export_maps
+    check_against_inputs(args.out, inputs=[args.material])
     print(f"takigi export maps: wrote {export_maps(args.material, args.out, bits=args.bits)}")
     return 0
 
 
 def _rti(args: argparse.Namespace) -> int:
+    from takigi.atomic import check_against_inputs
     from takigi.export.rti import export_rti
+    check_against_inputs(args.out, inputs=[args.source])
     out = export_rti(args.source, args.out, basis=args.basis, plane_format=args.planes, exposure=args.exposure)
     print(f"takigi export rti: wrote {out}")
     return 0
