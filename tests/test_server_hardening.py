@@ -151,8 +151,9 @@ def test_missing_or_repeated_host_refused(tree):
 
 def test_idle_connection_is_closed(tree):
     """A connection that sends nothing (or nothing more after a reply) is closed by the
-    server after idle_timeout_s; before, it held a thread forever."""
-    srv = _server(tree, idle_timeout_s=1.0)
+    server after idle_timeout_s; before, it held a thread forever. (3 s: the keep-alive
+    request below must arrive within it, on a loaded machine too.)"""
+    srv = _server(tree, idle_timeout_s=3.0)
     try:
         with _connect(srv.port) as s:
             assert _read_all(s) == b""                  # EOF from the server, no reply

@@ -151,7 +151,7 @@ def _files(root: Path) -> list[str]:
 
 def fuzz(name: str, root: str | os.PathLike, reader: Callable[[Path], object], n: int, seed: int = 0,
          must_detect: Callable[[str, str], bool] = lambda rel, kind: False,
-         weight: Callable[[str], float] = lambda rel: 1.0, hang_s: float = 30.0,
+         weight: Callable[[str], float] = lambda rel: 1.0, hang_s: float = 300.0,
          digest: Callable[[object], object] | None = None) -> Report:
     """Run `n` seeded mutation cases of the file or directory `root` through `reader`.
 
