@@ -111,6 +111,9 @@ def test_import_never_replaces_a_manifest_takigi_did_not_write(tmp_path, write_p
     (tmp_path / "manifest.json").write_text(mine)
     with pytest.raises(InputError, match="not written by a takigi importer"):
         import_table(tmp_path / "shots.csv")
+    from takigi.capture.manifest import write_manifest     # the guard every importer shares (ogm, lp, simulate)
+    with pytest.raises(InputError, match="not written by a takigi importer"):
+        write_manifest(tmp_path, [], {}, {}, extra={"importer": "ogm"})
     assert (tmp_path / "manifest.json").read_text() == mine
     (tmp_path / "manifest.json").unlink()
     import_table(tmp_path / "shots.csv", camera={"response": "srgb"})
