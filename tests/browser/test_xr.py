@@ -51,6 +51,10 @@ def xr_run(tmp_path_factory):
         {"expr": f"(() => {{ window.takigi.app.setSize({W // 2}, {H}); window.takigi.timeFrames(6); "
                  f"const r = window.takigi.timeFrames(6); window.takigi.app.setSize({W}, {H}); return r; }})()"},
         {"expr": desk},
+        # a quality tier (quality.ts): recompiled programs, a smaller reflection, fewer fires
+        {"expr": "(() => { const a = window.takigi.app; window.takigi.quality.set('low'); window.takigi.timeFrames(1); "
+                 "return JSON.stringify({tier: window.takigi.quality.tier, refl: a.floor?.reflector?.getRenderTarget().width ?? null, "
+                 "fires: a.rig.uniforms.uNumFires.value, errors: a.shaderErrors.length}); })()"},
     ]
     with ViewerServer(bundle) as srv:
         out = run_job({"url": f"{srv.url}xr-emulate.html?w={W}&h={H}&gui=0&paused=1&t=2",
@@ -114,3 +118,9 @@ def test_stereo_to_mono_frame_time(xr_run):
     mono = out["results"][13]["ms_per_frame"]
     print(f"stereo {stereo:.1f} ms, mono {mono:.1f} ms at {W // 2}x{H} per eye: ratio {stereo / mono:.2f}")
     assert stereo / mono < 2.5
+
+
+def test_a_quality_tier_applies(xr_run):
+    out, _ = xr_run
+    q = json.loads(out["results"][15])
+    assert q == {"tier": "low", "refl": 256, "fires": 2, "errors": 0}

@@ -150,3 +150,12 @@ def test_clock_and_routes():
     assert last["r0c0"]["t"] == 1.25 and last["r0c0"]["hips"] == [1.0, 2.0, 3.0]
     with pytest.raises(InputError, match="--speed"):
         ExhibitClock(speed=math.inf)
+
+
+def test_the_documented_default_layout_is_the_wall_layout():
+    from pathlib import Path
+    doc = Path(__file__).resolve().parents[2] / "docs" / "exhibit_wall_3x2.json"
+    lay, ref = load_layout(doc), wall_layout()
+    assert [s.name for s in lay.screens] == [s.name for s in ref.screens]
+    for a, b in zip(lay.screens, ref.screens):
+        assert np.allclose(a.bottom_left, b.bottom_left) and a.pixels == b.pixels
