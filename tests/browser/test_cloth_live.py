@@ -65,7 +65,7 @@ def cloth_case(tmp_path_factory):
     gb, _ = build_performer(colour, position=pos, clip=clip)
     gb.write(bundle / "geometry" / "performer.glb")
     doc["performance"] = performance_entry(clip, "geometry/performer.glb", "user", None)
-    doc["cloth"] = write_cloth(bundle, clip, every_s=EVERY_S, hold_s=0.0, cache=False)
+    doc["cloth"] = write_cloth(bundle, clip, every_s=EVERY_S, hold_s=0.0)
     _refresh_files(bundle, doc)
     return bundle, clip, np.asarray(pos, np.float64)
 
@@ -103,7 +103,9 @@ def live(cloth_case):
         # the same 15 steps on the tracks from the posed skeleton instead of the baked ones
         {"expr": f"({c}.trackSource = 'skeleton', {c}.solver = null, window.takigi.app.setTime({T_A}), {X})"},
     ]
-    out = _job(bundle, viewer_query(W, H, camera="closeup", fire="off"), steps)
+    # the floor reflection off: with it two renders of the same time differ in a few pixels by one
+    # level, with or without the cloth (the reflection pass, not this work: measured, cloth=off too)
+    out = _job(bundle, viewer_query(W, H, camera="closeup", fire="off", extra={"reflection": 0}), steps)
     return out, out["results"]
 
 

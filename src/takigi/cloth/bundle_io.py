@@ -20,8 +20,13 @@ fixed dt to the step at T. The viewer and Python step the same way (solver.ts is
 Python kernel's operations in the same order), so a time is one state whoever computes
 it. Checkpoints cost a Python simulation of the whole performance at build time; it is
 cached (like the BTF materials) under $TAKIGI_CACHE/cloth-checkpoints/<key>, keyed by the
-model's bytes, the settings, the clip, the schedule and the source of the modules that
-step it.
+source of the modules that build and step the garment, the settings, the clip and the
+schedule (a cache hit skips the relaxation too). The tracks (`cloth/tracks.bin`: the pins'
+targets and capsules of every step, as the reference computes them) are there because the
+cloth is sensitive to its inputs' last bits: a 1e-9 m change of the tracks moves vertices
+0.4 mm in 15 steps (contacts switch), so the viewer's own skeleton-derived tracks (float32
+glTF keys, three.js's slerp; 1e-7 m from these) cannot reproduce Python's state; stepping on
+the same numbers does, to the bit.
 """
 
 from __future__ import annotations
@@ -30,6 +35,7 @@ import hashlib
 import json
 import math
 import os
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -90,9 +96,10 @@ def _schedule(t_start: float, dt: float, duration: float, every_s: float | None,
 def _source_hash() -> str:
     root = Path(__file__).resolve().parent
     h = hashlib.sha1()
-    for name in ("solver.py", "session.py", "drive.py", "garment.py", "colliders.py", "bundle_io.py"):
-        h.update(name.encode())
-        h.update((root / name).read_bytes())
+    for f in [root / n for n in ("solver.py", "session.py", "drive.py", "garment.py", "colliders.py", "bundle_io.py")] \
+            + [root.parent / "scene" / n for n in ("performer.py", "skeleton.py", "mesh.py")]:
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
     return h.hexdigest()[:16]
 
 
@@ -120,24 +127,72 @@ def simulate_checkpoints(run, steps: list[int], log=None) -> np.ndarray:
     return out
 
 
+def _cache_key(settings, clip, every_s, hold_s) -> str:
+    """What the files depend on, known before the (seconds-long) relaxation: the source of
+    the modules that build and step the garment, the settings, the clip, the schedule."""
+    h = hashlib.sha1()
+    for part in (_source_hash().encode(), repr(settings).encode(), _clip_bytes(clip),
+                 json.dumps([every_s, hold_s, FORMAT, VERSION]).encode()):
+        h.update(part)
+    return h.hexdigest()[:16]
+
+
+FILES = (HEADER, MODEL_BIN, CHECKPOINTS_BIN, TRACKS_BIN)
+
+
 def write_cloth(part: str | os.PathLike, clip, every_s: float | None = DEFAULT_EVERY_S, setup=None,
                 log=None, cache: bool = True, hold_s: float = HOLD_S) -> dict:
     """Write the live garment of `clip` (a Clip on the bundle skeleton, the bundle's
-    performance) into the bundle directory `part`; returns bundle.json's `cloth` entry."""
+    performance) into the bundle directory `part`; returns bundle.json's `cloth` entry.
+    With `cache` (and the default setup), the files come from $TAKIGI_CACHE/cloth-checkpoints
+    when the same sources, settings, clip and schedule made them before."""
+    from takigi.cloth.solver import Settings
+
+    if every_s is not None and not (math.isfinite(every_s) and every_s >= 0):
+        raise InputError(f"cloth checkpoint interval {every_s!r} s must be >= 0 (0: only at the start)",
+                         entry="--cloth-checkpoints")
+    dt = float((setup.settings if setup else Settings()).dt)
+    if every_s and abs(every_s / dt - round(every_s / dt)) > 1e-6:
+        raise InputError(f"cloth checkpoint interval {every_s!r} s must be a whole number of steps of "
+                         f"{dt:.6g} s", entry="--cloth-checkpoints")
+    part = Path(part)
+    (part / "cloth").mkdir(parents=True, exist_ok=True)
+    use_cache = cache and setup is None
+    key = _cache_key(Settings(), clip, every_s, hold_s)
+    cdir = _cache_root() / key
+    if use_cache and all((cdir / Path(f).name).is_file() for f in FILES):
+        for f in FILES:
+            write_bytes_atomic(part / f, (cdir / Path(f).name).read_bytes())
+        if log:
+            log(f"live cloth from the cache ({cdir})")
+    else:
+        _simulate_into(part, clip, every_s, hold_s, setup, log, key)
+        if use_cache:
+            try:
+                tmp = cdir.with_name(cdir.name + ".partial")
+                shutil.rmtree(tmp, ignore_errors=True)
+                tmp.mkdir(parents=True)
+                for f in FILES:
+                    shutil.copyfile(part / f, tmp / Path(f).name)
+                shutil.rmtree(cdir, ignore_errors=True)
+                os.replace(tmp, cdir)
+            except OSError:
+                pass                        # a read-only cache only costs the next build the simulation
+    header = read_json_object(part / HEADER, "rebuild the bundle")
+    return {"path": HEADER, "format": FORMAT, "version": VERSION, "source": "generated",
+            "checkpoints": len(header["checkpoints"]["steps"]),
+            "checkpoint_every_s": header["checkpoints"]["every_s"]}
+
+
+def _simulate_into(part: Path, clip, every_s, hold_s, setup, log, key: str) -> None:
     from takigi.cloth import drive
     from takigi.cloth.session import Run, default_setup, export_case
     from takigi.scene import skeleton as sk
     from takigi.scene.performer import LAYOUT_M
 
-    if every_s is not None and not (math.isfinite(every_s) and every_s >= 0):
-        raise InputError(f"cloth checkpoint interval {every_s!r} s must be >= 0 (0: only at the start)",
-                         entry="--cloth-checkpoints")
     setup = setup or default_setup()
     run = Run(setup, clip)
     dt = float(setup.settings.dt)
-    if every_s and abs(every_s / dt - round(every_s / dt)) > 1e-6:
-        raise InputError(f"cloth checkpoint interval {every_s!r} s must be a whole number of steps of "
-                         f"{dt:.6g} s", entry="--cloth-checkpoints")
     case = export_case(run, 0)
     model = _model_arrays(case["model"])
     g = setup.garment
@@ -161,30 +216,9 @@ def write_cloth(part: str | os.PathLike, clip, every_s: float | None = DEFAULT_E
              "uv": (g.fabric_uv_m / np.asarray(LAYOUT_M)).astype(np.float32).ravel()}
     model_bytes, model_index = _pack({**{f"model.{k}": v for k, v in model.items()}, **binding, **drawn})
     steps = _schedule(run.t_start, dt, clip.duration, every_s, hold_s)
-
-    key_src = hashlib.sha1()
-    for part_bytes in (model_bytes, json.dumps(case["settings"], sort_keys=True).encode(), _clip_bytes(clip),
-                       json.dumps([steps, run.t_start]).encode(), _source_hash().encode()):
-        key_src.update(part_bytes)
-    key = key_src.hexdigest()[:16]
-    cached = _cache_root() / key / "checkpoints.bin"
-    if cache and cached.is_file():
-        ck_bytes = cached.read_bytes()
-        if log:
-            log(f"cloth checkpoints from the cache ({cached.parent})")
-    else:
-        states = simulate_checkpoints(run, steps, log)
-        ck_bytes = states.astype("<f8").tobytes()
-        if cache:
-            try:
-                cached.parent.mkdir(parents=True, exist_ok=True)
-                write_bytes_atomic(cached, ck_bytes)
-            except OSError:
-                pass                        # a read-only cache only costs the next build the simulation
-    part = Path(part)
-    (part / "cloth").mkdir(parents=True, exist_ok=True)
+    states = simulate_checkpoints(run, steps, log)
     write_bytes_atomic(part / MODEL_BIN, model_bytes)
-    write_bytes_atomic(part / CHECKPOINTS_BIN, ck_bytes)
+    write_bytes_atomic(part / CHECKPOINTS_BIN, states.astype("<f8").tobytes())
     # the pins' targets and the capsules at every step from the first checkpoint to the last,
     # as the reference computes them (float64): the viewer steps on these very numbers
     k_first, k_last = steps[0], steps[-1]
@@ -211,8 +245,6 @@ def write_cloth(part: str | os.PathLike, clip, every_s: float | None = DEFAULT_E
                    "values_each": int(len(idx) * 3 + len(caps) * 7)},
     }
     write_text_atomic(part / HEADER, json.dumps(header, indent=1) + "\n")
-    return {"path": HEADER, "format": FORMAT, "version": VERSION, "source": "generated",
-            "checkpoints": len(steps), "checkpoint_every_s": float(every_s or 0.0)}
 
 
 # ---------------------------------------------------------------------- reading
