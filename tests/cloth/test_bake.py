@@ -80,9 +80,9 @@ def test_baked_tangents_are_the_deformed_meshs(baked):
         assert set(np.unique(arrays["tangents"][f][:, 3])) <= {-127, 127}
 
 
-@pytest.mark.xfail(strict=True, reason="issue 20's target, not met: the simulated sleeves crumple at the grid's "
-                                       "scale, and 10-20 % of triangle corners see a weft tangent more than 8 deg "
-                                       "off (docs/cloth.md, 'Measurements')")
+@pytest.mark.xfail(strict=True, reason="issue 20's target, not met with vertex tangents: the simulated sleeves "
+                                       "crumple at the grid's scale, and 14-20 % of triangle corners see a weft tangent "
+                                       "more than 8 deg off (docs/cloth.md, 'BTF frames')")
 def test_every_baked_tangent_within_cos_0_99_of_its_triangles_weft(baked):
     arrays, _ = read_bake(baked[0])
     uv = arrays["fabric_uv_m"].astype(np.float64)

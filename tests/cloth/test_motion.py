@@ -46,7 +46,7 @@ def test_pinned_vertices_stay_within_0_1_mm_of_their_bones(swing_walk):
 
 def test_threads_stretch_little_almost_everywhere(swing_walk):
     # 99 % of the warp and weft edges within 6 % of their fabric length on every measured step
-    # (measured: 4.9 % at most; the 3 % target for every edge is the xfail below)
+    # (measured: 2.6 % at most; the 3 % target for every edge is the xfail below)
     p99 = max(swing_walk["strain_p99"])
     print(f"thread stretch: p99 {100 * p99:.2f} %, max {100 * max(swing_walk['strain_max']):.2f} %")
     assert p99 <= 0.06
@@ -55,8 +55,9 @@ def test_threads_stretch_little_almost_everywhere(swing_walk):
 def test_threads_within_3_percent_at_the_99th_percentile_over_the_default_kata():
     """Issue 20's stretch target, as docs/cloth.md states it: on every frame (30 a second)
     of the default kata, 99 % of the warp and weft edges within 3 % of their fabric length.
-    The first second after the lead-in is the worst of the kata's first 20 s (measured:
-    2.95 % at 0.2 s; 2.55-2.62 % from 2 s on, bench/results/cloth.txt)."""
+    The first second after the lead-in was the worst of the kata's first 20 s (measured on
+    2,440 vertices: 1.62 % in the first second, 1.6 % at most over the first 3 s;
+    bench/results/cloth.txt)."""
     from takigi.motion.performance import performance
     setup = default_setup()
     run = Run(setup, performance(None), settle_s=2.0, lead_in_s=1.0)
@@ -70,9 +71,10 @@ def test_threads_within_3_percent_at_the_99th_percentile_over_the_default_kata()
     assert max(worst) <= 0.03
 
 
-@pytest.mark.xfail(strict=True, reason="not met: every single edge within 3 % (measured: the worst edges at the "
-                                       "armhole seams and the sleeve folds 42 % on the scripted swing and walk, "
-                                       "11.6 % on the default kata's first 20 s; docs/cloth.md, 'Measurements')")
+@pytest.mark.xfail(strict=True, reason="not met: every single edge within 3 % (measured on 2,440 vertices: the worst "
+                                       "edge 19.5 % on the scripted swing and walk, 6.7 % on the default kata's first "
+                                       "3 s, at the armhole seams next to the sleeves' shoulder pins; docs/cloth.md, "
+                                       "'Measurements')")
 def test_every_thread_within_3_percent(swing_walk):
     assert max(swing_walk["strain_max"]) <= 0.03
 

@@ -60,10 +60,10 @@ def test_hanging_cloth_keeps_its_threads_and_comes_to_rest(make_patch):
 
 
 def test_capsule_holds_the_cloth_outside_and_floor_stops_it(make_patch):
-    g = make_patch(nu=9, nv=9, top_y=0.5, pinned_top=False)
+    g = make_patch(nu=9, nv=13, top_y=0.5, pinned_top=False)
     g.positions[:, 2] = g.positions[:, 1] - 0.5               # lay it flat above the bar
     g.positions[:, 1] = 0.5
-    bar = np.array([[-0.1, 0.4, -0.1, 0.3, 0.4, -0.1, 0.06]])
+    bar = np.array([[-0.1, 0.4, -0.15, 0.3, 0.4, -0.15, 0.06]])
     s = Settings()
     sol = Solver(g, np.array([BODY], np.int32), s, caps0=bar)
     for _ in range(120):

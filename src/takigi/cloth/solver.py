@@ -64,7 +64,7 @@ class Settings:
     drag: float = 1.0
     damping: float = 0.01
     density: float = 0.28
-    margin: float = 0.005
+    margin: float = 0.011
     friction: float = 0.1
     floor_y: float = 0.0
     gravity: tuple = (0.0, -9.81, 0.0)
