@@ -34,6 +34,11 @@ def register(sub) -> None:
                                      "names the CMU defaults do not cover (docs/motion.md, \"Retargeting\")")
     b.add_argument("--seed", type=int, default=0, help="seed of the stage, pattern and BTF swatches (default 0)")
     b.add_argument("--fire-seed", type=int, default=7, help="seed of the bonfire flicker (default 7)")
+    b.add_argument("--cloth-checkpoints", type=float, default=2.0, metavar="S",
+                   help="the live garment's state saved every S seconds of the performance, so a frame at any "
+                        "time needs at most S s of cloth steps in the viewer (default 2; 0: only at the start; "
+                        "docs/cloth.md, cached under $TAKIGI_CACHE)")
+    b.add_argument("--no-cloth", action="store_true", help="no live garment: the viewer draws the skinned robe")
     b.add_argument("-q", "--quiet", action="store_true", help="no progress messages")
     b.set_defaults(func=_build)
 
@@ -49,7 +54,8 @@ def _build(args: argparse.Namespace) -> int:
                          mask=args.mask, pattern=args.pattern, panorama=args.panorama,
                          panorama_exposure=args.exposure, panorama_rotate_deg=args.rotate_deg, btf=args.btf,
                          motion=args.motion, mapping=args.mapping,
-                         seed=args.seed, fire_seed=args.fire_seed, quiet=args.quiet)
+                         seed=args.seed, fire_seed=args.fire_seed, quiet=args.quiet,
+                         cloth=not args.no_cloth, cloth_checkpoint_s=args.cloth_checkpoints)
     out = build_bundle(args.out, opts)
     print(f"{out}: scene bundle written")
     return 0

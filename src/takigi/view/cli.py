@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import webbrowser
 
+from takigi.errors import InputError
 from takigi.view.render import FIRE_MODES, STATIC_MODES, TONE_MAPPINGS, render_frame, render_sequence
 from takigi.view.server import ViewerServer
 
@@ -42,6 +43,9 @@ def register(sub) -> None:
                    help="sky-series seconds per second of --time (default 1; 0 holds the sky at --sky-time)")
     r.add_argument("--still", action="store_true",
                    help="the performer in its bind pose (kamae) at every time: no motion")
+    r.add_argument("--cloth", choices=("live", "off"), default=None,
+                   help="the outer robe as live cloth (default where the bundle has one, bundle.json cloth) or "
+                        "off: the skinned robe")
     r.add_argument("--layout", default=None,
                    help="N-screen layout JSON (docs/exhibit.md): writes OUT/<screen name>.png, one per screen")
     r.add_argument("--quiet", action="store_true")
@@ -74,10 +78,13 @@ def _render(args: argparse.Namespace) -> int:
     kw = dict(width=args.width, height=args.height, seed=args.seed, camera=args.camera, tonemap=args.tonemap,
               exposure=args.exposure, fire=args.fire, static=args.static, sky_time=args.sky_time,
               sky_rate=args.sky_rate,
-              still=args.still,
+              still=args.still, cloth=args.cloth,
               quiet=args.quiet)
     if args.layout is not None:
         from takigi.view.exhibit_cli import render_layout_args
+        if args.cloth is not None:     # the exhibit's render does not pass it on yet: refuse, never ignore
+            raise InputError("does not apply with --layout yet (the screens show the bundle's default: live "
+                             "cloth where it has one)", entry="--cloth")
         return render_layout_args(args, kw)
     if args.frames != 1:
         out = render_sequence(args.bundle, args.out, args.time, args.frames, args.fps, **kw)
