@@ -77,7 +77,9 @@ def from_arrays(observations, light_dirs, view_dir=(0.0, 0.0, 1.0), variance=Non
     observations: (lights, H, W, 3) reflectance factors (docs/conventions.md);
     light_dirs: (lights, 3) unit vectors from the sample towards each light, sample frame;
     view_dir: (3,) or (lights, 3), sample towards camera (default overhead);
-    variance: same shape as observations, or None for unit variance (unweighted fit).
+    variance: same shape as observations, > 0 (inf: a missing observation), or None for unit
+    variance (the fit then estimates each texel's noise level, takigi.fit.noise); a variance
+    with a 0, negative or NaN value is an InputError naming it.
     """
     obs = np.asarray(observations, dtype=np.float32)
     if obs.ndim != 4 or obs.shape[-1] != 3:
@@ -102,7 +104,32 @@ def from_arrays(observations, light_dirs, view_dir=(0.0, 0.0, 1.0), variance=Non
         if var.shape != obs.shape:
             raise InputError(f"variance must have the shape of observations {obs.shape}, got {var.shape}",
                              entry="variance")
+        bad = first_bad_variance(var)
+        if bad is not None:
+            raise InputError(f"{bad}; every variance must be > 0 (inf marks a missing observation): fix these "
+                             "values, or pass variance=None to have the fit estimate the noise level from the "
+                             "data (docs/fit.md, \"Noise level\")", entry="variance")
     return ArrayObservations(obs, var, normalize(ld), normalize(vd), dict(metadata or {}))
+
+
+def first_bad_variance(var: np.ndarray, offset=(0, 0, 0)) -> str | None:
+    """None if every value of var (L, h, w, 3) is > 0 (inf allowed: a missing observation),
+    else a sentence naming the first value that is 0, negative or NaN: its light, texel
+    (y, x, the tile's corner `offset` = (light0, y0, x0) added) and channel. One pass (a min,
+    which NaN propagates) where all are good."""
+    var = np.asarray(var)
+    if var.size == 0:
+        return None
+    with np.errstate(invalid="ignore"):
+        if var.min() > 0:
+            return None
+        bad = ~(var > 0)
+    i = np.argwhere(bad)[0]
+    val = var[tuple(i)]
+    what = "NaN" if np.isnan(val) else ("0" if val == 0 else f"negative ({float(val):.3g})")
+    n = int(bad.sum())
+    return (f"{n} variance value{'s are' if n != 1 else ' is'} 0, negative or NaN; the first is {what} at light "
+            f"{int(i[0]) + offset[0]}, texel (y {int(i[1]) + offset[1]}, x {int(i[2]) + offset[2]}), channel {int(i[3])}")
 
 
 def _check_unit(v: np.ndarray, name: str) -> None:

@@ -29,6 +29,7 @@ import zarr
 
 from takigi.atomic import OBSERVATION_STORE, commit_dir, partial_dir, writing
 from takigi.errors import InputError
+from takigi.capture.observations import first_bad_variance
 
 FORMAT = "takigi.observations"
 VERSION = 1
@@ -248,10 +249,16 @@ class StoreObservations:
 
     def read_tile(self, y0: int, y1: int, x0: int, x1: int):
         try:
-            return (np.asarray(self._obs[:, y0:y1, x0:x1], dtype=np.float32),
-                    np.asarray(self._var[:, y0:y1, x0:x1], dtype=np.float32))
+            obs = np.asarray(self._obs[:, y0:y1, x0:x1], dtype=np.float32)
+            var = np.asarray(self._var[:, y0:y1, x0:x1], dtype=np.float32)
         except Exception as exc:   # a codec's error for a damaged chunk (crc32c: checksum mismatch)
             raise _damaged(self.path, f"tile y {y0}:{y1}, x {x0}:{x1}", exc) from None
+        bad = first_bad_variance(var, (0, y0, x0))
+        if bad is not None:     # the merge writes var > 0 or inf (missing) only
+            raise InputError(f"{bad}; the merge writes variances > 0 (inf: missing): the store is damaged or "
+                             "was not written by takigi capture merge: merge it again", path=self.path,
+                             entry="var")
+        return obs, var
 
 
 def open_store(path: str | os.PathLike) -> StoreObservations:

@@ -49,7 +49,7 @@ def _cmd_fit(args) -> int:
         opts["fresnel"] = True
     mat = fit(cap, args.model, out=args.output, tile=args.tile, holdout=args.holdout, max_iter=args.max_iter,
               options=opts, quiet=args.quiet, source=str(args.store), lobes=args.lobes,
-              error_floor=args.error_floor, force=args.force)
+              error_floor=args.error_floor, noise=args.noise, force=args.force)
     s = mat.metadata["summary"]
     line = {k: s[k] for k in ("fitted_texels", "converged_fraction", "median_relative_rmse", "median_chi2",
                               "lobe_counts")}
@@ -105,6 +105,10 @@ def register(sub) -> None:
     p.add_argument("--lobes", type=int, default=3, choices=(1, 2, 3),
                    help="at most this many specular lobes per texel, added where the data demand them "
                         "(1: the paper's single-lobe fit; docs/fit.md 'Multi-lobe texels')")
+    p.add_argument("--noise", choices=("estimate", "given"), default="estimate",
+                   help="estimate (default): measure each texel's noise level from the data and recalibrate "
+                        "the weights where the store's variance (unit variance for arrays without one) "
+                        "disagrees with it; given: trust the variance as given (docs/fit.md, \"Noise level\")")
     p.add_argument("--error-floor", type=float, default=None, metavar="R",
                    help="discrepancy floor (reflectance factor) added in quadrature to each observation's "
                         "standard deviation; default 2e-3, 0 = pure inverse-variance weights "

@@ -29,7 +29,7 @@ from takigi import __version__
 from takigi.atomic import MATERIAL, atomic_file, check_output, commit_dir, partial_dir, write_text_atomic
 from takigi.capture.blocks import iter_tiles_by_block, tile_reader
 from takigi.errors import InputError
-from takigi.fit import extra_lobes, fitlights, kernel
+from takigi.fit import extra_lobes, fitlights, kernel, noise as noise_mod
 from takigi.fit.init import SIGMA_DEFAULT, initialise_with
 from takigi.fit.prefetch import prefetch, row
 from takigi.fit.transpose import store_fence, transpose16, transpose16_stream
@@ -55,6 +55,7 @@ CHI2_RETRY = 3.0         # reduced chi^2 above which a texel is refitted from ot
 # (sub-texel shadowing, facets' soft terminator); without a floor they dominate the
 # weighted fit and pull the lobe off the bright data (docs/fit.md, "Weights": measured).
 ERROR_FLOOR = 2e-3
+NOISE_MODES = ("estimate", "given")   # fit(noise=...): takigi.fit.noise, or the variance as given
 
 
 def holdout_mask(n_lights: int, holdout: float) -> np.ndarray:
@@ -88,7 +89,7 @@ def _digest(*arrays) -> str:
 def fit(capture, model: str = "beckmann", *, out: str | os.PathLike | None = None, tile: int = 32,
         holdout: float = 0.0, max_iter: int = 100, options: dict | None = None, quiet: bool = False,
         source: str | None = None, lobes: int = 3, error_floor: float | None = None,
-        force: bool = False, _stop_after_tiles: int | None = None) -> Material:
+        noise: str = "estimate", force: bool = False, _stop_after_tiles: int | None = None) -> Material:
     """Fit the reflectance model to every texel of `capture` (an Observations).
 
     model: "beckmann" (default) or "paper"; options: the model's options (docs/models.md);
@@ -99,6 +100,11 @@ def fit(capture, model: str = "beckmann", *, out: str | os.PathLike | None = Non
     fit); error_floor: a discrepancy floor (reflectance-factor units, default ERROR_FLOOR)
     added in quadrature to every observation's standard deviation, weights
     1 / (var + error_floor^2) (docs/fit.md, "Weights"; 0 = pure inverse variance);
+    noise: "estimate" (default): each texel's noise level is measured from the data
+    (takigi.fit.noise) and, where the given variance (unit variance without one) disagrees
+    with it by more than a factor noise.BAND, the weights become 1 / (s^2 var + error_floor^2),
+    so that the multi-start and the extra-lobe tests read the cost in units of the real
+    noise; "given": trust the variance as given (docs/fit.md, "Noise level");
     force: let `out` replace a takigi output of another kind (never a user's folder or
     the capture: takigi.atomic.check_output).
     Returns the Material, with metadata["summary"] (and extra_lobes if lobes > 1)."""
@@ -129,10 +135,12 @@ def fit(capture, model: str = "beckmann", *, out: str | os.PathLike | None = Non
     if not (np.isfinite(error_floor) and error_floor >= 0):
         raise InputError(f"must be a finite number >= 0 (reflectance factor), got {error_floor}", entry="error_floor")
     error_floor = float(error_floor)
+    if noise not in NOISE_MODES:
+        raise InputError(f"must be one of {', '.join(NOISE_MODES)}, got {noise!r}", entry="noise")
     ld = np.asarray(capture.light_dirs, dtype=np.float64)
     vd = np.asarray(capture.view_dirs, dtype=np.float64)
     config = {"format": "takigi-fit-partial-1", "model": model, "options": opts, "tile": tile,
-              "holdout": holdout, "max_iter": max_iter, "lobes": lobes, "error_floor": error_floor, "shape": [L, H, W],
+              "holdout": holdout, "max_iter": max_iter, "lobes": lobes, "error_floor": error_floor, "noise": noise, "shape": [L, H, W],
               "directions": _digest(ld, vd), "takigi": __version__,
               # the data's digest only where a resume can need it (hashing in-memory arrays costs time)
               "capture": _capture_identity(capture) if out is not None else None}
@@ -172,7 +180,8 @@ def fit(capture, model: str = "beckmann", *, out: str | os.PathLike | None = Non
             "status": np.zeros((H, W), np.uint8), "flags": np.zeros((H, W), np.uint16),
             "residual": np.full((H, W), np.nan), "chi2": np.full((H, W), np.nan),
             "n_obs": np.zeros((H, W), np.uint32), "theta_x": np.zeros((H, W, J, 5)),
-            "rho_x": np.zeros((H, W, J, 3)), "lobes": np.ones((H, W), np.uint8)}
+            "rho_x": np.zeros((H, W, J, 3)), "lobes": np.ones((H, W), np.uint8),
+            "noise_scale": np.full((H, W), np.nan)}
     hold_sums = np.zeros(3)
     t0 = time.perf_counter()
     fitted_now = 0
@@ -186,7 +195,7 @@ def fit(capture, model: str = "beckmann", *, out: str | os.PathLike | None = Non
                 resumed += 1
             else:
                 obs, var = reader.read_tile(y0, y1, x0, x1)
-                res = fit_tile(obs, var, lights, m, opt_g, opt_f, max_iter, lobes, error_floor)
+                res = fit_tile(obs, var, lights, m, opt_g, opt_f, max_iter, lobes, error_floor, noise)
                 fitted_now += 1
                 if tpath is not None:
                     with atomic_file(tpath) as tmp:
@@ -213,7 +222,7 @@ def fit(capture, model: str = "beckmann", *, out: str | os.PathLike | None = Non
                    flags=maps["flags"], metadata={"options": opts},
                    extra_lobes=_extra_lobes(maps, J) if J else None)
     mat.metadata["_maps"] = {"chi2": maps["chi2"], "iterations": maps["iterations"], "n_obs": maps["n_obs"],
-                             "cost": maps["cost"]}
+                             "cost": maps["cost"], "noise_scale": maps["noise_scale"]}
     summary = _summary(maps, hold_sums, config, elapsed, fitted_now, resumed, source, hold)
     mat.metadata["summary"] = summary
     if part is not None:
@@ -261,6 +270,13 @@ def _summary(maps, hold_sums, config, elapsed, fitted_now, resumed, source, hold
          "median_iterations": med[3],
          "seconds_this_run": elapsed, "tiles_fitted_this_run": fitted_now, "tiles_resumed": resumed,
          "lobe_counts": {str(k): int(((maps["lobes"] == k) & ok).sum()) for k in range(1, config["lobes"] + 1)}}
+    ns = maps["noise_scale"][ok]
+    ns = ns[np.isfinite(ns)]
+    if ns.size:
+        # the data's noise against the weights' variance (takigi.fit.noise): median s^2 and
+        # the share of texels whose weights were recalibrated (s^2 outside the band or no variance)
+        s["noise"] = {"mode": config.get("noise", "given"), "median_scale": float(np.median(ns)),
+                      "recalibrated_fraction": float(np.mean(ns != 1.0))}
     if hold.any():
         s["holdout"] = {"lights": int(hold.sum()), "selection": f"light index % {int(round(len(hold) / hold.sum()))} "
                         f"== {int(round(len(hold) / hold.sum())) - 1}",
@@ -776,20 +792,21 @@ def free_tile_buffers():
     _WORKSPACE.buffers = None
 
 
-def fit_tile(obs, var, lights, m, opt_g, opt_f, max_iter, lobes=1, error_floor=ERROR_FLOOR):
+def fit_tile(obs, var, lights, m, opt_g, opt_f, max_iter, lobes=1, error_floor=ERROR_FLOOR, noise="given"):
     """Fit one tile. obs, var (L, h, w, 3) as read_tile returns them; lights: the fit's
     takigi.fit.fitlights.FitLights (its lights, fitted / held-out split and their constants);
-    m: the model module; weights 1 / (var + error_floor^2) (`fit`). Returns a dict of
+    m: the model module; weights 1 / (var + error_floor^2) (`fit`), recalibrated to the data's
+    noise where `noise` is "estimate" (takigi.fit.noise; "given": as given). Returns a dict of
     per-texel arrays (P = h*w, row-major) and hold = (sse, sum obs^2, n) on held-out lights.
     A pure function of its arguments (resume and a distributed fit rely on it)."""
     # dynamic scheduling (one work item per grab) for every kernel below: per-texel cost
     # varies, and on a shared machine a statically split parallel region waits for its
     # slowest thread (one context for the whole tile: each costs ~50 us to enter)
     with numba.parallel_chunksize(1):
-        return _fit_tile(obs, var, lights, m, opt_g, opt_f, max_iter, lobes, error_floor)
+        return _fit_tile(obs, var, lights, m, opt_g, opt_f, max_iter, lobes, error_floor, noise)
 
 
-def _fit_tile(obs, var, lights, m, opt_g, opt_f, max_iter, lobes, error_floor):
+def _fit_tile(obs, var, lights, m, opt_g, opt_f, max_iter, lobes, error_floor, noise="given"):
     L, h, w, _ = obs.shape
     P = h * w
     ls = lights
@@ -803,6 +820,14 @@ def _fit_tile(obs, var, lights, m, opt_g, opt_f, max_iter, lobes, error_floor):
     nobs = stats[:, 1]
     too_few, dark, active = _texel_classes(stats, unweighted, flags)
     l_use, v_use, h_use, cv = ls.l, ls.v, ls.h, ls.const_view
+    # the data's own noise level; weights recalibrated where the variance disagrees with it
+    f2_prep = 0.0 if unweighted else float(error_floor) ** 2
+    noise_scale = np.full(P, np.nan)
+    if noise == "estimate":
+        s2, _ = noise_mod.scale_tile(y, wt, active, l_use, f2_prep)
+        fix = noise_mod.needs_scale(s2, unweighted) & active
+        noise_mod.apply_scale(wt, np.flatnonzero(fix), s2, f2_prep, float(error_floor) ** 2)
+        noise_scale = np.where(active, np.where(fix, s2, 1.0), np.nan)
     if active.all():    # no copy of the tile's observations in the common case
         theta, has_lobe, theta_alt = initialise_with(y, valid, ls.init, alt=True)
         flags[~has_lobe] |= FLAG_NO_LOBE
@@ -861,4 +886,4 @@ def _fit_tile(obs, var, lights, m, opt_g, opt_f, max_iter, lobes, error_floor):
     return {"theta": theta, "rho": rho, "cost": cost, "iterations": iters.astype(np.uint32),
             "status": status.astype(np.uint8), "flags": flags, "residual": residual, "chi2": chi2,
             "n_obs": nobs.astype(np.uint32), "hold": hold_sums, "theta_x": theta_x, "rho_x": rho_x,
-            "lobes": n_lobes}
+            "lobes": n_lobes, "noise_scale": noise_scale}

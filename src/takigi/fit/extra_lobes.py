@@ -34,17 +34,24 @@ Greedy addition (`add_lobes`, called once from core.fit_tile after the multi-sta
 texels whose reduced chi^2 is above CHI2_EXTRA, lobe k+1 starts on the half vector of the
 largest positive residual of the k-lobe fit (sigma SIGMA_STARTS[0]; SIGMA_STARTS[1] only
 where the first start is not kept), the other lobes at their fitted values, and all lobes
-are refitted jointly. The extra lobe is kept only if (all):
+are refitted jointly -- on the fitted lights less a validation quarter (`validation_lights`),
+on which the candidate is then judged. The extra lobe is kept only if (all):
+- every lobe has rho_s > 0 in some channel (a lobe NNLS switched off is not a lobe);
 - the Bayesian information criterion prefers it: chi^2 drop 2 (c_k - c_k+1) > 8 ln n_obs
-  (5 geometry + 3 colour parameters more; Schwarz 1978), and
-- the cost drops by at least MIN_REL_DROP relative: merged HDR variances can be far too
-  small (an earlier merge gave median reduced chi^2 113-170 through the capture chain),
-  which would make an information criterion alone accept lobes that fit the noise
-  model's error;
-- and every lobe has rho_s > 0 in some channel (a lobe NNLS switched off is not a lobe).
-Otherwise the texel keeps the fewer-lobe fit unchanged, so the result is never worse and
-texels without an extra lobe are bit-identical to the single-lobe fit. Everything is
-deterministic (no random starts), so a resumed fit stays bit-identical.
+  (5 geometry + 3 colour parameters more; Schwarz 1978), the costs in units of the
+  texel's noise (the weights are recalibrated to the data's noise level, takigi.fit.noise,
+  so this holds without a variance or with a wrong one);
+- and it predicts: the validation lights' unweighted squared error (the held-out metric's)
+  falls by MIN_VALIDATION_DROP, or the cost on the lights it was fitted to falls by
+  MIN_FIT_DROP (a lobe narrower than the light spacing can be undetermined on a
+  validation quarter of a coarse protocol and still halve the misfit). Cross-validation
+  (Stone 1974) rejects what an information criterion cannot: lobes that fit terms outside
+  the model (shadowing, sheen, inter-reflection) or the noise at some lights and predict
+  the others worse.
+A kept candidate is refitted on all fitted lights from its validated fit. Otherwise the
+texel keeps the fewer-lobe fit unchanged, so the result is never worse and texels without
+an extra lobe are bit-identical to the single-lobe fit. Everything is deterministic (no
+random starts), so a resumed fit stays bit-identical.
 """
 
 from __future__ import annotations
@@ -59,7 +66,9 @@ from takigi.models import geometry as geo
 
 MAX_LOBES = 3            # K <= 3: the colour enumeration covers 2^(K+1) - 1 <= 15 subsets
 CHI2_EXTRA = 3.0         # reduced chi^2 above which a texel is offered one more lobe
-MIN_REL_DROP = 0.2       # an extra lobe must lower the cost by at least 20 %
+MIN_VALIDATION_DROP = 0.05  # an extra lobe must lower the validation lights' squared error by 5 %,
+MIN_FIT_DROP = 0.5          # or the cost on the lights it was fitted to by half (`_demanded`)
+VALIDATION_FRACTION = 0.25  # share of the fitted lights the candidates are judged on (`validation_lights`)
 SIGMA_STARTS = (0.05, 0.15)
 MAX_ITER_EXTRA = 40      # LM iteration cap per start of the K-lobe refit
 FTOL_EXTRA = 1e-7        # relative cost decrease that ends the K-lobe LM (kernel.FTOL is 1e-9:
@@ -936,12 +945,35 @@ def _residual_peak(y, valid, pred, h):
     return h[peak, 0] / h[peak, 2], h[peak, 1] / h[peak, 2]
 
 
-def _demanded(c0, c1, rho_k, nobs):
-    """The criterion for keeping lobe K (module docstring): BIC, MIN_REL_DROP, all lobes on.
-    c0, c1 (n,) costs with K - 1 and K lobes; rho_k (n, 3, K + 1) the K-lobe colour."""
+def validation_lights(n_lights):
+    """(L,) bool: the fitted lights (in the fit's order) the K-lobe candidates are not fitted
+    to but judged on: j with frac(j / golden ratio) < VALIDATION_FRACTION, a low-discrepancy
+    quarter that no regular light grid aligns with (every 4th light of a theta-major OGM
+    protocol would be the same azimuths in every ring)."""
+    j = np.arange(n_lights)
+    return np.mod(j * 0.6180339887498949, 1.0) < VALIDATION_FRACTION
+
+
+def _fold_sums(ys, ws, pred, val):
+    """Per texel: (cost on the fitting lights 1/2 sum w r^2, unweighted validation sum of
+    squares sum r^2, usable fitting observations); ys, ws (n, 3, L), pred (n, L, 3), val (L,)."""
+    r = ys.astype(np.float64) - pred.transpose(0, 2, 1)
+    use = ws > 0
+    fit_mask = use & ~val[None, None, :]
+    cost = 0.5 * np.sum(np.where(fit_mask, ws * r * r, 0.0), axis=(1, 2))
+    sse = np.sum(np.where(use & val[None, None, :], r * r, 0.0), axis=(1, 2))
+    return cost, sse, fit_mask.sum(axis=(1, 2))
+
+
+def _demanded(c0, c1, rho_k, nobs, v0, v1):
+    """The criterion for keeping lobe K (module docstring): all lobes on, BIC in noise units,
+    and either the validation lights' unweighted squared error lower by MIN_VALIDATION_DROP
+    or the cost on the fitted lights lower by MIN_FIT_DROP. c0, c1 (n,) costs with K - 1 and
+    K lobes on the lights the candidate was fitted to, nobs their observations; rho_k
+    (n, 3, K + 1) the K-lobe colour; v0, v1 (n,) the validation sums of squares."""
     lobe_on = np.all(np.any(rho_k[:, :, 1:] > 0, axis=1), axis=1)
-    return (lobe_on & (2.0 * (c0 - c1) > PARAMS_PER_LOBE * np.log(np.maximum(nobs, 2)))
-            & (c1 <= (1.0 - MIN_REL_DROP) * c0))
+    bic = 2.0 * (c0 - c1) > PARAMS_PER_LOBE * np.log(np.maximum(nobs, 2))
+    return lobe_on & bic & ((v1 <= (1.0 - MIN_VALIDATION_DROP) * v0) | (c1 <= (1.0 - MIN_FIT_DROP) * c0))
 
 
 def add_lobes(y, wt, valid, l, v, h, m, opt_g, opt_f, cv, active, nobs, theta, rho, cost, iters, status, diag,
@@ -962,6 +994,7 @@ def add_lobes(y, wt, valid, l, v, h, m, opt_g, opt_f, cv, active, nobs, theta, r
     n_lobes = np.ones(P, np.uint8)
     nobs = np.asarray(nobs, np.float64)
     log_smin = float(np.log(sigma_floor(h))) if log_floor is None else float(log_floor)
+    val = validation_lights(y.shape[2])
     for K in range(2, lobes + 1):
         with np.errstate(invalid="ignore", divide="ignore"):
             chi2 = 2.0 * cost / np.maximum(nobs - n_params(K - 1), 1)
@@ -973,12 +1006,16 @@ def add_lobes(y, wt, valid, l, v, h, m, opt_g, opt_f, cv, active, nobs, theta, r
         pred = np.zeros((idx.size, ys.shape[2], 3))
         predict_tile_k(l, v, h, t_prev, r_prev, K - 1, m.MODEL_ID, opt_g, opt_f, cv, pred)
         sa, sb = _residual_peak(ys, valid[idx], pred, h)
+        # the candidate is fitted without the validation lights and judged on them
+        c_prev, v_prev, n_fit = _fold_sums(ys, ws, pred, val)
+        ws_fit = np.where(val[None, None, :], np.float32(0.0), ws)
         n = idx.size
         best_t = np.zeros((n, 5 * K))
         best_r = np.zeros((n, 3, K + 1))
         best_c = np.full(n, np.inf)
         best_s = np.zeros(n, np.int64)
         best_d = np.zeros((n, 2))
+        best_v = np.full(n, np.inf)
         it_sum = np.zeros(n, np.int64)
         todo = np.ones(n, bool)
         for sig in SIGMA_STARTS:
@@ -993,20 +1030,32 @@ def add_lobes(y, wt, valid, l, v, h, m, opt_g, opt_f, cv, active, nobs, theta, r
             r2, c2, i2 = np.zeros((ns, 3, K + 1)), np.zeros(ns), np.zeros(ns, np.int64)
             s2, d2 = np.zeros(ns, np.int64), np.zeros((ns, 2))
             with numba.parallel_chunksize(2):
-                lm_tile_k(np.ascontiguousarray(ys[sel]), np.ascontiguousarray(ws[sel]), l, v, h, t, K, m.MODEL_ID,
-                          opt_g, opt_f, cv, max_iter, log_smin, r2, c2, i2, s2, d2)
+                lm_tile_k(np.ascontiguousarray(ys[sel]), np.ascontiguousarray(ws_fit[sel]), l, v, h, t, K,
+                          m.MODEL_ID, opt_g, opt_f, cv, max_iter, log_smin, r2, c2, i2, s2, d2)
             it_sum[sel] += i2
+            pk = np.zeros((ns, ys.shape[2], 3))
+            predict_tile_k(l, v, h, t, r2, K, m.MODEL_ID, opt_g, opt_f, cv, pk)
+            _, v2, _ = _fold_sums(ys[sel], ws[sel], pk, val)
             better = c2 < best_c[sel]
             b = sel[better]
-            best_t[b], best_r[b], best_c[b] = t[better], r2[better], c2[better]
+            best_t[b], best_r[b], best_c[b], best_v[b] = t[better], r2[better], c2[better], v2[better]
             best_s[b], best_d[b] = s2[better], d2[better]
-            keep = _demanded(cost[idx], best_c, best_r, nobs[idx])
+            keep = _demanded(c_prev, best_c, best_r, n_fit, v_prev, best_v)
             todo &= ~keep
         iters[idx] += it_sum
         j = idx[keep]
         if j.size == 0:
             continue
-        bt, br = best_t[keep], best_r[keep]
+        # the kept candidates refitted on all their lights, from the validated fit
+        kk = np.flatnonzero(keep)
+        bt = np.ascontiguousarray(best_t[kk])
+        br, i2 = np.zeros((kk.size, 3, K + 1)), np.zeros(kk.size, np.int64)
+        c2, s2, d2 = np.zeros(kk.size), np.zeros(kk.size, np.int64), np.zeros((kk.size, 2))
+        with numba.parallel_chunksize(2):
+            lm_tile_k(np.ascontiguousarray(ys[kk]), np.ascontiguousarray(ws[kk]), l, v, h, bt, K, m.MODEL_ID,
+                      opt_g, opt_f, cv, max_iter, log_smin, br, c2, i2, s2, d2)
+        iters[j] += i2
+        best_c[kk], best_s[kk], best_d[kk] = c2, s2, d2
         theta[j] = bt[:, :5]
         rho[j, :3] = br[:, :, 0]
         rho[j, 3:] = br[:, :, 1]
