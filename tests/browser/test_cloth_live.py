@@ -17,27 +17,21 @@ takigi.cloth.bundle_io (checkpoints every 0.5 s). Small canvas, few steps: Swift
 
 from __future__ import annotations
 
-import json
-import zlib
-
 import numpy as np
 import pytest
 
-from takigi.cloth.bundle_io import read_cloth, write_cloth
+from takigi.cloth.bundle_io import read_cloth
 from takigi.cloth.session import Run, default_setup
 from takigi.motion import fk, quat
-from takigi.scene import fabric_mask as fm
 from takigi.scene import skeleton as sk
-from takigi.scene.animation import performance_entry
-from takigi.scene.performer import build_performer
 from takigi.view.browser import console_errors, run_job
 from takigi.view.options import capabilities, check_options
 from takigi.view.render import viewer_query
 from takigi.view.server import ViewerServer
 from takigi.errors import InputError
+from tests.browser.cloth_bundle import build_cloth_bundle
 from tests.browser.conftest import WAIT_READY, png_array
 from tests.browser.fixture_bundle import build_fixture_bundle
-from tests.browser.walk_clip import walk_clip
 
 pytestmark = [pytest.mark.browser]
 
@@ -46,27 +40,9 @@ T_A, T_B = 0.25, 0.75          # 15 steps after the checkpoints at 0 and 0.5 s
 EVERY_S = 0.5
 
 
-def _refresh_files(bundle, doc):
-    for p in sorted(bundle.rglob("*")):
-        rel = str(p.relative_to(bundle))
-        if p.is_file() and rel != "bundle.json":
-            data = p.read_bytes()
-            doc["files"][rel] = {"bytes": len(data), "crc32": f"{zlib.crc32(data) & 0xFFFFFFFF:08x}"}
-    (bundle / "bundle.json").write_text(json.dumps(doc, indent=1))
-
-
 @pytest.fixture(scope="module")
 def cloth_case(tmp_path_factory):
-    bundle = build_fixture_bundle(tmp_path_factory.mktemp("cloth") / "bundle")
-    clip = walk_clip(duration_s=1.0)
-    doc = json.loads((bundle / "bundle.json").read_text())
-    pos = doc["performer"]["position_m"]
-    _, colour = fm.default_mask((doc["fabric"]["mask"]["width"], doc["fabric"]["mask"]["height"]))
-    gb, _ = build_performer(colour, position=pos, clip=clip)
-    gb.write(bundle / "geometry" / "performer.glb")
-    doc["performance"] = performance_entry(clip, "geometry/performer.glb", "user", None)
-    doc["cloth"] = write_cloth(bundle, clip, every_s=EVERY_S, hold_s=0.0)
-    _refresh_files(bundle, doc)
+    bundle, clip, pos = build_cloth_bundle(tmp_path_factory.mktemp("cloth") / "bundle", 1.0, EVERY_S)
     return bundle, clip, np.asarray(pos, np.float64)
 
 

@@ -93,6 +93,17 @@ def _schedule(t_start: float, dt: float, duration: float, every_s: float | None,
     return ks
 
 
+def last_step(t_start: float, dt: float, t_end: float) -> int:
+    """The first step at or after t_end (the viewer's LiveCloth.stepOf rule): the last step
+    the cloth takes, at the clip's end plus the hold."""
+    k = max(0, int(math.ceil((t_end - t_start) / dt)) - 1)
+    while t_start + k * dt < t_end - 1e-9:
+        k += 1
+    while k > 0 and t_start + (k - 1) * dt >= t_end - 1e-9:
+        k -= 1
+    return k
+
+
 def _source_hash() -> str:
     root = Path(__file__).resolve().parent
     h = hashlib.sha1()
@@ -219,9 +230,9 @@ def _simulate_into(part: Path, clip, every_s, hold_s, setup, log, key: str) -> N
     states = simulate_checkpoints(run, steps, log)
     write_bytes_atomic(part / MODEL_BIN, model_bytes)
     write_bytes_atomic(part / CHECKPOINTS_BIN, states.astype("<f8").tobytes())
-    # the pins' targets and the capsules at every step from the first checkpoint to the last,
+    # the pins' targets and the capsules at every step from the first checkpoint to the end,
     # as the reference computes them (float64): the viewer steps on these very numbers
-    k_first, k_last = steps[0], steps[-1]
+    k_first, k_last = steps[0], last_step(run.t_start, dt, clip.duration + hold_s)
     tr = np.concatenate([np.concatenate([a.ravel() for a in run.tracks(k)]) for k in range(k_first, k_last + 1)])
     write_bytes_atomic(part / TRACKS_BIN, tr.astype("<f8").tobytes())
     V = g.n_vertices
@@ -240,7 +251,7 @@ def _simulate_into(part: Path, clip, every_s, hold_s, setup, log, key: str) -> N
                         "then velocities (V, 3), float64 little-endian",
                         "bytes_each": 2 * V * 3 * 8, "cache_key": key},
         "tracks": {"path": TRACKS_BIN, "first_step": k_first, "steps": k_last - k_first + 1,
-                   "layout": "per step from first_step: the pins' targets (P, 3) then the capsules (C, 7: end a, "
+                   "layout": "per step from first_step to the clip's end plus hold_s: the pins' targets (P, 3) then the capsules (C, 7: end a, "
                              "end b, radius), float64 little-endian, performer frame",
                    "values_each": int(len(idx) * 3 + len(caps) * 7)},
     }
