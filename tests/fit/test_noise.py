@@ -81,14 +81,16 @@ def test_noise_scale_recovers_a_variance_off_by_a_constant():
 
 def test_noise_level_without_variance_is_the_scatter_of_the_data():
     """Unit variance: s^2 is the noise variance in reflectance units. Homoscedastic noise of
-    sd 3e-3 on texels whose signal is not the model (shadowing, sheen): s within 25 %."""
+    sd 3e-3 on texels whose signal is not the model (shadowing, sheen): s within -20 % / +40 %
+    (~190 values per texel; upwards, the signal the local quadratic does not follow)."""
     rng = np.random.default_rng(6)
     p = om.parameters((3, 6), rng)
     R = om.reflectance(p, LD)
     obs = (R + rng.normal(0.0, 3e-3, R.shape)).astype(np.float32)
     y, w, ls = _prepared(obs, np.ones_like(obs))
     s2, _ = noise.scale_tile(y, w, np.ones(len(y), bool), ls.l, 0.0)
-    assert np.all(np.abs(np.sqrt(s2) / 3e-3 - 1) < 0.25), np.sqrt(s2)
+    r = np.sqrt(s2) / 3e-3
+    assert np.all(r > 0.8) and np.all(r < 1.4) and 0.9 < np.median(r) < 1.25, r
     # noise-free data: finite, floored, and at most the local quadratic's misfit of the signal (sd 1e-3)
     y0, w0, _ = _prepared(R.astype(np.float32), np.ones_like(obs))
     s0, _ = noise.scale_tile(y0, w0, np.ones(len(y), bool), ls.l, 0.0)
@@ -117,3 +119,30 @@ def test_fit_refuses_an_unknown_noise_mode():
     obs = np.full((20, 2, 2, 3), 0.2, np.float32)
     with pytest.raises(InputError, match="noise"):
         fit(from_arrays(obs, LD[:20]), noise="guess", quiet=True)
+
+
+def test_calibrate_tile_judges_a_given_variance_by_the_tile_and_arrays_per_texel():
+    rng = np.random.default_rng(8)
+    p = om.parameters((6, 8), rng)
+    obs, var, _ = om.render(p, LD, rng=rng)
+    f2 = 4e-6
+    for factor, changed in ((1.0, False), (0.1, True), (10.0, True)):
+        y, _, ls = _prepared(obs, var)
+        w = (1.0 / (var * factor + f2))
+        w = np.ascontiguousarray(w[ls.use_idx].reshape(len(ls.use_idx), -1, 3).transpose(1, 2, 0)).astype(np.float32)
+        w0 = w.copy()
+        s = noise.calibrate_tile(y, w, np.ones(len(y), bool), ls.l, f2, f2, False)
+        assert len(set(s.tolist())) == 1                      # one scale for the tile
+        if not changed:
+            assert s[0] == 1.0 and np.array_equal(w, w0)
+        else:
+            assert 0.6 < s[0] * factor < 2.5
+            # the recalibrated weights are those of the rescaled variance
+            v = var[ls.use_idx].reshape(len(ls.use_idx), -1, 3).transpose(1, 2, 0) * factor
+            np.testing.assert_allclose(w, 1.0 / (s[0] * v + f2), rtol=1e-3)
+    y, w, ls = _prepared(obs, np.ones_like(obs))
+    active = np.ones(len(y), bool)
+    active[3] = False
+    s = noise.calibrate_tile(y, w, active, ls.l, 0.0, f2, True)
+    assert np.isnan(s[3]) and len(set(s[active].tolist())) > 1   # per texel
+    np.testing.assert_allclose(w[0], 1.0 / (s[0] + f2), rtol=1e-6)

@@ -824,10 +824,7 @@ def _fit_tile(obs, var, lights, m, opt_g, opt_f, max_iter, lobes, error_floor, n
     f2_prep = 0.0 if unweighted else float(error_floor) ** 2
     noise_scale = np.full(P, np.nan)
     if noise == "estimate":
-        s2, _ = noise_mod.scale_tile(y, wt, active, l_use, f2_prep)
-        fix = noise_mod.needs_scale(s2, unweighted) & active
-        noise_mod.apply_scale(wt, np.flatnonzero(fix), s2, f2_prep, float(error_floor) ** 2)
-        noise_scale = np.where(active, np.where(fix, s2, 1.0), np.nan)
+        noise_scale = noise_mod.calibrate_tile(y, wt, active, l_use, f2_prep, float(error_floor) ** 2, unweighted)
     if active.all():    # no copy of the tile's observations in the common case
         theta, has_lobe, theta_alt = initialise_with(y, valid, ls.init, alt=True)
         flags[~has_lobe] |= FLAG_NO_LOBE

@@ -20,10 +20,12 @@ variance s^2 (v_i + sum_j c_ij^2 v_j) (v the given variance). z_i = r_i^2 / that
 s^2 chi^2_1, and s^2 = median(z) / 0.4549 (the median of chi^2_1): the median ignores the
 minority of lights where the quadratic cannot follow the signal (a lobe narrower than the
 light spacing, a terminator). `CENTRES` centre lights spread over the fitted lights, all
-three channels: ~380 values per texel, ~12 % relative standard error of s^2.
+three channels: ~190 values per texel, ~17 % relative standard error of s^2 (its cost: ~5 us
+per texel of 2,160 lights, unloaded, against ~75 us for the whole single-lobe fit).
 
-Where the given variance is consistent (s^2 within [1 / BAND, BAND]) the weights are not
-touched, so a fit of a correctly weighted capture is bit-identical to one that trusts its
+A given variance is judged per tile (`calibrate_tile`: the median s^2 of TILE_SAMPLE
+texels), arrays without one per texel. Where the given variance is consistent (s^2 within
+[1 / BAND, BAND]) the weights are not touched, so a fit of a correctly weighted capture is bit-identical to one that trusts its
 variance; outside it, and always for arrays without variance (unit variance is no claim
 about the noise), the weights are recalibrated (`apply_scale`). The estimate is floored at
 S2_MIN so that noise-free data keep finite weights; the error floor then sets the scale.
@@ -38,13 +40,14 @@ from takigi.fit.init import _select
 from takigi.fit.memo import per_light_set
 
 NEIGHBOURS = 12          # lights of each local quadratic (6 coefficients)
-CENTRES = 256            # centre lights per texel, of which the dimmer half are used (x 3 channels)
+CENTRES = 128            # centre lights per texel, of which the dimmer half are used (x 3 channels)
 MIN_VALUES = 32          # fewer usable pseudo-residuals: no estimate (s^2 = 1, weights kept)
 QUANTILE = 0.5           # of the pseudo-residuals z, scaled by chi^2_1's same quantile (the median)
 CHI2_1_QUANTILE = 0.454936423119572   # scipy.stats.chi2(1).ppf(0.5)
 BAND = 3.0               # a given variance within a factor BAND of the estimate is kept
 GAIN_MAX = 4.0           # centres whose prediction amplifies noise more (sum c^2 > 4) are not used
 CENTRE_MIN_Z = 0.2588190451   # cos 75 deg: centre lights no more grazing (as the initialisation's, init)
+TILE_SAMPLE = 64         # texels per tile whose median scale judges a given variance (calibrate_tile)
 S2_MIN = 1e-14           # floor of the estimate (variance units; unit-variance arrays: R^2)
 S2_MAX = 1e12
 
@@ -106,13 +109,13 @@ def pseudo_residual_filter(l):
 
 
 @njit(parallel=True, cache=True)
-def _scale_kernel(y, w, active, idx, coef, f2, s2, nused):
-    P = y.shape[0]
+def _scale_kernel(y, w, sel, idx, coef, f2, s2, nused):
     M, k1 = idx.shape
-    for p in prange(P):
+    for t in prange(sel.shape[0]):
+        p = sel[t]
         s2[p] = 1.0
         nused[p] = 0
-        if not active[p] or M == 0:
+        if M == 0:
             continue
         # the dimmer half of the centres by their neighbours' mean (channel mean): specular
         # lobes, where the local quadratic cannot follow the signal, are in the brighter half
@@ -153,17 +156,53 @@ def _scale_kernel(y, w, active, idx, coef, f2, s2, nused):
 
 def scale_tile(y, w, active, lights_l, floor2):
     """Noise scale s^2 (P,) of each texel of a prepared tile (module docstring): y, w (P, 3, L)
-    float32 planar (core's preparation), active (P,) bool, lights_l (L, 3) the fitted lights
-    in the same order, floor2 the squared error floor the preparation added to the variance
-    (0 for unit-variance arrays). Inactive texels and those with fewer than MIN_VALUES usable
-    pseudo-residuals get 1. Returns (s2, n_values)."""
+    float32 planar (core's preparation), active (P,) bool (or an int array of the texels to
+    estimate), lights_l (L, 3) the fitted lights in the same order, floor2 the squared error
+    floor the preparation added to the variance (0 for unit-variance arrays). Texels not
+    estimated and those with fewer than MIN_VALUES usable pseudo-residuals get 1. Returns
+    (s2, n_values)."""
     idx, coef = pseudo_residual_filter(np.asarray(lights_l, np.float64))
     P = y.shape[0]
     s2 = np.ones(P)
     nused = np.zeros(P, np.int64)
-    _scale_kernel(y, w, np.asarray(active, np.bool_), idx, coef, float(floor2), s2, nused)
+    sel = np.asarray(active)
+    sel = np.flatnonzero(sel) if sel.dtype == np.bool_ else np.ascontiguousarray(sel, np.int64)
+    _scale_kernel(y, w, sel, idx, coef, float(floor2), s2, nused)
     s2 = np.where(nused >= MIN_VALUES, np.clip(s2, S2_MIN, S2_MAX), 1.0)
     return s2, nused
+
+
+def calibrate_tile(y, w, active, lights_l, floor2_prep, floor2, unweighted):
+    """Estimate and apply the noise scale of a prepared tile in place (core.fit_tile); returns
+    s2 (P,): the factor the weights' variance was multiplied by (1: kept; NaN: inactive).
+
+    Unit-variance arrays: every texel its own s^2 (the noise level in reflectance units,
+    which differs between bright and dark texels). A given variance: its scale is a property
+    of the capture chain, not of the texel, so it is estimated on up to TILE_SAMPLE texels
+    spread over the tile and judged by their median (precise, and ~1/16 of the per-texel
+    cost for a 32 x 32 tile); where that is outside [1 / BAND, BAND] every active texel's
+    variance is multiplied by it."""
+    active = np.asarray(active, np.bool_)
+    P = len(active)
+    out = np.full(P, np.nan)
+    act = np.flatnonzero(active)
+    if act.size == 0:
+        return out
+    if unweighted:
+        s2, _ = scale_tile(y, w, act, lights_l, floor2_prep)
+        apply_scale(w, act, s2, floor2_prep, floor2)
+        out[act] = s2[act]
+        return out
+    sample = act[np.unique(np.linspace(0, act.size - 1, min(TILE_SAMPLE, act.size)).round().astype(np.int64))]
+    s2, n = scale_tile(y, w, sample, lights_l, floor2_prep)
+    good = sample[n[sample] >= MIN_VALUES]
+    scale = float(np.median(s2[good])) if good.size else 1.0
+    if (1.0 / BAND) <= scale <= BAND:
+        out[act] = 1.0
+        return out
+    apply_scale(w, act, np.full(P, scale), floor2_prep, floor2)
+    out[act] = scale
+    return out
 
 
 def needs_scale(s2, unweighted):
