@@ -64,20 +64,23 @@ def live(cloth_case):
                  "window.takigi.app.bundle.performer.scene.getObjectByName('garment').visible === false)"},
         {"expr": f"window.takigi.renderIdsAt({T_A})"},
         {"expr": f"window.takigi.renderIdsAt({T_B})"},
-        {"expr": f"(window.takigi.app.setTime({T_A}), {{k: {c}.k, base: {c}.base, x: {X}, "
+        {"expr": f"({c}.advanceTo({T_A}), {{k: {c}.k, base: {c}.base, x: {X}, "
                  f"drawn: Array.from({c}.mesh.geometry.attributes.position.array), "
                  f"world: {c}.mesh.matrixWorld.elements.slice()}})"},
-        {"expr": f"(window.takigi.app.setTime({T_B}), {{k: {c}.k, base: {c}.base, x: {X}, stepMs: {c}.stats.stepMs}})"},
+        {"expr": f"({c}.advanceTo({T_B}), {{k: {c}.k, base: {c}.base, x: {X}, stepMs: {c}.stats.stepMs}})"},
         {"expr": f"window.takigi.renderAt({T_B})"},
         {"expr": f"window.takigi.renderAt({T_A})"},
         {"expr": f"window.takigi.renderAt({T_B})"},
-        {"expr": f"(window.takigi.app.setTime({T_B}), {X})"},
+        {"expr": f"({c}.advanceTo({T_B}), {X})"},
         # from the start: only the first checkpoint (t = 0), 45 steps to T_B
-        {"expr": f"({c}.checkpointLimit = 1, window.takigi.app.setTime({T_B}), {{base: {c}.base, x: {X}}})"},
+        {"expr": f"({c}.checkpointLimit = 1, {c}.advanceTo({T_B}), {{base: {c}.base, x: {X}}})"},
         {"expr": f"(() => {{ const t0 = performance.now(); {c}.writeMesh({c}.solver.x); return performance.now() - t0; }})()"},
         {"expr": f"({c}.checkpointLimit = Infinity, [181, 195, 225].map(k => {c}.trackPair(k)))"},
         # the same 15 steps on the tracks from the posed skeleton instead of the baked ones
-        {"expr": f"({c}.trackSource = 'skeleton', {c}.solver = null, window.takigi.app.setTime({T_A}), {X})"},
+        {"expr": f"({c}.trackSource = 'skeleton', {c}.solver = null, {c}.advanceTo({T_A}), {X})"},
+        # posing the figure for the test hooks does not step the cloth; drawing a frame does
+        {"expr": f"(() => {{ const n = {c}.stats.steps; window.takigi.jointWorldPositions(['Hips'], 0.6); "
+                 f"const a = {c}.stats.steps - n; window.takigi.renderAt(0.6); return [a, {c}.stats.steps - n]; }})()"},
     ]
     # the floor reflection off: with it two renders of the same time differ in a few pixels by one
     # level, with or without the cloth (the reflection pass, not this work: measured, cloth=off too)
@@ -210,3 +213,8 @@ def test_skeleton_tracks_agree_with_the_baked_ones(live, python_states):
           f"max {d * 1000:.3f} mm")
     assert worst <= 1e-5
     assert d <= 5e-3
+
+
+def test_only_drawn_frames_step_the_cloth(live):
+    _, r = live
+    assert r[13][0] == 0 and r[13][1] > 0

@@ -263,7 +263,6 @@ export class App {
     }
     this.scene.backgroundIntensity = this.bundle.backgroundExposure * this.backgroundScale();
     for (const f of this.flames) f.update(t, this.rig.state.fireMode === 'off' ? 0 : this.rig.signal(f.site.fireIndex, t) * this.rig.state.fireScale);
-    if (this.cloth) this.cloth.advanceTo(t);   // poses the skeleton at each step's time; pose(t) follows
     if (this.performance) this.performance.pose(t);
     this.scene.updateMatrixWorld(true);
     if (this.follow) { this.follow.update(this.camera, this.controls.target); this.camera.updateMatrixWorld(true); }
@@ -309,3 +308,14 @@ export class App {
     [stageM, baskets, body, costume, ...fireMats].forEach((m) => m.dispose());
   }
 }
+  /** The live cloth to the clock before a frame is drawn (only drawn frames step it: the test
+   *  hooks that pose the figure at many times do not); the figure is posed at t again if the
+   *  cloth posed it at its steps' times (tracks from the skeleton). */
+  syncCloth(): void {
+    if (!this.cloth) return;
+    this.cloth.advanceTo(this.time);
+    if (this.cloth.takePosed() && this.performance) { this.performance.pose(this.time); this.scene.updateMatrixWorld(true); }
+  }
+
+    this.syncCloth();
+    this.syncCloth();

@@ -93,6 +93,7 @@ export class LiveCloth {
    *  (contacts switch), so only 'baked' steps agree with Python to the bit. */
   trackSource: 'baked' | 'skeleton' = 'baked';
   readonly stats: ClothStats = { steps: 0, stepMs: 0, skipped: 0, resets: 0 };
+  private posed = false;
   private readonly bones: THREE.Object3D[];
   private readonly tStart: number;
   private readonly dt: number;
@@ -164,6 +165,7 @@ export class LiveCloth {
   /** Pins' targets and capsules at step k from the skeleton posed at its time: R_j (x - B_j) + p_j. */
   skeletonTracks(k: number): void {
     this.performance.pose(this.timeOf(k));
+    this.posed = true;
     this.root.updateWorldMatrix(true, false);
     this.inv.copy(this.root.matrixWorld).invert();
     for (let j = 0; j < this.bones.length; j++) {
@@ -213,8 +215,11 @@ export class LiveCloth {
     this.stats.resets++;
   }
 
-  /** The cloth at performance time t (the skeleton is left posed at the last step's time:
-   *  the caller poses it at t afterwards). Returns the steps taken. */
+  /** Whether the skeleton was posed at a step's time since the last call (the caller then poses it at t again). */
+  takePosed(): boolean { const p = this.posed; this.posed = false; return p; }
+
+  /** The cloth at performance time t (tracks from the skeleton leave it posed at the last
+   *  step's time: see takePosed). Returns the steps taken. */
   advanceTo(t: number): number {
     const kT = this.stepOf(t);
     const c = this.checkpointFor(kT);
