@@ -268,7 +268,17 @@ export class App {
     if (this.follow) { this.follow.update(this.camera, this.controls.target); this.camera.updateMatrixWorld(true); }
   }
 
+  /** The live cloth to the clock before a frame is drawn (only drawn frames step it: the test
+   *  hooks that pose the figure at many times do not); the figure is posed at t again if the
+   *  cloth posed it at its steps' times (tracks from the skeleton). */
+  syncCloth(): void {
+    if (!this.cloth) return;
+    this.cloth.advanceTo(this.time);
+    if (this.cloth.takePosed() && this.performance) { this.performance.pose(this.time); this.scene.updateMatrixWorld(true); }
+  }
+
   render(): void {
+    this.syncCloth();
     // In a WebXR session one mirror image serves both eyes: it is rendered from the XR camera
     // (the eyes' centre, the union of their frusta), docs/exhibit.md "Frame budget".
     const xr = this.renderer.xr;
@@ -282,6 +292,7 @@ export class App {
   /** ID pass for tests: costume = (1, slot * 32 / 255, 0), other performer parts = white,
    *  stage = green, bonfire baskets = (0, 0.5, 0.5), visible flame = blue, background black. */
   renderIds(): void {
+    this.syncCloth();
     const saved = new Map<THREE.Object3D, THREE.Material | THREE.Material[]>();
     const flat = (c: number[]) => new THREE.MeshBasicMaterial({ color: new THREE.Color().setRGB(c[0], c[1], c[2], THREE.SRGBColorSpace), side: THREE.DoubleSide });
     const stageM = flat([0, 1, 0]), baskets = flat([0, 0.5, 0.5]), body = flat([1, 1, 1]);
@@ -308,14 +319,3 @@ export class App {
     [stageM, baskets, body, costume, ...fireMats].forEach((m) => m.dispose());
   }
 }
-  /** The live cloth to the clock before a frame is drawn (only drawn frames step it: the test
-   *  hooks that pose the figure at many times do not); the figure is posed at t again if the
-   *  cloth posed it at its steps' times (tracks from the skeleton). */
-  syncCloth(): void {
-    if (!this.cloth) return;
-    this.cloth.advanceTo(this.time);
-    if (this.cloth.takePosed() && this.performance) { this.performance.pose(this.time); this.scene.updateMatrixWorld(true); }
-  }
-
-    this.syncCloth();
-    this.syncCloth();
