@@ -100,6 +100,19 @@ def noise_table(a) -> list[str]:
     return rows
 
 
+def _code_state() -> str:
+    """The commit measured, and whether the fit's or the simulator's files differ from it."""
+    import subprocess
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                              check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", "src/takigi/fit", "src/takigi/sim"],
+                               capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "not a git checkout"
+    return f"{head}{' + uncommitted fit/sim changes' if dirty else ''}"
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--kinds", nargs="+", default=["kinran", "shusu", "kikko"])
@@ -119,7 +132,7 @@ def main(argv=None) -> int:
     work = Path(a.workdir)
     work.mkdir(parents=True, exist_ok=True)
     cmd = "python bench/bench_fit_mitsuba.py " + " ".join(sys.argv[1:] if argv is None else argv)
-    lines = [f"# {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}  {cmd}"]
+    lines = [f"# {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}  {cmd}  (code: {_code_state()})"]
     if a.noise:
         lines += noise_table(a)
         print("\n".join(lines[1:]))
