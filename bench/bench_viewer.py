@@ -55,7 +55,12 @@ JS_COSTUME = """((mode) => { const a = window.takigi.app;
       vertexShader: '#include <common>\\n#include <skinning_pars_vertex>\\nvoid main() {\\n#include <skinbase_vertex>\\n#include <begin_vertex>\\n#include <skinning_vertex>\\n#include <project_vertex>\\n}',
       fragmentShader: 'void main() { gl_FragColor = vec4( 0.5, 0.4, 0.3, 1.0 ); }' });
     for (const m of a.fabric) m.material = a._benchBasic; a.costumeMode = 'basic';
-  } else a.setCostumeMode(mode);
+  } else {
+    a.setCostumeMode(mode === 'physical' ? 'physical' : 'btf');
+    // 'btf-nocull': the specular cull off (every lobe of every light shaded), the lever's baseline
+    if (a._benchCull === undefined) a._benchCull = a.rig.uniforms.uBtfCull.value;
+    a.rig.uniforms.uBtfCull.value = mode === 'btf-nocull' ? 0 : a._benchCull;
+  }
   return mode; })"""
 
 # JS: camera `dist` m from joint `joint` (still pose) on the horizontal line towards the
@@ -99,7 +104,7 @@ def costume_share(png_data_url: str) -> float:
     return float(np.mean((img[..., 0] > 250) & (img[..., 2] < 5)))
 
 
-def plan(views, settings, rounds, frames):
+def plan(views, settings, rounds, frames, modes=MODES):
     """Browser steps and, for each timing step, its (view, setting, mode) key."""
     steps, keys = [{"expr": JS_RENDERER}], []
     for view in views:
@@ -112,7 +117,7 @@ def plan(views, settings, rounds, frames):
             on = "true" if setting == "on" else "false"
             steps.append({"expr": f"(window.takigi.setOption('shadows', {on}), window.takigi.setOption('reflection', {on}), '{setting}')"})
             for r in range(rounds):
-                order = MODES if r % 2 == 0 else MODES[::-1]
+                order = modes if r % 2 == 0 else modes[::-1]
                 for mode in order:
                     steps.append({"expr": f"({JS_COSTUME}('{mode}'), window.takigi.timeFrames({frames}, 0))"})
                     keys.append((view, setting, mode))
@@ -130,6 +135,8 @@ def main(argv=None) -> int:
     ap.add_argument("--settings", default="off,on", help="shadows + reflection: off, on or both")
     ap.add_argument("--fixture", action="store_true", help="the tests' fixture bundle")
     ap.add_argument("--json", help="also write the per-round times here (JSON)")
+    ap.add_argument("--ablate", action="store_true",
+                    help="also time the BTF with the specular cull off (btf-nocull)")
     args = ap.parse_args(argv)
     views = [v for v in args.views.split(",") if v]
     settings = [s for s in args.settings.split(",") if s]
@@ -145,7 +152,8 @@ def main(argv=None) -> int:
     else:
         bundle, what = fixture_bundle() if args.fixture else default_bundle()
     q = viewer_query(args.width, args.height, mode="render", still=True)
-    steps, keys = plan(views, settings, args.rounds, args.frames)
+    modes = MODES + (("btf-nocull",) if args.ablate else ())
+    steps, keys = plan(views, settings, args.rounds, args.frames, modes)
     with ViewerServer(bundle) as srv:
         out = run_job({"url": f"{srv.url}index.html?{q}", "width": args.width, "height": args.height,
                        "wait": "window.takigi.ready", "steps": steps}, timeout_s=3600)
@@ -162,7 +170,7 @@ def main(argv=None) -> int:
         for setting in settings:
             next(res)                                 # the options step
             for r in range(args.rounds):
-                for mode in (MODES if r % 2 == 0 else MODES[::-1]):
+                for mode in (modes if r % 2 == 0 else modes[::-1]):
                     times.setdefault((view, setting, mode), []).append(next(res)["ms_per_frame"])
     errs = console_errors(out)
     print(f"bundle: {bundle} ({what})")
@@ -182,6 +190,15 @@ def main(argv=None) -> int:
             summary[(view, setting)] = ratio
             print(f"| {view} | {share[view]:.1%} | {setting} | {statistics.median(b):.0f} | {statistics.median(p):.0f} | "
                   f"{statistics.median(t):.0f} | **{ratio:.2f}** | {', '.join(f'{x:.2f}' for x in per)} | {frame:.2f} |")
+    if args.ablate:
+        print()
+        print("| view | shadows + reflection | BTF, cull off: per-pixel ratio | BTF, cull on |")
+        print("|---|---|---|---|")
+        for view in views:
+            for setting in settings:
+                b, p, t0 = (times[(view, setting, m)] for m in ("basic", "physical", "btf-nocull"))
+                per0 = statistics.median([(tb - bb) / max(pp - bb, 1e-9) for tb, pp, bb in zip(t0, p, b)])
+                print(f"| {view} | {setting} | {per0:.2f} | {summary[(view, setting)]:.2f} |")
     print()
     for (view, setting), ratio in summary.items():
         target = " (target <= 2.5: " + ("met" if ratio <= 2.5 else "NOT met") + ")" if view == "closeup" else ""

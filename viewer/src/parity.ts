@@ -6,7 +6,7 @@
 import * as THREE from 'three';
 import { buildAtlas, loadBtfWeb, type BtfAtlas } from './btfAtlas';
 import { atlasModels, atlasUniforms, btfDefines } from './btfMaterial';
-import { makeLightUniforms, MAX_STATIC } from './lights';
+import { makeLightUniforms, MAX_FIRES, MAX_STATIC } from './lights';
 import { registerChunks } from './shaders';
 import { showError } from './errors';
 
@@ -14,9 +14,9 @@ const FRAG = /* glsl */`
 #include <btf_common>
 #include <model_paper>
 #include <model_beckmann>
+#include <btf_lights>
 #include <btf_fetch>
 #include <btf_lod>
-#include <btf_lights>
 uniform int uMode;          // 0: radiance of texel (x, y) of level uLevel; 1: lod of uv = fragCoord * uUvPerPixel
 uniform float uLevel;
 uniform vec2 uView;
@@ -30,8 +30,9 @@ void main() {
 	}
 	vec4 r = uBtfRect[ int( uLevel ) ];
 	vec2 uv = ( floor( gl_FragCoord.xy ) + 0.5 ) / r.zw;
-	BtfTexel tx = btfFetch( 0, int( uLevel ), uv );
-	gl_FragColor = vec4( btfLevelRadiance( tx, normalize( uViewDir ), mat3( 1.0 ), btfPixelLights( vec3( 0.0 ), vec3( 1.0 ) ), vec3( 1.0 ) ), 1.0 );
+	ivec2 p = btfTexelCoord( 0, int( uLevel ), uv );
+	gl_FragColor = vec4( btfTexelRadiance( 0, p, normalize( uViewDir ), mat3( 1.0 ), vec3( 0.0 ), btfLightTotal( vec3( 0.0 ) ),
+		vec3( 1.0 ), false, vec3( 0.0 ) ), 1.0 );
 }`;
 
 // A far, tilted plane of the BTF (issue 21 item 2, the filtering test): pixel -> ray from a
@@ -42,9 +43,9 @@ const PLANE_FRAG = /* glsl */`
 #include <btf_common>
 #include <model_paper>
 #include <model_beckmann>
+#include <btf_lights>
 #include <btf_fetch>
 #include <btf_lod>
-#include <btf_lights>
 uniform vec3 uCam;
 uniform vec2 uSize;
 uniform float uFov;
@@ -68,7 +69,12 @@ void main() {
 interface PlaneSpec { width: number; height: number; cam: number[]; fov_deg: number; nearest: boolean; level?: number;
   lights: { dir: number[]; E: number[] }[] }
 
-interface RunSpec { level: number; view: number[]; lights: { dir: number[]; E: number[]; spread?: number }[] }
+/** One parity render: lights (direction towards the light, irradiance, spread), optional
+ *  near-field fires (position relative to the shaded point at the origin, radiant intensity,
+ *  sphere radius), the static SH correction (9 RGB rows, three.js order) and the specular cull
+ *  fraction (default 0: every lobe shaded). */
+interface RunSpec { level: number; view: number[]; lights: { dir: number[]; E: number[]; spread?: number }[];
+  fires?: { pos: number[]; I: number[]; radius: number }[]; sh?: number[][]; cull?: number }
 
 async function main() {
   registerChunks();
@@ -137,6 +143,17 @@ async function main() {
         u.uStaticSpread.value[i] = l.spread ?? 0;
       });
       u.uNumStatic.value = spec.lights.length;
+      u.uLumStaticDyn.value = spec.lights.reduce((a, l) => a + 0.2126 * l.E[0] + 0.7152 * l.E[1] + 0.0722 * l.E[2], 0);
+      const fires = spec.fires ?? [];
+      if (fires.length > MAX_FIRES) throw new Error(`at most ${MAX_FIRES} fires`);
+      fires.forEach((f, i) => {
+        u.uFirePos.value[i].set(f.pos[0], f.pos[1], f.pos[2]);
+        u.uFireI.value[i].set(f.I[0], f.I[1], f.I[2]);
+        u.uFireRadius.value[i] = f.radius;
+      });
+      u.uNumFires.value = fires.length;
+      for (let k = 0; k < 9; k++) u.uStaticSH.value[k].set(...((spec.sh?.[k] ?? [0, 0, 0]) as [number, number, number]));
+      u.uBtfCull.value = spec.cull ?? 0;
       u.uMode.value = 0;
       u.uLevel.value = spec.level;
       u.uViewDir.value.set(spec.view[0], spec.view[1], spec.view[2]);

@@ -20,162 +20,106 @@ ivec2 btfTexelCoord( const in int mat, const in int level, const in vec2 uv ) {
 	return ivec2( r.xy ) + p;
 }
 
-BtfTexel btfFetchAt( const in int mat, const in ivec2 p ) {
-	BtfTexel tx;
-	vec3 m = uBtfModel[ mat ];
-	tx.model = int( m.x + 0.5 );
-	tx.options = m.yz;
-	vec4 d = texelFetch( uBtfAtlas, ivec3( p, 0 ), 0 );
-	tx.rho_d = d.rgb;
-	tx.t = d.a;
-	tx.n = normalize( texelFetch( uBtfAtlas, ivec3( p, 1 ), 0 ).xyz );
-	tx.weight = texelFetch( uBtfAtlas, ivec3( p, 2 ), 0 );
-	for ( int k = 0; k < BTF_K; k ++ ) {
-		tx.geom[ k ] = texelFetch( uBtfAtlas, ivec3( p, 3 + 2 * k ), 0 );
-		tx.color[ k ] = texelFetch( uBtfAtlas, ivec3( p, 4 + 2 * k ), 0 );
-	}
-	return tx;
-}
-
-BtfTexel btfFetch( const in int mat, const in int level, const in vec2 uv ) {
-	return btfFetchAt( mat, btfTexelCoord( mat, level, uv ) );
-}
-
-// Bilinear taps of uv at one level: the 4 texels around uv (texel centres at (i + 0.5) /
-// size, wrapping: the swatch tiles) in atlas coordinates, and their weights.
-void btfBilinearTaps( const in int mat, const in int level, const in vec2 uv, out ivec2 p0, out ivec2 p1,
-		out ivec2 p2, out ivec2 p3, out vec4 w ) {
+// Corner c (bit 0: +x, bit 1: +y) of the bilinear footprint of uv at one level: its atlas
+// coordinate p and bilinear weight w (texel centres at (i + 0.5) / size; the swatch tiles, so
+// indices wrap). A level 1 texel wide (high) wraps both columns (rows) onto one texel: the
+// +x (+y) corner gets weight 0 and the other carries the whole column (row), so the texel is
+// shaded once (the coarsest levels, what a distant costume uses).
+void btfBilinearCorner( const in int mat, const in int level, const in vec2 uv, const in int c, out ivec2 p,
+		out float w ) {
 	vec4 r = uBtfRect[ mat * BTF_MAX_LEVELS + level ];
 	vec2 st = fract( uv ) * r.zw - 0.5;
 	vec2 i0 = floor( st );
 	vec2 f = st - i0;
-	vec2 a = mod( i0, r.zw );
-	vec2 b = mod( i0 + 1.0, r.zw );
-	ivec2 o = ivec2( r.xy );
-	p0 = o + ivec2( a.x, a.y ); p1 = o + ivec2( b.x, a.y );
-	p2 = o + ivec2( a.x, b.y ); p3 = o + ivec2( b.x, b.y );
-	w = vec4( ( 1.0 - f.x ) * ( 1.0 - f.y ), f.x * ( 1.0 - f.y ), ( 1.0 - f.x ) * f.y, f.x * f.y );
+	bvec2 hi = bvec2( ( c & 1 ) != 0, ( c & 2 ) != 0 );
+	vec2 idx = mod( i0 + vec2( hi ), r.zw );
+	vec2 wxy = vec2( hi.x ? f.x : 1.0 - f.x, hi.y ? f.y : 1.0 - f.y );
+	if ( r.z < 1.5 ) wxy.x = hi.x ? 0.0 : 1.0;
+	if ( r.w < 1.5 ) wxy.y = hi.y ? 0.0 : 1.0;
+	p = ivec2( r.xy ) + ivec2( idx );
+	w = wxy.x * wxy.y;
 }
 
-// Reflectance factor R(l, v) of a texel: docs/formats/btf.md, "How a level is evaluated":
+// Radiance of one texel (atlas coordinate p) towards v (sample frame) at scene point P:
+// docs/formats/btf.md, "How a level is evaluated",
 //   R = t * R_model(N = n, rho_d, rho_s = 0) + sum_{k: weight_k > 0} R_model(N_k, psi_k, sigma_k, rho_d = 0, rho_s_k)
-// (rho_s already carries the slot's share: weight is not multiplied in).
-// The texel's model: tx.model 0 = paper, 1 = beckmann (MODEL_ID of src/takigi/models);
-// tx.options = (shadowing, fresnel) of beckmann's model_options.
-BtfPrep btfPrepare( const in BtfTexel tx, const in vec3 v ) {
-	BtfPrep p;
-	p.rho_d = tx.rho_d * tx.t;
-	p.n = tx.n;
-	p.con = dot( v, tx.n );
-	p.model = tx.model;
-	p.options = tx.options;
+// (rho_s already carries the slot's share: weight is not multiplied in), summed over the
+// lights as btf_lights does: the diffuse term once, then each filled lobe's light loop.
+// `total` = btfLightTotal(P) (the specular cull's reference); usePattern: the pattern colour
+// replaces rho_d. uBtfModel[mat] = (model: 0 paper, 1 beckmann; beckmann's shadowing, fresnel).
+vec3 btfTexelRadiance( const in int mat, const in ivec2 p, const in vec3 v, const in mat3 toSample, const in vec3 P,
+		const in float total, const in vec3 shadow, const in bool usePattern, const in vec3 pattern ) {
+	vec3 m = uBtfModel[ mat ];
+	int model = int( m.x + 0.5 );
+	vec4 d = texelFetch( uBtfAtlas, ivec3( p, 0 ), 0 );
+	vec3 n = normalize( texelFetch( uBtfAtlas, ivec3( p, 1 ), 0 ).xyz );
+	vec4 weight = texelFetch( uBtfAtlas, ivec3( p, 2 ), 0 );
+	vec3 L = btfDiffuse( ( usePattern ? pattern : d.rgb ) * d.a, n, v, toSample, P, shadow );
 	for ( int k = 0; k < BTF_K; k ++ ) {
-		p.on[ k ] = tx.weight[ k ] > 0.0;
-		vec3 Nk = normalize( vec3( tx.geom[ k ].xy, 1.0 ) );
-		vec3 T, B;
-		btfTangentFrame( Nk, tx.color[ k ].a, T, B );
-		p.N[ k ] = Nk; p.T[ k ] = T; p.B[ k ] = B;
-		p.co[ k ] = dot( v, Nk );
-		p.sigma[ k ] = tx.geom[ k ].zw;
-		p.rho_s[ k ] = tx.color[ k ].rgb;
-		p.g1v[ k ] = ( tx.model == 1 && tx.options.x > 0.5 ) ? beckmannG1( vec3( dot( v, T ), dot( v, B ), p.co[ k ] ), p.sigma[ k ] ) : 1.0;
+		if ( weight[ k ] <= 0.0 ) continue;
+		vec4 g = texelFetch( uBtfAtlas, ivec3( p, 3 + 2 * k ), 0 );   // slope_x, slope_y, sigma_x, sigma_y
+		vec4 c = texelFetch( uBtfAtlas, ivec3( p, 4 + 2 * k ), 0 );   // rho_s, psi
+		BtfLobe b = btfLobeFrom( normalize( vec3( g.xy, 1.0 ) ), c.a, g.zw, c.rgb, v, model, m.yz );
+		L += btfLobeLights( b, v, toSample, P, total, shadow, model, m.yz );
 	}
-	return p;
+	return L / BTF_PI;
 }
 
-// Specular part of the reflectance factor R(l, v) of a texel: docs/formats/btf.md, "How a
-// level is evaluated":
-//   R = t * R_model(N = n, rho_d, rho_s = 0) + sum_{k: weight_k > 0} R_model(N_k, psi_k, sigma_k, rho_d = 0, rho_s_k)
-// (rho_s already carries the slot's share: weight is not multiplied in). The diffuse term
-// t rho_d (l . n) is summed over the lights in btf_lights (its total is clamped there).
-vec3 btfPrepSpecular( const in BtfPrep p, const in vec3 l, const in vec3 v, const in float spread ) {
-	vec3 R = vec3( 0.0 );
-	for ( int k = 0; k < BTF_K; k ++ ) {
-		if ( ! p.on[ k ] ) continue;
-		// BTF_USE_PAPER / BTF_USE_BECKMANN: the models the atlas holds (btfMaterial.ts); a
-		// model no material uses is compiled out.
-#if defined( BTF_USE_PAPER ) && defined( BTF_USE_BECKMANN )
-		if ( p.model == 0 ) R += paperSpecularFramed( l, v, p.T[ k ], p.B[ k ], p.N[ k ], p.co[ k ], p.sigma[ k ], spread, p.rho_s[ k ] );
-		else R += beckmannSpecularFramed( l, v, p.T[ k ], p.B[ k ], p.N[ k ], p.co[ k ], p.g1v[ k ], p.sigma[ k ], spread, p.rho_s[ k ], p.options );
-#elif defined( BTF_USE_PAPER )
-		R += paperSpecularFramed( l, v, p.T[ k ], p.B[ k ], p.N[ k ], p.co[ k ], p.sigma[ k ], spread, p.rho_s[ k ] );
-#else
-		R += beckmannSpecularFramed( l, v, p.T[ k ], p.B[ k ], p.N[ k ], p.co[ k ], p.g1v[ k ], p.sigma[ k ], spread, p.rho_s[ k ], p.options );
-#endif
-	}
-	return R;
-}
-
-// ---------------------------------------------------------------- filtered radiance
-// Defined in btf_lights (included after this chunk).
-vec3 btfLevelRadiance( const in BtfTexel tx, const in vec3 v, const in mat3 toSample, const in BtfPixelLights pl, const in vec3 shadow );
-BtfPixelLights btfPixelLights( const in vec3 P, const in vec3 shadow );
-
-vec3 btfTapRadiance( const in int mat, const in ivec2 p, const in vec3 v, const in mat3 toSample, const in BtfPixelLights pl,
-		const in vec3 shadow, const in bool usePattern, const in vec3 pattern ) {
-	BtfTexel tx = btfFetchAt( mat, p );
-	if ( usePattern ) tx.rho_d = pattern;
-	return btfLevelRadiance( tx, v, toSample, pl, shadow );
-}
-
-// Bilinear filtering of the *evaluated* radiance at one level: the 4 texels' lobes are each
-// evaluated, then blended with the bilinear weights (taps of weight ~0 are skipped). A level
-// 1 texel wide (or high) wraps the two taps of a row (column) onto one texel: their weights
-// are merged and the texel is shaded once (the coarsest levels, what a distant costume uses).
-vec3 btfBilinearRadiance( const in int mat, const in int level, const in vec2 uv, const in vec3 v,
-		const in mat3 toSample, const in BtfPixelLights pl, const in vec3 shadow, const in bool usePattern, const in vec3 pattern ) {
-	ivec2 p0, p1, p2, p3;
-	vec4 w;
-	btfBilinearTaps( mat, level, uv, p0, p1, p2, p3, w );
-	if ( p1 == p0 ) { w.x += w.y; w.y = 0.0; w.z += w.w; w.w = 0.0; }
-	if ( p2 == p0 ) { w.x += w.z; w.z = 0.0; w.y += w.w; w.w = 0.0; }
-	vec4 on = step( vec4( 1e-3 ), w );
-	vec3 L = vec3( 0.0 );
-	if ( on.x > 0.0 ) L += w.x * btfTapRadiance( mat, p0, v, toSample, pl, shadow, usePattern, pattern );
-	if ( on.y > 0.0 ) L += w.y * btfTapRadiance( mat, p1, v, toSample, pl, shadow, usePattern, pattern );
-	if ( on.z > 0.0 ) L += w.z * btfTapRadiance( mat, p2, v, toSample, pl, shadow, usePattern, pattern );
-	if ( on.w > 0.0 ) L += w.w * btfTapRadiance( mat, p3, v, toSample, pl, shadow, usePattern, pattern );
-	return L / max( dot( w, on ), 1e-6 );
-}
-
-// Trilinear: bilinear radiance of levels floor(lod) and floor(lod) + 1 mixed by the lod's
-// fraction (Williams 1983's trilinear mipmap, applied to the evaluated reflectance).
+// Bilinear + trilinear filtering of the *evaluated* radiance (Williams 1983's trilinear
+// mipmap, applied to the reflectance, not to the lobe parameters): the 4 texels around uv of
+// levels floor(lod) and floor(lod) + 1 are each shaded, and their radiance blended with
+// weights (1 - f) w_bilinear and f w_bilinear, f = fract(lod). Taps of weight <= 1e-3 are
+// skipped. One loop with one call site of btfTexelRadiance (8 inlined copies of the light
+// loops would be 8x the code; docs/viewer.md "Shader cost").
 vec3 btfFilteredRadiance( const in int mat, const in float lod, const in float nLevels, const in vec2 uv,
-		const in vec3 v, const in mat3 toSample, const in BtfPixelLights pl, const in vec3 shadow, const in bool usePattern,
+		const in vec3 v, const in mat3 toSample, const in vec3 P, const in float total, const in vec3 shadow, const in bool usePattern,
 		const in vec3 pattern ) {
 	float l0 = floor( lod );
 	float f = lod - l0;
 	if ( l0 + 1.0 >= nLevels ) f = 0.0;
 	vec3 L = vec3( 0.0 );
-	if ( f < 0.999 ) L += ( 1.0 - f ) * btfBilinearRadiance( mat, int( l0 ), uv, v, toSample, pl, shadow, usePattern, pattern );
-	if ( f > 0.001 ) L += f * btfBilinearRadiance( mat, int( l0 ) + 1, uv, v, toSample, pl, shadow, usePattern, pattern );
-	return L / ( ( f < 0.999 ? 1.0 - f : 0.0 ) + ( f > 0.001 ? f : 0.0 ) );
+	float wsum = 0.0;
+	for ( int j = 0; j < 8; j ++ ) {
+		int lv = j / 4;
+		float wl = lv == 0 ? 1.0 - f : f;
+		if ( wl <= 1e-3 ) continue;
+		ivec2 p;
+		float w;
+		btfBilinearCorner( mat, int( l0 ) + lv, uv, j - 4 * lv, p, w );
+		if ( w <= 1e-3 ) continue;
+		w *= wl;
+		L += w * btfTexelRadiance( mat, p, v, toSample, P, total, shadow, usePattern, pattern );
+		wsum += w;
+	}
+	return L / max( wsum, 1e-6 );
 }
 
 // The unfiltered path (BTF_NEAREST): nearest texel, the two levels blended over the middle
 // half of each level interval only.
 vec3 btfNearestRadiance( const in int mat, const in float lod, const in float nLevels, const in vec2 uv,
-		const in vec3 v, const in mat3 toSample, const in BtfPixelLights pl, const in vec3 shadow, const in bool usePattern,
+		const in vec3 v, const in mat3 toSample, const in vec3 P, const in float total, const in vec3 shadow, const in bool usePattern,
 		const in vec3 pattern ) {
 	float l0 = floor( lod );
 	float f = clamp( ( lod - l0 - 0.25 ) * 2.0, 0.0, 1.0 );
 	if ( l0 + 1.0 >= nLevels ) f = 0.0;
-	int la = f >= 1.0 ? int( l0 ) + 1 : int( l0 );
-	vec3 L = btfTapRadiance( mat, btfTexelCoord( mat, la, uv ), v, toSample, pl, shadow, usePattern, pattern );
-	if ( f > 0.0 && f < 1.0 )
-		L = mix( L, btfTapRadiance( mat, btfTexelCoord( mat, int( l0 ) + 1, uv ), v, toSample, pl, shadow, usePattern, pattern ), f );
+	vec3 L = vec3( 0.0 );
+	for ( int j = 0; j < 2; j ++ ) {
+		float wl = j == 0 ? 1.0 - f : f;
+		if ( wl <= 0.0 ) continue;
+		L += wl * btfTexelRadiance( mat, btfTexelCoord( mat, int( l0 ) + j, uv ), v, toSample, P, total, shadow, usePattern, pattern );
+	}
 	return L;
 }
 
 // Radiance of the costume at scene point P towards v (sample frame): the fires' geometry
-// once per pixel (btfPixelLights), then the filtered (or nearest) taps.
+// the cull's total once per pixel (btfLightTotal), then the filtered (or nearest) taps.
 vec3 btfRadiance( const in int mat, const in float lod, const in float nLevels, const in vec2 uv,
 		const in vec3 v, const in mat3 toSample, const in vec3 P, const in vec3 shadow, const in bool usePattern,
 		const in vec3 pattern ) {
-	BtfPixelLights pl = btfPixelLights( P, shadow );
+	float total = btfLightTotal( P );
 #ifdef BTF_NEAREST
-	return btfNearestRadiance( mat, lod, nLevels, uv, v, toSample, pl, shadow, usePattern, pattern );
+	return btfNearestRadiance( mat, lod, nLevels, uv, v, toSample, P, total, shadow, usePattern, pattern );
 #else
-	return btfFilteredRadiance( mat, lod, nLevels, uv, v, toSample, pl, shadow, usePattern, pattern );
+	return btfFilteredRadiance( mat, lod, nLevels, uv, v, toSample, P, total, shadow, usePattern, pattern );
 #endif
 }

@@ -35,26 +35,11 @@ uniform vec2 uBtfTileScale[ BTF_MAX_MATS ];   // slot btf_uv_scale: uv_btf = uv 
 #include <btf_common>
 #include <model_paper>
 #include <model_beckmann>
+#include <btf_lights>
 #ifndef BTF_ANALYTIC
 #include <btf_fetch>
-#else
-BtfPrep btfPrepare( const in BtfTexel tx, const in vec3 v ) {
-	BtfPrep p;
-	p.rho_d = tx.rho_d; p.n = tx.n; p.con = dot( v, tx.n ); p.model = tx.model; p.options = tx.options;
-	vec3 T, B;
-	btfTangentFrame( vec3( 0.0, 0.0, 1.0 ), tx.color[ 0 ].a, T, B );
-	p.on[ 0 ] = true; p.N[ 0 ] = vec3( 0.0, 0.0, 1.0 ); p.T[ 0 ] = T; p.B[ 0 ] = B; p.co[ 0 ] = v.z;
-	p.sigma[ 0 ] = tx.geom[ 0 ].zw; p.rho_s[ 0 ] = tx.color[ 0 ].rgb;
-	p.g1v[ 0 ] = ( tx.model == 1 && tx.options.x > 0.5 ) ? beckmannG1( vec3( dot( v, T ), dot( v, B ), v.z ), p.sigma[ 0 ] ) : 1.0;
-	return p;
-}
-vec3 btfPrepSpecular( const in BtfPrep p, const in vec3 l, const in vec3 v, const in float spread ) {
-	return p.model == 0 ? paperSpecularFramed( l, v, p.T[ 0 ], p.B[ 0 ], p.N[ 0 ], p.co[ 0 ], p.sigma[ 0 ], spread, p.rho_s[ 0 ] )
-	                    : beckmannSpecularFramed( l, v, p.T[ 0 ], p.B[ 0 ], p.N[ 0 ], p.co[ 0 ], p.g1v[ 0 ], p.sigma[ 0 ], spread, p.rho_s[ 0 ], p.options );
-}
 #endif
 #include <btf_lod>
-#include <btf_lights>
 
 void main() {
 	#include <logdepthbuf_fragment>
@@ -101,16 +86,13 @@ void main() {
 	#endif
 
 #ifdef BTF_ANALYTIC
-	BtfTexel tx;
-	tx.rho_d = texture2D( uBaseMap, vBtfUv ).rgb * uBaseFactor;
-	tx.t = 1.0;
-	tx.n = vec3( 0.0, 0.0, 1.0 );
-	tx.weight = vec4( 1.0, 0.0, 0.0, 0.0 );
-	tx.geom[ 0 ] = vec4( 0.0, 0.0, uAnalyticLobe.xy );
-	tx.color[ 0 ] = vec4( uAnalyticRhoS, uAnalyticLobe.z );
-	tx.model = int( uAnalyticModel.x + 0.5 );
-	tx.options = uAnalyticModel.yz;
-	vec3 L = btfLevelRadiance( tx, v, toSample, btfPixelLights( vBtfWorldPos, shadow ), shadow );
+	// one constant lobe on the macro normal, rho_d from the base colour map
+	int model = int( uAnalyticModel.x + 0.5 );
+	vec3 nA = vec3( 0.0, 0.0, 1.0 );
+	BtfLobe lobe = btfLobeFrom( nA, uAnalyticLobe.z, uAnalyticLobe.xy, uAnalyticRhoS, v, model, uAnalyticModel.yz );
+	vec3 rhoA = texture2D( uBaseMap, vBtfUv ).rgb * uBaseFactor;
+	vec3 L = ( btfDiffuse( rhoA, nA, v, toSample, vBtfWorldPos, shadow )
+		+ btfLobeLights( lobe, v, toSample, vBtfWorldPos, btfLightTotal( vBtfWorldPos ), shadow, model, uAnalyticModel.yz ) ) / BTF_PI;
 #else
 	// Level and blend: the 4 nearest texels of the two nearest levels are shaded and their
 	// *radiance* mixed (bilinear + trilinear, btf_fetch; BTF_NEAREST: nearest texel); mixing

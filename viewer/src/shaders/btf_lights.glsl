@@ -60,64 +60,123 @@ float btfCullWeight( const in float lum, const in float total ) {
 	return clamp( lum / ( uBtfCull * max( total, 1e-30 ) ) - 1.0, 0.0, 1.0 );
 }
 
-BtfPixelLights btfPixelLights( const in vec3 P, const in vec3 shadow ) {
-	BtfPixelLights pl;
-	pl.total = uLumStaticDyn;
+// Luminance of every light's irradiance at normal incidence at scene point P: the cull's total.
+float btfLightTotal( const in vec3 P ) {
+	float total = uLumStaticDyn;
 	for ( int i = 0; i < BTF_MAX_FIRES; i ++ ) {
 		if ( i >= uNumFires ) break;
 		vec3 d = uFirePos[ i ] - P;
-		float d2 = max( dot( d, d ), 1e-4 );
-		float invd = inversesqrt( d2 );
-		pl.fireDir[ i ] = d * invd;
-		float s = ( i == 0 ) ? shadow.y : ( ( i == 1 ) ? shadow.z : 1.0 );
-		vec3 E = uFireI[ i ] / d2;
-		pl.fireE[ i ] = s * E;
-		// A sphere of radius a at distance d is a uniform disk of angular radius asin(a/d);
-		// its spread (lights.md: the disk's per-axis RMS angle) is asin(a/d) / 2.
-		pl.fireSpread[ i ] = 0.5 * asin( min( uFireRadius[ i ] * invd, 1.0 ) );
-		pl.fireSpec[ i ] = dot( E, BTF_LUMA );   // its luminance, until the total is known
-		pl.total += pl.fireSpec[ i ];
+		total += dot( uFireI[ i ], BTF_LUMA ) / max( dot( d, d ), 1e-4 );
 	}
-	for ( int i = 0; i < BTF_MAX_FIRES; i ++ ) {
-		if ( i >= uNumFires ) break;
-		pl.fireSpec[ i ] = btfCullWeight( pl.fireSpec[ i ], pl.total );
-	}
-	return pl;
+	return total;
 }
 
-// Radiance towards v (sample frame) from one level's texel.
-vec3 btfLevelRadiance( const in BtfTexel tx, const in vec3 v, const in mat3 toSample,
-		const in BtfPixelLights pl, const in vec3 shadow ) {
-	BtfPrep pr = btfPrepare( tx, v );
-	vec3 Ed = vec3( 0.0 );     // irradiance of the diffuse term (before the clamp)
-	vec3 spec = vec3( 0.0 );   // sum of E R_specular
+float btfFireShadow( const in int i, const in vec3 shadow ) {
+	return ( i == 0 ) ? shadow.y : ( ( i == 1 ) ? shadow.z : 1.0 );
+}
+
+// Diffuse irradiance E_d(n) of every light at normal n (sample frame) and scene point P,
+// before the clamp (the SH term is added by the caller). Lights below the cloth's macro
+// surface (l.z <= 0) are occluded by the cloth.
+vec3 btfDiffuseIrradiance( const in vec3 n, const in mat3 toSample, const in vec3 P, const in vec3 shadow ) {
+	vec3 Ed = vec3( 0.0 );
 	for ( int i = 0; i < BTF_MAX_STATIC; i ++ ) {
 		if ( i >= uNumStatic ) break;
 		vec3 l = toSample * uStaticDir[ i ];
-		if ( l.z <= 0.0 ) continue;  // below the cloth's macro surface: the cloth occludes it
-		vec3 E = ( ( i == uBtfKeyLight ) ? shadow.x : 1.0 ) * uStaticE[ i ];
-		Ed += E * max( dot( l, pr.n ), 0.0 );
-		float w = btfCullWeight( dot( uStaticE[ i ], BTF_LUMA ), pl.total );
-		if ( w > 0.0 ) spec += ( w * E ) * btfPrepSpecular( pr, l, v, uStaticSpread[ i ] );
+		if ( l.z <= 0.0 ) continue;
+		Ed += ( ( i == uBtfKeyLight ) ? shadow.x : 1.0 ) * uStaticE[ i ] * max( dot( l, n ), 0.0 );
 	}
 	for ( int i = 0; i < BTF_MAX_DYN; i ++ ) {
 		if ( i >= uNumDyn ) break;
 		vec3 l = toSample * uDynDir[ i ];
 		if ( l.z <= 0.0 ) continue;
-		Ed += uDynE[ i ] * max( dot( l, pr.n ), 0.0 );
-		float w = btfCullWeight( dot( uDynE[ i ], BTF_LUMA ), pl.total );
-		if ( w > 0.0 ) spec += ( w * uDynE[ i ] ) * btfPrepSpecular( pr, l, v, uDynSpread[ i ] );
+		Ed += uDynE[ i ] * max( dot( l, n ), 0.0 );
 	}
 	for ( int i = 0; i < BTF_MAX_FIRES; i ++ ) {
 		if ( i >= uNumFires ) break;
-		vec3 l = toSample * pl.fireDir[ i ];
+		vec3 d = uFirePos[ i ] - P;
+		float d2 = max( dot( d, d ), 1e-4 );
+		vec3 l = toSample * ( d * inversesqrt( d2 ) );
 		if ( l.z <= 0.0 ) continue;
-		Ed += pl.fireE[ i ] * max( dot( l, pr.n ), 0.0 );
-		if ( pl.fireSpec[ i ] > 0.0 ) spec += ( pl.fireSpec[ i ] * pl.fireE[ i ] ) * btfPrepSpecular( pr, l, v, pl.fireSpread[ i ] );
+		Ed += btfFireShadow( i, shadow ) * ( uFireI[ i ] / d2 ) * max( dot( l, n ), 0.0 );
 	}
-	// SH correction on the Toksvig-shortened diffuse normal; the total diffuse irradiance is
-	// clamped at 0 (lights.md), and the diffuse term is 0 where the view is below n (the models).
-	Ed += btfShIrradiance( transpose( toSample ) * pr.n );
-	vec3 diffuse = pr.con > 0.0 ? pr.rho_d * max( Ed, vec3( 0.0 ) ) : vec3( 0.0 );
-	return ( diffuse + spec ) / BTF_PI;
+	return Ed;
+}
+
+// A lobe of normal N, tangent angle psi, sigma and rho_s prepared for view v.
+BtfLobe btfLobeFrom( const in vec3 N, const in float psi, const in vec2 sigma, const in vec3 rho_s, const in vec3 v,
+		const in int model, const in vec2 options ) {
+	BtfLobe b;
+	b.N = N;
+	btfTangentFrame( N, psi, b.T, b.B );
+	b.co = dot( v, N );
+	b.sigma = sigma;
+	b.rho_s = rho_s;
+	b.g1v = ( model == 1 && options.x > 0.5 ) ? beckmannG1( vec3( dot( v, b.T ), dot( v, b.B ), b.co ), sigma ) : 1.0;
+	return b;
+}
+
+// Specular reflectance factor of one lobe for light l (sample frame) of spread `spread`.
+vec3 btfLobeSpecular( const in BtfLobe b, const in vec3 l, const in vec3 v, const in float spread, const in int model,
+		const in vec2 options ) {
+	// BTF_USE_PAPER / BTF_USE_BECKMANN: the models the atlas holds (btfMaterial.ts); a
+	// model no material uses is compiled out.
+#if defined( BTF_USE_PAPER ) && defined( BTF_USE_BECKMANN )
+	if ( model == 0 ) return paperSpecularFramed( l, v, b.T, b.B, b.N, b.co, b.sigma, spread, b.rho_s );
+	return beckmannSpecularFramed( l, v, b.T, b.B, b.N, b.co, b.g1v, b.sigma, spread, b.rho_s, options );
+#elif defined( BTF_USE_PAPER )
+	return paperSpecularFramed( l, v, b.T, b.B, b.N, b.co, b.sigma, spread, b.rho_s );
+#else
+	return beckmannSpecularFramed( l, v, b.T, b.B, b.N, b.co, b.g1v, b.sigma, spread, b.rho_s, options );
+#endif
+}
+
+// sum_l w_l E_l R_lobe(l, v) over every light: w_l the specular cull weight (btfCullWeight
+// of the light's luminance against `total`), shadow factors as the diffuse term's.
+vec3 btfLobeLights( const in BtfLobe b, const in vec3 v, const in mat3 toSample, const in vec3 P,
+		const in float total, const in vec3 shadow, const in int model, const in vec2 options ) {
+	vec3 spec = vec3( 0.0 );
+	for ( int i = 0; i < BTF_MAX_STATIC; i ++ ) {
+		if ( i >= uNumStatic ) break;
+		float w = btfCullWeight( dot( uStaticE[ i ], BTF_LUMA ), total );
+		if ( w <= 0.0 ) continue;
+		vec3 l = toSample * uStaticDir[ i ];
+		if ( l.z <= 0.0 ) continue;
+		float s = ( i == uBtfKeyLight ) ? shadow.x : 1.0;
+		spec += ( w * s ) * uStaticE[ i ] * btfLobeSpecular( b, l, v, uStaticSpread[ i ], model, options );
+	}
+	for ( int i = 0; i < BTF_MAX_DYN; i ++ ) {
+		if ( i >= uNumDyn ) break;
+		float w = btfCullWeight( dot( uDynE[ i ], BTF_LUMA ), total );
+		if ( w <= 0.0 ) continue;
+		vec3 l = toSample * uDynDir[ i ];
+		if ( l.z <= 0.0 ) continue;
+		spec += w * uDynE[ i ] * btfLobeSpecular( b, l, v, uDynSpread[ i ], model, options );
+	}
+	for ( int i = 0; i < BTF_MAX_FIRES; i ++ ) {
+		if ( i >= uNumFires ) break;
+		vec3 d = uFirePos[ i ] - P;
+		float d2 = max( dot( d, d ), 1e-4 );
+		vec3 E = uFireI[ i ] / d2;
+		float w = btfCullWeight( dot( E, BTF_LUMA ), total );
+		if ( w <= 0.0 ) continue;
+		float invd = inversesqrt( d2 );
+		vec3 l = toSample * ( d * invd );
+		if ( l.z <= 0.0 ) continue;
+		// A sphere of radius a at distance d is a uniform disk of angular radius asin(a/d);
+		// its spread (lights.md: the disk's per-axis RMS angle) is asin(a/d) / 2.
+		float spread = 0.5 * asin( min( uFireRadius[ i ] * invd, 1.0 ) );
+		spec += ( w * btfFireShadow( i, shadow ) ) * E * btfLobeSpecular( b, l, v, spread, model, options );
+	}
+	return spec;
+}
+
+// The diffuse term of a texel: rho_d t E_d, E_d = the lights' irradiance + the SH correction
+// (on the Toksvig-shortened diffuse normal), clamped at 0 as a whole (lights.md); 0 where the
+// view is below n (both models).
+vec3 btfDiffuse( const in vec3 rho_dt, const in vec3 n, const in vec3 v, const in mat3 toSample, const in vec3 P,
+		const in vec3 shadow ) {
+	if ( dot( v, n ) <= 0.0 ) return vec3( 0.0 );
+	vec3 Ed = btfDiffuseIrradiance( n, toSample, P, shadow ) + btfShIrradiance( transpose( toSample ) * n );
+	return rho_dt * max( Ed, vec3( 0.0 ) );
 }
