@@ -279,11 +279,26 @@ class SkyFrame:
     zenith_luminance_cd_m2: float
 
 
-def render_sky(sun_dir, moon_dir, moon_phase_angle_deg: float, moon_distance_km: float,
-               atmosphere: Atmosphere | None = None, height: int = 64) -> SkyFrame:
-    """An equirectangular (2h x h) sky panorama in W m^-2 sr^-1 plus the sun and moon disk
-    irradiances, for given directions (scene frame, unit, towards the body)."""
-    atm = atmosphere or Atmosphere()
+def disk_irradiances(atm: Atmosphere, sun_dir, moon_dir, moon_phase_angle_deg: float,
+                     moon_distance_km: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """(sun_rgb, moon_rgb, k_moon): the disks' irradiance at normal incidence at the site (W m^-2
+    per channel, 0 once the disk's top has set) and the moon/sun illuminance ratio outside the
+    atmosphere."""
+    e_sun = solar_spectrum()
+    sun_dir = np.asarray(sun_dir, float)
+    moon_dir = np.asarray(moon_dir, float)
+    sun_lux = colour.K_M * float(colour.spectrum_to_rgb(e_sun, LAMBDA_NM, D_LAMBDA) @ [0.2126, 0.7152, 0.0722])
+    k_moon = moon_illuminance_lux(moon_phase_angle_deg, moon_distance_km) / sun_lux
+    sun_rgb = colour.spectrum_to_rgb(e_sun * atm.ground_transmittance(sun_dir), LAMBDA_NM, D_LAMBDA)
+    moon_rgb = colour.spectrum_to_rgb(e_sun * k_moon * atm.ground_transmittance(moon_dir), LAMBDA_NM, D_LAMBDA)
+    sun_rgb = np.maximum(sun_rgb, 0) * (sun_dir[1] > -0.0047)    # disk gone once its top has set
+    moon_rgb = np.maximum(moon_rgb, 0) * (moon_dir[1] > -0.0047)
+    return sun_rgb, moon_rgb, k_moon
+
+
+def sky_dome(atm: Atmosphere, sun_dir, moon_dir, k_moon: float, height: int = 64) -> tuple[np.ndarray, float]:
+    """((h, 2h, 3) radiance of the sky dome, W m^-2 sr^-1, the lower half 0; zenith luminance
+    cd/m^2): sunlit and moonlit sky plus the night floor, no disks, no ground."""
     w = 2 * height
     dirs = pixel_directions(height, w).reshape(-1, 3)
     up = dirs[:, 1] >= 0
@@ -292,30 +307,45 @@ def render_sky(sun_dir, moon_dir, moon_phase_angle_deg: float, moon_distance_km:
     sun_dir = np.asarray(sun_dir, float)
     moon_dir = np.asarray(moon_dir, float)
     spec[up] += atm.sky_radiance(dirs[up], sun_dir) * e_sun
-    sun_lux = colour.K_M * float(colour.spectrum_to_rgb(e_sun, LAMBDA_NM, D_LAMBDA) @ [0.2126, 0.7152, 0.0722])
-    k_moon = moon_illuminance_lux(moon_phase_angle_deg, moon_distance_km) / sun_lux
     if moon_dir[1] > -0.1:
         spec[up] += atm.sky_radiance(dirs[up], moon_dir) * e_sun * k_moon
     # night floor (constant radiance with a 4000 K colour), luminance night_floor_cd_m2
     floor = colour.planck(LAMBDA_NM, 4000.0)
     floor_y = float(floor @ colour.cmf(LAMBDA_NM)[:, 1] * D_LAMBDA)
     spec[up] += floor * (atm.p.night_floor_cd_m2 / colour.K_M / floor_y)
-    rgb = colour.spectrum_to_rgb(spec, LAMBDA_NM, D_LAMBDA)
-    sun_rgb = colour.spectrum_to_rgb(e_sun * atm.ground_transmittance(sun_dir), LAMBDA_NM, D_LAMBDA)
-    moon_rgb = colour.spectrum_to_rgb(e_sun * k_moon * atm.ground_transmittance(moon_dir), LAMBDA_NM, D_LAMBDA)
-    sun_rgb = np.maximum(sun_rgb, 0) * (sun_dir[1] > -0.0047)    # disk gone once its top has set
-    moon_rgb = np.maximum(moon_rgb, 0) * (moon_dir[1] > -0.0047)
-    rgb = np.maximum(rgb, 0)
-    # ground: Lambertian, lit by the upper hemisphere and the disks
+    rgb = np.maximum(colour.spectrum_to_rgb(spec, LAMBDA_NM, D_LAMBDA), 0)
+    rgb[~up] = 0.0
+    zen = atm.sky_radiance(np.array([[0.0, 1.0, 0.0]]), sun_dir)[0] * e_sun
+    zen_y = colour.K_M * float(colour.spectrum_to_rgb(zen, LAMBDA_NM, D_LAMBDA) @ [0.2126, 0.7152, 0.0722])
+    return rgb.reshape(height, w, 3), zen_y + atm.p.night_floor_cd_m2
+
+
+def frame_from_dome(dome: np.ndarray, sun_dir, moon_dir, sun_rgb, moon_rgb, zenith_cd_m2: float,
+                    ground_albedo: float) -> SkyFrame:
+    """A SkyFrame from a dome (sky_dome's first value, or one interpolated between two) and the
+    disks: below the horizon a Lambertian ground lit by the dome and the disks (one bounce)."""
+    height, w = dome.shape[:2]
+    dirs = pixel_directions(height, w).reshape(-1, 3)
+    up = dirs[:, 1] >= 0
+    rgb = np.array(dome, dtype=np.float64).reshape(-1, 3)
+    sun_dir = np.asarray(sun_dir, float)
+    moon_dir = np.asarray(moon_dir, float)
     sa = np.broadcast_to(row_solid_angles(height, w)[:, None], (height, w)).reshape(-1)
     e_h = (rgb[up] * (sa[up] * dirs[up, 1])[:, None]).sum(axis=0)
     e_h = e_h + sun_rgb * max(sun_dir[1], 0) + moon_rgb * max(moon_dir[1], 0)
-    rgb[~up] = atm.p.ground_albedo / np.pi * e_h
+    rgb[~up] = ground_albedo / np.pi * e_h
     pano = Panorama(rgb=rgb.reshape(height, w, 3).astype(np.float32), path=None)
-    zen = atm.sky_radiance(np.array([[0.0, 1.0, 0.0]]), sun_dir)[0] * e_sun
-    zen_y = colour.K_M * float(colour.spectrum_to_rgb(zen, LAMBDA_NM, D_LAMBDA) @ [0.2126, 0.7152, 0.0722])
-    zen_y += atm.p.night_floor_cd_m2
-    return SkyFrame(pano, sun_rgb, moon_rgb, sun_dir, moon_dir, zen_y)
+    return SkyFrame(pano, sun_rgb, moon_rgb, sun_dir, moon_dir, zenith_cd_m2)
+
+
+def render_sky(sun_dir, moon_dir, moon_phase_angle_deg: float, moon_distance_km: float,
+               atmosphere: Atmosphere | None = None, height: int = 64) -> SkyFrame:
+    """An equirectangular (2h x h) sky panorama in W m^-2 sr^-1 plus the sun and moon disk
+    irradiances, for given directions (scene frame, unit, towards the body)."""
+    atm = atmosphere or Atmosphere()
+    sun_rgb, moon_rgb, k_moon = disk_irradiances(atm, sun_dir, moon_dir, moon_phase_angle_deg, moon_distance_km)
+    dome, zen_y = sky_dome(atm, sun_dir, moon_dir, k_moon, height)
+    return frame_from_dome(dome, sun_dir, moon_dir, sun_rgb, moon_rgb, zen_y, atm.p.ground_albedo)
 
 
 def horizontal_illuminance_lux(frame: SkyFrame) -> float:
@@ -363,12 +393,20 @@ def sky_lightset(frame: SkyFrame, n: int = 20):
 
 def sky_series(start: _dt.datetime, until: _dt.datetime | None, step_min: float, lat_deg: float, lon_deg: float,
                params: AtmosphereParams | None = None, n_lights: int = 20, height: int = 64,
-               pressure_mbar: float = 1010.0, temperature_c: float = 20.0):
+               pressure_mbar: float = 1010.0, temperature_c: float = 20.0, key_step_min: float | None = None,
+               stars: bool = False):
     """(frames, document): a takigi.skyseries document (docs/formats/lights.md section 2) from
-    `start` to `until` (inclusive) every `step_min` minutes, and the SkyFrames."""
+    `start` to `until` (inclusive) every `step_min` minutes, and the SkyFrames.
+
+    `key_step_min`: run the full model only every that many minutes (and at `until`), adding
+    keys by bisection where the interpolation errs by more than sky_interp.adaptive_keys' tolerances, and
+    interpolate each pixel's radiance log-linearly between keys (takigi.lighting.sky_interp); the
+    disks, the ground and the light sets are computed at every frame. None: the full model at
+    every frame. `stars`: add the bright stars (takigi.lighting.stars) as the "stars" section."""
     from takigi.errors import InputError
     from takigi.lighting import astro
     from takigi.lighting.moon import moon_position
+    from takigi.lighting.sky_interp import key_bracket, log_lerp
     from takigi.lighting.sun import sun_position
 
     params = params or AtmosphereParams()
@@ -379,33 +417,83 @@ def sky_series(start: _dt.datetime, until: _dt.datetime | None, step_min: float,
         raise InputError(f"end time {until.isoformat()} is before the start {start.isoformat()}", entry="--until")
     if not np.isfinite(step_min) or step_min <= 0:
         raise InputError(f"step must be > 0 minutes, got {step_min}", entry="--step-min")
+    if key_step_min is not None and (not np.isfinite(key_step_min) or key_step_min < step_min):
+        raise InputError(f"the key step must be a number of minutes >= the step ({step_min}), got {key_step_min}",
+                         entry="--key-step-min")
     n_frames = int(np.floor((until - start).total_seconds() / 60.0 / step_min + 1e-9)) + 1
     if n_frames > 2000:
         raise InputError(f"{n_frames} frames requested; use a larger step (at most 2000 frames)", entry="--step-min")
     atm = Atmosphere(params)
+    frame_min = np.arange(n_frames) * step_min
+    span = float(frame_min[-1])
+
+    def position(minutes: float):
+        t = start + _dt.timedelta(minutes=minutes)
+        return (t, sun_position(t, lat_deg, lon_deg, params.site_elevation_m, pressure_mbar, temperature_c),
+                moon_position(t, lat_deg, lon_deg, params.site_elevation_m, pressure_mbar, temperature_c))
+
+    def dome_of(sp, mp):
+        # the scattering geometry takes the bodies' true (unrefracted) directions: straight rays,
+        # and no jump where refraction is switched off below the horizon (astro.py); the
+        # disks, below, are where they are seen (refracted)
+        from takigi.lighting.sun import horizontal_to_scene
+
+        k_moon = disk_irradiances(atm, sp.direction(), mp.direction(), mp.phase_angle_deg, mp.distance_km)[2]
+        return sky_dome(atm, np.array(horizontal_to_scene(sp.azimuth_deg, sp.elevation_true_deg)),
+                        np.array(horizontal_to_scene(mp.azimuth_deg, mp.elevation_true_deg)), k_moon, height)
+
+    keys = None
+    if key_step_min is not None:
+        from takigi.lighting.sky_interp import adaptive_keys
+
+        def dome_at(minutes: float):
+            return dome_of(*position(minutes)[1:])
+
+        dirs = pixel_directions(height, 2 * height)
+        keyd = adaptive_keys(dome_at, 0.0, span, key_step_min, step_min, row_solid_angles(height, 2 * height)[:, None],
+                             dirs[..., 1] >= 0)
+        key_min = np.array(list(keyd))
+        keys = list(keyd.values())
     frames, docs = [], []
     for k in range(n_frames):
-        t = start + _dt.timedelta(minutes=k * step_min)
-        sp = sun_position(t, lat_deg, lon_deg, params.site_elevation_m, pressure_mbar, temperature_c)
-        mp = moon_position(t, lat_deg, lon_deg, params.site_elevation_m, pressure_mbar, temperature_c)
-        f = render_sky(np.array(sp.direction()), np.array(mp.direction()), mp.phase_angle_deg, mp.distance_km,
-                       atm, height)
+        t, sp, mp = position(float(frame_min[k]))
+        sun_d, moon_d = np.array(sp.direction()), np.array(mp.direction())
+        sun_rgb, moon_rgb, _ = disk_irradiances(atm, sun_d, moon_d, mp.phase_angle_deg, mp.distance_km)
+        if keys is None:
+            dome, zen = dome_of(sp, mp)
+        else:
+            i, j, w = key_bracket(key_min, float(frame_min[k]))
+            dome = log_lerp(keys[i][0], keys[j][0], w)
+            zen = float(np.exp((1 - w) * np.log(keys[i][1]) + w * np.log(keys[j][1])))
+        f = frame_from_dome(dome, sun_d, moon_d, sun_rgb, moon_rgb, zen, params.ground_albedo)
         ls = sky_lightset(f, n_lights)
         frames.append(f)
         docs.append({"time_local": t.isoformat(), "time_utc": t.astimezone(_dt.timezone.utc).isoformat(),
-                     "t_s": k * step_min * 60.0,
+                     "t_s": float(frame_min[k] * 60.0),
                      "sun": {"azimuth_deg": round(sp.azimuth_deg, 5), "elevation_deg": round(sp.elevation_deg, 5),
                              "direction": [round(x, 7) for x in sp.direction()]},
                      "moon": {"azimuth_deg": round(mp.azimuth_deg, 5), "elevation_deg": round(mp.elevation_deg, 5),
                               "direction": [round(x, 7) for x in mp.direction()],
                               "phase_angle_deg": round(mp.phase_angle_deg, 3),
-                              "illuminated_fraction": round(mp.illuminated_fraction, 4)},
+                              "illuminated_fraction": round(mp.illuminated_fraction, 4),
+                              "angular_radius_deg": round(mp.angular_radius_deg, 5),
+                              "irradiance": [float(f"{x:.5g}") for x in f.moon_rgb]},
                      "sky_luminance_zenith_cd_m2": float(f"{f.zenith_luminance_cd_m2:.5g}"),
                      "horizontal_illuminance_lux": float(f"{horizontal_illuminance_lux(f):.5g}"),
                      "lightset": ls.to_dict()})
     off = start.utcoffset().total_seconds() / 3600.0
+    model = params_dict(params)
+    if keys is not None:
+        model["interpolation"] = {"method": "log-linear per pixel and channel between key frames "
+                                            "(takigi.lighting.sky_interp)", "key_step_min": key_step_min,
+                                  "tolerance": {"dome": 0.04, "pixel_p99": 0.35},
+                                  "key_t_s": [float(m * 60.0) for m in key_min]}
     doc = {"format": "takigi.skyseries", "version": 1,
            "site": {"lat_deg": lat_deg, "lon_deg": lon_deg, "elevation_m": params.site_elevation_m,
                     "utc_offset_h": off, "pressure_mbar": pressure_mbar, "temperature_c": temperature_c},
-           "model": params_dict(params), "frames": docs}
+           "model": model, "frames": docs}
+    if stars:
+        from takigi.lighting.stars import star_field
+
+        doc["stars"] = star_field(start, lat_deg, lon_deg, params.site_elevation_m)
     return frames, doc

@@ -44,9 +44,11 @@ FABRIC_MESHES = ["garment", "under_kimono"]
 
 # Kyoto, Nishi Honganji (WGS84, approximate to ~100 m) and a default summer dusk
 SITE = {"lat_deg": 34.9916, "lon_deg": 135.7515, "elevation_m": 30.0, "utc_offset_h": 9.0}
-# (the sky is smooth: a 128 x 64 panorama, as `takigi sky` defaults to, keeps the build fast)
-DEFAULT_SKY = {"date": "2026-08-15", "start": "18:40", "until": "19:20", "step_min": 20.0, "n_lights": 20,
-               "height": 64}
+# A continuous sky: a frame every minute (the viewer interpolates between two), the full model
+# every 10 minutes and where the interpolation needs more keys (takigi.lighting.sky_interp), a
+# 128 x 64 panorama per frame (the sky is smooth), and the bright stars (docs/lighting.md)
+DEFAULT_SKY = {"date": "2026-08-15", "start": "18:40", "until": "19:20", "step_min": 1.0, "n_lights": 20,
+               "height": 64, "key_step_min": 10.0, "stars": True}
 
 
 @dataclass
@@ -296,17 +298,23 @@ def build_bundle(out: str | os.PathLike, options: BundleOptions | None = None, f
         until = astro.parse_local_time(sky["date"], sky["until"], SITE["utc_offset_h"])
         frames, sky_doc = sky_series(start, until, sky["step_min"], SITE["lat_deg"], SITE["lon_deg"],
                                      AtmosphereParams(site_elevation_m=SITE["elevation_m"]), sky["n_lights"],
-                                     sky["height"])
+                                     sky["height"], key_step_min=sky.get("key_step_min"),
+                                     stars=bool(sky.get("stars", False)))
         write_json(part / "lights" / "static.json", sky_doc)
         write_exr(part / "environment" / "background.exr", frames[0].panorama.rgb)
+        from takigi.lighting.sky_frames import write_sky_frames
+
+        sky_frames = write_sky_frames(part, frames)
         static = {"path": "lights/static.json", "format": "takigi.skyseries", "source": "generated"}
         background = {"path": "environment/background.exr", "format": "exr", "projection": "equirectangular",
                       "exposure": 1.0, "rotate_deg": 0.0, "units": "W m^-2 sr^-1", "source": "generated",
                       "time_local": sky_doc["frames"][0]["time_local"]}
-        prov["lights"] = {"sky": {**sky, "site": SITE, "model": "takigi.lighting.sky (single scattering)"}}
+        prov["lights"] = {"sky": {**sky, "site": SITE, "model": sky_doc["model"]["name"]}}
     doc["lights"] = {"static": static, "fire": {"path": "lights/fire.json", "format": "takigi.fire",
                                                 "source": "generated"}}
     doc["environment"] = {"background": background}
+    if not opts.panorama:
+        doc["environment"]["sky_frames"] = sky_frames
     _log(opts, "lights written")
 
     doc["fabric"] = {"uv_set": 0, "layout_size_m": list(LAYOUT_M),
