@@ -1,13 +1,15 @@
 """The cloth step's time against an earlier revision's, in one run (docs/cloth.md, 'Speed').
 
-    .venv/bin/python bench/bench_cloth_step.py [--against e5fc5ee] [--steps 120] [--soft-every 1,2,4]
+    .venv/bin/python bench/bench_cloth_step.py [--against e5fc5ee] [--steps 120] [--soft-every 1,2,4] [--fine-grid]
 
 Both solvers (this tree's takigi.cloth.solver and the file at the revision `--against`,
 loaded from git as a separate module) step the same relaxed default costume over the same
 tracks (the scripted swing and walk after 1 s settling and 1 s lead-in), alternating
 blocks of 10 steps so that load on a shared host hits both alike. Prints CPU time per step
 (thread time: less sensitive than wall time to other processes on the host), the fraction
-of a 60 Hz frame, and the p99 / max thread stretch over the measured steps.
+of a 60 Hz frame, and the p99 / max thread stretch over the measured steps. --fine-grid adds
+this tree's solver on the earlier 5,800-vertex grid (13 x 100 body, 25 x 64 sleeve, 5 mm
+margin), relaxed the same way, to the same interleaved run.
 """
 
 from __future__ import annotations
@@ -42,11 +44,30 @@ def load_old(rev: str, tmp: Path):
     return mod
 
 
+def fine_setup(base: Setup) -> Setup:
+    """The default costume on the 5,800-vertex grid of the earlier revisions."""
+    from takigi.cloth import garment as gm
+    from takigi.cloth.solver import relax
+    grids = gm.BODY_GRID, gm.SLEEVE_GRID
+    gm.BODY_GRID, gm.SLEEVE_GRID = (13, 100), (25, 64)
+    try:
+        garment = gm.default_garment()
+    finally:
+        gm.BODY_GRID, gm.SLEEVE_GRID = grids
+    settings = dataclasses.replace(base.settings, margin=0.005)
+    bind = drive.Rig(drive.swing_walk_clip(), lead_in_s=1.0)
+    bind.clip = bind.clip.replace(root_translation=np.tile(bind.clip.offsets[0], (bind.clip.frame_count, 1)))
+    caps = drive.capsule_track(bind, base.capsules, [-10.0])[0]
+    relaxed = relax(garment, base.masks, caps, settings)
+    return Setup(dataclasses.replace(garment, positions=relaxed), base.capsules, base.masks, settings)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--against", default="e5fc5ee")
     ap.add_argument("--steps", type=int, default=120)
     ap.add_argument("--soft-every", default="1,2,4")
+    ap.add_argument("--fine-grid", action="store_true")
     args = ap.parse_args(argv)
     base = default_setup()
     g = base.garment
@@ -58,6 +79,11 @@ def main(argv=None) -> int:
             run = Run(Setup(g, base.capsules, base.masks, st), drive.swing_walk_clip(), loop=True, settle_s=1.0,
                       lead_in_s=1.0)
             contenders.append((f"this tree, soft_every {se}", run, run.solver))
+        if args.fine_grid:
+            fine = fine_setup(base)
+            run = Run(fine, drive.swing_walk_clip(), loop=True, settle_s=1.0, lead_in_s=1.0)
+            run.garment = fine.garment
+            contenders.append(("this tree, 5,800-vertex grid", run, run.solver))
         run = Run(base, drive.swing_walk_clip(), loop=True, settle_s=1.0, lead_in_s=1.0)
         oldsol = old.Solver(g, base.masks, old.Settings(), start=run.solver.x.copy(), pins0=run.solver.pins.copy(),
                             caps0=run.solver.caps.copy())
@@ -77,7 +103,7 @@ def main(argv=None) -> int:
                     stats[name][0] += time.thread_time() - c0
                     stats[name][1] += time.perf_counter() - t0
                     r.k += 1
-                s = measure.thread_strain(sol.x, g)
+                s = measure.thread_strain(sol.x, getattr(r, "garment", g))
                 stats[name][2].append(np.percentile(s, 99))
                 stats[name][3].append(s.max())
             done += 10

@@ -91,6 +91,27 @@ def test_every_baked_tangent_within_cos_0_99_of_its_triangles_weft(baked):
     assert cos.min() > 0.99
 
 
+def test_derivative_tangents_on_a_folded_sheet_are_the_analytic_weft():
+    """An independent check of fragment_tangents: a sheet rolled round a cylinder with the
+    exact normals, the corner tangents within the half-segment angle of the analytic weft."""
+    R = 0.05
+    u = np.linspace(0.0, 1.5 * np.pi * R, 30)
+    v = np.linspace(0.0, 0.3, 12)
+    U, Vv = np.meshgrid(u, v)
+    P = np.stack([R * np.sin(U / R), Vv, R * np.cos(U / R)], -1).reshape(-1, 3)
+    uv = np.stack([U, Vv], -1).reshape(-1, 2)
+    from takigi.scene.mesh import grid_indices
+    faces = grid_indices(len(u), len(v)).astype(np.int64)
+    exact_n = np.stack([np.sin(U / R), np.zeros_like(U), np.cos(U / R)], -1).reshape(-1, 3)
+    t = frames.fragment_tangents(P, faces, uv, exact_n)
+    ref = np.stack([np.cos(U / R), np.zeros_like(U), -np.sin(U / R)], -1).reshape(-1, 3)
+    half_segment = 0.5 * (u[1] - u[0]) / R
+    for k in range(3):
+        assert np.min(np.sum(t[:, k] * ref[faces[:, k]], axis=1)) >= np.cos(half_segment) - 1e-9
+        assert np.abs(np.sum(t[:, k] * exact_n[faces[:, k]], axis=1)).max() < 1e-12   # orthogonal to n
+    assert frames.corner_cosines(P, faces, uv, t).min() > 0.99
+
+
 def test_bake_errors(bundle, tmp_path, capsys):
     assert main(["cloth", "bake", str(tmp_path), "-o", str(tmp_path / "x.npz"), "--scripted"]) == 2
     assert "no scene.json" in capsys.readouterr().err

@@ -90,5 +90,8 @@ def test_a_garment_at_rest_stays_at_rest():
     before = run.solver.x.copy()
     run.step()
     assert abs(run.time - 2.0) < 1e-9
-    assert np.linalg.norm(run.solver.v, axis=1).max() < 1e-3
-    assert np.linalg.norm(run.solver.x - before, axis=1).max() / run.dt < 1e-3
+    v = np.linalg.norm(run.solver.v, axis=1).max()
+    moved = np.linalg.norm(run.solver.x - before, axis=1).max() / run.dt
+    print(f"at rest 2 s after settling: fastest vertex {1000 * v:.2f} mm/s (velocity), {1000 * moved:.2f} mm/s (step)")
+    assert v < 1e-3
+    assert moved < 1e-3

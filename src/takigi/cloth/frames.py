@@ -65,3 +65,39 @@ def tangent_cosines(positions: np.ndarray, faces: np.ndarray, uv: np.ndarray, ta
         t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-300)
         out[:, k] = np.sum(t * ref, axis=1)
     return out
+
+
+def fragment_tangents(positions: np.ndarray, faces: np.ndarray, uv: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """The weft tangent a shader gets from screen-space derivatives, at each triangle corner
+    (T, 3, 3): within a triangle the world position P and the fabric coordinates (u, v) are
+    both linear, so dFdx/dFdy of P and of (u, v) give the triangle's own dP/du,
+
+        dP/du = (dP/dx dv/dy - dP/dy dv/dx) / (du/dx dv/dy - du/dy dv/dx)
+
+    (the derivative tangent frame of Schueler, "Normal mapping without precomputed
+    tangents", ShaderX5 2006), which the shader then makes orthogonal to the interpolated
+    vertex normal (Gram-Schmidt), as it does a TANGENT attribute. At the corners the
+    interpolated normal is the vertex normal `normals` (V, 3); between them it is a blend
+    of the three, so the corners bound the deviation from the triangle's own weft."""
+    dpdu, _, _ = triangle_derivatives(positions, faces, uv)
+    out = np.empty((len(faces), 3, 3))
+    for k in range(3):
+        n = np.asarray(normals, np.float64)[np.asarray(faces)[:, k]]
+        t = dpdu - n * np.sum(n * dpdu, axis=1, keepdims=True)
+        out[:, k] = t / np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-300)
+    return out
+
+
+def corner_cosines(positions: np.ndarray, faces: np.ndarray, uv: np.ndarray, corner_tangents: np.ndarray) -> np.ndarray:
+    """As tangent_cosines, for tangents given per triangle corner (T, 3, 3)."""
+    dpdu, _, fn = triangle_derivatives(positions, faces, uv)
+    n = fn / np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
+    ref = dpdu - n * np.sum(n * dpdu, axis=1, keepdims=True)
+    ref /= np.maximum(np.linalg.norm(ref, axis=1, keepdims=True), 1e-300)
+    out = np.empty((len(faces), 3))
+    for k in range(3):
+        t = corner_tangents[:, k]
+        t = t - n * np.sum(n * t, axis=1, keepdims=True)
+        t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-300)
+        out[:, k] = np.sum(t * ref, axis=1)
+    return out

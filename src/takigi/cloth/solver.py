@@ -64,7 +64,8 @@ class Settings:
     drag: float = 1.0
     damping: float = 0.01
     density: float = 0.28
-    margin: float = 0.011
+    margin: float = 0.011     # no grid edge (<= 5.5 cm) can pass through the 3 cm hand capsule with both
+                              # ends outside: 2 r m + m^2 >= L^2 / 4 (docs/cloth.md, 'The margin')
     friction: float = 0.1
     floor_y: float = 0.0
     gravity: tuple = (0.0, -9.81, 0.0)
