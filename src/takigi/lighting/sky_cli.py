@@ -22,6 +22,10 @@ def register(sub) -> None:
     p.add_argument("--panoramas", help="also write every frame's sky panorama here (frame_000.exr, ...)")
     p.add_argument("--until", help="local time HH:MM of the last frame (same date; default: one frame)")
     p.add_argument("--step-min", type=float, default=10.0, help="minutes between frames (default 10)")
+    p.add_argument("--key-step-min", type=float, default=None,
+                   help="run the full model only every this many minutes (bisected where needed) and "
+                        "interpolate the frames between log-linearly (default: the full model at every frame)")
+    p.add_argument("--stars", action="store_true", help="add the 108 brightest stars (Hipparcos) to --lights")
     p.add_argument("-n", type=int, default=20, help="lights per frame (default 20)")
     p.add_argument("--height", type=int, default=64, help="panorama height in pixels (width = 2 x)")
     p.add_argument("--night-floor", type=float, default=1.7e-4,
@@ -50,7 +54,7 @@ def _sky(args: argparse.Namespace) -> int:
     params = AtmosphereParams(site_elevation_m=args.elevation, night_floor_cd_m2=args.night_floor,
                               ozone_du=args.ozone_du, multiple_scattering=not args.single_scattering)
     frames, doc = sky_series(start, until, args.step_min, args.lat, args.lon, params, args.n, args.height,
-                             args.pressure, args.temperature)
+                             args.pressure, args.temperature, key_step_min=args.key_step_min, stars=args.stars)
     write_exr(args.output, frames[0].panorama.rgb)
     if args.panoramas:
         from pathlib import Path
