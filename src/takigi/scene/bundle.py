@@ -546,6 +546,11 @@ def _validate(root: Path, doc: dict, idx: Path, files: dict) -> dict:
 
             read_json(p)
     ref("environment.background.path", doc["environment"]["background"].get("path"))
+    if doc.get("cloth") is not None:      # the live garment: header, arrays and state sizes (docs/formats/cloth.md)
+        from takigi.cloth.bundle_io import read_cloth
+
+        ref("cloth.path", doc["cloth"].get("path"))
+        read_cloth(root)
     cams = {c.get("name") for c in doc["cameras"]}
     if doc.get("default_camera") not in cams:
         raise InputError(f"default_camera {doc.get('default_camera')!r} is not one of the cameras {sorted(cams)}",
