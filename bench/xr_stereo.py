@@ -4,9 +4,12 @@
 The page is viewer/xr-emulate.html: iwer's emulated Meta Quest 3 over navigator.xr, the
 viewer's WebXR mode on three.js's WebXRManager. Per round, back to back on the same page:
 
-- mono: `window.takigi.timeFrames(n)` at EW x EH (the desktop camera, one view);
-- stereo: a WebXR session on a canvas 2 EW x EH (two EW x EH eyes side by side), the XR loop's
-  frames timed by `window.takigi.xr.timeFrames(n)` (render + 1-pixel readback, as mono).
+- stereo: a WebXR session on a canvas 2 EW x EH (two EW x EH eyes side by side);
+- mono: a WebXR session of the same emulated device with stereo off (iwer's
+  `stereoEnabled = false`: one view) on a canvas EW x EH;
+
+both timed by `window.takigi.xr.timeFrames(n)` on the XR loop's own frames (App.render plus a
+1-pixel readback), so the two differ only in the number of eyes.
 
 The headline is the median over rounds of stereo / mono. Then, on the desktop at EW x EH, one
 pass at a time is taken away (frame time with it minus without: its cost): the floor
@@ -52,22 +55,30 @@ def main() -> int:
     n = a.frames
     mono = (f"(() => {{ window.takigi.app.setSize({ew}, {eh}); window.takigi.timeFrames(1); "
             f"const r = window.takigi.timeFrames({n}); window.takigi.app.setSize({2 * ew}, {eh}); return r.ms_per_frame; }})()")
+
+    def session(stereo: bool) -> list[dict]:
+        w = 2 * ew if stereo else ew
+        return [{"expr": f"(window.takigiXrDevice.stereoEnabled = {str(stereo).lower()}, window.takigi.app.setSize({w}, {eh}), 1)"},
+                {"expr": "window.takigi.xr.enter().then(() => 1)"}, {"expr": wait_xr},
+                {"expr": f"window.takigi.xr.timeFrames({n}).then(ms => ms.reduce((a, b) => a + b, 0) / ms.length)"},
+                {"expr": "window.takigi.xr.exit().then(() => 1)"}]
     wait_xr = ("new Promise(res => { const n0 = window.takigi.xr.state().frames; const f = () => "
                "(window.takigi.xr.state().frames >= n0 + 2 ? res(1) : setTimeout(f, 20)); f(); })")
-    stereo = f"window.takigi.xr.timeFrames({n}).then(ms => ms.reduce((a, b) => a + b, 0) / ms.length)"
     steps = [{"expr": "window.takigi.app.renderer.getContext().getParameter(window.takigi.app.renderer.getContext().VERSION) + ' / ' + (() => { const gl = window.takigi.app.renderer.getContext(); const e = gl.getExtension('WEBGL_debug_renderer_info'); return e ? gl.getParameter(e.UNMASKED_RENDERER_WEBGL) : '?'; })()"}]
-    for _ in range(a.rounds):
-        steps += [{"expr": mono}, {"expr": "window.takigi.xr.enter().then(() => 1)"}, {"expr": wait_xr},
-                  {"expr": stereo}, {"expr": "window.takigi.xr.exit().then(() => 1)"}]
-    passes = [
-        ("all on (high tier)", "1"),
-        ("reflection off", "(window.takigi.app.reflectionOn = false, 1)"),
-        ("reflection on again", "(window.takigi.app.reflectionOn = true, 1)"),
-        ("fires beyond 2 off", "(window.takigi.app.maxFires = 2, 1)"),
-        ("all fires again", "(window.takigi.app.maxFires = Infinity, 1)"),
-        ("shadows off", "(window.takigi.setOption('shadows', false), 1)"),
-        ("shadows on again", "(window.takigi.setOption('shadows', true), 1)"),
-    ] + [(f"tier {t}", f"(window.takigi.quality.set('{t}'), 1)") for t in ("medium", "low", "minimal", "high")]
+    for k in range(a.rounds):                      # alternating order: drift hits both
+        order = (True, False) if k % 2 == 0 else (False, True)
+        for st in order:
+            steps += session(st)
+    # each pass off and on, twice, interleaved (a toggle of shadows recompiles: the warm-up frame)
+    toggles = [("reflection", "(window.takigi.app.reflectionOn = {on}, 1)"),
+               ("fires beyond the 2 strongest", "(window.takigi.app.maxFires = {on} ? Infinity : 2, 1)"),
+               ("PCSS shadow maps", "(window.takigi.setOption('shadows', {on}), 1)")]
+    passes = []
+    for name, expr in toggles:
+        for _ in range(2):
+            for on in ("true", "false"):
+                passes.append((f"{name} {'on' if on == 'true' else 'off'}", expr.format(on=on)))
+    passes += [(f"tier {t}", f"(window.takigi.quality.set('{t}'), 1)") for t in ("high", "medium", "low", "minimal")]
     for _, expr in passes:
         steps += [{"expr": expr}, {"expr": mono}]
     url_q = f"w={2 * ew}&h={eh}&gui=0&paused=1&t=2"
@@ -82,18 +93,20 @@ def main() -> int:
     print(f"bundle: {bundle}; per eye {ew}x{eh}; {n} frames a measurement")
     ratios = []
     for k in range(a.rounds):
-        m, s = r[1 + 5 * k], r[1 + 5 * k + 3]
-        ratios.append(s / m)
-        print(f"round {k}: mono {m:8.1f} ms   stereo {s:8.1f} ms   ratio {s / m:.2f}")
-    print(f"stereo / mono (median of rounds): {statistics.median(ratios):.2f}  (target <= 1.6)")
-    base = 1 + 5 * a.rounds
+        res = {}
+        order = (True, False) if k % 2 == 0 else (False, True)
+        for i, st in enumerate(order):
+            res[st] = r[1 + 10 * k + 5 * i + 3]
+        ratios.append(res[True] / res[False])
+        print(f"round {k}: mono {res[False]:8.1f} ms   stereo {res[True]:8.1f} ms   ratio {res[True] / res[False]:.2f}")
+    print(f"stereo / mono at {ew}x{eh} per eye (median of {a.rounds} rounds): {statistics.median(ratios):.2f}  (target <= 1.6)")
+    base = 1 + 10 * a.rounds
     times = [r[base + 2 * i + 1] for i in range(len(passes))]
     for (name, _), t in zip(passes, times):
-        print(f"  {name:22s} {t:8.1f} ms/frame (mono, {ew}x{eh})")
-    on = times[0]
-    print(f"cost of the reflection pass:      {on - times[1]:7.1f} ms")
-    print(f"cost of fires beyond the first 2: {times[2] - times[3]:7.1f} ms")
-    print(f"cost of PCSS shadows:             {times[4] - times[5]:7.1f} ms")
+        print(f"  {name:36s} {t:8.1f} ms/frame (desktop, {ew}x{eh})")
+    for j, (name, _) in enumerate(toggles):
+        d = [times[4 * j + 2 * i] - times[4 * j + 2 * i + 1] for i in range(2)]
+        print(f"cost of {name}: {statistics.mean(d):7.1f} ms a frame (on - off: {d[0]:.1f}, {d[1]:.1f})")
     if tmp:
         tmp.cleanup()
     return 0

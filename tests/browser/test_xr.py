@@ -55,6 +55,8 @@ def xr_run(tmp_path_factory):
         {"expr": "(() => { const a = window.takigi.app; window.takigi.quality.set('low'); window.takigi.timeFrames(1); "
                  "return JSON.stringify({tier: window.takigi.quality.tier, refl: a.floor?.reflector?.getRenderTarget().width ?? null, "
                  "fires: a.rig.uniforms.uNumFires.value, errors: a.shaderErrors.length}); })()"},
+        # the governor on synthetic frame times against a 10 ms budget: 40 slow frames, 300 fast
+        {"expr": "JSON.stringify(window.takigi.quality.simulate(10, [...Array(40).fill(25), ...Array(300).fill(3)]))"},
     ]
     with ViewerServer(bundle) as srv:
         out = run_job({"url": f"{srv.url}xr-emulate.html?w={W}&h={H}&gui=0&paused=1&t=2",
@@ -124,3 +126,27 @@ def test_a_quality_tier_applies(xr_run):
     out, _ = xr_run
     q = json.loads(out["results"][15])
     assert q == {"tier": "low", "refl": 256, "fires": 2, "errors": 0}
+
+
+def _governor(budget, frames, tiers=("high", "medium", "low", "minimal")):
+    """The rule of docs/exhibit.md ("Frame budget"), written out: EMA alpha 0.05 (restarted at
+    a change); 30 frames in a row over the budget -> a tier down; 240 under 0.6 x -> a tier up."""
+    tier, ema, over, under, out = 0, 0.0, 0, 0, []
+    for i, ms in enumerate(frames, 1):
+        ema = 0.95 * ema + 0.05 * ms if ema else ms
+        over, under = (over + 1, 0) if ema > budget else ((0, under + 1) if ema < 0.6 * budget else (0, 0))
+        nxt = tier + 1 if over >= 30 and tier < 3 else (tier - 1 if under >= 240 and tier > 0 else tier)
+        if nxt != tier:
+            tier, over, under, ema = nxt, 0, 0, 0.0
+            out.append((i, tiers[tier]))
+    return out
+
+
+def test_the_governor_steps_down_fast_and_up_slowly(xr_run):
+    out, _ = xr_run
+    got = [(c["frame"], c["tier"]) for c in json.loads(out["results"][16])]
+    expect = _governor(10, [25] * 40 + [3] * 300)
+    assert got == expect
+    # down within 30 frames of going over; the lagging average takes one more tier down
+    # before the fast frames show; up only after 240 fast frames
+    assert expect == [(30, "medium"), (60, "low"), (300, "medium")]

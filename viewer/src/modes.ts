@@ -6,7 +6,7 @@
 import * as THREE from 'three';
 import type { App } from './app';
 import { applyScreen, loadLayout, reportUrl, SharedClock, type Layout, type ScreenRect } from './exhibit';
-import { QualityGovernor, TIERS, applyTier, tierByName } from './quality';
+import { QualityGovernor, TIERS, applyTier, simulateGovernor, tierByName } from './quality';
 import { XrMode, addVrButton } from './xr';
 
 export interface ExhibitState {
@@ -47,7 +47,8 @@ export async function setupModes(app: App, q: URLSearchParams, render: boolean, 
     if (!(Number.isFinite(b) && b > 0)) throw new Error(`URL parameter budget_ms=${q.get('budget_ms')}: must be a positive number of milliseconds`);
     governor = new QualityGovernor(app, b, basePR, quality ? TIERS.findIndex((t) => t.name === quality) : 0);
   }
-  api.quality = { tiers: TIERS, get tier() { return app.tier; }, set: (name: string) => applyTier(app, tierByName(name), basePR), governor: () => governor };
+  api.quality = { tiers: TIERS, get tier() { return app.tier; }, set: (name: string) => applyTier(app, tierByName(name), basePR), governor: () => governor,
+    simulate: (budgetMs: number, frameMs: number[], start = 0) => simulateGovernor(budgetMs, frameMs, start) };
 
   let exhibit: ExhibitState | null = null;
   const layoutUrl = q.get('layout');

@@ -61,9 +61,11 @@ export class QualityGovernor {
   changes: { frame: number; tier: string; emaMs: number }[] = [];
   private frame = 0;
 
-  constructor(readonly app: App, readonly budgetMs: number, readonly basePixelRatio: number, start = 0) {
+  /** `apply` puts a tier in force (default: applyTier on the app; simulateGovernor passes none). */
+  constructor(readonly app: App | null, readonly budgetMs: number, readonly basePixelRatio: number, start = 0,
+              private readonly apply: (t: Tier) => void = (t) => applyTier(app!, t, basePixelRatio)) {
     this.tier = start;
-    applyTier(app, TIERS[start], basePixelRatio);
+    this.apply(TIERS[start]);
   }
 
   /** Feed one frame's time (ms); may change the tier. */
@@ -76,9 +78,17 @@ export class QualityGovernor {
     else if (this.under >= 240 && this.tier > 0) next = this.tier - 1;
     if (next !== this.tier) {
       this.tier = next; this.over = 0; this.under = 0;
-      applyTier(this.app, TIERS[next], this.basePixelRatio);
+      this.apply(TIERS[next]);
       this.changes.push({ frame: this.frame, tier: TIERS[next].name, emaMs: this.ema });
       this.ema = 0;   // measure the new tier afresh
     }
   }
+}
+
+/** The governor's decisions for a sequence of frame times (ms), nothing applied: its tier
+ *  changes as {frame, tier, emaMs} (window.takigi.quality.simulate; tests). */
+export function simulateGovernor(budgetMs: number, frameMs: number[], start = 0): { frame: number; tier: string; emaMs: number }[] {
+  const g = new QualityGovernor(null, budgetMs, 1, start, () => undefined);
+  for (const ms of frameMs) g.frameDone(ms);
+  return g.changes;
 }
