@@ -184,8 +184,11 @@ def main(argv=None) -> int:
     for view in views:
         for setting in settings:
             b, p, t = (times[(view, setting, m)] for m in ("basic", "physical", "btf"))
-            per = [(tb - bb) / max(pp - bb, 1e-9) for tb, pp, bb in zip(t, p, b)]
-            ratio = statistics.median(per)
+            per = [(tb - bb) / (pp - bb) if pp - bb > 0.05 * bb else float("nan") for tb, pp, bb in zip(t, p, b)]
+            # a round where MeshPhysical is within 5 % of the floor (the audience view: the
+            # costume is ~1 % of the pixels) cannot give a per-pixel ratio: nan, left out
+            ok = [x for x in per if x == x]
+            ratio = statistics.median(ok) if ok else float("nan")
             frame = statistics.median([tb / pp for tb, pp in zip(t, p)])
             summary[(view, setting)] = ratio
             print(f"| {view} | {share[view]:.1%} | {setting} | {statistics.median(b):.0f} | {statistics.median(p):.0f} | "
@@ -197,7 +200,8 @@ def main(argv=None) -> int:
         for view in views:
             for setting in settings:
                 b, p, t0 = (times[(view, setting, m)] for m in ("basic", "physical", "btf-nocull"))
-                per0 = statistics.median([(tb - bb) / max(pp - bb, 1e-9) for tb, pp, bb in zip(t0, p, b)])
+                ok0 = [(tb - bb) / (pp - bb) for tb, pp, bb in zip(t0, p, b) if pp - bb > 0.05 * bb]
+                per0 = statistics.median(ok0) if ok0 else float("nan")
                 print(f"| {view} | {setting} | {per0:.2f} | {summary[(view, setting)]:.2f} |")
     print()
     for (view, setting), ratio in summary.items():

@@ -100,15 +100,17 @@ def _g1_w07(w_t, w_b, w_n, sx, sy):
 
 def lobe_specular(model: str, l, v, N, psi, sigma, rho_s, spread: float = 0.0, options=None) -> np.ndarray:
     """Specular reflectance factor (..., 3) of lobes (normal N (..., 3), tangent angle psi (...),
-    sigma (..., 2), rho_s (..., 3)) for light l and view v (3,), widened by `spread`."""
+    sigma (..., 2), rho_s (..., 3)) for light l ((3,) or (..., 3), broadcast against N) and
+    view v (3,), widened by `spread`."""
     opts = dict(options or {})
-    l = np.asarray(l, dtype=np.float64)
+    l = np.asarray(l, dtype=np.float64)          # (..., 3), broadcast against N
     v = np.asarray(v, dtype=np.float64)
+    dot = lambda a, b: np.sum(a * b, axis=-1)    # noqa: E731
     T, B = _frame(N, psi)
-    ci = N @ l
-    co = N @ v
-    h = (l + v) / np.linalg.norm(l + v)
-    hx, hy, hz = T @ h, B @ h, N @ h
+    ci = dot(N, l)
+    co = dot(N, v)
+    h = (l + v) / np.linalg.norm(l + v, axis=-1, keepdims=True)
+    hx, hy, hz = dot(T, h), dot(B, h), dot(N, h)
     s2 = np.asarray(sigma, dtype=np.float64) ** 2 + 0.5 * spread * spread
     sx2, sy2 = s2[..., 0], s2[..., 1]
     ok = (ci > 0) & (co > 0) & (hz > 0)
@@ -124,10 +126,10 @@ def lobe_specular(model: str, l, v, N, psi, sigma, rho_s, spread: float = 0.0, o
         G = 1.0
         if opts.get("shadowing", False):
             sx, sy = np.sqrt(sx2), np.sqrt(sy2)
-            G = _g1_w07(T @ l, B @ l, ci, sx, sy) * _g1_w07(T @ v, B @ v, co, sx, sy)
+            G = _g1_w07(dot(T, l), dot(B, l), ci, sx, sy) * _g1_w07(dot(T, v), dot(B, v), co, sx, sy)
         rs = np.asarray(rho_s, dtype=np.float64)
         if opts.get("fresnel", False):
-            F = rs + (1 - rs) * (1 - np.clip(float(l @ h), 0, 1)) ** 5
+            F = rs + (1 - rs) * ((1 - np.clip(dot(l, h), 0, 1)) ** 5)[..., None]
         else:
             F = rs
         out = F * (np.pi * D * G / (4 * np.where(ok, co, 1.0)))[..., None]
