@@ -60,6 +60,7 @@ class Sensor:
     saturation: float
     near_black: float
     is_float: bool = False
+    rel_var: float = 0.0        # response-error variance, relative to e^2 (`calibrate_rel_var`)
 
     def linear(self, z: np.ndarray) -> np.ndarray:
         """Code values (H, W, 3) -> fraction of saturation x, float32."""
@@ -218,7 +219,7 @@ def _tables(sensor: Sensor):
 
 @njit(parallel=True, cache=True)
 def _merge_kernel(z, t, lin, qv, sat_code, black, near_black, fw, r2, sat_frac, dark, has_dark,
-                  out_e, out_v, out_n):
+                  out_e, out_v, out_n, rv=0.0, out_chi=None):
     n_j, n_p = z.shape[0], z.shape[1]
     n_allsat = 0
     for p in prange(n_p):
@@ -254,9 +255,10 @@ def _merge_kernel(z, t, lin, qv, sat_code, black, near_black, fw, r2, sat_frac, 
                     e = x * fw
                     q = qv[zz, c]
                     if it == 0:
-                        ve = max(e, 0.0) + r2 + q
+                        ve = max(e, 0.0) + r2 + q + rv * e * e
                     else:
-                        ve = max(est * t[j], 0.0) + r2 + q
+                        et = est * t[j]
+                        ve = max(et, 0.0) + r2 + q + rv * et * et
                     w = t[j] * t[j] / ve
                     sw += w
                     swr += w * e / t[j]
@@ -266,6 +268,22 @@ def _merge_kernel(z, t, lin, qv, sat_code, black, near_black, fw, r2, sat_frac, 
             out_e[p, c] = est
             out_v[p, c] = var
             out_n[p, c] = used
+            if out_chi is not None:
+                # the exposures' mutual consistency: sum w_j (e_j / t_j - E)^2 ~ chi^2_(used - 1)
+                chi = 0.0
+                for j in range(n_j):
+                    zz = z[j, p, c]
+                    if not (zz < sat_code and (zz - black > near_black if any_valid else j == last_unsat)):
+                        continue
+                    x = lin[zz, c]
+                    if has_dark:
+                        x -= dark[j, p, c]
+                    e = x * fw
+                    et = est * t[j]
+                    ve = max(et, 0.0) + r2 + qv[zz, c] + rv * et * et
+                    d = e / t[j] - est
+                    chi += t[j] * t[j] / ve * d * d
+                out_chi[p, c] = chi
     for p in range(n_p):
         for c in range(3):
             if out_n[p, c] == 0:
@@ -289,7 +307,7 @@ def _merge_frames_kernel(codes, exposures, sensor, darks):
     used = np.empty((n, 3), np.int8)
     n_allsat = _merge_kernel(z, t, lin, qv, float(sensor.saturation * sensor.white), float(sensor.black),
                              float(sensor.near_black), float(sensor.full_well), float(sensor.read_noise ** 2),
-                             float(sensor.saturation), dark, darks is not None, e, v, used)
+                             float(sensor.saturation), dark, darks is not None, e, v, used, float(sensor.rel_var))
     return e.reshape(shape), v.reshape(shape), used.reshape(shape), n_allsat == n * 3
 
 
@@ -324,12 +342,14 @@ def merge_frames_reference(codes: list[np.ndarray], exposures: list[float], sens
         last = j - 1 - np.argmax((~sat)[::-1], axis=0)            # longest unsaturated exposure
         valid = valid | (fallback[None] & (np.arange(j)[:, None, None, None] == last[None]))
     rate = e / t
-    var_e = np.maximum(e, 0) + r2 + q
+    rv = np.float32(sensor.rel_var)
+    var_e = np.maximum(e, 0) + r2 + q + rv * e * e
     w = np.where(valid, t * t / var_e, 0).astype(np.float32)
     sw = w.sum(axis=0)
     with np.errstate(invalid="ignore", divide="ignore"):
         est = (w * rate).sum(axis=0) / sw
-        var_e = np.maximum(est[None] * t, 0) + r2 + q             # second pass: noise from the estimate
+        et = est[None] * t
+        var_e = np.maximum(et, 0) + r2 + q + rv * et * et          # second pass: noise from the estimate
         w = np.where(valid, t * t / var_e, 0).astype(np.float32)
         sw = w.sum(axis=0)
         est = (w * rate).sum(axis=0) / sw
@@ -339,6 +359,66 @@ def merge_frames_reference(codes: list[np.ndarray], exposures: list[float], sens
         est = np.where(all_sat, fw * np.float32(sensor.saturation) / t[0], est)
         var = np.where(all_sat, np.float32(np.inf), var)
     return est.astype(np.float32), var.astype(np.float32), valid.sum(axis=0).astype(np.int8), bool(all_sat.all())
+
+
+REL_VAR_MAX = 0.01       # calibrate_rel_var's search range: a response error of at most 10 %
+
+
+def calibrate_rel_var(m: Manifest, sensor: Sensor, n_stacks: int = 24, per_stack: int = 4096,
+                      seed: int = 0) -> float:
+    """The relative variance of each exposure's linearised value that the shot + read +
+    quantisation model lacks (a recovered response's 1-3 % wiggles, docs/capture.md "Noise
+    calibration"), from the exposures' mutual consistency: for a pixel with n >= 2 usable
+    exposures, sum_j w_j (e_j / t_j - E)^2 is chi^2 with n - 1 degrees of freedom when the
+    noise model is right. On up to `per_stack` pixels of each of `n_stacks` stacks spread
+    over the capture, the smallest rel_var >= 0 whose pooled chi^2 / dof is <= 1 (bisection on
+    log rel_var); 0 where the model is already consistent. Deterministic (seeded pixels)."""
+    if sensor.is_float or len(m.stacks[0].frames) < 2:
+        return 0.0
+    rng = np.random.default_rng(seed)
+    pick = np.unique(np.linspace(0, len(m.stacks) - 1, min(n_stacks, len(m.stacks))).astype(int))
+    lin, qv = _tables(sensor)
+    samples = []
+    for i in pick:
+        st = m.stacks[i]
+        if any(fr.dark is not None for fr in st.frames):
+            continue
+        codes = [_read_checked(fr, None, m.camera) for fr in st.frames]
+        n = codes[0].shape[0] * codes[0].shape[1]
+        idx = rng.choice(n, size=min(per_stack, n), replace=False)
+        z = np.stack([c.reshape(-1, 3)[idx] for c in codes])
+        samples.append((z, np.asarray([fr.exposure_s for fr in st.frames], np.float64)))
+    if not samples:
+        return 0.0
+
+    def ratio(rv):
+        chi = dof = 0.0
+        for z, t in samples:
+            n = z.shape[1]
+            e = np.empty((n, 3), np.float32)
+            v = np.empty((n, 3), np.float32)
+            used = np.empty((n, 3), np.int8)
+            out = np.zeros((n, 3))
+            _merge_kernel(z, t, lin, qv, float(sensor.saturation * sensor.white), float(sensor.black),
+                          float(sensor.near_black), float(sensor.full_well), float(sensor.read_noise ** 2),
+                          float(sensor.saturation), np.zeros((1, 1, 3), np.float32), False, e, v, used, rv, out)
+            ok = used >= 2
+            chi += float(out[ok].sum())
+            dof += float((used[ok] - 1).sum())
+        return chi / dof if dof > 0 else 0.0
+
+    if ratio(0.0) <= 1.0:
+        return 0.0
+    lo, hi = -10.0, float(np.log10(REL_VAR_MAX))
+    if ratio(10.0 ** hi) > 1.0:
+        return 10.0 ** hi
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        if ratio(10.0 ** mid) > 1.0:
+            lo = mid
+        else:
+            hi = mid
+    return float(10.0 ** hi)
 
 
 def merge_stack(m: Manifest, st: Stack, sensor: Sensor, shape):
@@ -366,7 +446,11 @@ def merge_stack(m: Manifest, st: Stack, sensor: Sensor, shape):
             # the filter's sum of squared weights, ~1 / (4 pi s^2) in 2-D
             finite = np.isfinite(varw)
             ew = np.stack([gaussian_filter(ew[..., c], s, mode="nearest") for c in range(3)], -1)
-            varw = np.where(finite, varw / np.float32(4 * np.pi * s * s), np.inf).astype(np.float32)
+            # the response error (sensor.rel_var) is the same for neighbouring pixels of the
+            # flat white at one code: smoothing does not reduce that part
+            k = np.float32(1.0 / (4 * np.pi * s * s))
+            rvw = np.float32(sensor.rel_var) * ew * ew
+            varw = np.where(finite, (varw - rvw) * k + rvw, np.inf).astype(np.float32)
         scale = np.float32(m.white_reference.get("reflectance", 1.0) * st.light_dir[2])
         with np.errstate(divide="ignore", invalid="ignore"):
             r = scale * e / ew
@@ -410,7 +494,10 @@ def merge_capture(manifest, out, dtype: str = "float16", tile: int = 64, light_c
     shape = first.shape
     table = resolve_response(m)
     sensor = _sensor(m, table)
+    sensor.rel_var = calibrate_rel_var(m, sensor)
     meta = {"source": "takigi capture merge", "manifest": str(m.path), "sample": m.sample,
+            "noise_calibration": {"response_relative_sd": float(np.sqrt(sensor.rel_var)),
+                                  "method": "exposures' mutual consistency (takigi.capture.merge.calibrate_rel_var)"},
             "camera": {k: v for k, v in m.camera.items()},
             "response": None if table is None else table.round(8).tolist(),
             "white_reference": m.white_reference,
