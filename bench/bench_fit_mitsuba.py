@@ -12,7 +12,9 @@ before the camera at 4x the capture's samples) against the path-traced truth:
   (ground, strips / floats, borders: takigi.sim.mitsuba_render.SwatchRenderer.region_map);
 - the truth's own Monte Carlo noise (two half-sample renders), a floor under the error;
 - lobes per texel; non-physical lobes (takigi.fit.physical: mass > 2 mirrors, the
-  rho_s ~1e14 of reduced protocols), and the error after dropping them.
+  rho_s ~1e14 of reduced protocols), and the error after dropping them;
+- the same default fit on the merged reflectance factors as plain arrays without their
+  variance, `fit(from_arrays(obs, light_dirs))` (issue 23's new user).
 
     python bench/bench_fit_mitsuba.py                                  # 16 x 16, theta 6 / phi 10 deg
     python bench/bench_fit_mitsuba.py --kinds kinran --size 16 --theta-step 9 --phi-step 15
@@ -66,6 +68,10 @@ def run_kind(kind, a, work: Path) -> dict:
     e = heldout_errors(mat, truth)
     clean, dropped = drop_nonphysical(mat)
     e["overall_after_drop"] = heldout_errors(clean, truth)["overall"] if dropped.any() else e["overall"]
+    # issue 23's new user: the merged reflectance factors as arrays, without their variance
+    from takigi.capture import from_arrays
+    o, _ = obs.read_tile(0, obs.shape[1], 0, obs.shape[2])
+    e["overall_from_arrays"] = heldout_errors(fit(from_arrays(o, obs.light_dirs), quiet=True), truth)["overall"]
     s = mat.metadata.get("summary", {})
     e.update(kind=kind, lights=int(obs.shape[0]), seconds={"simulate": round(t_sim, 1), "merge": round(t_merge, 1),
                                                             "fit": round(t_fit, 1)},
@@ -140,7 +146,8 @@ def main(argv=None) -> int:
         e = run_kind(kind, a, work)
         line = (f"{kind} {a.size}x{a.size}, {e['lights']} lights (theta {a.theta_step:g} / phi {a.phi_step:g} deg), "
                 f"{a.spp} spp, {a.heldout} held-out lights at {a.heldout_spp} spp: " + format_errors(e)
-                + f"; after dropping non-physical lobes {e['overall_after_drop']:.4f}; fit summary median "
+                + f"; after dropping non-physical lobes {e['overall_after_drop']:.4f}; from_arrays without "
+                f"variance {e['overall_from_arrays']:.4f}; fit summary median "
                 f"chi2 {e['median_chi2']:.3g}, median relative RMSE {e['median_relative_rmse']:.4f}; target "
                 f"<= {TARGET}: {'met' if e['overall'] <= TARGET else 'NOT met'}; seconds {e['seconds']}")
         print(line, flush=True)
