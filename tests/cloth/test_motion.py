@@ -82,7 +82,7 @@ def test_every_thread_within_3_percent(swing_walk):
 def test_a_garment_at_rest_stays_at_rest():
     """Issue 20: standing still in kamae after the settling (2 s hanging, then 2 s more), every
     vertex slower than 1 mm/s, both as the solver's velocity (the last substep's) and as
-    the displacement over the last step (measured: 0.37 and 0.38 mm/s; before the
+    the displacement over the last step (measured: 0.54 and 0.54 mm/s; before the
     relaxation hung the drape in equilibrium, 130 mm/s: the sleeves were still falling
     onto the arms, docs/cloth.md, 'At rest')."""
     run = Run(default_setup(), drive.swing_walk_clip(stride=0.0, travel_m=0.0), settle_s=2.0, lead_in_s=0.0)
