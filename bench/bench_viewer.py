@@ -57,9 +57,12 @@ JS_COSTUME = """((mode) => { const a = window.takigi.app;
     for (const m of a.fabric) m.material = a._benchBasic; a.costumeMode = 'basic';
   } else {
     a.setCostumeMode(mode === 'physical' ? 'physical' : 'btf');
-    // 'btf-nocull': the specular cull off (every lobe of every light shaded), the lever's baseline
-    if (a._benchCull === undefined) a._benchCull = a.rig.uniforms.uBtfCull.value;
-    a.rig.uniforms.uBtfCull.value = mode === 'btf-nocull' ? 0 : a._benchCull;
+    // ablations: 'btf-nofold' without the per-draw fold of weak static lights into the SH,
+    // 'btf-nocull' without that and without the per-pixel specular cull (every lobe shaded)
+    const u = a.rig.uniforms;
+    if (u.uBtfCull && a._benchCull === undefined) { a._benchCull = u.uBtfCull.value; a._benchFold = u.uBtfStaticFold ? u.uBtfStaticFold.value : 0; }
+    if (u.uBtfCull) u.uBtfCull.value = mode === 'btf-nocull' ? 0 : a._benchCull;
+    if (u.uBtfStaticFold) u.uBtfStaticFold.value = mode === 'btf-nocull' || mode === 'btf-nofold' ? 0 : a._benchFold;
   }
   return mode; })"""
 
@@ -134,6 +137,7 @@ def main(argv=None) -> int:
     ap.add_argument("--views", default="audience,closeup")
     ap.add_argument("--settings", default="off,on", help="shadows + reflection: off, on or both")
     ap.add_argument("--fixture", action="store_true", help="the tests' fixture bundle")
+    ap.add_argument("--viewer-dir", help="a built viewer to serve instead of viewer/dist (e.g. an older commit's build)")
     ap.add_argument("--json", help="also write the per-round times here (JSON)")
     ap.add_argument("--ablate", action="store_true",
                     help="also time the BTF with the specular cull off (btf-nocull)")
@@ -152,9 +156,9 @@ def main(argv=None) -> int:
     else:
         bundle, what = fixture_bundle() if args.fixture else default_bundle()
     q = viewer_query(args.width, args.height, mode="render", still=True)
-    modes = MODES + (("btf-nocull",) if args.ablate else ())
+    modes = MODES + (("btf-nofold", "btf-nocull") if args.ablate else ())
     steps, keys = plan(views, settings, args.rounds, args.frames, modes)
-    with ViewerServer(bundle) as srv:
+    with ViewerServer(bundle, viewer_dir=args.viewer_dir) as srv:
         out = run_job({"url": f"{srv.url}index.html?{q}", "width": args.width, "height": args.height,
                        "wait": "window.takigi.ready", "steps": steps}, timeout_s=3600)
     if out.get("page_text") or out.get("wait_error"):
@@ -173,7 +177,7 @@ def main(argv=None) -> int:
                 for mode in (modes if r % 2 == 0 else modes[::-1]):
                     times.setdefault((view, setting, mode), []).append(next(res)["ms_per_frame"])
     errs = console_errors(out)
-    print(f"bundle: {bundle} ({what})")
+    print(f"bundle: {bundle} ({what}); viewer: {args.viewer_dir or 'viewer/dist'}")
     print(f"renderer: {renderer}; {args.width}x{args.height}, {args.rounds} rounds x {args.frames} frames per material"
           f"{'; console errors: ' + '; '.join(errs) if errs else ''}")
     print()
@@ -195,14 +199,16 @@ def main(argv=None) -> int:
                   f"{statistics.median(t):.0f} | **{ratio:.2f}** | {', '.join(f'{x:.2f}' for x in per)} | {frame:.2f} |")
     if args.ablate:
         print()
-        print("| view | shadows + reflection | BTF, cull off: per-pixel ratio | BTF, cull on |")
-        print("|---|---|---|---|")
+        print("| view | shadows + reflection | per-pixel ratio: no cull, no fold | + specular cull | + static fold (default) |")
+        print("|---|---|---|---|---|")
         for view in views:
             for setting in settings:
-                b, p, t0 = (times[(view, setting, m)] for m in ("basic", "physical", "btf-nocull"))
-                ok0 = [(tb - bb) / (pp - bb) for tb, pp, bb in zip(t0, p, b) if pp - bb > 0.05 * bb]
-                per0 = statistics.median(ok0) if ok0 else float("nan")
-                print(f"| {view} | {setting} | {per0:.2f} | {summary[(view, setting)]:.2f} |")
+                row = []
+                for m in ("btf-nocull", "btf-nofold"):
+                    b, p, t0 = (times[(view, setting, x)] for x in ("basic", "physical", m))
+                    ok0 = [(tb - bb) / (pp - bb) for tb, pp, bb in zip(t0, p, b) if pp - bb > 0.05 * bb]
+                    row.append(statistics.median(ok0) if ok0 else float("nan"))
+                print(f"| {view} | {setting} | {row[0]:.2f} | {row[1]:.2f} | {summary[(view, setting)]:.2f} |")
     print()
     for (view, setting), ratio in summary.items():
         target = " (target <= 2.5: " + ("met" if ratio <= 2.5 else "NOT met") + ")" if view == "closeup" else ""

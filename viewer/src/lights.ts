@@ -12,6 +12,8 @@ import * as THREE from 'three';
 import { BundleError } from './errors';
 import { req, vec3 } from './fetching';
 import { flickerAt, type FlickerSignal } from './flicker';
+import { foldWeakStatic } from './lightCull';
+import { blendSets, skyBlend, type SkyBlend } from './sky';
 
 export const MAX_STATIC = 64;
 export const MAX_DYN = 32;
@@ -19,6 +21,9 @@ export const MAX_FIRES = 8;
 /** A light below this fraction of a pixel's total irradiance is shaded diffuse-only by the
  *  BTF shader (its lobes fade in up to twice the fraction): docs/viewer.md "Shader cost". */
 export const SPEC_CULL = 0.02;
+/** A static light below this fraction of the irradiance at the stage centre joins the SH
+ *  correction for the BTF shader (lightCull.ts). */
+export const STATIC_FOLD = 0.01;
 const lumOf = (v: THREE.Vector3) => 0.2126 * v.x + 0.7152 * v.y + 0.0722 * v.z;
 
 export interface DirLight { dir: THREE.Vector3; E: THREE.Vector3; spread: number; kind: string }
@@ -133,6 +138,8 @@ export function makeLightUniforms() {
     // specular cull (btf_lights.glsl, docs/viewer.md "Shader cost"): the fraction, and the
     // luminance sum of the static and dynamic lights (set in LightRig.update)
     uBtfCull: { value: SPEC_CULL }, uLumStaticDyn: { value: 0 },
+    // per-draw fold of weak static lights into the SH (lightCull.ts; not a GLSL uniform)
+    uBtfStaticFold: { value: STATIC_FOLD },
   };
 }
 
@@ -197,8 +204,8 @@ export class LightRig {
     });
   }
 
-  /** The sky frame in force: the last one at or before the sky time (lights.md: light i of
-   *  consecutive sky frames is not the same region, so directions are never interpolated). */
+  /** The last sky frame at or before the sky time (the light in force is the blend of it and
+   *  the next one: skyBlendNow, staticSet). */
   skyFrame(): SkyFrame | null {
     const sky = this.sky ?? [];
     if (!sky.length) return null;
@@ -207,10 +214,23 @@ export class LightRig {
     return best;
   }
 
-  /** The static light set in force at the current state. */
+  /** The two sky frames around the sky time and the weight of the later one (sky.ts). */
+  skyBlendNow(): SkyBlend | null {
+    return this.sky && this.sky.length ? skyBlend(this.sky, this.state.skyTime) : null;
+  }
+
+  private blendCache: { key: string; set: LightSetData } | null = null;
+
+  /** The static light set in force at the current state: under a sky series the cross-fade of
+   *  the two frames around the sky time (lights.md: light i of consecutive frames is not the
+   *  same region, so their contributions are summed with weights, directions never interpolated). */
   staticSet(): LightSetData {
     if (this.state.staticMode === 'panorama' && this.panorama) return this.panorama;
-    return this.skyFrame()?.set ?? this.panorama!;
+    const b = this.skyBlendNow();
+    if (!b) return this.panorama!;
+    const key = `${b.i0}:${b.i1}:${b.f}`;
+    if (this.blendCache?.key !== key) this.blendCache = { key, set: blendSets(this.sky![b.i0].set, this.sky![b.i1].set, b.f) };
+    return this.blendCache.set;
   }
 
   /** Set every uniform and three.js light for viewer time t (seconds). */
@@ -289,6 +309,8 @@ export class LightRig {
       light.intensity = near ? m * s : 0;   // three.js point/spot intensity = radiant intensity (decay 2: E = I / d^2)
       light.visible = near;
     });
+    // BTF shader: weak static lights join the SH (after the fires are set: they count)
+    foldWeakStatic(u, this.key.target.position, u.uBtfStaticFold.value);
   }
 
   /** The flicker s(t) of fire i (bundle order), for the flames. */
