@@ -10,6 +10,8 @@ import { Flame } from './fire';
 import { AnalyticSurface } from './floor';
 import { registerChunks } from './shaders';
 import { FollowCamera, Performance, findClip } from './performance';
+import { SkyBackdrop } from './sky';
+import { adapt, stageIrradiance, type Adaptation } from './adaptation';
 import { attachLiveCloth, type ClothData, type LiveCloth } from './cloth/live';
 
 export const TONE_MAPPINGS: Record<string, THREE.ToneMapping> = {
@@ -65,8 +67,16 @@ export class App {
   follow: FollowCamera | null = null;
   private followJoint: FollowCamera | null = null;
   time = 0;
-  /** The exposure that `exposure = 1` means (autoExposure); the panel and ?exposure= scale it. */
+  /** The exposure that `exposure = 1` means (autoExposure; under the continuous sky the eye's
+   *  adaptation at the current sky time, adaptation.ts); the panel and ?exposure= scale it. */
   baseExposure = 1;
+  /** The panel's / ?exposure='s factor over baseExposure. */
+  exposureScale = 1;
+  /** The continuous sky's background, stars and moon (null: no sky series with panoramas). */
+  readonly skyBackdrop: SkyBackdrop | null = null;
+  /** The adaptation in force (null: not under the continuous sky). */
+  adaptation: Adaptation | null = null;
+  private readonly staticBackground: THREE.Texture | THREE.Color | null;
   seed: number;
   reflectionOn: boolean;
   /** Near-field fires that light the costume and floor, strongest first (quality tiers, quality.ts). */
@@ -114,7 +124,13 @@ export class App {
     this.rig.state.skyTime = this.rig.skyTimeAt(0);
     this.scene.add(this.rig.group);
     this.baseExposure = autoExposure(b, this.rig.staticSet());
-    this.renderer.toneMappingExposure = this.baseExposure * (opts.exposure ?? 1);
+    this.exposureScale = opts.exposure ?? 1;
+    this.renderer.toneMappingExposure = this.baseExposure * this.exposureScale;
+    this.staticBackground = this.scene.background as THREE.Texture | THREE.Color | null;
+    if (b.skyView?.panoramas && b.sky) {
+      this.skyBackdrop = new SkyBackdrop(b.skyView, b.sky);
+      this.scene.add(this.skyBackdrop.group);
+    }
 
     // costume: BTF atlas + material on the fabric meshes
     this.atlas = buildAtlas(b.btfs);
@@ -195,6 +211,37 @@ export class App {
     return r > 0 ? tot(cur) / r : 1;
   }
 
+  /** The panel's exposure factor (x the adaptive or automatic base exposure). */
+  setExposureScale(v: number): void {
+    this.exposureScale = v;
+    this.renderer.toneMappingExposure = this.baseExposure * v;
+  }
+
+  /** The sky state at the current sky time: under the continuous sky, the background mixed from
+   *  the two frames around it (the light sets' weights), stars and moon, and the exposure of an
+   *  adapted eye (adaptation.ts); otherwise the one background scaled by backgroundScale(). */
+  applySky(): void {
+    const sb = this.skyBackdrop, st = this.rig.state;
+    const on = !!sb && st.staticMode === 'sky';
+    if (sb) sb.group.visible = on;
+    if (!sb || !on) {
+      this.adaptation = null;
+      if (sb) this.scene.background = this.staticBackground;
+      this.scene.backgroundIntensity = this.bundle.backgroundExposure * this.backgroundScale();
+      return;
+    }
+    sb.update(this.renderer, st.skyTime, this.rig.skyBlendNow()!);
+    this.scene.background = sb.cube!.texture;
+    const chest = new THREE.Vector3(...(this.bundle.json.performer?.position_m ?? [0, this.bundle.floorHeight, 0])).add(new THREE.Vector3(0, 1.0, 0));
+    const E = stageIrradiance(chest, this.bundle.fire.fires, st.fireMode === 'off' ? 0 : st.fireScale, this.rig.staticSet().lights, st.staticScale);
+    const a = adapt(E, sb.meanUp * this.bundle.backgroundExposure);
+    this.adaptation = a;
+    this.baseExposure = a.exposure;
+    this.renderer.toneMappingExposure = a.exposure * this.exposureScale;
+    this.scene.backgroundIntensity = this.bundle.backgroundExposure * a.backgroundScale;
+    sb.setScale(a.backgroundScale);
+  }
+
   setCamera(name: string): void {
     const c = this.bundle.cameras.find((x) => x.name === name) ?? this.bundle.cameras[0];
     this.camera.fov = c.fov; this.camera.near = c.near; this.camera.far = c.far;
@@ -261,7 +308,7 @@ export class App {
       this.rig.uniforms.uNumFires.value = Math.min(this.rig.uniforms.uNumFires.value, this.maxFires);
       this.rig.fireLights.forEach((l, rank) => { if (rank >= this.maxFires) l.intensity = 0; });
     }
-    this.scene.backgroundIntensity = this.bundle.backgroundExposure * this.backgroundScale();
+    this.applySky();
     for (const f of this.flames) f.update(t, this.rig.state.fireMode === 'off' ? 0 : this.rig.signal(f.site.fireIndex, t) * this.rig.state.fireScale);
     if (this.performance) this.performance.pose(t);
     this.scene.updateMatrixWorld(true);
@@ -311,10 +358,13 @@ export class App {
       m.uniforms = f.material.uniforms; m.toneMapped = false; saved.set(f.mesh, f.material); f.mesh.material = m; return m;
     });
     const bg = this.scene.background, tm = this.renderer.toneMapping, sh = this.renderer.shadowMap.enabled;
+    const skyVisible = this.skyBackdrop?.group.visible ?? false;
+    if (this.skyBackdrop) this.skyBackdrop.group.visible = false;     // stars and moon are background
     this.scene.background = new THREE.Color(0, 0, 0);
     this.renderer.toneMapping = THREE.NoToneMapping;
     this.renderer.render(this.scene, this.camera);
     this.scene.background = bg; this.renderer.toneMapping = tm; this.renderer.shadowMap.enabled = sh;
+    if (this.skyBackdrop) this.skyBackdrop.group.visible = skyVisible;
     for (const [o, m] of saved) (o as THREE.Mesh).material = m;
     [stageM, baskets, body, costume, ...fireMats].forEach((m) => m.dispose());
   }

@@ -9,6 +9,7 @@ import { fetchBytes, fetchJson, req, vec3, type FileCheck } from './fetching';
 import { loadBtfWeb, type BtfWeb } from './btfAtlas';
 import { parseFire, parseStatic, type FireData, type LightSetData, type SkyFrame } from './lights';
 import type { PerformanceInfo } from './performance';
+import { loadSkyPanoramas, parseSkyExtras, type SkyView } from './sky';
 
 export interface Slot { index: number; name: string; material: string; diffuse: 'btf' | 'pattern'; scale: THREE.Vector2 }
 export interface CameraPreset { name: string; position: THREE.Vector3; target: THREE.Vector3; fov: number; near: number; far: number; kind: string; followJoint?: string }
@@ -26,6 +27,8 @@ export interface Bundle {
   btfs: BtfWeb[];                 // in material-set order, only those the slots use
   panorama: LightSetData | null; sky: SkyFrame[] | null; fire: FireData; fireSites: FireSite[];
   background: THREE.DataTexture | null; backgroundExposure: number; backgroundRotate: number;
+  /** The sky series' bodies, stars and per-frame panoramas (null: no sky series). */
+  skyView: SkyView | null;
   cameras: CameraPreset[]; defaultCamera: string;
   analytic: AnalyticMaterial[];
   seeds: Record<string, number>;
@@ -173,6 +176,17 @@ export async function loadBundle(url: string, onProgress?: (what: string) => voi
     }
     bgExp = Number(bgJ.exposure ?? 1); bgRot = Number(bgJ.rotate_deg ?? 0);
   }
+  let skyView: SkyView | null = null;
+  if (sky && stat.sky) {   // the continuous sky (sky.ts): bodies, stars, every frame's panorama
+    const extras = parseSkyExtras(stJ, st.rel);
+    const sfJ = j.environment?.sky_frames;
+    let panoramas = null;
+    if (sfJ) {
+      const sf = get(sfJ, 'path', 'environment.sky_frames');
+      panoramas = await loadSkyPanoramas(sfJ, sf.url, sf.rel, files[sf.rel], sky.length);
+    }
+    skyView = { ...extras, panoramas };
+  }
 
   const cameras: CameraPreset[] = (j.cameras ?? []).map((c: any, i: number) => {
     const p = `bundle.json: cameras[${i}]`;
@@ -203,7 +217,7 @@ export async function loadBundle(url: string, onProgress?: (what: string) => voi
   });
   return {
     url: base, json: j, stage, performer, bonfires, floorHeight: Number(stageJ.floor_height_m ?? 0.9), fabricMeshes,
-    mask, pattern, slots, btfs, panorama, sky, fire, fireSites, background, backgroundExposure: bgExp, backgroundRotate: bgRot,
+    mask, pattern, slots, btfs, panorama, sky, fire, fireSites, background, backgroundExposure: bgExp, backgroundRotate: bgRot, skyView,
     cameras, defaultCamera: String(j.default_camera ?? cameras[0].name), analytic, seeds: j.seeds ?? {}, performance,
   };
 }

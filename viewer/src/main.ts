@@ -51,7 +51,7 @@ w.takigi = {
     const a = need();
     switch (key) {
       case 'toneMapping': a.renderer.toneMapping = TONE_MAPPINGS[String(value)] ?? THREE.AgXToneMapping; a.scene.traverse((o) => { const m = (o as THREE.Mesh).material as THREE.Material; if (m) m.needsUpdate = true; }); break;
-      case 'exposure': a.renderer.toneMappingExposure = a.baseExposure * Number(value); break;
+      case 'exposure': a.setExposureScale(Number(value)); break;
       case 'camera': a.setCamera(String(value)); break;
       case 'costume': a.setCostumeMode(value === 'physical' ? 'physical' : 'btf'); break;
       case 'fireMode': a.rig.state.fireMode = value as FireMode; break;

@@ -1,0 +1,63 @@
+// Exposure that adapts as an eye does (docs/lighting.md "Eye adaptation"): a pure function of
+// the sky state at the current sky time and the fires, no image statistics and no frame history,
+// so `takigi render` repeats.
+//
+// 1. Adaptation luminance of the scene, L_a (cd/m^2): the log-mean of the stage's luminance (a
+//    0.4-albedo surface at the performer's chest lit by the mean fire light, E = I / d^2, and by
+//    half the static light) and of the sky's (the background's mean over the dome), with the
+//    sky's share SKY_WEIGHT of the audience's view (an assumption: about a quarter of the seat's
+//    view is sky).
+// 2. Exposure k = alpha(L_a) / Y_a: L_a maps to the key alpha, which falls for dim scenes as
+//    the eye's brightness does, by Krawczyk, Myszkowski and Seidel, "Lightness perception in tone
+//    reproduction for high dynamic range images", Computer Graphics Forum 24(3), 2005, eq. 11:
+//    alpha(L_a) = 1.03 - 2 / (2 + log10(L_a + 1)) (0.03 in the dark, ~0.72 in daylight). The
+//    mapped adaptation luminance stays at alpha <= 0.73 whatever the sky time: no white-out.
+// 3. The sky itself is seen with a local adaptation (the eye looking up adapts partly to it:
+//    Ledda, Santos and Chalmers, "A local model of eye adaptation for high dynamic range images",
+//    Afrigraph 2004): L_bg = L_a^(1 - LOCAL) L_sky^LOCAL, exposure alpha(L_bg) / Y_bg, applied to
+//    background, stars and moon as a factor over k. So the night sky, 10^4 below a fire-lit
+//    stage, is dark but not black.
+import * as THREE from 'three';
+
+export const K_M = 683;          // lm/W: Y x 683 = cd/m^2 (conventions.md)
+export const SKY_WEIGHT = 0.25;
+export const LOCAL = 0.75;
+export const STAGE_ALBEDO = 0.4;
+
+/** Krawczyk et al. (2005) eq. 11: the key for adaptation luminance La (cd/m^2). */
+export function krawczykKey(La: number): number {
+  return 1.03 - 2 / (2 + Math.log10(Math.max(La, 0) + 1));
+}
+
+export interface Adaptation {
+  /** luminances, cd/m^2 */
+  stage: number; sky: number; scene: number; background: number;
+  key: number; backgroundKey: number;
+  /** tone-mapping exposure (scene-linear W m^-2 sr^-1 in) and the background's factor over it */
+  exposure: number; backgroundScale: number;
+}
+
+/** The adaptation for a stage irradiance E (W m^-2, luminance-weighted) and a sky whose mean
+ *  dome luminance is Ysky (W m^-2 sr^-1, luminance-weighted). */
+export function adapt(stageE: number, Ysky: number): Adaptation {
+  const tiny = 1e-12;
+  const Ystage = Math.max(STAGE_ALBEDO * stageE / Math.PI, tiny), Ys = Math.max(Ysky, tiny);
+  const Ya = Math.exp((1 - SKY_WEIGHT) * Math.log(Ystage) + SKY_WEIGHT * Math.log(Ys));
+  const Ybg = Math.exp((1 - LOCAL) * Math.log(Ya) + LOCAL * Math.log(Ys));
+  const key = krawczykKey(K_M * Ya), bgKey = krawczykKey(K_M * Ybg);
+  const exposure = key / Ya, bgExposure = bgKey / Ybg;
+  return { stage: K_M * Ystage, sky: K_M * Ys, scene: K_M * Ya, background: K_M * Ybg, key, backgroundKey: bgKey,
+           exposure, backgroundScale: bgExposure / exposure };
+}
+
+const lumV = (v: THREE.Vector3) => 0.2126 * v.x + 0.7152 * v.y + 0.0722 * v.z;
+
+/** The stage irradiance autoExposure (app.ts) uses: the fires at their mean (s = 1) at the
+ *  performer's chest plus half the static lights. */
+export function stageIrradiance(chest: THREE.Vector3, fires: { position: THREE.Vector3; intensity: THREE.Vector3 }[], fireScale: number,
+                                staticLights: { E: THREE.Vector3 }[], staticScale: number): number {
+  let E = 0;
+  for (const f of fires) E += fireScale * lumV(f.intensity) / Math.max(f.position.distanceToSquared(chest), 0.25);
+  for (const l of staticLights) E += 0.5 * staticScale * lumV(l.E);
+  return E;
+}
