@@ -362,3 +362,22 @@ def test_fuzz_response_file(tmp_path, hand_capture):
     record(report)
     assert report.count("traceback") == 0 and report.count("hang") == 0, report.failures()
     assert report.count("clean") > 0
+
+
+def test_import_table_with_a_response_file_merges_as_the_named_curve(tmp_path, write_png):
+    from takigi.capture.calibrate import write_response
+    _hand_images(tmp_path, write_png)
+    (tmp_path / "shots.csv").write_text(CSV)
+    write_response(tmp_path / "srgb.json", srgb_table(), 8, {"test": "the sRGB curve as a file"})
+    assert main(["capture", "import-table", str(tmp_path / "shots.csv"), "--response-file",
+                 str(tmp_path / "srgb.json")]) == 0
+    m = load_manifest(tmp_path)
+    assert m.camera["response"] == {"file": str((tmp_path / "srgb.json").resolve())}
+    merge_capture(tmp_path, tmp_path / "file.zarr", dtype="float32", quiet=True)
+    doc = json.loads((tmp_path / "manifest.json").read_text())
+    doc["camera"]["response"] = "srgb"
+    (tmp_path / "manifest.json").write_text(json.dumps(doc))
+    merge_capture(tmp_path, tmp_path / "srgb.zarr", dtype="float32", quiet=True)
+    a = open_store(tmp_path / "file.zarr").read_tile(0, 8, 0, 10)[0]
+    b = open_store(tmp_path / "srgb.zarr").read_tile(0, 8, 0, 10)[0]
+    np.testing.assert_allclose(a, b, rtol=1e-6)          # the file keeps 9 significant digits
