@@ -7,8 +7,11 @@ For each light position (a *stack* of the manifest) and each pixel and channel:
    minus the dark frame's if given; electrons e_j = x_j * full_well.
 2. noise model (shot + read + quantisation, after Granados, Ajdin, Wand, Theobalt, Seidel,
    Lensch, "Optimal HDR reconstruction with linear digital cameras", CVPR 2010, eq. 4-6):
-   var(e_j) = E t_j + sigma_read^2 + sigma_q,j^2, with E the irradiance in electrons per
-   second and sigma_q,j = (electrons per code step at z_j) / sqrt(12);
+   var(e_j) = E t_j + sigma_read^2 + sigma_q,j^2 + k^2 (E t_j)^2, with E the irradiance in
+   electrons per second, sigma_q,j = (electrons per code step at z_j) / sqrt(12), and k^2
+   (`Sensor.rel_var`) the relative variance of each exposure that those terms lack (lamp
+   flicker, a response curve's error), calibrated per capture from the exposures' mutual
+   consistency (`calibrate_rel_var`; docs/capture.md "Noise calibration");
 3. samples with z_j >= saturation * white_level (saturated) or z_j - black <= near_black_dn
    (near-black) are dropped; the rest combine with inverse-variance weights
    w_j = t_j^2 / var(e_j) into E = sum w_j (e_j / t_j) / sum w_j, var(E) = 1 / sum w_j.
