@@ -6,6 +6,7 @@
 import * as THREE from 'three';
 import { PROGRAMS, registerChunks } from './shaders';
 import { MAX_LEVELS, MAX_MATS, type BtfAtlas } from './btfAtlas';
+import { packedAtlas } from './btfPack';
 import { MAX_DYN, MAX_FIRES, MAX_STATIC, type LightRig } from './lights';
 
 export interface SlotUniform { scale: THREE.Vector2 }
@@ -27,6 +28,7 @@ export function atlasModels(atlas: BtfAtlas): ('paper' | 'beckmann')[] {
 export function atlasUniforms(atlas: BtfAtlas) {
   return {
     uBtfAtlas: { value: atlas.texture },
+    uBtfPacked: { value: packedAtlas(atlas) },
     uBtfRect: { value: atlas.rects },
     uBtfNumLevels: { value: atlas.numLevels },
     uBtfModel: { value: atlas.models },

@@ -8,6 +8,7 @@
 // the 4 nearest texels of two levels and blends their radiance (issue 21, item 2).
 
 uniform highp sampler2DArray uBtfAtlas;
+uniform highp usampler2DArray uBtfPacked;   // the same values packed, 1 + K fetches per texel (btfPack.ts)
 uniform vec4 uBtfRect[ BTF_MAX_MATS * BTF_MAX_LEVELS ];
 uniform float uBtfNumLevels[ BTF_MAX_MATS ];
 uniform vec3 uBtfModel[ BTF_MAX_MATS ];   // (model id, shadowing, fresnel) per material
@@ -51,14 +52,15 @@ vec3 btfTexelRadiance( const in int mat, const in ivec2 p, const in vec3 v, cons
 		const in float total, const in vec3 shadow, const in bool usePattern, const in vec3 pattern ) {
 	vec3 m = uBtfModel[ mat ];
 	int model = int( m.x + 0.5 );
-	vec4 d = texelFetch( uBtfAtlas, ivec3( p, 0 ), 0 );
-	vec3 n = normalize( texelFetch( uBtfAtlas, ivec3( p, 1 ), 0 ).xyz );
-	vec4 weight = texelFetch( uBtfAtlas, ivec3( p, 2 ), 0 );
+	uvec4 q = texelFetch( uBtfPacked, ivec3( p, 0 ), 0 );
+	vec4 d = vec4( unpackHalf2x16( q.x ), unpackHalf2x16( q.y ) );   // rho_d, t
+	vec3 n = normalize( vec3( unpackHalf2x16( q.z ), unpackHalf2x16( q.w ).x ) );
 	vec3 L = btfDiffuse( ( usePattern ? pattern : d.rgb ) * d.a, n, v, toSample, P, shadow );
 	for ( int k = 0; k < BTF_K; k ++ ) {
-		if ( weight[ k ] <= 0.0 ) continue;
-		vec4 g = texelFetch( uBtfAtlas, ivec3( p, 3 + 2 * k ), 0 );   // slope_x, slope_y, sigma_x, sigma_y
-		vec4 c = texelFetch( uBtfAtlas, ivec3( p, 4 + 2 * k ), 0 );   // rho_s, psi
+		uvec4 e = texelFetch( uBtfPacked, ivec3( p, 1 + k ), 0 );
+		vec4 g = vec4( unpackHalf2x16( e.x ), unpackHalf2x16( e.y ) );   // slope_x, slope_y, sigma_x, sigma_y
+		if ( g.z < 0.0 ) continue;                                       // an empty slot (btfPack.ts)
+		vec4 c = vec4( unpackHalf2x16( e.z ), unpackHalf2x16( e.w ) );   // rho_s, psi
 		BtfLobe b = btfLobeFrom( normalize( vec3( g.xy, 1.0 ) ), c.a, g.zw, c.rgb, v, model, m.yz );
 		L += btfLobeLights( b, v, toSample, P, total, shadow, model, m.yz );
 	}
