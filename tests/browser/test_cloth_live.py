@@ -37,6 +37,7 @@ pytestmark = [pytest.mark.browser]
 
 W, H = 160, 120
 T_A, T_B = 0.25, 0.75          # 15 steps after the checkpoints at 0 and 0.5 s
+T_C = 0.9
 EVERY_S = 0.5
 
 
@@ -81,6 +82,12 @@ def live(cloth_case):
         # posing the figure for the test hooks does not step the cloth; drawing a frame does
         {"expr": f"(() => {{ const n = {c}.stats.steps; window.takigi.jointWorldPositions(['Hips'], 0.6); "
                  f"const a = {c}.stats.steps - n; window.takigi.renderAt(0.6); return [a, {c}.stats.steps - n]; }})()"},
+        # the interactive bound (2 steps a frame): behind by more, the cloth skips ahead and is
+        # not the defined state; render mode (no bound) then restarts it from its checkpoint
+        {"expr": f"(() => {{ {c}.trackSource = 'baked'; {c}.solver = null; {c}.maxSteps = 2; {c}.advanceTo(0.6); "
+                 f"const s0 = {c}.stats.skipped; {c}.advanceTo({T_C}); const r = {{k: {c}.k, exact: {c}.exact, "
+                 f"skipped: {c}.stats.skipped - s0}}; {c}.maxSteps = undefined; {c}.advanceTo({T_C}); "
+                 f"return {{...r, k2: {c}.k, exact2: {c}.exact, x: {X}}}; }})()"},
     ]
     # the floor reflection off: with it two renders of the same time differ in a few pixels by one
     # level, with or without the cloth (the reflection pass, not this work: measured, cloth=off too)
@@ -139,7 +146,7 @@ def python_states(cloth_case):
     _, clip, _ = cloth_case
     run = Run(default_setup(), clip)
     out = {}
-    for t in (T_A, T_B):
+    for t in (T_A, T_B, T_C):
         run.advance_to(t)
         out[t] = (run.k, run.solver.x.copy())
     return out
@@ -218,3 +225,12 @@ def test_skeleton_tracks_agree_with_the_baked_ones(live, python_states):
 def test_only_drawn_frames_step_the_cloth(live):
     _, r = live
     assert r[13][0] == 0 and r[13][1] > 0
+
+
+def test_interactive_bound_skips_then_render_mode_is_exact_again(live, python_states):
+    _, r = live
+    res = r[14]
+    k = python_states[T_C][0]
+    assert res["k"] == k and res["exact"] is False and res["skipped"] == (k - 216) - 2   # 0.6 s is step 216
+    assert res["k2"] == k and res["exact2"] is True
+    assert np.abs(np.array(res["x"]).reshape(-1, 3) - python_states[T_C][1]).max() == 0.0
