@@ -185,8 +185,8 @@ def _step(x, v, p, w, pairs, rest, alpha, soft0, soft1, soft_every, tv, ta, tl, 
     cand = np.zeros(V, np.int64)
     xs = x.copy()
     cull = C <= 62 and slack > 0.0
-    for c in range(C):
-        bit = np.int64(1) << np.int64(c) if C <= 62 else np.int64(0)
+    for c in range(C if cull else 0):
+        bit = np.int64(1) << np.int64(c)
         ex0 = caps0[c, 3] - caps0[c, 0]
         ey0 = caps0[c, 4] - caps0[c, 1]
         ez0 = caps0[c, 5] - caps0[c, 2]
