@@ -7,6 +7,8 @@ import { buildAtlas, type BtfAtlas } from './btfAtlas';
 import { createBtfMaterial } from './btfMaterial';
 import { LightRig, type FireMode, type LightSetData, type StaticMode } from './lights';
 import { Flame } from './fire';
+import { Sparks } from './sparks';
+import { Smoke } from './smoke';
 import { AnalyticSurface } from './floor';
 import { registerChunks } from './shaders';
 import { FollowCamera, Performance, findClip } from './performance';
@@ -50,6 +52,9 @@ export class App {
   readonly rig: LightRig;
   readonly atlas: BtfAtlas;
   readonly flames: Flame[] = [];
+  /** Embers and smoke over each flame (sparks.ts, smoke.ts), in the order of `flames`. */
+  readonly sparks: Sparks[] = [];
+  readonly smoke: Smoke[] = [];
   readonly fabric: THREE.Mesh[] = [];
   readonly btfMaterial: THREE.ShaderMaterial;
   physicalMaterial: THREE.MeshPhysicalMaterial | null = null;
@@ -175,6 +180,9 @@ export class App {
       const f = new Flame(site, b.fire.fires[site.fireIndex], this.seed);
       this.flames.push(f);
       this.scene.add(f.mesh);
+      const sp = new Sparks(site, f.fire, this.seed, f.meanRadiance), sm = new Smoke(site, f.fire, this.seed);
+      this.sparks.push(sp); this.smoke.push(sm);
+      this.scene.add(sm.mesh, sp.points);
     }
 
     // animation: the performer's glTF animation (bundle.json performance, else the file's
@@ -310,6 +318,8 @@ export class App {
     }
     this.applySky();
     for (const f of this.flames) f.update(t, this.rig.state.fireMode === 'off' ? 0 : this.rig.signal(f.site.fireIndex, t) * this.rig.state.fireScale);
+    const bufH = this.renderer.getDrawingBufferSize(new THREE.Vector2()).y;
+    this.flames.forEach((f, i) => { this.sparks[i].update(t, f.material.uniforms.uFireSignal.value, bufH); this.smoke[i].update(t); });
     if (this.performance) this.performance.pose(t);
     this.scene.updateMatrixWorld(true);
     if (this.follow) { this.follow.update(this.camera, this.controls.target); this.camera.updateMatrixWorld(true); }
@@ -357,6 +367,8 @@ export class App {
       const m = f.material.clone(); m.defines = { ...m.defines, TAKIGI_ID: 1 }; m.blending = THREE.NormalBlending; m.transparent = false; m.depthWrite = true;
       m.uniforms = f.material.uniforms; m.toneMapped = false; saved.set(f.mesh, f.material); f.mesh.material = m; return m;
     });
+    const fx = [...this.sparks.map((x) => x.points), ...this.smoke.map((x) => x.mesh)], fxVisible = fx.map((o) => o.visible);
+    fx.forEach((o) => { o.visible = false; });         // sparks and smoke are not part of the ID pass
     const bg = this.scene.background, tm = this.renderer.toneMapping, sh = this.renderer.shadowMap.enabled;
     const skyVisible = this.skyBackdrop?.group.visible ?? false;
     if (this.skyBackdrop) this.skyBackdrop.group.visible = false;     // stars and moon are background
@@ -366,6 +378,7 @@ export class App {
     this.scene.background = bg; this.renderer.toneMapping = tm; this.renderer.shadowMap.enabled = sh;
     if (this.skyBackdrop) this.skyBackdrop.group.visible = skyVisible;
     for (const [o, m] of saved) (o as THREE.Mesh).material = m;
+    fx.forEach((o, i) => { o.visible = fxVisible[i]; });
     [stageM, baskets, body, costume, ...fireMats].forEach((m) => m.dispose());
   }
 }

@@ -1,72 +1,108 @@
-// fire_frag: procedural volumetric flame after Fuller, Krishnan, Mahrous, Hamann, Joy,
-// "Real-time procedural volumetric fire" (I3D 2007): a flame-shape profile looked up at a
-// position displaced by rising turbulence, integrated along the view ray (here ray-marched
-// in the box, 28 steps, instead of their slicing), emission only (flames are optically thin).
-// The same flicker s(t) that drives the fire's light (docs/formats/lights.md, "signal(t)")
-// scales its height and brightness.
+// fire_frag: procedural volumetric flame with rising tongues.
+// Shape after Fuller, Krishnan, Mahrous, Hamann, Joy, "Real-time procedural volumetric fire"
+// (I3D 2007): a flame-shape profile looked up at a position displaced by rising turbulence,
+// integrated along the view ray (ray-marched in the box instead of their slicing), emission
+// only (flames are optically thin). The tongues follow the advected-noise recipe of real-time
+// procedural fire (e.g. Hasan's): a noise field moving up with the buoyant flow, sampled at a
+// frequency that grows with height, cuts the upper flame into tongues; a threshold that rises
+// with height makes them detach and shrink as they rise. Temperature -> blackbody emission
+// (fire_blackbody.glsl, after Nguyen et al. 2002). The same flicker s(t) that drives the
+// fire's light (docs/formats/lights.md, "signal(t)") scales the flame's height and brightness.
+// Everything is a function of (position, t, uFireSeed): `takigi render --time T` is repeatable.
 //
-// Box: object space x, z in [-1, 1] (basket radius), y in [0, 1] (flame height at s = 1).
+// Box: object space x, z in [-1, 1] (basket radius), y in [0, 1.6] (flame height at s = 1).
 
 varying vec3 vFireObjPos;
 uniform float uFireTime;
 uniform float uFireSignal;      // s(t), mean 1
 uniform uint uFireSeed;
-uniform vec3 uFireRadiance;     // mean emitted radiance at the core, linear RGB, W m^-2 sr^-1
+uniform vec3 uFireRadiance;     // mean emitted radiance of the flame, linear RGB, W m^-2 sr^-1
 uniform mat4 uFireInvModel;     // world -> object
 uniform float uFirePuffHz;
-uniform float uFireGain;       // display gain on the physical radiance (src/fire.ts: FLAME_GAIN)
+uniform float uFireGain;        // display gain on the physical radiance (src/fire.ts: FLAME_GAIN)
+uniform float uFireTempK;       // colour temperature of the fire light (fire.json), K
 
 #include <common>
 #include <logdepthbuf_pars_fragment>
 #include <fire_noise>
+#include <fire_blackbody>
 
-// Temperature ramp (normalised 0..1) to colour: deep red -> orange -> yellow-white, a
-// blackbody-like ramp (Fuller et al. use a 1D colour texture of the same kind).
-vec3 takigiFireColor( float T ) {
-	vec3 c = mix( vec3( 0.35, 0.03, 0.0 ), vec3( 1.0, 0.32, 0.04 ), smoothstep( 0.0, 0.45, T ) );
-	return mix( c, vec3( 1.0, 0.82, 0.5 ), smoothstep( 0.45, 1.0, T ) );
+// Temperature range of the visible flame, K: the tips of a wood fire's flame radiate at
+// ~1400-1500 K, its core at ~1900-2000 K (Drysdale, An Introduction to Fire Dynamics, ch. 10).
+const float T_TIP = 1450.0;
+const float T_CORE = 2000.0;
+// Normalisation: the emission-weighted mean of blackbodyRatio over this flame is ~0.55 (core
+// rays), so the flame's mean radiance stays near uFireRadiance (fire.ts: L ~ I / A).
+const float EMIT_NORM = 1.8;
+
+// Density of flame (0..1) at object-space point p, y in units of the flame height at s = 1.
+// height: the flame height now (s-dependent); returns the normalised temperature in .y.
+vec2 takigiFlameField( vec3 p, float height ) {
+	float y = p.y / height;                 // 0 at the basket, 1 at the tip of a mean flame
+	// lateral sway at the basket's puffing rate (Cetegen and Ahmed 1993), growing with height
+	float wob = 0.10 * sin( 6.2831853 * uFirePuffHz * uFireTime + p.y * 3.0 ) * y;
+	// rising turbulence (Fuller et al.'s displacement): the field moves up at 1.8 heights/s
+	vec3 q = vec3( p.x * 2.0, p.y * 1.8 - uFireTime * 1.8, p.z * 2.0 );
+	float turb = takigiTurbulence3( q, uFireSeed );
+	vec2 xz = p.xz + vec2( wob, 0.0 ) + ( turb - 0.35 ) * 0.55 * y;
+	float yd = y + ( turb - 0.35 ) * 0.35;
+	// base envelope: wide at the basket, narrowing to the tips (a cone with a rounded foot)
+	float env = 0.95 * pow( clamp( 1.0 - yd / 1.25, 0.0, 1.0 ), 0.7 );
+	float r = length( xz );
+	if ( env <= 1e-3 || r >= env ) return vec2( 0.0 );
+	// tongues: advected value noise whose horizontal frequency grows with height (the tongues
+	// narrow as they rise), moving up faster than the flame body (they detach)
+	float fq = 2.2 + 3.0 * clamp( y, 0.0, 1.2 );
+	vec3 k = vec3( xz.x * fq, p.y * 3.2 - uFireTime * 2.6, xz.y * fq );
+	float tongue = takigiValueNoise( k, uFireSeed + 17u ) * 0.65 + takigiValueNoise( k * 2.1, uFireSeed + 29u ) * 0.35;
+	// the threshold rises with height: solid at the base, separate tongues above mid-height,
+	// shrinking blobs at the top
+	float thr = smoothstep( 0.25, 1.15, y ) * 0.62;
+	float cut = smoothstep( thr, thr + 0.12, tongue );
+	float core = 1.0 - r / env;
+	float dens = smoothstep( 0.0, 0.35, core ) * cut * smoothstep( 0.0, 0.05, y );
+	float Tn = clamp( core * 1.3 * ( 1.15 - 0.75 * clamp( y, 0.0, 1.3 ) ) * ( 0.6 + 0.4 * cut ), 0.0, 1.0 );
+	return vec2( dens, Tn );
 }
 
 void main() {
 	#include <logdepthbuf_fragment>
 	vec3 ro = ( uFireInvModel * vec4( cameraPosition, 1.0 ) ).xyz;
 	vec3 rd = normalize( vFireObjPos - ro );
-	// ray / box [-1,1] x [0,1.6] x [-1,1] (the box leaves room for tall flicker peaks)
-	vec3 bmin = vec3( -1.0, 0.0, -1.0 ), bmax = vec3( 1.0, 1.6, 1.0 );
+	float height = clamp( uFireSignal, 0.3, 1.6 );
+	// ray / box [-1,1] x [0, ytop] x [-1,1]: the box top follows the flame height (early exit
+	// for rays above the tallest tongue)
+	float ytop = min( 1.6, 1.3 * height + 0.05 );
+	vec3 bmin = vec3( -1.0, 0.0, -1.0 ), bmax = vec3( 1.0, ytop, 1.0 );
 	vec3 inv = 1.0 / rd;
 	vec3 t0 = ( bmin - ro ) * inv, t1 = ( bmax - ro ) * inv;
 	vec3 tmn = min( t0, t1 ), tmx = max( t0, t1 );
 	float ta = max( max( max( tmn.x, tmn.y ), tmn.z ), 0.0 );
 	float tb = min( min( tmx.x, tmx.y ), tmx.z );
 	if ( tb <= ta ) discard;
-	const int STEPS = 28;
-	float dt = ( tb - ta ) / float( STEPS );
+	// adaptive step count: ~0.07 box units a step, 8 to 32 steps
+	const int MAX_STEPS = 32;
+	int steps = int( clamp( ceil( ( tb - ta ) / 0.07 ), 8.0, float( MAX_STEPS ) ) );
+	float dt = ( tb - ta ) / float( steps );
 	float jitter = fract( 52.9829189 * fract( dot( gl_FragCoord.xy, vec2( 0.06711056, 0.00583715 ) ) ) );
-	float height = clamp( uFireSignal, 0.3, 1.6 );
 	vec3 acc = vec3( 0.0 );
-	for ( int i = 0; i < STEPS; i ++ ) {
+	float cover = 0.0;
+	for ( int i = 0; i < MAX_STEPS; i ++ ) {
+		if ( i >= steps ) break;
 		vec3 p = ro + rd * ( ta + ( float( i ) + jitter ) * dt );
-		float y = p.y / height;        // 0 at the basket, 1 at the tip of a mean flame
-		// rising turbulence: the noise field moves up at ~1.6 heights/s, puffs at the basket's rate
-		vec3 q = vec3( p.x * 2.2, p.y * 2.0 - uFireTime * 1.6, p.z * 2.2 );
-		float turb = takigiTurbulence( q, uFireSeed );
-		float wob = 0.12 * sin( 6.2831853 * uFirePuffHz * uFireTime + p.y * 3.0 ) * y;
-		// Fuller et al.'s flame-shape lookup at a turbulence-displaced position: the
-		// horizontal displacement grows with height, the vertical one makes the tip ragged
-		vec2 xz = p.xz + vec2( wob, 0.0 ) + ( turb - 0.5 ) * 0.6 * y;
-		float yd = y + ( turb - 0.5 ) * 0.45;
-		float radius = 0.9 * sqrt( max( 1.0 - yd, 0.0 ) ) * ( 0.6 + 0.4 * ( 1.0 - yd ) );  // teardrop profile
-		if ( radius <= 1e-3 ) continue;
-		float r = length( xz );
-		float dens = ( 1.0 - smoothstep( 0.3 * radius, radius, r ) ) * smoothstep( 0.0, 0.06, y );
-		float T = clamp( dens * ( 1.2 - 0.9 * yd ), 0.0, 1.0 );
-		acc += takigiFireColor( T ) * dens * dt;
+		// cheap reject outside the widest envelope the displaced lookup can reach
+		if ( dot( p.xz, p.xz ) > 1.0 ) continue;
+		vec2 f = takigiFlameField( p, height );
+		if ( f.x <= 0.0 ) continue;
+		float T = mix( T_TIP, T_CORE, f.y );
+		acc += takigiBlackbodyRatio( T, uFireTempK ) * f.x * dt;
+		cover += f.x * dt;
 	}
-	// acc ~ path length through the flame; a ray through the core has ~1.0 (box units)
-	vec3 L = acc * uFireRadiance * uFireSignal * uFireGain;
+	// acc ~ emission-weighted path length through the flame (box units)
+	vec3 L = acc * EMIT_NORM * uFireRadiance * uFireSignal * uFireGain;
 #ifdef TAKIGI_ID
 	// ID pass (tests): the flame's visible footprint in pure blue
-	if ( dot( acc, vec3( 0.2126, 0.7152, 0.0722 ) ) < 0.01 ) discard;
+	if ( cover < 0.02 ) discard;
 	gl_FragColor = vec4( 0.0, 0.0, 1.0, 1.0 );
 	return;
 #endif

@@ -37,3 +37,14 @@ float takigiTurbulence( vec3 p, uint seed ) {
 	}
 	return t;
 }
+
+// Three octaves of the same turbulence (the flame body: the tongue noise adds the detail).
+float takigiTurbulence3( vec3 p, uint seed ) {
+	float t = 0.0, a = 0.5;
+	for ( int o = 0; o < 3; o ++ ) {
+		t += a * abs( 2.0 * takigiValueNoise( p, seed + uint( o ) * 97u ) - 1.0 );
+		p *= 2.03;
+		a *= 0.5;
+	}
+	return t / 0.875;
+}
