@@ -22,11 +22,16 @@ def _rel(a, b, mask):
 
 
 def heldout_errors(material, heldout: dict) -> dict:
-    """{"overall", "by_region": {name: rmse}, "texels": {name: count}, "lobes": {k: texels},
+    """material: a Material or a material directory (`takigi fit -o`). Returns {"overall", "by_region": {name: rmse}, "texels": {name: count}, "lobes": {k: texels},
     "nonphysical_lobes", "nonphysical_texels", "missing", "truth_mc_rel"} (module docstring)."""
+    import os
+
     from takigi.fit.physical import nonphysical_lobes
     from takigi.relighting import relight
 
+    if isinstance(material, (str, os.PathLike)):
+        from takigi.material_io import read_material
+        material = read_material(material)
     truth = np.asarray(heldout["reflectance"], np.float64)
     fit = relight(material, heldout["light_dirs"], tuple(heldout.get("view_dir", (0.0, 0.0, 1.0)))).astype(np.float64)
     ok = np.all(np.isfinite(fit), axis=(0, 3))
