@@ -62,7 +62,8 @@ def fitted_kinran(size: int, seed: int, theta_step: float, phi_step: float, cach
     white references, manifest) -> HDR merge -> observation store -> fit; chain "arrays" =
     the simulator's noise-free reflectance -> from_arrays -> fit."""
     from takigi.material_io import read_material, write_material_files
-    key = hashlib.sha1(json.dumps([size, seed, theta_step, phi_step, chain, 1]).encode()).hexdigest()[:12]
+    # 2: fits since the noise estimate (issue 23): arrays without variance get their lobes
+    key = hashlib.sha1(json.dumps([size, seed, theta_step, phi_step, chain, 2]).encode()).hexdigest()[:12]
     d = cache / f"kinran_{size}_{chain}_{key}"
     if (d / "material.exr").exists() and (d / "chain.json").exists():
         return read_material(d), json.loads((d / "chain.json").read_text())
