@@ -21,15 +21,14 @@ before the camera at 4x the capture's samples) against the path-traced truth:
     python bench/bench_fit_mitsuba.py --theta-step 3 --phi-step 5      # the full OGM protocol (slow)
     python bench/bench_fit_mitsuba.py --noise --size 16                # Monte Carlo noise and time per render
 
-Captures and stores are kept under --workdir (reused when their settings match); a line
-per swatch is appended to --log with the command.
+Captures are kept under --workdir (reused when their settings match) and merged again on
+every run; a line per swatch is appended to --log with the command and the commit.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import shutil
 import sys
 import time
 from pathlib import Path
@@ -50,16 +49,15 @@ def run_kind(kind, a, work: Path) -> dict:
     cap, store = work / tag, work / f"{tag}.zarr"
     t_sim = t_merge = 0.0
     if not (cap / "manifest.json").is_file():
-        shutil.rmtree(store, ignore_errors=True)
         t = time.perf_counter()
         simulate_mitsuba_capture(cap, kind=kind, size=a.size, seed=a.seed,
                                  protocol=ogm_protocol(a.theta_step, a.phi_step), spp=a.spp,
                                  n_heldout=a.heldout, heldout_spp=a.heldout_spp, quiet=a.quiet)
         t_sim = time.perf_counter() - t
-    if not (store / "zarr.json").is_file():
-        t = time.perf_counter()
-        merge_capture(cap, store, quiet=a.quiet)
-        t_merge = time.perf_counter() - t
+    # merged every run (seconds): the merge's noise model is part of what the fit is judged on
+    t = time.perf_counter()
+    merge_capture(cap, store, quiet=a.quiet, resume=False)
+    t_merge = time.perf_counter() - t
     obs = open_store(store)
     t = time.perf_counter()
     mat = fit(obs, quiet=a.quiet)
