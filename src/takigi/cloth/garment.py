@@ -217,7 +217,7 @@ def build_tethers(garment: Garment) -> Tethers:
 # ---------------------------------------------------------------------- the default maiginu
 
 # (weft columns, warp rows) of a body panel: 3.75 cm x 3.5 cm; of a sleeve: 3.75 cm x 4.0 cm.
-# 2,440 vertices. The earlier 13 x 100 and 25 x 64 (5,800 vertices, 2.5 cm) cost 2.4 times the
+# 2,440 vertices. The earlier 13 x 100 and 25 x 64 (5,800 vertices, 2.5 cm) cost 2.5 times the
 # step and, at the same 16 substeps, stretched more (a Gauss-Seidel sweep carries a correction
 # over a thread of fewer edges in the same passes): docs/cloth.md, "The garment mesh".
 BODY_GRID = (9, 60)
