@@ -6,7 +6,9 @@ viewer's WebXR mode on three.js's WebXRManager. Per round, back to back on the s
 
 - stereo: a WebXR session on a canvas 2 EW x EH (two EW x EH eyes side by side);
 - mono: a WebXR session of the same emulated device with stereo off (iwer's
-  `stereoEnabled = false`: one view) on a canvas EW x EH;
+  `stereoEnabled = false`) on a canvas EW x EH: the left view fills it, the right view keeps
+  a zero-width viewport, so mono still pays the second view's draw calls and vertex work but
+  not its pixels (the ratio is the per-pixel part of stereo's cost);
 
 both timed by `window.takigi.xr.timeFrames(n)` on the XR loop's own frames (App.render plus a
 1-pixel readback), so the two differ only in the number of eyes.
