@@ -17,7 +17,7 @@ from takigi.errors import InputError
 @pytest.fixture(scope="module")
 def bundle(tmp_path_factory):
     d = tmp_path_factory.mktemp("bundle")
-    (d / "scene.json").write_text(json.dumps({"performer": {"source": "generated"}}))
+    (d / "bundle.json").write_text(json.dumps({"performer": {"source": "generated"}}))
     return d
 
 
@@ -114,7 +114,7 @@ def test_derivative_tangents_on_a_folded_sheet_are_the_analytic_weft():
 
 def test_bake_errors(bundle, tmp_path, capsys):
     assert main(["cloth", "bake", str(tmp_path), "-o", str(tmp_path / "x.npz"), "--scripted"]) == 2
-    assert "no scene.json" in capsys.readouterr().err
+    assert "no bundle.json" in capsys.readouterr().err
     assert main(["cloth", "bake", str(bundle), "-o", str(tmp_path / "x.npz"), "--scripted", "--fps", "25"]) == 2
     assert "whole number of simulation steps" in capsys.readouterr().err
     (tmp_path / "bad.npz").write_bytes(b"not a zip")

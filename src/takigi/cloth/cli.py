@@ -30,13 +30,15 @@ def register(sub) -> None:
 
 
 def _bundle_motion(bundle: Path):
-    scene = bundle / "scene.json"
+    from takigi.scene.bundle import INDEX
+
+    scene = bundle / INDEX
     if not scene.is_file():
-        raise InputError("not a scene bundle (no scene.json); build one with `takigi scene build`", path=bundle)
+        raise InputError("not a scene bundle (no bundle.json); build one with `takigi scene build`", path=bundle)
     try:
         doc = json.loads(scene.read_text())
     except ValueError as exc:
-        raise InputError(f"scene.json is not valid JSON ({exc})", path=scene) from None
+        raise InputError(f"bundle.json is not valid JSON ({exc})", path=scene) from None
     perf = doc.get("performer") or {}
     if perf.get("source") != "generated":
         raise InputError("the bundle's performer is not takigi's generated figure; the cloth simulates takigi's "
