@@ -166,8 +166,6 @@ async function start(): Promise<void> {
     ft.textContent = `${emaMs.toFixed(1)} ms  ${(1000 / emaMs).toFixed(0)} fps  t=${a.time.toFixed(2)} s${a.tier !== 'high' ? `  ${a.tier}` : ''}`;
   };
   a.renderer.setAnimationLoop(loop);
-  };
-  requestAnimationFrame(loop);
 }
 
 
