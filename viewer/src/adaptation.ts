@@ -4,24 +4,29 @@
 //
 // 1. Adaptation luminance of the scene, L_a (cd/m^2): the log-mean of the stage's luminance (a
 //    0.4-albedo surface at the performer's chest lit by the mean fire light, E = I / d^2, and by
-//    half the static light) and of the sky's (the background's mean over the dome), with the
-//    sky's share SKY_WEIGHT of the audience's view (an assumption: about a quarter of the seat's
-//    view is sky).
-// 2. Exposure k = alpha(L_a) / Y_a: L_a maps to the key alpha, which falls for dim scenes as
-//    the eye's brightness does, by Krawczyk, Myszkowski and Seidel, "Lightness perception in tone
-//    reproduction for high dynamic range images", Computer Graphics Forum 24(3), 2005, eq. 11:
-//    alpha(L_a) = 1.03 - 2 / (2 + log10(L_a + 1)) (0.03 in the dark, ~0.72 in daylight). The
-//    mapped adaptation luminance stays at alpha <= 0.73 whatever the sky time: no white-out.
-// 3. The sky itself is seen with a local adaptation (the eye looking up adapts partly to it:
+//    half the static light) and of the sky's (the background's mean over the dome), the sky
+//    weighted SKY_WEIGHT (an assumption: the audience looks at the stage).
+// 2. Exposure k = LOW_KEY alpha(L_a) / Y_a: L_a maps to the key alpha, which falls for dim
+//    scenes as the eye's brightness does, by Krawczyk, Myszkowski and Seidel, "Lightness
+//    perception in tone reproduction for high dynamic range images", Computer Graphics Forum
+//    24(3), 2005, eq. 11: alpha(L_a) = 1.03 - 2 / (2 + log10(L_a + 1)) (0.03 in the dark,
+//    ~0.72 in daylight), times LOW_KEY: the project's low-key picture of a night performance
+//    (a fire-lit 0.4-albedo chest near 0.1 before tone mapping, as the fixed exposure had it;
+//    night renderings are shown darker than the adapted scene, cf. Thompson, Shirley and
+//    Ferwerda, "A spatial post-processing algorithm for images of night scenes", JGT 2002).
+//    The mapped adaptation luminance stays <= 0.73 LOW_KEY whatever the sky time: no white-out.
+// 3. The sky itself is seen with a local adaptation (the eye looking up adapts mostly to it:
 //    Ledda, Santos and Chalmers, "A local model of eye adaptation for high dynamic range images",
-//    Afrigraph 2004): L_bg = L_a^(1 - LOCAL) L_sky^LOCAL, exposure alpha(L_bg) / Y_bg, applied to
-//    background, stars and moon as a factor over k. So the night sky, 10^4 below a fire-lit
-//    stage, is dark but not black.
+//    Afrigraph 2004): L_bg = L_a^(1 - LOCAL) L_sky^LOCAL, exposure BG_KEY alpha(L_bg) / Y_bg,
+//    applied to background, stars and moon as a factor over k. The dusk sky is then brighter
+//    than the stage, and the night sky, ~50x below the fire-lit stage, dark blue, not black.
 import * as THREE from 'three';
 
 export const K_M = 683;          // lm/W: Y x 683 = cd/m^2 (conventions.md)
-export const SKY_WEIGHT = 0.25;
+export const SKY_WEIGHT = 0.1;
 export const LOCAL = 0.75;
+export const LOW_KEY = 0.2;
+export const BG_KEY = 0.5;
 export const STAGE_ALBEDO = 0.4;
 
 /** Krawczyk et al. (2005) eq. 11: the key for adaptation luminance La (cd/m^2). */
@@ -32,6 +37,7 @@ export function krawczykKey(La: number): number {
 export interface Adaptation {
   /** luminances, cd/m^2 */
   stage: number; sky: number; scene: number; background: number;
+  /** what Y_a and Y_bg map to before tone mapping (LOW_KEY / BG_KEY x Krawczyk's alpha) */
   key: number; backgroundKey: number;
   /** tone-mapping exposure (scene-linear W m^-2 sr^-1 in) and the background's factor over it */
   exposure: number; backgroundScale: number;
@@ -44,7 +50,7 @@ export function adapt(stageE: number, Ysky: number): Adaptation {
   const Ystage = Math.max(STAGE_ALBEDO * stageE / Math.PI, tiny), Ys = Math.max(Ysky, tiny);
   const Ya = Math.exp((1 - SKY_WEIGHT) * Math.log(Ystage) + SKY_WEIGHT * Math.log(Ys));
   const Ybg = Math.exp((1 - LOCAL) * Math.log(Ya) + LOCAL * Math.log(Ys));
-  const key = krawczykKey(K_M * Ya), bgKey = krawczykKey(K_M * Ybg);
+  const key = LOW_KEY * krawczykKey(K_M * Ya), bgKey = BG_KEY * krawczykKey(K_M * Ybg);
   const exposure = key / Ya, bgExposure = bgKey / Ybg;
   return { stage: K_M * Ystage, sky: K_M * Ys, scene: K_M * Ya, background: K_M * Ybg, key, backgroundKey: bgKey,
            exposure, backgroundScale: bgExposure / exposure };
