@@ -49,7 +49,7 @@ def _cmd_fit(args) -> int:
         opts["fresnel"] = True
     mat = fit(cap, args.model, out=args.output, tile=args.tile, holdout=args.holdout, max_iter=args.max_iter,
               options=opts, quiet=args.quiet, source=str(args.store), lobes=args.lobes,
-              error_floor=args.error_floor, noise=args.noise, force=args.force)
+              error_floor=args.error_floor, noise=args.noise, force=args.force, cluster=args.cluster)
     s = mat.metadata["summary"]
     line = {k: s[k] for k in ("fitted_texels", "converged_fraction", "median_relative_rmse", "median_chi2",
                               "lobe_counts")}
@@ -118,6 +118,10 @@ def register(sub) -> None:
     p.add_argument("--force", action="store_true",
                    help="replace an existing takigi output of another kind at OUTPUT (never a folder takigi did not "
                         "write)")
+    p.add_argument("--cluster", default=None, metavar="local[:N]|ADDRESS",
+                   help="fit the tiles on a Dask cluster: local:N starts N worker processes here, an address "
+                        "(tcp://host:8786) names a running scheduler whose workers share this file system; the "
+                        "same material as one process (docs/cluster.md)")
     p.add_argument("-q", "--quiet", action="store_true")
     p.set_defaults(func=_cmd_fit)
     r = sub.add_parser("relight", help="render a fitted material for given light/view directions (EXR + PNG)")

@@ -89,7 +89,8 @@ def _digest(*arrays) -> str:
 def fit(capture, model: str = "beckmann", *, out: str | os.PathLike | None = None, tile: int = 32,
         holdout: float = 0.0, max_iter: int = 100, options: dict | None = None, quiet: bool = False,
         source: str | None = None, lobes: int = 3, error_floor: float | None = None,
-        noise: str = "estimate", force: bool = False, _stop_after_tiles: int | None = None) -> Material:
+        noise: str = "estimate", force: bool = False, cluster=None,
+        _stop_after_tiles: int | None = None) -> Material:
     """Fit the reflectance model to every texel of `capture` (an Observations).
 
     model: "beckmann" (default) or "paper"; options: the model's options (docs/models.md);
@@ -106,7 +107,9 @@ def fit(capture, model: str = "beckmann", *, out: str | os.PathLike | None = Non
     so that the multi-start and the extra-lobe tests read the cost in units of the real
     noise; "given": trust the variance as given (docs/fit.md, "Noise level");
     force: let `out` replace a takigi output of another kind (never a user's folder or
-    the capture: takigi.atomic.check_output).
+    the capture: takigi.atomic.check_output); cluster: fit the tiles on a Dask cluster
+    ("local", "local:N", a scheduler address or a distributed.Client; needs a store and
+    `out`: takigi.fit.distributed, docs/cluster.md), the same material bit for bit.
     Returns the Material, with metadata["summary"] (and extra_lobes if lobes > 1)."""
     from takigi.progress import progress
 
@@ -186,7 +189,14 @@ def fit(capture, model: str = "beckmann", *, out: str | os.PathLike | None = Non
     t0 = time.perf_counter()
     fitted_now = 0
     resumed = 0
-    with progress(f"fitting {model}", total=len(tiles), quiet=quiet) as advance:
+    on_cluster = None
+    if cluster is not None:      # the workers write the tiles; the loop below loads them
+        from takigi.fit.distributed import fit_on_cluster
+        on_cluster = fit_on_cluster(cluster, capture, part, tiles, block, tile, lights, m.NAME,
+                                    {"opt_g": opt_g, "opt_f": opt_f, "max_iter": max_iter, "lobes": lobes,
+                                     "error_floor": error_floor, "noise": noise}, quiet=quiet,
+                                    description=f"fitting {model} on the cluster")
+    with progress(f"fitting {model}", total=len(tiles), quiet=quiet or on_cluster is not None) as advance:
         for (y0, y1, x0, x1) in tiles:
             tpath = None if part is None else part / "tiles" / f"{y0}_{x0}.npz"
             if tpath is not None and tpath.is_file():
@@ -210,6 +220,8 @@ def fit(capture, model: str = "beckmann", *, out: str | os.PathLike | None = Non
                 raise KeyboardInterrupt("stopped by _stop_after_tiles (test hook)")
     if block:
         reader.release()
+    if on_cluster is not None:   # tiles the workers fitted now were loaded above as if resumed
+        fitted_now, resumed = fitted_now + on_cluster["fitted"], resumed - on_cluster["fitted"]
     elapsed = time.perf_counter() - t0
 
     th = maps["theta"]
