@@ -8,7 +8,9 @@ viewer's WebXR mode on three.js's WebXRManager. Per round, back to back on the s
 - mono: a WebXR session of the same emulated device with stereo off (iwer's
   `stereoEnabled = false`) on a canvas EW x EH: the left view fills it, the right view keeps
   a zero-width viewport, so mono still pays the second view's draw calls and vertex work but
-  not its pixels (the ratio is the per-pixel part of stereo's cost);
+  not its pixels; and a session's view may keep the canvas width of an earlier session
+  (tests/browser/test_xr.py found 160 px where 80 was set), so check the view widths before
+  reading the ratio as per-eye (docs/exhibit.md, "Measured results");
 
 both timed by `window.takigi.xr.timeFrames(n)` on the XR loop's own frames (App.render plus a
 1-pixel readback), so the two differ only in the number of eyes.

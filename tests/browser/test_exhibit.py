@@ -11,7 +11,8 @@ off-axis projection of each rectangle from the eye:
   across them (a line fitted to its centre in wall pixels; per-screen fits agree).
 Clock: pages of two screens whose own clocks are wrong by +5 s and -3 s (as machines on a
 LAN may be) agree, after syncing to the server's clock, on the time, flicker sample and pose at
-one server instant, and their reports to the server carry the instant they drew.
+one server instant, and their reports to the server carry the instant they drew. A layout
+with overlapping screens is refused by the viewer too, naming the screen.
 """
 
 from __future__ import annotations
@@ -141,9 +142,19 @@ def test_screens_share_one_clock(bundle):
     steps = [{"expr": probe}]
     for name, skew in pages[1:]:
         steps += [{"goto": f"{urls[name]}&clock_skew_ms={skew}", "wait": wait}, {"expr": probe}]
+    # the viewer refuses a bad layout too (exhibit.ts checkLayout), naming the screen
+    bad = lay.to_json()
+    for k in ("bottom_left", "bottom_right", "top_left"):
+        bad["screens"][1][k][0] -= 0.3                        # r0c1 slides over r0c0
+    srv.httpd.routes["/exhibit/bad.json"] = lambda q: (200, "application/json", json.dumps(bad).encode())
+    steps.append({"goto": urls["r0c0"].replace("exhibit%2Flayout.json", "exhibit%2Fbad.json"), "wait": "window.takigi.ready"})
     with srv:
         out = run_job({"url": first, "width": 64, "height": 36, "wait": wait, "steps": steps}, timeout_s=900)
-    assert not out.get("wait_error") and not console_errors(out), out
+    refused = out["results"][-1]
+    assert 'screen "r0c0": overlaps screen "r0c1"' in refused["page_text"], refused
+    out["console"] = [m for m in out["console"] if "overlaps" not in m.get("text", "")]
+    assert not out.get("wait_error"), out
+    assert not [e for e in console_errors(out) if "overlaps" not in e], out
     got = [json.loads(r) for r in out["results"] if isinstance(r, str)]
     assert len(got) == len(pages)
     expect_t = clock.time_at(at)

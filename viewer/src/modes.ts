@@ -65,6 +65,11 @@ export async function setupModes(app: App, q: URLSearchParams, render: boolean, 
     app.controls.enabled = false;
     exhibit = { layout, screen, clock, last: { t: 0, serverMs: 0, flicker: -1, hips: [] }, reports: 0 };
     if (screen) applyScreen(app.camera, layout, screen);
+    if (!render && q.get('stats') !== '1') {      // a screen of the wall shows the scene only
+      const ft = document.getElementById('frametime');
+      if (ft) ft.style.display = 'none';
+      document.body.style.cursor = 'none';
+    }
     const ex = exhibit;
     // renderScreenAt(name | {bottom_left, bottom_right, top_left, pixels}, t): a rectangle
     // outside the layout is a test hook (the seam test's whole-wall reference)
