@@ -20,8 +20,10 @@ function shBasis(d: THREE.Vector3): number[] {
 }
 
 /** Fold the weak static lights of the BTF uniforms (already set for this frame, fires
- *  included) into uStaticSH, compacting the static arrays in place; the key light (shadowed)
- *  always stays. Returns the number folded. fraction <= 0: nothing is folded. */
+ *  included) into uStaticSH, compacting the static arrays in place. A folded key light (the
+ *  shadowed one) sets uBtfKeyLight to -1, and the shader skips its shadow-map lookup: at night
+ *  the key sky light is < 1 % of the light and its PCSS (32 taps) would be wasted. Returns
+ *  the number folded. fraction <= 0: nothing is folded. */
 export function foldWeakStatic(u: LightUniforms, ref: THREE.Vector3, fraction: number): number {
   const n = u.uNumStatic.value;
   if (fraction <= 0 || n === 0) return 0;
@@ -33,7 +35,7 @@ export function foldWeakStatic(u: LightUniforms, ref: THREE.Vector3, fraction: n
   let k = 0, newKey = -1;
   for (let i = 0; i < n; i++) {
     const E = u.uStaticE.value[i];
-    if (i !== key && lum(E) < thr) {
+    if (lum(E) < thr) {
       const y = shBasis(u.uStaticDir.value[i]);
       for (let c = 0; c < 9; c++) u.uStaticSH.value[c].addScaledVector(E, y[c]);
       continue;

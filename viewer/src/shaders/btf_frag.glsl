@@ -70,7 +70,8 @@ void main() {
 
 	vec3 shadow = vec3( 1.0 );
 	#if defined( USE_SHADOWMAP ) && NUM_DIR_LIGHT_SHADOWS > 0
-		shadow.x = getShadow( directionalShadowMap[ 0 ], directionalLightShadows[ 0 ].shadowMapSize,
+		// the key sky light's shadow, unless the key was folded into the SH (lightCull.ts)
+		if ( uBtfKeyLight >= 0 ) shadow.x = getShadow( directionalShadowMap[ 0 ], directionalLightShadows[ 0 ].shadowMapSize,
 			directionalLightShadows[ 0 ].shadowIntensity, directionalLightShadows[ 0 ].shadowBias,
 			directionalLightShadows[ 0 ].shadowRadius, vDirectionalShadowCoord[ 0 ] );
 	#endif
