@@ -17,7 +17,7 @@ export const SMOKE_RISE_M_S = 0.45;
 export const SMOKE_DENSITY = 2.5;
 /** Effective albedo of the smoke (a visual choice, not a measured value): soot-laden smoke
  *  is dark, and only the fire below lights it, so it greys what is behind it rather than glows. */
-export const SMOKE_ALBEDO = 0.05;
+export const SMOKE_ALBEDO = 0.02;
 
 export class Smoke {
   readonly mesh: THREE.Mesh;
@@ -28,7 +28,7 @@ export class Smoke {
     const foot = site.center.clone();
     foot.y = Math.min(site.rimHeight - 0.05, site.center.y - 0.5 * fire.flameHeight) + 0.8 * fire.flameHeight;
     const scale = new THREE.Vector3(halfW, SMOKE_HEIGHT_M, halfW);
-    // in-scattered radiance: a dark soot (albedo 0.05) lit by the fire below, E = I / d^2 at
+    // in-scattered radiance: a dark soot (SMOKE_ALBEDO) lit by the fire below, E = I / d^2 at
     // d ~ the flame height, L = albedo E / pi; the same display gain as the flame is not
     // applied (smoke is seen at the stage's radiance scale)
     const lum = 0.2126 * fire.intensity.x + 0.7152 * fire.intensity.y + 0.0722 * fire.intensity.z;

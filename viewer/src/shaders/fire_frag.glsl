@@ -37,6 +37,9 @@ const float EMIT_NORM = 1.8;
 
 // Density of flame (0..1) at object-space point p, y in units of the flame height at s = 1.
 // height: the flame height now (s-dependent); returns the normalised temperature in .y.
+// The flame is the level set {n(x, y - v t, z) > f(y)} of a noise n advected up at v: f rises
+// with height, so the set is solid at the foot, splits into tongues higher up, and each rising
+// blob of n shrinks to its peak and vanishes (a tongue detaches and dies out).
 vec2 takigiFlameField( vec3 p, float height ) {
 	float y = p.y / height;                 // 0 at the basket, 1 at the tip of a mean flame
 	// lateral sway at the basket's puffing rate (Cetegen and Ahmed 1993), growing with height
@@ -44,24 +47,22 @@ vec2 takigiFlameField( vec3 p, float height ) {
 	// rising turbulence (Fuller et al.'s displacement): the field moves up at 1.8 heights/s
 	vec3 q = vec3( p.x * 2.0, p.y * 1.8 - uFireTime * 1.8, p.z * 2.0 );
 	float turb = takigiTurbulence3( q, uFireSeed );
-	vec2 xz = p.xz + vec2( wob, 0.0 ) + ( turb - 0.35 ) * 0.55 * y;
-	float yd = y + ( turb - 0.35 ) * 0.35;
-	// base envelope: wide at the basket, narrowing to the tips (a cone with a rounded foot)
-	float env = 0.95 * pow( clamp( 1.0 - yd / 1.25, 0.0, 1.0 ), 0.7 );
+	vec2 xz = p.xz + vec2( wob, 0.0 ) + ( turb - 0.4 ) * 0.5 * y;
+	float yd = y + ( turb - 0.4 ) * 0.25;
 	float r = length( xz );
-	if ( env <= 1e-3 || r >= env ) return vec2( 0.0 );
-	// tongues: advected value noise whose horizontal frequency grows with height (the tongues
-	// narrow as they rise), moving up faster than the flame body (they detach)
-	float fq = 2.2 + 3.0 * clamp( y, 0.0, 1.2 );
-	vec3 k = vec3( xz.x * fq, p.y * 3.2 - uFireTime * 2.6, xz.y * fq );
-	float tongue = takigiValueNoise( k, uFireSeed + 17u ) * 0.65 + takigiValueNoise( k * 2.1, uFireSeed + 29u ) * 0.35;
-	// the threshold rises with height: solid at the base, separate tongues above mid-height,
-	// shrinking blobs at the top
-	float thr = smoothstep( 0.25, 1.15, y ) * 0.62;
-	float cut = smoothstep( thr, thr + 0.12, tongue );
-	float core = 1.0 - r / env;
-	float dens = smoothstep( 0.0, 0.35, core ) * cut * smoothstep( 0.0, 0.05, y );
-	float Tn = clamp( core * 1.3 * ( 1.15 - 0.75 * clamp( y, 0.0, 1.3 ) ) * ( 0.6 + 0.4 * cut ), 0.0, 1.0 );
+	float env = 0.92 * ( 1.0 - 0.5 * clamp( yd, 0.0, 1.0 ) );   // the fuel bed's width, narrowing
+	if ( r >= env || yd >= 1.3 ) return vec2( 0.0 );
+	// tongue noise: horizontal frequency growing with height (tongues narrow as they rise),
+	// stretched vertically, moving up faster than the flame body (2.6 heights/s)
+	float fq = 3.0 + 3.0 * clamp( y, 0.0, 1.2 );
+	vec3 k = vec3( xz.x * fq, y * 1.3 - uFireTime * 2.6, xz.y * fq );
+	float n = takigiValueNoise( k, uFireSeed + 17u ) * 0.75 + takigiValueNoise( k * 2.3, uFireSeed + 29u ) * 0.25;
+	n = smoothstep( 0.2, 0.8, n );   // more contrast: fewer, more separate tongues
+	// the level rises with height; the fuel bed's edge lowers the flame (lower n there)
+	float f = 0.06 + 0.85 * yd + 0.35 * smoothstep( 0.5 * env, env, r );
+	float dens = smoothstep( f, f + 0.06, n ) * smoothstep( 0.0, 0.05, y );
+	// hottest deep inside a tongue and low down; its edges and tips are cooler
+	float Tn = clamp( 3.0 * ( n - f ) + 0.55 * ( 1.0 - clamp( yd, 0.0, 1.0 ) ), 0.0, 1.0 );
 	return vec2( dens, Tn );
 }
 
