@@ -13,7 +13,8 @@ export default defineConfig({
     target: 'es2022',
     chunkSizeWarningLimit: 2000,
     rollupOptions: {
-      input: { index: here('./index.html'), parity: here('./parity.html'), 'xr-emulate': here('./xr-emulate.html') },
+      input: { index: here('./index.html'), parity: here('./parity.html'), 'xr-emulate': here('./xr-emulate.html'),
+        audio: here('./audio.html') },
     },
   },
 });

@@ -1,0 +1,93 @@
+"""Offline audio of a score through the viewer's Web Audio synthesis (docs/music.md).
+
+`render_audio(bundle, out, start, duration)` serves the viewer, opens its audio page
+(viewer/audio.html: no scene, only the audio graph) in headless Chromium, renders the score's
+events in [start, start + duration) with an OfflineAudioContext and writes a 16-bit stereo
+WAV. The samples depend only on (score, start, duration, seed, sample rate): the graph's noise
+comes from a seeded generator (viewer/src/audio/rng.ts) and nothing reads a clock.
+
+The score is `score` (a validated dict, takigi.music.score.load), else the bundle's
+`score.json` where it has one, else the default score (takigi.music.default).
+"""
+
+from __future__ import annotations
+
+import base64
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from takigi.atomic import check_output_file
+from takigi.errors import InputError
+from takigi.music import score as scorelib
+from takigi.music.wav import AUDIO_FILE, write_wav
+from takigi.view.browser import console_errors, run_job
+from takigi.view.server import ViewerServer, check_bundle_dir
+
+SAMPLE_RATE = 48000
+CHUNK_FRAMES = 1 << 19          # frames per read-back (4 MiB of float32 stereo)
+DEFAULT_SEED = 27
+
+
+def bundle_score(bundle: Path) -> dict:
+    """The bundle's score.json where it has one, else the default score."""
+    p = Path(bundle) / "score.json"
+    if p.is_file():
+        return scorelib.load(p)
+    from takigi.music.default import default_score
+    return default_score()
+
+
+def render_samples(bundle, start: float, duration: float, *, score: dict | None = None, seed: int = DEFAULT_SEED,
+                   sample_rate: int = SAMPLE_RATE, only: list[str] | None = None,
+                   timeout_s: float = 900.0) -> np.ndarray:
+    """(frames, 2) float32 samples of the score from `start` for `duration` seconds."""
+    bundle = check_bundle_dir(bundle)
+    for name, v in (("--start", start), ("--duration", duration)):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+            raise InputError(f"must be a finite time >= 0 s, got {v!r}", entry=name)
+    if duration <= 0 or duration > 3600:
+        raise InputError(f"must be in (0, 3600] s, got {duration!r}", entry="--duration")
+    if not (isinstance(sample_rate, int) and 8000 <= sample_rate <= 192000):
+        raise InputError(f"must be an integer 8000..192000 Hz, got {sample_rate!r}", entry="--sample-rate")
+    if only is not None:
+        bad = [i for i in only if i not in scorelib.INSTRUMENTS]
+        if bad:
+            raise InputError(f"unknown instrument(s) {', '.join(bad)}; use {', '.join(scorelib.INSTRUMENTS)}",
+                             entry="--solo")
+    score = score if score is not None else bundle_score(bundle)
+    events = scorelib.timed_events(score)
+    frames = int(round(duration * sample_rate))
+    opts = {"start": float(start), "duration": float(duration), "seed": int(seed) & 0xFFFFFFFF,
+            "sampleRate": sample_rate, "only": only}
+    steps = [{"expr": f"window.takigiAudio.render({json.dumps(events)}, {json.dumps(opts)})"}]
+    steps += [{"expr": f"window.takigiAudio.chunk({i0}, {min(frames, i0 + CHUNK_FRAMES)})"}
+              for i0 in range(0, frames, CHUNK_FRAMES)]
+    with ViewerServer(bundle) as srv:
+        out = run_job({"url": f"{srv.url}audio.html", "width": 64, "height": 64,
+                       "wait": "window.takigiAudio.ready", "steps": steps}, timeout_s=timeout_s)
+    errs = console_errors(out)
+    if out.get("wait_error") or errs:
+        raise InputError("the audio page failed: " + (out.get("wait_error") or "; ".join(errs))[:1500], path=bundle)
+    head = out["results"][0]
+    if head["frames"] != frames:
+        raise RuntimeError(f"the audio page rendered {head['frames']} frames, not {frames}")
+    data = b"".join(base64.b64decode(r) for r in out["results"][1:])
+    return np.frombuffer(data, dtype="<f4").reshape(frames, 2)
+
+
+def render_audio(bundle, out, start: float = 0.0, duration: float | None = None, *, score: dict | None = None,
+                 seed: int = DEFAULT_SEED, sample_rate: int = SAMPLE_RATE, only: list[str] | None = None) -> Path:
+    """Write the WAV of the score from `start` for `duration` s (default: to the score's end)."""
+    bundle = check_bundle_dir(bundle)
+    check_output_file(out, AUDIO_FILE, inputs=[bundle])
+    score = score if score is not None else bundle_score(bundle)
+    if duration is None:
+        duration = scorelib.duration_s(score) - float(start)
+        if duration <= 0:
+            raise InputError(f"starts after the score's end ({scorelib.duration_s(score):.3f} s)", entry="--start")
+    x = render_samples(bundle, start, duration, score=score, seed=seed, sample_rate=sample_rate, only=only)
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
+    return write_wav(out, x, sample_rate)

@@ -1,0 +1,174 @@
+// The hayashi's voices in plain Web Audio (docs/music.md, "Instruments"): each is a function
+// that schedules one stroke / call / phrase at time t on any BaseAudioContext, so the same
+// code renders live (AudioContext) and offline (OfflineAudioContext).
+//
+// Every stroke's envelope starts at exactly t (gain 0 at t, peak 1 ms later), so an onset
+// detector finds it on the score's grid (tests/music/test_audio.py). Spectrum ranges (where
+// most of each voice's energy lies; SPECTRA below) are the ones docs/music.md states:
+//   kotsuzumi pon: a membrane tone gliding 330 -> 250 Hz (the player's left hand changes the
+//     cords' tension; the pon is the open, resonant stroke), decay ~0.35 s;
+//   kotsuzumi ta: 650 -> 560 Hz and a 2-5 kHz noise slap, decay ~0.05 s (high and dry);
+//   otsuzumi kan: a very dry, hard crack: noise band-passed at 2.8 kHz plus a 1.1 kHz tone,
+//     decay ~0.03 s (the heads are dried over a fire before playing);
+//   taiko ten / tsuku: stick on a tensioned head: a 1.5-6 kHz click and a 160 -> 140 Hz body;
+//   nohkan: a breathy flute: partials 1, 2, 3 of a note in 700-1400 Hz with noise
+//     band-passed at the note; the hishigi an overblown 2.9 -> 3.2 kHz shriek;
+//   kakegoe: a voiced call, a 150 Hz sawtooth glottal source through three formant
+//     band-passes (Peterson & Barney 1952 male vowel formants: i 270/2290/3010,
+//     o 570/840/2410, a 730/1090/2440 Hz); "yo" = i -> o, "ho" = aspiration then o,
+//     "iya" = i -> a.
+import { mulberry32 } from './rng';
+import { Mixer } from './mix';
+
+/** An instrument's output: `mix` sums its strokes bit-exactly (mix.ts). */
+export interface Voice { ctx: BaseAudioContext; mix: Mixer; noise: AudioBuffer; seed: number }
+
+export const SPECTRA: Record<string, [number, number]> = {
+  'kotsuzumi.pon': [150, 600], 'kotsuzumi.ta': [400, 6000], 'otsuzumi.kan': [800, 6000],
+  'taiko.ten': [100, 6000], 'nohkan.phrase': [600, 5000], 'nohkan.hishigi': [2500, 4000], kakegoe: [100, 4000],
+};
+
+function env(v: Voice, t: number, peak: number, decay: number, attack = 0.001): GainNode {
+  const g = v.ctx.createGain();
+  g.gain.setValueAtTime(0, t);
+  g.gain.linearRampToValueAtTime(peak, t + attack);
+  g.gain.setTargetAtTime(0, t + attack, decay / 3);          // ~ -26 dB after `decay` s
+  v.mix.add(g);
+  return g;
+}
+
+function tone(v: Voice, t: number, f0: number, f1: number, glide: number, dest: AudioNode, len: number,
+              type: OscillatorType = 'sine'): void {
+  const o = v.ctx.createOscillator();
+  o.type = type;
+  o.frequency.setValueAtTime(f0, t);
+  o.frequency.exponentialRampToValueAtTime(f1, t + glide);
+  o.connect(dest);
+  o.start(t); o.stop(t + len);
+}
+
+function noise(v: Voice, t: number, offset: number, len: number, type: BiquadFilterType, f: number, q: number,
+               dest: AudioNode): void {
+  const s = v.ctx.createBufferSource();
+  s.buffer = v.noise;
+  const flt = v.ctx.createBiquadFilter();
+  flt.type = type; flt.frequency.value = f; flt.Q.value = q;
+  s.connect(flt); flt.connect(dest);
+  s.start(t, offset % Math.max(0.001, v.noise.duration - len - 0.01)); s.stop(t + len);
+}
+
+/** A stroke's noise offset: a function of the seed and the time, so strokes differ but reruns agree. */
+function offsetFor(v: Voice, t: number): number { return mulberry32((v.seed ^ Math.round(t * 48000)) >>> 0)() * 2; }
+
+export function kotsuzumi(v: Voice, stroke: string, t: number, vel: number): void {
+  const soft = stroke === 'pu' || stroke === 'chi' ? 0.45 : 1;
+  if (stroke === 'pon' || stroke === 'pu') {
+    const g = env(v, t, 0.7 * vel * soft, 0.35);
+    tone(v, t, 330, 250, 0.15, g, 0.6);
+    tone(v, t, 330 * 2.3, 250 * 2.3, 0.15, env(v, t, 0.12 * vel * soft, 0.12), 0.3);
+    noise(v, t, offsetFor(v, t), 0.02, 'bandpass', 1500, 1.2, env(v, t, 0.25 * vel * soft, 0.01));
+  } else {
+    const g = env(v, t, 0.5 * vel * soft, 0.05);
+    tone(v, t, 650, 560, 0.04, g, 0.15);
+    noise(v, t, offsetFor(v, t), 0.05, 'bandpass', 3200, 0.8, env(v, t, 0.6 * vel * soft, 0.03));
+  }
+}
+
+export function otsuzumi(v: Voice, stroke: string, t: number, vel: number): void {
+  if (stroke === 'kan') {
+    noise(v, t, offsetFor(v, t), 0.05, 'bandpass', 2800, 1.5, env(v, t, 1.6 * vel, 0.03));
+    tone(v, t, 1150, 1050, 0.02, env(v, t, 0.35 * vel, 0.03), 0.08, 'triangle');
+  } else {                                     // don: a lower, softer stroke
+    noise(v, t, offsetFor(v, t), 0.06, 'bandpass', 1200, 1.2, env(v, t, 0.8 * vel, 0.04));
+    tone(v, t, 420, 380, 0.03, env(v, t, 0.3 * vel, 0.06), 0.12);
+  }
+}
+
+export function taiko(v: Voice, stroke: string, t: number, vel: number): void {
+  const k = stroke === 'tsuku' ? 0.5 : 1;      // tsuku: the stick held on the head, muted
+  noise(v, t, offsetFor(v, t), 0.015, 'highpass', 1500, 0.7, env(v, t, 0.8 * vel * k, 0.008));
+  tone(v, t, 160, 140, 0.1, env(v, t, 0.6 * vel * k, stroke === 'tsuku' ? 0.06 : 0.15), 0.4);
+}
+
+// the nohkan's pitches of a phrase (Hz, roughly the ro..kan registers; the nohkan is not tuned
+// to a common scale: culturesofjapan.com/noh-flute)
+const NOHKAN_NOTES = [740, 830, 988, 1109, 1245, 1397];
+
+export function nohkan(v: Voice, stroke: string, t: number, dur: number, vel: number): void {
+  const ctx = v.ctx;
+  if (stroke === 'hishigi') {
+    const g = ctx.createGain();
+    g.gain.setValueAtTime(0, t);
+    g.gain.linearRampToValueAtTime(0.25 * vel, t + 0.06);
+    g.gain.setValueAtTime(0.25 * vel, t + Math.max(0.07, dur - 0.1));
+    g.gain.linearRampToValueAtTime(0, t + dur);
+    v.mix.add(g);                                   // g sums two inputs: exact
+    tone(v, t, 2900, 3200, Math.max(0.05, dur * 0.7), g, dur);
+    noise(v, t, offsetFor(v, t), dur, 'bandpass', 3000, 4, g);
+    return;
+  }
+  const r = mulberry32((v.seed * 7919 + Math.round(t * 1000)) >>> 0);
+  const n = Math.max(1, Math.round(dur / 0.6));          // notes of ~0.6 s, sliding between
+  const step = dur / n;
+  const g = ctx.createGain();
+  g.gain.setValueAtTime(0, t);
+  g.gain.linearRampToValueAtTime(0.18 * vel, t + 0.12);
+  g.gain.setValueAtTime(0.18 * vel, t + Math.max(0.13, dur - 0.2));
+  g.gain.linearRampToValueAtTime(0, t + dur);
+  v.mix.add(g);
+  const sum = new Mixer(ctx, g);
+  const partials = [1, 2, 3].map((h, i) => {
+    const o = ctx.createOscillator();
+    const pg = ctx.createGain(); pg.gain.value = [1, 0.35, 0.12][i];
+    o.connect(pg); sum.add(pg);
+    return { o, h };
+  });
+  const breath = ctx.createBiquadFilter();
+  breath.type = 'bandpass'; breath.Q.value = 2;
+  const bg = ctx.createGain(); bg.gain.value = 0.5;
+  breath.connect(bg); sum.add(bg); sum.finish();
+  const src = ctx.createBufferSource(); src.buffer = v.noise; src.connect(breath);
+  for (let i = 0; i < n; i++) {
+    const f = NOHKAN_NOTES[Math.floor(r() * NOHKAN_NOTES.length)];
+    const ti = t + i * step;
+    for (const p of partials) {
+      if (i === 0) p.o.frequency.setValueAtTime(f * p.h, ti);
+      else p.o.frequency.setTargetAtTime(f * p.h, ti, 0.03);   // the nohkan slides between notes
+    }
+    if (i === 0) breath.frequency.setValueAtTime(f, ti); else breath.frequency.setTargetAtTime(f, ti, 0.03);
+  }
+  for (const p of partials) { p.o.start(t); p.o.stop(t + dur); }
+  src.start(t, offsetFor(v, t) % Math.max(0.001, v.noise.duration - dur - 0.01)); src.stop(t + dur);
+}
+
+const FORMANTS: Record<string, [number, number, number]> = {
+  i: [270, 2290, 3010], o: [570, 840, 2410], a: [730, 1090, 2440],
+};
+
+export function kakegoe(v: Voice, call: string, t: number, vel: number): void {
+  const ctx = v.ctx;
+  const len = call === 'iya' ? 0.45 : 0.32;
+  const [v0, v1] = call === 'iya' ? ['i', 'a'] : call === 'yo' ? ['i', 'o'] : ['o', 'o'];
+  const g = ctx.createGain();
+  g.gain.setValueAtTime(0, t);
+  g.gain.linearRampToValueAtTime(0.5 * vel, t + 0.04);
+  g.gain.setValueAtTime(0.5 * vel, t + len * 0.6);
+  g.gain.linearRampToValueAtTime(0, t + len);
+  v.mix.add(g);
+  const sum = new Mixer(ctx, g);
+  const src = ctx.createOscillator();
+  src.type = 'sawtooth';
+  src.frequency.setValueAtTime(call === 'iya' ? 170 : 150, t);
+  src.frequency.linearRampToValueAtTime(call === 'iya' ? 210 : 120, t + len);    // the call's pitch contour
+  FORMANTS[v0].forEach((f, k) => {
+    const bp = ctx.createBiquadFilter();
+    bp.type = 'bandpass'; bp.Q.value = 8;
+    bp.frequency.setValueAtTime(f, t);
+    bp.frequency.linearRampToValueAtTime(FORMANTS[v1][k], t + len * 0.5);
+    const fg = ctx.createGain(); fg.gain.value = [1, 0.5, 0.25][k] * 3;
+    src.connect(bp); bp.connect(fg); sum.add(fg);
+  });
+  sum.finish();
+  src.start(t); src.stop(t + len);
+  if (call === 'ho') noise(v, t - 0.05, offsetFor(v, t), 0.08, 'highpass', 1000, 0.5, env(v, t - 0.05, 0.15 * vel, 0.05, 0.01));
+}
