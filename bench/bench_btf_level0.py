@@ -25,29 +25,50 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from bench_btf_levels import errors, level0_normals, pair_set, texel_reflectance  # noqa: E402
+from bench_btf_levels import errors, level0_normals, pair_set  # noqa: E402
 
 
 def level0_error(btf, material, L, V):
-    """Relative RMSE of level 0's stored lobes against the material, over pairs (L, V)."""
-    from takigi.fit.extra_lobes import reference_reflectance
+    """Relative RMSE of level 0's stored lobes against the material, over pairs (L, V) (n, 3):
+    both evaluated with the model's numpy `reflectance`, vectorised over pairs and texels --
+    level 0 as bench_btf_levels.texel_reflectance does per texel (each filled slot's lobe
+    from its stored slope, sigma, psi, rho_s; the diffuse term t rho_d max(l.n_hat, 0) where
+    v.n_hat > 0), the material as extra_lobes.reference_reflectance does (its lobes, the
+    diffuse term with lobe 1)."""
     from takigi.models import get_model
     model = get_model(btf.model)
     opts = dict(btf.model_options)
+    l = np.asarray(L, np.float64)[:, None, None, :]
+    v = np.asarray(V, np.float64)[:, None, None, :]
     lv = btf.levels[0]
-    H, W = lv.shape
-    num = den = 0.0
-    views = np.unique(V, axis=0)
-    for v in views:
-        sel = np.all(V == v, axis=1)
-        want = reference_reflectance(material, L[sel], tuple(v))            # (n, H, W, 3)
-        for y in range(H):
-            for x in range(W):
-                got = texel_reflectance(model, opts, lv, y, x, L[sel], V[sel])
-                t = np.nan_to_num(want[:, y, x])
-                num += float(np.sum((got - t) ** 2))
-                den += float(np.sum(t * t))
-    return (num / den) ** 0.5
+    nh = lv.diffuse_normal.astype(np.float64)
+    nh = nh / np.linalg.norm(nh, axis=-1, keepdims=True)
+    ci, co = np.sum(l * nh, -1), np.sum(v * nh, -1)
+    got = lv.diffuse_length.astype(np.float64)[None, ..., None] * lv.rho_d.astype(np.float64)[None] * \
+        np.where((ci > 0) & (co > 0), ci, 0.0)[..., None]
+    for k in range(lv.weight.shape[2]):
+        m = lv.slope_mean[..., k, :].astype(np.float64)
+        n = np.concatenate([m, np.ones(m.shape[:-1] + (1,))], -1)
+        n = n / np.linalg.norm(n, axis=-1, keepdims=True)
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            r = model.reflectance(l, v, n[None], lv.psi[..., k].astype(np.float64)[None],
+                                  lv.sigma[..., k, 0].astype(np.float64)[None],
+                                  lv.sigma[..., k, 1].astype(np.float64)[None], np.zeros(3),
+                                  lv.rho_s[..., k, :].astype(np.float64)[None], **opts)
+        got = got + np.where((lv.weight[..., k] > 0)[None, ..., None], np.nan_to_num(r), 0.0)
+    want = 0.0
+    mopts = dict(material.metadata.get("options", {}))
+    zero = np.zeros(material.shape + (3,))
+    for k, (rs, n, psi, sx, sy) in enumerate(material.lobes()):
+        rd = material.rho_d if k == 0 else zero
+        with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+            r = model.reflectance(l, v, np.asarray(n, np.float64)[None], np.asarray(psi, np.float64)[None],
+                                  np.asarray(sx, np.float64)[None], np.asarray(sy, np.float64)[None],
+                                  np.asarray(rd, np.float64)[None], np.asarray(rs, np.float64)[None], **mopts)
+        if k > 0:
+            r = np.where(np.any(np.asarray(rs) != 0, axis=-1)[None, ..., None], r, 0.0)
+        want = want + np.nan_to_num(r)
+    return float(np.sqrt(np.sum((got - want) ** 2) / np.sum(want ** 2)))
 
 
 def main(argv=None):
