@@ -48,8 +48,12 @@ def xr_run(tmp_path_factory):
         {"expr": frames(1)},
         {"expr": "window.takigi.xr.timeFrames(6)"},
         {"expr": "window.takigi.xr.exit().then(() => JSON.stringify(window.takigi.xr.state()))"},
-        {"expr": f"(() => {{ window.takigi.app.setSize({W // 2}, {H}); window.takigi.timeFrames(6); "
-                 f"const r = window.takigi.timeFrames(6); window.takigi.app.setSize({W}, {H}); return r; }})()"},
+        # mono at the same per-eye size: a session of the same device with stereo off on a W/2 x H canvas
+        {"expr": f"(async () => {{ const d = window.takigiXrDevice; d.stereoEnabled = false; "
+                 f"window.takigi.app.setSize({W // 2}, {H}); await window.takigi.xr.enter(); await {frames(2)}; "
+                 f"const views = window.takigi.xr.state().cameras.map(c => c.viewport[2]); const ms = await window.takigi.xr.timeFrames(6); "
+                 f"await window.takigi.xr.exit(); d.stereoEnabled = true; window.takigi.app.setSize({W}, {H}); "
+                 f"return {{ms, views}}; }})()"},
         {"expr": desk},
         # a quality tier (quality.ts): recompiled programs, a smaller reflection, fewer fires
         {"expr": "(() => { const a = window.takigi.app; window.takigi.quality.set('low'); window.takigi.timeFrames(1); "
@@ -113,12 +117,19 @@ def test_seat_keys_loop_and_exit_restore_the_desktop_camera(xr_run):
 
 
 def test_stereo_to_mono_frame_time(xr_run):
-    """Printed for the record (bench/xr_stereo.py is the measurement); the bound only catches
-    per-frame work done twice or more (shadows, reflection per eye): 2.5x."""
+    """Stereo and mono sessions of one emulated device at the same per-eye size, timed on the
+    XR loop's frames. Printed for the record (bench/xr_stereo.py is the measurement); the bound
+    only catches per-frame work done twice or more (shadows, reflection per eye): 2.5x."""
     out, _ = xr_run
     stereo = float(np.median(out["results"][11]))
-    mono = out["results"][13]["ms_per_frame"]
-    print(f"stereo {stereo:.1f} ms, mono {mono:.1f} ms at {W // 2}x{H} per eye: ratio {stereo / mono:.2f}")
+    # iwer's mono keeps a right view of zero width: its draw calls and vertex work remain, its
+    # pixels do not; and its left view came out at the canvas width of the first session, not
+    # the W/2 asked for (docs/exhibit.md, "Measured results"): printed, not a per-eye ratio
+    views = out["results"][13]["views"]
+    assert len(views) == 2 and views[1] == 0
+    mono = float(np.median(out["results"][13]["ms"]))
+    print(f"stereo {stereo:.1f} ms (2 x {W // 2}x{H}), mono session {mono:.1f} ms (one {views[0]}x{H} view): "
+          f"ratio {stereo / mono:.2f}")
     assert stereo / mono < 2.5
 
 
