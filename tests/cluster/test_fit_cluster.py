@@ -64,6 +64,7 @@ def test_local_cluster_resumes_and_equals_one_process(store, tmp_path, capsys):
     mat = read_material(out)
     s = mat.metadata["summary"]
     assert (s["tiles_resumed"], s["tiles_fitted_this_run"]) == (3, 13)
+    assert (s["cluster"]["workers"], s["cluster"]["tasks"]) == (2, 4)     # the 4 blocks, the first partly done
     for k in MAPS:                                    # bit for bit, NaN where the reference has NaN
         np.testing.assert_array_equal(getattr(mat, k), getattr(ref, k), err_msg=k)
     assert mat.extra_lobes is not None and ref.extra_lobes is not None

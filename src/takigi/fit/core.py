@@ -236,6 +236,8 @@ def fit(capture, model: str = "beckmann", *, out: str | os.PathLike | None = Non
     mat.metadata["_maps"] = {"chi2": maps["chi2"], "iterations": maps["iterations"], "n_obs": maps["n_obs"],
                              "cost": maps["cost"], "noise_scale": maps["noise_scale"]}
     summary = _summary(maps, hold_sums, config, elapsed, fitted_now, resumed, source, hold)
+    if on_cluster is not None:
+        summary["cluster"] = on_cluster["report"]
     mat.metadata["summary"] = summary
     if part is not None:
         from takigi.material_io import write_material_files

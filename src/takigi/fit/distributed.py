@@ -102,7 +102,8 @@ def fit_on_cluster(cluster, capture, part, tiles, block, tile: int, lights, mode
                    quiet: bool = False, description: str = "fitting") -> dict:
     """Fit every tile of `tiles` not yet in `part`/tiles on the cluster (`takigi.cluster.connect`
     spec or Client), with one progress bar for the whole job. Returns {"fitted": tiles fitted
-    by the workers, "tasks": tasks sent, "workers": workers seen, "task_s": [per-task seconds]}."""
+    by the workers, "report": {workers seen, tasks sent, the tasks' seconds on the workers
+    (total, median, max) and the wall-clock seconds from connected to the last result}}."""
     from takigi.cluster import ENTRY, connect
     from takigi.progress import progress
 
@@ -121,6 +122,7 @@ def fit_on_cluster(cluster, capture, part, tiles, block, tile: int, lights, mode
     stats = {"fitted": 0, "tasks": len(todo), "workers": 0, "task_s": []}
     n_done = len(tiles) - sum(len(g) for g in todo)
     with connect(cluster, quiet=quiet) as (client, numba_threads):
+        t0 = time.perf_counter()
         from distributed import as_completed
         from distributed.client import FutureCancelledError
         from distributed.scheduler import KilledWorker
@@ -129,7 +131,7 @@ def fit_on_cluster(cluster, capture, part, tiles, block, tile: int, lights, mode
         with progress(description, total=len(tiles), quiet=quiet) as advance:
             advance(n_done)
             if not todo:
-                return stats
+                return _report(stats, t0)
             lights_f = client.scatter(lights, broadcast=True)
             futures = [client.submit(fit_block, store_path, identity, g, block, lights_f, model, settings, tiles_dir,
                                      numba_threads, pure=False) for g in todo]
@@ -149,4 +151,14 @@ def fit_on_cluster(cluster, capture, part, tiles, block, tile: int, lights, mode
                                  f"{part}: run again to resume", entry=ENTRY) from None
             finally:
                 client.cancel(futures)
-    return stats
+        return _report(stats, t0)
+
+
+def _report(stats: dict, t0: float) -> dict:
+    """fit_on_cluster's result: the tiles fitted and what the summary records of the run."""
+    import numpy as np
+    ts = np.asarray(stats["task_s"], float)
+    rep = {"workers": stats["workers"], "tasks": stats["tasks"], "wall_s": time.perf_counter() - t0,
+           "task_s_total": float(ts.sum()), "task_s_median": float(np.median(ts)) if ts.size else None,
+           "task_s_max": float(ts.max()) if ts.size else None}
+    return {"fitted": stats["fitted"], "report": rep}
