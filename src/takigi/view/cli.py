@@ -26,7 +26,7 @@ def register(sub) -> None:
                                    "Deterministic for a given time, seed, size, camera and options.")
     r.add_argument("bundle", help="scene bundle directory (holds bundle.json)")
     r.add_argument("--time", type=float, default=0.0, help="viewer time in seconds (first frame of a sequence)")
-    r.add_argument("--out", required=True, help="PNG file, or the output directory when --frames > 1")
+    r.add_argument("--out", default=None, help="PNG file, or the output directory when --frames > 1")
     r.add_argument("--frames", type=int, default=1, help="number of frames (> 1: a sequence into --out as a directory)")
     r.add_argument("--fps", type=float, default=30.0, help="frames per second of a sequence (default 30)")
     r.add_argument("--seed", type=int, default=None, help="seed of the flame noise (default: the bundle's fire seed)")
@@ -49,6 +49,8 @@ def register(sub) -> None:
     r.add_argument("--layout", default=None,
                    help="N-screen layout JSON (docs/exhibit.md): writes OUT/<screen name>.png, one per screen")
     r.add_argument("--quiet", action="store_true")
+    from takigi.music.cli import add_audio_args
+    add_audio_args(r)                  # --audio WAV --start --duration --score --solo (docs/music.md)
     r.set_defaults(func=_render)
 
     from takigi.view.exhibit_cli import register as register_exhibit
@@ -75,6 +77,11 @@ def serve(srv: ViewerServer, open_browser: bool = False) -> int:
 
 
 def _render(args: argparse.Namespace) -> int:
+    if args.audio is not None:
+        from takigi.music.cli import render_audio_args
+        return render_audio_args(args)
+    if args.out is None:
+        raise InputError("give --out (a PNG file or a frames directory), or --audio WAV", entry="--out")
     kw = dict(width=args.width, height=args.height, seed=args.seed, camera=args.camera, tonemap=args.tonemap,
               exposure=args.exposure, fire=args.fire, static=args.static, sky_time=args.sky_time,
               sky_rate=args.sky_rate,
