@@ -111,13 +111,14 @@ def cmd_simulate(args):
 def cmd_merge(args):
     from takigi.capture.merge import merge_capture
     from takigi.capture.store import open_store
-    capture = args.capture
+    # on a cluster the workers open the capture's files: by absolute paths
+    capture = args.capture if args.cluster is None else str(Path(args.capture).resolve())
     if args.response is not None:    # a response file (calibrate-response) in place of the manifest's
         from takigi.capture.manifest import load_manifest
-        capture = load_manifest(args.capture)
+        capture = load_manifest(capture)
         capture.camera["response"] = {"file": str(Path(args.response).resolve())}
     out = merge_capture(capture, args.out, dtype=args.dtype, tile=args.tile, light_chunk=args.light_chunk,
-                        quiet=args.quiet, resume=not args.restart, force=args.force)
+                        quiet=args.quiet, resume=not args.restart, force=args.force, cluster=args.cluster)
     print(_store_summary(open_store(out)))
 
 
@@ -212,6 +213,10 @@ def register(sub) -> None:
     p.add_argument("--restart", action="store_true", help="discard an unfinished merge instead of resuming it")
     p.add_argument("--force", action="store_true",
                    help="replace an existing takigi output of another kind at OUT (never a folder takigi did not write)")
+    p.add_argument("--cluster", default=None, metavar="local[:N]|ADDRESS",
+                   help="merge the light batches on a Dask cluster: local:N starts N worker processes here, an "
+                        "address (tcp://host:8786) names a running scheduler whose workers share this file system; "
+                        "the same store as one process (docs/cluster.md)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_merge)
 

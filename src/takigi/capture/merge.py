@@ -482,14 +482,17 @@ def input_files(m: Manifest) -> list[Path]:
 
 
 def merge_capture(manifest, out, dtype: str = "float16", tile: int = 64, light_chunk: int | None = None,
-                  quiet: bool = False, resume: bool = True, workers: int = 2, force: bool = False) -> Path:
+                  quiet: bool = False, resume: bool = True, workers: int = 2, force: bool = False,
+                  cluster=None) -> Path:
     """Merge a capture (manifest path or folder) into an observation store at `out`.
 
     Streams: one stack in memory at a time (plus one read ahead), one batch of lights in
     the store's buffer. Resumes `<out>.partial`, keeping the batches whose inputs are
     unchanged (takigi.capture.resume_keys). `out` may replace only an older observation
     store (another takigi output with `force`; never a user's folder, never an input:
-    takigi.atomic.check_output). Returns the committed path."""
+    takigi.atomic.check_output). cluster: merge the batches on a Dask cluster ("local",
+    "local:N", a scheduler address or a distributed.Client: takigi.capture.distributed,
+    docs/cluster.md), the same store bit for bit. Returns the committed path."""
     check_chunking(tile, light_chunk)
     m = manifest if isinstance(manifest, Manifest) else load_manifest(manifest)
     check_output(out, OBSERVATION_STORE, inputs=input_files(m), force=force)
@@ -512,6 +515,10 @@ def merge_capture(manifest, out, dtype: str = "float16", tile: int = 64, light_c
                          batch_keys=lambda lc: batch_keys(m, table, dtype, lc))
     fmax = np.float32(np.finfo(np.dtype(dtype)).max)
     pending = writer.pending()
+    if cluster is not None:     # the workers write the batches; nothing left for the loop below
+        from takigi.capture.distributed import merge_on_cluster
+        merge_on_cluster(cluster, m, sensor, shape, writer, pending, fmax, quiet=quiet)
+        pending = writer.pending()
     todo = [(b, i) for b in pending for i in range(*writer.batch_range(b))]
     with progress("merging", total=len(todo), quiet=quiet) as advance, \
             ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
