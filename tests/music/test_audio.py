@@ -82,6 +82,10 @@ def test_same_bytes_twice(bundle, tmp_path, score):
         assert w.getnframes() == 3 * SAMPLE_RATE
         x = np.frombuffer(w.readframes(w.getnframes()), dtype="<i2")
     assert np.sqrt(np.mean((x / 32768.0) ** 2)) > 0.01          # not silence
+    # loudness normalised to EBU R128's -23 LUFS (measured by pyloudnorm on the file read back)
+    from takigi.music.loudness import integrated_lufs
+    assert abs(integrated_lufs(x.reshape(-1, 2) / 32768.0, SAMPLE_RATE) - (-23.0)) < 1.0
+    assert np.abs(x).max() / 32768.0 <= 10 ** (-1 / 20) + 1e-4    # peak <= -1 dBFS
     # a rerun replaces takigi's own WAV; a file takigi did not write is refused
     other = tmp_path / "mine.wav"
     other.write_bytes(b"RIFF....WAVEsomeone else's")

@@ -17,6 +17,9 @@ def add_audio_args(r) -> None:
     r.add_argument("--score", default=None,
                    help="with --audio: score file (docs/formats/score.md; default: the bundle's score.json, "
                         "else the built-in default score)")
+    r.add_argument("--lufs", type=float, default=-23.0,
+                   help="with --audio: integrated loudness of the WAV (EBU R128, default -23 LUFS; -16 for web), "
+                        "peak kept at -1 dBFS")
     r.add_argument("--solo", default=None,
                    help="with --audio: comma-separated instruments to render alone (e.g. kotsuzumi,otsuzumi)")
 
@@ -30,6 +33,7 @@ def render_audio_args(args: argparse.Namespace) -> int:
     score = scorelib.load(args.score) if args.score else None
     only = [s.strip() for s in args.solo.split(",") if s.strip()] if args.solo else None
     out = render_audio(args.bundle, args.audio, start=args.start or 0.0, duration=args.duration, score=score,
-                       seed=DEFAULT_SEED if args.seed is None else args.seed, only=only)
+                       seed=DEFAULT_SEED if args.seed is None else args.seed, only=only,
+                       lufs=args.lufs)
     print(f"takigi render: {out}")
     return 0

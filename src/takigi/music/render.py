@@ -22,6 +22,7 @@ import numpy as np
 from takigi.atomic import check_output_file
 from takigi.errors import InputError
 from takigi.music import score as scorelib
+from takigi.music.loudness import TARGET_LUFS, normalise
 from takigi.music.wav import AUDIO_FILE, write_wav
 from takigi.view.browser import console_errors, run_job
 from takigi.view.server import ViewerServer, check_bundle_dir
@@ -79,8 +80,13 @@ def render_samples(bundle, start: float, duration: float, *, score: dict | None 
 
 
 def render_audio(bundle, out, start: float = 0.0, duration: float | None = None, *, score: dict | None = None,
-                 seed: int = DEFAULT_SEED, sample_rate: int = SAMPLE_RATE, only: list[str] | None = None) -> Path:
-    """Write the WAV of the score from `start` for `duration` s (default: to the score's end)."""
+                 seed: int = DEFAULT_SEED, sample_rate: int = SAMPLE_RATE, only: list[str] | None = None,
+                 lufs: float | None = TARGET_LUFS) -> Path:
+    """Write the WAV of the score from `start` for `duration` s (default: to the score's end),
+    normalised to `lufs` integrated loudness (EBU R128 -23 LUFS; None: the synthesis's own
+    level) over the rendered span (takigi.music.loudness)."""
+    if lufs is not None and not (isinstance(lufs, (int, float)) and math.isfinite(lufs) and -70 < lufs < 0):
+        raise InputError(f"must be a loudness in (-70, 0) LUFS, got {lufs!r}", entry="--lufs")
     bundle = check_bundle_dir(bundle)
     check_output_file(out, AUDIO_FILE, inputs=[bundle])
     score = score if score is not None else bundle_score(bundle)
@@ -89,5 +95,7 @@ def render_audio(bundle, out, start: float = 0.0, duration: float | None = None,
         if duration <= 0:
             raise InputError(f"starts after the score's end ({scorelib.duration_s(score):.3f} s)", entry="--start")
     x = render_samples(bundle, start, duration, score=score, seed=seed, sample_rate=sample_rate, only=only)
+    if lufs is not None:
+        x, _ = normalise(x, sample_rate, float(lufs))
     Path(out).parent.mkdir(parents=True, exist_ok=True)
     return write_wav(out, x, sample_rate)
