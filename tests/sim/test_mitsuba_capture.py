@@ -127,7 +127,7 @@ def test_capture_merges_to_the_path_traced_reflectance(kinran_capture):
 
 def test_default_fit_heldout_error(kinran_capture):
     """The default fit relights the held-out lights within issue 23's target; the error by
-    region is printed (measured with the fit at 8d9a9dd: 0.028 overall; ground 0.083, strips
+    region is printed (measured with the fit at c74aab9: 0.028 overall; ground 0.083, strips
     0.015, borders 0.031; the truth's own noise 0.013),
     and no lobe is non-physical after takigi.fit.physical.drop_nonphysical."""
     from takigi.capture.store import open_store
