@@ -520,7 +520,7 @@ def merge_capture(manifest, out, dtype: str = "float16", tile: int = 64, light_c
         merge_on_cluster(cluster, m, sensor, shape, writer, pending, fmax, quiet=quiet)
         pending = writer.pending()
     todo = [(b, i) for b in pending for i in range(*writer.batch_range(b))]
-    with progress("merging", total=len(todo), quiet=quiet) as advance, \
+    with progress("merging", total=len(todo), quiet=quiet or cluster is not None) as advance, \
             ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
         futures = {}
 
