@@ -52,19 +52,25 @@ def test_tasks_are_the_store_blocks():
     assert len(group_by_block(tiles, None, 8)) == len(tiles)
 
 
-def test_local_cluster_resumes_and_equals_one_process(store, tmp_path, capsys):
+def test_local_cluster_resumes_survives_a_killed_worker_and_equals_one_process(store, tmp_path, capsys,
+                                                                             monkeypatch):
     fit(store, out=tmp_path / "ref", tile=8, quiet=True, lobes=2)      # one process, written the same way
     ref = read_material(tmp_path / "ref")
     out = tmp_path / "mat"
     # an interrupted single-process fit leaves 3 of the 16 tiles; the cluster run resumes it
     with pytest.raises(KeyboardInterrupt):
         fit(store, out=out, tile=8, quiet=True, lobes=2, _stop_after_tiles=3)
+    # the worker fitting block (16, 16) is SIGKILLed after writing its first tile, once
+    # (takigi.fit.distributed._test_fault; the workers inherit this environment)
+    marker = tmp_path / "killed"
+    monkeypatch.setenv("TAKIGI_TEST_KILL_WORKER", f"16_16:{marker}")
     rc = main(["fit", str(store.path), "-o", str(out), "--tile", "8", "--lobes", "2", "--cluster", "local:2", "-q"])
     assert rc == 0, capsys.readouterr().err
     mat = read_material(out)
     s = mat.metadata["summary"]
     assert (s["tiles_resumed"], s["tiles_fitted_this_run"]) == (3, 13)
     assert (s["cluster"]["workers"], s["cluster"]["tasks"]) == (2, 4)     # the 4 blocks, the first partly done
+    assert marker.is_file()                           # a worker was killed; its task ran again
     for k in MAPS:                                    # bit for bit, NaN where the reference has NaN
         np.testing.assert_array_equal(getattr(mat, k), getattr(ref, k), err_msg=k)
     assert mat.extra_lobes is not None and ref.extra_lobes is not None

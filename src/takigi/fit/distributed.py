@@ -22,6 +22,7 @@ single-process fit's bit for bit (tests/cluster/test_fit_cluster.py).
 from __future__ import annotations
 
 import os
+import signal
 import time
 from pathlib import Path
 
@@ -92,10 +93,23 @@ def fit_block(store_path: str, identity: str, tiles, block, lights, model: str, 
         out["read_s"] += t2 - t1
         out["fit_s"] += time.perf_counter() - t2
         out["fitted"] += 1
+        _test_fault(y0, x0)
     if block:
         reader.release()
     out["task_s"] = time.perf_counter() - t0
     return out
+
+
+def _test_fault(y0: int, x0: int) -> None:
+    """Test hook (tests/cluster): TAKIGI_TEST_KILL_WORKER="<y0>_<x0>:<marker file>" in the
+    workers' environment SIGKILLs the worker right after it wrote tile (y0, x0), once: the
+    marker file, created first, records that it happened."""
+    spec = os.environ.get("TAKIGI_TEST_KILL_WORKER")
+    if spec:
+        at, marker = spec.split(":", 1)
+        if at == f"{y0}_{x0}" and not os.path.exists(marker):
+            open(marker, "w").close()
+            os.kill(os.getpid(), signal.SIGKILL)
 
 
 def fit_on_cluster(cluster, capture, part, tiles, block, tile: int, lights, model: str, settings: dict, *,
@@ -121,6 +135,8 @@ def fit_on_cluster(cluster, capture, part, tiles, block, tile: int, lights, mode
     todo = [g for g in groups if not all(tile_path(tiles_dir, t[0], t[2]).is_file() for t in g)]
     stats = {"fitted": 0, "tasks": len(todo), "workers": 0, "task_s": []}
     n_done = len(tiles) - sum(len(g) for g in todo)
+    # the tiles this run fits (a task rerun after its worker died skips the tiles it had written)
+    n_missing = sum(1 for g in todo for t in g if not tile_path(tiles_dir, t[0], t[2]).is_file())
     with connect(cluster, quiet=quiet) as (client, numba_threads):
         t0 = time.perf_counter()
         from distributed import as_completed
@@ -139,7 +155,6 @@ def fit_on_cluster(cluster, capture, part, tiles, block, tile: int, lights, mode
             try:
                 for fut in as_completed(futures):
                     r = fut.result()
-                    stats["fitted"] += r["fitted"]
                     stats["task_s"].append(r["task_s"])
                     advance(sizes[fut.key])
             except KilledWorker as exc:
@@ -151,6 +166,7 @@ def fit_on_cluster(cluster, capture, part, tiles, block, tile: int, lights, mode
                                  f"{part}: run again to resume", entry=ENTRY) from None
             finally:
                 client.cancel(futures)
+        stats["fitted"] = n_missing
         return _report(stats, t0)
 
 
