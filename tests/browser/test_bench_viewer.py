@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-pytestmark = [pytest.mark.browser]
+pytestmark = [pytest.mark.browser, pytest.mark.slow]   # the default bundle + ~20-60 s of SwiftShader
 BENCH = Path(__file__).resolve().parents[2] / "bench" / "bench_viewer.py"
 
 
