@@ -27,12 +27,12 @@ uniform float uFireTempK;       // colour temperature of the fire light (fire.js
 #include <fire_noise>
 #include <fire_blackbody>
 
-// Temperature range of the visible flame, K: the tips of a wood fire's flame radiate at
-// ~1400-1500 K, its core at ~1900-2000 K (Drysdale, An Introduction to Fire Dynamics, ch. 10).
+// Temperature range of the visible flame, K: a visual range around the fire light's colour
+// temperature (1850 K, fire.json): cooler, darker, redder tips and edges, a hotter core.
 const float T_TIP = 1450.0;
 const float T_CORE = 2000.0;
-// Normalisation: the emission-weighted mean of blackbodyRatio over this flame is ~0.55 (core
-// rays), so the flame's mean radiance stays near uFireRadiance (fire.ts: L ~ I / A).
+// Normalisation of the emission (a visual choice, not a measured match): with it the flame's
+// brightness up close reads as the fire light's mean radiance (fire.ts: L ~ I / A) would.
 const float EMIT_NORM = 1.8;
 
 // Density of flame (0..1) at object-space point p, y in units of the flame height at s = 1.
