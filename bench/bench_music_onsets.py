@@ -46,6 +46,8 @@ def main() -> None:
     print(f"- onsets detected: {len(got)}; strokes matched within 5 ms: {int(np.sum(err < 0.005))} / {len(want)}")
     print(f"- |onset - score time|: median {1000 * np.median(err):.2f} ms, max {1000 * err.max():.2f} ms")
     print(f"- onsets off the score (>= 5 ms from every stroke): {len(spur)}")
+    for t in want[err >= 0.005]:
+        print(f"  - stroke at {t:.4f} s: nearest onset {1000 * np.min(np.abs(got - t)):.2f} ms away")
     print(f"- second render identical sample for sample: {bool(np.array_equal(x, y))}")
 
 

@@ -5,7 +5,8 @@ The onset detector is this test's own (an energy-flux detector, independent of t
 log energy in 10 ms windows every 1 ms; an onset where the energy rises by more than 9 dB
 over 5 ms (the spectral-flux idea of Bello et al., "A tutorial on onset detection in music
 signals", IEEE TSAP 2005, on the energy envelope), refined on the samples to the first one
-above a tenth of the stroke's peak; 50 ms refractory. The window is longer than the lowest
+above a tenth of the stroke's peak and 1.5x the previous 10 ms's peak (a ring still
+sounding); 50 ms refractory. The window is longer than the lowest
 drum period (the taiko body, ~6 ms) so a low tone's phase does not read as a new onset."""
 
 from __future__ import annotations
@@ -53,7 +54,8 @@ def onsets(x: np.ndarray, sr: int, hop: int = 48, win: int = 480, rise_db: float
         if flux[k] > rise_db and e[k] > floor_db:
             a0, a1 = max(0, (k - lag) * hop), min(len(m), k * hop + win + int(0.01 * sr))
             seg = np.abs(m[a0:a1])
-            out.append((a0 + int(np.argmax(seg > 0.1 * seg.max())) - win) / sr)
+            prior = np.abs(m[max(0, a0 - int(0.01 * sr)):a0]).max(initial=0.0)   # the last stroke's ring
+            out.append((a0 + int(np.argmax(seg > max(0.1 * seg.max(), 1.5 * prior))) - win) / sr)
             k += int(refractory_s * sr / hop)
         else:
             k += 1
@@ -107,3 +109,35 @@ def test_drum_onsets_on_the_score_grid(bundle, score):
     assert err.max() < TOL_S, f"strokes not heard within 5 ms: {want[err >= TOL_S]}"
     spurious = [g for g in got if np.min(np.abs(want - g)) >= TOL_S]
     assert not spurious, f"onsets heard off the score: {spurious}"
+
+
+# where 90% of each voice's energy lies (5th..95th percentile of the power spectrum), as
+# docs/music.md ("Synthesis") and viewer/src/audio/instruments.ts (SPECTRA) state them
+SPECTRA = {("kotsuzumi", "pon"): (150, 600), ("kotsuzumi", "ta"): (400, 6000), ("otsuzumi", "kan"): (800, 8000),
+           ("taiko", "ten"): (100, 8000), ("nohkan", "phrase"): (600, 5000), ("nohkan", "hishigi"): (2500, 4000),
+           ("kakegoe", "yo"): (100, 4000), ("kakegoe", "ho"): (100, 4000), ("kakegoe", "iya"): (100, 4000)}
+
+
+def _solo_score(inst: str, stroke: str) -> dict:
+    ev = [{"instrument": inst, "stroke": stroke, "bar": 0, "beat": b, **({"duration_beats": 3.0} if inst == "nohkan"
+                                                                          else {})} for b in (1.0, 5.0)]
+    return S.validate({"format": "takigi-score", "version": 1, "bars": 1, "grid": {"beats_per_bar": 8},
+                       "tempo": [{"bar": 0, "bpm": 120}], "events": ev})
+
+
+def test_each_voice_in_its_documented_spectrum(bundle):
+    """Each voice alone (two strokes / phrases, one browser session): 90% of its energy inside
+    its documented range, and the drums ordered as the instruments are (pon low, kan high)."""
+    from takigi.music.render import render_many
+    voices = list(SPECTRA)
+    xs = render_many(bundle, [{"score": _solo_score(i, s), "start": 0.0, "duration": 4.0} for i, s in voices])
+    bands = {}
+    for v, x in zip(voices, xs):
+        m = x.astype(np.float64).mean(axis=1)
+        p = np.abs(np.fft.rfft(m)) ** 2
+        f = np.fft.rfftfreq(len(m), 1 / SAMPLE_RATE)
+        c = np.cumsum(p) / p.sum()
+        bands[v] = (f[np.searchsorted(c, 0.05)], f[np.searchsorted(c, 0.95)], float(np.sum(f * p) / p.sum()))
+        lo, hi = SPECTRA[v]
+        assert lo <= bands[v][0] and bands[v][1] <= hi, f"{v}: 90% of the energy in {bands[v][:2]} Hz, not {lo}-{hi}"
+    assert bands[("kotsuzumi", "pon")][2] < bands[("kotsuzumi", "ta")][2] < bands[("otsuzumi", "kan")][2]

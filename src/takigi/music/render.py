@@ -41,42 +41,65 @@ def bundle_score(bundle: Path) -> dict:
     return default_score()
 
 
-def render_samples(bundle, start: float, duration: float, *, score: dict | None = None, seed: int = DEFAULT_SEED,
-                   sample_rate: int = SAMPLE_RATE, only: list[str] | None = None,
-                   timeout_s: float = 900.0) -> np.ndarray:
-    """(frames, 2) float32 samples of the score from `start` for `duration` seconds."""
-    bundle = check_bundle_dir(bundle)
+def _check_span(start, duration) -> None:
     for name, v in (("--start", start), ("--duration", duration)):
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
             raise InputError(f"must be a finite time >= 0 s, got {v!r}", entry=name)
     if duration <= 0 or duration > 3600:
         raise InputError(f"must be in (0, 3600] s, got {duration!r}", entry="--duration")
+
+
+def render_many(bundle, renders: list[dict], *, seed: int = DEFAULT_SEED, sample_rate: int = SAMPLE_RATE,
+                timeout_s: float = 900.0) -> list[np.ndarray]:
+    """Several renders in one browser session: each of `renders` is {"score", "start",
+    "duration", "only"}; returns their (frames, 2) float32 samples."""
+    bundle = check_bundle_dir(bundle)
     if not (isinstance(sample_rate, int) and 8000 <= sample_rate <= 192000):
         raise InputError(f"must be an integer 8000..192000 Hz, got {sample_rate!r}", entry="--sample-rate")
-    if only is not None:
-        bad = [i for i in only if i not in scorelib.INSTRUMENTS]
-        if bad:
-            raise InputError(f"unknown instrument(s) {', '.join(bad)}; use {', '.join(scorelib.INSTRUMENTS)}",
-                             entry="--solo")
-    score = score if score is not None else bundle_score(bundle)
-    events = scorelib.timed_events(score)
-    frames = int(round(duration * sample_rate))
-    opts = {"start": float(start), "duration": float(duration), "seed": int(seed) & 0xFFFFFFFF,
-            "sampleRate": sample_rate, "only": only}
-    steps = [{"expr": f"window.takigiAudio.render({json.dumps(events)}, {json.dumps(opts)})"}]
-    steps += [{"expr": f"window.takigiAudio.chunk({i0}, {min(frames, i0 + CHUNK_FRAMES)})"}
-              for i0 in range(0, frames, CHUNK_FRAMES)]
+    steps, counts, frames_of = [], [], []
+    for r in renders:
+        _check_span(r["start"], r["duration"])
+        only = r.get("only")
+        if only is not None:
+            bad = [i for i in only if i not in scorelib.INSTRUMENTS]
+            if bad:
+                raise InputError(f"unknown instrument(s) {', '.join(bad)}; use {', '.join(scorelib.INSTRUMENTS)}",
+                                 entry="--solo")
+        events = scorelib.timed_events(r["score"])
+        frames = int(round(r["duration"] * sample_rate))
+        opts = {"start": float(r["start"]), "duration": float(r["duration"]), "seed": int(seed) & 0xFFFFFFFF,
+                "sampleRate": sample_rate, "only": only}
+        steps.append({"expr": f"window.takigiAudio.render({json.dumps(events)}, {json.dumps(opts)})"})
+        chunks = [{"expr": f"window.takigiAudio.chunk({i0}, {min(frames, i0 + CHUNK_FRAMES)})"}
+                  for i0 in range(0, frames, CHUNK_FRAMES)]
+        steps += chunks
+        counts.append(len(chunks))
+        frames_of.append(frames)
     with ViewerServer(bundle) as srv:
         out = run_job({"url": f"{srv.url}audio.html", "width": 64, "height": 64,
                        "wait": "window.takigiAudio.ready", "steps": steps}, timeout_s=timeout_s)
     errs = console_errors(out)
     if out.get("wait_error") or errs:
         raise InputError("the audio page failed: " + (out.get("wait_error") or "; ".join(errs))[:1500], path=bundle)
-    head = out["results"][0]
-    if head["frames"] != frames:
-        raise RuntimeError(f"the audio page rendered {head['frames']} frames, not {frames}")
-    data = b"".join(base64.b64decode(r) for r in out["results"][1:])
-    return np.frombuffer(data, dtype="<f4").reshape(frames, 2)
+    res, k, got = out["results"], 0, []
+    for n, frames in zip(counts, frames_of):
+        if res[k]["frames"] != frames:
+            raise RuntimeError(f"the audio page rendered {res[k]['frames']} frames, not {frames}")
+        data = b"".join(base64.b64decode(c) for c in res[k + 1:k + 1 + n])
+        got.append(np.frombuffer(data, dtype="<f4").reshape(frames, 2))
+        k += 1 + n
+    return got
+
+
+def render_samples(bundle, start: float, duration: float, *, score: dict | None = None, seed: int = DEFAULT_SEED,
+                   sample_rate: int = SAMPLE_RATE, only: list[str] | None = None,
+                   timeout_s: float = 900.0) -> np.ndarray:
+    """(frames, 2) float32 samples of the score from `start` for `duration` seconds."""
+    bundle = check_bundle_dir(bundle)
+    _check_span(start, duration)
+    score = score if score is not None else bundle_score(bundle)
+    return render_many(bundle, [{"score": score, "start": start, "duration": duration, "only": only}], seed=seed,
+                       sample_rate=sample_rate, timeout_s=timeout_s)[0]
 
 
 def render_audio(bundle, out, start: float = 0.0, duration: float | None = None, *, score: dict | None = None,

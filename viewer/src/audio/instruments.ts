@@ -4,7 +4,7 @@
 //
 // Every stroke's envelope starts at exactly t (gain 0 at t, peak 1 ms later), so an onset
 // detector finds it on the score's grid (tests/music/test_audio.py). Spectrum ranges (where
-// most of each voice's energy lies; SPECTRA below) are the ones docs/music.md states:
+// 90% of each voice's energy lies, 5th to 95th percentile; SPECTRA below) are the ones docs/music.md states:
 //   kotsuzumi pon: a membrane tone gliding 330 -> 250 Hz (the player's left hand changes the
 //     cords' tension; the pon is the open, resonant stroke), decay ~0.35 s;
 //   kotsuzumi ta: 650 -> 560 Hz and a 2-5 kHz noise slap, decay ~0.05 s (high and dry);
@@ -24,8 +24,8 @@ import { Mixer } from './mix';
 export interface Voice { ctx: BaseAudioContext; mix: Mixer; noise: AudioBuffer; seed: number }
 
 export const SPECTRA: Record<string, [number, number]> = {
-  'kotsuzumi.pon': [150, 600], 'kotsuzumi.ta': [400, 6000], 'otsuzumi.kan': [800, 6000],
-  'taiko.ten': [100, 6000], 'nohkan.phrase': [600, 5000], 'nohkan.hishigi': [2500, 4000], kakegoe: [100, 4000],
+  'kotsuzumi.pon': [150, 600], 'kotsuzumi.ta': [400, 6000], 'otsuzumi.kan': [800, 8000],
+  'taiko.ten': [100, 8000], 'nohkan.phrase': [600, 5000], 'nohkan.hishigi': [2500, 4000], kakegoe: [100, 4000],
 };
 
 function env(v: Voice, t: number, peak: number, decay: number, attack = 0.001): GainNode {
@@ -170,5 +170,8 @@ export function kakegoe(v: Voice, call: string, t: number, vel: number): void {
   });
   sum.finish();
   src.start(t); src.stop(t + len);
-  if (call === 'ho') noise(v, t - 0.05, offsetFor(v, t), 0.08, 'highpass', 1000, 0.5, env(v, t - 0.05, 0.15 * vel, 0.05, 0.01));
+  if (call === 'ho') {                       // the aspiration just before the vowel (never before time 0)
+    const ta = Math.max(0, t - 0.05);
+    noise(v, ta, offsetFor(v, t), 0.08, 'highpass', 1000, 0.5, env(v, ta, 0.15 * vel, 0.05, 0.01));
+  }
 }
