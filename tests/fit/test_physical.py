@@ -45,3 +45,27 @@ def test_drop_empties_the_flagged_lobes_and_copies():
     untouched = _material()
     same, none = drop_nonphysical(untouched)
     assert same is untouched and not none.any()
+
+
+
+def test_fit_drops_nonphysical_lobes(monkeypatch):
+    """takigi.fit.core.fit passes its material through drop_nonphysical before returning or
+    writing it, and counts the dropped lobes in the summary."""
+    import takigi.fit.core as core
+    from takigi.capture.observations import from_arrays
+    from takigi.fit.synthetic import ogm_light_dirs, random_parameters, render
+
+    lights = ogm_light_dirs(15.0, 30.0)
+    gt = random_parameters((4, 4), np.random.default_rng(3))
+    cap = render(gt, lights, rng=np.random.default_rng(3))
+    seen = {}
+
+    def implausible(mat):                      # pretend texel (1, 2)'s primary lobe is a 1e14 one
+        mat.rho_s[1, 2] = 1e14
+        out, bad = drop_nonphysical(mat)
+        seen["bad"] = bad
+        return out, bad
+    monkeypatch.setattr(core, "drop_nonphysical", implausible)
+    mat = core.fit(from_arrays(cap.observations, lights, variance=cap.variance), tile=4, quiet=True)
+    assert seen["bad"][0, 1, 2] and np.all(mat.rho_s[1, 2] == 0)
+    assert mat.metadata["summary"]["nonphysical_lobes_dropped"] == int(seen["bad"].sum()) >= 1

@@ -31,6 +31,7 @@ from takigi.capture.blocks import iter_tiles_by_block, tile_reader
 from takigi.errors import InputError
 from takigi.fit import extra_lobes, fitlights, kernel, noise as noise_mod
 from takigi.fit.init import SIGMA_DEFAULT, initialise_with
+from takigi.fit.physical import drop_nonphysical
 from takigi.fit.prefetch import prefetch, row
 from takigi.fit.transpose import store_fence, transpose16, transpose16_stream
 from takigi.material import ExtraLobes, Material
@@ -236,6 +237,9 @@ def fit(capture, model: str = "beckmann", *, out: str | os.PathLike | None = Non
     mat.metadata["_maps"] = {"chi2": maps["chi2"], "iterations": maps["iterations"], "n_obs": maps["n_obs"],
                              "cost": maps["cost"], "noise_scale": maps["noise_scale"]}
     summary = _summary(maps, hold_sums, config, elapsed, fitted_now, resumed, source, hold)
+    # lobes no measured light constrains (rho_s ~1e14 on reduced protocols) are not exported
+    mat, dropped = drop_nonphysical(mat)
+    summary["nonphysical_lobes_dropped"] = int(dropped.sum())
     if on_cluster is not None:
         summary["cluster"] = on_cluster["report"]
     mat.metadata["summary"] = summary
