@@ -35,6 +35,19 @@ def cmd_protocol(args):
           f"{len(pr) * len(pr.exposures_s)} images")
 
 
+def _white_and_size_args(p) -> None:
+    """The white reference (docs/capture.md, "White-reference defaults") and the sample size
+    of an importer."""
+    p.add_argument("--white-rate-e-per-s", type=float, default=None,
+                   help="without white references: electrons/s from a perfect white at normal incidence")
+    p.add_argument("--white-reflectance", type=float, default=DEFAULT_WHITE_REFERENCE["reflectance"],
+                   help="reflectance of the white board (default %(default)s)")
+    p.add_argument("--white-smoothing-px", type=float, default=DEFAULT_WHITE_REFERENCE["smoothing_px"],
+                   help="Gaussian smoothing of the white references, pixels (default %(default)s; 0: none)")
+    p.add_argument("--width-m", type=float, default=None, help="sample width, metres")
+    p.add_argument("--height-m", type=float, default=None, help="sample height, metres")
+
+
 def _camera_args(p, default_response="recover"):
     p.add_argument("--bit-depth", type=int, default=8, help="bits per sample of the images (8, 12, 14, 16; 32 = float)")
     p.add_argument("--response", default=default_response, choices=("recover", "srgb", "linear"),
@@ -161,14 +174,7 @@ def register(sub) -> None:
     p.add_argument("--exposures-s", type=float, nargs="+", default=None,
                    help="exposure times in seconds by index x{k} (default: the OGM's six)")
     _camera_args(p)
-    p.add_argument("--white-rate-e-per-s", type=float, default=None,
-                   help="without white references: electrons/s from a perfect white at normal incidence")
-    p.add_argument("--white-reflectance", type=float, default=DEFAULT_WHITE_REFERENCE["reflectance"],
-                   help="reflectance of the white board (default %(default)s)")
-    p.add_argument("--white-smoothing-px", type=float, default=DEFAULT_WHITE_REFERENCE["smoothing_px"],
-                   help="Gaussian smoothing of the white references, pixels (default %(default)s; 0: none)")
-    p.add_argument("--width-m", type=float, default=None, help="sample width, metres")
-    p.add_argument("--height-m", type=float, default=None, help="sample height, metres")
+    _white_and_size_args(p)
     p.set_defaults(func=cmd_import_ogm)
 
     p = s.add_parser("import-lp", help="write manifest.json for an RTI capture from its .lp light file")

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from takigi.capture.manifest import DEFAULT_WHITE_REFERENCE
 
 
 def cmd_import_table(args):
@@ -47,21 +46,14 @@ def cmd_calibrate_response(args):
 
 def register(s) -> None:
     """Add import-table and calibrate-response to the `takigi capture` subparsers `s`."""
-    from takigi.capture.cli import _camera_args
+    from takigi.capture.cli import _camera_args, _white_and_size_args
     p = s.add_parser("import-table", help="write manifest.json for your own photos listed in a CSV or JSON table")
     p.add_argument("table", help="table.csv / table.json: file, exposure_s, theta_deg + phi_deg (or light_x, "
                                  "light_y, light_z), white, view_*, dark (docs/formats/capture.md)")
     _camera_args(p)
     p.add_argument("--response-file", default=None,
                    help="a response file from calibrate-response (overrides --response)")
-    p.add_argument("--white-rate-e-per-s", type=float, default=None,
-                   help="without white-board shots: electrons/s from a perfect white at normal incidence")
-    p.add_argument("--white-reflectance", type=float, default=DEFAULT_WHITE_REFERENCE["reflectance"],
-                   help="reflectance of the white board (default %(default)s)")
-    p.add_argument("--white-smoothing-px", type=float, default=DEFAULT_WHITE_REFERENCE["smoothing_px"],
-                   help="Gaussian smoothing of the white references, pixels (default %(default)s; 0: none)")
-    p.add_argument("--width-m", type=float, default=None, help="sample width, metres")
-    p.add_argument("--height-m", type=float, default=None, help="sample height, metres")
+    _white_and_size_args(p)
     p.add_argument("--out", default=None, help="folder to write manifest.json into (default: the table's folder)")
     p.set_defaults(func=cmd_import_table)
 

@@ -54,17 +54,8 @@ def tangent_cosines(positions: np.ndarray, faces: np.ndarray, uv: np.ndarray, ta
     """Per triangle and corner (T, 3): the cosine between the vertex tangent and the
     triangle's own dP/du, both projected on the triangle's plane (what the shader sees
     when it interpolates the vertex tangent across the face)."""
-    dpdu, _, fn = triangle_derivatives(positions, faces, uv)
-    n = fn / np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
-    ref = dpdu - n * np.sum(n * dpdu, axis=1, keepdims=True)
-    ref /= np.maximum(np.linalg.norm(ref, axis=1, keepdims=True), 1e-300)
-    out = np.empty((len(faces), 3))
-    for k in range(3):
-        t = tangents[np.asarray(faces)[:, k], :3]
-        t = t - n * np.sum(n * t, axis=1, keepdims=True)
-        t /= np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-300)
-        out[:, k] = np.sum(t * ref, axis=1)
-    return out
+    faces = np.asarray(faces)
+    return corner_cosines(positions, faces, uv, np.asarray(tangents)[faces][..., :3])
 
 
 def fragment_tangents(positions: np.ndarray, faces: np.ndarray, uv: np.ndarray, normals: np.ndarray) -> np.ndarray:
