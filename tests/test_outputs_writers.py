@@ -88,7 +88,7 @@ def test_render_sequence_refuses_a_users_folder_and_the_bundle(tmp_path, monkeyp
 
 def _fake_bundle(path):
     path.mkdir()
-    (path / "scene.json").write_text(json.dumps({"performer": {"source": "generated"}}))
+    (path / "bundle.json").write_text(json.dumps({"performer": {"source": "generated"}}))
     return path
 
 
