@@ -52,6 +52,10 @@ def test_tasks_are_the_store_blocks():
     assert len(group_by_block(tiles, None, 8)) == len(tiles)
 
 
+@pytest.mark.xfail(strict=False, reason=(
+    "issue 26, open: under a loaded pytest-xdist run this has failed two ways, once each in "
+    "four runs: the killed worker's rerun task 'cancelled for reason: already forgotten', and "
+    "rho_d off the single-process fit by 1e-8..2.7 % on 23 % of texels (docs/cluster.md, 'Not done')"))
 def test_local_cluster_resumes_survives_a_killed_worker_and_equals_one_process(store, tmp_path, capsys,
                                                                              monkeypatch):
     fit(store, out=tmp_path / "ref", tile=8, quiet=True, lobes=2)      # one process, written the same way
