@@ -49,18 +49,23 @@ def test_bake_is_deterministic_and_complete(baked):
     assert m["capsule_depth_max_m"] <= 0.002 and m["pin_error_max_m"] <= 1e-4
 
 
-def test_tangents_follow_the_weft_on_a_folded_sheet():
-    """A sheet rolled round a cylinder (u along the circumference): the analytic weft
-    direction is (cos(u/R), 0, -sin(u/R)); every corner's tangent within cos 0.99 of its
-    triangle's dP/du, and the vertex tangents within 0.2 deg of the analytic ones."""
-    R = 0.05
+def _rolled_sheet(R=0.05):
+    """A 30 x 12 grid sheet rolled round a cylinder of radius R, u along the circumference:
+    (R, u samples, U grid, positions, uv, faces)."""
+    from takigi.scene.mesh import grid_indices
     u = np.linspace(0.0, 1.5 * np.pi * R, 30)
     v = np.linspace(0.0, 0.3, 12)
     U, Vv = np.meshgrid(u, v)
     P = np.stack([R * np.sin(U / R), Vv, R * np.cos(U / R)], -1).reshape(-1, 3)
     uv = np.stack([U, Vv], -1).reshape(-1, 2)
-    from takigi.scene.mesh import grid_indices
-    faces = grid_indices(len(u), len(v)).astype(np.int64)
+    return R, u, U, P, uv, grid_indices(len(u), len(v)).astype(np.int64)
+
+
+def test_tangents_follow_the_weft_on_a_folded_sheet():
+    """A sheet rolled round a cylinder (u along the circumference): the analytic weft
+    direction is (cos(u/R), 0, -sin(u/R)); every corner's tangent within cos 0.99 of its
+    triangle's dP/du, and the vertex tangents within 0.2 deg of the analytic ones."""
+    R, u, U, P, uv, faces = _rolled_sheet()
     n, t = frames.normals_and_tangents(P, faces, uv)
     assert frames.tangent_cosines(P, faces, uv, t).min() > 0.99
     ref = np.stack([np.cos(U / R), np.zeros_like(U), -np.sin(U / R)], -1).reshape(-1, 3)
@@ -94,14 +99,7 @@ def test_every_baked_tangent_within_cos_0_99_of_its_triangles_weft(baked):
 def test_derivative_tangents_on_a_folded_sheet_are_the_analytic_weft():
     """An independent check of fragment_tangents: a sheet rolled round a cylinder with the
     exact normals, the corner tangents within the half-segment angle of the analytic weft."""
-    R = 0.05
-    u = np.linspace(0.0, 1.5 * np.pi * R, 30)
-    v = np.linspace(0.0, 0.3, 12)
-    U, Vv = np.meshgrid(u, v)
-    P = np.stack([R * np.sin(U / R), Vv, R * np.cos(U / R)], -1).reshape(-1, 3)
-    uv = np.stack([U, Vv], -1).reshape(-1, 2)
-    from takigi.scene.mesh import grid_indices
-    faces = grid_indices(len(u), len(v)).astype(np.int64)
+    R, u, U, P, uv, faces = _rolled_sheet()
     exact_n = np.stack([np.sin(U / R), np.zeros_like(U), np.cos(U / R)], -1).reshape(-1, 3)
     t = frames.fragment_tangents(P, faces, uv, exact_n)
     ref = np.stack([np.cos(U / R), np.zeros_like(U), -np.sin(U / R)], -1).reshape(-1, 3)

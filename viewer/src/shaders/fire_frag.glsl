@@ -75,11 +75,8 @@ void main() {
 	// for rays above the tallest tongue)
 	float ytop = min( 1.6, 1.3 * height + 0.05 );
 	vec3 bmin = vec3( -1.0, 0.0, -1.0 ), bmax = vec3( 1.0, ytop, 1.0 );
-	vec3 inv = 1.0 / rd;
-	vec3 t0 = ( bmin - ro ) * inv, t1 = ( bmax - ro ) * inv;
-	vec3 tmn = min( t0, t1 ), tmx = max( t0, t1 );
-	float ta = max( max( max( tmn.x, tmn.y ), tmn.z ), 0.0 );
-	float tb = min( min( tmx.x, tmx.y ), tmx.z );
+	vec2 tab = takigiRayBox( ro, rd, bmin, bmax );
+	float ta = tab.x, tb = tab.y;
 	if ( tb <= ta ) discard;
 	// adaptive step count: ~0.07 box units a step, 8 to 32 steps
 	const int MAX_STEPS = 32;

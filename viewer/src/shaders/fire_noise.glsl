@@ -2,6 +2,15 @@
 // step, O'Neill 2014 / Jarzynski & Olano 2020 "Hash functions for GPU rendering") so the
 // pattern depends only on (position, seed), not on a GPU's sin() precision.
 
+// The ray's entry and exit parameters (ta >= 0, tb) in the box [bmin, bmax] by the slab
+// method (Kay and Kajiya 1986); tb <= ta: it misses. Shared by the flame and smoke volumes.
+vec2 takigiRayBox( vec3 ro, vec3 rd, vec3 bmin, vec3 bmax ) {
+	vec3 inv = 1.0 / rd;
+	vec3 t0 = ( bmin - ro ) * inv, t1 = ( bmax - ro ) * inv;
+	vec3 tmn = min( t0, t1 ), tmx = max( t0, t1 );
+	return vec2( max( max( max( tmn.x, tmn.y ), tmn.z ), 0.0 ), min( min( tmx.x, tmx.y ), tmx.z ) );
+}
+
 uint takigiPcg( uint v ) {
 	uint state = v * 747796405u + 2891336453u;
 	uint word = ( ( state >> ( ( state >> 28u ) + 4u ) ) ^ state ) * 277803737u;

@@ -24,11 +24,8 @@ void main() {
 	vec3 ro = ( uSmokeInvModel * vec4( cameraPosition, 1.0 ) ).xyz;
 	vec3 rd = normalize( vSmokeObjPos - ro );
 	vec3 bmin = vec3( -1.0, 0.0, -1.0 ), bmax = vec3( 1.0, 1.0, 1.0 );
-	vec3 inv = 1.0 / rd;
-	vec3 t0 = ( bmin - ro ) * inv, t1 = ( bmax - ro ) * inv;
-	vec3 tmn = min( t0, t1 ), tmx = max( t0, t1 );
-	float ta = max( max( max( tmn.x, tmn.y ), tmn.z ), 0.0 );
-	float tb = min( min( tmx.x, tmx.y ), tmx.z );
+	vec2 tab = takigiRayBox( ro, rd, bmin, bmax );
+	float ta = tab.x, tb = tab.y;
 	if ( tb <= ta ) discard;
 	const int STEPS = 12;
 	float dt = ( tb - ta ) / float( STEPS );
