@@ -40,3 +40,20 @@ def test_chain_cache_and_resume(tmp_path, monkeypatch):
     monkeypatch.setattr(M, "chain_source_hash", lambda: "0" * 16)
     assert M._key(0)[0] != key1
     assert len(real_hash) == 16 and all(c in "0123456789abcdef" for c in real_hash)
+
+
+def test_chain_sources_leave_out_what_the_chain_never_runs():
+    names = {str(p.relative_to(p.parents[1])) for p in M.chain_source_files()}
+    for on_chain in ("fit/kernel.py", "capture/merge.py", "sim/capture.py", "btf/pyramid.py", "models/beckmann.py"):
+        assert on_chain in names
+    for off_chain in ("fit/cli.py", "fit/distributed.py", "capture/distributed.py", "capture/cli_import.py",
+                      "sim/mitsuba_render.py", "sim/weave_geometry.py"):
+        assert off_chain not in names
+    # and none of those is imported by a module that is on the chain, outside a --cluster branch
+    import re
+
+    for path in M.chain_source_files():
+        for line in path.read_text().splitlines():
+            m = re.match(r"\s*(?:from|import) takigi\.(\w+)\.(\w+)", line)
+            if m and f"{m[1]}/{m[2]}.py" in {"sim/mitsuba_render.py", "sim/weave_geometry.py", "fit/cli.py"}:
+                raise AssertionError(f"{path.name} imports {m[0].strip()}")

@@ -54,15 +54,24 @@ def cache_root() -> Path:
 # the code the chain runs: a change in any of these invalidates the cache
 CHAIN_PACKAGES = ("sim", "capture", "fit", "models", "btf")
 CHAIN_MODULES = ("material.py", "material_io.py", "frames.py")
+# modules of those packages the chain never runs (command lines, the Dask drivers, the
+# Mitsuba renderer): editing them must not cost a refit of every weave
+OFF_CHAIN = ("cli*.py", "distributed.py", "mitsuba_*.py", "weave_geometry.py")
+
+
+def chain_source_files() -> list[Path]:
+    """The source files of every module the BTF chain runs."""
+    root = Path(__file__).resolve().parents[1]
+    files = sorted(p for pkg in CHAIN_PACKAGES for p in (root / pkg).rglob("*.py")
+                   if not any(p.match(pattern) for pattern in OFF_CHAIN))
+    return files + [root / m for m in CHAIN_MODULES if (root / m).exists()]
 
 
 def chain_source_hash() -> str:
     """SHA-1 of the source of every module the BTF chain runs (so the cache follows the code)."""
     root = Path(__file__).resolve().parents[1]
-    files = sorted(p for pkg in CHAIN_PACKAGES for p in (root / pkg).rglob("*.py"))
-    files += [root / m for m in CHAIN_MODULES if (root / m).exists()]
     h = hashlib.sha1()
-    for f in files:
+    for f in chain_source_files():
         h.update(str(f.relative_to(root)).encode())
         h.update(f.read_bytes())
     return h.hexdigest()[:16]
