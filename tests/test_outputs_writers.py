@@ -53,6 +53,81 @@ def test_scene_build_refuses_a_users_folder_and_an_input(tmp_path, capsys):
     assert "Traceback" not in capsys.readouterr().err
 
 
+def _stop_at_the_stage(monkeypatch):
+    """build_bundle stops with InputError('stopped at the stage') where it would generate
+    the stage, its first part: after every check of the output and the start of
+    `OUT.partial`, before any long work."""
+    import takigi.scene.stage as S
+
+    def stop(*a, **k):
+        raise InputError("stopped at the stage")
+    monkeypatch.setattr(S, "build_stage", stop)
+
+
+def test_scene_build_force_on_the_command_line(tmp_path, monkeypatch, capsys):
+    """`takigi scene build --force` replaces another kind of takigi output, never a user's
+    folder; without it the other kind is refused (build_bundle's `force`, now on the CLI)."""
+    _stop_at_the_stage(monkeypatch)
+    other = tmp_path / "store"
+    other.mkdir()
+    (other / "zarr.json").write_text(json.dumps({"attributes": {"format": "takigi.observations"}}))
+    assert main(["scene", "build", "-o", str(other), "-q", "--no-cloth"]) == 2
+    assert "pass --force" in capsys.readouterr().err
+    assert main(["scene", "build", "-o", str(other), "-q", "--no-cloth", "--force"]) == 2
+    err = capsys.readouterr().err
+    assert "stopped at the stage" in err and "pass --force" not in err     # the output check let it through
+    victim = _victim(tmp_path / "victim")
+    assert main(["scene", "build", "-o", str(victim), "-q", "--force"]) == 2
+    assert "even with --force" in capsys.readouterr().err and _intact(victim)
+    assert (other / "zarr.json").is_file()          # nothing replaced before the build completes
+
+
+def test_scene_build_deletes_only_its_own_partial(tmp_path, monkeypatch, capsys):
+    """`OUT.partial` is deleted by a new build only where takigi wrote it (its marker file,
+    written first by every build); a user's folder, file or link by that name is refused
+    before anything is written, and named."""
+    from takigi.scene.bundle import PARTIAL_MARKER, BundleOptions, build_bundle
+    out = tmp_path / "bundle"
+    victim = _victim(tmp_path / "bundle.partial")
+    with pytest.raises(InputError, match="not an unfinished bundle takigi wrote") as e:
+        build_bundle(out, BundleOptions())
+    assert "bundle.partial" in str(e.value)
+    assert main(["scene", "build", "-o", str(out), "-q"]) == 2
+    assert "Traceback" not in capsys.readouterr().err
+    assert _intact(victim) and sorted(p.name for p in victim.iterdir()) == ["thesis.txt"] and not out.exists()
+    victim.rename(tmp_path / "kept")
+    # a file and a symlink to a user's folder by that name: refused, the target untouched
+    (tmp_path / "bundle.partial").write_text("my notes")
+    with pytest.raises(InputError, match="a file or a link"):
+        build_bundle(out, BundleOptions())
+    (tmp_path / "bundle.partial").unlink()
+    (tmp_path / "bundle.partial").symlink_to(tmp_path / "kept")
+    with pytest.raises(InputError, match="a file or a link"):
+        build_bundle(out, BundleOptions())
+    assert _intact(tmp_path / "kept") and sorted(p.name for p in (tmp_path / "kept").iterdir()) == ["thesis.txt"]
+    (tmp_path / "bundle.partial").unlink()
+    # takigi's own interrupted build: marked from its first moment, so the next build deletes it
+    _stop_at_the_stage(monkeypatch)
+    with pytest.raises(InputError, match="stopped at the stage"):
+        build_bundle(out, BundleOptions(cloth=False))
+    part = tmp_path / "bundle.partial"
+    assert (part / PARTIAL_MARKER).is_file() and (part / "geometry").is_dir()
+    (part / "textures" / "left_over.png").write_bytes(b"from the interrupted build")
+    with pytest.raises(InputError, match="stopped at the stage"):
+        build_bundle(out, BundleOptions(cloth=False))     # it got past the partial: deleted and started anew
+    assert not (part / "textures" / "left_over.png").exists() and (part / PARTIAL_MARKER).is_file()
+    # a damaged marker is no longer takigi's mark: refused
+    (part / PARTIAL_MARKER).write_text("{not json")
+    with pytest.raises(InputError, match="no .takigi-partial.json marker"):
+        build_bundle(out, BundleOptions(cloth=False))
+    # an empty folder holds nothing to lose
+    import shutil
+    shutil.rmtree(part)
+    part.mkdir()
+    with pytest.raises(InputError, match="stopped at the stage"):
+        build_bundle(out, BundleOptions(cloth=False))
+
+
 def test_material_set_refuses_a_users_file_and_replaces_its_own(tmp_path, capsys):
     (tmp_path / "kinran").mkdir()
     (tmp_path / "kinran" / "btf.json").write_text("{}")

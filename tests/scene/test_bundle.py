@@ -47,6 +47,8 @@ def test_complete_and_valid(bundle):
     assert validate_bundle(bundle)["default_camera"] == "shiro_shoin"
     assert doc["provenance"]["btf"]["chain"]["kinran"]["path"].startswith("takigi.sim")
     assert not (bundle.parent / "bundle.partial").exists()
+    from takigi.scene.bundle import PARTIAL_MARKER
+    assert not (bundle / PARTIAL_MARKER).exists() and PARTIAL_MARKER not in doc["files"]   # the build's own mark, gone
 
 
 def test_every_gltf_opens_with_independent_readers(bundle):

@@ -31,6 +31,10 @@ from takigi.jsonio import read_json_object
 FORMAT = "takigi-bundle"
 VERSION = 1
 INDEX = "bundle.json"
+# written first into every `<out>.partial/` a build starts (_start_partial): only a partial
+# holding it is deleted by the next build; removed from the finished bundle
+PARTIAL_MARKER = ".takigi-partial.json"
+PARTIAL_FORMAT = "takigi-bundle-partial"
 
 STAGE_NODES = ["stage", "shirasu", "butai_floor", "butai_base", "pillar_shite", "pillar_metsuke", "pillar_waki",
                "pillar_fue", "beams", "roof", "atoza", "atoza_roof", "kagami_ita", "jiutai_za", "hashigakari",
@@ -68,6 +72,7 @@ class BundleOptions:
     clip: object | None = None        # a ready takigi.motion Clip on the bundle skeleton (library use, tests)
     cloth: bool = True                # the live garment (takigi.cloth.bundle_io) with the generated performer
     cloth_checkpoint_s: float | None = 2.0   # cloth state checkpoints every S s of the performance (0: start only)
+    musicians: bool = True            # the hayashi, jiutai and koken as figures (takigi.scene.musicians)
     seed: int = 0
     fire_seed: int = 7
     sky: dict = field(default_factory=lambda: dict(DEFAULT_SKY))
@@ -150,8 +155,7 @@ def build_bundle(out: str | os.PathLike, options: BundleOptions | None = None, f
     check_output(out, BUNDLE, inputs=[p for p in (opts.stage, opts.performer, opts.mask, opts.pattern, opts.panorama,
                                                   opts.btf, opts.motion, opts.mapping) if isinstance(p, (str, Path))],
                  force=force)
-    part = partial_dir(out)
-    shutil.rmtree(part, ignore_errors=True)
+    part = _start_partial(out)
     for sub in ("geometry", "textures", "materials", "lights", "environment"):
         (part / sub).mkdir(parents=True, exist_ok=True)
     prov: dict = {}
@@ -317,6 +321,12 @@ def build_bundle(out: str | os.PathLike, options: BundleOptions | None = None, f
         doc["environment"]["sky_frames"] = sky_frames
     _log(opts, "lights written")
 
+    if opts.musicians:   # the hayashi, chorus and koken, moving to the bundle's score (docs/music.md)
+        from takigi.scene.musicians import bundle_musicians
+
+        doc["musicians"] = bundle_musicians(part, params, seed=opts.seed)
+        _log(opts, "musicians written")
+
     doc["fabric"] = {"uv_set": 0, "layout_size_m": list(LAYOUT_M),
                      "mask": {"colors": "textures/fabric_mask.png", "index": "textures/fabric_index.png",
                               "width": W, "height": H, "source": mask_source},
@@ -330,13 +340,48 @@ def build_bundle(out: str | os.PathLike, options: BundleOptions | None = None, f
     doc["seeds"] = {"stage": opts.seed, "pattern": opts.seed, "btf": opts.seed, "fire": opts.fire_seed}
     doc["provenance"] = prov
     doc["files"] = {str(p.relative_to(part)): {"bytes": p.stat().st_size, "crc32": _crc(p)}
-                    for p in sorted(part.rglob("*")) if p.is_file()}
+                    for p in sorted(part.rglob("*")) if p.is_file() and p.name != PARTIAL_MARKER}
     write_text_atomic(part / INDEX, json.dumps(doc, indent=1) + "\n")
     for p in part.rglob("*"):
         if p.is_file():
             os.chmod(p, 0o644)
     validate_bundle(part)
-    return commit_dir(out, BUNDLE, force=force)
+    commit_dir(out, BUNDLE, force=force)
+    (out / PARTIAL_MARKER).unlink(missing_ok=True)     # the finished bundle needs no mark of being unfinished
+    return out
+
+
+def _start_partial(out: Path) -> Path:
+    """A fresh, empty `out.partial/` holding PARTIAL_MARKER (issue 22: never lose a user's
+    data). An older `out.partial` is deleted only where takigi wrote it -- it holds the marker
+    (every bundle build writes it first) or is empty; a folder of the user's by that name, a
+    file or a symlink is refused before anything is written, naming it."""
+    part = partial_dir(out)
+    if part.is_symlink() or (part.exists() and not part.is_dir()):
+        raise InputError("exists and is not an unfinished bundle takigi wrote (a file or a link); takigi does not "
+                         "delete what it did not write: move it away or choose another output path", path=part)
+    if part.is_dir():
+        try:
+            empty = next(part.iterdir(), None) is None
+        except OSError as exc:
+            raise InputError(f"cannot list the unfinished bundle ({exc.strerror})", path=part) from None
+        if not empty and not _is_our_partial(part):
+            raise InputError(f"is not an unfinished bundle takigi wrote (no {PARTIAL_MARKER} marker) and takigi "
+                             "does not delete folders it did not write: move it away (or, if it is an interrupted "
+                             "build of an older takigi, delete it), or choose another output path", path=part)
+        shutil.rmtree(part)
+    part.mkdir(parents=True)
+    write_text_atomic(part / PARTIAL_MARKER, json.dumps({"format": PARTIAL_FORMAT, "output": out.name}) + "\n")
+    return part
+
+
+def _is_our_partial(part: Path) -> bool:
+    """`part` holds the marker of an unfinished bundle build (its JSON format tag)."""
+    f = part / PARTIAL_MARKER
+    try:
+        return f.is_file() and f.stat().st_size < 4096 and json.loads(f.read_text()).get("format") == PARTIAL_FORMAT
+    except (OSError, ValueError, AttributeError):     # unreadable, not JSON, not an object: not takigi's mark
+        return False
 
 
 # ---------------------------------------------------------------------- reading, validation
@@ -492,6 +537,10 @@ def _validate(root: Path, doc: dict, idx: Path, files: dict) -> dict:
             raise InputError("performance.gltf must be the performer's glTF (the animation drives its skin)",
                              path=idx, entry="performance.gltf")
         check_animation(_load_gltf(anim_path), anim_path, pe)
+    if doc.get("musicians") is not None:
+        from takigi.scene.musicians import check_entry
+
+        check_entry(root, doc["musicians"], idx)
     fires = ref("bonfires.gltf", doc["bonfires"].get("gltf"))
     _gltf_node_check(fires, ["bonfires"] + [f["node"] for f in doc["bonfires"].get("fires", [])])
 

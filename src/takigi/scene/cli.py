@@ -39,6 +39,12 @@ def register(sub) -> None:
                         "time needs at most S s of cloth steps in the viewer (default 2; 0: only at the start; "
                         "docs/cloth.md, cached under $TAKIGI_CACHE)")
     b.add_argument("--no-cloth", action="store_true", help="no live garment: the viewer draws the skinned robe")
+    b.add_argument("--no-musicians", action="store_true",
+                   help="leave out the hayashi, the chorus and the koken (seated figures moving to the score; "
+                        "docs/music.md)")
+    b.add_argument("--force", action="store_true",
+                   help="replace an existing takigi output of another kind at --out (never a folder takigi did not "
+                        "write; an older bundle is replaced without it)")
     b.add_argument("-q", "--quiet", action="store_true", help="no progress messages")
     b.set_defaults(func=_build)
 
@@ -55,8 +61,9 @@ def _build(args: argparse.Namespace) -> int:
                          panorama_exposure=args.exposure, panorama_rotate_deg=args.rotate_deg, btf=args.btf,
                          motion=args.motion, mapping=args.mapping,
                          seed=args.seed, fire_seed=args.fire_seed, quiet=args.quiet,
-                         cloth=not args.no_cloth, cloth_checkpoint_s=args.cloth_checkpoints)
-    out = build_bundle(args.out, opts)
+                         cloth=not args.no_cloth, cloth_checkpoint_s=args.cloth_checkpoints,
+                         musicians=not args.no_musicians)
+    out = build_bundle(args.out, opts, force=args.force)
     print(f"{out}: scene bundle written")
     return 0
 
