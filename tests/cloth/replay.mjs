@@ -15,6 +15,7 @@ const model = {
   tetherVertex: Int32Array.from(m.tetherVertex), tetherAnchor: Int32Array.from(m.tetherAnchor),
   tetherLength: Float64Array.from(m.tetherLength), group: Int32Array.from(m.group),
   capsuleMask: Int32Array.from(m.capsuleMask), pinIndex: Int32Array.from(m.pinIndex),
+  softRange: m.softRange ? Int32Array.from(m.softRange) : undefined,
 };
 const solver = new ClothSolver(model, c.settings, Float64Array.from(c.pins[0]), Float64Array.from(c.caps[0]));
 const t0 = process.hrtime.bigint();

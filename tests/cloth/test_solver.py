@@ -140,3 +140,25 @@ def test_capsule_culling_never_changes_the_result(make_patch):
             out.append(sol.x.copy())
             assert touched > 20                                # the bar really pushes the cloth
         assert np.array_equal(out[0], out[1])
+
+
+def test_soft_constraints_solved_every_nth_substep_give_the_same_impulse(make_patch):
+    """Settings.soft_every = n solves shear and bend every n-th substep with alpha / (n h^2)
+    (the correction becomes velocity over one substep, so it must carry n substeps' impulse).
+    A free patch stretched 3 % with only its shear diagonals acting (threads and bending made
+    ~1e6 times softer): after one step the velocities with n = 4 are within 10 % of those with
+    n = 1; the earlier alpha / (n h)^2 gave ~4 times the impulse (a spring n times stiffer)."""
+    import dataclasses
+    g = make_patch(nu=6, nv=6, pinned_top=False)
+    g.positions = g.positions * 1.03
+    soft = {"warp": 1e6, "weft": 1e6, "shear": 0.5, "bend": 1e6, "seam": 1e6}
+    vel = {}
+    for n in (1, 4):
+        s = dataclasses.replace(Settings(), compliance=soft, gravity=(0.0, 0.0, 0.0), drag=0.0, damping=0.0,
+                                soft_every=n)
+        sol = Solver(g, np.zeros(0, np.int32), s)
+        sol.step(np.zeros((0, 3)), np.zeros((0, 7)))
+        vel[n] = sol.v.copy()
+    scale = np.abs(vel[1]).max()
+    assert scale > 1e-4                                   # the stretched diagonals pull the patch in
+    assert np.abs(vel[4] - vel[1]).max() <= 0.1 * scale

@@ -49,3 +49,22 @@ def test_typescript_solver_agrees_with_python_after_200_steps(tmp_path):
     assert moved > 0.05                        # the motion moved the cloth, so agreement means something
     assert np.all(np.isfinite(ts))
     assert np.abs(ts - run.solver.x).max() <= 1e-4
+
+
+def test_typescript_solver_agrees_with_python_with_soft_constraints_every_other_substep(tmp_path):
+    """Settings.soft_every = 2 (shear and bend every other substep, solver.py): the port takes
+    it from the exported settings (softEvery) and the model's softRange."""
+    import dataclasses
+
+    from takigi.cloth.session import Setup
+    base = default_setup()
+    setup = Setup(base.garment, base.capsules, base.masks, dataclasses.replace(base.settings, soft_every=2))
+    run = Run(setup, swing_walk_clip(), settle_s=0.0, lead_in_s=0.5)
+    case = export_case(run, 60)
+    assert case["settings"]["softEvery"] == 2 and len(case["model"]["softRange"]) == 2
+    start = run.solver.x.copy()
+    for _ in range(60):
+        run.step()
+    ts = np.array(replay(tmp_path, case)["positions"]).reshape(-1, 3)
+    assert np.linalg.norm(run.solver.x - start, axis=1).max() > 0.01
+    assert np.abs(ts - run.solver.x).max() <= 1e-4

@@ -117,8 +117,9 @@ def export_case(run: Run, n_steps: int) -> dict:
     model = {"positions": sol.x.ravel().tolist(), "invMass": sol.w.tolist(), "pairs": sol.pairs.ravel().tolist(),
              "rest": sol.rest.tolist(), "compliance": sol.alpha.tolist(), "tetherVertex": sol.tv.tolist(),
              "tetherAnchor": sol.ta.tolist(), "tetherLength": sol.tl.tolist(), "group": sol.group.tolist(),
-             "capsuleMask": sol.cap_mask.tolist(), "pinIndex": sol.pin_idx.tolist()}
+             "capsuleMask": sol.cap_mask.tolist(), "pinIndex": sol.pin_idx.tolist(),
+             "softRange": [int(sol.soft[0]), int(sol.soft[1])]}
     settings = {"dt": s.dt, "substeps": int(s.substeps), "drag": s.drag, "damping": s.damping, "floorY": s.floor_y,
-                "margin": s.margin, "friction": s.friction, "cullSlack": s.cull_slack,
+                "margin": s.margin, "friction": s.friction, "cullSlack": s.cull_slack, "softEvery": int(s.soft_every),
                 "gravity": list(s.gravity)}
     return {"model": model, "settings": settings, "pins": pins, "caps": caps}

@@ -164,17 +164,20 @@ def _step(x, v, p, w, pairs, rest, alpha, soft0, soft1, soft_every, tv, ta, tl, 
     # of the XPBD denominator (1 + gamma)(w_i + w_j) + alpha / h^2 (0: both ends pinned, skip)
     gam = np.empty(K)
     inv_den = np.empty(K)
-    # the soft constraints soft0 .. soft1 are solved every soft_every-th substep, with that
-    # many substeps' length as their h
-    inv_hs = 1.0 / (h * soft_every)
+    # the soft constraints soft0 .. soft1 are solved every n = soft_every-th substep. Their
+    # correction becomes velocity over one substep (v = (p - x) / h), so for the impulse of
+    # n substeps their compliance term is alpha / (n h^2), not alpha / (n h)^2 (which made
+    # them n times stiffer), and the damping, whose rate is one substep's, keeps
+    # gamma = alpha beta / h (docs/cloth.md, 'Order and cost'); n = 1 is plain XPBD
+    ih2 = inv_h * inv_h
+    ih2s = ih2 / soft_every
     for k in range(K):
-        ih = inv_hs if soft0 <= k < soft1 else inv_h
-        gam[k] = alpha[k] * beta * ih
+        gam[k] = alpha[k] * beta * inv_h
         wsum = w[pairs[k, 0]] + w[pairs[k, 1]]
         if wsum == 0.0:
             inv_den[k] = 0.0
         else:
-            inv_den[k] = 1.0 / ((1.0 + gam[k]) * wsum + alpha[k] * (ih * ih))
+            inv_den[k] = 1.0 / ((1.0 + gam[k]) * wsum + alpha[k] * (ih2s if soft0 <= k < soft1 else ih2))
     # capsule candidates for the step (a bit per capsule, C <= 62): capsule c can touch vertex i
     # during the step only if i starts within `slack` of the sphere that bounds the capsule
     # over the whole step (the capsule moves linearly from caps0 to caps1: its bounding

@@ -28,6 +28,9 @@ export interface ClothModel {
   capsuleMask: Int32Array;
   /** the pinned vertices (P), in the order of the pins' targets */
   pinIndex: Int32Array;
+  /** [first, end) of the soft constraints (shear, bend) in `pairs`, which the step solves
+   * every `softEvery`-th substep; absent: softEvery must be 1 */
+  softRange?: Int32Array;
 }
 
 export interface ClothSettings {
@@ -44,6 +47,8 @@ export interface ClothSettings {
    * step's start are tested again (0: no culling; the positions are the same either way);
    * absent: 0.03, the Python default */
   cullSlack?: number;
+  /** shear and bend every n-th substep (solver.py's soft_every); absent: 1 */
+  softEvery?: number;
 }
 
 export class ClothSolver {
@@ -69,6 +74,10 @@ export class ClothSolver {
     }
     if (!Number.isInteger(settings.substeps) || settings.substeps < 1 || settings.substeps > 64) {
       throw new Error(`cloth: substeps ${settings.substeps} must be an integer from 1 to 64`);
+    }
+    const se = settings.softEvery ?? 1;
+    if (!Number.isInteger(se) || se < 1 || settings.substeps % se !== 0 || (se > 1 && !model.softRange)) {
+      throw new Error(`cloth: softEvery ${se} must divide the substeps (${settings.substeps}) and needs model.softRange`);
     }
     this.x = Float64Array.from(model.positions);
     this.v = new Float64Array(V * 3);
@@ -115,11 +124,16 @@ export class ClothSolver {
     const keep = 1.0 - s.friction;
     // per constraint, fixed over the step: gamma = alpha beta / h and the inverse XPBD
     // denominator (0: both ends pinned, skipped), as the Python kernel computes them
+    // (the soft ones, solved every softEvery-th substep, with alpha / (n h^2): solver.py)
     const gam = this.gam, invDen = this.invDen;
+    const softEvery = s.softEvery ?? 1;
+    const soft0 = m.softRange ? m.softRange[0] : 0, soft1 = m.softRange ? m.softRange[1] : 0;
+    const invH2s = invH2 / softEvery;
     for (let k = 0; k < K; k++) {
       gam[k] = m.compliance[k] * beta * invH;
       const wsum = w[m.pairs[2 * k]] + w[m.pairs[2 * k + 1]];
-      invDen[k] = wsum === 0.0 ? 0.0 : 1.0 / ((1.0 + gam[k]) * wsum + m.compliance[k] * invH2);
+      invDen[k] = wsum === 0.0 ? 0.0
+        : 1.0 / ((1.0 + gam[k]) * wsum + m.compliance[k] * (soft0 <= k && k < soft1 ? invH2s : invH2));
     }
     // capsule candidates for the step, as the Python kernel: capsule c can touch vertex i only
     // if i starts within `slack` of the sphere bounding the capsule over the whole step; a
@@ -171,7 +185,9 @@ export class ClothSolver {
         const i = m.pinIndex[k] * 3;
         for (let d = 0; d < 3; d++) p[i + d] = pins0[k * 3 + d] + a * (pins1[k * 3 + d] - pins0[k * 3 + d]);
       }
-      for (let k = 0; k < K; k++) {
+      const skip = (sub + 1) % softEvery === 0 ? 0 : soft1 - soft0;
+      for (let kk = 0; kk < K - skip; kk++) {
+        const k = kk < soft0 ? kk : kk + skip;
         const i = m.pairs[2 * k], j = m.pairs[2 * k + 1];
         if (invDen[k] === 0.0) continue;
         const oi = i * 3, oj = j * 3;
