@@ -1,0 +1,503 @@
+"""The hayashi, the chorus (jiutai) and the koken as seated figures on the stage (issue 27, item 1).
+
+Where they sit (scene frame of takigi.scene.stage: +Z towards the audience, +X east = the
+audience's right, the jiutai-za on the east side):
+
+- **the hayashi** in a row across the ato-za, facing the audience; seen from the audience,
+  from the left: taiko, otsuzumi, kotsuzumi, nohkan, the nohkan nearest the fue pillar (rear
+  right, named after it). "The leftmost performer plays a small taiko, set on a stand before
+  him, with two drumsticks. To his right is the otsuzumi hip drum, followed by the kotsuzumi
+  shoulder drum, and the Noh flute" (R. Cavaye, P. Griffith, A. Senda, *A Guide to the Japanese
+  Stage*, Kodansha 2004, p. 173). The two tsuzumi players sit on stools (shogi), the flute and
+  the taiko players on the floor (Nogami Toyoichiro, *Japanese Noh Plays: How to See Them*,
+  "Production": "The shoulder-drum player and the knee-drum player sit on stools and the flute
+  player and the flat-drum player sit on the floor");
+- **the instruments** as JPARC ("Musicians", jparc.online/nohgaku_top/performance-nohgaku/
+  performers/musicians/) describes them: the kotsuzumi held near the right shoulder with the
+  left hand and struck with the right; the otsuzumi resting on the left thigh, struck from the
+  side with the right hand; the taiko suspended in a frame before the player, two sticks; the
+  nohkan held out to the player's right;
+- **the jiutai**, eight in two rows of four at the jiutai-za, kneeling (seiza), facing the
+  stage (west), each with the closed fan on the floor before the knees (Nogami, ibid.: six or
+  eight, in two rows, the chorus leader in the middle of the back row);
+- **the koken**, two, kneeling at the rear left of the ato-za (the koken-za, left of and
+  behind the taiko), facing the audience.
+
+The figures (`figure_parts`): seated or kneeling bodies built from takigi.scene.mesh
+primitives: a head with short hair, the torso in the kataginu of a kamishimo with its stiff
+shoulder wings and a white collar, black montsuki sleeves, hands, and the hakama (fine
+sendaihira stripes) over the folded legs, a lap in seiza or thighs and trouser legs to the
+floor on a stool; formal dark colours. Each figure is an articulated skeleton of joint nodes
+(Root, Spine, Chest, Head, Left/Right Arm, ForeArm, Hand, named `<figure>_<joint>`) whose parts
+are rigid meshes on their joints (no skin: the parts overlap at the joints, so nothing opens
+when a joint turns); its instrument and props are rigid on a joint or on the figure node.
+Rest rotations are identity: a joint's axes are the figure's (facing +Z, its left +X).
+
+The motion (takigi.scene.musician_motion) is one glTF animation `musicians`, LINEAR keys at
+30 fps plus each stroke time, over the score's length: breathing in every chest, the drummers'
+striking arms (lifted before each stroke of their instrument and landing on its time), the
+nohkan player's sway on its phrases. The score has no chorus part (docs/formats/score.md), so
+the chorus only breathes.
+
+Approximations: the fue is held up throughout (not lowered between phrases); a figure's hands
+hold their instrument without fingers; the kakegoe are not given to a drummer's head.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from takigi.errors import InputError
+from takigi.scene import musician_motion as mm
+from takigi.scene.gltf import GltfBuilder
+from takigi.scene.mesh import Mesh, box, ellipsoid, merge, orient_outward, surface, tube
+
+ANIMATION_NAME = "musicians"
+GLTF_PATH = "geometry/musicians.glb"
+HIP_SEIZA_M = 0.25       # hip joint above the floor kneeling in seiza (sitting on the heels) [A]
+HIP_STOOL_M = 0.44       # on a shogi stool, seat 0.36 m [A]
+STOOL_TOP_M = 0.36
+JOINTS = ["Root", "Spine", "Chest", "Head", "LeftArm", "LeftForeArm", "LeftHand", "RightArm", "RightForeArm",
+          "RightHand"]
+PARENT = {"Root": None, "Spine": "Root", "Chest": "Spine", "Head": "Chest", "LeftArm": "Chest",
+          "LeftForeArm": "LeftArm", "LeftHand": "LeftForeArm", "RightArm": "Chest", "RightForeArm": "RightArm",
+          "RightHand": "RightForeArm"}
+# a kneeling figure's depth along its facing, hakama back to fan: what the jiutai-za's two rows need
+SEIZA_BACK_M, SEIZA_FRONT_M = 0.17, 0.42
+
+# relative to the hip point H = (0, hip, 0) of the figure frame (metres; left = +X, front = +Z)
+CHEST_M = (0.0, 0.20, 0.0)
+HEAD_M = (0.0, 0.58, 0.01)
+SHOULDER_M = (0.20, 0.47, 0.0)
+# (elbow, wrist) per arm and holding pose, relative to H [A: from photographs of the hayashi]
+ARMS = {
+    "rest": {"Left": ((0.25, 0.22, 0.10), (0.15, 0.07, 0.27)), "Right": ((-0.25, 0.22, 0.10), (-0.15, 0.07, 0.27))},
+    "nohkan": {"Left": ((0.10, 0.36, 0.25), (-0.03, 0.60, 0.18)), "Right": ((-0.38, 0.33, 0.12), (-0.28, 0.60, 0.14))},
+    "kotsuzumi": {"Left": ((0.08, 0.30, 0.22), (-0.13, 0.47, 0.12)), "Right": ((-0.37, 0.34, 0.13), (-0.33, 0.54, 0.27))},
+    "otsuzumi": {"Left": ((0.31, 0.25, 0.10), (0.25, 0.20, 0.33)), "Right": ((-0.24, 0.24, 0.20), (0.00, 0.15, 0.22))},
+    "taiko": {"Left": ((0.25, 0.28, 0.16), (0.12, 0.30, 0.36)), "Right": ((-0.25, 0.28, 0.16), (-0.12, 0.30, 0.36))},
+}
+TAIKO_HEAD_TOP_M = 0.15              # the taiko's upper head above H (0.40 m above the floor in seiza)
+TAIKO_CENTER_Z_M = 0.42
+TAIKO_RADIUS_M = 0.18
+STICK_RADIUS_M = 0.011
+# the striking arms: joint -> (axis in the figure frame, gain on the lift a(t)); peak lift (rad)
+STRIKE = {
+    "taiko": ({"Arm": ((1.0, 0.0, 0.0), -1.0), "ForeArm": ((1.0, 0.0, 0.0), -0.8)}, 0.8, ("Right", "Left")),
+    "kotsuzumi": ({"Arm": ((0.0, 1.0, 0.0), -0.9), "ForeArm": ((0.0, 1.0, 0.0), -0.6)}, 0.7, ("Right",)),
+    "otsuzumi": ({"Arm": ((0.0, 1.0, 0.0), -1.1), "ForeArm": ((0.0, 1.0, 0.0), -0.9)}, 0.9, ("Right",)),
+}
+BREATH_LIFT_M, BREATH_TILT_RAD = 0.003, 0.012
+
+# linear base colours (formal dark dress), roughness
+MATERIALS = {
+    "kamishimo": dict(base_color=(1, 1, 1, 1), roughness=0.85),        # hakama and kataginu, striped texture
+    "montsuki": dict(base_color=(0.016, 0.015, 0.015, 1), roughness=0.7),
+    "collar": dict(base_color=(0.72, 0.71, 0.67, 1), roughness=0.8),
+    "skin": dict(base_color=(0.60, 0.45, 0.36, 1), roughness=0.6),
+    "hair": dict(base_color=(0.012, 0.010, 0.010, 1), roughness=0.4),
+    "tabi": dict(base_color=(0.80, 0.80, 0.78, 1), roughness=0.9),
+    "lacquer": dict(base_color=(0.025, 0.012, 0.008, 1), roughness=0.25),
+    "drum_head": dict(base_color=(0.72, 0.64, 0.50, 1), roughness=0.7),
+    "cords": dict(base_color=(0.62, 0.14, 0.05, 1), roughness=0.8),
+    "wood": dict(base_color=(0.12, 0.07, 0.04, 1), roughness=0.8),
+    "stick": dict(base_color=(0.45, 0.34, 0.20, 1), roughness=0.6),
+    "fan": dict(base_color=(0.55, 0.42, 0.18, 1), metallic=0.3, roughness=0.5),
+}
+
+
+@dataclass(frozen=True)
+class Seat:
+    """One figure's place: `position_m` on the floor under its hips (scene frame), facing
+    `facing_deg` about +Y from +Z (0: the audience; -90: west, towards the main stage)."""
+    name: str
+    role: str                 # hayashi | jiutai | koken
+    instrument: str | None    # nohkan | kotsuzumi | otsuzumi | taiko | None (the fan of the jiutai)
+    pose: str                 # seiza | stool
+    area: str                 # atoza | jiutai_za
+    position_m: tuple[float, float, float]
+    facing_deg: float
+
+
+def areas(params) -> dict[str, tuple[float, float, float, float]]:
+    """The floor rectangles (x0, x1, z0, z1) of the ato-za and the jiutai-za, as
+    takigi.scene.stage.build_stage lays them."""
+    h, m = params.half, params.floor_margin_m
+    return {"atoza": (-h - m, h + m, -h - params.atoza_depth_m, -h),
+            "jiutai_za": (h + m, h + m + params.jiutai_width_m, -h, params.front_edge_z)}
+
+
+def seat_layout(params) -> list[Seat]:
+    """The fourteen seats (module docstring) on the stage of `params` (a StageParams)."""
+    h, fy = params.half, params.floor_height_m
+    ax0, ax1, az0, az1 = areas(params)["atoza"]
+    jx0, jx1, jz0, jz1 = areas(params)["jiutai_za"]
+    depth = az1 - az0
+    if jx1 - jx0 < 2 * (SEIZA_BACK_M + SEIZA_FRONT_M) + 0.02:
+        raise InputError(f"the jiutai-za is {jx1 - jx0:.2f} m wide; two rows of the chorus need "
+                         f"{2 * (SEIZA_BACK_M + SEIZA_FRONT_M) + 0.02:.2f} m", entry="stage.jiutai_width_m")
+    row_z = az1 - 0.31 * depth
+    seats = [Seat("fue", "hayashi", "nohkan", "seiza", "atoza", (0.75 * h, fy, row_z), 0.0),
+             Seat("kotsuzumi", "hayashi", "kotsuzumi", "stool", "atoza", (0.38 * h, fy, row_z), 0.0),
+             Seat("otsuzumi", "hayashi", "otsuzumi", "stool", "atoza", (0.0, fy, row_z), 0.0),
+             Seat("taiko", "hayashi", "taiko", "seiza", "atoza", (-0.38 * h, fy, row_z), 0.0)]
+    kz = az1 - 0.72 * depth
+    seats += [Seat("koken_1", "koken", None, "seiza", "atoza", (-0.64 * h, fy, kz), 0.0),
+              Seat("koken_2", "koken", None, "seiza", "atoza", (-0.88 * h, fy, kz), 0.0)]
+    # two rows facing west: the front row's fans just inside the jiutai-za's stage edge, the
+    # back row's hakama just inside its outer edge
+    x_front = jx0 + 0.01 + SEIZA_FRONT_M
+    x_back = jx1 - 0.01 - SEIZA_BACK_M
+    zc = 0.5 * (jz0 + jz1)
+    step = min(0.85, (jz1 - jz0) / 4.4)
+    for row, x in enumerate((x_front, x_back)):
+        for k in range(4):
+            seats.append(Seat(f"jiutai_{4 * row + k + 1}", "jiutai", None, "seiza", "jiutai_za",
+                              (x, fy, zc + (k - 1.5) * step), -90.0))
+    return seats
+
+
+# ---------------------------------------------------------------------- primitives
+
+def _floor_clamp(m: Mesh) -> Mesh:
+    """Vertices below the floor (y < 0) onto it: a flat base that rests on the boards."""
+    m.positions[:, 1] = np.maximum(m.positions[:, 1], 0.0)
+    m.normals = m.tangents = None
+    return m
+
+
+def _cylinder(p0, p1, r0, r1=None, n=16, caps=True, scale_xz=None, uv_u: float = 4.0) -> Mesh:
+    """A tube from p0 to p1 (radius r0 -> r1); `scale_xz` = (sx, sz) squashes a vertical one
+    to an elliptic section. UVs: u around in metres x uv_u (the hakama's stripes)."""
+    r1 = r0 if r1 is None else r1
+    path = np.linspace(np.asarray(p0, float), np.asarray(p1, float), 4)
+    m = tube(path, np.linspace(r0, r1, 4), n_around=n, caps=caps)
+    if scale_xz is not None:
+        c = 0.5 * (np.asarray(p0, float) + np.asarray(p1, float))
+        m.positions[:, 0] = c[0] + (m.positions[:, 0] - c[0]) * scale_xz[0]
+        m.positions[:, 2] = c[2] + (m.positions[:, 2] - c[2]) * scale_xz[1]
+        m.normals = m.tangents = None
+    m.uvs = m.uvs * [uv_u, 1.0]
+    return m
+
+
+def _ellipsoid(c, r, n_u=18, n_v=12, uv_u: float = 1.0) -> Mesh:
+    m = ellipsoid(c, r, n_u, n_v)
+    m.uvs = m.uvs * [uv_u, 1.0]
+    return m
+
+
+def _hexa(corners: np.ndarray) -> Mesh:
+    """A convex hexahedron from 8 corners ordered (bottom 0-3, top 4-7, same winding):
+    flat faces, outward."""
+    c = np.asarray(corners, dtype=np.float64)
+    faces = [(0, 1, 2, 3), (4, 5, 6, 7), (0, 1, 5, 4), (1, 2, 6, 5), (2, 3, 7, 6), (3, 0, 4, 7)]
+    parts = []
+    for f in faces:
+        p = c[list(f)]
+        parts.append(Mesh(p, [[0, 1, 2], [0, 2, 3]], np.array([[0, 0], [1, 0], [1, 1], [0, 1]], float)))
+    return orient_outward(merge(parts), c.mean(axis=0))
+
+
+def _panel_below(a, b, drop: float, thick: float) -> Mesh:
+    """A sleeve: a slab hanging `drop` below the segment a-b, `thick` across it."""
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    along = b - a
+    side = np.cross(along, [0.0, 1.0, 0.0])
+    side = side / max(np.linalg.norm(side), 1e-9) * thick / 2
+    down = np.array([0.0, -drop, 0.0])
+    bot = [a - side + down, b - side + down, b + side + down, a + side + down]
+    top = [a - side, b - side, b + side, a + side]
+    return _hexa(np.array(bot + top))
+
+
+def _hourglass(center, axis, length: float, head_r: float, waist_r: float) -> dict[str, list[Mesh]]:
+    """A tsuzumi: a lacquered hourglass body, two hide heads wider than it, six cords."""
+    c, d = np.asarray(center, float), np.asarray(axis, float) / np.linalg.norm(axis)
+    t = np.linspace(-0.5, 0.5, 9)
+    r = waist_r + (0.75 * head_r - waist_r) * (2 * np.abs(t)) ** 2
+    body = tube(c + np.outer(t * length, d), r, n_around=14)
+    heads = [tube(np.array([c + s * (0.5 * length - 0.006) * d, c + s * (0.5 * length + 0.006) * d]),
+                  head_r, n_around=20) for s in (-1.0, 1.0)]
+    e1 = np.cross(d, [0.0, 1.0, 0.0])
+    e1 = e1 / np.linalg.norm(e1) if np.linalg.norm(e1) > 1e-6 else np.array([1.0, 0, 0])
+    e2 = np.cross(d, e1)
+    cords = []
+    for k in range(6):
+        ang = 2 * math.pi * k / 6
+        off = (math.cos(ang) * e1 + math.sin(ang) * e2) * head_r * 0.85
+        cords.append(tube(np.array([c - 0.5 * length * d + off, c + 0.5 * length * d + off]), 0.004, n_around=5))
+    return {"lacquer": [body], "drum_head": heads, "cords": cords}
+
+
+# ---------------------------------------------------------------------- a figure
+
+def _arm_points(seat: Seat, hip: float) -> dict[str, np.ndarray]:
+    """Joint positions of the figure frame (floor under the hips at the origin)."""
+    H = np.array([0.0, hip, 0.0])
+    arms = ARMS[seat.instrument or "rest"]
+    pts = {"Root": H.copy(), "Spine": H.copy(), "Chest": H + CHEST_M, "Head": H + HEAD_M}
+    for side, sx in (("Left", 1.0), ("Right", -1.0)):
+        elbow, wrist = arms[side]
+        pts[side + "Arm"] = H + np.array(SHOULDER_M) * [sx, 1, 1]
+        pts[side + "ForeArm"] = H + elbow
+        pts[side + "Hand"] = H + wrist
+    return pts
+
+
+def figure_parts(seat: Seat) -> tuple[dict[str, np.ndarray], dict[str, dict[str, list[Mesh]]]]:
+    """(joint positions, {joint or "props": {material: [meshes]}}) of one figure in its own
+    frame (facing +Z, floor at y = 0, the hips above the origin); "props" stay on the figure node."""
+    hip = HIP_STOOL_M if seat.pose == "stool" else HIP_SEIZA_M
+    J = _arm_points(seat, hip)
+    H = J["Root"]
+    parts: dict[str, dict[str, list[Mesh]]] = {j: {} for j in JOINTS + ["props"]}
+
+    def add(joint, mat, mesh):
+        parts[joint].setdefault(mat, []).append(mesh)
+
+    # ---- lower body: hakama over the folded legs (seiza) or the thighs on a stool
+    if seat.pose == "seiza":
+        add("Root", "kamishimo", _floor_clamp(_ellipsoid([0.0, 0.12, 0.10], [0.25, 0.15, 0.26], uv_u=4.0)))
+    else:
+        add("Root", "kamishimo", _ellipsoid([0.0, 0.43, 0.14], [0.24, 0.075, 0.27], uv_u=4.0))
+        add("Root", "kamishimo", _floor_clamp(_cylinder([0.0, -0.01, 0.34], [0.0, 0.44, 0.34], 1.0, 1.0,
+                                                        scale_xz=(0.26, 0.13), n=18)))
+        for sx in (0.09, -0.09):
+            add("Root", "tabi", _floor_clamp(_ellipsoid([sx, 0.028, 0.45], [0.042, 0.032, 0.075], 12, 8)))
+        seat_y = STOOL_TOP_M - 0.015
+        add("props", "lacquer", box([0.0, seat_y, -0.03], [0.34, 0.03, 0.26]))
+        for sx in (0.15, -0.15):
+            for z0, z1 in ((-0.14, 0.08), (0.08, -0.14)):
+                add("props", "lacquer", _floor_clamp(tube(np.array([[sx, seat_y - 0.015, z0], [sx, -0.004, z1]]),
+                                                          0.012, n_around=6)))
+    # the hakama's waist, its back board (koshiita)
+    add("Root", "kamishimo", _cylinder(H + [0, -0.08, -0.01], H + [0, 0.20, -0.01], 1.0, scale_xz=(0.20, 0.16)))
+    add("Root", "kamishimo", box(H + [0.0, 0.16, -0.165], [0.22, 0.12, 0.02]))
+
+    # ---- torso in the kataginu, shoulder wings, collar
+    sections = np.array([(0.00, 0.17, 0.125), (0.18, 0.165, 0.115), (0.34, 0.18, 0.115), (0.45, 0.20, 0.11),
+                         (0.51, 0.14, 0.09), (0.545, 0.06, 0.055)])
+    th = np.linspace(0.0, 2 * math.pi, 21)
+    P = np.stack([np.stack([a * np.sin(th), np.full_like(th, H[1] + y), b * np.cos(th)], -1)
+                  for y, a, b in sections])
+    UV = np.stack(np.broadcast_arrays(th[None, :] / (2 * math.pi) * 4.0, sections[:, 0:1]), -1)
+    torso = surface(P, UV)
+    torso = orient_outward(torso, H + [0, 0.27, 0])
+    add("Chest", "kamishimo", torso)
+    add("Chest", "kamishimo", box(H + [0.0, 0.535, 0.01], [0.62, 0.018, 0.21]))
+    ring = np.stack([0.065 * np.sin(th), np.full_like(th, H[1] + 0.53), 0.06 * np.cos(th) + 0.005], -1)
+    add("Chest", "collar", tube(ring, 0.012, n_around=6, caps=False))
+    # ---- neck and head
+    add("Head", "skin", tube(np.array([H + [0, 0.50, 0.0], H + [0, 0.64, 0.01]]), 0.042, n_around=10))
+    add("Head", "skin", _ellipsoid(H + [0.0, 0.71, 0.02], [0.075, 0.10, 0.09], 18, 12))
+    add("Head", "skin", _ellipsoid(H + [0.0, 0.695, 0.105], [0.012, 0.02, 0.015], 8, 6))
+    add("Head", "hair", _ellipsoid(H + [0.0, 0.735, -0.008], [0.079, 0.092, 0.088], 18, 12))
+    # ---- arms: black sleeves, hanging sleeve panels, hands
+    for side in ("Left", "Right"):
+        s, e, w = J[side + "Arm"], J[side + "ForeArm"], J[side + "Hand"]
+        add(side + "Arm", "montsuki", tube(np.array([s, e]), 0.058, n_around=10))
+        add(side + "Arm", "montsuki", _ellipsoid(e, [0.058] * 3, 10, 8))
+        add(side + "ForeArm", "montsuki", tube(np.array([e, w]), [0.05, 0.042], n_around=10))
+        add(side + "ForeArm", "montsuki", _panel_below(e, e + 0.8 * (w - e), 0.16, 0.03))
+        fdir = (w - e) / np.linalg.norm(w - e)
+        add(side + "Hand", "skin", _ellipsoid(w + 0.04 * fdir, [0.032, 0.028, 0.04], 10, 8))
+
+    # ---- instrument or fan
+    inst = seat.instrument
+    if inst == "nohkan":
+        add("Chest", "lacquer", tube(np.array([H + [0.04, 0.655, 0.135], H + [-0.40, 0.62, 0.135]]), 0.012,
+                                     n_around=8))
+    elif inst == "kotsuzumi":
+        for mat, ms in _hourglass(H + [-0.21, 0.56, 0.10], [-0.3, 0.05, 1.0], 0.25, 0.10, 0.035).items():
+            for m in ms:
+                add("Chest", mat, m)
+    elif inst == "otsuzumi":
+        for mat, ms in _hourglass(H + [0.20, 0.17, 0.20], [1.0, 0.15, 0.25], 0.29, 0.115, 0.045).items():
+            for m in ms:
+                add("Root", mat, m)
+    elif inst == "taiko":
+        top = H[1] + TAIKO_HEAD_TOP_M
+        zc, r = TAIKO_CENTER_Z_M, TAIKO_RADIUS_M
+        add("props", "lacquer", _cylinder([0, top - 0.14, zc], [0, top - 0.01, zc], r * 0.92, n=24))
+        add("props", "drum_head", _cylinder([0, top - 0.012, zc], [0, top, zc], r, n=24))
+        add("props", "drum_head", _cylinder([0, top - 0.152, zc], [0, top - 0.14, zc], r, n=24))
+        for ang in (45, 135, 225, 315):       # the stand (dai): four legs under the drum
+            a = math.radians(ang)
+            x, z = 0.8 * r * math.cos(a), zc + 0.8 * r * math.sin(a)
+            add("props", "wood", box([x, (top - 0.152) / 2, z], [0.03, top - 0.152, 0.03]))
+        for side, sx in (("Left", 1.0), ("Right", -1.0)):
+            w = J[side + "Hand"]
+            tip = np.array([sx * 0.05, top + STICK_RADIUS_M, zc + 0.02])
+            d = (tip - w) / np.linalg.norm(tip - w)
+            add(side + "Hand", "stick", tube(np.array([tip - 0.30 * d, tip]), STICK_RADIUS_M, n_around=6))
+    elif seat.role == "jiutai":
+        z = 0.5 * (SEIZA_FRONT_M + 0.36)
+        add("props", "fan", box([0.0, 0.009, z], [0.30, 0.018, 0.032]))
+    return J, parts
+
+
+# ---------------------------------------------------------------------- the glTF
+
+def _quat_y(deg: float) -> list[float]:
+    a = math.radians(deg) / 2
+    return [0.0, math.sin(a), 0.0, math.cos(a)]
+
+
+def _hakama_stripes() -> np.ndarray:
+    """Sendaihira hakama stripes, sRGB: dark grey-brown with finer darker lines (8 px period)."""
+    img = np.zeros((4, 16, 3), np.uint8)
+    img[:] = (42, 38, 36)
+    img[:, 5:7] = (24, 22, 22)
+    img[:, 12] = (56, 50, 46)
+    return img
+
+
+def build_musicians(params, score: dict, seed: int = 0) -> tuple[GltfBuilder, dict]:
+    """The musicians' glTF (root node `musicians`, one node per seat with its skeleton and
+    parts, animation `musicians` from `score`) and the bundle.json entry's figures."""
+    from takigi.motion import quat
+    from takigi.music import score as scorelib
+
+    gb = GltfBuilder()
+    tex = _hakama_stripes()
+    mats = {k: gb.material(k, texture=tex if k == "kamishimo" else None, **kw) for k, kw in MATERIALS.items()}
+    seats = seat_layout(params)
+    duration = scorelib.duration_s(score)
+    events = {inst: mm.strokes(score, inst) for inst in STRIKE}
+    times = mm.key_times(duration, [e["t"] for ev in events.values() for e in ev])
+    mesh_cache: dict[tuple, int] = {}
+    figure_nodes, figures, channels = [], [], []
+    for index, seat in enumerate(seats):
+        J, parts = figure_parts(seat)
+        kind = (seat.role, seat.instrument, seat.pose)
+        node_of = {}
+        for j in JOINTS:
+            parent = PARENT[j]
+            local = J[j] - (J[parent] if parent else 0.0)
+            mesh = None
+            if parts[j]:
+                key = kind + (j,)
+                if key not in mesh_cache:
+                    prims = [(merge([_shift(m, -J[j]) for m in ms]), mats[mat]) for mat, ms in parts[j].items()]
+                    mesh_cache[key] = gb.mesh(f"{seat.role}_{seat.instrument or 'rest'}_{j}", prims, tangents=False)
+                mesh = mesh_cache[key]
+            node_of[j] = gb.node(f"{seat.name}_{j}", mesh=mesh, translation=local)
+        for j in JOINTS:
+            if PARENT[j]:
+                gb.add_child(node_of[PARENT[j]], node_of[j])
+        kids = [node_of["Root"]]
+        if parts["props"]:
+            key = kind + ("props",)
+            if key not in mesh_cache:
+                mesh_cache[key] = gb.mesh(f"{seat.role}_{seat.instrument or 'rest'}_props",
+                                          [(merge(ms), mats[mat]) for mat, ms in parts["props"].items()],
+                                          tangents=False)
+            kids.append(gb.node(f"{seat.name}_props", mesh=mesh_cache[key]))
+        figure_nodes.append(gb.node(seat.name, children=kids, translation=seat.position_m,
+                                    rotation=_quat_y(seat.facing_deg),
+                                    extras={"role": seat.role, "instrument": seat.instrument, "pose": seat.pose}))
+        # ---- motion
+        s = mm.breathing(times, index, seed)
+        chest_rest = J["Chest"] - J["Spine"]
+        channels.append((node_of["Chest"], "translation",
+                         chest_rest[None, :] + np.outer(s, [0.0, BREATH_LIFT_M, 0.0])))
+        channels.append((node_of["Chest"], "rotation",
+                         quat.from_axis_angle(np.broadcast_to([1.0, 0.0, 0.0], (len(times), 3)), -BREATH_TILT_RAD * s)))
+        if seat.instrument == "nohkan":
+            roll, lean = mm.flute_sway(times, score)
+            q = quat.mul(quat.from_axis_angle(np.broadcast_to([0.0, 0.0, 1.0], (len(times), 3)), roll),
+                         quat.from_axis_angle(np.broadcast_to([1.0, 0.0, 0.0], (len(times), 3)), lean))
+            channels.append((node_of["Spine"], "rotation", q))
+        if seat.instrument in STRIKE:
+            joints, peak, hands = STRIKE[seat.instrument]
+            for side, (ts, vs) in zip(hands, mm.hand_strokes(events[seat.instrument], len(hands))):
+                a = mm.lift_curve(times, ts, vs, peak, duration)
+                for jname, (axis, gain) in joints.items():
+                    ax = np.broadcast_to(np.asarray(axis, float), (len(times), 3))
+                    channels.append((node_of[side + jname], "rotation", quat.from_axis_angle(ax, gain * a)))
+        figures.append({**{k: v for k, v in asdict(seat).items() if k != "position_m"},
+                        "position_m": [round(float(v), 4) for v in seat.position_m],
+                        "node": seat.name, "joints": [f"{seat.name}_{j}" for j in JOINTS],
+                        "strokes": len(events.get(seat.instrument, [])) if seat.instrument in STRIKE else 0})
+    gb.animation(ANIMATION_NAME, times, channels, extras={"source": "takigi.scene.musician_motion",
+                                                           "frame_rate_hz": mm.FPS})
+    gb.node("musicians", children=figure_nodes, root=True,
+            extras={"figures": len(seats), "facing": "hayashi and koken +Z, jiutai -X"})
+    info = {"figures": figures, "duration_s": duration, "keys": int(len(times))}
+    return gb, info
+
+
+def _shift(m: Mesh, d) -> Mesh:
+    out = Mesh(m.positions + np.asarray(d, dtype=np.float32), m.indices.copy(), m.uvs)
+    return out
+
+
+def write_musicians(part, params, score: dict, score_source: str, seed: int = 0) -> dict:
+    """Write geometry/musicians.glb into the bundle folder `part`; returns bundle.json
+    `musicians` (docs/formats/bundle.md)."""
+    from pathlib import Path
+
+    gb, info = build_musicians(params, score, seed)
+    gb.write(Path(part) / GLTF_PATH)
+    return {"gltf": GLTF_PATH, "animation": ANIMATION_NAME, "source": "generated", "score": score_source,
+            "duration_s": round(info["duration_s"], 6), "keys": info["keys"], "frame_rate_hz": mm.FPS,
+            "interpolation": "LINEAR", "start_s": 0.0, "figures": info["figures"]}
+
+
+def check_entry(root, entry: dict, idx) -> None:
+    """validate_bundle's checks of bundle.json `musicians`: the glb exists and holds the root
+    node, every figure's node and joints, and the animation `musicians` with LINEAR keys from
+    0 to `duration_s` on those joints."""
+    from pathlib import Path
+
+    import pygltflib
+
+    from takigi.scene.gltf import accessor_array
+
+    rel = entry.get("gltf")
+    if not isinstance(rel, str) or not (Path(root) / rel).exists():
+        raise InputError(f"missing referenced file {rel!r}; rebuild the bundle", path=idx, entry="musicians.gltf")
+    path = Path(root) / rel
+    try:
+        g = pygltflib.GLTF2().load(str(path))
+    except Exception as exc:  # pygltflib raises assorted errors on bad files
+        raise InputError(f"cannot be read as glTF 2.0 ({exc}); rebuild the bundle", path=path) from None
+    names = {n.name for n in g.nodes}
+    want = ["musicians"] + [f.get("node") for f in entry.get("figures", [])] + \
+        [j for f in entry.get("figures", []) for j in f.get("joints", [])]
+    missing = [n for n in want if n not in names]
+    if missing:
+        raise InputError(f"node(s) {missing[:5]} missing (bundle.json musicians.figures); rebuild the bundle",
+                         path=path)
+    anims = [a for a in g.animations if a.name == entry.get("animation")]
+    if not anims:
+        raise InputError(f"has no animation named {entry.get('animation')!r}; rebuild the bundle", path=path,
+                         entry="musicians.animation")
+    dur = float(entry.get("duration_s", -1))
+    for k, ch in enumerate(anims[0].channels):
+        smp = anims[0].samplers[ch.sampler]
+        t = accessor_array(g, smp.input).reshape(-1)
+        if (smp.interpolation or "LINEAR") != "LINEAR" or t.size < 2 or abs(float(t[0])) > 1e-6 \
+                or abs(float(t[-1]) - dur) > 1e-3 or np.any(np.diff(t) <= 0):
+            raise InputError(f"channel {k}: LINEAR keys increasing from 0 to duration_s = {dur} s expected; "
+                             "rebuild the bundle", path=path, entry="musicians.animation")
+
+
+def bundle_musicians(part, params, seed: int = 0) -> dict:
+    """The musicians of a bundle being built in `part`: timed to its score.json where one is
+    already there (takigi.music.score.load), else to the default score (takigi.music.default,
+    the default kata's length)."""
+    from pathlib import Path
+
+    from takigi.music import score as scorelib
+
+    p = Path(part) / "score.json"
+    if p.exists():
+        return write_musicians(part, params, scorelib.load(p), "score.json", seed)
+    from takigi.music.default import default_score
+
+    return write_musicians(part, params, default_score(), "default", seed)
