@@ -15,6 +15,7 @@ import { FollowCamera, Performance, findClip } from './performance';
 import { SkyBackdrop } from './sky';
 import { adapt, stageIrradiance, type Adaptation } from './adaptation';
 import { attachLiveCloth, type ClothData, type LiveCloth } from './cloth/live';
+import { Musicians } from './musicians';
 
 export const TONE_MAPPINGS: Record<string, THREE.ToneMapping> = {
   agx: THREE.AgXToneMapping, neutral: THREE.NeutralToneMapping, aces: THREE.ACESFilmicToneMapping, none: THREE.NoToneMapping,
@@ -66,6 +67,8 @@ export class App {
   readonly reflectiveMeshes: THREE.Mesh[] = [];
   /** The performer's animation on the viewer clock (null: the bundle has none). */
   performance: Performance | null = null;
+  /** The hayashi, chorus and koken on their clip (musicians.ts; null: the bundle has none). */
+  musicians: Musicians | null = null;
   /** The maiginu as live cloth (null: the skinned robe). */
   cloth: LiveCloth | null = null;
   /** Set while a camera preset of kind "follow" is in force. */
@@ -120,6 +123,7 @@ export class App {
     } else this.scene.background = new THREE.Color(0x05060a);
 
     this.scene.add(b.stage.scene, b.performer.scene, b.bonfires.scene);
+    if (b.musicians) { this.musicians = new Musicians(b.musicians); this.scene.add(this.musicians.root); }
     const stageCenter = new THREE.Vector3(0, b.floorHeight + 1.0, 0);
     this.rig = new LightRig(b.panorama, b.sky, b.fire, stageCenter);
     if (opts.fireMode) this.rig.state.fireMode = opts.fireMode;
@@ -321,6 +325,7 @@ export class App {
     const bufH = this.renderer.getDrawingBufferSize(new THREE.Vector2()).y;
     this.flames.forEach((f, i) => { this.sparks[i].update(t, f.material.uniforms.uFireSignal.value, bufH); this.smoke[i].update(t); });
     if (this.performance) this.performance.pose(t);
+    if (this.musicians) this.musicians.pose(t);
     this.scene.updateMatrixWorld(true);
     if (this.follow) { this.follow.update(this.camera, this.controls.target); this.camera.updateMatrixWorld(true); }
   }
@@ -347,7 +352,7 @@ export class App {
   }
 
   /** ID pass for tests: costume = (1, slot * 32 / 255, 0), other performer parts = white,
-   *  stage = green, bonfire baskets = (0, 0.5, 0.5), visible flame = blue, background black. */
+   *  stage = green, bonfire baskets = (0, 0.5, 0.5), musicians = (0.5, 0, 0.5), visible flame = blue, background black. */
   renderIds(): void {
     this.syncCloth();
     const saved = new Map<THREE.Object3D, THREE.Material | THREE.Material[]>();
@@ -362,6 +367,7 @@ export class App {
     swap(this.bundle.stage.scene, stageM);
     swap(this.bundle.bonfires.scene, baskets);
     swap(this.bundle.performer.scene, body);
+    const musiciansM = flat([0.5, 0, 0.5]), unswapMusicians = this.musicians?.swapMaterial(musiciansM);   // musicians = (0.5, 0, 0.5)
     for (const m of this.fabric) m.material = costume;
     const fireMats = this.flames.map((f) => {
       const m = f.material.clone(); m.defines = { ...m.defines, TAKIGI_ID: 1 }; m.blending = THREE.NormalBlending; m.transparent = false; m.depthWrite = true;
@@ -378,6 +384,7 @@ export class App {
     this.scene.background = bg; this.renderer.toneMapping = tm; this.renderer.shadowMap.enabled = sh;
     if (this.skyBackdrop) this.skyBackdrop.group.visible = skyVisible;
     for (const [o, m] of saved) (o as THREE.Mesh).material = m;
+    unswapMusicians?.(); musiciansM.dispose();
     fx.forEach((o, i) => { o.visible = fxVisible[i]; });
     [stageM, baskets, body, costume, ...fireMats].forEach((m) => m.dispose());
   }

@@ -10,6 +10,7 @@ import { loadBtfWeb, type BtfWeb } from './btfAtlas';
 import { parseFire, parseStatic, type FireData, type LightSetData, type SkyFrame } from './lights';
 import type { PerformanceInfo } from './performance';
 import { loadSkyPanoramas, parseSkyExtras, type SkyView } from './sky';
+import { loadMusicians, type MusiciansData } from './musicians';
 
 export interface Slot { index: number; name: string; material: string; diffuse: 'btf' | 'pattern'; scale: THREE.Vector2 }
 export interface CameraPreset { name: string; position: THREE.Vector3; target: THREE.Vector3; fov: number; near: number; far: number; kind: string; followJoint?: string }
@@ -33,6 +34,7 @@ export interface Bundle {
   analytic: AnalyticMaterial[];
   seeds: Record<string, number>;
   performance: PerformanceInfo | null;   // bundle.json `performance` (null: none, or an older bundle)
+  musicians: MusiciansData | null;       // bundle.json `musicians` (null: --no-musicians, or an older bundle)
 }
 
 function resolve(base: string, rel: string, part: string): string {
@@ -207,6 +209,7 @@ export async function loadBundle(url: string, onProgress?: (what: string) => voi
     performance = { animation: name, duration, frameRate: Number(peJ.frame_rate_hz ?? 0), source: String(peJ.source ?? ''), title: peJ.title ?? null, fan };
   }
   if (!cameras.length) throw new BundleError(P, 'entry "cameras" is missing or empty; the bundle must name at least one camera preset');
+  const musicians = await loadMusicians(j, base, files);
   const analytic: AnalyticMaterial[] = (j.materials?.analytic ?? []).map((a: any, i: number) => {
     const p = `bundle.json: materials.analytic[${i}]`;
     const model = req<string>(a, 'model', p, 'string');
@@ -218,6 +221,6 @@ export async function loadBundle(url: string, onProgress?: (what: string) => voi
   return {
     url: base, json: j, stage, performer, bonfires, floorHeight: Number(stageJ.floor_height_m ?? 0.9), fabricMeshes,
     mask, pattern, slots, btfs, panorama, sky, fire, fireSites, background, backgroundExposure: bgExp, backgroundRotate: bgRot, skyView,
-    cameras, defaultCamera: String(j.default_camera ?? cameras[0].name), analytic, seeds: j.seeds ?? {}, performance,
+    cameras, defaultCamera: String(j.default_camera ?? cameras[0].name), analytic, seeds: j.seeds ?? {}, performance, musicians,
   };
 }

@@ -60,6 +60,7 @@ w.takigi = {
       case 'skyRate': a.rig.state.skyRate = Number(value); break;
       case 'btfLevel': a.btfMaterial.uniforms.uBtfForceLevel.value = Number(value); break;
       case 'reflection': a.reflectionOn = Boolean(value); break;
+      case 'musicians': if (a.musicians) { a.musicians.visible = Boolean(value); a.setTime(a.time); } break;
       case 'shadows': a.renderer.shadowMap.enabled = Boolean(value); a.scene.traverse((o) => { const m = (o as THREE.Mesh).material as THREE.Material; if (m) m.needsUpdate = true; }); break;
       default: throw new Error(`unknown option ${key}`);
     }
