@@ -1,12 +1,118 @@
 """Imported by pytest before any test module: takigi first, so that its numba vector-width
 setting (takigi.simd, read by numba once at its import) applies to every test process
-whichever test module's `import numba` comes first."""
+whichever test module's `import numba` comes first.
 
+Also the suite's order (docs/testing.md): the tests that need the default bundle's BTF
+materials (takigi.scene.materials.default_material_set, ~500 s of one core when the cache is
+cold) run last, so that under `make test` -- which builds those materials in a background
+process from its first second (scripts/test-run.sh, scripts/test_materials.py) -- both
+workers run everything else meanwhile and no core waits on the build's lock. Those tests
+then wait for the background build's status file and fail, naming its log, if it failed:
+never a silent second build."""
+
+import json
 import os
+import time
+from pathlib import Path
+
+import pytest
 
 import takigi  # noqa: F401
+
+# one compile per numba kernel across the run's processes (tests/compile_lock.py)
+import compile_lock  # noqa: E402
+
+compile_lock.install()
 
 # Every headless-browser job's timeouts at least 30 min: above the suite's 15-minute budget,
 # so a slow render on a loaded machine waits and only a hang fails (issue 22, item 8;
 # takigi.view.browser.run_job).
 os.environ.setdefault("TAKIGI_BROWSER_TIMEOUT_FLOOR_S", "1800")
+
+# Tests that need the default material set without a fixture marked below (a subprocess
+# builds the default bundle): node ids.
+NEEDS_DEFAULT_MATERIALS = ("tests/test_demo.py::test_demo_builds_and_serves",)
+STATUS_ENV, LOG_ENV, PID_ENV = "TAKIGI_TEST_MATERIALS_STATUS", "TAKIGI_TEST_MATERIALS_LOG", "TAKIGI_TEST_MATERIALS_PID"
+
+
+def needs_default_materials(fixture_function):
+    """Mark a fixture function (under @pytest.fixture) as building the default bundle's
+    materials: every test using it, directly or through another fixture, runs last and,
+    under `make test`, waits for the background build."""
+    fixture_function.needs_default_materials = True
+    return fixture_function
+
+
+def uses_default_materials(item) -> bool:
+    """Whether the test `item` needs the default material set (a marked fixture in its
+    closure, the fixture actually used for each name, or a node id listed above)."""
+    if item.nodeid in NEEDS_DEFAULT_MATERIALS:
+        return True
+    info = getattr(item, "_fixtureinfo", None)
+    if info is None:
+        return False
+    for name in item.fixturenames:
+        defs = info.name2fixturedefs.get(name)
+        if defs and getattr(defs[-1].func, "needs_default_materials", False):
+            return True
+    return False
+
+
+def pytest_collection_modifyitems(session, config, items):
+    # stable: the collection order otherwise (identical in every xdist worker, as xdist requires)
+    items.sort(key=uses_default_materials)
+
+
+_materials_ready: list[str] = []
+
+
+def wait_for_background_materials() -> None:
+    """Under `make test` (STATUS_ENV set by scripts/test-run.sh): wait until the background
+    build of the default materials has written its status, then go on if it succeeded, or
+    fail the test naming the build's log. The wait has no deadline: it ends when the build
+    reports or its process is gone (killed: failed too). Without STATUS_ENV: nothing (a
+    plain pytest run builds the set in the fixture, behind the set's own file lock)."""
+    status = os.environ.get(STATUS_ENV)
+    if not status or _materials_ready:
+        return
+    status, log = Path(status), os.environ.get(LOG_ENV, "(no log named)")
+    pid = int(os.environ.get(PID_ENV) or 0)
+    while not status.exists() and _alive(pid):
+        time.sleep(1.0)
+    try:
+        doc = json.loads(status.read_text())
+    except (OSError, ValueError):
+        doc = {"state": "died", "error": "the build's process ended without writing its status (killed?)"}
+    if doc.get("state") != "ok":
+        tail = ""
+        try:
+            tail = "\n".join(Path(log).read_text(errors="replace").splitlines()[-25:])
+        except OSError:
+            pass
+        pytest.fail(f"the background build of the default materials failed ({doc.get('error')}); its output: "
+                    f"{log}\n{tail}", pytrace=False)
+    _materials_ready.append(doc.get("path", ""))
+
+
+def _alive(pid: int) -> bool:
+    """Whether process `pid` runs (a zombie, exited but not yet reaped, does not)."""
+    if pid <= 0:
+        return False
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):
+        pass
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_setup(item):
+    if uses_default_materials(item):
+        wait_for_background_materials()

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from takigi.view import browser
+from tests.conftest import needs_default_materials
 
 # GL warnings (browser.gl_warnings) of every browser job run since the current test's setup
 # began: its module/session fixtures' jobs count for the first test that sets them up.
@@ -51,6 +52,7 @@ def expect_gl_warnings():
 
 
 @pytest.fixture(scope="session")
+@needs_default_materials          # tests/conftest.py: its tests run last and wait for make test's build
 def bundle_dir(tmp_path_factory):
     """The default scene bundle, as `takigi scene build` writes it (its BTF materials come
     from the shared cache $TAKIGI_CACHE after the first build; a fresh machine fits them)."""

@@ -18,11 +18,13 @@ from scene_gltf_check import gltf_primitive_arrays, tangent_agreement
 from takigi.cli import main
 from takigi.errors import InputError
 from takigi.scene.bundle import check_user_gltf, validate_bundle
+from tests.conftest import needs_default_materials
 
 pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
+@needs_default_materials          # tests/conftest.py: its tests run last and wait for make test's build
 def bundle(tmp_path_factory):
     d = tmp_path_factory.mktemp("scene_build")
     cwd = os.getcwd()
