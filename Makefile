@@ -23,11 +23,11 @@ demo: $(STAMP)
 	$(VENV)/bin/takigi demo --out out/demo
 
 ## The whole test suite (slow suites included: they are marked, not skipped), after the
-## fit's kernel tests under each other vector width this CPU can run (scripts/test_vector_widths.py).
+## fit's kernel tests under each other vector width this CPU can run (scripts/test_vector_widths.py),
+## with the default bundle's materials built in the background meanwhile (scripts/test-run.sh,
+## docs/testing.md).
 test: $(STAMP)
-	bash scripts/test-setup.sh
-	$(VPY) scripts/test_vector_widths.py -n 2 -q
-	$(VPY) -m pytest -n 2 --durations=15
+	VPY=$(VPY) bash scripts/test-run.sh
 
 clean:
 	rm -rf $(VENV) out
