@@ -1,27 +1,36 @@
-"""Stereo against mono frame time at the same resolution per eye, and each pass's cost
-(issue 24; docs/exhibit.md, "Frame budget"), in one headless Debian chromium run.
+"""Stereo against mono frame time at one resolution per eye, in one headless chromium run, and
+what each per-frame pass costs (issue 24; docs/exhibit.md, "Frame budget").
 
 The page is viewer/xr-emulate.html: iwer's emulated Meta Quest 3 over navigator.xr, the
-viewer's WebXR mode on three.js's WebXRManager. Per round, back to back on the same page:
+viewer's WebXR path on three.js's WebXRManager. `window.takigiXrEmulate.setEyes(views, w, h)`
+(viewer/src/xrEmulate.ts) fixes what the next session draws:
 
-- stereo: a WebXR session on a canvas 2 EW x EH (two EW x EH eyes side by side);
-- mono: a WebXR session of the same emulated device with stereo off (iwer's
-  `stereoEnabled = false`) on a canvas EW x EH: the left view fills it, the right view keeps
-  a zero-width viewport, so mono still pays the second view's draw calls and vertex work but
-  not its pixels; and a session's view may keep the canvas width of an earlier session
-  (tests/browser/test_xr.py found 160 px where 80 was set), so check the view widths before
-  reading the ratio as per-eye (docs/exhibit.md, "Measured results");
+- mono: one XR view of EW x EH in an EW x EH framebuffer (the viewer pose lists one view;
+  iwer's own mono would keep a zero-width second view that three.js still draws);
+- stereo: two views of EW x EH side by side in a 2 EW x EH framebuffer;
 
-both timed by `window.takigi.xr.timeFrames(n)` on the XR loop's own frames (App.render plus a
-1-pixel readback), so the two differ only in the number of eyes.
+the same device, projection (iwer's: 90 degrees vertical, aspect EW / EH), seat, clock and
+code path. The bench reads back what each session drew (three's eye cameras and viewports, the
+drawing buffer, the device's projections) and refuses to report a ratio if mono is not one
+EW x EH view or stereo not two, or if their projections differ.
 
-The headline is the median over rounds of stereo / mono. Then, on the desktop at EW x EH, one
-pass at a time is taken away (frame time with it minus without: its cost): the floor
-reflection, the PCSS shadow maps and their taps, near-field fires beyond 2, and each quality
-tier's frame time. Every frame ends with a 1-pixel readPixels so the GPU work is inside the
-time. Without a GPU, WebGL2 runs on SwiftShader (CPU): absolute times are CPU times.
+Sessions alternate mono, stereo, mono, stereo, ... (`--rounds` pairs, the order flipped every
+other round so that drift hits both); each times `--frames` XR frames after two warm-up frames:
+the loop's whole frame (clock step: lights, flicker, sky, flames, pose; cloth; mirror; shadow
+maps; the eyes) up to gl.finish() and a 1-pixel readPixels. The clock runs (speed 1), as in a
+performance. Reported: every frame, each session's median, the ratio of each adjacent pair's
+medians, and the median and range of those ratios.
 
-    python bench/xr_stereo.py [BUNDLE] [--eye 160x160] [--frames 4] [--rounds 3]
+Then one more mono and one stereo session are profiled (`--profile` frames each,
+viewer/src/framePasses.ts): render-target binds and draw calls per kind of target (shadow maps,
+mirror, sky, eyes) and each pass's time, each pass ended by a synchronous 1-pixel readback;
+and the mirror's per-eye difference (window.takigi.xr.reflectionDifference: each eye with its
+own mirror image against the shared one from the eyes' union camera).
+
+Without a GPU, WebGL2 runs on SwiftShader (CPU): times are CPU times on a shared machine,
+and the load average (printed) moves them; the ratio of adjacent sessions is what to read.
+
+    python bench/xr_stereo.py [BUNDLE] [--eye 160x160] [--frames 4] [--rounds 4] [--profile 2] [--json OUT]
 
 BUNDLE defaults to the browser tests' fixture bundle (built into a temporary folder).
 """
@@ -30,6 +39,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import sys
 import tempfile
@@ -38,15 +48,44 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+WAIT2 = ("new Promise(res => { const n0 = window.takigi.xr.state().frames; const f = () => "
+         "(window.takigi.xr.state().frames >= n0 + 2 ? res(1) : setTimeout(f, 20)); f(); })")
+RENDERER = ("(() => { const gl = window.takigi.app.renderer.getContext(); const e = gl.getExtension('WEBGL_debug_renderer_info'); "
+            "return gl.getParameter(gl.VERSION) + ' / ' + (e ? gl.getParameter(e.UNMASKED_RENDERER_WEBGL) : '?'); })()")
+
+
+def session(views: int, ew: int, eh: int, body: list[dict]) -> list[dict]:
+    """Steps of one XR session of `views` views of ew x eh: set-up, warm-up, what it drew, body, exit."""
+    return [{"expr": f"(window.takigiXrEmulate.setEyes({views}, {ew}, {eh}), 1)"},
+            {"expr": "window.takigi.xr.enter().then(() => 1)"}, {"expr": WAIT2},
+            {"expr": "JSON.stringify(window.takigi.xr.state())"}, *body,
+            {"expr": "window.takigi.xr.exit().then(() => 1)"}]
+
+
+def check_drawn(st: dict, views: int, ew: int, eh: int) -> list[str]:
+    """What is wrong with a session's recorded frame against `views` views of ew x eh."""
+    bad = []
+    cams = st["cameras"]
+    want = [[i * ew, 0, ew, eh] for i in range(views)]
+    if [c["viewport"] for c in cams] != want:
+        bad.append(f"viewports {[c['viewport'] for c in cams]} != {want}")
+    if st.get("drawingBuffer") != [views * ew, eh]:
+        bad.append(f"drawing buffer {st.get('drawingBuffer')} != {[views * ew, eh]}")
+    if len(st["views"]) != views:
+        bad.append(f"{len(st['views'])} device views, not {views}")
+    return bad
+
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("bundle", nargs="?", default=None)
     ap.add_argument("--eye", default="160x160", help="per-eye resolution WxH")
-    ap.add_argument("--frames", type=int, default=4)
-    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--frames", type=int, default=4, help="timed frames a session")
+    ap.add_argument("--rounds", type=int, default=4, help="mono + stereo pairs")
+    ap.add_argument("--profile", type=int, default=2, help="profiled frames of one mono and one stereo session (0: none)")
+    ap.add_argument("--json", default=None, help="write every number to this JSON file")
     a = ap.parse_args()
-    ew, eh = (int(x) for x in a.eye.split("x"))
+    ew, eh = (int(x) for x in a.eye.lower().split("x"))
     from takigi.view.browser import console_errors, run_job
     from takigi.view.server import ViewerServer
 
@@ -56,61 +95,92 @@ def main() -> int:
         from tests.browser.fixture_bundle import build_fixture_bundle
         tmp = tempfile.TemporaryDirectory()
         bundle = build_fixture_bundle(Path(tmp.name) / "bundle")
-    n = a.frames
-    mono = (f"(() => {{ window.takigi.app.setSize({ew}, {eh}); window.takigi.timeFrames(1); "
-            f"const r = window.takigi.timeFrames({n}); window.takigi.app.setSize({2 * ew}, {eh}); return r.ms_per_frame; }})()")
-
-    def session(stereo: bool) -> list[dict]:
-        w = 2 * ew if stereo else ew
-        return [{"expr": f"(window.takigiXrDevice.stereoEnabled = {str(stereo).lower()}, window.takigi.app.setSize({w}, {eh}), 1)"},
-                {"expr": "window.takigi.xr.enter().then(() => 1)"}, {"expr": wait_xr},
-                {"expr": f"window.takigi.xr.timeFrames({n}).then(ms => ms.reduce((a, b) => a + b, 0) / ms.length)"},
-                {"expr": "window.takigi.xr.exit().then(() => 1)"}]
-    wait_xr = ("new Promise(res => { const n0 = window.takigi.xr.state().frames; const f = () => "
-               "(window.takigi.xr.state().frames >= n0 + 2 ? res(1) : setTimeout(f, 20)); f(); })")
-    steps = [{"expr": "window.takigi.app.renderer.getContext().getParameter(window.takigi.app.renderer.getContext().VERSION) + ' / ' + (() => { const gl = window.takigi.app.renderer.getContext(); const e = gl.getExtension('WEBGL_debug_renderer_info'); return e ? gl.getParameter(e.UNMASKED_RENDERER_WEBGL) : '?'; })()"}]
-    for k in range(a.rounds):                      # alternating order: drift hits both
-        order = (True, False) if k % 2 == 0 else (False, True)
-        for st in order:
-            steps += session(st)
-    # each pass off and on, twice, interleaved (a toggle of shadows recompiles: the warm-up frame)
-    toggles = [("reflection", "(window.takigi.app.reflectionOn = {on}, 1)"),
-               ("fires beyond the 2 strongest", "(window.takigi.app.maxFires = {on} ? Infinity : 2, 1)"),
-               ("PCSS shadow maps", "(window.takigi.setOption('shadows', {on}), 1)")]
-    passes = []
-    for name, expr in toggles:
-        for _ in range(2):
-            for on in ("true", "false"):
-                passes.append((f"{name} {'on' if on == 'true' else 'off'}", expr.format(on=on)))
-    passes += [(f"tier {t}", f"(window.takigi.quality.set('{t}'), 1)") for t in ("high", "medium", "low", "minimal")]
-    for _, expr in passes:
-        steps += [{"expr": expr}, {"expr": mono}]
-    url_q = f"w={2 * ew}&h={eh}&gui=0&paused=1&t=2"
+    steps: list[dict] = [{"expr": RENDERER}]
+    plan: list[tuple[str, int, int]] = []          # (kind, views, index of the session's first step)
+    timed = [{"expr": f"window.takigi.xr.timeFrames({a.frames})"}]
+    for k in range(a.rounds):
+        for views in ((1, 2) if k % 2 == 0 else (2, 1)):
+            plan.append(("time", views, len(steps)))
+            steps += session(views, ew, eh, timed)
+    if a.profile:
+        for views in (1, 2):
+            plan.append(("profile", views, len(steps)))
+            steps += session(views, ew, eh, [{"expr": f"window.takigi.xr.countPasses({a.profile}, true).then(JSON.stringify)"}])
+        steps.append({"expr": "JSON.stringify(window.takigi.xr.reflectionDifference())"})
+    load0 = os.getloadavg()
     with ViewerServer(bundle) as srv:
-        out = run_job({"url": f"{srv.url}xr-emulate.html?{url_q}", "width": 2 * ew, "height": eh,
-                       "wait": "window.takigi.ready", "steps": steps}, timeout_s=3600)
+        out = run_job({"url": f"{srv.url}xr-emulate.html?w={2 * ew}&h={eh}&gui=0&t=2", "width": 2 * ew, "height": eh,
+                       "wait": "window.takigi.ready", "steps": steps}, timeout_s=7200)
+    load1 = os.getloadavg()
     if out.get("wait_error") or out.get("page_text") or console_errors(out):
-        print(json.dumps(out)[:3000])
+        print(json.dumps({k: out.get(k) for k in ("wait_error", "page_text", "page_errors", "console")})[:4000])
         return 1
     r = out["results"]
     print(f"renderer: {r[0]}")
-    print(f"bundle: {bundle}; per eye {ew}x{eh}; {n} frames a measurement")
+    print(f"bundle: {bundle}; per eye {ew} x {eh}; {a.frames} timed frames a session after 2 warm-up frames; clock running")
+    print(f"load average (1 min) at start {load0[0]:.1f}, at end {load1[0]:.1f} (2-core machine shared with other jobs)")
+    record: dict = {"renderer": r[0], "eye": [ew, eh], "frames": a.frames, "rounds": a.rounds, "load": [load0[0], load1[0]], "sessions": []}
+    bad = []
+    proj = {}
+    medians = []
+    for kind, views, i in plan:
+        st = json.loads(r[i + 3])
+        bad += [f"{kind} session at step {i} ({views} view(s)): {b}" for b in check_drawn(st, views, ew, eh)]
+        proj.setdefault(views, st["cameras"][0]["projection"])
+        name = "mono  " if views == 1 else "stereo"
+        vp = " + ".join(f"{c['viewport'][2]}x{c['viewport'][3]}" for c in st["cameras"])
+        if kind == "time":
+            ms = r[i + 4]
+            med = statistics.median(ms)
+            medians.append((views, med))
+            record["sessions"].append({"views": views, "viewports": [c["viewport"] for c in st["cameras"]],
+                                       "drawingBuffer": st["drawingBuffer"], "ms": ms, "median": med})
+            print(f"{name}: drew {len(st['cameras'])} view(s) {vp} into {st['drawingBuffer'][0]}x{st['drawingBuffer'][1]}; "
+                  f"ms/frame {', '.join(f'{x:.0f}' for x in ms)}; median {med:.0f}")
+    if proj.get(1) and proj.get(2) and max(abs(x - y) for x, y in zip(proj[1], proj[2])) > 1e-6:
+        bad.append(f"mono and stereo projections differ: {proj[1]} vs {proj[2]}")
+    if bad:
+        print("NOT the same resolution per eye; no ratio reported:\n  " + "\n  ".join(bad))
+        return 1
+    print(f"verified: mono = 1 view of {ew}x{eh} in a {ew}x{eh} buffer, stereo = 2 views of {ew}x{eh} in a "
+          f"{2 * ew}x{eh} buffer, one projection (device view = three's eye camera)")
     ratios = []
     for k in range(a.rounds):
-        res = {}
-        order = (True, False) if k % 2 == 0 else (False, True)
-        for i, st in enumerate(order):
-            res[st] = r[1 + 10 * k + 5 * i + 3]
-        ratios.append(res[True] / res[False])
-        print(f"round {k}: mono {res[False]:8.1f} ms   stereo {res[True]:8.1f} ms   ratio {res[True] / res[False]:.2f}")
-    print(f"stereo / mono at {ew}x{eh} per eye (median of {a.rounds} rounds): {statistics.median(ratios):.2f}  (target <= 1.6)")
-    base = 1 + 10 * a.rounds
-    times = [r[base + 2 * i + 1] for i in range(len(passes))]
-    for (name, _), t in zip(passes, times):
-        print(f"  {name:36s} {t:8.1f} ms/frame (desktop, {ew}x{eh})")
-    for j, (name, _) in enumerate(toggles):
-        d = [times[4 * j + 2 * i] - times[4 * j + 2 * i + 1] for i in range(2)]
-        print(f"cost of {name}: {statistics.mean(d):7.1f} ms a frame (on - off: {d[0]:.1f}, {d[1]:.1f})")
+        pair = dict(medians[2 * k: 2 * k + 2])
+        ratios.append(pair[2] / pair[1])
+        print(f"round {k}: mono {pair[1]:7.0f} ms  stereo {pair[2]:7.0f} ms  stereo / mono {ratios[-1]:.2f}")
+    med = statistics.median(ratios)
+    record["ratios"] = ratios
+    record["ratio_median"] = med
+    print(f"stereo / mono at {ew}x{eh} per eye: median {med:.2f} of {a.rounds} rounds (range {min(ratios):.2f}-{max(ratios):.2f}); "
+          f"target <= 1.6")
+    if a.profile:
+        prof = {}
+        for kind, views, i in plan:
+            if kind == "profile":
+                prof[views] = json.loads(r[i + 4])
+        diff = json.loads(r[-1])
+        record["profile"] = prof
+        record["mirror_difference"] = diff
+        names = list(dict.fromkeys(k for v in prof.values() for f in v for k in f["ms"]))
+        print(f"\npasses, ms per frame (median of {a.profile} profiled frames; each pass ended by a synchronous readback):")
+        print(f"  {'pass':36s} {'mono':>9s} {'stereo':>9s}  drawn")
+        tot = {1: 0.0, 2: 0.0}
+        for n in names:
+            m = {v: statistics.median(f["ms"].get(n, 0.0) for f in prof[v]) for v in (1, 2)}
+            tot[1] += m[1]; tot[2] += m[2]
+            print(f"  {n:36s} {m[1]:9.1f} {m[2]:9.1f}  {'x views' if n == 'eyes' else 'once a frame'}")
+        print(f"  {'sum':36s} {tot[1]:9.1f} {tot[2]:9.1f}  profiled stereo / mono {tot[2] / max(tot[1], 1e-9):.2f}")
+        for v in (1, 2):
+            f = prof[v][-1]
+            print(f"  {('mono' if v == 1 else 'stereo'):6s} frame: render-target binds {f['binds']}, draw calls {f['draws']}, "
+                  f"shadow maps rendered {f['shadowMaps']} of {f['shadowLights']} shadow-casting lights")
+        for d in diff:
+            print(f"  mirror per eye vs shared (eye {d['eye']}): {d['pixels']} reflection pixels, |A-B| mean {d['meanAB']:.2f} "
+                  f"p99 {d['p99AB']} max {d['maxAB']} levels; the reflection itself |A-C| mean {d['meanAC']:.1f} levels")
+    if a.json:
+        from takigi.atomic import write_text_atomic
+        write_text_atomic(Path(a.json), json.dumps(record, indent=1))
     if tmp:
         tmp.cleanup()
     return 0

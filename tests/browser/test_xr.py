@@ -3,7 +3,10 @@ in headless Chromium (docs/exhibit.md, "Tests"): a session starts from the page'
 eyes are drawn with the device's projection matrices (three.js's XR camera array against the
 device's XRView.projectionMatrix), the visitor stands at an audience position 1:1 on
 `local-floor`, turning the emulated head changes the image, the loop runs, exiting restores
-the desktop camera; and the stereo / mono frame-time ratio at one per-eye resolution."""
+the desktop camera; mono at the stereo eye size is one view; the shadow maps and the mirror are
+drawn once a frame for both eyes, the mirror from a camera that sees what both eyes see. The
+stereo / mono frame-time ratio is bench/xr_stereo.py's (a timed test would not hold on a loaded
+machine)."""
 
 from __future__ import annotations
 
@@ -46,14 +49,18 @@ def xr_run(tmp_path_factory):
         {"expr": "window.takigi.xr.capture()", "save_data_url": str(d / "turned.png")},
         {"expr": "(() => { window.dispatchEvent(new KeyboardEvent('keydown', {key: '2'})); return 1; })()"},
         {"expr": frames(1)},
-        {"expr": "window.takigi.xr.timeFrames(6)"},
+        # back to shomen (the floor's mirror in view), then one stereo frame's passes counted
+        {"expr": "(() => { window.takigiXrDevice.quaternion.set(0, 0, 0, 1); window.dispatchEvent(new KeyboardEvent('keydown', {key: '1'})); return 1; })()"},
+        {"expr": frames(1)},
+        {"expr": "window.takigi.xr.countPasses(1).then(JSON.stringify)"},
         {"expr": "window.takigi.xr.exit().then(() => JSON.stringify(window.takigi.xr.state()))"},
-        # mono at the same per-eye size: a session of the same device with stereo off on a W/2 x H canvas
-        {"expr": f"(async () => {{ const d = window.takigiXrDevice; d.stereoEnabled = false; "
-                 f"window.takigi.app.setSize({W // 2}, {H}); await window.takigi.xr.enter(); await {frames(2)}; "
-                 f"const views = window.takigi.xr.state().cameras.map(c => c.viewport[2]); const ms = await window.takigi.xr.timeFrames(6); "
-                 f"await window.takigi.xr.exit(); d.stereoEnabled = true; window.takigi.app.setSize({W}, {H}); "
-                 f"return {{ms, views}}; }})()"},
+        # the mirror: each eye of the last stereo frame with its own mirror image against the shared one
+        {"expr": "JSON.stringify(window.takigi.xr.reflectionDifference())"},
+        # mono at the same per-eye size: exactly one view of W/2 x H (xrEmulate.ts setEyes)
+        {"expr": f"(async () => {{ window.takigiXrEmulate.setEyes(1, {W // 2}, {H}); await window.takigi.xr.enter(); "
+                 f"await {frames(2)}; const st = window.takigi.xr.state(); const passes = await window.takigi.xr.countPasses(1); "
+                 f"await window.takigi.xr.exit(); window.takigiXrEmulate.setEyes(2); "
+                 f"return JSON.stringify({{st, passes}}); }})()"},
         {"expr": desk},
         # a quality tier (quality.ts): recompiled programs, a smaller reflection, fewer fires
         {"expr": "(() => { const a = window.takigi.app; window.takigi.quality.set('low'); window.takigi.timeFrames(1); "
@@ -109,33 +116,81 @@ def test_seat_keys_loop_and_exit_restore_the_desktop_camera(xr_run):
     p = (np.array(after_key["cameras"][0]["position"]) + np.array(after_key["cameras"][1]["position"])) / 2
     assert abs(p[0] + 7.5) < 0.05 and abs(p[2] - 0.5) < 0.05         # moved to the west side
     assert json.loads(r[4])["frames"] < after_key["frames"]          # the loop ran on
-    ended, desk_after, desk_before = json.loads(r[12]), json.loads(r[14]), json.loads(r[2])
+    ended, desk_after, desk_before = json.loads(r[14]), json.loads(r[17]), json.loads(r[2])
     assert not ended["presenting"]
     assert np.allclose(desk_after["camera"]["matrixWorld"], desk_before["camera"]["matrixWorld"], atol=1e-6)
     assert np.allclose(desk_after["camera"]["projection"], desk_before["camera"]["projection"], atol=1e-6)
     assert not console_errors(out)
 
 
-def test_stereo_to_mono_frame_time(xr_run):
-    """Stereo and mono sessions of one emulated device at the same per-eye size, timed on the
-    XR loop's frames. Printed for the record (bench/xr_stereo.py is the measurement); the bound
-    only catches per-frame work done twice or more (shadows, reflection per eye): 2.5x."""
+def test_mono_is_one_view_at_the_stereo_eye_size(xr_run):
+    """The mono side of the stereo / mono ratio (bench/xr_stereo.py measures the ratio): one XR
+    view of W/2 x H in a W/2 x H drawing buffer, the projection of a stereo eye; read back."""
     out, _ = xr_run
-    stereo = float(np.median(out["results"][11]))
-    # iwer's mono keeps a right view of zero width: its draw calls and vertex work remain, its
-    # pixels do not; and its left view came out at the canvas width of the first session, not
-    # the W/2 asked for (docs/exhibit.md, "Measured results"): printed, not a per-eye ratio
-    views = out["results"][13]["views"]
-    assert len(views) == 2 and views[1] == 0
-    mono = float(np.median(out["results"][13]["ms"]))
-    print(f"stereo {stereo:.1f} ms (2 x {W // 2}x{H}), mono session {mono:.1f} ms (one {views[0]}x{H} view): "
-          f"ratio {stereo / mono:.2f}")
-    assert stereo / mono < 2.5
+    r = out["results"]
+    stereo, mono = json.loads(r[12]), json.loads(r[16])["st"]
+    assert [c["viewport"] for c in stereo["cameras"]] == [[0, 0, W // 2, H], [W // 2, 0, W // 2, H]]
+    assert stereo["drawingBuffer"] == [W, H] and len(stereo["views"]) == 2
+    assert [c["viewport"] for c in mono["cameras"]] == [[0, 0, W // 2, H]]
+    assert mono["drawingBuffer"] == [W // 2, H] and len(mono["views"]) == 1
+    assert np.allclose(mono["cameras"][0]["projection"], stereo["cameras"][0]["projection"], atol=1e-6)
+
+
+def test_per_frame_passes_are_drawn_once_for_both_eyes(xr_run):
+    """Counted in one stereo and one mono XR frame (viewer/src/framePasses.ts): every shadow map
+    is rendered once a frame and the mirror once, as in mono; only the eyes' draws double."""
+    out, _ = xr_run
+    r = out["results"]
+    (st,), (mo,) = json.loads(r[13]), json.loads(r[16])["passes"]
+    assert st["shadowLights"] >= 1
+    assert st["shadowMaps"] == st["binds"]["shadow"] == st["shadowLights"]      # each map once, not per eye
+    assert st["binds"]["mirror"] == 1
+    for k in ("shadow", "mirror", "sky"):
+        assert st["draws"][k] == mo["draws"][k], k
+        assert st["binds"][k] == mo["binds"][k], k
+    assert st["draws"]["eyes"] == 2 * mo["draws"]["eyes"] > 0
+    assert st["draws"]["other"] == mo["draws"]["other"] == 0
+
+
+def _frustum_corners(proj, world, depths=(0.2, 3.0, 40.0)):
+    """World points on the edges of a camera's frustum at the given view depths (metres)."""
+    p = np.array(proj).reshape(4, 4).T
+    e = p.flatten(order="F")
+    tl, tr = (e[8] - 1) / e[0], (e[8] + 1) / e[0]
+    tb, tt = (e[9] - 1) / e[5], (e[9] + 1) / e[5]
+    m = np.array(world).reshape(4, 4).T
+    pts = [m @ np.array([x * d, y * d, -d, 1.0]) for d in depths for x in (tl, tr) for y in (tb, tt)]
+    return np.array(pts)
+
+
+def _inside(proj, world, pts, tol=1e-4):
+    clip = (np.array(proj).reshape(4, 4).T @ np.linalg.inv(np.array(world).reshape(4, 4).T) @ pts.T).T
+    return np.all(np.abs(clip[:, :2]) <= clip[:, 3:4] * (1 + tol))
+
+
+def test_the_shared_mirror_is_drawn_from_a_camera_that_sees_both_eyes(xr_run):
+    """The mirror is rendered once from the eyes' union camera (viewer/src/eyeUnion.ts): every
+    edge of both eyes' frusta lies inside its frustum, which three's XR camera (the left eye in
+    three 0.187) does not manage for the right eye; its images differ from a mirror per eye
+    by a few levels where the reflection shows."""
+    out, _ = xr_run
+    r = out["results"]
+    st = json.loads(r[12])
+    u = st["union"]
+    left = st["cameras"][0]
+    for c in st["cameras"]:
+        assert _inside(u["projection"], u["matrixWorld"], _frustum_corners(c["projection"], c["matrixWorld"]))
+    assert not _inside(left["projection"], left["matrixWorld"], _frustum_corners(st["cameras"][1]["projection"], st["cameras"][1]["matrixWorld"]))
+    for d in json.loads(r[15]):
+        print(f"eye {d['eye']}: {d['pixels']} reflection pixels, per-eye vs shared mirror mean {d['meanAB']:.2f} "
+              f"p99 {d['p99AB']} levels; the reflection itself {d['meanAC']:.1f}")
+        assert d["pixels"] > 30
+        assert d["meanAB"] < 0.25 * d["meanAC"]
 
 
 def test_a_quality_tier_applies(xr_run):
     out, _ = xr_run
-    q = json.loads(out["results"][15])
+    q = json.loads(out["results"][18])
     assert q == {"tier": "low", "refl": 256, "fires": 2, "errors": 0}
 
 
@@ -155,7 +210,7 @@ def _governor(budget, frames, tiers=("high", "medium", "low", "minimal")):
 
 def test_the_governor_steps_down_fast_and_up_slowly(xr_run):
     out, _ = xr_run
-    got = [(c["frame"], c["tier"]) for c in json.loads(out["results"][16])]
+    got = [(c["frame"], c["tier"]) for c in json.loads(out["results"][19])]
     expect = _governor(10, [25] * 40 + [3] * 300)
     assert got == expect
     # down within 30 frames of going over; the lagging average takes one more tier down

@@ -9,6 +9,8 @@
 // exit the desktop camera (position, orientation, projection, orbit target) is restored.
 import * as THREE from 'three';
 import type { App } from './app';
+import { unionCamera } from './eyeUnion';
+import { FramePasses, type FrameCount } from './framePasses';
 
 /** An audience position: where the visitor's floor is (x, floor y, z) and which way is ahead. */
 export interface Seat { name: string; floor: THREE.Vector3; yaw: number }
@@ -31,7 +33,16 @@ export function audienceSeats(app: App): Seat[] {
   return seats;
 }
 
-export interface XrFrameRecord { presenting: boolean; cameras: { projection: number[]; viewport: number[]; position: number[] }[]; views: number[][] }
+/** One XR frame as drawn: three's eye cameras (projection, viewport x y w h, world position and
+ *  matrix), the device's view projections, the drawing buffer's and the canvas's size, and the
+ *  union camera the shared mirror was drawn from (eyeUnion.ts). */
+export interface XrFrameRecord {
+  presenting: boolean;
+  cameras: { projection: number[]; viewport: number[]; position: number[]; matrixWorld: number[] }[];
+  views: number[][];
+  drawingBuffer?: number[]; canvas?: number[];
+  union?: { projection: number[]; matrixWorld: number[] };
+}
 
 export class XrMode {
   readonly dolly = new THREE.Group();
@@ -44,11 +55,14 @@ export class XrMode {
   private saved: { pos: THREE.Vector3; quat: THREE.Quaternion; fov: number; near: number; far: number; target: THREE.Vector3 } | null = null;
   private captureWaiters: ((url: string) => void)[] = [];
   private timing: { n: number; ms: number[]; done: (ms: number[]) => void } | null = null;
+  /** Per-frame pass counts and pass times of XR frames (framePasses.ts). */
+  readonly passes: FramePasses;
 
   constructor(readonly app: App, seatName?: string) {
     this.dolly.name = 'takigi-xr-dolly';
     app.scene.add(this.dolly);
     this.dolly.add(app.camera);
+    this.passes = new FramePasses(app);
     this.seats = audienceSeats(app);
     if (seatName) {
       const i = this.seats.findIndex((s) => s.name === seatName);
@@ -119,37 +133,121 @@ export class XrMode {
     this.last = { presenting: false, cameras: [], views: [] };
   }
 
-  /** After the frame's render (main.ts loop): record the XR cameras, answer capture and timing requests. */
-  afterRender(frame: XRFrame | undefined, renderStart: number): void {
+  /** After the frame's render (main.ts loop; frameStart: the loop callback's start, before the
+   *  clock step): record the XR cameras, answer capture, timing and pass-probe requests. */
+  afterRender(frame: XRFrame | undefined, frameStart: number): void {
     const xr = this.app.renderer.xr;
     if (!frame || !xr.isPresenting) return;
     this.frames++;
     const cam = xr.getCamera();
     const ref = xr.getReferenceSpace();
     const pose = ref ? frame.getViewerPose(ref) : null;
+    const gl = this.app.renderer.getContext(), cv = this.app.renderer.domElement, u = this.app.eyesUnion;
     this.last = {
       presenting: true,
       cameras: cam.cameras.map((c) => ({ projection: Array.from(c.projectionMatrix.elements), viewport: c.viewport ? [c.viewport.x, c.viewport.y, c.viewport.z, c.viewport.w] : [],
-        position: new THREE.Vector3().setFromMatrixPosition(c.matrixWorld).toArray() })),
+        position: new THREE.Vector3().setFromMatrixPosition(c.matrixWorld).toArray(), matrixWorld: Array.from(c.matrixWorld.elements) })),
       views: pose ? pose.views.map((v) => Array.from(v.projectionMatrix)) : [],
+      drawingBuffer: [gl.drawingBufferWidth, gl.drawingBufferHeight], canvas: [cv.width, cv.height],
+      union: { projection: Array.from(u.projectionMatrix.elements), matrixWorld: Array.from(u.matrixWorld.elements) },
     };
+    this.recorded = this.last;
     if (this.captureWaiters.length) {
       const url = readCanvas(this.app.renderer);
       this.captureWaiters.splice(0).forEach((f) => f(url));
     }
-    if (this.timing) {              // finished by a 1-pixel readback, as window.takigi.timeFrames
-      const gl = this.app.renderer.getContext(), px = new Uint8Array(4);
+    if (this.timing) {              // the whole frame's work: gl.finish() and a 1-pixel readback, as window.takigi.timeFrames
+      const px = new Uint8Array(4);
+      gl.finish();
       gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px);
-      this.timing.ms.push(performance.now() - renderStart);
+      this.timing.ms.push(performance.now() - frameStart);
       if (this.timing.ms.length >= this.timing.n) { const t = this.timing; this.timing = null; t.done(t.ms); }
     }
+    this.passes.frameDone();
   }
 
   /** The canvas as drawn in the next XR frame (both eyes), a PNG data URL (tests). */
   capture(): Promise<string> { return new Promise((res) => this.captureWaiters.push(res)); }
 
-  /** ms of render + a 1-pixel readback of each of the next n XR frames (the stereo side of the frame-time ratio). */
+  /** ms of each of the next n XR frames: the loop's clock step (setTime: lights, flicker, sky,
+   *  flames, pose), cloth, mirror, shadow maps and the eyes' draws, up to gl.finish() and a
+   *  1-pixel readback (bench/xr_stereo.py: the two sides of the stereo / mono ratio). */
   timeFrames(n: number): Promise<number[]> { return new Promise((done) => { this.timing = { n, ms: [], done }; }); }
+
+  /** Pass counts (and with timing, pass times) of the next n XR frames (framePasses.ts). */
+  countPasses(n: number, timing = false): Promise<FrameCount[]> { return this.passes.run(n, timing); }
+
+  /** The visual cost of one mirror image for both eyes (docs/exhibit.md, "Frame budget"), on
+   *  the desktop path after a session: each eye of the last recorded XR frame drawn at its own
+   *  viewport size three ways, at the current time: A, its own mirror image (a mirror per eye);
+   *  B, the shared one, rendered from the union camera of both eyes (what an XR frame draws);
+   *  C, without the reflection. Returns, per eye, in 8-bit levels of the output image: the mean
+   *  and 99th percentile of |A - B| over the pixels the reflection changes (|A - C| > 2 levels),
+   *  their count, and the mean |A - C| there (the reflection's own contribution). */
+  reflectionDifference(): { eye: number; pixels: number; meanAB: number; p99AB: number; maxAB: number; meanAC: number }[] {
+    const a = this.app, r = a.renderer, rec = this.lastXr;
+    if (r.xr.isPresenting) throw new Error('reflectionDifference runs after the session (the desktop path)');
+    if (!rec || rec.cameras.length < 2) throw new Error('reflectionDifference needs a recorded stereo XR frame');
+    if (!a.floor?.reflector) throw new Error('the bundle has no reflecting floor');
+    const eyes = rec.cameras.map((c) => {
+      const cam = new THREE.PerspectiveCamera();
+      cam.matrixAutoUpdate = false;
+      cam.matrix.fromArray(c.matrixWorld); cam.matrixWorld.copy(cam.matrix); cam.matrixWorldInverse.copy(cam.matrix).invert();
+      cam.projectionMatrix.fromArray(c.projection); cam.projectionMatrixInverse.copy(cam.projectionMatrix).invert();
+      cam.far = a.camera.far; cam.near = a.camera.near;
+      return cam;
+    });
+    const union = unionCamera(new THREE.ArrayCamera(eyes), new THREE.PerspectiveCamera());
+    const size = r.getSize(new THREE.Vector2()), pr = r.getPixelRatio(), on = a.reflectionOn;
+    const gl = r.getContext();
+    const draw = (cam: THREE.PerspectiveCamera, mirror: THREE.Camera | null, w: number, h: number) => {
+      if (mirror) a.floor!.updateReflection(r, a.scene, mirror, a.reflectiveMeshes);
+      a.floor!.material.uniforms.uReflStrength.value = mirror ? 1 : 0;
+      r.setRenderTarget(null);
+      r.render(a.scene, cam);
+      const px = new Uint8Array(w * h * 4);
+      gl.readPixels(0, 0, w, h, gl.RGBA, gl.UNSIGNED_BYTE, px);
+      return px;
+    };
+    const out = [];
+    try {
+      r.setPixelRatio(1);
+      for (let i = 0; i < eyes.length; i++) {
+        const [, , w, h] = rec.cameras[i].viewport;
+        r.setSize(w, h, false);
+        const A = draw(eyes[i], eyes[i], w, h), B = draw(eyes[i], union, w, h), C = draw(eyes[i], null, w, h);
+        const ab: number[] = [];
+        let ac = 0;
+        for (let p = 0; p < w * h; p++) {
+          let dAC = 0, dAB = 0;
+          for (let k = 0; k < 3; k++) { dAC = Math.max(dAC, Math.abs(A[4 * p + k] - C[4 * p + k])); dAB = Math.max(dAB, Math.abs(A[4 * p + k] - B[4 * p + k])); }
+          if (dAC > 2) { ab.push(dAB); ac += dAC; }
+        }
+        ab.sort((x, y) => x - y);
+        const n = ab.length;
+        out.push({ eye: i, pixels: n, meanAB: n ? ab.reduce((x, y) => x + y, 0) / n : 0, p99AB: n ? ab[Math.min(n - 1, Math.floor(0.99 * n))] : 0,
+          maxAB: n ? ab[n - 1] : 0, meanAC: n ? ac / n : 0 });
+      }
+    } finally {
+      r.setPixelRatio(pr); r.setSize(size.x, size.y, false);
+      a.reflectionOn = on;
+      a.floor.material.uniforms.uReflStrength.value = on ? 1 : 0;
+    }
+    return out;
+  }
+
+  /** The last XR frame recorded while presenting (kept after the session ends). */
+  get lastXr(): XrFrameRecord | null { return this.recorded; }
+  private recorded: XrFrameRecord | null = null;
+
+  /** The test and bench hooks (window.takigi.xr): pass counts, the mirror's per-eye difference. */
+  testApi(): Record<string, unknown> {
+    return {
+      countPasses: (n: number, timing = false) => this.countPasses(n, timing),
+      reflectionDifference: () => this.reflectionDifference(),
+      lastXr: () => this.recorded,
+    };
+  }
 }
 
 /** The current drawing buffer as a PNG data URL, read with readPixels (the XR layer draws into
