@@ -10,6 +10,7 @@ import { Flame } from './fire';
 import { Sparks } from './sparks';
 import { Smoke } from './smoke';
 import { AnalyticSurface } from './floor';
+import { unionCamera } from './eyeUnion';
 import { registerChunks } from './shaders';
 import { FollowCamera, Performance, findClip } from './performance';
 import { SkyBackdrop } from './sky';
@@ -91,6 +92,8 @@ export class App {
   maxFires = Infinity;
   /** The quality tier in force (quality.ts; 'high' unless a budget or ?quality= chose another). */
   tier = 'high';
+  /** The camera the shared per-frame passes (the mirror) use in a WebXR session (eyeUnion.ts). */
+  readonly eyesUnion = new THREE.PerspectiveCamera();
   /** Compile/link logs of programs that failed (renderer.debug.onShaderError). */
   readonly shaderErrors: string[] = [];
 
@@ -341,11 +344,11 @@ export class App {
 
   render(): void {
     this.syncCloth();
-    // In a WebXR session one mirror image serves both eyes: it is rendered from the XR camera
-    // (the eyes' centre, the union of their frusta), docs/exhibit.md "Frame budget".
+    // In a WebXR session one mirror image serves both eyes: it is rendered from the union camera
+    // of the eyes (eyeUnion.ts: behind their centre, its frustum holding both), docs/exhibit.md "Frame budget".
     const xr = this.renderer.xr;
     let view: THREE.Camera = this.camera;
-    if (xr.enabled && xr.isPresenting) { xr.updateCamera(this.camera); view = xr.getCamera(); }
+    if (xr.enabled && xr.isPresenting) { xr.updateCamera(this.camera); view = unionCamera(xr.getCamera(), this.eyesUnion); }
     if (this.floor && this.reflectionOn) this.floor.updateReflection(this.renderer, this.scene, view, this.reflectiveMeshes);
     if (this.floor) this.floor.material.uniforms.uReflStrength.value = this.reflectionOn ? 1 : 0;
     this.renderer.render(this.scene, this.camera);

@@ -10,6 +10,7 @@ import type { FireMode, StaticMode } from './lights';
 import { advanceClock, type Playback } from './performance';
 import { setupModes } from './modes';
 import { checkClothOption, clothWanted, loadCloth } from './cloth/live';
+import { setupLiveAudio } from './audio/live';
 
 const q = new URLSearchParams(location.search);
 const mode = q.get('mode') === 'render' ? 'render' : 'interactive';
@@ -145,6 +146,8 @@ async function start(): Promise<void> {
   if (a.shaderErrors.length) throw new Error(`a shader failed to compile (a bug in takigi; please report it):\n${a.shaderErrors[0]}`);
   resolveReady();
   if (render) return;
+  // live sound on a user gesture, on this clock, the listener on the camera (audio/live.ts, docs/music.md)
+  const live = await setupLiveAudio(a, q, w.takigi as unknown as Record<string, unknown>);
 
   if (q.get('gui') !== '0') buildGui(a);
   window.addEventListener('resize', () => { if (!q.has('w')) { a.setSize(container.clientWidth, container.clientHeight); modes.resized(); } });
@@ -161,9 +164,9 @@ async function start(): Promise<void> {
     if (shared !== null) a.setTime(shared);
     else if (!playback.paused) a.setTime(advanceClock(a.time, dt / 1000, playback, a.performance?.duration ?? 0));
     if (!modes.exhibit && !a.renderer.xr.isPresenting) a.controls.update();
-    const r0 = performance.now();
     a.render();
-    modes.afterRender(frame, dt, r0);
+    modes.afterRender(frame, dt, now);     // now: the frame's start (XR frame times include the clock step)
+    live?.tick(a.time, shared !== null || (!playback.paused && playback.speed === 1), now);
     ft.textContent = `${emaMs.toFixed(1)} ms  ${(1000 / emaMs).toFixed(0)} fps  t=${a.time.toFixed(2)} s${a.tier !== 'high' ? `  ${a.tier}` : ''}`;
   };
   a.renderer.setAnimationLoop(loop);

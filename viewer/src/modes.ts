@@ -116,7 +116,7 @@ export async function setupModes(app: App, q: URLSearchParams, render: boolean, 
     xr = new XrMode(app, q.get('seat') ?? undefined);
     api.xr = {
       supported: () => xr!.supported(), enter: () => xr!.enter(), exit: () => xr!.exit(),
-      capture: () => xr!.capture(), timeFrames: (n: number) => xr!.timeFrames(n),
+      capture: () => xr!.capture(), timeFrames: (n: number) => xr!.timeFrames(n), ...xr.testApi(),
       setSeat: (name: string) => xr!.setSeat(xr!.seats.findIndex((s) => s.name === name)),
       state: () => ({ ...xr!.last, frames: xr!.frames, seat: xr!.seats[xr!.seat].name, seats: xr!.seats.map((s) => s.name),
         camera: { matrixWorld: Array.from(app.camera.matrixWorld.elements), projection: Array.from(app.camera.projectionMatrix.elements) } }),
