@@ -28,7 +28,8 @@ primitives: a head with short hair, the torso in the kataginu of a kamishimo wit
 shoulder wings and a white collar, black montsuki sleeves, hands, and the hakama (fine
 sendaihira stripes) over the folded legs, a lap in seiza or thighs and trouser legs to the
 floor on a stool; formal dark colours. Each figure is an articulated skeleton of joint nodes
-(Root, Spine, Chest, Head, Left/Right Arm, ForeArm, Hand, named `<figure>_<joint>`) whose parts
+(Root, Spine, Chest, Head, Left/Right Arm, ForeArm, Hand, named `<figure>_<joint>`; the arms
+hang from the Spine) whose parts
 are rigid meshes on their joints (no skin: the parts overlap at the joints, so nothing opens
 when a joint turns); its instrument and props are rigid on a joint or on the figure node.
 Rest rotations are identity: a joint's axes are the figure's (facing +Z, its left +X).
@@ -62,8 +63,10 @@ HIP_STOOL_M = 0.44       # on a shogi stool, seat 0.36 m [A]
 STOOL_TOP_M = 0.36
 JOINTS = ["Root", "Spine", "Chest", "Head", "LeftArm", "LeftForeArm", "LeftHand", "RightArm", "RightForeArm",
           "RightHand"]
-PARENT = {"Root": None, "Spine": "Root", "Chest": "Spine", "Head": "Chest", "LeftArm": "Chest",
-          "LeftForeArm": "LeftArm", "LeftHand": "LeftForeArm", "RightArm": "Chest", "RightForeArm": "RightArm",
+# the arms hang from the Spine, not the Chest: the breath moves the chest and head and leaves
+# the hands where they play (a stick lands on the drum head at the same height every stroke)
+PARENT = {"Root": None, "Spine": "Root", "Chest": "Spine", "Head": "Chest", "LeftArm": "Spine",
+          "LeftForeArm": "LeftArm", "LeftHand": "LeftForeArm", "RightArm": "Spine", "RightForeArm": "RightArm",
           "RightHand": "RightForeArm"}
 # a kneeling figure's depth along its facing, hakama back to fan: what the jiutai-za's two rows need
 SEIZA_BACK_M, SEIZA_FRONT_M = 0.17, 0.42
@@ -333,7 +336,9 @@ def figure_parts(seat: Seat) -> tuple[dict[str, np.ndarray], dict[str, dict[str,
             w = J[side + "Hand"]
             tip = np.array([sx * 0.05, top + STICK_RADIUS_M, zc + 0.02])
             d = (tip - w) / np.linalg.norm(tip - w)
-            add(side + "Hand", "stick", tube(np.array([tip - 0.30 * d, tip]), STICK_RADIUS_M, n_around=6))
+            stick = tube(np.array([tip - 0.30 * d, tip]), STICK_RADIUS_M, n_around=6)
+            stick.positions[:, 1] += top - stick.positions[:, 1].min()     # its lowest point on the head
+            add(side + "Hand", "stick", stick)
     elif seat.role == "jiutai":
         z = 0.5 * (SEIZA_FRONT_M + 0.36)
         add("props", "fan", box([0.0, 0.009, z], [0.30, 0.018, 0.032]))

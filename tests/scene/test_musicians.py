@@ -1,0 +1,240 @@
+"""The musicians and the chorus on stage (issue 27, item 1): where the figures sit, that they
+rest on the floor and touch nothing, and that the taiko player's strokes land on the score.
+
+Everything is read back from the written musicians.glb (tests/scene/musicians_gltf.py, from the
+glTF specification); the stage rectangles come from StageParams as takigi.scene.stage lays the
+floors, and the stroke times from the score's own numbers (tempo map and beats, summed here)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from takigi.errors import InputError
+from takigi.music.default import default_score
+from takigi.scene import musicians as mus
+from takigi.scene.stage import StageParams
+from tests.scene.musicians_gltf import MusiciansGltf
+
+FRAME_S = 1.0 / 30.0
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    part = tmp_path_factory.mktemp("musicians")
+    (part / "geometry").mkdir()
+    score = default_score()
+    params = StageParams()
+    entry = mus.write_musicians(part, params, score, "default")
+    return {"part": part, "entry": entry, "score": score, "params": params,
+            "glb": MusiciansGltf(part / entry["gltf"])}
+
+
+def _rectangles(p: StageParams) -> dict[str, tuple[float, float, float, float]]:
+    """(x0, x1, z0, z1) of the floors, as build_stage writes them: the ato-za from the west to
+    the east floor edge, behind the rear pillar line; the jiutai-za east of the main floor."""
+    h, m = p.span_m / 2, p.floor_margin_m
+    return {"atoza": (-h - m, h + m, -h - p.atoza_depth_m, -h),
+            "jiutai_za": (h + m, h + m + p.jiutai_width_m, -h, h + m)}
+
+
+def _pillar_boxes(p: StageParams) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Axis-aligned boxes of the four pillars and the ato-za's two rear posts (stage.py)."""
+    h, m, s = p.span_m / 2, p.floor_margin_m, p.pillar_section_m / 2
+    centres = [(-h, -h), (-h, h), (h, h), (h, -h), (-h - m + 0.12, -h - p.atoza_depth_m),
+               (h + m - 0.12, -h - p.atoza_depth_m)]
+    return [(np.array([x - s, 0.0, z - s]), np.array([x + s, 10.0, z + s])) for x, z in centres]
+
+
+def _overlap(a, b) -> bool:
+    return bool(np.all(a[0] < b[1]) and np.all(b[0] < a[1]))
+
+
+def test_the_fourteen_figures_in_their_places(built):
+    figs = {f["name"]: f for f in built["entry"]["figures"]}
+    assert len(figs) == 14
+    roles = [f["role"] for f in figs.values()]
+    assert roles.count("hayashi") == 4 and roles.count("jiutai") == 8 and roles.count("koken") == 2
+    # seen from the audience, from the left: taiko, otsuzumi, kotsuzumi, nohkan (Cavaye 2004, p. 173)
+    xs = [figs[n]["position_m"][0] for n in ("taiko", "otsuzumi", "kotsuzumi", "fue")]
+    assert xs == sorted(xs) and len(set(xs)) == 4
+    assert len({figs[n]["position_m"][2] for n in ("taiko", "otsuzumi", "kotsuzumi", "fue")}) == 1   # one row
+    assert figs["kotsuzumi"]["pose"] == figs["otsuzumi"]["pose"] == "stool"
+    assert figs["fue"]["pose"] == figs["taiko"]["pose"] == "seiza"
+    # the koken behind the row, at the rear left
+    for k in ("koken_1", "koken_2"):
+        assert figs[k]["position_m"][2] < figs["taiko"]["position_m"][2] and figs[k]["position_m"][0] < 0
+    # the chorus: two rows of four facing the stage (west)
+    chorus = [f for f in figs.values() if f["role"] == "jiutai"]
+    rows = sorted({round(f["position_m"][0], 4) for f in chorus})
+    assert len(rows) == 2 and all(sum(round(f["position_m"][0], 4) == r for f in chorus) == 4 for r in rows)
+    assert all(f["facing_deg"] == -90.0 and f["pose"] == "seiza" for f in chorus)
+
+
+def test_every_figure_lies_inside_its_floor_and_on_it(built):
+    """Bind-pose vertices of each figure (instrument and props included) inside its rectangle;
+    its lowest point on the boards: not floating, not below."""
+    g, p = built["glb"], built["params"]
+    rects = _rectangles(p)
+    for f in built["entry"]["figures"]:
+        v = g.figure_vertices(f["node"])
+        x0, x1, z0, z1 = rects[f["area"]]
+        assert v[:, 0].min() > x0 and v[:, 0].max() < x1, (f["name"], v[:, 0].min(), v[:, 0].max(), x0, x1)
+        assert v[:, 2].min() > z0 and v[:, 2].max() < z1, (f["name"], v[:, 2].min(), v[:, 2].max(), z0, z1)
+        low = v[:, 1].min() - p.floor_height_m
+        assert -1e-4 < low < 2e-3, (f["name"], low)
+        # the knees (seiza) or the feet (stool) are what rests there: the lowest vertices lie
+        # in front of the hips, not only under them
+        local = (v - np.array(f["position_m"])) @ np.array([[np.sin(np.radians(f["facing_deg"])), 0,
+                                                            np.cos(np.radians(f["facing_deg"]))]]).T
+        on_floor = v[:, 1] < p.floor_height_m + 2e-3
+        assert local[on_floor].max() > 0.2, (f["name"], local[on_floor].max())
+
+
+def test_no_figure_touches_a_pillar_or_another_while_playing(built):
+    """Axis-aligned world boxes of every figure at the bind pose and at every 20th key of the
+    clip (the strokes' peaks included): disjoint from the pillars' boxes and from each other."""
+    g, p = built["glb"], built["params"]
+    pillars = _pillar_boxes(p)
+    keys = list(range(0, len(g.times), 20))
+    names = [f["node"] for f in built["entry"]["figures"]]
+    for key in [None] + keys:
+        boxes = {}
+        for n in names:
+            v = g.figure_vertices(n, key)
+            boxes[n] = (v.min(axis=0), v.max(axis=0))
+            for k, pb in enumerate(pillars):
+                assert not _overlap(boxes[n], pb), (n, key, k)
+        for i, a in enumerate(names):
+            for b in names[i + 1:]:
+                assert not _overlap(boxes[a], boxes[b]), (a, b, key)
+
+
+def _stroke_times(score: dict, instrument: str) -> list[float]:
+    """Each stroke's time from the score's numbers: the seconds of every beat before it summed
+    under the tempo entry that beat lies in (docs/formats/score.md, "Time of an event")."""
+    tempo = sorted(score["tempo"], key=lambda e: e["bar"])
+    bpm_of_bar = []
+    for bar in range(score["bars"]):
+        bpm_of_bar.append([e["bpm"] for e in tempo if e["bar"] <= bar][-1])
+    out = []
+    for e in score["events"]:
+        if e["instrument"] != instrument:
+            continue
+        b = 8 * e["bar"] + e["beat"] - 1
+        t, whole = 0.0, int(np.floor(b))
+        for k in range(whole):
+            t += 60.0 / bpm_of_bar[k // 8]
+        t += (b - whole) * 60.0 / bpm_of_bar[whole // 8]
+        out.append(t)
+    return sorted(out)
+
+
+def test_taiko_hand_lands_on_each_stroke_within_a_frame(built):
+    g, score = built["glb"], built["score"]
+    strokes = _stroke_times(score, "taiko")
+    assert len(strokes) > 40, len(strokes)
+    assert abs(g.times[-1] - built["entry"]["duration_s"]) < 1e-3
+    hands = [g.index["taiko_RightHand"], g.index["taiko_LeftHand"]]
+    y = np.array([[g.world(h, k)[1, 3] for h in hands] for k in range(len(g.times))]).min(axis=1)
+    contact = []
+    for k, tk in enumerate(strokes):
+        lo = tk - 0.5 * (tk - strokes[k - 1]) if k else tk - 0.5
+        hi = tk + 0.5 * (strokes[k + 1] - tk) if k + 1 < len(strokes) else tk + 0.5
+        inside = np.nonzero((g.times >= lo) & (g.times <= hi))[0]
+        at = inside[np.argmin(y[inside])]
+        assert abs(g.times[at] - tk) <= FRAME_S + 1e-6, (k, tk, g.times[at])
+        contact.append(y[at])
+        # the arm lifted before it came down: 4 cm above the contact height within 0.45 s before
+        before = (g.times > tk - 0.45) & (g.times < tk)
+        assert y[before].max() - y[at] > 0.04, (k, tk, y[before].max() - y[at])
+    # every stroke lands at the same height: the stick on the drum head
+    assert np.ptp(contact) < 1e-3, np.ptp(contact)
+
+
+def test_taiko_sticks_touch_the_head_at_a_stroke(built):
+    """At a stroke's key the lowest stick vertex is on the drum's upper head (within 2 mm), and
+    0.15 s before it the stick is well above."""
+    g, p = built["glb"], built["params"]
+    props = g.figure_vertices("taiko")   # bind pose; the drum is a prop
+    stand = g.mesh_vertices(g.index["taiko_props"])
+    head_top = (stand @ g.world(g.index["taiko_props"])[:3, :3].T + g.world(g.index["taiko_props"])[:3, 3])[:, 1].max()
+    tk = _stroke_times(built["score"], "taiko")[10]
+    key = int(np.argmin(np.abs(g.times - tk)))
+    assert abs(g.times[key] - tk) < 1e-4     # the stroke time is a key of the clip
+    tips = []
+    for k in (key, int(np.argmin(np.abs(g.times - (tk - 0.15))))):
+        lows = []
+        for side in ("Right", "Left"):
+            i = g.index[f"taiko_{side}Hand"]
+            v = g.mesh_vertices(i)
+            m = g.world(i, k)
+            lows.append((v @ m[:3, :3].T + m[:3, 3])[:, 1].min())
+        tips.append(min(lows))
+    assert abs(tips[0] - head_top) < 2e-3, (tips[0], head_top)
+    assert tips[1] - head_top > 0.03, (tips[1], head_top)
+    assert props[:, 1].min() >= p.floor_height_m - 1e-4
+
+
+def test_everyone_breathes_and_only_the_drummers_strike(built):
+    g = built["glb"]
+    for f in built["entry"]["figures"]:
+        chest = g.index[f"{f['node']}_Chest"]
+        ty = g.channels[(chest, "translation")][:, 1]
+        assert 0.004 < np.ptp(ty) < 0.008, (f["name"], np.ptp(ty))       # +-3 mm
+        arm = (g.index[f"{f['node']}_RightArm"], "rotation")
+        assert (arm in g.channels) == (f["instrument"] in ("kotsuzumi", "otsuzumi", "taiko")), f["name"]
+    assert (g.index["fue_Spine"], "rotation") in g.channels
+
+
+def test_bundle_entry_validates_and_a_broken_one_is_refused(built, tmp_path):
+    part, entry = built["part"], built["entry"]
+    mus.check_entry(part, entry, part / "bundle.json")
+    bad = json.loads(json.dumps(entry))
+    bad["figures"][3]["joints"][2] = "taiko_Elbow"
+    with pytest.raises(InputError, match="taiko_Elbow"):
+        mus.check_entry(part, bad, part / "bundle.json")
+    bad = dict(entry, animation="dance")
+    with pytest.raises(InputError, match="dance"):
+        mus.check_entry(part, bad, part / "bundle.json")
+    bad = dict(entry, duration_s=50.0)
+    with pytest.raises(InputError, match="duration_s"):
+        mus.check_entry(part, bad, part / "bundle.json")
+
+
+def test_a_user_score_times_the_strokes(tmp_path):
+    """A score.json in the bundle folder drives the clip: its length and its taiko strokes."""
+    score = {"format": "takigi-score", "version": 1, "bars": 2, "grid": {"beats_per_bar": 8, "subdivision": 2},
+             "tempo": [{"bar": 0, "bpm": 90}],
+             "events": [{"instrument": "taiko", "stroke": "ten", "bar": 0, "beat": 2.5},
+                        {"instrument": "taiko", "stroke": "tsuku", "bar": 1, "beat": 4.0}]}
+    (tmp_path / "geometry").mkdir()
+    (tmp_path / "score.json").write_text(json.dumps(score))
+    entry = mus.bundle_musicians(tmp_path, StageParams())
+    assert entry["score"] == "score.json" and entry["duration_s"] == pytest.approx(16 * 60 / 90)
+    g = MusiciansGltf(tmp_path / entry["gltf"])
+    for tk in _stroke_times(score, "taiko"):
+        assert np.min(np.abs(g.times - tk)) < 1e-4
+    (tmp_path / "score.json").write_text(json.dumps({**score, "tempo": []}))
+    with pytest.raises(InputError, match="tempo"):
+        mus.bundle_musicians(tmp_path, StageParams())
+
+
+def test_scene_build_no_musicians_flag(monkeypatch, tmp_path):
+    import takigi.scene.bundle as bundle
+    from takigi.cli import main
+
+    seen = []
+    monkeypatch.setattr(bundle, "build_bundle", lambda out, opts, force=False: seen.append(opts) or out)
+    assert main(["scene", "build", "-o", str(tmp_path / "b"), "--no-musicians", "-q"]) == 0
+    assert main(["scene", "build", "-o", str(tmp_path / "b"), "-q"]) == 0
+    assert [o.musicians for o in seen] == [False, True]
+
+
+def test_a_too_narrow_jiutai_za_is_refused():
+    p = StageParams()
+    p.jiutai_width_m = 1.0
+    with pytest.raises(InputError, match="jiutai_width_m"):
+        mus.seat_layout(p)
