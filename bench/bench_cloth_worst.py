@@ -1,7 +1,7 @@
 """Where the worst thread edges of the default costume are over the default kata
 (docs/cloth.md, 'Where the worst edges are').
 
-    .venv/bin/python bench/bench_cloth_worst.py [--seconds 3] [--top 16]
+    .venv/bin/python bench/bench_cloth_worst.py [--seconds 3] [--top 16] [--clip kata|swing]
 
 Steps the relaxed default maiginu over the kata (2 s settling, 1 s lead-in) and, on every
 other step from the kata's start, takes its 40 most stretched warp and weft edges above
@@ -33,6 +33,8 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=3.0)
     ap.add_argument("--top", type=int, default=16)
+    ap.add_argument("--clip", choices=("kata", "swing"), default="kata",
+                    help="swing: the scripted swing and walk of tests/cloth/test_motion.py (1 s settling, 1 s lead-in)")
     args = ap.parse_args(argv)
     import scipy.sparse as sp
     from scipy.sparse.csgraph import dijkstra
@@ -50,7 +52,11 @@ def main(argv=None) -> int:
     seam_v = np.unique(c.pairs[c.kind == c.KINDS.index("seam")])
     to_seam = dijkstra(graph, directed=False, unweighted=True, indices=seam_v, min_only=True)
     to_pin = dijkstra(graph, directed=False, unweighted=True, indices=np.flatnonzero(g.pinned), min_only=True)
-    run = Run(setup, performance(None), settle_s=2.0, lead_in_s=1.0)
+    if args.clip == "swing":
+        from takigi.cloth.drive import swing_walk_clip
+        run = Run(setup, swing_walk_clip(), loop=True, settle_s=1.0, lead_in_s=1.0)
+    else:
+        run = Run(setup, performance(None), settle_s=2.0, lead_in_s=1.0)
     rec = defaultdict(lambda: [0, 0.0, 0.0])
     frames = 0
     while run.time < args.seconds - 1e-9:
@@ -72,7 +78,7 @@ def main(argv=None) -> int:
             r[0] += 1
             r[1] = max(r[1], float(strain[k]))
             r[2] += float(min(clear[pairs[k, 0]], clear[pairs[k, 1]]))
-    print(f"{V} vertices, {frames} frames of the kata's first {args.seconds:g} s; edges among the 40 worst above 3 %:")
+    print(f"{V} vertices, {frames} frames of the {args.clip} clip's first {args.seconds:g} s; edges among the 40 worst above 3 %:")
     print("panel         row col thread  frames  worst   to seam  to pin  clearance")
     for k, (n, worst, clear) in sorted(rec.items(), key=lambda kv: -kv[1][1])[:args.top]:
         i, j = pairs[k]

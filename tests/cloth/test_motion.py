@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from takigi.cloth import drive, measure
+from takigi.cloth import garment as gm
 from takigi.cloth.session import Run, default_setup
 
 
@@ -52,29 +53,76 @@ def test_threads_stretch_little_almost_everywhere(swing_walk):
     assert p99 <= 0.06
 
 
-def test_threads_within_3_percent_at_the_99th_percentile_over_the_default_kata():
+@pytest.fixture(scope="module")
+def kata_first_second():
+    """The default kata's first second after the lead-in, every frame (30 a second): the
+    99th percentile and the worst of the warp and weft edges' strain on each."""
+    from takigi.motion.performance import performance
+    setup = default_setup()
+    run = Run(setup, performance(None), settle_s=2.0, lead_in_s=1.0)
+    p99, worst = [], []
+    while run.time < 1.0 - 1e-9:
+        run.step()
+        if run.time >= -1e-9 and run.k % 2 == 0:
+            s = measure.thread_strain(run.solver.x, setup.garment)
+            p99.append(np.percentile(s, 99))
+            worst.append(s.max())
+    return {"p99": p99, "max": worst}
+
+
+def test_threads_within_3_percent_at_the_99th_percentile_over_the_default_kata(kata_first_second):
     """Issue 20's stretch target, as docs/cloth.md states it: on every frame (30 a second)
     of the default kata, 99 % of the warp and weft edges within 3 % of their fabric length.
     The first second after the lead-in was the worst of the kata's first 20 s (measured on
     2,440 vertices: 1.62 % in the first second, 1.6 % at most over the first 3 s;
     bench/results/cloth.txt)."""
-    from takigi.motion.performance import performance
-    setup = default_setup()
-    run = Run(setup, performance(None), settle_s=2.0, lead_in_s=1.0)
-    worst = []
-    while run.time < 1.0 - 1e-9:
-        run.step()
-        if run.time >= -1e-9 and run.k % 2 == 0:
-            worst.append(np.percentile(measure.thread_strain(run.solver.x, setup.garment), 99))
+    worst = kata_first_second["p99"]
     assert len(worst) == 31                 # 0, 1/30, ..., 1 s
     print(f"default kata, first second: thread stretch p99 {100 * max(worst):.2f} % at most")
     assert max(worst) <= 0.03
 
 
-@pytest.mark.xfail(strict=True, reason="not met: every single edge within 3 % (measured on 2,440 vertices: the worst "
-                                       "edge 19.5 % on the scripted swing and walk, 6.7 % on the default kata's first "
-                                       "3 s, at the armhole seams next to the sleeves' shoulder pins; docs/cloth.md, "
-                                       "'Measurements')")
+@pytest.mark.xfail(strict=True, reason="not met: every single edge within 3 % over the default kata (measured: the "
+                                       "worst edge 6.73 % in its first second, at the armhole seams beside the "
+                                       "sleeves' shoulder pins; docs/cloth.md, 'Where the worst edges are')")
+def test_every_thread_within_3_percent_over_the_default_kata(kata_first_second):
+    assert max(kata_first_second["max"]) <= 0.03
+
+
+def test_the_swing_and_walk_pulls_the_chest_pins_from_the_waist_pins_beyond_3_percent():
+    """Why every edge within 3 % cannot hold on the scripted swing and walk with the paper's
+    pins: a chest pin (Spine1, row 19 of a body panel's centre-front column) and a waist pin
+    (Hips, row 13 of the same column) are 6 warp edges (20.6 cm of fabric) apart, and the walk
+    bends Spine1 against Hips until the two targets are more than 3 % farther apart than that
+    (measured: 3.2 % at t = 0.5 s), so the warp edges between them average more than 3 %
+    whatever the solver does: the 19.5 % worst edge of the swing and walk is there (row 15,
+    column 0; bench/bench_cloth_worst.py --clip swing). The garment's pins, not the solver,
+    set that bound."""
+    setup = default_setup()
+    g = setup.garment
+    pins = {p.name: p for p in g.pins}
+    order = np.concatenate([p.vertices for p in g.pins])
+    run = Run(setup, drive.swing_walk_clip(), loop=True, settle_s=1.0, lead_in_s=1.0)
+    worst, pairs = -1.0, 0
+    per_panel = gm.BODY_GRID[0] * gm.BODY_GRID[1]       # the body panels are the first two grids
+    for a in pins["chest"].vertices:
+        for b in pins["waist"].vertices:
+            du, dv = np.abs(g.fabric_uv_m[a] - g.fabric_uv_m[b])
+            if du > 1e-9 or dv > 0.3 or a // per_panel != b // per_panel:
+                continue                              # one warp thread (a column) of one body panel
+            pairs += 1
+            ia, ib = int(np.flatnonzero(order == a)[0]), int(np.flatnonzero(order == b)[0])
+            for k in range(0, int(round(4.0 / run.dt)) + 1, 5):
+                t = run.tracks(k)[0]
+                worst = max(worst, np.linalg.norm(t[ia] - t[ib]) / dv - 1.0)
+    print(f"chest to waist pins on one warp thread ({pairs} pairs): {100 * worst:.2f} % beyond the fabric at most")
+    assert pairs >= 2
+    assert worst > 0.03
+
+
+@pytest.mark.xfail(strict=True, reason="cannot be met with the paper's chest and waist pins: the swing and walk pulls "
+                                       "them 3.2 % beyond the 6 warp edges between them (the test above); measured: "
+                                       "the worst edge 19.5 %, there (docs/cloth.md, 'Where the worst edges are')")
 def test_every_thread_within_3_percent(swing_walk):
     assert max(swing_walk["strain_max"]) <= 0.03
 

@@ -162,3 +162,29 @@ def test_soft_constraints_solved_every_nth_substep_give_the_same_impulse(make_pa
     scale = np.abs(vel[1]).max()
     assert scale > 1e-4                                   # the stretched diagonals pull the patch in
     assert np.abs(vel[4] - vel[1]).max() <= 0.1 * scale
+
+
+def test_the_outward_order_sweeps_each_kind_from_the_pins(make_patch):
+    """Settings(order='outward'): within each kind, constraints by their nearer vertex's
+    distance through the fabric from the pins (solver.pin_distance), so a warp thread hung
+    from its top is swept top down; 'grid' keeps the grid's order; both are permutations."""
+    import dataclasses
+    import pytest
+    from takigi.errors import InputError
+    from takigi.cloth import garment as gm
+    g = make_patch(nu=5, nv=8, pinned_top=False)
+    g.add_pin("bottom", "Hips", np.arange(35, 40))               # pinned at the bottom row: the grid sweeps inward
+    g.tethers = gm.build_tethers(g)
+    c = g.constraints
+    grid = Solver(g, np.zeros(0, np.int32), Settings())
+    out = Solver(g, np.zeros(0, np.int32), dataclasses.replace(Settings(), order="outward"))
+    assert sorted(out.order.tolist()) == list(range(len(c.rest)))
+    d = sv.pin_distance(g)
+    kinds = c.kind[out.order]
+    assert np.all(np.diff(kinds) >= 0)                             # still by kind: the soft range holds
+    near = np.minimum(d[out.pairs[:, 0]], d[out.pairs[:, 1]])
+    for k in np.unique(kinds):
+        assert np.all(np.diff(near[kinds == k]) >= 0)
+    assert not np.array_equal(grid.order, out.order)
+    with pytest.raises(InputError, match="order"):
+        Settings(order="random").check()

@@ -71,6 +71,7 @@ class Settings:
     gravity: tuple = (0.0, -9.81, 0.0)
     soft_every: int = 1
     cull_slack: float = 0.03
+    order: str = "grid"
 
     def check(self) -> None:
         if not (MIN_DT <= self.dt <= MAX_DT):
@@ -87,6 +88,8 @@ class Settings:
             a = self.compliance.get(k)
             if a is None or not (np.isfinite(a) and a >= 0):
                 raise InputError(f"compliance of {k!r} is {a!r}; give a finite value >= 0 (m/N)", entry="compliance")
+        if self.order not in ("grid", "outward"):
+            raise InputError(f"order {self.order!r} must be 'grid' or 'outward'", entry="order")
         if not (0.0 <= self.friction <= 1.0):
             raise InputError(f"friction {self.friction!r} must be from 0 to 1", entry="friction")
         for name in ("drag", "damping", "density", "margin", "cull_slack"):
@@ -103,7 +106,7 @@ class Settings:
 COLOURED: tuple = ()
 
 
-def colour_order(pairs: np.ndarray, kind: np.ndarray, coloured=COLOURED) -> np.ndarray:
+def colour_order(pairs: np.ndarray, kind: np.ndarray, coloured=COLOURED, outward: np.ndarray | None = None) -> np.ndarray:
     """The order the step solves the constraints in: by kind (warp, weft, shear, bend,
     seam), then, for the `coloured` kinds, by colour, then as given (by first vertex, the
     grid's order). A Gauss-Seidel sweep in the grid's order carries a correction down a
@@ -115,6 +118,10 @@ def colour_order(pairs: np.ndarray, kind: np.ndarray, coloured=COLOURED) -> np.n
     constraints no longer wait on each other's writes to a shared vertex, which lets the
     CPU overlap their square roots and divisions (the colouring of parallel PBD solvers,
     e.g. Fratarcangeli and Pellacini 2015, used here for instruction-level parallelism).
+    outward (V), a distance of each vertex from the pins (through the fabric): within a kind,
+    the constraints in the order of their nearer vertex's distance (pins outward: a sweep then
+    corrects an edge after the edge between it and the pin, as a chain hung from its top is
+    solved top down in one pass) instead of the grid's order; ties in the grid's order.
     Returns the permutation (K) of the constraints."""
     pairs = np.asarray(pairs)
     kind = np.asarray(kind)
@@ -132,7 +139,21 @@ def colour_order(pairs: np.ndarray, kind: np.ndarray, coloured=COLOURED) -> np.n
         colour[k] = c
         used[(t, i)] = used.get((t, i), 0) | (1 << c)
         used[(t, j)] = used.get((t, j), 0) | (1 << c)
-    return np.lexsort((np.arange(len(pairs)), colour, kind))
+    if outward is None:
+        return np.lexsort((np.arange(len(pairs)), colour, kind))
+    near = np.minimum(outward[pairs[:, 0]], outward[pairs[:, 1]])
+    return np.lexsort((np.arange(len(pairs)), near, colour, kind))
+
+
+def pin_distance(garment: Garment) -> np.ndarray:
+    """Each vertex's distance through the fabric from its nearest pinned vertex (its tether's
+    length; 0 pinned; inf where no pin reaches it), for the 'outward' order."""
+    d = np.full(garment.n_vertices, np.inf)
+    d[garment.pinned] = 0.0
+    t = garment.tethers
+    if t is not None:
+        d[t.vertex] = t.length
+    return d
 
 
 def vertex_masses(garment: Garment, density: float) -> np.ndarray:
@@ -383,7 +404,7 @@ class Solver:
                              path=garment.source)
         self.garment, self.settings = garment, settings
         c = garment.constraints
-        self.order = colour_order(c.pairs, c.kind)
+        self.order = colour_order(c.pairs, c.kind, outward=None if settings.order == "grid" else pin_distance(garment))
         self.pairs = np.ascontiguousarray(c.pairs[self.order], np.int32)
         self.rest = np.ascontiguousarray(c.rest[self.order], np.float64)
         self.alpha = np.array([settings.compliance[c.KINDS[k]] for k in c.kind[self.order]], np.float64)
