@@ -15,8 +15,11 @@ not pay for it.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import os
 import sys
+import types
+import uuid
 
 from takigi.errors import InputError
 
@@ -74,6 +77,7 @@ def connect(spec, *, timeout: float | None = None, quiet: bool = False):
         from distributed import Client, LocalCluster
     except ImportError as exc:   # pragma: no cover - dask is in requirements.lock
         raise InputError(f"needs dask.distributed ({exc}); install requirements.lock", entry=ENTRY) from None
+    _CLIENT_HERE[0] = True
     if isinstance(spec, Client):
         yield spec, None
         return
@@ -107,6 +111,141 @@ def connect(spec, *, timeout: float | None = None, quiet: bool = False):
         yield client, None
     finally:
         client.close()
+
+
+def _value(x):
+    """A task's function that returns its argument (`share`)."""
+    return x
+
+
+def share(client, value, name: str):
+    """A future of `value` for every task to depend on, that the cluster can rebuild.
+
+    Not `client.scatter(value, broadcast=True)`: scattered data has no recipe, and the
+    scheduler's Active Memory Manager (on by default, every 2 s) drops a broadcast value's
+    replicas down to the workers that still have tasks waiting on it. Near the end of a job
+    that is one worker; when that worker dies (SIGKILL, out of memory) the scheduler loses
+    the value for good and *forgets* every task that needs it, and the client's future ends
+    "cancelled for reason: already forgotten" (distributed.scheduler.remove_worker: "lost
+    scattered data, which can't be recovered"). A task that returns the value has a recipe
+    (the pickled value, kept once by the scheduler), so a lost copy is computed again on the
+    next worker that needs it, and the job goes on. Each worker fetches the value once,
+    from a peer, the first time one of its tasks needs it (tests/cluster: the worker-kill test)."""
+    return client.submit(_value, value, key=f"takigi-{name}-{uuid.uuid4().hex}")
+
+
+FIT_CODE = ("takigi.fit.core", "takigi.capture.store", "takigi.fit.distributed")   # what a fit task runs
+MERGE_CODE = ("takigi.capture.merge", "takigi.capture.store", "takigi.capture.distributed")
+
+
+def code_digest(roots: tuple[str, ...] = FIT_CODE) -> str:
+    """A digest of the code a task runs, as this process imported it: the bytecode and the
+    simple constants of every takigi module reachable from `roots` through module globals,
+    with takigi's, numpy's and numba's versions.
+
+    A task compares it with the client's (`check_code`), so that workers running other code
+    than the client (another install on a worker node, or a source tree edited after the
+    client started: the workers of a LocalCluster import it afresh) are refused instead of
+    writing tiles that differ from the one-process fit's. Compiled kernels are judged by
+    their Python source (numba's dispatchers' py_func); numba's own cache is not looked at."""
+    import numba
+    import numpy
+
+    import takigi
+    h = hashlib.blake2b(digest_size=16)
+    h.update(f"takigi {takigi.__version__} numpy {numpy.__version__} numba {numba.__version__}".encode())
+    for name in sorted(set().union(*(_reachable(r) for r in roots))):
+        h.update(name.encode())
+        mod = sys.modules[name]
+        for key in sorted(k for k in vars(mod) if not k.startswith("__")):
+            part = _describe(getattr(mod, key), name)
+            if part is not None:
+                h.update(f"{key}={part};".encode())
+    return h.hexdigest()
+
+
+_WORKER_DIGESTS: dict = {}
+_CLIENT_HERE = [False]      # a client connected from this process (an in-process worker: no digest kept)
+
+
+def check_code(expected: str | None, roots: tuple[str, ...] = FIT_CODE) -> None:
+    """InputError where this process's `code_digest(roots)` is not the client's `expected`
+    (computed once per worker process: a worker's modules do not change under it; every
+    time in the client's own process, whose modules tests may patch)."""
+    if expected is None:
+        return
+    if _CLIENT_HERE[0]:
+        got = code_digest(roots)
+    else:
+        if roots not in _WORKER_DIGESTS:
+            _WORKER_DIGESTS[roots] = code_digest(roots)
+        got = _WORKER_DIGESTS[roots]
+    if got != expected:
+        raise InputError(f"this worker (pid {os.getpid()}) runs other takigi code than the client (digest {got} "
+                         f"against {expected}): another takigi, numpy or numba install on the worker, or the source "
+                         "edited since the client started. Install the same takigi on every worker and restart "
+                         "them (docs/cluster.md)", entry=ENTRY)
+
+
+def _reachable(root: str) -> set[str]:
+    """takigi modules reachable from module `root` by its globals (modules, and the modules
+    of the functions and classes it imported), transitively."""
+    import importlib
+    seen, todo = set(), [root]
+    while todo:
+        name = todo.pop()
+        if name in seen:
+            continue
+        seen.add(name)
+        mod = sys.modules.get(name) or importlib.import_module(name)
+        for v in vars(mod).values():
+            other = v.__name__ if isinstance(v, types.ModuleType) else getattr(v, "__module__", None)
+            if isinstance(other, str) and other.startswith("takigi.") and other in sys.modules \
+                    and other not in seen and other != "takigi.cluster":
+                todo.append(other)
+    return seen
+
+
+def _describe(v, module: str, depth: int = 0) -> str | None:
+    """A deterministic text of a module global for `code_digest`: functions (and numba
+    dispatchers, functools wrappers) by their code, classes defined in `module` by their
+    methods, simple constants by value; None for anything else (arrays, caches, modules)."""
+    if depth > 3:
+        return None
+    py = getattr(v, "py_func", None)                  # a numba dispatcher: its Python source
+    if isinstance(py, types.FunctionType):
+        v = py
+    if isinstance(v, types.FunctionType):
+        inner = getattr(v, "__wrapped__", None)
+        if v.__module__ != module and inner is None:
+            return f"<{v.__module__}.{v.__qualname__}>"    # imported: hashed with its own module
+        code = _code(v.__code__)
+        if isinstance(inner, types.FunctionType) or getattr(inner, "py_func", None) is not None:
+            code += "|" + (_describe(inner, getattr(inner, "__module__", module), depth + 1) or "")
+        return code
+    if isinstance(v, type):
+        if v.__module__ != module:
+            return f"<{v.__module__}.{v.__qualname__}>"
+        return "class{" + ",".join(f"{k}:{_describe(x, module, depth + 1)}" for k, x in sorted(vars(v).items())
+                                    if not k.startswith("__") or k in ("__init__", "__call__")) + "}"
+    return _const(v)
+
+
+def _code(co: types.CodeType) -> str:
+    return (co.co_code.hex() + repr(co.co_names) + repr(co.co_varnames) + "["
+            + ",".join(_code(c) if isinstance(c, types.CodeType) else (_const(c) or "?") for c in co.co_consts) + "]")
+
+
+def _const(v) -> str | None:
+    if v is None or isinstance(v, (bool, int, float, complex, str, bytes)):
+        return repr(v)
+    if isinstance(v, (tuple, list)):
+        parts = [_const(x) for x in v]
+        return None if None in parts else "(" + ",".join(parts) + ")"
+    if isinstance(v, (set, frozenset)):                   # hash-randomised order: sorted
+        parts = [_const(x) for x in v]
+        return None if None in parts else "{" + ",".join(sorted(parts)) + "}"
+    return None
 
 
 def _dashboard(client) -> str | None:

@@ -4,7 +4,12 @@ cannot be reached and a store or output the workers cannot read. One LocalCluste
 worker processes is started (~10-30 s on a loaded 2-core machine); the rest runs no
 cluster."""
 
+import os
+import shutil
+import signal
 import socket
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -35,6 +40,14 @@ def store(tmp_path_factory):
     return open_store(w.commit())
 
 
+@pytest.fixture(scope="module")
+def ref(store, tmp_path_factory):
+    """The one-process fit (tile 8, 2 lobes) every cluster run is held to."""
+    out = tmp_path_factory.mktemp("ref") / "ref"
+    fit(store, out=out, tile=8, quiet=True, lobes=2)
+    return read_material(out)
+
+
 def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
@@ -52,36 +65,116 @@ def test_tasks_are_the_store_blocks():
     assert len(group_by_block(tiles, None, 8)) == len(tiles)
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "issue 26, open: under a loaded pytest-xdist run this has failed two ways, once each in "
-    "four runs: the killed worker's rerun task 'cancelled for reason: already forgotten', and "
-    "rho_d off the single-process fit by 1e-8..2.7 % on 23 % of texels (docs/cluster.md, 'Not done')"))
-def test_local_cluster_resumes_survives_a_killed_worker_and_equals_one_process(store, tmp_path, capsys,
+def test_local_cluster_resumes_survives_a_killed_worker_and_equals_one_process(store, ref, tmp_path, capsys,
                                                                              monkeypatch):
-    fit(store, out=tmp_path / "ref", tile=8, quiet=True, lobes=2)      # one process, written the same way
-    ref = read_material(tmp_path / "ref")
+    """The worker fitting the last block is SIGKILLed after its first tile, once the other
+    worker has finished everything else and the Active Memory Manager (every 0.1 s here) has
+    dropped the other copy of the light set: the killed worker held its last copy. With the
+    light set scattered, the scheduler then forgot the rerun task ("cancelled for reason:
+    already forgotten", the failure seen under load); shared as a task's result
+    (takigi.cluster.share) it is computed again and the fit goes on."""
+    import dask
+    import distributed  # noqa: F401  (its config defaults, which dask.config.set below then overrides)
     out = tmp_path / "mat"
     # an interrupted single-process fit leaves 3 of the 16 tiles; the cluster run resumes it
     with pytest.raises(KeyboardInterrupt):
         fit(store, out=out, tile=8, quiet=True, lobes=2, _stop_after_tiles=3)
-    # the worker fitting block (16, 16) is SIGKILLed after writing its first tile, once
-    # (takigi.fit.distributed._test_fault; the workers inherit this environment)
-    marker = tmp_path / "killed"
-    monkeypatch.setenv("TAKIGI_TEST_KILL_WORKER", f"16_16:{marker}")
-    rc = main(["fit", str(store.path), "-o", str(out), "--tile", "8", "--lobes", "2", "--cluster", "local:2", "-q"])
+    # the worker fitting block (16, 16) is SIGKILLed after writing its first tile when the
+    # other 12 are on disk (takigi.fit.distributed._test_hook; the workers inherit this
+    # environment)
+    hooks = tmp_path / "hooks"
+    hooks.mkdir()
+    (hooks / "kill").write_text(f"{tmp_path / 'mat.partial' / 'tiles' / '16_16.npz'}\n13\n")
+    monkeypatch.setenv("TAKIGI_TEST_HOOKS", str(hooks))
+    with dask.config.set({"distributed.scheduler.active-memory-manager.interval": "100ms"}):
+        rc = main(["fit", str(store.path), "-o", str(out), "--tile", "8", "--lobes", "2", "--cluster", "local:2",
+                   "-q"])
     assert rc == 0, capsys.readouterr().err
     mat = read_material(out)
     s = mat.metadata["summary"]
     assert (s["tiles_resumed"], s["tiles_fitted_this_run"]) == (3, 13)
     assert (s["cluster"]["workers"], s["cluster"]["tasks"]) == (2, 4)     # the 4 blocks, the first partly done
-    assert marker.is_file()                           # a worker was killed; its task ran again
+    assert (hooks / "kill.done").is_file()            # a worker was killed; its task ran again
+    assert s["cluster"]["worker_peak_rss_max"] > 50e6  # a worker process's resident set (an interpreter + numba)
+    _assert_same(mat, ref)
+    assert not (tmp_path / "mat.partial").exists()
+
+
+def _assert_same(mat, ref):
     for k in MAPS:                                    # bit for bit, NaN where the reference has NaN
         np.testing.assert_array_equal(getattr(mat, k), getattr(ref, k), err_msg=k)
     assert mat.extra_lobes is not None and ref.extra_lobes is not None
     for k in ("rho_s", "normal", "sigma_x"):
         np.testing.assert_array_equal(np.asarray(getattr(mat.extra_lobes, k)),
                                       np.asarray(getattr(ref.extra_lobes, k)), err_msg=f"extra {k}")
-    assert not (tmp_path / "mat.partial").exists()
+
+
+def test_the_command_killed_and_run_again_resumes(store, ref, tmp_path, capsys, monkeypatch):
+    """`takigi fit --cluster local:1` SIGKILLed, with the scheduler and the worker it started
+    (its process group), while the worker holds after the first block's second tile; the same
+    command run again resumes from the two tiles on disk and writes the one-process material."""
+    out = tmp_path / "mat"
+    hooks = tmp_path / "hooks"
+    hooks.mkdir()
+    (hooks / "hold").write_text(f"{tmp_path / 'mat.partial' / 'tiles' / '0_8.npz'}\n")
+    args = ["fit", str(store.path), "-o", str(out), "--tile", "8", "--lobes", "2", "--cluster", "local:1", "-q"]
+    with open(tmp_path / "stderr.txt", "w") as err:
+        proc = subprocess.Popen([sys.executable, "-m", "takigi", *args], start_new_session=True,
+                                env={**os.environ, "TAKIGI_TEST_HOOKS": str(hooks)}, stdout=err, stderr=err)
+    try:
+        while not (hooks / "hold.reached").exists() and proc.poll() is None:   # the hold ends by itself in 300 s
+            time.sleep(0.1)
+        assert proc.poll() is None, (tmp_path / "stderr.txt").read_text()
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+        (hooks / "hold.release").touch()
+    # the worker runs its tasks in an order of its own: the first block's two tiles and any
+    # blocks it finished before it
+    tiles = {p.name for p in (tmp_path / "mat.partial" / "tiles").iterdir()}
+    assert {"0_0.npz", "0_8.npz"} <= tiles and len(tiles) < 16 and len(tiles) % 4 == 2, tiles   # no temporaries
+    monkeypatch.delenv("TAKIGI_TEST_HOOKS", raising=False)
+    assert main(args) == 0, capsys.readouterr().err
+    mat = read_material(out)
+    s = mat.metadata["summary"]
+    assert (s["tiles_resumed"], s["tiles_fitted_this_run"]) == (len(tiles), 16 - len(tiles))
+    _assert_same(mat, ref)
+
+
+def test_a_store_merged_again_between_the_runs_is_not_mixed_in(store, tmp_path):
+    """The interrupted fit's record holds the store's identity (its batches' resume keys): the
+    store merged again from other inputs is refused before any task is sent (docs/fit.md)."""
+    path = tmp_path / "s.zarr"
+    shutil.copytree(store.path, path)
+    with pytest.raises(KeyboardInterrupt):
+        fit(open_store(path), out=tmp_path / "mat", tile=8, quiet=True, lobes=2, _stop_after_tiles=2)
+    obs, var = store.read_tile(0, 32, 0, 32)
+    shutil.rmtree(path)
+    w = StoreWriter(path, store.light_dirs, store.view_dirs, 32, 32, dtype="float32", tile=16,
+                    light_chunk=len(LD), batch_keys=lambda lc: ["the capture re-shot"])
+    w.write_batch(0, np.asarray(obs) * 1.01, np.asarray(var))
+    again = open_store(w.commit())
+    assert again.identity != store.identity
+    with pytest.raises(InputError, match="interrupted fit of another capture") as exc:
+        fit(again, out=tmp_path / "mat", tile=8, quiet=True, lobes=2, cluster="local:1")
+    assert "mat.partial" in str(exc.value)
+
+
+def test_a_store_the_workers_cannot_read_is_an_error_not_a_hang(store, tmp_path):
+    """The store moved after the client opened it: every task fails with an InputError
+    that says the workers cannot read it, and the fit stops with it (Dask does not retry a
+    task that raised). An in-process cluster: the tasks run on its worker threads."""
+    from distributed import Client, LocalCluster
+    path = tmp_path / "s.zarr"
+    shutil.copytree(store.path, path)
+    cap = open_store(path)
+    path.rename(tmp_path / "moved.zarr")
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0") as c, \
+            Client(c) as client:
+        with pytest.raises(InputError, match="cannot read the store") as exc:
+            fit(cap, out=tmp_path / "mat", tile=8, quiet=True, lobes=1, cluster=client)
+    assert str(path) in str(exc.value) and "shared file system" in str(exc.value)
+    assert (tmp_path / "mat.partial" / "fit_config.json").is_file()     # kept: a run that can read it resumes
 
 
 def test_unreachable_scheduler_is_an_input_error(store, tmp_path, monkeypatch):

@@ -6,7 +6,9 @@ chunks along the light axis, so no two tasks write the same chunk file). The tas
 each light of its batch with merge.merge_stack, exactly as the one-process merge does, and
 writes the batch's obs and var straight into the `<store>.partial` arrays; the client gets
 back only the batch number. The manifest and the calibrated sensor (its response tables)
-are scattered to every worker once (`client.scatter(..., broadcast=True)`).
+are one task's result that every batch depends on (takigi.cluster.share: each worker fetches
+it once, and the cluster rebuilds it if the worker holding the last copy dies), and each
+task checks that its worker runs the client's code (takigi.cluster.code_digest).
 
 Only the client records a batch as done (the group's attrs, one zarr.json: several
 writers would race on it), with the batch's resume key (takigi.capture.resume_keys), as
@@ -23,13 +25,18 @@ import numpy as np
 from takigi.errors import InputError
 
 
-def merge_batch(part: str, l0: int, l1: int, manifest, sensor, shape, fmax) -> int:
-    """A worker's task: merge lights l0 .. l1 - 1 of `manifest` and write them into the
+def merge_batch(part: str, l0: int, l1: int, shared, shape, fmax, code: str | None = None) -> int:
+    """A worker's task: merge lights l0 .. l1 - 1 of the manifest and write them into the
     partial store at `part` (obs clipped to the store dtype's largest value, as the
-    one-process merge). Returns l0."""
+    one-process merge). shared: (manifest, calibrated sensor); code: the client's
+    takigi.cluster.code_digest(MERGE_CODE) (None: not checked). Returns l0."""
     import zarr
 
     from takigi.capture.merge import merge_stack
+    from takigi.cluster import MERGE_CODE, check_code
+
+    check_code(code, MERGE_CODE)
+    manifest, sensor = shared
 
     try:
         g = zarr.open_group(part, mode="r+")
@@ -67,12 +74,14 @@ def merge_on_cluster(cluster, manifest, sensor, shape, writer, pending, fmax, *,
     """Merge the `pending` batches of `writer` (a StoreWriter) on the cluster
     (takigi.cluster.connect spec or Client), one progress bar (lights) for the job.
     Returns {"workers", "tasks"}."""
-    from takigi.cluster import ENTRY, connect
+    from takigi.cluster import ENTRY, MERGE_CODE, code_digest, connect, share
     from takigi.progress import progress
 
     part = os.path.abspath(os.fspath(writer.part))
     with connect(cluster, quiet=quiet) as (client, _threads):
         from distributed import as_completed
+        from distributed.client import FutureCancelledError
+        from distributed.comm.core import CommClosedError
         from distributed.scheduler import KilledWorker
 
         report = {"workers": len(client.scheduler_info().get("workers", {})), "tasks": len(pending)}
@@ -81,8 +90,9 @@ def merge_on_cluster(cluster, manifest, sensor, shape, writer, pending, fmax, *,
                       quiet=quiet) as advance:
             if not pending:
                 return report
-            m_f, s_f = client.scatter([manifest, sensor], broadcast=True)
-            futures = {client.submit(merge_batch, part, l0, l1, m_f, s_f, shape, fmax, pure=False): b
+            code = code_digest(MERGE_CODE)
+            shared = share(client, (manifest, sensor), "merge-sensor")
+            futures = {client.submit(merge_batch, part, l0, l1, shared, shape, fmax, code, pure=False): b
                        for b, (l0, l1) in ranges.items()}
             try:
                 for fut in as_completed(list(futures)):
@@ -93,6 +103,13 @@ def merge_on_cluster(cluster, manifest, sensor, shape, writer, pending, fmax, *,
             except KilledWorker as exc:
                 raise InputError(f"a task's workers kept dying ({exc}); the batches finished so far are kept in "
                                  f"{part}: give the workers more memory and run again to resume",
+                                 entry=ENTRY) from None
+            except FutureCancelledError as exc:
+                raise InputError(f"the cluster cancelled a task ({exc}); the batches finished so far are kept in "
+                                 f"{part}: run again to resume", entry=ENTRY) from None
+            except (OSError, CommClosedError) as exc:     # the scheduler gone
+                raise InputError(f"lost the Dask scheduler ({type(exc).__name__}: {exc}); the batches finished so "
+                                 f"far are kept in {part}: run the same command again to resume",
                                  entry=ENTRY) from None
             finally:
                 client.cancel(list(futures))

@@ -6,9 +6,10 @@ core.fit_tile and writes each into the output's `<out>.partial/tiles/<y0>_<x0>.n
 itself, atomically, exactly as the single-process fit does. The client sends a task only
 the block's coordinates and gets back counts and timings: it never holds the tiles.
 
-The light set's constants (takigi.fit.fitlights.FitLights, ~20 arrays of L values) are
-scattered to every worker once (`client.scatter(..., broadcast=True)`) and shared by all
-tasks. Resume is the fit's own (core.fit): fit_config.json has been checked against the
+The light set's constants (takigi.fit.fitlights.FitLights, ~20 arrays of L values: 0.3 MB
+for 2,520 lights) are one task's result that every fit task depends on (takigi.cluster.share:
+a worker fetches it once; unlike scattered data, the cluster can rebuild it when the worker
+holding the last copy dies). Resume is the fit's own (core.fit): fit_config.json has been checked against the
 settings and the store's identity before any task is sent; blocks whose tiles are all on
 disk are not sent, and a task skips any tile already written (a rerun after a worker or
 the client died). Each task checks that the store it opens still has the identity the
@@ -16,7 +17,8 @@ fit was started on, so a store merged again mid-fit is refused, never mixed in.
 
 Since fit_tile is a pure function of its tile and the light set (and the tile's numba
 kernels give every texel the same result whatever the thread count), the tiles equal the
-single-process fit's bit for bit (tests/cluster/test_fit_cluster.py).
+single-process fit's bit for bit (tests/cluster/test_fit_cluster.py), provided the workers
+run the client's code: each task checks takigi.cluster.code_digest against the client's.
 """
 
 from __future__ import annotations
@@ -45,10 +47,12 @@ def tile_path(tiles_dir, y0: int, x0: int) -> Path:
 
 
 def fit_block(store_path: str, identity: str, tiles, block, lights, model: str, settings: dict, tiles_dir: str,
-              numba_threads: int | None) -> dict:
+              numba_threads: int | None, code: str | None = None) -> dict:
     """A worker's task: fit the `tiles` of one block of the store at `store_path` that are not
     on disk yet and write each to `tiles_dir`. settings: opt_g, opt_f, max_iter, lobes,
-    error_floor, noise (core.fit_tile's arguments). Returns counts and seconds."""
+    error_floor, noise (core.fit_tile's arguments); code: the client's
+    takigi.cluster.code_digest (None: not checked). Returns counts, seconds (wall and this
+    process's CPU) and the worker's peak resident memory."""
     import numba
     import numpy as np
 
@@ -58,14 +62,16 @@ def fit_block(store_path: str, identity: str, tiles, block, lights, model: str, 
     from takigi.fit.core import fit_tile
     from takigi.models import get_model
 
-    t0 = time.perf_counter()
+    from takigi.cluster import check_code
+
+    t0, c0 = time.perf_counter(), time.process_time()
+    check_code(code)
     if numba_threads:
         numba.set_num_threads(min(int(numba_threads), numba.config.NUMBA_NUM_THREADS))
     todo = [t for t in tiles if not tile_path(tiles_dir, t[0], t[2]).is_file()]
     out = {"fitted": 0, "skipped": len(tiles) - len(todo), "pid": os.getpid(), "read_s": 0.0, "fit_s": 0.0}
     if not todo:
-        out["task_s"] = time.perf_counter() - t0
-        return out
+        return _finish(out, t0, c0)
     if not Path(tiles_dir).is_dir():
         raise InputError(f"this worker (pid {os.getpid()}) cannot see the fit's output folder; the workers need "
                          "the same shared file system and paths as the client (docs/cluster.md)", path=tiles_dir)
@@ -93,23 +99,62 @@ def fit_block(store_path: str, identity: str, tiles, block, lights, model: str, 
         out["read_s"] += t2 - t1
         out["fit_s"] += time.perf_counter() - t2
         out["fitted"] += 1
-        _test_fault(y0, x0)
+        _test_hook(tile_path(tiles_dir, y0, x0))
     if block:
         reader.release()
+    return _finish(out, t0, c0)
+
+
+def _finish(out: dict, t0: float, c0: float) -> dict:
+    """A task's timings: wall and CPU seconds (this process: the task's numba threads
+    included) and the worker's peak resident set so far (bytes)."""
+    import resource
     out["task_s"] = time.perf_counter() - t0
+    out["cpu_s"] = time.process_time() - c0
+    out["peak_rss"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024     # Linux: KiB
     return out
 
 
-def _test_fault(y0: int, x0: int) -> None:
-    """Test hook (tests/cluster): TAKIGI_TEST_KILL_WORKER="<y0>_<x0>:<marker file>" in the
-    workers' environment SIGKILLs the worker right after it wrote tile (y0, x0), once: the
-    marker file, created first, records that it happened."""
-    spec = os.environ.get("TAKIGI_TEST_KILL_WORKER")
-    if spec:
-        at, marker = spec.split(":", 1)
-        if at == f"{y0}_{x0}" and not os.path.exists(marker):
-            open(marker, "w").close()
-            os.kill(os.getpid(), signal.SIGKILL)
+def _test_hook(tile: Path) -> None:
+    """Test hooks (tests/cluster), active only where TAKIGI_TEST_HOOKS names a folder in the
+    worker's environment. After a task wrote `tile` it looks there for
+    - `kill`, whose first line is that tile's path: the file is renamed to `kill.done`
+      (once: one process wins the rename); where a second line gives a count, the task waits
+      (at most 300 s) until the tile's folder holds that many tiles, then 1 s (the Active
+      Memory Manager's time to drop replicas, tests set its interval short); then SIGKILL
+      of this worker;
+    - `hold`, whose first line is that tile's path: `hold.reached` is created and the task
+      waits until `hold.release` exists (at most 300 s)."""
+    d = os.environ.get("TAKIGI_TEST_HOOKS")
+    if not d:
+        return
+    d = Path(d)
+    for name in ("kill", "hold"):
+        try:
+            lines = (d / name).read_text().splitlines()
+        except OSError:
+            continue
+        if not lines or Path(lines[0]) != tile:
+            continue
+        if name == "hold":
+            (d / "hold.reached").touch()
+            _wait(lambda: (d / "hold.release").exists())
+            continue
+        try:
+            os.rename(d / "kill", d / "kill.done")
+        except OSError:
+            continue                        # another process took it
+        if len(lines) > 1:
+            n = int(lines[1])
+            _wait(lambda: sum(1 for _ in tile.parent.glob("[0-9]*.npz")) >= n)
+            time.sleep(1.0)
+        os.kill(os.getpid(), signal.SIGKILL)
+
+
+def _wait(cond, limit_s: float = 300.0) -> None:
+    t0 = time.monotonic()
+    while not cond() and time.monotonic() - t0 < limit_s:
+        time.sleep(0.05)
 
 
 def fit_on_cluster(cluster, capture, part, tiles, block, tile: int, lights, model: str, settings: dict, *,
@@ -118,7 +163,7 @@ def fit_on_cluster(cluster, capture, part, tiles, block, tile: int, lights, mode
     spec or Client), with one progress bar for the whole job. Returns {"fitted": tiles fitted
     by the workers, "report": {workers seen, tasks sent, the tasks' seconds on the workers
     (total, median, max) and the wall-clock seconds from connected to the last result}}."""
-    from takigi.cluster import ENTRY, connect
+    from takigi.cluster import ENTRY, code_digest, connect, share
     from takigi.progress import progress
 
     if part is None:
@@ -133,7 +178,7 @@ def fit_on_cluster(cluster, capture, part, tiles, block, tile: int, lights, mode
     tiles_dir = os.path.abspath(os.fspath(Path(part) / "tiles"))
     groups = group_by_block(tiles, block, tile)
     todo = [g for g in groups if not all(tile_path(tiles_dir, t[0], t[2]).is_file() for t in g)]
-    stats = {"fitted": 0, "tasks": len(todo), "workers": 0, "task_s": []}
+    stats = {"fitted": 0, "tasks": len(todo), "workers": 0, "task_s": [], "cpu_s": [], "rss": {}}
     n_done = len(tiles) - sum(len(g) for g in todo)
     # the tiles this run fits (a task rerun after its worker died skips the tiles it had written)
     n_missing = sum(1 for g in todo for t in g if not tile_path(tiles_dir, t[0], t[2]).is_file())
@@ -141,6 +186,7 @@ def fit_on_cluster(cluster, capture, part, tiles, block, tile: int, lights, mode
         t0 = time.perf_counter()
         from distributed import as_completed
         from distributed.client import FutureCancelledError
+        from distributed.comm.core import CommClosedError
         from distributed.scheduler import KilledWorker
 
         stats["workers"] = len(client.scheduler_info().get("workers", {}))
@@ -148,14 +194,17 @@ def fit_on_cluster(cluster, capture, part, tiles, block, tile: int, lights, mode
             advance(n_done)
             if not todo:
                 return _report(stats, t0)
-            lights_f = client.scatter(lights, broadcast=True)
+            code = code_digest()
+            lights_f = share(client, lights, "fitlights")
             futures = [client.submit(fit_block, store_path, identity, g, block, lights_f, model, settings, tiles_dir,
-                                     numba_threads, pure=False) for g in todo]
+                                     numba_threads, code, pure=False) for g in todo]
             sizes = {f.key: len(g) for f, g in zip(futures, todo)}
             try:
                 for fut in as_completed(futures):
                     r = fut.result()
                     stats["task_s"].append(r["task_s"])
+                    stats["cpu_s"].append(r["cpu_s"])
+                    stats["rss"][r["pid"]] = max(stats["rss"].get(r["pid"], 0), r["peak_rss"])
                     advance(sizes[fut.key])
             except KilledWorker as exc:
                 raise InputError(f"a task's workers kept dying ({exc}); the tiles finished so far are kept in {part}: "
@@ -164,6 +213,10 @@ def fit_on_cluster(cluster, capture, part, tiles, block, tile: int, lights, mode
             except FutureCancelledError as exc:
                 raise InputError(f"the cluster cancelled a task ({exc}); the tiles finished so far are kept in "
                                  f"{part}: run again to resume", entry=ENTRY) from None
+            except (OSError, CommClosedError) as exc:     # the scheduler gone (killed, its node down)
+                raise InputError(f"lost the Dask scheduler ({type(exc).__name__}: {exc}); the tiles finished so "
+                                 f"far are kept in {part}: run the same command again to resume",
+                                 entry=ENTRY) from None
             finally:
                 client.cancel(futures)
         stats["fitted"] = n_missing
@@ -174,7 +227,9 @@ def _report(stats: dict, t0: float) -> dict:
     """fit_on_cluster's result: the tiles fitted and what the summary records of the run."""
     import numpy as np
     ts = np.asarray(stats["task_s"], float)
+    cs = np.asarray(stats["cpu_s"], float)
     rep = {"workers": stats["workers"], "tasks": stats["tasks"], "wall_s": time.perf_counter() - t0,
            "task_s_total": float(ts.sum()), "task_s_median": float(np.median(ts)) if ts.size else None,
-           "task_s_max": float(ts.max()) if ts.size else None}
+           "task_s_max": float(ts.max()) if ts.size else None, "task_cpu_s_total": float(cs.sum()),
+           "worker_peak_rss_max": max(stats["rss"].values()) if stats["rss"] else None}
     return {"fitted": stats["fitted"], "report": rep}
