@@ -8,6 +8,12 @@ if ! command -v chromium >/dev/null 2>&1; then
   (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null) \
     || { echo "[test-setup] could not install chromium; browser tests will fail" >&2; }
 fi
+# Debian's ffmpeg: `takigi render --video` muxes the frames and the audio with it (docs/music.md)
+if ! command -v ffmpeg >/dev/null 2>&1; then
+  echo "[test-setup] installing Debian ffmpeg" >&2
+  (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq ffmpeg >/dev/null) \
+    || { echo "[test-setup] could not install ffmpeg; the video tests will be skipped" >&2; }
+fi
 bash scripts/viewer-build.sh
 # Blender as a Python module for the Blender import tests (tests/export/test_blender.py):
 # its own venv, since bpy pins numpy 1.26 (requirements-bpy.lock). A failed install leaves

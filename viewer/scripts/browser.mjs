@@ -7,7 +7,9 @@
 // JOB: {"url": "...", "width": 320, "height": 180, "timeout_ms": 120000, "launch_timeout_ms": 60000,
 //       "wait": "window.takigi.ready"            (a JS expression awaited after load),
 //       "steps": [{"expr": "window.takigi.renderAt(1.5)", "save_data_url": "/tmp/f.png"},
-//                 {"goto": "http://...", "wait": "..."} (loads another page; result {wait_error, page_text}), ...]}
+//                 {"goto": "http://...", "wait": "..."} (loads another page; result {wait_error, page_text}),
+//                 {"click": "#selector"} (a real mouse click: a user gesture; result true), ...],
+//       "args": ["--autoplay-policy=user-gesture-required"] (extra chromium flags)}
 // Prints one JSON object: {"ok", "results": [...], "console": [{type, text}], "page_errors": [...],
 //                          "error": "..." (when not ok)}.
 import { chromium } from 'playwright-core';
@@ -27,7 +29,7 @@ let context;
 try {
   context = await chromium.launchPersistentContext(userDir, {
     executablePath: process.env.TAKIGI_CHROMIUM || '/usr/bin/chromium',
-    headless: true, args: FLAGS, viewport: { width: job.width ?? 320, height: job.height ?? 180 },
+    headless: true, args: [...FLAGS, ...(job.args ?? [])], viewport: { width: job.width ?? 320, height: job.height ?? 180 },
     deviceScaleFactor: 1, timeout: job.launch_timeout_ms ?? 60000,
   });
   const page = context.pages()[0] ?? await context.newPage();
@@ -43,6 +45,7 @@ try {
     }
   }
   for (const step of job.steps ?? []) {
+    if (step.click) { await page.click(step.click); out.results.push(true); continue; }
     if (step.goto) {                       // a new page load (e.g. another bundle): {goto, wait}
       await page.goto(step.goto, { waitUntil: 'load' });
       let err = null;

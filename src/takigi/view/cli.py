@@ -77,16 +77,19 @@ def serve(srv: ViewerServer, open_browser: bool = False) -> int:
 
 
 def _render(args: argparse.Namespace) -> int:
-    if args.audio is not None:
+    if args.video is None and args.audio is not None:
         from takigi.music.cli import render_audio_args
         return render_audio_args(args)
-    if args.out is None:
-        raise InputError("give --out (a PNG file or a frames directory), or --audio WAV", entry="--out")
+    if args.out is None and args.video is None:
+        raise InputError("give --out (a PNG file or a frames directory), --audio WAV or --video MP4", entry="--out")
     kw = dict(width=args.width, height=args.height, seed=args.seed, camera=args.camera, tonemap=args.tonemap,
               exposure=args.exposure, fire=args.fire, static=args.static, sky_time=args.sky_time,
               sky_rate=args.sky_rate,
               still=args.still, cloth=args.cloth,
               quiet=args.quiet)
+    if args.video is not None:         # frames and sound muxed into one MP4 (takigi.music.video, docs/music.md)
+        from takigi.music.cli import render_video_args
+        return render_video_args(args, kw)
     if args.layout is not None:
         from takigi.view.exhibit_cli import render_layout_args
         if args.cloth is not None:     # the exhibit's render does not pass it on yet: refuse, never ignore

@@ -18,10 +18,10 @@
 //     o 570/840/2410, a 730/1090/2440 Hz); "yo" = i -> o, "ho" = aspiration then o,
 //     "iya" = i -> a.
 import { mulberry32 } from './rng';
-import { Mixer } from './mix';
+import { Mixer, type Sum } from './mix';
 
-/** An instrument's output: `mix` sums its strokes bit-exactly (mix.ts). */
-export interface Voice { ctx: BaseAudioContext; mix: Mixer; noise: AudioBuffer; seed: number }
+/** An instrument's output: `mix` sums its strokes (bit-exactly offline, mix.ts). */
+export interface Voice { ctx: BaseAudioContext; mix: Sum; noise: AudioBuffer; seed: number }
 
 export const SPECTRA: Record<string, [number, number]> = {
   'kotsuzumi.pon': [150, 600], 'kotsuzumi.ta': [400, 6000], 'otsuzumi.kan': [800, 8000],

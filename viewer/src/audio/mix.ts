@@ -4,7 +4,17 @@
 // the order (IEEE addition commutes), so a Mixer sums any number of signals as a chain of
 // two-input unity GainNodes: ((a + b) + c) + ... — the same floats on every run.
 
-export class Mixer {
+/** Where a voice's strokes go: a Mixer (offline, bit-exact) or a DirectSum (live). */
+export interface Sum { add(node: AudioNode): void }
+
+/** Live playback's sum: every node straight into `dest` (an ulp of order does not matter
+ *  there, and a Mixer's chain would grow with every stroke of a long performance). */
+export class DirectSum implements Sum {
+  constructor(private dest: AudioNode) {}
+  add(node: AudioNode): void { node.connect(this.dest); }
+}
+
+export class Mixer implements Sum {
   private last: AudioNode | null = null;
   constructor(private ctx: BaseAudioContext, private dest: AudioNode) {}
 

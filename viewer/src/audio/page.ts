@@ -1,9 +1,23 @@
 // The offline audio page (viewer/audio.html, docs/music.md "Offline render"): `takigi render
 // --audio` opens it in headless Chromium and calls window.takigiAudio.render(...), then reads
 // the samples back in chunks of interleaved little-endian float32, base64.
-import { scheduleScore, type TimedEvent } from './schedule';
+import { scheduleScore, type Spatial, type TimedEvent } from './schedule';
+import { hrtfLatencyFrames, listenerLookAt, soundStage, type Vec3 } from './spatial';
+import { timedEvents, type Score } from './score';
+import { crackleSeed, pops } from './crackle';
+import type { FlickerSignal } from '../flicker';
 
-interface RenderOptions { start: number; duration: number; seed: number; sampleRate: number; only?: string[] }
+interface Flicker { sampleRateHz: number; loopS: number; signals: number[][] }
+interface RenderOptions {
+  start: number; duration: number; seed: number; sampleRate: number; only?: string[];
+  /** HRTF placement: bundle.json (its stage and bonfires parts) and the listener's eye and target. */
+  spatial?: { bundle: unknown; eye: Vec3; target: Vec3 } | null;
+  /** The fires' flicker (lights/fire.json), for the crackle. */
+  flicker?: Flicker | null;
+}
+
+const signals = (f: Flicker | null | undefined): FlickerSignal[] | null =>
+  f ? f.signals.map((x) => ({ sampleRateHz: f.sampleRateHz, loopS: f.loopS, samples: Float64Array.from(x) })) : null;
 
 let samples: Float32Array | null = null;
 
@@ -18,13 +32,24 @@ const api = {
   /** Render `events` offline; returns {frames, scheduled}; the samples wait for chunk(). */
   async render(events: TimedEvent[], o: RenderOptions) {
     const frames = Math.round(o.duration * o.sampleRate);
-    const ctx = new OfflineAudioContext({ numberOfChannels: 2, length: frames, sampleRate: o.sampleRate });
-    const scheduled = scheduleScore(ctx, events, { start: o.start, duration: o.duration, seed: o.seed, only: o.only });
+    // HRTF panners delay their output by `lag` frames: render that much longer, drop the start
+    const lag = o.spatial ? await hrtfLatencyFrames(o.sampleRate) : 0;
+    const ctx = new OfflineAudioContext({ numberOfChannels: 2, length: frames + lag, sampleRate: o.sampleRate });
+    const spatial: Spatial | null = o.spatial
+      ? { stage: soundStage(o.spatial.bundle), listener: listenerLookAt(o.spatial.eye, o.spatial.target) } : null;
+    const scheduled = scheduleScore(ctx, events, { start: o.start, duration: o.duration, seed: o.seed, only: o.only,
+      spatial, flicker: signals(o.flicker) });
     const buf = await ctx.startRendering();
     const l = buf.getChannelData(0), r = buf.getChannelData(1);
     samples = new Float32Array(frames * 2);
-    for (let i = 0; i < frames; i++) { samples[2 * i] = l[i]; samples[2 * i + 1] = r[i]; }
-    return { frames, scheduled };
+    for (let i = 0; i < frames; i++) { samples[2 * i] = l[i + lag]; samples[2 * i + 1] = r[i + lag]; }
+    return { frames, scheduled, lag };
+  },
+  /** Test hooks: the TS port of timed_events (score.ts), a fire's pop times (crackle.ts). */
+  timedEvents(score: Score) { return timedEvents(score); },
+  hrtfLatencyFrames(sampleRate: number) { return hrtfLatencyFrames(sampleRate); },
+  pops(f: Flicker | null, fire: number, seed: number, t0: number, t1: number) {
+    return pops(signals(f)?.[fire] ?? null, fire, crackleSeed(seed), t0, t1);
   },
   /** Frames [i0, i1) of the last render, interleaved stereo float32 LE, base64. */
   chunk(i0: number, i1: number): string {

@@ -1,0 +1,230 @@
+// Live playback in the viewer (docs/music.md, "Live playback"): the hayashi and the fires'
+// crackle played on an AudioContext, on the performance clock (the viewer's t: the same clock
+// as the motion, the flicker and the flames), HRTF-placed with the listener on the camera.
+//
+// - Start: browsers start an AudioContext only after a user gesture, so nothing sounds until
+//   the visitor presses the "sound" button or clicks / presses a key on the page (?audio=0:
+//   no audio at all; render mode never plays).
+// - Clock: the audio clock is the context time being heard now (getOutputTimestamp: the
+//   contextTime at the output's performanceTime, carried forward to performance.now()), mapped
+//   to performance time by an anchor (ctx0, t0) taken at a (re)sync: audioT = t0 + (heard -
+//   ctx0). Each frame compares it with the viewer's t; a difference over RESYNC_S (a seek, the
+//   loop's wrap, a pause, a drifting device clock) re-anchors: the scheduled sounds fade out in
+//   10 ms and scheduling starts again from t. Audio plays only while the clock runs at speed 1.
+// - Scheduling: every TICK_MS the strokes and crackle chunks that begin in the next
+//   LOOKAHEAD_S of audio time are scheduled at ctx0 + (t_e - t0) - lag (lag: the HRTF panner's
+//   delay, spatial.ts), independently of the frame rate (a slow frame does not starve it).
+// - Listener: each frame, the camera the frame was drawn from: the desktop camera, the XR
+//   head (the XR camera: the eyes' centre) in a WebXR session, the exhibit screen's eye.
+import type { App } from '../app';
+import { noiseBuffer } from './rng';
+import { INSTRUMENTS, MASTER_GAIN, makeOutputs, makeVoices, scheduleCrackle, scheduleEvents, type Outputs,
+  type TimedEvent } from './schedule';
+import { hrtfLatencyFrames, listenerOf, setListener, soundStage } from './spatial';
+import { crackleSeed } from './crackle';
+import { timedEvents, type Score } from './score';
+import type { FlickerSignal } from '../flicker';
+import defaultScore from './default_score.json';
+
+export const LOOKAHEAD_S = 0.5;
+export const TICK_MS = 50;
+export const RESYNC_S = 0.02;
+export const CHUNK_S = 0.5;
+export const CLOCK_TAU_MS = 2000;
+export const LIVE_SEED = 27;          // takigi.music.render.DEFAULT_SEED: the same noise as the offline render
+
+interface Segment { gains: GainNode[]; voices: ReturnType<typeof makeVoices>; fires: AudioNode[]; until: number; chunk: number }
+export interface ClockSample { t: number; audio: number; wallMs: number; state: string; resyncs: number }
+
+/** The score the live viewer plays: the bundle's score.json where bundle.json lists one (its
+ *  `files`), else the default score. */
+export async function loadScore(bundleUrl: string, json: any): Promise<TimedEvent[]> {
+  let s: Score = defaultScore as unknown as Score;
+  if (json?.files && 'score.json' in json.files) {
+    const r = await fetch(new URL('score.json', new URL(bundleUrl, location.href)), { cache: 'no-store' });
+    if (!r.ok) throw new Error(`bundle score.json: HTTP ${r.status}`);
+    s = await r.json();
+  }
+  return timedEvents(s);
+}
+
+export class LiveAudio {
+  ctx: AudioContext | null = null;
+  resyncs = 0;
+  /** The last frame's two clocks (performance time, the audio clock mapped to it). */
+  last: ClockSample | null = null;
+  private outs: Outputs | null = null;
+  private noise: AudioBuffer | null = null;
+  private lag = 0;
+  private anchor = { ctx: 0, t: 0 };
+  private seg: Segment | null = null;
+  private signals: (FlickerSignal | null)[] = [];
+  private waiters: ((s: ClockSample) => void)[] = [];
+  private timer = 0;
+  private starting: Promise<void> | null = null;
+
+  constructor(readonly app: App, readonly events: TimedEvent[], readonly seed = LIVE_SEED) {
+    const b = app.bundle;
+    this.signals = b.fireSites.map((s) => b.fire.fires[s.fireIndex]?.signal ?? null);
+  }
+
+  /** Start (or resume) the sound: call from a user gesture's handler. */
+  start(): Promise<void> {
+    if (this.ctx) return this.ctx.resume();
+    const ctx = new AudioContext({ latencyHint: 'interactive' });
+    this.ctx = ctx;
+    const resumed = ctx.resume();                  // inside the gesture
+    this.starting = (async () => {
+      this.lag = (await hrtfLatencyFrames(ctx.sampleRate)) / ctx.sampleRate;
+      const master = new GainNode(ctx, { gain: MASTER_GAIN });
+      master.connect(ctx.destination);
+      const stage = soundStage(this.app.bundle.json);
+      this.outs = makeOutputs(ctx, master, { stage, listener: listenerOf(this.app.camera.matrixWorld) },
+        Math.min(stage.fires.length, this.signals.length), false);
+      this.noise = noiseBuffer(ctx, 4, this.seed);
+      await resumed;
+      this.timer = window.setInterval(() => this.pump(), TICK_MS);
+    })();
+    return this.starting;
+  }
+
+  /** Suspend the sound (the button's second press). */
+  async stop(): Promise<void> { this.cut(); if (this.ctx) await this.ctx.suspend(); }
+
+  get running(): boolean { return !!this.ctx && this.ctx.state === 'running' && !!this.outs; }
+
+  /** The context time being heard now, as the device reports it: getOutputTimestamp's
+   *  (contextTime, performanceTime) carried forward to performance.now(). */
+  heardRaw(): number {
+    const c = this.ctx!;
+    const ts = c.getOutputTimestamp?.();
+    if (ts && (ts.contextTime ?? 0) > 0 && (ts.performanceTime ?? 0) > 0) return ts.contextTime! + (performance.now() - ts.performanceTime!) / 1000;
+    return c.currentTime - (c.outputLatency || c.baseLatency || 0);
+  }
+
+  private offEma: number | null = null;
+  private offAt = 0;
+  /** The context time being heard now, its offset from performance.now() low-passed (time
+   *  constant CLOCK_TAU_MS): the device's timestamps jitter by the audio callback's scheduling
+   *  (tens of ms on a loaded machine), a real rate difference passes. A jump over 0.25 s (a
+   *  suspend, a device change) is taken at once. */
+  heard(): number {
+    const now = performance.now(), off = this.heardRaw() - now / 1000;
+    if (this.offEma === null || Math.abs(off - this.offEma) > 0.25) this.offEma = off;
+    else this.offEma += (1 - Math.exp(-(now - this.offAt) / CLOCK_TAU_MS)) * (off - this.offEma);
+    this.offAt = now;
+    return now / 1000 + this.offEma;
+  }
+
+  /** The audio clock in performance time (NaN before the first sync). */
+  audioTime(): number { return this.seg ? this.anchor.t + (this.heard() - this.anchor.ctx) : NaN; }
+
+  /** Each frame, after it is drawn: the listener to the camera, the clocks compared. `t` is the
+   *  frame's performance time, taken at performance.now() = `frameMs`; at speed 1 the
+   *  performance clock now is t + (performance.now() - frameMs) / 1000, the instant the audio
+   *  clock is read at (a frame that took long to draw is not a clock difference). */
+  tick(t: number, playing: boolean, frameMs = performance.now()): void {
+    if (!this.running) return;
+    const xr = this.app.renderer.xr;
+    const cam = xr.enabled && xr.isPresenting ? xr.getCamera() : this.app.camera;
+    setListener(this.ctx!, listenerOf(cam.matrixWorld), 0.02);
+    if (!playing) { this.cut(); this.lastFrame = null; return; }
+    this.lastFrame = { t, ms: frameMs };
+    const perfNow = () => t + (performance.now() - frameMs) / 1000;
+    if (!this.seg || !(Math.abs(this.audioTime() - perfNow()) <= RESYNC_S)) this.sync(perfNow());
+    const wallMs = performance.now(), audio = this.audioTime();
+    const s: ClockSample = { t: t + (wallMs - frameMs) / 1000, audio, wallMs, state: this.ctx!.state, resyncs: this.resyncs };
+    this.last = s;
+    for (const w of this.waiters.splice(0)) w(s);
+  }
+
+  private lastFrame: { t: number; ms: number } | null = null;
+  /** Both clocks now (performance time): the viewer's (the last frame's t carried forward at
+   *  speed 1) and the audio clock; a test hook. */
+  sample(): ClockSample | null {
+    if (!this.lastFrame || !this.seg) return null;
+    const wallMs = performance.now();
+    return { t: this.lastFrame.t + (wallMs - this.lastFrame.ms) / 1000, audio: this.audioTime(), wallMs,
+      state: this.ctx!.state, resyncs: this.resyncs };
+  }
+
+  /** Test hook: the clocks at the next frame. */
+  nextFrame(): Promise<ClockSample> { return new Promise((res) => this.waiters.push(res)); }
+
+  private sync(t: number): void {
+    if (this.seg) this.resyncs++;        // a re-anchoring while playing (not the first sync, nor one after a pause)
+    this.cut();
+    const ctx = this.ctx!;
+    this.anchor = { ctx: this.heard(), t };    // t: the performance clock at this instant
+    // this segment's gains in front of the panners: a resync fades them out, whatever is scheduled
+    const perInst: Record<string, GainNode> = {};
+    for (const k of INSTRUMENTS) { perInst[k] = new GainNode(ctx); perInst[k].connect(this.outs!.inst[k]); }
+    const fires = this.outs!.fires.map((p) => { const g = new GainNode(ctx); g.connect(p); return g; });
+    const until = this.perfAt(ctx.currentTime + 0.01);
+    this.seg = { gains: [...Object.values(perInst), ...fires], voices: makeVoices(ctx, perInst, this.noise!, this.seed, false),
+      fires, until, chunk: Math.floor(until / CHUNK_S) };
+    this.pump();
+  }
+
+  /** The performance time whose sound starts at context time c. */
+  private perfAt(c: number): number { return this.anchor.t + (c + this.lag - this.anchor.ctx); }
+
+  private cut(): void {
+    const seg = this.seg;
+    if (!seg || !this.ctx) { this.seg = null; return; }
+    const now = this.ctx.currentTime;
+    for (const g of seg.gains) {
+      g.gain.setValueAtTime(1, now);
+      g.gain.linearRampToValueAtTime(0, now + 0.01);
+      setTimeout(() => g.disconnect(), 100);
+    }
+    this.seg = null;
+  }
+
+  private pump(): void {
+    const seg = this.seg, ctx = this.ctx;
+    if (!seg || !ctx || ctx.state !== 'running') return;
+    const horizon = this.audioTime() + LOOKAHEAD_S, off = this.anchor.ctx - this.lag;
+    if (horizon > seg.until) {
+      scheduleEvents(seg.voices, this.events, seg.until, horizon, this.anchor.t, off);
+      seg.until = horizon;
+    }
+    for (; seg.chunk * CHUNK_S < horizon; seg.chunk++) {
+      const t0 = seg.chunk * CHUNK_S;
+      let when = off + (t0 - this.anchor.t), offset = 0;
+      const early = ctx.currentTime + 0.005;
+      if (when < early) { offset = early - when; when = early; }
+      if (offset >= CHUNK_S) continue;
+      seg.fires.forEach((dest, i) => scheduleCrackle(ctx, dest, this.signals[i], i, crackleSeed(this.seed), t0, CHUNK_S, when, offset));
+    }
+  }
+}
+
+/** The sound button and the first-gesture start (main.ts calls this in interactive mode). */
+export async function setupLiveAudio(app: App, q: URLSearchParams, api: Record<string, unknown>): Promise<LiveAudio | null> {
+  if (q.get('audio') === '0') return null;
+  const live = new LiveAudio(app, await loadScore(app.bundle.url, app.bundle.json));
+  const btn = document.createElement('button');
+  btn.id = 'takigi-sound';
+  btn.textContent = 'sound on';
+  btn.title = 'the hayashi and the fires (browsers start sound only on a click)';
+  btn.style.cssText = 'position:fixed;left:8px;bottom:8px;z-index:20;font:12px sans-serif;padding:4px 8px;opacity:0.8';
+  document.body.appendChild(btn);
+  let on = false;
+  const toggle = async () => {
+    on = !on;
+    btn.textContent = on ? 'sound off' : 'sound on';
+    if (on) await live.start(); else await live.stop();
+  };
+  btn.addEventListener('click', (e) => { e.stopPropagation(); void toggle(); });
+  const first = (e: Event) => { if (e.target !== btn && !on && !live.ctx) void toggle(); };
+  window.addEventListener('pointerdown', first, { once: true });
+  window.addEventListener('keydown', first, { once: true });
+  api.audio = {
+    live, state: () => ({ ctx: live.ctx?.state ?? 'none', running: live.running, resyncs: live.resyncs, last: live.last,
+      lag: live.ctx ? (live as unknown as { lag: number }).lag : null, sampleRate: live.ctx?.sampleRate ?? null }),
+    nextFrame: () => live.nextFrame(),
+    sample: () => live.sample(),
+  };
+  return live;
+}
