@@ -38,6 +38,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "bench"))
 
 CLOSEUP_DISTANCE_M = 0.6
 CLOSEUP_JOINT = "Spine2"
@@ -63,6 +64,16 @@ JS_COSTUME = """((mode) => { const a = window.takigi.app;
     if (u.uBtfCull && a._benchCull === undefined) { a._benchCull = u.uBtfCull.value; a._benchFold = u.uBtfStaticFold ? u.uBtfStaticFold.value : 0; }
     if (u.uBtfCull) u.uBtfCull.value = mode === 'btf-nocull' ? 0 : a._benchCull;
     if (u.uBtfStaticFold) u.uBtfStaticFold.value = mode === 'btf-nocull' || mode === 'btf-nofold' ? 0 : a._benchFold;
+    // profiling (--profile): 'btf-aN' compiles the shader with BTF_ABLATE = N (btf_fetch.glsl),
+    // 'btf-0lights' leaves only the SH term (no static light, no fire in the loops)
+    const mat = a.btfMaterial, ab = mode.startsWith('btf-a') ? Number(mode.slice(5)) : 0;
+    if ((mat.defines.BTF_ABLATE || 0) !== ab) { if (ab) mat.defines.BTF_ABLATE = ab; else delete mat.defines.BTF_ABLATE; mat.needsUpdate = true; }
+    if (!a.rig._benchUpdate) { a.rig._benchUpdate = a.rig.update; a.rig.update = function (t) { this._benchUpdate(t);
+      if (this._benchNoLights) { this.uniforms.uNumStatic.value = 0; this.uniforms.uNumFires.value = 0; this.uniforms.uNumDyn.value = 0; } }; }
+    a.rig._benchNoLights = mode === 'btf-0lights';
+    // 'btf-trilinear': the level blend over the whole level interval (btf_fetch.glsl uBtfLevelBlend = 1)
+    const lb = mat.uniforms.uBtfLevelBlend;
+    if (lb) { if (a._benchBlend === undefined) a._benchBlend = lb.value; lb.value = mode === 'btf-trilinear' ? 1 : a._benchBlend; }
   }
   return mode; })"""
 
@@ -79,6 +90,88 @@ JS_CLOSEUP = """((joint, dist, fov) => { const a = window.takigi.app;
   a.controls.target.set(p[0], p[1], p[2]); a.camera.lookAt(p[0], p[1], p[2]);
   a.camera.updateProjectionMatrix(); a.controls.update();
   return { eye: a.camera.position.toArray(), target: p }; })"""
+
+
+# --profile: mode -> what it leaves of the BTF shader (btf_fetch.glsl BTF_ABLATE; bench JS above)
+PROFILE = {
+    "btf": "full shader (default: cull + fold)",
+    "btf-nofold": "every static light in the loops (no fold)",
+    "btf-trilinear": "the level blend over the whole level interval (uBtfLevelBlend = 1)",
+    "btf-0lights": "no light in the loops (SH term only, all taps and lobes)",
+    "btf-a1": "diffuse term only (no lobe fetched or shaded)",
+    "btf-a2": "one lobe (k = 0 only)",
+    "btf-a3": "texel fetches + unpacking only (no light sum)",
+    "btf-a4": "SH term only per tap (layer-0 fetch)",
+    "btf-a5": "one tap (nearest texel of one level), full light sums",
+}
+
+
+def profile_steps(views):
+    """After the timing rounds: the light counts the shader loops over, and the ID pass plus the
+    tap-count pass (BTF_ABLATE 6: red = taps / 8, green = lod / 8) of each view."""
+    steps = []
+    for view in views:
+        if view == "closeup":
+            steps.append({"expr": f"{JS_CLOSEUP}({json.dumps(CLOSEUP_JOINT)}, {CLOSEUP_DISTANCE_M}, 40)"})
+        else:
+            steps.append({"expr": "(window.takigi.app.setCamera(window.takigi.app.bundle.defaultCamera), 'default')"})
+        steps.append({"expr": f"({JS_COSTUME}('btf'), window.takigi.app.setTime(0), (() => {{ const u = window.takigi.app.rig.uniforms;"
+                              " return {static: u.uNumStatic.value, fires: u.uNumFires.value, dyn: u.uNumDyn.value}; })())"})
+        steps.append({"expr": "window.takigi.renderIdsAt(0)"})
+        steps.append({"expr": f"({JS_COSTUME}('btf-a6'), window.takigi.renderAt(0))"})
+        steps.append({"expr": f"({JS_COSTUME}('btf'), 1)"})
+    return steps
+
+
+def _png(data_url):
+    import base64
+
+    import numpy as np
+    from PIL import Image
+    return np.asarray(Image.open(io.BytesIO(base64.b64decode(data_url.split(",", 1)[1]))).convert("RGB"))
+
+
+def print_profile(views, settings, times, extra):
+    """The per-term table: each mode's per-pixel cost against MeshPhysical (same rounds)."""
+    import numpy as np
+    it = iter(extra)
+    for view in views:
+        next(it)
+        counts = next(it)
+        ids = _png(next(it))
+        taps = _png(next(it))
+        next(it)
+        mask = (ids[..., 0] > 250) & (ids[..., 2] < 5)
+        n_taps = np.rint(taps[..., 0][mask] / 255 * 8).astype(int)
+        lod = taps[..., 1][mask] / 255 * 8
+        hist = ", ".join(f"{k}: {np.mean(n_taps == k):.0%}" for k in range(1, 9) if np.mean(n_taps == k) >= 0.005)
+        print()
+        print(f"profile, {view}: the loops see {counts['static']} static lights, {counts['fires']} fires, {counts['dyn']} dynamic; "
+              f"taps per costume pixel: mean {n_taps.mean():.2f} ({hist}); level: median {np.median(lod):.2f} "
+              f"(5-95 %: {np.percentile(lod, 5):.2f}-{np.percentile(lod, 95):.2f})")
+        for setting in settings:
+            b, p = times[(view, setting, "basic")], times[(view, setting, "physical")]
+            full = [t - bb for t, bb in zip(times[(view, setting, "btf")], b)]
+            print()
+            print(f"| {view}, shadows + reflection {setting}: what is left of the shader | ms | per-pixel ratio to MeshPhysical | share of the full BTF's increment |")
+            print("|---|---|---|---|")
+            for m, what in PROFILE.items():
+                t = times[(view, setting, m)]
+                per = [(tt - bb) / (pp - bb) for tt, pp, bb in zip(t, p, b) if pp - bb > 0.05 * bb]
+                share = statistics.median([(tt - bb) / f for tt, bb, f in zip(t, b, full) if f > 0] or [float("nan")])
+                print(f"| `{m}`: {what} | {statistics.median(t):.0f} | {statistics.median(per) if per else float('nan'):.2f} | {share:.2f} |")
+
+
+# JS: n frames of the current costume mode, each finished by a 1-pixel readback (as
+# window.takigi.timeFrames), after one warm-up frame (compiles); returns the wall ms per frame
+# and the epoch instants (ms) around the timed frames, for the CPU sampler (bench_viewer_cpu.py).
+JS_TIME = """((n) => { const a = window.takigi.app, gl = a.renderer.getContext(), px = new Uint8Array(4);
+  const frame = (t) => { a.setTime(t); a.render(); gl.readPixels(0, 0, 1, 1, gl.RGBA, gl.UNSIGNED_BYTE, px); };
+  frame(0);
+  const t0 = performance.timeOrigin + performance.now();
+  for (let i = 0; i < n; i++) frame((i + 1) / 60);
+  const t1 = performance.timeOrigin + performance.now();
+  return { ms_per_frame: (t1 - t0) / n, t0, t1, frames: n }; })"""
 
 
 def default_bundle() -> tuple[Path, str]:
@@ -122,7 +215,7 @@ def plan(views, settings, rounds, frames, modes=MODES):
             for r in range(rounds):
                 order = modes if r % 2 == 0 else modes[::-1]
                 for mode in order:
-                    steps.append({"expr": f"({JS_COSTUME}('{mode}'), window.takigi.timeFrames({frames}, 0))"})
+                    steps.append({"expr": f"({JS_COSTUME}('{mode}'), {JS_TIME}({frames}))"})
                     keys.append((view, setting, mode))
     return steps, keys
 
@@ -138,15 +231,21 @@ def main(argv=None) -> int:
     ap.add_argument("--settings", default="off,on", help="shadows + reflection: off, on or both")
     ap.add_argument("--fixture", action="store_true", help="the tests' fixture bundle")
     ap.add_argument("--viewer-dir", help="a built viewer to serve instead of viewer/dist (e.g. an older commit's build)")
+    ap.add_argument("--wall", action="store_true",
+                    help="ratios from wall-clock frame times instead of the browser's CPU time")
     ap.add_argument("--json", help="also write the per-round times here (JSON)")
     ap.add_argument("--ablate", action="store_true",
                     help="also time the BTF with the specular cull off (btf-nocull)")
+    ap.add_argument("--profile", action="store_true",
+                    help="also time the BTF per term (PROFILE: diffuse only, one lobe, fetches only, SH only, one tap, "
+                         "lights 0 / default / fold off) and print where each pixel's taps go")
     args = ap.parse_args(argv)
     views = [v for v in args.views.split(",") if v]
     settings = [s for s in args.settings.split(",") if s]
     if not set(views) <= {"audience", "closeup"} or not set(settings) <= {"off", "on"} or not views or not settings:
         ap.error("--views takes audience,closeup; --settings takes off,on")
 
+    from bench_viewer_cpu import CpuSampler
     from takigi.view.browser import console_errors, run_job
     from takigi.view.render import viewer_query
     from takigi.view.server import ViewerServer
@@ -156,9 +255,13 @@ def main(argv=None) -> int:
     else:
         bundle, what = fixture_bundle() if args.fixture else default_bundle()
     q = viewer_query(args.width, args.height, mode="render", still=True)
-    modes = MODES + (("btf-nofold", "btf-nocull") if args.ablate else ())
+    modes = MODES + (("btf-nofold", "btf-nocull", "btf-trilinear") if args.ablate else ())
+    if args.profile:
+        modes += tuple(m for m in PROFILE if m not in modes)
     steps, keys = plan(views, settings, args.rounds, args.frames, modes)
-    with ViewerServer(bundle, viewer_dir=args.viewer_dir) as srv:
+    if args.profile:
+        steps += profile_steps(views)
+    with ViewerServer(bundle, viewer_dir=args.viewer_dir) as srv, CpuSampler() as cpu:
         out = run_job({"url": f"{srv.url}index.html?{q}", "width": args.width, "height": args.height,
                        "wait": "window.takigi.ready", "steps": steps}, timeout_s=3600)
     if out.get("page_text") or out.get("wait_error"):
@@ -166,7 +269,8 @@ def main(argv=None) -> int:
         return 1
     res = iter(out["results"])
     renderer = next(res)
-    times: dict = {}
+    times: dict = {}    # CPU ms per frame of the browser's processes (the default measure)
+    wall: dict = {}     # wall ms per frame
     share: dict = {}
     for view in views:
         next(res)                                     # the camera step
@@ -175,10 +279,18 @@ def main(argv=None) -> int:
             next(res)                                 # the options step
             for r in range(args.rounds):
                 for mode in (modes if r % 2 == 0 else modes[::-1]):
-                    times.setdefault((view, setting, mode), []).append(next(res)["ms_per_frame"])
+                    r = next(res)
+                    wall.setdefault((view, setting, mode), []).append(r["ms_per_frame"])
+                    times.setdefault((view, setting, mode), []).append(
+                        1e3 * cpu.cpu_between(r["t0"] / 1e3, r["t1"] / 1e3) / r["frames"])
+    measured = "wall ms" if args.wall else "CPU ms of the browser's processes"
+    if args.wall:
+        times = wall
+    extra = list(res)
     errs = console_errors(out)
     print(f"bundle: {bundle} ({what}); viewer: {args.viewer_dir or 'viewer/dist'}")
-    print(f"renderer: {renderer}; {args.width}x{args.height}, {args.rounds} rounds x {args.frames} frames per material"
+    print(f"renderer: {renderer}; {args.width}x{args.height}, {args.rounds} rounds x {args.frames} frames per material; "
+          f"times: {measured} per frame"
           f"{'; console errors: ' + '; '.join(errs) if errs else ''}")
     print()
     print("| view | costume share of pixels | shadows + reflection | basic ms | MeshPhysical ms | BTF ms | "
@@ -199,16 +311,19 @@ def main(argv=None) -> int:
                   f"{statistics.median(t):.0f} | **{ratio:.2f}** | {', '.join(f'{x:.2f}' for x in per)} | {frame:.2f} |")
     if args.ablate:
         print()
-        print("| view | shadows + reflection | per-pixel ratio: no cull, no fold | + specular cull | + static fold (default) |")
-        print("|---|---|---|---|---|")
+        print("| view | shadows + reflection | per-pixel ratio: no cull, no fold | + specular cull | + static fold, "
+              "level blend window 0.5 (default) | default, trilinear over the whole interval |")
+        print("|---|---|---|---|---|---|")
         for view in views:
             for setting in settings:
                 row = []
-                for m in ("btf-nocull", "btf-nofold"):
+                for m in ("btf-nocull", "btf-nofold", "btf-trilinear"):
                     b, p, t0 = (times[(view, setting, x)] for x in ("basic", "physical", m))
                     ok0 = [(tb - bb) / (pp - bb) for tb, pp, bb in zip(t0, p, b) if pp - bb > 0.05 * bb]
                     row.append(statistics.median(ok0) if ok0 else float("nan"))
-                print(f"| {view} | {setting} | {row[0]:.2f} | {row[1]:.2f} | {summary[(view, setting)]:.2f} |")
+                print(f"| {view} | {setting} | {row[0]:.2f} | {row[1]:.2f} | {summary[(view, setting)]:.2f} | {row[2]:.2f} |")
+    if args.profile:
+        print_profile(views, settings, times, extra)
     print()
     for (view, setting), ratio in summary.items():
         target = " (target <= 2.5: " + ("met" if ratio <= 2.5 else "NOT met") + ")" if view == "closeup" else ""
@@ -217,7 +332,8 @@ def main(argv=None) -> int:
         from takigi.atomic import atomic_file
         with atomic_file(args.json) as tmp:
             Path(tmp).write_text(json.dumps({"renderer": renderer, "share": share,
-                                             "times": {"/".join(k): v for k, v in times.items()}}, indent=1))
+                                             "times": {"/".join(k): v for k, v in times.items()},
+                                             "wall": {"/".join(k): v for k, v in wall.items()}}, indent=1))
     return 0
 
 

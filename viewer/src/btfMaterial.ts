@@ -9,6 +9,9 @@ import { MAX_LEVELS, MAX_MATS, type BtfAtlas } from './btfAtlas';
 import { packedAtlas } from './btfPack';
 import { MAX_DYN, MAX_FIRES, MAX_STATIC, type LightRig } from './lights';
 
+/** Width of the BTF level blend window (btf_fetch.glsl btfFilteredRadiance). */
+export const LEVEL_BLEND = 0.5;
+
 export interface SlotUniform { scale: THREE.Vector2 }
 
 /** Program defines. `models`: the reflectance models the program must evaluate (the
@@ -34,6 +37,9 @@ export function atlasUniforms(atlas: BtfAtlas) {
     uBtfModel: { value: atlas.models },
     uBtfForceLevel: { value: -1 },
     uBtfLodBias: { value: 0 },
+    // the level blend window of btfFilteredRadiance (btf_fetch.glsl): 1 = trilinear over the
+    // whole level interval, 0.5 = over its middle half (docs/viewer.md "Shader cost")
+    uBtfLevelBlend: { value: LEVEL_BLEND },
   };
 }
 

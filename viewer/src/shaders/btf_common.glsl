@@ -10,6 +10,21 @@
 
 #define BTF_PI 3.141592653589793
 
+// BTF_ABLATE (profiling only, set by bench/bench_viewer.py --profile; the viewer never sets
+// it): 1 diffuse term only, 2 one lobe, 3 texel fetches only, 4 SH term only, 5 one tap
+// (nearest texel, one level), 6 the taps a pixel shades as its colour (red = taps / 8, green = lod / 8).
+#ifndef BTF_ABLATE
+#define BTF_ABLATE 0
+#endif
+#if BTF_ABLATE == 6
+float btfTaps = 0.0;
+#endif
+#if BTF_ABLATE == 2
+#define BTF_LOBES_SHADED 1
+#else
+#define BTF_LOBES_SHADED BTF_K
+#endif
+
 void btfTangentFrame( const in vec3 N, const in float psi, out vec3 T, out vec3 B ) {
 	vec3 T0 = vec3( cos( psi ), sin( psi ), 0.0 );
 	T = normalize( T0 - dot( T0, N ) * N );

@@ -90,10 +90,12 @@ void main() {
 	// one constant lobe on the macro normal, rho_d from the base colour map
 	int model = int( uAnalyticModel.x + 0.5 );
 	vec3 nA = vec3( 0.0, 0.0, 1.0 );
-	BtfLobe lobe = btfLobeFrom( nA, uAnalyticLobe.z, uAnalyticLobe.xy, uAnalyticRhoS, v, model, uAnalyticModel.yz );
+	BtfLobes lobes;
+	lobes.on = bvec4( true, false, false, false );
+	lobes.b0 = btfLobeFrom( nA, uAnalyticLobe.z, uAnalyticLobe.xy, uAnalyticRhoS, v, model, uAnalyticModel.yz );
 	vec3 rhoA = texture2D( uBaseMap, vBtfUv ).rgb * uBaseFactor;
-	vec3 L = ( btfDiffuse( rhoA, nA, v, toSample, vBtfWorldPos, shadow )
-		+ btfLobeLights( lobe, v, toSample, vBtfWorldPos, btfLightTotal( vBtfWorldPos ), shadow, model, uAnalyticModel.yz ) ) / BTF_PI;
+	vec3 L = btfShade( rhoA, nA, lobes, v, toSample, vBtfWorldPos, btfLightTotal( vBtfWorldPos ), shadow, model,
+		uAnalyticModel.yz ) / BTF_PI;
 #else
 	// Level and blend: the 4 nearest texels of the two nearest levels are shaded and their
 	// *radiance* mixed (bilinear + trilinear, btf_fetch; BTF_NEAREST: nearest texel); mixing
@@ -111,4 +113,9 @@ void main() {
 	#include <tonemapping_fragment>
 	#include <colorspace_fragment>
 	#include <fog_fragment>
+#ifndef BTF_ANALYTIC
+#if BTF_ABLATE == 6
+	gl_FragColor = vec4( btfTaps / 8.0, lod / 8.0, 0.0, 1.0 );   // profiling: taps shaded, level
+#endif
+#endif
 }

@@ -75,34 +75,6 @@ float btfFireShadow( const in int i, const in vec3 shadow ) {
 	return ( i == 0 ) ? shadow.y : ( ( i == 1 ) ? shadow.z : 1.0 );
 }
 
-// Diffuse irradiance E_d(n) of every light at normal n (sample frame) and scene point P,
-// before the clamp (the SH term is added by the caller). Lights below the cloth's macro
-// surface (l.z <= 0) are occluded by the cloth.
-vec3 btfDiffuseIrradiance( const in vec3 n, const in mat3 toSample, const in vec3 P, const in vec3 shadow ) {
-	vec3 Ed = vec3( 0.0 );
-	for ( int i = 0; i < BTF_MAX_STATIC; i ++ ) {
-		if ( i >= uNumStatic ) break;
-		vec3 l = toSample * uStaticDir[ i ];
-		if ( l.z <= 0.0 ) continue;
-		Ed += ( ( i == uBtfKeyLight ) ? shadow.x : 1.0 ) * uStaticE[ i ] * max( dot( l, n ), 0.0 );
-	}
-	for ( int i = 0; i < BTF_MAX_DYN; i ++ ) {
-		if ( i >= uNumDyn ) break;
-		vec3 l = toSample * uDynDir[ i ];
-		if ( l.z <= 0.0 ) continue;
-		Ed += uDynE[ i ] * max( dot( l, n ), 0.0 );
-	}
-	for ( int i = 0; i < BTF_MAX_FIRES; i ++ ) {
-		if ( i >= uNumFires ) break;
-		vec3 d = uFirePos[ i ] - P;
-		float d2 = max( dot( d, d ), 1e-4 );
-		vec3 l = toSample * ( d * inversesqrt( d2 ) );
-		if ( l.z <= 0.0 ) continue;
-		Ed += btfFireShadow( i, shadow ) * ( uFireI[ i ] / d2 ) * max( dot( l, n ), 0.0 );
-	}
-	return Ed;
-}
-
 // A lobe of normal N, tangent angle psi, sigma and rho_s prepared for view v.
 BtfLobe btfLobeFrom( const in vec3 N, const in float psi, const in vec2 sigma, const in vec3 rho_s, const in vec3 v,
 		const in int model, const in vec2 options ) {
@@ -131,52 +103,80 @@ vec3 btfLobeSpecular( const in BtfLobe b, const in vec3 l, const in vec3 v, cons
 #endif
 }
 
-// sum_l w_l E_l R_lobe(l, v) over every light: w_l the specular cull weight (btfCullWeight
-// of the light's luminance against `total`), shadow factors as the diffuse term's.
-vec3 btfLobeLights( const in BtfLobe b, const in vec3 v, const in mat3 toSample, const in vec3 P,
-		const in float total, const in vec3 shadow, const in int model, const in vec2 options ) {
+// The lobes of one texel, prepared for the view (btfLobeFrom); `on` marks the filled slots.
+// Separate members, no array (docs/viewer.md "Shader cost").
+struct BtfLobes {
+	BtfLobe b0;
+	BtfLobe b1;
+	BtfLobe b2;
+	BtfLobe b3;
+	bvec4 on;
+};
+
+// sum_k R_k(l, v) over the filled lobes for one light (spread: its angular spread).
+vec3 btfLobesSpecular( const in BtfLobes s, const in vec3 l, const in vec3 v, const in float spread, const in int model,
+		const in vec2 options ) {
+	vec3 r = vec3( 0.0 );
+	if ( s.on.x ) r += btfLobeSpecular( s.b0, l, v, spread, model, options );
+#if BTF_LOBES_SHADED > 1
+	if ( s.on.y ) r += btfLobeSpecular( s.b1, l, v, spread, model, options );
+#endif
+#if BTF_LOBES_SHADED > 2
+	if ( s.on.z ) r += btfLobeSpecular( s.b2, l, v, spread, model, options );
+#endif
+#if BTF_LOBES_SHADED > 3
+	if ( s.on.w ) r += btfLobeSpecular( s.b3, l, v, spread, model, options );
+#endif
+	return r;
+}
+
+// Radiance factor sum of one texel over every light, times pi (the caller divides):
+//   rho_dt max(0, E_d(n) + E_sh(n))  [0 where v.n <= 0]  +  sum_l w_l E_l sum_k R_k(l, v)
+// E_d(n) = sum_l E_l max(0, n . l) (lights.md: the diffuse irradiance, lights plus the SH
+// correction, clamped at 0 as a whole); w_l the specular cull weight (btfCullWeight of the
+// light's luminance against `total`); shadow factors on both terms. Lights below the cloth's
+// macro surface (l.z <= 0) are occluded by the cloth. One pass over the lights serves the
+// diffuse term and every lobe: a light's direction in the sample frame, its irradiance, cull
+// weight and (fires) distance and spread are computed once per texel, not once per term.
+vec3 btfShade( const in vec3 rho_dt, const in vec3 n, const in BtfLobes lobes, const in vec3 v, const in mat3 toSample,
+		const in vec3 P, const in float total, const in vec3 shadow, const in int model, const in vec2 options ) {
+	vec3 Ed = vec3( 0.0 );
 	vec3 spec = vec3( 0.0 );
 	for ( int i = 0; i < BTF_MAX_STATIC; i ++ ) {
 		if ( i >= uNumStatic ) break;
-		float w = btfCullWeight( dot( uStaticE[ i ], BTF_LUMA ), total );
-		if ( w <= 0.0 ) continue;
 		vec3 l = toSample * uStaticDir[ i ];
 		if ( l.z <= 0.0 ) continue;
-		float s = ( i == uBtfKeyLight ) ? shadow.x : 1.0;
-		spec += ( w * s ) * uStaticE[ i ] * btfLobeSpecular( b, l, v, uStaticSpread[ i ], model, options );
+		vec3 E = ( ( i == uBtfKeyLight ) ? shadow.x : 1.0 ) * uStaticE[ i ];
+		Ed += E * max( dot( l, n ), 0.0 );
+		float w = btfCullWeight( dot( uStaticE[ i ], BTF_LUMA ), total );
+		if ( w > 0.0 ) spec += w * E * btfLobesSpecular( lobes, l, v, uStaticSpread[ i ], model, options );
 	}
 	for ( int i = 0; i < BTF_MAX_DYN; i ++ ) {
 		if ( i >= uNumDyn ) break;
-		float w = btfCullWeight( dot( uDynE[ i ], BTF_LUMA ), total );
-		if ( w <= 0.0 ) continue;
 		vec3 l = toSample * uDynDir[ i ];
 		if ( l.z <= 0.0 ) continue;
-		spec += w * uDynE[ i ] * btfLobeSpecular( b, l, v, uDynSpread[ i ], model, options );
+		Ed += uDynE[ i ] * max( dot( l, n ), 0.0 );
+		float w = btfCullWeight( dot( uDynE[ i ], BTF_LUMA ), total );
+		if ( w > 0.0 ) spec += w * uDynE[ i ] * btfLobesSpecular( lobes, l, v, uDynSpread[ i ], model, options );
 	}
 	for ( int i = 0; i < BTF_MAX_FIRES; i ++ ) {
 		if ( i >= uNumFires ) break;
 		vec3 d = uFirePos[ i ] - P;
 		float d2 = max( dot( d, d ), 1e-4 );
-		vec3 E = uFireI[ i ] / d2;
-		float w = btfCullWeight( dot( E, BTF_LUMA ), total );
-		if ( w <= 0.0 ) continue;
 		float invd = inversesqrt( d2 );
 		vec3 l = toSample * ( d * invd );
 		if ( l.z <= 0.0 ) continue;
+		vec3 E = uFireI[ i ] / d2;
+		vec3 Es = btfFireShadow( i, shadow ) * E;
+		Ed += Es * max( dot( l, n ), 0.0 );
+		float w = btfCullWeight( dot( E, BTF_LUMA ), total );
+		if ( w <= 0.0 ) continue;
 		// A sphere of radius a at distance d is a uniform disk of angular radius asin(a/d);
 		// its spread (lights.md: the disk's per-axis RMS angle) is asin(a/d) / 2.
 		float spread = 0.5 * asin( min( uFireRadius[ i ] * invd, 1.0 ) );
-		spec += ( w * btfFireShadow( i, shadow ) ) * E * btfLobeSpecular( b, l, v, spread, model, options );
+		spec += w * Es * btfLobesSpecular( lobes, l, v, spread, model, options );
 	}
-	return spec;
-}
-
-// The diffuse term of a texel: rho_d t E_d, E_d = the lights' irradiance + the SH correction
-// (on the Toksvig-shortened diffuse normal), clamped at 0 as a whole (lights.md); 0 where the
-// view is below n (both models).
-vec3 btfDiffuse( const in vec3 rho_dt, const in vec3 n, const in vec3 v, const in mat3 toSample, const in vec3 P,
-		const in vec3 shadow ) {
-	if ( dot( v, n ) <= 0.0 ) return vec3( 0.0 );
-	vec3 Ed = btfDiffuseIrradiance( n, toSample, P, shadow ) + btfShIrradiance( transpose( toSample ) * n );
-	return rho_dt * max( Ed, vec3( 0.0 ) );
+	vec3 diffuse = vec3( 0.0 );
+	if ( dot( v, n ) > 0.0 ) diffuse = rho_dt * max( Ed + btfShIrradiance( transpose( toSample ) * n ), vec3( 0.0 ) );
+	return diffuse + spec;
 }
