@@ -7,7 +7,11 @@
 # 2. The test workers run every test that does not need those materials first; the ones that
 #    do come last (tests/conftest.py) and wait for the background build's status, never
 #    starting a second build: a failed build fails them, naming the log, and fails this script.
-# 3. Warm: the background build finds the cache and ends within seconds.
+# 3. The test steps run at a slightly lower priority (nice +$TAKIGI_TEST_NICE, default 3; 0:
+#    none) than the background build: on a 2-core machine the build then has a core to itself
+#    and ends before the workers run out of other tests, so the tests that wait for it start
+#    sooner (docs/testing.md, "Time budget").
+# 4. Warm: the background build finds the cache and ends within seconds.
 set -uo pipefail
 cd "$(dirname "$0")/.."
 VPY=${VPY:-.venv/bin/python}
@@ -25,13 +29,14 @@ echo "[test] default materials building in the background (pid $MAT_PID): $LOG" 
 # an interrupted run (Ctrl-C, a failed step) does not leave the build running: it resumes next time
 trap 'kill "$MAT_PID" 2>/dev/null' EXIT
 
+NICE=(nice -n "${TAKIGI_TEST_NICE:-3}")
 rc=0
 bash scripts/test-setup.sh || rc=$?
 if [ "$rc" -eq 0 ]; then
-  "$VPY" scripts/test_vector_widths.py -n 2 -q || rc=$?
+  "${NICE[@]}" "$VPY" scripts/test_vector_widths.py -n 2 -q || rc=$?
 fi
 if [ "$rc" -eq 0 ]; then
-  "$VPY" -m pytest -n 2 --durations=15 "$@" || rc=$?
+  "${NICE[@]}" "$VPY" -m pytest -n 2 --durations=15 "$@" || rc=$?
 fi
 
 stopped=0

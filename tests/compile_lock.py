@@ -9,7 +9,7 @@ one function's cache index at once can drop each other's entries.
 
 `install()` wraps numba's `Dispatcher.compile` so that a process compiling a cached
 function first takes an exclusive file lock named after that function (its module,
-qualified name and source file): a second process wanting the same function waits for the
+qualified name and source file) and the CPU it is compiled for: a second process wanting the same function waits for the
 first, then finds its entry in numba's cache and loads it (numba's own
 `Dispatcher.compile` tries the cache before compiling). While it waits, its core is free
 for the other processes. The lock is re-entrant within a process (numba compiles callees
@@ -37,9 +37,15 @@ def lock_dir() -> Path:
 
 
 def _key(dispatcher) -> str:
+    """The function and the CPU it is compiled for (numba's cache keys its entries by CPU
+    name and features too: scripts/test_vector_widths.py's runs for another vector width
+    compile their own code and need not wait for this one's)."""
+    from numba.core import config
+
     f = dispatcher.py_func
     code = getattr(f, "__code__", None)
-    where = f"{f.__module__}:{f.__qualname__}:{getattr(code, 'co_filename', '')}"
+    where = (f"{f.__module__}:{f.__qualname__}:{getattr(code, 'co_filename', '')}:"
+             f"{config.CPU_NAME or 'host'}:{config.CPU_FEATURES or ''}")
     return hashlib.sha1(where.encode()).hexdigest()[:20]
 
 
