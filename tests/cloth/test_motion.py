@@ -86,6 +86,7 @@ def test_threads_within_3_percent_at_the_99th_percentile_over_the_default_kata(k
                                        "worst edge 6.73 % in its first second, at the armhole seams beside the "
                                        "sleeves' shoulder pins; docs/cloth.md, 'Where the worst edges are')")
 def test_every_thread_within_3_percent_over_the_default_kata(kata_first_second):
+    print(f"default kata, first second: worst thread edge {100 * max(kata_first_second['max']):.2f} %")
     assert max(kata_first_second["max"]) <= 0.03
 
 
@@ -130,7 +131,8 @@ def test_every_thread_within_3_percent(swing_walk):
 def test_a_garment_at_rest_stays_at_rest():
     """Issue 20: standing still in kamae after the settling (2 s hanging, then 2 s more), every
     vertex slower than 1 mm/s, both as the solver's velocity (the last substep's) and as
-    the displacement over the last step (measured: 0.54 and 0.54 mm/s; before the
+    the displacement over the last step (measured: 0.72 and 0.72 mm/s with the seams solved
+    first, 0.54 before; before the
     relaxation hung the drape in equilibrium, 130 mm/s: the sleeves were still falling
     onto the arms, docs/cloth.md, 'At rest')."""
     run = Run(default_setup(), drive.swing_walk_clip(stride=0.0, travel_m=0.0), settle_s=2.0, lead_in_s=0.0)

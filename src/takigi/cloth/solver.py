@@ -60,7 +60,7 @@ class Settings:
     dt: float = 1.0 / 60.0
     substeps: int = 16
     compliance: dict = field(default_factory=lambda: {"warp": 1e-8, "weft": 2e-8, "shear": 0.5, "bend": 5.0,
-                                                      "seam": 0.05})
+                                                      "seam": 0.01})
     drag: float = 1.0
     damping: float = 0.01
     density: float = 0.28
@@ -72,6 +72,7 @@ class Settings:
     soft_every: int = 1
     cull_slack: float = 0.03
     order: str = "grid"
+    seams_first: bool = True
 
     def check(self) -> None:
         if not (MIN_DT <= self.dt <= MAX_DT):
@@ -106,7 +107,8 @@ class Settings:
 COLOURED: tuple = ()
 
 
-def colour_order(pairs: np.ndarray, kind: np.ndarray, coloured=COLOURED, outward: np.ndarray | None = None) -> np.ndarray:
+def colour_order(pairs: np.ndarray, kind: np.ndarray, coloured=COLOURED, outward: np.ndarray | None = None,
+                 seams_first: bool = False) -> np.ndarray:
     """The order the step solves the constraints in: by kind (warp, weft, shear, bend,
     seam), then, for the `coloured` kinds, by colour, then as given (by first vertex, the
     grid's order). A Gauss-Seidel sweep in the grid's order carries a correction down a
@@ -122,6 +124,8 @@ def colour_order(pairs: np.ndarray, kind: np.ndarray, coloured=COLOURED, outward
     the constraints in the order of their nearer vertex's distance (pins outward: a sweep then
     corrects an edge after the edge between it and the pin, as a chain hung from its top is
     solved top down in one pass) instead of the grid's order; ties in the grid's order.
+    seams_first: the seams before the threads (seam, warp, weft, shear, bend) instead of last,
+    so that the stiff threads, not the soft seams, have the last word in each substep's sweep.
     Returns the permutation (K) of the constraints."""
     pairs = np.asarray(pairs)
     kind = np.asarray(kind)
@@ -139,10 +143,14 @@ def colour_order(pairs: np.ndarray, kind: np.ndarray, coloured=COLOURED, outward
         colour[k] = c
         used[(t, i)] = used.get((t, i), 0) | (1 << c)
         used[(t, j)] = used.get((t, j), 0) | (1 << c)
+    rank = kind.astype(np.int64)
+    if seams_first:
+        seam = Constraints.KINDS.index("seam")
+        rank = np.where(kind == seam, -1, rank)
     if outward is None:
-        return np.lexsort((np.arange(len(pairs)), colour, kind))
+        return np.lexsort((np.arange(len(pairs)), colour, rank))
     near = np.minimum(outward[pairs[:, 0]], outward[pairs[:, 1]])
-    return np.lexsort((np.arange(len(pairs)), near, colour, kind))
+    return np.lexsort((np.arange(len(pairs)), near, colour, rank))
 
 
 def pin_distance(garment: Garment) -> np.ndarray:
@@ -404,13 +412,14 @@ class Solver:
                              path=garment.source)
         self.garment, self.settings = garment, settings
         c = garment.constraints
-        self.order = colour_order(c.pairs, c.kind, outward=None if settings.order == "grid" else pin_distance(garment))
+        self.order = colour_order(c.pairs, c.kind, outward=None if settings.order == "grid" else pin_distance(garment),
+                                  seams_first=bool(settings.seams_first))
         self.pairs = np.ascontiguousarray(c.pairs[self.order], np.int32)
         self.rest = np.ascontiguousarray(c.rest[self.order], np.float64)
         self.alpha = np.array([settings.compliance[c.KINDS[k]] for k in c.kind[self.order]], np.float64)
         kinds = c.kind[self.order]
-        self.soft = (int(np.searchsorted(kinds, c.KINDS.index("shear"))),
-                     int(np.searchsorted(kinds, c.KINDS.index("bend"), side="right")))
+        soft = np.flatnonzero((kinds == c.KINDS.index("shear")) | (kinds == c.KINDS.index("bend")))
+        self.soft = (int(soft[0]), int(soft[-1]) + 1) if soft.size else (0, 0)
         self.mass = vertex_masses(garment, settings.density)
         t = garment.tethers
         self.tv = np.zeros(0, np.int32) if t is None else np.ascontiguousarray(t.vertex, np.int32)
