@@ -145,15 +145,16 @@ def main() -> int:
     print(f"verified: mono = 1 view of {ew}x{eh} in a {ew}x{eh} buffer, stereo = 2 views of {ew}x{eh} in a "
           f"{2 * ew}x{eh} buffer, one projection (device view = three's eye camera)")
     ratios = []
-    for k in range(a.rounds):
+    for k in range(a.rounds):                      # --rounds 0: the profile only
         pair = dict(medians[2 * k: 2 * k + 2])
         ratios.append(pair[2] / pair[1])
         print(f"round {k}: mono {pair[1]:7.0f} ms  stereo {pair[2]:7.0f} ms  stereo / mono {ratios[-1]:.2f}")
-    med = statistics.median(ratios)
     record["ratios"] = ratios
-    record["ratio_median"] = med
-    print(f"stereo / mono at {ew}x{eh} per eye: median {med:.2f} of {a.rounds} rounds (range {min(ratios):.2f}-{max(ratios):.2f}); "
-          f"target <= 1.6")
+    if ratios:
+        med = statistics.median(ratios)
+        record["ratio_median"] = med
+        print(f"stereo / mono at {ew}x{eh} per eye: median {med:.2f} of {a.rounds} rounds (range {min(ratios):.2f}-{max(ratios):.2f}); "
+              f"target <= 1.6")
     if a.profile:
         prof = {}
         for kind, views, i in plan:

@@ -154,8 +154,7 @@ def test_per_frame_passes_are_drawn_once_for_both_eyes(xr_run):
 
 def _frustum_corners(proj, world, depths=(0.2, 3.0, 40.0)):
     """World points on the edges of a camera's frustum at the given view depths (metres)."""
-    p = np.array(proj).reshape(4, 4).T
-    e = p.flatten(order="F")
+    e = np.asarray(proj, dtype=float)                 # three.js elements, column-major
     tl, tr = (e[8] - 1) / e[0], (e[8] + 1) / e[0]
     tb, tt = (e[9] - 1) / e[5], (e[9] + 1) / e[5]
     m = np.array(world).reshape(4, 4).T
