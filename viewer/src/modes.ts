@@ -23,7 +23,7 @@ export interface Modes {
   /** This frame's clock time from the shared clock, or null (the desktop clock applies). */
   clockTime(): number | null;
   /** After the frame's render: XR records, exhibit reports, the governor's frame time. */
-  afterRender(frame: XRFrame | undefined, dtMs: number, renderStart: number): void;
+  afterRender(frame: XRFrame | undefined, dtMs: number, frameStart: number): void;
   /** Re-apply the screen's projection after a resize (setSize resets the camera's matrix). */
   resized(): void;
 }
@@ -135,12 +135,12 @@ export async function setupModes(app: App, q: URLSearchParams, render: boolean, 
       exhibit.last.serverMs = serverMs; exhibit.last.t = t;
       return t;
     },
-    afterRender(frame, dtMs, renderStart) {
+    afterRender(frame, dtMs, frameStart) {
       if (exhibit) {
         exhibit.last.flicker = flickerIndex(app, app.time);
         if (hips) { hips.getWorldPosition(v); exhibit.last.hips = [v.x, v.y, v.z]; }
       }
-      xr?.afterRender(frame, renderStart);
+      xr?.afterRender(frame, frameStart);
       if (governor && dtMs > 0) governor.frameDone(dtMs);
     },
     resized() { if (exhibit?.screen) applyScreen(app.camera, exhibit.layout, exhibit.screen); },
