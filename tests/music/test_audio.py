@@ -130,7 +130,8 @@ def test_each_voice_in_its_documented_spectrum(bundle):
     its documented range, and the drums ordered as the instruments are (pon low, kan high)."""
     from takigi.music.render import render_many
     voices = list(SPECTRA)
-    xs = render_many(bundle, [{"score": _solo_score(i, s), "start": 0.0, "duration": 4.0} for i, s in voices])
+    xs = render_many(bundle, [{"score": _solo_score(i, s), "start": 0.0, "duration": 4.0, "spatial": False}
+                              for i, s in voices])
     bands = {}
     for v, x in zip(voices, xs):
         m = x.astype(np.float64).mean(axis=1)

@@ -119,8 +119,10 @@ def render_many(bundle, renders: list[dict], *, seed: int = DEFAULT_SEED, sample
         frames = int(round(r["duration"] * sample_rate))
         opts = {"start": float(r["start"]), "duration": float(r["duration"]), "seed": int(seed) & 0xFFFFFFFF,
                 "sampleRate": sample_rate, "only": only}
+        scene = r.get("scene") or scene_audio(bundle, r.get("camera"))
+        opts["flicker"] = scene.get("flicker")                   # the crackle, placed or not
         if r.get("spatial", True):
-            opts.update(r.get("scene") or scene_audio(bundle, r.get("camera")))
+            opts["spatial"] = scene["spatial"]
         steps.append({"expr": f"window.takigiAudio.render({json.dumps(events)}, {json.dumps(opts)})"})
         chunks = [{"expr": f"window.takigiAudio.chunk({i0}, {min(frames, i0 + CHUNK_FRAMES)})"}
                   for i0 in range(0, frames, CHUNK_FRAMES)]

@@ -43,7 +43,7 @@ export function makeOutputs(ctx: BaseAudioContext, dest: AudioNode, spatial: Spa
   }
   const fires: AudioNode[] = [];
   for (let i = 0; i < nFires; i++) {
-    const pos = spatial?.stage.fires[i]?.position ?? [0, 0, 0];
+    const pos = spatial?.stage.fires[i]?.position ?? [0, 1, 0];
     const p: AudioNode = spatial ? makePanner(ctx, pos) : new StereoPannerNode(ctx, { pan: Math.max(-1, Math.min(1, pos[0] / 6)) });
     bus.add(p);
     fires.push(p);
@@ -99,8 +99,9 @@ export function scheduleCrackle(ctx: BaseAudioContext, dest: AudioNode, sig: Fli
 export function scheduleScore(ctx: BaseAudioContext, events: TimedEvent[], o: ScheduleOptions): number {
   const master = new GainNode(ctx, { gain: MASTER_GAIN });
   master.connect(ctx.destination);
-  const withCrackle = !!o.spatial && !!o.flicker && (!o.only || o.only.includes('crackle'));
-  const nFires = withCrackle ? Math.min(o.spatial!.stage.fires.length, o.flicker!.length) : 0;
+  // the crackle: one voice per fire with a flicker signal (at its basket with `spatial`, else centred)
+  const withCrackle = !!o.flicker && (!o.only || o.only.includes('crackle'));
+  const nFires = withCrackle ? o.flicker!.length : 0;
   const outs = makeOutputs(ctx, master, o.spatial, nFires, true);
   const voices = makeVoices(ctx, outs.inst, noiseBuffer(ctx, 4, o.seed), o.seed, true);
   const off = o.ctxOffset ?? 0;
