@@ -83,8 +83,8 @@ def test_threads_within_3_percent_at_the_99th_percentile_over_the_default_kata(k
 
 
 @pytest.mark.xfail(strict=True, reason="not met: every single edge within 3 % over the default kata (measured: the "
-                                       "worst edge 6.73 % in its first second, at the armhole seams beside the "
-                                       "sleeves' shoulder pins; docs/cloth.md, 'Where the worst edges are')")
+                                       "worst edge 5.28 % over its first 20 s with the seams solved first, 6.73 % "
+                                       "before, beside the sleeves' shoulder pins; docs/cloth.md, 'Seams first')")
 def test_every_thread_within_3_percent_over_the_default_kata(kata_first_second):
     print(f"default kata, first second: worst thread edge {100 * max(kata_first_second['max']):.2f} %")
     assert max(kata_first_second["max"]) <= 0.03
