@@ -158,9 +158,12 @@ def test_taiko_sticks_touch_the_head_at_a_stroke(built):
     """At a stroke's key the lowest stick vertex is on the drum's upper head (within 2 mm), and
     0.15 s before it the stick is well above."""
     g, p = built["glb"], built["params"]
-    props = g.figure_vertices("taiko")   # bind pose; the drum is a prop
-    stand = g.mesh_vertices(g.index["taiko_props"])
-    head_top = (stand @ g.world(g.index["taiko_props"])[:3, :3].T + g.world(g.index["taiko_props"])[:3, 3])[:, 1].max()
+    props = g.figure_vertices("taiko")   # bind pose
+    root = g.index["taiko_Root"]          # the drum on its stand rides on the Root, before the lap
+    m = g.world(root)
+    v = g.mesh_vertices(root) @ m[:3, :3].T + m[:3, 3]
+    head_top = v[v[:, 2] - g.node_world_position("taiko")[2] > 0.30][:, 1].max()
+    assert 0.3 < head_top - p.floor_height_m < 0.5, head_top
     tk = _stroke_times(built["score"], "taiko")[10]
     key = int(np.argmin(np.abs(g.times - tk)))
     assert abs(g.times[key] - tk) < 1e-4     # the stroke time is a key of the clip

@@ -25,13 +25,16 @@ audience's right, the jiutai-za on the east side):
 
 The figures (`figure_parts`): seated or kneeling bodies built from takigi.scene.mesh
 primitives: a head with short hair, the torso in the kataginu of a kamishimo with its stiff
-shoulder wings and a white collar, black montsuki sleeves, hands, and the hakama (fine
-sendaihira stripes) over the folded legs, a lap in seiza or thighs and trouser legs to the
+shoulder wings and a white collar, black montsuki sleeves, hands, and the hakama over the
+folded legs, a lap in seiza or thighs and trouser legs to the
 floor on a stool; formal dark colours. Each figure is an articulated skeleton of joint nodes
 (Root, Spine, Chest, Head, Left/Right Arm, ForeArm, Hand, named `<figure>_<joint>`; the arms
 hang from the Spine) whose parts
 are rigid meshes on their joints (no skin: the parts overlap at the joints, so nothing opens
-when a joint turns); its instrument and props are rigid on a joint or on the figure node.
+when a joint turns); its instrument and props are rigid on a joint. A figure's parts are merged per rigid body
+(the joints that move: Root with the props, Spine with the arms that do not strike, Chest with
+the head, each striking arm's three segments), with their colours as COLOR_0, one material:
+54 draws for the fourteen figures.
 Rest rotations are identity: a joint's axes are the figure's (facing +Z, its left +X).
 
 The motion (takigi.scene.musician_motion) is one glTF animation `musicians`, LINEAR keys at
@@ -95,21 +98,25 @@ STRIKE = {
 }
 BREATH_LIFT_M, BREATH_TILT_RAD = 0.003, 0.012
 
-# linear base colours (formal dark dress), roughness
-MATERIALS = {
-    "kamishimo": dict(base_color=(1, 1, 1, 1), roughness=0.85),        # hakama and kataginu, striped texture
-    "montsuki": dict(base_color=(0.016, 0.015, 0.015, 1), roughness=0.7),
-    "collar": dict(base_color=(0.72, 0.71, 0.67, 1), roughness=0.8),
-    "skin": dict(base_color=(0.60, 0.45, 0.36, 1), roughness=0.6),
-    "hair": dict(base_color=(0.012, 0.010, 0.010, 1), roughness=0.4),
-    "tabi": dict(base_color=(0.80, 0.80, 0.78, 1), roughness=0.9),
-    "lacquer": dict(base_color=(0.025, 0.012, 0.008, 1), roughness=0.25),
-    "drum_head": dict(base_color=(0.72, 0.64, 0.50, 1), roughness=0.7),
-    "cords": dict(base_color=(0.62, 0.14, 0.05, 1), roughness=0.8),
-    "wood": dict(base_color=(0.12, 0.07, 0.04, 1), roughness=0.8),
-    "stick": dict(base_color=(0.45, 0.34, 0.20, 1), roughness=0.6),
-    "fan": dict(base_color=(0.55, 0.42, 0.18, 1), metallic=0.3, roughness=0.5),
+# linear RGB of each part (formal dark dress), written as COLOR_0: one draw per rigid body,
+# not one per colour (glTF 2.0 section 3.7.2.1: COLOR_0 x baseColorFactor)
+COLOURS = {
+    "kamishimo": (0.036, 0.033, 0.031),   # hakama and kataginu: dark grey-brown
+    "montsuki": (0.016, 0.015, 0.015),    # the black montsuki sleeves
+    "collar": (0.72, 0.71, 0.67),
+    "skin": (0.60, 0.45, 0.36),
+    "hair": (0.012, 0.010, 0.010),
+    "tabi": (0.80, 0.80, 0.78),
+    "lacquer": (0.025, 0.012, 0.008),
+    "drum_head": (0.72, 0.64, 0.50),
+    "cords": (0.62, 0.14, 0.05),
+    "wood": (0.12, 0.07, 0.04),
+    "stick": (0.45, 0.34, 0.20),
+    "fan": (0.55, 0.42, 0.18),
 }
+# one material (one shader program) for all the figures: in SwiftShader every program the
+# frame adds costs more than the draws (docs/music.md, "The musicians on stage", cost)
+MATERIAL = dict(roughness=0.7)
 
 
 @dataclass(frozen=True)
@@ -172,9 +179,9 @@ def _floor_clamp(m: Mesh) -> Mesh:
     return m
 
 
-def _cylinder(p0, p1, r0, r1=None, n=16, caps=True, scale_xz=None, uv_u: float = 4.0) -> Mesh:
+def _cylinder(p0, p1, r0, r1=None, n=16, caps=True, scale_xz=None) -> Mesh:
     """A tube from p0 to p1 (radius r0 -> r1); `scale_xz` = (sx, sz) squashes a vertical one
-    to an elliptic section. UVs: u around in metres x uv_u (the hakama's stripes)."""
+    to an elliptic section."""
     r1 = r0 if r1 is None else r1
     path = np.linspace(np.asarray(p0, float), np.asarray(p1, float), 4)
     m = tube(path, np.linspace(r0, r1, 4), n_around=n, caps=caps)
@@ -183,14 +190,11 @@ def _cylinder(p0, p1, r0, r1=None, n=16, caps=True, scale_xz=None, uv_u: float =
         m.positions[:, 0] = c[0] + (m.positions[:, 0] - c[0]) * scale_xz[0]
         m.positions[:, 2] = c[2] + (m.positions[:, 2] - c[2]) * scale_xz[1]
         m.normals = m.tangents = None
-    m.uvs = m.uvs * [uv_u, 1.0]
     return m
 
 
-def _ellipsoid(c, r, n_u=18, n_v=12, uv_u: float = 1.0) -> Mesh:
-    m = ellipsoid(c, r, n_u, n_v)
-    m.uvs = m.uvs * [uv_u, 1.0]
-    return m
+def _ellipsoid(c, r, n_u=18, n_v=12) -> Mesh:
+    return ellipsoid(c, r, n_u, n_v)
 
 
 def _hexa(corners: np.ndarray) -> Mesh:
@@ -264,9 +268,9 @@ def figure_parts(seat: Seat) -> tuple[dict[str, np.ndarray], dict[str, dict[str,
 
     # ---- lower body: hakama over the folded legs (seiza) or the thighs on a stool
     if seat.pose == "seiza":
-        add("Root", "kamishimo", _floor_clamp(_ellipsoid([0.0, 0.12, 0.10], [0.25, 0.15, 0.26], uv_u=4.0)))
+        add("Root", "kamishimo", _floor_clamp(_ellipsoid([0.0, 0.12, 0.10], [0.25, 0.15, 0.26])))
     else:
-        add("Root", "kamishimo", _ellipsoid([0.0, 0.43, 0.14], [0.24, 0.075, 0.27], uv_u=4.0))
+        add("Root", "kamishimo", _ellipsoid([0.0, 0.43, 0.14], [0.24, 0.075, 0.27]))
         add("Root", "kamishimo", _floor_clamp(_cylinder([0.0, -0.01, 0.34], [0.0, 0.44, 0.34], 1.0, 1.0,
                                                         scale_xz=(0.26, 0.13), n=18)))
         for sx in (0.09, -0.09):
@@ -352,13 +356,37 @@ def _quat_y(deg: float) -> list[float]:
     return [0.0, math.sin(a), 0.0, math.cos(a)]
 
 
-def _hakama_stripes() -> np.ndarray:
-    """Sendaihira hakama stripes, sRGB: dark grey-brown with finer darker lines (8 px period)."""
-    img = np.zeros((4, 16, 3), np.uint8)
-    img[:] = (42, 38, 36)
-    img[:, 5:7] = (24, 22, 22)
-    img[:, 12] = (56, 50, 46)
-    return img
+def _bodies(seat: Seat, parts: dict) -> dict[str, dict[str, list[Mesh]]]:
+    """The parts regrouped on the joints that move: the props on Root (the figure node never
+    moves), the head on the Chest (no nod is animated), an arm that does not strike on the Spine."""
+    moving = {side + j for side in (STRIKE[seat.instrument][2] if seat.instrument in STRIKE else ())
+              for j in ("Arm", "ForeArm", "Hand")}
+    target = {"props": "Root", "Head": "Chest"}
+    for side in ("Left", "Right"):
+        for j in ("Arm", "ForeArm", "Hand"):
+            if side + j not in moving:
+                target[side + j] = "Spine"
+    out: dict[str, dict[str, list[Mesh]]] = {}
+    for j, by_mat in parts.items():
+        for mat, ms in by_mat.items():
+            out.setdefault(target.get(j, j), {}).setdefault(mat, []).extend(ms)
+    return out
+
+
+def _body_mesh(gb: GltfBuilder, material: int, name: str, by_colour: dict[str, list[Mesh]], origin) -> int:
+    """One glTF mesh of a rigid body: one primitive, its parts' colours as COLOR_0, positions
+    relative to the body's joint."""
+    import pygltflib as g
+
+    ms, cs = [], []
+    for mat, lst in by_colour.items():
+        for m in lst:
+            ms.append(_shift(m, -np.asarray(origin)))
+            cs.append(np.broadcast_to(COLOURS[mat], (m.n_vertices, 3)))
+    idx = gb.mesh(name, [(merge(ms), material)], tangents=False)
+    prim = gb.gltf.meshes[idx].primitives[0]
+    prim.attributes.COLOR_0 = gb._accessor(np.concatenate(cs).astype(np.float32), "VEC3", g.FLOAT, g.ARRAY_BUFFER)
+    return idx
 
 
 def build_musicians(params, score: dict, seed: int = 0) -> tuple[GltfBuilder, dict]:
@@ -368,8 +396,7 @@ def build_musicians(params, score: dict, seed: int = 0) -> tuple[GltfBuilder, di
     from takigi.music import score as scorelib
 
     gb = GltfBuilder()
-    tex = _hakama_stripes()
-    mats = {k: gb.material(k, texture=tex if k == "kamishimo" else None, **kw) for k, kw in MATERIALS.items()}
+    material = gb.material("musicians", **MATERIAL)
     seats = seat_layout(params)
     duration = scorelib.duration_s(score)
     events = {inst: mm.strokes(score, inst) for inst in STRIKE}
@@ -379,29 +406,23 @@ def build_musicians(params, score: dict, seed: int = 0) -> tuple[GltfBuilder, di
     for index, seat in enumerate(seats):
         J, parts = figure_parts(seat)
         kind = (seat.role, seat.instrument, seat.pose)
+        bodies = _bodies(seat, parts)
         node_of = {}
         for j in JOINTS:
             parent = PARENT[j]
             local = J[j] - (J[parent] if parent else 0.0)
             mesh = None
-            if parts[j]:
+            if bodies.get(j):
                 key = kind + (j,)
                 if key not in mesh_cache:
-                    prims = [(merge([_shift(m, -J[j]) for m in ms]), mats[mat]) for mat, ms in parts[j].items()]
-                    mesh_cache[key] = gb.mesh(f"{seat.role}_{seat.instrument or 'rest'}_{j}", prims, tangents=False)
+                    mesh_cache[key] = _body_mesh(gb, material, f"{seat.role}_{seat.instrument or 'rest'}_{j}",
+                                                 bodies[j], J[j])
                 mesh = mesh_cache[key]
             node_of[j] = gb.node(f"{seat.name}_{j}", mesh=mesh, translation=local)
         for j in JOINTS:
             if PARENT[j]:
                 gb.add_child(node_of[PARENT[j]], node_of[j])
         kids = [node_of["Root"]]
-        if parts["props"]:
-            key = kind + ("props",)
-            if key not in mesh_cache:
-                mesh_cache[key] = gb.mesh(f"{seat.role}_{seat.instrument or 'rest'}_props",
-                                          [(merge(ms), mats[mat]) for mat, ms in parts["props"].items()],
-                                          tangents=False)
-            kids.append(gb.node(f"{seat.name}_props", mesh=mesh_cache[key]))
         figure_nodes.append(gb.node(seat.name, children=kids, translation=seat.position_m,
                                     rotation=_quat_y(seat.facing_deg),
                                     extras={"role": seat.role, "instrument": seat.instrument, "pose": seat.pose}))
