@@ -1,7 +1,9 @@
 """The shader's cost levers keep the picture (docs/viewer.md "Shader cost"): on the close-up
-of the default bundle at night, the per-pixel specular cull and the fold of the sky's weak
-lights into the SH change the costume's linear radiance by < 1 % on average (measured 0.3 %,
-at most 10/255 in a pixel), and they do act (the image is not identical)."""
+of the default bundle at night, the per-pixel specular cull, the fold of the sky's weak
+lights into the SH and the level blend over the middle half of each level interval change
+the costume's linear radiance by < 1 % on average, and they do act (the image is not
+identical). The levers that are exact (one light pass, the tap loop that ends, options
+compiled out) are held by the parity tests instead."""
 
 from __future__ import annotations
 
@@ -26,7 +28,8 @@ def lever_difference(bundle, w: int = 96, h: int = 54) -> tuple[float, int, int]
     from takigi.view.server import ViewerServer
     from tests.browser.conftest import png_array
     q = viewer_query(w, h, mode="render", still=True, extra={"shadows": 0, "reflection": 0})
-    off = "(window.takigi.app.rig.uniforms.uBtfCull.value = 0, window.takigi.app.rig.uniforms.uBtfStaticFold.value = 0, 1)"
+    off = ("(window.takigi.app.rig.uniforms.uBtfCull.value = 0, window.takigi.app.rig.uniforms.uBtfStaticFold.value = 0,"
+           " window.takigi.app.btfMaterial.uniforms.uBtfLevelBlend.value = 1, 1)")
     steps = [{"expr": f"{JS_CLOSEUP}('Spine2', 0.6, 40)"}, {"expr": "window.takigi.renderAt(0)"},
              {"expr": "window.takigi.renderIdsAt(0)"}, {"expr": off}, {"expr": "window.takigi.renderAt(0)"}]
     with ViewerServer(bundle) as srv:

@@ -14,13 +14,26 @@ export const LEVEL_BLEND = 0.5;
 
 export interface SlotUniform { scale: THREE.Vector2 }
 
+export interface ModelOptionsUsed { shadowing: boolean; fresnel: boolean }
+
 /** Program defines. `models`: the reflectance models the program must evaluate (the
- *  atlas's; a model no material uses is compiled out). */
-export function btfDefines(K: number, models: ('paper' | 'beckmann')[] = ['paper', 'beckmann']): Record<string, string | number> {
+ *  atlas's; a model no material uses is compiled out); `options`: whether any material uses
+ *  beckmann's shadowing / fresnel (an option none uses is compiled out: a SIMD shader pays
+ *  for a branch no pixel takes). */
+export function btfDefines(K: number, models: ('paper' | 'beckmann')[] = ['paper', 'beckmann'],
+  options: ModelOptionsUsed = { shadowing: true, fresnel: true }): Record<string, string | number> {
   const d: Record<string, string | number> = { BTF_K: K, BTF_MAX_MATS: MAX_MATS, BTF_MAX_LEVELS: MAX_LEVELS, BTF_MAX_STATIC: MAX_STATIC, BTF_MAX_DYN: MAX_DYN, BTF_MAX_FIRES: MAX_FIRES };
   if (models.includes('paper')) d.BTF_USE_PAPER = 1;
   if (models.includes('beckmann') || !models.length) d.BTF_USE_BECKMANN = 1;
+  if (options.shadowing) d.BTF_ANY_SHADOWING = 1;
+  if (options.fresnel) d.BTF_ANY_FRESNEL = 1;
   return d;
+}
+
+/** The beckmann options any material of the atlas uses (atlas.models: (model, shadowing, fresnel)). */
+export function atlasOptions(atlas: BtfAtlas): ModelOptionsUsed {
+  const m = atlas.models.slice(0, atlas.numMaterials);
+  return { shadowing: m.some((v) => v.x > 0.5 && v.y > 0.5), fresnel: m.some((v) => v.x > 0.5 && v.z > 0.5) };
 }
 
 export function atlasModels(atlas: BtfAtlas): ('paper' | 'beckmann')[] {
@@ -74,7 +87,7 @@ export function createBtfMaterial(o: BtfMaterialOptions): THREE.ShaderMaterial {
     uniforms: u,
     vertexShader: PROGRAMS.btf_vert,
     fragmentShader: frag,
-    defines: btfDefines(o.atlas.lobes, atlasModels(o.atlas)),
+    defines: btfDefines(o.atlas.lobes, atlasModels(o.atlas), atlasOptions(o.atlas)),
     lights: true,
     fog: true,
     side: THREE.DoubleSide,

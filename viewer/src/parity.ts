@@ -5,7 +5,7 @@
 // (docs/viewer.md, "Parity test").
 import * as THREE from 'three';
 import { buildAtlas, loadBtfWeb, type BtfAtlas } from './btfAtlas';
-import { atlasModels, atlasUniforms, btfDefines } from './btfMaterial';
+import { atlasModels, atlasOptions, atlasUniforms, btfDefines } from './btfMaterial';
 import { makeLightUniforms, MAX_FIRES, MAX_STATIC } from './lights';
 import { registerChunks } from './shaders';
 import { showError } from './errors';
@@ -96,7 +96,7 @@ async function main() {
       uMode: { value: 0 }, uLevel: { value: 0 }, uViewDir: { value: new THREE.Vector3(0, 0, 1) }, uUvPerPixel: { value: new THREE.Vector2(1, 1) },
       uView: { value: new THREE.Vector2() },
     },
-    defines: btfDefines(atlas.lobes, atlasModels(atlas)),
+    defines: btfDefines(atlas.lobes, atlasModels(atlas), atlasOptions(atlas)),
     vertexShader: 'void main() { gl_Position = vec4( position.xy, 0.0, 1.0 ); }',
     fragmentShader: FRAG,
     toneMapped: false,
@@ -119,7 +119,7 @@ async function main() {
   }
 
   const planeMats = [false, true].map((nearest) => {
-    const defines: Record<string, string | number> = btfDefines(atlas.lobes, atlasModels(atlas));
+    const defines: Record<string, string | number> = btfDefines(atlas.lobes, atlasModels(atlas), atlasOptions(atlas));
     if (nearest) defines.BTF_NEAREST = 1;
     return new THREE.ShaderMaterial({
       uniforms: {

@@ -84,7 +84,11 @@ BtfLobe btfLobeFrom( const in vec3 N, const in float psi, const in vec2 sigma, c
 	b.co = dot( v, N );
 	b.sigma = sigma;
 	b.rho_s = rho_s;
+#ifdef BTF_ANY_SHADOWING
 	b.g1v = ( model == 1 && options.x > 0.5 ) ? beckmannG1( vec3( dot( v, b.T ), dot( v, b.B ), b.co ), sigma ) : 1.0;
+#else
+	b.g1v = 1.0;
+#endif
 	return b;
 }
 

@@ -38,16 +38,20 @@ vec3 beckmannSpecularFramed( const in vec3 l, const in vec3 v, const in vec3 T, 
 	if ( hx * hx + hy * hy > 30.0 * hz2 * max( s.x * s.x, s.y * s.y ) ) return vec3( 0.0 );
 	float D = exp( - ( hx * hx / ( s.x * s.x ) + hy * hy / ( s.y * s.y ) ) / hz2 ) / ( BTF_PI * s.x * s.y * hz2 * hz2 );
 	float G = 1.0;
+#ifdef BTF_ANY_SHADOWING   // compiled out where no material of the program uses the option (btfMaterial.ts)
 	if ( options.x > 0.5 ) {   // shadowing
 		// G1(v) uses the widened sigma only for area lights (rare: recompute then)
 		float gv = spread > 0.0 ? beckmannG1( vec3( dot( v, T ), dot( v, B ), co ), s ) : g1v;
 		G = beckmannG1( vec3( dot( l, T ), dot( l, B ), ci ), s ) * gv;
 	}
+#endif
 	vec3 F = rho_s;
+#ifdef BTF_ANY_FRESNEL
 	if ( options.y > 0.5 ) {   // fresnel
 		float w5 = pow( 1.0 - clamp( dot( l, h ), 0.0, 1.0 ), 5.0 );
 		F = rho_s + ( 1.0 - rho_s ) * w5;
 	}
+#endif
 	return F * ( BTF_PI * D * G / ( 4.0 * co ) );
 }
 
