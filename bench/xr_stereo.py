@@ -21,7 +21,7 @@ maps; the eyes) up to gl.finish() and a 1-pixel readPixels. The clock runs (spee
 performance. Reported: every frame, each session's median, the ratio of each adjacent pair's
 medians, and the median and range of those ratios.
 
-Then one more mono and one stereo session are profiled (`--profile` frames each,
+Then `--profile-rounds` more mono and stereo sessions are profiled (`--profile` frames each,
 viewer/src/framePasses.ts): render-target binds and draw calls per kind of target (shadow maps,
 mirror, sky, eyes) and each pass's time, each pass ended by a synchronous 1-pixel readback;
 and the mirror's per-eye difference (window.takigi.xr.reflectionDifference: each eye with its
@@ -30,7 +30,8 @@ own mirror image against the shared one from the eyes' union camera).
 Without a GPU, WebGL2 runs on SwiftShader (CPU): times are CPU times on a shared machine,
 and the load average (printed) moves them; the ratio of adjacent sessions is what to read.
 
-    python bench/xr_stereo.py [BUNDLE] [--eye 160x160] [--frames 4] [--rounds 4] [--profile 2] [--json OUT]
+    python bench/xr_stereo.py [BUNDLE] [--eye 160x160] [--frames 4] [--rounds 4] [--profile 2]
+                              [--profile-rounds 2] [--json OUT]
 
 BUNDLE defaults to the browser tests' fixture bundle (built into a temporary folder).
 """
@@ -83,6 +84,7 @@ def main() -> int:
     ap.add_argument("--frames", type=int, default=4, help="timed frames a session")
     ap.add_argument("--rounds", type=int, default=4, help="mono + stereo pairs")
     ap.add_argument("--profile", type=int, default=2, help="profiled frames of one mono and one stereo session (0: none)")
+    ap.add_argument("--profile-rounds", type=int, default=2, help="profiled mono + stereo pairs, interleaved")
     ap.add_argument("--json", default=None, help="write every number to this JSON file")
     a = ap.parse_args()
     ew, eh = (int(x) for x in a.eye.lower().split("x"))
@@ -103,9 +105,11 @@ def main() -> int:
             plan.append(("time", views, len(steps)))
             steps += session(views, ew, eh, timed)
     if a.profile:
-        for views in (1, 2):
-            plan.append(("profile", views, len(steps)))
-            steps += session(views, ew, eh, [{"expr": f"window.takigi.xr.countPasses({a.profile}, true).then(JSON.stringify)"}])
+        # mono, stereo, mono, stereo, ...: interleaved, the last one stereo (reflectionDifference's frame)
+        for _ in range(a.profile_rounds):
+            for views in (1, 2):
+                plan.append(("profile", views, len(steps)))
+                steps += session(views, ew, eh, [{"expr": f"window.takigi.xr.countPasses({a.profile}, true).then(JSON.stringify)"}])
         steps.append({"expr": "JSON.stringify(window.takigi.xr.reflectionDifference())"})
     load0 = os.getloadavg()
     with ViewerServer(bundle) as srv:
@@ -156,15 +160,16 @@ def main() -> int:
         print(f"stereo / mono at {ew}x{eh} per eye: median {med:.2f} of {a.rounds} rounds (range {min(ratios):.2f}-{max(ratios):.2f}); "
               f"target <= 1.6")
     if a.profile:
-        prof = {}
+        prof: dict[int, list] = {1: [], 2: []}
         for kind, views, i in plan:
             if kind == "profile":
-                prof[views] = json.loads(r[i + 4])
+                prof[views] += json.loads(r[i + 4])
         diff = json.loads(r[-1])
         record["profile"] = prof
         record["mirror_difference"] = diff
         names = list(dict.fromkeys(k for v in prof.values() for f in v for k in f["ms"]))
-        print(f"\npasses, ms per frame (median of {a.profile} profiled frames; each pass ended by a synchronous readback):")
+        print(f"\npasses, ms per frame (median of {len(prof[1])} mono and {len(prof[2])} stereo profiled frames, "
+              f"{a.profile_rounds} interleaved pairs of sessions; each pass ended by a synchronous readback):")
         print(f"  {'pass':36s} {'mono':>9s} {'stereo':>9s}  drawn")
         tot = {1: 0.0, 2: 0.0}
         for n in names:
