@@ -17,7 +17,9 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import os
+import signal
 import sys
+import time
 import types
 import uuid
 
@@ -88,6 +90,7 @@ def connect(spec, *, timeout: float | None = None, quiet: bool = False):
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0")
         try:
             with Client(cluster) as client:
+                _print_dashboard(client, quiet)
                 yield client, numba_threads_for(n)
         finally:
             cluster.close()
@@ -104,10 +107,7 @@ def connect(spec, *, timeout: float | None = None, quiet: bool = False):
         raise InputError(f"{address!r} is not a scheduler address ({exc}); use tcp://host:8786, local or "
                          "local:N", entry=ENTRY) from None
     try:
-        if not quiet:
-            link = _dashboard(client)
-            if link:
-                print(f"cluster dashboard: {link}", file=sys.stderr)
+        _print_dashboard(client, quiet)
         yield client, None
     finally:
         client.close()
@@ -198,7 +198,10 @@ def _reachable(root: str) -> set[str]:
             continue
         seen.add(name)
         mod = sys.modules.get(name) or importlib.import_module(name)
+        package = hasattr(mod, "__path__")
         for v in vars(mod).values():
+            if package and isinstance(v, types.ModuleType) and v.__name__.startswith(name + "."):
+                continue                    # a submodule: an attribute once anything imported it
             other = v.__name__ if isinstance(v, types.ModuleType) else getattr(v, "__module__", None)
             if isinstance(other, str) and other.startswith("takigi.") and other in sys.modules \
                     and other not in seen and other != "takigi.cluster":
@@ -237,15 +240,26 @@ def _code(co: types.CodeType) -> str:
 
 
 def _const(v) -> str | None:
+    """Constants and settings: scalars, tuples and sets of them; a list or dict global is a
+    module's state (a counter, a cache), which differs between processes without the code
+    differing."""
     if v is None or isinstance(v, (bool, int, float, complex, str, bytes)):
         return repr(v)
-    if isinstance(v, (tuple, list)):
+    if isinstance(v, tuple):
         parts = [_const(x) for x in v]
         return None if None in parts else "(" + ",".join(parts) + ")"
-    if isinstance(v, (set, frozenset)):                   # hash-randomised order: sorted
+    if isinstance(v, (set, frozenset)):                   # settings (FASTMATH); hash-randomised order: sorted
         parts = [_const(x) for x in v]
         return None if None in parts else "{" + ",".join(sorted(parts)) + "}"
     return None
+
+
+def _print_dashboard(client, quiet: bool) -> None:
+    """"cluster dashboard: <link>" on stderr where the scheduler serves one (it needs bokeh,
+    which takigi does not install: `pip install bokeh` on the scheduler's machine)."""
+    link = None if quiet else _dashboard(client)
+    if link:
+        print(f"cluster dashboard: {link}", file=sys.stderr)
 
 
 def _dashboard(client) -> str | None:
@@ -254,3 +268,50 @@ def _dashboard(client) -> str | None:
         return client.dashboard_link if "dashboard" in client.scheduler_info().get("services", {}) else None
     except Exception:   # an older scheduler's info without services: no link to print
         return None
+
+
+def test_hook(what: str, done=None) -> None:
+    """Test hooks (tests/cluster), active only where TAKIGI_TEST_HOOKS names a folder in the
+    worker's environment. After a task finished a piece of work named `what` (a fit tile's
+    path; a merge batch as "<partial store>#<first light>") it looks there for
+    - `kill`, whose first line is `what`: the file is renamed to `kill.done` (once: one
+      process wins the rename); where a second line gives a count, the task waits (at most
+      300 s) until `done()` (the pieces finished so far) reaches it, then 1 s (the Active
+      Memory Manager's time to drop replicas; tests set its interval short); then SIGKILL
+      of this worker;
+    - `hold`, whose first line is `what` or `*` (any piece) and whose optional second line
+      is a count that `done()` must have reached: `hold.reached` is created and the task
+      waits until `hold.release` exists (at most 300 s)."""
+    d = os.environ.get("TAKIGI_TEST_HOOKS")
+    if not d:
+        return
+    from pathlib import Path
+    d = Path(d)
+    for name in ("kill", "hold"):
+        try:
+            lines = (d / name).read_text().splitlines()
+        except OSError:
+            continue
+        if not lines or lines[0] not in (what, "*" if name == "hold" else what):
+            continue
+        if name == "hold":
+            if len(lines) > 1 and done is not None and done() < int(lines[1]):
+                continue
+            (d / "hold.reached").touch()
+            _wait(lambda: (d / "hold.release").exists())
+            continue
+        try:
+            os.rename(d / "kill", d / "kill.done")
+        except OSError:
+            continue                        # another process took it
+        if len(lines) > 1 and done is not None:
+            n = int(lines[1])
+            _wait(lambda: done() >= n)
+            time.sleep(1.0)
+        os.kill(os.getpid(), signal.SIGKILL)
+
+
+def _wait(cond, limit_s: float = 300.0) -> None:
+    t0 = time.monotonic()
+    while not cond() and time.monotonic() - t0 < limit_s:
+        time.sleep(0.05)

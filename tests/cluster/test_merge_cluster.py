@@ -1,5 +1,6 @@
 """`takigi capture merge --cluster` (issue 26; takigi.capture.distributed): the same store
-as one process, and a resumed partial store keeps its recorded batches. The cluster is an
+as one process, a resumed partial store keeps its recorded batches, and the command killed
+with its cluster and run again after an image changed merges that batch again. The cluster is an
 in-process one (two worker threads: starts in ~1 s) so that tests/cluster starts one
 process cluster only (test_fit_cluster.py); what a process cluster adds is pickling the
 task's arguments, checked here directly."""
@@ -87,3 +88,61 @@ def test_task_arguments_pickle(capture):
     shape = (16, 16, 3)
     for a, b in zip(merge_stack(m, m.stacks[1], s, shape), merge_stack(m2, m2.stacks[1], s2, shape)):
         np.testing.assert_array_equal(a, b)
+
+
+def _attrs(part):
+    """The partial store's attributes, read while another process may be rewriting them."""
+    import json
+    try:
+        return json.loads((part / "zarr.json").read_text()).get("attributes", {})
+    except (OSError, ValueError):
+        return {}
+
+
+def test_merge_killed_and_run_again_merges_a_changed_batch_again(capture, ref, client, tmp_path):
+    """`takigi capture merge --cluster local:1` SIGKILLed with its cluster (its process group)
+    while the worker holds after its second batch; one light of a recorded batch is re-shot
+    (its images replaced); the merge run again keeps the other recorded batches, merges the
+    changed one again and gives the one-process merge of the changed capture."""
+    import os
+    import shutil
+    import signal
+    import subprocess
+    import sys
+    import time
+    from takigi.capture.manifest import load_manifest
+    cap = tmp_path / "cap"
+    shutil.copytree(capture, cap)
+    out, part = tmp_path / "st.zarr", tmp_path / "st.zarr.partial"
+    hooks = tmp_path / "hooks"
+    hooks.mkdir()
+    (hooks / "hold").write_text("*\n2\n")                 # after this worker's second batch
+    args = ["capture", "merge", str(cap), str(out), "--dtype", "float32", "--light-chunk", "3", "--cluster",
+            "local:1", "--quiet"]
+    with open(tmp_path / "stderr.txt", "w") as err:
+        proc = subprocess.Popen([sys.executable, "-m", "takigi", *args], start_new_session=True,
+                                env={**os.environ, "TAKIGI_TEST_HOOKS": str(hooks)}, stdout=err, stderr=err)
+    try:
+        # held after its second batch, the first one recorded by the client (the hold ends by itself in 300 s)
+        while not ((hooks / "hold.reached").exists() and _attrs(part).get("batches_done")) and proc.poll() is None:
+            time.sleep(0.1)
+        assert proc.poll() is None, (tmp_path / "stderr.txt").read_text()
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+        (hooks / "hold.release").touch()
+    done = _attrs(part)["batches_done"]
+    assert 1 <= len(done) < 4
+    b = done[0]
+    m = load_manifest(cap)
+    for fr in m.stacks[3 * b + 1].frames:                # one light of batch b re-shot: the swatch turned
+        from PIL import Image
+        im = Image.open(fr.file)
+        im.transpose(Image.Transpose.FLIP_LEFT_RIGHT).save(fr.file)
+    new = open_store(merge_capture(cap, tmp_path / "new.zarr", dtype="float32", light_chunk=3, quiet=True))
+    assert not np.array_equal(new._obs[3 * b + 1], ref._obs[3 * b + 1])     # the re-shot light differs
+    # run again (on the in-process cluster: the process cluster's pickling is tested above)
+    got = open_store(merge_capture(cap, out, dtype="float32", light_chunk=3, quiet=True, cluster=client))
+    for a in ("obs", "var"):
+        np.testing.assert_array_equal(getattr(got, f"_{a}")[:], getattr(new, f"_{a}")[:], err_msg=a)
+    assert got.identity == new.identity != ref.identity

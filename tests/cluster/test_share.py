@@ -79,3 +79,22 @@ def test_code_digest_is_the_same_in_another_process_and_differs_when_code_does(m
     monkeypatch.setattr(kernel, "lm_tile", lambda *a: None)      # a compiled kernel replaced
     assert code_digest(FIT_CODE) != here
     assert code_digest(MERGE_CODE) != here
+
+
+def test_the_dashboard_link_is_printed_where_the_scheduler_serves_one(capsys):
+    from takigi.cluster import _print_dashboard
+
+    class Fake:
+        dashboard_link = "http://head:8787/status"
+
+        def __init__(self, services):
+            self.services = services
+
+        def scheduler_info(self):
+            return {"services": self.services}
+
+    _print_dashboard(Fake({"dashboard": 8787}), quiet=False)
+    assert "cluster dashboard: http://head:8787/status" in capsys.readouterr().err
+    _print_dashboard(Fake({"dashboard": 8787}), quiet=True)
+    _print_dashboard(Fake({}), quiet=False)              # no bokeh on the scheduler: no dashboard
+    assert capsys.readouterr().err == ""

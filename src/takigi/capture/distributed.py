@@ -25,6 +25,9 @@ import numpy as np
 from takigi.errors import InputError
 
 
+_FINISHED = [0]     # batches this worker process merged (the test hooks' count)
+
+
 def merge_batch(part: str, l0: int, l1: int, shared, shape, fmax, code: str | None = None) -> int:
     """A worker's task: merge lights l0 .. l1 - 1 of the manifest and write them into the
     partial store at `part` (obs clipped to the store dtype's largest value, as the
@@ -33,7 +36,7 @@ def merge_batch(part: str, l0: int, l1: int, shared, shape, fmax, code: str | No
     import zarr
 
     from takigi.capture.merge import merge_stack
-    from takigi.cluster import MERGE_CODE, check_code
+    from takigi.cluster import MERGE_CODE, check_code, test_hook
 
     check_code(code, MERGE_CODE)
     manifest, sensor = shared
@@ -54,6 +57,8 @@ def merge_batch(part: str, l0: int, l1: int, shared, shape, fmax, code: str | No
         bv[i - l0] = v
     obs[l0:l1] = bo
     var[l0:l1] = bv
+    _FINISHED[0] += 1
+    test_hook(f"{part}#{l0}", lambda: _FINISHED[0])
     return l0
 
 

@@ -62,7 +62,7 @@ def fit_block(store_path: str, identity: str, tiles, block, lights, model: str, 
     from takigi.fit.core import fit_tile
     from takigi.models import get_model
 
-    from takigi.cluster import check_code
+    from takigi.cluster import check_code, test_hook
 
     t0, c0 = time.perf_counter(), time.process_time()
     check_code(code)
@@ -99,7 +99,8 @@ def fit_block(store_path: str, identity: str, tiles, block, lights, model: str, 
         out["read_s"] += t2 - t1
         out["fit_s"] += time.perf_counter() - t2
         out["fitted"] += 1
-        _test_hook(tile_path(tiles_dir, y0, x0))
+        test_hook(str(tile_path(tiles_dir, y0, x0)),
+                  lambda: sum(1 for _ in Path(tiles_dir).glob("[0-9]*.npz")))
     if block:
         reader.release()
     return _finish(out, t0, c0)
@@ -113,48 +114,6 @@ def _finish(out: dict, t0: float, c0: float) -> dict:
     out["cpu_s"] = time.process_time() - c0
     out["peak_rss"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024     # Linux: KiB
     return out
-
-
-def _test_hook(tile: Path) -> None:
-    """Test hooks (tests/cluster), active only where TAKIGI_TEST_HOOKS names a folder in the
-    worker's environment. After a task wrote `tile` it looks there for
-    - `kill`, whose first line is that tile's path: the file is renamed to `kill.done`
-      (once: one process wins the rename); where a second line gives a count, the task waits
-      (at most 300 s) until the tile's folder holds that many tiles, then 1 s (the Active
-      Memory Manager's time to drop replicas, tests set its interval short); then SIGKILL
-      of this worker;
-    - `hold`, whose first line is that tile's path: `hold.reached` is created and the task
-      waits until `hold.release` exists (at most 300 s)."""
-    d = os.environ.get("TAKIGI_TEST_HOOKS")
-    if not d:
-        return
-    d = Path(d)
-    for name in ("kill", "hold"):
-        try:
-            lines = (d / name).read_text().splitlines()
-        except OSError:
-            continue
-        if not lines or Path(lines[0]) != tile:
-            continue
-        if name == "hold":
-            (d / "hold.reached").touch()
-            _wait(lambda: (d / "hold.release").exists())
-            continue
-        try:
-            os.rename(d / "kill", d / "kill.done")
-        except OSError:
-            continue                        # another process took it
-        if len(lines) > 1:
-            n = int(lines[1])
-            _wait(lambda: sum(1 for _ in tile.parent.glob("[0-9]*.npz")) >= n)
-            time.sleep(1.0)
-        os.kill(os.getpid(), signal.SIGKILL)
-
-
-def _wait(cond, limit_s: float = 300.0) -> None:
-    t0 = time.monotonic()
-    while not cond() and time.monotonic() - t0 < limit_s:
-        time.sleep(0.05)
 
 
 def fit_on_cluster(cluster, capture, part, tiles, block, tile: int, lights, model: str, settings: dict, *,
@@ -178,7 +137,8 @@ def fit_on_cluster(cluster, capture, part, tiles, block, tile: int, lights, mode
     tiles_dir = os.path.abspath(os.fspath(Path(part) / "tiles"))
     groups = group_by_block(tiles, block, tile)
     todo = [g for g in groups if not all(tile_path(tiles_dir, t[0], t[2]).is_file() for t in g)]
-    stats = {"fitted": 0, "tasks": len(todo), "workers": 0, "task_s": [], "cpu_s": [], "rss": {}}
+    stats = {"fitted": 0, "tasks": len(todo), "workers": 0, "task_s": [], "cpu_s": [], "rss": {}, "read_s": 0.0,
+             "fit_s": 0.0}
     n_done = len(tiles) - sum(len(g) for g in todo)
     # the tiles this run fits (a task rerun after its worker died skips the tiles it had written)
     n_missing = sum(1 for g in todo for t in g if not tile_path(tiles_dir, t[0], t[2]).is_file())
@@ -204,6 +164,8 @@ def fit_on_cluster(cluster, capture, part, tiles, block, tile: int, lights, mode
                     r = fut.result()
                     stats["task_s"].append(r["task_s"])
                     stats["cpu_s"].append(r["cpu_s"])
+                    stats["read_s"] += r["read_s"]
+                    stats["fit_s"] += r["fit_s"]
                     stats["rss"][r["pid"]] = max(stats["rss"].get(r["pid"], 0), r["peak_rss"])
                     advance(sizes[fut.key])
             except KilledWorker as exc:
@@ -231,5 +193,6 @@ def _report(stats: dict, t0: float) -> dict:
     rep = {"workers": stats["workers"], "tasks": stats["tasks"], "wall_s": time.perf_counter() - t0,
            "task_s_total": float(ts.sum()), "task_s_median": float(np.median(ts)) if ts.size else None,
            "task_s_max": float(ts.max()) if ts.size else None, "task_cpu_s_total": float(cs.sum()),
+           "task_read_s_total": stats["read_s"], "task_fit_s_total": stats["fit_s"],
            "worker_peak_rss_max": max(stats["rss"].values()) if stats["rss"] else None}
     return {"fitted": stats["fitted"], "report": rep}
