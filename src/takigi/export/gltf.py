@@ -282,6 +282,8 @@ def export_gltf(bundle: str | os.PathLike, out: str | os.PathLike) -> Path:
     for key in ("stage", "performer", "bonfires"):
         rel = doc[key]["gltf"]
         parts[key] = m.add(*_load(root / rel))
+    if doc.get("musicians"):   # the hayashi, chorus and koken with their animation (takigi.scene.musicians)
+        parts["musicians"] = m.add(*_load(root / doc["musicians"]["gltf"]))
     perf_doc, _ = _load(root / doc["performer"]["gltf"])
     costume = costume_material(m, bake_costume(root, doc))
     fabric = set(doc["performer"].get("fabric_meshes", []))
