@@ -55,7 +55,11 @@ class Settings:
     velocity taken away each substep; floor_y (m); gravity (m/s^2); soft_every: shear and
     bend solved every n-th substep; cull_slack (m): how far a vertex may move in a step
     before the capsules culled for it at the step's start are tested again (0: no culling;
-    the result is the same either way, see _step)."""
+    the result is the same either way, see _step); order: 'grid' (each kind in the grid's
+    order) or 'outward' (each kind swept from the pins, colour_order); seams_first: the seams
+    solved before the threads, so the stiff threads have the last word in each sweep
+    (measured: the kata's worst edge 6.73 -> 5.28 % with the seam at 0.01; docs/cloth.md,
+    'Seams first')."""
 
     dt: float = 1.0 / 60.0
     substeps: int = 16
