@@ -112,7 +112,7 @@ def _assert_same(mat, ref):
 def test_the_command_killed_and_run_again_resumes(store, ref, tmp_path, capsys, monkeypatch):
     """`takigi fit --cluster local:1` SIGKILLed, with the scheduler and the worker it started
     (its process group), while the worker holds after the first block's second tile; the same
-    command run again resumes from the two tiles on disk and writes the one-process material."""
+    fit run again resumes from the tiles on disk and writes the one-process material."""
     out = tmp_path / "mat"
     hooks = tmp_path / "hooks"
     hooks.mkdir()
@@ -133,8 +133,13 @@ def test_the_command_killed_and_run_again_resumes(store, ref, tmp_path, capsys, 
     # blocks it finished before it
     tiles = {p.name for p in (tmp_path / "mat.partial" / "tiles").iterdir()}
     assert {"0_0.npz", "0_8.npz"} <= tiles and len(tiles) < 16 and len(tiles) % 4 == 2, tiles   # no temporaries
+    # run again, on an in-process cluster (a second process cluster would double the test's
+    # time; the process workers' side is the worker-kill test's)
+    from distributed import Client, LocalCluster
     monkeypatch.delenv("TAKIGI_TEST_HOOKS", raising=False)
-    assert main(args) == 0, capsys.readouterr().err
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0") as c, \
+            Client(c) as client:
+        fit(store, out=out, tile=8, lobes=2, quiet=True, cluster=client)
     mat = read_material(out)
     s = mat.metadata["summary"]
     assert (s["tiles_resumed"], s["tiles_fitted_this_run"]) == (len(tiles), 16 - len(tiles))
