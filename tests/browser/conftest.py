@@ -55,9 +55,23 @@ def expect_gl_warnings():
 @needs_default_materials          # tests/conftest.py: its tests run last and wait for make test's build
 def bundle_dir(tmp_path_factory):
     """The default scene bundle, as `takigi scene build` writes it (its BTF materials come
-    from the shared cache $TAKIGI_CACHE after the first build; a fresh machine fits them)."""
+    from the shared cache $TAKIGI_CACHE after the first build; a fresh machine fits them).
+    Built once per test run: pytest-xdist's workers share it (the first builds it under a
+    file lock in the run's common temporary folder, the others wait and read it; the tests
+    only read it -- bundle_copy is the copy a test may break)."""
+    import fcntl
+    import os
+
     from takigi.scene.bundle import BundleOptions, build_bundle
-    return build_bundle(tmp_path_factory.mktemp("bundle") / "bundle", BundleOptions(quiet=True))
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = root.parent                  # the run's folder, above each worker's own
+    target = root / "default_bundle"
+    with open(root / "default_bundle.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (target / "bundle.json").is_file():
+            build_bundle(target, BundleOptions(quiet=True))
+    return target
 
 
 @pytest.fixture()
