@@ -123,7 +123,7 @@ def test_the_swing_and_walk_pulls_the_chest_pins_from_the_waist_pins_beyond_3_pe
 
 @pytest.mark.xfail(strict=True, reason="cannot be met with the paper's chest and waist pins: the swing and walk pulls "
                                        "them 3.2 % beyond the 6 warp edges between them (the test above); measured: "
-                                       "the worst edge 19.5 %, there (docs/cloth.md, 'Where the worst edges are')")
+                                       "the worst edge 19.5-19.7 %, there (docs/cloth.md, 'Seams first')")
 def test_every_thread_within_3_percent(swing_walk):
     assert max(swing_walk["strain_max"]) <= 0.03
 
