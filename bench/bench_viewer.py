@@ -284,6 +284,7 @@ def main(argv=None) -> int:
                     times.setdefault((view, setting, mode), []).append(
                         1e3 * cpu.cpu_between(r["t0"] / 1e3, r["t1"] / 1e3) / r["frames"])
     measured = "wall ms" if args.wall else "CPU ms of the browser's processes"
+    cpu_times = times
     if args.wall:
         times = wall
     extra = list(res)
@@ -328,6 +329,11 @@ def main(argv=None) -> int:
     for (view, setting), ratio in summary.items():
         target = " (target <= 2.5: " + ("met" if ratio <= 2.5 else "NOT met") + ")" if view == "closeup" else ""
         print(f"per-pixel ratio BTF / MeshPhysical, {view}, shadows+reflection {setting}: {ratio:.2f}{target}")
+        other, what = (cpu_times, "CPU") if args.wall else (wall, "wall-clock")
+        b, p, t = (other[(view, setting, m)] for m in ("basic", "physical", "btf"))
+        per = [(tb - bb) / (pp - bb) for tb, pp, bb in zip(t, p, b) if pp - bb > 0.05 * bb]
+        print(f"  the same from {what} times: {statistics.median(per) if per else float('nan'):.2f} "
+              f"(rounds {', '.join(f'{x:.2f}' for x in per)})")
     if args.json:
         from takigi.atomic import atomic_file
         with atomic_file(args.json) as tmp:
