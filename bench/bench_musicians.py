@@ -29,7 +29,9 @@ def main() -> None:
     ap.add_argument("--height", type=int, default=180)
     ap.add_argument("--time", type=float, default=60.0)
     a = ap.parse_args()
-    steps = [{"expr": "(window.takigi.app.renderer.getContext().getParameter(0x1F01))"}]
+    steps = [{"expr": "(() => { const gl = window.takigi.app.renderer.getContext(); "
+                      "const x = gl.getExtension('WEBGL_debug_renderer_info'); "
+                      "return gl.getParameter(x ? x.UNMASKED_RENDERER_WEBGL : gl.RENDERER); })()"}]
     for _ in range(a.rounds):
         for on in ("true", "false"):
             steps += [{"expr": f"window.takigi.setOption('musicians', {on})"},
