@@ -48,6 +48,7 @@ def test_typescript_solver_agrees_with_python_after_200_steps(tmp_path):
     moved = np.linalg.norm(run.solver.x - start, axis=1).max()
     assert moved > 0.05                        # the motion moved the cloth, so agreement means something
     assert np.all(np.isfinite(ts))
+    print(f"200 steps: max |TS - Python| {np.abs(ts - run.solver.x).max():.3g} m")
     assert np.abs(ts - run.solver.x).max() <= 1e-4
 
 
@@ -67,4 +68,5 @@ def test_typescript_solver_agrees_with_python_with_soft_constraints_every_other_
         run.step()
     ts = np.array(replay(tmp_path, case)["positions"]).reshape(-1, 3)
     assert np.linalg.norm(run.solver.x - start, axis=1).max() > 0.01
+    print(f"soft_every 2, 60 steps: max |TS - Python| {np.abs(ts - run.solver.x).max():.3g} m")
     assert np.abs(ts - run.solver.x).max() <= 1e-4
