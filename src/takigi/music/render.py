@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from takigi.atomic import check_output_file
-from takigi.errors import InputError
+from takigi.errors import InputError, TakigiError
 from takigi.music import score as scorelib
 from takigi.music.loudness import TARGET_LUFS, normalise
 from takigi.music.wav import AUDIO_FILE, write_wav
@@ -34,6 +34,7 @@ from takigi.view.server import ViewerServer, check_bundle_dir
 
 SAMPLE_RATE = 48000
 CHUNK_FRAMES = 1 << 19          # frames per read-back (4 MiB of float32 stereo)
+STALL_S = 90.0                  # + 2 s per rendered second: the page gives up and the render is retried once
 DEFAULT_SEED = 27
 # the listener where the bundle has no camera presets: the default bundle's Shiro-shoin seat
 LISTENER = {"eye": [0.0, 1.7, 13.0], "target": [0.0, 2.5, 0.0]}
@@ -123,15 +124,22 @@ def render_many(bundle, renders: list[dict], *, seed: int = DEFAULT_SEED, sample
         opts["flicker"] = scene.get("flicker")                   # the crackle, placed or not
         if r.get("spatial", True):
             opts["spatial"] = scene["spatial"]
-        steps.append({"expr": f"window.takigiAudio.render({json.dumps(events)}, {json.dumps(opts)})"})
+        stall_s = STALL_S + 2.0 * float(r["duration"])
+        steps.append({"expr": f"window.takigiAudio.render({json.dumps(events)}, {json.dumps(opts)}, {stall_s!r})"})
         chunks = [{"expr": f"window.takigiAudio.chunk({i0}, {min(frames, i0 + CHUNK_FRAMES)})"}
                   for i0 in range(0, frames, CHUNK_FRAMES)]
         steps += chunks
         counts.append(len(chunks))
         frames_of.append(frames)
     with ViewerServer(bundle) as srv:
-        out = run_job({"url": f"{srv.url}audio.html", "width": 64, "height": 64,
-                       "wait": "window.takigiAudio.ready", "steps": steps}, timeout_s=timeout_s)
+        for attempt in range(2):      # one retry in a fresh browser after an OfflineAudioContext stall
+            try:
+                out = run_job({"url": f"{srv.url}audio.html", "width": 64, "height": 64,
+                               "wait": "window.takigiAudio.ready", "steps": steps}, timeout_s=timeout_s)
+                break
+            except TakigiError as e:
+                if attempt or "did not finish within" not in str(e):
+                    raise
     errs = console_errors(out)
     if out.get("wait_error") or errs:
         raise InputError("the audio page failed: " + (out.get("wait_error") or "; ".join(errs))[:1500], path=bundle)

@@ -29,8 +29,17 @@ function b64(bytes: Uint8Array): string {
 
 const api = {
   ready: Promise.resolve(),
-  /** Render `events` offline; returns {frames, scheduled}; the samples wait for chunk(). */
-  async render(events: TimedEvent[], o: RenderOptions) {
+  /** Render `events` offline; returns {frames, scheduled, lag}; the samples wait for chunk().
+   *  Rejects after `timeoutS` s: under heavy CPU load Chromium's OfflineAudioContext with HRTF
+   *  panners was seen to stall (startRendering never settling, the page idle), and
+   *  takigi.music.render then retries in a fresh browser. */
+  render(events: TimedEvent[], o: RenderOptions, timeoutS = 600) {
+    let timer = 0;
+    const stall = new Promise<never>((_, rej) => { timer = window.setTimeout(() => rej(new Error(
+      `the offline audio render did not finish within ${timeoutS} s (an OfflineAudioContext stall)`)), timeoutS * 1000); });
+    return Promise.race([api.renderNow(events, o), stall]).finally(() => clearTimeout(timer));
+  },
+  async renderNow(events: TimedEvent[], o: RenderOptions) {
     const frames = Math.round(o.duration * o.sampleRate);
     // HRTF panners delay their output by `lag` frames: render that much longer, drop the start
     const lag = o.spatial ? await hrtfLatencyFrames(o.sampleRate) : 0;
