@@ -34,7 +34,7 @@ are rigid meshes on their joints (no skin: the parts overlap at the joints, so n
 when a joint turns); its instrument and props are rigid on a joint. A figure's parts are merged per rigid body
 (the joints that move: Root with the props, Spine with the arms that do not strike, Chest with
 the head, each striking arm's three segments), with their colours as COLOR_0, one material:
-54 draws for the fourteen figures.
+53 draws for the fourteen figures.
 Rest rotations are identity: a joint's axes are the figure's (facing +Z, its left +X).
 
 The motion (takigi.scene.musician_motion) is one glTF animation `musicians`, LINEAR keys at
