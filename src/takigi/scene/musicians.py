@@ -82,7 +82,8 @@ SHOULDER_M = (0.20, 0.47, 0.0)
 ARMS = {
     "rest": {"Left": ((0.25, 0.22, 0.10), (0.15, 0.07, 0.27)), "Right": ((-0.25, 0.22, 0.10), (-0.15, 0.07, 0.27))},
     "nohkan": {"Left": ((0.10, 0.36, 0.25), (-0.03, 0.60, 0.18)), "Right": ((-0.38, 0.33, 0.12), (-0.28, 0.60, 0.14))},
-    "kotsuzumi": {"Left": ((0.08, 0.30, 0.22), (-0.13, 0.47, 0.12)), "Right": ((-0.37, 0.34, 0.13), (-0.33, 0.54, 0.27))},
+    "kotsuzumi": {"Left": ((0.08, 0.30, 0.22), (-0.13, 0.47, 0.12)),
+                  "Right": ((-0.37, 0.34, 0.13), (-0.33, 0.54, 0.27))},
     "otsuzumi": {"Left": ((0.31, 0.25, 0.10), (0.25, 0.20, 0.33)), "Right": ((-0.24, 0.24, 0.20), (0.00, 0.15, 0.22))},
     "taiko": {"Left": ((0.25, 0.28, 0.16), (0.12, 0.30, 0.36)), "Right": ((-0.25, 0.28, 0.16), (-0.12, 0.30, 0.36))},
 }
@@ -114,8 +115,8 @@ COLOURS = {
     "stick": (0.45, 0.34, 0.20),
     "fan": (0.55, 0.42, 0.18),
 }
-# one material (one shader program) for all the figures: in SwiftShader every program the
-# frame adds costs more than the draws (docs/music.md, "The musicians on stage", cost)
+# one material for all the figures: one shader program, and with COLOR_0 one draw per rigid
+# body (their frame cost: docs/music.md, "The musicians on stage")
 MATERIAL = dict(roughness=0.7)
 
 
