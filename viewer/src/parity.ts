@@ -60,7 +60,7 @@ void main() {
 	vec2 uv = P.xy;
 	vec4 r0 = uBtfRect[ 0 ];
 	float nLevels = uBtfNumLevels[ 0 ];
-	float lod = clamp( btfLod( uv, r0.zw ), 0.0, nLevels - 1.0 );
+	float lod = btfLevelOf( 0, btfLod( uv, r0.zw ), nLevels );
 	vec3 v = normalize( uCam - P );
 	vec3 L = btfRadiance( 0, lod, nLevels, uv, v, mat3( 1.0 ), P, vec3( 1.0 ), false, vec3( 0.0 ) );
 	gl_FragColor = vec4( d.z < 0.0 ? L : vec3( 0.0 ), 1.0 );

@@ -102,7 +102,7 @@ void main() {
 	// the lobe parameters instead would be the averaging the EM pyramid exists to avoid.
 	vec4 r0 = uBtfRect[ mat * BTF_MAX_LEVELS ];
 	float nLevels = uBtfNumLevels[ mat ];
-	float lod = clamp( btfLod( uvBtf, r0.zw ), 0.0, nLevels - 1.0 );
+	float lod = btfLevelOf( mat, btfLod( uvBtf, r0.zw ), nLevels );   // the level by the levels' real texel sizes
 	vec3 L = btfRadiance( mat, lod, nLevels, uvBtf, v, toSample, vBtfWorldPos, shadow, usePattern, pattern );   // btf_fetch
 #endif
 #ifdef TAKIGI_REFLECTION
