@@ -26,14 +26,26 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope="module")
 @needs_default_materials          # tests/conftest.py: its tests run last and wait for make test's build
 def bundle(tmp_path_factory):
-    d = tmp_path_factory.mktemp("scene_build")
-    cwd = os.getcwd()
-    os.chdir(d)
-    try:
-        rc = main(["scene", "build"])          # no arguments: out/bundle
-    finally:
-        os.chdir(cwd)
-    assert rc == 0
+    """`takigi scene build` with no arguments, run once per test run: pytest-xdist's workers
+    share it (the first runs it under a file lock in the run's common temporary folder, the
+    others wait and read the bundle; the tests only read it)."""
+    import fcntl
+
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = root.parent                  # the run's folder, above each worker's own
+    d = root / "scene_build"
+    with open(root / "scene_build.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (d / "out" / "bundle" / "bundle.json").is_file():
+            d.mkdir(exist_ok=True)
+            cwd = os.getcwd()
+            os.chdir(d)
+            try:
+                rc = main(["scene", "build"])          # no arguments: out/bundle
+            finally:
+                os.chdir(cwd)
+            assert rc == 0
     return d / "out" / "bundle"
 
 
