@@ -15,13 +15,21 @@ the cost floor of the same geometry, depth and passes). The per-pixel ratio is
 
     (T_btf - T_basic) / (T_physical - T_basic)
 
-per round (T = ms per frame), its median the headline; the whole-frame ratio T_btf / T_physical
-is printed beside it. Every frame ends with a 1-pixel readPixels so the GPU work is inside the
-time (EXT_disjoint_timer_query is not exposed by SwiftShader); the renderer string is printed
-(without a GPU, WebGL2 runs on SwiftShader on the CPU: absolute times are CPU times).
+per round (T = ms per frame), its median the headline with every round printed; the
+whole-frame ratio T_btf / T_physical is printed beside it. Every frame ends with a 1-pixel
+readPixels so the GPU work is inside the time (EXT_disjoint_timer_query is not exposed by
+SwiftShader); the renderer string is printed. T is the CPU time of the browser's processes
+over the timed frames (bench_viewer_cpu.py: without a GPU, WebGL2 runs on SwiftShader on the
+CPU, and on a shared machine wall time is mostly waiting for a core); `--wall` takes wall
+time instead, and the other measure's ratio is printed beside the headline.
+
+`--ablate` adds the levers switched off (no fold, no cull, trilinear over the whole level
+interval); `--profile` adds the shader cut down term by term (PROFILE below: BTF_ABLATE of
+btf_common.glsl) and prints the light counts the loops see and the taps and level per costume
+pixel (an ablation pass that writes them as colour).
 
     python bench/bench_viewer.py [BUNDLE] [--frames 3] [--rounds 3] [--width 640 --height 360]
-                                 [--views audience,closeup] [--settings off,on]
+                                 [--views audience,closeup] [--settings off,on] [--ablate] [--profile] [--wall]
 
 BUNDLE defaults to the default bundle (`takigi.scene.bundle.build_bundle`, cached under
 out/cache/bench_viewer/); `--fixture` takes the browser tests' fixture bundle instead.
