@@ -203,6 +203,9 @@ export class LiveAudio {
 /** The sound button and the first-gesture start (main.ts calls this in interactive mode). */
 export async function setupLiveAudio(app: App, q: URLSearchParams, api: Record<string, unknown>): Promise<LiveAudio | null> {
   if (q.get('audio') === '0') return null;
+  // a screen of an exhibit wall shows the scene only: sound there only with ?audio=1 (one
+  // screen, the one whose machine drives the speakers; its listener is that screen's eye)
+  if (q.has('layout') && q.get('audio') !== '1') return null;
   const live = new LiveAudio(app, await loadScore(app.bundle.url, app.bundle.json));
   const btn = document.createElement('button');
   btn.id = 'takigi-sound';
