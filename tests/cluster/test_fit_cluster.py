@@ -1,8 +1,9 @@
 """`takigi fit --cluster` (issue 26; takigi.fit.distributed, docs/cluster.md): the same
-material as one process, the fit's resume honoured, clear errors for a scheduler that
-cannot be reached and a store or output the workers cannot read. One LocalCluster of two
-worker processes is started (~10-30 s on a loaded 2-core machine); the rest runs no
-cluster."""
+material as one process, a worker SIGKILLed mid-fit, the command killed with its cluster and
+run again, the fit's resume honoured, clear errors for a scheduler that cannot be reached and
+a store or output the workers cannot read. Two process clusters are started (local:2 in
+the worker-kill test, local:1 in the killed command's subprocess), the rest run in-process
+clusters or none. Faults are placed by takigi.cluster.test_hook (TAKIGI_TEST_HOOKS)."""
 
 import os
 import shutil

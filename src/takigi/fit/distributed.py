@@ -24,7 +24,6 @@ run the client's code: each task checks takigi.cluster.code_digest against the c
 from __future__ import annotations
 
 import os
-import signal
 import time
 from pathlib import Path
 
