@@ -31,6 +31,8 @@ export const TICK_MS = 50;
 export const RESYNC_S = 0.02;
 export const CHUNK_S = 0.5;
 export const CLOCK_TAU_MS = 2000;
+/** Clock readings (one per TICK_MS) averaged before the first sync. */
+export const WARM_READINGS = 20;
 export const LIVE_SEED = 27;          // takigi.music.render.DEFAULT_SEED: the same noise as the offline render
 
 interface Segment { gains: GainNode[]; voices: ReturnType<typeof makeVoices>; fires: AudioNode[]; until: number; chunk: number }
@@ -75,7 +77,10 @@ export class LiveAudio {
     this.ctx = ctx;
     const resumed = ctx.resume();                  // inside the gesture
     this.starting = (async () => {
-      this.lag = (await hrtfLatencyFrames(ctx.sampleRate)) / ctx.sampleRate;
+      // the HRTF delay, measured on an OfflineAudioContext; if that stalls (seen under heavy
+      // load, docs/music.md) the value measured at 44.1 kHz (285 frames) stands in after 5 s
+      const measured = hrtfLatencyFrames(ctx.sampleRate).then((n) => n / ctx.sampleRate);
+      this.lag = await Promise.race([measured, new Promise<number>((r) => setTimeout(() => r(285 / 44100), 5000))]);
       const master = new GainNode(ctx, { gain: MASTER_GAIN });
       master.connect(ctx.destination);
       const stage = soundStage(this.app.bundle.json);
@@ -103,6 +108,7 @@ export class LiveAudio {
   }
 
   private offEma: number | null = null;
+  private offN = 0;
   private offAt = 0;
   /** The context time being heard now, its offset from performance.now() low-passed (time
    *  constant CLOCK_TAU_MS): the device's timestamps jitter by the audio callback's scheduling
@@ -110,8 +116,11 @@ export class LiveAudio {
    *  suspend, a device change) is taken at once. */
   heard(): number {
     const now = performance.now(), off = this.heardRaw() - now / 1000;
-    if (this.offEma === null || Math.abs(off - this.offEma) > 0.25) this.offEma = off;
-    else this.offEma += (1 - Math.exp(-(now - this.offAt) / CLOCK_TAU_MS)) * (off - this.offEma);
+    if (this.offEma === null || Math.abs(off - this.offEma) > 0.25) { this.offEma = off; this.offN = 1; }
+    else {        // a running mean of the first readings, then the exponential filter
+      this.offN++;
+      this.offEma += Math.max(1 / this.offN, 1 - Math.exp(-(now - this.offAt) / CLOCK_TAU_MS)) * (off - this.offEma);
+    }
     this.offAt = now;
     return now / 1000 + this.offEma;
   }
@@ -131,6 +140,7 @@ export class LiveAudio {
     if (!playing) { this.cut(); this.lastFrame = null; return; }
     this.lastFrame = { t, ms: frameMs };
     const perfNow = () => t + (performance.now() - frameMs) / 1000;
+    if (!this.seg && this.offN < WARM_READINGS) { this.heard(); return; }   // the filter first settles
     if (!this.seg || !(Math.abs(this.audioTime() - perfNow()) <= RESYNC_S)) this.sync(perfNow());
     const wallMs = performance.now(), audio = this.audioTime();
     const s: ClockSample = { t: t + (wallMs - frameMs) / 1000, audio, wallMs, state: this.ctx!.state, resyncs: this.resyncs };
@@ -183,6 +193,7 @@ export class LiveAudio {
 
   private pump(): void {
     const seg = this.seg, ctx = this.ctx;
+    if (ctx && ctx.state === 'running' && this.outs) this.heard();      // the clock filter's readings, every tick
     if (!seg || !ctx || ctx.state !== 'running') return;
     const horizon = this.audioTime() + LOOKAHEAD_S, off = this.anchor.ctx - this.lag;
     if (horizon > seg.until) {
