@@ -94,7 +94,7 @@ export class LiveAudio {
   }
 
   /** Suspend the sound (the button's second press). */
-  async stop(): Promise<void> { this.cut(); if (this.ctx) await this.ctx.suspend(); }
+  async stop(): Promise<void> { this.cut(); this.offEma = null; this.offN = 0; if (this.ctx) await this.ctx.suspend(); }
 
   get running(): boolean { return !!this.ctx && this.ctx.state === 'running' && !!this.outs; }
 
@@ -112,11 +112,11 @@ export class LiveAudio {
   private offAt = 0;
   /** The context time being heard now, its offset from performance.now() low-passed (time
    *  constant CLOCK_TAU_MS): the device's timestamps jitter by the audio callback's scheduling
-   *  (tens of ms on a loaded machine), a real rate difference passes. A jump over 0.25 s (a
-   *  suspend, a device change) is taken at once. */
+   *  (tens of ms on a loaded machine), a real rate difference passes. After a suspend the
+   *  filter starts again (stop()). */
   heard(): number {
     const now = performance.now(), off = this.heardRaw() - now / 1000;
-    if (this.offEma === null || Math.abs(off - this.offEma) > 0.25) { this.offEma = off; this.offN = 1; }
+    if (this.offEma === null) { this.offEma = off; this.offN = 1; }
     else {        // a running mean of the first readings, then the exponential filter
       this.offN++;
       this.offEma += Math.max(1 / this.offN, 1 - Math.exp(-(now - this.offAt) / CLOCK_TAU_MS)) * (off - this.offEma);
