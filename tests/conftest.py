@@ -1,6 +1,6 @@
-"""Imported by pytest before any test module: takigi first, so that its numba vector-width
-setting (takigi.simd, read by numba once at its import) applies to every test process
-whichever test module's `import numba` comes first.
+"""Imported by pytest before any test module: the fit's numba vector-width setting
+(takigi.simd, which numba reads when it creates its CPU target) first, so that it applies
+to every test process whichever test module compiles a numba kernel first.
 
 Also the suite's order (docs/testing.md): the tests that need the default bundle's BTF
 materials (takigi.scene.materials.default_material_set, ~500 s of one core when the cache is
@@ -17,7 +17,9 @@ from pathlib import Path
 
 import pytest
 
-import takigi  # noqa: F401
+from takigi import simd
+
+simd.configure()
 
 # one compile per numba kernel across the run's processes (tests/compile_lock.py)
 import compile_lock  # noqa: E402

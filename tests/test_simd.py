@@ -1,4 +1,4 @@
-"""takigi.simd: numba's vector width set on import, only where the user has not chosen."""
+"""takigi.simd: numba's vector width set when the fit is imported, only where the user has not chosen."""
 
 import json
 import os
@@ -7,7 +7,7 @@ import sys
 
 import llvmlite.binding as llvm
 
-PROBE = ("import json, os, sys\n{pre}\nimport takigi\n"
+PROBE = ("import json, os, sys\n{pre}\nimport takigi.fit\n"
          "print(json.dumps(os.environ.get('NUMBA_CPU_FEATURES')))")
 
 
@@ -31,7 +31,8 @@ def test_512_bit_vectors_on_avx512_hosts_only():
 def test_the_users_choice_wins():
     assert _features_after_import(TAKIGI_VECTOR_WIDTH="256") is None
     assert _features_after_import(NUMBA_CPU_FEATURES="+avx2") == "+avx2"
-    assert _features_after_import(pre="import numba") is None       # numba configured first: left alone
+    # a numba kernel compiled first: numba's target is fixed, left alone
+    assert _features_after_import(pre="import numba\nnumba.njit(lambda: 1)()") is None
 
 
 def _vector_widths_script():

@@ -7,11 +7,7 @@ Conventions (frames, angles, units, reflectance factors): docs/conventions.md.
 
 __version__ = "0.1.0"
 
-from takigi import simd as _simd
-
-_simd.configure()        # before numba is imported: 512-bit vectors on AVX-512 CPUs (takigi.simd)
-
-from takigi.errors import TakigiError, InputError  # noqa: E402, F401
+from takigi.errors import TakigiError, InputError  # noqa: F401
 
 
 def relight(material, light_dirs, view_dir=(0.0, 0.0, 1.0)):

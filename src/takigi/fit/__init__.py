@@ -1,3 +1,7 @@
 """Per-texel reflectance fit (BTF level 0): batched Levenberg-Marquardt (docs/fit.md)."""
 
-from takigi.fit.core import fit, holdout_mask  # noqa: F401
+from takigi import simd as _simd
+
+_simd.configure()        # before the fit's kernels compile: 512-bit vectors on AVX-512 CPUs (takigi.simd)
+
+from takigi.fit.core import fit, holdout_mask  # noqa: E402, F401
