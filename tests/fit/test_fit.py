@@ -217,15 +217,16 @@ def test_compiled_prepare_matches_reference():
     use = np.arange(L) % 5 != 4
     for v in (var, np.ones_like(var)):
         P = h * w
-        y = np.empty((P, use.sum(), 3), np.float32)
-        wt, yh = np.empty_like(y), np.empty((P, (~use).sum(), 3), np.float32)
+        y, wt = core.aligned_empty((P, 3, use.sum()), np.float32), core.aligned_empty((P, 3, use.sum()), np.float32)
+        yh = np.empty((P, (~use).sum(), 3), np.float32)
         wh, fl, st = np.empty_like(yh), np.empty(P, np.uint16), np.empty((P, 5))
-        core._prepare_tile(obs, v, np.flatnonzero(use), np.flatnonzero(~use), core._is_unweighted(v), y, wt, yh, wh,
-                           fl, st)
+        valid = np.empty((P, use.sum()), bool)
+        core._prepare_tile_rows(obs, v, np.flatnonzero(use), np.flatnonzero(~use), core._is_unweighted(v), y, wt,
+                                yh, wh, fl, st, valid)
         o2 = np.moveaxis(obs, 0, 2).reshape(P, L, 3)
         yr, wr, fr, _ = core.prepare_weights(o2, np.moveaxis(v, 0, 2).reshape(P, L, 3))
-        np.testing.assert_array_equal(y, yr[:, use])
-        np.testing.assert_allclose(wt, wr[:, use], rtol=1e-6)
+        np.testing.assert_array_equal(y, core.to_planar(yr[:, use]))
+        np.testing.assert_array_equal(wt, core.to_planar(wr[:, use]))
         np.testing.assert_array_equal(yh, yr[:, ~use])
         np.testing.assert_array_equal(fl, fr)
         np.testing.assert_array_equal(st[:, 1], (wr[:, use] > 0).sum(axis=(1, 2)))

@@ -242,14 +242,14 @@ def test_mixed_lm_on_isotropic_lobes_reaches_the_float64_cost():
     """Isotropic lobes (sigma_x = sigma_y: psi has no signal, J^T J is singular along it) are
     where a convergence test or a polish step with the previous point's J^T J (after a
     small step, GRAD_CHECK_REL) can fall short, and where one Gauss-Newton polish from
-    a predicted decrease of ~1e-6 did (before session 7: 27 of these 64 texels ended more
-    than 1e-8 above the float64 path's cost, four of them above 1e-6, up to 8e-6): the
+    a predicted decrease of ~1e-6 does (without the damped steps after it, 27 of these 64
+    texels end more than 1e-8 above the float64 path's cost, four of them above 1e-6): the
     mixed end point, in float64, is within 1e-6 of the float64 path's cost on every texel
     and within 1e-9 on the median one. (Both paths stop at ~1e-8 tolerances. With kernels
     loaded from numba's cache they end within 7e-9 on every texel; freshly compiled in the
     process, texel 21 ends 1.3e-7 above: the two builds differ in rounding (the float64
-    path's costs in the 17th digit, the session-start code too), and these flat valleys
-    amplify it. docs/fit.md, session 7.)"""
+    path's costs in the 17th digit), and these flat valleys
+    amplify it.)"""
     ld = ogm_light_dirs()
     rng = np.random.default_rng(44)
     gt = random_parameters((8, 8), rng)

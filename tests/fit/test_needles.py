@@ -2,6 +2,7 @@
 
 import numpy as np
 
+from takigi.fit.bundles import LMSetup, TexelFits
 from takigi.fit import core, extra_lobes as el, kernel
 from takigi.fit.init import initialise_fast, light_solid_angles
 from takigi.fit.synthetic import ogm_light_dirs, random_parameters, render
@@ -37,8 +38,8 @@ def test_a_needle_lobe_is_refitted_from_its_start_within_the_floor():
     theta[1, 3:] = np.log(0.006)
     rho[1, 3:] = 30.0
     cost[1] = 0.5 * good_cost[1]
-    done = el.widen_needles(y, wt, LD, vd, hd, m, 1.0, 0.0, True, 100, np.ones(P, bool), start, theta, rho, cost,
-                            iters, status, diag)
+    fits = TexelFits(theta, rho, cost, iters, status, diag)
+    done = el.widen_needles(y, wt, LMSetup(LD, vd, hd, m, 1.0, 0.0, True, 100), np.ones(P, bool), start, fits)
     assert done.tolist() == [1]
     floor = el.sigma_floor(hd)
     assert np.exp(theta[1, 3:]).min() >= min(floor, np.exp(start[1, 3:]).min()) * (1 - 1e-9)

@@ -1,6 +1,6 @@
-"""The cache-friendly tile preparation (core._prepare_tile_rows) against the texel-major
-reference (core._prepare_tile, itself held to numpy's prepare_weights in test_fit.py), and
-the vectorised light solid angles against a numpy kernel density."""
+"""The tile preparation (core._prepare_tile_rows) against its numpy reference
+(core.prepare_tile_reference), and the vectorised light solid angles against a numpy
+kernel density."""
 
 import numpy as np
 import pytest
@@ -11,32 +11,26 @@ from takigi.fit.synthetic import ogm_light_dirs
 
 
 def _run_both(obs, var, ui, hi, aligned=False):
+    """The compiled preparation (aligned: y, w on 64-byte lines, as fit_tile's buffers, so
+    that it streams its stores where L % 16 == 0) against the reference, element for element."""
     P = obs.shape[1] * obs.shape[2]
-    out = []
-    for fn in (core._prepare_tile, core._prepare_tile_rows):
-        # _prepare_tile_rows writes the fitted lights planar, (P, 3, L); aligned: y, w on
-        # 64-byte lines (as fit_tile's buffers), its streaming stores where L % 16 == 0
-        shape = (P, len(ui), 3) if fn is core._prepare_tile else (P, 3, len(ui))
-        if aligned and fn is core._prepare_tile_rows:
-            y, wt = core.aligned_empty(shape, np.float32), core.aligned_empty(shape, np.float32)
-            y[...] = wt[...] = -7.0
-            assert y.ctypes.data % 64 == 0 and wt.ctypes.data % 64 == 0
-        else:
-            y = np.full(shape, -7.0, np.float32)
-            wt = np.full_like(y, -7.0)
-        yh = np.full((P, len(hi), 3), -7.0, np.float32)
-        wh, fl, st = np.full_like(yh, -7.0), np.zeros(P, np.uint16), np.full((P, 5), -7.0)
-        args = [obs, var, ui, hi, core._is_unweighted(var), y, wt, yh, wh, fl, st]
-        valid = np.zeros((P, len(ui)), bool)
-        if fn is core._prepare_tile_rows:
-            args.append(valid)
-        streamed = fn(*args, core.ERROR_FLOOR ** 2)
-        if fn is core._prepare_tile_rows:
-            assert streamed == (aligned and len(ui) % 16 == 0)
-        out.append((y, wt, yh, wh, fl, st, valid))
-    (y0, w0, yh0, wh0, f0, s0, _), (y1, w1, yh1, wh1, f1, s1, valid) = out
+    shape = (P, 3, len(ui))
+    if aligned:
+        y, wt = core.aligned_empty(shape, np.float32), core.aligned_empty(shape, np.float32)
+        y[...] = wt[...] = -7.0
+        assert y.ctypes.data % 64 == 0 and wt.ctypes.data % 64 == 0
+    else:
+        y = np.full(shape, -7.0, np.float32)
+        wt = np.full_like(y, -7.0)
+    yh = np.full((P, len(hi), 3), -7.0, np.float32)
+    wh, f1, s1 = np.full_like(yh, -7.0), np.zeros(P, np.uint16), np.full((P, 5), -7.0)
+    valid = np.zeros((P, len(ui)), bool)
+    streamed = core._prepare_tile_rows(obs, var, ui, hi, core._is_unweighted(var), y, wt, yh, wh, f1, s1, valid,
+                                       core.ERROR_FLOOR ** 2)
+    assert streamed == (aligned and len(ui) % 16 == 0)
+    y0, w0, yh0, wh0, f0, s0 = core.prepare_tile_reference(obs, var, ui, hi, core.ERROR_FLOOR ** 2)
     y0, w0 = core.to_planar(y0), core.to_planar(w0)
-    for a, b in ((y0, y1), (w0, w1), (yh0, yh1), (wh0, wh1), (f0, f1)):
+    for a, b in ((y0, y), (w0, wt), (yh0, yh), (wh0, wh), (f0, f1)):
         np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(s0[:, :2], s1[:, :2])          # counts
     np.testing.assert_allclose(s0[:, 2:], s1[:, 2:], rtol=1e-12)  # sums (blocked order)

@@ -30,6 +30,7 @@ from takigi.atomic import MATERIAL, atomic_file, check_output, commit_dir, parti
 from takigi.capture.blocks import iter_tiles_by_block, tile_reader
 from takigi.errors import InputError
 from takigi.fit import extra_lobes, fitlights, kernel, noise as noise_mod
+from takigi.fit.bundles import LMSetup, TexelFits
 from takigi.fit.init import SIGMA_DEFAULT, initialise_with
 from takigi.fit.physical import drop_nonphysical
 from takigi.fit.prefetch import prefetch, row
@@ -336,7 +337,9 @@ def prepare_weights(obs, var, floor2=0.0):
         sig = np.sqrt(np.where(good_var, var, 1.0))
         neg = finite_o & good_var & ((obs < 0) if unweighted else (obs < -NEG_SIGMAS * sig))
         f2 = 0.0 if unweighted else floor2
-        w = np.where(good_var & finite_o & ~neg, 1.0 / (np.where(good_var, var, 1.0) + f2), 0.0).astype(np.float32)
+        # float64 1 / (var + f2) rounded to float32, as the compiled preparation computes it
+        w = np.where(good_var & finite_o & ~neg, 1.0 / (np.where(good_var, var, 1.0).astype(np.float64) + f2),
+                     0.0).astype(np.float32)
     flags = np.zeros(obs.shape[0], np.uint16)
     flags |= np.where((~finite_o & good_var).any(axis=(1, 2)), FLAG_NAN, 0).astype(np.uint16)
     flags |= np.where(neg.any(axis=(1, 2)), FLAG_NEGATIVE, 0).astype(np.uint16)
@@ -360,7 +363,8 @@ def _unit_var_scan(flat):
 def _is_unweighted(var):
     """True if every usable variance (finite, > 0) is exactly 1 (from_arrays without variance).
     Stops at the first other variance; a window of a wider capture is scanned one light
-    plane at a time, not copied whole (a ravel() copy cost 9 us per texel of a 32 x 32 window)."""
+    plane at a time, not copied whole (a copy of a windowed tile costs as much as a third of
+    the preparation)."""
     var = np.asarray(var)
     planes = (var.reshape(-1),) if var.flags.c_contiguous or var.ndim < 2 else var
     seen = False
@@ -372,69 +376,31 @@ def _is_unweighted(var):
     return seen
 
 
-@njit(parallel=True, cache=True)
-def _prepare_tile(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, flags, stats, floor2=0.0):
-    """Compiled `prepare_weights` fused with the tile transpose (L, h, w, 3) -> (P, L, 3):
-    y, w for the fitted lights, yh, wh for the held-out ones, flags (P,), and per texel
-    stats = (lights with all channels usable, usable observations, sum y^2, sum w y^2,
-    max y) over the fitted lights; sum w y^2 with the measurement's own 1/var (no floor: it
-    decides `dark`). Same rules as prepare_weights (tests hold them together)."""
-    wd = obs.shape[2]
-    nu = use_idx.shape[0]
-    f2 = 0.0 if unweighted else floor2
-    for p in prange(y.shape[0]):
-        r = p // wd
-        q = p % wd
-        f = 0
-        nvalid = 0
-        nobs = 0
-        sso = 0.0
-        chi0 = 0.0
-        ymax = 0.0
-        for jj in range(nu + hold_idx.shape[0]):
-            li = use_idx[jj] if jj < nu else hold_idx[jj - nu]
-            allok = True
-            for c in range(3):
-                o = np.float64(obs[li, r, q, c])
-                v = np.float64(var[li, r, q, c])
-                good_var = np.isfinite(v) and v > 0.0
-                fin = np.isfinite(o)
-                if good_var and not fin:
-                    f |= FLAG_NAN
-                neg = False
-                if fin and good_var:
-                    neg = o < 0.0 if unweighted else o < -NEG_SIGMAS * np.sqrt(v)
-                if neg:
-                    f |= FLAG_NEGATIVE
-                ok = good_var and fin and not neg
-                wt = 1.0 / (v + f2) if ok else 0.0
-                val = o if ok else 0.0
-                if jj < nu:
-                    y[p, jj, c] = val
-                    w[p, jj, c] = wt
-                    if ok:
-                        nobs += 1
-                        sso += val * val
-                        chi0 += val * val / v
-                        ymax = max(ymax, val)
-                    else:
-                        allok = False
-                else:
-                    yh[p, jj - nu, c] = val
-                    wh[p, jj - nu, c] = wt
-            if jj < nu and allok:
-                nvalid += 1
-        flags[p] = f
-        stats[p, 0] = nvalid
-        stats[p, 1] = nobs
-        stats[p, 2] = sso
-        stats[p, 3] = chi0
-        stats[p, 4] = ymax
+def prepare_tile_reference(obs, var, use_idx, hold_idx, floor2=0.0):
+    """The numpy reference of the tile preparation (`_prepare_tile_rows`): obs, var
+    (L, h, w, 3) -> y, w (P, Lu, 3) for the fitted lights use_idx, yh, wh (P, Lh, 3) for the
+    held-out ones, flags (P,) and per texel stats = (lights with all channels usable,
+    usable observations, sum y^2, sum w y^2, max y) over the fitted lights; sum w y^2 with
+    the measurement's own 1 / var (no floor: it decides `dark`). The rules are
+    `prepare_weights`'."""
+    L, h, wd, _ = obs.shape
+    P = h * wd
+    o = np.moveaxis(np.asarray(obs), 0, 2).reshape(P, L, 3)
+    v = np.moveaxis(np.asarray(var), 0, 2).reshape(P, L, 3)
+    y, w, flags, unweighted = prepare_weights(o, v, floor2)
+    ok = w > 0
+    yu, wu, oku = y[:, use_idx], w[:, use_idx], ok[:, use_idx]
+    vu = np.where(oku, v[:, use_idx], 1.0).astype(np.float64)
+    y64 = yu.astype(np.float64)
+    stats = np.stack([oku.all(axis=2).sum(axis=1), oku.sum(axis=(1, 2)), (y64 ** 2).sum(axis=(1, 2)),
+                      np.where(oku, y64 ** 2 / vu, 0.0).sum(axis=(1, 2)),
+                      np.where(oku, y64, 0.0).max(axis=(1, 2), initial=0.0)], axis=1)
+    return yu, wu, y[:, hold_idx], w[:, hold_idx], flags, stats
 
 
 PREP_VALUES = 49152    # scratch per array and light block, in values (192 KiB float32): a block holds
-#                        PREP_VALUES // (3 w) lights, 512 for a 32-wide tile (measured: longer runs of
-#                        each texel's y / w rows are written faster; 128 -> 512 lights saved ~5 us/texel)
+#                        PREP_VALUES // (3 w) lights, 512 for a 32-wide tile (longer runs of each
+#                        texel's y / w rows are written faster)
 PREP_PAD = 16          # scratch row padding (values): rows 7 cache lines apart, so the transpose's
 #                        column reads spread over all L1 sets (384 B rows would share 1 set in 8)
 PREP_AHEAD = 4         # lights prefetched ahead (each light's run is 12 w bytes, one light plane apart)
@@ -453,9 +419,8 @@ def _prep_block(obs, var, idx, j0, nj, r, unweighted, neg2, f2, tv, tw, a_sso, a
     (one vectorised test on the bit patterns; 82 % of the runs of a synthetic 32 x 32 OGM
     tile): then no value is excluded or flagged, and the loop is only the copy, the weight
     and the sums. Other runs take the elementwise rules (selects, no branches). The weight
-    is float64 1 / (var + f2) rounded to float32 in both paths, as in _prepare_tile
-    (bit-identical). Measured alternatives kept out: the weight in float32 (a changed
-    rounding) saved ~0.7 us of ~23 us per texel; a texel-major scratch was slower."""
+    is float64 1 / (var + f2) rounded to float32 in both paths, as in prepare_weights
+    (bit-identical)."""
     m = idx.shape[0]
     n = obs.shape[2] * obs.shape[3]
     one = np.float32(1.0)
@@ -568,8 +533,8 @@ def _valid_bytes(tw, nj, nt, tb, nvalid):
 
 @njit(parallel=True, cache=True, error_model="numpy")
 def _prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, flags, stats, valid, floor2=0.0):
-    """`_prepare_tile` (same values, same rules; tests hold them together) with the fitted
-    lights' y, w planar, (P, 3, L) C order (the held-out yh, wh stay (P, Lh, 3)), plus valid
+    """The tile preparation: `prepare_tile_reference`'s values and rules (tests hold them
+    together) with the fitted lights' y, w planar, (P, 3, L) C order (the held-out yh, wh stay (P, Lh, 3)), plus valid
     (P, L) C order = all three channels usable, blocked for the memory system. The tile is
     light-major (L, h, w, 3), C order or a window of a C array (read in place; other layouts
     are copied once); a work item is one tile row, each light's share one contiguous run of
@@ -578,12 +543,11 @@ def _prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, fl
     prefetch PREP_AHEAD lights ahead), light-major. Where y and w start on a 64-byte line and
     L is a multiple of 16 (then so does every 16-light run: _tile_buffers allocates so, and
     the OGM's 2,160 lights, or 1,728 with a 0.2 hold-out, are), the block is transposed into
-    y, w in 16 x 16 register blocks with streaming stores (`_write_transposed`; measured
-    ~19 -> ~15 us per texel, docs/fit.md), and valid read off the weights' scratch light by
-    light and transposed likewise (`_valid_bytes`; computing it in _prep_block instead
-    measured ~4 us per texel slower, texel by texel off the scratch ~1 us); otherwise the
-    block is written texel by texel (each texel's block one contiguous run of its rows,
-    valid alongside: there the transposes measured 4 % slower). valid is
+    y, w in 16 x 16 register blocks with streaming stores (`_write_transposed`: whole
+    64-byte lines, not read for ownership first), and valid read off the weights' scratch
+    light by light and transposed likewise (`_valid_bytes`); otherwise the block is written
+    texel by texel (each texel's block one contiguous run of its rows, valid alongside).
+    Timings of each choice: bench/results/fit_speed_log.md. valid is
     w > 0 on all channels, the same as "usable" (a usable weight is >= 1 / (FLT_MAX + f2) >
     0 in float32), and stats[:, 0] counts it. Per-value sums are combined per texel at the
     end (their order differs from the reference's in rounding only). Returns whether y, w
@@ -704,12 +668,12 @@ def retry_starts(y, valid, h):
     return starts
 
 
-def _multistart(y, wt, valid, l, v, h, m, opt_g, opt_f, cv, max_iter, active, theta, rho, cost, iters, status,
-                diag, nobs=None):
+def _multistart(y, wt, valid, setup, active, fits, nobs=None):
     """Refit poorly fitted texels (`retry_texels`) from three other starting points
     (`retry_starts`) and keep, per texel, the lowest cost among the converged refits (so the
     result never gets worse; a refit that runs out of iterations is creeping along a
     degenerate valley, e.g. a lobe narrower than the light spacing, and is not taken).
+    setup: the tile's bundles.LMSetup; fits: its bundles.TexelFits, updated in place;
     nobs (P,): usable observations per texel (counted from wt if not given).
 
     The moment-based initialisation puts a texel whose sub-facets form two or more lobes
@@ -718,20 +682,19 @@ def _multistart(y, wt, valid, l, v, h, m, opt_g, opt_f, cv, max_iter, active, th
     data. Deterministic, so resume is unaffected."""
     if nobs is None:
         nobs = (wt > 0).sum(axis=(1, 2))
-    idx = retry_texels(cost, nobs, active)
+    idx = retry_texels(fits.cost, nobs, active)
     if idx.size == 0:
         return
+    s = setup
     ys, ws = np.ascontiguousarray(y[idx]), np.ascontiguousarray(wt[idx])
     n = len(idx)
-    for t in retry_starts(ys, valid[idx], h):
+    for t in retry_starts(ys, valid[idx], setup.h):
         r2, c2, i2, s2, d2 = np.zeros((n, 6)), np.zeros(n), np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros((n, 2))
         with numba.parallel_chunksize(1):
-            kernel.lm_tile(ys, ws, l, v, h, t, m.MODEL_ID, opt_g, opt_f, cv, max_iter, np.ones(n, bool), r2, c2, i2,
-                           s2, d2)
-        better = (c2 < cost[idx]) & (s2 == kernel.STATUS_CONVERGED)
-        j = idx[better]
-        theta[j], rho[j], cost[j], status[j], diag[j] = t[better], r2[better], c2[better], s2[better], d2[better]
-        iters[j] += i2[better]
+            kernel.lm_tile(ys, ws, s.l, s.v, s.h, t, s.model_id, s.shadowing, s.fresnel, s.const_view, s.max_iter,
+                           np.ones(n, bool), r2, c2, i2, s2, d2)
+        better = (c2 < fits.cost[idx]) & (s2 == kernel.STATUS_CONVERGED)
+        fits.replace(idx[better], t[better], r2[better], c2[better], s2[better], d2[better], i2[better])
 
 
 @njit(cache=True)
@@ -791,9 +754,9 @@ def aligned_empty(shape, dtype, align=64):
 def _tile_buffers(P, nu, nh):
     """One tile's prepared-observation scratch: y, w (P, 3, nu), yh, wh (P, nh, 3) float32 and
     valid (P, nu), as views of buffers kept per thread and reused by its next tile (and next
-    fit) with the same light counts. Fresh 2 x 26 MB arrays per 32 x 32 tile of 2,160 lights
-    cost ~9 us per texel in first-touch page faults, a third of the preparation they hold
-    (measured with cProfile: 30 vs 21 us). The preparation overwrites every element, so
+    fit) with the same light counts: fresh 2 x 26 MB arrays per 32 x 32 tile of 2,160 lights
+    would cost about a third of the preparation in first-touch page faults. The preparation
+    overwrites every element, so
     nothing carries over; per thread (a threaded Dask worker's tiles do not share); the
     memory stays with the thread until `free_tile_buffers`. y and w start on a 64-byte line
     (aligned_empty), for the preparation's streaming stores."""
@@ -827,53 +790,48 @@ def fit_tile(obs, var, lights, m, opt_g, opt_f, max_iter, lobes=1, error_floor=E
 def _fit_tile(obs, var, lights, m, opt_g, opt_f, max_iter, lobes, error_floor, noise="given"):
     L, h, w, _ = obs.shape
     P = h * w
-    ls = lights
+    setup = LMSetup(lights.l, lights.v, lights.h, m, opt_g, opt_f, lights.const_view, max_iter)
     # planar: (texel, channel, light); reused scratch, every element written below
-    y, wt, yh, wh, valid = _tile_buffers(P, len(ls.use_idx), len(ls.hold_idx))
+    y, wt, yh, wh, valid = _tile_buffers(P, len(lights.use_idx), len(lights.hold_idx))
     flags = np.empty(P, np.uint16)
     stats = np.empty((P, 5))
     unweighted = _is_unweighted(var)
-    _prepare_tile_rows(obs, var, ls.use_idx, ls.hold_idx, unweighted, y, wt, yh, wh, flags, stats, valid,
+    _prepare_tile_rows(obs, var, lights.use_idx, lights.hold_idx, unweighted, y, wt, yh, wh, flags, stats, valid,
                        float(error_floor) ** 2)
     nobs = stats[:, 1]
     too_few, dark, active = _texel_classes(stats, unweighted, flags)
-    l_use, v_use, h_use, cv = ls.l, ls.v, ls.h, ls.const_view
     # the data's own noise level; weights recalibrated where the variance disagrees with it
     f2_prep = 0.0 if unweighted else float(error_floor) ** 2
     noise_scale = np.full(P, np.nan)
     if noise == "estimate":
-        noise_scale = noise_mod.calibrate_tile(y, wt, active, l_use, f2_prep, float(error_floor) ** 2, unweighted)
+        noise_scale = noise_mod.calibrate_tile(y, wt, active, lights.l, f2_prep, float(error_floor) ** 2, unweighted)
     if active.all():    # no copy of the tile's observations in the common case
-        theta, has_lobe, theta_alt = initialise_with(y, valid, ls.init, alt=True)
+        theta, has_lobe, theta_alt = initialise_with(y, valid, lights.init, alt=True)
         flags[~has_lobe] |= FLAG_NO_LOBE
     else:
         theta = np.zeros((P, 5))
         theta_alt = np.full((P, 5), np.nan)
         if active.any():
-            th0, has_lobe, th_alt = initialise_with(y[active], valid[active], ls.init, alt=True)
+            th0, has_lobe, th_alt = initialise_with(y[active], valid[active], lights.init, alt=True)
             theta[active] = th0
             theta_alt[active] = th_alt
             flags[np.flatnonzero(active)[~has_lobe]] |= FLAG_NO_LOBE
-    rho = np.zeros((P, 6))
-    cost = np.zeros(P)
-    iters = np.zeros(P, np.int64)
-    status = np.zeros(P, np.int64)
-    diag = np.zeros((P, 2))
+    fits = TexelFits.zeros(P, theta)
+    rho, cost, iters, status, diag = fits.rho, fits.cost, fits.iterations, fits.status, fits.diag
     # where no lobe stood out but the residual still peaks, the lobe's moments are a second
     # start: the LM starts from whichever fits better (init.ALT_NOISE, docs/fit.md step 3)
     took = np.empty(P, np.bool_)
     theta_start = theta.copy()
-    kernel.lm_tile(y, wt, l_use, v_use, h_use, theta, m.MODEL_ID, opt_g, opt_f, cv, max_iter, active,
-                   rho, cost, iters, status, diag, True, _weights_in_float32_range(stats, error_floor), theta_alt, took)
+    kernel.lm_tile(y, wt, lights.l, lights.v, lights.h, theta, m.MODEL_ID, opt_g, opt_f, lights.const_view, max_iter,
+                   active,
+                   rho, cost, iters, status, diag, True, _weights_in_float32_range(stats, error_floor), theta_alt,
+                   took)
     theta_start[took] = theta_alt[took]
-    _multistart(y, wt, valid, l_use, v_use, h_use, m, opt_g, opt_f, cv, max_iter, active, theta, rho, cost, iters,
-                status, diag, nobs)
+    _multistart(y, wt, valid, setup, active, fits, nobs)
     # lobes that shrank between the lights: refit within the light set's resolution (docs/fit.md step 5)
-    extra_lobes.widen_needles(y, wt, l_use, v_use, h_use, m, opt_g, opt_f, cv, max_iter, active, theta_start, theta,
-                              rho, cost, iters, status, diag, ls.log_sigma_floor)
-    theta_x, rho_x, n_lobes = extra_lobes.add_lobes(y, wt, valid, l_use, v_use, h_use, m, opt_g, opt_f, cv, active,
-                                                    nobs, theta, rho, cost, iters, status, diag, lobes,
-                                                    log_floor=ls.log_sigma_floor)
+    extra_lobes.widen_needles(y, wt, setup, active, theta_start, fits, lights.log_sigma_floor)
+    theta_x, rho_x, n_lobes = extra_lobes.add_lobes(y, wt, valid, setup, active, nobs, fits, lobes,
+                                                    log_floor=lights.log_sigma_floor)
     flags |= np.where(active & (status == kernel.STATUS_MAXITER), FLAG_NOT_CONVERGED, 0).astype(np.uint16)
     # dark texels: black, flat, nominal lobe; too-few: NaN (documented in docs/fit.md)
     theta[dark] = [0.0, 0.0, 0.0, np.log(SIGMA_DEFAULT), np.log(SIGMA_DEFAULT)]
@@ -889,12 +847,12 @@ def _fit_tile(obs, var, lights, m, opt_g, opt_f, max_iter, lobes, error_floor, n
         residual = np.where(too_few, np.nan, np.sqrt(sse / sso))
         chi2 = np.where(too_few, np.nan, 2.0 * cost / np.maximum(nobs - extra_lobes.n_params(n_lobes), 1))
     hold_sums = np.zeros(3)
-    if len(ls.hold_idx):
-        ph = np.zeros((P, len(ls.hold_idx), 3))
-        kernel.model_tile(ls.l_hold, ls.v_hold, ls.h_hold, np.nan_to_num(theta), np.nan_to_num(rho), m.MODEL_ID,
-                          opt_g, opt_f, cv, ph)
-        ph += extra_lobes.extra_prediction(ls.l_hold, ls.v_hold, ls.h_hold, theta_x, rho_x, n_lobes, m.MODEL_ID,
-                                           opt_g, opt_f, cv)
+    if len(lights.hold_idx):
+        ph = np.zeros((P, len(lights.hold_idx), 3))
+        kernel.model_tile(lights.l_hold, lights.v_hold, lights.h_hold, np.nan_to_num(theta), np.nan_to_num(rho), m.MODEL_ID,
+                          opt_g, opt_f, lights.const_view, ph)
+        ph += extra_lobes.extra_prediction(lights.l_hold, lights.v_hold, lights.h_hold, theta_x, rho_x, n_lobes, m.MODEL_ID,
+                                           opt_g, opt_f, lights.const_view)
         mh = (wh > 0) & ~too_few[:, None, None]
         hold_sums[:] = (np.sum(np.where(mh, (ph - yh) ** 2, 0.0)), np.sum(np.where(mh, yh.astype(np.float64) ** 2, 0.0)),
                         mh.sum())

@@ -899,21 +899,21 @@ def sigma_floor(h):
     return float(max(SPACING_FACTOR * np.median(ang), np.exp(kernel.LOG_SIGMA_MIN)))
 
 
-def widen_needles(y, wt, l, v, h, m, opt_g, opt_f, cv, max_iter, active, theta_start, theta, rho, cost, iters,
-                  status, diag, log_floor=None):
+def widen_needles(y, wt, setup, active, theta_start, fits, log_floor=None):
     """Refit single-lobe texels whose lobe ended narrower than the light set resolves.
 
     A lobe narrower than NEEDLE_FRACTION x `sigma_floor` and than its own start (the moment
     estimate) has shrunk between the lights: one bright light fits exactly and its neighbours see
-    nothing, so (sigma, rho_s) is not determined by the data (measured: a sigma 0.008,
-    rho_s 31 lobe on one simulated kinran texel predicted 1e3 on held-out lights and made
-    the pooled held-out error 544 %). Those texels are refitted from their start with
+    nothing, so (sigma, rho_s) is not determined by the data (such a lobe, sigma 0.008 and
+    rho_s 31 on a simulated kinran texel, predicts 1e3 on held-out lights). Those texels are refitted from their start with
     lobe 1 >= min(floor, start), the rule of the K-lobe fit (module docstring), and take
     that fit even at a higher cost (a regularisation, documented in docs/fit.md).
-    theta_start (P, 5) the LM's starts; the other arrays as core.fit_tile's, updated in
-    place; log_floor: log sigma_floor(h) if already known (takigi.fit.fitlights). Returns the
-    indices refitted."""
-    floor = float(np.log(sigma_floor(h))) if log_floor is None else float(log_floor)
+    setup: the tile's bundles.LMSetup; theta_start (P, 5) the LM's starts; fits: the tile's
+    bundles.TexelFits, updated in place; log_floor: log sigma_floor(h) if already known
+    (takigi.fit.fitlights). Returns the indices refitted."""
+    s = setup
+    theta = fits.theta
+    floor = float(np.log(sigma_floor(s.h))) if log_floor is None else float(log_floor)
     smin = np.minimum(theta[:, 3], theta[:, 4])
     start = np.minimum(theta_start[:, 3], theta_start[:, 4])
     # shrunk from its start to under half the light spacing: a true lobe that narrow is
@@ -927,13 +927,9 @@ def widen_needles(y, wt, l, v, h, m, opt_g, opt_f, cv, max_iter, active, theta_s
     r2, c2, i2 = np.zeros((n, 3, 2)), np.zeros(n), np.zeros(n, np.int64)
     s2, d2 = np.zeros(n, np.int64), np.zeros((n, 2))
     with numba.parallel_chunksize(1):
-        lm_tile_k(np.ascontiguousarray(y[idx]), np.ascontiguousarray(wt[idx]), l, v, h, t, 1, m.MODEL_ID, opt_g,
-                  opt_f, cv, max_iter, floor, r2, c2, i2, s2, d2)
-    theta[idx] = t
-    rho[idx, :3] = r2[:, :, 0]
-    rho[idx, 3:] = r2[:, :, 1]
-    cost[idx], status[idx], diag[idx] = c2, s2, d2
-    iters[idx] += i2
+        lm_tile_k(np.ascontiguousarray(y[idx]), np.ascontiguousarray(wt[idx]), s.l, s.v, s.h, t, 1, s.model_id,
+                  s.shadowing, s.fresnel, s.const_view, s.max_iter, floor, r2, c2, i2, s2, d2)
+    fits.replace(idx, t, np.concatenate([r2[:, :, 0], r2[:, :, 1]], axis=1), c2, s2, d2, i2)
     return idx
 
 
@@ -976,16 +972,18 @@ def _demanded(c0, c1, rho_k, nobs, v0, v1):
     return lobe_on & bic & ((v1 <= (1.0 - MIN_VALIDATION_DROP) * v0) | (c1 <= (1.0 - MIN_FIT_DROP) * c0))
 
 
-def add_lobes(y, wt, valid, l, v, h, m, opt_g, opt_f, cv, active, nobs, theta, rho, cost, iters, status, diag,
-              lobes, max_iter=MAX_ITER_EXTRA, log_floor=None):
-    """Greedy lobe addition for one tile (module docstring). In: the single-lobe fit's
-    arrays (P = texels): theta (P, 5), rho (P, 6), cost, iters, status (P,), diag (P, 2),
-    updated in place where lobes are added (lobe 1 and the diffuse term are refitted
-    jointly with the others). Returns (theta_x (P, J, 5), rho_x (P, J, 3), n_lobes (P,) uint8)
+def add_lobes(y, wt, valid, setup, active, nobs, fits, lobes, max_iter=MAX_ITER_EXTRA, log_floor=None):
+    """Greedy lobe addition for one tile (module docstring). In: the tile's bundles.LMSetup
+    (its max_iter is the single-lobe LM's; the K-lobe LM runs up to `max_iter`) and the
+    single-lobe fit (bundles.TexelFits of P texels), updated in place where lobes are added
+    (lobe 1 and the diffuse term are refitted jointly with the others). Returns (theta_x (P, J, 5), rho_x (P, J, 3), n_lobes (P,) uint8)
     with J = lobes - 1 slots; empty slots are rho 0 with nominal geometry. log_floor: log
     sigma_floor(h) if already known (takigi.fit.fitlights)."""
     if not 1 <= lobes <= MAX_LOBES:
         raise ValueError(f"lobes must be in 1..{MAX_LOBES}, got {lobes}")
+    l, v, h, model_id, opt_g, opt_f, cv = (setup.l, setup.v, setup.h, setup.model_id, setup.shadowing,
+                                           setup.fresnel, setup.const_view)
+    theta, rho, cost, iters, status, diag = fits.theta, fits.rho, fits.cost, fits.iterations, fits.status, fits.diag
     P = y.shape[0]
     J = lobes - 1
     theta_x = np.zeros((P, J, 5))
@@ -1004,7 +1002,7 @@ def add_lobes(y, wt, valid, l, v, h, m, opt_g, opt_f, cv, active, nobs, theta, r
         ys, ws = np.ascontiguousarray(y[idx]), np.ascontiguousarray(wt[idx])
         t_prev, r_prev = pack(theta[idx], rho[idx], theta_x[idx], rho_x[idx], K - 1)
         pred = np.zeros((idx.size, ys.shape[2], 3))
-        predict_tile_k(l, v, h, t_prev, r_prev, K - 1, m.MODEL_ID, opt_g, opt_f, cv, pred)
+        predict_tile_k(l, v, h, t_prev, r_prev, K - 1, model_id, opt_g, opt_f, cv, pred)
         sa, sb = _residual_peak(ys, valid[idx], pred, h)
         # the candidate is fitted without the validation lights and judged on them
         c_prev, v_prev, n_fit = _fold_sums(ys, ws, pred, val)
@@ -1031,10 +1029,10 @@ def add_lobes(y, wt, valid, l, v, h, m, opt_g, opt_f, cv, active, nobs, theta, r
             s2, d2 = np.zeros(ns, np.int64), np.zeros((ns, 2))
             with numba.parallel_chunksize(2):
                 lm_tile_k(np.ascontiguousarray(ys[sel]), np.ascontiguousarray(ws_fit[sel]), l, v, h, t, K,
-                          m.MODEL_ID, opt_g, opt_f, cv, max_iter, log_smin, r2, c2, i2, s2, d2)
+                          model_id, opt_g, opt_f, cv, max_iter, log_smin, r2, c2, i2, s2, d2)
             it_sum[sel] += i2
             pk = np.zeros((ns, ys.shape[2], 3))
-            predict_tile_k(l, v, h, t, r2, K, m.MODEL_ID, opt_g, opt_f, cv, pk)
+            predict_tile_k(l, v, h, t, r2, K, model_id, opt_g, opt_f, cv, pk)
             _, v2, _ = _fold_sums(ys[sel], ws[sel], pk, val)
             better = c2 < best_c[sel]
             b = sel[better]
@@ -1052,7 +1050,7 @@ def add_lobes(y, wt, valid, l, v, h, m, opt_g, opt_f, cv, active, nobs, theta, r
         br, i2 = np.zeros((kk.size, 3, K + 1)), np.zeros(kk.size, np.int64)
         c2, s2, d2 = np.zeros(kk.size), np.zeros(kk.size, np.int64), np.zeros((kk.size, 2))
         with numba.parallel_chunksize(2):
-            lm_tile_k(np.ascontiguousarray(ys[kk]), np.ascontiguousarray(ws[kk]), l, v, h, bt, K, m.MODEL_ID,
+            lm_tile_k(np.ascontiguousarray(ys[kk]), np.ascontiguousarray(ws[kk]), l, v, h, bt, K, model_id,
                       opt_g, opt_f, cv, max_iter, log_smin, br, c2, i2, s2, d2)
         iters[j] += i2
         best_c[kk], best_s[kk], best_d[kk] = c2, s2, d2

@@ -250,7 +250,7 @@ def _select(a, n, k):
     Quickselect (Hoare 1961) with a median-of-three pivot and a branch-free Lomuto
     partition: each element is swapped unconditionally and the boundary advances by the
     comparison's 0/1 (the branchy Hoare scheme mispredicts about every other comparison on
-    these data; measured ~2x slower). Values equal to the pivot are gathered by a second
+    these data). Values equal to the pivot are gathered by a second
     branch-free pass when k lies right of it, so many equal values stay O(n)."""
     lo = 0
     hi = n - 1
@@ -327,7 +327,7 @@ def _select_pair(v, n, k1, k2, s):
     pass finds the bucket of each rank; the values of those (about 1 % each) are copied
     out and _select runs on them alone. Four branch-free passes (three vectorise), a
     grouped bucket scan and one rarely-taken gather instead of quickselect's ~3.4 n
-    data-dependent swaps: measured 12 -> 3.7 us for the two ranks of 1,872 values. (-0.0 keys below +0.0: they compare
+    data-dependent swaps, ~3x faster for the two ranks of ~2,000 values. (-0.0 keys below +0.0: they compare
     equal, so only a zero's sign can differ.) s: scratch (_Scratch)."""
     key = s.key
     for i in range(n):
@@ -335,7 +335,7 @@ def _select_pair(v, n, k1, k2, s):
         key[i] = b ^ ((b >> 31) & 0x7FFFFFFF)    # float order -> signed integer order
     kmin = np.int32(0x7FFFFFFF)
     kmax = np.int32(-0x7FFFFFFF)
-    for i in range(n):      # separate from the loop above: both vectorise (measured 0.9 -> 0.4 us)
+    for i in range(n):      # separate from the loop above: then both vectorise
         k = key[i]
         kmin = min(kmin, k)
         kmax = max(kmax, k if k < _INF_KEY else np.int32(-0x7FFFFFFF))      # +inf: not in the range
@@ -346,7 +346,7 @@ def _select_pair(v, n, k1, k2, s):
         k = key[i]
         d = np.int32(np.uint32(k - kmin) >> shift)
         # +inf (left out): spread over 8 extra counters, never read; one shared counter
-        # would make its increments a serial chain (measured 6.1 -> 3.7 us: 2,160 values, 35 % finite)
+        # would make its increments a serial chain
         # (a finite value beyond float32's range has the +inf key: the last bucket)
         d = d if d < N_BUCKETS else np.int32(N_BUCKETS - 1)
         key[i] = d if v[i] < np.inf else np.int32(N_BUCKETS + (i & 7))
@@ -379,7 +379,7 @@ def _above_noise(v, n, nfin, spec_peak):
     rest +inf; noise 0 where nfin = 0), as `initialise` decides it, without the median:
     m -> 5 (1.4826 m) is monotone, so the k-th smallest value m_k passes the test iff at
     least k + 1 values pass it (k = floor((nfin - 1) / 2)). One counting pass, which
-    vectorises, instead of a selection (measured 3-4 -> 0.4 us for 2,160 lights)."""
+    vectorises, instead of a selection."""
     if nfin == 0:
         return spec_peak > 0.0
     c = 0
@@ -454,10 +454,8 @@ def _init_texel(p, y, valid, lcols, sxh, syh, area, conv, cos75, theta, has_lobe
     The passes run in float32 (the observations are float32; 16 lights per AVX-512 vector
     instead of 8), the 3 x 3 solves and the lobe's moments after their sums in float64:
     the starts differ from `initialise`'s (float64 throughout) by float32 rounding, ~1e-6 to
-    2e-5 in theta on the tests' texels, with the same lobe decisions there.
-    Measured per texel, one thread, 2,160 lights (python bench/bench_init.py): 46 -> 17 us
-    against the kernel this replaced (a dozen branchy passes and four quickselects), and
-    float64 -> float32 passes 16.2 -> 11.8 us (the same bench, session 10)."""
+    2e-5 in theta on the tests' texels, with the same lobe decisions there. Speed:
+    `python bench/bench_init.py`."""
     L = lcols.shape[1]
     lx = lcols[0]
     ly = lcols[1]
@@ -469,7 +467,7 @@ def _init_texel(p, y, valid, lcols, sxh, syh, area, conv, cos75, theta, has_lobe
     inf = np.float32(np.inf)
     c75 = np.float32(cos75)
     # 1-D views (planar y: one contiguous run per channel): 2-D indexing and bool loads keep
-    # this loop scalar (measured 7 -> 2 us per texel)
+    # this loop scalar
     y0, y1, y2 = y[p, 0], y[p, 1], y[p, 2]
     vp = valid[p].view(np.uint8)
     nq = zero
@@ -558,7 +556,7 @@ def _init_texel(p, y, valid, lcols, sxh, syh, area, conv, cos75, theta, has_lobe
     nm = zero
     # the two peaks as integer maxima of the values' bit patterns (non-negative floats
     # order as their int32 patterns): integer max-reductions vectorise, float ones do not
-    # without no-NaN fast-math (a running float max: measured +1.5 us per texel)
+    # without no-NaN fast-math
     pk = np.int32(0)
     pks = np.int32(0)
     for i in range(L):

@@ -620,7 +620,7 @@ def _ne_channels_plain(ws, rows, out, one=1.0):
     [2:7] sum w A dS_k, [7:9] sum w S dA_k, [9:14] sum w S dS_k. Two passes over the
     lights, one per basis row (A, then S), each with the three channels' 21 sums, in place
     of three passes with 14 each: 22 instead of 30 row reads, which come from L2 (a
-    texel's rows are ~80 KB); measured 2.6 -> 2.1 us per call for 2,160 lights."""
+    texel's rows are ~80 KB)."""
     zero = one - one
     rA, rS, ra0, ra1, rt0, rt1, rt2, rt3, rt4 = _grad_rows(rows)
     w0, w1, w2 = ws[0], ws[1], ws[2]
@@ -955,8 +955,7 @@ def lm_texel_soa(ys, ws, gs, fw, theta, model_id, opt_g, const_view, max_iter, r
 # decisions below that level are not taken on the float32 cost: when the undamped
 # Gauss-Newton step predicts a relative decrease below MIXED_NOISE_REL, the float32 phase
 # stops and that one step (the polish) is kept only if it lowers the cost, judged on the cost
-# change computed to a fraction of itself (polish_change; before session 5, on two float64
-# evaluations, which cost 1.3x as much and decided the same on the bench's 1,024 texels).
+# change computed to a fraction of itself (polish_change).
 MIXED_NOISE_REL = 1e-5
 # A texel with a weight or |w y| above this runs the float64 path: the float32 sums of the
 # normal equations (~L x w x derivatives^2) must stay far below float32's 3.4e38.

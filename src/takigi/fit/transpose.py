@@ -10,8 +10,7 @@ lowers each 16-lane shuffle to one or two permutes (vpermt2ps with AVX-512).
 whole 64-byte line: the line is not read for ownership first and does not displace the
 cache. core._prepare_tile_rows uses it to write a tile's planar observations and weights
 (53 MB for 32 x 32 texels of 2,160 lights), which every later pass reads texel by texel
-long after: measured ~19 -> ~15 us per texel for the preparation (docs/fit.md, "Speed
-against scipy"). A streaming store needs its line aligned (the caller checks) and a
+long after (bench/results/fit_speed_log.md). A streaming store needs its line aligned (the caller checks) and a
 `store_fence` before another thread may read what it wrote.
 """
 
