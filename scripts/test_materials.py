@@ -29,7 +29,9 @@ def main(argv: list[str]) -> int:
     status = Path(argv[0])
     t0 = time.perf_counter()
     try:
-        import takigi  # noqa: F401  (before numba: takigi.simd's vector width, as in the test processes)
+        from takigi import simd  # before any kernel compiles: the fit's vector width, as in the test processes
+
+        simd.configure()
         sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
         import compile_lock     # the test workers wait for the kernels this build compiles, and it for theirs
 

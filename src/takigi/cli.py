@@ -45,6 +45,11 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    # a command may run the fit after other numba stages (scene build: simulate, merge,
+    # fit): the fit's vector width is set before any kernel compiles (takigi.simd)
+    from takigi import simd
+
+    simd.configure()
     try:
         result = args.func(args)
     except TakigiError as exc:
