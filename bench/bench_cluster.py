@@ -1,13 +1,16 @@
 """The fit on a Dask LocalCluster of 1 and 2 workers against one process (docs/cluster.md,
 "Measured"; issue 26).
 
-    .venv/bin/python bench/bench_cluster.py [--size 256] [--workers 1 2] [--lobes 1]
-                                            [--theta-step 10] [--phi-step 20]
+    .venv/bin/python bench/bench_cluster.py [--size 256] [--workers 1 2] [--lobes 2]
+                                            [--theta-step 10] [--phi-step 20] [--numba-threads 1]
 
 Renders a synthetic store (an OGM-like grid of lights: 10 x 20 degree steps, 162 lights;
 size x size texels, store chunks 64 x 64 = one task each, fit tiles 32 x 32), fits it once
 in this process (numba's kernels loaded before timing) and once on a LocalCluster of each
-worker count, and prints one JSON line per run:
+worker count, and prints one JSON line per run. --numba-threads (default 1) is set as
+NUMBA_NUM_THREADS before numba is imported, for this process and the workers it starts:
+with 1, a worker is one core and "one process" is one core, so local:N against local:1 is
+the scaling in cores (without it, local:1 would give its one worker every core).
 
 - one process: wall and CPU seconds (this process: its numba threads included);
 - local:N: wall seconds with the cluster's start and close, and from connected to the last
@@ -49,17 +52,19 @@ def _load() -> float:
 
 
 def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--size", type=int, default=256)
+    ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--lobes", type=int, default=2)
+    ap.add_argument("--theta-step", type=float, default=10.0)
+    ap.add_argument("--phi-step", type=float, default=20.0)
+    ap.add_argument("--numba-threads", type=int, default=1)
+    a = ap.parse_args()
+    os.environ["NUMBA_NUM_THREADS"] = str(a.numba_threads)    # before numba's import, inherited by the workers
     from takigi.capture.store import StoreWriter, open_store
     from takigi.fit import fit
     from takigi.fit.synthetic import ogm_light_dirs, random_parameters, render
 
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--size", type=int, default=256)
-    ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
-    ap.add_argument("--lobes", type=int, default=1)
-    ap.add_argument("--theta-step", type=float, default=10.0)
-    ap.add_argument("--phi-step", type=float, default=20.0)
-    a = ap.parse_args()
     ld = ogm_light_dirs(theta_step=a.theta_step, phi_step=a.phi_step)
     rng = np.random.default_rng(1)
     cap = render(random_parameters((a.size, a.size), rng), ld, rng=rng)
@@ -82,7 +87,7 @@ def main() -> None:
         print(json.dumps({"run": "one process", "texels": H * W, "lights": L, "lobes": a.lobes,
                           "tasks_of_64x64": ((H + 63) // 64) * ((W + 63) // 64),
                           "wall_s": round(time.perf_counter() - t0, 2), "cpu_s": round(_cpu_self() - c0, 2),
-                          "cores": os.cpu_count(), "load_before": load0, "load_after": _load()}), flush=True)
+                          "cores": os.cpu_count(), "numba_threads": a.numba_threads, "load_before": load0, "load_after": _load()}), flush=True)
         base = None
         for n in a.workers:
             load0, t0 = _load(), time.perf_counter()

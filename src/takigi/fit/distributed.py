@@ -107,12 +107,29 @@ def fit_block(store_path: str, identity: str, tiles, block, lights, model: str, 
 
 def _finish(out: dict, t0: float, c0: float) -> dict:
     """A task's timings: wall and CPU seconds (this process: the task's numba threads
-    included) and the worker's peak resident set so far (bytes)."""
-    import resource
+    included) and the worker's peak resident set so far (bytes, `peak_rss`)."""
     out["task_s"] = time.perf_counter() - t0
     out["cpu_s"] = time.process_time() - c0
-    out["peak_rss"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024     # Linux: KiB
+    out["peak_rss"] = peak_rss()
     return out
+
+
+def peak_rss() -> int:
+    """This process's peak resident set in bytes: VmHWM of /proc/self/status (Linux), else
+    ru_maxrss. Not ru_maxrss on Linux: a worker process started by fork + exec inherits
+    in ru_maxrss the forking parent's resident set (measured: a LocalCluster worker showed
+    the 4 GB of the process that started it, against 0.27 GB of its own)."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    import resource
+    import sys
+    r = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return int(r if sys.platform == "darwin" else r * 1024)
 
 
 def fit_on_cluster(cluster, capture, part, tiles, block, tile: int, lights, model: str, settings: dict, *,
