@@ -21,8 +21,12 @@ from takigi import simd
 
 simd.configure()
 
-# one compile per numba kernel across the run's processes (tests/compile_lock.py)
-import compile_lock  # noqa: E402
+# one compile per numba kernel across the run's processes (tests/compile_lock.py; found
+# beside this file also when a bench imports it as tests.conftest)
+try:
+    import compile_lock  # noqa: E402
+except ImportError:
+    from tests import compile_lock  # noqa: E402
 
 compile_lock.install()
 
@@ -43,6 +47,23 @@ def needs_default_materials(fixture_function):
     under `make test`, waits for the background build."""
     fixture_function.needs_default_materials = True
     return fixture_function
+
+
+def built_once_per_run(tmp_path_factory, name: str, is_built, build) -> Path:
+    """The folder `name` in the test run's common temporary folder, built by `build(folder)`
+    unless `is_built(folder)`: pytest-xdist's workers share it (the first builds it under a
+    file lock, the others wait and read it)."""
+    import fcntl
+
+    root = tmp_path_factory.getbasetemp()
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        root = root.parent                  # the run's folder, above each worker's own
+    target = root / name
+    with open(root / f"{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not is_built(target):
+            build(target)
+    return target
 
 
 def uses_default_materials(item) -> bool:

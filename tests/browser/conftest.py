@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from takigi.view import browser
-from tests.conftest import needs_default_materials
+from tests.conftest import built_once_per_run, needs_default_materials
 
 # GL warnings (browser.gl_warnings) of every browser job run since the current test's setup
 # began: its module/session fixtures' jobs count for the first test that sets them up.
@@ -59,19 +59,10 @@ def bundle_dir(tmp_path_factory):
     Built once per test run: pytest-xdist's workers share it (the first builds it under a
     file lock in the run's common temporary folder, the others wait and read it; the tests
     only read it -- bundle_copy is the copy a test may break)."""
-    import fcntl
-    import os
-
     from takigi.scene.bundle import BundleOptions, build_bundle
-    root = tmp_path_factory.getbasetemp()
-    if os.environ.get("PYTEST_XDIST_WORKER"):
-        root = root.parent                  # the run's folder, above each worker's own
-    target = root / "default_bundle"
-    with open(root / "default_bundle.lock", "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        if not (target / "bundle.json").is_file():
-            build_bundle(target, BundleOptions(quiet=True))
-    return target
+
+    return built_once_per_run(tmp_path_factory, "default_bundle", lambda d: (d / "bundle.json").is_file(),
+                              lambda d: build_bundle(d, BundleOptions(quiet=True)))
 
 
 @pytest.fixture()
