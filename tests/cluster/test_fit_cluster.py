@@ -43,8 +43,15 @@ def store(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def ref(store, tmp_path_factory):
-    """The one-process fit (tile 8, 2 lobes) every cluster run is held to."""
+    """The one-process fit (tile 8, 2 lobes) every cluster run is held to. First the same fit
+    in a subprocess, so that numba's cache holds every kernel it uses before this process
+    and the workers need them: on a cold cache (the fit's source just edited) the process
+    that compiles a kernel and those that load it from the cache were seen to differ in the
+    last digits (docs/cluster.md, "The two failures"), and this process would otherwise be
+    the one compiling."""
     out = tmp_path_factory.mktemp("ref") / "ref"
+    subprocess.run([sys.executable, "-m", "takigi", "fit", str(store.path), "-o", str(out.with_name("warm")),
+                    "--tile", "8", "--lobes", "2", "--quiet"], check=True, capture_output=True)
     fit(store, out=out, tile=8, quiet=True, lobes=2)
     return read_material(out)
 
