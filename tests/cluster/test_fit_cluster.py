@@ -5,9 +5,7 @@ a store or output the workers cannot read. Two process clusters are started (loc
 the worker-kill test, local:1 in the killed command's subprocess), the rest run in-process
 clusters or none. Faults are placed by takigi.cluster.test_hook (TAKIGI_TEST_HOOKS)."""
 
-import os
 import shutil
-import signal
 import socket
 import subprocess
 import sys
@@ -16,6 +14,7 @@ import time
 import numpy as np
 import pytest
 
+from held_cli import kill_when_held
 from takigi.capture.store import StoreWriter, open_store
 from takigi.cli import main
 from takigi.errors import InputError
@@ -126,17 +125,7 @@ def test_the_command_killed_and_run_again_resumes(store, ref, tmp_path, capsys, 
     hooks.mkdir()
     (hooks / "hold").write_text(f"{tmp_path / 'mat.partial' / 'tiles' / '0_8.npz'}\n")
     args = ["fit", str(store.path), "-o", str(out), "--tile", "8", "--lobes", "2", "--cluster", "local:1", "-q"]
-    with open(tmp_path / "stderr.txt", "w") as err:
-        proc = subprocess.Popen([sys.executable, "-m", "takigi", *args], start_new_session=True,
-                                env={**os.environ, "TAKIGI_TEST_HOOKS": str(hooks)}, stdout=err, stderr=err)
-    try:
-        while not (hooks / "hold.reached").exists() and proc.poll() is None:   # the hold ends by itself in 300 s
-            time.sleep(0.1)
-        assert proc.poll() is None, (tmp_path / "stderr.txt").read_text()
-    finally:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait()
-        (hooks / "hold.release").touch()
+    kill_when_held(args, hooks, tmp_path / "stderr.txt", lambda: (hooks / "hold.reached").exists())
     # the worker runs its tasks in an order of its own: the first block's two tiles and any
     # blocks it finished before it
     tiles = {p.name for p in (tmp_path / "mat.partial" / "tiles").iterdir()}

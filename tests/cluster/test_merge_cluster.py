@@ -104,12 +104,9 @@ def test_merge_killed_and_run_again_merges_a_changed_batch_again(capture, ref, c
     while the worker holds after its second batch; one light of a recorded batch is re-shot
     (its images replaced); the merge run again keeps the other recorded batches, merges the
     changed one again and gives the one-process merge of the changed capture."""
-    import os
     import shutil
-    import signal
-    import subprocess
-    import sys
-    import time
+
+    from held_cli import kill_when_held
     from takigi.capture.manifest import load_manifest
     cap = tmp_path / "cap"
     shutil.copytree(capture, cap)
@@ -119,18 +116,9 @@ def test_merge_killed_and_run_again_merges_a_changed_batch_again(capture, ref, c
     (hooks / "hold").write_text("*\n2\n")                 # after this worker's second batch
     args = ["capture", "merge", str(cap), str(out), "--dtype", "float32", "--light-chunk", "3", "--cluster",
             "local:1", "--quiet"]
-    with open(tmp_path / "stderr.txt", "w") as err:
-        proc = subprocess.Popen([sys.executable, "-m", "takigi", *args], start_new_session=True,
-                                env={**os.environ, "TAKIGI_TEST_HOOKS": str(hooks)}, stdout=err, stderr=err)
-    try:
-        # held after its second batch, the first one recorded by the client (the hold ends by itself in 300 s)
-        while not ((hooks / "hold.reached").exists() and _attrs(part).get("batches_done")) and proc.poll() is None:
-            time.sleep(0.1)
-        assert proc.poll() is None, (tmp_path / "stderr.txt").read_text()
-    finally:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait()
-        (hooks / "hold.release").touch()
+    # held after its second batch, the first one recorded by the client
+    kill_when_held(args, hooks, tmp_path / "stderr.txt",
+                   lambda: (hooks / "hold.reached").exists() and bool(_attrs(part).get("batches_done")))
     done = _attrs(part)["batches_done"]
     assert 1 <= len(done) < 4
     b = done[0]
