@@ -3,7 +3,7 @@
 A score is JSON `{"format": "takigi-score", "version": 1, "bars": N, "grid": {...},
 "tempo": [...], "events": [...]}`. Time is counted in bars of the eight-beat grid
 (yatsu-byoshi, the Noh hayashi's eight-beat measure, beats numbered 1..8 as in hayashi
-notation; Tamba Akira, "The Musical Structure of Noh", tr. P. G. O'Neill, Tokai Univ. Press
+notation; Tamba Akira, "The Musical Structure of Noh", tr. Patricia Matoré, Tokai Univ. Press
 1981, ch. on rhythm) with `subdivision` positions per beat (2: the half-beats on which the
 kakegoe and many strokes fall). The tempo map is piecewise constant: each entry `{"bar", "bpm"}`
 holds from its bar to the next entry's; the beat time is then the sum of 60 / bpm over the
