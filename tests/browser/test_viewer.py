@@ -104,11 +104,21 @@ def test_gold_brightness_follows_the_flicker(frames):
     assert hi > 1.05 * lo
 
 
+def _same_picture(a, b, stage):
+    """Equal but for the floor mirror pass's rounding (docs/viewer.md, "Known limits": a few
+    stage pixels by one level between two renders of one instant; with reflection=0 the
+    frames are bit-identical)."""
+    diff = np.abs(a.astype(int) - b.astype(int)).max(axis=-1)
+    assert diff.max() <= 1 and np.mean(diff > 0) < 5e-3, (int(diff.max()), float(np.mean(diff > 0)))
+    assert not (diff > 0)[~stage].any()
+
+
 def test_frames_are_deterministic(frames, bundle_dir, tmp_path):
-    assert frames["lo_again"] == frames["lo_first"]                       # same session
+    stage = _ids(frames["close_ids"])["stage"]
+    _same_picture(png_array(frames["lo_again"]), frames["lo"], stage)   # same session
     out = render_frame(bundle_dir, frames["t_lo"], tmp_path / "f.png", width=400, height=225,
                        camera="orbit", still=True, quiet=True)           # a new browser
-    np.testing.assert_array_equal(png_array(out), frames["lo"])
+    _same_picture(png_array(out), frames["lo"], stage)
 
 
 def _break(kind, root):
