@@ -53,6 +53,12 @@ def test_complete_and_valid(bundle):
         assert (bundle / rel).is_file()
     assert {"geometry/stage.glb", "geometry/performer.glb", "geometry/bonfires.glb", "textures/fabric_mask.png",
             "materials/materials.json", "lights/static.json", "lights/fire.json"} <= set(doc["files"])
+    # the score the music and the musicians follow: the default one, as the viewer's copy
+    from takigi.music.default import default_score
+
+    assert doc["score"] == {"path": "score.json", "source": "default"} and "score.json" in doc["files"]
+    assert json.loads((bundle / "score.json").read_text()) == json.loads(json.dumps(default_score()))
+    assert doc["musicians"]["score"] == "score.json"
     assert validate_bundle(bundle)["default_camera"] == "shiro_shoin"
     assert doc["provenance"]["btf"]["chain"]["kinran"]["path"].startswith("takigi.sim")
     assert not (bundle.parent / "bundle.partial").exists()

@@ -241,3 +241,21 @@ def test_a_too_narrow_jiutai_za_is_refused():
     p.jiutai_width_m = 1.0
     with pytest.raises(InputError, match="jiutai_width_m"):
         mus.seat_layout(p)
+
+
+def test_scene_build_score_flag_and_a_bad_score_fails_before_any_work(monkeypatch, tmp_path):
+    import takigi.scene.bundle as bundle
+    from takigi.cli import main
+
+    seen = []
+    monkeypatch.setattr(bundle, "build_bundle", lambda out, opts, force=False: seen.append(opts) or out)
+    assert main(["scene", "build", "-o", str(tmp_path / "b"), "--score", "my.json", "-q"]) == 0
+    assert seen[0].score == "my.json"
+    monkeypatch.undo()
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({**default_score(), "events": [{"instrument": "biwa", "stroke": "x", "bar": 0,
+                                                                "beat": 1.0}]}))
+    with pytest.raises(InputError, match="biwa") as e:
+        bundle.build_bundle(tmp_path / "out", bundle.BundleOptions(score=str(bad)))
+    assert "bad.json" in str(e.value)
+    assert not (tmp_path / "out").exists() and not (tmp_path / "out.partial").exists()

@@ -73,6 +73,7 @@ class BundleOptions:
     cloth: bool = True                # the live garment (takigi.cloth.bundle_io) with the generated performer
     cloth_checkpoint_s: float | None = 2.0   # cloth state checkpoints every S s of the performance (0: start only)
     musicians: bool = True            # the hayashi, jiutai and koken as figures (takigi.scene.musicians)
+    score: str | None = None          # user score (docs/formats/score.md) instead of the default one
     seed: int = 0
     fire_seed: int = 7
     sky: dict = field(default_factory=lambda: dict(DEFAULT_SKY))
@@ -151,9 +152,14 @@ def build_bundle(out: str | os.PathLike, options: BundleOptions | None = None, f
                          "its own animation: give --performer or --motion, not both", entry="--motion")
     if opts.mapping is not None and not opts.motion:
         raise InputError("a joint mapping applies to a motion file; give --motion FILE with it", entry="--mapping")
+    from takigi.music import score as scorelib
+    from takigi.music.default import default_score
+
+    score = scorelib.load(opts.score) if opts.score else default_score()    # a bad score fails before any work
     out = Path(out)
     check_output(out, BUNDLE, inputs=[p for p in (opts.stage, opts.performer, opts.mask, opts.pattern, opts.panorama,
-                                                  opts.btf, opts.motion, opts.mapping) if isinstance(p, (str, Path))],
+                                                  opts.btf, opts.motion, opts.mapping, opts.score)
+                                      if isinstance(p, (str, Path))],
                  force=force)
     part = _start_partial(out)
     for sub in ("geometry", "textures", "materials", "lights", "environment"):
@@ -321,6 +327,10 @@ def build_bundle(out: str | os.PathLike, options: BundleOptions | None = None, f
         doc["environment"]["sky_frames"] = sky_frames
     _log(opts, "lights written")
 
+    # the score the music and the musicians follow (docs/formats/score.md): the viewer, `takigi
+    # render --audio/--video` and the musicians' clip all read this file
+    write_text_atomic(part / "score.json", json.dumps(score, indent=1) + "\n")
+    doc["score"] = {"path": "score.json", "source": "user" if opts.score else "default"}
     if opts.musicians:   # the hayashi, chorus and koken, moving to the bundle's score (docs/music.md)
         from takigi.scene.musicians import bundle_musicians
 

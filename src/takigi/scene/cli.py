@@ -42,6 +42,8 @@ def register(sub) -> None:
     b.add_argument("--no-musicians", action="store_true",
                    help="leave out the hayashi, the chorus and the koken (seated figures moving to the score; "
                         "docs/music.md)")
+    b.add_argument("--score", metavar="JSON", help="the music's score (docs/formats/score.md) instead of the "
+                   "default one; the viewer's sound, `takigi render --audio/--video` and the musicians follow it")
     b.add_argument("--force", action="store_true",
                    help="replace an existing takigi output of another kind at --out (never a folder takigi did not "
                         "write; an older bundle is replaced without it)")
@@ -62,7 +64,7 @@ def _build(args: argparse.Namespace) -> int:
                          motion=args.motion, mapping=args.mapping,
                          seed=args.seed, fire_seed=args.fire_seed, quiet=args.quiet,
                          cloth=not args.no_cloth, cloth_checkpoint_s=args.cloth_checkpoints,
-                         musicians=not args.no_musicians)
+                         musicians=not args.no_musicians, score=args.score)
     out = build_bundle(args.out, opts, force=args.force)
     print(f"{out}: scene bundle written")
     return 0
