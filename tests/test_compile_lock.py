@@ -52,16 +52,24 @@ def _waiting_on_flock(pid: int) -> bool:
     return False
 
 
-def test_a_second_process_waits_and_loads_from_the_cache(tmp_path, monkeypatch):
+def _kernel_module(tmp_path, monkeypatch, name: str):
+    """A fresh module `name` holding KERNELS (its own numba cache, beside it), importable,
+    with this process's compile lock installed and its locks under tmp_path/locks."""
+    import importlib
+
     monkeypatch.setenv("TAKIGI_NUMBA_LOCKS", str(tmp_path / "locks"))
-    mod = tmp_path / "mod"
+    mod = tmp_path / name
     mod.mkdir()
-    (mod / "lockmod.py").write_text(KERNELS)
+    (mod / f"{name}.py").write_text(KERNELS)
     monkeypatch.syspath_prepend(str(mod))
     compile_lock.install()
+    return mod, importlib.import_module(name)
+
+
+def test_a_second_process_waits_and_loads_from_the_cache(tmp_path, monkeypatch):
     import numpy as np
 
-    import lockmod
+    mod, lockmod = _kernel_module(tmp_path, monkeypatch, "lockmod")
     # hold outer's lock as a compiling process would, then start a second process wanting it
     key = compile_lock._key(lockmod.outer)
     lock = Path(compile_lock.lock_dir()) / f"{key}.lock"
@@ -93,15 +101,9 @@ def test_a_second_process_waits_and_loads_from_the_cache(tmp_path, monkeypatch):
 
 
 def test_nested_and_recursive_compiles_in_one_process(tmp_path, monkeypatch):
-    monkeypatch.setenv("TAKIGI_NUMBA_LOCKS", str(tmp_path / "locks"))
-    mod = tmp_path / "mod2"
-    mod.mkdir()
-    (mod / "lockmod2.py").write_text(KERNELS)
-    monkeypatch.syspath_prepend(str(mod))
-    compile_lock.install()
     import numpy as np
 
-    import lockmod2
+    _, lockmod2 = _kernel_module(tmp_path, monkeypatch, "lockmod2")
     assert lockmod2.outer(np.arange(3.0)) == 9.0        # outer's compile compiles inner inside it
     assert lockmod2.fact(5) == 120                      # a recursive function compiles itself inside itself
     assert not compile_lock._held
