@@ -70,3 +70,24 @@ def test_typescript_solver_agrees_with_python_with_soft_constraints_every_other_
     assert np.linalg.norm(run.solver.x - start, axis=1).max() > 0.01
     print(f"soft_every 2, 60 steps: max |TS - Python| {np.abs(ts - run.solver.x).max():.3g} m")
     assert np.abs(ts - run.solver.x).max() <= 1e-4
+
+
+def test_typescript_solver_agrees_with_python_without_capsule_culling(tmp_path):
+    """Settings.cull_slack = 0 (every capsule of the vertex's group tested every substep):
+    the port's general collision path (collideAny), which the default's culled path with at
+    most 31 capsules (collideOneWord) does not take."""
+    import dataclasses
+
+    from takigi.cloth.session import Setup
+    base = default_setup()
+    setup = Setup(base.garment, base.capsules, base.masks, dataclasses.replace(base.settings, cull_slack=0.0))
+    run = Run(setup, swing_walk_clip(), settle_s=0.0, lead_in_s=0.5)
+    case = export_case(run, 60)
+    assert case["settings"]["cullSlack"] == 0.0
+    start = run.solver.x.copy()
+    for _ in range(60):
+        run.step()
+    ts = np.array(replay(tmp_path, case)["positions"]).reshape(-1, 3)
+    assert np.linalg.norm(run.solver.x - start, axis=1).max() > 0.01
+    print(f"cull_slack 0, 60 steps: max |TS - Python| {np.abs(ts - run.solver.x).max():.3g} m")
+    assert np.abs(ts - run.solver.x).max() <= 1e-4
