@@ -349,3 +349,51 @@ def test_blender_imports_the_stage(exported, stage, bundle, clip):
     assert info["lights"] == ["POINT"] * len(doc["bonfires"]["fires"])
     assert info["costume_users"] == len(doc["performer"]["fabric_meshes"])
     assert info["rough_linked"] and info["normal_linked"]
+
+
+@pytest.fixture(scope="module")
+def musicians_stage(tmp_path_factory):
+    """The fixture bundle with the musicians as scene build writes them (tests/browser/
+    test_musicians.py's _with_musicians), exported as .usdc."""
+    from tests.browser.test_musicians import _with_musicians
+    b = _with_musicians(build_fixture_bundle(tmp_path_factory.mktemp("uxm") / "bundle", swatch=16))
+    out = export_usd(b, tmp_path_factory.mktemp("uxmo") / "musicians.usdc")
+    return b, Usd.Stage.Open(str(out)), out
+
+
+def test_musicians_move_as_in_the_glb(musicians_stage):
+    """The hayashi, chorus and koken (issue 27): every figure and joint is a prim; the joints'
+    world transforms at clip keys (UsdGeom's own xformOp evaluation) equal the glb's node
+    transforms composed by an independent reader (tests/scene/musicians_gltf.py) to 1e-5 m;
+    the drummer's striking hand moves; the figures' colours come through as displayColor; the
+    stage's time range covers the music."""
+    from tests.scene.musicians_gltf import MusiciansGltf
+    b, stage, out = musicians_stage
+    doc = json.loads((b / "bundle.json").read_text())
+    ref = MusiciansGltf(b / doc["musicians"]["gltf"])
+    fps = stage.GetTimeCodesPerSecond()
+    assert stage.GetEndTimeCode() >= ref.times[-1] * fps - 1e-3
+    paths = {p.GetName(): p for p in stage.Traverse() if str(p.GetPath()).startswith("/takigi/musicians/")}
+    for fig in doc["musicians"]["figures"]:
+        assert fig["node"] in paths and all(j in paths for j in fig["joints"]), fig["node"]
+    cache = lambda t: UsdGeom.XformCache(Usd.TimeCode(t))   # noqa: E731
+    from takigi.music import score as scorelib
+    from takigi.music.default import default_score
+    tk = next(e["t"] for e in scorelib.timed_events(default_score()) if e["instrument"] == "taiko" and e["t"] > 80)
+    lifted, struck = (int(np.argmin(np.abs(ref.times - t))) for t in (tk - 0.2, tk))   # a stroke in the kyu
+    moved = []
+    for k in (0, lifted, struck, len(ref.times) - 1):
+        xc = cache(float(ref.times[k]) * fps)
+        for name in ("taiko_RightHand", "taiko_LeftHand", "kotsuzumi_RightHand", "fue_Head", "jiutai_6_Chest",
+                     "koken_1_Head"):
+            got = np.asarray(xc.GetLocalToWorldTransform(paths[name])).T      # USD row vectors
+            want = ref.world(ref.index[name], k)
+            assert np.allclose(got, want, atol=1e-5), (name, k)
+        moved.append([np.asarray(xc.GetLocalToWorldTransform(paths[f"taiko_{h}Hand"])).T[:3, 3] for h in ("Right", "Left")])
+    moved = np.asarray(moved)                                                  # (key, hand, xyz)
+    assert np.linalg.norm(moved - moved[0], axis=-1).max() > 0.01             # a stick hand strikes
+    colours = [np.asarray(UsdGeom.Mesh(p).GetDisplayColorPrimvar().Get()) for p in paths.values()
+               if p.IsA(UsdGeom.Mesh) and UsdGeom.Mesh(p).GetDisplayColorPrimvar().HasValue()]
+    assert colours and len({tuple(np.round(c.mean(0), 3)) for c in colours}) > 1   # dark robes, skin, drums
+    errors = [m for s, m in check_usd(out) if s == "error" and "MissingShaderIdInRegistry" not in m]
+    assert errors == []

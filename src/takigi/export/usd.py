@@ -101,6 +101,14 @@ def _local_matrix(node: g.Node) -> np.ndarray:
     return m
 
 
+def base_color_factor(gl: g.GLTF2, prim: g.Primitive) -> np.ndarray:
+    """The primitive's material's baseColorFactor (RGBA; white without a material)."""
+    if prim.material is None:
+        return np.ones(4)
+    pbr = gl.materials[prim.material].pbrMetallicRoughness
+    return np.asarray((pbr and pbr.baseColorFactor) or (1.0, 1.0, 1.0, 1.0), np.float64)
+
+
 def _gf(m: np.ndarray):
     """numpy column-vector 4 x 4 -> Gf.Matrix4d (USD: row vectors, so the transpose)."""
     from pxr import Gf
@@ -187,6 +195,13 @@ class _Writer:
             tw = np.sign(accessor(gl, at.TANGENT, src)[:, 3]).astype(np.float32)
             UsdGeom.PrimvarsAPI(m).CreatePrimvar(TANGENT_W, self.Sdf.ValueTypeNames.FloatArray,
                                                  UsdGeom.Tokens.vertex).Set(Vt.FloatArray.FromNumpy(np.where(tw == 0, 1, tw)))
+        if at.COLOR_0 is not None:               # glTF 3.9.2: base colour = factor x COLOR_0 (x texture)
+            c = accessor(gl, at.COLOR_0, src).astype(np.float64)[:, :3]
+            ct = gl.accessors[at.COLOR_0].componentType
+            if ct != 5126:
+                c = c / {5121: 255.0, 5123: 65535.0}[ct]
+            m.CreateDisplayColorPrimvar(UsdGeom.Tokens.vertex).Set(
+                Vt.Vec3fArray.FromNumpy((c * base_color_factor(gl, prim)[:3]).astype(np.float32)))
         if at.TEXCOORD_0 is not None:
             uv = accessor(gl, at.TEXCOORD_0, src).astype(np.float32)
             st = np.stack([uv[:, 0], 1.0 - uv[:, 1]], -1).astype(np.float32)
@@ -216,9 +231,11 @@ class _Writer:
             s.CreateInput("bias", T.Float4).Set(self.Gf.Vec4f(*bias))
         return s
 
-    def gltf_material(self, path: str, gl: g.GLTF2, mat: g.Material, part: str):
+    def gltf_material(self, path: str, gl: g.GLTF2, mat: g.Material, part: str, vertex_colors: bool = False):
         """A glTF metallic-roughness material as UsdPreviewSurface (base colour factor and
-        texture, metallic, roughness, normal texture; the rest is dropped)."""
+        texture, metallic, roughness, normal texture; the rest is dropped). `vertex_colors`
+        (the material is drawn on primitives with COLOR_0): the diffuse colour reads the
+        meshes' displayColor (COLOR_0 x factor, Writer.mesh), the factor where a mesh has none."""
         T = self.Sdf.ValueTypeNames
         material = self.UsdShade.Material.Define(self.stage, path)
         ps = self.UsdShade.Shader.Define(self.stage, f"{path}/PreviewSurface")
@@ -235,6 +252,12 @@ class _Writer:
             tex = self._uvtex(path, "base_color", self._image(gl, pbr.baseColorTexture.index, part), st, True,
                               scale=f)
             ps.CreateInput("diffuseColor", T.Color3f).ConnectToSource(tex.ConnectableAPI(), "rgb")
+        elif vertex_colors:
+            rd = self.UsdShade.Shader.Define(self.stage, f"{path}/display_color")
+            rd.CreateIdAttr("UsdPrimvarReader_float3")
+            rd.CreateInput("varname", T.String).Set("displayColor")
+            rd.CreateInput("fallback", T.Float3).Set(self.Gf.Vec3f(*f[:3]))
+            ps.CreateInput("diffuseColor", T.Color3f).ConnectToSource(rd.CreateOutput("result", T.Float3))
         else:
             ps.CreateInput("diffuseColor", T.Color3f).Set(self.Gf.Vec3f(*f[:3]))
         if mat.normalTexture is not None:
@@ -377,17 +400,23 @@ def _children_of(gl: g.GLTF2) -> dict[int, int]:
 
 
 def _write_part(w: _Writer, gl: g.GLTF2, src: Path, parent_path: str, part: str, looks: str,
-                override: dict[int, object], anim: dict | None, fps: float) -> dict:
-    """One glb's scene under `parent_path`. Returns {'skeleton': path or None, 'meshes': {name: [paths]}}."""
+                override: dict[int, object], anim: dict | None, fps: float, node_anim: dict | None = None) -> dict:
+    """One glb's scene under `parent_path`. `anim`: the skeleton's animation (a SkelAnimation);
+    `node_anim`: an animation of plain nodes (their xformOps time-sampled, write_node_ops).
+    Returns {'skeleton': path or None, 'meshes': {name: [paths]}}."""
     UsdGeom, UsdSkel, Vt = w.UsdGeom, w.UsdSkel, w.Vt
+    animated = node_channels(node_anim, gl, src) if node_anim is not None else {}
     mats = {}
+
+    coloured = {pr.material for m in gl.meshes for pr in m.primitives if pr.attributes.COLOR_0 is not None}
 
     def material(i):
         if i in override:
             return override[i]
         if i not in mats:
             m = gl.materials[i]
-            mats[i] = w.gltf_material(w.unique(looks, w.name(f"{part}_{m.name}", f"{part}_material_{i}")), gl, m, str(src))
+            mats[i] = w.gltf_material(w.unique(looks, w.name(f"{part}_{m.name}", f"{part}_material_{i}")), gl, m,
+                                      str(src), vertex_colors=i in coloured)
         return mats[i]
 
     skin = gl.skins[0] if gl.skins else None
@@ -424,13 +453,17 @@ def _write_part(w: _Writer, gl: g.GLTF2, src: Path, parent_path: str, part: str,
         nd = gl.nodes[i]
         path = w.unique(ppath, w.name(nd.name, f"node_{i}"))
         is_skel_root = skin is not None and i == skel_root_node
-        if nd.mesh is not None and len(gl.meshes[nd.mesh].primitives) == 1 and not is_skel_root and nd.skin is None:
+        # a Mesh prim only for a leaf: a Gprim may not have Gprim descendants (UsdGeom encapsulation)
+        if (nd.mesh is not None and len(gl.meshes[nd.mesh].primitives) == 1 and not is_skel_root and nd.skin is None
+                and not nd.children):
             prim = write_mesh(gl.meshes[nd.mesh], path, single=True)
         else:
             prim = (UsdSkel.Root if is_skel_root else UsdGeom.Xform).Define(w.stage, path)
             if nd.mesh is not None:
                 write_mesh(gl.meshes[nd.mesh], path, single=False)
-        if xform and nd.skin is None:
+        if xform and nd.skin is None and i in animated:
+            write_node_ops(w, UsdGeom.Xformable(prim), nd, animated[i], fps)
+        elif xform and nd.skin is None:
             UsdGeom.Xformable(prim).AddTransformOp().Set(_gf(_local_matrix(nd)))
         if is_skel_root:
             write_skeleton(path)
@@ -605,6 +638,59 @@ def _animation(gl: g.GLTF2, name: str, src: Path) -> dict:
     return {"name": name, "channels": chans, "times": keys}
 
 
+def node_channels(anim: dict, gl: g.GLTF2, src: Path) -> dict[int, dict[str, tuple]]:
+    """_animation's channels by node: {node: {path: (times, values, interp)}}. glTF 2.0 section
+    3.7.2.1: an animated node has TRS properties, never a matrix."""
+    out: dict[int, dict[str, tuple]] = {}
+    for node, path, times, values, interp in anim["channels"]:
+        if gl.nodes[node].matrix:
+            raise InputError(f"animation {anim['name']!r} moves node {gl.nodes[node].name!r}, which has a matrix "
+                             "(glTF 2.0 3.7.2.1: animated nodes use TRS)", path=src)
+        out.setdefault(node, {})[path] = (times, values, interp)
+    return out
+
+
+def well_conditioned_quat(q: np.ndarray) -> np.ndarray:
+    """(N, 4) quaternions (x, y, z, w) normalised in float64, the real part of the small
+    rotations recomputed from the imaginary part: USD's orient op takes the angle from the real
+    part (2 acos w), which a float32 w near 1 leaves coarse (w = 0.99999994 reads as 6.9e-4
+    rad where the rotation is 6.4e-4; glTF's matrix, built from x y z, has it right)."""
+    q = np.asarray(q, np.float64)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    v2 = np.sum(q[:, :3] ** 2, axis=-1)
+    small = np.abs(q[:, 3]) > 0.5
+    q[small, 3] = np.sign(q[small, 3]) * np.sqrt(1.0 - v2[small])
+    return q
+
+
+def write_node_ops(w: _Writer, xf, nd: g.Node, channels: dict[str, tuple], fps: float) -> None:
+    """An animated glTF node as USD's translate, orient, scale ops (xformOpOrder T R S: p' =
+    T R S p, glTF 2.0 section 3.7.2.1). A channel's keys become the op's time samples (time
+    code = t x fps; USD interpolates linearly between samples, glTF LINEAR lerps; rotations
+    are quaternions, which USD slerps); a property without a channel keeps the node's value."""
+    Gf, Usd = w.Gf, w.Usd
+    rest = {"translation": nd.translation or [0.0, 0.0, 0.0], "rotation": nd.rotation or [0.0, 0.0, 0.0, 1.0],
+            "scale": nd.scale or [1.0, 1.0, 1.0]}
+    P = w.UsdGeom.XformOp.PrecisionDouble
+    ops = {"translation": xf.AddTranslateOp(P), "rotation": xf.AddOrientOp(P), "scale": xf.AddScaleOp(P)}
+
+    def value(path, v):
+        v = [float(x) for x in v]
+        return Gf.Quatd(v[3], v[0], v[1], v[2]) if path == "rotation" else Gf.Vec3d(*v)   # Quatd(real, i, j, k)
+
+    for path, op in ops.items():
+        if path not in channels:
+            op.Set(value(path, rest[path]))
+            continue
+        times, values, interp = channels[path]
+        if path == "rotation":
+            values = well_conditioned_quat(values)
+        if interp == "STEP":
+            raise InputError(f"node {nd.name!r}: STEP channels are not exported as node animation")
+        for t, v in zip(times, values):
+            op.Set(value(path, v), Usd.TimeCode(time_code(t, fps)))
+
+
 # --------------------------------------------------------------------------- lights
 def flicker(fire: dict, f: dict, t: np.ndarray) -> np.ndarray:
     """The fire's flicker s(t) (docs/formats/lights.md section 3, "signal(t)": periodic with
@@ -731,6 +817,18 @@ def export_usd(bundle: str | os.PathLike, out: str | os.PathLike, mtlx: bool = T
             UsdGeom.Xform.Define(stage, f"/takigi/{key}")
             _write_part(w, parts[key], root / doc[key]["gltf"], f"/takigi/{key}", key, looks,
                         override if key == "performer" else {}, anim if key == "performer" else None, fps)
+        if doc.get("musicians"):   # the hayashi, chorus and koken: rigid parts on animated nodes
+            src = root / doc["musicians"]["gltf"]
+            mus_gl = _load(src)
+            mus_anim = _animation(mus_gl, doc["musicians"]["animation"], src)
+            UsdGeom.Xform.Define(stage, "/takigi/musicians")
+            _write_part(w, mus_gl, src, "/takigi/musicians", "musicians", looks, {}, None, fps, node_anim=mus_anim)
+            end = time_code(mus_anim["times"][-1], fps)
+            if not perf:
+                stage.SetTimeCodesPerSecond(fps)
+                stage.SetFramesPerSecond(fps)
+                stage.SetStartTimeCode(time_code(mus_anim["times"][0], fps))
+            stage.SetEndTimeCode(max(end, stage.GetEndTimeCode()) if perf else end)
         span = (float(anim["times"][0]), float(anim["times"][-1])) if anim is not None else None
         write_lights(w, root, doc, "/takigi/fire_lights", span, fps)
         stage.GetRootLayer().customLayerData = {"takigi": {"bundle": root.name, "format": "takigi-usd-export",
