@@ -9,6 +9,10 @@
 - determinism: the same T twice gives identical cloth bits and identical PNG bytes, in
   any order; T reached from the start (checkpoints ignored) agrees with T from its checkpoint;
 - ?cloth=off keeps the skinned robe; no console errors.
+- the interactive viewer steps in a Web Worker (cloth/worker.ts): its drawn cloth is the
+  reference's (the float32 of Python's bits) at the clock's step, the figure is posed at the
+  drawn step's time while the worker is behind (the pins stay on their bones), two frames
+  0.5 s apart differ in the costume, and the main thread's share of a frame is not a step.
 
 The bundle: the small fixture bundle (tests/browser/fixture_bundle.py) with the performer
 carrying a 1 s test walk (tests/browser/walk_clip.py) and its live garment written by
@@ -115,8 +119,15 @@ def test_two_frames_half_a_second_apart_differ_in_the_costume(live):
     assert changed > 0.05 * a.sum()
 
 
-def test_pinned_vertices_stay_on_their_bones(live, cloth_case):
-    _, r = live
+def _bones_at(clip, data, t: float):
+    """World positions and rotations of the clip's joints at performance time t (takigi.motion.fk)."""
+    rot, root = clip.sample(clip.times[0] + t)
+    return fk.compose(clip.parents, clip.offsets, rot, root)
+
+
+def _pin_error(cloth_case, k: int, drawn: list, world: list) -> tuple[float, float]:
+    """Max distance (m) of the drawn mesh's pinned vertices (world) from their bones' targets at
+    step k, R_j (x - B_j) + p_j by takigi.motion.fk, and how far those targets moved from the bind pose."""
     bundle, clip, pos = cloth_case
     data = read_cloth(bundle)
     A = data["arrays"]
@@ -124,19 +135,22 @@ def test_pinned_vertices_stay_on_their_bones(live, cloth_case):
     bones = data["header"]["bones"]
     # the bind-pose drape of each pinned vertex: offset from its bone plus the bone's bind position
     x_bind = A["pinOffset"].reshape(-1, 3) + np.array([sk.POSITIONS[bones[b]] for b in A["pinBone"]])
-    t = data["header"]["clock"]["t_start_s"] + r[3]["k"] * data["header"]["clock"]["dt_s"]
-    rot, root = clip.sample(clip.times[0] + t)
-    wpos, wrot = fk.compose(clip.parents, clip.offsets, rot, root)
+    t = data["header"]["clock"]["t_start_s"] + k * data["header"]["clock"]["dt_s"]
+    wpos, wrot = _bones_at(clip, data, t)
     j = np.array([clip.joints.index(bones[b]) for b in A["pinBone"]])
     R = quat.to_matrix(wrot[j])
     ref = np.einsum("kab,kb->ka", R, x_bind - np.array([sk.POSITIONS[bones[b]] for b in A["pinBone"]])) + wpos[j]
     ref_world = ref + pos                                  # the performer node's offset on the stage
-    M = np.array(r[3]["world"]).reshape(4, 4).T           # three.js matrices are column-major
-    drawn = np.array(r[3]["drawn"]).reshape(-1, 3)[pin_idx]
-    world = drawn @ M[:3, :3].T + M[:3, 3]
-    err = np.linalg.norm(world - ref_world, axis=1).max()
-    moved = np.linalg.norm(ref - x_bind, axis=1).max()
-    print(f"pinned vertices: {len(pin_idx)}, max distance from their bones {err * 1000:.4f} mm (moved {moved:.3f} m)")
+    M = np.array(world).reshape(4, 4).T                   # three.js matrices are column-major
+    d = np.array(drawn).reshape(-1, 3)[pin_idx]
+    w = d @ M[:3, :3].T + M[:3, 3]
+    return float(np.linalg.norm(w - ref_world, axis=1).max()), float(np.linalg.norm(ref - x_bind, axis=1).max())
+
+
+def test_pinned_vertices_stay_on_their_bones(live, cloth_case):
+    _, r = live
+    err, moved = _pin_error(cloth_case, r[3]["k"], r[3]["drawn"], r[3]["world"])
+    print(f"pinned vertices: max distance from their bones {err * 1000:.4f} mm (moved {moved:.3f} m)")
     assert moved > 0.01                                   # the bones moved, so the check is not trivial
     assert err <= 1e-4
 
@@ -234,3 +248,83 @@ def test_interactive_bound_skips_then_render_mode_is_exact_again(live, python_st
     assert res["k"] == k and res["exact"] is False and res["skipped"] == (k - 216) - 2   # 0.6 s is step 216
     assert res["k2"] == k and res["exact2"] is True
     assert np.abs(np.array(res["x"]).reshape(-1, 3) - python_states[T_C][1]).max() == 0.0
+
+
+# The interactive viewer (no mode=render), its clock paused (?paused=1), the step in the worker.
+DRAWN = "Array.from(window.takigi.app.cloth.mesh.geometry.attributes.position.array)"
+FRAMES = 12
+
+
+@pytest.fixture(scope="module")
+def in_worker(cloth_case):
+    bundle = cloth_case[0]
+    c, app = "window.takigi.app.cloth", "window.takigi.app"
+    arm = f"{app}.bundle.performer.scene.getObjectByName('LeftForeArm')"
+    steps = [
+        {"expr": f"[{c}.inWorker, {c}.solver === null]"},
+        {"expr": f"({app}.setTime({T_A}), {c}.whenDrawn({T_A}).then((k) => ({{k, drawn: {DRAWN}, "
+                 f"world: {c}.mesh.matrixWorld.elements.slice(), ids: window.takigi.renderIdsAt({T_A})}})))"},
+        # the clock moves on, the worker has not caught up: the figure is drawn at the drawn step's time
+        {"expr": f"(() => {{ {app}.setTime({T_B}); {app}.render(); {arm}.updateWorldMatrix(true, false); "
+                 f"return {{drawn: {c}.drawnStep, pose: {c}.poseTime({T_B}), arm: {arm}.matrixWorld.elements.slice(12, 15)}}; }})()"},
+        {"expr": f"{c}.whenDrawn({T_B}).then((k) => ({{k, drawn: {DRAWN}, ids: window.takigi.renderIdsAt({T_B})}}))"},
+        # the clock running: the main thread's time in syncCloth and in a whole frame, per frame
+        {"expr": f"new Promise((resolve) => {{ const a = {app}, sync = a.syncCloth.bind(a), draw = a.render.bind(a); "
+                 f"let cloth = 0, frame = 0, n = 0; a.syncCloth = () => {{ const t0 = performance.now(); sync(); cloth += performance.now() - t0; }}; "
+                 f"a.render = () => {{ const t0 = performance.now(); draw(); frame += performance.now() - t0; "
+                 f"if (++n === {FRAMES}) {{ window.takigi.playback.paused = true; a.syncCloth = sync; a.render = draw; "
+                 f"resolve({{cloth: cloth / n, frame: frame / n, stats: {{...{c}.stats}}, drawn: {c}.drawnStep}}); }} }}; "
+                 f"window.takigi.playback.paused = false; }})"},
+    ]
+    out = _job(bundle, viewer_query(W, H, camera="closeup", fire="off", mode="interactive",
+                                    extra={"reflection": 0, "paused": 1}), steps)
+    return out, out["results"]
+
+
+def test_worker_steps_the_interactive_cloth_to_the_reference(in_worker, python_states, cloth_case):
+    out, r = in_worker
+    assert console_errors(out) == []
+    assert r[0] == [True, True]                           # the step runs in the worker, no solver here
+    for t, res in ((T_A, r[1]), (T_B, r[3])):
+        k, ref = python_states[t]
+        assert res["k"] == k
+        d = np.abs(np.array(res["drawn"], np.float32).reshape(-1, 3) - ref.astype(np.float32)).max()
+        print(f"worker, t = {t}: drawn cloth vs float32 of Python's state at step {k}: max {d:.3g} m")
+        assert d == 0.0
+    moved = np.abs(np.array(r[3]["drawn"]) - np.array(r[1]["drawn"])).max()
+    a, b = _costume(png_array(r[1]["ids"])), _costume(png_array(r[3]["ids"]))
+    print(f"worker: the cloth moved {moved * 1000:.1f} mm from t = {T_A} to {T_B}; costume pixels {a.sum()} / "
+          f"{b.sum()}, changed {(a != b).sum()}")
+    assert moved > 0.01
+    assert a.sum() > 300 and (a != b).sum() > 0.05 * a.sum()
+
+
+def test_worker_cloth_stays_on_the_figure(in_worker, python_states, cloth_case):
+    _, r = in_worker
+    err, moved = _pin_error(cloth_case, r[1]["k"], r[1]["drawn"], r[1]["world"])
+    print(f"worker: pinned vertices max {err * 1000:.4f} mm from their bones (moved {moved:.3f} m)")
+    assert moved > 0.01 and err <= 1e-4
+    # behind the clock (T_B set, the drawn step still T_A's): the figure is posed at the drawn step
+    bundle, clip, pos = cloth_case
+    data = read_cloth(bundle)
+    kA = python_states[T_A][0]
+    clock = data["header"]["clock"]
+    tA = clock["t_start_s"] + kA * clock["dt_s"]
+    assert r[2]["drawn"] == kA and abs(r[2]["pose"] - tA) < 1e-9
+    j = clip.joints.index("LeftForeArm")
+    at_a, at_b = _bones_at(clip, data, tA)[0][j] + pos, _bones_at(clip, data, T_B)[0][j] + pos
+    arm = np.array(r[2]["arm"])
+    print(f"worker behind: forearm {np.linalg.norm(arm - at_a) * 1000:.4f} mm from its pose at the drawn step, "
+          f"{np.linalg.norm(arm - at_b) * 1000:.1f} mm from the clock's")
+    assert np.linalg.norm(arm - at_a) <= 1e-4 and np.linalg.norm(at_b - at_a) > 1e-3
+
+
+def test_worker_keeps_the_step_off_the_main_thread(in_worker):
+    _, r = in_worker
+    res = r[4]
+    st = res["stats"]
+    print(f"worker, clock running, {FRAMES} frames: main thread's cloth share {res['cloth']:.2f} ms a frame "
+          f"(frame {res['frame']:.1f} ms), the worker's step {st['stepMs']:.1f} ms ({st['steps']} steps, "
+          f"{st['skipped']} skipped)")
+    assert st["worker"] is True and st["steps"] > 0
+    assert res["cloth"] < 0.5 * st["stepMs"]

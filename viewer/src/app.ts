@@ -14,7 +14,7 @@ import { unionCamera } from './eyeUnion';
 import { registerChunks } from './shaders';
 import { FollowCamera, Performance, findClip } from './performance';
 import { SkyBackdrop } from './sky';
-import { adapt, stageIrradiance, type Adaptation } from './adaptation';
+import { adapt, setNightVision, stageIrradiance, type Adaptation } from './adaptation';
 import { attachLiveCloth, type ClothData, type LiveCloth } from './cloth/live';
 import { Musicians } from './musicians';
 
@@ -323,7 +323,7 @@ export class App {
       this.rig.uniforms.uNumFires.value = Math.min(this.rig.uniforms.uNumFires.value, this.maxFires);
       this.rig.fireLights.forEach((l, rank) => { if (rank >= this.maxFires) l.intensity = 0; });
     }
-    this.applySky();
+    this.applySky(); setNightVision(this.adaptation);   // the scotopic shift of this adaptation (adaptation.ts)
     for (const f of this.flames) f.update(t, this.rig.state.fireMode === 'off' ? 0 : this.rig.signal(f.site.fireIndex, t) * this.rig.state.fireScale);
     const bufH = this.renderer.getDrawingBufferSize(new THREE.Vector2()).y;
     this.flames.forEach((f, i) => { this.sparks[i].update(t, f.material.uniforms.uFireSignal.value, bufH); this.smoke[i].update(t); });
@@ -334,12 +334,20 @@ export class App {
   }
 
   /** The live cloth to the clock before a frame is drawn (only drawn frames step it: the test
-   *  hooks that pose the figure at many times do not); the figure is posed at t again if the
+   *  hooks that pose the figure at many times do not); the figure is then posed at the drawn
+   *  step's time where the step runs in the worker (LiveCloth.poseTime), or at t again if the
    *  cloth posed it at its steps' times (tracks from the skeleton). */
   syncCloth(): void {
     if (!this.cloth) return;
     this.cloth.advanceTo(this.time);
-    if (this.cloth.takePosed() && this.performance) { this.performance.pose(this.time); this.scene.updateMatrixWorld(true); }
+    // the figure wears the drawn cloth: posed at the drawn step's time (the worker's step is a
+    // frame or so behind the clock), and the follow camera follows the figure as drawn
+    const tp = this.cloth.poseTime(this.time);
+    if ((this.cloth.takePosed() || tp !== this.time) && this.performance) {
+      this.performance.pose(tp);
+      this.bundle.performer.scene.updateMatrixWorld(true);
+      if (this.follow) { this.follow.update(this.camera, this.controls.target); this.camera.updateMatrixWorld(true); }
+    }
   }
 
   render(): void {

@@ -9,14 +9,25 @@
 // Determinism: the state at time T is the last checkpoint (baked by Python) at or before T,
 // stepped to the first step at or after T; every input of a step (the pose at its time, the
 // checkpoint's bits) is a pure function of the step index, so the same T gives the same bits
-// whatever was computed before. In the interactive loop (maxSteps set) a frame takes at most
-// maxSteps steps; a cloth that falls further behind skips ahead (and is exact again from the
-// next checkpoint on).
+// whatever was computed before. In the interactive loop (maxSteps set) the step runs in a Web
+// Worker (cloth/worker.ts; docs/cloth.md, "The step in a worker"): the main thread sends it the
+// clock's step, draws the last step it finished, and poses the figure at that step's time
+// (poseTime), so the pins stay on their bones; without a worker (none in this browser, a
+// bundle without tracks, ?clothworker=0) a frame takes at most maxSteps steps here. Either way
+// a cloth that falls behind skips ahead (and is exact again from the next checkpoint on).
 import * as THREE from 'three';
 import { BundleError } from '../errors';
 import { fetchBytes, fetchJson, req } from '../fetching';
 import { ClothSolver, type ClothModel, type ClothSettings } from './solver';
+import { normalsAndTangents } from './frames';
+import { checkpointFor, stepOf, timeOf, type ClothClock } from './schedule';
+import type { ClothWorkerFrame, ClothWorkerInit } from './worker';
 import type { Performance } from '../performance';
+
+export { normalsAndTangents };
+
+/** Steps the worker may fall behind the clock before it skips ahead (0.1 s at 60 Hz). */
+const WORKER_MAX_LAG = 6;
 
 type Arr = Float64Array | Float32Array | Int32Array | Uint8Array;
 
@@ -73,7 +84,12 @@ export async function loadCloth(base: string, json: any): Promise<ClothData> {
     tracksFirst: tr ? Number(header.tracks.first_step) : 0 };
 }
 
-export interface ClothStats { steps: number; stepMs: number; skipped: number; resets: number }
+export interface ClothStats {
+  steps: number; stepMs: number; skipped: number; resets: number;
+  /** whether the steps run in the worker (stepMs is then the worker's), and the main thread's
+   *  mean ms in advanceTo (the cloth's share of its frame: the steps here, the copy there) */
+  worker: boolean; mainMs: number; frames: number;
+}
 
 export class LiveCloth {
   readonly mesh: THREE.Mesh;
@@ -92,12 +108,18 @@ export class LiveCloth {
    *  skeleton). The cloth amplifies a 1e-9 m difference of its inputs to 0.4 mm in 15 steps
    *  (contacts switch), so only 'baked' steps agree with Python to the bit. */
   trackSource: 'baked' | 'skeleton' = 'baked';
-  readonly stats: ClothStats = { steps: 0, stepMs: 0, skipped: 0, resets: 0 };
+  readonly stats: ClothStats = { steps: 0, stepMs: 0, skipped: 0, resets: 0, worker: false, mainMs: 0, frames: 0 };
+  /** The step the drawn mesh shows (-1: none yet). */
+  drawnStep = -1;
+  /** The skinned robe the cloth replaces (attachLiveCloth): drawn until the worker's first step arrives. */
+  replaced: THREE.Object3D | null = null;
+  private worker: Worker | null = null;
+  private goal = -1;
+  private pending: ClothWorkerFrame | null = null;
+  private waiters: { k: number; resolve: (k: number) => void }[] = [];
+  private readonly clock: ClothClock;
   private posed = false;
   private readonly bones: THREE.Object3D[];
-  private readonly tStart: number;
-  private readonly dt: number;
-  private readonly tEnd: number;
   private readonly pins: Float64Array;
   private readonly caps: Float64Array;
   private readonly rel = new THREE.Matrix4();
@@ -108,7 +130,7 @@ export class LiveCloth {
   private readonly b: Float64Array;
 
   constructor(readonly data: ClothData, readonly root: THREE.Object3D, readonly performance: Performance,
-              material: THREE.Material, readonly maxSteps?: number) {
+              material: THREE.Material, readonly maxSteps?: number, useWorker = false) {
     const h = data.header, A = data.arrays;
     const model: Record<string, Arr> = {};
     for (const [name, a] of Object.entries(A)) if (name.startsWith('model.')) model[name.slice(6)] = a;
@@ -119,8 +141,8 @@ export class LiveCloth {
       if (!o) throw new BundleError('bundle.json: cloth', `the garment rides on bone "${name}", which the performer does not have; rebuild the bundle`);
       return o;
     });
-    this.tStart = Number(h.clock.t_start_s); this.dt = Number(h.clock.dt_s);
-    this.tEnd = Number(h.clock.clip_duration_s) + Number(h.clock.hold_s);
+    this.clock = { tStart: Number(h.clock.t_start_s), dt: Number(h.clock.dt_s),
+      tEnd: Number(h.clock.clip_duration_s) + Number(h.clock.hold_s) };
     this.pins = new Float64Array(A.pinBone.length * 3);
     this.caps = new Float64Array(A.capsuleBoneA.length * 7);
     this.boneM = new Float64Array(this.bones.length * 16);
@@ -138,17 +160,84 @@ export class LiveCloth {
     this.mesh.frustumCulled = false;
     this.mesh.castShadow = true; this.mesh.receiveShadow = true;
     this.writeMesh(A['model.positions'] as Float64Array);
+    if (useWorker && data.tracks && typeof Worker !== 'undefined') this.startWorker();
   }
 
-  timeOf(k: number): number { return this.tStart + k * this.dt; }
+  timeOf(k: number): number { return timeOf(this.clock, k); }
 
   /** The first step at or after time t (Python's Run.advance_to), t clamped to [0, clip end + hold]. */
-  stepOf(t: number): number {
-    const tc = Math.min(Math.max(t, 0), this.tEnd);
-    let k = Math.max(0, Math.ceil((tc - this.tStart) / this.dt) - 1);
-    while (this.timeOf(k) < tc - 1e-9) k++;
-    while (k > 0 && this.timeOf(k - 1) >= tc - 1e-9) k--;
-    return k;
+  stepOf(t: number): number { return stepOf(this.clock, t); }
+
+  /** Whether the steps run in the worker. */
+  get inWorker(): boolean { return this.worker !== null; }
+
+  private startWorker(): void {
+    const w = new Worker(new URL('./worker.ts', import.meta.url), { type: 'module' });
+    const A = this.data.arrays;
+    const init: ClothWorkerInit = { type: 'init', model: this.model, settings: this.settings,
+      faces: A.faces as Int32Array, uv: A.uv as Float32Array, checkpoints: this.data.checkpoints,
+      steps: this.data.steps, tracks: this.data.tracks!, tracksFirst: this.data.tracksFirst, maxLag: WORKER_MAX_LAG };
+    w.onmessage = (e: MessageEvent) => {
+      const m = e.data;
+      if (m.type === 'frame') {
+        if (this.pending) w.postMessage({ type: 'buffer', buf: this.pending.buf }, [this.pending.buf]);
+        this.pending = m as ClothWorkerFrame;
+      } else if (m.type === 'error') this.stopWorker(String(m.message));
+    };
+    w.onerror = (e: ErrorEvent) => { e.preventDefault(); this.stopWorker(e.message || 'the worker failed to load'); };
+    w.postMessage(init);            // a copy: render mode and a fallback still step here
+    this.worker = w;
+    this.stats.worker = true;
+    this.mesh.visible = false;      // until the first step arrives (attachLiveCloth shows the robe meanwhile)
+  }
+
+  /** Back to stepping on the main thread (maxSteps a frame), after a worker error (reported). */
+  private stopWorker(reason: string): void {
+    console.error(`cloth worker: ${reason}; the cloth steps on the main thread instead`);
+    this.worker?.terminate();
+    this.worker = null; this.pending = null; this.stats.worker = false;
+    this.solver = null; this.k = -1; this.base = -1;
+    this.mesh.visible = true;
+    if (this.replaced) this.replaced.visible = false;
+  }
+
+  dispose(): void { this.worker?.terminate(); this.worker = null; }
+
+  /** The time to pose the figure at so that it wears the drawn cloth: the drawn step's in the
+   *  worker (which is a frame or so behind the clock), else t. */
+  poseTime(t: number): number { return this.worker && this.drawnStep >= 0 ? this.timeOf(this.drawnStep) : t; }
+
+  /** Resolves with the drawn step once the drawn mesh shows the step of time t (the worker's
+   *  result for it has been drawn by advanceTo); at once on the main thread's path (tests). */
+  whenDrawn(t: number): Promise<number> {
+    const k = this.stepOf(t);
+    if (!this.worker) { this.advanceTo(t); return Promise.resolve(this.k); }
+    if (this.drawnStep === k) return Promise.resolve(k);
+    return new Promise((resolve) => this.waiters.push({ k, resolve }));
+  }
+
+  /** The worker's path of advanceTo: post the goal, draw the last finished step. */
+  private advanceWorker(t: number): void {
+    const kT = this.stepOf(t);
+    if (kT !== this.goal) { this.goal = kT; this.worker!.postMessage({ type: 'goal', k: kT }); }
+    const f = this.pending;
+    if (!f) return;
+    this.pending = null;
+    const V = this.model.positions.length / 3, g = this.mesh.geometry;
+    const pos = g.getAttribute('position') as THREE.BufferAttribute, nor = g.getAttribute('normal') as THREE.BufferAttribute;
+    const tan = g.getAttribute('tangent') as THREE.BufferAttribute;
+    (pos.array as Float32Array).set(new Float32Array(f.buf, 0, 3 * V));
+    (nor.array as Float32Array).set(new Float32Array(f.buf, 12 * V, 3 * V));
+    (tan.array as Float32Array).set(new Float32Array(f.buf, 24 * V, 4 * V));
+    pos.needsUpdate = true; nor.needsUpdate = true; tan.needsUpdate = true;
+    g.computeBoundingSphere();
+    this.worker!.postMessage({ type: 'buffer', buf: f.buf }, [f.buf]);
+    this.drawnStep = f.k; this.k = f.k; this.exact = f.exact;
+    Object.assign(this.stats, { steps: f.steps, stepMs: f.stepMs, skipped: f.skipped, resets: f.resets });
+    if (!this.mesh.visible) { this.mesh.visible = true; if (this.replaced) this.replaced.visible = false; }
+    const done = this.waiters.filter((w) => w.k === f.k);
+    this.waiters = this.waiters.filter((w) => w.k !== f.k);
+    for (const w of done) w.resolve(f.k);
   }
 
   /** Pins' targets (P * 3) and capsules (C * 7) at step k: baked, or from the posed skeleton. */
@@ -197,12 +286,7 @@ export class LiveCloth {
     return { skeleton, baked: [...this.pins, ...this.caps] };
   }
 
-  private checkpointFor(k: number): number {
-    let c = -1;
-    const n = Math.min(this.data.steps.length, this.checkpointLimit);
-    for (let i = 0; i < n; i++) if (this.data.steps[i] <= k) c = i;
-    return Math.max(c, 0);
-  }
+  private checkpointFor(k: number): number { return checkpointFor(this.data.steps, k, this.checkpointLimit); }
 
   private reset(c: number): void {
     const k = this.data.steps[c];
@@ -221,6 +305,15 @@ export class LiveCloth {
   /** The cloth at performance time t (tracks from the skeleton leave it posed at the last
    *  step's time: see takePosed). Returns the steps taken. */
   advanceTo(t: number): number {
+    const tm = performance.now();
+    const n = this.worker ? (this.advanceWorker(t), 0) : this.advanceHere(t);
+    const ms = performance.now() - tm;
+    this.stats.mainMs = this.stats.frames ? 0.9 * this.stats.mainMs + 0.1 * ms : ms;
+    this.stats.frames++;
+    return n;
+  }
+
+  private advanceHere(t: number): number {
     const kT = this.stepOf(t);
     const c = this.checkpointFor(kT);
     const bounded = this.maxSteps !== undefined;
@@ -258,59 +351,19 @@ export class LiveCloth {
   }
 }
 
-/** takigi.cloth.frames.normals_and_tangents (Lengyel's per-triangle dP/du, dP/dv; area-weighted
- *  vertex sums; Gram-Schmidt; w = sign of (n x t) . dP/dv). The uv's scale (layout) does not
- *  change the directions. n, t, b: scratch (V * 3); out: normals (V * 3), tangents (V * 4). */
-export function normalsAndTangents(x: ArrayLike<number>, f: ArrayLike<number>, uv: ArrayLike<number>, n: Float64Array,
-                                   t: Float64Array, b: Float64Array, outN: Float32Array, outT: Float32Array): void {
-  n.fill(0); t.fill(0); b.fill(0);
-  for (let k = 0; k < f.length; k += 3) {
-    const i0 = f[k], i1 = f[k + 1], i2 = f[k + 2];
-    const e1x = x[3 * i1] - x[3 * i0], e1y = x[3 * i1 + 1] - x[3 * i0 + 1], e1z = x[3 * i1 + 2] - x[3 * i0 + 2];
-    const e2x = x[3 * i2] - x[3 * i0], e2y = x[3 * i2 + 1] - x[3 * i0 + 1], e2z = x[3 * i2 + 2] - x[3 * i0 + 2];
-    const d1u = uv[2 * i1] - uv[2 * i0], d1v = uv[2 * i1 + 1] - uv[2 * i0 + 1];
-    const d2u = uv[2 * i2] - uv[2 * i0], d2v = uv[2 * i2 + 1] - uv[2 * i0 + 1];
-    let det = d1u * d2v - d2u * d1v;
-    if (Math.abs(det) < 1e-300) det = 1e-300;
-    const fx = e1y * e2z - e1z * e2y, fy = e1z * e2x - e1x * e2z, fz = e1x * e2y - e1y * e2x;
-    const area = Math.hypot(fx, fy, fz);
-    let ux = (e1x * d2v - e2x * d1v) / det, uy = (e1y * d2v - e2y * d1v) / det, uz = (e1z * d2v - e2z * d1v) / det;
-    let vx = (e2x * d1u - e1x * d2u) / det, vy = (e2y * d1u - e1y * d2u) / det, vz = (e2z * d1u - e1z * d2u) / det;
-    const lu = area / Math.max(Math.hypot(ux, uy, uz), 1e-300), lv = area / Math.max(Math.hypot(vx, vy, vz), 1e-300);
-    ux *= lu; uy *= lu; uz *= lu; vx *= lv; vy *= lv; vz *= lv;
-    for (let c = 0; c < 3; c++) {
-      const o = 3 * f[k + c];
-      n[o] += fx; n[o + 1] += fy; n[o + 2] += fz;
-      t[o] += ux; t[o + 1] += uy; t[o + 2] += uz;
-      b[o] += vx; b[o + 1] += vy; b[o + 2] += vz;
-    }
-  }
-  const V = n.length / 3;
-  for (let i = 0; i < V; i++) {
-    const o = 3 * i;
-    const ln = 1 / Math.max(Math.hypot(n[o], n[o + 1], n[o + 2]), 1e-300);
-    const nx = n[o] * ln, ny = n[o + 1] * ln, nz = n[o + 2] * ln;
-    const d = nx * t[o] + ny * t[o + 1] + nz * t[o + 2];
-    let tx = t[o] - nx * d, ty = t[o + 1] - ny * d, tz = t[o + 2] - nz * d;
-    const lt = 1 / Math.max(Math.hypot(tx, ty, tz), 1e-300);
-    tx *= lt; ty *= lt; tz *= lt;
-    const cx = ny * tz - nz * ty, cy = nz * tx - nx * tz, cz = nx * ty - ny * tx;
-    const w = cx * b[o] + cy * b[o + 1] + cz * b[o + 2] < 0 ? -1 : 1;
-    outN[o] = nx; outN[o + 1] = ny; outN[o + 2] = nz;
-    outT[4 * i] = tx; outT[4 * i + 1] = ty; outT[4 * i + 2] = tz; outT[4 * i + 3] = w;
-  }
-}
-
 /** Hook for App: replace the skinned robe (node `replaces_mesh`) by the live cloth mesh under
  *  the performer node; `fabric` (the meshes drawn with the BTF) gets the new mesh instead. */
 export function attachLiveCloth(data: ClothData, performerScene: THREE.Object3D, performance: Performance,
                                 material: THREE.Material, fabric: THREE.Mesh[], maxSteps?: number): LiveCloth {
   const root = performerScene.getObjectByName('performer');
   if (!root) throw new BundleError('bundle.json: cloth', 'the performer glTF has no node "performer" to hang the garment from');
-  const cloth = new LiveCloth(data, root, performance, material, maxSteps);
+  const q = new URLSearchParams(globalThis.location?.search ?? '');
+  const cloth = new LiveCloth(data, root, performance, material, maxSteps, maxSteps !== undefined && q.get('clothworker') !== '0');
   const old = performerScene.getObjectByName(String(data.header.replaces_mesh ?? 'garment'));
   if (old) {
-    old.visible = false;
+    cloth.replaced = old;
+    old.visible = cloth.inWorker;       // the robe until the worker's first step
+
     old.traverse((o) => { const i = fabric.indexOf(o as THREE.Mesh); if (i >= 0) fabric.splice(i, 1); });
   }
   root.add(cloth.mesh);
