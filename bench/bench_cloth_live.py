@@ -12,6 +12,14 @@ frame's GPU part is CPU time here; the cloth's part is JavaScript (V8) either wa
 
     python bench/bench_cloth_live.py [--frames 20] [--width 320 --height 180]
     python bench/bench_cloth_live.py --sensitivity
+    python bench/bench_cloth_live.py --worker [--frames 20]
+
+--worker: the interactive viewer (clock running), the step in the Web Worker (cloth/worker.ts)
+against the baseline, the step on the main thread (?clothworker=0, at most 2 steps a frame),
+one page each in one run: the main thread's ms a frame in App.syncCloth (the cloth's share of
+the frame: the steps, or the copy of the worker's result and the figure re-posed at its step)
+and in the whole frame (App.render), the step's own ms, and the fraction of a 60 Hz frame
+(16.7 ms) the cloth takes on the main thread.
 
 --sensitivity (Python only): how far the cloth's state moves in 15 steps when its tracks
 (the pins' targets and capsules) are perturbed by Gaussian noise of 1e-9, 1e-7 and 1e-6 m,
@@ -40,9 +48,12 @@ def main() -> int:
     ap.add_argument("--width", type=int, default=320)
     ap.add_argument("--height", type=int, default=180)
     ap.add_argument("--sensitivity", action="store_true")
+    ap.add_argument("--worker", action="store_true")
     a = ap.parse_args()
     if a.sensitivity:
         return sensitivity()
+    if a.worker:
+        return worker(a)
     with tempfile.TemporaryDirectory() as tmp:
         bundle, _, _ = build_cloth_bundle(Path(tmp) / "bundle", 1.0, 0.5)
         res = {}
@@ -65,6 +76,34 @@ def main() -> int:
     print(f"frame with live cloth {live:.1f} ms, with the skinned robe {off:.1f} ms, ratio {live / off:.2f}")
     print(f"cloth step {st['stepMs']:.1f} ms (mean of the last steps, {st['steps']} steps), drawn mesh rewrite "
           f"(positions, normals, tangents) {mesh:.2f} ms; the 60 Hz budget is 16.7 ms")
+    return 0
+
+
+def worker(a) -> int:
+    app, c = "window.takigi.app", "window.takigi.app.cloth"
+    frames = (f"new Promise((resolve) => {{ const a = {app}, sync = a.syncCloth.bind(a), draw = a.render.bind(a); "
+              f"let cloth = 0, frame = 0, n = 0; a.syncCloth = () => {{ const t0 = performance.now(); sync(); cloth += performance.now() - t0; }}; "
+              f"a.render = () => {{ const t0 = performance.now(); draw(); frame += performance.now() - t0; "
+              f"if (++n === {a.frames}) {{ window.takigi.playback.paused = true; a.syncCloth = sync; a.render = draw; "
+              f"resolve({{cloth: cloth / n, frame: frame / n, stats: {{...{c}.stats}}}}); }} }}; "
+              f"window.takigi.playback.paused = false; }})")
+    res = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        bundle, _, _ = build_cloth_bundle(Path(tmp) / "bundle", 1.0, 0.5)
+        for name, flag in (("worker", 1), ("main thread", 0)):
+            q = viewer_query(a.width, a.height, camera="closeup", fire="off", mode="interactive",
+                             extra={"paused": 1, "t": 0.1, "clothworker": flag})
+            with ViewerServer(bundle) as srv:
+                out = run_job({"url": f"{srv.url}index.html?{q}", "width": a.width, "height": a.height,
+                               "wait": "window.takigi.ready", "steps": [{"expr": frames}]}, timeout_s=1800)
+            res[name] = out["results"][0]
+    print(f"load {os.getloadavg()[0]:.1f}; {a.width} x {a.height}, {a.frames} frames of the interactive viewer, clock running")
+    for name, r in res.items():
+        st = r["stats"]
+        print(f"{name:12s}: main thread's cloth {r['cloth']:7.2f} ms a frame = {r['cloth'] / (1000 / 60):.3f} of a 60 Hz frame "
+              f"(whole frame {r['frame']:.1f} ms); step {st['stepMs']:.1f} ms, {st['steps']} steps, {st['skipped']} skipped")
+    w, m = res["worker"]["cloth"], res["main thread"]["cloth"]
+    print(f"main thread's cloth share, worker / main thread: {w / m:.3f}")
     return 0
 
 
