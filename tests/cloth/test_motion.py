@@ -47,7 +47,8 @@ def test_pinned_vertices_stay_within_0_1_mm_of_their_bones(swing_walk):
 
 def test_threads_stretch_little_almost_everywhere(swing_walk):
     # 99 % of the warp and weft edges within 6 % of their fabric length on every measured step
-    # (measured: 2.6 % at most; the 3 % target for every edge is the xfail below)
+    # (measured: 3.0 % at most with the bending at 0.1 m/N, 2.3-2.6 % at 5 m/N; the 3 % target for
+    # every edge is the xfail below)
     p99 = max(swing_walk["strain_p99"])
     print(f"thread stretch: p99 {100 * p99:.2f} %, max {100 * max(swing_walk['strain_max']):.2f} %")
     assert p99 <= 0.06
@@ -83,22 +84,23 @@ def test_threads_within_3_percent_at_the_99th_percentile_over_the_default_kata(k
 
 
 @pytest.mark.xfail(strict=True, reason="not met: every single edge within 3 % over the default kata (measured: the "
-                                       "worst edge 5.28 % over its first 20 s with the seams solved first, 6.73 % "
-                                       "before, beside the sleeves' shoulder pins; docs/cloth.md, 'Seams first')")
+                                       "worst edge 4.61 % over its first 20 s with the bending at 0.1 m/N, 5.28 % at "
+                                       "5 m/N, beside the sleeves' shoulder pins; docs/cloth.md, 'Seams first')")
 def test_every_thread_within_3_percent_over_the_default_kata(kata_first_second):
     print(f"default kata, first second: worst thread edge {100 * max(kata_first_second['max']):.2f} %")
     assert max(kata_first_second["max"]) <= 0.03
 
 
-def test_the_swing_and_walk_pulls_the_chest_pins_from_the_waist_pins_beyond_3_percent():
-    """Why every edge within 3 % cannot hold on the scripted swing and walk with the paper's
-    pins: a chest pin (Spine1, row 19 of a body panel's centre-front column) and a waist pin
-    (Hips, row 13 of the same column) are 6 warp edges (20.6 cm of fabric) apart, and the walk
-    bends Spine1 against Hips until the two targets are more than 3 % farther apart than that
-    (measured: 3.2 % at t = 0.5 s), so the warp edges between them average more than 3 %
-    whatever the solver does: the 19.5 % worst edge of the swing and walk is there (row 15,
-    column 0; bench/bench_cloth_worst.py --clip swing). The garment's pins, not the solver,
-    set that bound."""
+def test_the_swing_and_walk_keeps_the_chest_and_waist_pins_within_3_percent_of_their_fabric():
+    """Whether the paper's pins themselves bound the stretch of the scripted swing and walk: a
+    chest pin (Spine1, row 19 of a body panel's centre-front column) and a waist pin (Hips,
+    row 13 of the same column) are 6 warp edges (20.6 cm of fabric) apart, and the walk bends
+    Spine1 against Hips. If their targets drew more than 3 % farther apart than that fabric,
+    the warp edges between them would average more than 3 % whatever the solver does. With the
+    drape relaxed at the bending of 5 m/N they did (3.2 % at t = 0.5 s, where the swing's worst
+    edge, 19.5 %, was); relaxed at 0.1 m/N (the default) the pinned drape is different and the
+    targets stay within 1.3 % of their fabric, so the pins leave room for the 3 % target and
+    the swing's worst edge is the solver's (docs/cloth.md, 'Seams first')."""
     setup = default_setup()
     g = setup.garment
     pins = {p.name: p for p in g.pins}
@@ -118,12 +120,12 @@ def test_the_swing_and_walk_pulls_the_chest_pins_from_the_waist_pins_beyond_3_pe
                 worst = max(worst, np.linalg.norm(t[ia] - t[ib]) / dv - 1.0)
     print(f"chest to waist pins on one warp thread ({pairs} pairs): {100 * worst:.2f} % beyond the fabric at most")
     assert pairs >= 2
-    assert worst > 0.03
+    assert worst <= 0.03
 
 
-@pytest.mark.xfail(strict=True, reason="cannot be met with the paper's chest and waist pins: the swing and walk pulls "
-                                       "them 3.2 % beyond the 6 warp edges between them (the test above); measured: "
-                                       "the worst edge 19.5-19.7 %, there (docs/cloth.md, 'Seams first')")
+@pytest.mark.xfail(strict=True, reason="not met: every single edge within 3 % over the scripted swing and walk "
+                                       "(measured: the worst edge 11.7 % over its first 2 s, 19.7 % with the bending "
+                                       "at 5 m/N; docs/cloth.md, 'Seams first')")
 def test_every_thread_within_3_percent(swing_walk):
     assert max(swing_walk["strain_max"]) <= 0.03
 
@@ -131,8 +133,8 @@ def test_every_thread_within_3_percent(swing_walk):
 def test_a_garment_at_rest_stays_at_rest():
     """Issue 20: standing still in kamae after the settling (2 s hanging, then 2 s more), every
     vertex slower than 1 mm/s, both as the solver's velocity (the last substep's) and as
-    the displacement over the last step (measured: 0.72 and 0.72 mm/s with the seams solved
-    first, 0.54 before; before the
+    the displacement over the last step (measured: 0.80 and 0.80 mm/s with the bending at
+    0.1 m/N and the relaxation's 400 quasi-static hanging steps, 0.72 at 5 m/N; before the
     relaxation hung the drape in equilibrium, 130 mm/s: the sleeves were still falling
     onto the arms, docs/cloth.md, 'At rest')."""
     run = Run(default_setup(), drive.swing_walk_clip(stride=0.0, travel_m=0.0), settle_s=2.0, lead_in_s=0.0)

@@ -59,11 +59,13 @@ class Settings:
     order) or 'outward' (each kind swept from the pins, colour_order); seams_first: the seams
     solved before the threads, so the stiff threads have the last word in each sweep
     (measured: the kata's worst edge 6.73 -> 5.28 % with the seam at 0.01; docs/cloth.md,
-    'Seams first')."""
+    'Seams first'). Bending at 0.1 m/N, not 5: softer, the sleeves crumpled at the grid's
+    scale and the weft tangents missed dP/du (cos < 0.99) at 19 % of the triangle corners,
+    2.8 % at 0.1 (docs/cloth.md, 'BTF frames')."""
 
     dt: float = 1.0 / 60.0
     substeps: int = 16
-    compliance: dict = field(default_factory=lambda: {"warp": 1e-8, "weft": 2e-8, "shear": 0.5, "bend": 5.0,
+    compliance: dict = field(default_factory=lambda: {"warp": 1e-8, "weft": 2e-8, "shear": 0.5, "bend": 0.1,
                                                       "seam": 0.01})
     drag: float = 1.0
     damping: float = 0.01
@@ -463,7 +465,7 @@ class Solver:
 
 
 def relax(garment: Garment, cap_masks, caps: np.ndarray, settings: Settings = Settings(),
-          iterations: int = 300, ramp: int = 200, sag: int = 480, sag_drag: float = 12.0, hang: int = 150,
+          iterations: int = 300, ramp: int = 200, sag: int = 480, sag_drag: float = 12.0, hang: int = 400,
           min_substeps: int = 16) -> np.ndarray:
     """The procedural drape made consistent with the fabric and hung in equilibrium before
     any motion, in three phases:
@@ -480,7 +482,9 @@ def relax(garment: Garment, cap_masks, caps: np.ndarray, settings: Settings = Se
        tens of m/s), then `sag` steps (8 s) of dynamics with a heavy drag `sag_drag` (1/s):
        the sleeves drop ~25 cm from the procedural drape onto the arms, which quasi-static
        steps (~1.4 mm each) take hundreds of steps to do;
-    3. `hang` quasi-static steps again: what swing is left is removed.
+    3. `hang` quasi-static steps again: what swing is left is removed (400, not 150: with the
+       stiffer bending, 0.1 m/N, 150 left the garment at 1.4-1.6 mm/s 2 s after the settling,
+       400 at 0.8 mm/s; docs/cloth.md, 'At rest').
 
     The relaxation runs at `min_substeps` substeps at least, whatever the settings' (its
     result is the start of every run, not a per-frame cost). Returns positions (V, 3), the
