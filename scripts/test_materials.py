@@ -22,6 +22,22 @@ import traceback
 from pathlib import Path
 
 
+def _prepare_process() -> None:
+    """What every process of the build needs before its first kernel compiles: the fit's
+    vector width, as in the test processes, and the compile lock (the test workers wait for
+    the kernels this build compiles, and it for theirs). Run by main() and, at import, in
+    each weave process of the pool (spawned: it imports this file as __mp_main__)."""
+    from takigi import simd
+
+    simd.configure()
+    tests = str(Path(__file__).resolve().parents[1] / "tests")
+    if tests not in sys.path:
+        sys.path.insert(0, tests)
+    import compile_lock
+
+    compile_lock.install()
+
+
 def main(argv: list[str]) -> int:
     if len(argv) != 1:
         print("usage: test_materials.py STATUS_JSON", file=sys.stderr)
@@ -29,13 +45,7 @@ def main(argv: list[str]) -> int:
     status = Path(argv[0])
     t0 = time.perf_counter()
     try:
-        from takigi import simd  # before any kernel compiles: the fit's vector width, as in the test processes
-
-        simd.configure()
-        sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-        import compile_lock     # the test workers wait for the kernels this build compiles, and it for theirs
-
-        compile_lock.install()
+        _prepare_process()
         from takigi.atomic import write_text_atomic
         from takigi.scene.materials import cache_root, default_material_set
 
@@ -58,5 +68,7 @@ def main(argv: list[str]) -> int:
     return 0
 
 
+if __name__ == "__mp_main__":
+    _prepare_process()
 if __name__ == "__main__":
     sys.exit(main(sys.argv[1:]))
