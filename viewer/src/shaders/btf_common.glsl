@@ -19,7 +19,9 @@
 #if BTF_ABLATE == 6
 float btfTaps = 0.0;
 #endif
-#if BTF_ABLATE == 2
+#if BTF_ABLATE == 1
+#define BTF_LOBES_SHADED 0
+#elif BTF_ABLATE == 2
 #define BTF_LOBES_SHADED 1
 #else
 #define BTF_LOBES_SHADED BTF_K
@@ -32,13 +34,16 @@ void btfTangentFrame( const in vec3 N, const in float psi, out vec3 T, out vec3 
 }
 
 // One lobe of one texel prepared for one view direction: everything that does not depend on
-// the light (its frame, v.N, the view's G1), computed once per lobe and texel.
+// the light (its frame, v.N, the view factor of its model), computed once per lobe and texel.
+// An empty slot has rho_s = 0 and kv = 0 (it adds exactly 0; no branch: docs/viewer.md
+// "Shader cost").
 struct BtfLobe {
 	vec3 N;
 	vec3 T;
 	vec3 B;
 	float co;           // v.N
-	float g1v;          // beckmann: the view's G1 (1 without the shadowing option)
-	vec2 sigma;
+	vec2 vtb;           // (v.T, v.B): the view's G1 (beckmann's shadowing) per light
+	vec2 sigma2;        // sigma^2 (a light's spread adds spread^2 / 2 per axis)
+	float kv;           // the view's factor: paper sigma_x sigma_y / max(v.N, COS_MIN), beckmann 1 / (4 v.N); 0 if v.N <= 0 or empty
 	vec3 rho_s;         // the slot's share included (formats/btf.md)
 };

@@ -50,16 +50,17 @@ void btfBilinearCorner( const in int mat, const in int level, const in vec2 uv, 
 	w = wxy.x * wxy.y;
 }
 
-// Lobe slot k of texel p into `dst` (flag: the slot is filled; an empty slot has sigma_x = -1,
-// btfPack.ts): (slope_x, slope_y, sigma_x, sigma_y), (rho_s, psi) unpacked, the lobe frame built.
-#define BTF_FETCH_LOBE( k, dst, flag ) { \
+// Lobe slot k of texel p into `dst`: (slope_x, slope_y, sigma_x, sigma_y), (rho_s, psi)
+// unpacked, the lobe frame built. An empty slot (sigma_x = -1, btfPack.ts) is prepared with
+// safe values and adds exactly 0 (btfLobeFrom): no branch, which SwiftShader would run anyway.
+#define BTF_FETCH_LOBE( k, dst ) { \
 	uvec4 e = texelFetch( uBtfPacked, ivec3( p, 1 + k ), 0 ); \
 	vec4 g = vec4( unpackHalf2x16( e.x ), unpackHalf2x16( e.y ) ); \
-	flag = g.z >= 0.0; \
-	if ( flag ) { \
-		vec4 c = vec4( unpackHalf2x16( e.z ), unpackHalf2x16( e.w ) ); \
-		dst = btfLobeFrom( normalize( vec3( g.xy, 1.0 ) ), c.a, g.zw, c.rgb, v, model, m.yz ); \
-	} }
+	vec4 c = vec4( unpackHalf2x16( e.z ), unpackHalf2x16( e.w ) ); \
+	bool on = g.z >= 0.0; \
+	dst = btfLobeFrom( normalize( vec3( on ? g.xy : vec2( 0.0 ), 1.0 ) ), on ? c.a : 0.0, on ? g.zw : vec2( 1.0 ), c.rgb, v, \
+		model, on ); \
+	}
 
 // Radiance of one texel (atlas coordinate p) towards v (sample frame) at scene point P:
 // docs/formats/btf.md, "How a level is evaluated",
@@ -88,18 +89,17 @@ vec3 btfTexelRadiance( const in int mat, const in ivec2 p, const in vec3 v, cons
 	return ( usePattern ? pattern : d.rgb ) * d.a * max( btfShIrradiance( transpose( toSample ) * n ), vec3( 0.0 ) ) / BTF_PI;
 #endif
 	BtfLobes lobes;
-	lobes.on = bvec4( false );
-#if BTF_ABLATE != 1   // profiling: BTF_ABLATE 1 = the diffuse term only
-	BTF_FETCH_LOBE( 0, lobes.b0, lobes.on.x )
+#if BTF_LOBES_SHADED > 0   // profiling: BTF_ABLATE 1 = the diffuse term only (no lobe)
+	BTF_FETCH_LOBE( 0, lobes.b0 )
+#endif
 #if BTF_LOBES_SHADED > 1
-	BTF_FETCH_LOBE( 1, lobes.b1, lobes.on.y )
+	BTF_FETCH_LOBE( 1, lobes.b1 )
 #endif
 #if BTF_LOBES_SHADED > 2
-	BTF_FETCH_LOBE( 2, lobes.b2, lobes.on.z )
+	BTF_FETCH_LOBE( 2, lobes.b2 )
 #endif
 #if BTF_LOBES_SHADED > 3
-	BTF_FETCH_LOBE( 3, lobes.b3, lobes.on.w )
-#endif
+	BTF_FETCH_LOBE( 3, lobes.b3 )
 #endif
 	return btfShade( ( usePattern ? pattern : d.rgb ) * d.a, n, lobes, v, toSample, P, total, shadow, model, m.yz ) / BTF_PI;
 }
@@ -128,8 +128,13 @@ vec3 btfFilteredRadiance( const in int mat, const in float lod, const in float n
 	int n = n0 + n1;
 	vec3 L = vec3( 0.0 );
 	float wsum = 0.0;
-	for ( int j = 0; j < 8; j ++ ) {
-		if ( j >= n ) break;
+	// do-while (n >= 1: f < 1 - 1e-3 or f > 1e-3 holds): under SwiftShader a loop's body is
+	// emitted as straight-line code masked by the active lanes and the loop repeats while any
+	// lane reached its back edge, so a `for` whose test sits at the top runs its body once more
+	// with no lane active after the last tap (the test fails only in the next iteration); a
+	// test at the bottom leaves after the last tap (docs/viewer.md "Shader cost").
+	int j = 0;
+	do {
 		bool second = j >= n0;
 		ivec2 p;
 		float w;
@@ -141,7 +146,7 @@ vec3 btfFilteredRadiance( const in int mat, const in float lod, const in float n
 #if BTF_ABLATE == 6
 		btfTaps += 1.0;
 #endif
-	}
+	} while ( ++ j < n );
 	return L / max( wsum, 1e-6 );
 }
 

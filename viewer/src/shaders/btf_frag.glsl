@@ -91,8 +91,7 @@ void main() {
 	int model = int( uAnalyticModel.x + 0.5 );
 	vec3 nA = vec3( 0.0, 0.0, 1.0 );
 	BtfLobes lobes;
-	lobes.on = bvec4( true, false, false, false );
-	lobes.b0 = btfLobeFrom( nA, uAnalyticLobe.z, uAnalyticLobe.xy, uAnalyticRhoS, v, model, uAnalyticModel.yz );
+	lobes.b0 = btfLobeFrom( nA, uAnalyticLobe.z, uAnalyticLobe.xy, uAnalyticRhoS, v, model, true );
 	vec3 rhoA = texture2D( uBaseMap, vBtfUv ).rgb * uBaseFactor;
 	vec3 L = btfShade( rhoA, nA, lobes, v, toSample, vBtfWorldPos, btfLightTotal( vBtfWorldPos ), shadow, model,
 		uAnalyticModel.yz ) / BTF_PI;

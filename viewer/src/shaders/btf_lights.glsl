@@ -56,8 +56,8 @@ vec3 btfShIrradiance( const in vec3 n ) {
 
 // Specular weight of a light of luminance irradiance `lum` in a pixel whose lights total `total`.
 float btfCullWeight( const in float lum, const in float total ) {
-	if ( uBtfCull <= 0.0 ) return 1.0;
-	return clamp( lum / ( uBtfCull * max( total, 1e-30 ) ) - 1.0, 0.0, 1.0 );
+	float w = clamp( lum / max( uBtfCull * total, 1e-30 ) - 1.0, 0.0, 1.0 );
+	return uBtfCull > 0.0 ? w : 1.0;
 }
 
 // Luminance of every light's irradiance at normal incidence at scene point P: the cull's total.
@@ -75,61 +75,93 @@ float btfFireShadow( const in int i, const in vec3 shadow ) {
 	return ( i == 0 ) ? shadow.y : ( ( i == 1 ) ? shadow.z : 1.0 );
 }
 
-// A lobe of normal N, tangent angle psi, sigma and rho_s prepared for view v.
+// A lobe of normal N, tangent angle psi, sigma and rho_s prepared for view v; `on` false: an
+// empty slot (it then adds exactly 0).
 BtfLobe btfLobeFrom( const in vec3 N, const in float psi, const in vec2 sigma, const in vec3 rho_s, const in vec3 v,
-		const in int model, const in vec2 options ) {
+		const in int model, const in bool on ) {
 	BtfLobe b;
 	b.N = N;
 	btfTangentFrame( N, psi, b.T, b.B );
 	b.co = dot( v, N );
-	b.sigma = sigma;
-	b.rho_s = rho_s;
-#ifdef BTF_ANY_SHADOWING
-	b.g1v = ( model == 1 && options.x > 0.5 ) ? beckmannG1( vec3( dot( v, b.T ), dot( v, b.B ), b.co ), sigma ) : 1.0;
+	b.vtb = vec2( dot( v, b.T ), dot( v, b.B ) );
+	b.sigma2 = sigma * sigma;
+#if defined( BTF_USE_PAPER ) && defined( BTF_USE_BECKMANN )
+	float kv = model == 0 ? paperViewFactor( b.co, sigma ) : beckmannViewFactor( b.co );
+#elif defined( BTF_USE_PAPER )
+	float kv = paperViewFactor( b.co, sigma );
 #else
-	b.g1v = 1.0;
+	float kv = beckmannViewFactor( b.co );
 #endif
+	b.kv = ( on && b.co > 0.0 ) ? kv : 0.0;
+	b.rho_s = on ? rho_s : vec3( 0.0 );
 	return b;
 }
 
-// Specular reflectance factor of one lobe for light l (sample frame) of spread `spread`.
-vec3 btfLobeSpecular( const in BtfLobe b, const in vec3 l, const in vec3 v, const in float spread, const in int model,
-		const in vec2 options ) {
+// Specular reflectance factor of one lobe for light l (sample frame), h = normalize(l + v),
+// s2h = spread^2 / 2 of the light, options = (shadowing, fresnel, (1 - l.h)^5). Both models in one form (model_paper,
+// model_beckmann):
+//   R = F exp(-x) kv m(l) / sqrt(s2x s2y),  x = (hx^2 / s2x + hy^2 / s2y) / hz^2,  s2 = sigma^2 + s2h,
+// 0 where l.N <= 0 or h.N <= 0 (v.N <= 0: kv = 0). No early-out: under SwiftShader a branch
+// costs both sides, so the arithmetic is cheaper than the test (docs/viewer.md "Shader cost").
+vec3 btfLobeSpecular( const in BtfLobe b, const in vec3 l, const in vec3 v, const in vec3 h, const in float s2h,
+		const in int model, const in vec3 options ) {
+	float ci = dot( l, b.N );
+	float hx = dot( h, b.T ), hy = dot( h, b.B ), hz = dot( h, b.N );
+	vec2 s2 = b.sigma2 + s2h;
+	float hz2 = max( hz * hz, 1e-8 );   // hz < 1e-4: exp(-x) underflows to 0 first; hz2^2 stays a normal float
+	float x = ( hx * hx / s2.x + hy * hy / s2.y ) / hz2;
+	float f = exp( - x ) * inversesqrt( s2.x * s2.y ) * b.kv;
 	// BTF_USE_PAPER / BTF_USE_BECKMANN: the models the atlas holds (btfMaterial.ts); a
 	// model no material uses is compiled out.
 #if defined( BTF_USE_PAPER ) && defined( BTF_USE_BECKMANN )
-	if ( model == 0 ) return paperSpecularFramed( l, v, b.T, b.B, b.N, b.co, b.sigma, spread, b.rho_s );
-	return beckmannSpecularFramed( l, v, b.T, b.B, b.N, b.co, b.g1v, b.sigma, spread, b.rho_s, options );
+	float m = model == 0 ? paperLightFactor( ci ) : beckmannLightFactor( l, b.T, b.B, ci, b.vtb, b.co, hz2, s2, options );
 #elif defined( BTF_USE_PAPER )
-	return paperSpecularFramed( l, v, b.T, b.B, b.N, b.co, b.sigma, spread, b.rho_s );
+	float m = paperLightFactor( ci );
 #else
-	return beckmannSpecularFramed( l, v, b.T, b.B, b.N, b.co, b.g1v, b.sigma, spread, b.rho_s, options );
+	float m = beckmannLightFactor( l, b.T, b.B, ci, b.vtb, b.co, hz2, s2, options );
 #endif
+	f *= ( ci > 0.0 && hz > 0.0 ) ? m : 0.0;
+	vec3 F = b.rho_s;
+#if defined( BTF_USE_BECKMANN ) && defined( BTF_ANY_FRESNEL )
+	// Schlick (beckmann's fresnel option): rho_s + (1 - rho_s)(1 - l.h)^5; an empty slot has kv = 0
+	F = ( model == 1 && options.y > 0.5 ) ? F + ( 1.0 - F ) * options.z : F;
+#endif
+	return F * f;
 }
 
-// The lobes of one texel, prepared for the view (btfLobeFrom); `on` marks the filled slots.
+// The lobes of one texel, prepared for the view (btfLobeFrom); an empty slot adds 0.
 // Separate members, no array (docs/viewer.md "Shader cost").
 struct BtfLobes {
 	BtfLobe b0;
 	BtfLobe b1;
 	BtfLobe b2;
 	BtfLobe b3;
-	bvec4 on;
 };
 
-// sum_k R_k(l, v) over the filled lobes for one light (spread: its angular spread).
+// sum_k R_k(l, v) over the lobes for one light of spread `spread` (its angular spread): the
+// half vector, l.h and the spread's s2h are shared by the lobes.
 vec3 btfLobesSpecular( const in BtfLobes s, const in vec3 l, const in vec3 v, const in float spread, const in int model,
 		const in vec2 options ) {
+	vec3 hv = l + v;
+	vec3 h = hv * inversesqrt( max( dot( hv, hv ), 1e-20 ) );   // l = -v: h = 0, the lobes' h.N > 0 test gives 0
+	float s2h = 0.5 * spread * spread;
+	// options.z: Schlick's (1 - l.h)^5, shared by the lobes
+	vec3 o = vec3( options, 0.0 );
+#if defined( BTF_USE_BECKMANN ) && defined( BTF_ANY_FRESNEL )
+	o.z = pow( 1.0 - clamp( dot( l, h ), 0.0, 1.0 ), 5.0 );
+#endif
 	vec3 r = vec3( 0.0 );
-	if ( s.on.x ) r += btfLobeSpecular( s.b0, l, v, spread, model, options );
+#if BTF_LOBES_SHADED > 0
+	r += btfLobeSpecular( s.b0, l, v, h, s2h, model, o );
+#endif
 #if BTF_LOBES_SHADED > 1
-	if ( s.on.y ) r += btfLobeSpecular( s.b1, l, v, spread, model, options );
+	r += btfLobeSpecular( s.b1, l, v, h, s2h, model, o );
 #endif
 #if BTF_LOBES_SHADED > 2
-	if ( s.on.z ) r += btfLobeSpecular( s.b2, l, v, spread, model, options );
+	r += btfLobeSpecular( s.b2, l, v, h, s2h, model, o );
 #endif
 #if BTF_LOBES_SHADED > 3
-	if ( s.on.w ) r += btfLobeSpecular( s.b3, l, v, spread, model, options );
+	r += btfLobeSpecular( s.b3, l, v, h, s2h, model, o );
 #endif
 	return r;
 }
@@ -139,48 +171,45 @@ vec3 btfLobesSpecular( const in BtfLobes s, const in vec3 l, const in vec3 v, co
 // E_d(n) = sum_l E_l max(0, n . l) (lights.md: the diffuse irradiance, lights plus the SH
 // correction, clamped at 0 as a whole); w_l the specular cull weight (btfCullWeight of the
 // light's luminance against `total`); shadow factors on both terms. Lights below the cloth's
-// macro surface (l.z <= 0) are occluded by the cloth. One pass over the lights serves the
-// diffuse term and every lobe: a light's direction in the sample frame, its irradiance, cull
-// weight and (fires) distance and spread are computed once per texel, not once per term.
+// macro surface (l.z <= 0) are occluded by the cloth.
+// One loop over all the lights, static, dynamic and fires in that order (light i picks its
+// parameters from its own arrays by selects): under SwiftShader a loop runs its body at least
+// once even when it has no light, so three loops cost three iterations more than the lights;
+// one pass serves the diffuse term and every lobe (a light's direction in the sample frame,
+// irradiance, cull weight, distance and spread computed once per texel, not once per term).
 vec3 btfShade( const in vec3 rho_dt, const in vec3 n, const in BtfLobes lobes, const in vec3 v, const in mat3 toSample,
 		const in vec3 P, const in float total, const in vec3 shadow, const in int model, const in vec2 options ) {
 	vec3 Ed = vec3( 0.0 );
 	vec3 spec = vec3( 0.0 );
-	for ( int i = 0; i < BTF_MAX_STATIC; i ++ ) {
-		if ( i >= uNumStatic ) break;
-		vec3 l = toSample * uStaticDir[ i ];
-		if ( l.z <= 0.0 ) continue;
-		vec3 E = ( ( i == uBtfKeyLight ) ? shadow.x : 1.0 ) * uStaticE[ i ];
-		Ed += E * max( dot( l, n ), 0.0 );
-		float w = btfCullWeight( dot( uStaticE[ i ], BTF_LUMA ), total );
-		if ( w > 0.0 ) spec += w * E * btfLobesSpecular( lobes, l, v, uStaticSpread[ i ], model, options );
-	}
-	for ( int i = 0; i < BTF_MAX_DYN; i ++ ) {
-		if ( i >= uNumDyn ) break;
-		vec3 l = toSample * uDynDir[ i ];
-		if ( l.z <= 0.0 ) continue;
-		Ed += uDynE[ i ] * max( dot( l, n ), 0.0 );
-		float w = btfCullWeight( dot( uDynE[ i ], BTF_LUMA ), total );
-		if ( w > 0.0 ) spec += w * uDynE[ i ] * btfLobesSpecular( lobes, l, v, uDynSpread[ i ], model, options );
-	}
-	for ( int i = 0; i < BTF_MAX_FIRES; i ++ ) {
-		if ( i >= uNumFires ) break;
-		vec3 d = uFirePos[ i ] - P;
+	int nS = uNumStatic;
+	int nSD = nS + uNumDyn;
+	int nAll = min( nSD + uNumFires, BTF_MAX_STATIC + BTF_MAX_DYN + BTF_MAX_FIRES );
+	// do-while with the test at the bottom (btfFilteredRadiance: a `for` runs its body once
+	// more, masked, after the last light); with no light at all the one pass adds 0 (on).
+	int i = 0;
+	do {
+		bool on = i < nAll;
+		bool isStatic = i < nS;
+		bool isFire = i >= nSD;
+		int iS = min( i, BTF_MAX_STATIC - 1 );
+		int iD = clamp( i - nS, 0, BTF_MAX_DYN - 1 );
+		int iF = clamp( i - nSD, 0, BTF_MAX_FIRES - 1 );
+		vec3 d = uFirePos[ iF ] - P;
 		float d2 = max( dot( d, d ), 1e-4 );
 		float invd = inversesqrt( d2 );
-		vec3 l = toSample * ( d * invd );
-		if ( l.z <= 0.0 ) continue;
-		vec3 E = uFireI[ i ] / d2;
-		vec3 Es = btfFireShadow( i, shadow ) * E;
-		Ed += Es * max( dot( l, n ), 0.0 );
-		float w = btfCullWeight( dot( E, BTF_LUMA ), total );
-		if ( w <= 0.0 ) continue;
+		vec3 dir = isFire ? d * invd : ( isStatic ? uStaticDir[ iS ] : uDynDir[ iD ] );
+		vec3 E = isFire ? uFireI[ iF ] / d2 : ( isStatic ? uStaticE[ iS ] : uDynE[ iD ] );
 		// A sphere of radius a at distance d is a uniform disk of angular radius asin(a/d);
 		// its spread (lights.md: the disk's per-axis RMS angle) is asin(a/d) / 2.
-		float spread = 0.5 * asin( min( uFireRadius[ i ] * invd, 1.0 ) );
+		float spread = isFire ? 0.5 * asin( min( uFireRadius[ iF ] * invd, 1.0 ) )
+			: ( isStatic ? uStaticSpread[ iS ] : uDynSpread[ iD ] );
+		float sh = isFire ? btfFireShadow( iF, shadow ) : ( ( isStatic && i == uBtfKeyLight ) ? shadow.x : 1.0 );
+		vec3 l = toSample * dir;
+		vec3 Es = ( on && l.z > 0.0 ? sh : 0.0 ) * E;
+		Ed += Es * max( dot( l, n ), 0.0 );
+		float w = btfCullWeight( dot( E, BTF_LUMA ), total );
 		spec += w * Es * btfLobesSpecular( lobes, l, v, spread, model, options );
-	}
-	vec3 diffuse = vec3( 0.0 );
-	if ( dot( v, n ) > 0.0 ) diffuse = rho_dt * max( Ed + btfShIrradiance( transpose( toSample ) * n ), vec3( 0.0 ) );
-	return diffuse + spec;
+	} while ( ++ i < nAll );
+	vec3 diffuse = rho_dt * max( Ed + btfShIrradiance( transpose( toSample ) * n ), vec3( 0.0 ) );
+	return ( dot( v, n ) > 0.0 ? diffuse : vec3( 0.0 ) ) + spec;
 }
