@@ -115,19 +115,21 @@ def test_drum_onsets_on_the_score_grid(bundle, score):
 # docs/music.md ("Synthesis") and viewer/src/audio/instruments.ts (SPECTRA) state them
 SPECTRA = {("kotsuzumi", "pon"): (150, 600), ("kotsuzumi", "ta"): (400, 6000), ("otsuzumi", "kan"): (800, 8000),
            ("taiko", "ten"): (100, 8000), ("nohkan", "phrase"): (600, 5000), ("nohkan", "hishigi"): (2500, 4000),
-           ("kakegoe", "yo"): (100, 4000), ("kakegoe", "ho"): (100, 4000), ("kakegoe", "iya"): (100, 4000)}
+           ("kakegoe", "yo"): (100, 4000), ("kakegoe", "ho"): (100, 4000), ("kakegoe", "iya"): (100, 4000),
+           ("jiutai", "yowagin"): (90, 3500), ("jiutai", "tsuyogin"): (90, 3500)}
 
 
 def _solo_score(inst: str, stroke: str) -> dict:
-    ev = [{"instrument": inst, "stroke": stroke, "bar": 0, "beat": b, **({"duration_beats": 3.0} if inst == "nohkan"
-                                                                          else {})} for b in (1.0, 5.0)]
+    ev = [{"instrument": inst, "stroke": stroke, "bar": 0, "beat": b,
+           **({"duration_beats": 3.0} if inst in S.SUSTAINED else {})} for b in (1.0, 5.0)]
     return S.validate({"format": "takigi-score", "version": 1, "bars": 1, "grid": {"beats_per_bar": 8},
                        "tempo": [{"bar": 0, "bpm": 120}], "events": ev})
 
 
 def test_each_voice_in_its_documented_spectrum(bundle):
     """Each voice alone (two strokes / phrases, one browser session): 90% of its energy inside
-    its documented range, and the drums ordered as the instruments are (pon low, kan high)."""
+    its documented range, the drums ordered as the instruments are (pon low, kan high), the
+    chorus's fundamental in its low register."""
     from takigi.music.render import render_many
     voices = list(SPECTRA)
     xs = render_many(bundle, [{"score": _solo_score(i, s), "start": 0.0, "duration": 4.0, "spatial": False}
@@ -142,3 +144,26 @@ def test_each_voice_in_its_documented_spectrum(bundle):
         lo, hi = SPECTRA[v]
         assert lo <= bands[v][0] and bands[v][1] <= hi, f"{v}: 90% of the energy in {bands[v][:2]} Hz, not {lo}-{hi}"
     assert bands[("kotsuzumi", "pon")][2] < bands[("kotsuzumi", "ta")][2] < bands[("otsuzumi", "kan")][2]
+    # the chorus chants in a male chorus's low register: its fundamental (autocorrelation, this
+    # test's own) within the documented 98-196 Hz tones, widened by the vibrato's +-45 cents
+    for stroke in ("yowagin", "tsuyogin"):
+        f0 = median_f0(xs[voices.index(("jiutai", stroke))], SAMPLE_RATE)
+        assert 95 <= f0 <= 205, f"jiutai {stroke}: median fundamental {f0:.1f} Hz"
+
+
+def median_f0(x: np.ndarray, sr: int, frame_s: float = 0.05, fmin: float = 85.0, fmax: float = 300.0) -> float:
+    """The median fundamental (Hz) over the voiced 50 ms frames of `x`: the lag of the largest
+    normalised autocorrelation in [1/fmax, 1/fmin] s, in frames above a tenth of the loudest's
+    energy."""
+    m = x.astype(np.float64).mean(axis=1) if x.ndim == 2 else x.astype(np.float64)
+    n = int(frame_s * sr)
+    frames = m[: len(m) // n * n].reshape(-1, n)
+    e = (frames ** 2).sum(axis=1)
+    lo, hi = int(sr / fmax), int(sr / fmin)
+    f0 = []
+    for fr in frames[e > 0.1 * e.max()]:
+        fr = fr - fr.mean()
+        ac = np.correlate(fr, fr, "full")[n - 1:]
+        ac = ac / ac[0]
+        f0.append(sr / (lo + int(np.argmax(ac[lo:hi + 1]))))
+    return float(np.median(f0))

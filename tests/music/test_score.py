@@ -60,6 +60,9 @@ def _with(default, i, **kw):
     (dict(instrument="nohkan", stroke="phrase", duration_beats=-1.0), "events[3].duration_beats", ">= 0"),
     (dict(duration_beats=2.0), "events[3].duration_beats", "no duration"),
     (dict(velocity=0.0), "events[3].velocity", "(0, 1]"),
+    (dict(instrument="jiutai", stroke="yowagin"), "events[3].duration_beats", "needs its length"),
+    (dict(instrument="jiutai", stroke="kan", duration_beats=2.0), "events[3].stroke", "unknown jiutai stroke"),
+    (dict(instrument="jiutai", stroke="tsuyogin", duration_beats=-2.0), "events[3].duration_beats", ">= 0"),
 ])
 def test_bad_events_are_refused_naming_the_event(default, change, entry, words):
     with pytest.raises(InputError) as ei:

@@ -116,6 +116,33 @@ def _lag_samples(x: np.ndarray, max_lag: int = 40) -> int:
     return int(lags[int(np.argmax(cc))])
 
 
+def _chorus_score():
+    return S.validate({"format": "takigi-score", "version": 1, "bars": 1, "grid": {"beats_per_bar": 8},
+                       "tempo": [{"bar": 0, "bpm": 120}],
+                       "events": [{"instrument": "jiutai", "stroke": "yowagin", "bar": 0, "beat": 1.0,
+                                   "duration_beats": 6.0}]})
+
+
+def test_chorus_heard_from_the_jiutai_za(bundle):
+    """The chorus at the jiutai-za (east of the main stage, x > span/2), heard from the main
+    stage's centre at a standing performer's head: on the right facing the ato-za (-Z), on the
+    left turned round to the audience (+Z) (interaural level differences of the rendered
+    samples; the chant's energy lies mostly below 1 kHz, where the head shadows little, so the
+    test listens from where the chorus is at 90 degrees, not from an audience seat at 20-50)."""
+    sc = _chorus_score()
+    eye = [0.0, 1.9, 0.5]
+    rear, audience = render_many(bundle, [
+        {"score": sc, "start": 0.0, "duration": 3.0, "only": ["jiutai"], "scene": _scene(bundle, eye, [0.0, 1.9, -5.0])},
+        {"score": sc, "start": 0.0, "duration": 3.0, "only": ["jiutai"], "scene": _scene(bundle, eye, [0.0, 1.9, 6.0])}])
+    rms = lambda x: np.sqrt(np.mean(x.astype(np.float64) ** 2, axis=0))  # noqa: E731
+    ild_rear, ild_aud = (20 * np.log10(rms(x)[0] / rms(x)[1]) for x in (rear, audience))
+    assert rms(rear).mean() > 1e-3
+    assert ild_rear < -2.0, f"facing the ato-za, the jiutai-za is on the right: L - R = {ild_rear:.1f} dB"
+    assert ild_aud > 2.0, f"facing the audience, the jiutai-za is on the left: L - R = {ild_aud:.1f} dB"
+    print(f"\nchorus ILD L - R from the stage centre: {ild_rear:+.1f} dB facing the ato-za, "
+          f"{ild_aud:+.1f} dB facing the audience")
+
+
 def test_left_fire_louder_left_and_drums_delay_by_side(bundle):
     score = default_score()
     t_ha = S.beat_time(score, 10 * 8)                      # the taiko plays in the ha

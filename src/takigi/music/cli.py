@@ -28,7 +28,7 @@ def add_audio_args(r) -> None:
                         "peak kept at -1 dBFS")
     r.add_argument("--solo", default=None,
                    help="with --audio: comma-separated instruments to render alone (e.g. kotsuzumi,otsuzumi; "
-                        "crackle: the fires)")
+                        "jiutai: the chorus; crackle: the fires)")
     r.add_argument("--stereo", action="store_true",
                    help="with --audio: the stereo stand-in (a pan per instrument) instead of HRTF sources heard "
                         "from the camera")

@@ -18,7 +18,10 @@ piece (no public machine-readable Noh drum score exists that we could use):
   (culturesofjapan.com/noh-flute: "the hishigi is used to produce a higher, more piercing
   sound"), melodic phrases of four beats otherwise;
 - the taiko joins only in the ha and kyu (it plays for only a portion of a Noh: JPARC,
-  "Musicians", jparc.online/nohgaku_top/performance-nohgaku/performers/musicians/).
+  "Musicians", jparc.online/nohgaku_top/performance-nohgaku/performers/musicians/);
+- the chorus (jiutai) sings a bar-long phrase in CHORUS_BARS: in the soft mode (yowagin) through
+  the jo and ha, in the strong mode (tsuyogin) through the kyu (the two modes of utai: Tamba,
+  ibid.); where it sings is an authored choice, not a piece's.
 """
 
 from __future__ import annotations
@@ -26,10 +29,11 @@ from __future__ import annotations
 from takigi.music.score import BEATS_PER_BAR, FORMAT, VERSION, validate
 
 BARS = 16
+CHORUS_BARS = (2, 3, 5, 8, 11, 13, 14, 15)
 SECTIONS = ((0, 1.0, "jo"), (4, 1.15, "ha (jo)"), (7, 1.3, "ha (ha)"), (10, 1.45, "ha (kyu)"), (13, 1.75, "kyu"))
 SOURCES = {
     "tamba": "Tamba Akira, The Musical Structure of Noh, tr. Patricia Matoré, Tokai University Press, 1981: "
-             "the eight-beat bar (yatsu-byoshi), kakegoe preparing strokes",
+             "the eight-beat bar (yatsu-byoshi), kakegoe preparing strokes, the chant's yowagin and tsuyogin",
     "the-noh-johakyu": "the-noh.com, 'Johakyū' (slow jo, tempo gaining in ha, fastest kyū)",
     "the-noh-hayatsuzumi": "db2.the-noh.com/edic/2011/07/hayatuzumi.html (kotsuzumi 'po, po, po' under the otsuzumi)",
     "culturesofjapan-nohkan": "culturesofjapan.com/noh-flute (hishigi: the higher, piercing nohkan sound)",
@@ -73,6 +77,8 @@ def _bar_events(bar: int, section: int) -> list[dict]:
         add("otsuzumi", "kan", 5.5)
         add("kakegoe", "iya", 4.5)
         add("kakegoe", "yo", 8.5)
+    if bar in CHORUS_BARS:                        # the chorus: the whole bar, strong in the kyu
+        add("jiutai", "tsuyogin" if section == 4 else "yowagin", 1.0, duration_beats=8.0, velocity=0.9)
     # the nohkan: a four-beat phrase every bar on beats 1-4 / 5-8 alternately, the hishigi at
     # the first bar of each section
     starts = [s[0] for s in SECTIONS]

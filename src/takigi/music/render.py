@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import base64
 import json
+import logging
 import math
 from pathlib import Path
 
@@ -34,11 +35,16 @@ from takigi.view.server import ViewerServer, check_bundle_dir
 
 SAMPLE_RATE = 48000
 CHUNK_FRAMES = 1 << 19          # frames per read-back (4 MiB of float32 stereo)
-STALL_S = 90.0                  # + 2 s per rendered second: the page gives up and the render is retried once
+STALL_S = 120.0                 # no progress for this long (page.ts: no step, no second of audio): a stall
+ATTEMPTS = 3                    # browsers tried before a stall is reported
+# the page loads the HRTF database with a realtime AudioContext first (page.ts hrtfReady), which
+# needs the autoplay policy to let it start without a user gesture
+PAGE_ARGS = ["--autoplay-policy=no-user-gesture-required"]
 DEFAULT_SEED = 27
 # the listener where the bundle has no camera presets: the default bundle's Shiro-shoin seat
 LISTENER = {"eye": [0.0, 1.7, 13.0], "target": [0.0, 2.5, 0.0]}
 SOURCES = tuple(scorelib.INSTRUMENTS) + ("crackle",)     # what --solo may name
+log = logging.getLogger(__name__)
 
 
 def _bundle_json(bundle: Path) -> dict:
@@ -124,22 +130,25 @@ def render_many(bundle, renders: list[dict], *, seed: int = DEFAULT_SEED, sample
         opts["flicker"] = scene.get("flicker")                   # the crackle, placed or not
         if r.get("spatial", True):
             opts["spatial"] = scene["spatial"]
-        stall_s = STALL_S + 2.0 * float(r["duration"])
-        steps.append({"expr": f"window.takigiAudio.render({json.dumps(events)}, {json.dumps(opts)}, {stall_s!r})"})
+        steps.append({"expr": f"window.takigiAudio.render({json.dumps(events)}, {json.dumps(opts)}, {STALL_S!r})"})
         chunks = [{"expr": f"window.takigiAudio.chunk({i0}, {min(frames, i0 + CHUNK_FRAMES)})"}
                   for i0 in range(0, frames, CHUNK_FRAMES)]
         steps += chunks
         counts.append(len(chunks))
         frames_of.append(frames)
     with ViewerServer(bundle) as srv:
-        for attempt in range(2):      # one retry in a fresh browser after an OfflineAudioContext stall
+        # a stall (docs/music.md, "The offline stall") is retried in a fresh browser: a stalled
+        # render thread keeps the HRTF loader's lock, so nothing more renders in that process
+        for attempt in range(ATTEMPTS):
             try:
-                out = run_job({"url": f"{srv.url}audio.html", "width": 64, "height": 64,
+                out = run_job({"url": f"{srv.url}audio.html", "width": 64, "height": 64, "args": PAGE_ARGS,
                                "wait": "window.takigiAudio.ready", "steps": steps}, timeout_s=timeout_s)
                 break
             except TakigiError as e:
-                if attempt or "did not finish within" not in str(e):
+                if attempt == ATTEMPTS - 1 or "made no progress" not in str(e):
                     raise
+                log.warning("the offline audio render stalled (%s); retrying in a fresh browser, attempt %d of %d",
+                            str(e)[:300], attempt + 2, ATTEMPTS)
     errs = console_errors(out)
     if out.get("wait_error") or errs:
         raise InputError("the audio page failed: " + (out.get("wait_error") or "; ".join(errs))[:1500], path=bundle)

@@ -32,10 +32,14 @@ INSTRUMENTS: dict[str, tuple[str, ...]] = {
     "otsuzumi": ("kan", "don"),
     "taiko": ("ten", "tsuku"),
     "kakegoe": ("yo", "ho", "iya"),
+    # the chorus: a phrase of unison chant (utai) in its soft or strong mode (Tamba, ibid.)
+    "jiutai": ("yowagin", "tsuyogin"),
 }
 DRUMS = ("kotsuzumi", "otsuzumi", "taiko")
 # which instruments hold a sound for a duration (the others are strokes: duration 0)
-SUSTAINED = ("nohkan",)
+SUSTAINED = ("nohkan", "jiutai")
+# which of those must have one (a chant phrase of no length sings nothing)
+NEEDS_DURATION = ("jiutai",)
 
 
 def _num(v, where: str, path) -> float:
@@ -54,8 +58,8 @@ def validate(score: dict, path=None) -> dict:
     Refused: a wrong format/version; a grid other than 8 beats per bar or a subdivision not in
     1, 2, 4; an empty, unsorted or non-positive tempo map, or one not starting at bar 0; an
     unknown instrument or stroke; a bar outside 0..bars-1, a beat outside [1, 9) or off the
-    grid; a negative duration, or a duration on a stroke instrument, or one running past the
-    end of the score."""
+    grid; a negative duration, or a duration on a stroke instrument, or none on a chorus phrase,
+    or one running past the end of the score."""
     if not isinstance(score, dict):
         raise InputError("a score is a JSON object (docs/formats/score.md)", path=path)
     if score.get("format") != FORMAT:
@@ -127,6 +131,9 @@ def validate(score: dict, path=None) -> dict:
         if dur > 0 and inst not in SUSTAINED:
             raise InputError(f"a {inst} stroke has no duration (only {', '.join(SUSTAINED)} holds a sound); "
                              f"drop duration_beats", path=path, entry=f"{w}.duration_beats")
+        if dur == 0 and inst in NEEDS_DURATION:
+            raise InputError(f"a {inst} phrase needs its length: duration_beats > 0", path=path,
+                             entry=f"{w}.duration_beats")
         if not _on_grid(dur, sub):
             raise InputError(f"duration {dur!r} is off the grid (multiples of 1/{sub} beat)", path=path,
                              entry=f"{w}.duration_beats")

@@ -17,6 +17,12 @@
 //     band-passes (Peterson & Barney 1952 male vowel formants: i 270/2290/3010,
 //     o 570/840/2410, a 730/1090/2440 Hz); "yo" = i -> o, "ho" = aspiration then o,
 //     "iya" = i -> a.
+//   jiutai: the chorus's unison chant (utai), JIUTAI_VOICES male voices, each a sawtooth
+//     glottal source in the low register (fundamentals 98-196 Hz) with its own small detune and
+//     vibrato, summed, then a 400 Hz low-pass (the fundamental and first harmonics) beside three
+//     formant band-passes moving through a vowel per syllable (Peterson & Barney 1952 male
+//     formants); yowagin ("soft" chant) moves among tones a fourth apart, tsuyogin ("strong")
+//     stays in a narrow range with a wide vibrato (Tamba 1981, on the two modes of utai).
 import { mulberry32 } from './rng';
 import { Mixer, type Sum } from './mix';
 
@@ -26,6 +32,7 @@ export interface Voice { ctx: BaseAudioContext; mix: Sum; noise: AudioBuffer; se
 export const SPECTRA: Record<string, [number, number]> = {
   'kotsuzumi.pon': [150, 600], 'kotsuzumi.ta': [400, 6000], 'otsuzumi.kan': [800, 8000],
   'taiko.ten': [100, 8000], 'nohkan.phrase': [600, 5000], 'nohkan.hishigi': [2500, 4000], kakegoe: [100, 4000],
+  'jiutai.yowagin': [90, 3500], 'jiutai.tsuyogin': [90, 3500],
 };
 
 function env(v: Voice, t: number, peak: number, decay: number, attack = 0.001): GainNode {
@@ -141,8 +148,8 @@ export function nohkan(v: Voice, stroke: string, t: number, dur: number, vel: nu
   src.start(t, offsetFor(v, t) % Math.max(0.001, v.noise.duration - dur - 0.01)); src.stop(t + dur);
 }
 
-const FORMANTS: Record<string, [number, number, number]> = {
-  i: [270, 2290, 3010], o: [570, 840, 2410], a: [730, 1090, 2440],
+const FORMANTS: Record<string, [number, number, number]> = {       // Peterson & Barney 1952, men
+  i: [270, 2290, 3010], o: [570, 840, 2410], a: [730, 1090, 2440], u: [300, 870, 2240], e: [530, 1840, 2480],
 };
 
 export function kakegoe(v: Voice, call: string, t: number, vel: number): void {
@@ -174,4 +181,76 @@ export function kakegoe(v: Voice, call: string, t: number, vel: number): void {
     const ta = Math.max(0, t - 0.05);
     noise(v, ta, offsetFor(v, t), 0.08, 'highpass', 1000, 0.5, env(v, ta, 0.15 * vel, 0.05, 0.01));
   }
+}
+
+/** Voices of the chorus (the jiutai: eight, two rows of four at the jiutai-za). */
+export const JIUTAI_VOICES = 8;
+// the chant's tones (Hz). Yowagin's main tones, ge / chu / jo, stand a fourth apart (4:3) and
+// the voice moves among them and the tone below ge; tsuyogin holds a narrow band around chu
+// with a wide vibrato (Tamba, ibid.). Absolute pitch is free in utai; these sit in a male
+// chorus's low register (98-196 Hz, G2-G3).
+const YOWAGIN = [98, 110, 146.8, 195.8];
+const TSUYOGIN = [130.8, 138.6, 146.8];
+const CHANT_VOWELS = ['a', 'o', 'u', 'i', 'e', 'o', 'a'];
+
+/** One chorus phrase at t for dur s: the syllables (about 0.4 s each) each take a tone and a
+ *  vowel from a generator seeded by (seed, t), so a phrase is the same on every render. */
+export function jiutai(v: Voice, stroke: string, t: number, dur: number, vel: number): void {
+  const ctx = v.ctx, strong = stroke === 'tsuyogin';
+  const r = mulberry32((v.seed * 104729 + Math.round(t * 1000)) >>> 0);
+  const len = Math.max(0.2, dur);
+  const n = Math.max(1, Math.round(len / 0.4)), step = len / n;
+  const tones = strong ? TSUYOGIN : YOWAGIN;
+  const f0s: number[] = [], vowels: string[] = [];
+  let k = Math.floor(r() * tones.length);
+  for (let i = 0; i < n; i++) {               // a walk of at most one tone a syllable: the chant moves by steps
+    k = Math.max(0, Math.min(tones.length - 1, k + Math.floor(r() * 3) - 1));
+    f0s.push(tones[k]);
+    vowels.push(CHANT_VOWELS[Math.floor(r() * CHANT_VOWELS.length)]);
+  }
+  const g = ctx.createGain();                   // the phrase's envelope: 80 ms swell, 150 ms release
+  g.gain.setValueAtTime(0, t);
+  g.gain.linearRampToValueAtTime(0.3 * vel, t + 0.08);
+  g.gain.setValueAtTime(0.3 * vel, t + Math.max(0.09, len - 0.15));
+  g.gain.linearRampToValueAtTime(0, t + len);
+  v.mix.add(g);
+  // the unison: JIUTAI_VOICES sawtooths, each detuned by up to +-12 cents and with its own vibrato
+  const src = ctx.createGain();
+  const voices = new Mixer(ctx, src);
+  const oscs: OscillatorNode[] = [];
+  for (let j = 0; j < JIUTAI_VOICES; j++) {
+    const o = ctx.createOscillator();
+    o.type = 'sawtooth';
+    o.detune.value = (r() * 2 - 1) * 12;
+    const lfo = ctx.createOscillator();
+    lfo.frequency.value = (strong ? 5.5 : 4.8) + r() * 0.8;
+    const depth = ctx.createGain(); depth.gain.value = strong ? 45 : 15;      // cents
+    lfo.connect(depth); depth.connect(o.detune);
+    const og = ctx.createGain(); og.gain.value = 1 / JIUTAI_VOICES;
+    o.connect(og); voices.add(og);
+    for (let i = 0; i < n; i++) {
+      if (i === 0) o.frequency.setValueAtTime(f0s[0], t);
+      else o.frequency.setTargetAtTime(f0s[i], t + i * step, 0.04);           // each voice glides to the next tone
+    }
+    oscs.push(o, lfo);
+  }
+  voices.finish();
+  // the vocal tract: the low part (fundamental, first harmonics) and three formants, summed exactly
+  const tract = new Mixer(ctx, g);
+  const low = ctx.createBiquadFilter();
+  low.type = 'lowpass'; low.frequency.value = 400; low.Q.value = 0.7;
+  const lg = ctx.createGain(); lg.gain.value = 0.6;
+  src.connect(low); low.connect(lg); tract.add(lg);
+  for (let f = 0; f < 3; f++) {
+    const bp = ctx.createBiquadFilter();
+    bp.type = 'bandpass'; bp.Q.value = [6, 8, 10][f];
+    for (let i = 0; i < n; i++) {
+      const hz = FORMANTS[vowels[i]][f];
+      if (i === 0) bp.frequency.setValueAtTime(hz, t); else bp.frequency.setTargetAtTime(hz, t + i * step, 0.03);
+    }
+    const fg = ctx.createGain(); fg.gain.value = [1, 0.5, 0.25][f] * 3;
+    src.connect(bp); bp.connect(fg); tract.add(fg);
+  }
+  tract.finish();
+  for (const o of oscs) { o.start(t); o.stop(t + len); }
 }

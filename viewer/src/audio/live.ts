@@ -7,23 +7,27 @@
 //   no audio at all; render mode never plays).
 // - Clock: the audio clock is the context time being heard now (getOutputTimestamp: the
 //   contextTime at the output's performanceTime, carried forward to performance.now()), mapped
-//   to performance time by an anchor (ctx0, t0) taken at a (re)sync: audioT = t0 + (heard -
-//   ctx0). Each frame compares it with the viewer's t; a difference over RESYNC_S (a seek, the
-//   loop's wrap, a pause, a drifting device clock) re-anchors: the scheduled sounds fade out in
-//   10 ms and scheduling starts again from t. Audio plays only while the clock runs at speed 1.
+//   to performance time by an anchor (ctx0, t0, rate) taken at a (re)sync: audioT = t0 + rate x
+//   (heard - ctx0), rate the playback speed (performance seconds per second). Each frame
+//   compares it with the viewer's t; a difference over RESYNC_S (a seek, the loop's wrap, a
+//   drifting device clock) or a new speed re-anchors: the scheduled sounds fade out in 10 ms and
+//   scheduling starts again from t at the new rate. A pause silences the sound.
 // - Scheduling: every TICK_MS the strokes and crackle chunks that begin in the next
-//   LOOKAHEAD_S of audio time are scheduled at ctx0 + (t_e - t0) - lag (lag: the HRTF panner's
-//   delay, spatial.ts), independently of the frame rate (a slow frame does not starve it).
+//   LOOKAHEAD_S of audio time are scheduled at ctx0 + (t_e - t0) / rate - lag (lag: the HRTF
+//   panner's delay, spatial.ts), independently of the frame rate (a slow frame does not starve
+//   it). At a speed other than 1 the strokes keep their own sound (pitch, decay) and only their
+//   times (and the held phrases' lengths) scale; the crackle's chunks play at `rate`.
 // - Listener: each frame, the camera the frame was drawn from: the desktop camera, the XR
 //   head (the XR camera: the eyes' centre) in a WebXR session, the exhibit screen's eye.
 import type { App } from '../app';
 import { noiseBuffer } from './rng';
 import { INSTRUMENTS, MASTER_GAIN, makeOutputs, makeVoices, scheduleCrackle, scheduleEvents, type Outputs,
   type TimedEvent } from './schedule';
-import { hrtfLatencyFrames, listenerOf, setListener, soundStage } from './spatial';
+import { hrtfDatabaseReady, hrtfLatencyFrames, listenerOf, setListener, soundStage } from './spatial';
 import { crackleSeed } from './crackle';
 import { timedEvents, type Score } from './score';
 import type { FlickerSignal } from '../flicker';
+import type { Playback } from '../performance';
 import defaultScore from './default_score.json';
 
 export const LOOKAHEAD_S = 0.5;
@@ -36,7 +40,8 @@ export const WARM_READINGS = 20;
 export const LIVE_SEED = 27;          // takigi.music.render.DEFAULT_SEED: the same noise as the offline render
 
 interface Segment { gains: GainNode[]; voices: ReturnType<typeof makeVoices>; fires: AudioNode[]; until: number; chunk: number }
-export interface ClockSample { t: number; audio: number; wallMs: number; state: string; resyncs: number }
+export interface ClockSample { t: number; audio: number; wallMs: number; state: string; resyncs: number; rate: number;
+  heard?: number }
 
 /** The score the live viewer plays: the bundle's score.json where bundle.json lists one (its
  *  `files`), else the default score. */
@@ -58,11 +63,17 @@ export class LiveAudio {
   private outs: Outputs | null = null;
   private noise: AudioBuffer | null = null;
   private lag = 0;
-  private anchor = { ctx: 0, t: 0 };
+  private anchor = { ctx: 0, t: 0, rate: 1 };
+  /** The viewer's playback state (main.ts's window.takigi.playback: paused, speed); without it
+   *  the sound plays only at the speed tick() is told is 1. */
+  playback: Playback | null = null;
+  /** Test hook: the last strokes scheduled, {t: score time, at: context time it sounds at}. */
+  scheduled: { t: number; at: number; instrument: string; rate: number }[] = [];
   private seg: Segment | null = null;
   private signals: (FlickerSignal | null)[] = [];
   private waiters: ((s: ClockSample) => void)[] = [];
   private timer = 0;
+  private meter: AnalyserNode | null = null;
   private starting: Promise<void> | null = null;
 
   constructor(readonly app: App, readonly events: TimedEvent[], readonly seed = LIVE_SEED) {
@@ -77,17 +88,20 @@ export class LiveAudio {
     this.ctx = ctx;
     const resumed = ctx.resume();                  // inside the gesture
     this.starting = (async () => {
-      // the HRTF delay, measured on an OfflineAudioContext; if that stalls (seen under heavy
-      // load, docs/music.md) the value measured at 44.1 kHz (285 frames) stands in after 5 s
-      const measured = hrtfLatencyFrames(ctx.sampleRate).then((n) => n / ctx.sampleRate);
-      this.lag = await Promise.race([measured, new Promise<number>((r) => setTimeout(() => r(285 / 44100), 5000))]);
+      await resumed;
+      // the HRTF database loaded on this (realtime) context before the delay is measured on an
+      // OfflineAudioContext: an offline HRTF render begun while it loads can deadlock Chromium's
+      // loader (spatial.ts hrtfDatabaseReady; docs/music.md, "The offline stall")
+      await hrtfDatabaseReady(ctx);
+      this.lag = (await hrtfLatencyFrames(ctx.sampleRate)) / ctx.sampleRate;
       const master = new GainNode(ctx, { gain: MASTER_GAIN });
       master.connect(ctx.destination);
+      this.meter = new AnalyserNode(ctx, { fftSize: 2048 });
+      master.connect(this.meter);
       const stage = soundStage(this.app.bundle.json);
       this.outs = makeOutputs(ctx, master, { stage, listener: listenerOf(this.app.camera.matrixWorld) },
         Math.min(stage.fires.length, this.signals.length), false);
       this.noise = noiseBuffer(ctx, 4, this.seed);
-      await resumed;
       this.timer = window.setInterval(() => this.pump(), TICK_MS);
     })();
     return this.starting;
@@ -126,46 +140,74 @@ export class LiveAudio {
   }
 
   /** The audio clock in performance time (NaN before the first sync). */
-  audioTime(): number { return this.seg ? this.anchor.t + (this.heard() - this.anchor.ctx) : NaN; }
+  audioTime(): number { return this.seg ? this.anchor.t + this.anchor.rate * (this.heard() - this.anchor.ctx) : NaN; }
+
+  /** The clock's rate this frame: 1 where the caller says it runs at speed 1 (or follows an
+   *  exhibit's clock), else the playback's speed, 0 when paused. */
+  rateOf(playing: boolean): number {
+    if (playing) return 1;
+    const pb = this.playback;
+    return pb && !pb.paused && Number.isFinite(pb.speed) && pb.speed > 0 ? pb.speed : 0;
+  }
 
   /** Each frame, after it is drawn: the listener to the camera, the clocks compared. `t` is the
-   *  frame's performance time, taken at performance.now() = `frameMs`; at speed 1 the
-   *  performance clock now is t + (performance.now() - frameMs) / 1000, the instant the audio
-   *  clock is read at (a frame that took long to draw is not a clock difference). */
+   *  frame's performance time, taken at performance.now() = `frameMs`; at rate r the
+   *  performance clock now is t + r (performance.now() - frameMs) / 1000, the instant the audio
+   *  clock is read at (a frame that took long to draw is not a clock difference). `playing`:
+   *  the clock runs at speed 1 (main.ts); otherwise the rate is the playback's (rateOf). */
   tick(t: number, playing: boolean, frameMs = performance.now()): void {
     if (!this.running) return;
     const xr = this.app.renderer.xr;
     const cam = xr.enabled && xr.isPresenting ? xr.getCamera() : this.app.camera;
     setListener(this.ctx!, listenerOf(cam.matrixWorld), 0.02);
-    if (!playing) { this.cut(); this.lastFrame = null; return; }
-    this.lastFrame = { t, ms: frameMs };
-    const perfNow = () => t + (performance.now() - frameMs) / 1000;
+    const rate = this.rateOf(playing);
+    if (!(rate > 0)) {                 // paused: silence; the frame's waiters still hear of it
+      this.cut(); this.lastFrame = null;
+      const s: ClockSample = { t, audio: NaN, wallMs: performance.now(), state: this.ctx!.state, resyncs: this.resyncs, rate: 0 };
+      for (const w of this.waiters.splice(0)) w(s);
+      return;
+    }
+    this.lastFrame = { t, ms: frameMs, rate };
+    const perfNow = () => t + rate * (performance.now() - frameMs) / 1000;
     if (!this.seg && this.offN < WARM_READINGS) { this.heard(); return; }   // the filter first settles
-    if (!this.seg || !(Math.abs(this.audioTime() - perfNow()) <= RESYNC_S)) this.sync(perfNow());
+    if (!this.seg || rate !== this.anchor.rate || !(Math.abs(this.audioTime() - perfNow()) <= RESYNC_S)) {
+      this.sync(perfNow(), rate);
+    }
     const wallMs = performance.now(), audio = this.audioTime();
-    const s: ClockSample = { t: t + (wallMs - frameMs) / 1000, audio, wallMs, state: this.ctx!.state, resyncs: this.resyncs };
+    const s: ClockSample = { t: t + rate * (wallMs - frameMs) / 1000, audio, wallMs, state: this.ctx!.state,
+      resyncs: this.resyncs, rate };
     this.last = s;
     for (const w of this.waiters.splice(0)) w(s);
   }
 
-  private lastFrame: { t: number; ms: number } | null = null;
-  /** Both clocks now (performance time): the viewer's (the last frame's t carried forward at
-   *  speed 1) and the audio clock; a test hook. */
+  private lastFrame: { t: number; ms: number; rate: number } | null = null;
+  /** Both clocks now (performance time): the viewer's (the last frame's t carried forward at its
+   *  rate) and the audio clock, and the context time heard now (`heard`); a test hook. */
   sample(): ClockSample | null {
     if (!this.lastFrame || !this.seg) return null;
-    const wallMs = performance.now();
-    return { t: this.lastFrame.t + (wallMs - this.lastFrame.ms) / 1000, audio: this.audioTime(), wallMs,
-      state: this.ctx!.state, resyncs: this.resyncs };
+    const wallMs = performance.now(), f = this.lastFrame;
+    return { t: f.t + f.rate * (wallMs - f.ms) / 1000, audio: this.audioTime(), wallMs,
+      state: this.ctx!.state, resyncs: this.resyncs, rate: f.rate, heard: this.heard() };
+  }
+
+  /** Test hook: the RMS of the last 2048 samples the context played (the master bus). */
+  level(): number {
+    if (!this.meter) return 0;
+    const b = new Float32Array(this.meter.fftSize);
+    this.meter.getFloatTimeDomainData(b);
+    let e = 0;
+    for (const x of b) e += x * x;
+    return Math.sqrt(e / b.length);
   }
 
   /** Test hook: the clocks at the next frame. */
   nextFrame(): Promise<ClockSample> { return new Promise((res) => this.waiters.push(res)); }
 
-  private sync(t: number): void {
+  private sync(t: number, rate: number): void {
     if (this.seg) this.resyncs++;        // a re-anchoring while playing (not the first sync, nor one after a pause)
     this.cut();
     const ctx = this.ctx!;
-    this.anchor = { ctx: this.heard(), t };    // t: the performance clock at this instant
+    this.anchor = { ctx: this.heard(), t, rate };    // t: the performance clock at this instant
     // this segment's gains in front of the panners: a resync fades them out, whatever is scheduled
     const perInst: Record<string, GainNode> = {};
     for (const k of INSTRUMENTS) { perInst[k] = new GainNode(ctx); perInst[k].connect(this.outs!.inst[k]); }
@@ -177,7 +219,7 @@ export class LiveAudio {
   }
 
   /** The performance time whose sound starts at context time c. */
-  private perfAt(c: number): number { return this.anchor.t + (c + this.lag - this.anchor.ctx); }
+  private perfAt(c: number): number { return this.anchor.t + this.anchor.rate * (c + this.lag - this.anchor.ctx); }
 
   private cut(): void {
     const seg = this.seg;
@@ -195,18 +237,24 @@ export class LiveAudio {
     const seg = this.seg, ctx = this.ctx;
     if (ctx && ctx.state === 'running' && this.outs) this.heard();      // the clock filter's readings, every tick
     if (!seg || !ctx || ctx.state !== 'running') return;
-    const horizon = this.audioTime() + LOOKAHEAD_S, off = this.anchor.ctx - this.lag;
+    const rate = this.anchor.rate, off = this.anchor.ctx - this.lag;
+    const horizon = this.audioTime() + LOOKAHEAD_S * rate;        // LOOKAHEAD_S of audio time, in performance time
     if (horizon > seg.until) {
-      scheduleEvents(seg.voices, this.events, seg.until, horizon, this.anchor.t, off);
+      scheduleEvents(seg.voices, this.events, seg.until, horizon, this.anchor.t, off, null, rate);
+      for (const e of this.events) {
+        if (e.t >= seg.until && e.t < horizon) this.scheduled.push({ t: e.t, at: off + (e.t - this.anchor.t) / rate, instrument: e.instrument, rate });
+      }
+      if (this.scheduled.length > 256) this.scheduled.splice(0, this.scheduled.length - 256);
       seg.until = horizon;
     }
     for (; seg.chunk * CHUNK_S < horizon; seg.chunk++) {
       const t0 = seg.chunk * CHUNK_S;
-      let when = off + (t0 - this.anchor.t), offset = 0;
+      let when = off + (t0 - this.anchor.t) / rate, offset = 0;      // offset: buffer seconds (performance time)
       const early = ctx.currentTime + 0.005;
-      if (when < early) { offset = early - when; when = early; }
+      if (when < early) { offset = (early - when) * rate; when = early; }
       if (offset >= CHUNK_S) continue;
-      seg.fires.forEach((dest, i) => scheduleCrackle(ctx, dest, this.signals[i], i, crackleSeed(this.seed), t0, CHUNK_S, when, offset));
+      seg.fires.forEach((dest, i) => scheduleCrackle(ctx, dest, this.signals[i], i, crackleSeed(this.seed), t0, CHUNK_S, when,
+        offset, rate));
     }
   }
 }
@@ -218,6 +266,7 @@ export async function setupLiveAudio(app: App, q: URLSearchParams, api: Record<s
   // screen, the one whose machine drives the speakers; its listener is that screen's eye)
   if (q.has('layout') && q.get('audio') !== '1') return null;
   const live = new LiveAudio(app, await loadScore(app.bundle.url, app.bundle.json));
+  live.playback = (api.playback as Playback | undefined) ?? null;      // main.ts's: the speed and the pause
   const btn = document.createElement('button');
   btn.id = 'takigi-sound';
   btn.textContent = 'sound on';
@@ -239,6 +288,8 @@ export async function setupLiveAudio(app: App, q: URLSearchParams, api: Record<s
       lag: live.ctx ? (live as unknown as { lag: number }).lag : null, sampleRate: live.ctx?.sampleRate ?? null }),
     nextFrame: () => live.nextFrame(),
     sample: () => live.sample(),
+    level: () => live.level(),
+    scheduled: () => live.scheduled.slice(),
   };
   return live;
 }

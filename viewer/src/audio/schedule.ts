@@ -5,10 +5,11 @@
 // Placement: with `spatial` (the default of `takigi render --audio`), an HRTF PannerNode per
 // instrument at its seat on the ato-za and one per fire at its basket, the listener on the
 // camera (spatial.ts); without it, the stereo stand-in: a StereoPanner per instrument by its
-// seat seen from the audience (from the audience's right: fue, kotsuzumi, otsuzumi, taiko).
+// seat seen from the audience (from the audience's right: the chorus at the jiutai-za, then
+// fue, kotsuzumi, otsuzumi, taiko).
 import { noiseBuffer } from './rng';
 import { Mixer, DirectSum, type Sum } from './mix';
-import { kakegoe, kotsuzumi, nohkan, otsuzumi, taiko, type Voice } from './instruments';
+import { jiutai, kakegoe, kotsuzumi, nohkan, otsuzumi, taiko, type Voice } from './instruments';
 import { makePanner, setListener, type Listener, type SoundStage } from './spatial';
 import { crackleBuffer, crackleSeed } from './crackle';
 import type { FlickerSignal } from '../flicker';
@@ -23,7 +24,8 @@ export interface ScheduleOptions {
   flicker?: (FlickerSignal | null)[] | null;
 }
 
-export const PAN: Record<string, number> = { nohkan: 0.45, kotsuzumi: 0.15, otsuzumi: -0.15, taiko: -0.45, kakegoe: 0 };
+export const PAN: Record<string, number> = { nohkan: 0.45, kotsuzumi: 0.15, otsuzumi: -0.15, taiko: -0.45, kakegoe: 0,
+  jiutai: 0.75 };       // the jiutai-za, on the audience's right of the main stage
 export const INSTRUMENTS = Object.keys(PAN);
 export const MASTER_GAIN = 0.5;
 /** The crackle's level into its panner (its pops peak at 1 before this). */
@@ -62,21 +64,25 @@ export function makeVoices(ctx: BaseAudioContext, outs: Record<string, AudioNode
   return v;
 }
 
-/** Schedule the events with score time in [t0, t1) at context time e.t - start + off; returns
- *  how many. An event begun before t0 (a held nohkan phrase, a stroke's ring) is not rendered. */
+/** Schedule the events with score time in [t0, t1) at context time (e.t - start) / rate + off;
+ *  returns how many. `rate`: performance seconds per context second (live playback at a speed
+ *  other than 1): the strokes' times and the held phrases' lengths scale, each stroke keeps its
+ *  own sound (its pitch and decay). An event begun before t0 (a held nohkan phrase, a stroke's
+ *  ring) is not rendered. */
 export function scheduleEvents(voices: Record<string, Voice>, events: TimedEvent[], t0: number, t1: number, start: number,
-                               off: number, only?: string[] | null): number {
+                               off: number, only?: string[] | null, rate = 1): number {
   let n = 0;
   for (const e of events) {
     if (only && !only.includes(e.instrument)) continue;
     if (e.t < t0 || e.t >= t1) continue;
-    const v = voices[e.instrument], t = e.t - start + off;
+    const v = voices[e.instrument], t = (e.t - start) / rate + off, dur = e.dur / rate;
     switch (e.instrument) {
       case 'kotsuzumi': kotsuzumi(v, e.stroke, t, e.velocity); break;
       case 'otsuzumi': otsuzumi(v, e.stroke, t, e.velocity); break;
       case 'taiko': taiko(v, e.stroke, t, e.velocity); break;
-      case 'nohkan': nohkan(v, e.stroke, t, e.dur, e.velocity); break;
+      case 'nohkan': nohkan(v, e.stroke, t, dur, e.velocity); break;
       case 'kakegoe': kakegoe(v, e.stroke, t, e.velocity); break;
+      case 'jiutai': jiutai(v, e.stroke, t, dur, e.velocity); break;
       default: throw new Error(`unknown instrument ${e.instrument}`);
     }
     n++;
@@ -85,10 +91,13 @@ export function scheduleEvents(voices: Record<string, Voice>, events: TimedEvent
 }
 
 /** Fire i's crackle for performance time [t0, t0 + seconds) into `dest`, starting at context
- *  time `when` (an AudioBufferSource of crackle.ts's samples, through a CRACKLE_GAIN). */
+ *  time `when` (an AudioBufferSource of crackle.ts's samples, through a CRACKLE_GAIN), `offset`
+ *  s into it; played at `rate` (live playback at a speed other than 1: the fire's time runs
+ *  `rate` times as fast, so its pops come `rate` times as often and sound `rate` times higher). */
 export function scheduleCrackle(ctx: BaseAudioContext, dest: AudioNode, sig: FlickerSignal | null, fire: number,
-                                seed: number, t0: number, seconds: number, when: number, offset = 0): AudioBufferSourceNode {
-  const src = new AudioBufferSourceNode(ctx, { buffer: crackleBuffer(ctx, sig, fire, seed, t0, seconds) });
+                                seed: number, t0: number, seconds: number, when: number, offset = 0,
+                                rate = 1): AudioBufferSourceNode {
+  const src = new AudioBufferSourceNode(ctx, { buffer: crackleBuffer(ctx, sig, fire, seed, t0, seconds), playbackRate: rate });
   const g = new GainNode(ctx, { gain: CRACKLE_GAIN });
   src.connect(g); g.connect(dest);
   src.start(when, offset);

@@ -11,7 +11,9 @@
 // half-width; heights above the floor are those of a seated player's instrument: the fue at
 // the mouth 0.9 m, the kotsuzumi on the right shoulder 1.0 m, the otsuzumi on the left hip
 // 0.6 m, the taiko on its stand 0.45 m; the kakegoe from the two hand drummers' mouths
-// (between them, 0.95 m). The chorus (jiutai-za, east) has no voice in the synthesis yet.
+// (between them, 0.95 m). The chorus (jiutai) at the middle of the jiutai-za (east of the main
+// stage: x in [span/2 + margin, + jiutai_width], z from the rear pillar line to the front edge,
+// as takigi.scene.musicians lays its two rows of four) at a kneeling singer's mouth, 0.85 m.
 //
 // Each source is a PannerNode, panningModel 'HRTF' (Chromium's built-in HRTF set),
 // distanceModel 'inverse', refDistance 3 m: gain 3 / d beyond 3 m, so a voice 17 m away (the
@@ -25,6 +27,9 @@ const SEATS: Record<string, [number, number]> = {     // x as a fraction of the 
   nohkan: [0.6, 0.9], kotsuzumi: [0.2, 1.0], otsuzumi: [-0.2, 0.6], taiko: [-0.6, 0.45], kakegoe: [0, 0.95],
 };
 
+/** A kneeling chorus singer's mouth above the floor (m). */
+export const JIUTAI_MOUTH_M = 0.85;
+
 const num = (v: unknown, d: number) => (typeof v === 'number' && Number.isFinite(v) ? v : d);
 
 /** The sources' positions from bundle.json (`stage.dimensions` / `parameters`, `bonfires.fires`);
@@ -33,9 +38,11 @@ export function soundStage(json: any): SoundStage {
   const st = json?.stage ?? {}, dims = st.dimensions ?? {}, par = st.parameters ?? {};
   const span = num(dims.span_m ?? st.span_m, 5.91), fy = num(dims.floor_height_m ?? st.floor_height_m, 0.9);
   const depth = num(dims.atoza_depth_m ?? par.atoza_depth_m, 2.4), margin = num(par.floor_margin_m, 0.12);
+  const jw = num(dims.jiutai_width_m ?? par.jiutai_width_m, 1.2);
   const hw = span / 2 + margin, z = -span / 2 - depth / 2;
   const sources: Record<string, Vec3> = {};
   for (const [k, [fx, h]] of Object.entries(SEATS)) sources[k] = [fx * hw, fy + h, z];
+  sources.jiutai = [hw + jw / 2, fy + JIUTAI_MOUTH_M, 0.5 * (-span / 2 + hw)];
   const fires = (Array.isArray(json?.bonfires?.fires) ? json.bonfires.fires : []).map((f: any, i: number) => ({
     name: String(f.name ?? `fire${i}`), position: (f.flame_center_m ?? [0, 1.3, 0]).map(Number) as Vec3 }));
   return { sources, fires };
@@ -71,6 +78,35 @@ export function setListener(ctx: BaseAudioContext, l: Listener, smooth = 0): voi
     [L.upX, l.up[0]], [L.upY, l.up[1]], [L.upZ, l.up[2]]];
   for (const [p, v] of vals) {
     if (smooth > 0) p.setTargetAtTime(v, t, smooth); else p.setValueAtTime(v, t);
+  }
+}
+
+/** Resolves once Chromium's HRTF database for `ctx.sampleRate` is loaded, seen on the realtime
+ *  context `ctx` (running): a probe tone through an HRTF panner, polled until it is not silent.
+ *
+ *  Why (docs/music.md, "The offline stall"): Chromium loads the database on its own thread
+ *  (HRTFDatabaseLoader, one per sample rate per renderer process, shared by every context) and
+ *  an OfflineAudioContext's panner that finds it not yet loaded waits for that thread while
+ *  holding the loader's lock, which the load task needs too: if the loader thread has not begun
+ *  its load when the offline render reaches the panner (a loaded machine), both wait forever. A
+ *  realtime context's panner never waits (it outputs silence until the database is there), so
+ *  loading it here first, and starting offline HRTF renders only after, avoids the race.
+ *  `ctx` must stay alive while offline renders at its rate run (it holds the loader). */
+export async function hrtfDatabaseReady(ctx: AudioContext, pollMs = 20): Promise<void> {
+  const tone = new OscillatorNode(ctx, { frequency: 1000 });
+  const an = new AnalyserNode(ctx, { fftSize: 2048 });
+  const mute = new GainNode(ctx, { gain: 0 });            // pulled by the destination, heard by no one
+  tone.connect(makePanner(ctx, [0, 0, -REF_DISTANCE_M])).connect(an).connect(mute).connect(ctx.destination);
+  tone.start();
+  const buf = new Float32Array(an.fftSize);
+  try {
+    for (;;) {
+      an.getFloatTimeDomainData(buf);
+      if (buf.some((x) => x !== 0)) return;
+      await new Promise((r) => setTimeout(r, pollMs));
+    }
+  } finally {
+    tone.stop(); tone.disconnect(); mute.disconnect();
   }
 }
 
