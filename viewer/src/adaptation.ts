@@ -20,7 +20,13 @@
 //    Afrigraph 2004): L_bg = L_a^(1 - LOCAL) L_sky^LOCAL, exposure BG_KEY alpha(L_bg) / Y_bg,
 //    applied to background, stars and moon as a factor over k. The dusk sky is then brighter
 //    than the stage, and the night sky, ~50x below the fire-lit stage, dark blue, not black.
+// 4. Night vision: where the eye, adapted to L_a and locally to a pixel's own luminance, is in
+//    the mesopic or scotopic range, the rods take over: colours fade and shift towards blue
+//    (shaders/night_vision.glsl: Larson et al. 1997's scotopic luminance, Jensen et al. 2001's
+//    blue shift). installNightVision() puts it in front of three.js's tone mapping in every
+//    material; setNightVision(a) sets it from the adaptation in force (null: off).
 import * as THREE from 'three';
+import night_vision from './shaders/night_vision.glsl?raw';
 
 export const K_M = 683;          // lm/W: Y x 683 = cd/m^2 (conventions.md)
 export const SKY_WEIGHT = 0.1;
@@ -66,4 +72,47 @@ export function stageIrradiance(chest: THREE.Vector3, fires: { position: THREE.V
   for (const f of fires) E += fireScale * lumV(f.intensity) / Math.max(f.position.distanceToSquared(chest), 0.25);
   for (const l of staticLights) E += 0.5 * staticScale * lumV(l.E);
   return E;
+}
+
+/** The one uniform every material's tone mapping reads (night_vision.glsl): (log10 L_a, on,
+ *  LOCAL, K_M). `enabled` = false turns the shift off (a comparison, a test). */
+export const NIGHT_VISION: { value: THREE.Vector4; enabled: boolean } = { value: new THREE.Vector4(0, 0, LOCAL, K_M), enabled: true };
+/** The same for three.js's background (the sky panorama), drawn at its own exposure
+ *  (backgroundScale x the scene's): its x is lowered so that the local adaptation sees the
+ *  sky's true luminance, not the brightened one (night_vision.glsl, step 1). */
+export const NIGHT_VISION_BACKGROUND = { value: new THREE.Vector4(0, 0, LOCAL, K_M) };
+const BACKGROUND_MATERIALS = new Set(['BackgroundCubeMaterial', 'BackgroundMaterial']);   // three.js WebGLBackground
+
+let nightVisionInstalled = false;
+
+/** Put the scotopic shift in front of three.js's tone mapping operator in every material
+ *  (once, before the first program is compiled): the chunk is appended to
+ *  tonemapping_pars_fragment, the operator's input goes through takigiNightShift, and every
+ *  material's uniforms get NIGHT_VISION (shared, not copied) as it compiles. three.js is
+ *  pinned; a changed chunk fails loudly. */
+export function installNightVision(): void {
+  if (nightVisionInstalled) return;
+  const chunks = THREE.ShaderChunk as unknown as Record<string, string>;
+  const call = 'gl_FragColor.rgb = toneMapping( gl_FragColor.rgb );';
+  if (!chunks.tonemapping_fragment.includes(call)) {
+    throw new Error('three.js tonemapping_fragment changed: the night-vision patch (viewer/src/adaptation.ts) needs updating');
+  }
+  chunks.tonemapping_fragment = chunks.tonemapping_fragment.replace(call, 'gl_FragColor.rgb = toneMapping( takigiNightShift( gl_FragColor.rgb ) );');
+  chunks.tonemapping_pars_fragment += '\n' + night_vision;
+  // A material whose own onBeforeCompile replaces this one reads the uniform as 0: no shift.
+  THREE.Material.prototype.onBeforeCompile = function (this: THREE.Material, shader: THREE.WebGLProgramParametersWithUniforms) {
+    shader.uniforms.takigiNightVision = BACKGROUND_MATERIALS.has(this.name) ? NIGHT_VISION_BACKGROUND : NIGHT_VISION;
+  };
+  nightVisionInstalled = true;
+}
+
+/** The night-vision uniform for the adaptation in force (null: none, e.g. a panorama light
+ *  set with its fixed exposure: no shift). */
+export function setNightVision(a: Adaptation | null): void {
+  const on = a !== null && NIGHT_VISION.enabled;
+  const x = on ? Math.log10(Math.max(a!.scene, 1e-12)) : 0;
+  NIGHT_VISION.value.set(x, on ? 1 : 0, LOCAL, K_M);
+  // (1 - LOCAL) x' + LOCAL log10(K_M Y scale) = (1 - LOCAL) x + LOCAL log10(K_M Y)
+  const xb = on ? x - (LOCAL / (1 - LOCAL)) * Math.log10(Math.max(a!.backgroundScale, 1e-12)) : 0;
+  NIGHT_VISION_BACKGROUND.value.set(xb, on ? 1 : 0, LOCAL, K_M);
 }

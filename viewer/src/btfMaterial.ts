@@ -8,6 +8,7 @@ import { PROGRAMS, registerChunks } from './shaders';
 import { MAX_LEVELS, MAX_MATS, type BtfAtlas } from './btfAtlas';
 import { packedAtlas } from './btfPack';
 import { MAX_DYN, MAX_FIRES, MAX_STATIC, type LightRig } from './lights';
+import { installNightVision, NIGHT_VISION } from './adaptation';
 
 /** Width of the BTF level blend window (btf_fetch.glsl btfFilteredRadiance). */
 export const LEVEL_BLEND = 0.5;
@@ -69,6 +70,7 @@ export interface BtfMaterialOptions {
 /** Costume material (mask-selected BTF). Slots map onto atlas materials in the shader. */
 export function createBtfMaterial(o: BtfMaterialOptions): THREE.ShaderMaterial {
   registerChunks();
+  installNightVision();   // before any program compiles (adaptation.ts)
   const frag = PROGRAMS.btf_frag;
   const u: Record<string, THREE.IUniform> = {
     ...THREE.UniformsUtils.merge([THREE.UniformsLib.lights, THREE.UniformsLib.fog]),
@@ -79,6 +81,7 @@ export function createBtfMaterial(o: BtfMaterialOptions): THREE.ShaderMaterial {
     uSlotMaterial: { value: pad(o.slotMaterial, MAX_MATS, 0) },
     uBtfTileScale: { value: pad(o.slotScale, MAX_MATS, new THREE.Vector2(1, 1)) },
     uSlotPattern: { value: pad(o.slotPattern.map((b) => (b ? 1 : 0)), MAX_MATS, 0) },
+    takigiNightVision: NIGHT_VISION,   // shared (adaptation.ts); here so the page can reach it
   };
   // rig uniforms must stay shared (same objects), UniformsUtils.merge would clone them
   Object.assign(u, o.rig.uniforms);
