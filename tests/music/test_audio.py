@@ -116,7 +116,7 @@ def test_drum_onsets_on_the_score_grid(bundle, score):
 SPECTRA = {("kotsuzumi", "pon"): (150, 600), ("kotsuzumi", "ta"): (400, 6000), ("otsuzumi", "kan"): (800, 8000),
            ("taiko", "ten"): (100, 8000), ("nohkan", "phrase"): (600, 5000), ("nohkan", "hishigi"): (2500, 4000),
            ("kakegoe", "yo"): (100, 4000), ("kakegoe", "ho"): (100, 4000), ("kakegoe", "iya"): (100, 4000),
-           ("jiutai", "yowagin"): (90, 3500), ("jiutai", "tsuyogin"): (90, 3500)}
+           ("jiutai", "yowagin"): (90, 1200), ("jiutai", "tsuyogin"): (90, 1200)}
 
 
 def _solo_score(inst: str, stroke: str) -> dict:
@@ -146,8 +146,10 @@ def test_each_voice_in_its_documented_spectrum(bundle):
     assert bands[("kotsuzumi", "pon")][2] < bands[("kotsuzumi", "ta")][2] < bands[("otsuzumi", "kan")][2]
     # the chorus chants in a male chorus's low register: its fundamental (autocorrelation, this
     # test's own) within the documented 98-196 Hz tones, widened by the vibrato's +-45 cents
+    print("\n90% of the energy: " + "; ".join(f"{i} {s} {lo:.0f}-{hi:.0f} Hz" for (i, s), (lo, hi, _) in bands.items()))
     for stroke in ("yowagin", "tsuyogin"):
         f0 = median_f0(xs[voices.index(("jiutai", stroke))], SAMPLE_RATE)
+        print(f"jiutai {stroke}: median fundamental {f0:.1f} Hz")
         assert 95 <= f0 <= 205, f"jiutai {stroke}: median fundamental {f0:.1f} Hz"
 
 

@@ -32,7 +32,7 @@ export interface Voice { ctx: BaseAudioContext; mix: Sum; noise: AudioBuffer; se
 export const SPECTRA: Record<string, [number, number]> = {
   'kotsuzumi.pon': [150, 600], 'kotsuzumi.ta': [400, 6000], 'otsuzumi.kan': [800, 8000],
   'taiko.ten': [100, 8000], 'nohkan.phrase': [600, 5000], 'nohkan.hishigi': [2500, 4000], kakegoe: [100, 4000],
-  'jiutai.yowagin': [90, 3500], 'jiutai.tsuyogin': [90, 3500],
+  'jiutai.yowagin': [90, 1200], 'jiutai.tsuyogin': [90, 1200],
 };
 
 function env(v: Voice, t: number, peak: number, decay: number, attack = 0.001): GainNode {
