@@ -2,7 +2,8 @@
 "Response file").
 
 The inverse response x(z) (code -> linear fraction of saturation) is recovered once, by
-Debevec & Malik 1997 (takigi.capture.response.recover_debevec), from either
+the merge's own recovery (takigi.capture.response.recover_response_from_stacks:
+Debevec & Malik 1997, refined by maximum likelihood up to 1,025 codes), from either
 
 - a bracketed series of one static scene (the images and their exposure times), or
 - a capture (its manifest): the same recovery `merge` runs with `camera.response
@@ -24,7 +25,7 @@ import numpy as np
 
 from takigi.atomic import write_text_atomic
 from takigi.capture.images import read_image
-from takigi.capture.response import recover_debevec, sample_pixels
+from takigi.capture.response import recover_response_from_stacks
 from takigi.errors import InputError
 
 FORMAT = "takigi.response"
@@ -35,7 +36,10 @@ def calibrate_images(files, exposures_s, bit_depth: int = 8, white_level: int | 
                      pixels: int = 3000, smoothness: float = 50.0, full_well_e: float = 20000.0,
                      read_noise_e: float = 5.0, seed: int = 0) -> np.ndarray:
     """Inverse response (white_level + 1, 3) from a bracketed series of one static scene:
-    `pixels` pixels spread over the middle exposure's values (sample_pixels)."""
+    Debevec-Malik on `pixels` pixels spread over the middle exposure's values
+    (sample_pixels), refined by maximum likelihood on up to response.ML_PIXELS pixels
+    (recover_response_from_stacks, as the merge's `recover`); full_well_e and
+    read_noise_e are the noise model of both."""
     files = [Path(f) for f in files]
     ex = [float(e) for e in exposures_s]
     if len(files) != len(ex):
@@ -71,9 +75,9 @@ def calibrate_images(files, exposures_s, bit_depth: int = 8, white_level: int | 
         shape = a.shape
         codes.append(a)
     stack = np.stack(codes)
-    samples = sample_pixels([stack], min(pixels, stack.shape[1] * stack.shape[2]), np.random.default_rng(seed))
-    return recover_debevec(samples, np.asarray(ex)[order], smoothness=smoothness, levels=white_level + 1,
-                           full_well_e=full_well_e, read_noise_e=read_noise_e)
+    return recover_response_from_stacks([stack], np.asarray(ex)[order], white_level + 1, np.random.default_rng(seed),
+                                        per_stack=min(pixels, stack.shape[1] * stack.shape[2]),
+                                        smoothness=smoothness, full_well_e=full_well_e, read_noise_e=read_noise_e)
 
 
 def calibrate_capture(manifest) -> tuple[np.ndarray, dict]:

@@ -3,7 +3,8 @@
 For each light position (a *stack* of the manifest) and each pixel and channel:
 
 1. code values z_j (exposure t_j) -> linear fraction of saturation x_j by the camera
-   response (takigi.capture.response; recovered with Debevec-Malik for non-linear 8-bit),
+   response (takigi.capture.response; for non-linear 8-bit recovered with Debevec-Malik and
+   refined by maximum likelihood, `recover_response`),
    minus the dark frame's if given; electrons e_j = x_j * full_well.
 2. noise model (shot + read + quantisation, after Granados, Ajdin, Wand, Theobalt, Seidel,
    Lensch, "Optimal HDR reconstruction with linear digital cameras", CVPR 2010, eq. 4-6):
@@ -46,7 +47,7 @@ from takigi.atomic import OBSERVATION_STORE, check_output
 from takigi.capture.images import read_image
 from takigi.capture.manifest import Frame, Manifest, Stack, load_manifest
 from takigi.capture.resume_keys import batch_keys
-from takigi.capture.response import recover_debevec, sample_pixels, srgb_table
+from takigi.capture.response import ML_PIXELS, recover_response_from_stacks, srgb_table
 from takigi.capture.store import StoreWriter, check_chunking
 from takigi.errors import InputError
 from takigi.progress import progress
@@ -129,8 +130,11 @@ def _read_checked(frame, shape, camera) -> np.ndarray:
 
 
 def recover_response(m: Manifest, n_stacks: int = 48, per_stack: int = 60, smoothness: float = 50.0,
-                     seed: int = 0) -> np.ndarray:
-    """Debevec-Malik inverse response from pixels of up to n_stacks stacks spread over the capture."""
+                     seed: int = 0, ml_pixels: int = ML_PIXELS) -> np.ndarray:
+    """Inverse response from up to n_stacks stacks spread over the capture
+    (takigi.capture.response.recover_response_from_stacks: Debevec-Malik from per_stack
+    pixels of each, refined by maximum likelihood on ml_pixels pixels; the camera's full
+    well and read noise from the manifest)."""
     levels = int(m.camera["white_level"]) + 1
     rng = np.random.default_rng(seed)
     pick = np.unique(np.linspace(0, len(m.stacks) - 1, min(n_stacks, len(m.stacks))).astype(int))
@@ -148,8 +152,9 @@ def recover_response(m: Manifest, n_stacks: int = 48, per_stack: int = 60, smoot
         raise InputError("camera.response is 'recover' but stacks have a single exposure; a response "
                          "can only be recovered from several exposures: set camera.response to 'srgb', "
                          "'linear' or a response file", path=m.path, entry="camera.response")
-    samples = sample_pixels(codes, per_stack, rng)
-    return recover_debevec(samples, np.asarray(ex), smoothness=smoothness, levels=levels)
+    return recover_response_from_stacks(codes, ex, levels, rng, per_stack=per_stack, smoothness=smoothness,
+                                        full_well_e=float(m.camera["full_well_e"]),
+                                        read_noise_e=float(m.camera["read_noise_e"]), ml_pixels=ml_pixels)
 
 
 def resolve_response(m: Manifest) -> np.ndarray | None:

@@ -11,6 +11,23 @@
   with the hat weight w(z) = min(z - z_min, z_max - z) + 1 (their eq. 3 and section 2.1).
   Pixels are sampled across many light directions (stacks), so the samples span the range.
   takigi then rescales g so that x(255) = 1 and makes the curve monotone.
+
+  Debevec-Malik fits g in the log domain to noisy codes as if they were exact, with a
+  smoothness prior, and drops samples by their own (noisy) codes near black and
+  saturation; the solution carries smooth wiggles of ~0.5 % common to every pixel at a
+  code, which no variance term of the merge holds (docs/capture.md, "Noise calibration").
+  Up to MAX_KNOTS codes the merge therefore refines it by maximum likelihood
+  (`refine_response_ml`): every sample is an interval-censored Gaussian,
+
+      P(z_ij = m) = Phi((c_m - E_i t_j) / s_ij) - Phi((c_(m-1) - E_i t_j) / s_ij),
+      s_ij^2 = E_i t_j + sigma_read^2          (electrons; c_(-1) = -inf, c_(levels-1) = +inf)
+
+  with the code's bin edges c_m and the pixels' irradiances E_i as unknowns (the model of
+  Robertson, Borman and Stevenson, "Estimation-theoretic approach to dynamic range
+  enhancement using multiple exposures", J. Electronic Imaging 12(2), 2003, with the
+  quantisation written as the interval it is instead of a Gaussian about I(m)). Codes at
+  0 and at the top are censored bounds, not dropped samples, so nothing is selected by its
+  own noise. x(m) is the middle of its bin, (c_(m-1) + c_m) / 2 / full well.
 """
 
 from __future__ import annotations
@@ -136,6 +153,157 @@ def _solve_g(k0, a, ln_t, w, smoothness, k):
     return np.linalg.solve(m, bvec)
 
 
+# pixels of the maximum-likelihood refinement (`recover_response_from_stacks`): its curve
+# error falls from 0.18 % at 5,000 pixels to 0.08 % at 40,000 (bench/results/response_ml.md)
+ML_PIXELS = 40000
+
+
+def recover_response_from_stacks(stacks_codes: list[np.ndarray], exposures_s, levels: int, rng,
+                                 per_stack: int = 60, smoothness: float = 50.0, full_well_e: float = 20000.0,
+                                 read_noise_e: float = 5.0, ml_pixels: int = ML_PIXELS) -> np.ndarray:
+    """The inverse response (levels, 3) from stacks (J, H, W, 3) of code values at the same
+    exposures_s (J,): Debevec-Malik (`recover_debevec`) on per_stack pixels of each stack
+    (`sample_pixels`), then, up to MAX_KNOTS + 1 codes and for ml_pixels > 0, refined by
+    maximum likelihood (`refine_response_ml`) on up to ml_pixels pixels drawn uniformly from
+    all stacks (`uniform_pixels`). The one recovery of the merge (`camera.response
+    "recover"`) and of `takigi capture calibrate-response`, so that a curve calibrated once
+    and reused gives the merge the same values and variances."""
+    ex = np.asarray(exposures_s, np.float64)
+    table = recover_debevec(sample_pixels(stacks_codes, per_stack, rng), ex, smoothness=smoothness, levels=levels,
+                            full_well_e=full_well_e, read_noise_e=read_noise_e)
+    if ml_pixels <= 0 or levels > MAX_KNOTS + 1:
+        return table
+    return refine_response_ml(uniform_pixels(stacks_codes, ml_pixels, rng), ex, table, full_well_e=full_well_e,
+                              read_noise_e=read_noise_e)
+
+
+def refine_response_ml(codes: np.ndarray, exposures_s, x_init: np.ndarray, full_well_e: float = 20000.0,
+                       read_noise_e: float = 5.0, max_iter: int = 20, prior_rel: float = 0.1,
+                       tol: float = 1e-4) -> np.ndarray:
+    """Maximum-likelihood inverse response (levels, 3) from codes (N, J, 3) of N pixels at
+    J exposures (all integer codes of each pixel, none dropped), starting from x_init
+    (levels, 3), e.g. recover_debevec's (module docstring). Returns x(z) on x_init's scale
+    (the median ratio over codes 5..levels-7 is 1), x(0) = 0.
+
+    Per channel, Newton's method on the bin edges and the pixels' irradiances together:
+    the irradiances are eliminated in closed form (their Hessian block is diagonal), leaving
+    a (levels - 1)^2 system in the edges; the noise sd is held at the current estimate
+    within a step (a quasi-likelihood: its score has mean zero at the true values), with a
+    backtracking line search on the log-likelihood. A weak Gaussian prior (relative sd
+    `prior_rel`) ties each edge to x_init's, so that codes no pixel shows keep x_init's
+    value. Stops when no edge moves by more than `tol` (relative), or after max_iter steps."""
+    codes = np.asarray(codes)
+    x_init = np.asarray(x_init, np.float64)
+    levels = len(x_init)
+    if levels > MAX_KNOTS + 1:
+        raise ValueError(f"refine_response_ml solves one edge per code; {levels} codes is above {MAX_KNOTS + 1}")
+    t = np.asarray(exposures_s, np.float64)
+    out = np.empty((levels, 3))
+    for c in range(codes.shape[-1]):
+        out[:, c] = _ml_channel(codes[..., c].astype(np.int64), t, x_init[:, c], float(full_well_e),
+                                float(read_noise_e), max_iter, prior_rel, tol)
+    return out
+
+
+def _norm_pdf(v):
+    f = np.isfinite(v)
+    return np.where(f, np.exp(-0.5 * np.where(f, v, 0.0) ** 2) * (1.0 / np.sqrt(2.0 * np.pi)), 0.0)
+
+
+def _interval_prob(a, b):
+    """Phi(b) - Phi(a), a <= b (either may be infinite), without cancellation in the upper tail."""
+    from scipy.special import ndtr
+    upper = a > 0                     # both in the upper tail: Phi(-a) - Phi(-b)
+    return ndtr(np.where(upper, -a, b)) - ndtr(np.where(upper, -b, a))
+
+
+def _ml_channel(z, t, x0, fw, read, max_iter, prior_rel, tol):
+    """refine_response_ml for one channel: z (N, J) codes, x0 (levels,) starting curve."""
+    import scipy.sparse as sp
+
+    levels = len(x0)
+    k = levels - 1                                   # edges: c[m] is the upper edge of code m
+    top = levels - 1
+    z = z[((z > 0) & (z < top)).any(axis=1)]         # a pixel with no code inside the range bounds nothing
+    n, j = z.shape
+    x0 = np.maximum.accumulate(np.maximum(x0, 0.0))
+    c = 0.5 * (x0[:-1] + x0[1:]) * fw
+    for m in range(1, k):                            # strictly increasing
+        c[m] = max(c[m], c[m - 1] + 1e-6 * fw)
+    c_prior = c.copy()
+    prior_sd = prior_rel * np.abs(c_prior) + read
+    tt = np.broadcast_to(t[None, :], z.shape)
+    has_lo, has_hi = z > 0, z < top
+    lo = np.where(has_lo, z - 1, 0)
+    hi = np.where(has_hi, z, 0)
+    both = has_lo & has_hi
+    rows = np.broadcast_to(np.arange(n)[:, None], z.shape)
+    # starting irradiances: the middle of each inside code's bin, weighted by exposure
+    mid = np.concatenate([[0.0], 0.5 * (c[:-1] + c[1:]), [c[-1]]])
+    inside = has_lo & has_hi
+    e = np.maximum((np.where(inside, tt, 0) * mid[z]).sum(1) / np.maximum((np.where(inside, tt, 0) * tt).sum(1),
+                                                                          1e-30), 1e-6)
+
+    def loglik(c, e, sd):
+        mu = e[:, None] * tt
+        b = np.where(has_hi, (c[hi] - mu) / sd, np.inf)
+        a = np.where(has_lo, (c[lo] - mu) / sd, -np.inf)
+        p = np.maximum(_interval_prob(a, b), 1e-300)
+        return float(np.log(p).sum() - 0.5 * (((c - c_prior) / prior_sd) ** 2).sum()), a, b, p
+
+    for _ in range(max_iter):
+        sd = np.sqrt(np.maximum(e[:, None] * tt, 0.0) + read * read)
+        ll, a, b, p = loglik(c, e, sd)
+        # h = ln(Phi(b) - Phi(a)): first and second derivatives in a and b
+        pa, pb = _norm_pdf(a), _norm_pdf(b)
+        af, bf = np.where(np.isfinite(a), a, 0.0), np.where(np.isfinite(b), b, 0.0)
+        ga, gb = -pa / p, pb / p
+        haa, hbb, hab = af * pa / p - ga * ga, -bf * pb / p - gb * gb, -ga * gb
+        # a = (c_lo - mu) / sd, b = (c_hi - mu) / sd, mu = E t
+        s2 = 1.0 / (sd * sd)
+        g_e = (-(ga + gb) / sd * tt).sum(1)
+        h_ee = np.minimum(((haa + 2 * hab + hbb) * s2 * tt * tt).sum(1), -1e-300)
+        g_c = (np.bincount(lo[has_lo], (ga / sd)[has_lo], minlength=k)
+               + np.bincount(hi[has_hi], (gb / sd)[has_hi], minlength=k) - (c - c_prior) / prior_sd ** 2)
+        h_cc = sp.coo_matrix((np.concatenate([(haa * s2)[has_lo], (hbb * s2)[has_hi], (hab * s2)[both],
+                                              (hab * s2)[both]]),
+                              (np.concatenate([lo[has_lo], hi[has_hi], lo[both], hi[both]]),
+                               np.concatenate([lo[has_lo], hi[has_hi], hi[both], lo[both]]))),
+                             shape=(k, k)).toarray() - np.diag(1.0 / prior_sd ** 2)
+        h_ce = sp.csr_matrix((np.concatenate([(-(haa + hab) * s2 * tt)[has_lo], (-(hab + hbb) * s2 * tt)[has_hi]]),
+                              (np.concatenate([lo[has_lo], hi[has_hi]]),
+                               np.concatenate([rows[has_lo], rows[has_hi]]))), shape=(k, n))
+        # Newton step, the irradiances eliminated (Schur complement of their diagonal block)
+        hd = h_ce @ sp.diags(1.0 / h_ee)
+        dc = np.linalg.solve(h_cc - (hd @ h_ce.T).toarray(), -(g_c - hd @ g_e))
+        de = -(g_e + h_ce.T @ dc) / h_ee
+        step = 1.0
+        for _ in range(40):
+            c_new = c + step * dc
+            e_new = np.maximum(e + step * de, 0.1 * e)       # an irradiance may not jump to <= 0
+            if np.all(np.diff(c_new) > 0):
+                ll_new = loglik(c_new, e_new, sd)[0]
+                if ll_new >= ll:
+                    break
+            step *= 0.5
+        else:
+            break                                            # no ascent left: converged to rounding
+        moved = float(np.max(np.abs(step * dc) / np.maximum(np.abs(c), read)))
+        c, e = c_new, e_new
+        if moved < tol:
+            break
+    x = np.empty(levels)
+    x[0] = 0.0
+    x[1:-1] = 0.5 * (c[:-1] + c[1:]) / fw
+    x[-1] = x[-2]
+    sel = slice(5, levels - 6)
+    good = x0[sel] > 0
+    x *= np.median(x0[sel][good] / x[sel][good])
+    x[0] = 0.0
+    x[-1] = max(x0[-1], x[-2])
+    return np.maximum.accumulate(np.maximum(x, 0.0))
+
+
 def sample_pixels(stacks_codes: list[np.ndarray], per_stack: int, rng) -> np.ndarray:
     """Pick per_stack pixels from each stack (J, H, W, 3) of code values -> (N, J, 3).
 
@@ -150,3 +318,17 @@ def sample_pixels(stacks_codes: list[np.ndarray], per_stack: int, rng) -> np.nda
         pick = order[np.linspace(0, len(order) - 1, per_stack).astype(int)]
         out.append(np.moveaxis(flat[:, pick], 0, 1))
     return np.concatenate(out, axis=0)
+
+
+def uniform_pixels(stacks_codes: list[np.ndarray], n: int, rng) -> np.ndarray:
+    """Up to n pixels drawn uniformly (without replacement) from stacks (J, H, W, 3) of code
+    values -> (N, J, 3): all of them where they are fewer. Chosen without looking at the
+    values, so that no pixel is kept or dropped by its own noise."""
+    flat = [np.moveaxis(c.reshape(c.shape[0], -1, c.shape[-1]), 0, 1) for c in stacks_codes]
+    total = sum(len(f) for f in flat)
+    if total <= n:
+        return np.concatenate(flat, axis=0)
+    pick = np.sort(rng.choice(total, size=n, replace=False))
+    starts = np.cumsum([0] + [len(f) for f in flat])
+    return np.concatenate([f[pick[(pick >= s0) & (pick < s1)] - s0] for f, s0, s1 in zip(flat, starts[:-1], starts[1:])],
+                          axis=0)
