@@ -3,8 +3,9 @@ of it (issue 23, item 4: why |R - T| / sd has median 0.818 with a recovered resp
 
 A simulated 8-bit capture (takigi.sim camera: an sRGB-like curve, 8-bit rounding; kinran
 32 x 32, OGM protocol at 15 x 30 degrees, 72 lights x 6 exposures) has its response
-recovered by the merge's own `recover_response` (Debevec-Malik) from seven different
-pixel samplings (seeds 0-6). Printed per code value z (green channel):
+recovered by Debevec-Malik alone (the merge's `recover_response` with ml_pixels=0, its
+step before the maximum-likelihood refinement; that one: bench/bench_response_ml.py) from
+seven different pixel samplings (seeds 0-6). Printed per code value z (green channel):
 
 - x_rec(z) / x_true(z) of seed 0, and the median over seeds of |x_rec / x_true - 1|:
   the recovered curve's error, common to every pixel that has code z in some exposure;
@@ -43,7 +44,7 @@ def main():
                            quiet=True)
     m = load_manifest(cap)
     true = srgb_table()[:, 1]
-    reps = np.stack([mg.recover_response(m, seed=s)[:, 1] for s in range(7)])
+    reps = np.stack([mg.recover_response(m, seed=s, ml_pixels=0)[:, 1] for s in range(7)])
     with np.errstate(invalid="ignore", divide="ignore"):
         ratio0 = reps[0] / true
         err = np.median(np.abs(reps / true - 1.0), axis=0)

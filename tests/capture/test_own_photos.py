@@ -195,7 +195,7 @@ def test_calibrated_curve_matches_the_simulators_srgb_truth(tmp_path):
     table = calibrate_images(files, ex)
     codes = np.arange(10, 251)
     rel = np.abs(table[codes] / srgb_table()[codes] - 1)
-    # measured: median 0.15 %, max 1.7 % (Debevec-Malik's code-level wiggles; docs/capture.md, Limits)
+    # measured: median 0.19 %, max 1.4 % (Debevec-Malik refined by maximum likelihood; docs/capture.md)
     assert np.median(rel) < 0.015 and rel.max() < 0.05
     assert table[255].tolist() == [1.0, 1.0, 1.0] and np.all(np.diff(table, axis=0) >= 0)
 

@@ -154,7 +154,7 @@ def _solve_g(k0, a, ln_t, w, smoothness, k):
 
 
 # pixels of the maximum-likelihood refinement (`recover_response_from_stacks`): its curve
-# error falls from 0.18 % at 5,000 pixels to 0.08 % at 40,000 (bench/results/response_ml.md)
+# error falls from 0.17 % at 5,000 pixels to 0.08 % at 40,000 (bench/results/response_ml.md)
 ML_PIXELS = 40000
 
 
