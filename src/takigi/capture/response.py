@@ -330,5 +330,5 @@ def uniform_pixels(stacks_codes: list[np.ndarray], n: int, rng) -> np.ndarray:
         return np.concatenate(flat, axis=0)
     pick = np.sort(rng.choice(total, size=n, replace=False))
     starts = np.cumsum([0] + [len(f) for f in flat])
-    return np.concatenate([f[pick[(pick >= s0) & (pick < s1)] - s0] for f, s0, s1 in zip(flat, starts[:-1], starts[1:])],
-                          axis=0)
+    return np.concatenate([f[pick[(pick >= s0) & (pick < s1)] - s0]
+                           for f, s0, s1 in zip(flat, starts[:-1], starts[1:])], axis=0)
