@@ -8,18 +8,11 @@
 // each round and the final positions (which must be the same bits for every build).
 import { readFileSync, writeFileSync } from "node:fs";
 import { pathToFileURL } from "node:url";
+import { caseModel } from "../tests/cloth/case_model.mjs";
 
 const [casePath, roundsArg, outPath, ...builds] = process.argv.slice(2);
 const c = JSON.parse(readFileSync(casePath, "utf8"));
-const m = c.model;
-const model = {
-  positions: Float64Array.from(m.positions), invMass: Float64Array.from(m.invMass),
-  pairs: Int32Array.from(m.pairs), rest: Float64Array.from(m.rest), compliance: Float64Array.from(m.compliance),
-  tetherVertex: Int32Array.from(m.tetherVertex), tetherAnchor: Int32Array.from(m.tetherAnchor),
-  tetherLength: Float64Array.from(m.tetherLength), group: Int32Array.from(m.group),
-  capsuleMask: Int32Array.from(m.capsuleMask), pinIndex: Int32Array.from(m.pinIndex),
-  softRange: m.softRange ? Int32Array.from(m.softRange) : undefined,
-};
+const model = caseModel(c.model);
 const pins = c.pins.map((a) => Float64Array.from(a)), caps = c.caps.map((a) => Float64Array.from(a));
 const solvers = [];
 for (const b of builds) solvers.push((await import(pathToFileURL(b).href)).ClothSolver);

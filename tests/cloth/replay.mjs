@@ -4,19 +4,12 @@
 // caps: [[...C*7] per step]}; out.json: {positions: [...V*3]} after the last step.
 import { readFileSync, writeFileSync } from "node:fs";
 import { pathToFileURL } from "node:url";
+import { caseModel } from "./case_model.mjs";
 
 const [solverPath, casePath, outPath] = process.argv.slice(2);
 const { ClothSolver } = await import(pathToFileURL(solverPath).href);
 const c = JSON.parse(readFileSync(casePath, "utf8"));
-const m = c.model;
-const model = {
-  positions: Float64Array.from(m.positions), invMass: Float64Array.from(m.invMass),
-  pairs: Int32Array.from(m.pairs), rest: Float64Array.from(m.rest), compliance: Float64Array.from(m.compliance),
-  tetherVertex: Int32Array.from(m.tetherVertex), tetherAnchor: Int32Array.from(m.tetherAnchor),
-  tetherLength: Float64Array.from(m.tetherLength), group: Int32Array.from(m.group),
-  capsuleMask: Int32Array.from(m.capsuleMask), pinIndex: Int32Array.from(m.pinIndex),
-  softRange: m.softRange ? Int32Array.from(m.softRange) : undefined,
-};
+const model = caseModel(c.model);
 const solver = new ClothSolver(model, c.settings, Float64Array.from(c.pins[0]), Float64Array.from(c.caps[0]));
 const t0 = process.hrtime.bigint();
 for (let k = 1; k < c.pins.length; k++) solver.step(Float64Array.from(c.pins[k]), Float64Array.from(c.caps[k]));

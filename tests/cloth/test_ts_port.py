@@ -52,42 +52,32 @@ def test_typescript_solver_agrees_with_python_after_200_steps(tmp_path):
     assert np.abs(ts - run.solver.x).max() <= 1e-4
 
 
-def test_typescript_solver_agrees_with_python_with_soft_constraints_every_other_substep(tmp_path):
-    """Settings.soft_every = 2 (shear and bend every other substep, solver.py): the port takes
-    it from the exported settings (softEvery) and the model's softRange."""
+# settings whose branches the default case does not take in the port:
+# soft_every = 2 (shear and bend every other substep, solver.py): the port takes it from the
+#   exported settings (softEvery) and the model's softRange;
+# cull_slack = 0 (every capsule of the vertex's group tested every substep): the port's general
+#   collision path (collideAny), which the default's culled path with at most 31 capsules
+#   (collideOneWord) does not take
+NON_DEFAULT = {"soft_every_2": ({"soft_every": 2}, lambda c: c["settings"]["softEvery"] == 2
+                                and len(c["model"]["softRange"]) == 2),
+               "no_capsule_culling": ({"cull_slack": 0.0}, lambda c: c["settings"]["cullSlack"] == 0.0)}
+
+
+@pytest.mark.parametrize("name", sorted(NON_DEFAULT))
+def test_typescript_solver_agrees_with_python_with_other_settings(tmp_path, name):
     import dataclasses
 
     from takigi.cloth.session import Setup
+    change, exported = NON_DEFAULT[name]
     base = default_setup()
-    setup = Setup(base.garment, base.capsules, base.masks, dataclasses.replace(base.settings, soft_every=2))
+    setup = Setup(base.garment, base.capsules, base.masks, dataclasses.replace(base.settings, **change))
     run = Run(setup, swing_walk_clip(), settle_s=0.0, lead_in_s=0.5)
     case = export_case(run, 60)
-    assert case["settings"]["softEvery"] == 2 and len(case["model"]["softRange"]) == 2
+    assert exported(case)
     start = run.solver.x.copy()
     for _ in range(60):
         run.step()
     ts = np.array(replay(tmp_path, case)["positions"]).reshape(-1, 3)
     assert np.linalg.norm(run.solver.x - start, axis=1).max() > 0.01
-    print(f"soft_every 2, 60 steps: max |TS - Python| {np.abs(ts - run.solver.x).max():.3g} m")
-    assert np.abs(ts - run.solver.x).max() <= 1e-4
-
-
-def test_typescript_solver_agrees_with_python_without_capsule_culling(tmp_path):
-    """Settings.cull_slack = 0 (every capsule of the vertex's group tested every substep):
-    the port's general collision path (collideAny), which the default's culled path with at
-    most 31 capsules (collideOneWord) does not take."""
-    import dataclasses
-
-    from takigi.cloth.session import Setup
-    base = default_setup()
-    setup = Setup(base.garment, base.capsules, base.masks, dataclasses.replace(base.settings, cull_slack=0.0))
-    run = Run(setup, swing_walk_clip(), settle_s=0.0, lead_in_s=0.5)
-    case = export_case(run, 60)
-    assert case["settings"]["cullSlack"] == 0.0
-    start = run.solver.x.copy()
-    for _ in range(60):
-        run.step()
-    ts = np.array(replay(tmp_path, case)["positions"]).reshape(-1, 3)
-    assert np.linalg.norm(run.solver.x - start, axis=1).max() > 0.01
-    print(f"cull_slack 0, 60 steps: max |TS - Python| {np.abs(ts - run.solver.x).max():.3g} m")
+    print(f"{name}, 60 steps: max |TS - Python| {np.abs(ts - run.solver.x).max():.3g} m")
     assert np.abs(ts - run.solver.x).max() <= 1e-4
