@@ -112,24 +112,51 @@ def test_no_figure_touches_a_pillar_or_another_while_playing(built):
                 assert not _overlap(boxes[a], boxes[b]), (a, b, key)
 
 
-def _stroke_times(score: dict, instrument: str) -> list[float]:
-    """Each stroke's time from the score's numbers: the seconds of every beat before it summed
-    under the tempo entry that beat lies in (docs/formats/score.md, "Time of an event")."""
+def _beat_seconds(score: dict, b: float) -> float:
+    """Seconds from the start to beat index b (0 = beat 1 of bar 0): the seconds of every beat
+    before it summed under the tempo entry that beat lies in (docs/formats/score.md, "Time of an
+    event")."""
     tempo = sorted(score["tempo"], key=lambda e: e["bar"])
-    bpm_of_bar = []
-    for bar in range(score["bars"]):
-        bpm_of_bar.append([e["bpm"] for e in tempo if e["bar"] <= bar][-1])
+    bpm_of_bar = [[e["bpm"] for e in tempo if e["bar"] <= bar][-1] for bar in range(score["bars"])]
+    t, whole = 0.0, int(np.floor(b))
+    for k in range(whole):
+        t += 60.0 / bpm_of_bar[k // 8]
+    if whole < 8 * score["bars"]:
+        t += (b - whole) * 60.0 / bpm_of_bar[whole // 8]
+    return t
+
+
+def _stroke_times(score: dict, instrument: str) -> list[float]:
+    """Each stroke's time from the score's numbers."""
+    return sorted(_beat_seconds(score, 8 * e["bar"] + e["beat"] - 1) for e in score["events"]
+                  if e["instrument"] == instrument)
+
+
+def _chorus_phrases(score: dict) -> list[tuple[float, float]]:
+    """The jiutai phrases (start, end) in seconds from the score's numbers, each one as written."""
     out = []
     for e in score["events"]:
-        if e["instrument"] != instrument:
-            continue
-        b = 8 * e["bar"] + e["beat"] - 1
-        t, whole = 0.0, int(np.floor(b))
-        for k in range(whole):
-            t += 60.0 / bpm_of_bar[k // 8]
-        t += (b - whole) * 60.0 / bpm_of_bar[whole // 8]
-        out.append(t)
+        if e["instrument"] == "jiutai":
+            b = 8 * e["bar"] + e["beat"] - 1
+            out.append((_beat_seconds(score, b), _beat_seconds(score, b + e["duration_beats"])))
     return sorted(out)
+
+
+def _sung(phrases, t, margin):
+    """Whether time t lies inside a phrase shrunk (margin > 0) or grown (margin < 0) by margin at
+    both ends; phrases that touch count as one span (the chant goes on)."""
+    spans = []
+    for a, b in phrases:
+        if spans and a <= spans[-1][1] + 1e-6:
+            spans[-1][1] = max(spans[-1][1], b)
+        else:
+            spans.append([a, b])
+    return any(a + margin <= t <= b - margin for a, b in spans)
+
+
+def _angle(q) -> float:
+    """A unit quaternion's rotation angle, from its vector part (accurate near 0 in float32)."""
+    return 2.0 * float(np.arcsin(min(1.0, np.linalg.norm(np.asarray(q)[:3]))))
 
 
 def test_taiko_hand_lands_on_each_stroke_within_a_frame(built):
@@ -183,13 +210,76 @@ def test_taiko_sticks_touch_the_head_at_a_stroke(built):
 
 def test_everyone_breathes_and_only_the_drummers_strike(built):
     g = built["glb"]
+    starts = [a for a, _ in _chorus_phrases(built["score"])]
     for f in built["entry"]["figures"]:
         chest = g.index[f"{f['node']}_Chest"]
         ty = g.channels[(chest, "translation")][:, 1]
-        assert 0.004 < np.ptp(ty) < 0.008, (f["name"], np.ptp(ty))       # +-3 mm
+        rest = g.g.nodes[chest].translation[1]
+        if f["role"] == "jiutai":
+            # a deeper breath in before each phrase: at its start the chest stands higher than
+            # the resting breath's +3 mm ever takes it
+            assert 0.008 < np.ptp(ty) < 0.012, (f["name"], np.ptp(ty))
+            for t0 in starts:
+                k = int(np.argmin(np.abs(g.times - t0)))
+                assert ty[k] - rest > 0.0045, (f["name"], t0, ty[k] - rest)
+        else:
+            assert 0.004 < np.ptp(ty) < 0.008, (f["name"], np.ptp(ty))       # +-3 mm
         arm = (g.index[f"{f['node']}_RightArm"], "rotation")
         assert (arm in g.channels) == (f["instrument"] in ("kotsuzumi", "otsuzumi", "taiko")), f["name"]
     assert (g.index["fue_Spine"], "rotation") in g.channels
+
+
+def test_chorus_leans_into_its_chant_within_a_frame_of_each_phrase(built):
+    """The jiutai's chant posture from the score's phrases (times summed here): every chorus
+    figure's upper body (the Spine, which carries the chest) and head are turned from their rest
+    pose at every key more than a frame inside a phrase, at rest at every key more than a frame
+    outside them; in the middle of a phrase the chest is tipped towards the main stage (world
+    -X: the chorus faces west) and the face lifted above the chest's own facing."""
+    g, score = built["glb"], built["score"]
+    phrases = _chorus_phrases(score)
+    assert len(phrases) == 8, phrases
+    chorus = [f for f in built["entry"]["figures"] if f["role"] == "jiutai"]
+    inside = np.array([_sung(phrases, t, FRAME_S + 1e-6) for t in g.times])
+    outside = np.array([not _sung(phrases, t, -FRAME_S - 1e-6) for t in g.times])
+    assert inside.sum() > 1000 and outside.sum() > 1000
+    for f in chorus:
+        for joint in ("Spine", "Head"):
+            i = g.index[f"{f['node']}_{joint}"]
+            assert g.g.nodes[i].rotation in (None, [0, 0, 0, 1])       # rest rotation: identity
+            ang = np.array([_angle(q) for q in g.channels[(i, "rotation")]])
+            assert ang[inside].min() > 1e-4, (f["name"], joint, ang[inside].min())
+            assert ang[outside].max() < 1e-6, (f["name"], joint, ang[outside].max())
+        for t0, t1 in phrases:
+            k = int(np.argmin(np.abs(g.times - 0.5 * (t0 + t1))))
+            chest = g.world(g.index[f"{f['node']}_Chest"], k)[:3, :3]
+            head = g.world(g.index[f"{f['node']}_Head"], k)[:3, :3]
+            assert chest[0, 1] < -np.sin(0.03), (f["name"], t0, chest[0, 1])      # up axis towards -X
+            lift = np.arcsin(head[1, 2]) - np.arcsin(chest[1, 2])                  # facing (+Z) pitched up
+            assert lift > 0.05, (f["name"], t0, lift)
+
+
+def test_chorus_holds_its_fan_upright_while_it_chants(built):
+    """The fan lies closed before the knees at rest and stands upright while the chorus sings
+    (JPARC, "Fans": taken up just before chanting, held vertically in the right hand to the left
+    of the right knee, laid down at the end): one end on the floor, the other at the right hand,
+    at every 10th key inside each phrase; flat on the floor at every 10th key more than 1.5 s
+    away from any phrase."""
+    g, p = built["glb"], built["params"]
+    phrases = _chorus_phrases(built["score"])
+    floor = p.floor_height_m
+    for f in (f for f in built["entry"]["figures"] if f["role"] == "jiutai"):
+        fan, hand = g.index[f"{f['node']}_Fan"], g.index[f"{f['node']}_RightHand"]
+        for k in range(0, len(g.times), 10):
+            t = g.times[k]
+            m = g.world(fan, k)
+            v = g.mesh_vertices(fan) @ m[:3, :3].T + m[:3, 3]
+            assert v[:, 1].min() > floor - 1e-3, (f["name"], t)
+            if _sung(phrases, t, 0.0):
+                assert v[:, 1].min() < floor + 0.01 and np.ptp(v[:, 1]) > 0.25, (f["name"], t)
+                top = v[np.argmax(v[:, 1])]
+                assert np.linalg.norm(top - g.world(hand, k)[:3, 3]) < 0.06, (f["name"], t)
+            elif not _sung(phrases, t, -1.5):
+                assert np.ptp(v[:, 1]) < 0.02 and v[:, 1].max() < floor + 0.02, (f["name"], t)
 
 
 def test_bundle_entry_validates_and_a_broken_one_is_refused(built, tmp_path):

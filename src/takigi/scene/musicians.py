@@ -33,18 +33,42 @@ hang from the Spine) whose parts
 are rigid meshes on their joints (no skin: the parts overlap at the joints, so nothing opens
 when a joint turns); its instrument and props are rigid on a joint. A figure's parts are merged per rigid body
 (the joints that move: Root with the props, Spine with the arms that do not strike, Chest with
-the head, each striking arm's three segments), with their colours as COLOR_0, one material:
-53 draws for the fourteen figures.
+the head, each striking arm's three segments; in the chorus the head and the fan on their own),
+with their colours as COLOR_0, one material: 69 draws for the fourteen figures.
 Rest rotations are identity: a joint's axes are the figure's (facing +Z, its left +X).
 
 The motion (takigi.scene.musician_motion) is one glTF animation `musicians`, LINEAR keys at
-30 fps plus each stroke time, over the score's length: breathing in every chest, the drummers'
-striking arms (lifted before each stroke of their instrument and landing on its time), the
-nohkan player's sway on its phrases. The score has no chorus part (docs/formats/score.md), so
-the chorus only breathes.
+30 fps plus each stroke time and each chorus phrase's start and end, over the score's length:
+breathing in every chest, the drummers' striking arms (lifted before each stroke of their
+instrument and landing on its time), the nohkan player's sway on its phrases, and the chorus
+with its chant (the score's `jiutai` phrases, `chant_phrases`):
+
+- **the fan** (its own node `<figure>_Fan` on the Root): lying closed before the knees at rest,
+  taken up just before the chant and held upright, one end on the floor to the left of the right
+  knee, its top in the right hand, laid down again when the phrase ends. JPARC, "Fans"
+  (jparc.online/nohgaku_top/performance-nohgaku/costumes/fans/): "Just before chanting, they
+  carefully pick up their fans [...] hold them vertically in their right hands, to the left of
+  their right knees. At the end of a chant section, they place the fans back on the floor";
+  M. Stopes, *Plays of Old Japan: The No* (1913), "The Chorus": "raised upright, with one end
+  touching the ground, and [...] laid down again directly the words are finished";
+- **the chant posture** `chant_posture(t)` in [0, 1], 0 outside every phrase: the upper body
+  (Spine) leans CHANT_LEAN_RAD towards the stage from the hips and the head (Head, its own body
+  in the chorus) lifts CHANT_HEAD_RAD against it, reached within CHANT_RAMP_S of the phrase's
+  start and left within CHANT_RAMP_S of its end (smoothstep; at most 0.3 of a short phrase),
+  so the figure is at rest again exactly when the phrase ends. The angles are authored: the
+  sources describe the fan and the breath, and the fan held "to straighten their posture"
+  (JPARC, ibid.), not a measured lean;
+- **the breath** (`chant_breath`): the resting sine, but before each phrase's start a deeper
+  breath in (CHANT_BREATH_DEPTH x the resting amplitude, over CHANT_INHALE_S) and through the
+  phrase one slow breath out; the chorus leader signals "changes in rhythm and intensity
+  through his chant and breath" (JPARC, "Jiutai", jparc.online/nohgaku_top/performance-nohgaku/
+  performers/jiutai/), and a sung phrase is one exhalation.
 
 Approximations: the fue is held up throughout (not lowered between phrases); a figure's hands
-hold their instrument without fingers; the kakegoe are not given to a drummer's head.
+hold their instrument without fingers; the kakegoe are not given to a drummer's head; the
+chorus's hands do not reach down for the fan (it turns up about its right end into the resting
+right hand, "with both hands" is not modelled); all eight chant in unison with the same
+posture curve (their breaths keep their own rates between phrases).
 """
 
 from __future__ import annotations
@@ -98,6 +122,19 @@ STRIKE = {
     "otsuzumi": ({"Arm": ((0.0, 1.0, 0.0), -1.1), "ForeArm": ((0.0, 1.0, 0.0), -0.9)}, 0.9, ("Right",)),
 }
 BREATH_LIFT_M, BREATH_TILT_RAD = 0.003, 0.012
+# the chorus's chant (module docstring): lean of the upper body towards the stage, head lift
+# against it (a negative rotation about the figure's +X lifts the face), ramps at a phrase's edges
+CHANT_LEAN_RAD, CHANT_HEAD_RAD, CHANT_RAMP_S = 0.06, -0.08, 0.6
+CHANT_INHALE_S, CHANT_BREATH_DEPTH = 0.9, 2.0
+# the fan: its right end (the pivot, figure frame) lying before the knees and standing upright
+# on the floor left of the right knee, its top in the right hand (ARMS["rest"]); taken up over
+# [t0 - FAN_LEAD_S, t0 - FAN_LEAD_S + FAN_MOVE_S], laid down over [t1, t1 + FAN_MOVE_S]
+FAN_SIZE_M = (0.30, 0.018, 0.032)            # closed: length (along +X lying), thickness, width
+FAN_FLOOR_PIVOT_M = (-0.15, 0.009, 0.39)
+FAN_UPRIGHT_PIVOT_M = (-0.134, 0.004, 0.40)
+FAN_UPRIGHT_AXIS = (0.0, 0.274, -0.10)       # its length, leaning back to the hand
+FAN_LEAD_S, FAN_MOVE_S = 0.8, 0.5
+FAN_HOP_M = 0.015         # lifted clear of the boards on the way: the end's corners swing through 9 mm
 
 # linear RGB of each part (formal dark dress), written as COLOR_0: one draw per rigid body,
 # not one per colour (glTF 2.0 section 3.7.2.1: COLOR_0 x baseColorFactor)
@@ -257,12 +294,13 @@ def _arm_points(seat: Seat, hip: float) -> dict[str, np.ndarray]:
 
 
 def figure_parts(seat: Seat) -> tuple[dict[str, np.ndarray], dict[str, dict[str, list[Mesh]]]]:
-    """(joint positions, {joint or "props": {material: [meshes]}}) of one figure in its own
-    frame (facing +Z, floor at y = 0, the hips above the origin); "props" stay on the figure node."""
+    """(joint positions, {joint, "props" or "Fan": {material: [meshes]}}) of one figure in its own
+    frame (facing +Z, floor at y = 0, the hips above the origin); "props" stay on the figure node,
+    a chorus figure's "Fan" is lying on the floor (its node's rest pose)."""
     hip = HIP_STOOL_M if seat.pose == "stool" else HIP_SEIZA_M
     J = _arm_points(seat, hip)
     H = J["Root"]
-    parts: dict[str, dict[str, list[Mesh]]] = {j: {} for j in JOINTS + ["props"]}
+    parts: dict[str, dict[str, list[Mesh]]] = {j: {} for j in JOINTS + ["props", "Fan"]}
 
     def add(joint, mat, mesh):
         parts[joint].setdefault(mat, []).append(mesh)
@@ -345,9 +383,110 @@ def figure_parts(seat: Seat) -> tuple[dict[str, np.ndarray], dict[str, dict[str,
             stick.positions[:, 1] += top - stick.positions[:, 1].min()     # its lowest point on the head
             add(side + "Hand", "stick", stick)
     elif seat.role == "jiutai":
-        z = 0.5 * (SEIZA_FRONT_M + 0.36)
-        add("props", "fan", box([0.0, 0.009, z], [0.30, 0.018, 0.032]))
+        x, y, z = FAN_FLOOR_PIVOT_M
+        add("Fan", "fan", box([x + FAN_SIZE_M[0] / 2, y, z], list(FAN_SIZE_M)))
     return J, parts
+
+
+# ---------------------------------------------------------------------- the chant
+
+def chant_phrases(score: dict, merge_abutting: bool = True) -> list[tuple[float, float]]:
+    """The score's jiutai phrases as (start, end) seconds in time order (takigi.music.score
+    timed_events); overlapping phrases, and with `merge_abutting` ones that end where the next
+    begins, joined into one."""
+    from takigi.music import score as scorelib
+
+    out: list[tuple[float, float]] = []
+    for e in scorelib.timed_events(score):
+        if e["instrument"] != "jiutai":
+            continue
+        t0, t1 = e["t"], e["t"] + e["dur"]
+        if out and (t0 < out[-1][1] - 1e-9 or (merge_abutting and t0 <= out[-1][1] + 1e-9)):
+            out[-1] = (out[-1][0], max(out[-1][1], t1))
+        else:
+            out.append((t0, t1))
+    return out
+
+
+def _smoothstep(u: np.ndarray) -> np.ndarray:
+    u = np.clip(u, 0.0, 1.0)
+    return u * u * (3.0 - 2.0 * u)
+
+
+def _plateau(t: np.ndarray, a: float, b: float, c: float, d: float) -> np.ndarray:
+    """0 before a, smoothstep up to 1 at b, 1 to c, down to 0 at d, 0 after (a <= b <= c <= d)."""
+    up = _smoothstep((t - a) / max(b - a, 1e-9))
+    down = 1.0 - _smoothstep((t - c) / max(d - c, 1e-9))
+    return np.where((t < a) | (t > d), 0.0, np.minimum(up, down))
+
+
+def chant_posture(t: np.ndarray, phrases: list[tuple[float, float]]) -> np.ndarray:
+    """c(t) in [0, 1] (module docstring): 0 outside every phrase and at its edges, 1 from
+    CHANT_RAMP_S (at most 0.3 x the phrase) after its start to as long before its end."""
+    t = np.asarray(t, dtype=np.float64)
+    c = np.zeros_like(t)
+    for t0, t1 in phrases:
+        r = min(CHANT_RAMP_S, 0.3 * (t1 - t0))
+        c = np.maximum(c, _plateau(t, t0, t0 + r, t1 - r, t1))
+    return c
+
+
+def chant_breath(t: np.ndarray, rest: np.ndarray, phrases: list[tuple[float, float]]) -> np.ndarray:
+    """The breath phase of a chorus figure: `rest` (its resting sine, takigi.scene.musician_motion
+    .breathing) blended, over CHANT_INHALE_S before each phrase, into a breath in to
+    CHANT_BREATH_DEPTH at its start, then one breath out to -1 at its end, and back to `rest`
+    over CHANT_INHALE_S after it."""
+    t = np.asarray(t, dtype=np.float64)
+    b = np.asarray(rest, dtype=np.float64).copy()
+    for t0, t1 in phrases:
+        w = _plateau(t, t0 - CHANT_INHALE_S, t0, t1, t1 + CHANT_INHALE_S)
+        out = CHANT_BREATH_DEPTH + (-1.0 - CHANT_BREATH_DEPTH) * _smoothstep((t - t0) / (t1 - t0))
+        b = (1.0 - w) * b + w * out
+    return b
+
+
+def fan_raised(t: np.ndarray, phrases: list[tuple[float, float]]) -> np.ndarray:
+    """f(t) in [0, 1]: 0 with the fan on the floor, 1 held upright (module docstring); kept up
+    across a gap between phrases too short to lay it down and take it up again."""
+    t = np.asarray(t, dtype=np.float64)
+    spans: list[list[float]] = []
+    for t0, t1 in phrases:
+        a, d = t0 - FAN_LEAD_S, t1 + FAN_MOVE_S
+        if spans and a <= spans[-1][1]:
+            spans[-1][1] = max(spans[-1][1], d)
+        else:
+            spans.append([a, d])
+    f = np.zeros_like(t)
+    for a, d in spans:
+        f = np.maximum(f, _plateau(t, a, a + FAN_MOVE_S, d - FAN_MOVE_S, d))
+    return f
+
+
+def _quat_from_matrix(m: np.ndarray) -> np.ndarray:
+    """xyzw of a rotation matrix (Shepperd 1978: from the largest of w, x, y, z)."""
+    m = np.asarray(m, dtype=np.float64)
+    tr = np.trace(m)
+    cand = [tr, m[0, 0], m[1, 1], m[2, 2]]
+    k = int(np.argmax(cand))
+    if k == 0:
+        w = 0.5 * math.sqrt(1.0 + tr)
+        q = [(m[2, 1] - m[1, 2]) / (4 * w), (m[0, 2] - m[2, 0]) / (4 * w), (m[1, 0] - m[0, 1]) / (4 * w), w]
+    else:
+        i, j, l = k - 1, k % 3, (k + 1) % 3
+        r = 0.5 * math.sqrt(1.0 + m[i, i] - m[j, j] - m[l, l])
+        q = [0.0, 0.0, 0.0, (m[l, j] - m[j, l]) / (4 * r)]
+        q[i], q[j], q[l] = r, (m[j, i] + m[i, j]) / (4 * r), (m[l, i] + m[i, l]) / (4 * r)
+    q = np.asarray(q)
+    return q / np.linalg.norm(q)
+
+
+def fan_upright_rotation() -> np.ndarray:
+    """The fan's rotation (xyzw) from lying to upright: its length (+X lying) onto
+    FAN_UPRIGHT_AXIS, its width (+Z lying) across the figure (+X), its thickness facing front."""
+    d = np.asarray(FAN_UPRIGHT_AXIS, dtype=np.float64)
+    d = d / np.linalg.norm(d)
+    x = np.array([1.0, 0.0, 0.0])
+    return _quat_from_matrix(np.stack([d, np.cross(x, d), x], axis=1))
 
 
 # ---------------------------------------------------------------------- the glTF
@@ -359,10 +498,11 @@ def _quat_y(deg: float) -> list[float]:
 
 def _bodies(seat: Seat, parts: dict) -> dict[str, dict[str, list[Mesh]]]:
     """The parts regrouped on the joints that move: the props on Root (the figure node never
-    moves), the head on the Chest (no nod is animated), an arm that does not strike on the Spine."""
+    moves), the head on the Chest (except in the chorus, whose head lifts to chant), an arm
+    that does not strike on the Spine, the chorus's fan on its own node."""
     moving = {side + j for side in (STRIKE[seat.instrument][2] if seat.instrument in STRIKE else ())
               for j in ("Arm", "ForeArm", "Hand")}
-    target = {"props": "Root", "Head": "Chest"}
+    target = {"props": "Root"} if seat.role == "jiutai" else {"props": "Root", "Head": "Chest"}
     for side in ("Left", "Right"):
         for j in ("Arm", "ForeArm", "Hand"):
             if side + j not in moving:
@@ -401,7 +541,13 @@ def build_musicians(params, score: dict, seed: int = 0) -> tuple[GltfBuilder, di
     seats = seat_layout(params)
     duration = scorelib.duration_s(score)
     events = {inst: mm.strokes(score, inst) for inst in STRIKE}
-    times = mm.key_times(duration, [e["t"] for ev in events.values() for e in ev])
+    phrases = chant_phrases(score)
+    sung = chant_phrases(score, merge_abutting=False)      # each phrase start: a breath
+    times = mm.key_times(duration, [e["t"] for ev in events.values() for e in ev] +
+                         [t for ph in phrases for t in ph])
+    chant = chant_posture(times, phrases)
+    fan = fan_raised(times, phrases)
+    fan_up = fan_upright_rotation()
     mesh_cache: dict[tuple, int] = {}
     figure_nodes, figures, channels = [], [], []
     for index, seat in enumerate(seats):
@@ -423,17 +569,36 @@ def build_musicians(params, score: dict, seed: int = 0) -> tuple[GltfBuilder, di
         for j in JOINTS:
             if PARENT[j]:
                 gb.add_child(node_of[PARENT[j]], node_of[j])
+        if bodies.get("Fan"):
+            pivot = np.asarray(FAN_FLOOR_PIVOT_M)
+            key = kind + ("Fan",)
+            if key not in mesh_cache:
+                mesh_cache[key] = _body_mesh(gb, material, f"{seat.role}_fan", bodies["Fan"], pivot)
+            node_of["Fan"] = gb.node(f"{seat.name}_Fan", mesh=mesh_cache[key], translation=pivot - J["Root"])
+            gb.add_child(node_of["Root"], node_of["Fan"])
         kids = [node_of["Root"]]
         figure_nodes.append(gb.node(seat.name, children=kids, translation=seat.position_m,
                                     rotation=_quat_y(seat.facing_deg),
                                     extras={"role": seat.role, "instrument": seat.instrument, "pose": seat.pose}))
         # ---- motion
         s = mm.breathing(times, index, seed)
+        if seat.role == "jiutai":
+            s = chant_breath(times, s, sung)
         chest_rest = J["Chest"] - J["Spine"]
         channels.append((node_of["Chest"], "translation",
                          chest_rest[None, :] + np.outer(s, [0.0, BREATH_LIFT_M, 0.0])))
         channels.append((node_of["Chest"], "rotation",
                          quat.from_axis_angle(np.broadcast_to([1.0, 0.0, 0.0], (len(times), 3)), -BREATH_TILT_RAD * s)))
+        if seat.role == "jiutai":
+            x_axis = np.broadcast_to([1.0, 0.0, 0.0], (len(times), 3))
+            channels.append((node_of["Spine"], "rotation", quat.from_axis_angle(x_axis, CHANT_LEAN_RAD * chant)))
+            channels.append((node_of["Head"], "rotation", quat.from_axis_angle(x_axis, CHANT_HEAD_RAD * chant)))
+            lying, upright = np.asarray(FAN_FLOOR_PIVOT_M), np.asarray(FAN_UPRIGHT_PIVOT_M)
+            hop = np.outer(4.0 * fan * (1.0 - fan), [0.0, FAN_HOP_M, 0.0])
+            channels.append((node_of["Fan"], "translation",
+                             (lying - J["Root"])[None, :] + np.outer(fan, upright - lying) + hop))
+            channels.append((node_of["Fan"], "rotation",
+                             quat.slerp(np.array([0.0, 0.0, 0.0, 1.0]), fan_up, fan)))
         if seat.instrument == "nohkan":
             roll, lean = mm.flute_sway(times, score)
             q = quat.mul(quat.from_axis_angle(np.broadcast_to([0.0, 0.0, 1.0], (len(times), 3)), roll),
