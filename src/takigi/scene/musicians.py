@@ -66,9 +66,10 @@ with its chant (the score's `jiutai` phrases, `chant_phrases`):
 
 Approximations: the fue is held up throughout (not lowered between phrases); a figure's hands
 hold their instrument without fingers; the kakegoe are not given to a drummer's head; the
-chorus's hands do not reach down for the fan (it turns up about its right end into the resting
-right hand, "with both hands" is not modelled); all eight chant in unison with the same
-posture curve (their breaths keep their own rates between phrases).
+chorus's hands do not reach down for the fan (it turns up about its right end in front of the
+knees, then tilts back into the resting right hand; "with both hands" is not modelled); all
+eight chant in unison with the same posture curve (their breaths keep their own rates between
+phrases).
 """
 
 from __future__ import annotations
@@ -135,6 +136,9 @@ FAN_UPRIGHT_PIVOT_M = (-0.134, 0.004, 0.40)
 FAN_UPRIGHT_AXIS = (0.0, 0.274, -0.10)       # its length, leaning back to the hand
 FAN_LEAD_S, FAN_MOVE_S = 0.8, 0.5
 FAN_HOP_M = 0.015         # lifted clear of the boards on the way: the end's corners swing through 9 mm
+# the way up: first turned about the figure's Z to stand straight in front of the knees, then
+# tilted back into the hand (a straight slerp would sweep the fan's far end through the lap)
+FAN_STAND_AT = 0.6
 
 # linear RGB of each part (formal dark dress), written as COLOR_0: one draw per rigid body,
 # not one per colour (glTF 2.0 section 3.7.2.1: COLOR_0 x baseColorFactor)
@@ -480,6 +484,18 @@ def _quat_from_matrix(m: np.ndarray) -> np.ndarray:
     return q / np.linalg.norm(q)
 
 
+def fan_rotation(f: np.ndarray) -> np.ndarray:
+    """The fan's rotation (xyzw, F x 4) at raised fraction f in [0, 1]: from lying (identity)
+    to standing straight up in front of the knees at FAN_STAND_AT, then to fan_upright_rotation."""
+    from takigi.motion import quat
+
+    f = np.asarray(f, dtype=np.float64)
+    stand = np.array([0.0, 0.0, math.sin(math.pi / 4), math.cos(math.pi / 4)])    # +X onto +Y
+    first = quat.slerp(np.array([0.0, 0.0, 0.0, 1.0]), stand, np.clip(f / FAN_STAND_AT, 0.0, 1.0))
+    second = quat.slerp(stand, fan_upright_rotation(), np.clip((f - FAN_STAND_AT) / (1.0 - FAN_STAND_AT), 0.0, 1.0))
+    return np.where((f <= FAN_STAND_AT)[..., None], first, second)
+
+
 def fan_upright_rotation() -> np.ndarray:
     """The fan's rotation (xyzw) from lying to upright: its length (+X lying) onto
     FAN_UPRIGHT_AXIS, its width (+Z lying) across the figure (+X), its thickness facing front."""
@@ -547,7 +563,6 @@ def build_musicians(params, score: dict, seed: int = 0) -> tuple[GltfBuilder, di
                          [t for ph in phrases for t in ph])
     chant = chant_posture(times, phrases)
     fan = fan_raised(times, phrases)
-    fan_up = fan_upright_rotation()
     mesh_cache: dict[tuple, int] = {}
     figure_nodes, figures, channels = [], [], []
     for index, seat in enumerate(seats):
@@ -597,8 +612,7 @@ def build_musicians(params, score: dict, seed: int = 0) -> tuple[GltfBuilder, di
             hop = np.outer(4.0 * fan * (1.0 - fan), [0.0, FAN_HOP_M, 0.0])
             channels.append((node_of["Fan"], "translation",
                              (lying - J["Root"])[None, :] + np.outer(fan, upright - lying) + hop))
-            channels.append((node_of["Fan"], "rotation",
-                             quat.slerp(np.array([0.0, 0.0, 0.0, 1.0]), fan_up, fan)))
+            channels.append((node_of["Fan"], "rotation", fan_rotation(fan)))
         if seat.instrument == "nohkan":
             roll, lean = mm.flute_sway(times, score)
             q = quat.mul(quat.from_axis_angle(np.broadcast_to([0.0, 0.0, 1.0], (len(times), 3)), roll),
