@@ -93,9 +93,7 @@ def live(cloth_case):
                  f"skipped: {c}.stats.skipped - s0}}; {c}.maxSteps = undefined; {c}.advanceTo({T_C}); "
                  f"return {{...r, k2: {c}.k, exact2: {c}.exact, x: {X}}}; }})()"},
     ]
-    # the floor reflection off: with it two renders of the same time differ in a few pixels by one
-    # level, with or without the cloth (the reflection pass, not this work: measured, cloth=off too)
-    out = _job(bundle, viewer_query(W, H, camera="closeup", fire="off", extra={"reflection": 0}), steps)
+    out = _job(bundle, viewer_query(W, H, camera="closeup", fire="off"), steps)   # the floor mirror on
     return out, out["results"]
 
 

@@ -182,10 +182,10 @@ def test_frames_three_seconds_apart_differ_where_the_performer_is(perf):
     changed_out = np.mean(diff[~inside] > 8)
     assert changed_in > 0.15, changed_in
     assert changed_out < 0.05 and changed_out < changed_in / 4, (changed_in, changed_out)
-    # the same t renders the same figure after another t (the pose is exact; SwiftShader's
-    # floor reflection pass differs by up to 2 levels on ~0.1 % of the pixels between calls)
+    # the same t renders the same frame after another t, bit for bit (the pose is exact, and the
+    # floor mirror's shadows are this instant's: tests/browser/test_render_repeat.py)
     again = np.abs(png_array(perf["again"]).astype(int) - png_array(perf["first"]).astype(int)).max(axis=2)
-    assert again.max() <= 3 and np.mean(again > 0) < 0.01, (again.max(), np.mean(again > 0))
+    assert again.max() == 0, (again.max(), np.mean(again > 0))
     print(f"changed pixels: {changed_in:.3f} inside the performer's box, {changed_out:.4f} outside")
 
 

@@ -99,4 +99,4 @@ def test_no_white_out_from_dusk_to_night_and_back(sweep):
     first, again = sweep["states"][0], sweep["states"][6]
     assert again["exposure"] == first["exposure"] and again["meanUp"] == first["meanUp"]
     diff = np.abs(sweep["images"][0].astype(int) - sweep["images"][6].astype(int))
-    assert diff.max() <= 2 and np.mean(diff > 0) < 1e-3   # (a few pixels of the floor's mirror pass round)
+    assert diff.max() == 0, (int(diff.max()), int((diff > 0).sum()))   # bit-identical, the floor mirror on

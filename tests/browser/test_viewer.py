@@ -105,12 +105,10 @@ def test_gold_brightness_follows_the_flicker(frames):
 
 
 def _same_picture(a, b, stage):
-    """Equal but for the floor mirror pass's rounding (docs/viewer.md, "Known limits": a few
-    stage pixels by one level between two renders of one instant; with reflection=0 the
-    frames are bit-identical)."""
+    """Bit-identical, the floor mirror included (one instant renders the same whatever was
+    drawn before: tests/browser/test_render_repeat.py); `stage` names where a difference is."""
     diff = np.abs(a.astype(int) - b.astype(int)).max(axis=-1)
-    assert diff.max() <= 1 and np.mean(diff > 0) < 5e-3, (int(diff.max()), float(np.mean(diff > 0)))
-    assert not (diff > 0)[~stage].any()
+    assert diff.max() == 0, (int(diff.max()), int((diff > 0).sum()), int((diff > 0)[stage].sum()))
 
 
 def test_frames_are_deterministic(frames, bundle_dir, tmp_path):

@@ -357,9 +357,11 @@ export class App {
     const xr = this.renderer.xr;
     let view: THREE.Camera = this.camera;
     if (xr.enabled && xr.isPresenting) { xr.updateCamera(this.camera); view = unionCamera(xr.getCamera(), this.eyesUnion); }
-    if (this.floor && this.reflectionOn) this.floor.updateReflection(this.renderer, this.scene, view, this.reflectiveMeshes);
+    const sm = this.renderer.shadowMap, auto = sm.autoUpdate;
+    // the mirror pass renders this frame's shadow maps first (floor.ts); the main render reuses them
+    if (this.floor && this.reflectionOn && this.floor.updateReflection(this.renderer, this.scene, view, this.reflectiveMeshes)) sm.autoUpdate = false;
     if (this.floor) this.floor.material.uniforms.uReflStrength.value = this.reflectionOn ? 1 : 0;
-    this.renderer.render(this.scene, this.camera);
+    try { this.renderer.render(this.scene, this.camera); } finally { sm.autoUpdate = auto; }
   }
 
   /** ID pass for tests: costume = (1, slot * 32 / 255, 0), other performer parts = white,

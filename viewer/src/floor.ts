@@ -51,16 +51,38 @@ export class AnalyticSurface {
   /** Render the mirror image (call once per frame before the main render). `hide`: every mesh
    *  drawn with this material; a mesh that samples tReflection while being drawn into it forms a
    *  WebGL feedback loop (undefined; Chromium drops the draw with GL_INVALID_OPERATION). They lie
-   *  in or below the mirror plane, which the Reflector's oblique near plane clips anyway. */
-  updateReflection(renderer: THREE.WebGLRenderer, scene: THREE.Scene, camera: THREE.Camera, hide: THREE.Object3D[]): void {
+   *  in or below the mirror plane, which the Reflector's oblique near plane clips anyway.
+   *  Returns true when it rendered this frame's shadow maps (see below): the caller's main
+   *  render then need not render them again. */
+  updateReflection(renderer: THREE.WebGLRenderer, scene: THREE.Scene, camera: THREE.Camera, hide: THREE.Object3D[]): boolean {
     const r = this.reflector;
-    if (!r || !this.texMatrix) return;
+    if (!r || !this.texMatrix) return false;
     const vis = hide.map((o) => o.visible);
+    // three.js's Reflector renders the mirror with shadowMap.autoUpdate off: it would reuse the
+    // maps of the last render, those of the previously drawn instant, so the mirror's shadows
+    // (and the frame) depended on what was drawn before. needsUpdate makes its render draw this
+    // frame's maps, with the hidden meshes back in place for that pass (the floor casts shadows).
+    const sm = renderer.shadowMap, smRender = sm.render, needs = sm.needsUpdate;
+    const maps = sm.enabled && (sm.autoUpdate || sm.needsUpdate);
+    if (maps) {
+      sm.needsUpdate = true;
+      sm.render = (...x: Parameters<typeof smRender>) => {
+        hide.forEach((o, i) => (o.visible = vis[i]));
+        try { smRender.apply(sm, x); } finally { hide.forEach((o) => (o.visible = false)); }
+      };
+    }
     hide.forEach((o) => (o.visible = false));
-    (r.onBeforeRender as any).call(r, renderer, scene, camera);
-    hide.forEach((o, i) => (o.visible = vis[i]));
+    try {
+      (r.onBeforeRender as any).call(r, renderer, scene, camera);
+    } finally {
+      sm.render = smRender;
+      hide.forEach((o, i) => (o.visible = vis[i]));
+    }
+    const fresh = maps && !sm.needsUpdate;      // WebGLShadowMap.render clears needsUpdate once it has drawn the maps
+    if (!fresh) sm.needsUpdate = needs;         // not drawn (the camera below the mirror, no shadow lights)
     // the Reflector's textureMatrix maps its local positions; the floor shader passes world ones
     this.reflMatrix.copy(this.texMatrix).multiply(new THREE.Matrix4().copy(r.matrixWorld).invert());
+    return fresh;
   }
 }
 

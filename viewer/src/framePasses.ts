@@ -88,11 +88,17 @@ export class FramePasses {
 
   private install(): void {
     const a = this.app, r = a.renderer, gl = r.getContext() as WebGL2RenderingContext;
-    let cur: Target = 'eyes';
+    let cur: Target = 'eyes', inShadow = 0;
+    // a shadow pass ends by binding back the target it was called in (the mirror's, floor.ts):
+    // that puts a pass back, it does not start one, so it is not counted as a bind
+    this.wrap(r.shadowMap, 'render', (orig) => ((...x: unknown[]) => {
+      inShadow++;
+      try { return (orig as (...y: unknown[]) => unknown).apply(r.shadowMap, x); } finally { inShadow--; }
+    }) as never);
     this.wrap(r, 'setRenderTarget', (orig) => ((t: THREE.RenderTarget | null, ...rest: unknown[]) => {
       cur = this.classify(t);
       const f = this.frame;
-      if (f) {
+      if (f && !(inShadow > 0 && cur !== 'shadow')) {
         f.binds[cur]++;
         if (cur === 'shadow' && !this.seenMaps.has(t)) { this.seenMaps.add(t); f.shadowMaps++; }
       }
@@ -103,14 +109,15 @@ export class FramePasses {
     }
     if (!this.timing) return;
     // exclusive times: a pass nested in another is subtracted from its parent; inside the cloth
-    // steps (which pose the figure at their own times) and the mirror render nothing is split off
+    // steps (which pose the figure at their own times) nothing is split off, inside the mirror
+    // render only the shadow maps (floor.ts renders this frame's maps there, before the mirror)
     const stack: { name: string; child: number }[] = [];
     const sync = (this.sync ??= syncer(gl));
     const timed = <T extends object, K extends keyof T>(obj: T | null | undefined, key: K, name: string) => {
       if (!obj || typeof obj[key] !== 'function') return;
       this.wrap(obj, key, (orig) => ((...x: unknown[]) => {
         const ms = this.frame?.ms, top = stack[stack.length - 1];
-        if (!ms || (top && (top.name === 'cloth' || top.name === 'mirror'))) return (orig as (...y: unknown[]) => unknown).apply(obj, x);
+        if (!ms || (top && (top.name === 'cloth' || (top.name === 'mirror' && name !== 'shadow maps')))) return (orig as (...y: unknown[]) => unknown).apply(obj, x);
         sync();
         const t0 = performance.now();
         stack.push({ name, child: 0 });
