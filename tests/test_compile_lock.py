@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 import compile_lock
+import takigi.fit  # noqa: F401  (installs takigi.fit.linkage, whose mark is in numba's cache key)
 
 KERNELS = textwrap.dedent("""
     from numba import njit
@@ -34,6 +35,7 @@ CHILD = textwrap.dedent("""
     sys.path[:0] = [{tests!r}, {mod!r}]
     import compile_lock
     compile_lock.install()
+    import takigi.fit  # the parent's linkage hook too: numba's cache key carries its mark
     import numpy as np
     import lockmod
     print("calling", flush=True)
