@@ -9,7 +9,11 @@ For the default costume relaxed with the given settings (takigi.cloth.session.de
   displacement over the last step), as tests/cloth/test_motion.py -k rest;
 - kata: the default performance's first --kata-s seconds after the lead-in, every frame at
   30 Hz: the worst thread edge and the worst frame's 99th percentile (measure.thread_strain);
-  the capsule depth; the BTF corners below cos 0.99 (vertex tangents) on the last frame;
+  the capsule depth; the BTF tangents on every one of those frames, per triangle corner: the
+  shader's (frames.shader_tangents, what btf_frag.glsl uses) against the triangle's dP/du in
+  the shading plane and in full (frames.seen_cosines), and the vertex tangents of the bake
+  (frames.tangent_cosines); the worst frame's share of corners below cos 0.99 and the lowest
+  cosine of each;
 - swing: the scripted swing and walk (1 s settling, 1 s lead-in, --swing-s of motion, every
   5th step), worst edge and p99, as the swing_walk fixture;
 - CPU time per step (time.process_time over the kata's steps; a loaded host inflates it:
@@ -41,6 +45,21 @@ def settings_from(args) -> Settings:
         comp[k] = float(v)
     return dataclasses.replace(s, soft_every=args.soft_every, substeps=args.substeps, compliance=comp,
                                order=args.order, seams_first=args.seams_first or Settings().seams_first)
+
+
+def edge_name(g, k: int) -> str:
+    """Thread edge k of measure.thread_strain as 'panel row col thread'."""
+    from takigi.cloth import garment as gm
+    c = g.constraints
+    sel = np.flatnonzero(c.kind <= 1)
+    i = int(c.pairs[sel[k], 0])
+    ns, nt = gm.BODY_GRID
+    ms, mt = gm.SLEEVE_GRID
+    offs = np.cumsum([0, ns * nt, ns * nt, ms * mt, ms * mt])
+    part = int(np.searchsorted(offs, i, side="right") - 1)
+    row, col = divmod(i - int(offs[part]), ns if part < 2 else ms)
+    name = ("body left", "body right", "sleeve left", "sleeve right")[part]
+    return f"{name} row {row} col {col} {c.KINDS[c.kind[sel[k]]]}"
 
 
 def main(argv=None) -> int:
@@ -78,6 +97,9 @@ def main(argv=None) -> int:
     from takigi.motion.performance import performance
     run = Run(setup, performance(None), settle_s=2.0, lead_in_s=1.0)
     mx, p99, depth, cpu, n = 0.0, 0.0, 0.0, 0.0, 0
+    uv, faces = g.fabric_uv_m, g.faces.astype(np.int64)
+    tan = {"shader in frame": [0.0, 1.0], "shader full": [0.0, 1.0], "vertex": [0.0, 1.0]}
+    worst_at = None
     while run.time < args.kata_s - 1e-9:
         c = time.process_time()
         run.step()
@@ -85,17 +107,22 @@ def main(argv=None) -> int:
             cpu += time.process_time() - c
             n += 1
         if run.time >= -1e-9 and run.k % 2 == 0:
-            s = measure.thread_strain(run.solver.x, g)
+            x = run.solver.x
+            s = measure.thread_strain(x, g)
+            if s.max() > mx:
+                worst_at = (run.time, int(np.argmax(s)))
             mx, p99 = max(mx, s.max()), max(p99, np.percentile(s, 99))
             _, caps = run.tracks(run.k)
-            depth = max(depth, measure.capsule_depth(run.solver.x, g.group, caps, setup.masks).max())
-    x = run.solver.x
-    uv, faces = g.fabric_uv_m, g.faces.astype(np.int64)
-    _, t = frames.normals_and_tangents(x, faces, uv)
-    cv = frames.tangent_cosines(x, faces, uv, t)
-    print(f"kata {args.kata_s:g} s: worst edge {100 * mx:.2f} %, p99 {100 * p99:.2f} %, capsule depth "
-          f"{1000 * depth:.2f} mm, corners below 0.99 {100 * np.mean(cv < 0.99):.1f} %; "
-          f"{1000 * cpu / max(n, 1):.2f} ms CPU a step")
+            depth = max(depth, measure.capsule_depth(x, g.group, caps, setup.masks).max())
+            nrm, t = frames.normals_and_tangents(x, faces, uv)
+            inf, full = frames.seen_cosines(x, faces, uv, nrm, frames.shader_tangents(x, faces, uv, nrm))
+            for key, cv in (("shader in frame", inf), ("shader full", full),
+                            ("vertex", frames.tangent_cosines(x, faces, uv, t))):
+                tan[key] = [max(tan[key][0], float(np.mean(cv < 0.99))), min(tan[key][1], float(cv.min()))]
+    print(f"kata {args.kata_s:g} s: worst edge {100 * mx:.2f} % ({edge_name(g, worst_at[1])} at {worst_at[0]:.2f} s), "
+          f"p99 {100 * p99:.2f} %, capsule depth {1000 * depth:.2f} mm; {1000 * cpu / max(n, 1):.2f} ms CPU a step")
+    print("kata tangents, corners below cos 0.99 on the worst frame (lowest cos): " + ", ".join(
+        f"{k} {100 * v[0]:.2f} % ({v[1]:.4f})" for k, v in tan.items()))
 
     run = Run(setup, drive.swing_walk_clip(), loop=True, settle_s=1.0, lead_in_s=1.0)
     mx, p99 = 0.0, 0.0

@@ -3,10 +3,12 @@
     .venv/bin/python bench/bench_cloth_frames.py BAKE.npz [--every 10]
 
 Per sampled frame: the fraction of triangle corners whose tangent is more than
-acos(0.99) = 8.1 deg off the triangle's own dP/du (in its plane), for the vertex tangents
-(takigi.cloth.frames.normals_and_tangents, what the bake stores) and for derivative
-tangents (frames.fragment_tangents: dP/du per fragment, orthogonal to the interpolated
-vertex normal); and how rough the surface is at the grid's scale: the corners whose
+acos(0.99) = 8.1 deg off the triangle's own dP/du, for the vertex tangents
+(takigi.cloth.frames.normals_and_tangents, what the bake stores; both in the triangle's
+plane) and for the BTF shader's tangent (frames.shader_tangents: dP/du per fragment,
+orthogonal to the interpolated vertex normal) and the cotangent it used before
+(frames.cotangent_tangents), each against dP/du in the shading plane and in full
+(frames.seen_cosines); and how rough the surface is at the grid's scale: the corners whose
 vertex normal is more than 25.8 deg (cos < 0.9) from the face normal, and those facing
 away from it (a triangle folded over).
 """
@@ -37,12 +39,14 @@ def main(argv=None) -> int:
         x = a["positions"][f].astype(np.float64)
         n, t = frames.normals_and_tangents(x, faces, uv)
         cv = frames.tangent_cosines(x, faces, uv, t)
-        cd = frames.corner_cosines(x, faces, uv, frames.fragment_tangents(x, faces, uv, n))
+        si, sf = frames.seen_cosines(x, faces, uv, n, frames.shader_tangents(x, faces, uv, n))
+        ci, _ = frames.seen_cosines(x, faces, uv, n, frames.cotangent_tangents(x, faces, uv, n))
         _, _, fn = frames.triangle_derivatives(x, faces, uv)
         fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
         dev = np.stack([np.sum(fn * n[faces[:, k]], axis=1) for k in range(3)], 1)
         print(f"t {a['times'][f]:7.2f} s  corners below 0.99: vertex tangents {100 * np.mean(cv < 0.99):5.1f} %, "
-              f"derivative tangents {100 * np.mean(cd < 0.99):5.1f} % (min {cd.min():.3f}); vertex normal > 25.8 deg "
+              f"shader in frame {100 * np.mean(si < 0.99):5.1f} % (min {si.min():.3f}), in full "
+              f"{100 * np.mean(sf < 0.99):5.1f} %, cotangent in frame {100 * np.mean(ci < 0.99):5.1f} %; vertex normal > 25.8 deg "
               f"from the face's {100 * np.mean(dev < 0.9):5.1f} %, facing away {100 * np.mean(dev < 0):4.2f} %")
     return 0
 

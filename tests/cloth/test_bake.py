@@ -85,15 +85,41 @@ def test_baked_tangents_are_the_deformed_meshs(baked):
         assert set(np.unique(arrays["tangents"][f][:, 3])) <= {-127, 127}
 
 
-@pytest.mark.xfail(strict=True, reason="issue 20's target, not met with vertex tangents: the simulated sleeves "
-                                       "crumple at the grid's scale, and 14-20 % of triangle corners see a weft tangent "
-                                       "more than 8 deg off (docs/cloth.md, 'BTF frames')")
+@pytest.mark.xfail(strict=True, reason="not met with vertex tangents (the bake's, the MeshPhysical baseline's): "
+                                       "averaged over the faces round a vertex, 3-5 % of the kata's triangle corners see "
+                                       "a weft tangent more than 8 deg off (docs/cloth.md, 'BTF frames')")
 def test_every_baked_tangent_within_cos_0_99_of_its_triangles_weft(baked):
     arrays, _ = read_bake(baked[0])
     uv = arrays["fabric_uv_m"].astype(np.float64)
     x = arrays["positions"][-1].astype(np.float64)
     cos = frames.tangent_cosines(x, arrays["faces"], uv, arrays["tangents"][-1] / 127.0)
     assert cos.min() > 0.99
+
+
+def test_shader_tangents_of_the_baked_cloth_follow_its_triangles_weft(baked):
+    """The BTF shader's tangent (frames.shader_tangents) on the simulated cloth: in the shading
+    plane it is the triangle's own dP/du at every corner (tests/cloth/test_frames.py checks the
+    rule against an independent dP/du)."""
+    arrays, _ = read_bake(baked[0])
+    uv = arrays["fabric_uv_m"].astype(np.float64)
+    for f in (0, len(arrays["times"]) - 1):
+        x = arrays["positions"][f].astype(np.float64)
+        n, _ = frames.normals_and_tangents(x, arrays["faces"], uv)
+        in_frame, _ = frames.seen_cosines(x, arrays["faces"], uv, n, frames.shader_tangents(x, arrays["faces"], uv, n))
+        assert in_frame.min() > 0.99
+
+
+@pytest.mark.xfail(strict=True, reason="issue 20's target read in full, not met: the smoothed vertex normals tilt "
+                                       "out of the 3.75 cm faces (median 11 deg), and a tangent orthogonal to the "
+                                       "shading normal tilts with it; ~44 % of the kata's corners are more than 8 deg "
+                                       "off dP/du itself (docs/cloth.md, 'BTF frames')")
+def test_shader_tangents_of_the_baked_cloth_within_cos_0_99_of_dpdu_itself(baked):
+    arrays, _ = read_bake(baked[0])
+    uv = arrays["fabric_uv_m"].astype(np.float64)
+    x = arrays["positions"][-1].astype(np.float64)
+    n, _ = frames.normals_and_tangents(x, arrays["faces"], uv)
+    _, full = frames.seen_cosines(x, arrays["faces"], uv, n, frames.shader_tangents(x, arrays["faces"], uv, n))
+    assert full.min() > 0.99
 
 
 def test_derivative_tangents_on_a_folded_sheet_are_the_analytic_weft():

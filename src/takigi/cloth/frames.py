@@ -7,6 +7,11 @@ frame must follow the cloth as it folds: per triangle, dP/du and dP/dv solve
 Programming and Computer Graphics", 3rd ed., section 7.8.3); per vertex the
 area-weighted sums of the face normals and of dP/du, the tangent made orthogonal to the
 normal (Gram-Schmidt), and w = the handedness of (n, t, dP/dv) as glTF's TANGENT.w.
+
+What the BTF shader uses on the live cloth is neither: it takes dP/du per fragment from
+screen-space derivatives and makes it orthogonal to the interpolated normal
+(`shader_tangents`, viewer/src/shaders/btf_frag.glsl). `seen_cosines` measures that tangent
+against the triangle's dP/du (docs/cloth.md, "BTF frames").
 """
 
 from __future__ import annotations
@@ -56,6 +61,63 @@ def tangent_cosines(positions: np.ndarray, faces: np.ndarray, uv: np.ndarray, ta
     when it interpolates the vertex tangent across the face)."""
     faces = np.asarray(faces)
     return corner_cosines(positions, faces, uv, np.asarray(tangents)[faces][..., :3])
+
+
+def shader_tangents(positions: np.ndarray, faces: np.ndarray, uv: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """The weft tangent of viewer/src/shaders/btf_frag.glsl at each triangle corner (T, 3, 3):
+    dP/du of the triangle, made orthogonal to the interpolated normal (`fragment_tangents`)."""
+    return fragment_tangents(positions, faces, uv, normals)
+
+
+def cotangent_tangents(positions: np.ndarray, faces: np.ndarray, uv: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """The tangent the BTF shader used before, per corner (T, 3, 3): Schueler's cotangent frame
+    ("Followup: normal mapping without precomputed tangents", 2013), T = (dp2 x N) du1 +
+    (N x dp1) du2, which solves T . dp = du with T orthogonal to N: the gradient of u, normal to
+    the warp (dP/dv), not along the weft. They agree only where the threads cross at right
+    angles; the cloth shears on the bias (shear compliance 0.5 m/N)."""
+    P = np.asarray(positions, np.float64)
+    f = np.asarray(faces, np.int64)
+    e1, e2 = P[f[:, 1]] - P[f[:, 0]], P[f[:, 2]] - P[f[:, 0]]
+    d1, d2 = uv[f[:, 1]] - uv[f[:, 0]], uv[f[:, 2]] - uv[f[:, 0]]
+    out = np.empty((len(f), 3, 3))
+    for k in range(3):
+        n = np.asarray(normals, np.float64)[f[:, k]]
+        t = np.cross(e2, n) * d1[:, :1] + np.cross(n, e1) * d2[:, :1]
+        t *= np.where(np.sum(n * np.cross(e1, e2), axis=1) < 0.0, -1.0, 1.0)[:, None]
+        out[:, k] = t / np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-300)
+    return out
+
+
+def seen_cosines(positions: np.ndarray, faces: np.ndarray, uv: np.ndarray, normals: np.ndarray,
+                 corner_tangents: np.ndarray):
+    """How far the tangent a shader uses is from the thread, per triangle corner (T, 3), as
+    two cosines with the triangle's own dP/du:
+
+    - in_frame: against dP/du projected on the shading tangent plane (orthogonal to the
+      interpolated normal `normals` (V, 3) at the corner), the plane the tangent must lie in:
+      the error of the tangent's direction about the normal, which sets where the BTF's
+      anisotropic lobes point;
+    - full: against dP/du itself; it adds the tilt of the shading normal out of the face
+      along the weft (vertex normals are smoothed over the neighbouring faces), which no
+      tangent orthogonal to that normal can remove.
+
+    corner_tangents (T, 3, 3) as `shader_tangents` gives them."""
+    f = np.asarray(faces, np.int64)
+    dpdu, _, _ = triangle_derivatives(positions, f, uv)
+    u = dpdu / np.maximum(np.linalg.norm(dpdu, axis=1, keepdims=True), 1e-300)
+    in_frame = np.empty((len(f), 3))
+    full = np.empty((len(f), 3))
+    for k in range(3):
+        n = np.asarray(normals, np.float64)[f[:, k]]
+        t = np.asarray(corner_tangents)[:, k]
+        t = t / np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-300)
+        full[:, k] = np.sum(t * u, axis=1)
+        up = u - n * np.sum(n * u, axis=1, keepdims=True)
+        up /= np.maximum(np.linalg.norm(up, axis=1, keepdims=True), 1e-300)
+        tp = t - n * np.sum(n * t, axis=1, keepdims=True)
+        tp /= np.maximum(np.linalg.norm(tp, axis=1, keepdims=True), 1e-300)
+        in_frame[:, k] = np.sum(tp * up, axis=1)
+    return in_frame, full
 
 
 def fragment_tangents(positions: np.ndarray, faces: np.ndarray, uv: np.ndarray, normals: np.ndarray) -> np.ndarray:
