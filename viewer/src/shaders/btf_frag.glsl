@@ -51,14 +51,17 @@ void main() {
 	vec2 uvBtf = vBtfUv * uBtfTileScale[ slot ];
 #endif
 
-	// Texel frame (T = dP/du, B = dP/dv, N) from screen-space derivatives (Schueler 2013's
-	// cotangent frame): follows the mesh's UV layout without a tangent attribute, skinned or not.
+	// Texel frame (T = dP/du, B = dP/dv, N) from screen-space derivatives: P and uv are linear
+	// on the triangle, so [dp1 dp2] = [T B] [du1 du2] (Schueler, ShaderX5 2006); follows the
+	// mesh's UV layout without a tangent attribute, skinned or live cloth. Not the cotangent
+	// (gradient of u, normal to the warp): the cloth shears, and the lobes follow the weft
+	// itself (docs/cloth.md, "BTF frames"; takigi.cloth.frames.shader_tangents).
 	vec3 N = normalize( vBtfWorldNormal ) * ( gl_FrontFacing ? 1.0 : -1.0 );
 	vec3 dp1 = dFdx( vBtfWorldPos ), dp2 = dFdy( vBtfWorldPos );
 	vec2 du1 = dFdx( vBtfUv ), du2 = dFdy( vBtfUv );
-	vec3 dp2perp = cross( dp2, N ), dp1perp = cross( N, dp1 );
-	vec3 T = dp2perp * du1.x + dp1perp * du2.x;
-	vec3 B = dp2perp * du1.y + dp1perp * du2.y;
+	float uvSign = du1.x * du2.y - du2.x * du1.y < 0.0 ? -1.0 : 1.0;
+	vec3 T = ( dp1 * du2.y - dp2 * du1.y ) * uvSign;
+	vec3 B = ( dp2 * du1.x - dp1 * du2.x ) * uvSign;
 	T = normalize( T - dot( T, N ) * N + vec3( 1e-9 ) );
 	B = cross( N, T ) * ( dot( cross( N, T ), B ) < 0.0 ? -1.0 : 1.0 );
 	mat3 toSample = transpose( mat3( T, B, N ) );
