@@ -1,6 +1,7 @@
 """The cloth step's time against an earlier revision's, in one run (docs/cloth.md, 'Speed').
 
     .venv/bin/python bench/bench_cloth_step.py [--against e5fc5ee] [--steps 120] [--soft-every 1,2,4] [--fine-grid]
+                                               [--substeps 16,12] [--sor 1,1.5]
 
 Both solvers (this tree's takigi.cloth.solver and the file at the revision `--against`,
 loaded from git as a separate module) step the same relaxed default costume over the same
@@ -68,17 +69,25 @@ def main(argv=None) -> int:
     ap.add_argument("--steps", type=int, default=120)
     ap.add_argument("--soft-every", default="1,2,4")
     ap.add_argument("--fine-grid", action="store_true")
+    ap.add_argument("--substeps", default=None, help="this tree's substeps, e.g. 16,12 (default: the settings')")
+    ap.add_argument("--sor", default=None, help="this tree's thread over-relaxation, e.g. 1,1.5 (Settings.sor)")
     args = ap.parse_args(argv)
     base = default_setup()
     g = base.garment
     with tempfile.TemporaryDirectory() as tmp:
         old = load_old(args.against, Path(tmp))
         contenders = []
+        subs = [int(a) for a in args.substeps.split(",")] if args.substeps else [base.settings.substeps]
+        sors = [float(a) for a in args.sor.split(",")] if args.sor else [base.settings.sor]
         for se in [int(a) for a in args.soft_every.split(",")]:
-            st = dataclasses.replace(base.settings, soft_every=se)
-            run = Run(Setup(g, base.capsules, base.masks, st), drive.swing_walk_clip(), loop=True, settle_s=1.0,
-                      lead_in_s=1.0)
-            contenders.append((f"this tree, soft_every {se}", run, run.solver))
+            for n in subs:
+                for om in sors:
+                    st = dataclasses.replace(base.settings, soft_every=se, substeps=n, sor=om)
+                    run = Run(Setup(g, base.capsules, base.masks, st), drive.swing_walk_clip(), loop=True,
+                              settle_s=1.0, lead_in_s=1.0)
+                    name = f"this tree, soft_every {se}" + (f", {n} sub, sor {om:g}" if len(subs) * len(sors) > 1
+                                                           else "")
+                    contenders.append((name, run, run.solver))
         if args.fine_grid:
             fine = fine_setup(base)
             run = Run(fine, drive.swing_walk_clip(), loop=True, settle_s=1.0, lead_in_s=1.0)
@@ -113,7 +122,7 @@ def main(argv=None) -> int:
     for name, (cpu, wall, p99, mx) in stats.items():
         ms = 1000 * cpu / done
         ref = ref or ms
-        print(f"{name:28s}: {ms:7.2f} ms/step CPU ({1000 * wall / done:7.2f} wall) = {ms / (1000 / 60):.3f} of a "
+        print(f"{name:40s}: {ms:7.2f} ms/step CPU ({1000 * wall / done:7.2f} wall) = {ms / (1000 / 60):.3f} of a "
               f"60 Hz frame, x{ref / ms:.2f} vs before; stretch p99 {100 * max(p99):.2f} %  max {100 * max(mx):.2f} %")
     return 0
 

@@ -13,7 +13,8 @@ from takigi.cloth.solver import Settings, Solver
 
 def _args(sol, pins, caps):
     s = sol.settings
-    return (sol.x, sol.v, sol.p, sol.w, sol.pairs, sol.rest, sol.alpha, *sol.soft, s.soft_every, sol.tv, sol.ta,
+    return (sol.x, sol.v, sol.p, sol.w, sol.pairs, sol.rest, sol.alpha, *sol.soft, s.soft_every, *sol.threads, s.sor,
+            sol.tv, sol.ta,
             sol.tl, sol.group,
             sol.caps if sol.caps is not None else caps, caps, sol.cap_mask, sol.pin_idx, sol.pins, pins,
             *s.gravity, s.drag, s.damping, s.floor_y, s.margin, s.friction, s.dt / s.substeps, s.substeps,
@@ -188,3 +189,45 @@ def test_the_outward_order_sweeps_each_kind_from_the_pins(make_patch):
     assert not np.array_equal(grid.order, out.order)
     with pytest.raises(InputError, match="order"):
         Settings(order="random").check()
+
+
+def _one_rigid_link(omega: float, n_sub: int, e0: float = 1e-3) -> np.ndarray:
+    """A free vertex on a rigid link (alpha = 0) to a pinned one, started stretched by e0 at
+    rest, no gravity, drag or damping: the link's stretch after each of n_sub substeps."""
+    out = []
+    x = np.array([[0.0, 0.0, 0.0], [0.1 + e0, 0.0, 0.0]])
+    v = np.zeros_like(x)
+    w = np.array([0.0, 2500.0])
+    i32 = np.zeros(0, np.int32)
+    for _ in range(n_sub):
+        sv._step(x, v, np.empty_like(x), w, np.array([[0, 1]], np.int32), np.array([0.1]), np.array([0.0]), 0, 0,
+                 1, 0, 1, omega, i32, i32, np.zeros(0), np.zeros(2, np.int32), np.zeros((0, 7)),
+                 np.zeros((0, 7)), i32, i32, np.zeros((0, 3)), np.zeros((0, 3)), 0.0, 0.0, 0.0, 0.0, 0.0, -10.0,
+                 0.0, 0.0,
+                 1.0 / 960.0, 1, 0.0)
+        out.append(np.linalg.norm(x[1] - x[0]) - 0.1)
+    return np.array(out)
+
+
+def test_over_relaxed_threads_follow_the_sor_recurrence():
+    """Settings.sor = omega scales the threads' dlambda: a rigid link's stretch e after the
+    sweep is (1 - omega) times its predicted stretch, and the prediction x + h v carries the
+    last substep's change, so e_{n+1} = (1 - omega)(2 e_n - e_{n-1}) (e_{-1} = e_0: at rest).
+    Its roots r = c +- sqrt(c^2 - c), c = 1 - omega, leave the unit circle for omega > 4/3:
+    one sweep a substep with over-relaxation is stable only below that (docs/cloth.md,
+    'Over-relaxing the threads')."""
+    import pytest
+    from takigi.errors import InputError
+    for omega in (1.0, 1.2, 1.3, 1.4):
+        got = _one_rigid_link(omega, 120)
+        e, prev, want = 1e-3, 1e-3, []
+        for _ in range(120):
+            e, prev = (1.0 - omega) * (2.0 * e - prev), e
+            want.append(e)
+        assert np.allclose(got[:30], want[:30], rtol=1e-6, atol=1e-15)   # (past that, 1.4 leaves the linear range)
+        if omega < 4.0 / 3.0:
+            assert abs(got[-1]) < 1e-6                      # decays (omega 1.3: by 0.92 a substep)
+        else:
+            assert abs(got[-1]) > 1e-3                      # grows: unstable
+    with pytest.raises(InputError, match="sor"):
+        Settings(sor=2.0).check()

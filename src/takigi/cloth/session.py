@@ -21,6 +21,7 @@ from takigi.cloth import drive
 from takigi.cloth.colliders import Capsule, default_capsules
 from takigi.cloth.garment import Garment, default_garment
 from takigi.cloth.solver import Settings, Solver, relax
+from takigi.errors import InputError
 from takigi.motion.clip import Clip
 
 CHUNK_STEPS = 600   # the bones' tracks are computed this many steps at a time
@@ -112,6 +113,9 @@ def export_case(run: Run, n_steps: int) -> dict:
     lists (floats written by repr round-trip exactly): the TypeScript port replays it."""
     sol = run.solver
     s = run.setup.settings
+    if s.sor != 1.0:
+        raise InputError(f"sor {s.sor!r}: the TypeScript port solves the threads without over-relaxation (sor 1)",
+                         entry="sor")
     pins = [run.tracks(run.k + i)[0].ravel().tolist() for i in range(n_steps + 1)]
     caps = [run.tracks(run.k + i)[1].ravel().tolist() for i in range(n_steps + 1)]
     model = {"positions": sol.x.ravel().tolist(), "invMass": sol.w.tolist(), "pairs": sol.pairs.ravel().tolist(),

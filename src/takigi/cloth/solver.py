@@ -61,7 +61,9 @@ class Settings:
     (measured: the kata's worst edge 6.73 -> 5.28 % with the seam at 0.01; docs/cloth.md,
     'Seams first'). Bending at 0.1 m/N, not 5: softer, the sleeves crumpled at the grid's
     scale and the weft tangents missed dP/du (cos < 0.99) at 19 % of the triangle corners,
-    2.8 % at 0.1 (docs/cloth.md, 'BTF frames')."""
+    2.8 % at 0.1 (docs/cloth.md, 'BTF frames'). sor: the over-relaxation factor omega of the
+    thread (warp, weft) constraints in the Gauss-Seidel sweep, 0 < omega < 2 (1: plain
+    XPBD; docs/cloth.md, 'Over-relaxing the threads')."""
 
     dt: float = 1.0 / 60.0
     substeps: int = 16
@@ -79,6 +81,7 @@ class Settings:
     cull_slack: float = 0.03
     order: str = "grid"
     seams_first: bool = True
+    sor: float = 1.0
 
     def check(self) -> None:
         if not (MIN_DT <= self.dt <= MAX_DT):
@@ -95,6 +98,8 @@ class Settings:
             a = self.compliance.get(k)
             if a is None or not (np.isfinite(a) and a >= 0):
                 raise InputError(f"compliance of {k!r} is {a!r}; give a finite value >= 0 (m/N)", entry="compliance")
+        if not (np.isfinite(self.sor) and 0.0 < self.sor < 2.0):
+            raise InputError(f"sor {self.sor!r} must be in (0, 2)", entry="sor")
         if self.order not in ("grid", "outward"):
             raise InputError(f"order {self.order!r} must be 'grid' or 'outward'", entry="order")
         if not (0.0 <= self.friction <= 1.0):
@@ -183,8 +188,8 @@ def vertex_masses(garment: Garment, density: float) -> np.ndarray:
 
 
 @numba.njit(cache=True)
-def _step(x, v, p, w, pairs, rest, alpha, soft0, soft1, soft_every, tv, ta, tl, group, caps0, caps1, cap_mask,
-          pin_idx, pin0, pin1,
+def _step(x, v, p, w, pairs, rest, alpha, soft0, soft1, soft_every, thr0, thr1, sor, tv, ta, tl, group,
+          caps0, caps1, cap_mask, pin_idx, pin0, pin1,
           gx, gy, gz, drag, beta, floor_y, margin, friction, h, n_sub, slack):   # pragma: no cover - compiled
     V = x.shape[0]
     K = pairs.shape[0]
@@ -213,6 +218,11 @@ def _step(x, v, p, w, pairs, rest, alpha, soft0, soft1, soft_every, tv, ta, tl, 
             inv_den[k] = 0.0
         else:
             inv_den[k] = 1.0 / ((1.0 + gam[k]) * wsum + alpha[k] * (ih2s if soft0 <= k < soft1 else ih2))
+            # successive over-relaxation of the threads thr0 .. thr1: dlambda times omega, so the
+            # position correction and the multiplier alike (Macklin et al. 2014, "Unified
+            # particle physics for real-time applications", sec. 4.2, SOR for PBD)
+            if thr0 <= k < thr1:
+                inv_den[k] *= sor
     # capsule candidates for the step (a bit per capsule, C <= 62): capsule c can touch vertex i
     # during the step only if i starts within `slack` of the sphere that bounds the capsule
     # over the whole step (the capsule moves linearly from caps0 to caps1: its bounding
@@ -426,6 +436,9 @@ class Solver:
         kinds = c.kind[self.order]
         soft = np.flatnonzero((kinds == c.KINDS.index("shear")) | (kinds == c.KINDS.index("bend")))
         self.soft = (int(soft[0]), int(soft[-1]) + 1) if soft.size else (0, 0)
+        thr = np.flatnonzero((kinds == c.KINDS.index("warp")) | (kinds == c.KINDS.index("weft")))
+        self.threads = (int(thr[0]), int(thr[-1]) + 1) if thr.size else (0, 0)
+        assert thr.size == self.threads[1] - self.threads[0], "the threads must be solved in one run"
         self.mass = vertex_masses(garment, settings.density)
         t = garment.tethers
         self.tv = np.zeros(0, np.int32) if t is None else np.ascontiguousarray(t.vertex, np.int32)
@@ -451,7 +464,8 @@ class Solver:
         caps = np.ascontiguousarray(caps, np.float64).reshape(len(self.cap_mask), 7)
         caps0 = caps if self.caps is None else self.caps
         _step(self.x, self.v, self.p, self.w, self.pairs, self.rest, self.alpha, self.soft[0], self.soft[1],
-              int(s.soft_every), self.tv, self.ta, self.tl,
+              int(s.soft_every), self.threads[0], self.threads[1], float(s.sor),
+              self.tv, self.ta, self.tl,
               self.group, caps0, caps,
               self.cap_mask, self.pin_idx, self.pins, pins, float(s.gravity[0]), float(s.gravity[1]),
               float(s.gravity[2]), float(s.drag if drag is None else drag), float(s.damping), float(s.floor_y),
