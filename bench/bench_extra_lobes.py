@@ -31,16 +31,21 @@ from takigi.models import geometry as geo
 
 
 @njit(parallel=True, cache=True, fastmath=geo.FASTMATH)
-def lm_tile_k_ref(y, w, l, v, h, theta, K, model_id, opt_g, opt_f, cv, max_iter, log_smin, rho, cost, iters, status,
-                  diag):
-    """Frozen copy of lm_tile_k before the fast path: extra_lobes.lm_texel_k (the AoS
-    reference, unchanged) per texel, on the (L, 3) view of the planar (3, L) tile rows."""
-    for p in prange(y.shape[0]):
-        c, it, st = el.lm_texel_k(y[p].T, w[p].T, l, v, h, theta[p], K, model_id, opt_g, opt_f, cv, max_iter,
-                                  log_smin, rho[p], diag[p])
-        cost[p] = c
-        iters[p] = it
-        status[p] = st
+def lm_tile_k_ref(obs, lights, config, K, max_iter, log_smin, fits):
+    """Frozen copy of lm_tile_k (same arguments) before the fast path: extra_lobes.lm_texel_k
+    (the AoS reference) per texel, on the (L, 3) view of the planar (3, L) tile rows."""
+    for p in prange(obs.y.shape[0]):
+        _reference_texel_k(obs, lights, config, K, max_iter, log_smin, fits, p)
+
+
+@njit(cache=True, fastmath=geo.FASTMATH)
+def _reference_texel_k(obs, lights, config, K, max_iter, log_smin, fits, p):
+    """One texel of lm_tile_k_ref (a function of its own: see kernel._reference_texel)."""
+    c, it, st = el.lm_texel_k(obs.y[p].T, obs.w[p].T, lights, config, K, max_iter, log_smin, fits.theta[p],
+                              fits.rho[p], fits.diag[p])
+    fits.cost[p] = c
+    fits.iterations[p] = it
+    fits.status[p] = st
 
 
 def record_calls(size=16, kind="kinran", seed=0, lobes=3):
@@ -59,7 +64,7 @@ def record_calls(size=16, kind="kinran", seed=0, lobes=3):
     orig = el.lm_tile_k
 
     def rec(*a):
-        calls.append(tuple(x.copy() if isinstance(x, np.ndarray) else x for x in a))
+        calls.append(_copy(a))
         return orig(*a)
     el.lm_tile_k = rec
     try:
@@ -69,12 +74,23 @@ def record_calls(size=16, kind="kinran", seed=0, lobes=3):
     return calls
 
 
+def _copy(x):
+    """x with every array in it copied (arrays, and tuples and NamedTuples of them)."""
+    if isinstance(x, np.ndarray):
+        return x.copy()
+    if isinstance(x, tuple):
+        items = [_copy(e) for e in x]
+        return type(x)(*items) if hasattr(x, "_fields") else tuple(items)
+    return x
+
+
 def run(fn, args):
-    """Run an lm_tile_k-shaped function on fresh copies of one call's arguments; returns
-    (theta, rho, cost, iters, status, diag)."""
-    a = [x.copy() if isinstance(x, np.ndarray) else x for x in args]
+    """Run an lm_tile_k-shaped function (obs, lights, config, K, max_iter, log_smin, fits)
+    on fresh copies of one call's arguments; returns its fits (bundles.TexelFits: theta,
+    rho, cost, iterations, status, diag)."""
+    a = _copy(args)
     fn(*a)
-    return a[5], a[13], a[14], a[15], a[16], a[17]
+    return a[6]
 
 
 def main():
@@ -87,22 +103,22 @@ def main():
                          "the new lm_tile_k (interleaved, best of --repeat), and lobes=1 for scale")
     args = ap.parse_args()
     t0 = time.perf_counter()
-    calls = [c for c in record_calls(args.size, args.kind) if c[0].shape[0] > 0]
+    calls = [c for c in record_calls(args.size, args.kind) if c[0].y.shape[0] > 0]
     print(f"recorded {len(calls)} lm_tile_k calls in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
     for c in calls[:1]:                      # compile both outside the timing
         run(lm_tile_k_ref, c)
         run(el.lm_tile_k, c)
     groups = {}
     for c in calls:
-        groups.setdefault(c[6], []).append(c)
-    print(f"bench_extra_lobes: {args.kind} {args.size}x{args.size}, {calls[0][0].shape[1]} lights fitted, "
+        groups.setdefault(c[3], []).append(c)
+    print(f"bench_extra_lobes: {args.kind} {args.size}x{args.size}, {calls[0][0].y.shape[2]} lights fitted, "
           f"best of {args.repeat} interleaved; baseline = frozen lm_tile_k (AoS, explicit Jacobian)")
     print(f"{'K':>2s} {'texels':>7s} {'old us/texel':>13s} {'new us/texel':>13s} {'speedup':>8s} "
           f"{'cost rel med':>13s} {'cost rel max':>13s} {'status eq':>10s} {'iters old/new':>14s}")
     tot_old = tot_new = 0.0
     for K in sorted(groups):
         cs = groups[K]
-        n = sum(c[0].shape[0] for c in cs)
+        n = sum(c[0].y.shape[0] for c in cs)
         best_old = best_new = np.inf
         for _ in range(args.repeat):
             t = time.perf_counter()

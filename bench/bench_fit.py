@@ -61,6 +61,7 @@ from scipy.optimize import least_squares  # noqa: E402
 from takigi.capture.observations import from_arrays  # noqa: E402
 from takigi.capture.store import open_store  # noqa: E402
 from takigi.fit import core, fit, kernel  # noqa: E402
+from takigi.fit.bundles import Lights, Observations, TexelFits, model_config  # noqa: E402
 from takigi.fit.init import initialise_fast as initialise, light_solid_angles  # noqa: E402
 from takigi.fit.fitlights import FitLights  # noqa: E402
 from takigi.fit.synthetic import ogm_light_dirs, random_parameters, render  # noqa: E402
@@ -108,13 +109,14 @@ def objective(y, var, ld, vd, hd, model_id, opt_g, opt_f):
     L = len(ld)
     R = np.empty((L, 3))
     J = np.empty((L, 3, 11))
+    lights, config = Lights(ld, vd, hd), model_config(model_id, opt_g, opt_f, CONST_VIEW)
 
     def fun(q):
-        kernel.model_values(ld, vd, hd, q, model_id, opt_g, opt_f, CONST_VIEW, R)
+        kernel.model_values(lights, config, q, R)
         return ((R - y) * sw).ravel()
 
     def jac(q):
-        kernel.full_model_jacobian(ld, vd, hd, q, model_id, opt_g, opt_f, CONST_VIEW, R, J)
+        kernel.full_model_jacobian(lights, config, q, R, J)
         return (J * sw[..., None]).reshape(-1, 11)
     return fun, jac
 
@@ -225,12 +227,10 @@ def main():
     on = np.ones(len(sel), bool)
     # the start fit_tile's LM takes (0 LM iterations: its choice between the two starts, the
     # lobe moments where no lobe stood out but they fit better, and the colour's linear solve there)
-    rho0 = np.zeros((len(sel), 6))
-    c0 = np.zeros(len(sel))
-    it0 = np.zeros(len(sel), np.int64)
-    st0 = np.zeros(len(sel), np.int64)
-    kernel.lm_tile(ys, ws, ld, vd, hd, th0, m.MODEL_ID, 1.0, 0.0, True, 0, on, rho0, c0, it0, st0,
-                   np.zeros((len(sel), 2)), True, None, alt0)
+    lights, config = Lights(ld, vd, hd), model_config(m.MODEL_ID, 1.0, 0.0, True)
+    start = TexelFits.zeros(len(sel), th0)
+    rho0, c0 = start.rho, start.cost
+    kernel.lm_tile(Observations(ys, ws), lights, config, 0, on, start, True, None, alt0)
 
     def run_takigi():
         return fit(cap, "beckmann", tile=32, quiet=True, **single)
@@ -307,10 +307,10 @@ def multistart_comparison(args, run_takigi, o, v, ld, vd, hd, sel, ys, ws, th0, 
     nobs = np.array([np.sum(np.isfinite(o[p]) & np.isfinite(v[p])) for p in sel])
     q_retry = []
     for t in core.retry_starts(ys, valid, hd):
-        r = np.zeros((ns, 6))
-        kernel.lm_tile(ys, ws, ld, vd, hd, t.copy(), m.MODEL_ID, 1.0, 0.0, True, 0, on, r, np.zeros(ns),
-                       np.zeros(ns, np.int64), np.zeros(ns, np.int64), np.zeros((ns, 2)))
-        q_retry.append(np.concatenate([t, r], axis=1))
+        start = TexelFits.zeros(ns, t.copy())
+        kernel.lm_tile(Observations(ys, ws), Lights(ld, vd, hd), model_config(m.MODEL_ID, 1.0, 0.0, True), 0, on,
+                       start)
+        q_retry.append(np.concatenate([t, start.rho], axis=1))
     q_first = np.concatenate([th0, rho0], axis=1)
 
     def run_scipy(method, x_scale):
@@ -388,12 +388,11 @@ def profile(cap, ld, m):
     t_init, (th0, _, alt0) = best(lambda: initialise(y, valid, ld, vd, omega, "beckmann", alt=True))
 
     def lm(mixed=True, start=th0, max_iter=100, alt=alt0):
-        th = start.copy()
-        out = (np.zeros((P, 6)), np.zeros(P), np.zeros(P, np.int64), np.zeros(P, np.int64), np.zeros((P, 2)), th)
+        fits = TexelFits.zeros(P, start.copy())
         with numba.parallel_chunksize(1):
-            kernel.lm_tile(y, w, ld, vd, hd, th, m.MODEL_ID, 1.0, 0.0, True, max_iter, np.ones(P, bool), *out[:5],
-                           mixed, None, alt)
-        return out
+            kernel.lm_tile(Observations(y, w), Lights(ld, vd, hd), model_config(m.MODEL_ID, 1.0, 0.0, True), max_iter,
+                           np.ones(P, bool), fits, mixed, None, alt)
+        return fits[1:] + (fits.theta,)
     t_lm, out = best(lm)
     t_lm64, out64 = best(lambda: lm(False))
     # both end points' costs in float64 (0 iterations from the mixed end point: its colour solve)

@@ -12,6 +12,7 @@ from takigi.cli import main
 from takigi.errors import InputError
 from takigi.fit import extra_lobes as el, fit, holdout_mask
 from takigi.fit.accuracy import hdr_noise
+from takigi.fit.bundles import Lights, model_config
 from takigi.fit.synthetic import ogm_light_dirs, random_parameters, render
 from takigi.models import geometry as geo, get_model
 from takigi.sim import noise_free, simulate_swatch
@@ -57,7 +58,8 @@ def test_k_lobe_model_and_jacobian_against_numpy_reference(model, opts, K):
     th, rho = THETA3[:5 * K].copy(), RHO3[:, :K + 1].copy()
     g, f = float(opts.get("shadowing", False)), float(opts.get("fresnel", False))
     pred = np.zeros((1, len(ld), 3))
-    el.predict_tile_k(ld, vd, hd, th[None], rho[None], K, m.MODEL_ID, g, f, True, pred)
+    lights, config = Lights(ld, vd, hd), model_config(m.MODEL_ID, g, f, True)
+    el.predict_tile_k(lights, config, th[None], rho[None], K, pred)
     ref = _ref(model, opts, ld, th, rho)
     np.testing.assert_allclose(pred[0], ref, rtol=1e-7, atol=1e-9)
     # the Jacobian the normal equations build (column-major Jc, unit weights, no colour free:
@@ -66,14 +68,14 @@ def test_k_lobe_model_and_jacobian_against_numpy_reference(model, opts, K):
     y = np.zeros((L, 3), np.float32)
     w = np.ones((L, 3), np.float32)
     basis = np.empty((K, L, 18))
-    el._bases(m.MODEL_ID, ld, vd, hd, th, K, g, f, True, np.empty((12, 3)), np.empty((6, 4)), np.empty(32),
-              np.empty((2, 3, 4)), basis)
+    el._bases(lights, config, th, K, np.empty((12, 3)), np.empty(32), basis)
     n, ng = K + 1, 5 * K
-    JtJ, Jtr, M = np.empty((ng, ng)), np.empty(ng), np.empty((n, ng))
-    Jc, Pc, Rv = np.empty((ng, 3 * L)), np.empty((n, 3 * L)), np.empty(3 * L)
+    JtJ, Jtr = np.empty((ng, ng)), np.empty(ng)
+    jac = el.JacobianK(np.empty((n, ng)), np.empty((ng, 3 * L)), np.empty((n, 3 * L)), np.empty(3 * L))
+    Jc, Rv = jac.Jc, jac.Rv
     free = np.zeros((3, n))
-    el._normal_equations_k(y, w, basis, K, rho, np.zeros((3, n, n)), free, JtJ, Jtr, M, Jc, Pc, Rv,
-                           np.empty((n, n)), np.empty(n), np.empty(n))
+    el._normal_equations_k(y, w, basis, K, el.ColourK(rho, np.zeros((3, n, n)), free), JtJ, Jtr, jac,
+                           el.NNLSWork(np.empty((n, n)), np.empty(n), np.empty(n)))
     eps = 1e-6
     scale = np.abs(ref).max()
     for p in range(ng):
@@ -93,8 +95,8 @@ def test_colour_is_the_exact_nnls_and_projection_is_kaufmans():
     vd, hd = _dirs(ld)
     rng = np.random.default_rng(4)
     basis = np.empty((K, len(ld), 18))
-    el._bases(m.MODEL_ID, ld, vd, hd, THETA3, K, 1.0, 0.0, True, np.empty((12, 3)), np.empty((6, 4)), np.empty(32),
-              np.empty((2, 3, 4)), basis)
+    el._bases(Lights(ld, vd, hd), model_config(m.MODEL_ID, 1.0, 0.0, True), THETA3, K, np.empty((12, 3)),
+              np.empty(32), basis)
     # colours with a negative component: NNLS must clip them (active constraints)
     truth = RHO3.copy()
     truth[1, 2] = -0.2
@@ -103,8 +105,10 @@ def test_colour_is_the_exact_nnls_and_projection_is_kaufmans():
     y = (R + rng.normal(0, 0.01, R.shape)).astype(np.float32)
     w = rng.uniform(0.5, 2.0, y.shape).astype(np.float32)
     n = K + 1
-    rho, gram, free = np.empty((3, n)), np.empty((3, n, n)), np.empty((3, n))
-    cost = el._solve_colour_k(y, w, basis, K, rho, gram, free, np.empty((n, n)), np.empty(n), np.empty(n))
+    colour = el.ColourK(np.empty((3, n)), np.empty((3, n, n)), np.empty((3, n)))
+    rho, gram, free = colour
+    nnls_work = el.NNLSWork(np.empty((n, n)), np.empty(n), np.empty(n))
+    cost = el._solve_colour_k(y, w, basis, K, colour, nnls_work)
     total = 0.0
     for c in range(3):
         Phi = np.column_stack([basis[0, :, 0]] + [basis[k, :, 1] for k in range(K)]) * np.sqrt(w[:, c:c + 1])
@@ -116,10 +120,10 @@ def test_colour_is_the_exact_nnls_and_projection_is_kaufmans():
     assert (rho[1, 2] == 0.0) and (rho[2, 0] == 0.0)
     # Kaufman: J_K^T J_K = J^T (I - P_F) J per channel, P_F the projector on the free columns
     L, ng = len(ld), 5 * K
-    JtJ, Jtr, M = np.empty((ng, ng)), np.empty(ng), np.empty((n, ng))
-    Jc, Pc, Rv = np.empty((ng, 3 * L)), np.empty((n, 3 * L)), np.empty(3 * L)
-    el._normal_equations_k(y, w, basis, K, rho, gram, free, JtJ, Jtr, M, Jc, Pc, Rv, np.empty((n, n)), np.empty(n),
-                           np.empty(n))
+    JtJ, Jtr = np.empty((ng, ng)), np.empty(ng)
+    jac = el.JacobianK(np.empty((n, ng)), np.empty((ng, 3 * L)), np.empty((n, 3 * L)), np.empty(3 * L))
+    Jc, Pc = jac.Jc, jac.Pc
+    el._normal_equations_k(y, w, basis, K, colour, JtJ, Jtr, jac, nnls_work)
     expect = np.zeros((ng, ng))
     for c in range(3):
         J = Jc[:, c * L:(c + 1) * L].T

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from takigi.fit import extra_lobes as el, kernel
+from takigi.fit.bundles import Lights, model_config
 from takigi.fit.synthetic import ogm_light_dirs
 from takigi.models import geometry as geo, get_model
 
@@ -51,8 +52,8 @@ def test_colour_and_normal_equations_match_the_aos_reference(model, opts, K):
     g, f = float(opts.get("shadowing", False)), float(opts.get("fresnel", False))
     th = THETA3[:ng].copy()
     basis = np.empty((K, L, 18))
-    el._bases(m.MODEL_ID, ld, vd, hd, th, K, g, f, True, np.empty((12, 3)), np.empty((6, 4)), np.empty(32),
-              np.empty((2, 3, 4)), basis)
+    lights, config = Lights(ld, vd, hd), model_config(m.MODEL_ID, g, f, True)
+    el._bases(lights, config, th, K, np.empty((12, 3)), np.empty(32), basis)
     rng = np.random.default_rng(K)
     # colours with negative components: NNLS clips them, so the free sets are partial
     truth = RHO3[:, :n].copy()
@@ -65,31 +66,35 @@ def test_colour_and_normal_equations_match_the_aos_reference(model, opts, K):
     w[rng.random(w.shape) < 0.05] = 0.0           # unusable observations
     # the reference in float64 weights (with float32 ones its sqrt(w) is rounded to float32)
     w64 = w.astype(np.float64)
-    rho, gram, free = np.empty((3, n)), np.empty((3, n, n)), np.empty((3, n))
-    sub, rhs, xs = np.empty((n, n)), np.empty(n), np.empty(n)
-    cost = el._solve_colour_k(y, w64, basis, K, rho, gram, free, sub, rhs, xs)
+    colour = el.ColourK(np.empty((3, n)), np.empty((3, n, n)), np.empty((3, n)))
+    rho, gram, free = colour
+    nnls = el.NNLSWork(np.empty((n, n)), np.empty(n), np.empty(n))
+    cost = el._solve_colour_k(y, w64, basis, K, colour, nnls)
     # the fast path at the same point
     gs, fw = kernel.light_rows(ld, vd, hd, m.MODEL_ID, f)
     ys, ws, wys = np.empty((3, L)), np.empty((3, L)), np.empty((3, L))
     kernel._load_planar64(np.ascontiguousarray(y.T), np.ascontiguousarray(w.T), ys, ws, wys)
     rows = np.empty((K, geo.ROWS_GRAD, L))
-    el._rows_k(m.MODEL_ID, gs, th, K, g, True, np.empty((12, 3)), np.empty(6), rows)
-    X, Ct, Rr = np.empty((n, L)), np.empty(L), np.empty((3, L))
-    rho2, gram2, free2 = np.empty((3, n)), np.empty((3, n, n)), np.empty((3, n))
-    cost2 = el._colour_k_soa(ys, ws, rows, K, fw, X, Ct, Rr, rho2, gram2, free2, np.empty((3, n)), np.empty(3),
-                             sub, rhs, xs)
+    el._rows_k(config, gs, th, K, np.empty((12, 3)), np.empty(6), rows)
+    cols = el.ColumnsK(np.empty((n, L)), np.empty(L))
+    colour2 = el.ColourK(np.empty((3, n)), np.empty((3, n, n)), np.empty((3, n)))
+    rho2, gram2, free2 = colour2
+    cost2 = el._colour_k_soa(ys, ws, fw, rows, K, cols, colour2, el.ColourSumsK(np.empty((3, L)), np.empty((3, n)),
+                                                                               np.empty(3)), nnls)
     assert cost2 == pytest.approx(cost, rel=1e-9)
     np.testing.assert_array_equal(free2, free)
     assert 0 < free.sum() < free.size                 # a partial free set is exercised
     np.testing.assert_allclose(rho2, rho, rtol=1e-8, atol=1e-12)
     np.testing.assert_allclose(gram2, gram, rtol=1e-9, atol=1e-12 * np.abs(gram).max())
-    JtJ, Jtr, M = np.empty((ng, ng)), np.empty(ng), np.empty((n, ng))
-    Jc, Rv = np.empty((ng, 3 * L)), np.empty(3 * L)
-    el._normal_equations_k(y, w64, basis, K, rho, gram, free, JtJ, Jtr, M, Jc, np.empty((n, 3 * L)), Rv, sub, rhs, xs)
-    JtJ2, Jtr2 = np.empty((ng, ng)), np.empty(ng)
-    el._normal_equations_k_soa(ws, wys, fw, rows, X, Ct, K, rho, gram, free, np.empty((3 * K, L)),
-                               np.empty((1 + K + K * (K + 1) // 2, L)), np.empty((1 + K, L)), np.empty((3, L)),
-                               np.ones(L), np.empty((3, n, ng)), np.empty(10), JtJ2, Jtr2, sub, rhs, xs)
+    JtJ, Jtr = np.empty((ng, ng)), np.empty(ng)
+    jac = el.JacobianK(np.empty((n, ng)), np.empty((ng, 3 * L)), np.empty((n, 3 * L)), np.empty(3 * L))
+    Jc, Rv = jac.Jc, jac.Rv
+    el._normal_equations_k(y, w64, basis, K, colour, JtJ, Jtr, jac, nnls)
+    ne = el.NormalEquationsK(np.empty((ng, ng)), np.empty(ng), np.empty((3 * K, L)),
+                             np.empty((1 + K + K * (K + 1) // 2, L)), np.empty((1 + K, L)), np.empty((3, L)),
+                             np.ones(L), np.empty((3, n, ng)), np.empty(10))
+    el._normal_equations_k_soa(ws, wys, fw, rows, cols, K, colour, ne, nnls)
+    JtJ2, Jtr2 = ne.JtJ, ne.Jtr
     np.testing.assert_allclose(JtJ2, JtJ, rtol=1e-7, atol=1e-9 * np.abs(JtJ).max())
     # the gradient cancels between lights: compare on the scale of its terms, sum |J| |r|
     scale = np.abs(Jc) @ np.abs(Rv)
@@ -100,13 +105,13 @@ def test_colour_and_normal_equations_match_the_aos_reference(model, opts, K):
 @pytest.fixture(scope="module")
 def recorded():
     bench = _bench()
-    return bench, [c for c in bench.record_calls(size=10, kind="kinran") if c[0].shape[0] > 0]
+    return bench, [c for c in bench.record_calls(size=10, kind="kinran") if c[0].y.shape[0] > 0]
 
 
 @pytest.mark.slow
 def test_lm_tile_k_matches_the_frozen_reference(recorded):
     bench, calls = recorded
-    Ks = {c[6] for c in calls}
+    Ks = {c[3] for c in calls}
     assert {2, 3} <= Ks, Ks                  # both extra-lobe rounds ran
     for c in calls:
         th_o, rho_o, cost_o, it_o, st_o, d_o = bench.run(bench.lm_tile_k_ref, c)

@@ -7,6 +7,7 @@ import pytest
 from numba import njit
 
 from takigi.fit import core, kernel
+from takigi.fit.bundles import Lights, Observations, TexelFits, model_config
 from takigi.fit.init import initialise_fast, light_solid_angles
 from takigi.fit.synthetic import ogm_light_dirs, random_parameters, render
 from takigi.frames import dir_from_angles_deg, normalize
@@ -169,9 +170,7 @@ def test_normal_equations_f32_match_f64():
     for args in ((ws, y, fw, r64, rho, rho, 1.0),
                  (ws.astype(np.float32), y.astype(np.float32), fw.astype(np.float32), r32, rho,
                   rho.astype(np.float32), np.float32(1.0))):
-        JtJ, Jtr = np.zeros((5, 5)), np.zeros(5)
-        kernel._normal_equations_k(*args, gram, free, np.zeros(35), np.zeros(42), np.zeros((3, 2, 5)), JtJ, Jtr)
-        out.append((JtJ, Jtr))
+        out.append(_normal_equations(args, gram, free))
     (J64, g64), (J32, g32) = out
     assert np.linalg.norm(J32 - J64) <= 1e-4 * np.linalg.norm(J64)
     assert np.linalg.norm(g32 - g64) <= 1e-4 * np.linalg.norm(g64)
@@ -180,8 +179,7 @@ def test_normal_equations_f32_match_f64():
     for (Jref, gref), args in zip(out, ((ws, y, None, r64, rho, rho, 1.0),
                                         (ws.astype(np.float32), y.astype(np.float32), None, r32, rho,
                                          rho.astype(np.float32), np.float32(1.0)))):
-        JtJ, Jtr = np.zeros((5, 5)), np.zeros(5)
-        kernel._normal_equations_k(*args, gram, free, np.zeros(35), np.zeros(42), np.zeros((3, 2, 5)), JtJ, Jtr)
+        JtJ, Jtr = _normal_equations(args, gram, free)
         f64 = args[3].dtype == np.float64
         # J^T J: the Kaufman projection cancels most of it, so rounding-level changes in the
         # channels' sums show at ~1e-8 of it in float64
@@ -191,6 +189,15 @@ def test_normal_equations_f32_match_f64():
         g = np.zeros(5)
         kernel._gradient_k(args[0], args[1], args[2], args[3], args[5], g, args[6])
         np.testing.assert_allclose(g, gref, rtol=1e-12 if f64 else 1e-5, atol=1e-6 * np.abs(gref).max())
+
+
+def _normal_equations(args, gram, free):
+    """kernel._normal_equations_rows for args = (ws, ys, fw, rows, rho, rho in the sums'
+    precision, one); returns (J^T J, J^T r)."""
+    ws, ys, fw, rows, rho, rk, one = args
+    ne = kernel.NormalEquations(np.zeros((5, 5)), np.zeros(5), np.zeros(35), np.zeros(42), np.zeros((3, 2, 5)))
+    kernel._normal_equations_rows(ws, ys, fw, rows, kernel.Colour(rho, gram, free), rk, one, ne)
+    return ne.JtJ, ne.Jtr
 
 
 def _tile(seed, S, view=(0.0, 0.0, 1.0), ld=LD):
@@ -204,10 +211,10 @@ def _tile(seed, S, view=(0.0, 0.0, 1.0), ld=LD):
 
 def _fit(y, w, vd, hd, th0, mixed, ld=LD, opt_g=1.0, model_id=1, max_iter=100, opt_f=0.0):
     P = y.shape[0]
-    th = th0.copy()
-    out = (np.zeros((P, 6)), np.zeros(P), np.zeros(P, np.int64), np.zeros(P, np.int64), np.zeros((P, 2)))
-    kernel.lm_tile(y, w, ld, vd, hd, th, model_id, opt_g, opt_f, True, max_iter, np.ones(P, bool), *out, mixed)
-    return th, out
+    fits = TexelFits.zeros(P, th0.copy())
+    kernel.lm_tile(Observations(y, w), Lights(ld, vd, hd), model_config(model_id, opt_g, opt_f, True), max_iter,
+                   np.ones(P, bool), fits, mixed)
+    return fits.theta, fits[1:]
 
 
 @pytest.mark.parametrize("view,opt_f", [((0.0, 0.0, 1.0), 0.0), (tuple(dir_from_angles_deg(25.0, 70.0)), 0.0),
@@ -296,7 +303,7 @@ def _rows_at(gs, theta, dtype):
     if dtype == np.float32:
         kernel._rows_at32(gs, gs.astype(np.float32), theta, fr, gvw, rows)
     else:
-        kernel._rows_at(1, gs, theta, 1.0, True, fr, gvw, rows, True)
+        kernel._rows_at(model_config(1, 1.0, 0.0, True), gs, theta, fr, gvw, rows, True)
     return rows
 
 
@@ -321,8 +328,10 @@ def test_polish_change_matches_float64_where_float32_costs_cannot_resolve_it():
     gs, _ = kernel.light_rows(LD, vd, hd, 1, 0.0)
     th, _ = initialise_fast(y, valid, LD, vd, light_solid_angles(LD), "beckmann")
     P = len(th)
-    out = (np.zeros((P, 6)), np.zeros(P), np.zeros(P, np.int64), np.zeros(P, np.int64), np.zeros((P, 2)))
-    kernel.lm_tile(y, w, LD, vd, hd, th, 1, 1.0, 0.0, True, 100, np.ones(P, bool), *out, False)
+    fits = TexelFits.zeros(P, th)
+    kernel.lm_tile(Observations(y, w), Lights(LD, vd, hd), model_config(1, 1.0, 0.0, True), 100, np.ones(P, bool),
+                   fits, False)
+    out = fits[1:]
     err, err32, crossed = [], [], 0
     for p in range(P):
         steps = [s * rng.normal(size=5) for s in (1e-6, 1e-5, 1e-4, 1e-3)]

@@ -8,6 +8,7 @@ import pytest
 from numba import njit
 
 from takigi.fit import kernel
+from takigi.fit.bundles import Lights, Observations, TexelFits, model_config
 from takigi.fit.synthetic import ogm_light_dirs, random_parameters, render
 from takigi.frames import dir_from_angles_deg, normalize
 from takigi.models import beckmann, geometry as geo, get_model
@@ -90,13 +91,13 @@ def test_colour_and_normal_equations_match_reference(name, opt_g, opt_f):
     y[::7, 1] = 0.0
     basis = np.empty((L, 18))
     fr = np.empty((12, 3))
-    kernel._basis(m.MODEL_ID, LD, vd, hd, theta, opt_g, opt_f, True, fr, np.empty((6, 4)), np.empty(32),
-                  np.empty((2, 3, 4)), basis)
+    lights, config = Lights(LD, vd, hd), model_config(m.MODEL_ID, opt_g, opt_f, True)
+    kernel._basis(lights, config, theta, fr, np.empty(32), basis)
     rho, gram, free = np.empty(6), np.empty((3, 3)), np.empty((3, 2))
     cost = kernel._solve_colour(y, w, basis, rho, gram, free)
     gs, fw = kernel.light_rows(LD, vd, hd, m.MODEL_ID, opt_f)
     rows = np.empty((geo.ROWS_GRAD, L))
-    kernel._rows_at(m.MODEL_ID, gs, theta, opt_g, True, fr, np.empty(6), rows, True)
+    kernel._rows_at(config, gs, theta, fr, np.empty(6), rows, True)
     sums = np.empty((3, 6))
     ys, ws = (np.ascontiguousarray(a.T) for a in (y, w))
     kernel._colour_sums(ys, ws, fw, rows, sums)
@@ -109,9 +110,9 @@ def test_colour_and_normal_equations_match_reference(name, opt_g, opt_f):
     for r, f in ((np.array([0.3, 0.2, 0.1, 0.5, 0.4, 0.3]), np.ones((3, 2))), (rho, free)):
         JtJ, Jtr = np.empty((5, 5)), np.empty(5)
         kernel._normal_equations(y, w, basis, r, gram, f, JtJ, Jtr)
-        J2, r2 = np.empty((5, 5)), np.empty(5)
-        kernel._normal_equations_soa(ws, ys, fw, rows, r, gram, f, np.empty(35), np.empty(42),
-                                     np.empty((3, 2, 5)), J2, r2)
+        ne = kernel.NormalEquations(np.empty((5, 5)), np.empty(5), np.empty(35), np.empty(42), np.empty((3, 2, 5)))
+        kernel._normal_equations_rows(ws, ys, fw, rows, kernel.Colour(r, gram, f), r, 1.0, ne)
+        J2, r2 = ne.JtJ, ne.Jtr
         np.testing.assert_allclose(J2, JtJ, rtol=1e-9, atol=1e-11 * np.abs(JtJ).max())
         np.testing.assert_allclose(r2, Jtr, rtol=1e-9, atol=1e-11 * np.abs(Jtr).max())
 
@@ -139,12 +140,12 @@ def _lm_tile_runner(name, opt_g, opt_f, const_view, seed=23):
     def run(fn, start, max_iter=100):
         # lm_tile in float64 throughout (mixed=False): the mixed-precision path, which the first
         # case would otherwise take, has its own tests (test_kernel_mixed.py)
-        th = start.copy()
-        rho, cost, it, st, dg = np.zeros((P, 6)), np.zeros(P), np.zeros(P, np.int64), np.zeros(P, np.int64), np.zeros((P, 2))
+        fits = TexelFits.zeros(P, start.copy())
         ref = fn is kernel.lm_tile_reference
-        fn(*((y, w) if ref else (yp, wp)), LD, vd, hd, th, get_model(name).MODEL_ID, opt_g, opt_f, const_view,
-           max_iter, np.ones(P, bool), rho, cost, it, st, dg, *(() if ref else (False,)))
-        return cost, rho, dg, st, it, th
+        fn(Observations(*((y, w) if ref else (yp, wp))), Lights(LD, vd, hd),
+           model_config(get_model(name).MODEL_ID, opt_g, opt_f, const_view), max_iter, np.ones(P, bool), fits,
+           *(() if ref else (False,)))
+        return fits.cost, fits.rho, fits.diag, fits.status, fits.iterations, fits.theta
 
     return th0, run
 
@@ -202,21 +203,21 @@ def test_full_model_jacobian_matches_basis_and_differences(name, opt_g, opt_f):
     L = len(LD)
     q = np.array([0.1, -0.05, 0.6, np.log(0.2), np.log(0.1), 0.3, 0.2, 0.1, 0.5, 0.4, 0.3])
     R, J = np.empty((L, 3)), np.empty((L, 3, 11))
-    kernel.full_model_jacobian(LD, vd, hd, q, m.MODEL_ID, opt_g, opt_f, True, R, J)
+    lights, config = Lights(LD, vd, hd), model_config(m.MODEL_ID, opt_g, opt_f, True)
+    kernel.full_model_jacobian(lights, config, q, R, J)
     basis = np.empty((L, 18))
-    kernel._basis(m.MODEL_ID, LD, vd, hd, q[:5], opt_g, opt_f, True, np.empty((12, 3)), np.empty((6, 4)),
-                  np.empty(32), np.empty((2, 3, 4)), basis)
+    kernel._basis(lights, config, q[:5], np.empty((12, 3)), np.empty(32), basis)
     Rref = q[5:8] * basis[:, :1] + q[8:11] * basis[:, 1:2] + basis[:, 2:3]
     np.testing.assert_allclose(R, Rref, rtol=1e-11, atol=1e-14)
     R2 = np.empty((L, 3))
-    kernel.model_values(LD, vd, hd, q, m.MODEL_ID, opt_g, opt_f, True, R2)
+    kernel.model_values(lights, config, q, R2)
     np.testing.assert_allclose(R2, R, rtol=1e-12, atol=1e-15)
     Rp, Rm, Jd = np.empty((L, 3)), np.empty((L, 3)), np.empty((L, 3, 11))
     for k in range(11):
         e = np.zeros(11)
         e[k] = 1e-6
-        kernel.full_model_jacobian(LD, vd, hd, q + e, m.MODEL_ID, opt_g, opt_f, True, Rp, Jd)
-        kernel.full_model_jacobian(LD, vd, hd, q - e, m.MODEL_ID, opt_g, opt_f, True, Rm, Jd)
+        kernel.full_model_jacobian(lights, config, q + e, Rp, Jd)
+        kernel.full_model_jacobian(lights, config, q - e, Rm, Jd)
         num = (Rp - Rm) / 2e-6
         # the E > E_SKIP_FIT cut and the G1 branch at a = 1.6 make R non-smooth at a few lights
         ok = np.abs(num - J[:, :, k]) <= 1e-5 * (np.abs(J[:, :, k]) + np.abs(R).max())

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from takigi.fit.bundles import LMSetup, TexelFits
+from takigi.fit.bundles import LMSetup, Observations, TexelFits
 from takigi.fit import core, extra_lobes as el, kernel
 from takigi.fit.init import initialise_fast, light_solid_angles
 from takigi.fit.synthetic import ogm_light_dirs, random_parameters, render
@@ -28,18 +28,17 @@ def test_a_needle_lobe_is_refitted_from_its_start_within_the_floor():
     valid = np.all(wt > 0, axis=2)
     y, wt = core.to_planar(y), core.to_planar(wt)          # the fit's tile layout
     start, _ = initialise_fast(y, valid, LD, vd, light_solid_angles(LD), "beckmann")
-    theta = start.copy()
-    rho, cost = np.zeros((P, 6)), np.zeros(P)
-    iters, status, diag = np.zeros(P, np.int64), np.zeros(P, np.int64), np.zeros((P, 2))
-    kernel.lm_tile(y, wt, LD, vd, hd, theta, m.MODEL_ID, 1.0, 0.0, True, 100, np.ones(P, bool), rho, cost, iters,
-                   status, diag)
+    setup = LMSetup.of(LD, vd, hd, m, 1.0, 0.0, True, 100)
+    fits = TexelFits.zeros(P, start.copy())
+    obs = Observations(y, wt)
+    kernel.lm_tile(obs, setup.lights, setup.config, setup.max_iter, np.ones(P, bool), fits)
+    theta, rho, cost = fits.theta, fits.rho, fits.cost
     good_theta, good_cost = theta.copy(), cost.copy()
     # texel 1 as if LM had shrunk its lobe to a needle between the lights
     theta[1, 3:] = np.log(0.006)
     rho[1, 3:] = 30.0
     cost[1] = 0.5 * good_cost[1]
-    fits = TexelFits(theta, rho, cost, iters, status, diag)
-    done = el.widen_needles(y, wt, LMSetup(LD, vd, hd, m, 1.0, 0.0, True, 100), np.ones(P, bool), start, fits)
+    done = el.widen_needles(obs, setup, np.ones(P, bool), start, fits)
     assert done.tolist() == [1]
     floor = el.sigma_floor(hd)
     assert np.exp(theta[1, 3:]).min() >= min(floor, np.exp(start[1, 3:]).min()) * (1 - 1e-9)

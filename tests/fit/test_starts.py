@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from takigi.fit import core, kernel
+from takigi.fit.bundles import Lights, Observations, TexelFits, model_config
 from takigi.fit.init import initialise_fast, light_solid_angles
 from takigi.fit.synthetic import ogm_light_dirs, random_parameters, render
 from takigi.frames import normalize
@@ -27,12 +28,11 @@ def _broad_tile(seed=3, S=8):
 def _lm(y, w, vd, hd, th, max_iter=100, alt=None, active=None, mixed=True):
     """lm_tile from th (and the second starts alt); returns (final theta, outputs, took)."""
     P = y.shape[0]
-    th = th.copy()
-    out = (np.zeros((P, 6)), np.zeros(P), np.zeros(P, np.int64), np.zeros(P, np.int64), np.zeros((P, 2)))
+    fits = TexelFits.zeros(P, th.copy())
     took = np.ones(P, bool)
-    kernel.lm_tile(y, w, LD, vd, hd, th, 1, 1.0, 0.0, True, max_iter, np.ones(P, bool) if active is None else active,
-                   *out, mixed, None, alt, took)
-    return th, out, took
+    kernel.lm_tile(Observations(y, w), Lights(LD, vd, hd), model_config(1, 1.0, 0.0, True), max_iter,
+                   np.ones(P, bool) if active is None else active, fits, mixed, None, alt, took)
+    return fits.theta, fits[1:], took
 
 
 @pytest.mark.parametrize("mixed", [True, False])

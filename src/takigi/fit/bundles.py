@@ -1,44 +1,78 @@
-"""The argument bundles of one tile's fit: what its LM calls share, and the per-texel
-results its steps update.
+"""The argument bundles of the fit: what travels together between its steps and into its
+compiled kernels.
 
-`core._fit_tile` builds one `LMSetup` (the fitted lights and the model configuration) and
-one `TexelFits` (the single-lobe fit of its P texels); the steps after the first LM (the
-multi-start, the needle refits, the extra lobes) take those two instead of a dozen
-positional arrays and flags. The compiled kernels keep their array arguments (numba
-specialises on each): the Python steps unpack the bundles at the kernel call.
+All are module-level NamedTuples, so numba takes them as kernel arguments (typed by their
+members, each member specialised as a plain argument would be; `cache=True` keys on the
+class) and Python reads them by name. The kernels' scratch bundles are built inside the
+kernels from the same classes.
+
+- `Observations`: a tile's (or a subset's) observations y and weights w.
+- `Lights`: the fitted (or held-out) light, view and half-vector directions.
+- `ModelConfig`: which model and which of its terms (`model_config` builds one with the
+  member types the kernels are compiled for).
+- `LightRows`: the lights as the fast paths' structure-of-arrays rows (`kernel.light_rows`).
+- `TexelFits`: per-texel LM results (geometry, colour, cost, iterations, status,
+  diagnostics), written in place by the LM kernels and by each refit.
+- `LMSetup`: what every LM call of one tile's fit shares (lights, model configuration,
+  iteration cap).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from types import ModuleType
 from typing import NamedTuple
 
 import numpy as np
 
 
-class LMSetup(NamedTuple):
-    """What every LM call of one tile's fit shares."""
+class Observations(NamedTuple):
+    """Observations y and weights w = 1 / (variance + floor^2), float32: planar
+    (P, 3, L) = (texel, channel, light) for the fast kernels (core.to_planar), (P, L, 3)
+    for the reference kernels (`kernel.lm_tile_reference`)."""
 
-    l: np.ndarray         # (L, 3) fitted light directions, in the fit's order (fitlights.fit_order)
-    v: np.ndarray         # (L, 3) view directions
-    h: np.ndarray         # (L, 3) half vectors normalize(l + v)
-    model: ModuleType     # takigi.models.beckmann or takigi.models.paper (its MODEL_ID)
-    shadowing: float      # 1.0: the Smith masking-shadowing term on (the kernels' opt_g)
-    fresnel: float        # 1.0: the Fresnel term on (the kernels' opt_f)
-    const_view: bool      # one camera direction for every light (a fixed camera)
-    max_iter: int         # the single-lobe LM's iteration cap
-
-    @property
-    def model_id(self) -> int:
-        return self.model.MODEL_ID
+    y: np.ndarray
+    w: np.ndarray
 
 
-@dataclass
-class TexelFits:
-    """The single-lobe fit of P texels: geometry theta (P, 5) = (a, b, psi, log sigma_x,
-    log sigma_y), colour rho (P, 6) = (rho_d RGB, rho_s RGB), cost (P,) = 1/2 sum w r^2,
-    iterations (P,) summed over every LM run, status (P,) (kernel.STATUS_*), diag (P, 2) =
+class Lights(NamedTuple):
+    """Unit directions per light, each (L, 3): light l, view v, half vector h = normalize(l + v)."""
+
+    l: np.ndarray
+    v: np.ndarray
+    h: np.ndarray
+
+
+class ModelConfig(NamedTuple):
+    """The reflectance model and its options, as the kernels read them."""
+
+    model_id: int        # takigi.models.paper (0) or beckmann (1): the module's MODEL_ID
+    shadowing: float     # 1.0: the Smith masking-shadowing term on, 0.0 off
+    fresnel: float       # 1.0: Schlick's Fresnel term on, 0.0 off
+    const_view: bool     # one view direction for every light (a fixed camera)
+
+
+def model_config(model_id, shadowing, fresnel, const_view) -> ModelConfig:
+    """A ModelConfig with the member types the kernels are compiled for (int, float, float,
+    bool), whatever numeric types the caller has."""
+    return ModelConfig(int(model_id), float(shadowing), float(fresnel), bool(const_view))
+
+
+class LightRows(NamedTuple):
+    """The lights as the fast paths read them (`kernel.light_rows`): gs (9, L) float64 rows
+    l, v, h (geometry.light_soa order), gs32 its float32 copy, zmin (L,) the running
+    minimum of the lights' z (`kernel.light_zmin`: the rows skip the Smith term on the
+    leading lights, where it is 1)."""
+
+    gs: np.ndarray
+    gs32: np.ndarray
+    zmin: np.ndarray
+
+
+class TexelFits(NamedTuple):
+    """LM results of n texels, written in place: geometry theta (n, 5K) (per lobe a, b, psi,
+    log sigma_x, log sigma_y; in: the start), colour rho (single lobe: (n, 6) = rho_d RGB,
+    rho_s RGB; K lobes: (n, 3, K + 1) = per channel rho_d, rho_s,1..K), cost (n,) =
+    1/2 sum w r^2, iterations (n,) int64, status (n,) int64 (kernel.STATUS_*), diag (n, 2) =
     (sum (R - y)^2, sum y^2) over the fitted lights."""
 
     theta: np.ndarray
@@ -49,13 +83,35 @@ class TexelFits:
     diag: np.ndarray
 
     @classmethod
-    def zeros(cls, P: int, theta: np.ndarray) -> "TexelFits":
-        """Results to be filled for P texels starting from theta (P, 5), which is kept, not copied."""
-        return cls(theta, np.zeros((P, 6)), np.zeros(P), np.zeros(P, np.int64), np.zeros(P, np.int64),
-                   np.zeros((P, 2)))
+    def zeros(cls, n: int, theta: np.ndarray, rho_shape=(6,)) -> "TexelFits":
+        """Results to be filled for n texels starting from theta, which is kept, not copied."""
+        return cls(theta, np.zeros((n,) + tuple(rho_shape)), np.zeros(n), np.zeros(n, np.int64),
+                   np.zeros(n, np.int64), np.zeros((n, 2)))
 
     def replace(self, idx, theta, rho, cost, status, diag, iterations):
-        """Texels idx take a refit's result (rho (n, 6)); its iterations add to theirs."""
+        """Texels idx take a refit's result; its iterations add to theirs."""
         self.theta[idx], self.rho[idx], self.cost[idx] = theta, rho, cost
         self.status[idx], self.diag[idx] = status, diag
         self.iterations[idx] += iterations
+
+
+class LMSetup(NamedTuple):
+    """What every LM call of one tile's fit shares."""
+
+    lights: Lights        # the fitted lights, in the fit's order (fitlights.fit_order)
+    model: ModuleType     # takigi.models.beckmann or takigi.models.paper
+    config: ModelConfig   # the model's MODEL_ID and options
+    max_iter: int         # the single-lobe LM's iteration cap
+
+    @classmethod
+    def of(cls, l, v, h, model, shadowing, fresnel, const_view, max_iter) -> "LMSetup":
+        return cls(Lights(l, v, h), model, model_config(model.MODEL_ID, shadowing, fresnel, const_view),
+                   int(max_iter))
+
+    @property
+    def l(self):
+        return self.lights.l
+
+    @property
+    def h(self):
+        return self.lights.h

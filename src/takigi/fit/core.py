@@ -30,7 +30,7 @@ from takigi.atomic import MATERIAL, atomic_file, check_output, commit_dir, parti
 from takigi.capture.blocks import iter_tiles_by_block, tile_reader
 from takigi.errors import InputError
 from takigi.fit import extra_lobes, fitlights, kernel, noise as noise_mod
-from takigi.fit.bundles import LMSetup, TexelFits
+from takigi.fit.bundles import Lights, LMSetup, Observations, TexelFits
 from takigi.fit.init import SIGMA_DEFAULT, initialise_with
 from takigi.fit.physical import drop_nonphysical
 from takigi.fit.prefetch import prefetch, row
@@ -668,33 +668,33 @@ def retry_starts(y, valid, h):
     return starts
 
 
-def _multistart(y, wt, valid, setup, active, fits, nobs=None):
+def _multistart(obs, valid, setup, active, fits, nobs=None):
     """Refit poorly fitted texels (`retry_texels`) from three other starting points
     (`retry_starts`) and keep, per texel, the lowest cost among the converged refits (so the
     result never gets worse; a refit that runs out of iterations is creeping along a
     degenerate valley, e.g. a lobe narrower than the light spacing, and is not taken).
-    setup: the tile's bundles.LMSetup; fits: its bundles.TexelFits, updated in place;
-    nobs (P,): usable observations per texel (counted from wt if not given).
+    obs: the tile's bundles.Observations (planar); setup: its bundles.LMSetup; fits: its
+    bundles.TexelFits, updated in place; nobs (P,): usable observations per texel (counted
+    from the weights if not given).
 
     The moment-based initialisation puts a texel whose sub-facets form two or more lobes
     between them; these starts put the lobe on the brightest observation's half vector
     (narrow and broad) or on the flat normal, where a single lobe may explain more of the
     data. Deterministic, so resume is unaffected."""
     if nobs is None:
-        nobs = (wt > 0).sum(axis=(1, 2))
+        nobs = (obs.w > 0).sum(axis=(1, 2))
     idx = retry_texels(fits.cost, nobs, active)
     if idx.size == 0:
         return
-    s = setup
-    ys, ws = np.ascontiguousarray(y[idx]), np.ascontiguousarray(wt[idx])
+    sub = Observations(np.ascontiguousarray(obs.y[idx]), np.ascontiguousarray(obs.w[idx]))
     n = len(idx)
-    for t in retry_starts(ys, valid[idx], setup.h):
-        r2, c2, i2, s2, d2 = np.zeros((n, 6)), np.zeros(n), np.zeros(n, np.int64), np.zeros(n, np.int64), np.zeros((n, 2))
+    for t in retry_starts(sub.y, valid[idx], setup.h):
+        refit = TexelFits.zeros(n, t)
         with numba.parallel_chunksize(1):
-            kernel.lm_tile(ys, ws, s.l, s.v, s.h, t, s.model_id, s.shadowing, s.fresnel, s.const_view, s.max_iter,
-                           np.ones(n, bool), r2, c2, i2, s2, d2)
-        better = (c2 < fits.cost[idx]) & (s2 == kernel.STATUS_CONVERGED)
-        fits.replace(idx[better], t[better], r2[better], c2[better], s2[better], d2[better], i2[better])
+            kernel.lm_tile(sub, setup.lights, setup.config, setup.max_iter, np.ones(n, bool), refit)
+        better = (refit.cost < fits.cost[idx]) & (refit.status == kernel.STATUS_CONVERGED)
+        fits.replace(idx[better], t[better], refit.rho[better], refit.cost[better], refit.status[better],
+                     refit.diag[better], refit.iterations[better])
 
 
 @njit(cache=True)
@@ -790,7 +790,7 @@ def fit_tile(obs, var, lights, m, opt_g, opt_f, max_iter, lobes=1, error_floor=E
 def _fit_tile(obs, var, lights, m, opt_g, opt_f, max_iter, lobes, error_floor, noise="given"):
     L, h, w, _ = obs.shape
     P = h * w
-    setup = LMSetup(lights.l, lights.v, lights.h, m, opt_g, opt_f, lights.const_view, max_iter)
+    setup = LMSetup.of(lights.l, lights.v, lights.h, m, opt_g, opt_f, lights.const_view, max_iter)
     # planar: (texel, channel, light); reused scratch, every element written below
     y, wt, yh, wh, valid = _tile_buffers(P, len(lights.use_idx), len(lights.hold_idx))
     flags = np.empty(P, np.uint16)
@@ -817,20 +817,19 @@ def _fit_tile(obs, var, lights, m, opt_g, opt_f, max_iter, lobes, error_floor, n
             theta_alt[active] = th_alt
             flags[np.flatnonzero(active)[~has_lobe]] |= FLAG_NO_LOBE
     fits = TexelFits.zeros(P, theta)
-    rho, cost, iters, status, diag = fits.rho, fits.cost, fits.iterations, fits.status, fits.diag
+    _, rho, cost, iters, status, diag = fits
+    obs_tile = Observations(y, wt)
     # where no lobe stood out but the residual still peaks, the lobe's moments are a second
     # start: the LM starts from whichever fits better (init.ALT_NOISE, docs/fit.md step 3)
     took = np.empty(P, np.bool_)
     theta_start = theta.copy()
-    kernel.lm_tile(y, wt, lights.l, lights.v, lights.h, theta, m.MODEL_ID, opt_g, opt_f, lights.const_view, max_iter,
-                   active,
-                   rho, cost, iters, status, diag, True, _weights_in_float32_range(stats, error_floor), theta_alt,
-                   took)
+    kernel.lm_tile(obs_tile, setup.lights, setup.config, max_iter, active, fits, True,
+                   _weights_in_float32_range(stats, error_floor), theta_alt, took)
     theta_start[took] = theta_alt[took]
-    _multistart(y, wt, valid, setup, active, fits, nobs)
+    _multistart(obs_tile, valid, setup, active, fits, nobs)
     # lobes that shrank between the lights: refit within the light set's resolution (docs/fit.md step 5)
-    extra_lobes.widen_needles(y, wt, setup, active, theta_start, fits, lights.log_sigma_floor)
-    theta_x, rho_x, n_lobes = extra_lobes.add_lobes(y, wt, valid, setup, active, nobs, fits, lobes,
+    extra_lobes.widen_needles(obs_tile, setup, active, theta_start, fits, lights.log_sigma_floor)
+    theta_x, rho_x, n_lobes = extra_lobes.add_lobes(obs_tile, valid, setup, active, nobs, fits, lobes,
                                                     log_floor=lights.log_sigma_floor)
     flags |= np.where(active & (status == kernel.STATUS_MAXITER), FLAG_NOT_CONVERGED, 0).astype(np.uint16)
     # dark texels: black, flat, nominal lobe; too-few: NaN (documented in docs/fit.md)
@@ -849,10 +848,9 @@ def _fit_tile(obs, var, lights, m, opt_g, opt_f, max_iter, lobes, error_floor, n
     hold_sums = np.zeros(3)
     if len(lights.hold_idx):
         ph = np.zeros((P, len(lights.hold_idx), 3))
-        kernel.model_tile(lights.l_hold, lights.v_hold, lights.h_hold, np.nan_to_num(theta), np.nan_to_num(rho), m.MODEL_ID,
-                          opt_g, opt_f, lights.const_view, ph)
-        ph += extra_lobes.extra_prediction(lights.l_hold, lights.v_hold, lights.h_hold, theta_x, rho_x, n_lobes, m.MODEL_ID,
-                                           opt_g, opt_f, lights.const_view)
+        held_out = Lights(lights.l_hold, lights.v_hold, lights.h_hold)
+        kernel.model_tile(held_out, setup.config, np.nan_to_num(theta), np.nan_to_num(rho), ph)
+        ph += extra_lobes.extra_prediction(held_out, setup.config, theta_x, rho_x, n_lobes)
         mh = (wh > 0) & ~too_few[:, None, None]
         hold_sums[:] = (np.sum(np.where(mh, (ph - yh) ** 2, 0.0)), np.sum(np.where(mh, yh.astype(np.float64) ** 2, 0.0)),
                         mh.sum())

@@ -56,11 +56,14 @@ random starts), so a resumed fit stays bit-identical.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numba
 import numpy as np
 from numba import njit, prange
 
 from takigi.fit import kernel
+from takigi.fit.bundles import LightRows, Observations, TexelFits
 from takigi.fit.memo import per_light_set
 from takigi.models import geometry as geo
 
@@ -91,11 +94,80 @@ def n_params(lobes):
     return N_PARAMS_1 + PARAMS_PER_LOBE * (np.asarray(lobes) - 1)
 
 
+class ColourK(NamedTuple):
+    """The K-lobe colour solve at one point: rho (3, K+1) per channel (rho_d, rho_s,1..K),
+    gram (3, K+1, K+1) the full Gram matrix per channel, free (3, K+1) 1 where the
+    parameter is > 0."""
+
+    rho: np.ndarray
+    gram: np.ndarray
+    free: np.ndarray
+
+
+class NNLSWork(NamedTuple):
+    """Scratch of the positive-set enumeration (`_nnls_k`): sub (n, n), rhs (n,), x (n,)
+    with n = K + 1."""
+
+    sub: np.ndarray
+    rhs: np.ndarray
+    x: np.ndarray
+
+
+class JacobianK(NamedTuple):
+    """The reference's explicit K-lobe problem (`_normal_equations_k`): M (K+1, 5K) = Phi^T J
+    of one channel, Jc (5K, 3L) the Jacobian column-major, Pc (K+1, 3L) the weighted colour
+    columns, Rv (3L,) the weighted residuals."""
+
+    M: np.ndarray
+    Jc: np.ndarray
+    Pc: np.ndarray
+    Rv: np.ndarray
+
+
+class ColumnsK(NamedTuple):
+    """The fast path's colour columns at one point (`_columns_k`): X (K+1, L) = A of lobe 1,
+    B_k = (1 - fw) S_k; Ct (L,) = fw sum_k S_k, the colour-independent term."""
+
+    X: np.ndarray
+    Ct: np.ndarray
+
+
+class ColourSumsK(NamedTuple):
+    """Scratch of the fast colour solve (`_colour_sums_k`): R (3, L) = w (y - Ct), b (3, K+1)
+    right-hand sides, syy (3,) = sum w (y - Ct)^2."""
+
+    R: np.ndarray
+    b: np.ndarray
+    syy: np.ndarray
+
+
+class NormalEquationsK(NamedTuple):
+    """The fast K-lobe normal equations J^T J (5K, 5K), J^T r (5K,) and their scratch
+    (`_normal_equations_k_soa`): per-light weights E (3K, L), Wt, U (`_ne_weights_k`), Wx
+    (3, L), ones (L,) all 1, M (3, K+1, 5K) = Phi^T J per channel, acc (10,)."""
+
+    JtJ: np.ndarray
+    Jtr: np.ndarray
+    E: np.ndarray
+    Wt: np.ndarray
+    U: np.ndarray
+    Wx: np.ndarray
+    ones: np.ndarray
+    M: np.ndarray
+    acc: np.ndarray
+
+
+@njit(cache=True)
+def _new_nnls(n):
+    return NNLSWork(np.empty((n, n)), np.empty(n), np.empty(n))
+
+
 @njit(cache=True, fastmath=geo.FASTMATH)
-def _bases(model_id, l, v, h, theta, K, opt_g, opt_f, cv, fr, g, work, work3, basis):
-    """basis[k] (L, 18) = the model's basis and derivatives at lobe k's geometry theta[5k:5k+5]."""
+def _bases(lights, config, theta, K, fr, work, basis):
+    """basis[k] (L, 18) = the model's basis and derivatives at lobe k's geometry
+    theta[5k:5k+5] (kernel._basis; scratch fr (12, 3), work (32,))."""
     for k in range(K):
-        kernel._basis(model_id, l, v, h, theta[5 * k:5 * k + 5], opt_g, opt_f, cv, fr, g, work, work3, basis[k])
+        kernel._basis(lights, config, theta[5 * k:5 * k + 5], fr, work, basis[k])
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
@@ -105,10 +177,10 @@ def _col(basis, k, i):
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
-def _solve_colour_k(y, w, basis, K, rho, gram, free, sub, rhs, x):
+def _solve_colour_k(y, w, basis, K, colour, nnls):
     """Exact weighted NNLS per channel for (rho_d, rho_s,1..K) by enumerating the positive
-    set. rho (3, K+1) out; gram (3, K+1, K+1) out (full Gram matrix per channel); free
-    (3, K+1) out (1 where the parameter is > 0). Returns cost 1/2 sum w r^2."""
+    set, into colour (ColourK); y, w (L, 3). Returns cost 1/2 sum w r^2."""
+    rho, gram, free = colour
     n = K + 1
     total = 0.0
     G = np.empty((n, n))
@@ -139,7 +211,7 @@ def _solve_colour_k(y, w, basis, K, rho, gram, free, sub, rhs, x):
                 G[p, q] = G[q, p]
             for q in range(n):
                 gram[c, p, q] = G[p, q]
-        total += _nnls_k(G, b, syy, n, rho[c], free[c], sub, rhs, x)
+        total += _nnls_k(G, b, syy, n, rho[c], free[c], nnls)
     return 0.5 * total
 
 
@@ -153,13 +225,17 @@ def _dot(X, p, Y, q, t0, t1):
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
-def _normal_equations_k(y, w, basis, K, rho, gram, free, JtJ, Jtr, M, Jc, Pc, Rv, sub, rhs, x):
-    """Kaufman-projected J^T J (5K, 5K) and J^T r (5K,) of the reduced K-lobe problem.
+def _normal_equations_k(y, w, basis, K, colour, JtJ, Jtr, jac, nnls):
+    """Kaufman-projected J^T J (5K, 5K) and J^T r (5K,) of the reduced K-lobe problem at
+    the colour solve `colour` (ColourK); y, w (L, 3).
 
-    The Jacobian is built column-major, Jc (5K, 3L) (row p = parameter p, column c L + i =
+    The Jacobian is built column-major, jac.Jc (5K, 3L) (row p = parameter p, column c L + i =
     observation i of channel c; 0 where unusable), with the weighted colour columns
-    Pc (K+1, 3L) and weighted residuals Rv (3L,); J^T J, J^T r and M = Phi^T J per channel
-    are then contiguous dot products."""
+    jac.Pc (K+1, 3L) and weighted residuals jac.Rv (3L,); J^T J, J^T r and M = Phi^T J per
+    channel are then contiguous dot products."""
+    rho, gram, free = colour
+    M, Jc, Pc, Rv = jac
+    sub, rhs, x = nnls
     L = y.shape[0]
     n = K + 1
     ng = 5 * K
@@ -247,41 +323,34 @@ def _clamp_k(theta, K, log_smin, log_smin1):
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
-def lm_texel_k(y, w, l, v, h, theta, K, model_id, opt_g, opt_f, cv, max_iter, log_smin, rho_out, diag_out):
+def lm_texel_k(y, w, lights, config, K, max_iter, log_smin, theta, rho_out, diag_out):
     """Fit one texel with K lobes in place (log sigma >= log_smin on lobes 2..K, on lobe 1
-    >= the smaller of log_smin and its start): theta (5K,)
-    in: start, out: final; rho_out (3, K+1) the colour (rho_d, rho_s,1..K per channel);
-    diag_out (2,) = (sum (R - y)^2, sum y^2) over usable observations. Returns (cost,
-    iterations, status) as kernel.lm_texel."""
+    >= the smaller of log_smin and its start): y, w (L, 3); lights (bundles.Lights), config
+    (bundles.ModelConfig); theta (5K,) in: start, out: final; rho_out (3, K+1) the colour
+    (rho_d, rho_s,1..K per channel); diag_out (2,) = (sum (R - y)^2, sum y^2) over usable
+    observations. Returns (cost, iterations, status) as kernel.lm_texel."""
     L = y.shape[0]
     n = K + 1
     ng = 5 * K
     basis = np.empty((2, K, L, 18))
     fr = np.empty((12, 3))
-    g = np.empty((6, 4))
     work = np.empty(32)
-    work3 = np.empty((2, 3, 4))
     rho = np.empty((2, 3, n))
     gram = np.empty((2, 3, n, n))
     free = np.empty((2, 3, n))
-    sub = np.empty((n, n))
-    rhs = np.empty(n)
-    xs = np.empty(n)
+    nnls = _new_nnls(n)
     JtJ = np.empty((ng, ng))
     Aw = np.empty((ng, ng))
     Jtr = np.empty(ng)
     step = np.empty(ng)
     trial = np.empty(ng)
-    M = np.empty((n, ng))
-    Jc = np.empty((ng, 3 * L))
-    Pc = np.empty((n, 3 * L))
-    Rv = np.empty(3 * L)
+    jac = JacobianK(np.empty((n, ng)), np.empty((ng, 3 * L)), np.empty((n, 3 * L)), np.empty(3 * L))
     # lobe 1 may stay as narrow as the fewer-lobe fit made it, but not become narrower
     log_smin1 = min(log_smin, min(theta[3], theta[4]))
     _clamp_k(theta, K, log_smin, log_smin1)
     cur = 0
-    _bases(model_id, l, v, h, theta, K, opt_g, opt_f, cv, fr, g, work, work3, basis[cur])
-    cost = _solve_colour_k(y, w, basis[cur], K, rho[cur], gram[cur], free[cur], sub, rhs, xs)
+    _bases(lights, config, theta, K, fr, work, basis[cur])
+    cost = _solve_colour_k(y, w, basis[cur], K, ColourK(rho[cur], gram[cur], free[cur]), nnls)
     lam = 1e-3
     status = kernel.STATUS_MAXITER
     it = 0
@@ -289,8 +358,7 @@ def lm_texel_k(y, w, l, v, h, theta, K, model_id, opt_g, opt_f, cv, max_iter, lo
     while it < max_iter:
         it += 1
         if need_ne:
-            _normal_equations_k(y, w, basis[cur], K, rho[cur], gram[cur], free[cur], JtJ, Jtr, M, Jc, Pc, Rv,
-                                sub, rhs, xs)
+            _normal_equations_k(y, w, basis[cur], K, ColourK(rho[cur], gram[cur], free[cur]), JtJ, Jtr, jac, nnls)
             need_ne = False
         step_norm = kernel._damped_step(JtJ, Jtr, lam, theta, Aw, step, trial)
         if step_norm == -1.0:
@@ -304,8 +372,8 @@ def lm_texel_k(y, w, l, v, h, theta, K, model_id, opt_g, opt_f, cv, max_iter, lo
             continue
         _clamp_k(trial, K, log_smin, log_smin1)
         nxt = 1 - cur
-        _bases(model_id, l, v, h, trial, K, opt_g, opt_f, cv, fr, g, work, work3, basis[nxt])
-        c_new = _solve_colour_k(y, w, basis[nxt], K, rho[nxt], gram[nxt], free[nxt], sub, rhs, xs)
+        _bases(lights, config, trial, K, fr, work, basis[nxt])
+        c_new = _solve_colour_k(y, w, basis[nxt], K, ColourK(rho[nxt], gram[nxt], free[nxt]), nnls)
         accepted, cost, lam, done = kernel._judge_trial(c_new, cost, lam, step_norm, FTOL_EXTRA)
         if accepted:
             for p in range(ng):
@@ -356,9 +424,10 @@ def lm_texel_k(y, w, l, v, h, theta, K, model_id, opt_g, opt_f, cv, max_iter, lo
 
 
 @njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
-def _columns_k(rows, K, fw, X, Ct):
-    """Colour columns X (K+1, L): A of lobe 1, B_k = (1 - fw) S_k of lobe k; and the
-    colour-independent term Ct (L,) = fw sum_k S_k (rows (K, ROWS_GRAD, L))."""
+def _columns_k(rows, K, fw, cols):
+    """Colour columns cols.X (K+1, L): A of lobe 1, B_k = (1 - fw) S_k of lobe k; and the
+    colour-independent term cols.Ct (L,) = fw sum_k S_k (rows (K, ROWS_GRAD, L))."""
+    X, Ct = cols
     rA = rows[0, geo.RW_A]
     x0 = X[0]
     for i in range(fw.shape[0]):
@@ -375,9 +444,12 @@ def _columns_k(rows, K, fw, X, Ct):
 
 
 @njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
-def _colour_sums_k(ys, ws, X, Ct, n, R, G, b, syy):
-    """Per channel the Gram matrix G (3, n, n) = sum w X_p X_q, b (3, n) = sum w X_p (y - Ct)
-    and syy (3,) = sum w (y - Ct)^2 over lights; R (3, L) scratch out: w (y - Ct)."""
+def _colour_sums_k(ys, ws, cols, n, G, sums):
+    """Per channel the Gram matrix G (3, n, n) = sum w X_p X_q and, into sums (ColourSumsK),
+    b (3, n) = sum w X_p (y - Ct) and syy (3,) = sum w (y - Ct)^2 over lights; R (3, L)
+    scratch out: w (y - Ct). cols: ColumnsK."""
+    X, Ct = cols
+    R, b, syy = sums
     w0, w1, w2 = ws[0], ws[1], ws[2]
     for c in range(3):
         yc, wc, rc = ys[c], ws[c], R[c]
@@ -411,9 +483,10 @@ def _colour_sums_k(ys, ws, X, Ct, n, R, G, b, syy):
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
-def _nnls_k(G, b, syy, n, rho, free, sub, rhs, x):
+def _nnls_k(G, b, syy, n, rho, free, nnls):
     """_solve_colour_k's exact NNLS of one channel from its sums: G (n, n), b (n,), syy;
-    rho, free (n,) out. Returns the channel's sum w r^2 at the optimum (>= 0)."""
+    rho, free (n,) out; nnls: NNLSWork. Returns the channel's sum w r^2 at the optimum (>= 0)."""
+    sub, rhs, x = nnls
     best = syy
     best_mask = 0
     for p in range(n):
@@ -476,15 +549,16 @@ def _nnls_k(G, b, syy, n, rho, free, sub, rhs, x):
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
-def _colour_k_soa(ys, ws, rows, K, fw, X, Ct, R, rho, gram, free, b, syy, sub, rhs, x):
-    """The K-lobe colour solve (_solve_colour_k) from the SoA rows: X, Ct, R scratch
-    (filled), rho (3, K+1), gram (3, K+1, K+1), free (3, K+1) out. Returns the cost."""
+def _colour_k_soa(ys, ws, fw, rows, K, cols, colour, sums, nnls):
+    """The K-lobe colour solve (_solve_colour_k) from the SoA rows (K, ROWS_GRAD, L) into
+    colour (ColourK); cols (ColumnsK) filled; sums (ColourSumsK), nnls (NNLSWork) scratch.
+    Returns the cost."""
     n = K + 1
-    _columns_k(rows, K, fw, X, Ct)
-    _colour_sums_k(ys, ws, X, Ct, n, R, gram, b, syy)
+    _columns_k(rows, K, fw, cols)
+    _colour_sums_k(ys, ws, cols, n, colour.gram, sums)
     total = 0.0
     for c in range(3):
-        total += _nnls_k(gram[c], b[c], syy[c], n, rho[c], free[c], sub, rhs, x)
+        total += _nnls_k(colour.gram[c], sums.b[c], sums.syy[c], n, colour.rho[c], colour.free[c], nnls)
     return 0.5 * total
 
 
@@ -562,11 +636,13 @@ def _wdot7(W, e, B, D, out):
 
 
 @njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
-def _ne_weights_k(ws, wys, fw, X, Ct, rho, K, E, Wt, U, Wx):
-    """Per-light channel-combined weights of the normal equations (fast-path comment above):
-    E (3K, L) e_c,k (row 3k + c); Wt rows [0] Wdd, [1 + k] Wd_k, [1 + K + pair(k, k')] W_kk'
-    (k <= k', row-major); U rows [0] sum_c rd_c u_c, [1 + k] sum_c e_c,k u_c; Wx (3, L)
-    scratch out: u_c = w_c (y_c - R_c)."""
+def _ne_weights_k(ws, wys, fw, cols, rho, K, ne):
+    """Per-light channel-combined weights of the normal equations (fast-path comment above)
+    into ne (NormalEquationsK): E (3K, L) e_c,k (row 3k + c); Wt rows [0] Wdd, [1 + k] Wd_k,
+    [1 + K + pair(k, k')] W_kk' (k <= k', row-major); U rows [0] sum_c rd_c u_c,
+    [1 + k] sum_c e_c,k u_c; Wx (3, L) scratch out: u_c = w_c (y_c - R_c)."""
+    X, Ct = cols
+    E, Wt, U, Wx = ne.E, ne.Wt, ne.U, ne.Wx
     L = fw.shape[0]
     x0 = X[0]
     for c in range(3):
@@ -604,14 +680,18 @@ def _ne_weights_k(ws, wys, fw, X, Ct, rho, K, E, Wt, U, Wx):
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
-def _normal_equations_k_soa(ws, wys, fw, rows, X, Ct, K, rho, gram, free, E, Wt, U, Wx, ones, M, acc, JtJ, Jtr,
-                            sub, rhs, x):
-    """Kaufman-projected J^T J (5K, 5K) and J^T r (5K,) as _normal_equations_k, from the SoA
-    rows (K, ROWS_GRAD, L) and the colour columns X, Ct of _colour_k_soa at the same point.
-    E, Wt, U, Wx: scratch rows (_ne_weights_k); ones (L,) all 1; M (3, K+1, 5K); acc (10,)."""
+def _normal_equations_k_soa(ws, wys, fw, rows, cols, K, colour, ne, nnls):
+    """Kaufman-projected J^T J (5K, 5K) and J^T r (5K,) as _normal_equations_k into ne
+    (NormalEquationsK), from the SoA rows (K, ROWS_GRAD, L), the colour columns cols
+    (ColumnsK) and the colour solve `colour` (ColourK) of _colour_k_soa at the same point;
+    ws, wys (3, L) float64 w and w y."""
+    X = cols.X
+    rho, gram, free = colour
+    JtJ, Jtr, E, Wt, U, Wx, ones, M, acc = ne
+    sub, rhs, x = nnls
     n = K + 1
     ng = 5 * K
-    _ne_weights_k(ws, wys, fw, X, Ct, rho, K, E, Wt, U, Wx)
+    _ne_weights_k(ws, wys, fw, cols, rho, K, ne)
     dA = rows[0, geo.RW_DA:geo.RW_DA + 2]
     for p in range(ng):
         Jtr[p] = 0.0
@@ -705,21 +785,23 @@ def _normal_equations_k_soa(ws, wys, fw, rows, X, Ct, K, rho, gram, free, E, Wt,
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
-def _rows_k(model_id, gs, theta, K, opt_g, cv, fr, gvw, rows, zmin=None):
+def _rows_k(config, gs, theta, K, fr, gvw, rows, zmin=None):
     """rows[k] (ROWS_GRAD, L): the models' spec_rows with derivatives at lobe k's geometry;
     zmin: kernel.light_zmin(gs) (the Smith term skipped where it is 1), or None."""
     for k in range(K):
-        kernel._rows_at(model_id, gs, theta[5 * k:5 * k + 5], opt_g, cv, fr, gvw, rows[k], True, zmin)
+        kernel._rows_at(config, gs, theta[5 * k:5 * k + 5], fr, gvw, rows[k], True, zmin)
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
-def lm_texel_k_soa(y, w, gs, fw, theta, K, model_id, opt_g, cv, max_iter, log_smin, rho_out, diag_out, zmin=None):
-    """lm_texel_k on the fast path (fast-path comment above; same arguments and results up
-    to rounding, with the lights as gs (9, L), fw (L,) of kernel.light_rows, and y, w
-    planar (3, L) float32 as kernel.lm_tile's). y must be finite where w = 0 (core's tile
-    preparation zeroes them). zmin: kernel.light_zmin(gs), so that the rows skip the Smith
-    term on the leading lights where it is 1 (beckmann._fixed_view_grad_loop: the same
-    values up to rounding), or None."""
+def lm_texel_k_soa(y, w, light_soa, fw, config, K, max_iter, log_smin, fits, texel):
+    """lm_texel_k on the fast path (fast-path comment above; the same results up to
+    rounding) for texel `texel` of fits (bundles.TexelFits with rho (n, 3, K+1), written in
+    place: theta in: the start): y, w planar (3, L) float32 as kernel.lm_tile's, y finite
+    where w = 0 (core's tile preparation zeroes them); light_soa (bundles.LightRows: gs and
+    zmin read; the rows skip the Smith term on the leading lights where it is 1), fw (L,)
+    the Fresnel weights of kernel.light_rows; config (bundles.ModelConfig)."""
+    gs, zmin = light_soa.gs, light_soa.zmin
+    theta = fits.theta[texel]
     L = y.shape[1]
     n = K + 1
     ng = 5 * K
@@ -730,36 +812,28 @@ def lm_texel_k_soa(y, w, gs, fw, theta, K, model_id, opt_g, cv, max_iter, log_sm
     rows = np.empty((2, K, geo.ROWS_GRAD, L))
     X = np.empty((2, n, L))
     Ct = np.empty((2, L))
-    R = np.empty((3, L))
-    E = np.empty((3 * K, L))
-    Wt = np.empty((1 + K + K * (K + 1) // 2, L))
-    U = np.empty((1 + K, L))
-    Wx = np.empty((3, L))
-    ones = np.ones(L)
+    cols = (ColumnsK(X[0], Ct[0]), ColumnsK(X[1], Ct[1]))
+    sums = ColourSumsK(np.empty((3, L)), np.empty((3, n)), np.empty(3))
+    ne = NormalEquationsK(np.empty((ng, ng)), np.empty(ng), np.empty((3 * K, L)),
+                          np.empty((1 + K + K * (K + 1) // 2, L)), np.empty((1 + K, L)), np.empty((3, L)), np.ones(L),
+                          np.empty((3, n, ng)), np.empty(10))
+    JtJ, Jtr = ne.JtJ, ne.Jtr
     fr = np.empty((12, 3))
     gvw = np.empty(6)
     rho = np.empty((2, 3, n))
     gram = np.empty((2, 3, n, n))
     free = np.empty((2, 3, n))
-    b = np.empty((3, n))
-    syy = np.empty(3)
-    sub = np.empty((n, n))
-    rhs = np.empty(n)
-    xs = np.empty(n)
-    acc = np.empty(10)
-    M = np.empty((3, n, ng))
-    JtJ = np.empty((ng, ng))
+    colours = (ColourK(rho[0], gram[0], free[0]), ColourK(rho[1], gram[1], free[1]))
+    nnls = _new_nnls(n)
     Aw = np.empty((ng, ng))
-    Jtr = np.empty(ng)
     step = np.empty(ng)
     trial = np.empty(ng)
     # lobe 1 may stay as narrow as the fewer-lobe fit made it, but not become narrower
     log_smin1 = min(log_smin, min(theta[3], theta[4]))
     _clamp_k(theta, K, log_smin, log_smin1)
     cur = 0
-    _rows_k(model_id, gs, theta, K, opt_g, cv, fr, gvw, rows[cur], zmin)
-    cost = _colour_k_soa(ys, ws, rows[cur], K, fw, X[cur], Ct[cur], R, rho[cur], gram[cur], free[cur], b, syy, sub,
-                         rhs, xs)
+    _rows_k(config, gs, theta, K, fr, gvw, rows[cur], zmin)
+    cost = _colour_k_soa(ys, ws, fw, rows[cur], K, cols[cur], colours[cur], sums, nnls)
     lam = 1e-3
     status = kernel.STATUS_MAXITER
     it = 0
@@ -767,8 +841,7 @@ def lm_texel_k_soa(y, w, gs, fw, theta, K, model_id, opt_g, cv, max_iter, log_sm
     while it < max_iter:
         it += 1
         if need_ne:
-            _normal_equations_k_soa(ws, wys, fw, rows[cur], X[cur], Ct[cur], K, rho[cur], gram[cur], free[cur], E, Wt,
-                                    U, Wx, ones, M, acc, JtJ, Jtr, sub, rhs, xs)
+            _normal_equations_k_soa(ws, wys, fw, rows[cur], cols[cur], K, colours[cur], ne, nnls)
             need_ne = False
         step_norm = kernel._damped_step(JtJ, Jtr, lam, theta, Aw, step, trial)
         if step_norm == -1.0:
@@ -782,9 +855,8 @@ def lm_texel_k_soa(y, w, gs, fw, theta, K, model_id, opt_g, cv, max_iter, log_sm
             continue
         _clamp_k(trial, K, log_smin, log_smin1)
         nxt = 1 - cur
-        _rows_k(model_id, gs, trial, K, opt_g, cv, fr, gvw, rows[nxt], zmin)
-        c_new = _colour_k_soa(ys, ws, rows[nxt], K, fw, X[nxt], Ct[nxt], R, rho[nxt], gram[nxt], free[nxt], b, syy,
-                              sub, rhs, xs)
+        _rows_k(config, gs, trial, K, fr, gvw, rows[nxt], zmin)
+        c_new = _colour_k_soa(ys, ws, fw, rows[nxt], K, cols[nxt], colours[nxt], sums, nnls)
         accepted, cost, lam, done = kernel._judge_trial(c_new, cost, lam, step_norm, FTOL_EXTRA)
         if accepted:
             for p in range(ng):
@@ -795,8 +867,8 @@ def lm_texel_k_soa(y, w, gs, fw, theta, K, model_id, opt_g, cv, max_iter, log_sm
             status = kernel.STATUS_CONVERGED
             break
     for c in range(3):
-        for p in range(n):
-            rho_out[c, p] = rho[cur, c, p]
+        for q in range(n):
+            fits.rho[texel, c, q] = rho[cur, c, q]
     # diagnostics from the final rows: sum (R - y)^2, sum y^2 over usable observations
     sse = 0.0
     sso = 0.0
@@ -811,39 +883,36 @@ def lm_texel_k_soa(y, w, gs, fw, theta, K, model_id, opt_g, cv, max_iter, log_sm
             if wc[i] > 0.0:
                 sse += r * r
                 sso += yc[i] * yc[i]
-    diag_out[0] = sse
-    diag_out[1] = sso
-    return cost, it, status
+    fits.diag[texel, 0] = sse
+    fits.diag[texel, 1] = sso
+    fits.cost[texel] = cost
+    fits.iterations[texel] = it
+    fits.status[texel] = status
 
 
 @njit(parallel=True, cache=True, fastmath=geo.FASTMATH)
-def lm_tile_k(y, w, l, v, h, theta, K, model_id, opt_g, opt_f, cv, max_iter, log_smin, rho, cost, iters, status,
-              diag):
-    """lm_texel_k for every row p: y, w (n, 3, L) planar float32 (as kernel.lm_tile); theta
-    (n, 5K) in/out; rho (n, 3, K+1);
-    cost, iters, status (n,); diag (n, 2). One texel per thread (prange), on the fast path
+def lm_tile_k(obs, lights, config, K, max_iter, log_smin, fits):
+    """lm_texel_k for every texel p: obs (bundles.Observations) y, w (n, 3, L) planar
+    float32 (as kernel.lm_tile); lights (bundles.Lights), config (bundles.ModelConfig);
+    fits (bundles.TexelFits) theta (n, 5K) in/out, rho (n, 3, K+1), cost, iterations,
+    status (n,), diag (n, 2) out. One texel per thread (prange), on the fast path
     (lm_texel_k_soa; lm_texel_k is its reference)."""
-    gs, fw = kernel.light_rows(l, v, h, model_id, opt_f)
-    zmin = kernel.light_zmin(gs)
-    for p in prange(y.shape[0]):
-        c, it, st = lm_texel_k_soa(y[p], w[p], gs, fw, theta[p], K, model_id, opt_g, cv, max_iter, log_smin,
-                                   rho[p], diag[p], zmin)
-        cost[p] = c
-        iters[p] = it
-        status[p] = st
+    gs, fw = kernel.light_rows(lights.l, lights.v, lights.h, config.model_id, config.fresnel)
+    light_soa = LightRows(gs, gs.astype(np.float32), kernel.light_zmin(gs))
+    for p in prange(obs.y.shape[0]):
+        lm_texel_k_soa(obs.y[p], obs.w[p], light_soa, fw, config, K, max_iter, log_smin, fits, p)
 
 
 @njit(parallel=True, cache=True, fastmath=geo.FASTMATH)
-def predict_tile_k(l, v, h, theta, rho, K, model_id, opt_g, opt_f, cv, out):
-    """R (n, L, 3) of K-lobe texels: theta (n, 5K), rho (n, 3, K+1) as lm_texel_k."""
+def predict_tile_k(lights, config, theta, rho, K, out):
+    """R (n, L, 3) of K-lobe texels into out: theta (n, 5K), rho (n, 3, K+1) as lm_texel_k."""
+    L = lights.l.shape[0]
     for p in prange(theta.shape[0]):
         fr = np.empty((12, 3))
-        g = np.empty((6, 4))
         work = np.empty(32)
-        work3 = np.empty((2, 3, 4))
-        basis = np.empty((K, l.shape[0], 18))
-        _bases(model_id, l, v, h, theta[p], K, opt_g, opt_f, cv, fr, g, work, work3, basis)
-        for i in range(l.shape[0]):
+        basis = np.empty((K, L, 18))
+        _bases(lights, config, theta[p], K, fr, work, basis)
+        for i in range(L):
             for c in range(3):
                 r = rho[p, c, 0] * basis[0, i, 0]
                 for k in range(K):
@@ -867,11 +936,13 @@ def pack(theta, rho, theta_x, rho_x, K):
     return t, r
 
 
-def extra_prediction(l, v, h, theta_x, rho_x, lobes, model_id, opt_g, opt_f, cv):
-    """The extra lobes' specular terms (P, L, 3) (0 for texels with one lobe), to add to
-    the single-lobe prediction of kernel.model_tile: theta_x (P, J, 5), rho_x (P, J, 3)."""
+def extra_prediction(lights, config, theta_x, rho_x, lobes):
+    """The extra lobes' specular terms (P, L, 3) under lights (bundles.Lights) (0 for texels
+    with one lobe), to add to the single-lobe prediction of kernel.model_tile: theta_x
+    (P, J, 5), rho_x (P, J, 3), lobes (P,) lobes per texel."""
     P, J = theta_x.shape[:2]
-    out = np.zeros((P, l.shape[0], 3))
+    L = lights.l.shape[0]
+    out = np.zeros((P, L, 3))
     for j in range(J):
         sel = np.flatnonzero(lobes > j + 1)
         if sel.size == 0:
@@ -879,8 +950,8 @@ def extra_prediction(l, v, h, theta_x, rho_x, lobes, model_id, opt_g, opt_f, cv)
         t = np.ascontiguousarray(theta_x[sel, j])
         r = np.zeros((sel.size, 3, 2))
         r[:, :, 1] = rho_x[sel, j]
-        pj = np.zeros((sel.size, l.shape[0], 3))
-        predict_tile_k(l, v, h, t, r, 1, model_id, opt_g, opt_f, cv, pj)
+        pj = np.zeros((sel.size, L, 3))
+        predict_tile_k(lights, config, t, r, 1, pj)
         out[sel] += pj
     return out
 
@@ -899,7 +970,7 @@ def sigma_floor(h):
     return float(max(SPACING_FACTOR * np.median(ang), np.exp(kernel.LOG_SIGMA_MIN)))
 
 
-def widen_needles(y, wt, setup, active, theta_start, fits, log_floor=None):
+def widen_needles(obs, setup, active, theta_start, fits, log_floor=None):
     """Refit single-lobe texels whose lobe ended narrower than the light set resolves.
 
     A lobe narrower than NEEDLE_FRACTION x `sigma_floor` and than its own start (the moment
@@ -908,7 +979,7 @@ def widen_needles(y, wt, setup, active, theta_start, fits, log_floor=None):
     rho_s 31 on a simulated kinran texel, predicts 1e3 on held-out lights). Those texels are refitted from their start with
     lobe 1 >= min(floor, start), the rule of the K-lobe fit (module docstring), and take
     that fit even at a higher cost (a regularisation, documented in docs/fit.md).
-    setup: the tile's bundles.LMSetup; theta_start (P, 5) the LM's starts; fits: the tile's
+    obs: the tile's bundles.Observations (planar); setup: its bundles.LMSetup; theta_start (P, 5) the LM's starts; fits: the tile's
     bundles.TexelFits, updated in place; log_floor: log sigma_floor(h) if already known
     (takigi.fit.fitlights). Returns the indices refitted."""
     s = setup
@@ -922,15 +993,17 @@ def widen_needles(y, wt, setup, active, theta_start, fits, log_floor=None):
     idx = np.flatnonzero(active & (smin < floor + np.log(NEEDLE_FRACTION)) & (smin < start - 1e-9))
     if idx.size == 0:
         return idx
-    n = idx.size
-    t = np.ascontiguousarray(theta_start[idx])
-    r2, c2, i2 = np.zeros((n, 3, 2)), np.zeros(n), np.zeros(n, np.int64)
-    s2, d2 = np.zeros(n, np.int64), np.zeros((n, 2))
+    refit = TexelFits.zeros(idx.size, np.ascontiguousarray(theta_start[idx]), (3, 2))
     with numba.parallel_chunksize(1):
-        lm_tile_k(np.ascontiguousarray(y[idx]), np.ascontiguousarray(wt[idx]), s.l, s.v, s.h, t, 1, s.model_id,
-                  s.shadowing, s.fresnel, s.const_view, s.max_iter, floor, r2, c2, i2, s2, d2)
-    fits.replace(idx, t, np.concatenate([r2[:, :, 0], r2[:, :, 1]], axis=1), c2, s2, d2, i2)
+        lm_tile_k(_subset(obs, idx), s.lights, s.config, 1, s.max_iter, floor, refit)
+    fits.replace(idx, refit.theta, np.concatenate([refit.rho[:, :, 0], refit.rho[:, :, 1]], axis=1), refit.cost,
+                 refit.status, refit.diag, refit.iterations)
     return idx
+
+
+def _subset(obs, idx):
+    """Texels idx of obs (bundles.Observations), contiguous copies."""
+    return Observations(np.ascontiguousarray(obs.y[idx]), np.ascontiguousarray(obs.w[idx]))
 
 
 def _residual_peak(y, valid, pred, h):
@@ -972,8 +1045,9 @@ def _demanded(c0, c1, rho_k, nobs, v0, v1):
     return lobe_on & bic & ((v1 <= (1.0 - MIN_VALIDATION_DROP) * v0) | (c1 <= (1.0 - MIN_FIT_DROP) * c0))
 
 
-def add_lobes(y, wt, valid, setup, active, nobs, fits, lobes, max_iter=MAX_ITER_EXTRA, log_floor=None):
-    """Greedy lobe addition for one tile (module docstring). In: the tile's bundles.LMSetup
+def add_lobes(obs, valid, setup, active, nobs, fits, lobes, max_iter=MAX_ITER_EXTRA, log_floor=None):
+    """Greedy lobe addition for one tile (module docstring). In: the tile's observations
+    (bundles.Observations, planar) and their valid (P, L) mask, its bundles.LMSetup
     (its max_iter is the single-lobe LM's; the K-lobe LM runs up to `max_iter`) and the
     single-lobe fit (bundles.TexelFits of P texels), updated in place where lobes are added
     (lobe 1 and the diffuse term are refitted jointly with the others). Returns (theta_x (P, J, 5), rho_x (P, J, 3), n_lobes (P,) uint8)
@@ -981,10 +1055,9 @@ def add_lobes(y, wt, valid, setup, active, nobs, fits, lobes, max_iter=MAX_ITER_
     sigma_floor(h) if already known (takigi.fit.fitlights)."""
     if not 1 <= lobes <= MAX_LOBES:
         raise ValueError(f"lobes must be in 1..{MAX_LOBES}, got {lobes}")
-    l, v, h, model_id, opt_g, opt_f, cv = (setup.l, setup.v, setup.h, setup.model_id, setup.shadowing,
-                                           setup.fresnel, setup.const_view)
-    theta, rho, cost, iters, status, diag = fits.theta, fits.rho, fits.cost, fits.iterations, fits.status, fits.diag
-    P = y.shape[0]
+    lights, config, h = setup.lights, setup.config, setup.h
+    theta, rho, cost, iters, status, diag = fits
+    P = obs.y.shape[0]
     J = lobes - 1
     theta_x = np.zeros((P, J, 5))
     theta_x[..., 3:] = np.log(SIGMA_EMPTY)
@@ -992,17 +1065,17 @@ def add_lobes(y, wt, valid, setup, active, nobs, fits, lobes, max_iter=MAX_ITER_
     n_lobes = np.ones(P, np.uint8)
     nobs = np.asarray(nobs, np.float64)
     log_smin = float(np.log(sigma_floor(h))) if log_floor is None else float(log_floor)
-    val = validation_lights(y.shape[2])
+    val = validation_lights(obs.y.shape[2])
     for K in range(2, lobes + 1):
         with np.errstate(invalid="ignore", divide="ignore"):
             chi2 = 2.0 * cost / np.maximum(nobs - n_params(K - 1), 1)
         idx = np.flatnonzero(active & (n_lobes == K - 1) & (chi2 > CHI2_EXTRA))
         if idx.size == 0:
             break
-        ys, ws = np.ascontiguousarray(y[idx]), np.ascontiguousarray(wt[idx])
+        ys, ws = _subset(obs, idx)
         t_prev, r_prev = pack(theta[idx], rho[idx], theta_x[idx], rho_x[idx], K - 1)
         pred = np.zeros((idx.size, ys.shape[2], 3))
-        predict_tile_k(l, v, h, t_prev, r_prev, K - 1, model_id, opt_g, opt_f, cv, pred)
+        predict_tile_k(lights, config, t_prev, r_prev, K - 1, pred)
         sa, sb = _residual_peak(ys, valid[idx], pred, h)
         # the candidate is fitted without the validation lights and judged on them
         c_prev, v_prev, n_fit = _fold_sums(ys, ws, pred, val)
@@ -1025,14 +1098,14 @@ def add_lobes(y, wt, valid, setup, active, nobs, fits, lobes, max_iter=MAX_ITER_
             t[:, :5 * (K - 1)] = t_prev[sel]
             t[:, 5 * (K - 1):] = np.stack([sa[sel], sb[sel], np.zeros(ns), np.full(ns, np.log(sig)),
                                            np.full(ns, np.log(sig))], 1)
-            r2, c2, i2 = np.zeros((ns, 3, K + 1)), np.zeros(ns), np.zeros(ns, np.int64)
-            s2, d2 = np.zeros(ns, np.int64), np.zeros((ns, 2))
+            cand = TexelFits.zeros(ns, t, (3, K + 1))
+            _, r2, c2, i2, s2, d2 = cand
             with numba.parallel_chunksize(2):
-                lm_tile_k(np.ascontiguousarray(ys[sel]), np.ascontiguousarray(ws_fit[sel]), l, v, h, t, K,
-                          model_id, opt_g, opt_f, cv, max_iter, log_smin, r2, c2, i2, s2, d2)
+                lm_tile_k(Observations(np.ascontiguousarray(ys[sel]), np.ascontiguousarray(ws_fit[sel])), lights,
+                          config, K, max_iter, log_smin, cand)
             it_sum[sel] += i2
             pk = np.zeros((ns, ys.shape[2], 3))
-            predict_tile_k(l, v, h, t, r2, K, model_id, opt_g, opt_f, cv, pk)
+            predict_tile_k(lights, config, t, r2, K, pk)
             _, v2, _ = _fold_sums(ys[sel], ws[sel], pk, val)
             better = c2 < best_c[sel]
             b = sel[better]
@@ -1046,12 +1119,11 @@ def add_lobes(y, wt, valid, setup, active, nobs, fits, lobes, max_iter=MAX_ITER_
             continue
         # the kept candidates refitted on all their lights, from the validated fit
         kk = np.flatnonzero(keep)
-        bt = np.ascontiguousarray(best_t[kk])
-        br, i2 = np.zeros((kk.size, 3, K + 1)), np.zeros(kk.size, np.int64)
-        c2, s2, d2 = np.zeros(kk.size), np.zeros(kk.size, np.int64), np.zeros((kk.size, 2))
+        final = TexelFits.zeros(kk.size, np.ascontiguousarray(best_t[kk]), (3, K + 1))
+        bt, br, c2, i2, s2, d2 = final
         with numba.parallel_chunksize(2):
-            lm_tile_k(np.ascontiguousarray(ys[kk]), np.ascontiguousarray(ws[kk]), l, v, h, bt, K, model_id,
-                      opt_g, opt_f, cv, max_iter, log_smin, br, c2, i2, s2, d2)
+            lm_tile_k(Observations(np.ascontiguousarray(ys[kk]), np.ascontiguousarray(ws[kk])), lights, config, K,
+                      max_iter, log_smin, final)
         iters[j] += i2
         best_c[kk], best_s[kk], best_d[kk] = c2, s2, d2
         theta[j] = bt[:, :5]

@@ -23,9 +23,12 @@ exists at working precision: a local minimum).
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from numba import njit, prange
 
+from takigi.fit.bundles import LightRows
 from takigi.models import beckmann, geometry as geo, paper
 
 N_GEOM = 5
@@ -47,17 +50,20 @@ STATUS_NOSIGNAL = 2
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
-def _basis(model_id, l, v, h, theta, opt_g, opt_f, const_view, fr, g, work, work3, basis):
-    """Basis A, B, C and derivatives (L, 18) at geometry theta (the models' basis_grad_fast)."""
+def _basis(lights, config, theta, fr, work, basis):
+    """Basis A, B, C and derivatives (L, 18) at geometry theta (the models' basis_lights) for
+    lights (bundles.Lights) and config (bundles.ModelConfig); scratch fr (12, 3), work (32,)."""
+    l, v, h = lights
+    opt_g, opt_f = config.shadowing, config.fresnel
     geo.frame_grad(theta[0], theta[1], theta[2], fr)
     sx = np.exp(theta[3])
     sy = np.exp(theta[4])
     gv_pre = work[26:32]
     gv_pre[0] = -1.0
-    if model_id == 1 and opt_g > 0.0 and const_view and l.shape[0] > 0:
+    if config.model_id == 1 and opt_g > 0.0 and config.const_view and l.shape[0] > 0:
         # fixed camera: G1(v) and its derivatives once per evaluation, into work[27:32]
         gv_pre[0] = beckmann.g1_dir(v[0, 0], v[0, 1], v[0, 2], fr, sx, sy, work, 27)
-    if model_id == 0:
+    if config.model_id == 0:
         paper.basis_lights(l, v, h, fr, sx, sy, opt_g, opt_f, E_SKIP_FIT, gv_pre, basis)
     else:
         beckmann.basis_lights(l, v, h, fr, sx, sy, opt_g, opt_f, E_SKIP_FIT, gv_pre, basis)
@@ -179,15 +185,15 @@ def _clamp(theta):
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
-def lm_texel(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter, rho_out, diag_out):
-    """Fit one texel in place (theta (5,) in: initial, out: final); rho_out (6,) the colour,
-    diag_out (2,) = (sum (R - y)^2, sum y^2) over usable observations. Returns (cost, iters, status)."""
+def lm_texel(y, w, lights, config, max_iter, theta, rho_out, diag_out):
+    """Fit one texel in place: y, w (L, 3) its observations and weights, lights
+    (bundles.Lights), config (bundles.ModelConfig); theta (5,) in: initial, out: final;
+    rho_out (6,) the colour, diag_out (2,) = (sum (R - y)^2, sum y^2) over usable
+    observations. Returns (cost, iters, status)."""
     L = y.shape[0]
     basis = np.empty((2, L, 18))
     fr = np.empty((12, 3))
-    g = np.empty((6, 4))
     work = np.empty(32)
-    work3 = np.empty((2, 3, 4))
     rho = np.empty((2, 6))
     gram = np.empty((2, 3, 3))
     free = np.empty((2, 3, 2))
@@ -198,7 +204,7 @@ def lm_texel(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter,
     trial = np.empty(N_GEOM)
     _clamp(theta)
     cur = 0
-    _basis(model_id, l, v, h, theta, opt_g, opt_f, const_view, fr, g, work, work3, basis[cur])
+    _basis(lights, config, theta, fr, work, basis[cur])
     cost = _solve_colour(y, w, basis[cur], rho[cur], gram[cur], free[cur])
     lam = 1e-3
     status = STATUS_MAXITER
@@ -221,7 +227,7 @@ def lm_texel(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter,
             continue
         _clamp(trial)
         nxt = 1 - cur
-        _basis(model_id, l, v, h, trial, opt_g, opt_f, const_view, fr, g, work, work3, basis[nxt])
+        _basis(lights, config, trial, fr, work, basis[nxt])
         c_new = _solve_colour(y, w, basis[nxt], rho[nxt], gram[nxt], free[nxt])
         accepted, cost, lam, done = _judge_trial(c_new, cost, lam, step_norm, FTOL)
         if accepted:
@@ -249,32 +255,37 @@ def lm_texel(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter,
 
 
 @njit(parallel=True, cache=True, fastmath=geo.FASTMATH)
-def lm_tile_reference(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter, active, rho, cost, iters,
-                      status, diag):
-    """The reference form of `lm_tile` (same arguments and results): lm_texel on the
-    (L, 18) basis of the models' basis_lights. Kept for the tests, which hold the fast
-    structure-of-arrays path to it."""
-    for p in prange(y.shape[0]):
-        if not active[p]:
-            continue
-        c, it, st = lm_texel(y[p], w[p], l, v, h, theta[p], model_id, opt_g, opt_f, const_view, max_iter, rho[p],
-                             diag[p])
-        cost[p] = c
-        iters[p] = it
-        status[p] = st
+def lm_tile_reference(obs, lights, config, max_iter, active, fits):
+    """The reference form of `lm_tile` (its first six arguments, with obs (P, L, 3); the
+    same results): lm_texel on the (L, 18) basis of the models' basis_lights. Kept for the
+    tests, which hold the fast structure-of-arrays path to it."""
+    for p in prange(obs.y.shape[0]):
+        if active[p]:
+            _reference_texel(obs, lights, config, max_iter, fits, p)
+
+
+@njit(cache=True, fastmath=geo.FASTMATH)
+def _reference_texel(obs, lights, config, max_iter, fits, p):
+    """lm_texel on texel p, its results into fits. (A function of its own: numba 0.68 loses
+    the stores a prange body makes into arrays taken from a tuple argument; the stores of a
+    function it calls land.)"""
+    c, it, st = lm_texel(obs.y[p], obs.w[p], lights, config, max_iter, fits.theta[p], fits.rho[p], fits.diag[p])
+    fits.cost[p] = c
+    fits.iterations[p] = it
+    fits.status[p] = st
 
 
 @njit(parallel=True, cache=True, fastmath=geo.FASTMATH)
-def model_tile(l, v, h, theta, rho, model_id, opt_g, opt_f, const_view, out):
-    """Evaluate the model R (P, L, 3) for fitted texels (kernel form); used for residual maps."""
+def model_tile(lights, config, theta, rho, out):
+    """The model R into out (P, L, 3) for texels of geometry theta (P, 5) and colour rho
+    (P, 6) under lights (bundles.Lights); the held-out lights' predictions."""
+    L = lights.l.shape[0]
     for p in prange(theta.shape[0]):
         fr = np.empty((12, 3))
-        g = np.empty((6, 4))
         work = np.empty(32)
-        work3 = np.empty((2, 3, 4))
-        basis = np.empty((l.shape[0], 18))
-        _basis(model_id, l, v, h, theta[p], opt_g, opt_f, const_view, fr, g, work, work3, basis)
-        for i in range(l.shape[0]):
+        basis = np.empty((L, 18))
+        _basis(lights, config, theta[p], fr, work, basis)
+        for i in range(L):
             for c in range(3):
                 out[p, i, c] = rho[p, c] * basis[i, 0] + rho[p, 3 + c] * basis[i, 1] + basis[i, 2]
 
@@ -302,16 +313,18 @@ SCRATCH_ROWS = 2 * geo.ROWS_GRAD    # float64 rows at the current and trial poin
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
-def _rows_at(model_id, gs, theta, opt_g, const_view, fr, gvw, rows, grad, zmin=None):
-    """rows (geo.RW_*) of the models' spec_rows at geometry theta (frame into fr); zmin:
+def _rows_at(config, gs, theta, fr, gvw, rows, grad, zmin=None):
+    """rows (geo.RW_*) of the models' spec_rows at geometry theta for config
+    (bundles.ModelConfig), with derivatives if grad (frame into fr, scratch gvw (6,)); zmin:
     light_zmin of gs, for beckmann's Smith-free prefix (beckmann.spec_rows), or None."""
+    opt_g = config.shadowing
     geo.frame_grad(theta[0], theta[1], theta[2], fr)
     sx = np.exp(theta[3])
     sy = np.exp(theta[4])
     gvw[0] = -1.0
-    if model_id == 1 and opt_g > 0.0 and const_view and gs.shape[1] > 0:
+    if config.model_id == 1 and opt_g > 0.0 and config.const_view and gs.shape[1] > 0:
         gvw[0] = beckmann.g1_dir(gs[3, 0], gs[4, 0], gs[5, 0], fr, sx, sy, gvw, 1)
-    if model_id == 0:
+    if config.model_id == 0:
         paper.spec_rows(gs, fr, sx, sy, opt_g, E_SKIP_FIT, gvw, rows, grad)
     else:
         beckmann.spec_rows(gs, fr, sx, sy, opt_g, E_SKIP_FIT, gvw, rows, grad, zmin)
@@ -442,9 +455,12 @@ def _grad_rows(rows):
 
 
 @njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy", inline="always")
-def _weighted_residuals(rho, one, f, A, S, wa, wb, wc, ya, yb, yc):
+def _weighted_residuals(rho, one, f, A, S, w3, y3):
     """One light's e_c = rs_c (1 - f) + f and u_c = w_c (y_c - rd_c A - e_c S), c = 0, 1, 2
-    (f: its Schlick weight), in the precision of rho and `one`."""
+    (f: its Schlick weight; w3, y3 its three weights and observations), in the precision of
+    rho and `one`."""
+    wa, wb, wc = w3
+    ya, yb, yc = y3
     e0 = rho[3] + f * (one - rho[3])
     e1 = rho[4] + f * (one - rho[4])
     e2 = rho[5] + f * (one - rho[5])
@@ -476,8 +492,8 @@ def _ne_combined(ws, ys, fw, rows, rho, acc, one=1.0):
         A = rA[i]
         S = rS[i]
         wa, wb, wc = w0[i], w1[i], w2[i]
-        e0, e1, e2, u0, u1, u2 = _weighted_residuals(rho, one, _fresnel_at(fw, i, zero), A, S, wa, wb, wc, y0[i],
-                                                     y1[i], y2[i])
+        e0, e1, e2, u0, u1, u2 = _weighted_residuals(rho, one, _fresnel_at(fw, i, zero), A, S, (wa, wb, wc),
+                                                     (y0[i], y1[i], y2[i]))
         Wdd = wa * rd0 * rd0 + wb * rd1 * rd1 + wc * rd2 * rd2
         Wds = wa * rd0 * e0 + wb * rd1 * e1 + wc * rd2 * e2
         Ud = rd0 * u0 + rd1 * u1 + rd2 * u2
@@ -548,7 +564,7 @@ def _ne_combined(ws, ys, fw, rows, rho, acc, one=1.0):
 
 @njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
 def _gradient_k(ws, ys, fw, rows, rho, Jtr, one=1.0):
-    """J^T r alone, as _normal_equations_k computes it (-(sum dA_k U_d + sum dS_k U_s), the
+    """J^T r alone, as _normal_equations_rows computes it (-(sum dA_k U_d + sum dS_k U_s), the
     Kaufman projection drops out against the residual at the optimal colour), in the
     precision of rows, rho and `one`: a quarter of the normal equations' passes, for the
     convergence test with the previous point's J^T J (`lm_texel_mixed`, GRAD_CHECK_REL)."""
@@ -559,8 +575,8 @@ def _gradient_k(ws, ys, fw, rows, rho, Jtr, one=1.0):
     rA, rS, ra0, ra1, rt0, rt1, rt2, rt3, rt4 = _grad_rows(rows)
     ga0 = ga1 = gs0 = gs1 = gs2 = gs3 = gs4 = zero
     for i in range(rA.shape[0]):
-        e0, e1, e2, u0, u1, u2 = _weighted_residuals(rho, one, _fresnel_at(fw, i, zero), rA[i], rS[i], w0[i], w1[i],
-                                                     w2[i], y0[i], y1[i], y2[i])
+        e0, e1, e2, u0, u1, u2 = _weighted_residuals(rho, one, _fresnel_at(fw, i, zero), rA[i], rS[i],
+                                                     (w0[i], w1[i], w2[i]), (y0[i], y1[i], y2[i]))
         Ud = rd0 * u0 + rd1 * u1 + rd2 * u2
         Us = e0 * u0 + e1 * u1 + e2 * u2
         ga0 += ra0[i] * Ud
@@ -645,17 +661,42 @@ def _add_scaled7(t, x, d):
             t[6] + x * d[6])
 
 
-@njit(cache=True, fastmath=geo.FASTMATH)
-def _normal_equations_soa(ws, ys, fw, rows, rho, gram, free, acc, pc, M, JtJ, Jtr):
-    """Kaufman-projected J^T J and J^T r (as _normal_equations) from the SoA rows."""
-    _normal_equations_k(ws, ys, fw, rows, rho, rho, 1.0, gram, free, acc, pc, M, JtJ, Jtr)
+class Colour(NamedTuple):
+    """The colour solve at one point (`_colour_from_sums`): rho (6,) = (rho_d RGB, rho_s RGB),
+    gram (3, 3) per channel (sum wAA, sum wAB, sum wBB), free (3, 2) 1 where rho_d,c /
+    rho_s,c is not at its bound 0."""
+
+    rho: np.ndarray
+    gram: np.ndarray
+    free: np.ndarray
+
+
+class NormalEquations(NamedTuple):
+    """The LM's normal equations J^T J (N_GEOM, N_GEOM), J^T r (N_GEOM,) and the scratch
+    `_normal_equations_rows` forms them in: acc (35,) (`_ne_combined`), pc (42,)
+    (`_ne_channel`, `_ne_channels_plain`), M (3, 2, N_GEOM) = Phi^T J per channel."""
+
+    JtJ: np.ndarray
+    Jtr: np.ndarray
+    acc: np.ndarray
+    pc: np.ndarray
+    M: np.ndarray
+
+
+@njit(cache=True)
+def _new_normal_equations():
+    return NormalEquations(np.empty((N_GEOM, N_GEOM)), np.empty(N_GEOM), np.empty(35), np.empty(42),
+                           np.empty((3, 2, N_GEOM)))
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
-def _normal_equations_k(ws, ys, fw, rows, rho, rk, one, gram, free, acc, pc, M, JtJ, Jtr):
-    """_normal_equations_soa with the sums over lights in the precision of fw, rows, rk (= rho
-    in that precision) and one (1.0 or np.float32(1.0)); the 5 x 5 assembly in float64.
-    Scratch: acc (35,), pc (42,), M (3, 2, N_GEOM)."""
+def _normal_equations_rows(ws, ys, fw, rows, colour, rk, one, ne):
+    """Kaufman-projected J^T J and J^T r (as _normal_equations) into ne (NormalEquations)
+    from the SoA rows and the colour solve `colour` (Colour) at their point, with the sums
+    over lights in the precision of fw, rows, rk (= colour.rho in that precision) and one
+    (1.0 or np.float32(1.0)); the 5 x 5 assembly in float64."""
+    rho, gram, free = colour
+    JtJ, Jtr, acc, pc, M = ne
     _ne_combined(ws, ys, fw, rows, rk, acc, one)
     for k in range(N_GEOM):
         for m in range(N_GEOM):
@@ -857,17 +898,20 @@ def _better_start(c_alt, cost, trial, theta):
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
-def lm_texel_soa(ys, ws, gs, fw, theta, model_id, opt_g, const_view, max_iter, rho_out, diag_out, scratch, alt):
-    """lm_texel on the fast path (same problem, step control and results up to rounding).
-    ys, ws (3, L) one texel's observations and weights (float32 rows of lm_tile's planar
-    tile, read in float64), gs (9, L) light geometry (geo.light_soa), fw (L,) Fresnel weights (models'
-    fresnel_row), scratch (SCRATCH_ROWS, L) float64 caller-owned; alt (5,) a second start
-    (NaN: none), taken instead of theta where its cost is lower (`_better_start`).
-    Returns (cost, iterations, status, took the second start).
+def lm_texel_soa(ys, ws, light_soa, fw, config, max_iter, fits, texel, scratch, alt):
+    """lm_texel on the fast path (same problem, step control and results up to rounding) for
+    texel p of fits (bundles.TexelFits, written in place: theta in: the start).
+    ys, ws (3, L) its observations and weights (float32 rows of lm_tile's planar tile, read
+    in float64), light_soa (bundles.LightRows; gs read), fw (L,) Fresnel weights (models'
+    fresnel_row), config (bundles.ModelConfig), scratch (SCRATCH_ROWS, L) float64
+    caller-owned; alt (5,) a second start (NaN: none), taken instead of theta where its
+    cost is lower (`_better_start`). Returns whether it took the second start.
 
     Every model evaluation (the start and each trial) computes the rows with derivatives:
     an accepted trial's rows then give the normal equations at the new point directly,
     and nearly every trial is accepted (a rejected one costs the derivatives in vain)."""
+    gs = light_soa.gs
+    theta = fits.theta[texel]
     grows = (scratch[0:geo.ROWS_GRAD], scratch[geo.ROWS_GRAD:2 * geo.ROWS_GRAD])
     fr = np.empty((12, 3))
     gvw = np.empty(6)
@@ -875,23 +919,20 @@ def lm_texel_soa(ys, ws, gs, fw, theta, model_id, opt_g, const_view, max_iter, r
     rho = np.empty((2, 6))
     gram = np.empty((2, 3, 3))
     free = np.empty((2, 3, 2))
-    acc = np.empty(35)
-    pc = np.empty(42)
-    M = np.empty((3, 2, N_GEOM))
-    JtJ = np.empty((N_GEOM, N_GEOM))
+    ne = _new_normal_equations()
+    JtJ, Jtr = ne.JtJ, ne.Jtr
     Aw = np.empty((N_GEOM, N_GEOM))
-    Jtr = np.empty(N_GEOM)
     step = np.empty(N_GEOM)
     trial = np.empty(N_GEOM)
     _clamp(theta)
     cur = 0
-    _rows_at(model_id, gs, theta, opt_g, const_view, fr, gvw, grows[cur], True)
+    _rows_at(config, gs, theta, fr, gvw, grows[cur], True)
     _colour_sums(ys, ws, fw, grows[cur], sums)
     cost = _colour_from_sums(sums, rho[cur], gram[cur], free[cur])
     took = False
     if _has_start(alt):
         _start_from(alt, trial)
-        _rows_at(model_id, gs, trial, opt_g, const_view, fr, gvw, grows[1], True)
+        _rows_at(config, gs, trial, fr, gvw, grows[1], True)
         _colour_sums(ys, ws, fw, grows[1], sums)
         c_alt = _colour_from_sums(sums, rho[1], gram[1], free[1])
         took, cost, cur = _better_start(c_alt, cost, trial, theta)
@@ -902,7 +943,7 @@ def lm_texel_soa(ys, ws, gs, fw, theta, model_id, opt_g, const_view, max_iter, r
     while it < max_iter:
         it += 1
         if need_ne:
-            _normal_equations_soa(ws, ys, fw, grows[cur], rho[cur], gram[cur], free[cur], acc, pc, M, JtJ, Jtr)
+            _normal_equations_rows(ws, ys, fw, grows[cur], Colour(rho[cur], gram[cur], free[cur]), rho[cur], 1.0, ne)
             need_ne = False
             # Gauss-Newton's predicted decrease 1/2 g^T (J^T J)^-1 g: when even the undamped
             # step promises less than PRED_TOL relative, the point is a minimum to that
@@ -924,7 +965,7 @@ def lm_texel_soa(ys, ws, gs, fw, theta, model_id, opt_g, const_view, max_iter, r
             continue
         _clamp(trial)
         nxt = 1 - cur
-        _rows_at(model_id, gs, trial, opt_g, const_view, fr, gvw, grows[nxt], True)
+        _rows_at(config, gs, trial, fr, gvw, grows[nxt], True)
         _colour_sums(ys, ws, fw, grows[nxt], sums)
         c_new = _colour_from_sums(sums, rho[nxt], gram[nxt], free[nxt])
         accepted, cost, lam, done = _judge_trial(c_new, cost, lam, step_norm, FTOL)
@@ -936,10 +977,19 @@ def lm_texel_soa(ys, ws, gs, fw, theta, model_id, opt_g, const_view, max_iter, r
         if done:
             status = STATUS_CONVERGED
             break
+    _write_result(fits, texel, rho[cur], cost, it, status)
+    _diagnostics(ys, ws, fw, grows[cur], rho[cur], fits.diag[texel])
+    return took
+
+
+@njit(cache=True, inline="always")
+def _write_result(fits, p, rho, cost, iterations, status):
+    """Texel p's colour, cost, iteration count and status into fits (bundles.TexelFits)."""
     for k in range(6):
-        rho_out[k] = rho[cur, k]
-    _diagnostics(ys, ws, fw, grows[cur], rho[cur], diag_out)
-    return cost, it, status, took
+        fits.rho[p, k] = rho[k]
+    fits.cost[p] = cost
+    fits.iterations[p] = iterations
+    fits.status[p] = status
 
 
 # --- mixed precision: float32 steps, float64 decisions ---------------------------------------
@@ -1069,18 +1119,21 @@ def polish_change(ys, ws, gs, fw, rows0, rows1, rho0, rho1, theta0, theta1):
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
-def lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, diag_out, scratch32, alt,
-                   zmin=None):
+def lm_texel_mixed(ys, ws, light_soa, fw, fw32, max_iter, fits, texel, scratch32, alt):
     """lm_texel_soa for beckmann with Smith G on and a fixed camera, in mixed precision (see
-    above): same variable projection, Kaufman Jacobian and step control; ys, ws (3, L)
-    float32 with weights and |w y| <= MIXED_W_MAX (lm_tile checks); gs32, fw32 the float32
-    copies of gs, fw; scratch32 (SCRATCH32_ROWS, L) float32; alt (5,) a second start (NaN:
-    none; `_better_start`, on the float32 rows' costs); zmin (L,) the lights' running
-    minimum z (light_zmin; the rows skip the Smith term where it is 1), or None. The
-    returned cost, rho_out and diag_out are float64 sums over the float32 rows at the
-    returned theta (the cost to ~1e-6 relative; where polish steps, or damped steps after a
-    polish that fell short, were taken, the float32 cost before them plus their
-    polish_change). Returns (cost, iterations, status, took the second start)."""
+    above): same variable projection, Kaufman Jacobian and step control, for texel `texel` of fits
+    (bundles.TexelFits, written in place); ys, ws (3, L) float32 with weights and
+    |w y| <= MIXED_W_MAX (lm_tile checks); light_soa (bundles.LightRows: float64 and
+    float32 geometry, the running minimum z with which the rows skip the Smith term where
+    it is 1); fw, fw32 the Fresnel weights in float64 and float32, or both None (Fresnel
+    off); scratch32 (SCRATCH32_ROWS, L) float32; alt (5,) a second start (NaN: none;
+    `_better_start`, on the float32 rows' costs). The cost, colour and diagnostics written
+    are float64 sums over the float32 rows at the final theta (the cost to ~1e-6 relative;
+    where polish steps, or damped steps after a polish that fell short, were taken, the
+    float32 cost before them plus their polish_change). Returns whether it took the
+    second start."""
+    gs, gs32, zmin = light_soa
+    theta = fits.theta[texel]
     grows = (scratch32[0:geo.ROWS_GRAD], scratch32[geo.ROWS_GRAD:2 * geo.ROWS_GRAD])
     fr = np.empty((12, 3))
     gvw = np.empty(6)
@@ -1089,12 +1142,9 @@ def lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, 
     rho32 = np.empty(6, np.float32)
     gram = np.empty((2, 3, 3))
     free = np.empty((2, 3, 2))
-    acc = np.empty(35)
-    pc = np.empty(42)
-    M = np.empty((3, 2, N_GEOM))
-    JtJ = np.empty((N_GEOM, N_GEOM))
+    ne = _new_normal_equations()
+    JtJ, Jtr = ne.JtJ, ne.Jtr
     Aw = np.empty((N_GEOM, N_GEOM))
-    Jtr = np.empty(N_GEOM)
     step = np.empty(N_GEOM)
     gn = np.empty(N_GEOM)
     trial = np.empty(N_GEOM)
@@ -1138,8 +1188,8 @@ def lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, 
                 stale = (0.0 <= pred <= GRAD_CHECK_MARGIN * PRED_TOL * cost) or (
                     PRED_TOL * cost < GRAD_CHECK_MARGIN * pred <= GRAD_CHECK_MARGIN * MIXED_NOISE_REL * cost)
             if not stale:
-                _normal_equations_k(ws, ys, fw32, grows[cur], rho[cur], rho32, _ONE32, gram[cur], free[cur], acc,
-                                    pc, M, JtJ, Jtr)
+                _normal_equations_rows(ws, ys, fw32, grows[cur], Colour(rho[cur], gram[cur], free[cur]), rho32,
+                                       _ONE32, ne)
                 pred = _gn_decrease(JtJ, Jtr, Aw, gn)
             need_ne = False
             if 0.0 <= pred <= PRED_TOL * cost:
@@ -1236,10 +1286,9 @@ def lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta, opt_g, max_iter, rho_out, 
     # the reported cost, colour and diagnostics: the float64 sums over the float32 rows at
     # theta (cost to ~1e-6 relative; a float64 evaluation here would cost a model pass for
     # digits nothing reads), the cost corrected by the polish steps' changes where any was taken
-    for k in range(6):
-        rho_out[k] = rho[cur, k]
-    _diagnostics(ys, ws, fw, grows[cur], rho[cur], diag_out)
-    return cost + offset, it, status, took
+    _write_result(fits, texel, rho[cur], cost + offset, it, status)
+    _diagnostics(ys, ws, fw, grows[cur], rho[cur], fits.diag[texel])
+    return took
 
 
 @njit(cache=True, fastmath=geo.FASTMATH, error_model="numpy")
@@ -1296,11 +1345,11 @@ def light_zmin(gs):
 
 
 @njit(parallel=True, cache=True, fastmath=geo.FASTMATH)
-def lm_tile(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter, active, rho, cost, iters, status,
-            diag, mixed=True, range_ok=None, theta_alt=None, took=None):
-    """Fit all texels p with active[p] of a tile: y, w (P, 3, L) float32, planar (as
-    core's tile preparation writes them; lm_tile_reference takes (P, L, 3)); theta (P, 5) in/out;
-    rho (P, 6) out; cost, iters, status (P,) out; diag (P, 2) out (see lm_texel).
+def lm_tile(obs, lights, config, max_iter, active, fits, mixed=True, range_ok=None, theta_alt=None, took=None):
+    """Fit all texels p with active[p] of a tile: obs (bundles.Observations) y, w
+    (P, 3, L) float32, planar (as core's tile preparation writes them; lm_tile_reference
+    takes (P, L, 3)); lights (bundles.Lights), config (bundles.ModelConfig); fits
+    (bundles.TexelFits) in: theta (P, 5) the starts, out: every member (see lm_texel).
     Blocks of N_BLOCK texels per parallel work item (prange), each with its own scratch.
     mixed: beckmann with Smith G on and a fixed camera runs lm_texel_mixed (float32 rows and
     normal equations, float64 colour sums and decisions); False, or any other configuration:
@@ -1311,13 +1360,13 @@ def lm_tile(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter, 
     texel has one, the LM evaluates both starts and starts from the one of lower cost (float64
     sums over the path's rows: float32 rows on the mixed path); took (P,) bool out, optional:
     which texels did (theta holds the final point either way)."""
+    y, w = obs
     P = y.shape[0]
     L = y.shape[2]
-    gs, fw = light_rows(l, v, h, model_id, opt_f)
-    use_mixed = mixed and model_id == 1 and opt_g > 0.0 and const_view and L > 0
-    gs32 = gs.astype(np.float32)
+    gs, fw = light_rows(lights.l, lights.v, lights.h, config.model_id, config.fresnel)
+    use_mixed = mixed and config.model_id == 1 and config.shadowing > 0.0 and config.const_view and L > 0
+    light_soa = LightRows(gs, gs.astype(np.float32), light_zmin(gs))
     fw32 = fw.astype(np.float32)
-    zmin = light_zmin(gs)
     # Fresnel off (every weight 0, the default): the mixed path's sums compiled without it
     # (fw None: `_fresnel_at` returns 0, its `fw is None` branch pruned at compile time)
     no_fresnel = not np.any(fw != 0.0)
@@ -1348,33 +1397,28 @@ def lm_tile(y, w, l, v, h, theta, model_id, opt_g, opt_f, const_view, max_iter, 
                     ok = _weight_range(ys, ws) <= MIXED_W_MAX
             if ok:
                 if no_fresnel:
-                    c, it, st, tk = lm_texel_mixed(ys, ws, gs, gs32, None, None, theta[p], opt_g, max_iter, rho[p],
-                                                   diag[p], scratch32, alts[p], zmin)
+                    tk = lm_texel_mixed(ys, ws, light_soa, None, None, max_iter, fits, p, scratch32, alts[p])
                 else:
-                    c, it, st, tk = lm_texel_mixed(ys, ws, gs, gs32, fw, fw32, theta[p], opt_g, max_iter, rho[p],
-                                                   diag[p], scratch32, alts[p], zmin)
+                    tk = lm_texel_mixed(ys, ws, light_soa, fw, fw32, max_iter, fits, p, scratch32, alts[p])
             else:
                 if scratch.shape[0] == 0:
                     scratch = np.empty((SCRATCH_ROWS, L))
-                c, it, st, tk = lm_texel_soa(ys, ws, gs, fw, theta[p], model_id, opt_g, const_view, max_iter,
-                                             rho[p], diag[p], scratch, alts[p])
-            cost[p] = c
-            iters[p] = it
-            status[p] = st
+                tk = lm_texel_soa(ys, ws, light_soa, fw, config, max_iter, fits, p, scratch, alts[p])
             if took is not None:
                 took[p] = tk
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
-def full_model_jacobian(l, v, h, q, model_id, opt_g, opt_f, const_view, R, J):
-    """R (L, 3) and its Jacobian J (L, 3, 11) in all 11 parameters
+def full_model_jacobian(lights, config, q, R, J):
+    """R (L, 3) and its Jacobian J (L, 3, 11) under lights (bundles.Lights), config
+    (bundles.ModelConfig), in all 11 parameters
     q = (a, b, psi, log sx, log sy, rho_d RGB, rho_s RGB): the un-projected problem, for
     general-purpose solvers (the scipy baseline of bench/bench_fit.py) and tests. Evaluated
     with the fast path's SoA rows (R = rho_d A + e S, e = rho_s (1 - w) + w)."""
-    L = l.shape[0]
-    gs, fw = light_rows(l, v, h, model_id, opt_f)
+    L = lights.l.shape[0]
+    gs, fw = light_rows(lights.l, lights.v, lights.h, config.model_id, config.fresnel)
     rows = np.empty((geo.ROWS_GRAD, L))
-    _rows_at(model_id, gs, q[:5], opt_g, const_view, np.empty((12, 3)), np.empty(6), rows, True)
+    _rows_at(config, gs, q[:5], np.empty((12, 3)), np.empty(6), rows, True)
     for i in range(L):
         A = rows[geo.RW_A, i]
         S = rows[geo.RW_S, i]
@@ -1394,12 +1438,12 @@ def full_model_jacobian(l, v, h, q, model_id, opt_g, opt_f, const_view, R, J):
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
-def model_values(l, v, h, q, model_id, opt_g, opt_f, const_view, R):
+def model_values(lights, config, q, R):
     """R (L, 3) of full_model_jacobian without the Jacobian (a residual function's cost)."""
-    L = l.shape[0]
-    gs, fw = light_rows(l, v, h, model_id, opt_f)
+    L = lights.l.shape[0]
+    gs, fw = light_rows(lights.l, lights.v, lights.h, config.model_id, config.fresnel)
     rows = np.empty((geo.ROWS_VALUE, L))
-    _rows_at(model_id, gs, q[:5], opt_g, const_view, np.empty((12, 3)), np.empty(6), rows, False)
+    _rows_at(config, gs, q[:5], np.empty((12, 3)), np.empty(6), rows, False)
     for i in range(L):
         A = rows[geo.RW_A, i]
         S = rows[geo.RW_S, i]
