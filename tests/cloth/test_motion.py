@@ -85,7 +85,9 @@ def test_threads_within_3_percent_at_the_99th_percentile_over_the_default_kata(k
 
 @pytest.mark.xfail(strict=True, reason="not met: every single edge within 3 % over the default kata (measured: the "
                                        "worst edge 4.61 % over its first 20 s with the bending at 0.1 m/N, 5.28 % at "
-                                       "5 m/N, beside the sleeves' shoulder pins; docs/cloth.md, 'Seams first')")
+                                       "5 m/N, beside the sleeves' shoulder pins; docs/cloth.md, 'Seams first'; over-"
+                                       "relaxing the threads, stable only to omega ~1.1, does not reach it: "
+                                       "'Over-relaxing the threads')")
 def test_every_thread_within_3_percent_over_the_default_kata(kata_first_second):
     print(f"default kata, first second: worst thread edge {100 * max(kata_first_second['max']):.2f} %")
     assert max(kata_first_second["max"]) <= 0.03
