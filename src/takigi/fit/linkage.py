@@ -14,15 +14,26 @@ cache loads only the callers' objects, so calls bind to whichever caller's copy 
 The two run different machine code for the same source, hence fits that differ in the last
 digits between the process that compiled and the processes that loaded.
 
-`install()` gives the linked copies of takigi's functions internal linkage in each library
-before LLVM optimises it, so a kernel's calls bind to its own copies, inside its own object,
-whatever else the process has loaded: the machine code a kernel runs is then the code it
-was compiled to, the same in the process that compiled it and in every process that loads
-it from the cache. Only functions whose mangled names are in the `takigi` package are
-touched (other numba code in the process links as numba does), and only in processes that
-import `takigi.fit`. numba's cache is keyed on the code generator's `magic_tuple`; the
-installed hook adds `MARK` to it, so objects compiled without the hook (another takigi, or
-a process that never imported the fit) are never loaded by a process with it, nor the
+The body of each `prange` loop is the same case. numba compiles it as a gufunc
+(`__numba_parfor_gufunc_0x...`) in a library of its own, wraps it in a launcher
+(`__gufunc__.<gufunc>`, in a second library) and links copies of both into the kernel as
+`linkonce_odr` / `weak_odr` definitions, where they are optimised again; the kernel's launch
+calls the launcher by symbol (numba.parfors.parfor_lowering.call_parallel_gufunc). The
+compiling process loaded the gufunc's and launcher's own objects first, so its launch binds
+to them; numba's cache keeps only the kernel's object, so a loading process runs the
+kernel's copies, which fast-math re-optimised into other machine code.
+
+`install()` gives the linked copies of takigi's functions, and the gufunc and launcher
+copies in a takigi kernel's library, internal linkage before LLVM optimises the library, so
+a kernel's calls and launches bind to its own copies, inside its own object, whatever else
+the process has loaded: the machine code a kernel runs is then the code it was compiled to,
+the same in the process that compiled it and in every process that loads it from the cache.
+Only takigi's code is touched: functions whose mangled names are in the `takigi` package,
+and gufunc copies only in a library that exports a takigi function (other numba code in the
+process links as numba does), and only in processes that import `takigi.fit`. numba's
+cache is keyed on the code generator's `magic_tuple`; the installed hook adds `MARK` to
+it, so objects compiled without the hook, or with an earlier version of it (another takigi,
+or a process that never imported the fit), are never loaded by a process with it, nor the
 reverse.
 """
 
@@ -32,18 +43,24 @@ import sys
 import warnings
 
 PREFIX = "_ZN6takigi"          # the Itanium mangling numba gives every function of the takigi package
-MARK = "takigi-internal-callees-1"
+GUFUNC = "__numba_parfor_gufunc_"   # in a prange body's name and its launcher's, "__gufunc__.<body>"
+MARK = "takigi-internal-callees-2"   # bumped whenever internalize() changes what it touches
 _installed = False
 
 
 def internalize(module) -> int:
-    """Give every linked-in `linkonce_odr` definition of a takigi function in the llvmlite
-    ModuleRef `module` internal linkage; returns how many it changed."""
+    """In the llvmlite ModuleRef `module`, give internal linkage to every linked-in
+    (`linkonce_odr` / `weak_odr`) definition of a takigi function and, if the module exports
+    a takigi function (a takigi kernel's library), of a parfor gufunc or its launcher;
+    returns how many it changed."""
     import llvmlite.binding as ll
 
+    linked = (ll.Linkage.linkonce_odr, ll.Linkage.weak_odr)
+    fns = [fn for fn in module.functions if not fn.is_declaration]
+    takigis = any(fn.linkage == ll.Linkage.external and fn.name.startswith(PREFIX) for fn in fns)
     n = 0
-    for fn in module.functions:
-        if not fn.is_declaration and fn.linkage == ll.Linkage.linkonce_odr and fn.name.startswith(PREFIX):
+    for fn in fns:
+        if fn.linkage in linked and (fn.name.startswith(PREFIX) or (takigis and GUFUNC in fn.name)):
             fn.linkage = ll.Linkage.internal
             n += 1
     return n
