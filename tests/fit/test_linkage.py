@@ -1,13 +1,16 @@
 """takigi.fit.linkage (docs/cluster.md, "Same code in every process"): with the fit imported,
-a kernel's calls to other takigi functions bind to the copies compiled inside its own
-library, so the code it runs does not depend on what else the process loaded first; other
-numba code links as numba does; `import takigi` alone leaves numba's linking alone.
+a kernel's calls to other takigi functions, and its prange loops' launches, bind to the
+copies compiled inside its own library, so the code it runs does not depend on what else
+the process loaded first (a prange toy compiled in one process and loaded from the cache in
+another gives the same output); other numba code links as numba does; `import takigi` alone
+leaves numba's linking alone.
 
 The end-to-end property (a process that compiled the kernels and one that loaded them from
 the cache fit bit-identically) is in tests/cluster/test_fit_cluster.py and, on cold caches,
 bench/bench_compile_origin.py."""
 
 import importlib.util
+import os
 import subprocess
 import sys
 
@@ -85,6 +88,86 @@ def test_other_numba_code_links_as_numba_does(tmp_path):
     defs = _callee_defs(caller_mod)
     assert defs
     assert {fn.linkage for fn in defs.values()} == {ll.Linkage.linkonce_odr}
+
+
+# a prange kernel whose loop body (a parfor gufunc) is a float32 fast-math reduction: the
+# gufunc's own object and the copy linked into the kernel, optimised again there, are
+# different machine code that rounds differently (7 of 64 rows differed between a process
+# that compiled it and one that loaded it from the cache, without the gufunc copies
+# internalised)
+PRANGE_TOY = '''
+import numpy as np
+from numba import njit, prange
+
+@njit(fastmath=True, parallel=True, cache=True)
+def kern(a, out):
+    for j in prange(out.size):
+        s = np.float32(0.0)
+        t = np.float32(1.0)
+        for i in range(a.shape[1]):
+            s += a[j, i] * np.exp(a[j, i] * np.float32(0.3))
+            t = t * np.float32(0.9999) + a[j, i] * s * np.float32(1e-4)
+        out[j] = s + t
+'''
+
+# run in a fresh process: import the toy under `modname` from `path`, call it, save its
+# output and, if it compiled, the linkage of the gufunc definitions in the kernel's module
+PRANGE_RUN = '''
+import importlib.util, sys, numpy as np
+import takigi.fit
+path, modname, out = sys.argv[1:4]
+spec = importlib.util.spec_from_file_location(modname, path)
+mod = importlib.util.module_from_spec(spec)
+sys.modules[modname] = mod
+spec.loader.exec_module(mod)
+r = np.zeros(64, np.float32)
+mod.kern(np.random.default_rng(0).random((64, 1003)).astype(np.float32), r)
+lib = mod.kern.overloads[mod.kern.signatures[0]].library
+loaded = sum(mod.kern.stats.cache_hits.values())
+links = [] if loaded else sorted({(fn.name.split(".")[0] == "__gufunc__", fn.linkage.name)
+                                  for fn in lib._final_module.functions
+                                  if "__numba_parfor_gufunc_" in fn.name and not fn.is_declaration})
+np.save(out, r)
+print(loaded, links)
+'''
+
+
+def _compile_then_load(tmp_path, modname):
+    """The prange toy run by a process that compiles it into an empty cache, then by one that
+    loads it from there: (the gufunc copies' linkages in the compiled kernel, the two outputs)."""
+    src = tmp_path / "prange_toy.py"
+    src.write_text(PRANGE_TOY)
+    run = tmp_path / "run.py"
+    run.write_text(PRANGE_RUN)
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
+    outs, lines = [], []
+    for kind in ("compile", "load"):
+        out = tmp_path / f"{kind}.npy"
+        r = subprocess.run([sys.executable, str(run), str(src), modname, str(out)], env=env, capture_output=True,
+                           text=True, check=True)
+        lines.append(r.stdout.split(maxsplit=1))
+        outs.append(np.load(out))
+    assert [n for n, _ in lines] == ["0", "1"]          # the first compiled, the second loaded
+    return eval(lines[0][1]), outs
+
+
+def test_a_takigi_prange_kernel_runs_the_same_code_compiled_or_loaded(tmp_path):
+    links, (compiled, loaded) = _compile_then_load(tmp_path, "takigi._linkage_prange_toy")
+    # the launcher ("__gufunc__.<gufunc>") is defined in the kernel's own module, internal
+    # (LLVM then inlines the internal gufunc into it), so the launch cannot bind to the
+    # launcher's or the gufunc's own objects
+    assert (True, "internal") in links and {k for _, k in links} == {"internal"}
+    np.testing.assert_array_equal(compiled, loaded)
+
+
+def test_other_prange_kernels_link_as_numba_does(tmp_path):
+    links, (compiled, loaded) = _compile_then_load(tmp_path, "linkage_prange_toy_elsewhere")
+    assert links == [(False, "linkonce_odr"), (True, "weak_odr")]
+    # the launch binds to the gufunc's own object in the compiling process, to the kernel's
+    # copy in the loading one: the toy's reduction rounds differently (the fault the hook
+    # removes in takigi's kernels; if numba ever makes the copies agree, this fails and the
+    # toy no longer shows it)
+    assert not np.array_equal(compiled, loaded)
 
 
 def test_the_cache_key_says_which_linking_made_the_code():
