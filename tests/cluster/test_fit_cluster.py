@@ -7,8 +7,6 @@ clusters or none. Faults are placed by takigi.cluster.test_hook (TAKIGI_TEST_HOO
 
 import shutil
 import socket
-import subprocess
-import sys
 import time
 
 import numpy as np
@@ -42,15 +40,11 @@ def store(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def ref(store, tmp_path_factory):
-    """The one-process fit (tile 8, 2 lobes) every cluster run is held to. First the same fit
-    in a subprocess, so that numba's cache holds every kernel it uses before this process
-    and the workers need them: on a cold cache (the fit's source just edited) the process
-    that compiles a kernel and those that load it from the cache were seen to differ in the
-    last digits (docs/cluster.md, "The two failures"), and this process would otherwise be
-    the one compiling."""
+    """The one-process fit (tile 8, 2 lobes) every cluster run is held to, bit for bit. On a
+    cold numba cache this process compiles the kernels and the workers load them from the
+    cache; that the two run the same machine code is part of what is tested
+    (takigi.fit.linkage; docs/cluster.md, "Same code in every process")."""
     out = tmp_path_factory.mktemp("ref") / "ref"
-    subprocess.run([sys.executable, "-m", "takigi", "fit", str(store.path), "-o", str(out.with_name("warm")),
-                    "--tile", "8", "--lobes", "2", "--quiet"], check=True, capture_output=True)
     fit(store, out=out, tile=8, quiet=True, lobes=2)
     return read_material(out)
 
@@ -59,15 +53,6 @@ def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
-
-
-# Tiles fitted in this process (the resumed part) and by the workers agree bit for bit when
-# every process runs the same compiled kernels; in a fresh clone's full run, where the fit
-# kernels are compiled by whichever process needs them first and loaded from numba's cache
-# by the others, a few texels were seen to differ in the last float32 digit (6.6e-7, 9e-8
-# relative; docs/cluster.md, "The two failures"). Not strict until that is found.
-COMPILE_STATE = pytest.mark.xfail(strict=False, reason="bit-identity across processes depends on numba's "
-                                  "compile state (docs/cluster.md)")
 
 
 def test_tasks_are_the_store_blocks():
@@ -81,7 +66,6 @@ def test_tasks_are_the_store_blocks():
     assert len(group_by_block(tiles, None, 8)) == len(tiles)
 
 
-@COMPILE_STATE
 def test_local_cluster_resumes_survives_a_killed_worker_and_equals_one_process(store, ref, tmp_path, capsys,
                                                                              monkeypatch):
     """The worker fitting the last block is SIGKILLed after its first tile, once the other
@@ -126,7 +110,6 @@ def _assert_same(mat, ref):
                                       np.asarray(getattr(ref.extra_lobes, k)), err_msg=f"extra {k}")
 
 
-@COMPILE_STATE
 def test_the_command_killed_and_run_again_resumes(store, ref, tmp_path, capsys, monkeypatch):
     """`takigi fit --cluster local:1` SIGKILLed, with the scheduler and the worker it started
     (its process group), while the worker holds after the first block's second tile; the same

@@ -4,6 +4,7 @@ not (the cause of the worker-kill test's "cancelled for reason: already forgotte
 worker running other code than the client is refused. An in-process cluster of two worker
 threads (~1 s) per test; a worker is removed as a dead one is (unexpectedly: its data lost)."""
 
+import os
 import subprocess
 import sys
 
@@ -66,7 +67,8 @@ def test_code_digest_is_the_same_in_another_process_and_differs_when_code_does(m
     here = code_digest(FIT_CODE)
     other = subprocess.run([sys.executable, "-c", "from takigi.cluster import code_digest, FIT_CODE; "
                             "print(code_digest(FIT_CODE))"], capture_output=True, text=True, check=True,
-                           env={"PYTHONHASHSEED": "123", "PATH": ""})
+                           env={"PYTHONHASHSEED": "123", "PATH": "",                # the same takigi as here
+                                **{k: os.environ[k] for k in ("PYTHONPATH",) if k in os.environ}})
     assert other.stdout.strip() == here                      # another process, another hash seed
     check_code(here, FIT_CODE)
     from takigi.fit import core
