@@ -2,7 +2,7 @@
 cache? (docs/cluster.md, "Same code in every process"; issue 26 item 2.)
 
     .venv/bin/python bench/bench_compile_origin.py                   # 1 run, cold cache
-    .venv/bin/python bench/bench_compile_origin.py --runs 5 --jobs 2 # 5 cold runs, 2 at a time
+    .venv/bin/python bench/bench_compile_origin.py --runs 3 --jobs 2 # 3 cold runs, 2 at a time
     .venv/bin/python bench/bench_compile_origin.py --unhooked        # numba's own linking (the fault)
 
 Each run makes an empty NUMBA_CACHE_DIR and fits the same 16 tiles (the worker-kill test's
@@ -17,8 +17,10 @@ bench_cluster_determinism.py) in three fresh processes, one after the other:
   callee's own object before its callers'), then fits, compiling nothing.
 
 and prints, per pair, how many of the 16 tiles differ (any array of `fit_tile`'s output not
-bit-identical). With `--unhooked` the processes skip takigi.fit.linkage (numba links as it
-does by itself). Each run's three processes share one cache dir; runs never share one.
+bit-identical), and how many compiled objects (.nbc files) each process added to the cache:
+the two loading processes must add none, or they compiled too. With `--unhooked` the
+processes skip takigi.fit.linkage (numba links as it does by itself). Each run's three
+processes share one cache dir; runs never share one.
 """
 
 from __future__ import annotations
@@ -84,19 +86,21 @@ def _differing(a: dict, b: dict) -> int:
 def one_run(r: int, unhooked: bool) -> str:
     with tempfile.TemporaryDirectory(prefix="takigi-numba-cache-") as d:
         env = dict(os.environ, NUMBA_CACHE_DIR=os.path.join(d, "cache"))
-        res, secs = {}, {}
+        res, secs, added = {}, {}, {}
         for kind in KINDS:
+            before = len(glob.glob(os.path.join(env["NUMBA_CACHE_DIR"], "*", "*.nbc")))
             out = os.path.join(d, kind + ".pkl")
             t = time.perf_counter()
             cmd = [sys.executable, os.path.abspath(__file__), "--child", out, kind] + (["--unhooked"] if unhooked else [])
             subprocess.run(cmd, env=env, check=True)
             secs[kind] = time.perf_counter() - t
+            added[kind] = len(glob.glob(os.path.join(env["NUMBA_CACHE_DIR"], "*", "*.nbc"))) - before
             with open(out, "rb") as fh:
                 res[kind] = pickle.load(fh)
         pairs = [("compile", "load"), ("compile", "load-callees-first"), ("load", "load-callees-first")]
         return (f"run {r}: " + ", ".join(f"{a} vs {b}: {_differing(res[a], res[b])} of 16 tiles differ"
                                          for a, b in pairs)
-                + " (" + ", ".join(f"{k} {secs[k]:.0f} s" for k in KINDS) + ")")
+                + " (" + ", ".join(f"{k} {secs[k]:.0f} s, {added[k]} objects compiled" for k in KINDS) + ")")
 
 
 def main() -> None:
