@@ -3,9 +3,11 @@
 
     .venv/bin/python bench/bench_cluster.py [--size 256] [--workers 1 2] [--lobes 2]
                                             [--theta-step 10] [--phi-step 20] [--numba-threads 1]
+                                            [--block 64]
 
 Renders a synthetic store (an OGM-like grid of lights: 10 x 20 degree steps, 162 lights;
-size x size texels, store chunks 64 x 64 = one task each, fit tiles 32 x 32), fits it once
+size x size texels, store chunks of --block x --block = one task each, default 64, fit
+tiles 32 x 32), fits it once
 in this process (numba's kernels loaded before timing) and once on a LocalCluster of each
 worker count, and prints one JSON line per run. --numba-threads (default 1) is set as
 NUMBA_NUM_THREADS before numba is imported, for this process and the workers it starts:
@@ -59,7 +61,11 @@ def main() -> None:
     ap.add_argument("--theta-step", type=float, default=10.0)
     ap.add_argument("--phi-step", type=float, default=20.0)
     ap.add_argument("--numba-threads", type=int, default=1)
+    ap.add_argument("--block", type=int, default=64,
+                    help="the store's spatial chunk, i.e. one task's block (a multiple of the fit tile, 32)")
     a = ap.parse_args()
+    if a.block <= 0 or a.block % 32:
+        ap.error("--block must be a positive multiple of the fit tile, 32")
     os.environ["NUMBA_NUM_THREADS"] = str(a.numba_threads)    # before numba's import, inherited by the workers
     from takigi.capture.store import StoreWriter, open_store
     from takigi.fit import fit
@@ -70,7 +76,7 @@ def main() -> None:
     cap = render(random_parameters((a.size, a.size), rng), ld, rng=rng)
     L, H, W, _ = cap.shape
     with tempfile.TemporaryDirectory() as d:
-        w = StoreWriter(Path(d) / "s.zarr", cap.light_dirs, cap.view_dirs, H, W, dtype="float32", tile=64,
+        w = StoreWriter(Path(d) / "s.zarr", cap.light_dirs, cap.view_dirs, H, W, dtype="float32", tile=a.block,
                         light_chunk=L, batch_keys=lambda lc: ["bench"])
         w.write_batch(0, cap.observations, cap.variance)
         del cap
@@ -85,7 +91,7 @@ def main() -> None:
         load0, c0, t0 = _load(), _cpu_self(), time.perf_counter()
         ref = fit(store, out=Path(d) / "ref", tile=32, quiet=True, lobes=a.lobes)
         print(json.dumps({"run": "one process", "texels": H * W, "lights": L, "lobes": a.lobes,
-                          "tasks_of_64x64": ((H + 63) // 64) * ((W + 63) // 64),
+                          "block": a.block, "tasks": -(-H // a.block) * -(-W // a.block),
                           "wall_s": round(time.perf_counter() - t0, 2), "cpu_s": round(_cpu_self() - c0, 2),
                           "cores": os.cpu_count(), "numba_threads": a.numba_threads, "load_before": load0, "load_after": _load()}), flush=True)
         base = None
