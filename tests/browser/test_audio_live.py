@@ -1,30 +1,36 @@
 """Live sound in the viewer (viewer/src/audio/live.ts, docs/music.md "Live playback"): it starts
-only on a user gesture; the audio clock (the AudioContext's heard time mapped to performance
-time) agrees with the performance clock (the viewer's t, advanced by the frames'
-performance.now() steps) within one frame over 60 s; and the sound follows the playback speed
-and stops on a pause.
+only on a user gesture; while it plays the picture follows it (each frame's t is the heard
+sound's time at the frame's instant) within one frame over 60 s; and the sound follows the
+playback speed and stops on a pause.
 
 Clock span: LIVE_S = 60 s of real playback at speed 1 (the audio device's clock and
-performance.now() are two real clocks, so their drift needs real seconds; a virtual clock
-driving both would compare a clock with itself), both clocks sampled every SAMPLE_S
-(window.takigi.audio.sample(): the viewer's clock is the last frame's t carried forward at its
-rate, so a sample need not wait for a frame, which SwiftShader draws at seconds each on a
-loaded machine). Asserted: the median difference within 1/60 s, three quarters of the samples
-within 1/60 s, every sample within 6 frames (a gross error: the mapping broken), and, where
-the span ran on one anchor, the drift of a line fitted to the differences within 1/60 s over
-the span. On the loaded 2-core build machine (load 12-18 with three busy loops beside) the
-samples were 0.2-0.8 ms apart but for stretches where the audio thread starved: the context's
-time falls behind the performance clock, by 5-47 ms before the 20 ms
-re-anchoring takes over, 4-12 times a minute; over such a span a fitted line measures the
-starvation (-0.27 ms/s once), not the clocks, so the drift is asserted only without
-re-anchoring, and the re-anchorings are bounded only against a loop (one per 2 s). The
-sampling runs a fixed number of samples; nothing here waits on a deadline.
+performance.now() are two real clocks; a virtual clock driving both would compare a clock with
+itself). The test's page script, not the viewer's clock code, measures both sides for every
+frame drawn in the span: it wraps app.setTime (the loop sets each frame's t there, at the
+frame's instant), and at that call reads the frame's t, performance.now() and the context's
+getOutputTimestamp(), the context time heard at that instant being contextTime + (now -
+performanceTime). What score time that context time sounds is read off the strokes as they were
+started (schedule.ts's start time of each stroke's voice, plus the HRTF panner's delay): a
+stroke of score time t_e started at context time a is heard at a + lag, so at one anchor the
+score time heard at context time c is t_e + (c - a - lag). Asserted: every frame within 1/60 s
+of the score time heard at its instant; t never steps back; its span within 1 % of the heard
+span (LIVE_S: the picture runs at speed 1 of the sound, it does not freeze); one anchor through
+the span (no re-anchoring while the sound leads). The sampling runs until the heard time has
+advanced LIVE_S; nothing here waits on a deadline.
+
+Starvation: a loaded machine starves the audio device now and then, and the sound falls
+behind (heard later by the time lost, in steps of the device's 10 ms buffers; 50-700 ms a
+minute were seen here). So that every run meets it, the test starves it itself: every
+STALL_EVERY_S it stops chromium's audio service process (SIGSTOP, a child of this test's
+browser) for STALL_S. While stopped the device does not report, and a report carried forward
+claims sound that is not being played: a frame whose report is older than STALE_MS (the device
+reports every 10 ms) is inside a stall, where the heard time lies between the report's context
+time and the report carried forward; there the frame is asserted within 1/60 s of that interval.
 
 Speed: at speed 2 the sound goes on (the master bus is not silent), re-anchored for the new rate; a line
 fitted to (context time heard, performance time) has slope 2; the strokes scheduled then are
 heard (their context time plus the HRTF delay, put through that line) at their score times
-within a frame (median; every one within 3 frames: a starved audio thread lags until the
-re-anchoring, 31 ms once on the loaded machine). Paused, the master bus falls silent; played
+within a frame (median; every one within 3 frames). Paused, the master bus falls silent; played
 again at speed 1, sound returns.
 
 The chromium flag --autoplay-policy=user-gesture-required makes headless chromium refuse to
@@ -32,13 +38,20 @@ start audio without a gesture as a desktop browser does."""
 
 from __future__ import annotations
 
+import os
+import signal
+import threading
+import time
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from takigi.view.browser import console_errors, run_job
 from takigi.view.server import ViewerServer
 
-LIVE_S, SAMPLE_S = 60, 0.5
+LIVE_S = 60
+STALL_S, STALL_EVERY_S, STALE_MS = 0.1, 3.0, 20.0
 FAST_S, FAST_SAMPLE_S, SPEED = 6, 0.25, 2.0
 FRAME_S = 1 / 60
 
@@ -71,45 +84,116 @@ def _url(srv) -> str:
     return f"{srv.url}index.html?w=160&h=90&gui=0&xr=0&quality=minimal"
 
 
-def test_sound_starts_on_a_click_and_follows_the_clock(small_bundle):
-    n = int(LIVE_S / SAMPLE_S)
-    with ViewerServer(small_bundle) as srv:
+class _StarveAudio:
+    """While open, every STALL_EVERY_S: chromium's audio service (a descendant of this process
+    whose command line names audio.mojom.AudioService) stopped for STALL_S (SIGSTOP, SIGCONT)."""
+
+    def __enter__(self):
+        self.done, self.stops = threading.Event(), 0
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self.done.set()
+        self.thread.join()
+
+    @staticmethod
+    def _audio_services() -> list[int]:
+        children: dict[int, list[int]] = {}
+        for p in os.listdir("/proc"):
+            try:
+                stat = Path(f"/proc/{p}/stat").read_text()
+                children.setdefault(int(stat[stat.rindex(")") + 2:].split()[1]), []).append(int(p))
+            except (OSError, ValueError):
+                continue
+        found, todo = [], list(children.get(os.getpid(), []))
+        while todo:
+            p = todo.pop()
+            todo += children.get(p, [])
+            try:
+                if b"audio.mojom.AudioService" in Path(f"/proc/{p}/cmdline").read_bytes():
+                    found.append(p)
+            except OSError:
+                continue
+        return found
+
+    def _run(self):
+        while not self.done.wait(STALL_EVERY_S):
+            for pid in self._audio_services():
+                try:
+                    os.kill(pid, signal.SIGSTOP)
+                    time.sleep(STALL_S)
+                finally:
+                    os.kill(pid, signal.SIGCONT)
+                self.stops += 1
+
+
+def _record_js(seconds: float) -> str:
+    """Every frame's (t, performance.now(), contextTime, performanceTime), read at the loop's
+    app.setTime call, from the first frame on the audio clock until the heard context time has
+    advanced `seconds`; the strokes started; the re-anchorings before and after."""
+    return ("(async () => { const A = window.takigi.audio, app = window.takigi.app, ctx = A.live.ctx;"
+            " while (!A.state().last) await A.nextFrame();"
+            " const rec = [], set = app.setTime;"
+            " app.setTime = function (t) { const ms = performance.now(), ts = ctx.getOutputTimestamp();"
+            "   rec.push([t, ms, ts.contextTime, ts.performanceTime]); return set.call(this, t); };"
+            " const heard = () => { const ts = ctx.getOutputTimestamp(); return ts.contextTime + (performance.now() - ts.performanceTime) / 1000; };"
+            " const h0 = heard(), r0 = A.state().resyncs;"
+            f" while (heard() - h0 < {seconds}) await new Promise((r) => setTimeout(r, 250));"
+            " delete app.setTime;"
+            " return { rec, r0, r1: A.state().resyncs, scheduled: A.scheduled(), lag: A.state().lag }; })()")
+
+
+def test_sound_starts_on_a_click_and_the_picture_follows_it(small_bundle):
+    with ViewerServer(small_bundle) as srv, _StarveAudio() as starve:
         out = run_job({"url": _url(srv), "width": 160, "height": 90,
                        "args": ["--autoplay-policy=user-gesture-required"], "wait": "window.takigi.ready",
                        "steps": _start_steps() + [
-                           {"expr": _sample_js(n, int(SAMPLE_S * 1000))},
-                           {"expr": "window.takigi.audio.state()"},
+                           {"expr": _record_js(LIVE_S)},
                            # a seek re-anchors the audio clock on the next frame
                            {"expr": "(window.takigi.app.setTime(30), window.takigi.audio.nextFrame())"},
                            {"expr": "window.takigi.audio.nextFrame()"}]},
                       timeout_s=600)
     assert not console_errors(out), console_errors(out)
-    before, _, first, samples, after, _, seeked = out["results"]
+    before, _, first, rec, _, seeked = out["results"]
     assert before["ctx"] == "none" and not before["running"]        # nothing sounds before the gesture
     assert first["state"] == "running"
-    t = np.array([s["t"] for s in samples])
-    d = np.array([s["audio"] - s["t"] for s in samples])
-    w = np.array([s["wallMs"] for s in samples]) / 1000
-    assert len(samples) >= n - 1 and t[-1] - t[0] > 0.8 * (LIVE_S - SAMPLE_S), "the performance clock did not run"
-    assert w[-1] - w[0] > 0.95 * (LIVE_S - SAMPLE_S), f"sampled over {w[-1] - w[0]:.1f} s only"
-    rate, c0 = np.polyfit(w - w[0], d, 1)
-    span = w[-1] - w[0]
-    print(f"\nlive clocks over {span:.1f} s: median |audio - t| {np.median(np.abs(d)) * 1000:.2f} ms, p90 "
-          f"{np.percentile(np.abs(d), 90) * 1000:.2f} ms, max {np.max(np.abs(d)) * 1000:.2f} ms, "
-          f"{np.mean(np.abs(d) < FRAME_S) * 100:.0f} % of samples within a frame, resyncs {after['resyncs']}, "
-          f"drift {rate * 1e6:.1f} us/s ({rate * span * 1000:.2f} ms over the span), "
-          f"HRTF lag {after['lag'] * 1000:.2f} ms at {after['sampleRate']} Hz")
-    # typical agreement within a frame; isolated excursions (the audio thread starved on a loaded
-    # machine: the heard time really lags) bounded by the 20 ms re-anchoring plus a frame
-    assert np.median(np.abs(d)) < FRAME_S, f"clocks apart by {np.median(np.abs(d)) * 1000:.2f} ms (median)"
-    assert np.mean(np.abs(d) < FRAME_S) >= 0.75, f"{np.mean(np.abs(d) < FRAME_S) * 100:.0f} % of samples within a frame"
-    assert np.max(np.abs(d)) < 6 * FRAME_S, f"clocks apart by {np.max(np.abs(d)) * 1000:.2f} ms at worst"
-    # a starved audio thread (the heard time really lagging by > 20 ms) re-anchors, by design: on
-    # the loaded machine 4-12 times a minute; a re-anchoring loop (every frame or tick) is a bug
-    assert after["resyncs"] <= LIVE_S / 2, f"the audio was re-anchored {after['resyncs']} times in {span:.0f} s"
-    if after["resyncs"] == 0:         # one anchor for the whole span: its drift is the clocks' own
-        assert abs(rate * span) < FRAME_S, f"drift {rate * 1e6:.1f} us/s: {rate * span * 1000:.2f} ms over {span:.0f} s"
-    assert seeked["resyncs"] >= after["resyncs"] + 1 and abs(seeked["audio"] - seeked["t"]) < FRAME_S
+    a = np.array(rec["rec"], dtype=float)
+    t, ms, ctx_t, out_ms = a.T
+    heard = ctx_t + (ms - out_ms) / 1000                            # context time heard at each frame's instant
+    span_heard, span_wall = heard[-1] - heard[0], (ms[-1] - ms[0]) / 1000
+    assert span_heard >= LIVE_S - 0.5 and len(a) >= 60, (span_heard, len(a))
+    # the strokes started in the span: one anchor, so one offset between score and context time
+    lag = rec["lag"]
+    strokes = [e for e in rec["scheduled"] if heard[0] <= e["at"] + lag <= heard[-1]]
+    assert len(strokes) >= 20, f"only {len(strokes)} strokes heard in {span_heard:.1f} s"
+    assert rec["r1"] == rec["r0"] and len({e["seg"] for e in strokes}) == 1, \
+        f"re-anchored while the sound led: resyncs {rec['r0']} -> {rec['r1']}"
+    assert all(e["rate"] == 1 for e in strokes)
+    shift = np.array([e["t"] - e["at"] - lag for e in strokes])    # score time - context time heard
+    assert np.ptp(shift) < 1e-6, f"strokes of one anchor {np.ptp(shift) * 1000:.3f} ms apart"
+    age = ms - out_ms                                               # ms since the device's report
+    stale = age > STALE_MS                                          # the frame is inside a device stall
+    d = t - (heard + shift[0])                                      # the frame's t - the score time heard
+    # inside a stall the heard time lies in [the report's context time, the report carried forward]
+    d_stale = np.where(stale, np.maximum(d, 0) + np.minimum(t - (ctx_t + shift[0]), 0), d)
+    steps = np.diff((ctx_t - out_ms / 1000)) * 1000                 # the device's timestamp offset (ms)
+    assert starve.stops >= LIVE_S / STALL_EVERY_S / 2, f"the audio service was stopped {starve.stops} times"
+    print(f"\npicture vs sound over {span_heard:.1f} s heard ({span_wall:.1f} s wall, {len(a)} frames): "
+          f"median |t - heard| {np.median(np.abs(d[~stale])) * 1000:.2f} ms, p99 {np.percentile(np.abs(d[~stale]), 99) * 1000:.2f} ms, "
+          f"max {np.max(np.abs(d[~stale])) * 1000:.2f} ms; {int(np.sum(stale))} frames inside a stall, there "
+          f"max {np.max(np.abs(d_stale[stale]), initial=0) * 1000:.2f} ms off the interval "
+          f"({np.max(np.abs(d[stale]), initial=0) * 1000:.2f} ms off the report carried forward); "
+          f"t span / heard span {(t[-1] - t[0]) / span_heard:.4f}, / wall span {(t[-1] - t[0]) / span_wall:.4f}; "
+          f"frames held {int(np.sum(np.diff(t) == 0))}; device lost {-np.sum(steps[steps < -5]):.0f} ms in "
+          f"{int(np.sum(steps < -5))} steps, {int(np.sum(steps > 5))} steps up ({starve.stops} stops); resyncs {rec['r1']}; "
+          f"HRTF lag {lag * 1000:.2f} ms; {len(strokes)} strokes")
+    assert np.all(np.diff(t) >= 0), f"t stepped back by {-np.min(np.diff(t)) * 1000:.3f} ms"
+    assert np.max(np.abs(d_stale)) < FRAME_S, \
+        f"a frame {np.max(np.abs(d_stale)) * 1000:.2f} ms off the sound heard at its instant ({np.mean(np.abs(d_stale) >= FRAME_S) * 100:.1f} % of frames)"
+    assert abs((t[-1] - t[0]) / span_heard - 1) < 0.01, f"t ran {t[-1] - t[0]:.2f} s in {span_heard:.2f} s of sound"
+    assert seeked["resyncs"] >= rec["r1"] + 1 and abs(seeked["audio"] - seeked["t"]) < FRAME_S
 
 
 def test_sound_follows_the_speed_and_stops_on_pause(small_bundle):

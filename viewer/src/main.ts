@@ -162,7 +162,11 @@ async function start(): Promise<void> {
     emaMs = emaMs ? 0.95 * emaMs + 0.05 * dt : dt;
     const shared = modes.clockTime();
     if (shared !== null) a.setTime(shared);
-    else if (!playback.paused) a.setTime(advanceClock(a.time, dt / 1000, playback, a.performance?.duration ?? 0));
+    else if (!playback.paused) {
+      // while sound plays the picture follows the heard sound (audio/live.ts lead), else its own steps
+      const dur = a.performance?.duration ?? 0;
+      a.setTime(live?.lead(a.time, now, dur) ?? advanceClock(a.time, dt / 1000, playback, dur));
+    }
     if (!modes.exhibit && !a.renderer.xr.isPresenting) a.controls.update();
     a.render();
     modes.afterRender(frame, dt, now);     // now: the frame's start (XR frame times include the clock step)

@@ -6,12 +6,17 @@
 //   the visitor presses the "sound" button or clicks / presses a key on the page (?audio=0:
 //   no audio at all; render mode never plays).
 // - Clock: the audio clock is the context time being heard now (getOutputTimestamp: the
-//   contextTime at the output's performanceTime, carried forward to performance.now()), mapped
+//   contextTime at the output's performanceTime, carried forward to the instant asked), mapped
 //   to performance time by an anchor (ctx0, t0, rate) taken at a (re)sync: audioT = t0 + rate x
-//   (heard - ctx0), rate the playback speed (performance seconds per second). Each frame
-//   compares it with the viewer's t; a difference over RESYNC_S (a seek, the loop's wrap, a
-//   drifting device clock) or a new speed re-anchors: the scheduled sounds fade out in 10 ms and
-//   scheduling starts again from t at the new rate. A pause silences the sound.
+//   (heard - ctx0), rate the playback speed (performance seconds per second).
+// - The sound leads: while it plays on a page with its own clock, each frame's t is the audio
+//   clock at the frame's instant (lead(), called by main.ts's loop), never below the last
+//   frame's t: the picture shows what is heard and waits for a starved audio thread, as a media
+//   player's video follows its audio. Without sound, and on an exhibit screen (the server's
+//   clock), the viewer's t runs on its own; each frame compares the audio clock with it and a
+//   difference over RESYNC_S (a seek, the loop's wrap, a drifting or starved device) or a new
+//   speed re-anchors: the scheduled sounds fade out in 10 ms and scheduling starts again from t
+//   at the new rate. A pause silences the sound.
 // - Scheduling: every TICK_MS the strokes and crackle chunks that begin in the next
 //   LOOKAHEAD_S of audio time are scheduled at ctx0 + (t_e - t0) / rate - lag (lag: the HRTF
 //   panner's delay, spatial.ts), independently of the frame rate (a slow frame does not starve
@@ -34,8 +39,15 @@ export const LOOKAHEAD_S = 0.5;
 export const TICK_MS = 50;
 export const RESYNC_S = 0.02;
 export const CHUNK_S = 0.5;
-export const CLOCK_TAU_MS = 2000;
-/** Clock readings (one per TICK_MS) averaged before the first sync. */
+/** The heard clock's filter (heard()): an offset change up to STEP_S is read jitter, smoothed
+ *  with time constant CLOCK_TAU_MS; a larger one is the device losing time and is taken at once. */
+export const CLOCK_TAU_MS = 250;
+export const STEP_S = 0.005;
+/** A device report older than this (ms; more where the device reports less often: staleMs())
+ *  means the device has stalled; AGE_READINGS recent reports estimate its period. */
+export const STALE_MIN_MS = 15;
+export const AGE_READINGS = 64;
+/** Clock readings (one per TICK_MS) taken before the first sync. */
 export const WARM_READINGS = 20;
 export const LIVE_SEED = 27;          // takigi.music.render.DEFAULT_SEED: the same noise as the offline render
 
@@ -67,8 +79,9 @@ export class LiveAudio {
   /** The viewer's playback state (main.ts's window.takigi.playback: paused, speed); without it
    *  the sound plays only at the speed tick() is told is 1. */
   playback: Playback | null = null;
-  /** Test hook: the last strokes scheduled, {t: score time, at: context time it sounds at}. */
-  scheduled: { t: number; at: number; instrument: string; rate: number }[] = [];
+  /** Test hook: the last strokes scheduled, {t: score time, at: the context time its voice
+   *  starts at (schedule.ts's), seg: the anchor it was scheduled on (one more at every sync)}. */
+  scheduled: { t: number; at: number; instrument: string; rate: number; seg: number }[] = [];
   private seg: Segment | null = null;
   private signals: (FlickerSignal | null)[] = [];
   private waiters: ((s: ClockSample) => void)[] = [];
@@ -108,39 +121,82 @@ export class LiveAudio {
   }
 
   /** Suspend the sound (the button's second press). */
-  async stop(): Promise<void> { this.cut(); this.offEma = null; this.offN = 0; if (this.ctx) await this.ctx.suspend(); }
+  async stop(): Promise<void> { this.cut(); this.offEma = null; this.offN = 0; this.ages = []; if (this.ctx) await this.ctx.suspend(); }
 
   get running(): boolean { return !!this.ctx && this.ctx.state === 'running' && !!this.outs; }
 
-  /** The context time being heard now, as the device reports it: getOutputTimestamp's
-   *  (contextTime, performanceTime) carried forward to performance.now(). */
-  heardRaw(): number {
+  /** The context time being heard at performance.now() = `ms`, as the device reports it:
+   *  getOutputTimestamp's (contextTime, performanceTime) carried forward to `ms`; `age`: ms
+   *  since that report (NaN without getOutputTimestamp). */
+  heardRaw(ms = performance.now()): { heard: number; ctx: number; age: number } {
     const c = this.ctx!;
     const ts = c.getOutputTimestamp?.();
-    if (ts && (ts.contextTime ?? 0) > 0 && (ts.performanceTime ?? 0) > 0) return ts.contextTime! + (performance.now() - ts.performanceTime!) / 1000;
-    return c.currentTime - (c.outputLatency || c.baseLatency || 0);
+    if (ts && (ts.contextTime ?? 0) > 0 && (ts.performanceTime ?? 0) > 0) {
+      return { heard: ts.contextTime! + (ms - ts.performanceTime!) / 1000, ctx: ts.contextTime!, age: ms - ts.performanceTime! };
+    }
+    const h = c.currentTime - (c.outputLatency || c.baseLatency || 0) + (ms - performance.now()) / 1000;
+    return { heard: h, ctx: h, age: NaN };
   }
 
   private offEma: number | null = null;
   private offN = 0;
   private offAt = 0;
-  /** The context time being heard now, its offset from performance.now() low-passed (time
-   *  constant CLOCK_TAU_MS): the device's timestamps jitter by the audio callback's scheduling
-   *  (tens of ms on a loaded machine), a real rate difference passes. After a suspend the
-   *  filter starts again (stop()). */
-  heard(): number {
-    const now = performance.now(), off = this.heardRaw() - now / 1000;
-    if (this.offEma === null) { this.offEma = off; this.offN = 1; }
-    else {        // a running mean of the first readings, then the exponential filter
-      this.offN++;
-      this.offEma += Math.max(1 / this.offN, 1 - Math.exp(-(now - this.offAt) / CLOCK_TAU_MS)) * (off - this.offEma);
-    }
-    this.offAt = now;
-    return now / 1000 + this.offEma;
+  private ages: number[] = [];
+  /** The context time being heard at `ms`. The offset of the device's reports (contextTime -
+   *  performanceTime) holds to 0.1 ms between reports, blips by up to 3 ms on a loaded machine,
+   *  and steps down by multiples of the device's 10 ms buffer when its thread misses its turn
+   *  (the sound really is heard that much later; docs/music.md, "The clock"): a change over
+   *  STEP_S is taken at once, a smaller one low-passed (CLOCK_TAU_MS), so a real rate
+   *  difference passes. A report older than the device's reporting period (staleMs) means the
+   *  device has stopped: the heard time is not carried past the report by more than that, so a
+   *  stall holds the clock instead of running ahead of the sound. After a suspend the filter
+   *  starts again (stop()). */
+  heard(ms = performance.now()): number {
+    const r = this.heardRaw(ms), off = r.heard - ms / 1000;
+    if (this.offEma === null || !(Math.abs(off - this.offEma) <= STEP_S)) this.offEma = off;
+    else this.offEma += (1 - Math.exp(-Math.max(0, ms - this.offAt) / CLOCK_TAU_MS)) * (off - this.offEma);
+    this.offN++;
+    this.offAt = Math.max(this.offAt, ms);
+    const h = ms / 1000 + this.offEma;
+    if (!Number.isFinite(r.age)) return h;
+    this.ages.push(r.age);
+    if (this.ages.length > AGE_READINGS) this.ages.shift();
+    return Math.min(h, r.ctx + this.staleMs() / 1000);
   }
 
-  /** The audio clock in performance time (NaN before the first sync). */
-  audioTime(): number { return this.seg ? this.anchor.t + this.anchor.rate * (this.heard() - this.anchor.ctx) : NaN; }
+  /** How long after a report the device still plays without reporting again: 1.5 x its
+   *  reporting period, estimated as twice the median age of the reports read (the ages of
+   *  reports read at random instants spread evenly over one period), at least STALE_MIN_MS. */
+  staleMs(): number {
+    if (this.ages.length < 8) return Infinity;
+    const a = this.ages.slice().sort((x, y) => x - y);
+    return Math.max(STALE_MIN_MS, 1.5 * 2 * Math.max(0, a[a.length >> 1]));
+  }
+
+  /** The audio clock in performance time at `ms` (NaN before the first sync). */
+  audioTime(ms = performance.now()): number {
+    return this.seg ? this.anchor.t + this.anchor.rate * (this.heard(ms) - this.anchor.ctx) : NaN;
+  }
+
+  /** The t of the last frame tick() compared (null before the first sync, after a pause or a
+   *  cut), and whether the frame being drawn took its t from lead(). */
+  private tickT: number | null = null;
+  private led = false;
+  /** The frame's performance time while the sound leads the clock (main.ts's loop, a page
+   *  with its own clock): the audio clock at the frame's instant `frameMs`, never below the
+   *  last frame's t `tPrev` (a starved audio thread: the picture waits for the sound). Null
+   *  where the viewer's own clock must step this frame: no sound playing or not yet synced,
+   *  paused, a new speed, a seek since the last frame (t moved off the last frame's), the
+   *  loop's wrap at `duration`; the frame's tick() then re-anchors the sound to that t. */
+  lead(tPrev: number, frameMs: number, duration: number): number | null {
+    this.led = false;
+    const rate = this.rateOf(false);
+    if (!this.running || !this.seg || !(rate > 0) || rate !== this.anchor.rate || tPrev !== this.tickT) return null;
+    const a = this.anchor.t + rate * (this.heard(frameMs) - this.anchor.ctx);
+    if (!Number.isFinite(a) || (this.playback?.loop && duration > 0 && a >= duration)) return null;
+    this.led = true;
+    return Math.max(a, tPrev);
+  }
 
   /** The clock's rate this frame: 1 where the caller says it runs at speed 1 (or follows an
    *  exhibit's clock), else the playback's speed, 0 when paused. */
@@ -162,17 +218,22 @@ export class LiveAudio {
     setListener(this.ctx!, listenerOf(cam.matrixWorld), 0.02);
     const rate = this.rateOf(playing);
     if (!(rate > 0)) {                 // paused: silence; the frame's waiters still hear of it
-      this.cut(); this.lastFrame = null;
+      this.cut(); this.lastFrame = null; this.led = false;
       const s: ClockSample = { t, audio: NaN, wallMs: performance.now(), state: this.ctx!.state, resyncs: this.resyncs, rate: 0 };
       for (const w of this.waiters.splice(0)) w(s);
       return;
     }
     this.lastFrame = { t, ms: frameMs, rate };
     const perfNow = () => t + rate * (performance.now() - frameMs) / 1000;
-    if (!this.seg && this.offN < WARM_READINGS) { this.heard(); return; }   // the filter first settles
-    if (!this.seg || rate !== this.anchor.rate || !(Math.abs(this.audioTime() - perfNow()) <= RESYNC_S)) {
+    if (!this.seg && this.offN < WARM_READINGS) { this.heard(); this.led = false; return; }   // the filter first settles
+    // a frame whose t the sound gave (lead) is on the audio clock by construction: a difference
+    // there is the picture waiting for a starved audio thread, not a reason to re-anchor
+    const led = this.led && !!this.seg && rate === this.anchor.rate;
+    this.led = false;
+    if (!this.seg || rate !== this.anchor.rate || (!led && !(Math.abs(this.audioTime() - perfNow()) <= RESYNC_S))) {
       this.sync(perfNow(), rate);
     }
+    this.tickT = t;
     const wallMs = performance.now(), audio = this.audioTime();
     const s: ClockSample = { t: t + rate * (wallMs - frameMs) / 1000, audio, wallMs, state: this.ctx!.state,
       resyncs: this.resyncs, rate };
@@ -213,16 +274,20 @@ export class LiveAudio {
     for (const k of INSTRUMENTS) { perInst[k] = new GainNode(ctx); perInst[k].connect(this.outs!.inst[k]); }
     const fires = this.outs!.fires.map((p) => { const g = new GainNode(ctx); g.connect(p); return g; });
     const until = this.perfAt(ctx.currentTime + 0.01);
+    this.nSeg++;
     this.seg = { gains: [...Object.values(perInst), ...fires], voices: makeVoices(ctx, perInst, this.noise!, this.seed, false),
       fires, until, chunk: Math.floor(until / CHUNK_S) };
     this.pump();
   }
 
+  /** The anchors taken so far (the `seg` of the scheduled strokes). */
+  private nSeg = 0;
   /** The performance time whose sound starts at context time c. */
   private perfAt(c: number): number { return this.anchor.t + this.anchor.rate * (c + this.lag - this.anchor.ctx); }
 
   private cut(): void {
     const seg = this.seg;
+    this.tickT = null;
     if (!seg || !this.ctx) { this.seg = null; return; }
     const now = this.ctx.currentTime;
     for (const g of seg.gains) {
@@ -240,11 +305,10 @@ export class LiveAudio {
     const rate = this.anchor.rate, off = this.anchor.ctx - this.lag;
     const horizon = this.audioTime() + LOOKAHEAD_S * rate;        // LOOKAHEAD_S of audio time, in performance time
     if (horizon > seg.until) {
-      scheduleEvents(seg.voices, this.events, seg.until, horizon, this.anchor.t, off, null, rate);
-      for (const e of this.events) {
-        if (e.t >= seg.until && e.t < horizon) this.scheduled.push({ t: e.t, at: off + (e.t - this.anchor.t) / rate, instrument: e.instrument, rate });
-      }
-      if (this.scheduled.length > 256) this.scheduled.splice(0, this.scheduled.length - 256);
+      const n = this.nSeg;
+      scheduleEvents(seg.voices, this.events, seg.until, horizon, this.anchor.t, off, null, rate,
+        (e, at) => this.scheduled.push({ t: e.t, at, instrument: e.instrument, rate, seg: n }));
+      if (this.scheduled.length > 4096) this.scheduled.splice(0, this.scheduled.length - 4096);
       seg.until = horizon;
     }
     for (; seg.chunk * CHUNK_S < horizon; seg.chunk++) {

@@ -68,9 +68,10 @@ export function makeVoices(ctx: BaseAudioContext, outs: Record<string, AudioNode
  *  returns how many. `rate`: performance seconds per context second (live playback at a speed
  *  other than 1): the strokes' times and the held phrases' lengths scale, each stroke keeps its
  *  own sound (its pitch and decay). An event begun before t0 (a held nohkan phrase, a stroke's
- *  ring) is not rendered. */
+ *  ring) is not rendered. `started`: told each event and the context time its voice starts at. */
 export function scheduleEvents(voices: Record<string, Voice>, events: TimedEvent[], t0: number, t1: number, start: number,
-                               off: number, only?: string[] | null, rate = 1): number {
+                               off: number, only?: string[] | null, rate = 1,
+                               started?: (e: TimedEvent, at: number) => void): number {
   let n = 0;
   for (const e of events) {
     if (only && !only.includes(e.instrument)) continue;
@@ -85,6 +86,7 @@ export function scheduleEvents(voices: Record<string, Voice>, events: TimedEvent
       case 'jiutai': jiutai(v, e.stroke, t, dur, e.velocity); break;
       default: throw new Error(`unknown instrument ${e.instrument}`);
     }
+    started?.(e, t);
     n++;
   }
   return n;
