@@ -93,23 +93,87 @@ def test_every_figure_lies_inside_its_floor_and_on_it(built):
         assert local[on_floor].max() > 0.2, (f["name"], local[on_floor].max())
 
 
+def _bodies(g: MusiciansGltf, figure: str, key: int | None) -> list[dict]:
+    """Each rigid body (a node with a mesh) of a figure: its world vertices, its world
+    axis-aligned box and, in its node's frame, its oriented box (centre, axes as columns,
+    half-extents) and convex hull (scipy's Qhull)."""
+    out = []
+    for k in g.descendants(g.index[figure]):
+        if g.g.nodes[k].mesh is None:
+            continue
+        v = g.mesh_vertices(k)
+        lo, hi = v.min(axis=0), v.max(axis=0)
+        m = g.world(k, key)
+        w = v @ m[:3, :3].T + m[:3, 3]
+        out.append({"v": w, "aabb": (w.min(axis=0), w.max(axis=0)), "m": m, "hull": _hull(g, k),
+                    "obb": (m[:3, :3] @ ((lo + hi) / 2) + m[:3, 3], m[:3, :3], (hi - lo) / 2)})
+    return out
+
+
+_HULLS: dict = {}
+
+
+def _hull(g: MusiciansGltf, node: int) -> np.ndarray:
+    """Facet planes (n, d: n . x + d <= 0 inside) of a node's mesh's convex hull, node frame."""
+    mesh = g.g.nodes[node].mesh
+    if (id(g), mesh) not in _HULLS:
+        from scipy.spatial import ConvexHull
+        _HULLS[(id(g), mesh)] = ConvexHull(g.mesh_vertices(node)).equations
+    return _HULLS[(id(g), mesh)]
+
+
+def _inside(points: np.ndarray, body: dict, margin: float = 1e-3) -> bool:
+    """Whether any of the world points lies more than `margin` inside the body's convex hull."""
+    m = body["m"]
+    local = (points - m[:3, 3]) @ m[:3, :3]
+    return bool(np.any(np.all(local @ body["hull"][:, :3].T + body["hull"][:, 3] < -margin, axis=1)))
+
+
+def _bodies_meet(a: dict, b: dict) -> bool:
+    """Two bodies meet where their oriented boxes overlap and a vertex of one lies inside the
+    other's convex hull (the hull is tighter than the box round a limb held at a slant; two
+    hulls crossing edge through edge with no vertex inside either are not caught)."""
+    return _obb_overlap(a["obb"], b["obb"]) and (_inside(a["v"], b) or _inside(b["v"], a))
+
+
+def _obb_overlap(a, b) -> bool:
+    """Whether two oriented boxes overlap: no separating axis among their 3 + 3 face normals
+    and 9 edge cross products (Gottschalk, Lin and Manocha 1996, "OBBTree", section 4)."""
+    (ca, ra, ea), (cb, rb, eb) = a, b
+    axes = [ra[:, i] for i in range(3)] + [rb[:, i] for i in range(3)]
+    axes += [np.cross(ra[:, i], rb[:, j]) for i in range(3) for j in range(3)]
+    d = cb - ca
+    for ax in axes:
+        n = np.linalg.norm(ax)
+        if n < 1e-9:
+            continue
+        ax = ax / n
+        if abs(d @ ax) > np.abs(ra.T @ ax) @ ea + np.abs(rb.T @ ax) @ eb:
+            return False
+    return True
+
+
 def test_no_figure_touches_a_pillar_or_another_while_playing(built):
-    """Axis-aligned world boxes of every figure at the bind pose and at every 20th key of the
-    clip (the strokes' peaks included): disjoint from the pillars' boxes and from each other."""
+    """Every rigid body of every figure (its parts on one joint) at the bind pose and at every
+    20th key of the clip (the strokes' peaks and the chorus bowing for its fans included): its
+    box disjoint from the pillars' boxes, and meeting no body of another figure (_bodies_meet).
+    (Per body, not one axis-aligned box per figure: the chorus's back row bows over its fans
+    behind the front row, whose backs it does not touch but whose figure boxes it enters.)"""
     g, p = built["glb"], built["params"]
-    pillars = _pillar_boxes(p)
     keys = list(range(0, len(g.times), 20))
     names = [f["node"] for f in built["entry"]["figures"]]
     for key in [None] + keys:
-        boxes = {}
+        bodies = {n: _bodies(g, n, key) for n in names}
         for n in names:
-            v = g.figure_vertices(n, key)
-            boxes[n] = (v.min(axis=0), v.max(axis=0))
-            for k, pb in enumerate(pillars):
-                assert not _overlap(boxes[n], pb), (n, key, k)
+            for bi, body in enumerate(bodies[n]):
+                for k, pb in enumerate(_pillar_boxes(p)):
+                    assert not _overlap(body["aabb"], pb), (n, bi, key, k)
         for i, a in enumerate(names):
             for b in names[i + 1:]:
-                assert not _overlap(boxes[a], boxes[b]), (a, b, key)
+                for ai, body_a in enumerate(bodies[a]):
+                    for bi, body_b in enumerate(bodies[b]):
+                        if _overlap(body_a["aabb"], body_b["aabb"]):
+                            assert not _bodies_meet(body_a, body_b), (a, ai, b, bi, key)
 
 
 def _beat_seconds(score: dict, b: float) -> float:
@@ -225,7 +289,8 @@ def test_everyone_breathes_and_only_the_drummers_strike(built):
         else:
             assert 0.004 < np.ptp(ty) < 0.008, (f["name"], np.ptp(ty))       # +-3 mm
         arm = (g.index[f"{f['node']}_RightArm"], "rotation")
-        assert (arm in g.channels) == (f["instrument"] in ("kotsuzumi", "otsuzumi", "taiko")), f["name"]
+        assert (arm in g.channels) == (f["instrument"] in ("kotsuzumi", "otsuzumi", "taiko") or f["role"] == "jiutai"), \
+            f["name"]        # the chorus's right arm takes up the fan
     assert (g.index["fue_Spine"], "rotation") in g.channels
 
 
@@ -233,7 +298,8 @@ def test_chorus_leans_into_its_chant_within_a_frame_of_each_phrase(built):
     """The jiutai's chant posture from the score's phrases (times summed here): every chorus
     figure's upper body (the Spine, which carries the chest) and head are turned from their rest
     pose at every key more than a frame inside a phrase, at rest at every key more than a frame
-    outside them; in the middle of a phrase the chest is tipped towards the main stage (world
+    outside them (the Spine: there, and where the right arm is at rest, not bowing to reach the
+    fan: test_chorus_hand_takes_up_the_fan); in the middle of a phrase the chest is tipped towards the main stage (world
     -X: the chorus faces west) and the face lifted above the chest's own facing."""
     g, score = built["glb"], built["score"]
     phrases = _chorus_phrases(score)
@@ -243,12 +309,16 @@ def test_chorus_leans_into_its_chant_within_a_frame_of_each_phrase(built):
     outside = np.array([not _sung(phrases, t, -FRAME_S - 1e-6) for t in g.times])
     assert inside.sum() > 1000 and outside.sum() > 1000
     for f in chorus:
+        arm = np.array([_angle(q) for q in g.channels[(g.index[f"{f['node']}_RightArm"], "rotation")]])
+        resting = outside & (arm < 1e-6)
+        assert resting.sum() > 1000, resting.sum()
         for joint in ("Spine", "Head"):
             i = g.index[f"{f['node']}_{joint}"]
             assert g.g.nodes[i].rotation in (None, [0, 0, 0, 1])       # rest rotation: identity
             ang = np.array([_angle(q) for q in g.channels[(i, "rotation")]])
             assert ang[inside].min() > 1e-4, (f["name"], joint, ang[inside].min())
-            assert ang[outside].max() < 1e-6, (f["name"], joint, ang[outside].max())
+            rest = resting if joint == "Spine" else outside
+            assert ang[rest].max() < 1e-6, (f["name"], joint, ang[rest].max())
         for t0, t1 in phrases:
             k = int(np.argmin(np.abs(g.times - 0.5 * (t0 + t1))))
             chest = g.world(g.index[f"{f['node']}_Chest"], k)[:3, :3]
@@ -280,6 +350,59 @@ def test_chorus_holds_its_fan_upright_while_it_chants(built):
                 assert np.linalg.norm(top - g.world(hand, k)[:3, 3]) < 0.06, (f["name"], t)
             elif not _sung(phrases, t, -1.5):
                 assert np.ptp(v[:, 1]) < 0.02 and v[:, 1].max() < floor + 0.02, (f["name"], t)
+
+
+def test_chorus_hand_takes_up_the_fan(built):
+    """The right hand goes to the fan, takes it up and lays it down: at every key where the fan
+    is off its place on the floor (its node away from its rest transform) the right hand's mesh
+    (its node's vertices, world) touches the fan's box (the fan node's mesh's box in the fan
+    node's frame, at that key): within 2 mm of it, its centre outside it; the fan on the floor
+    and the hand more than 0.1 m from it at every key more than 1.5 s from a phrase, the arm
+    at rest there; the arm above the boards throughout. (The fan leaves the floor with the hand
+    on it: the hand went down to it.)"""
+    g = built["glb"]
+    phrases = _chorus_phrases(built["score"])
+    gaps, lifted = [], 0
+    for f in (f for f in built["entry"]["figures"] if f["role"] == "jiutai"):
+        fan, hand = g.index[f"{f['node']}_Fan"], g.index[f"{f['node']}_RightHand"]
+        arm = g.index[f"{f['node']}_RightArm"]
+        vf, vh = g.mesh_vertices(fan), g.mesh_vertices(hand)
+        lo, hi = vf.min(axis=0), vf.max(axis=0)
+        rest = g.world(fan, 0)
+        for k in range(0, len(g.times), 2):
+            m, mh = g.world(fan, k), g.world(hand, k)
+            local = ((vh @ mh[:3, :3].T + mh[:3, 3]) - m[:3, 3]) @ m[:3, :3]      # the hand in the fan's frame
+            gap = np.linalg.norm(np.maximum(np.maximum(lo - local, local - hi), 0.0), axis=1).min()
+            centre = local.mean(axis=0)
+            moved = np.abs(m - rest).max() > 1e-6
+            for part in ("RightArm", "RightForeArm", "RightHand"):      # the reaching arm stays above the boards
+                i = g.index[f"{f['node']}_{part}"]
+                mp = g.world(i, k)
+                low = (g.mesh_vertices(i) @ mp[:3, :3].T + mp[:3, 3])[:, 1].min()
+                assert low > built["params"].floor_height_m, (f["name"], part, g.times[k], low)
+            if moved:
+                lifted += 1
+                gaps.append(gap)
+                assert gap < 2e-3, (f["name"], g.times[k], gap)
+                assert np.any((centre < lo) | (centre > hi)), (f["name"], g.times[k], centre)
+            elif not _sung(phrases, g.times[k], -1.5):
+                assert gap > 0.1, (f["name"], g.times[k], gap)
+                assert _angle(g.channels[(arm, "rotation")][k]) < 1e-6, (f["name"], g.times[k])
+    assert lifted > 500, lifted
+    print(f"\nhand to fan while it is off the floor: {lifted} keys, gap max {max(gaps) * 1000:.2f} mm")
+
+
+def test_the_body_check_finds_a_touch(built):
+    """_bodies_meet, the check of test_no_figure_touches_...: a chorus figure's bodies moved
+    5 cm into its neighbour's meet them; at the bind pose they do not."""
+    g = built["glb"]
+    a, b = _bodies(g, "jiutai_1", None), _bodies(g, "jiutai_2", None)
+    assert not any(_bodies_meet(x, y) for x in a for y in b)
+    gap = min(np.min(y["v"][:, 2]) for y in b) - max(np.max(x["v"][:, 2]) for x in a)   # the row runs along +Z
+    shift = np.array([0.0, 0.0, gap + 0.05])
+    moved = [{**x, "v": x["v"] + shift, "m": x["m"] + np.pad(shift[:, None], ((0, 1), (3, 0)))[:4],
+              "obb": (x["obb"][0] + shift, x["obb"][1], x["obb"][2])} for x in a]
+    assert any(_bodies_meet(x, y) for x in moved for y in b)
 
 
 def test_bundle_entry_validates_and_a_broken_one_is_refused(built, tmp_path):

@@ -51,6 +51,15 @@ with its chant (the score's `jiutai` phrases, `chant_phrases`):
   their right knees. At the end of a chant section, they place the fans back on the floor";
   M. Stopes, *Plays of Old Japan: The No* (1913), "The Chorus": "raised upright, with one end
   touching the ground, and [...] laid down again directly the words are finished";
+- **the right hand** takes it up (`hand_reach`, `bow_to_reach`, `two_bone_ik`): it leaves the
+  lap REACH_S before the fan moves and goes to the fan, the upper body bowing from the hips
+  just as far as the arm needs (at most BOW_RAD; about 45 degrees for the fan lying before the
+  knees: a kneeling figure's shoulder is 0.72 m above the boards, its arm and hand 0.60 m
+  long), holds it while it turns up and stands (the grip sliding from near its pivot end to
+  near its top), the bow easing off as it rises, and the same way back when it is laid down,
+  returning to the lap REACH_S after, on an arc clear of the knees (REACH_ARC_M); the arm is
+  a two-bone chain solved by the law of cosines, its elbow kept on the side it bends to at
+  rest; the chorus's right sleeve hangs half as deep as the others, to clear the boards;
 - **the chant posture** `chant_posture(t)` in [0, 1], 0 outside every phrase: the upper body
   (Spine) leans CHANT_LEAN_RAD towards the stage from the hips and the head (Head, its own body
   in the chorus) lifts CHANT_HEAD_RAD against it, reached within CHANT_RAMP_S of the phrase's
@@ -66,8 +75,9 @@ with its chant (the score's `jiutai` phrases, `chant_phrases`):
 
 Approximations: the fue is held up throughout (not lowered between phrases); a figure's hands
 hold their instrument without fingers; the kakegoe are not given to a drummer's head; the
-chorus's hands do not reach down for the fan (it turns up about its right end in front of the
-knees, then tilts back into the resting right hand; "with both hands" is not modelled); all
+chorus takes up its fan with the right hand only ("with both hands" is not modelled) and the
+hand has no fingers: its palm lies on the fan; at the bottom of the reach the right sleeve
+grazes the hakama over the knee (docs/music.md); all
 eight chant in unison with the same posture curve (their breaths keep their own rates between
 phrases).
 """
@@ -139,6 +149,17 @@ FAN_HOP_M = 0.015         # lifted clear of the boards on the way: the end's cor
 # the way up: first turned about the figure's Z to stand straight in front of the knees, then
 # tilted back into the hand (a straight slerp would sweep the fan's far end through the lap)
 FAN_STAND_AT = 0.6
+# the right hand takes the fan up and lays it down (hand_reach): it reaches down over REACH_S
+# before the fan moves, the upper body bowing up to BOW_RAD from the hips (a kneeling figure's
+# shoulder is 0.72 m above the boards, its arm and hand 0.60 m long: the fan before the knees
+# is in reach at 45 degrees of bow), holds the fan at a point sliding from FAN_GRIP_M[0] along
+# it from its pivot end (lying) to FAN_GRIP_M[1] (upright: at its top, in reach unbowed), the
+# palm HAND_RADIUS_M off it, and comes back to the lap over REACH_S after the fan is down
+REACH_S = 0.5
+BOW_RAD = 0.80
+FAN_GRIP_M = (0.06, 0.28)
+HAND_AHEAD_M, HAND_RADIUS_M = 0.04, 0.028     # the hand's centre beyond the wrist; its half-height
+REACH_ARC_M = (0.0, 0.05, 0.04)
 
 # linear RGB of each part (formal dark dress), written as COLOR_0: one draw per rigid body,
 # not one per colour (glTF 2.0 section 3.7.2.1: COLOR_0 x baseColorFactor)
@@ -352,7 +373,9 @@ def figure_parts(seat: Seat) -> tuple[dict[str, np.ndarray], dict[str, dict[str,
         add(side + "Arm", "montsuki", tube(np.array([s, e]), 0.058, n_around=10))
         add(side + "Arm", "montsuki", _ellipsoid(e, [0.058] * 3, 10, 8))
         add(side + "ForeArm", "montsuki", tube(np.array([e, w]), [0.05, 0.042], n_around=10))
-        add(side + "ForeArm", "montsuki", _panel_below(e, e + 0.8 * (w - e), 0.16, 0.03))
+        # the chorus's right sleeve hangs half as deep: it reaches down to the fan before the knees
+        drop = 0.08 if seat.role == "jiutai" and side == "Right" else 0.16
+        add(side + "ForeArm", "montsuki", _panel_below(e, e + 0.8 * (w - e), drop, 0.03))
         fdir = (w - e) / np.linalg.norm(w - e)
         add(side + "Hand", "skin", _ellipsoid(w + 0.04 * fdir, [0.032, 0.028, 0.04], 10, 8))
 
@@ -453,6 +476,15 @@ def fan_raised(t: np.ndarray, phrases: list[tuple[float, float]]) -> np.ndarray:
     """f(t) in [0, 1]: 0 with the fan on the floor, 1 held upright (module docstring); kept up
     across a gap between phrases too short to lay it down and take it up again."""
     t = np.asarray(t, dtype=np.float64)
+    f = np.zeros_like(t)
+    for a, d in fan_spans(phrases):
+        f = np.maximum(f, _plateau(t, a, a + FAN_MOVE_S, d - FAN_MOVE_S, d))
+    return f
+
+
+def fan_spans(phrases: list[tuple[float, float]]) -> list[tuple[float, float]]:
+    """The (start, end) of each time the fan is off the floor: from FAN_LEAD_S before a phrase
+    to FAN_MOVE_S after it, phrases closer than that sharing one span (fan_raised)."""
     spans: list[list[float]] = []
     for t0, t1 in phrases:
         a, d = t0 - FAN_LEAD_S, t1 + FAN_MOVE_S
@@ -460,10 +492,66 @@ def fan_raised(t: np.ndarray, phrases: list[tuple[float, float]]) -> np.ndarray:
             spans[-1][1] = max(spans[-1][1], d)
         else:
             spans.append([a, d])
-    f = np.zeros_like(t)
-    for a, d in spans:
-        f = np.maximum(f, _plateau(t, a, a + FAN_MOVE_S, d - FAN_MOVE_S, d))
-    return f
+    return [(a, d) for a, d in spans]
+
+
+def _quat_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The shortest rotation (xyzw, ... x 4) taking direction a onto direction b."""
+    a = a / np.linalg.norm(a, axis=-1, keepdims=True)
+    b = b / np.linalg.norm(b, axis=-1, keepdims=True)
+    q = np.concatenate([np.cross(a, b), 1.0 + np.sum(a * b, axis=-1, keepdims=True)], axis=-1)
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def two_bone_ik(s: np.ndarray, e: np.ndarray, w: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rotations (xyzw, F x 4) of the upper arm about the shoulder s and of the forearm about
+    the elbow e (in the upper arm's frame; both identity at rest) that put the wrist w on
+    `target` (F x 3, the shoulder's parent frame), the elbow kept on the side it bends to at
+    rest; a target out of reach is met as near as the straight arm goes. The triangle of the
+    two bones by the law of cosines."""
+    from takigi.motion import quat
+
+    l1, l2 = np.linalg.norm(e - s), np.linalg.norm(w - e)
+    d = target - s
+    dist = np.linalg.norm(d, axis=-1, keepdims=True)
+    u = d / dist
+    dist = np.clip(dist, abs(l1 - l2) + 1e-4, l1 + l2 - 1e-4)
+    bend = (e - s)[None, :] - np.sum((e - s)[None, :] * u, axis=-1, keepdims=True) * u
+    v = bend / np.linalg.norm(bend, axis=-1, keepdims=True)
+    cos_a = (l1 * l1 + dist * dist - l2 * l2) / (2 * l1 * dist)
+    elbow = s + l1 * (cos_a * u + np.sqrt(1 - cos_a * cos_a) * v)
+    q1 = _quat_between(np.broadcast_to(e - s, d.shape), elbow - s)
+    fore = quat.rotate(quat.conj(q1), (s + u * dist) - elbow)       # the forearm's goal in the upper arm's frame
+    q2 = _quat_between(np.broadcast_to(w - e, d.shape), fore)
+    return q1, q2
+
+
+def hand_reach(t: np.ndarray, phrases: list[tuple[float, float]]) -> np.ndarray:
+    """w(t) in [0, 1]: how far the right hand has gone from its rest in the lap to its grip on
+    the fan; 1 all the time the fan is off the floor, smoothstep over REACH_S before and after."""
+    w = np.zeros_like(np.asarray(t, dtype=np.float64))
+    for a, d in fan_spans(phrases):
+        w = np.maximum(w, _plateau(t, a - REACH_S, a, d, d + REACH_S))
+    return w
+
+
+def bow_to_reach(J: dict, grip: np.ndarray) -> np.ndarray:
+    """The smallest bow (rad, about the figure's X through the hips, at most BOW_RAD) that
+    brings `grip` (F x 3, figure frame: where the hand's centre goes) within 1 cm of the right
+    arm's reach (its two bones and HAND_AHEAD_M): |H + R(b) p - grip| = r solved as
+    A cos b + B sin b = C, p the shoulder from the hips."""
+    H = J["Root"]
+    p = J["RightArm"] - H
+    r = np.linalg.norm(J["RightForeArm"] - J["RightArm"]) + np.linalg.norm(J["RightHand"] - J["RightForeArm"]) \
+        + HAND_AHEAD_M - 0.01
+    g = grip - H
+    A = p[1] * g[:, 1] + p[2] * g[:, 2]
+    B = p[1] * g[:, 2] - p[2] * g[:, 1]
+    C = (p @ p + np.sum(g * g, axis=-1) - 2 * p[0] * g[:, 0] - r * r) / 2
+    R, phi = np.hypot(A, B), np.arctan2(B, A)
+    b = phi - np.arccos(np.clip(C / np.maximum(R, 1e-12), -1.0, 1.0))
+    b = np.where(C <= A, 0.0, np.where(C > R, phi, b))              # in reach upright; out of reach at any bow
+    return np.clip(b, 0.0, BOW_RAD)
 
 
 def _quat_from_matrix(m: np.ndarray) -> np.ndarray:
@@ -515,9 +603,10 @@ def _quat_y(deg: float) -> list[float]:
 def _bodies(seat: Seat, parts: dict) -> dict[str, dict[str, list[Mesh]]]:
     """The parts regrouped on the joints that move: the props on Root (the figure node never
     moves), the head on the Chest (except in the chorus, whose head lifts to chant), an arm
-    that does not strike on the Spine, the chorus's fan on its own node."""
-    moving = {side + j for side in (STRIKE[seat.instrument][2] if seat.instrument in STRIKE else ())
-              for j in ("Arm", "ForeArm", "Hand")}
+    that does not move (strike, or take up the chorus's fan) on the Spine, the chorus's fan on
+    its own node."""
+    sides = STRIKE[seat.instrument][2] if seat.instrument in STRIKE else ("Right",) if seat.role == "jiutai" else ()
+    moving = {side + j for side in sides for j in ("Arm", "ForeArm", "Hand")}
     target = {"props": "Root"} if seat.role == "jiutai" else {"props": "Root", "Head": "Chest"}
     for side in ("Left", "Right"):
         for j in ("Arm", "ForeArm", "Hand"):
@@ -563,6 +652,7 @@ def build_musicians(params, score: dict, seed: int = 0) -> tuple[GltfBuilder, di
                          [t for ph in phrases for t in ph])
     chant = chant_posture(times, phrases)
     fan = fan_raised(times, phrases)
+    reach = hand_reach(times, phrases)
     mesh_cache: dict[tuple, int] = {}
     figure_nodes, figures, channels = [], [], []
     for index, seat in enumerate(seats):
@@ -606,13 +696,19 @@ def build_musicians(params, score: dict, seed: int = 0) -> tuple[GltfBuilder, di
                          quat.from_axis_angle(np.broadcast_to([1.0, 0.0, 0.0], (len(times), 3)), -BREATH_TILT_RAD * s)))
         if seat.role == "jiutai":
             x_axis = np.broadcast_to([1.0, 0.0, 0.0], (len(times), 3))
-            channels.append((node_of["Spine"], "rotation", quat.from_axis_angle(x_axis, CHANT_LEAN_RAD * chant)))
-            channels.append((node_of["Head"], "rotation", quat.from_axis_angle(x_axis, CHANT_HEAD_RAD * chant)))
             lying, upright = np.asarray(FAN_FLOOR_PIVOT_M), np.asarray(FAN_UPRIGHT_PIVOT_M)
             hop = np.outer(4.0 * fan * (1.0 - fan), [0.0, FAN_HOP_M, 0.0])
-            channels.append((node_of["Fan"], "translation",
-                             (lying - J["Root"])[None, :] + np.outer(fan, upright - lying) + hop))
-            channels.append((node_of["Fan"], "rotation", fan_rotation(fan)))
+            fan_t = (lying - J["Root"])[None, :] + np.outer(fan, upright - lying) + hop
+            fan_q = fan_rotation(fan)
+            grip = _fan_grip(J, fan_t, fan_q, fan)
+            spine = quat.from_axis_angle(x_axis, CHANT_LEAN_RAD * chant + reach * bow_to_reach(J, grip))
+            channels.append((node_of["Spine"], "rotation", spine))
+            channels.append((node_of["Head"], "rotation", quat.from_axis_angle(x_axis, CHANT_HEAD_RAD * chant)))
+            channels.append((node_of["Fan"], "translation", fan_t))
+            channels.append((node_of["Fan"], "rotation", fan_q))
+            q1, q2 = _right_hand_on(J, spine, grip, reach)
+            channels.append((node_of["RightArm"], "rotation", q1))
+            channels.append((node_of["RightForeArm"], "rotation", q2))
         if seat.instrument == "nohkan":
             roll, lean = mm.flute_sway(times, score)
             q = quat.mul(quat.from_axis_angle(np.broadcast_to([0.0, 0.0, 1.0], (len(times), 3)), roll),
@@ -635,6 +731,40 @@ def build_musicians(params, score: dict, seed: int = 0) -> tuple[GltfBuilder, di
             extras={"figures": len(seats), "facing": "hayashi and koken +Z, jiutai -X"})
     info = {"figures": figures, "duration_s": duration, "keys": int(len(times))}
     return gb, info
+
+
+def _fan_grip(J: dict, fan_t: np.ndarray, fan_q: np.ndarray, fan: np.ndarray) -> np.ndarray:
+    """Where the right hand's centre holds the fan (F x 3, figure frame): FAN_GRIP_M along it
+    from its pivot end, sliding as it is raised, HAND_RADIUS_M off it: on its upper face while
+    it lies, turning to its right edge (the figure's right while it stands) as it is raised."""
+    from takigi.motion import quat
+
+    grip_x = FAN_GRIP_M[0] + (FAN_GRIP_M[1] - FAN_GRIP_M[0]) * fan
+    u = _smoothstep(fan) * (math.pi / 2)         # the palm from the fan's upper face to its right edge
+    local = np.stack([grip_x, (FAN_SIZE_M[1] / 2 + HAND_RADIUS_M) * np.cos(u),
+                      -(FAN_SIZE_M[2] / 2 + HAND_RADIUS_M) * np.sin(u)], -1)
+    return J["Root"] + fan_t + quat.rotate(fan_q, local)
+
+
+def _right_hand_on(J: dict, spine: np.ndarray, grip: np.ndarray, reach: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The chorus figure's right arm (RightArm, RightForeArm rotations) putting the hand's
+    centre on `grip` (figure frame) as far as `reach` says, from its rest; solved in the
+    Spine's frame (the arm hangs from it, and the Spine bows and leans)."""
+    from takigi.motion import quat
+
+    H = J["Root"]
+    s, e, w = J["RightArm"], J["RightForeArm"], J["RightHand"]
+    ahead = HAND_AHEAD_M * (w - e) / np.linalg.norm(w - e)
+    grip_spine = H + quat.rotate(quat.conj(spine), grip - H)               # in the Spine's frame
+    # from the lap to the grip along an arc REACH_ARC_M forward and up at its middle (clear of the knees)
+    arc = (4.0 * reach * (1.0 - reach))[:, None] * np.asarray(REACH_ARC_M)[None, :]
+    goal = (w + ahead)[None, :] + reach[:, None] * (grip_spine - (w + ahead)[None, :]) + arc
+    target = goal - ahead[None, :]
+    for _ in range(4):                     # the wrist such that the hand's centre, ahead along the forearm, is on goal
+        q1, q2 = two_bone_ik(s, e, w, target)
+        fore = quat.rotate(quat.mul(q1, q2), np.broadcast_to(w - e, target.shape))
+        target = goal - HAND_AHEAD_M * fore / np.linalg.norm(fore, axis=-1, keepdims=True)
+    return q1, q2
 
 
 def _shift(m: Mesh, d) -> Mesh:
