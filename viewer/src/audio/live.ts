@@ -165,12 +165,14 @@ export class LiveAudio {
   }
 
   /** How long after a report the device still plays without reporting again: 1.5 x its
-   *  reporting period, estimated as twice the median age of the reports read (the ages of
-   *  reports read at random instants spread evenly over one period), at least STALE_MIN_MS. */
+   *  reporting period, estimated as four times the lower quartile of the ages of the reports
+   *  read (reports read at random instants are aged evenly over one period; the lower quartile,
+   *  not the median, so that late reports on a loaded machine do not stretch it), at least
+   *  STALE_MIN_MS. */
   staleMs(): number {
     if (this.ages.length < 8) return Infinity;
     const a = this.ages.slice().sort((x, y) => x - y);
-    return Math.max(STALE_MIN_MS, 1.5 * 2 * Math.max(0, a[a.length >> 1]));
+    return Math.max(STALE_MIN_MS, 1.5 * 4 * Math.max(0, a[a.length >> 2]));
   }
 
   /** The audio clock in performance time at `ms` (NaN before the first sync). */
