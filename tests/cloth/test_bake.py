@@ -85,13 +85,17 @@ def test_baked_tangents_are_the_deformed_meshs(baked):
         assert set(np.unique(arrays["tangents"][f][:, 3])) <= {-127, 127}
 
 
+def _last_frame(baked):
+    """The bake's arrays, its fabric uv and its last frame's positions, in float64."""
+    arrays, _ = read_bake(baked[0])
+    return arrays, arrays["fabric_uv_m"].astype(np.float64), arrays["positions"][-1].astype(np.float64)
+
+
 @pytest.mark.xfail(strict=True, reason="not met with vertex tangents (the bake's, the MeshPhysical baseline's): "
                                        "averaged over the faces round a vertex, 3-5 % of the kata's triangle corners see "
                                        "a weft tangent more than 8 deg off (docs/cloth.md, 'BTF frames')")
 def test_every_baked_tangent_within_cos_0_99_of_its_triangles_weft(baked):
-    arrays, _ = read_bake(baked[0])
-    uv = arrays["fabric_uv_m"].astype(np.float64)
-    x = arrays["positions"][-1].astype(np.float64)
+    arrays, uv, x = _last_frame(baked)
     cos = frames.tangent_cosines(x, arrays["faces"], uv, arrays["tangents"][-1] / 127.0)
     assert cos.min() > 0.99
 
@@ -114,9 +118,7 @@ def test_shader_tangents_of_the_baked_cloth_follow_its_triangles_weft(baked):
                                        "shading normal tilts with it; ~44 % of the kata's corners are more than 8 deg "
                                        "off dP/du itself (docs/cloth.md, 'BTF frames')")
 def test_shader_tangents_of_the_baked_cloth_within_cos_0_99_of_dpdu_itself(baked):
-    arrays, _ = read_bake(baked[0])
-    uv = arrays["fabric_uv_m"].astype(np.float64)
-    x = arrays["positions"][-1].astype(np.float64)
+    arrays, uv, x = _last_frame(baked)
     n, _ = frames.normals_and_tangents(x, arrays["faces"], uv)
     _, full = frames.seen_cosines(x, arrays["faces"], uv, n, frames.shader_tangents(x, arrays["faces"], uv, n))
     assert full.min() > 0.99
