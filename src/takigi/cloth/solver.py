@@ -438,7 +438,9 @@ class Solver:
         self.soft = (int(soft[0]), int(soft[-1]) + 1) if soft.size else (0, 0)
         thr = np.flatnonzero((kinds == c.KINDS.index("warp")) | (kinds == c.KINDS.index("weft")))
         self.threads = (int(thr[0]), int(thr[-1]) + 1) if thr.size else (0, 0)
-        assert thr.size == self.threads[1] - self.threads[0], "the threads must be solved in one run"
+        if settings.sor != 1.0 and thr.size != self.threads[1] - self.threads[0]:
+            raise InputError(f"sor {settings.sor!r} needs the threads solved in one run; order "
+                             f"{settings.order!r} interleaves them: use sor 1 or order 'grid'", entry="sor")
         self.mass = vertex_masses(garment, settings.density)
         t = garment.tethers
         self.tv = np.zeros(0, np.int32) if t is None else np.ascontiguousarray(t.vertex, np.int32)
