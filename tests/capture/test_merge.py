@@ -12,23 +12,14 @@ from takigi.capture.merge import merge_capture, merge_frames, Sensor
 from takigi.capture.response import srgb_table
 from takigi.capture.store import open_store
 from takigi.errors import InputError
-from takigi.sim import noise_free
-
-
-def _errors(store, sw, manifest):
-    o = open_store(store)
-    obs, var = o.read_tile(0, o.shape[1], 0, o.shape[2])
-    m = load_manifest(manifest)
-    truth = noise_free(sw, m.light_dirs, m.view_dirs)
-    ok = np.isfinite(var) & (truth > 1e-3)
-    return obs, var, truth, ok
+from tests.capture.truth import against_truth
 
 
 def test_merge_recovers_reflectance_with_calibrated_variance(tiny_capture, tmp_path):
     cap, sw = tiny_capture
     store = tmp_path / "obs.zarr"
     merge_capture(cap, store, dtype="float32", quiet=True)
-    obs, var, truth, ok = _errors(store, sw, cap)
+    obs, var, truth, ok = against_truth(store, sw, cap)
     assert ok.mean() > 0.9
     rel = np.abs(obs[ok] / truth[ok] - 1)
     assert np.median(rel) < 0.015
@@ -103,7 +94,7 @@ def test_known_srgb_response_and_linear_raw_like(tmp_path):
     for name, cam, resp in [("srgb", Camera(), "srgb"), ("raw14", Camera(bit_depth=14, black_level=512), "linear")]:
         cap = simulate_capture(tmp_path / name, swatch=sw, protocol=pr, camera=cam, response=resp, quiet=True)
         merge_capture(cap, tmp_path / f"{name}.zarr", dtype="float32", quiet=True)
-        obs, var, truth, ok = _errors(tmp_path / f"{name}.zarr", sw, cap)
+        obs, var, truth, ok = against_truth(tmp_path / f"{name}.zarr", sw, cap)
         assert np.median(np.abs(obs[ok] / truth[ok] - 1)) < 0.012, name
     m = json.loads((tmp_path / "raw14" / "manifest.json").read_text())
     assert m["camera"]["bit_depth"] == 14 and m["camera"]["black_level"] == 512

@@ -16,9 +16,10 @@ from takigi.capture.manifest import load_manifest
 from takigi.capture.merge import merge_capture
 from takigi.capture.protocol import ogm_protocol
 from takigi.capture.store import open_store
-from takigi.sim import noise_free, simulate_swatch
+from takigi.sim import simulate_swatch
 from takigi.sim.camera import Camera
 from takigi.sim.capture import simulate_capture
+from tests.capture.truth import z_scores
 
 FLICKER = 0.02
 
@@ -42,12 +43,7 @@ def flicker_capture(tmp_path_factory):
 
 
 def _median_z(store, sw, cap):
-    o = open_store(store)
-    obs, var = o.read_tile(0, o.shape[1], 0, o.shape[2])
-    m = load_manifest(cap)
-    T = noise_free(sw, m.light_dirs, m.view_dirs)
-    ok = np.isfinite(var) & (T > 1e-3)
-    return float(np.median(np.abs(obs[ok] - T[ok]) / np.sqrt(var[ok]))), o.metadata["noise_calibration"]
+    return float(np.median(z_scores(store, sw, cap))), open_store(store).metadata["noise_calibration"]
 
 
 def test_variances_calibrated_on_a_flickering_lamp(flicker_capture, tmp_path, monkeypatch):

@@ -14,15 +14,15 @@ import numpy as np
 import pytest
 
 from takigi.capture import merge as mg
-from takigi.capture.manifest import load_manifest
 from takigi.capture.merge import merge_capture
 from takigi.capture.protocol import OGM_EXPOSURES_S, ogm_protocol
 from takigi.capture.response import recover_response_from_stacks
 from takigi.capture.store import open_store
 from takigi.cli import main
-from takigi.sim import noise_free, simulate_swatch
+from takigi.sim import simulate_swatch
 from takigi.sim.camera import Camera
 from takigi.sim.capture import simulate_capture
+from tests.capture.truth import z_scores
 
 A = 30.0
 FULL_WELL_E, READ_NOISE_E = 12000.0, 8.0
@@ -89,26 +89,16 @@ def recovered_store(log_capture, tmp_path_factory):
     return merge_capture(cap, tmp_path_factory.mktemp("merged") / "rec.zarr", dtype="float32", quiet=True)
 
 
-def _z(store, sw, cap):
-    """|R - T| / sd of every unsaturated observation with T > 1e-3."""
-    o = open_store(store)
-    obs, var = o.read_tile(0, o.shape[1], 0, o.shape[2])
-    m = load_manifest(cap)
-    T = noise_free(sw, m.light_dirs, m.view_dirs)
-    ok = np.isfinite(var) & (T > 1e-3)
-    return np.abs(obs[ok] - T[ok]) / np.sqrt(var[ok])
-
-
 def test_merge_variances_are_right_with_the_recovered_response(log_capture, recovered_store, tmp_path,
                                                                  monkeypatch):
     cap, sw = log_capture
-    z = np.median(_z(recovered_store, sw, cap))
+    z = np.median(z_scores(recovered_store, sw, cap))
     # measured 0.715 (0.683 with the true curve given as a response file)
     assert abs(z / NORMAL_MEDIAN - 1) < 0.10, z
     # Debevec-Malik alone (measured 0.878): the variances 1.7x too small
     real = mg.recover_response
     monkeypatch.setattr(mg, "recover_response", lambda m, **kw: real(m, ml_pixels=0, **kw))
-    z_dm = np.median(_z(merge_capture(cap, tmp_path / "dm.zarr", dtype="float32", quiet=True), sw, cap))
+    z_dm = np.median(z_scores(merge_capture(cap, tmp_path / "dm.zarr", dtype="float32", quiet=True), sw, cap))
     assert z_dm > 1.1 * NORMAL_MEDIAN, z_dm
 
 
