@@ -22,6 +22,7 @@ import numpy as np
 from takigi.btf.pyramid import BTF, BTFLevel
 from takigi.errors import InputError
 from takigi.frames import normalize
+from takigi.models.geometry import dot3
 
 
 def _dirs(d, name):
@@ -44,8 +45,8 @@ def evaluate_texels(level: BTFLevel, model, light, view, options=None, rows=slic
     nh = level.diffuse_normal[sl].astype(np.float64)[:, :, None, :]
     t = level.diffuse_length[sl].astype(np.float64)[:, :, None, None]
     zeros3 = np.zeros(3)
-    ci = np.sum(l * nh, axis=-1)
-    co = np.sum(v * nh, axis=-1)
+    ci = dot3(l, nh)
+    co = dot3(v, nh)
     R = t * rho_d * np.where((ci > 0) & (co > 0), ci, 0.0)[..., None]   # both models' diffuse term
     normals = level.lobe_normals()[sl]
     for k in range(level.lobes):

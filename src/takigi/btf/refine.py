@@ -34,6 +34,7 @@ from __future__ import annotations
 import numpy as np
 
 from takigi.btf import lobes as lb
+from takigi.models.geometry import dot3
 
 LOG_FLOOR = 1e-8
 SIGMA_RANGE = (0.005, 2.0)
@@ -65,8 +66,8 @@ def _normal(slope):
 
 def _diffuse_term(rho_d, nslope, logt, L, V):
     n = _normal(nslope)[:, None, :]
-    ci = np.sum(L[None] * n, -1)
-    co = np.sum(V[None] * n, -1)
+    ci = dot3(L[None], n)
+    co = dot3(V[None], n)
     return (np.exp(logt)[:, None, None] * rho_d[:, None, :]) * np.where((ci > 0) & (co > 0), ci, 0.0)[..., None]
 
 
@@ -150,7 +151,7 @@ def refine_texels(model, opts, rho_d, normal, t, slope, sigma, psi, rho_s, fille
             xp = x.copy()
             xp[:, j] += step
             J[..., j] = np.where(free[:, j, None], (term(xp, g) - ts[g]).reshape(N, -1) / step, 0.0)
-        JtJ = np.einsum("npi,npj->nij", J, J)
+        JtJ = np.matmul(J.transpose(0, 2, 1), J)          # batched BLAS; einsum here was 1/3 of the level
         g_ = np.einsum("npi,np->ni", J, r)
         diag = np.einsum("nii->ni", JtJ)
         A = JtJ + (lam[:, None] * (diag + 1e-9))[:, :, None] * np.eye(nparam)[None]

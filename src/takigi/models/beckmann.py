@@ -71,7 +71,10 @@ def distribution(h_local, sigma_x, sigma_y):
     """Anisotropic Beckmann D(m), m given in lobe-frame coordinates (..., 3) [1/sr].
 
     W07 eq. (25), anisotropic form as H14 eq. (86): P22(slope) / cos^4(theta_m)."""
-    hx, hy, hz = h_local[..., 0], h_local[..., 1], h_local[..., 2]
+    return _distribution(h_local[..., 0], h_local[..., 1], h_local[..., 2], sigma_x, sigma_y)
+
+
+def _distribution(hx, hy, hz, sigma_x, sigma_y):
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         e = (hx * hx / sigma_x ** 2 + hy * hy / sigma_y ** 2) / (hz * hz)
         d = np.exp(-e) / (np.pi * sigma_x * sigma_y * hz ** 4)
@@ -84,7 +87,10 @@ def smith_g1(w_local, sigma_x, sigma_y, exact: bool = False):
     a = cos(theta) / (tan-projected roughness) = w_z / sqrt((sigma_x w_x)^2 + (sigma_y w_y)^2).
     exact=False: W07 eq. (27) rational approximation (as Mitsuba 3); exact=True: H14
     Lambda(a) = (erf(a) - 1) / 2 + exp(-a^2) / (2 a sqrt(pi)), G1 = 1 / (1 + Lambda)."""
-    wx, wy, wz = w_local[..., 0], w_local[..., 1], w_local[..., 2]
+    return _smith_g1(w_local[..., 0], w_local[..., 1], w_local[..., 2], sigma_x, sigma_y, exact)
+
+
+def _smith_g1(wx, wy, wz, sigma_x, sigma_y, exact: bool = False):
     q = (sigma_x * wx) ** 2 + (sigma_y * wy) ** 2
     with np.errstate(divide="ignore", invalid="ignore"):
         a = wz / np.sqrt(q)
@@ -106,16 +112,15 @@ def _specular_terms(light, view, normal, psi, sigma_x, sigma_y, shadowing, fresn
     h = geo.half_vector(l, v)
     sx = np.asarray(sigma_x, dtype=np.float64)
     sy = np.asarray(sigma_y, dtype=np.float64)
-    d = distribution(np.stack(geo.local(h, t, b, n), axis=-1), sx, sy)
+    d = _distribution(*geo.local(h, t, b, n), sx, sy)
     if shadowing:
-        g = (smith_g1(np.stack(geo.local(l, t, b, n), axis=-1), sx, sy)
-             * smith_g1(np.stack(geo.local(v, t, b, n), axis=-1), sx, sy))
+        g = _smith_g1(*geo.local(l, t, b, n), sx, sy) * _smith_g1(*geo.local(v, t, b, n), sx, sy)
     else:
         g = 1.0
-    ci = np.sum(l * n, axis=-1)
-    co = np.sum(v * n, axis=-1)
+    ci = geo.dot3(l, n)
+    co = geo.dot3(v, n)
     lit = (ci > 0) & (co > 0)
-    w5 = (1.0 - np.clip(np.sum(l * h, axis=-1), 0.0, 1.0)) ** 5 if fresnel_weight else None
+    w5 = (1.0 - np.clip(geo.dot3(l, h), 0.0, 1.0)) ** 5 if fresnel_weight else None
     return d * g, ci, co, lit, w5
 
 

@@ -54,9 +54,16 @@ def half_vector(light, view):
     return normalize(np.asarray(light, dtype=np.float64) + np.asarray(view, dtype=np.float64))
 
 
+def dot3(u, v):
+    """u . v over the last axis (length 3) of broadcast arrays, component by component: the
+    same bits as np.sum(u * v, axis=-1) (left-to-right sum) in ~1/8 of its time, since
+    numpy's reduction over a length-3 axis is slow and the product array is never formed."""
+    return u[..., 0] * v[..., 0] + u[..., 1] * v[..., 1] + u[..., 2] * v[..., 2]
+
+
 def local(w, t, b, n):
     """Coordinates (x, y, z) of directions w in the frame (t, b, n); three arrays (...)."""
-    return (np.sum(w * t, axis=-1), np.sum(w * b, axis=-1), np.sum(w * n, axis=-1))
+    return dot3(w, t), dot3(w, b), dot3(w, n)
 
 
 def normal_from_slopes(a, b):
