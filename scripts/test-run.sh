@@ -19,7 +19,11 @@ LOGS=out/test-logs
 mkdir -p "$LOGS"
 STATUS="$LOGS/materials.status.json"
 LOG="$LOGS/materials.log"
-rm -f "$STATUS"
+rm -f "$STATUS" "$LOGS"/timeline-*.tsv
+# one BLAS thread per process: two test workers and the material build already share two
+# cores, and OpenBLAS's extra threads spin on a busy core (the pyramid refine's batched
+# products: 20 s CPU with one thread, 78 s with two, beside the other work)
+export OPENBLAS_NUM_THREADS="${OPENBLAS_NUM_THREADS:-1}"
 
 "$VPY" scripts/test_materials.py "$STATUS" >"$LOG" 2>&1 &
 MAT_PID=$!
@@ -36,7 +40,8 @@ if [ "$rc" -eq 0 ]; then
   "${NICE[@]}" "$VPY" scripts/test_vector_widths.py -n 2 -q || rc=$?
 fi
 if [ "$rc" -eq 0 ]; then
-  "${NICE[@]}" "$VPY" -m pytest -n 2 --durations=15 "$@" || rc=$?
+  # one line per test, per worker (tests/conftest.py): scripts/test_timeline.py summarises it
+  TAKIGI_TEST_TIMELINE="$PWD/$LOGS" "${NICE[@]}" "$VPY" -m pytest -n 2 --durations=15 "$@" || rc=$?
 fi
 
 stopped=0
@@ -59,4 +64,5 @@ elif [ "$mrc" -ne 0 ]; then
 else
   grep -h "^\[materials\] ready" "$LOG" >&2 || true
 fi
+"$VPY" scripts/test_timeline.py "$LOGS" --top 8 >&2 || true
 exit "$rc"

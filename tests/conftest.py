@@ -12,6 +12,7 @@ never a silent second build."""
 
 import json
 import os
+import re
 import time
 from pathlib import Path
 
@@ -81,9 +82,38 @@ def uses_default_materials(item) -> bool:
     return False
 
 
+# A test module that runs the fit's numba kernels (takigi.fit, directly, through the cluster
+# drivers or through `takigi fit`): read from its source. On a cold cache the kernels'
+# first compile (~170-230 s of one core) is done by the background material build, whose
+# first weave fits within its first minute or two; a worker reaching such a test meanwhile
+# waits on the compile's lock (tests/compile_lock.py) with its core idle.
+FIT_KERNELS = re.compile(r"takigi\.fit\b|takigi\.cluster\b|from takigi import [^\n]*\bfit\b|[\"']fit[\"']")
+_fit_modules: dict[str, bool] = {}
+
+
+def uses_fit_kernels(item) -> bool:
+    """Whether the test `item`'s module mentions the fit (FIT_KERNELS); a guess that only
+    orders the suite, so a wrong one costs time, never a result."""
+    path = str(getattr(item, "path", "") or item.nodeid.split("::")[0])
+    if path not in _fit_modules:
+        try:
+            _fit_modules[path] = bool(FIT_KERNELS.search(Path(path).read_text(errors="replace")))
+        except OSError:
+            _fit_modules[path] = False
+    return _fit_modules[path]
+
+
+def suite_order(item) -> tuple[bool, bool]:
+    """Sort key of the suite: tests that use neither the fit kernels nor the default
+    materials first, then those that run the fit, then those that need the materials (the
+    build's status; they also load the compiled kernels' cache by then)."""
+    materials = uses_default_materials(item)
+    return materials, (not materials) and uses_fit_kernels(item)
+
+
 def pytest_collection_modifyitems(session, config, items):
     # stable: the collection order otherwise (identical in every xdist worker, as xdist requires)
-    items.sort(key=uses_default_materials)
+    items.sort(key=suite_order)
 
 
 _materials_ready: list[str] = []
@@ -139,3 +169,27 @@ def _alive(pid: int) -> bool:
 def pytest_runtest_setup(item):
     if uses_default_materials(item):
         wait_for_background_materials()
+
+
+# Under `make test` (scripts/test-run.sh sets it to out/test-logs): each test process appends
+# one line per test to timeline-<worker>.tsv -- start (epoch s), wall s, this process's CPU s,
+# its waited-for children's CPU s (browsers, CLI subprocesses), node id; summarised by
+# scripts/test_timeline.py (docs/testing.md).
+TIMELINE_ENV = "TAKIGI_TEST_TIMELINE"
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    folder = os.environ.get(TIMELINE_ENV)
+    if not folder:
+        yield
+        return
+    t0, c0 = time.time(), os.times()
+    yield
+    c1 = os.times()
+    own = (c1.user - c0.user) + (c1.system - c0.system)
+    children = (c1.children_user - c0.children_user) + (c1.children_system - c0.children_system)
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
+    line = f"{t0:.3f}\t{time.time() - t0:.3f}\t{own:.3f}\t{children:.3f}\t{item.nodeid}\n"
+    with open(Path(folder) / f"timeline-{worker}.tsv", "a") as f:
+        f.write(line)

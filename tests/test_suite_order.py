@@ -40,6 +40,28 @@ def test_tests_needing_the_materials_go_last_in_a_stable_order():
     assert [i.nodeid for i in items] == ["b::1", "c::1", "e::1", "a::1", C.NEEDS_DEFAULT_MATERIALS[0], "d::1"]
 
 
+def test_tests_running_the_fit_go_after_the_others_and_before_the_materials():
+    """A module that names the fit (its source, tests/conftest.py FIT_KERNELS) waits for the
+    kernels' first compile on a cold cache: it goes after the modules that do not."""
+    @C.needs_default_materials
+    def marked(tmp_path_factory):
+        pass
+
+    def at(path, fixtures=None):
+        item = _item(f"{path}::t", fixtures)
+        item.path = ROOT / path
+        return item
+
+    items = [at("tests/fit/test_fit.py"), at("tests/browser/test_viewer.py", {"bundle_dir": marked}),
+             at("tests/cloth/test_solver.py"), at("tests/capture/test_blocks.py"), at("tests/test_staging.py")]
+    C.pytest_collection_modifyitems(None, None, items)
+    assert [i.nodeid.split("::")[0] for i in items] == [
+        "tests/cloth/test_solver.py", "tests/test_staging.py", "tests/fit/test_fit.py",
+        "tests/capture/test_blocks.py", "tests/browser/test_viewer.py"]
+    assert C.FIT_KERNELS.search("from takigi.fit import fit") and C.FIT_KERNELS.search('["takigi", "fit", s]')
+    assert not C.FIT_KERNELS.search("from takigi.fitting_room import x; benefit = 1")
+
+
 def test_the_real_suite_marks_the_default_bundle_fixtures():
     """Collected by pytest: the browser tests on the default bundle and the demo move after
     tests of later files; the fuzz suite's small fixture bundle (also named bundle_dir) does not."""
@@ -122,3 +144,19 @@ def test_the_background_build_reports_a_failure_in_its_status(tmp_path):
     doc = json.loads(status.read_text())
     assert doc["state"] == "failed" and "Error" in doc["error"]
     assert "[materials] FAILED" in out.stdout
+
+
+def test_make_tests_timeline_is_written_and_summarised(tmp_path):
+    """Under make test every test appends a timeline line (tests/conftest.py), which
+    scripts/test_timeline.py sums by worker and by file."""
+    env = {**os.environ, C.TIMELINE_ENV: str(tmp_path)}
+    out = subprocess.run([sys.executable, "-m", "pytest", "-q", "-n", "0", "-p", "no:cacheprovider",
+                          "tests/test_staging.py"], cwd=ROOT, env=env, capture_output=True, text=True)
+    assert out.returncode == 0, out.stdout + out.stderr
+    rows = (tmp_path / "timeline-main.tsv").read_text().splitlines()
+    passed = int(out.stdout.split(" passed")[0].split()[-1])
+    assert len(rows) == passed and all(r.split("\t")[4].startswith("tests/test_staging.py::") for r in rows)
+    summary = subprocess.run([sys.executable, "scripts/test_timeline.py", str(tmp_path)], cwd=ROOT,
+                             capture_output=True, text=True)
+    assert summary.returncode == 0, summary.stderr
+    assert f"main: {passed} tests" in summary.stdout and "tests/test_staging.py" in summary.stdout
