@@ -13,7 +13,7 @@ from takigi.cloth.solver import Settings, Solver
 
 def _args(sol, pins, caps):
     s = sol.settings
-    return (sol.x, sol.v, sol.p, sol.w, sol.pairs, sol.rest, sol.alpha, *sol.soft, s.soft_every, *sol.threads, s.sor,
+    return (sol.x, sol.v, sol.w, sol.pairs, sol.rest, sol.alpha, sol.sched, *sol.soft, s.soft_every, *sol.threads, s.sor,
             sol.tv, sol.ta,
             sol.tl, sol.group,
             sol.caps if sol.caps is not None else caps, caps, sol.cap_mask, sol.pin_idx, sol.pins, pins,
@@ -200,7 +200,7 @@ def _one_rigid_link(omega: float, n_sub: int, e0: float = 1e-3) -> np.ndarray:
     w = np.array([0.0, 2500.0])
     i32 = np.zeros(0, np.int32)
     for _ in range(n_sub):
-        sv._step(x, v, np.empty_like(x), w, np.array([[0, 1]], np.int32), np.array([0.1]), np.array([0.0]), 0, 0,
+        sv._step(x, v, w, np.array([[0, 1]], np.int32), np.array([0.1]), np.array([0.0]), np.zeros(1, np.int64), 0, 0,
                  1, 0, 1, omega, i32, i32, np.zeros(0), np.zeros(2, np.int32), np.zeros((0, 7)),
                  np.zeros((0, 7)), i32, i32, np.zeros((0, 3)), np.zeros((0, 3)), 0.0, 0.0, 0.0, 0.0, 0.0, -10.0,
                  0.0, 0.0,
@@ -231,3 +231,48 @@ def test_over_relaxed_threads_follow_the_sor_recurrence():
             assert abs(got[-1]) > 1e-3                      # grows: unstable
     with pytest.raises(InputError, match="sor"):
         Settings(sor=2.0).check()
+
+
+def test_schedule_reorders_only_constraints_that_share_no_vertex(make_patch):
+    """solver.schedule: a permutation that keeps the soft range and, for every vertex, the
+    order of the constraints on it (checked against the sweep's order directly, vertex by
+    vertex), while consecutive constraints almost never share a vertex (in the grid's order
+    45 % of them do: each thread's edges follow each other)."""
+    g = make_patch(nu=13, nv=20)
+    sol = Solver(g, np.array([BODY], np.int32))
+    pairs, K = sol.pairs, len(sol.pairs)
+    lo, hi = sol.soft
+    for block in (7, 64, sv.SCHEDULE_BLOCK, 10 * K):
+        sched = sv.schedule(pairs, g.n_vertices, sol.soft, block)
+        assert sorted(sched.tolist()) == list(range(K))
+        assert sorted(sched[lo:hi].tolist()) == list(range(lo, hi))
+        pos = np.empty(K, np.int64)
+        pos[sched] = np.arange(K)
+        for vtx in range(g.n_vertices):
+            on = np.flatnonzero((pairs[:, 0] == vtx) | (pairs[:, 1] == vtx))   # in the sweep's order
+            assert np.all(np.diff(pos[on]) > 0)
+    def shared(p):
+        return np.mean([len({*p[k]} & {*p[k + 1]}) > 0 for k in range(len(p) - 1)])
+    assert shared(pairs) > 0.4
+    assert shared(pairs[sol.sched]) < 0.02
+
+
+def test_scheduled_step_gives_the_sweeps_bits(make_patch):
+    """The kernel run in the schedule's order against the same kernel run in the sweep's
+    own order (the identity schedule), with capsules, floor, pins, tethers and the soft
+    kinds every other substep: the same bits."""
+    import dataclasses
+    bar = np.array([[-0.05, 1.3, 0.03, 0.3, 1.3, 0.03, 0.04]])
+    moved = bar + [0.0, 0.0, -0.06, 0.0, 0.0, -0.06, 0.0]
+    for s in (Settings(substeps=8), dataclasses.replace(Settings(), soft_every=2, sor=1.1)):
+        a = Solver(make_patch(nu=11, nv=16), np.array([BODY], np.int32), s, caps0=bar)
+        b = Solver(make_patch(nu=11, nv=16), np.array([BODY], np.int32), s, caps0=bar)
+        b.sched = np.arange(len(b.pairs))
+        assert not np.array_equal(a.sched, b.sched)
+        pins = a.x[a.pin_idx].copy()
+        for k in range(40):
+            caps = bar + (moved - bar) * min(1.0, k / 20)
+            a.step(pins + [0.003 * k, 0.0, 0.0], caps)
+            b.step(pins + [0.003 * k, 0.0, 0.0], caps)
+        assert np.array_equal(a.x, b.x) and np.array_equal(a.v, b.v)
+        assert not np.array_equal(a.x, make_patch(nu=11, nv=16).positions)

@@ -187,8 +187,59 @@ def vertex_masses(garment: Garment, density: float) -> np.ndarray:
     return m
 
 
+SCHEDULE_BLOCK = 256   # constraints a schedule block (schedule): measured 9.4-9.7 ns a constraint from 64 to 4096, 13.3 at 16
+
+
 @numba.njit(cache=True)
-def _step(x, v, p, w, pairs, rest, alpha, soft0, soft1, soft_every, thr0, thr1, sor, tv, ta, tl, group,
+def _block_levels(pairs, n_vertices, block):   # pragma: no cover - compiled
+    """Each constraint's level within its block of `block` consecutive constraints: one more
+    than the highest level of an earlier constraint of the block on either of its vertices."""
+    K = pairs.shape[0]
+    lev = np.zeros(K, np.int64)
+    last = np.zeros(n_vertices, np.int64)
+    stamp = np.full(n_vertices, -1, np.int64)
+    for k in range(K):
+        b = k // block
+        i = pairs[k, 0]
+        j = pairs[k, 1]
+        li = last[i] if stamp[i] == b else -1
+        lj = last[j] if stamp[j] == b else -1
+        lv = max(li, lj) + 1
+        lev[k] = lv
+        last[i] = lv
+        last[j] = lv
+        stamp[i] = b
+        stamp[j] = b
+    return lev
+
+
+def schedule(pairs: np.ndarray, n_vertices: int, bounds=(), block: int = SCHEDULE_BLOCK) -> np.ndarray:
+    """The order the kernel runs the constraints (K, 2) of the solver's order in: the same
+    Gauss-Seidel sweep, reordered only where two constraints share no vertex. Within each
+    block of `block` consecutive constraints they go by level (_block_levels), ties in the
+    sweep's order; blocks, and the runs between `bounds` (the soft range's ends), keep their
+    order. Two constraints on the same vertices keep their order (within a block the later
+    one has the higher level), and two on disjoint vertices commute exactly (each reads and
+    writes only its two vertices' p, and x and w, which the pass does not write), so the
+    positions are the same bits as the sweep's. What changes is that consecutive constraints
+    no longer wait on each other's writes (in the grid's order a thread's next edge needs its
+    predecessor's corrected vertex), so the CPU overlaps their square roots and divisions:
+    16.3 -> 9.5 ns a constraint (docs/cloth.md, 'Order and cost'). Returns the permutation (K)."""
+    pairs = np.ascontiguousarray(pairs, np.int64)
+    K = len(pairs)
+    cuts = [0] + sorted(int(b) for b in bounds if 0 < b < K) + [K]
+    out = []
+    for lo, hi in zip(cuts[:-1], cuts[1:]):
+        if hi <= lo:
+            continue
+        lev = _block_levels(pairs[lo:hi], n_vertices, block)
+        idx = np.arange(hi - lo)
+        out.append(lo + np.lexsort((idx, lev, idx // block)))
+    return np.concatenate(out) if out else np.zeros(0, np.int64)
+
+
+@numba.njit(cache=True)
+def _step(x, v, w, pairs, rest, alpha, sched, soft0, soft1, soft_every, thr0, thr1, sor, tv, ta, tl, group,
           caps0, caps1, cap_mask, pin_idx, pin0, pin1,
           gx, gy, gz, drag, beta, floor_y, margin, friction, h, n_sub, slack):   # pragma: no cover - compiled
     V = x.shape[0]
@@ -197,9 +248,9 @@ def _step(x, v, p, w, pairs, rest, alpha, soft0, soft1, soft_every, thr0, thr1, 
     P = pin_idx.shape[0]
     damp = 1.0 - drag * h
     inv_h = 1.0 / h
+    keep = 1.0 - friction
     caps = np.empty((C, 7))
     sphere = np.empty((C, 4))
-    hit = np.zeros(V, np.uint8)
     # per constraint, fixed over the step: the damping gamma = alpha beta / h and the inverse
     # of the XPBD denominator (1 + gamma)(w_i + w_j) + alpha / h^2 (0: both ends pinned, skip)
     gam = np.empty(K)
@@ -223,15 +274,48 @@ def _step(x, v, p, w, pairs, rest, alpha, soft0, soft1, soft_every, thr0, thr1, 
             # particle physics for real-time applications", sec. 4.2, SOR for PBD)
             if thr0 <= k < thr1:
                 inv_den[k] *= sor
+    # the constraints in the schedule's order (schedule: the same sweep, the same bits), those
+    # with both ends pinned left out (the sweep skips them), packed for the pass: vertex
+    # indices (unsigned: no negative-index wrap), rest length, gamma, inverse denominator
+    cij = np.empty((K, 2), np.uint32)
+    cdat = np.empty((K, 3))
+    n = 0
+    s0 = 0
+    s1 = 0
+    for kk in range(K):
+        if kk == soft0:
+            s0 = n
+        if kk == soft1:
+            s1 = n
+        k = sched[kk]
+        if inv_den[k] == 0.0:
+            continue
+        cij[n, 0] = pairs[k, 0]
+        cij[n, 1] = pairs[k, 1]
+        cdat[n, 0] = rest[k]
+        cdat[n, 1] = gam[k]
+        cdat[n, 2] = inv_den[k]
+        n += 1
+    if soft1 >= K:
+        s1 = n
+    if soft0 >= K:
+        s0 = n
+    # the vertices, one 64-byte row each for the constraint pass: p (3), x (3), w, unused
+    q = np.zeros((V, 8))
+    for i in range(V):
+        q[i, 3] = x[i, 0]
+        q[i, 4] = x[i, 1]
+        q[i, 5] = x[i, 2]
+        q[i, 6] = w[i]
     # capsule candidates for the step (a bit per capsule, C <= 62): capsule c can touch vertex i
     # during the step only if i starts within `slack` of the sphere that bounds the capsule
     # over the whole step (the capsule moves linearly from caps0 to caps1: its bounding
     # sphere's centre moves linearly and its radius is at most the larger of the two ends');
-    # a vertex that has moved more than `slack` from its start is tested against all
-    # capsules of its group, so the culling never misses a contact
+    # a vertex that has moved more than `slack` from its start (x, which the step leaves as
+    # it is until its end) is tested against all capsules of its group, so the culling never
+    # misses a contact
     full = np.zeros(V, np.int64)
     cand = np.zeros(V, np.int64)
-    xs = x.copy()
     cull = C <= 62 and slack > 0.0
     for c in range(C if cull else 0):
         bit = np.int64(1) << np.int64(c)
@@ -267,60 +351,69 @@ def _step(x, v, p, w, pairs, rest, alpha, soft0, soft1, soft_every, thr0, thr1, 
             if sx * sx + sy * sy + sz * sz < rb2:
                 cand[i] |= bit
     slack2 = slack * slack
+    # the first substep's prediction; each later one's is made in the previous substep's
+    # last pass over the vertices (each vertex's operations in the same order as in separate
+    # passes: the passes touch one vertex at a time)
+    for i in range(V):
+        if w[i] > 0.0:
+            v[i, 0] = (v[i, 0] + h * gx) * damp
+            v[i, 1] = (v[i, 1] + h * gy) * damp
+            v[i, 2] = (v[i, 2] + h * gz) * damp
+        q[i, 0] = q[i, 3] + h * v[i, 0]
+        q[i, 1] = q[i, 4] + h * v[i, 1]
+        q[i, 2] = q[i, 5] + h * v[i, 2]
     for s in range(n_sub):
         a = (s + 1.0) / n_sub
-        for i in range(V):
-            if w[i] > 0.0:
-                v[i, 0] = (v[i, 0] + h * gx) * damp
-                v[i, 1] = (v[i, 1] + h * gy) * damp
-                v[i, 2] = (v[i, 2] + h * gz) * damp
-            p[i, 0] = x[i, 0] + h * v[i, 0]
-            p[i, 1] = x[i, 1] + h * v[i, 1]
-            p[i, 2] = x[i, 2] + h * v[i, 2]
         for k in range(P):
             i = pin_idx[k]
             for d in range(3):
-                p[i, d] = pin0[k, d] + a * (pin1[k, d] - pin0[k, d])
+                q[i, d] = pin0[k, d] + a * (pin1[k, d] - pin0[k, d])
         soft_now = (s + 1) % soft_every == 0
-        skip = 0 if soft_now else soft1 - soft0
-        for kk in range(K - skip):
-            k = kk if kk < soft0 else kk + skip
-            i = pairs[k, 0]
-            j = pairs[k, 1]
-            if inv_den[k] == 0.0:
-                continue
-            dx = p[i, 0] - p[j, 0]
-            dy = p[i, 1] - p[j, 1]
-            dz = p[i, 2] - p[j, 2]
+        skip = 0 if soft_now else s1 - s0
+        for kk in range(n - skip):
+            k = kk if kk < s0 else kk + skip
+            i = cij[k, 0]
+            j = cij[k, 1]
+            pix = q[i, 0]
+            piy = q[i, 1]
+            piz = q[i, 2]
+            pjx = q[j, 0]
+            pjy = q[j, 1]
+            pjz = q[j, 2]
+            dx = pix - pjx
+            dy = piy - pjy
+            dz = piz - pjz
             length = np.sqrt(dx * dx + dy * dy + dz * dz)
             if length < 1e-12:
                 continue
             inv_len = 1.0 / length
             # XPBD damping (Macklin et al. 2016, eq. 26): gamma = alpha beta / h, times the
             # constraint's rate over the substep, grad C . (p - x)
-            rate = (dx * ((p[i, 0] - x[i, 0]) - (p[j, 0] - x[j, 0])) + dy * ((p[i, 1] - x[i, 1]) - (p[j, 1] - x[j, 1]))
-                    + dz * ((p[i, 2] - x[i, 2]) - (p[j, 2] - x[j, 2]))) * inv_len
-            dl = -((length - rest[k]) + gam[k] * rate) * inv_den[k]
+            rate = (dx * ((pix - q[i, 3]) - (pjx - q[j, 3])) + dy * ((piy - q[i, 4]) - (pjy - q[j, 4]))
+                    + dz * ((piz - q[i, 5]) - (pjz - q[j, 5]))) * inv_len
+            dl = -((length - cdat[k, 0]) + cdat[k, 1] * rate) * cdat[k, 2]
             f = dl * inv_len
-            p[i, 0] += w[i] * f * dx
-            p[i, 1] += w[i] * f * dy
-            p[i, 2] += w[i] * f * dz
-            p[j, 0] -= w[j] * f * dx
-            p[j, 1] -= w[j] * f * dy
-            p[j, 2] -= w[j] * f * dz
+            wi = q[i, 6]
+            wj = q[j, 6]
+            q[i, 0] = pix + wi * f * dx
+            q[i, 1] = piy + wi * f * dy
+            q[i, 2] = piz + wi * f * dz
+            q[j, 0] = pjx - wj * f * dx
+            q[j, 1] = pjy - wj * f * dy
+            q[j, 2] = pjz - wj * f * dz
         for k in range(tv.shape[0]):
             i = tv[k]
             j = ta[k]
-            dx = p[i, 0] - p[j, 0]
-            dy = p[i, 1] - p[j, 1]
-            dz = p[i, 2] - p[j, 2]
+            dx = q[i, 0] - q[j, 0]
+            dy = q[i, 1] - q[j, 1]
+            dz = q[i, 2] - q[j, 2]
             d2 = dx * dx + dy * dy + dz * dz
             if d2 <= tl[k] * tl[k]:
                 continue
             f = tl[k] / np.sqrt(d2)
-            p[i, 0] = p[j, 0] + f * dx
-            p[i, 1] = p[j, 1] + f * dy
-            p[i, 2] = p[j, 2] + f * dz
+            q[i, 0] = q[j, 0] + f * dx
+            q[i, 1] = q[j, 1] + f * dy
+            q[i, 2] = q[j, 2] + f * dz
         for c in range(C):
             for d in range(7):
                 caps[c, d] = caps0[c, d] + a * (caps1[c, d] - caps0[c, d])
@@ -333,84 +426,95 @@ def _step(x, v, p, w, pairs, rest, alpha, soft0, soft1, soft_every, thr0, thr1, 
             sphere[c, 1] = caps[c, 1] + 0.5 * ey
             sphere[c, 2] = caps[c, 2] + 0.5 * ez
             sphere[c, 3] = rb * rb
+        last = s + 1 == n_sub
+        # per vertex: collisions, the velocity update, the next substep's prediction
         for i in range(V):
-            hit[i] = 0
-            if w[i] == 0.0:
-                continue
-            m = cand[i]
-            if cull:
-                ux = p[i, 0] - xs[i, 0]
-                uy = p[i, 1] - xs[i, 1]
-                uz = p[i, 2] - xs[i, 2]
-                if ux * ux + uy * uy + uz * uz > slack2:
-                    m = full[i]
-            # up to COLLISION_PASSES passes over the capsules: a vertex pushed out of one capsule
-            # into an overlapping one (the crook of a bent elbow) is pushed again
-            for rep in range(COLLISION_PASSES):
-                pushed = False
-                for c in range(C):
-                    if cull:
-                        if (m >> np.int64(c)) == 0:
-                            break
-                        if ((m >> np.int64(c)) & 1) == 0:
+            hit = False
+            if w[i] != 0.0:
+                m = cand[i]
+                if cull:
+                    ux = q[i, 0] - x[i, 0]
+                    uy = q[i, 1] - x[i, 1]
+                    uz = q[i, 2] - x[i, 2]
+                    if ux * ux + uy * uy + uz * uz > slack2:
+                        m = full[i]
+                # up to COLLISION_PASSES passes over the capsules: a vertex pushed out of one capsule
+                # into an overlapping one (the crook of a bent elbow) is pushed again
+                for rep in range(COLLISION_PASSES):
+                    pushed = False
+                    for c in range(C):
+                        if cull:
+                            if (m >> np.int64(c)) == 0:
+                                break
+                            if ((m >> np.int64(c)) & 1) == 0:
+                                continue
+                        elif (group[i] & cap_mask[c]) == 0:
                             continue
-                    elif (group[i] & cap_mask[c]) == 0:
-                        continue
-                    sx = p[i, 0] - sphere[c, 0]
-                    sy = p[i, 1] - sphere[c, 1]
-                    sz = p[i, 2] - sphere[c, 2]
-                    if sx * sx + sy * sy + sz * sz >= sphere[c, 3]:
-                        continue
-                    ax = caps[c, 0]
-                    ay = caps[c, 1]
-                    az = caps[c, 2]
-                    bx = caps[c, 3] - ax
-                    by = caps[c, 4] - ay
-                    bz = caps[c, 5] - az
-                    r = caps[c, 6] + margin
-                    qx = p[i, 0] - ax
-                    qy = p[i, 1] - ay
-                    qz = p[i, 2] - az
-                    bb = bx * bx + by * by + bz * bz
-                    t = 0.0
-                    if bb > 0.0:
-                        t = (qx * bx + qy * by + qz * bz) / bb
-                        if t < 0.0:
-                            t = 0.0
-                        elif t > 1.0:
-                            t = 1.0
-                    dx = qx - t * bx
-                    dy = qy - t * by
-                    dz = qz - t * bz
-                    d2 = dx * dx + dy * dy + dz * dz
-                    if d2 >= r * r or d2 < 1e-24:
-                        continue
-                    f = r / np.sqrt(d2)
-                    p[i, 0] = ax + t * bx + f * dx
-                    p[i, 1] = ay + t * by + f * dy
-                    p[i, 2] = az + t * bz + f * dz
-                    hit[i] = 1
-                    pushed = True
-                    if cull and m != full[i]:
-                        # pushed out: once farther than slack from its start, all its group's capsules
-                        ux = p[i, 0] - xs[i, 0]
-                        uy = p[i, 1] - xs[i, 1]
-                        uz = p[i, 2] - xs[i, 2]
-                        if ux * ux + uy * uy + uz * uz > slack2:
-                            m = full[i]
-                if not pushed:
-                    break
-            if p[i, 1] < floor_y + margin:
-                p[i, 1] = floor_y + margin
-                hit[i] = 1
-        keep = 1.0 - friction
-        for i in range(V):
+                        sx = q[i, 0] - sphere[c, 0]
+                        sy = q[i, 1] - sphere[c, 1]
+                        sz = q[i, 2] - sphere[c, 2]
+                        if sx * sx + sy * sy + sz * sz >= sphere[c, 3]:
+                            continue
+                        ax = caps[c, 0]
+                        ay = caps[c, 1]
+                        az = caps[c, 2]
+                        bx = caps[c, 3] - ax
+                        by = caps[c, 4] - ay
+                        bz = caps[c, 5] - az
+                        r = caps[c, 6] + margin
+                        qx = q[i, 0] - ax
+                        qy = q[i, 1] - ay
+                        qz = q[i, 2] - az
+                        bb = bx * bx + by * by + bz * bz
+                        t = 0.0
+                        if bb > 0.0:
+                            t = (qx * bx + qy * by + qz * bz) / bb
+                            if t < 0.0:
+                                t = 0.0
+                            elif t > 1.0:
+                                t = 1.0
+                        dx = qx - t * bx
+                        dy = qy - t * by
+                        dz = qz - t * bz
+                        d2 = dx * dx + dy * dy + dz * dz
+                        if d2 >= r * r or d2 < 1e-24:
+                            continue
+                        f = r / np.sqrt(d2)
+                        q[i, 0] = ax + t * bx + f * dx
+                        q[i, 1] = ay + t * by + f * dy
+                        q[i, 2] = az + t * bz + f * dz
+                        hit = True
+                        pushed = True
+                        if cull and m != full[i]:
+                            # pushed out: once farther than slack from its start, all its group's capsules
+                            ux = q[i, 0] - x[i, 0]
+                            uy = q[i, 1] - x[i, 1]
+                            uz = q[i, 2] - x[i, 2]
+                            if ux * ux + uy * uy + uz * uz > slack2:
+                                m = full[i]
+                    if not pushed:
+                        break
+                if q[i, 1] < floor_y + margin:
+                    q[i, 1] = floor_y + margin
+                    hit = True
             for d in range(3):
-                v[i, d] = (p[i, d] - x[i, d]) * inv_h
-                x[i, d] = p[i, d]
-            if hit[i] == 1:
+                v[i, d] = (q[i, d] - q[i, 3 + d]) * inv_h
+                q[i, 3 + d] = q[i, d]
+            if hit:
                 for d in range(3):
                     v[i, d] = v[i, d] * keep
+            if not last:
+                if w[i] > 0.0:
+                    v[i, 0] = (v[i, 0] + h * gx) * damp
+                    v[i, 1] = (v[i, 1] + h * gy) * damp
+                    v[i, 2] = (v[i, 2] + h * gz) * damp
+                q[i, 0] = q[i, 3] + h * v[i, 0]
+                q[i, 1] = q[i, 4] + h * v[i, 1]
+                q[i, 2] = q[i, 5] + h * v[i, 2]
+    for i in range(V):
+        x[i, 0] = q[i, 3]
+        x[i, 1] = q[i, 4]
+        x[i, 2] = q[i, 5]
 
 
 class Solver:
@@ -441,6 +545,7 @@ class Solver:
         if settings.sor != 1.0 and thr.size != self.threads[1] - self.threads[0]:
             raise InputError(f"sor {settings.sor!r} needs the threads solved in one run; order "
                              f"{settings.order!r} interleaves them: use sor 1 or order 'grid'", entry="sor")
+        self.sched = schedule(self.pairs, garment.n_vertices, self.soft)
         self.mass = vertex_masses(garment, settings.density)
         t = garment.tethers
         self.tv = np.zeros(0, np.int32) if t is None else np.ascontiguousarray(t.vertex, np.int32)
@@ -454,7 +559,6 @@ class Solver:
         self.cap_mask = np.ascontiguousarray(cap_masks, np.int32)
         self.x = np.array(garment.positions if start is None else start, np.float64)
         self.v = np.zeros_like(self.x)
-        self.p = np.empty_like(self.x)
         self.pins = np.array(self.x[self.pin_idx] if pins0 is None else pins0, np.float64)
         self.caps = None if caps0 is None else np.array(caps0, np.float64)
         self.steps = 0
@@ -465,7 +569,7 @@ class Solver:
         pins = np.ascontiguousarray(pins, np.float64).reshape(len(self.pin_idx), 3)
         caps = np.ascontiguousarray(caps, np.float64).reshape(len(self.cap_mask), 7)
         caps0 = caps if self.caps is None else self.caps
-        _step(self.x, self.v, self.p, self.w, self.pairs, self.rest, self.alpha, self.soft[0], self.soft[1],
+        _step(self.x, self.v, self.w, self.pairs, self.rest, self.alpha, self.sched, self.soft[0], self.soft[1],
               int(s.soft_every), self.threads[0], self.threads[1], float(s.sor),
               self.tv, self.ta, self.tl,
               self.group, caps0, caps,
