@@ -187,6 +187,14 @@ def vertex_masses(garment: Garment, density: float) -> np.ndarray:
     return m
 
 
+# the index of a 64-bit word's one set bit: its product with a de Bruijn sequence, top 6 bits
+# (Leiserson, Prokop and Randall 1998, "Using de Bruijn sequences to index a 1 in a computer word")
+_DE_BRUIJN = np.uint64(0x03F79D71B4CB0A89)
+_LOW_BIT = np.zeros(64, np.int64)
+for _b in range(64):
+    _LOW_BIT[((1 << _b) * 0x03F79D71B4CB0A89 % (1 << 64)) >> 58] = _b
+del _b
+
 SCHEDULE_BLOCK = 256   # constraints a schedule block (schedule): measured 9.4-9.7 ns a constraint from 64 to 4096, 13.3 at 16
 
 
@@ -239,6 +247,42 @@ def schedule(pairs: np.ndarray, n_vertices: int, bounds=(), block: int = SCHEDUL
 
 
 @numba.njit(cache=True)
+def _sweep(q, cij, cdat, k0, k1):   # pragma: no cover - compiled
+    """The packed constraints k0 .. k1 of _step on the vertex rows q (flat, 8 a vertex: p, x,
+    w, unused; cij: the rows' offsets): XPBD eqs. 18 and 26, one Gauss-Seidel sweep."""
+    for k in range(k0, k1):
+        i = cij[k, 0]
+        j = cij[k, 1]
+        pix = q[i]
+        piy = q[i + 1]
+        piz = q[i + 2]
+        pjx = q[j]
+        pjy = q[j + 1]
+        pjz = q[j + 2]
+        dx = pix - pjx
+        dy = piy - pjy
+        dz = piz - pjz
+        length = np.sqrt(dx * dx + dy * dy + dz * dz)
+        if length < 1e-12:
+            continue
+        inv_len = 1.0 / length
+        # XPBD damping (Macklin et al. 2016, eq. 26): gamma = alpha beta / h, times the
+        # constraint's rate over the substep, grad C . (p - x)
+        rate = (dx * ((pix - q[i + 3]) - (pjx - q[j + 3])) + dy * ((piy - q[i + 4]) - (pjy - q[j + 4]))
+                + dz * ((piz - q[i + 5]) - (pjz - q[j + 5]))) * inv_len
+        dl = -((length - cdat[k, 0]) + cdat[k, 1] * rate) * cdat[k, 2]
+        f = dl * inv_len
+        wi = q[i + 6]
+        wj = q[j + 6]
+        q[i] = pix + wi * f * dx
+        q[i + 1] = piy + wi * f * dy
+        q[i + 2] = piz + wi * f * dz
+        q[j] = pjx - wj * f * dx
+        q[j + 1] = pjy - wj * f * dy
+        q[j + 2] = pjz - wj * f * dz
+
+
+@numba.njit(cache=True)
 def _step(x, v, w, pairs, rest, alpha, sched, soft0, soft1, soft_every, thr0, thr1, sor, tv, ta, tl, group,
           caps0, caps1, cap_mask, pin_idx, pin0, pin1,
           gx, gy, gz, drag, beta, floor_y, margin, friction, h, n_sub, slack):   # pragma: no cover - compiled
@@ -250,7 +294,7 @@ def _step(x, v, w, pairs, rest, alpha, sched, soft0, soft1, soft_every, thr0, th
     inv_h = 1.0 / h
     keep = 1.0 - friction
     caps = np.empty((C, 7))
-    sphere = np.empty((C, 4))
+    cd = np.empty((C, 13))
     # per constraint, fixed over the step: the damping gamma = alpha beta / h and the inverse
     # of the XPBD denominator (1 + gamma)(w_i + w_j) + alpha / h^2 (0: both ends pinned, skip)
     gam = np.empty(K)
@@ -276,7 +320,7 @@ def _step(x, v, w, pairs, rest, alpha, sched, soft0, soft1, soft_every, thr0, th
                 inv_den[k] *= sor
     # the constraints in the schedule's order (schedule: the same sweep, the same bits), those
     # with both ends pinned left out (the sweep skips them), packed for the pass: vertex
-    # indices (unsigned: no negative-index wrap), rest length, gamma, inverse denominator
+    # rows' offsets in q (unsigned: no negative-index wrap), rest length, gamma, inverse denominator
     cij = np.empty((K, 2), np.uint32)
     cdat = np.empty((K, 3))
     n = 0
@@ -290,8 +334,8 @@ def _step(x, v, w, pairs, rest, alpha, sched, soft0, soft1, soft_every, thr0, th
         k = sched[kk]
         if inv_den[k] == 0.0:
             continue
-        cij[n, 0] = pairs[k, 0]
-        cij[n, 1] = pairs[k, 1]
+        cij[n, 0] = 8 * pairs[k, 0]
+        cij[n, 1] = 8 * pairs[k, 1]
         cdat[n, 0] = rest[k]
         cdat[n, 1] = gam[k]
         cdat[n, 2] = inv_den[k]
@@ -302,6 +346,7 @@ def _step(x, v, w, pairs, rest, alpha, sched, soft0, soft1, soft_every, thr0, th
         s0 = n
     # the vertices, one 64-byte row each for the constraint pass: p (3), x (3), w, unused
     q = np.zeros((V, 8))
+    qf = q.reshape(V * 8)
     for i in range(V):
         q[i, 3] = x[i, 0]
         q[i, 4] = x[i, 1]
@@ -369,38 +414,8 @@ def _step(x, v, w, pairs, rest, alpha, sched, soft0, soft1, soft_every, thr0, th
             for d in range(3):
                 q[i, d] = pin0[k, d] + a * (pin1[k, d] - pin0[k, d])
         soft_now = (s + 1) % soft_every == 0
-        skip = 0 if soft_now else s1 - s0
-        for kk in range(n - skip):
-            k = kk if kk < s0 else kk + skip
-            i = cij[k, 0]
-            j = cij[k, 1]
-            pix = q[i, 0]
-            piy = q[i, 1]
-            piz = q[i, 2]
-            pjx = q[j, 0]
-            pjy = q[j, 1]
-            pjz = q[j, 2]
-            dx = pix - pjx
-            dy = piy - pjy
-            dz = piz - pjz
-            length = np.sqrt(dx * dx + dy * dy + dz * dz)
-            if length < 1e-12:
-                continue
-            inv_len = 1.0 / length
-            # XPBD damping (Macklin et al. 2016, eq. 26): gamma = alpha beta / h, times the
-            # constraint's rate over the substep, grad C . (p - x)
-            rate = (dx * ((pix - q[i, 3]) - (pjx - q[j, 3])) + dy * ((piy - q[i, 4]) - (pjy - q[j, 4]))
-                    + dz * ((piz - q[i, 5]) - (pjz - q[j, 5]))) * inv_len
-            dl = -((length - cdat[k, 0]) + cdat[k, 1] * rate) * cdat[k, 2]
-            f = dl * inv_len
-            wi = q[i, 6]
-            wj = q[j, 6]
-            q[i, 0] = pix + wi * f * dx
-            q[i, 1] = piy + wi * f * dy
-            q[i, 2] = piz + wi * f * dz
-            q[j, 0] = pjx - wj * f * dx
-            q[j, 1] = pjy - wj * f * dy
-            q[j, 2] = pjz - wj * f * dz
+        _sweep(qf, cij, cdat, 0, s0)
+        _sweep(qf, cij, cdat, s0 if soft_now else s1, n)
         for k in range(tv.shape[0]):
             i = tv[k]
             j = ta[k]
@@ -417,15 +432,26 @@ def _step(x, v, w, pairs, rest, alpha, sched, soft0, soft1, soft_every, thr0, th
         for c in range(C):
             for d in range(7):
                 caps[c, d] = caps0[c, d] + a * (caps1[c, d] - caps0[c, d])
-            # bounding sphere of the capsule (centre, squared radius) for an early out
+            # per capsule and substep: end a, b - a, |b - a|^2, radius + margin and its square,
+            # and the bounding sphere (centre, squared radius) for an early out
             ex = caps[c, 3] - caps[c, 0]
             ey = caps[c, 4] - caps[c, 1]
             ez = caps[c, 5] - caps[c, 2]
             rb = 0.5 * np.sqrt(ex * ex + ey * ey + ez * ez) + caps[c, 6] + margin
-            sphere[c, 0] = caps[c, 0] + 0.5 * ex
-            sphere[c, 1] = caps[c, 1] + 0.5 * ey
-            sphere[c, 2] = caps[c, 2] + 0.5 * ez
-            sphere[c, 3] = rb * rb
+            cd[c, 0] = caps[c, 0]
+            cd[c, 1] = caps[c, 1]
+            cd[c, 2] = caps[c, 2]
+            cd[c, 3] = ex
+            cd[c, 4] = ey
+            cd[c, 5] = ez
+            cd[c, 6] = ex * ex + ey * ey + ez * ez
+            r = caps[c, 6] + margin
+            cd[c, 7] = r
+            cd[c, 8] = r * r
+            cd[c, 9] = caps[c, 0] + 0.5 * ex
+            cd[c, 10] = caps[c, 1] + 0.5 * ey
+            cd[c, 11] = caps[c, 2] + 0.5 * ez
+            cd[c, 12] = rb * rb
         last = s + 1 == n_sub
         # per vertex: collisions, the velocity update, the next substep's prediction
         for i in range(V):
@@ -442,30 +468,37 @@ def _step(x, v, w, pairs, rest, alpha, sched, soft0, soft1, soft_every, thr0, th
                 # into an overlapping one (the crook of a bent elbow) is pushed again
                 for rep in range(COLLISION_PASSES):
                     pushed = False
-                    for c in range(C):
+                    rem = m     # culled: the capsules still to test this pass, lowest first
+                    low = np.int64(0)
+                    c = -1
+                    while True:
                         if cull:
-                            if (m >> np.int64(c)) == 0:
+                            if rem == 0:
                                 break
-                            if ((m >> np.int64(c)) & 1) == 0:
+                            low = rem & -rem
+                            rem ^= low
+                            c = _LOW_BIT[np.int64((np.uint64(low) * _DE_BRUIJN) >> np.uint64(58))]
+                        else:
+                            c += 1
+                            if c >= C:
+                                break
+                            if (group[i] & cap_mask[c]) == 0:
                                 continue
-                        elif (group[i] & cap_mask[c]) == 0:
+                        sx = q[i, 0] - cd[c, 9]
+                        sy = q[i, 1] - cd[c, 10]
+                        sz = q[i, 2] - cd[c, 11]
+                        if sx * sx + sy * sy + sz * sz >= cd[c, 12]:
                             continue
-                        sx = q[i, 0] - sphere[c, 0]
-                        sy = q[i, 1] - sphere[c, 1]
-                        sz = q[i, 2] - sphere[c, 2]
-                        if sx * sx + sy * sy + sz * sz >= sphere[c, 3]:
-                            continue
-                        ax = caps[c, 0]
-                        ay = caps[c, 1]
-                        az = caps[c, 2]
-                        bx = caps[c, 3] - ax
-                        by = caps[c, 4] - ay
-                        bz = caps[c, 5] - az
-                        r = caps[c, 6] + margin
+                        ax = cd[c, 0]
+                        ay = cd[c, 1]
+                        az = cd[c, 2]
+                        bx = cd[c, 3]
+                        by = cd[c, 4]
+                        bz = cd[c, 5]
                         qx = q[i, 0] - ax
                         qy = q[i, 1] - ay
                         qz = q[i, 2] - az
-                        bb = bx * bx + by * by + bz * bz
+                        bb = cd[c, 6]
                         t = 0.0
                         if bb > 0.0:
                             t = (qx * bx + qy * by + qz * bz) / bb
@@ -477,21 +510,23 @@ def _step(x, v, w, pairs, rest, alpha, sched, soft0, soft1, soft_every, thr0, th
                         dy = qy - t * by
                         dz = qz - t * bz
                         d2 = dx * dx + dy * dy + dz * dz
-                        if d2 >= r * r or d2 < 1e-24:
+                        if d2 >= cd[c, 8] or d2 < 1e-24:
                             continue
-                        f = r / np.sqrt(d2)
+                        f = cd[c, 7] / np.sqrt(d2)
                         q[i, 0] = ax + t * bx + f * dx
                         q[i, 1] = ay + t * by + f * dy
                         q[i, 2] = az + t * bz + f * dz
                         hit = True
                         pushed = True
                         if cull and m != full[i]:
-                            # pushed out: once farther than slack from its start, all its group's capsules
+                            # pushed out: once farther than slack from its start, all its group's
+                            # capsules (those after c in this pass)
                             ux = q[i, 0] - x[i, 0]
                             uy = q[i, 1] - x[i, 1]
                             uz = q[i, 2] - x[i, 2]
                             if ux * ux + uy * uy + uz * uz > slack2:
                                 m = full[i]
+                                rem = m & ~((low << np.int64(1)) - np.int64(1))
                     if not pushed:
                         break
                 if q[i, 1] < floor_y + margin:
