@@ -8,7 +8,9 @@ loaded from git as a separate module) step the same relaxed default costume over
 tracks (the scripted swing and walk after 1 s settling and 1 s lead-in), alternating
 blocks of 10 steps so that load on a shared host hits both alike. Prints CPU time per step
 (thread time: less sensitive than wall time to other processes on the host), the fraction
-of a 60 Hz frame, and the p99 / max thread stretch over the measured steps. --fine-grid adds
+of a 60 Hz frame, the p99 / max thread stretch over the measured steps, and whether the
+positions were the earlier revision's bits after every block (the same settings, the same
+bits: what a change that only makes the step cheaper must keep). --fine-grid adds
 this tree's solver on the earlier 5,800-vertex grid (13 x 100 body, 25 x 64 sleeve, 5 mm
 margin), relaxed the same way, to the same interleaved run.
 """
@@ -98,7 +100,7 @@ def main(argv=None) -> int:
                             caps0=run.solver.caps.copy())
         run.solver = oldsol
         contenders.insert(0, (f"{args.against} (before)", run, oldsol))
-        stats = {name: [0.0, 0.0, [], []] for name, _, _ in contenders}
+        stats = {name: [0.0, 0.0, [], [], True] for name, _, _ in contenders}
         for _, r, _ in contenders:          # compile, and leave the settling behind
             while r.time < 0.0:
                 r.step()
@@ -115,15 +117,17 @@ def main(argv=None) -> int:
                 s = measure.thread_strain(sol.x, getattr(r, "garment", g))
                 stats[name][2].append(np.percentile(s, 99))
                 stats[name][3].append(s.max())
+                stats[name][4] &= sol.x.shape == oldsol.x.shape and bool(np.array_equal(sol.x, oldsol.x))
             done += 10
     print(f"{g.n_vertices} vertices, {len(g.constraints.rest)} constraints, {base.settings.substeps} substeps, "
           f"{done} steps each, interleaved")
     ref = None
-    for name, (cpu, wall, p99, mx) in stats.items():
+    for name, (cpu, wall, p99, mx, same) in stats.items():
         ms = 1000 * cpu / done
         ref = ref or ms
         print(f"{name:40s}: {ms:7.2f} ms/step CPU ({1000 * wall / done:7.2f} wall) = {ms / (1000 / 60):.3f} of a "
-              f"60 Hz frame, x{ref / ms:.2f} vs before; stretch p99 {100 * max(p99):.2f} %  max {100 * max(mx):.2f} %")
+              f"60 Hz frame, x{ref / ms:.2f} vs before; stretch p99 {100 * max(p99):.2f} %  max {100 * max(mx):.2f} %; "
+              f"same bits as before: {'yes' if same else 'no'}")
     return 0
 
 
