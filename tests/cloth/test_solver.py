@@ -121,26 +121,30 @@ def test_soft_every_must_divide_the_substeps():
 def test_capsule_culling_never_changes_the_result(make_patch):
     """The per-step capsule candidates (Settings.cull_slack) skip only capsules that cannot
     be reached: a cloth swept fast through a moving bar gives the same bits with culling
-    and without (cull_slack 0), with and without vertices outrunning the slack."""
+    and without (cull_slack 0), with and without vertices outrunning the slack, and with the
+    two capsules at bits 0-1 and, behind 38 capsules far away, at bits 38-39 (the candidates'
+    upper word)."""
     import dataclasses
-    for slack in (0.03, 0.002):
-        out = []
-        for s in (Settings(cull_slack=slack), Settings(cull_slack=0.0)):
-            g = make_patch(nu=9, nv=14)
-            sol = Solver(g, np.array([BODY, BODY], np.int32), dataclasses.replace(s, substeps=8))
-            pins = sol.x[sol.pin_idx].copy()
-            touched = 0
-            for k in range(90):
-                z = 0.15 * np.sin(k / 9.0)
-                caps = np.array([[-0.05, 1.30, z, 0.25, 1.30, z, 0.04], [0.1, 1.0, -z, 0.1, 1.3, -z, 0.03]])
-                sol.step(pins + [0.0, 0.0, 0.3 * np.sin(k / 15.0)], caps)
-                ab = caps[0, 3:6] - caps[0, :3]
-                t = np.clip((sol.x - caps[0, :3]) @ ab / (ab @ ab), 0.0, 1.0)
-                d = np.linalg.norm(sol.x - (caps[0, :3] + t[:, None] * ab), axis=1)
-                touched += int(np.sum(d < caps[0, 6] + s.margin + 1e-6))
-            out.append(sol.x.copy())
-            assert touched > 20                                # the bar really pushes the cloth
-        assert np.array_equal(out[0], out[1])
+    far = np.tile([0.0, 10.0, 0.0, 0.1, 10.0, 0.0, 0.05], (38, 1))
+    for lead in (0, 38):
+        for slack in (0.03, 0.002):
+            out = []
+            for s in (Settings(cull_slack=slack), Settings(cull_slack=0.0)):
+                g = make_patch(nu=9, nv=14)
+                sol = Solver(g, np.full(lead + 2, BODY, np.int32), dataclasses.replace(s, substeps=8))
+                pins = sol.x[sol.pin_idx].copy()
+                touched = 0
+                for k in range(90):
+                    z = 0.15 * np.sin(k / 9.0)
+                    caps = np.array([[-0.05, 1.30, z, 0.25, 1.30, z, 0.04], [0.1, 1.0, -z, 0.1, 1.3, -z, 0.03]])
+                    sol.step(pins + [0.0, 0.0, 0.3 * np.sin(k / 15.0)], np.vstack([far[:lead], caps]))
+                    ab = caps[0, 3:6] - caps[0, :3]
+                    t = np.clip((sol.x - caps[0, :3]) @ ab / (ab @ ab), 0.0, 1.0)
+                    d = np.linalg.norm(sol.x - (caps[0, :3] + t[:, None] * ab), axis=1)
+                    touched += int(np.sum(d < caps[0, 6] + s.margin + 1e-6))
+                out.append(sol.x.copy())
+                assert touched > 20                                # the bar really pushes the cloth
+            assert np.array_equal(out[0], out[1])
 
 
 def test_soft_constraints_solved_every_nth_substep_give_the_same_impulse(make_patch):

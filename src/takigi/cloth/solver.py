@@ -187,12 +187,13 @@ def vertex_masses(garment: Garment, density: float) -> np.ndarray:
     return m
 
 
-# the index of a 64-bit word's one set bit: its product with a de Bruijn sequence, top 6 bits
-# (Leiserson, Prokop and Randall 1998, "Using de Bruijn sequences to index a 1 in a computer word")
-_DE_BRUIJN = np.uint64(0x03F79D71B4CB0A89)
-_LOW_BIT = np.zeros(64, np.int64)
-for _b in range(64):
-    _LOW_BIT[((1 << _b) * 0x03F79D71B4CB0A89 % (1 << 64)) >> 58] = _b
+# the index of a 32-bit word's one set bit: its product with the de Bruijn sequence 0x077CB531,
+# bits 27-31 (Leiserson, Prokop and Randall 1998, "Using de Bruijn sequences to index a 1 in a
+# computer word"); the product stays below 2^59, so int64 arithmetic holds it without overflow
+_DE_BRUIJN = 0x077CB531
+_LOW_BIT = np.zeros(32, np.int64)
+for _b in range(32):
+    _LOW_BIT[((1 << _b) * _DE_BRUIJN & 0xFFFFFFFF) >> 27] = _b
 del _b
 
 SCHEDULE_BLOCK = 256   # constraints a schedule block (schedule): measured 9.4-9.7 ns a constraint from 64 to 4096, 13.3 at 16
@@ -477,7 +478,10 @@ def _step(x, v, w, pairs, rest, alpha, sched, soft0, soft1, soft_every, thr0, th
                                 break
                             low = rem & -rem
                             rem ^= low
-                            c = _LOW_BIT[np.int64((np.uint64(low) * _DE_BRUIJN) >> np.uint64(58))]
+                            if low >> 32 == 0:
+                                c = _LOW_BIT[((low * _DE_BRUIJN) & 0xFFFFFFFF) >> 27]
+                            else:
+                                c = 32 + _LOW_BIT[(((low >> 32) * _DE_BRUIJN) & 0xFFFFFFFF) >> 27]
                         else:
                             c += 1
                             if c >= C:
