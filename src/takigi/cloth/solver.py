@@ -27,7 +27,9 @@ The pins' targets and the capsules move linearly across the substeps of a step, 
 pose at the start of the step to their pose at its end, so at the end of each step a pinned
 vertex is exactly on its bone. Everything is float64, in one fixed order and without
 randomness: the same inputs give the same bits, and the TypeScript port
-(viewer/src/cloth/solver.ts) does the same operations in the same order.
+(viewer/src/cloth/solver.ts) does the same operations in the same order. (The numba kernel
+runs the constraints in `schedule`'s order, which differs from the fixed order only between
+constraints that share no vertex, so it gives the fixed order's bits.)
 """
 
 from __future__ import annotations
