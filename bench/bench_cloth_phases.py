@@ -82,7 +82,8 @@ def main(argv=None) -> int:
     rows = [("constraints", whole - cpu(**no_c)), ("tethers", whole - cpu(**no_t)),
             ("capsules", whole - cpu(**no_k)), ("the rest", cpu(**no_c, **no_t, **no_k))]
     K = len(sol.pairs) * s.substeps
-    print(f"kernel: {'solver.py at ' + args.rev if args.rev else 'this tree'}; {base.garment.n_vertices} vertices, {len(sol.pairs)} constraints, {len(sol.cap_mask)} capsules, "
+    print(f"kernel: {'solver.py at ' + args.rev if args.rev else 'this tree'}; {base.garment.n_vertices} vertices, "
+          f"{len(sol.pairs)} constraints, {len(sol.cap_mask)} capsules, "
           f"{s.substeps} substeps; one step at {args.at:g} s of the swing and walk, best of 5 x {args.reps // 5}")
     print(f"{'whole step':12s}: {whole:6.3f} ms CPU")
     for name, ms in rows:

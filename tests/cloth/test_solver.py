@@ -13,7 +13,8 @@ from takigi.cloth.solver import Settings, Solver
 
 def _args(sol, pins, caps):
     s = sol.settings
-    return (sol.x, sol.v, sol.w, sol.pairs, sol.rest, sol.alpha, sol.sched, *sol.soft, s.soft_every, *sol.threads, s.sor,
+    return (sol.x, sol.v, sol.w, sol.pairs, sol.rest, sol.alpha, sol.sched, *sol.soft, s.soft_every, *sol.threads,
+            s.sor,
             sol.tv, sol.ta,
             sol.tl, sol.group,
             sol.caps if sol.caps is not None else caps, caps, sol.cap_mask, sol.pin_idx, sol.pins, pins,

@@ -198,7 +198,9 @@ for _b in range(32):
     _LOW_BIT[((1 << _b) * _DE_BRUIJN & 0xFFFFFFFF) >> 27] = _b
 del _b
 
-SCHEDULE_BLOCK = 256   # constraints a schedule block (schedule): measured 9.4-9.7 ns a constraint from 64 to 4096, 13.3 at 16
+# constraints a block of the schedule (schedule): one sweep measured 9.4-9.7 ns a constraint with
+# blocks of 64 to 4096, 13.3 at 16 (docs/cloth.md, 'The same sweep, cheaper')
+SCHEDULE_BLOCK = 256
 
 
 @numba.njit(cache=True)
