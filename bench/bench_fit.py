@@ -61,7 +61,7 @@ from scipy.optimize import least_squares  # noqa: E402
 from takigi.capture.observations import from_arrays  # noqa: E402
 from takigi.capture.store import open_store  # noqa: E402
 from takigi.fit import core, fit, kernel  # noqa: E402
-from takigi.fit.bundles import Lights, Observations, TexelFits, model_config  # noqa: E402
+from takigi.fit.bundles import Lights, Observations, PreparedTile, TexelFits, model_config  # noqa: E402
 from takigi.fit.init import initialise_fast as initialise, light_solid_angles  # noqa: E402
 from takigi.fit.fitlights import FitLights  # noqa: E402
 from takigi.fit.synthetic import ogm_light_dirs, random_parameters, render  # noqa: E402
@@ -383,8 +383,9 @@ def profile(cap, ld, m):
     y, w = core.aligned_empty((P, 3, L), np.float32), core.aligned_empty((P, 3, L), np.float32)   # as fit_tile
     yh, wh = np.empty((P, 0, 3), np.float32), np.empty((P, 0, 3), np.float32)
     fl, st, valid = np.empty(P, np.uint16), np.empty((P, 5)), np.empty((P, L), bool)
-    t_prep, _ = best(lambda: core._prepare_tile_rows(obs, var, np.arange(L), np.arange(0), False, y, w, yh, wh, fl,
-                                                      st, valid, core.ERROR_FLOOR ** 2))   # fit()'s default weights
+    prep = PreparedTile(y, w, yh, wh, valid, fl, st)
+    t_prep, _ = best(lambda: core._prepare_tile_rows(obs, var, np.arange(L), np.arange(0), False, prep,
+                                                      core.ERROR_FLOOR ** 2))   # fit()'s default weights
     t_init, (th0, _, alt0) = best(lambda: initialise(y, valid, ld, vd, omega, "beckmann", alt=True))
 
     def lm(mixed=True, start=th0, max_iter=100, alt=alt0):

@@ -23,6 +23,7 @@ import numpy as np
 from numba import njit, prange
 
 from takigi.fit import core
+from takigi.fit.bundles import PreparedTile
 from takigi.fit.init import (SIGMA_DEFAULT, SIGMA_INIT_MAX, SIGMA_INIT_MIN, TRUNC, _K, initialise,
                              initialise_fast, light_solid_angles)
 from takigi.fit.synthetic import ogm_light_dirs, random_parameters, render
@@ -58,8 +59,8 @@ def prepared_tile(size, kind, model, seed):
     y, w = core.aligned_empty((P, 3, L), np.float32), core.aligned_empty((P, 3, L), np.float32)   # planar, as fit_tile
     yh, wh = np.empty((P, 0, 3), np.float32), np.empty((P, 0, 3), np.float32)
     fl, st, valid = np.empty(P, np.uint16), np.empty((P, 5)), np.empty((P, L), bool)
-    core._prepare_tile_rows(obs, var, np.arange(L), np.arange(0), False, y, w, yh, wh, fl, st, valid,
-                            core.ERROR_FLOOR ** 2)
+    core._prepare_tile_rows(obs, var, np.arange(L), np.arange(0), False,
+                            PreparedTile(y, w, yh, wh, valid, fl, st), core.ERROR_FLOOR ** 2)
     return y, valid, ld, vd, light_solid_angles(ld)
 
 

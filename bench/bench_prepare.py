@@ -25,6 +25,7 @@ import numpy as np
 from numba import njit, prange
 
 from takigi.fit import core
+from takigi.fit.bundles import PreparedTile
 from takigi.fit.synthetic import ogm_light_dirs, random_parameters, render
 
 OLD_ROWS = 4
@@ -123,6 +124,12 @@ def outputs(obs, ui, hi, planar=False):
             np.zeros((P, len(ui)), bool))
 
 
+def new_prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, flags, stats, valid, floor2):
+    """core._prepare_tile_rows called with the frozen copy's arguments."""
+    out = PreparedTile(y, w, yh, wh, valid, flags, stats)
+    return core._prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, out, floor2)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--size", type=int, default=32, help="tile side in texels (default 32)")
@@ -145,8 +152,8 @@ def main():
     unw = core._is_unweighted(var)
     f2 = core.ERROR_FLOOR ** 2
     P = args.size * args.size
-    fns = {"old (5c51cd4)": old_prepare_tile_rows, "new (core)": core._prepare_tile_rows}
-    outs = {k: outputs(obs, ui, hi, planar=fn is core._prepare_tile_rows) for k, fn in fns.items()}
+    fns = {"old (5c51cd4)": old_prepare_tile_rows, "new (core)": new_prepare_tile_rows}
+    outs = {k: outputs(obs, ui, hi, planar=fn is new_prepare_tile_rows) for k, fn in fns.items()}
     times = {k: np.inf for k in fns}
     for k, fn in fns.items():           # compile / warm up
         fn(obs, var, ui, hi, unw, *outs[k][:6], outs[k][6], f2)

@@ -6,6 +6,7 @@ import pytest
 from takigi.capture.observations import from_arrays
 from takigi.errors import InputError
 from takigi.fit import core, fit
+from takigi.fit.bundles import PreparedTile
 from takigi.fit.synthetic import ogm_light_dirs, random_parameters, render
 from takigi.frames import normalize
 from takigi.models import beckmann
@@ -27,7 +28,7 @@ def test_weights_include_the_floor_in_both_preparations():
     yy, ww = np.empty((P, 3, L), np.float32), np.empty((P, 3, L), np.float32)
     yh, wh = np.empty((P, 0, 3), np.float32), np.empty((P, 0, 3), np.float32)
     fl, st, valid = np.empty(P, np.uint16), np.empty((P, 5)), np.empty((P, L), np.bool_)
-    core._prepare_tile_rows(obs, var, idx, idx[:0], False, yy, ww, yh, wh, fl, st, valid, f2)
+    core._prepare_tile_rows(obs, var, idx, idx[:0], False, PreparedTile(yy, ww, yh, wh, valid, fl, st), f2)
     np.testing.assert_allclose(ww, core.to_planar(wr), rtol=1e-6)
     # the dark test's statistic uses the measurement's own variance, not the floor
     np.testing.assert_allclose(st[:, 3], np.sum(o.astype(np.float64) ** 2 / v, axis=(1, 2)), rtol=1e-5)
@@ -100,8 +101,10 @@ def test_float32_range_bound_from_the_floor():
     P, L, f2 = 6, 40, 2e-3 ** 2
     yy, ww = np.empty((P, 3, L), np.float32), np.empty((P, 3, L), np.float32)
     st = np.empty((P, 5))
-    core._prepare_tile_rows(obs, var, np.arange(L), np.arange(0), False, yy, ww, np.empty((P, 0, 3), np.float32),
-                            np.empty((P, 0, 3), np.float32), np.empty(P, np.uint16), st, np.empty((P, L), bool), f2)
+    e = np.empty((P, 0, 3), np.float32)
+    core._prepare_tile_rows(obs, var, np.arange(L), np.arange(0), False,
+                            PreparedTile(yy, ww, e, e.copy(), np.empty((P, L), bool),
+                                         np.empty(P, np.uint16), st), f2)
     ok = core._weights_in_float32_range(st, 2e-3)
     assert ok.all()
     assert ww.max() <= 1 / f2 and np.abs(ww * yy).max(axis=(1, 2)).max() <= max(st[:, 4].max() / f2, 2.5 / 2e-3)

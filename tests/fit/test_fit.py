@@ -10,6 +10,7 @@ from takigi.capture.observations import from_arrays
 from takigi.errors import InputError
 from takigi.fit import fit, holdout_mask
 from takigi.fit import core
+from takigi.fit.bundles import PreparedTile
 from takigi.fit.fitlights import FitLights
 from takigi.fit.init import light_solid_angles
 from takigi.fit.synthetic import ogm_light_dirs, random_parameters, render
@@ -221,8 +222,8 @@ def test_compiled_prepare_matches_reference():
         yh = np.empty((P, (~use).sum(), 3), np.float32)
         wh, fl, st = np.empty_like(yh), np.empty(P, np.uint16), np.empty((P, 5))
         valid = np.empty((P, use.sum()), bool)
-        core._prepare_tile_rows(obs, v, np.flatnonzero(use), np.flatnonzero(~use), core._is_unweighted(v), y, wt,
-                                yh, wh, fl, st, valid)
+        core._prepare_tile_rows(obs, v, np.flatnonzero(use), np.flatnonzero(~use), core._is_unweighted(v),
+                                PreparedTile(y, wt, yh, wh, valid, fl, st))
         o2 = np.moveaxis(obs, 0, 2).reshape(P, L, 3)
         yr, wr, fr, _ = core.prepare_weights(o2, np.moveaxis(v, 0, 2).reshape(P, L, 3))
         np.testing.assert_array_equal(y, core.to_planar(yr[:, use]))

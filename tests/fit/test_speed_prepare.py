@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from takigi.fit import core
+from takigi.fit.bundles import PreparedTile
 from takigi.fit.init import light_solid_angles
 from takigi.fit.synthetic import ogm_light_dirs
 
@@ -25,8 +26,8 @@ def _run_both(obs, var, ui, hi, aligned=False):
     yh = np.full((P, len(hi), 3), -7.0, np.float32)
     wh, f1, s1 = np.full_like(yh, -7.0), np.zeros(P, np.uint16), np.full((P, 5), -7.0)
     valid = np.zeros((P, len(ui)), bool)
-    streamed = core._prepare_tile_rows(obs, var, ui, hi, core._is_unweighted(var), y, wt, yh, wh, f1, s1, valid,
-                                       core.ERROR_FLOOR ** 2)
+    out = PreparedTile(y, wt, yh, wh, valid, f1, s1)
+    streamed = core._prepare_tile_rows(obs, var, ui, hi, core._is_unweighted(var), out, core.ERROR_FLOOR ** 2)
     assert streamed == (aligned and len(ui) % 16 == 0)
     y0, w0, yh0, wh0, f0, s0 = core.prepare_tile_reference(obs, var, ui, hi, core.ERROR_FLOOR ** 2)
     y0, w0 = core.to_planar(y0), core.to_planar(w0)

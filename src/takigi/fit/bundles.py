@@ -15,6 +15,17 @@ kernels from the same classes.
   diagnostics), written in place by the LM kernels and by each refit.
 - `LMSetup`: what every LM call of one tile's fit shares (lights, model configuration,
   iteration cap).
+- `PreparedTile`: a tile's observations as its preparation writes them for the kernels
+  (fitted and held-out values and weights, validity, flags, per-texel counts and sums).
+- `InitLights`: the per-light constants of the compiled initialisation (`init.init_light_constants`).
+- `InitStarts`: the initialisation's per-texel results (starting geometry, lobe found,
+  second start).
+
+Stores made directly in a numba `prange` body into arrays taken from a tuple argument
+(or unpacked from one) can be lost under numba 0.68; the stores of a function the body
+calls land. The parallel kernels taking these bundles therefore write their members only
+in the functions their loop bodies call (`kernel._reference_texel`, `core._prepare_row`,
+`init._init_texel`); tests/fit hold each kernel to its reference.
 """
 
 from __future__ import annotations
@@ -115,3 +126,53 @@ class LMSetup(NamedTuple):
     @property
     def h(self):
         return self.lights.h
+
+
+class PreparedTile(NamedTuple):
+    """A tile as its preparation writes it (`core._prepare_tile_rows`; P texels): y, w
+    (P, 3, Lu) float32 planar, the fitted lights' observations and weights (`fitted`: as
+    Observations); yh, wh (P, Lh, 3) float32, the held-out lights' (`held`); valid (P, Lu)
+    bool = all three channels of a fitted light usable; flags (P,) uint16 (core.FLAG_NAN |
+    FLAG_NEGATIVE); stats (P, 5) float64 = (lights with all channels usable, usable
+    observations, sum y^2, sum y^2 / var, max y) over the fitted lights. Flat (no nested
+    bundle): a numba parallel region takes a tuple of arrays, not a tuple of tuples."""
+
+    y: np.ndarray
+    w: np.ndarray
+    yh: np.ndarray
+    wh: np.ndarray
+    valid: np.ndarray
+    flags: np.ndarray
+    stats: np.ndarray
+
+    @property
+    def fitted(self) -> Observations:
+        return Observations(self.y, self.w)
+
+    @property
+    def held(self) -> Observations:
+        return Observations(self.yh, self.wh)
+
+
+class InitLights(NamedTuple):
+    """The per-light inputs of the compiled initialisation, float32 (`init.init_light_constants`):
+    lcols (3, L) the light directions as three contiguous columns, sxh, syh (L,) the half
+    vectors' slopes, area (L,) the slope-space area of each light's cell, conv (L,) the
+    model's half-vector conversion factor."""
+
+    lcols: np.ndarray
+    sxh: np.ndarray
+    syh: np.ndarray
+    area: np.ndarray
+    conv: np.ndarray
+
+
+class InitStarts(NamedTuple):
+    """The initialisation's results for P texels, written in place: theta (P, 5) the starting
+    geometry (a, b, psi, log sigma_x, log sigma_y), has_lobe (P,) bool whether a specular
+    lobe stood out, theta_alt (P, 5) the weak lobe's moments as a second start (rows of NaN:
+    none)."""
+
+    theta: np.ndarray
+    has_lobe: np.ndarray
+    theta_alt: np.ndarray

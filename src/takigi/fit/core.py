@@ -20,6 +20,7 @@ import json
 import os
 import threading
 import time
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -30,7 +31,7 @@ from takigi.atomic import MATERIAL, atomic_file, check_output, commit_dir, parti
 from takigi.capture.blocks import iter_tiles_by_block, tile_reader
 from takigi.errors import InputError
 from takigi.fit import extra_lobes, fitlights, kernel, noise as noise_mod
-from takigi.fit.bundles import Lights, LMSetup, Observations, TexelFits
+from takigi.fit.bundles import Lights, LMSetup, Observations, PreparedTile, TexelFits
 from takigi.fit.init import SIGMA_DEFAULT, initialise_with
 from takigi.fit.physical import drop_nonphysical
 from takigi.fit.prefetch import prefetch, row
@@ -316,12 +317,17 @@ def prepare_tile(obs, var, error_floor=ERROR_FLOOR):
     -> y, w (P, 3, L) float32 planar, valid (P, L) and stats (P, 5) (`_prepare_tile_rows`)."""
     L, h, wd, _ = obs.shape
     P = h * wd
-    y, w = aligned_empty((P, 3, L), np.float32), aligned_empty((P, 3, L), np.float32)
-    e = np.empty((P, 0, 3), np.float32)
-    valid, stats = np.empty((P, L), np.bool_), np.empty((P, 5))
-    _prepare_tile_rows(obs, var, np.arange(L), np.arange(0), _is_unweighted(var), y, w, e, e.copy(),
-                       np.empty(P, np.uint16), stats, valid, float(error_floor) ** 2)
-    return y, w, valid, stats
+    out = prepared_tile(P, L, 0)
+    _prepare_tile_rows(obs, var, np.arange(L), np.arange(0), _is_unweighted(var), out, float(error_floor) ** 2)
+    return out.y, out.w, out.valid, out.stats
+
+
+def prepared_tile(P, nu, nh):
+    """A bundles.PreparedTile to be filled for P texels, nu fitted and nh held-out lights
+    (y, w on a 64-byte line, for the preparation's streaming stores)."""
+    return PreparedTile(aligned_empty((P, 3, nu), np.float32), aligned_empty((P, 3, nu), np.float32),
+                        np.empty((P, nh, 3), np.float32), np.empty((P, nh, 3), np.float32),
+                        np.empty((P, nu), np.bool_), np.empty(P, np.uint16), np.empty((P, 5)))
 
 
 def prepare_weights(obs, var, floor2=0.0):
@@ -406,14 +412,37 @@ PREP_PAD = 16          # scratch row padding (values): rows 7 cache lines apart,
 PREP_AHEAD = 4         # lights prefetched ahead (each light's run is 12 w bytes, one light plane apart)
 
 
+class _WeightRules(NamedTuple):
+    """prepare_weights' rules as the compiled preparation reads them."""
+
+    unweighted: bool     # unit variances throughout: weight 1, any obs < 0 unusable
+    neg2: float          # NEG_SIGMAS^2: obs < -NEG_SIGMAS sigma  <=>  obs^2 > neg2 var (obs < 0)
+    f2: float            # the squared error floor added to each variance (0 when unweighted)
+
+
+class _RowScratch(NamedTuple):
+    """One tile row's scratch in the compiled preparation (n = 3 w values per light):
+    a light block's values tv and weights tw (lights, >= n) float32, and per-value
+    accumulators (n,): sso sum y^2, chi sum y^2 / var, cnt usable count (int64), vmax max y
+    (float32), bad FLAG_NAN | FLAG_NEGATIVE (int32)."""
+
+    tv: np.ndarray
+    tw: np.ndarray
+    sso: np.ndarray
+    chi: np.ndarray
+    cnt: np.ndarray
+    vmax: np.ndarray
+    bad: np.ndarray
+
+
 @njit(cache=True, error_model="numpy")
-def _prep_block(obs, var, idx, j0, nj, r, unweighted, neg2, f2, tv, tw, a_sso, a_chi, a_cnt, a_max, a_bad, with_stats):
+def _prep_block(obs, var, idx, j0, nj, r, rules, scratch, with_stats):
     """Values and weights of lights idx[j0:j0+nj] on tile row r (each light's row one
-    contiguous run of n = 3 w values, taken as a view) into tv, tw (nj, >= n) float32, with the rules of
-    prepare_weights. Per-value accumulators (n,): a_sso sum y^2, a_chi sum y^2 / var, a_max
-    max y, a_cnt usable count (fitted lights, with_stats only), a_bad FLAG_NAN | FLAG_NEGATIVE
-    (all lights). Returns the number of "plain" lights, whose every value is usable and
-    counted there instead of in a_cnt.
+    contiguous run of n = 3 w values, taken as a view) into scratch.tv, scratch.tw, with the
+    rules of prepare_weights (rules: a _WeightRules). The accumulators of scratch (a
+    _RowScratch) take sso, chi, vmax and cnt over the fitted lights (with_stats only), bad
+    over all lights. Returns the number of "plain" lights, whose every value is usable and
+    counted there instead of in cnt.
 
     A light's run is plain when every var is in [2^-126, 2^125) and every obs finite and >= +0
     (one vectorised test on the bit patterns; 82 % of the runs of a synthetic 32 x 32 OGM
@@ -421,6 +450,8 @@ def _prep_block(obs, var, idx, j0, nj, r, unweighted, neg2, f2, tv, tw, a_sso, a
     and the sums. Other runs take the elementwise rules (selects, no branches). The weight
     is float64 1 / (var + f2) rounded to float32 in both paths, as in prepare_weights
     (bit-identical)."""
+    unweighted, neg2, f2 = rules
+    tv, tw, a_sso, a_chi, a_cnt, a_max, a_bad = scratch
     m = idx.shape[0]
     n = obs.shape[2] * obs.shape[3]
     one = np.float32(1.0)
@@ -532,114 +563,124 @@ def _valid_bytes(tw, nj, nt, tb, nvalid):
 
 
 @njit(parallel=True, cache=True, error_model="numpy")
-def _prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, y, w, yh, wh, flags, stats, valid, floor2=0.0):
+def _prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, out, floor2=0.0):
     """The tile preparation: `prepare_tile_reference`'s values and rules (tests hold them
-    together) with the fitted lights' y, w planar, (P, 3, L) C order (the held-out yh, wh stay (P, Lh, 3)), plus valid
-    (P, L) C order = all three channels usable, blocked for the memory system. The tile is
-    light-major (L, h, w, 3), C order or a window of a C array (read in place; other layouts
-    are copied once); a work item is one tile row, each light's share one contiguous run of
-    12 w bytes. Per block of lights (PREP_VALUES values per array, a multiple of 16 lights)
-    `_prep_block` computes values and weights into scratch (reading the runs with a software
-    prefetch PREP_AHEAD lights ahead), light-major. Where y and w start on a 64-byte line and
-    L is a multiple of 16 (then so does every 16-light run: _tile_buffers allocates so, and
-    the OGM's 2,160 lights, or 1,728 with a 0.2 hold-out, are), the block is transposed into
-    y, w in 16 x 16 register blocks with streaming stores (`_write_transposed`: whole
-    64-byte lines, not read for ownership first), and valid read off the weights' scratch
-    light by light and transposed likewise (`_valid_bytes`); otherwise the block is written
-    texel by texel (each texel's block one contiguous run of its rows, valid alongside).
-    Timings of each choice: bench/results/fit_speed_log.md. valid is
-    w > 0 on all channels, the same as "usable" (a usable weight is >= 1 / (FLT_MAX + f2) >
-    0 in float32), and stats[:, 0] counts it. Per-value sums are combined per texel at the
-    end (their order differs from the reference's in rounding only). Returns whether y, w
-    were streamed."""
+    together) into out (bundles.PreparedTile): the fitted lights' y, w planar, (P, 3, L) C
+    order (the held-out yh, wh stay (P, Lh, 3)), plus valid (P, L) C order = all three
+    channels usable, blocked for the memory system. The tile is light-major (L, h, w, 3), C
+    order or a window of a C array (read in place; other layouts are copied once); a work
+    item is one tile row (`_prepare_row`, which makes every store into out), each light's
+    share one contiguous run of 12 w bytes. Per block of lights (PREP_VALUES values per
+    array, a multiple of 16 lights) `_prep_block` computes values and weights into scratch
+    (reading the runs with a software prefetch PREP_AHEAD lights ahead), light-major. Where
+    y and w start on a 64-byte line and L is a multiple of 16 (then so does every 16-light
+    run: _tile_buffers allocates so, and the OGM's 2,160 lights, or 1,728 with a 0.2
+    hold-out, are), the block is transposed into y, w in 16 x 16 register blocks with
+    streaming stores (`_write_transposed`: whole 64-byte lines, not read for ownership
+    first), and valid read off the weights' scratch light by light and transposed likewise
+    (`_valid_bytes`); otherwise the block is written texel by texel (each texel's block one
+    contiguous run of its rows, valid alongside). Timings of each choice:
+    bench/results/fit_speed_log.md. valid is w > 0 on all channels, the same as "usable" (a
+    usable weight is >= 1 / (FLT_MAX + f2) > 0 in float32), and stats[:, 0] counts it.
+    Per-value sums are combined per texel at the end (their order differs from the
+    reference's in rounding only). Returns whether y, w were streamed."""
     L, ht, wd, _ = obs.shape
     isz = obs.itemsize
     if not (obs.strides[3] == isz and obs.strides[2] == 3 * isz):
         obs = np.ascontiguousarray(obs)
     if not (var.strides[3] == isz and var.strides[2] == 3 * isz):
         var = np.ascontiguousarray(var)
-    nu = use_idx.shape[0]
-    nh = hold_idx.shape[0]
-    neg2 = NEG_SIGMAS * NEG_SIGMAS
-    f2 = 0.0 if unweighted else floor2
+    rules = _WeightRules(unweighted, NEG_SIGMAS * NEG_SIGMAS, 0.0 if unweighted else floor2)
     nb = max(16, PREP_VALUES // (wd * 3))       # lights per block, a multiple of 16
     nb -= nb % 16
-    stream = (y.ctypes.data % 64 == 0) & (w.ctypes.data % 64 == 0) & (nu % 16 == 0)
-    yf, wf, vf = y.reshape(-1), w.reshape(-1), valid.reshape(-1).view(np.uint8)
+    y, w = out.y, out.w
+    stream = (y.ctypes.data % 64 == 0) & (w.ctypes.data % 64 == 0) & (use_idx.shape[0] % 16 == 0)
     for r in prange(ht):
-        nt = wd                      # texels of this work item (tile row r), from p0
-        n = 3 * nt
-        p0 = r * wd
-        a_sso = np.zeros(n)
-        a_chi = np.zeros(n)
-        a_cnt = np.zeros(n, np.int64)
-        nvalid = np.zeros(nt, np.int64)
-        a_max = np.zeros(n, np.float32)
-        a_bad = np.zeros(n, np.int32)
-        nplain = 0
-        tv = np.empty((nb, n + PREP_PAD), np.float32)
-        tw = np.empty((nb, n + PREP_PAD), np.float32)
-        tb = np.empty((nb if stream else 0, nt), np.uint8)     # validity bytes of a block (streamed path)
-        for part in range(2):
-            idx = use_idx if part == 0 else hold_idx
-            m = nu if part == 0 else nh
-            for j0 in range(0, m, nb):
-                nj = min(nb, m - j0)
-                npl = _prep_block(obs, var, idx, j0, nj, r, unweighted, neg2, f2, tv, tw, a_sso, a_chi, a_cnt,
-                                  a_max, a_bad, part == 0)
-                if part == 0:
-                    nplain += npl
-                    # the fitted lights planar: y[p, c, j] (the LM and init read each
-                    # channel as one contiguous run)
-                    if stream:
-                        _write_transposed(tv, nj, n, yf, 3 * p0, nu, j0, True)
-                        _write_transposed(tw, nj, n, wf, 3 * p0, nu, j0, True)
-                        _valid_bytes(tw, nj, nt, tb, nvalid)
-                        _write_transposed(tb, nj, nt, vf, p0, nu, j0, False)
-                    else:
-                        for q in range(nt):
-                            # slices, so every index below is a non-negative loop counter (no wraparound code)
-                            tq = tv[:nj, 3 * q:3 * q + 3]
-                            wq = tw[:nj, 3 * q:3 * q + 3]
-                            y0, y1, y2 = y[p0 + q, 0, j0:j0 + nj], y[p0 + q, 1, j0:j0 + nj], y[p0 + q, 2, j0:j0 + nj]
-                            w0, w1, w2 = w[p0 + q, 0, j0:j0 + nj], w[p0 + q, 1, j0:j0 + nj], w[p0 + q, 2, j0:j0 + nj]
-                            vs = valid[p0 + q, j0:j0 + nj]
-                            cnt = 0
-                            for j in range(nj):
-                                y0[j] = tq[j, 0]
-                                y1[j] = tq[j, 1]
-                                y2[j] = tq[j, 2]
-                                a = wq[j, 0]
-                                b = wq[j, 1]
-                                c = wq[j, 2]
-                                w0[j] = a
-                                w1[j] = b
-                                w2[j] = c
-                                vb = (a > 0) & (b > 0) & (c > 0)
-                                vs[j] = vb
-                                cnt += vb
-                            nvalid[q] += cnt
+        _prepare_row(obs, var, use_idx, hold_idx, rules, out, r, nb, stream)
+    return stream
+
+
+@njit(cache=True, error_model="numpy")
+def _prepare_row(obs, var, use_idx, hold_idx, rules, out, r, nb, stream):
+    """Tile row r of `_prepare_tile_rows` into out (bundles.PreparedTile): its lights in
+    blocks of nb, streamed into y, w if stream."""
+    y, w, yh, wh, valid, flags, stats = out
+    wd = obs.shape[2]
+    nu = use_idx.shape[0]
+    nh = hold_idx.shape[0]
+    yf, wf, vf = y.reshape(-1), w.reshape(-1), valid.reshape(-1).view(np.uint8)
+    nt = wd                      # texels of this work item (tile row r), from p0
+    n = 3 * nt
+    p0 = r * wd
+    a_sso = np.zeros(n)
+    a_chi = np.zeros(n)
+    a_cnt = np.zeros(n, np.int64)
+    nvalid = np.zeros(nt, np.int64)
+    a_max = np.zeros(n, np.float32)
+    a_bad = np.zeros(n, np.int32)
+    nplain = 0
+    tv = np.empty((nb, n + PREP_PAD), np.float32)
+    tw = np.empty((nb, n + PREP_PAD), np.float32)
+    tb = np.empty((nb if stream else 0, nt), np.uint8)     # validity bytes of a block (streamed path)
+    scratch = _RowScratch(tv, tw, a_sso, a_chi, a_cnt, a_max, a_bad)
+    for part in range(2):
+        idx = use_idx if part == 0 else hold_idx
+        m = nu if part == 0 else nh
+        for j0 in range(0, m, nb):
+            nj = min(nb, m - j0)
+            npl = _prep_block(obs, var, idx, j0, nj, r, rules, scratch, part == 0)
+            if part == 0:
+                nplain += npl
+                # the fitted lights planar: y[p, c, j] (the LM and init read each
+                # channel as one contiguous run)
+                if stream:
+                    _write_transposed(tv, nj, n, yf, 3 * p0, nu, j0, True)
+                    _write_transposed(tw, nj, n, wf, 3 * p0, nu, j0, True)
+                    _valid_bytes(tw, nj, nt, tb, nvalid)
+                    _write_transposed(tb, nj, nt, vf, p0, nu, j0, False)
                 else:
                     for q in range(nt):
+                        # slices, so every index below is a non-negative loop counter (no wraparound code)
                         tq = tv[:nj, 3 * q:3 * q + 3]
                         wq = tw[:nj, 3 * q:3 * q + 3]
-                        ys = yh[p0 + q, j0:j0 + nj]
-                        ws = wh[p0 + q, j0:j0 + nj]
+                        y0, y1, y2 = y[p0 + q, 0, j0:j0 + nj], y[p0 + q, 1, j0:j0 + nj], y[p0 + q, 2, j0:j0 + nj]
+                        w0, w1, w2 = w[p0 + q, 0, j0:j0 + nj], w[p0 + q, 1, j0:j0 + nj], w[p0 + q, 2, j0:j0 + nj]
+                        vs = valid[p0 + q, j0:j0 + nj]
+                        cnt = 0
                         for j in range(nj):
-                            for c in range(3):
-                                ys[j, c] = tq[j, c]
-                                ws[j, c] = wq[j, c]
-        if stream:
-            store_fence()            # the streaming stores visible before the next parallel region reads them
-        for q in range(nt):
-            p = p0 + q
-            flags[p] = a_bad[3 * q] | a_bad[3 * q + 1] | a_bad[3 * q + 2]
-            stats[p, 0] = nvalid[q]
-            stats[p, 1] = a_cnt[3 * q] + a_cnt[3 * q + 1] + a_cnt[3 * q + 2] + 3 * nplain
-            stats[p, 2] = a_sso[3 * q] + a_sso[3 * q + 1] + a_sso[3 * q + 2]
-            stats[p, 3] = a_chi[3 * q] + a_chi[3 * q + 1] + a_chi[3 * q + 2]
-            stats[p, 4] = max(a_max[3 * q], max(a_max[3 * q + 1], a_max[3 * q + 2]))
-    return stream
+                            y0[j] = tq[j, 0]
+                            y1[j] = tq[j, 1]
+                            y2[j] = tq[j, 2]
+                            a = wq[j, 0]
+                            b = wq[j, 1]
+                            c = wq[j, 2]
+                            w0[j] = a
+                            w1[j] = b
+                            w2[j] = c
+                            vb = (a > 0) & (b > 0) & (c > 0)
+                            vs[j] = vb
+                            cnt += vb
+                        nvalid[q] += cnt
+            else:
+                for q in range(nt):
+                    tq = tv[:nj, 3 * q:3 * q + 3]
+                    wq = tw[:nj, 3 * q:3 * q + 3]
+                    ys = yh[p0 + q, j0:j0 + nj]
+                    ws = wh[p0 + q, j0:j0 + nj]
+                    for j in range(nj):
+                        for c in range(3):
+                            ys[j, c] = tq[j, c]
+                            ws[j, c] = wq[j, c]
+    if stream:
+        store_fence()            # the streaming stores visible before the next parallel region reads them
+    for q in range(nt):
+        p = p0 + q
+        flags[p] = a_bad[3 * q] | a_bad[3 * q + 1] | a_bad[3 * q + 2]
+        stats[p, 0] = nvalid[q]
+        stats[p, 1] = a_cnt[3 * q] + a_cnt[3 * q + 1] + a_cnt[3 * q + 2] + 3 * nplain
+        stats[p, 2] = a_sso[3 * q] + a_sso[3 * q + 1] + a_sso[3 * q + 2]
+        stats[p, 3] = a_chi[3 * q] + a_chi[3 * q + 1] + a_chi[3 * q + 2]
+        stats[p, 4] = max(a_max[3 * q], max(a_max[3 * q + 1], a_max[3 * q + 2]))
 
 
 def retry_texels(cost, nobs, active):
@@ -752,9 +793,9 @@ def aligned_empty(shape, dtype, align=64):
 
 
 def _tile_buffers(P, nu, nh):
-    """One tile's prepared-observation scratch: y, w (P, 3, nu), yh, wh (P, nh, 3) float32 and
-    valid (P, nu), as views of buffers kept per thread and reused by its next tile (and next
-    fit) with the same light counts: fresh 2 x 26 MB arrays per 32 x 32 tile of 2,160 lights
+    """One tile's prepared observations, a bundles.PreparedTile (flags and stats fresh): y, w
+    (P, 3, nu), yh, wh (P, nh, 3) float32 and valid (P, nu) are views of buffers kept per
+    thread and reused by its next tile (and next fit) with the same light counts: fresh 2 x 26 MB arrays per 32 x 32 tile of 2,160 lights
     would cost about a third of the preparation in first-touch page faults. The preparation
     overwrites every element, so
     nothing carries over; per thread (a threaded Dask worker's tiles do not share); the
@@ -765,7 +806,8 @@ def _tile_buffers(P, nu, nh):
         buf = ((nu, nh), aligned_empty((P, 3, nu), np.float32), aligned_empty((P, 3, nu), np.float32),
                np.empty((P, nh, 3), np.float32), np.empty((P, nh, 3), np.float32), np.empty((P, nu), np.bool_))
         _WORKSPACE.buffers = buf
-    return tuple(b[:P] for b in buf[1:])
+    y, w, yh, wh, valid = (b[:P] for b in buf[1:])
+    return PreparedTile(y, w, yh, wh, valid, np.empty(P, np.uint16), np.empty((P, 5)))
 
 
 def free_tile_buffers():
@@ -792,12 +834,10 @@ def _fit_tile(obs, var, lights, m, opt_g, opt_f, max_iter, lobes, error_floor, n
     P = h * w
     setup = LMSetup.of(lights.l, lights.v, lights.h, m, opt_g, opt_f, lights.const_view, max_iter)
     # planar: (texel, channel, light); reused scratch, every element written below
-    y, wt, yh, wh, valid = _tile_buffers(P, len(lights.use_idx), len(lights.hold_idx))
-    flags = np.empty(P, np.uint16)
-    stats = np.empty((P, 5))
+    prep = _tile_buffers(P, len(lights.use_idx), len(lights.hold_idx))
     unweighted = _is_unweighted(var)
-    _prepare_tile_rows(obs, var, lights.use_idx, lights.hold_idx, unweighted, y, wt, yh, wh, flags, stats, valid,
-                       float(error_floor) ** 2)
+    _prepare_tile_rows(obs, var, lights.use_idx, lights.hold_idx, unweighted, prep, float(error_floor) ** 2)
+    y, wt, yh, wh, valid, flags, stats = prep
     nobs = stats[:, 1]
     too_few, dark, active = _texel_classes(stats, unweighted, flags)
     # the data's own noise level; weights recalibrated where the variance disagrees with it
@@ -818,7 +858,7 @@ def _fit_tile(obs, var, lights, m, opt_g, opt_f, max_iter, lobes, error_floor, n
             flags[np.flatnonzero(active)[~has_lobe]] |= FLAG_NO_LOBE
     fits = TexelFits.zeros(P, theta)
     _, rho, cost, iters, status, diag = fits
-    obs_tile = Observations(y, wt)
+    obs_tile = prep.fitted
     # where no lobe stood out but the residual still peaks, the lobe's moments are a second
     # start: the LM starts from whichever fits better (init.ALT_NOISE, docs/fit.md step 3)
     took = np.empty(P, np.bool_)

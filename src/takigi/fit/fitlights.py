@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from takigi.fit import extra_lobes
+from takigi.fit.bundles import InitLights
 from takigi.fit.init import init_light_constants, light_solid_angles
 
 
@@ -58,7 +59,7 @@ class FitLights:
     lights' light, view and half vectors (C order, float64); l_hold, v_hold, h_hold: the
     held-out ones'; omega (Lu,): the fitted lights' solid angles (init.light_solid_angles);
     const_view: every view direction is the same (the OGM's fixed camera); log_sigma_floor:
-    log of extra_lobes.sigma_floor(h); init: init.init_light_constants for the model."""
+    log of extra_lobes.sigma_floor(h); init: init.init_light_constants for the model (bundles.InitLights)."""
 
     use_idx: np.ndarray
     hold_idx: np.ndarray
@@ -71,7 +72,7 @@ class FitLights:
     omega: np.ndarray
     const_view: bool
     log_sigma_floor: float
-    init: tuple
+    init: InitLights
 
     @classmethod
     def build(cls, light_dirs, view_dirs, use, model_name: str) -> "FitLights":

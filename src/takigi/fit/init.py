@@ -29,6 +29,7 @@ import numba
 import numpy as np
 from numba import njit, prange
 
+from takigi.fit.bundles import InitLights, InitStarts
 from takigi.fit.memo import per_light_set
 from takigi.models import geometry as geo
 
@@ -204,11 +205,11 @@ def _lstsq_normal(Y, mask, ld):
 
 def init_light_constants(light_dirs, view_dirs, omega, model_name: str):
     """The per-light inputs of `initialise_fast`'s kernel, which depend on the light set
-    alone (a fit computes them once, takigi.fit.fitlights): the light directions as three
-    contiguous columns (3, L) (the per-light passes vectorise), the half vectors' slopes
-    sxh, syh (L,), the slope-space area of each light's cell (L,) and the model's
-    half-vector conversion factor (L,), as in `initialise`; float32, as the kernel's passes
-    (_init_texel) run."""
+    alone (a fit computes them once, takigi.fit.fitlights), as a bundles.InitLights: the
+    light directions as three contiguous columns (3, L) (the per-light passes vectorise),
+    the half vectors' slopes sxh, syh (L,), the slope-space area of each light's cell (L,)
+    and the model's half-vector conversion factor (L,), as in `initialise`; float32, as the
+    kernel's passes (_init_texel) run."""
     ld = np.ascontiguousarray(light_dirs, dtype=np.float64)
     vd = np.ascontiguousarray(view_dirs, dtype=np.float64)
     h = ld + vd
@@ -216,7 +217,7 @@ def init_light_constants(light_dirs, view_dirs, omega, model_name: str):
     sxh, syh = h[:, 0] / h[:, 2], h[:, 1] / h[:, 2]
     area = omega / (4.0 * np.sum(ld * h, axis=1) * h[:, 2] ** 3)
     conv = ld[:, 2] * vd[:, 2] if model_name == "paper" else vd[:, 2] * h[:, 2] ** 4
-    return tuple(np.ascontiguousarray(a, dtype=np.float32) for a in (ld.T, sxh, syh, area, conv))
+    return InitLights(*(np.ascontiguousarray(a, dtype=np.float32) for a in (ld.T, sxh, syh, area, conv)))
 
 
 def initialise_fast(y, valid, light_dirs, view_dirs, omega, model_name: str, alt: bool = False):
@@ -231,14 +232,10 @@ def initialise_fast(y, valid, light_dirs, view_dirs, omega, model_name: str, alt
 def initialise_with(y, valid, consts, alt: bool = False):
     """`initialise_fast` with its lights given as their `init_light_constants` (a fit
     computes those once for all its tiles: takigi.fit.fitlights)."""
-    lcols, sxh, syh, area, conv = consts
     P = y.shape[0]
-    theta = np.empty((P, 5))
-    has_lobe = np.zeros(P, dtype=np.bool_)
-    theta_alt = np.empty((P, 5))
-    _init_kernel(np.ascontiguousarray(y), np.ascontiguousarray(valid), lcols, sxh, syh, area, conv,
-                 COS_GRAZING, theta, has_lobe, theta_alt)
-    return (theta, has_lobe, theta_alt) if alt else (theta, has_lobe)
+    starts = InitStarts(np.empty((P, 5)), np.zeros(P, dtype=np.bool_), np.empty((P, 5)))
+    _init_kernel(np.ascontiguousarray(y), np.ascontiguousarray(valid), InitLights(*consts), COS_GRAZING, starts)
+    return tuple(starts) if alt else (starts.theta, starts.has_lobe)
 
 
 @njit(cache=True, error_model="numpy")
@@ -435,16 +432,19 @@ def _scratch(L):
 
 
 @njit(parallel=True, cache=True)
-def _init_kernel(y, valid, lcols, sxh, syh, area, conv, cos75, theta, has_lobe, theta_alt):
+def _init_kernel(y, valid, lights, cos75, starts):
+    """`initialise` on every texel of y (P, 3, L) float32 planar with valid (P, L): lights
+    (bundles.InitLights), cos75 the cosine of the grazing cut-off (COS_GRAZING); results into
+    starts (bundles.InitStarts), written by _init_texel."""
     P = y.shape[0]
     for blk in prange((P + INIT_BLOCK - 1) // INIT_BLOCK):
-        s = _scratch(lcols.shape[1])
+        s = _scratch(lights.lcols.shape[1])
         for p in range(blk * INIT_BLOCK, min(P, (blk + 1) * INIT_BLOCK)):
-            _init_texel(p, y, valid, lcols, sxh, syh, area, conv, cos75, theta, has_lobe, theta_alt, s)
+            _init_texel(p, y, valid, lights, cos75, starts, s)
 
 
 @njit(cache=True, error_model="numpy", fastmath=geo.FASTMATH)
-def _init_texel(p, y, valid, lcols, sxh, syh, area, conv, cos75, theta, has_lobe, theta_alt, s):
+def _init_texel(p, y, valid, lights, cos75, starts, s):
     """One texel of _init_kernel: `initialise`'s steps in six passes over the lights (the
     observations read once; two normal-equation sums; the two residual passes; the lobe
     moments), each branch-free (selects, 0/1 weights, counts kept as floats) so that it
@@ -456,6 +456,8 @@ def _init_texel(p, y, valid, lcols, sxh, syh, area, conv, cos75, theta, has_lobe
     the starts differ from `initialise`'s (float64 throughout) by float32 rounding, ~1e-6 to
     2e-5 in theta on the tests' texels, with the same lobe decisions there. Speed:
     `python bench/bench_init.py`."""
+    lcols, sxh, syh, area, conv = lights
+    theta, has_lobe, theta_alt = starts
     L = lcols.shape[1]
     lx = lcols[0]
     ly = lcols[1]
