@@ -149,7 +149,9 @@ def test_the_background_build_reports_a_failure_in_its_status(tmp_path):
 def test_make_tests_timeline_is_written_and_summarised(tmp_path):
     """Under make test every test appends a timeline line (tests/conftest.py), which
     scripts/test_timeline.py sums by worker and by file."""
-    env = {**os.environ, C.TIMELINE_ENV: str(tmp_path)}
+    # a plain pytest: not one of this run's xdist workers (whose name would name the file)
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PYTEST_XDIST")}
+    env[C.TIMELINE_ENV] = str(tmp_path)
     out = subprocess.run([sys.executable, "-m", "pytest", "-q", "-n", "0", "-p", "no:cacheprovider",
                           "tests/test_staging.py"], cwd=ROOT, env=env, capture_output=True, text=True)
     assert out.returncode == 0, out.stdout + out.stderr
