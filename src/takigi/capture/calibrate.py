@@ -10,7 +10,9 @@ Debevec & Malik 1997, refined by maximum likelihood up to 1,025 codes), from eit
   "recover"` (takigi.capture.merge.recover_response),
 
 and written as a response file {"format": "takigi.response", "version": 1, "bit_depth",
-"white_level", "table": [[r, g, b], ...]} (one row per code, 8 to 16 bits), which a
+"white_level", "table": [[r, g, b], ...]} (one row per code, 8 to 16 bits; with the
+curve's relative error variance per code, "relative_variance", where the recovery gives
+one, so that a merge reusing the file holds the curve's error as the in-merge one does), which a
 manifest names as `camera.response: {"file": ...}` or `merge --response FILE` reads, so
 every later merge of the same camera uses one curve instead of recovering its own.
 """
@@ -34,12 +36,13 @@ VERSION = 1
 
 def calibrate_images(files, exposures_s, bit_depth: int = 8, white_level: int | None = None,
                      pixels: int = 3000, smoothness: float = 50.0, full_well_e: float = 20000.0,
-                     read_noise_e: float = 5.0, seed: int = 0) -> np.ndarray:
+                     read_noise_e: float = 5.0, seed: int = 0, return_var: bool = False):
     """Inverse response (white_level + 1, 3) from a bracketed series of one static scene:
     Debevec-Malik on `pixels` pixels spread over the middle exposure's values
     (sample_pixels), refined by maximum likelihood on up to response.ML_PIXELS pixels
     (recover_response_from_stacks, as the merge's `recover`); full_well_e and
-    read_noise_e are the noise model of both."""
+    read_noise_e are the noise model of both. return_var: (table, the curve's relative
+    error variance per code or None)."""
     files = [Path(f) for f in files]
     ex = [float(e) for e in exposures_s]
     if len(files) != len(ex):
@@ -77,21 +80,25 @@ def calibrate_images(files, exposures_s, bit_depth: int = 8, white_level: int | 
     stack = np.stack(codes)
     return recover_response_from_stacks([stack], np.asarray(ex)[order], white_level + 1, np.random.default_rng(seed),
                                         per_stack=min(pixels, stack.shape[1] * stack.shape[2]),
-                                        smoothness=smoothness, full_well_e=full_well_e, read_noise_e=read_noise_e)
+                                        smoothness=smoothness, full_well_e=full_well_e, read_noise_e=read_noise_e,
+                                        return_var=return_var)
 
 
-def calibrate_capture(manifest) -> tuple[np.ndarray, dict]:
-    """The response `merge` would recover for this capture, and its camera block."""
+def calibrate_capture(manifest) -> tuple[np.ndarray, np.ndarray | None, dict]:
+    """The response `merge` would recover for this capture, its relative error variance per
+    code (or None), and the capture's camera block."""
     from takigi.capture.manifest import load_manifest
     from takigi.capture.merge import recover_response
     m = load_manifest(manifest)
     if int(m.camera["bit_depth"]) == 32:
         raise InputError("float images are linear; they have no response to calibrate", path=m.path,
                          entry="camera.bit_depth")
-    return recover_response(m), m.camera
+    table, var = recover_response(m, return_var=True)
+    return table, var, m.camera
 
 
-def write_response(path: str | os.PathLike, table: np.ndarray, bit_depth: int, source: dict) -> Path:
+def write_response(path: str | os.PathLike, table: np.ndarray, bit_depth: int, source: dict,
+                   relative_variance: np.ndarray | None = None) -> Path:
     """Write a response file atomically (module docstring). An existing file is replaced
     only where it is a takigi response file, never another file."""
     path = Path(path)
@@ -104,6 +111,8 @@ def write_response(path: str | os.PathLike, table: np.ndarray, bit_depth: int, s
     doc = {"format": FORMAT, "version": VERSION, "bit_depth": int(bit_depth), "white_level": len(table) - 1,
            "meaning": "linear exposure of each code value, fraction of saturation (row = code)",
            "source": source, "table": [[float(f"{v:.9g}") for v in row] for row in table]}
+    if relative_variance is not None:
+        doc["relative_variance"] = [[float(f"{v:.6g}") for v in row] for row in np.asarray(relative_variance)]
     write_text_atomic(path, json.dumps(doc, separators=(",", ":")))
     return path
 

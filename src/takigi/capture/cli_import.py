@@ -29,16 +29,16 @@ def cmd_calibrate_response(args):
     if len(ins) == 1 and (ins[0].is_dir() or ins[0].suffix.lower() == ".json"):
         if args.exposures_s:
             raise InputError("a capture's exposures come from its manifest; drop --exposures-s", entry="--exposures-s")
-        table, cam = calibrate_capture(ins[0])
+        table, var, cam = calibrate_capture(ins[0])
         bd, source = int(cam["bit_depth"]), {"capture": str(ins[0].resolve())}
     else:
         if not args.exposures_s:
             raise InputError("give the exposure time of each image (in their order), in seconds", entry="--exposures-s")
         bd = args.bit_depth
-        table = calibrate_images(ins, args.exposures_s, bit_depth=bd, white_level=args.white_level,
-                                 full_well_e=args.full_well_e, read_noise_e=args.read_noise_e)
+        table, var = calibrate_images(ins, args.exposures_s, bit_depth=bd, white_level=args.white_level,
+                                      full_well_e=args.full_well_e, read_noise_e=args.read_noise_e, return_var=True)
         source = {"images": [str(p.resolve()) for p in ins], "exposures_s": list(args.exposures_s)}
-    out = write_response(args.out, table, bd, source)
+    out = write_response(args.out, table, bd, source, relative_variance=var)
     mid = table[len(table) // 2]
     print(f"wrote {out}: {len(table)} codes, linear value of code {len(table) // 2}: "
           f"{mid[0]:.4g} {mid[1]:.4g} {mid[2]:.4g} (1 = saturation)")

@@ -12,7 +12,10 @@ For each light position (a *stack* of the manifest) and each pixel and channel:
    electrons per second, sigma_q,j = (electrons per code step at z_j) / sqrt(12), and k^2
    (`Sensor.rel_var`) the relative variance of each exposure that those terms lack (lamp
    flicker, a response curve's error), calibrated per capture from the exposures' mutual
-   consistency (`calibrate_rel_var`; docs/capture.md "Noise calibration");
+   consistency (`calibrate_rel_var`; docs/capture.md "Noise calibration"); with a
+   recovered response, plus v(z_j) (x_j full_well)^2, v(z) (`Sensor.curve_var`) the
+   recovered curve's own relative error variance at code z, which the exposures' consistency
+   cannot show (takigi.capture.response.recover_response_from_stacks, return_var);
 3. samples with z_j >= saturation * white_level (saturated) or z_j - black <= near_black_dn
    (near-black) are dropped; the rest combine with inverse-variance weights
    w_j = t_j^2 / var(e_j) into E = sum w_j (e_j / t_j) / sum w_j, var(E) = 1 / sum w_j.
@@ -65,6 +68,7 @@ class Sensor:
     near_black: float
     is_float: bool = False
     rel_var: float = 0.0        # response-error variance, relative to e^2 (`calibrate_rel_var`)
+    curve_var: np.ndarray | None = None   # (levels, 3) the response curve's relative error variance per code
 
     def linear(self, z: np.ndarray) -> np.ndarray:
         """Code values (H, W, 3) -> fraction of saturation x, float32."""
@@ -130,11 +134,13 @@ def _read_checked(frame, shape, camera) -> np.ndarray:
 
 
 def recover_response(m: Manifest, n_stacks: int = 48, per_stack: int = 60, smoothness: float = 50.0,
-                     seed: int = 0, ml_pixels: int = ML_PIXELS) -> np.ndarray:
+                     seed: int = 0, ml_pixels: int = ML_PIXELS, return_var: bool = False,
+                     bootstrap: int | None = None):
     """Inverse response from up to n_stacks stacks spread over the capture
     (takigi.capture.response.recover_response_from_stacks: Debevec-Malik from per_stack
     pixels of each, refined by maximum likelihood on ml_pixels pixels; the camera's full
-    well and read noise from the manifest)."""
+    well and read noise from the manifest). return_var: (table, the curve's relative error
+    variance per code or None)."""
     levels = int(m.camera["white_level"]) + 1
     rng = np.random.default_rng(seed)
     pick = np.unique(np.linspace(0, len(m.stacks) - 1, min(n_stacks, len(m.stacks))).astype(int))
@@ -154,27 +160,39 @@ def recover_response(m: Manifest, n_stacks: int = 48, per_stack: int = 60, smoot
                          "'linear' or a response file", path=m.path, entry="camera.response")
     return recover_response_from_stacks(codes, ex, levels, rng, per_stack=per_stack, smoothness=smoothness,
                                         full_well_e=float(m.camera["full_well_e"]),
-                                        read_noise_e=float(m.camera["read_noise_e"]), ml_pixels=ml_pixels)
+                                        read_noise_e=float(m.camera["read_noise_e"]), ml_pixels=ml_pixels,
+                                        return_var=return_var, bootstrap=bootstrap)
 
 
 def resolve_response(m: Manifest) -> np.ndarray | None:
+    """The response table of the manifest's camera.response (None: linear)."""
+    return resolve_response_var(m)[0]
+
+
+def resolve_response_var(m: Manifest):
+    """(table or None, the curve's relative error variance (levels, 3) or None): recovered
+    (`recover_response`) or a response file's optional "relative_variance"; None for known
+    curves (linear, sRGB)."""
     cam = m.camera
     resp = cam["response"]
     bd = int(cam["bit_depth"])
     if resp == "linear" or bd == 32:
-        return None
+        return None, None
     if resp == "srgb":
         if bd != 8:
             raise InputError("response 'srgb' applies to 8-bit images only", path=m.path, entry="camera.response")
-        return srgb_table()
+        return srgb_table(), None
     if resp == "recover":
         if bd != 8:
             raise InputError("response recovery is for non-linear 8-bit images; RAW and 16-bit linear "
                              "data are 'linear'", path=m.path, entry="camera.response")
-        return recover_response(m)
+        return recover_response(m, return_var=True)
     f = m.root / resp["file"]
     try:
-        table = np.asarray(json.loads(f.read_text())["table"], dtype=np.float64)
+        doc = json.loads(f.read_text())
+        table = np.asarray(doc["table"], dtype=np.float64)
+        rvar = doc.get("relative_variance")
+        rvar = None if rvar is None else np.asarray(rvar, dtype=np.float64)
     except (OSError, KeyError, ValueError, TypeError, RecursionError) as exc:
         raise InputError(f"cannot read the response table ({exc}); expected JSON {{\"table\": "
                          "[[r, g, b], ...]}} with one row per code value", path=f) from None
@@ -193,7 +211,10 @@ def resolve_response(m: Manifest) -> np.ndarray | None:
     if not table[-1].max() > 0:
         raise InputError("the response of the largest code is 0; expected the linear exposure of each code, "
                          "1 at saturation", path=f, entry=f"table[{levels - 1}]")
-    return table
+    if rvar is not None and (rvar.shape != (levels, 3) or not np.all(np.isfinite(rvar)) or np.any(rvar < 0)):
+        raise InputError(f"relative_variance must be {levels} rows of 3 finite values >= 0 (the curve's relative "
+                         "error variance per code), or absent", path=f, entry="relative_variance")
+    return table, rvar
 
 
 def merge_frames(codes: list[np.ndarray], exposures: list[float], sensor: Sensor,
@@ -207,9 +228,13 @@ def merge_frames(codes: list[np.ndarray], exposures: list[float], sensor: Sensor
     return merge_frames_reference(codes, exposures, sensor, darks)
 
 
-def _tables(sensor: Sensor):
-    """Per-code linear value and quantisation variance (electrons^2), (levels, 3) float32."""
-    cached = getattr(sensor, "_kernel_tables", None)
+def _tables(sensor: Sensor, curve: bool = True):
+    """Per-code linear value and per-code variance (electrons^2), (levels, 3) float32: the
+    quantisation variance, plus with `curve` the response curve's own error
+    curve_var (x full_well)^2 (treated as independent between the exposures of a pixel,
+    whose codes lie far apart: docs/capture.md "Noise calibration")."""
+    key = "_kernel_tables" if curve else "_kernel_tables_nocurve"
+    cached = getattr(sensor, key, None)
     if cached is not None:
         return cached
     levels = int(round(sensor.white)) + 1
@@ -220,9 +245,12 @@ def _tables(sensor: Sensor):
         z = np.arange(levels, dtype=np.float64)
         lin = np.repeat(((z - sensor.black) / (sensor.white - sensor.black))[:, None], 3, 1).astype(np.float32)
         step = np.full((levels, 3), 1.0 / (sensor.white - sensor.black))
-    qv = ((step * sensor.full_well) ** 2 / 12.0).astype(np.float32)
-    sensor._kernel_tables = (lin, qv)
-    return lin, qv
+    qv = (step * sensor.full_well) ** 2 / 12.0
+    if curve and sensor.curve_var is not None:
+        qv = qv + sensor.curve_var * (sensor.table * sensor.full_well) ** 2
+    out = (lin, qv.astype(np.float32))
+    setattr(sensor, key, out)
+    return out
 
 
 @njit(parallel=True, cache=True)
@@ -385,7 +413,9 @@ def calibrate_rel_var(m: Manifest, sensor: Sensor, n_stacks: int = 24, per_stack
         return 0.0
     rng = np.random.default_rng(seed)
     pick = np.unique(np.linspace(0, len(m.stacks) - 1, min(n_stacks, len(m.stacks))).astype(int))
-    lin, qv = _tables(sensor)
+    # without the curve's own error: the curve was fitted to make the exposures agree, so
+    # their consistency cannot show it (docs/capture.md "Noise calibration")
+    lin, qv = _tables(sensor, curve=False)
     samples = []
     for i in pick:
         st = m.stacks[i]
@@ -454,10 +484,13 @@ def merge_stack(m: Manifest, st: Stack, sensor: Sensor, shape):
             # the filter's sum of squared weights, ~1 / (4 pi s^2) in 2-D
             finite = np.isfinite(varw)
             ew = np.stack([gaussian_filter(ew[..., c], s, mode="nearest") for c in range(3)], -1)
-            # the response error (sensor.rel_var) is the same for neighbouring pixels of the
-            # flat white at one code: smoothing does not reduce that part
+            # the response error (sensor.rel_var, sensor.curve_var) is the same for
+            # neighbouring pixels of the flat white at one code: smoothing does not reduce it
             k = np.float32(1.0 / (4 * np.pi * s * s))
-            rvw = np.float32(sensor.rel_var) * ew * ew
+            rel = np.float32(sensor.rel_var)
+            if sensor.curve_var is not None:
+                rel = rel + _lut(sensor.curve_var, wc)
+            rvw = rel * ew * ew
             varw = np.where(finite, (varw - rvw) * k + rvw, np.inf).astype(np.float32)
         scale = np.float32(m.white_reference.get("reflectance", 1.0) * st.light_dir[2])
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -503,12 +536,16 @@ def merge_capture(manifest, out, dtype: str = "float16", tile: int = 64, light_c
     check_output(out, OBSERVATION_STORE, inputs=input_files(m), force=force)
     first = _read_checked(m.stacks[0].frames[0], None, m.camera)
     shape = first.shape
-    table = resolve_response(m)
+    table, curve_var = resolve_response_var(m)
     sensor = _sensor(m, table)
+    sensor.curve_var = curve_var
     sensor.rel_var = calibrate_rel_var(m, sensor)
     meta = {"source": "takigi capture merge", "manifest": str(m.path), "sample": m.sample,
             "noise_calibration": {"response_relative_sd": float(np.sqrt(sensor.rel_var)),
-                                  "method": "exposures' mutual consistency (takigi.capture.merge.calibrate_rel_var)"},
+                                  "method": "exposures' mutual consistency (takigi.capture.merge.calibrate_rel_var)",
+                                  "curve_relative_variance": None if curve_var is None else curve_var.tolist(),
+                                  "curve_method": "the recovered curve's ML covariance "
+                                                  "(takigi.capture.response.recover_response_from_stacks)"},
             "camera": {k: v for k, v in m.camera.items()},
             "response": None if table is None else table.round(8).tolist(),
             "white_reference": m.white_reference,
@@ -517,7 +554,8 @@ def merge_capture(manifest, out, dtype: str = "float16", tile: int = 64, light_c
     h, w = shape[:2]
     writer = StoreWriter(out, m.light_dirs, m.view_dirs, h, w, dtype=dtype, tile=tile,
                          light_chunk=light_chunk, metadata=meta, resume=resume,
-                         batch_keys=lambda lc: batch_keys(m, table, dtype, lc))
+                         batch_keys=lambda lc: batch_keys(m, table if curve_var is None else
+                                                          np.concatenate([table, curve_var]), dtype, lc))
     fmax = np.float32(np.finfo(np.dtype(dtype)).max)
     pending = writer.pending()
     if cluster is not None:     # the workers write the batches; nothing left for the loop below

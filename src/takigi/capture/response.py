@@ -156,30 +156,55 @@ def _solve_g(k0, a, ln_t, w, smoothness, k):
 # pixels of the maximum-likelihood refinement (`recover_response_from_stacks`): its curve
 # error falls from 0.17 % at 5,000 pixels to 0.08 % at 40,000 (bench/results/response_ml.md)
 ML_PIXELS = 40000
+# parametric-bootstrap refits of the ML curve for its bias (`bootstrap_count`): a budget of
+# pixel-refits, at most / at least this many refits
+BOOTSTRAP_BUDGET, BOOTSTRAP_MAX, BOOTSTRAP_MIN = 100000, 8, 4
 
 
 def recover_response_from_stacks(stacks_codes: list[np.ndarray], exposures_s, levels: int, rng,
                                  per_stack: int = 60, smoothness: float = 50.0, full_well_e: float = 20000.0,
-                                 read_noise_e: float = 5.0, ml_pixels: int = ML_PIXELS) -> np.ndarray:
+                                 read_noise_e: float = 5.0, ml_pixels: int = ML_PIXELS, return_var: bool = False,
+                                 bootstrap: int | None = None):
     """The inverse response (levels, 3) from stacks (J, H, W, 3) of code values at the same
     exposures_s (J,): Debevec-Malik (`recover_debevec`) on per_stack pixels of each stack
     (`sample_pixels`), then, up to MAX_KNOTS + 1 codes and for ml_pixels > 0, refined by
     maximum likelihood (`refine_response_ml`) on up to ml_pixels pixels drawn uniformly from
     all stacks (`uniform_pixels`). The one recovery of the merge (`camera.response
     "recover"`) and of `takigi capture calibrate-response`, so that a curve calibrated once
-    and reused gives the merge the same values and variances."""
+    and reused gives the merge the same values and variances.
+
+    bootstrap: parametric-bootstrap refits for the ML curve's bias (`refine_response_ml`);
+    None: `bootstrap_count` of the pixels drawn. return_var: return (table, var) with var
+    (levels, 3) the curve's own relative error variance at each code (`refine_response_ml`'s
+    covariance diagonal), or None where the curve is not refined (Debevec-Malik alone has no
+    such estimate)."""
     ex = np.asarray(exposures_s, np.float64)
     table = recover_debevec(sample_pixels(stacks_codes, per_stack, rng), ex, smoothness=smoothness, levels=levels,
                             full_well_e=full_well_e, read_noise_e=read_noise_e)
     if ml_pixels <= 0 or levels > MAX_KNOTS + 1:
-        return table
-    return refine_response_ml(uniform_pixels(stacks_codes, ml_pixels, rng), ex, table, full_well_e=full_well_e,
-                              read_noise_e=read_noise_e)
+        return (table, None) if return_var else table
+    px = uniform_pixels(stacks_codes, ml_pixels, rng)
+    n_boot = bootstrap_count(len(px)) if bootstrap is None else int(bootstrap)
+    x, cov = refine_response_ml(px, ex, table, full_well_e=full_well_e, read_noise_e=read_noise_e, return_cov=True,
+                                bootstrap=n_boot, rng=rng)
+    if not return_var:
+        return x
+    return x, np.ascontiguousarray(np.diagonal(cov, axis1=1, axis2=2).T)
+
+
+def bootstrap_count(n_pixels: int) -> int:
+    """Parametric-bootstrap refits for the ML curve's bias correction: BOOTSTRAP_BUDGET
+    pixel-refits shared out, at most BOOTSTRAP_MAX; none below BOOTSTRAP_MIN (a bias
+    estimate from fewer refits is too noisy to subtract: its sd is the curve's sampling sd
+    over sqrt(B)). Small captures (all their pixels fewer than ~25,000) get the correction;
+    at ML_PIXELS pixels the curve's error is small enough without it."""
+    b = min(BOOTSTRAP_MAX, BOOTSTRAP_BUDGET // max(int(n_pixels), 1))
+    return int(b) if b >= BOOTSTRAP_MIN else 0
 
 
 def refine_response_ml(codes: np.ndarray, exposures_s, x_init: np.ndarray, full_well_e: float = 20000.0,
                        read_noise_e: float = 5.0, max_iter: int = 20, prior_rel: float = 0.1,
-                       tol: float = 1e-4) -> np.ndarray:
+                       tol: float = 1e-4, return_cov: bool = False, bootstrap: int = 0, rng=None):
     """Maximum-likelihood inverse response (levels, 3) from codes (N, J, 3) of N pixels at
     J exposures (all integer codes of each pixel, none dropped), starting from x_init
     (levels, 3), e.g. recover_debevec's (module docstring). Returns x(z) on x_init's scale
@@ -191,7 +216,13 @@ def refine_response_ml(codes: np.ndarray, exposures_s, x_init: np.ndarray, full_
     within a step (a quasi-likelihood: its score has mean zero at the true values), with a
     backtracking line search on the log-likelihood. A weak Gaussian prior (relative sd
     `prior_rel`) ties each edge to x_init's, so that codes no pixel shows keep x_init's
-    value. Stops when no edge moves by more than `tol` (relative), or after max_iter steps."""
+    value. Stops when no edge moves by more than `tol` (relative), or after max_iter steps.
+
+    bootstrap: B > 0 parametric-bootstrap refits (`_bootstrap_bias`, seeded by rng) estimate
+    the ML curve's bias b(z), and the curve returned is x / (1 + b), rescaled as above.
+    return_cov: also return the covariance (3, levels, levels) of the curve's relative
+    error x_err(z) / x(z) between codes, the common scale conditioned out (`_relative_cov`);
+    with the bias corrected, times 1 + 1 / B (the bias estimate's own sampling variance)."""
     codes = np.asarray(codes)
     x_init = np.asarray(x_init, np.float64)
     levels = len(x_init)
@@ -199,10 +230,22 @@ def refine_response_ml(codes: np.ndarray, exposures_s, x_init: np.ndarray, full_
         raise ValueError(f"refine_response_ml solves one edge per code; {levels} codes is above {MAX_KNOTS + 1}")
     t = np.asarray(exposures_s, np.float64)
     out = np.empty((levels, 3))
+    cov = np.zeros((3, levels, levels)) if return_cov else None
     for c in range(codes.shape[-1]):
-        out[:, c] = _ml_channel(codes[..., c].astype(np.int64), t, x_init[:, c], float(full_well_e),
-                                float(read_noise_e), max_iter, prior_rel, tol)
-    return out
+        args = (t, float(full_well_e), float(read_noise_e), max_iter, prior_rel, tol)
+        full = return_cov or bootstrap > 0
+        r = _ml_channel(codes[..., c].astype(np.int64), t, x_init[:, c], *args[1:], want_cov=full)
+        if not full:
+            out[:, c] = r
+            continue
+        x, cv, edges, irr = r
+        if bootstrap > 0:
+            x = _rescale(x / (1.0 + _bootstrap_bias(x, edges, irr, args, bootstrap, rng)), x_init[:, c])
+            cv = cv * (1.0 + 1.0 / bootstrap)
+        out[:, c] = x
+        if return_cov:
+            cov[c] = cv
+    return (out, cov) if return_cov else out
 
 
 def _norm_pdf(v):
@@ -217,7 +260,7 @@ def _interval_prob(a, b):
     return ndtr(np.where(upper, -a, b)) - ndtr(np.where(upper, -b, a))
 
 
-def _ml_channel(z, t, x0, fw, read, max_iter, prior_rel, tol):
+def _ml_channel(z, t, x0, fw, read, max_iter, prior_rel, tol, want_cov=False):
     """refine_response_ml for one channel: z (N, J) codes, x0 (levels,) starting curve."""
     import scipy.sparse as sp
 
@@ -251,7 +294,7 @@ def _ml_channel(z, t, x0, fw, read, max_iter, prior_rel, tol):
         p = np.maximum(_interval_prob(a, b), 1e-300)
         return float(np.log(p).sum() - 0.5 * (((c - c_prior) / prior_sd) ** 2).sum()), a, b, p
 
-    for _ in range(max_iter):
+    def derivatives(c, e):
         sd = np.sqrt(np.maximum(e[:, None] * tt, 0.0) + read * read)
         ll, a, b, p = loglik(c, e, sd)
         # h = ln(Phi(b) - Phi(a)): first and second derivatives in a and b
@@ -273,6 +316,10 @@ def _ml_channel(z, t, x0, fw, read, max_iter, prior_rel, tol):
         h_ce = sp.csr_matrix((np.concatenate([(-(haa + hab) * s2 * tt)[has_lo], (-(hab + hbb) * s2 * tt)[has_hi]]),
                               (np.concatenate([lo[has_lo], hi[has_hi]]),
                                np.concatenate([rows[has_lo], rows[has_hi]]))), shape=(k, n))
+        return sd, ll, g_e, h_ee, g_c, h_cc, h_ce
+
+    for _ in range(max_iter):
+        sd, ll, g_e, h_ee, g_c, h_cc, h_ce = derivatives(c, e)
         # Newton step, the irradiances eliminated (Schur complement of their diagonal block)
         hd = h_ce @ sp.diags(1.0 / h_ee)
         dc = np.linalg.solve(h_cc - (hd @ h_ce.T).toarray(), -(g_c - hd @ g_e))
@@ -293,15 +340,80 @@ def _ml_channel(z, t, x0, fw, read, max_iter, prior_rel, tol):
         if moved < tol:
             break
     x = np.empty(levels)
-    x[0] = 0.0
     x[1:-1] = 0.5 * (c[:-1] + c[1:]) / fw
-    x[-1] = x[-2]
+    x = _rescale(x, x0)
+    if not want_cov:
+        return x
+    # the edges' Hessian at the solution, the irradiances profiled out; a pixel whose
+    # irradiance the codes do not bound (h_ee ~ 0: every code censored) says nothing of the
+    # edges and is left out of the elimination, whose 1 / h_ee it would overflow
+    _, _, _, h_ee, _, h_cc, h_ce = derivatives(c, e)
+    keep = h_ee < -1e-12 * np.median(-h_ee)
+    hk = h_ce[:, np.flatnonzero(keep)]
+    schur = h_cc - (hk @ sp.diags(1.0 / h_ee[keep]) @ hk.T).toarray()
+    return x, _relative_cov(schur, c), c, e
+
+
+def _rescale(x, x0):
+    """x (levels,) on x0's scale (median ratio 1 over codes 5..levels-7), x(0) = 0, the top
+    code at least x0's, non-decreasing."""
+    levels = len(x)
+    x = x.copy()
+    x[0], x[-1] = 0.0, x[-2]
     sel = slice(5, levels - 6)
-    good = x0[sel] > 0
+    good = (x0[sel] > 0) & (x[sel] > 0)
     x *= np.median(x0[sel][good] / x[sel][good])
     x[0] = 0.0
     x[-1] = max(x0[-1], x[-2])
     return np.maximum.accumulate(np.maximum(x, 0.0))
+
+
+def _bootstrap_bias(x, edges, irr, args, n_boot, rng):
+    """The ML curve's relative bias at each code, (levels,), by parametric bootstrap (Efron &
+    Tibshirani, "An Introduction to the Bootstrap", 1993, sec. 10.2 and 10.6): n_boot
+    captures simulated from the fitted model itself -- each pixel's fitted irradiance irr
+    through the exposures, Gaussian shot + read noise, coded by the fitted bin edges -- are
+    refitted from x; the mean of x_b / x - 1 estimates the estimator's bias (each refit's
+    error against a known truth). With few informative exposures per pixel (8-bit codes,
+    exposures 6x apart) the irradiances are incidental parameters and the ML edges are
+    biased by up to twice their sampling sd (docs/capture.md, "Noise calibration")."""
+    t, fw, read = args[0], args[1], args[2]
+    mu = irr[:, None] * t[None, :]
+    sd = np.sqrt(mu + read * read)
+    acc = np.zeros(len(x))
+    pos = x > 0
+    pos[[0, -1]] = False                  # code 0 and the top code: censored, no value to correct
+    for _ in range(n_boot):
+        zb = np.searchsorted(edges, mu + sd * rng.standard_normal(mu.shape), side="left")
+        xb = _ml_channel(zb, t, x, *args[1:])
+        acc[pos] += xb[pos] / x[pos] - 1.0
+    # a bias beyond +-50 % is no small-sample bias but a code the data do not determine
+    return np.clip(acc / n_boot, -0.5, 0.5)
+
+
+def _relative_cov(schur, c):
+    """Covariance (levels, levels) of the relative errors x_err(m) / x(m) of the codes' values
+    x(m) = (c_(m-1) + c_m) / 2, from the edges' Hessian `schur` (k, k) at the solution:
+    cov(c) = (-schur)^-1 (the inverse of the observed information, the irradiances
+    profiled out), mapped through x = J c and divided by x. The common scale of all codes
+    (no exposure series fixes it, and it cancels in R = rho_w cos E / E_white) is
+    conditioned out: S - S 1 1^T S / (1^T S 1). Codes 0 and the top code (censored, no value
+    estimate) get 0."""
+    k = len(c)
+    cov_c = np.linalg.pinv(-0.5 * (schur + schur.T), hermitian=True)
+    jm = np.zeros((k - 1, k))                       # interior codes 1..k-1 from their two edges
+    idx = np.arange(k - 1)
+    jm[idx, idx] = jm[idx, idx + 1] = 0.5
+    xm = jm @ c
+    jr = jm / xm[:, None]
+    s = jr @ cov_c @ jr.T
+    s1 = s.sum(axis=1)
+    s = s - np.outer(s1, s1) / s1.sum()
+    out = np.zeros((k + 1, k + 1))
+    out[1:-1, 1:-1] = s
+    d = np.diag_indices(k + 1)
+    out[d] = np.maximum(out[d], 0.0)          # rounding of a nearly singular code's row
+    return out
 
 
 def sample_pixels(stacks_codes: list[np.ndarray], per_stack: int, rng) -> np.ndarray:
