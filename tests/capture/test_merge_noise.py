@@ -4,7 +4,13 @@ The rig: takigi.sim's camera under a lamp whose output flickers by FLICKER (rela
 from one exposure to the next -- a noise the merge's shot + read + quantisation model
 (Granados et al. 2010) does not have. Its variances are then too small (median
 |R - T| / sd well above 0.674, a unit Gaussian's); calibrated from the exposures' mutual
-consistency (merge.calibrate_rel_var), the median is within 10 % of 0.674."""
+consistency (merge.calibrate_rel_var), the median is within 10 % of 0.674.
+
+And a small capture (24 x 24 texels, 18 lights) through an 8-bit camera whose curve the
+merge recovers (tests/capture/test_response_ml.py's log camera): the recovered curve's own
+error, which the exposures' consistency cannot show, is held by the curve's covariance and
+bias-corrected by parametric bootstrap (takigi.capture.response, docs/capture.md "Noise
+calibration")."""
 
 from dataclasses import dataclass
 
@@ -19,6 +25,7 @@ from takigi.capture.store import open_store
 from takigi.sim import simulate_swatch
 from takigi.sim.camera import Camera
 from takigi.sim.capture import simulate_capture
+from tests.capture.test_response_ml import NORMAL_MEDIAN, LogCurveCamera, x_true
 from tests.capture.truth import z_scores
 
 FLICKER = 0.02
@@ -65,3 +72,31 @@ def test_consistent_exposures_need_no_calibration(tiny_capture):
     m.camera["response"] = "srgb"
     sensor = mg._sensor(m, mg.resolve_response(m))
     assert mg.calibrate_rel_var(m, sensor) < 0.005 ** 2
+
+
+@pytest.fixture(scope="module")
+def small_log_capture(tmp_path_factory):
+    """kinran 24 x 24, OGM at 30 x 60 degrees (18 lights x 6 exposures: 10,368 pixels in
+    all), the log camera, its response unknown to the merge."""
+    out = tmp_path_factory.mktemp("smalllog") / "kinran"
+    sw = simulate_swatch("kinran", 24, seed=5)
+    simulate_capture(out, swatch=sw, protocol=ogm_protocol(30, 60), camera=LogCurveCamera(), response="recover",
+                     quiet=True)
+    return out, sw
+
+
+def test_variances_right_with_a_curve_recovered_from_a_small_capture(small_log_capture, tmp_path):
+    cap, sw = small_log_capture
+    store = merge_capture(cap, tmp_path / "rec.zarr", dtype="float32", quiet=True)
+    z = float(np.median(z_scores(store, sw, cap)))
+    # measured 0.709 (0.705 with the true curve as a file); before the curve's own error
+    # was modelled 0.760, outside the band
+    assert abs(z / NORMAL_MEDIAN - 1) < 0.10, z
+    meta = open_store(store).metadata
+    var = np.asarray(meta["noise_calibration"]["curve_relative_variance"])
+    codes = np.arange(10, 246)
+    ratio = np.asarray(meta["response"])[codes] / x_true(codes)[:, None]
+    err = ratio / np.median(ratio, axis=0) - 1.0
+    # the curve's error against its own predicted sd (a unit Gaussian's median 0.674):
+    # measured 0.77 (error 0.16 %, sd 0.20 %); without the bias correction 1.38 (0.26 %, 0.19 %)
+    assert 0.4 < np.median(np.abs(err) / np.sqrt(var[codes])) < 1.0
