@@ -89,7 +89,7 @@ def test_variances_right_with_a_curve_recovered_from_a_small_capture(small_log_c
     cap, sw = small_log_capture
     store = merge_capture(cap, tmp_path / "rec.zarr", dtype="float32", quiet=True)
     z = float(np.median(z_scores(store, sw, cap)))
-    # measured 0.709 (0.705 with the true curve as a file); before the curve's own error
+    # measured 0.710 (0.705 with the true curve as a file); before the curve's own error
     # was modelled 0.760, outside the band
     assert abs(z / NORMAL_MEDIAN - 1) < 0.10, z
     meta = open_store(store).metadata
@@ -98,5 +98,5 @@ def test_variances_right_with_a_curve_recovered_from_a_small_capture(small_log_c
     ratio = np.asarray(meta["response"])[codes] / x_true(codes)[:, None]
     err = ratio / np.median(ratio, axis=0) - 1.0
     # the curve's error against its own predicted sd (a unit Gaussian's median 0.674):
-    # measured 0.77 (error 0.16 %, sd 0.20 %); without the bias correction 1.38 (0.26 %, 0.19 %)
+    # measured 0.78 (error 0.16 %, sd 0.20 %); without the bias correction 1.38 (0.26 %, 0.19 %)
     assert 0.4 < np.median(np.abs(err) / np.sqrt(var[codes])) < 1.0
