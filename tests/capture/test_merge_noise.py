@@ -10,8 +10,11 @@ And a small capture (24 x 24 texels, 18 lights) through an 8-bit camera whose cu
 merge recovers (tests/capture/test_response_ml.py's log camera): the recovered curve's own
 error, which the exposures' consistency cannot show, is held by the curve's covariance and
 bias-corrected by parametric bootstrap (takigi.capture.response, docs/capture.md "Noise
-calibration")."""
+calibration"); and a 16 x 16 capture, where the white reference's 3-pixel smoothing must
+be unbiased on the curved fall-off and its variance that of the weights applied at the
+edges (merge.smooth_white, docs/capture.md "The white reference's smoothing")."""
 
+import json
 from dataclasses import dataclass
 
 import numpy as np
@@ -89,8 +92,8 @@ def test_variances_right_with_a_curve_recovered_from_a_small_capture(small_log_c
     cap, sw = small_log_capture
     store = merge_capture(cap, tmp_path / "rec.zarr", dtype="float32", quiet=True)
     z = float(np.median(z_scores(store, sw, cap)))
-    # measured 0.710 (0.705 with the true curve as a file); before the curve's own error
-    # was modelled 0.760, outside the band
+    # measured 0.681 (0.670 with the true curve as a file; 0.714 without the curve's own
+    # error in the variances)
     assert abs(z / NORMAL_MEDIAN - 1) < 0.10, z
     meta = open_store(store).metadata
     var = np.asarray(meta["noise_calibration"]["curve_relative_variance"])
@@ -100,3 +103,72 @@ def test_variances_right_with_a_curve_recovered_from_a_small_capture(small_log_c
     # the curve's error against its own predicted sd (a unit Gaussian's median 0.674):
     # measured 0.78 (error 0.16 %, sd 0.20 %); without the bias correction 1.38 (0.26 %, 0.19 %)
     assert 0.4 < np.median(np.abs(err) / np.sqrt(var[codes])) < 1.0
+
+
+def test_smoothed_white_variance_is_that_of_the_weights_applied():
+    """merge._smooth_sq against the filter written out as a matrix (its response to each
+    unit impulse), edges and images narrower than the kernel included."""
+    from scipy.ndimage import gaussian_filter
+    rng = np.random.default_rng(0)
+    for h, w, s in [(16, 16, 3.0), (5, 40, 2.0), (1, 9, 1.0), (2, 2, 3.0)]:
+        k = np.stack([gaussian_filter(np.eye(h * w)[q].reshape(h, w), s, mode="nearest").ravel()
+                      for q in range(h * w)], 1)
+        v = rng.uniform(0.5, 2.0, (h, w))
+        np.testing.assert_allclose(mg._smooth_sq(v, s).ravel(), (k * k) @ v.ravel(), rtol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def tiny_log_capture(tmp_path_factory):
+    """kinran 16 x 16 under OGM at 15 x 30 degrees (72 lights), the log camera: the white
+    reference's 3-pixel smoothing spans much of the image."""
+    out = tmp_path_factory.mktemp("tinylog") / "kinran"
+    sw = simulate_swatch("kinran", 16, seed=3)
+    simulate_capture(out, swatch=sw, protocol=ogm_protocol(15, 30), camera=LogCurveCamera(), response="recover",
+                     quiet=True)
+    return out, sw
+
+
+def test_white_smoothing_unbiased_on_a_16_pixel_capture(tiny_log_capture, tmp_path):
+    """The simulator's vignetting, 8 % from centre to corner over 16 pixels, is curved on the
+    scale of the white's 3-pixel Gaussian: plain smoothing read the white 1.1 % low at the
+    centre and 1.9 % high at the corners (bench/results/merge_noise_curve.md)."""
+    cap, sw = tiny_log_capture
+    m = load_manifest(cap)
+    true_file = tmp_path / "true.json"
+    true_file.write_text(json.dumps({"table": np.repeat(x_true(np.arange(256))[:, None], 3, 1).tolist()}))
+    m.camera["response"] = {"file": str(true_file)}
+    z_true = float(np.median(z_scores(merge_capture(m, tmp_path / "true.zarr", dtype="float32", quiet=True),
+                                      sw, cap)))
+    # measured 0.664 with the true curve (0.761 with plain smoothing)
+    assert abs(z_true / NORMAL_MEDIAN - 1) < 0.10, z_true
+    z = float(np.median(z_scores(merge_capture(cap, tmp_path / "rec.zarr", dtype="float32", quiet=True), sw, cap)))
+    # measured 0.729 with the curve recovered (0.813 with plain smoothing)
+    assert abs(z / NORMAL_MEDIAN - 1) < 0.10, z
+
+
+def test_smoothed_white_is_unbiased_and_its_variance_right():
+    """merge.smooth_white on a white field of known truth (takigi.sim's lamp fall-off and
+    vignetting) plus Gaussian noise of known variance, over many draws: the mean error
+    (plain 3-pixel smoothing: -1.1 % at the centre, +1.9 % at the corners of a 16-pixel
+    image) and, on a 48-pixel image (where the trend's own fit noise is negligible), the
+    spread against the variance returned at the centre, an edge and a corner (plain
+    smoothing's 1 / (4 pi s^2) is 4-5x too small in sd at a corner)."""
+    rng = np.random.default_rng(1)
+    light = np.array([0.3, 0.2, 0.0])
+    light[2] = np.sqrt(1 - light @ light)
+    for size, draws in ((16, 300), (48, 600)):
+        truth = Camera().falloff(light, size, size, (size * 50e-6,) * 2)[..., None] * np.full(3, 1e5)
+        varw = (0.02 * truth) ** 2
+        out = [mg.smooth_white((truth + rng.standard_normal(truth.shape) * np.sqrt(varw)).astype(np.float32),
+                               varw.astype(np.float32), 3.0, 0.0) for _ in range(draws)]
+        e = np.stack([o[0] for o in out]).astype(np.float64)
+        v = out[0][1]
+        bias = e.mean(0) / truth - 1
+        se = e.std(0) / truth / np.sqrt(draws)
+        # the mean error is that of the draws' noise: measured max 0.12 %, median 0.45-0.66 se
+        assert np.abs(bias).max() < 3e-3, np.abs(bias).max()
+        assert np.median(np.abs(bias) / se) < 1.0, np.median(np.abs(bias) / se)
+        if size == 48:
+            for i, j in ((24, 24), (0, 24), (0, 0)):
+                ratio = e[:, i, j].var(0) / v[i, j]
+                assert np.all((0.85 < ratio) & (ratio < 1.15)), (i, j, ratio)

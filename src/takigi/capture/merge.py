@@ -25,7 +25,8 @@ For each light position (a *stack* of the manifest) and each pixel and channel:
    as value, the lower bound saturation / shortest time.
 4. reflectance factor (docs/conventions.md): with the direction's white reference W (a
    white diffuser of reflectance rho_w shot under the same light, merged the same way and
-   smoothed by a Gaussian of white_reference.smoothing_px to suppress its noise),
+   smoothed by a Gaussian of white_reference.smoothing_px about its quadratic trend to
+   suppress its noise without bias, its variance that of the weights applied: `smooth_white`),
    R = rho_w cos(theta_i) E / E_W, so a perfect white diffuser reads cos(theta_i);
    without white references R = E / camera.white_rate_e_per_s. var(R) combines both
    relative variances.
@@ -44,7 +45,7 @@ from pathlib import Path
 
 import numpy as np
 from numba import njit, prange
-from scipy.ndimage import gaussian_filter
+from scipy.ndimage import correlate1d, gaussian_filter, gaussian_filter1d
 
 from takigi.atomic import OBSERVATION_STORE, check_output
 from takigi.capture.images import read_image
@@ -459,6 +460,102 @@ def calibrate_rel_var(m: Manifest, sensor: Sensor, n_stacks: int = 24, per_stack
     return float(10.0 ** hi)
 
 
+WHITE_TREND_PIXELS = 65536     # pixels (at most) the white's quadratic trend is fitted to
+
+
+def _gauss_weights(s: float) -> np.ndarray:
+    """The 1-D weights scipy.ndimage.gaussian_filter applies at sigma s (truncate 4)."""
+    r = int(4.0 * s + 0.5)
+    d = np.zeros(2 * r + 1)
+    d[r] = 1.0
+    return gaussian_filter1d(d, s, mode="constant")
+
+
+def _smooth(a: np.ndarray, s: float) -> np.ndarray:
+    return gaussian_filter(a, s, mode="nearest")
+
+
+def _smooth_sq(v: np.ndarray, s: float) -> np.ndarray:
+    """sum_q K_pq^2 v_q for the 2-D filter K of `_smooth` as applied (mode "nearest": the taps
+    past an edge fold onto the edge pixel, so there its weight is their sum, squared whole)."""
+    g = _gauss_weights(s)
+    r = len(g) // 2
+    cs = np.cumsum(g)
+    out = np.array(v, dtype=np.result_type(v.dtype, np.float32))
+    for axis in (0, 1):
+        n = out.shape[axis]
+        if n == 1:
+            continue
+        edge_lo = np.take(out, [0], axis=axis)
+        edge_hi = np.take(out, [n - 1], axis=axis)
+        res = correlate1d(out, g * g, axis=axis, mode="constant", cval=0.0)
+        rows = np.arange(min(r, n - 1) + 1)
+        # output row i takes input row 0 with the weight of taps k <= -i, input row n - 1 with k >= n - 1 - i
+        lo = cs[r - rows] ** 2 - g[r - rows] ** 2
+        hi = (g.sum() - np.concatenate([[0.0], cs])[r + rows]) ** 2 - g[r + rows] ** 2
+        shape = [1, 1]
+        shape[axis] = len(rows)
+        idx = [slice(None)] * 2
+        idx[axis] = rows
+        res[tuple(idx)] += lo.reshape(shape) * edge_lo
+        idx[axis] = n - 1 - rows
+        res[tuple(idx)] += hi.reshape(shape) * edge_hi
+        out = res
+    return out
+
+
+def _quadratic_trend(f: np.ndarray, ok: np.ndarray) -> np.ndarray:
+    """Least-squares quadratic surface in (x, y) through f's pixels `ok` (up to
+    WHITE_TREND_PIXELS of them, on a regular stride), evaluated on the whole image; 0 with
+    fewer than 6 pixels."""
+    h, w = f.shape
+    step = max(1, int(np.ceil(np.sqrt(h * w / WHITE_TREND_PIXELS))))
+    u = (np.arange(w) - 0.5 * (w - 1)) / max(0.5 * (w - 1), 1.0)
+    v = (np.arange(h) - 0.5 * (h - 1)) / max(0.5 * (h - 1), 1.0)
+    sub = ok[::step, ::step]
+    if sub.sum() < 6:
+        return np.zeros((h, w))
+    us, vs = np.broadcast_arrays(u[None, ::step], v[::step, None])
+    a = np.stack([np.ones(int(sub.sum())), us[sub], vs[sub], us[sub] ** 2, us[sub] * vs[sub], vs[sub] ** 2], -1)
+    c = np.linalg.lstsq(a, f[::step, ::step][sub].astype(np.float64), rcond=None)[0]
+    return (c[0] + c[2] * v + c[5] * v * v)[:, None] + (c[1] + c[4] * v)[:, None] * u[None, :] + c[3] * (u * u)[None, :]
+
+
+def smooth_white(ew: np.ndarray, varw: np.ndarray, s: float, rel) -> tuple[np.ndarray, np.ndarray]:
+    """A merged white reference (H, W, 3) and its variance, Gaussian-smoothed at sigma s
+    (pixels) -> (values, variances), float32 (docs/capture.md "The white reference's smoothing").
+
+    Per channel: the white's quadratic trend Q (least squares) is kept and only the rest,
+    ew - Q, is smoothed, so the smoothing has no bias where the fall-off is quadratic (a
+    Gaussian's is (s^2 / 2) laplacian(f) inside the image and more at its edges, where
+    "nearest" flattens a slope); pixels with infinite variance (saturated) get no weight
+    (normalised convolution). The variance is that of the weights applied, pixel by
+    pixel (`_smooth_sq`: the sum of their squares, the edges' folded taps included), for
+    the noise independent between pixels, varw - rel ew^2; the part rel ew^2 (the
+    response's error, common to neighbouring pixels at one code) is kept whole."""
+    rel = np.asarray(rel, np.float32)
+    out_e = np.empty(ew.shape, np.float32)
+    out_v = np.empty(ew.shape, np.float32)
+    for c in range(ew.shape[-1]):
+        f = np.ascontiguousarray(ew[..., c], np.float32)
+        rc = rel[..., c] if rel.ndim else rel
+        ok = np.isfinite(varw[..., c]) & np.isfinite(f)
+        q = _quadratic_trend(f, ok).astype(np.float32)
+        if ok.all():
+            noise = np.maximum(varw[..., c] - rc * f * f, np.float32(0))
+            e = q + _smooth(f - q, s)
+            var = _smooth_sq(noise, s)
+        else:
+            noise = np.where(ok, np.maximum(varw[..., c] - rc * f * f, 0), 0).astype(np.float32)
+            wsum = _smooth(ok.astype(np.float32), s)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                e = q + np.where(wsum > 0, _smooth(np.where(ok, f - q, 0).astype(np.float32), s) / wsum, 0)
+                var = np.where(wsum > 0, _smooth_sq(noise, s) / (wsum * wsum), np.inf)
+        out_e[..., c] = e
+        out_v[..., c] = np.where(ok, var + rc * e * e, np.inf)
+    return out_e, out_v
+
+
 def merge_stack(m: Manifest, st: Stack, sensor: Sensor, shape):
     """Reflectance factors (H, W, 3) and variance of one stack (module docstring)."""
     codes = [_read_checked(fr, shape, m.camera) for fr in st.frames]
@@ -480,18 +577,12 @@ def merge_stack(m: Manifest, st: Stack, sensor: Sensor, shape):
                              path=st.white.file, entry=st.white.entry)
         s = float(m.white_reference.get("smoothing_px", 0.0))
         if s > 0:
-            # Gaussian smoothing of a low-frequency fall-off field; its variance shrinks by
-            # the filter's sum of squared weights, ~1 / (4 pi s^2) in 2-D
-            finite = np.isfinite(varw)
-            ew = np.stack([gaussian_filter(ew[..., c], s, mode="nearest") for c in range(3)], -1)
             # the response error (sensor.rel_var, sensor.curve_var) is the same for
             # neighbouring pixels of the flat white at one code: smoothing does not reduce it
-            k = np.float32(1.0 / (4 * np.pi * s * s))
             rel = np.float32(sensor.rel_var)
             if sensor.curve_var is not None:
                 rel = rel + _lut(sensor.curve_var, wc)
-            rvw = rel * ew * ew
-            varw = np.where(finite, (varw - rvw) * k + rvw, np.inf).astype(np.float32)
+            ew, varw = smooth_white(ew, varw, s, rel)
         scale = np.float32(m.white_reference.get("reflectance", 1.0) * st.light_dir[2])
         with np.errstate(divide="ignore", invalid="ignore"):
             r = scale * e / ew
