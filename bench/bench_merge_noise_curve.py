@@ -20,6 +20,8 @@ time (process time, this process's threads) before / after.
     python bench/bench_merge_noise_curve.py            # the table of bench/results/merge_noise_curve.md
     python bench/bench_merge_noise_curve.py --small    # only the rows with bootstrap refits
     python bench/bench_merge_noise_curve.py --cost     # CPU time of one default material's merge (cotton)
+    python bench/bench_merge_noise_curve.py --only log:16:3 srgb:24:5   # some rows (camera:size:seed)
+    python bench/bench_merge_noise_curve.py --white    # the white reference's smoothing alone, and its cost
 """
 
 from __future__ import annotations
@@ -147,13 +149,79 @@ def cost():
           f"({best['after'] / best['before'] - 1:+.1%})")
 
 
+def _plain_smoothing(ew, varw, s, rel):
+    """The white's smoothing before merge.smooth_white: a Gaussian (mode "nearest") and its
+    variance scaled by 1 / (4 pi s^2) throughout."""
+    from scipy.ndimage import gaussian_filter
+    e = np.stack([gaussian_filter(ew[..., c], s, mode="nearest") for c in range(3)], -1)
+    rvw = rel * e * e
+    return e, np.where(np.isfinite(varw), (varw - rvw) / (4 * np.pi * s * s) + rvw, np.inf).astype(np.float32)
+
+
+def white():
+    """The white references of a log-camera capture (kinran, 72 lights), merged with the true
+    curve and smoothed at 3 px, against the simulator's truth (lamp fall-off x vignetting):
+    the mean relative error over lights (the smoothing's bias) and its spread over lights against
+    the rms relative sd each method returns, at the centre, an edge's middle and a corner; then the CPU time of
+    smoothing one 3888 x 2529 frame (best of 3)."""
+    from takigi.capture import merge as mg
+    from takigi.capture.manifest import load_manifest
+    from takigi.capture.protocol import ogm_protocol
+    from takigi.sim import simulate_swatch
+    from takigi.sim.capture import simulate_capture
+
+    cam, x_true = _cameras()["log"]
+    s = 3.0
+    methods = {"plain Gaussian": _plain_smoothing, "smooth_white": mg.smooth_white}
+    print("| size | smoothing | where | mean error | sd over lights | sd / sd returned |")
+    print("|---|---|---|---|---|---|")
+    for size in (16, 32):
+        cap = Path(tempfile.mkdtemp()) / "cap"
+        sw = simulate_swatch("kinran", size, seed=3)
+        simulate_capture(cap, swatch=sw, protocol=ogm_protocol(15, 30), camera=cam, response="recover", quiet=True)
+        m = load_manifest(cap)
+        sensor = mg._sensor(m, np.repeat(x_true[:, None], 3, 1))
+        res = {k: ([], []) for k in methods}
+        for st in m.stacks:
+            wc = mg._read_checked(st.white, None, m.camera)
+            ew, varw, _, _ = mg.merge_frames([wc], [st.white.exposure_s], sensor)
+            truth = (m.white_reference["reflectance"] * st.light_dir[2] * cam.white_rate_e_per_s
+                     * cam.falloff(st.light_dir, size, size, sw.size_m)[..., None] * np.ones((1, 1, 3)))
+            for k, f in methods.items():
+                e, v = f(ew, varw, s, 0.0)
+                res[k][0].append(e / truth - 1)
+                res[k][1].append(v / truth ** 2)
+        for k, (rel, rv) in res.items():
+            rel, rv = np.asarray(rel), np.asarray(rv)
+            for name, (i, j) in {"centre": (size // 2, size // 2), "edge middle": (0, size // 2),
+                                 "corner": (0, 0)}.items():
+                print(f"| {size} x {size} | {k} | {name} | {rel[:, i, j].mean():+.3%} | {rel[:, i, j].std():.3%} | "
+                      f"{rel[:, i, j].std() / np.sqrt(rv[:, i, j].mean()):.2f} |", flush=True)
+    rng = np.random.default_rng(0)
+    ew = (1e5 * (1 + 0.01 * rng.standard_normal((2529, 3888, 3)))).astype(np.float32)
+    varw = np.full(ew.shape, 1e6, np.float32)
+    for k, f in methods.items():
+        best = np.inf
+        for _ in range(3):
+            t = time.process_time()
+            f(ew, varw, s, 1e-5)
+            best = min(best, time.process_time() - t)
+        print(f"{k}: one 3888 x 2529 white, CPU {best:.2f} s (best of 3)", flush=True)
+
+
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
     ap.add_argument("--cost", action="store_true", help="CPU time of one default material's merge instead")
     ap.add_argument("--small", action="store_true", help="only the rows with bootstrap refits (24 x 24, 16 x 16)")
+    ap.add_argument("--white", action="store_true", help="the white reference's smoothing alone, and its cost")
+    ap.add_argument("--only", nargs="+", default=None, metavar="CAMERA:SIZE:SEED", help="only these rows")
     a = ap.parse_args()
+    if a.only:
+        want = [(c, int(n), int(sd)) for c, n, sd in (o.split(":") for o in a.only)]
+        ROWS[:] = [(c, n, p, tuple(sd for sd in seeds if (c, n, sd) in want)) for c, n, p, seeds in ROWS]
+        ROWS[:] = [r for r in ROWS if r[3]]
     if a.small:
         ROWS[:] = [r for r in ROWS if r[1] < 32]
     t0 = time.perf_counter()
-    cost() if a.cost else table()
+    cost() if a.cost else white() if a.white else table()
     print(f"\n{time.perf_counter() - t0:.0f} s wall")
