@@ -172,3 +172,25 @@ def test_smoothed_white_is_unbiased_and_its_variance_right():
             for i, j in ((24, 24), (0, 24), (0, 0)):
                 ratio = e[:, i, j].var(0) / v[i, j]
                 assert np.all((0.85 < ratio) & (ratio < 1.15)), (i, j, ratio)
+
+
+def test_smoothed_white_with_saturated_pixels_is_the_masked_filter():
+    """Pixels of infinite variance get no weight: values and variances against the
+    normalised filter K_pq = G_pq m_q / sum_q G_pq m_q written out as a matrix."""
+    from scipy.ndimage import gaussian_filter
+    rng = np.random.default_rng(2)
+    h, w, s = 12, 10, 2.0
+    g = np.stack([gaussian_filter(np.eye(h * w)[q].reshape(h, w), s, mode="nearest").ravel()
+                  for q in range(h * w)], 1)
+    ew = (1e4 * (1 + 0.01 * rng.standard_normal((h, w, 3)))).astype(np.float32)
+    varw = np.full((h, w, 3), 1e4, np.float32)
+    varw[2:5, 3:6, 0] = np.inf        # a saturated patch in one channel
+    e, v = mg.smooth_white(ew, varw, s, 0.0)
+    for c in range(3):
+        m = np.isfinite(varw[..., c]).ravel()
+        k = g * m[None, :] / (g @ m)[:, None]
+        q = mg._quadratic_trend(ew[..., c], m.reshape(h, w)).ravel()
+        np.testing.assert_allclose(e[..., c].ravel(), q + k @ np.where(m, ew[..., c].ravel() - q, 0), rtol=1e-5)
+        np.testing.assert_allclose(v[..., c].ravel()[m], ((k * k) @ np.where(m, varw[..., c].ravel(), 0))[m],
+                                   rtol=1e-5)
+        assert np.all(np.isinf(v[..., c].ravel()[~m]))

@@ -546,9 +546,9 @@ def smooth_white(ew: np.ndarray, varw: np.ndarray, s: float, rel) -> tuple[np.nd
             e = q + _smooth(f - q, s)
             var = _smooth_sq(noise, s)
         else:
-            noise = np.where(ok, np.maximum(varw[..., c] - rc * f * f, 0), 0).astype(np.float32)
-            wsum = _smooth(ok.astype(np.float32), s)
-            with np.errstate(divide="ignore", invalid="ignore"):
+            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                noise = np.where(ok, np.maximum(varw[..., c] - rc * f * f, 0), 0).astype(np.float32)
+                wsum = _smooth(ok.astype(np.float32), s)
                 e = q + np.where(wsum > 0, _smooth(np.where(ok, f - q, 0).astype(np.float32), s) / wsum, 0)
                 var = np.where(wsum > 0, _smooth_sq(noise, s) / (wsum * wsum), np.inf)
         out_e[..., c] = e
