@@ -30,12 +30,10 @@ import argparse
 import json
 import tempfile
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-A = 30.0
 ROWS = [  # camera, size, (theta step, phi step), seeds
     ("log", 24, (30, 60), (3, 4, 5, 6)),
     ("log", 16, (15, 30), (3,)),
@@ -47,21 +45,10 @@ ROWS = [  # camera, size, (theta step, phi step), seeds
 
 def _cameras():
     from takigi.capture.response import srgb_table
-    from takigi.sim.camera import Camera
+    from takigi.sim.camera import Camera, LogCurveCamera
 
-    @dataclass
-    class LogCurveCamera(Camera):
-        full_well_e: float = 12000.0
-        read_noise_e: float = 8.0
-
-        def expose(self, radiance_e_per_s, exposure_s, rng):
-            e = radiance_e_per_s.astype(np.float64) * exposure_s
-            e = e + rng.standard_normal(e.shape) * np.sqrt(np.maximum(e, 0.0) + self.read_noise_e ** 2)
-            x = np.clip(e, 0.0, self.full_well_e) / self.full_well_e
-            return np.round(255.0 * np.log1p(A * x) / np.log1p(A)).astype(np.uint8)
-
-    return {"log": (LogCurveCamera(), np.expm1(np.arange(256) / 255.0 * np.log1p(A)) / A),
-            "srgb": (Camera(), srgb_table()[:, 0])}
+    log = LogCurveCamera()
+    return {"log": (log, log.inverse_response(np.arange(256))), "srgb": (Camera(), srgb_table()[:, 0])}
 
 
 def _merge(mg, m, out, mode, true_file):

@@ -24,12 +24,10 @@ import json
 import os
 import tempfile
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-A = 30.0
 
 
 def main():
@@ -39,21 +37,10 @@ def main():
     from takigi.capture.response import ML_PIXELS, srgb_table
     from takigi.capture.store import open_store
     from takigi.sim import noise_free, simulate_swatch
-    from takigi.sim.camera import Camera
+    from takigi.sim.camera import Camera, LogCurveCamera
     from takigi.sim.capture import simulate_capture
 
-    @dataclass
-    class LogCurveCamera(Camera):
-        full_well_e: float = 12000.0
-        read_noise_e: float = 8.0
-
-        def expose(self, radiance_e_per_s, exposure_s, rng):
-            e = radiance_e_per_s.astype(np.float64) * exposure_s
-            e = e + rng.standard_normal(e.shape) * np.sqrt(np.maximum(e, 0.0) + self.read_noise_e ** 2)
-            x = np.clip(e, 0.0, self.full_well_e) / self.full_well_e
-            return np.round(255.0 * np.log1p(A * x) / np.log1p(A)).astype(np.uint8)
-
-    log_true = np.expm1(np.arange(256) / 255.0 * np.log1p(A)) / A
+    log_true = LogCurveCamera().inverse_response(np.arange(256))
     cams = [("8-bit sRGB curve, 20k e- well, 5 e- read", Camera(), srgb_table()[:, 0]),
             ("8-bit log curve, 12k e- well, 8 e- read", LogCurveCamera(), log_true)]
     d = Path(tempfile.mkdtemp())

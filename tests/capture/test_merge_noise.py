@@ -26,9 +26,9 @@ from takigi.capture.merge import merge_capture
 from takigi.capture.protocol import ogm_protocol
 from takigi.capture.store import open_store
 from takigi.sim import simulate_swatch
-from takigi.sim.camera import Camera
+from takigi.sim.camera import Camera, LogCurveCamera
 from takigi.sim.capture import simulate_capture
-from tests.capture.test_response_ml import NORMAL_MEDIAN, LogCurveCamera, x_true
+from tests.capture.test_response_ml import NORMAL_MEDIAN, x_true
 from tests.capture.truth import z_scores
 
 FLICKER = 0.02
@@ -81,11 +81,15 @@ def test_consistent_exposures_need_no_calibration(tiny_capture):
 def small_log_capture(tmp_path_factory):
     """kinran 24 x 24, OGM at 30 x 60 degrees (18 lights x 6 exposures: 10,368 pixels in
     all), the log camera, its response unknown to the merge."""
-    out = tmp_path_factory.mktemp("smalllog") / "kinran"
-    sw = simulate_swatch("kinran", 24, seed=5)
-    simulate_capture(out, swatch=sw, protocol=ogm_protocol(30, 60), camera=LogCurveCamera(), response="recover",
+    return _log_capture(tmp_path_factory.mktemp("smalllog"), 24, 5, ogm_protocol(30, 60))
+
+
+def _log_capture(folder, size: int, seed: int, protocol):
+    """A kinran capture (its folder, its swatch) by the log camera, response "recover"."""
+    sw = simulate_swatch("kinran", size, seed=seed)
+    simulate_capture(folder / "kinran", swatch=sw, protocol=protocol, camera=LogCurveCamera(), response="recover",
                      quiet=True)
-    return out, sw
+    return folder / "kinran", sw
 
 
 def test_variances_right_with_a_curve_recovered_from_a_small_capture(small_log_capture, tmp_path):
@@ -121,11 +125,7 @@ def test_smoothed_white_variance_is_that_of_the_weights_applied():
 def tiny_log_capture(tmp_path_factory):
     """kinran 16 x 16 under OGM at 15 x 30 degrees (72 lights), the log camera: the white
     reference's 3-pixel smoothing spans much of the image."""
-    out = tmp_path_factory.mktemp("tinylog") / "kinran"
-    sw = simulate_swatch("kinran", 16, seed=3)
-    simulate_capture(out, swatch=sw, protocol=ogm_protocol(15, 30), camera=LogCurveCamera(), response="recover",
-                     quiet=True)
-    return out, sw
+    return _log_capture(tmp_path_factory.mktemp("tinylog"), 16, 3, ogm_protocol(15, 30))
 
 
 def test_white_smoothing_unbiased_on_a_16_pixel_capture(tiny_log_capture, tmp_path):

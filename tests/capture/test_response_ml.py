@@ -8,7 +8,6 @@ tests hold the recovery to is that curve's inverse, x(z) = (exp(z / 255 ln(1 + A
 the merge's variances are held to the noise-free reflectance factors of the swatch."""
 
 import json
-from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -20,31 +19,17 @@ from takigi.capture.response import recover_response_from_stacks
 from takigi.capture.store import open_store
 from takigi.cli import main
 from takigi.sim import simulate_swatch
-from takigi.sim.camera import Camera
+from takigi.sim.camera import LogCurveCamera
 from takigi.sim.capture import simulate_capture
 from tests.capture.truth import z_scores
 
-A = 30.0
-FULL_WELL_E, READ_NOISE_E = 12000.0, 8.0
+FULL_WELL_E, READ_NOISE_E = LogCurveCamera.full_well_e, LogCurveCamera.read_noise_e
 NORMAL_MEDIAN = 0.6745          # median of |N(0, 1)|; the issue's target is within 10 % of it
 
 
 def x_true(z):
     """The log camera's inverse response: linear fraction of the well of code z."""
-    return np.expm1(np.asarray(z, np.float64) / 255.0 * np.log1p(A)) / A
-
-
-@dataclass
-class LogCurveCamera(Camera):
-    """takigi.sim's camera with 8-bit codes through the log-like curve of the module docstring."""
-    full_well_e: float = FULL_WELL_E
-    read_noise_e: float = READ_NOISE_E
-
-    def expose(self, radiance_e_per_s, exposure_s, rng):
-        e = radiance_e_per_s.astype(np.float64) * exposure_s
-        e = e + rng.standard_normal(e.shape) * np.sqrt(np.maximum(e, 0.0) + self.read_noise_e ** 2)
-        x = np.clip(e, 0.0, self.full_well_e) / self.full_well_e
-        return np.round(255.0 * np.log1p(A * x) / np.log1p(A)).astype(np.uint8)
+    return LogCurveCamera().inverse_response(z)
 
 
 def _curve_error(table):

@@ -91,3 +91,24 @@ class Camera:
             return _srgb_lut()[idx]
         dn = self.black_level + e / self.gain_e_per_dn
         return np.clip(np.round(dn), 0, self.white_level).astype(np.uint16)
+
+
+@dataclass
+class LogCurveCamera(Camera):
+    """A camera the merge was not written for: the same noise (shot + read, clipped at the
+    full well) with a 12,000 e- well, 8 e- read noise and 8-bit codes through the log-like
+    curve z = 255 ln(1 + a x) / ln(1 + a), x = electrons / full well, which a capture's
+    merge must recover (`camera.response: "recover"`); the tests' and benches' unseen camera."""
+    full_well_e: float = 12000.0
+    read_noise_e: float = 8.0
+    log_a: float = 30.0
+
+    def inverse_response(self, z) -> np.ndarray:
+        """x(z) = (exp(z / 255 ln(1 + a)) - 1) / a: the linear fraction of the well of code z."""
+        return np.expm1(np.asarray(z, np.float64) / 255.0 * np.log1p(self.log_a)) / self.log_a
+
+    def expose(self, radiance_e_per_s: np.ndarray, exposure_s: float, rng) -> np.ndarray:
+        e = radiance_e_per_s.astype(np.float64) * exposure_s
+        e = e + rng.standard_normal(e.shape) * np.sqrt(np.maximum(e, 0.0) + self.read_noise_e ** 2)
+        x = np.clip(e, 0.0, self.full_well_e) / self.full_well_e
+        return np.round(255.0 * np.log1p(self.log_a * x) / np.log1p(self.log_a)).astype(np.uint8)
