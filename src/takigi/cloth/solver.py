@@ -251,6 +251,19 @@ def schedule(pairs: np.ndarray, n_vertices: int, bounds=(), block: int = SCHEDUL
     return np.concatenate(out) if out else np.zeros(0, np.int64)
 
 
+@numba.njit(cache=True, inline="always")
+def _predict(q, v, w, i, h, gx, gy, gz, damp):   # pragma: no cover - compiled
+    """A substep's prediction of vertex i (q's row: p, x, w): gravity and drag on its
+    velocity if it is free, then p = x + h v (Verlet in velocity form, XPBD Algorithm 1)."""
+    if w[i] > 0.0:
+        v[i, 0] = (v[i, 0] + h * gx) * damp
+        v[i, 1] = (v[i, 1] + h * gy) * damp
+        v[i, 2] = (v[i, 2] + h * gz) * damp
+    q[i, 0] = q[i, 3] + h * v[i, 0]
+    q[i, 1] = q[i, 4] + h * v[i, 1]
+    q[i, 2] = q[i, 5] + h * v[i, 2]
+
+
 @numba.njit(cache=True)
 def _sweep(q, cij, cdat, k0, k1):   # pragma: no cover - compiled
     """The packed constraints k0 .. k1 of _step on the vertex rows q (flat, 8 a vertex: p, x,
@@ -405,13 +418,7 @@ def _step(x, v, w, pairs, rest, alpha, sched, soft0, soft1, soft_every, thr0, th
     # last pass over the vertices (each vertex's operations in the same order as in separate
     # passes: the passes touch one vertex at a time)
     for i in range(V):
-        if w[i] > 0.0:
-            v[i, 0] = (v[i, 0] + h * gx) * damp
-            v[i, 1] = (v[i, 1] + h * gy) * damp
-            v[i, 2] = (v[i, 2] + h * gz) * damp
-        q[i, 0] = q[i, 3] + h * v[i, 0]
-        q[i, 1] = q[i, 4] + h * v[i, 1]
-        q[i, 2] = q[i, 5] + h * v[i, 2]
+        _predict(q, v, w, i, h, gx, gy, gz, damp)
     for s in range(n_sub):
         a = (s + 1.0) / n_sub
         for k in range(P):
@@ -547,13 +554,7 @@ def _step(x, v, w, pairs, rest, alpha, sched, soft0, soft1, soft_every, thr0, th
                 for d in range(3):
                     v[i, d] = v[i, d] * keep
             if not last:
-                if w[i] > 0.0:
-                    v[i, 0] = (v[i, 0] + h * gx) * damp
-                    v[i, 1] = (v[i, 1] + h * gy) * damp
-                    v[i, 2] = (v[i, 2] + h * gz) * damp
-                q[i, 0] = q[i, 3] + h * v[i, 0]
-                q[i, 1] = q[i, 4] + h * v[i, 1]
-                q[i, 2] = q[i, 5] + h * v[i, 2]
+                _predict(q, v, w, i, h, gx, gy, gz, damp)
     for i in range(V):
         x[i, 0] = q[i, 3]
         x[i, 1] = q[i, 4]
