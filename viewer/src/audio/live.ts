@@ -43,9 +43,13 @@ export const CHUNK_S = 0.5;
  *  with time constant CLOCK_TAU_MS; a larger one is the device losing time and is taken at once. */
 export const CLOCK_TAU_MS = 250;
 export const STEP_S = 0.005;
-/** A device report older than this (ms; more where the device reports less often: staleMs())
- *  means the device has stalled; AGE_READINGS recent reports estimate its period. */
-export const STALE_MIN_MS = 15;
+/** A device report older than staleMs() (ms, between these: 1.5 reporting periods) means the
+ *  device has stalled; AGE_READINGS recent reports estimate its period. The upper bound is what
+ *  the picture may lead the sound by when a stall ends (the clock ran on that far past the
+ *  last report): under one 60 Hz frame. A device reporting less often than that is held
+ *  between its reports, behind the sound by at most its period less STALE_MAX_MS. */
+export const STALE_MIN_MS = 10;
+export const STALE_MAX_MS = 15;
 export const AGE_READINGS = 64;
 /** Clock readings (one per TICK_MS) taken before the first sync. */
 export const WARM_READINGS = 20;
@@ -167,12 +171,12 @@ export class LiveAudio {
   /** How long after a report the device still plays without reporting again: 1.5 x its
    *  reporting period, estimated as four times the lower quartile of the ages of the reports
    *  read (reports read at random instants are aged evenly over one period; the lower quartile,
-   *  not the median, so that late reports on a loaded machine do not stretch it), at least
-   *  STALE_MIN_MS. */
+   *  not the median, so that late reports on a loaded machine do not stretch it),
+   *  clamped to [STALE_MIN_MS, STALE_MAX_MS]. */
   staleMs(): number {
     if (this.ages.length < 8) return Infinity;
     const a = this.ages.slice().sort((x, y) => x - y);
-    return Math.max(STALE_MIN_MS, 1.5 * 4 * Math.max(0, a[a.length >> 2]));
+    return Math.min(STALE_MAX_MS, Math.max(STALE_MIN_MS, 1.5 * 4 * Math.max(0, a[a.length >> 2])));
   }
 
   /** The audio clock in performance time at `ms` (NaN before the first sync). */
