@@ -58,6 +58,25 @@ def matrix_to_quat(m):
     return quat.normalize(q)
 
 
+def joint_positions(root, target, pole, a, b, reach, min_gap=1e-6):
+    """The middle joint and the reached end of a two-bone chain (bones a, b) from `root`
+    towards `target` (..., 3), the middle joint in the plane of root, target and `pole` on the
+    pole's side, by the law of cosines (module docstring); the distance is clipped to
+    [|a - b| + min_gap, reach]. Returns (middle, end, u the unit root->target direction, the
+    pole made orthogonal to u)."""
+    root = np.asarray(root, float)
+    c_vec = np.asarray(target, float) - root
+    c = np.linalg.norm(c_vec, axis=-1, keepdims=True)
+    c_cl = np.clip(c, abs(a - b) + min_gap, reach)
+    u = c_vec / np.where(c < 1e-12, 1.0, c)
+    end = root + u * c_cl
+    p = np.asarray(pole, float)
+    p = _normalize(p - np.sum(p * u, axis=-1, keepdims=True) * u)
+    cos_a = np.clip((a ** 2 + c_cl ** 2 - b ** 2) / (2 * a * c_cl), -1.0, 1.0)
+    sin_a = np.sqrt(1.0 - cos_a ** 2)
+    return root + a * (cos_a * u + sin_a * p), end, u, p
+
+
 def two_bone(hip, target, pole, thigh, shin, bind_thigh, bind_shin, bind_hinge, max_reach=MAX_REACH):
     """World rotations (..., 4) of the thigh and the shin, and the reached ankle position.
 
@@ -66,17 +85,7 @@ def two_bone(hip, target, pole, thigh, shin, bind_thigh, bind_shin, bind_hinge, 
     directions (hip->knee, knee->ankle) with identity rest rotations; bind_hinge (3,): the
     knee's hinge axis at bind (the performer's +X)."""
     hip = np.asarray(hip, float)
-    c_vec = np.asarray(target, float) - hip
-    c = np.linalg.norm(c_vec, axis=-1, keepdims=True)
-    reach = max_reach * (thigh + shin)
-    c_cl = np.clip(c, abs(thigh - shin) + 1e-6, reach)
-    u = c_vec / np.where(c < 1e-12, 1.0, c)
-    ankle = hip + u * c_cl
-    p = np.asarray(pole, float)
-    p = _normalize(p - np.sum(p * u, axis=-1, keepdims=True) * u)
-    cos_a = np.clip((thigh ** 2 + c_cl ** 2 - shin ** 2) / (2 * thigh * c_cl), -1.0, 1.0)
-    sin_a = np.sqrt(1.0 - cos_a ** 2)
-    knee = hip + thigh * (cos_a * u + sin_a * p)
+    knee, ankle, u, p = joint_positions(hip, target, pole, thigh, shin, max_reach * (thigh + shin))
     hinge = np.cross(p, u)          # the knee bends about this axis (towards -u x p)
     # bind frames: make the bind hinge consistent with the same construction
     f_thigh0 = frame(np.asarray(bind_thigh, float), np.asarray(bind_hinge, float))

@@ -508,21 +508,17 @@ def two_bone_ik(s: np.ndarray, e: np.ndarray, w: np.ndarray, target: np.ndarray)
     the elbow e (in the upper arm's frame; both identity at rest) that put the wrist w on
     `target` (F x 3, the shoulder's parent frame), the elbow kept on the side it bends to at
     rest; a target out of reach is met as near as the straight arm goes. The triangle of the
-    two bones by the law of cosines."""
+    two bones by the law of cosines (takigi.motion.legik.joint_positions, the rest elbow's
+    direction as the pole)."""
     from takigi.motion import quat
+    from takigi.motion.legik import joint_positions
 
     l1, l2 = np.linalg.norm(e - s), np.linalg.norm(w - e)
-    d = target - s
-    dist = np.linalg.norm(d, axis=-1, keepdims=True)
-    u = d / dist
-    dist = np.clip(dist, abs(l1 - l2) + 1e-4, l1 + l2 - 1e-4)
-    bend = (e - s)[None, :] - np.sum((e - s)[None, :] * u, axis=-1, keepdims=True) * u
-    v = bend / np.linalg.norm(bend, axis=-1, keepdims=True)
-    cos_a = (l1 * l1 + dist * dist - l2 * l2) / (2 * l1 * dist)
-    elbow = s + l1 * (cos_a * u + np.sqrt(1 - cos_a * cos_a) * v)
-    q1 = _quat_between(np.broadcast_to(e - s, d.shape), elbow - s)
-    fore = quat.rotate(quat.conj(q1), (s + u * dist) - elbow)       # the forearm's goal in the upper arm's frame
-    q2 = _quat_between(np.broadcast_to(w - e, d.shape), fore)
+    pole = np.broadcast_to(e - s, np.shape(target))
+    elbow, wrist, _, _ = joint_positions(s, target, pole, l1, l2, l1 + l2 - 1e-4, min_gap=1e-4)
+    q1 = _quat_between(pole, elbow - s)
+    fore = quat.rotate(quat.conj(q1), wrist - elbow)                 # the forearm's goal in the upper arm's frame
+    q2 = _quat_between(np.broadcast_to(w - e, np.shape(target)), fore)
     return q1, q2
 
 
