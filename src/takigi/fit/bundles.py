@@ -53,6 +53,25 @@ class Lights(NamedTuple):
     h: np.ndarray
 
 
+def _readonly(a) -> np.ndarray:
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    if a.flags.writeable:
+        a = a.view()
+        a.setflags(write=False)
+    return a
+
+
+def kernel_lights(lights: Lights) -> Lights:
+    """`lights` as the fit's own are (fitlights.FitLights: C-contiguous float64, read-only),
+    views where they already are float64 and contiguous. numba compiles a kernel anew for
+    each combination of argument types, and read-only-ness is part of an array's type: a
+    caller's writable lights would compile the whole LM a second time."""
+    if all(isinstance(a, np.ndarray) and not a.flags.writeable and a.flags.c_contiguous and a.dtype == np.float64
+           for a in lights):
+        return lights
+    return Lights(*(_readonly(a) for a in lights))
+
+
 class ModelConfig(NamedTuple):
     """The reflectance model and its options, as the kernels read them."""
 

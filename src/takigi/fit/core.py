@@ -562,8 +562,38 @@ def _valid_bytes(tw, nj, nt, tb, nvalid):
             nvalid[q] += vb
 
 
-@njit(parallel=True, cache=True, error_model="numpy")
 def _prepare_tile_rows(obs, var, use_idx, hold_idx, unweighted, out, floor2=0.0):
+    """`_prepare_tile_rows_compiled` (the tile preparation) with its arguments in the forms a
+    fit passes: the tile C order or a window of a C array with both arrays alike (other
+    layouts copied to C order here), the light indices read-only int64 (as FitLights holds
+    them), floor2 a float. numba compiles a function anew for each combination of argument
+    types (layout and read-only-ness included): seven forms of this one cost ~40 s."""
+    obs, var = _tile_layout(obs), _tile_layout(var)
+    if obs.flags.c_contiguous != var.flags.c_contiguous:
+        obs, var = np.ascontiguousarray(obs), np.ascontiguousarray(var)
+    return _prepare_tile_rows_compiled(obs, var, _readonly_index(use_idx), _readonly_index(hold_idx),
+                                       bool(unweighted), out, float(floor2))
+
+
+def _tile_layout(a):
+    """a (L, h, w, 3) as the compiled preparation reads it in place: C order, or a window whose
+    texels are packed (a texel's three channels, a row's texels adjacent); else a C copy."""
+    isz = a.itemsize
+    if a.flags.c_contiguous or (a.strides[3] == isz and a.strides[2] == 3 * isz):
+        return a
+    return np.ascontiguousarray(a)
+
+
+def _readonly_index(idx):
+    idx = np.ascontiguousarray(idx, dtype=np.int64)
+    if idx.flags.writeable:
+        idx = idx.view()
+        idx.setflags(write=False)
+    return idx
+
+
+@njit(parallel=True, cache=True, error_model="numpy")
+def _prepare_tile_rows_compiled(obs, var, use_idx, hold_idx, unweighted, out, floor2):
     """The tile preparation: `prepare_tile_reference`'s values and rules (tests hold them
     together) into out (bundles.PreparedTile): the fitted lights' y, w planar, (P, 3, L) C
     order (the held-out yh, wh stay (P, Lh, 3)), plus valid (P, L) C order = all three

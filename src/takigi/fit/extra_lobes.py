@@ -63,7 +63,7 @@ import numpy as np
 from numba import njit, prange
 
 from takigi.fit import kernel
-from takigi.fit.bundles import LightRows, Observations, TexelFits
+from takigi.fit.bundles import LightRows, Observations, TexelFits, kernel_lights
 from takigi.fit.memo import per_light_set
 from takigi.models import geometry as geo
 
@@ -890,13 +890,19 @@ def lm_texel_k_soa(y, w, light_soa, fw, config, K, max_iter, log_smin, fits, tex
     fits.status[texel] = status
 
 
-@njit(parallel=True, cache=True, fastmath=geo.FASTMATH)
 def lm_tile_k(obs, lights, config, K, max_iter, log_smin, fits):
     """lm_texel_k for every texel p: obs (bundles.Observations) y, w (n, 3, L) planar
     float32 (as kernel.lm_tile); lights (bundles.Lights), config (bundles.ModelConfig);
     fits (bundles.TexelFits) theta (n, 5K) in/out, rho (n, 3, K+1), cost, iterations,
     status (n,), diag (n, 2) out. One texel per thread (prange), on the fast path
-    (lm_texel_k_soa; lm_texel_k is its reference)."""
+    (lm_texel_k_soa; lm_texel_k is its reference). The lights in the fit's read-only form
+    (bundles.kernel_lights): one compiled form for every caller, as kernel.lm_tile."""
+    _lm_tile_k(obs, kernel_lights(lights), config, int(K), int(max_iter), float(log_smin), fits)
+
+
+@njit(parallel=True, cache=True, fastmath=geo.FASTMATH)
+def _lm_tile_k(obs, lights, config, K, max_iter, log_smin, fits):
+    """lm_tile_k's compiled form (its docstring)."""
     gs, fw = kernel.light_rows(lights.l, lights.v, lights.h, config.model_id, config.fresnel)
     light_soa = LightRows(gs, gs.astype(np.float32), kernel.light_zmin(gs))
     for p in prange(obs.y.shape[0]):

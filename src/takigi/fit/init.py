@@ -217,7 +217,10 @@ def init_light_constants(light_dirs, view_dirs, omega, model_name: str):
     sxh, syh = h[:, 0] / h[:, 2], h[:, 1] / h[:, 2]
     area = omega / (4.0 * np.sum(ld * h, axis=1) * h[:, 2] ** 3)
     conv = ld[:, 2] * vd[:, 2] if model_name == "paper" else vd[:, 2] * h[:, 2] ** 4
-    return InitLights(*(np.ascontiguousarray(a, dtype=np.float32) for a in (ld.T, sxh, syh, area, conv)))
+    consts = [np.ascontiguousarray(a, dtype=np.float32) for a in (ld.T, sxh, syh, area, conv)]
+    for a in consts:         # read-only, as a fit keeps them: one compiled form of the kernel for every caller
+        a.setflags(write=False)
+    return InitLights(*consts)
 
 
 def initialise_fast(y, valid, light_dirs, view_dirs, omega, model_name: str, alt: bool = False):

@@ -28,7 +28,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit, prange
 
-from takigi.fit.bundles import LightRows
+from takigi.fit.bundles import LightRows, kernel_lights
 from takigi.models import beckmann, geometry as geo, paper
 
 N_GEOM = 5
@@ -1344,7 +1344,6 @@ def light_zmin(gs):
     return zmin
 
 
-@njit(parallel=True, cache=True, fastmath=geo.FASTMATH)
 def lm_tile(obs, lights, config, max_iter, active, fits, mixed=True, range_ok=None, theta_alt=None, took=None):
     """Fit all texels p with active[p] of a tile: obs (bundles.Observations) y, w
     (P, 3, L) float32, planar (as core's tile preparation writes them; lm_tile_reference
@@ -1359,7 +1358,23 @@ def lm_tile(obs, lights, config, max_iter, active, fits, mixed=True, range_ok=No
     theta_alt (P, 5), optional: second starts (rows of NaN: none; init's theta_alt): where a
     texel has one, the LM evaluates both starts and starts from the one of lower cost (float64
     sums over the path's rows: float32 rows on the mixed path); took (P,) bool out, optional:
-    which texels did (theta holds the final point either way)."""
+    which texels did (theta holds the final point either way).
+
+    One compiled form serves every call (`_lm_tile`): the optional arguments take their
+    neutral values here (range_ok all False: every texel checked; theta_alt rows of NaN;
+    took a scratch array) and the lights the read-only float64 form the fit's own have
+    (bundles.kernel_lights). numba compiles a function anew for each combination of argument
+    types, read-only-ness and None included: the LM's seven forms cost ~150 s of compile."""
+    P = obs.y.shape[0]
+    _lm_tile(obs, kernel_lights(lights), config, int(max_iter), active, fits, bool(mixed),
+             np.zeros(P, np.bool_) if range_ok is None else range_ok,
+             np.full((P, N_GEOM), np.nan) if theta_alt is None else theta_alt,
+             np.empty(P, np.bool_) if took is None else took)
+
+
+@njit(parallel=True, cache=True, fastmath=geo.FASTMATH)
+def _lm_tile(obs, lights, config, max_iter, active, fits, mixed, range_ok, alts, took):
+    """lm_tile with every argument given (its docstring)."""
     y, w = obs
     P = y.shape[0]
     L = y.shape[2]
@@ -1370,18 +1385,13 @@ def lm_tile(obs, lights, config, max_iter, active, fits, mixed=True, range_ok=No
     # Fresnel off (every weight 0, the default): the mixed path's sums compiled without it
     # (fw None: `_fresnel_at` returns 0, its `fw is None` branch pruned at compile time)
     no_fresnel = not np.any(fw != 0.0)
-    if theta_alt is None:
-        alts = np.full((P, N_GEOM), np.nan)
-    else:
-        alts = theta_alt
     nb = (P + N_BLOCK - 1) // N_BLOCK
     for b in prange(nb):
         # float64 rows for the float64 path, float32 ones for the mixed path (allocated on first use)
         scratch = np.empty((0, L))
         scratch32 = np.empty((SCRATCH32_ROWS if use_mixed else 0, L), np.float32)
         for p in range(b * N_BLOCK, min(P, (b + 1) * N_BLOCK)):
-            if took is not None:
-                took[p] = False
+            took[p] = False
             if not active[p]:
                 continue
             ys = y[p]
@@ -1390,11 +1400,8 @@ def lm_tile(obs, lights, config, max_iter, active, fits, mixed=True, range_ok=No
             # floor, or non-finite): the float64 path; range_ok[p] True: known to be within
             # (core.fit_tile's bound from the error floor), no pass over the texel
             ok = use_mixed
-            if ok:
-                if range_ok is None:
-                    ok = _weight_range(ys, ws) <= MIXED_W_MAX
-                elif not range_ok[p]:
-                    ok = _weight_range(ys, ws) <= MIXED_W_MAX
+            if ok and not range_ok[p]:
+                ok = _weight_range(ys, ws) <= MIXED_W_MAX
             if ok:
                 if no_fresnel:
                     tk = lm_texel_mixed(ys, ws, light_soa, None, None, max_iter, fits, p, scratch32, alts[p])
@@ -1404,8 +1411,7 @@ def lm_tile(obs, lights, config, max_iter, active, fits, mixed=True, range_ok=No
                 if scratch.shape[0] == 0:
                     scratch = np.empty((SCRATCH_ROWS, L))
                 tk = lm_texel_soa(ys, ws, light_soa, fw, config, max_iter, fits, p, scratch, alts[p])
-            if took is not None:
-                took[p] = tk
+            took[p] = tk
 
 
 @njit(cache=True, fastmath=geo.FASTMATH)
