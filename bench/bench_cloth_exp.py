@@ -3,6 +3,7 @@ bench/results/cloth.txt 'experiments').
 
     .venv/bin/python bench/bench_cloth_exp.py [--soft-every 4] [--substeps 16] [--compliance bend=0.5]
                                               [--coloured shear,bend] [--order outward] [--seams-first] [--sor 1.5]
+                                              [--threads lines]
                                               [--kata-s 3] [--swing-s 2]
 
 For the default costume relaxed with the given settings (takigi.cloth.session.default_setup):
@@ -46,7 +47,7 @@ def settings_from(args) -> Settings:
         comp[k] = float(v)
     return dataclasses.replace(s, soft_every=args.soft_every, substeps=args.substeps, compliance=comp,
                                order=args.order, seams_first=args.seams_first or Settings().seams_first,
-                               sor=args.sor)
+                               sor=args.sor, threads=args.threads)
 
 
 def edge_name(g, k: int) -> str:
@@ -72,6 +73,8 @@ def main(argv=None) -> int:
     ap.add_argument("--order", default=Settings().order, choices=("grid", "outward"))
     ap.add_argument("--seams-first", action="store_true")
     ap.add_argument("--sor", type=float, default=Settings().sor, help="over-relaxation of the threads (Settings.sor)")
+    ap.add_argument("--threads", default=Settings().threads, choices=("edges", "lines"),
+                    help="the threads solved edge by edge or as lines (Settings.threads)")
     ap.add_argument("--kata-s", type=float, default=3.0)
     ap.add_argument("--swing-s", type=float, default=2.0)
     ap.add_argument("--coloured", default="", help="kinds solved in colour order, e.g. shear,bend (solver.COLOURED)")
@@ -87,7 +90,7 @@ def main(argv=None) -> int:
     g = setup.garment
     print(f"settings: substeps {st.substeps}, soft_every {st.soft_every}, compliance {st.compliance}, "
           f"coloured {args.coloured or 'none'}, order {st.order}, seams first {st.seams_first}, "
-          f"sor {st.sor:g}; "
+          f"sor {st.sor:g}, threads {st.threads}; "
           f"relaxed in {time.process_time() - t0:.1f} s CPU")
 
     run = Run(setup, drive.swing_walk_clip(stride=0.0, travel_m=0.0), settle_s=2.0, lead_in_s=0.0)

@@ -1,7 +1,7 @@
 """The cloth step's time against an earlier revision's, in one run (docs/cloth.md, 'Speed').
 
     .venv/bin/python bench/bench_cloth_step.py [--against e5fc5ee] [--steps 120] [--soft-every 1,2,4] [--fine-grid]
-                                               [--substeps 16,12] [--sor 1,1.5]
+                                               [--substeps 16,12] [--sor 1,1.5] [--threads edges,lines]
 
 Both solvers (this tree's takigi.cloth.solver and the file at the revision `--against`,
 loaded from git as a separate module) step the same relaxed default costume over the same
@@ -73,6 +73,7 @@ def main(argv=None) -> int:
     ap.add_argument("--fine-grid", action="store_true")
     ap.add_argument("--substeps", default=None, help="this tree's substeps, e.g. 16,12 (default: the settings')")
     ap.add_argument("--sor", default=None, help="this tree's thread over-relaxation, e.g. 1,1.5 (Settings.sor)")
+    ap.add_argument("--threads", default=None, help="this tree's thread solves, e.g. edges,lines (Settings.threads)")
     args = ap.parse_args(argv)
     base = default_setup()
     g = base.garment
@@ -81,15 +82,17 @@ def main(argv=None) -> int:
         contenders = []
         subs = [int(a) for a in args.substeps.split(",")] if args.substeps else [base.settings.substeps]
         sors = [float(a) for a in args.sor.split(",")] if args.sor else [base.settings.sor]
+        threads = args.threads.split(",") if args.threads else [base.settings.threads]
         for se in [int(a) for a in args.soft_every.split(",")]:
             for n in subs:
                 for om in sors:
-                    st = dataclasses.replace(base.settings, soft_every=se, substeps=n, sor=om)
-                    run = Run(Setup(g, base.capsules, base.masks, st), drive.swing_walk_clip(), loop=True,
-                              settle_s=1.0, lead_in_s=1.0)
-                    name = f"this tree, soft_every {se}" + (f", {n} sub, sor {om:g}" if len(subs) * len(sors) > 1
-                                                           else "")
-                    contenders.append((name, run, run.solver))
+                    for th in threads:
+                        st = dataclasses.replace(base.settings, soft_every=se, substeps=n, sor=om, threads=th)
+                        run = Run(Setup(g, base.capsules, base.masks, st), drive.swing_walk_clip(), loop=True,
+                                  settle_s=1.0, lead_in_s=1.0)
+                        name = f"this tree, soft_every {se}" + (
+                            f", {n} sub, sor {om:g}, {th}" if len(subs) * len(sors) * len(threads) > 1 else "")
+                        contenders.append((name, run, run.solver))
         if args.fine_grid:
             fine = fine_setup(base)
             run = Run(fine, drive.swing_walk_clip(), loop=True, settle_s=1.0, lead_in_s=1.0)

@@ -1,7 +1,7 @@
 """Where the worst thread edges of the default costume are over the default kata
 (docs/cloth.md, 'Where the worst edges are').
 
-    .venv/bin/python bench/bench_cloth_worst.py [--seconds 3] [--top 16] [--clip kata|swing]
+    .venv/bin/python bench/bench_cloth_worst.py [--seconds 3] [--top 16] [--clip kata|swing] [--threads lines]
 
 Steps the relaxed default maiginu over the kata (2 s settling, 1 s lead-in) and, on every
 other step from the kata's start, takes its 40 most stretched warp and weft edges above
@@ -14,6 +14,7 @@ of its ends from the nearest capsule acting on them (the margin means touching).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from collections import defaultdict
 from pathlib import Path
@@ -25,6 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "src"))
 from takigi.cloth import garment as gm, measure  # noqa: E402
 from takigi.cloth.colliders import segment_distance  # noqa: E402
 from takigi.cloth.session import Run, default_setup  # noqa: E402
+from takigi.cloth.solver import Settings  # noqa: E402
 
 PANELS = ("body left", "body right", "sleeve left", "sleeve right")
 
@@ -35,11 +37,14 @@ def main(argv=None) -> int:
     ap.add_argument("--top", type=int, default=16)
     ap.add_argument("--clip", choices=("kata", "swing"), default="kata",
                     help="swing: the scripted swing and walk of tests/cloth/test_motion.py (1 s settling, 1 s lead-in)")
+    ap.add_argument("--threads", choices=("edges", "lines"), default=Settings().threads,
+                    help="the threads solved edge by edge or as lines (Settings.threads)")
+    ap.add_argument("--substeps", type=int, default=Settings().substeps)
     args = ap.parse_args(argv)
     import scipy.sparse as sp
     from scipy.sparse.csgraph import dijkstra
     from takigi.motion.performance import performance
-    setup = default_setup()
+    setup = default_setup(dataclasses.replace(Settings(), threads=args.threads, substeps=args.substeps))
     g = setup.garment
     c = g.constraints
     sel = np.flatnonzero(c.kind <= 1)

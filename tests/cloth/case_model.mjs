@@ -9,5 +9,8 @@ export function caseModel(m) {
     tetherLength: Float64Array.from(m.tetherLength), group: Int32Array.from(m.group),
     capsuleMask: Int32Array.from(m.capsuleMask), pinIndex: Int32Array.from(m.pinIndex),
     softRange: m.softRange ? Int32Array.from(m.softRange) : undefined,
+    threadRange: m.threadRange ? Int32Array.from(m.threadRange) : undefined,
+    lineStart: m.lineStart ? Int32Array.from(m.lineStart) : undefined,
+    lineK: m.lineK ? Int32Array.from(m.lineK) : undefined,
   };
 }

@@ -14,7 +14,7 @@ from takigi.cloth.solver import Settings, Solver
 def _args(sol, pins, caps):
     s = sol.settings
     return (sol.x, sol.v, sol.w, sol.pairs, sol.rest, sol.alpha, sol.sched, *sol.soft, s.soft_every, *sol.threads,
-            s.sor,
+            s.sor, sol.line_start, sol.line_k,
             sol.tv, sol.ta,
             sol.tl, sol.group,
             sol.caps if sol.caps is not None else caps, caps, sol.cap_mask, sol.pin_idx, sol.pins, pins,
@@ -206,7 +206,8 @@ def _one_rigid_link(omega: float, n_sub: int, e0: float = 1e-3) -> np.ndarray:
     i32 = np.zeros(0, np.int32)
     for _ in range(n_sub):
         sv._step(x, v, w, np.array([[0, 1]], np.int32), np.array([0.1]), np.array([0.0]), np.zeros(1, np.int64), 0, 0,
-                 1, 0, 1, omega, i32, i32, np.zeros(0), np.zeros(2, np.int32), np.zeros((0, 7)),
+                 1, 0, 1, omega, np.zeros(1, np.int64), np.zeros(0, np.int64), i32, i32, np.zeros(0),
+                 np.zeros(2, np.int32), np.zeros((0, 7)),
                  np.zeros((0, 7)), i32, i32, np.zeros((0, 3)), np.zeros((0, 3)), 0.0, 0.0, 0.0, 0.0, 0.0, -10.0,
                  0.0, 0.0,
                  1.0 / 960.0, 1, 0.0)
@@ -281,3 +282,105 @@ def test_scheduled_step_gives_the_sweeps_bits(make_patch):
             b.step(pins + [0.003 * k, 0.0, 0.0], caps)
         assert np.array_equal(a.x, b.x) and np.array_equal(a.v, b.v)
         assert not np.array_equal(a.x, make_patch(nu=11, nv=16).positions)
+
+
+def _packed_line(p, x, w, rest, alpha, beta, h):
+    """One thread line's vertex rows (flat, 8 a vertex: p, x, w) and _lines' packed records."""
+    M = len(rest)
+    q = np.zeros(8 * (M + 1))
+    for v in range(M + 1):
+        q[8 * v:8 * v + 3], q[8 * v + 3:8 * v + 6], q[8 * v + 6] = p[v], x[v], w[v]
+    gam = alpha * beta / h
+    den = (1.0 + gam) * (w[:-1] + w[1:]) + alpha / h ** 2
+    lij = np.stack([8 * np.arange(M), 8 * np.arange(1, M + 1)], 1).astype(np.uint32)
+    ldat = np.stack([rest, np.full(M, gam), 1.0 / den, (1.0 + gam) * w[:-1] / den, (1.0 + gam) * w[1:] / den], 1)
+    return q, lij, ldat
+
+
+def test_a_thread_line_is_the_linearised_xpbd_system_solved_exactly():
+    """_lines against the same system assembled and solved densely: for a chain of distance
+    constraints, XPBD's eq. 26 at lambda = 0, ((1 + gamma) J W J^T + alpha / h^2) dlambda =
+    -C - gamma J (p - x), then p += W J^T dlambda (J: row m is +n_m at v_m, -n_m at v_m+1),
+    with a pinned vertex (w = 0) inside the chain and one at its end."""
+    rng = np.random.default_rng(7)
+    M = 12
+    p = np.cumsum(rng.normal(0.0, 0.03, (M + 1, 3)), axis=0)
+    x = p - rng.normal(0.0, 0.002, p.shape)
+    w = rng.uniform(1000.0, 4000.0, M + 1)
+    w[[4, M]] = 0.0
+    rest = np.linalg.norm(p[1:] - p[:-1], axis=1) * rng.uniform(0.9, 1.1, M)
+    alpha, beta, h = 1e-6, 0.01, 1.0 / 960.0
+    q, lij, ldat = _packed_line(p, x, w, rest, alpha, beta, h)
+    scratch = [np.empty(M) for _ in range(8)]
+    sv._lines(q, np.array([0, M], np.int64), lij, ldat, *scratch)
+    got = q.reshape(M + 1, 8)[:, :3]
+    d = p[:-1] - p[1:]
+    n = d / np.linalg.norm(d, axis=1)[:, None]
+    J = np.zeros((M, 3 * (M + 1)))
+    for m in range(M):
+        J[m, 3 * m:3 * m + 3], J[m, 3 * m + 3:3 * m + 6] = n[m], -n[m]
+    W = np.diag(np.repeat(w, 3))
+    gam = alpha * beta / h
+    A = (1.0 + gam) * J @ W @ J.T + alpha / h ** 2 * np.eye(M)
+    C = np.linalg.norm(d, axis=1) - rest
+    dlam = np.linalg.solve(A, -C - gam * J @ (p - x).ravel())
+    want = p + (W @ J.T @ dlam).reshape(-1, 3)
+    assert np.abs(got - want).max() < 1e-12 * np.abs(want).max() * 1e3
+    assert np.abs(got - p).max() > 1e-3                       # it moved: the check means something
+    assert np.array_equal(got[[4, M]], p[[4, M]])             # pinned vertices stay
+
+
+def test_thread_lines_cover_the_threads_and_leave_pieces_between_two_pins_to_the_sweep(make_patch):
+    g = make_patch(nu=5, nv=10)
+    g.add_pin("mid", "Hips", np.array([5 * 6 + 2]))            # row 6, column 2
+    sol = Solver(g, np.zeros(0, np.int32), Settings(threads="lines"))
+    start, ks = sol.line_start, sol.line_k
+    kinds = sol.garment.constraints.kind[sol.order]
+    pinned = g.pinned
+    covered = np.zeros(len(kinds), bool)
+    for l in range(len(start) - 1):
+        seg = ks[start[l]:start[l + 1]]
+        assert len(set(kinds[seg])) == 1 and kinds[seg[0]] <= 1
+        for a, b in zip(seg[:-1], seg[1:]):
+            assert sol.pairs[a, 1] == sol.pairs[b, 0]          # a chain along the thread
+            assert not pinned[sol.pairs[a, 1]]                 # cut at every pinned vertex
+        assert not (pinned[sol.pairs[seg[0], 0]] and pinned[sol.pairs[seg[-1], 1]])
+        covered[seg] = True
+    threads = kinds <= 1
+    # left to the sweep: the top row's wefts (pinned both ends) and column 2's warps from the top
+    # row to row 6 (pinned at both ends of that piece)
+    left = np.flatnonzero(threads & ~covered)
+    want = [k for k in np.flatnonzero(threads)
+            if pinned[sol.pairs[k, 0]] and pinned[sol.pairs[k, 1]]
+            or (kinds[k] == 0 and sol.pairs[k, 0] % 5 == 2 and sol.pairs[k, 0] < 6 * 5)]
+    assert sorted(left) == sorted(want)
+
+
+def test_thread_lines_hold_a_hanging_strip_without_tethers(make_patch):
+    """Without the tethers, one Gauss-Seidel sweep a substep leaves a 60-row strip hanging
+    from its top row stretched by several per cent (the correction crosses one edge a
+    constraint, and gravity loads every row each substep); the line solve makes each thread's
+    length exact to the linearisation in every substep."""
+    out = {}
+    for threads in ("edges", "lines"):
+        g = make_patch(nu=13, nv=60)
+        g.tethers = None
+        sol = Solver(g, np.zeros(0, np.int32), Settings(substeps=8, threads=threads))
+        pins = sol.x[sol.pin_idx].copy()
+        for _ in range(240):
+            sol.step(pins, np.zeros((0, 7)))
+        c = g.constraints
+        t = c.kind <= 1
+        L = np.linalg.norm(sol.x[c.pairs[t, 0]] - sol.x[c.pairs[t, 1]], axis=1)
+        out[threads] = np.max(L / c.rest[t] - 1.0)
+    assert out["edges"] > 0.02
+    assert out["lines"] < 1e-5
+
+
+def test_thread_lines_need_sor_1():
+    import pytest
+    from takigi.errors import InputError
+    with pytest.raises(InputError, match="sor"):
+        Settings(threads="lines", sor=1.1).check()
+    with pytest.raises(InputError, match="threads"):
+        Settings(threads="rows").check()

@@ -55,12 +55,16 @@ def test_typescript_solver_agrees_with_python_after_200_steps(tmp_path):
 # settings whose branches the default case does not take in the port:
 # soft_every = 2 (shear and bend every other substep, solver.py): the port takes it from the
 #   exported settings (softEvery) and the model's softRange;
+# threads = 'lines' (each warp and weft thread solved as one tridiagonal system, solver.py's
+#   _lines): the port's solveLines, from the model's threadRange, lineStart and lineK;
 # cull_slack = 0 (every capsule of the vertex's group tested every substep): the port's general
 #   collision path (collideAny), which the default's culled path with at most 31 capsules
 #   (collideOneWord) does not take
 NON_DEFAULT = {"soft_every_2": ({"soft_every": 2}, lambda c: c["settings"]["softEvery"] == 2
                                 and len(c["model"]["softRange"]) == 2),
-               "no_capsule_culling": ({"cull_slack": 0.0}, lambda c: c["settings"]["cullSlack"] == 0.0)}
+               "no_capsule_culling": ({"cull_slack": 0.0}, lambda c: c["settings"]["cullSlack"] == 0.0),
+               "thread_lines": ({"threads": "lines"}, lambda c: 0 < len(c["model"]["lineK"]) <= c["model"]["threadRange"][1]
+                                - c["model"]["threadRange"][0])}
 
 
 @pytest.mark.parametrize("name", sorted(NON_DEFAULT))

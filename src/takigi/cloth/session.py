@@ -123,6 +123,9 @@ def export_case(run: Run, n_steps: int) -> dict:
              "tetherAnchor": sol.ta.tolist(), "tetherLength": sol.tl.tolist(), "group": sol.group.tolist(),
              "capsuleMask": sol.cap_mask.tolist(), "pinIndex": sol.pin_idx.tolist(),
              "softRange": [int(sol.soft[0]), int(sol.soft[1])]}
+    if len(sol.line_k):
+        model.update({"threadRange": [int(sol.threads[0]), int(sol.threads[1])],
+                      "lineStart": sol.line_start.tolist(), "lineK": sol.line_k.tolist()})
     settings = {"dt": s.dt, "substeps": int(s.substeps), "drag": s.drag, "damping": s.damping, "floorY": s.floor_y,
                 "margin": s.margin, "friction": s.friction, "cullSlack": s.cull_slack, "softEvery": int(s.soft_every),
                 "gravity": list(s.gravity)}

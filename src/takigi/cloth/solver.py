@@ -65,7 +65,10 @@ class Settings:
     scale and the weft tangents missed dP/du (cos < 0.99) at 19 % of the triangle corners,
     2.8 % at 0.1 (docs/cloth.md, 'BTF frames'). sor: the over-relaxation factor omega of the
     thread (warp, weft) constraints in the Gauss-Seidel sweep, 0 < omega < 2 (1: plain
-    XPBD; docs/cloth.md, 'Over-relaxing the threads')."""
+    XPBD; docs/cloth.md, 'Over-relaxing the threads'). threads: 'edges' (each warp and weft
+    constraint in the Gauss-Seidel sweep) or 'lines' (each warp thread, then each weft thread,
+    solved as one linearised XPBD system, tridiagonal along the thread: thread_lines, _lines;
+    docs/cloth.md, 'The threads as lines')."""
 
     dt: float = 1.0 / 60.0
     substeps: int = 16
@@ -84,6 +87,7 @@ class Settings:
     order: str = "grid"
     seams_first: bool = True
     sor: float = 1.0
+    threads: str = "edges"
 
     def check(self) -> None:
         if not (MIN_DT <= self.dt <= MAX_DT):
@@ -102,6 +106,11 @@ class Settings:
                 raise InputError(f"compliance of {k!r} is {a!r}; give a finite value >= 0 (m/N)", entry="compliance")
         if not (np.isfinite(self.sor) and 0.0 < self.sor < 2.0):
             raise InputError(f"sor {self.sor!r} must be in (0, 2)", entry="sor")
+        if self.threads not in ("edges", "lines"):
+            raise InputError(f"threads {self.threads!r} must be 'edges' or 'lines'", entry="threads")
+        if self.threads == "lines" and self.sor != 1.0:
+            raise InputError(f"sor {self.sor!r} over-relaxes the edge sweep; the thread lines are solved "
+                             "directly: use sor 1 with threads 'lines'", entry="sor")
         if self.order not in ("grid", "outward"):
             raise InputError(f"order {self.order!r} must be 'grid' or 'outward'", entry="order")
         if not (0.0 <= self.friction <= 1.0):
@@ -251,6 +260,140 @@ def schedule(pairs: np.ndarray, n_vertices: int, bounds=(), block: int = SCHEDUL
     return np.concatenate(out) if out else np.zeros(0, np.int64)
 
 
+def thread_lines(pairs: np.ndarray, kind: np.ndarray, pinned: np.ndarray,
+                 kinds=("warp", "weft")) -> tuple[np.ndarray, np.ndarray]:
+    """The threads as chains of constraints, for the line solve (Settings.threads = 'lines').
+    pairs (K, 2) and kind (K) in the solver's order, pinned (V) bool. The constraints of
+    `kinds` (a warp edge (i, up[i]), a weft edge (i, right[i])) form threads: chains whose next
+    constraint starts at the vertex where the previous one ends. Each thread is cut at its
+    pinned vertices (whose w = 0 decouples the two sides exactly); a piece with a pinned vertex
+    at both ends stays in the edge sweep, because there J W J^T is singular where the piece
+    lies straight (its length is fixed by the pins whatever its free vertices do), so the
+    linearised solve of a piece stretched or compressed between its pins throws its vertices
+    sideways; every other piece is a line. Lines go kind by kind, within a kind in the order of
+    their first constraint. Returns start (L + 1) and the constraint indices (E), line l being
+    the constraints k[start[l]:start[l + 1]] in the chain's order. The lines of one kind share
+    no free vertex (on the thread grid each vertex has one warp and one weft neighbour each
+    way), so they can be solved in any order with the same result."""
+    pairs = np.asarray(pairs, np.int64)
+    kind = np.asarray(kind)
+    starts, ks = [0], []
+    for name in kinds:
+        sel = np.flatnonzero(kind == Constraints.KINDS.index(name))
+        after = {}                       # vertex -> the constraint of this kind that starts there
+        ends = set()
+        for k in sel:
+            a, b = int(pairs[k, 0]), int(pairs[k, 1])
+            if a in after:
+                raise InputError(f"vertex {a} starts two {name} constraints; a thread line needs the "
+                                 "thread grid's one neighbour a side", entry="threads")
+            after[a] = int(k)
+            ends.add(b)
+        seen = np.zeros(len(kind), bool)
+        for k in sel:
+            if seen[k] or int(pairs[k, 0]) in ends:
+                continue
+            piece = []
+            while k is not None and not seen[k]:
+                seen[k] = True
+                piece.append(int(k))
+                b = int(pairs[k, 1])
+                k = after.get(b)
+                if pinned[b] or k is None:
+                    if piece and not (pinned[int(pairs[piece[0], 0])] and pinned[b]):
+                        ks.extend(piece)
+                        starts.append(len(ks))
+                    piece = []
+        if not seen[sel].all():
+            raise InputError(f"the {name} constraints close a loop; a thread line needs open threads",
+                             entry="threads")
+    return np.array(starts, np.int64), np.array(ks, np.int64)
+
+
+@numba.njit(cache=True, inline="always")
+def _eliminate(m, up, e, ldat, cc, rhs, cp, dp):   # pragma: no cover - compiled
+    """The Thomas algorithm's forward elimination of row m of a thread line (_lines): row m
+    is lo_m dlambda_m-1 + dlambda_m + up_m dlambda_m+1 = rhs_m, lo_m = -(1 + gamma) w_i
+    (n_m-1 . n_m) / den_m; it leaves dlambda_m + cp_m dlambda_m+1 = dp_m."""
+    if m == 0:
+        cp[m] = up
+        dp[m] = rhs[m]
+    else:
+        lo = -(ldat[e, 3] * cc[m - 1])
+        r = 1.0 / (1.0 - lo * cp[m - 1])
+        cp[m] = up * r
+        dp[m] = (rhs[m] - lo * dp[m - 1]) * r
+
+
+@numba.njit(cache=True)
+def _lines(q, line_start, lij, ldat, ex, ey, ez, il, cc, rhs, cp, dp):   # pragma: no cover - compiled
+    """Each thread line of _step solved as one linearised XPBD system on the vertex rows q
+    (flat, as _sweep). For a chain of distance constraints m = 0 .. M-1 between vertices
+    v_m, v_m+1 (J bidiagonal: row m is +n_m at v_m, -n_m at v_m+1, n_m the unit edge
+    direction), XPBD's eq. 26 with the multipliers at 0 is
+        ((1 + gamma) J W J^T + alpha / h^2) dlambda = -C - gamma J (p - x),
+    tridiagonal: diagonal (1 + gamma_m)(w_m + w_m+1) + alpha_m / h^2 (the sweep's
+    denominator), off-diagonals -(1 + gamma_m) w_m (n_m-1 . n_m) and -(1 + gamma_m) w_m+1
+    (n_m . n_m+1). Each row is scaled by its inverse denominator (unit diagonal, right-hand
+    side the sweep's dlambda) and solved by the Thomas algorithm (forward elimination, back
+    substitution); then p_v += w_v (dlambda_m n_m - dlambda_m-1 n_m-1). A line of one edge
+    is the sweep's correction. The same linearised projection as Goldenthal et al. 2007
+    ("Efficient simulation of inextensible cloth", fast projection) takes, per thread, one
+    step of it a substep. lij: the rows' offsets (E, 2); ldat (E, 5): rest length, gamma,
+    inverse denominator, (1 + gamma) w_i and (1 + gamma) w_j times it; the rest scratch."""
+    for l in range(line_start.shape[0] - 1):
+        e0 = line_start[l]
+        M = line_start[l + 1] - e0
+        # the edges at the linearisation point: direction, inverse length, the sweep's dlambda
+        for m in range(M):
+            e = e0 + m
+            i = lij[e, 0]
+            j = lij[e, 1]
+            pix = q[i]
+            piy = q[i + 1]
+            piz = q[i + 2]
+            pjx = q[j]
+            pjy = q[j + 1]
+            pjz = q[j + 2]
+            dx = pix - pjx
+            dy = piy - pjy
+            dz = piz - pjz
+            ex[m] = dx
+            ey[m] = dy
+            ez[m] = dz
+            length = np.sqrt(dx * dx + dy * dy + dz * dz)
+            if length < 1e-12:
+                il[m] = 0.0
+                rhs[m] = 0.0
+            else:
+                inv_len = 1.0 / length
+                il[m] = inv_len
+                rate = (dx * ((pix - q[i + 3]) - (pjx - q[j + 3])) + dy * ((piy - q[i + 4]) - (pjy - q[j + 4]))
+                        + dz * ((piz - q[i + 5]) - (pjz - q[j + 5]))) * inv_len
+                rhs[m] = -((length - ldat[e, 0]) + ldat[e, 1] * rate) * ldat[e, 2]
+            if m > 0:
+                cc[m - 1] = (ex[m - 1] * dx + ey[m - 1] * dy + ez[m - 1] * dz) * il[m - 1] * il[m]
+                # row m - 1's forward elimination, now that its coupling to row m is known
+                _eliminate(m - 1, -(ldat[e - 1, 4] * cc[m - 1]), e - 1, ldat, cc, rhs, cp, dp)
+        _eliminate(M - 1, 0.0, e0 + M - 1, ldat, cc, rhs, cp, dp)
+        # back substitution, each edge's correction applied as the sweep applies one
+        lam = 0.0
+        for m in range(M - 1, -1, -1):
+            e = e0 + m
+            lam = dp[m] - cp[m] * lam
+            f = lam * il[m]
+            i = lij[e, 0]
+            j = lij[e, 1]
+            wi = q[i + 6]
+            wj = q[j + 6]
+            q[i] = q[i] + wi * f * ex[m]
+            q[i + 1] = q[i + 1] + wi * f * ey[m]
+            q[i + 2] = q[i + 2] + wi * f * ez[m]
+            q[j] = q[j] - wj * f * ex[m]
+            q[j + 1] = q[j + 1] - wj * f * ey[m]
+            q[j + 2] = q[j + 2] - wj * f * ez[m]
+
+
 @numba.njit(cache=True, inline="always")
 def _predict(q, v, w, i, h, gx, gy, gz, damp):   # pragma: no cover - compiled
     """A substep's prediction of vertex i (q's row: p, x, w): gravity and drag on its
@@ -301,7 +444,8 @@ def _sweep(q, cij, cdat, k0, k1):   # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def _step(x, v, w, pairs, rest, alpha, sched, soft0, soft1, soft_every, thr0, thr1, sor, tv, ta, tl, group,
+def _step(x, v, w, pairs, rest, alpha, sched, soft0, soft1, soft_every, thr0, thr1, sor, line_start, line_k,
+          tv, ta, tl, group,
           caps0, caps1, cap_mask, pin_idx, pin0, pin1,
           gx, gy, gz, drag, beta, floor_y, margin, friction, h, n_sub, slack):   # pragma: no cover - compiled
     V = x.shape[0]
@@ -339,18 +483,28 @@ def _step(x, v, w, pairs, rest, alpha, sched, soft0, soft1, soft_every, thr0, th
     # the constraints in the schedule's order (schedule: the same sweep, the same bits), those
     # with both ends pinned left out (the sweep skips them), packed for the pass: vertex
     # rows' offsets in q (unsigned: no negative-index wrap), rest length, gamma, inverse denominator
+    # with thread lines (line_k not empty) their constraints are left out of the sweep: _lines
+    # solves them after the sweep of the constraints before thr1 (the threads' end), so after
+    # the thread pieces pinned at both ends (thread_lines), which stay in the sweep
+    lines_on = line_k.shape[0] > 0
+    in_line = np.zeros(K, np.bool_)
+    for e in range(line_k.shape[0]):
+        in_line[line_k[e]] = True
     cij = np.empty((K, 2), np.uint32)
     cdat = np.empty((K, 3))
     n = 0
     s0 = 0
     s1 = 0
+    t1 = 0
     for kk in range(K):
         if kk == soft0:
             s0 = n
         if kk == soft1:
             s1 = n
+        if kk == thr1:
+            t1 = n
         k = sched[kk]
-        if inv_den[k] == 0.0:
+        if inv_den[k] == 0.0 or in_line[k]:
             continue
         cij[n, 0] = 8 * pairs[k, 0]
         cij[n, 1] = 8 * pairs[k, 1]
@@ -362,6 +516,33 @@ def _step(x, v, w, pairs, rest, alpha, sched, soft0, soft1, soft_every, thr0, th
         s1 = n
     if soft0 >= K:
         s0 = n
+    if thr1 >= K:
+        t1 = n
+    # the thread lines' constraints, packed as the sweep's (both ends pinned kept: their row
+    # has inverse denominator 0 and no coupling, so its dlambda is 0), and the solve's scratch
+    E = line_k.shape[0]
+    lij = np.empty((E, 2), np.uint32)
+    ldat = np.empty((E, 5))
+    for e in range(E):
+        k = line_k[e]
+        lij[e, 0] = 8 * pairs[k, 0]
+        lij[e, 1] = 8 * pairs[k, 1]
+        ldat[e, 0] = rest[k]
+        ldat[e, 1] = gam[k]
+        ldat[e, 2] = inv_den[k]
+        ldat[e, 3] = (1.0 + gam[k]) * w[pairs[k, 0]] * inv_den[k]
+        ldat[e, 4] = (1.0 + gam[k]) * w[pairs[k, 1]] * inv_den[k]
+    longest = 1
+    for l in range(line_start.shape[0] - 1):
+        longest = max(longest, line_start[l + 1] - line_start[l])
+    lex = np.empty(longest)
+    ley = np.empty(longest)
+    lez = np.empty(longest)
+    lil = np.empty(longest)
+    lcc = np.empty(longest)
+    lrhs = np.empty(longest)
+    lcp = np.empty(longest)
+    ldp = np.empty(longest)
     # the vertices, one 64-byte row each for the constraint pass: p (3), x (3), w, unused
     q = np.zeros((V, 8))
     qf = q.reshape(V * 8)
@@ -426,7 +607,12 @@ def _step(x, v, w, pairs, rest, alpha, sched, soft0, soft1, soft_every, thr0, th
             for d in range(3):
                 q[i, d] = pin0[k, d] + a * (pin1[k, d] - pin0[k, d])
         soft_now = (s + 1) % soft_every == 0
-        _sweep(qf, cij, cdat, 0, s0)
+        if lines_on:
+            _sweep(qf, cij, cdat, 0, t1)
+            _lines(qf, line_start, lij, ldat, lex, ley, lez, lil, lcc, lrhs, lcp, ldp)
+            _sweep(qf, cij, cdat, t1, s0)
+        else:
+            _sweep(qf, cij, cdat, 0, s0)
         _sweep(qf, cij, cdat, s0 if soft_now else s1, n)
         for k in range(tv.shape[0]):
             i = tv[k]
@@ -589,7 +775,13 @@ class Solver:
         if settings.sor != 1.0 and thr.size != self.threads[1] - self.threads[0]:
             raise InputError(f"sor {settings.sor!r} needs the threads solved in one run; order "
                              f"{settings.order!r} interleaves them: use sor 1 or order 'grid'", entry="sor")
-        self.sched = schedule(self.pairs, garment.n_vertices, self.soft)
+        lines = settings.threads == "lines"
+        if lines and (thr.size != self.threads[1] - self.threads[0] or self.threads[1] > self.soft[0]):
+            raise InputError("threads 'lines' needs the threads in one run before the shear and bend; "
+                             f"order {settings.order!r} does not give it", entry="threads")
+        self.line_start, self.line_k = thread_lines(self.pairs, kinds, garment.pinned) if lines else \
+            (np.zeros(1, np.int64), np.zeros(0, np.int64))
+        self.sched = schedule(self.pairs, garment.n_vertices, self.soft + (self.threads if lines else ()))
         self.mass = vertex_masses(garment, settings.density)
         t = garment.tethers
         self.tv = np.zeros(0, np.int32) if t is None else np.ascontiguousarray(t.vertex, np.int32)
@@ -614,7 +806,7 @@ class Solver:
         caps = np.ascontiguousarray(caps, np.float64).reshape(len(self.cap_mask), 7)
         caps0 = caps if self.caps is None else self.caps
         _step(self.x, self.v, self.w, self.pairs, self.rest, self.alpha, self.sched, self.soft[0], self.soft[1],
-              int(s.soft_every), self.threads[0], self.threads[1], float(s.sor),
+              int(s.soft_every), self.threads[0], self.threads[1], float(s.sor), self.line_start, self.line_k,
               self.tv, self.ta, self.tl,
               self.group, caps0, caps,
               self.cap_mask, self.pin_idx, self.pins, pins, float(s.gravity[0]), float(s.gravity[1]),

@@ -31,6 +31,14 @@ export interface ClothModel {
   /** [first, end) of the soft constraints (shear, bend) in `pairs`, which the step solves
    * every `softEvery`-th substep; absent: softEvery must be 1 */
   softRange?: Int32Array;
+  /** the threads solved as lines (solver.py's threads = 'lines', thread_lines): [first, end) of
+   * the warp and weft constraints in `pairs` (the lines are solved after the sweep reaches the
+   * end), and the lines, which the sweep then leaves out: line l is the constraints
+   * lineK[lineStart[l] .. lineStart[l + 1]) in the thread's order; absent: every constraint in
+   * the sweep */
+  threadRange?: Int32Array;
+  lineStart?: Int32Array;
+  lineK?: Int32Array;
 }
 
 export interface ClothSettings {
@@ -75,6 +83,9 @@ export class ClothSolver {
   private readonly tv3: Int32Array;
   private readonly ta3: Int32Array;
   private readonly pin3: Int32Array;
+  private readonly lineIJ: Int32Array;
+  private readonly lineRec: Float64Array;
+  private readonly lineScratch: Float64Array[];
 
   constructor(readonly model: ClothModel, readonly settings: ClothSettings, pins0: Float64Array | null = null,
               caps0: Float64Array | null = null) {
@@ -129,6 +140,30 @@ export class ClothSolver {
       this.rec[REC * k + 3] = w[i];
       this.rec[REC * k + 4] = w[j];
     }
+    // the thread lines' constraints: offsets and records of the rest length, gamma, the inverse
+    // denominator and (1 + gamma) w_i, (1 + gamma) w_j times it (solver.py's ldat)
+    const LK = model.lineK ?? new Int32Array(0), LS = model.lineStart ?? new Int32Array(1);
+    if ((LK.length > 0) !== (model.threadRange !== undefined)) {
+      throw new Error('cloth: a model with thread lines needs threadRange, lineStart and lineK');
+    }
+    this.lineIJ = new Int32Array(LK.length * 2);
+    this.lineRec = new Float64Array(LK.length * 5);
+    for (let e = 0; e < LK.length; e++) {
+      const k = LK[e];
+      const i = model.pairs[2 * k], j = model.pairs[2 * k + 1];
+      const gam = this.rec[REC * k + 1], invDen = this.rec[REC * k + 2];
+      this.lineIJ[2 * e] = 3 * i;
+      this.lineIJ[2 * e + 1] = 3 * j;
+      this.lineRec[5 * e] = model.rest[k];
+      this.lineRec[5 * e + 1] = gam;
+      this.lineRec[5 * e + 2] = invDen;
+      this.lineRec[5 * e + 3] = (1.0 + gam) * w[i] * invDen;
+      this.lineRec[5 * e + 4] = (1.0 + gam) * w[j] * invDen;
+    }
+    let longest = 1;
+    for (let l = 0; l + 1 < LS.length; l++) longest = Math.max(longest, LS[l + 1] - LS[l]);
+    for (let e = 0; e < LK.length; e++) this.rec[REC * LK[e] + 2] = 0.0;   // out of the sweep
+    this.lineScratch = Array.from({ length: 8 }, () => new Float64Array(longest));
     this.tv3 = Int32Array.from(model.tetherVertex, (i) => 3 * i);
     this.ta3 = Int32Array.from(model.tetherAnchor, (i) => 3 * i);
     this.pin3 = Int32Array.from(model.pinIndex, (i) => 3 * i);
@@ -158,6 +193,7 @@ export class ClothSolver {
     const ij = this.ij, rec = this.rec;
     const softEvery = s.softEvery ?? 1;
     const soft0 = m.softRange ? m.softRange[0] : 0, soft1 = m.softRange ? m.softRange[1] : 0;
+    const linesAt = m.threadRange ? m.threadRange[1] : 0;
     // capsule candidates for the step, as the Python kernel: capsule c can touch vertex i only
     // if i starts within `slack` of the sphere bounding the capsule over the whole step; a
     // vertex farther than `slack` from its start is tested against all its group's capsules
@@ -214,11 +250,14 @@ export class ClothSolver {
         p[i + 1] = pins0[q + 1] + a * (pins1[q + 1] - pins0[q + 1]);
         p[i + 2] = pins0[q + 2] + a * (pins1[q + 2] - pins0[q + 2]);
       }
-      // the constraints in their fixed order; the soft ones [soft0, soft1) only every softEvery-th substep
+      // the constraints in their fixed order; the soft ones [soft0, soft1) only every softEvery-th
+      // substep; with thread lines, the lines after the constraints before the threads' end
+      // (solver.py's _step; the lines' own constraints have inverse denominator 0 in the sweep)
       const softNow = (sub + 1) % softEvery === 0;
-      for (let seg = 0; seg < 2; seg++) {
-        const k0 = seg === 0 ? 0 : (softNow ? K : soft1);
-        const k1 = seg === 0 ? (softNow ? K : soft0) : K;
+      for (let seg = 0; seg < 3; seg++) {
+        const k0 = seg === 0 ? 0 : seg === 1 ? linesAt : (softNow ? K : soft1);
+        const k1 = seg === 0 ? linesAt : seg === 1 ? (softNow ? K : soft0) : K;
+        if (seg === 1 && linesAt > 0) this.solveLines();
         for (let k = k0; k < k1; k++) {
           const r = REC * k;
           const invDen = rec[r + 2];
@@ -284,6 +323,66 @@ export class ClothSolver {
     }
     this.pins.set(pins1);
     this.caps.set(caps1);
+  }
+
+  /** Each thread line solved as one linearised XPBD system (tridiagonal along the thread, the
+   *  Thomas algorithm), the same operations in the same order as solver.py's _lines. */
+  private solveLines(): void {
+    const p = this.p, x = this.x, w = this.model.invMass;
+    const LS = this.model.lineStart!, ij = this.lineIJ, rec = this.lineRec;
+    const [ex, ey, ez, il, cc, rhs, cp, dp] = this.lineScratch;
+    for (let l = 0; l + 1 < LS.length; l++) {
+      const e0 = LS[l], M = LS[l + 1] - e0;
+      for (let m = 0; m < M; m++) {
+        const e = e0 + m;
+        const oi = ij[2 * e], oj = ij[2 * e + 1];
+        const pix = p[oi], piy = p[oi + 1], piz = p[oi + 2];
+        const pjx = p[oj], pjy = p[oj + 1], pjz = p[oj + 2];
+        const dx = pix - pjx;
+        const dy = piy - pjy;
+        const dz = piz - pjz;
+        ex[m] = dx; ey[m] = dy; ez[m] = dz;
+        const length = Math.sqrt(dx * dx + dy * dy + dz * dz);
+        if (length < 1e-12) {
+          il[m] = 0.0;
+          rhs[m] = 0.0;
+        } else {
+          const invLen = 1.0 / length;
+          il[m] = invLen;
+          const rate = (dx * ((pix - x[oi]) - (pjx - x[oj])) + dy * ((piy - x[oi + 1]) - (pjy - x[oj + 1]))
+            + dz * ((piz - x[oi + 2]) - (pjz - x[oj + 2]))) * invLen;
+          rhs[m] = -((length - rec[5 * e]) + rec[5 * e + 1] * rate) * rec[5 * e + 2];
+        }
+        if (m > 0) cc[m - 1] = (ex[m - 1] * dx + ey[m - 1] * dy + ez[m - 1] * dz) * il[m - 1] * il[m];
+      }
+      for (let m = 0; m < M; m++) {
+        const e = e0 + m;
+        const up = m + 1 < M ? -(rec[5 * e + 4] * cc[m]) : 0.0;
+        if (m === 0) {
+          cp[m] = up;
+          dp[m] = rhs[m];
+        } else {
+          const lo = -(rec[5 * e + 3] * cc[m - 1]);
+          const r = 1.0 / (1.0 - lo * cp[m - 1]);
+          cp[m] = up * r;
+          dp[m] = (rhs[m] - lo * dp[m - 1]) * r;
+        }
+      }
+      let lam = 0.0;
+      for (let m = M - 1; m >= 0; m--) {
+        const e = e0 + m;
+        lam = dp[m] - cp[m] * lam;
+        const f = lam * il[m];
+        const oi = ij[2 * e], oj = ij[2 * e + 1];
+        const fi = w[oi / 3] * f, fj = w[oj / 3] * f;
+        p[oi] = p[oi] + fi * ex[m];
+        p[oi + 1] = p[oi + 1] + fi * ey[m];
+        p[oi + 2] = p[oi + 2] + fi * ez[m];
+        p[oj] = p[oj] - fj * ex[m];
+        p[oj + 1] = p[oj + 1] - fj * ey[m];
+        p[oj + 2] = p[oj + 2] - fj * ez[m];
+      }
+    }
   }
 
   /** Push out of one capsule: returns whether vertex offset o was inside capsule c (+ margin). */
