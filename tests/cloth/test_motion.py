@@ -84,10 +84,11 @@ def test_threads_within_3_percent_at_the_99th_percentile_over_the_default_kata(k
 
 
 @pytest.mark.xfail(strict=True, reason="not met: every single edge within 3 % over the default kata (measured: the "
-                                       "worst edge 4.61 % over its first 20 s with the bending at 0.1 m/N, 5.28 % at "
+                                       "worst edge 4.60 % over its first 20 s with the bending at 0.1 m/N, 5.28 % at "
                                        "5 m/N, beside the sleeves' shoulder pins; docs/cloth.md, 'Seams first'; over-"
                                        "relaxing the threads, stable only to omega ~1.1, does not reach it: "
-                                       "'Over-relaxing the threads')")
+                                       "'Over-relaxing the threads'; nor do the threads solved as lines, 4.14 %: "
+                                       "'The threads as lines')")
 def test_every_thread_within_3_percent_over_the_default_kata(kata_first_second):
     print(f"default kata, first second: worst thread edge {100 * max(kata_first_second['max']):.2f} %")
     assert max(kata_first_second["max"]) <= 0.03
@@ -135,10 +136,11 @@ def test_every_thread_within_3_percent(swing_walk):
 def test_a_garment_at_rest_stays_at_rest():
     """Issue 20: standing still in kamae after the settling (2 s hanging, then 2 s more), every
     vertex slower than 1 mm/s, both as the solver's velocity (the last substep's) and as
-    the displacement over the last step (measured: 0.80 and 0.80 mm/s with the bending at
-    0.1 m/N and the relaxation's 400 quasi-static hanging steps, 0.72 at 5 m/N; before the
-    relaxation hung the drape in equilibrium, 130 mm/s: the sleeves were still falling
-    onto the arms, docs/cloth.md, 'At rest')."""
+    the displacement over the last step (measured: 0.01 and 0.01 mm/s with the drag on the
+    velocity only; 0.80 and 0.80 mm/s with the drag on gravity's impulse too, whose rest shape moved
+    with every change of drag, docs/cloth.md, 'The drag and gravity's impulse'; 0.72 at
+    5 m/N; before the relaxation hung the drape in equilibrium, 130 mm/s: the sleeves were
+    still falling onto the arms, 'At rest')."""
     run = Run(default_setup(), drive.swing_walk_clip(stride=0.0, travel_m=0.0), settle_s=2.0, lead_in_s=0.0)
     run.advance_to(2.0 - run.dt)
     before = run.solver.x.copy()

@@ -14,7 +14,7 @@ from takigi.cloth.solver import Settings, Solver
 def _args(sol, pins, caps):
     s = sol.settings
     return (sol.x, sol.v, sol.w, sol.pairs, sol.rest, sol.alpha, sol.sched, *sol.soft, s.soft_every, *sol.threads,
-            s.sor, sol.line_start, sol.line_k,
+            s.sor, sol.line_start, sol.line_k, sol.in_line,
             sol.tv, sol.ta,
             sol.tl, sol.group,
             sol.caps if sol.caps is not None else caps, caps, sol.cap_mask, sol.pin_idx, sol.pins, pins,
@@ -206,8 +206,8 @@ def _one_rigid_link(omega: float, n_sub: int, e0: float = 1e-3) -> np.ndarray:
     i32 = np.zeros(0, np.int32)
     for _ in range(n_sub):
         sv._step(x, v, w, np.array([[0, 1]], np.int32), np.array([0.1]), np.array([0.0]), np.zeros(1, np.int64), 0, 0,
-                 1, 0, 1, omega, np.zeros(1, np.int64), np.zeros(0, np.int64), i32, i32, np.zeros(0),
-                 np.zeros(2, np.int32), np.zeros((0, 7)),
+                 1, 0, 1, omega, np.zeros(1, np.int64), np.zeros(0, np.int64), np.zeros(1, np.bool_), i32, i32,
+                 np.zeros(0), np.zeros(2, np.int32), np.zeros((0, 7)),
                  np.zeros((0, 7)), i32, i32, np.zeros((0, 3)), np.zeros((0, 3)), 0.0, 0.0, 0.0, 0.0, 0.0, -10.0,
                  0.0, 0.0,
                  1.0 / 960.0, 1, 0.0)
@@ -311,8 +311,7 @@ def test_a_thread_line_is_the_linearised_xpbd_system_solved_exactly():
     rest = np.linalg.norm(p[1:] - p[:-1], axis=1) * rng.uniform(0.9, 1.1, M)
     alpha, beta, h = 1e-6, 0.01, 1.0 / 960.0
     q, lij, ldat = _packed_line(p, x, w, rest, alpha, beta, h)
-    scratch = [np.empty(M) for _ in range(8)]
-    sv._lines(q, np.array([0, M], np.int64), lij, ldat, *scratch)
+    sv._lines(q, np.array([0, M], np.int64), lij, ldat, np.empty((8, M)))
     got = q.reshape(M + 1, 8)[:, :3]
     d = p[:-1] - p[1:]
     n = d / np.linalg.norm(d, axis=1)[:, None]
@@ -384,3 +383,25 @@ def test_thread_lines_need_sor_1():
         Settings(threads="lines", sor=1.1).check()
     with pytest.raises(InputError, match="threads"):
         Settings(threads="rows").check()
+
+
+def test_the_rest_shape_does_not_depend_on_the_drag(make_patch):
+    """Static equilibrium does not depend on damping: a patch hung to rest at a heavy drag
+    (the relaxation's 12/s) stays where it is at the motion's 1/s. With the drag applied to
+    gravity's impulse too, (v + h g)(1 - c h), each drag had its own rest shape (a gravity
+    c h smaller), and this patch moved 1.4e-8 m at up to 1.7e-7 m/s (docs/cloth.md, 'The drag
+    and gravity's impulse')."""
+    g = make_patch()
+    sol = Solver(g, np.zeros(0, np.int32), Settings())
+    pins = sol.x[sol.pin_idx].copy()
+    sol.x[:, 2] += 0.02 * np.linspace(0.0, 1.0, g.n_vertices)
+    for _ in range(900):
+        sol.step(pins, np.zeros((0, 7)), drag=12.0)
+    assert np.abs(sol.v).max() < 1e-10                       # at rest
+    x0 = sol.x.copy()
+    fastest = 0.0
+    for _ in range(120):
+        sol.step(pins, np.zeros((0, 7)))
+        fastest = max(fastest, np.abs(sol.v).max())
+    assert np.abs(sol.x - x0).max() < 1e-12
+    assert fastest < 1e-10

@@ -63,8 +63,9 @@ def test_typescript_solver_agrees_with_python_after_200_steps(tmp_path):
 NON_DEFAULT = {"soft_every_2": ({"soft_every": 2}, lambda c: c["settings"]["softEvery"] == 2
                                 and len(c["model"]["softRange"]) == 2),
                "no_capsule_culling": ({"cull_slack": 0.0}, lambda c: c["settings"]["cullSlack"] == 0.0),
-               "thread_lines": ({"threads": "lines"}, lambda c: 0 < len(c["model"]["lineK"]) <= c["model"]["threadRange"][1]
-                                - c["model"]["threadRange"][0])}
+               "thread_lines": ({"threads": "lines"},
+                                lambda c: 0 < len(c["model"]["lineK"])
+                                <= c["model"]["threadRange"][1] - c["model"]["threadRange"][0])}
 
 
 @pytest.mark.parametrize("name", sorted(NON_DEFAULT))

@@ -6,13 +6,15 @@ per substep and the Lagrange multipliers reset every substep, as in Macklin, Sto
 Terdiman, Chentanez, Jeschke and Mueller, "Small steps in physics simulation", SCA 2019
 (their Algorithm 1). For one substep of length h:
 
-    v <- v + h g;  v <- v (1 - c_drag h)        (explicit gravity, linear air drag)
+    v <- v (1 - c_drag h) + h g                  (explicit gravity, linear air drag)
     p <- x + h v                                 (prediction; pinned: p = the pin's target)
     for each distance constraint C = |p_i - p_j| - L, in a fixed order (Gauss-Seidel):
         dlambda = -(C + gamma grad C . (p - x)) / ((1 + gamma)(w_i + w_j) + alpha / h^2)
                                                      (XPBD eqs. 18 and 26 with lambda = 0,
                                                       gamma = alpha beta / h: Rayleigh damping)
         p_i += w_i dlambda n;  p_j -= w_j dlambda n, n = (p_i - p_j) / |p_i - p_j|
+    (or, with Settings.threads = 'lines', each warp and weft thread as one tridiagonal
+    system: _lines)
     for each tether (vertex i, pinned anchor j, length L), in order: if |p_i - p_j| > L,
         p_i <- p_j + L (p_i - p_j) / |p_i - p_j|   (long range attachments, Kim et al. 2012)
     for each vertex: out of every capsule acting on it (to radius + margin; again, up to three
@@ -310,6 +312,29 @@ def thread_lines(pairs: np.ndarray, kind: np.ndarray, pinned: np.ndarray,
     return np.array(starts, np.int64), np.array(ks, np.int64)
 
 
+@numba.njit(cache=True)
+def _pack_lines(pairs, rest, w, gam, inv_den, line_start, line_k):   # pragma: no cover - compiled
+    """The thread lines' constraints packed for _lines, fixed over a step: the vertex rows'
+    offsets, and rest length, gamma, inverse denominator, (1 + gamma) w_i and (1 + gamma) w_j
+    times it; and _lines' scratch, 8 rows as long as the longest line."""
+    E = line_k.shape[0]
+    lij = np.empty((E, 2), np.uint32)
+    ldat = np.empty((E, 5))
+    for e in range(E):
+        k = line_k[e]
+        lij[e, 0] = 8 * pairs[k, 0]
+        lij[e, 1] = 8 * pairs[k, 1]
+        ldat[e, 0] = rest[k]
+        ldat[e, 1] = gam[k]
+        ldat[e, 2] = inv_den[k]
+        ldat[e, 3] = (1.0 + gam[k]) * w[pairs[k, 0]] * inv_den[k]
+        ldat[e, 4] = (1.0 + gam[k]) * w[pairs[k, 1]] * inv_den[k]
+    longest = 1
+    for l in range(line_start.shape[0] - 1):
+        longest = max(longest, line_start[l + 1] - line_start[l])
+    return lij, ldat, np.empty((8, longest))
+
+
 @numba.njit(cache=True, inline="always")
 def _eliminate(m, up, e, ldat, cc, rhs, cp, dp):   # pragma: no cover - compiled
     """The Thomas algorithm's forward elimination of row m of a thread line (_lines): row m
@@ -326,7 +351,7 @@ def _eliminate(m, up, e, ldat, cc, rhs, cp, dp):   # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def _lines(q, line_start, lij, ldat, ex, ey, ez, il, cc, rhs, cp, dp):   # pragma: no cover - compiled
+def _lines(q, line_start, lij, ldat, scratch):   # pragma: no cover - compiled
     """Each thread line of _step solved as one linearised XPBD system on the vertex rows q
     (flat, as _sweep). For a chain of distance constraints m = 0 .. M-1 between vertices
     v_m, v_m+1 (J bidiagonal: row m is +n_m at v_m, -n_m at v_m+1, n_m the unit edge
@@ -340,7 +365,16 @@ def _lines(q, line_start, lij, ldat, ex, ey, ez, il, cc, rhs, cp, dp):   # pragm
     is the sweep's correction. The same linearised projection as Goldenthal et al. 2007
     ("Efficient simulation of inextensible cloth", fast projection) takes, per thread, one
     step of it a substep. lij: the rows' offsets (E, 2); ldat (E, 5): rest length, gamma,
-    inverse denominator, (1 + gamma) w_i and (1 + gamma) w_j times it; the rest scratch."""
+    inverse denominator, (1 + gamma) w_i and (1 + gamma) w_j times it; scratch (8, the longest
+    line's edges)."""
+    ex = scratch[0]
+    ey = scratch[1]
+    ez = scratch[2]
+    il = scratch[3]
+    cc = scratch[4]
+    rhs = scratch[5]
+    cp = scratch[6]
+    dp = scratch[7]
     for l in range(line_start.shape[0] - 1):
         e0 = line_start[l]
         M = line_start[l + 1] - e0
@@ -396,12 +430,14 @@ def _lines(q, line_start, lij, ldat, ex, ey, ez, il, cc, rhs, cp, dp):   # pragm
 
 @numba.njit(cache=True, inline="always")
 def _predict(q, v, w, i, h, gx, gy, gz, damp):   # pragma: no cover - compiled
-    """A substep's prediction of vertex i (q's row: p, x, w): gravity and drag on its
-    velocity if it is free, then p = x + h v (Verlet in velocity form, XPBD Algorithm 1)."""
+    """A substep's prediction of vertex i (q's row: p, x, w): drag and gravity on its
+    velocity if it is free, v <- v (1 - c_drag h) + h g (explicit Euler of dv/dt = g - c_drag v,
+    so gravity's impulse does not depend on the drag, nor does the cloth's rest shape), then
+    p = x + h v (Verlet in velocity form, XPBD Algorithm 1)."""
     if w[i] > 0.0:
-        v[i, 0] = (v[i, 0] + h * gx) * damp
-        v[i, 1] = (v[i, 1] + h * gy) * damp
-        v[i, 2] = (v[i, 2] + h * gz) * damp
+        v[i, 0] = v[i, 0] * damp + h * gx
+        v[i, 1] = v[i, 1] * damp + h * gy
+        v[i, 2] = v[i, 2] * damp + h * gz
     q[i, 0] = q[i, 3] + h * v[i, 0]
     q[i, 1] = q[i, 4] + h * v[i, 1]
     q[i, 2] = q[i, 5] + h * v[i, 2]
@@ -444,7 +480,7 @@ def _sweep(q, cij, cdat, k0, k1):   # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def _step(x, v, w, pairs, rest, alpha, sched, soft0, soft1, soft_every, thr0, thr1, sor, line_start, line_k,
+def _step(x, v, w, pairs, rest, alpha, sched, soft0, soft1, soft_every, thr0, thr1, sor, line_start, line_k, in_line,
           tv, ta, tl, group,
           caps0, caps1, cap_mask, pin_idx, pin0, pin1,
           gx, gy, gz, drag, beta, floor_y, margin, friction, h, n_sub, slack):   # pragma: no cover - compiled
@@ -483,13 +519,10 @@ def _step(x, v, w, pairs, rest, alpha, sched, soft0, soft1, soft_every, thr0, th
     # the constraints in the schedule's order (schedule: the same sweep, the same bits), those
     # with both ends pinned left out (the sweep skips them), packed for the pass: vertex
     # rows' offsets in q (unsigned: no negative-index wrap), rest length, gamma, inverse denominator
-    # with thread lines (line_k not empty) their constraints are left out of the sweep: _lines
-    # solves them after the sweep of the constraints before thr1 (the threads' end), so after
-    # the thread pieces pinned at both ends (thread_lines), which stay in the sweep
+    # with thread lines (line_k not empty) their constraints (in_line) are left out of the
+    # sweep: _lines solves them after the sweep of the constraints before thr1 (the threads'
+    # end), so after the thread pieces pinned at both ends (thread_lines), which stay in it
     lines_on = line_k.shape[0] > 0
-    in_line = np.zeros(K, np.bool_)
-    for e in range(line_k.shape[0]):
-        in_line[line_k[e]] = True
     cij = np.empty((K, 2), np.uint32)
     cdat = np.empty((K, 3))
     n = 0
@@ -518,31 +551,7 @@ def _step(x, v, w, pairs, rest, alpha, sched, soft0, soft1, soft_every, thr0, th
         s0 = n
     if thr1 >= K:
         t1 = n
-    # the thread lines' constraints, packed as the sweep's (both ends pinned kept: their row
-    # has inverse denominator 0 and no coupling, so its dlambda is 0), and the solve's scratch
-    E = line_k.shape[0]
-    lij = np.empty((E, 2), np.uint32)
-    ldat = np.empty((E, 5))
-    for e in range(E):
-        k = line_k[e]
-        lij[e, 0] = 8 * pairs[k, 0]
-        lij[e, 1] = 8 * pairs[k, 1]
-        ldat[e, 0] = rest[k]
-        ldat[e, 1] = gam[k]
-        ldat[e, 2] = inv_den[k]
-        ldat[e, 3] = (1.0 + gam[k]) * w[pairs[k, 0]] * inv_den[k]
-        ldat[e, 4] = (1.0 + gam[k]) * w[pairs[k, 1]] * inv_den[k]
-    longest = 1
-    for l in range(line_start.shape[0] - 1):
-        longest = max(longest, line_start[l + 1] - line_start[l])
-    lex = np.empty(longest)
-    ley = np.empty(longest)
-    lez = np.empty(longest)
-    lil = np.empty(longest)
-    lcc = np.empty(longest)
-    lrhs = np.empty(longest)
-    lcp = np.empty(longest)
-    ldp = np.empty(longest)
+    lij, ldat, lscratch = _pack_lines(pairs, rest, w, gam, inv_den, line_start, line_k)
     # the vertices, one 64-byte row each for the constraint pass: p (3), x (3), w, unused
     q = np.zeros((V, 8))
     qf = q.reshape(V * 8)
@@ -609,7 +618,7 @@ def _step(x, v, w, pairs, rest, alpha, sched, soft0, soft1, soft_every, thr0, th
         soft_now = (s + 1) % soft_every == 0
         if lines_on:
             _sweep(qf, cij, cdat, 0, t1)
-            _lines(qf, line_start, lij, ldat, lex, ley, lez, lil, lcc, lrhs, lcp, ldp)
+            _lines(qf, line_start, lij, ldat, lscratch)
             _sweep(qf, cij, cdat, t1, s0)
         else:
             _sweep(qf, cij, cdat, 0, s0)
@@ -781,6 +790,8 @@ class Solver:
                              f"order {settings.order!r} does not give it", entry="threads")
         self.line_start, self.line_k = thread_lines(self.pairs, kinds, garment.pinned) if lines else \
             (np.zeros(1, np.int64), np.zeros(0, np.int64))
+        self.in_line = np.zeros(len(self.pairs), np.bool_)
+        self.in_line[self.line_k] = True
         self.sched = schedule(self.pairs, garment.n_vertices, self.soft + (self.threads if lines else ()))
         self.mass = vertex_masses(garment, settings.density)
         t = garment.tethers
@@ -807,6 +818,7 @@ class Solver:
         caps0 = caps if self.caps is None else self.caps
         _step(self.x, self.v, self.w, self.pairs, self.rest, self.alpha, self.sched, self.soft[0], self.soft[1],
               int(s.soft_every), self.threads[0], self.threads[1], float(s.sor), self.line_start, self.line_k,
+              self.in_line,
               self.tv, self.ta, self.tl,
               self.group, caps0, caps,
               self.cap_mask, self.pin_idx, self.pins, pins, float(s.gravity[0]), float(s.gravity[1]),

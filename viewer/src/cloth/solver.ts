@@ -3,8 +3,10 @@
 // (Macklin, Mueller, Chentanez 2016) with one iteration per substep and the multipliers
 // reset each substep (Macklin et al. 2019, "Small steps in physics simulation"), long
 // range attachments (Kim, Chentanez, Mueller 2012), capsules with an early-out bounding
-// sphere and a per-step candidate list (culling that never changes the result), the floor. Float64Array throughout and the same operations in the same order
-// as the Python kernel, so the two agree to rounding (tests/cloth/test_ts_port.py).
+// sphere and a per-step candidate list (culling that never changes the result), the floor;
+// optionally each warp and weft thread solved whole (a tridiagonal system: solveLines).
+// Float64Array throughout and the same operations in the same order as the Python kernel,
+// so the two agree to rounding (tests/cloth/test_ts_port.py).
 
 /** Passes over the capsules a substep for a vertex the previous pass moved (solver.py's COLLISION_PASSES). */
 const COLLISION_PASSES = 3;
@@ -236,9 +238,10 @@ export class ClothSolver {
       const a = (sub + 1.0) / nSub;
       for (let i = 0, o = 0; i < V; i++, o += 3) {
         if (w[i] > 0.0) {
-          v[o] = (v[o] + h * gx) * damp;
-          v[o + 1] = (v[o + 1] + h * gy) * damp;
-          v[o + 2] = (v[o + 2] + h * gz) * damp;
+          // drag, then gravity: v (1 - c h) + h g (solver.py's _predict)
+          v[o] = v[o] * damp + h * gx;
+          v[o + 1] = v[o + 1] * damp + h * gy;
+          v[o + 2] = v[o + 2] * damp + h * gz;
         }
         p[o] = x[o] + h * v[o];
         p[o + 1] = x[o + 1] + h * v[o + 1];
