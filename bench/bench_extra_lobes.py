@@ -14,6 +14,15 @@ of the final costs, median and max) and the fraction of equal statuses.
     python bench/bench_extra_lobes.py --size 24 --repeat 5
     python bench/bench_extra_lobes.py --fit 48       # also: whole fit(lobes=3) of a 48 x 48 swatch
                                                      # with either lm_tile_k (and lobes=1 for scale)
+    python bench/bench_extra_lobes.py --check --size 10   # no timing: the new form's results against
+                                                     # the frozen one's, call by call (exit 1 if not)
+
+`--check` holds the fast path to its frozen form on whole fits (it was a test of
+tests/fit/test_extra_lobes_speed.py; ~40 s of CPU there, most of it compiling the frozen
+copy, so it runs here; that file keeps the fast path's piece-by-piece equivalence with the
+AoS forms): the median relative cost difference below 1e-6 per call, never 1e-4 worse where
+both converged, the same status on 95 % of the texels (or all but one), the median texel's
+geometry within 1e-5 and colour within 1e-6, its diagnostics within 1e-4.
 """
 
 from __future__ import annotations
@@ -93,8 +102,41 @@ def run(fn, args):
     return a[6]
 
 
+def check(calls) -> list[str]:
+    """What differs between the frozen and the current lm_tile_k on each recorded call (the
+    module docstring's criteria); empty when they agree."""
+    from takigi.fit import kernel
+
+    bad = []
+    Ks = {c[3] for c in calls}
+    if not {2, 3} <= Ks:
+        bad.append(f"both extra-lobe rounds should run (K = 2 and 3), got K in {sorted(Ks)}")
+    for i, c in enumerate(calls):
+        th_o, rho_o, cost_o, _, st_o, d_o = run(lm_tile_k_ref, c)
+        th_n, rho_n, cost_n, _, st_n, d_n = run(el.lm_tile_k, c)
+        rel = (cost_n - cost_o) / cost_o
+        both = (st_o == kernel.STATUS_CONVERGED) & (st_n == kernel.STATUS_CONVERGED)
+        # where both converged (at the iteration cap the path is chaotic: rounding-level
+        # differences grow), never worse than 1e-4 relative; the same stopping status on 95 %
+        # of the texels or all but one (calls of ~10-15 texels whose inputs depend on the
+        # upstream fit's rounding: docs/fit.md); the median texel's geometry, colour and
+        # unweighted diagnostics (sum (R - y)^2, sum y^2) close
+        for ok, what in ((np.median(np.abs(rel)) < 1e-6, f"median |relative cost difference| {np.median(np.abs(rel)):.2e}"),
+                         (np.all(rel[both] < 1e-4), f"worse by {rel[both].max() if both.any() else 0:.2e} where both converged"),
+                         (np.mean(st_n == st_o) >= 0.95 or np.sum(st_n != st_o) <= 1,
+                          f"statuses differ on {np.sum(st_n != st_o)} of {len(st_n)} texels"),
+                         (np.median(np.abs(th_n - th_o).max(axis=1)) < 1e-5, "median texel's geometry off by > 1e-5"),
+                         (np.median(np.abs(rho_n - rho_o).max(axis=(1, 2))) < 1e-6, "median texel's colour off by > 1e-6"),
+                         (np.all(np.median(np.abs(d_n / d_o - 1), axis=0) < 1e-4), "diagnostics off by > 1e-4")):
+            if not ok:
+                bad.append(f"call {i} (K = {c[3]}, {c[0].y.shape[0]} texels): {what}")
+    return bad
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--check", action="store_true",
+                    help="no timing: check the current lm_tile_k against the frozen one call by call; exit 1 if not")
     ap.add_argument("--size", type=int, default=16)
     ap.add_argument("--kind", default="kinran")
     ap.add_argument("--repeat", type=int, default=3)
@@ -105,6 +147,10 @@ def main():
     t0 = time.perf_counter()
     calls = [c for c in record_calls(args.size, args.kind) if c[0].y.shape[0] > 0]
     print(f"recorded {len(calls)} lm_tile_k calls in {time.perf_counter() - t0:.1f} s", file=sys.stderr)
+    if args.check:
+        bad = check(calls)
+        print("\n".join(bad) if bad else f"check passed: {len(calls)} calls agree with the frozen lm_tile_k")
+        sys.exit(1 if bad else 0)
     for c in calls[:1]:                      # compile both outside the timing
         run(lm_tile_k_ref, c)
         run(el.lm_tile_k, c)

@@ -67,6 +67,27 @@ def built_once_per_run(tmp_path_factory, name: str, is_built, build) -> Path:
     return target
 
 
+def default_bundle_of_the_cli(tmp_path_factory) -> Path:
+    """`takigi scene build` with no arguments (its out/bundle), run once per test run and
+    shared by the xdist workers (built_once_per_run): the browser tests' default bundle and
+    tests/scene/test_bundle.py's read the same one (one build of ~20-45 s instead of two)."""
+    from takigi.cli import main
+
+    def build(d):
+        d.mkdir(exist_ok=True)
+        cwd = os.getcwd()
+        os.chdir(d)
+        try:
+            rc = main(["scene", "build"])          # no arguments: out/bundle
+        finally:
+            os.chdir(cwd)
+        assert rc == 0
+
+    d = built_once_per_run(tmp_path_factory, "scene_build", lambda d: (d / "out" / "bundle" / "bundle.json").is_file(),
+                           build)
+    return d / "out" / "bundle"
+
+
 def uses_default_materials(item) -> bool:
     """Whether the test `item` needs the default material set (a marked fixture in its
     closure, the fixture actually used for each name, or a node id listed above)."""

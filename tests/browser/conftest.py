@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from takigi.view import browser
-from tests.conftest import built_once_per_run, needs_default_materials
+from tests.conftest import default_bundle_of_the_cli, needs_default_materials
 
 # GL warnings (browser.gl_warnings) of every browser job run since the current test's setup
 # began: its module/session fixtures' jobs count for the first test that sets them up.
@@ -58,11 +58,9 @@ def bundle_dir(tmp_path_factory):
     from the shared cache $TAKIGI_CACHE after the first build; a fresh machine fits them).
     Built once per test run: pytest-xdist's workers share it (the first builds it under a
     file lock in the run's common temporary folder, the others wait and read it; the tests
-    only read it -- bundle_copy is the copy a test may break)."""
-    from takigi.scene.bundle import BundleOptions, build_bundle
-
-    return built_once_per_run(tmp_path_factory, "default_bundle", lambda d: (d / "bundle.json").is_file(),
-                              lambda d: build_bundle(d, BundleOptions(quiet=True)))
+    only read it -- bundle_copy is the copy a test may break): the same build as
+    tests/scene/test_bundle.py's (tests/conftest.py, default_bundle_of_the_cli)."""
+    return default_bundle_of_the_cli(tmp_path_factory)
 
 
 @pytest.fixture()

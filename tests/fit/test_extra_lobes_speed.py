@@ -1,12 +1,9 @@
 """The K-lobe LM's fast path (extra_lobes.lm_texel_k_soa, what lm_tile_k runs) against its
 reference: the colour solve and normal equations from the SoA rows against the AoS forms
-(_solve_colour_k, _normal_equations_k) at the same point, and whole fits against a frozen
-copy of lm_tile_k before the fast path (bench/bench_extra_lobes.py) on the calls add_lobes
-makes for a simulated kinran swatch."""
-
-import importlib.util
-import sys
-from pathlib import Path
+(_solve_colour_k, _normal_equations_k) at the same point. Whole fits against a frozen copy
+of lm_tile_k before the fast path, on the calls add_lobes makes for a simulated kinran
+swatch: `python bench/bench_extra_lobes.py --check --size 10` (most of its time is the
+frozen copy's compile, so it is not part of `make test`)."""
 
 import numpy as np
 import pytest
@@ -21,17 +18,6 @@ THETA3 = np.array([0.05, -0.03, 0.4, np.log(0.12), np.log(0.07),
                    0.35, 0.10, 1.2, np.log(0.09), np.log(0.15),
                    -0.25, 0.20, 2.0, np.log(0.2), np.log(0.1)])
 RHO3 = np.array([[0.3, 0.5, 0.4, 0.2], [0.2, 0.4, 0.3, 0.2], [0.1, 0.2, 0.2, 0.1]])
-
-
-def _bench():
-    path = Path(__file__).resolve().parents[2] / "bench" / "bench_extra_lobes.py"
-    spec = importlib.util.spec_from_file_location("bench_extra_lobes", path)
-    mod = importlib.util.module_from_spec(spec)
-    # registered by name: numba's disk cache of the module's kernels (cache=True) re-imports
-    # it by name when it loads them (else "No module named '<dynamic>'" on a cache hit)
-    sys.modules.setdefault("bench_extra_lobes", mod)
-    spec.loader.exec_module(mod)
-    return sys.modules["bench_extra_lobes"]
 
 
 def _dirs(ld):
@@ -100,36 +86,3 @@ def test_colour_and_normal_equations_match_the_aos_reference(model, opts, K):
     scale = np.abs(Jc) @ np.abs(Rv)
     assert np.all(np.abs(Jtr2 - Jtr) <= 1e-9 * scale), np.abs(Jtr2 - Jtr) / scale
     assert np.all(np.abs(Jtr) > 0)
-
-
-@pytest.fixture(scope="module")
-def recorded():
-    bench = _bench()
-    return bench, [c for c in bench.record_calls(size=10, kind="kinran") if c[0].y.shape[0] > 0]
-
-
-@pytest.mark.slow
-def test_lm_tile_k_matches_the_frozen_reference(recorded):
-    bench, calls = recorded
-    Ks = {c[3] for c in calls}
-    assert {2, 3} <= Ks, Ks                  # both extra-lobe rounds ran
-    for c in calls:
-        th_o, rho_o, cost_o, it_o, st_o, d_o = bench.run(bench.lm_tile_k_ref, c)
-        th_n, rho_n, cost_n, it_n, st_n, d_n = bench.run(el.lm_tile_k, c)
-        rel = (cost_n - cost_o) / cost_o
-        assert np.median(np.abs(rel)) < 1e-6
-        # where both converged (at the iteration cap the path is chaotic: rounding-level
-        # differences grow), the new fit is never worse than 1e-4 relative
-        both = (st_o == kernel.STATUS_CONVERGED) & (st_n == kernel.STATUS_CONVERGED)
-        assert np.all(rel[both] < 1e-4), rel[both].max()
-        # the same stopping status on 95 % of the texels, or all but one (calls of ~10-15
-        # texels; the inputs depend on the upstream fit, whose float rounding differs
-        # between freshly compiled and cache-loaded kernels by ~1e-7: docs/fit.md)
-        assert np.mean(st_n == st_o) >= 0.95 or np.sum(st_n != st_o) <= 1
-        # geometry and colour close on the median texel
-        assert np.median(np.abs(th_n - th_o).max(axis=1)) < 1e-5
-        assert np.median(np.abs(rho_n - rho_o).max(axis=(1, 2))) < 1e-6
-        # unweighted diagnostics (sum (R - y)^2, sum y^2) agree on the median texel (the
-        # median of the per-texel differences: a median of the values over a call of ~10
-        # texels moves with one texel whose 3-lobe fit ends elsewhere, as both may)
-        assert np.all(np.median(np.abs(d_n / d_o - 1), axis=0) < 1e-4)

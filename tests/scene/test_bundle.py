@@ -18,7 +18,7 @@ from scene_gltf_check import gltf_primitive_arrays, tangent_agreement
 from takigi.cli import main
 from takigi.errors import InputError
 from takigi.scene.bundle import check_user_gltf, validate_bundle
-from tests.conftest import built_once_per_run, needs_default_materials
+from tests.conftest import default_bundle_of_the_cli, needs_default_materials
 
 pytestmark = pytest.mark.slow
 
@@ -26,22 +26,9 @@ pytestmark = pytest.mark.slow
 @pytest.fixture(scope="module")
 @needs_default_materials          # tests/conftest.py: its tests run last and wait for make test's build
 def bundle(tmp_path_factory):
-    """`takigi scene build` with no arguments, run once per test run: pytest-xdist's workers
-    share it (the first runs it under a file lock in the run's common temporary folder, the
-    others wait and read the bundle; the tests only read it)."""
-    def build(d):
-        d.mkdir(exist_ok=True)
-        cwd = os.getcwd()
-        os.chdir(d)
-        try:
-            rc = main(["scene", "build"])          # no arguments: out/bundle
-        finally:
-            os.chdir(cwd)
-        assert rc == 0
-
-    d = built_once_per_run(tmp_path_factory, "scene_build", lambda d: (d / "out" / "bundle" / "bundle.json").is_file(),
-                           build)
-    return d / "out" / "bundle"
+    """`takigi scene build` with no arguments, run once per test run (tests/conftest.py); the
+    tests only read it."""
+    return default_bundle_of_the_cli(tmp_path_factory)
 
 
 def test_complete_and_valid(bundle):

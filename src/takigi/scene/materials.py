@@ -122,21 +122,8 @@ def _build_set(out: Path, seed: int, params: dict, quiet: bool, log) -> Path:
                 info = fut.result()
                 if log:
                     log(_describe(name, info))
-    else:
-        import threading
-
-        cleaners = []
-        for name in todo:
-            info = _one_weave(part, name, WEAVES[name], seed, quiet, cleanup=False)
-            if log:
-                log(_describe(name, info))
-            # deleting the ~15,000 files of a capture folder takes ~45 s on a slow filesystem:
-            # do it in the background while the next weave runs
-            t = threading.Thread(target=shutil.rmtree, args=(part / f"{name}.work",), kwargs={"ignore_errors": True})
-            t.start()
-            cleaners.append(t)
-        for t in cleaners:
-            t.join()
+    elif todo:
+        _build_staged(part, todo, seed, quiet, log)
     for name, w in WEAVES.items():
         info = json.loads((part / name / "chain.json").read_text())
         texel_m = info["texel_m"]
@@ -152,23 +139,82 @@ def _build_set(out: Path, seed: int, params: dict, quiet: bool, log) -> Path:
     return out / "materials.json"
 
 
+def _build_staged(part: Path, todo: list[str], seed: int, quiet: bool, log) -> None:
+    """The weaves of `todo` stage by stage in this process: every capture and its store first,
+    then every fit and pyramid. Meanwhile a second process (`_compile_chain_kernels`) runs
+    the chain on a small capture, which compiles the fit's and the pyramid's numba kernels
+    (~4 minutes on a cold cache, most of a cold build) into numba's cache; the fits here wait
+    for it and load them. On one core that is the same work in another order; on two the
+    compile overlaps the captures (docs/scene.md, "Default materials")."""
+    import multiprocessing as mp
+    import threading
+
+    warm = mp.get_context("spawn").Process(target=_compile_chain_kernels, args=(str(part / "kernels.work"), seed),
+                                           name="takigi-compile-chain", daemon=True)
+    warm.start()
+    try:
+        stores = {name: _capture_weave(part, name, WEAVES[name], seed, quiet) for name in todo}
+        warm.join()
+        if warm.exitcode != 0 and log:
+            log(f"compiling the chain's kernels beforehand failed (exit {warm.exitcode}); the fits compile them")
+        cleaners = []
+        for name in todo:
+            info = _fit_weave(part, name, stores[name])
+            if log:
+                log(_describe(name, info))
+            # deleting the ~15,000 files of a capture folder takes ~45 s on a slow filesystem:
+            # do it in the background while the next weave runs
+            t = threading.Thread(target=shutil.rmtree, args=(part / f"{name}.work",), kwargs={"ignore_errors": True})
+            t.start()
+            cleaners.append(t)
+        for t in cleaners:
+            t.join()
+    finally:
+        if warm.is_alive():
+            warm.terminate()
+            warm.join()
+        shutil.rmtree(part / "kernels.work", ignore_errors=True)
+
+
+def _compile_chain_kernels(work: str, seed: int) -> None:
+    """The chain's path on a small kinran capture (10 x 10 texels, 6 / 10 degree protocol:
+    its gold needs the extra lobes, so the K-lobe kernels run too): simulate, merge, fit and
+    pyramid with the default set's options, for the numba kernels they compile. Nothing of
+    it is kept."""
+    from takigi.fit import fit  # (first: takigi.fit.linkage)
+    from takigi.btf import build_pyramid
+    from takigi.capture.merge import merge_capture
+    from takigi.capture.protocol import ogm_protocol
+    from takigi.capture.store import open_store
+    from takigi.sim.capture import simulate_capture
+
+    work = Path(work)
+    shutil.rmtree(work, ignore_errors=True)            # an interrupted build's: its own
+    cap = simulate_capture(work / "capture", kind="kinran", size=10, seed=seed,
+                           protocol=ogm_protocol(6.0, 10.0, PROTOCOL["theta_max_deg"]), quiet=True)
+    store = merge_capture(cap, work / "observations.zarr", quiet=True)
+    build_pyramid(fit(open_store(store), model=MODEL, quiet=True, source=str(store)), lobes=LOBES, refine=True)
+
+
 def _describe(name: str, info: dict) -> str:
     return (f"BTF {name}: simulate capture {info['simulate_s']} s, HDR merge {info['merge_s']} s, "
             f"fit {info['fit_s']} s, pyramid {info['pyramid_s']} s")
 
 
-def _one_weave(part: Path, name: str, w: dict, seed: int, quiet: bool, cleanup: bool = True) -> dict:
-    """simulate a capture folder -> HDR merge -> observation store -> fit -> pyramid -> web export.
+def _one_weave(part: Path, name: str, w: dict, seed: int, quiet: bool) -> dict:
+    """simulate a capture folder -> HDR merge -> observation store -> fit -> pyramid -> web
+    export (`_capture_weave`, `_fit_weave`), its work folder deleted at the end."""
+    info = _fit_weave(part, name, _capture_weave(part, name, w, seed, quiet))
+    shutil.rmtree(part / f"{name}.work", ignore_errors=True)
+    return info
 
-    The capture folder and the store live in <part>/<name>.work/ (each resumes itself if
-    interrupted, takigi.sim.capture / takigi.capture.merge) and are deleted once the web
-    BTF is written; only the web export and chain.json stay in the cache."""
-    from takigi.btf import build_pyramid
-    from takigi.btf.web import export_web
+
+def _capture_weave(part: Path, name: str, w: dict, seed: int, quiet: bool) -> dict:
+    """A weave's capture folder and observation store, in <part>/<name>.work/ (each resumes
+    itself if interrupted: takigi.sim.capture, takigi.capture.merge)."""
+    import takigi.fit  # noqa: F401  (before the first kernel compiles: takigi.fit.linkage)
     from takigi.capture.merge import merge_capture
     from takigi.capture.protocol import ogm_protocol
-    from takigi.capture.store import open_store
-    from takigi.fit import fit
     from takigi.sim.capture import simulate_capture
 
     work = part / f"{name}.work"
@@ -179,22 +225,34 @@ def _one_weave(part: Path, name: str, w: dict, seed: int, quiet: bool, cleanup: 
     t1 = time.perf_counter()
     store = merge_capture(cap, work / "observations.zarr", quiet=quiet)
     t2 = time.perf_counter()
+    return {"name": name, "capture": Path(cap), "store": store, "quiet": quiet, "swatch_texels": w["size"],
+            "simulate_s": round(t1 - t0, 2), "merge_s": round(t2 - t1, 2)}
+
+
+def _fit_weave(part: Path, name: str, captured: dict) -> dict:
+    """Fit -> pyramid -> web export of a weave's store (`_capture_weave`); writes
+    <part>/<name>/ and its chain.json, the weave's record in the set's provenance."""
+    from takigi.btf import build_pyramid
+    from takigi.btf.web import export_web
+    from takigi.capture.store import open_store
+    from takigi.fit import fit
+
+    store, quiet = captured["store"], captured["quiet"]
+    t2 = time.perf_counter()
     mat = fit(open_store(store), model=MODEL, quiet=quiet, source=str(store))
     t3 = time.perf_counter()
     btf = build_pyramid(mat, lobes=LOBES, refine=True)   # issue 21: coarse levels fitted to the footprint
     t4 = time.perf_counter()
-    sim = json.loads((Path(cap) / "simulation.json").read_text())
+    sim = json.loads((captured["capture"] / "simulation.json").read_text())
     export_web(btf, part / name, source={"weave": name, "chain": "simulate_capture -> merge -> fit -> pyramid"})
     info = {"path": "takigi.sim.capture.simulate_capture -> takigi.capture.merge.merge_capture -> "
                     "takigi.capture.store.open_store -> takigi.fit.fit(beckmann) -> "
                     "takigi.btf.build_pyramid(K=2) -> takigi.btf.web.export_web",
-            "swatch_texels": w["size"], "texel_m": float(sim["texel_m"]), "lights": int(sim["n_lights"]),
-            "exposures_s": sim["exposures_s"], "simulate_s": round(t1 - t0, 2), "merge_s": round(t2 - t1, 2),
-            "fit_s": round(t3 - t2, 2), "pyramid_s": round(t4 - t3, 2), "levels": len(btf.levels),
-            "fit_summary": mat.metadata.get("summary")}
+            "swatch_texels": captured["swatch_texels"], "texel_m": float(sim["texel_m"]),
+            "lights": int(sim["n_lights"]), "exposures_s": sim["exposures_s"], "simulate_s": captured["simulate_s"],
+            "merge_s": captured["merge_s"], "fit_s": round(t3 - t2, 2), "pyramid_s": round(t4 - t3, 2),
+            "levels": len(btf.levels), "fit_summary": mat.metadata.get("summary")}
     write_text_atomic(part / name / "chain.json", json.dumps(info, indent=1, default=str))
-    if cleanup:
-        shutil.rmtree(work, ignore_errors=True)
     return info
 
 
