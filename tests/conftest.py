@@ -124,12 +124,25 @@ def uses_fit_kernels(item) -> bool:
     return _fit_modules[path]
 
 
-def suite_order(item) -> tuple[bool, bool]:
+def runs_in_real_time(item) -> bool:
+    """Whether the test measures against real time (marked `realtime`: a sound device's
+    clock against the page's). Under `make test` it waits for the background build, which
+    in a cold run's first minutes holds both cores at a higher priority than the tests (its
+    captures, and the chain's compile beside them: docs/scene.md), and starves the device."""
+    marker = getattr(item, "get_closest_marker", None)
+    return bool(marker and marker("realtime"))
+
+
+def suite_order(item) -> int:
     """Sort key of the suite: tests that use neither the fit kernels nor the default
-    materials first, then those that run the fit, then those that need the materials (the
-    build's status; they also load the compiled kernels' cache by then)."""
-    materials = uses_default_materials(item)
-    return materials, (not materials) and uses_fit_kernels(item)
+    materials first (0), then those that run the fit (1), then the real-time ones (2), then
+    those that need the materials (3; the build's status; they also load the compiled
+    kernels' cache by then)."""
+    if uses_default_materials(item):
+        return 3
+    if runs_in_real_time(item):
+        return 2
+    return 1 if uses_fit_kernels(item) else 0
 
 
 def pytest_collection_modifyitems(session, config, items):
@@ -138,6 +151,18 @@ def pytest_collection_modifyitems(session, config, items):
 
 
 _materials_ready: list[str] = []
+
+
+def wait_for_background_build() -> None:
+    """Under `make test` (STATUS_ENV set by scripts/test-run.sh): wait until the background
+    build of the default materials has written its status or its process is gone, with no
+    deadline. Without STATUS_ENV: nothing."""
+    status = os.environ.get(STATUS_ENV)
+    if not status:
+        return
+    pid = int(os.environ.get(PID_ENV) or 0)
+    while not Path(status).exists() and _alive(pid):
+        time.sleep(1.0)
 
 
 def wait_for_background_materials() -> None:
@@ -150,9 +175,7 @@ def wait_for_background_materials() -> None:
     if not status or _materials_ready:
         return
     status, log = Path(status), os.environ.get(LOG_ENV, "(no log named)")
-    pid = int(os.environ.get(PID_ENV) or 0)
-    while not status.exists() and _alive(pid):
-        time.sleep(1.0)
+    wait_for_background_build()
     try:
         doc = json.loads(status.read_text())
     except (OSError, ValueError):
@@ -190,6 +213,8 @@ def _alive(pid: int) -> bool:
 def pytest_runtest_setup(item):
     if uses_default_materials(item):
         wait_for_background_materials()
+    elif runs_in_real_time(item):
+        wait_for_background_build()
 
 
 # Under `make test` (scripts/test-run.sh sets it to out/test-logs): each test process appends

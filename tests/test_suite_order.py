@@ -7,6 +7,8 @@ import json
 import os
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -162,3 +164,39 @@ def test_make_tests_timeline_is_written_and_summarised(tmp_path):
                              capture_output=True, text=True)
     assert summary.returncode == 0, summary.stderr
     assert f"main: {passed} tests" in summary.stdout and "tests/test_staging.py" in summary.stdout
+
+
+def test_real_time_tests_go_after_the_fit_and_before_the_materials_and_wait_for_the_build(monkeypatch, tmp_path):
+    """A `realtime` test (the live-audio clock) runs after the fit's tests and before the
+    default-material ones, and under make test waits for the background build (it does not
+    fail when the build failed: that is the material tests' to report)."""
+    @C.needs_default_materials
+    def marked(tmp_path_factory):
+        pass
+
+    def at(path, fixtures=None, realtime=False):
+        item = _item(f"{path}::t", fixtures)
+        item.path = ROOT / path
+        item.get_closest_marker = lambda name: object() if realtime and name == "realtime" else None
+        return item
+
+    items = [at("tests/browser/test_viewer.py", {"bundle_dir": marked}), at("tests/browser/test_audio_live.py", realtime=True),
+             at("tests/fit/test_fit.py"), at("tests/test_staging.py")]
+    C.pytest_collection_modifyitems(None, None, items)
+    assert [i.nodeid.split("::")[0] for i in items] == [
+        "tests/test_staging.py", "tests/fit/test_fit.py", "tests/browser/test_audio_live.py", "tests/browser/test_viewer.py"]
+    # collected for real, the module is marked
+    out = subprocess.run([sys.executable, "-m", "pytest", "--collect-only", "-q", "-m", "realtime",
+                          "tests/browser/test_audio_live.py"], cwd=ROOT, capture_output=True, text=True,
+                         env={k: v for k, v in os.environ.items() if k != "PYTEST_XDIST_WORKER"})
+    assert "test_sound_starts_on_a_click_and_the_picture_follows_it" in out.stdout, out.stdout + out.stderr
+    # the wait: until the build's status appears or its process is gone
+    status = tmp_path / "status.json"
+    monkeypatch.setenv(C.STATUS_ENV, str(status))
+    monkeypatch.setenv(C.PID_ENV, str(os.getpid()))                 # alive: the wait goes on until the status
+    timer = threading.Timer(1.5, lambda: status.write_text('{"state": "failed", "error": "x"}'))
+    timer.start()
+    t0 = time.monotonic()
+    C.wait_for_background_build()
+    assert status.exists() and time.monotonic() - t0 >= 1.0
+    timer.join()

@@ -50,6 +50,10 @@ import pytest
 from takigi.view.browser import console_errors, run_job
 from takigi.view.server import ViewerServer
 
+# under make test after the background build, which starves the audio device in a cold run's
+# first minutes (tests/conftest.py, runs_in_real_time)
+pytestmark = pytest.mark.realtime
+
 LIVE_S = 60
 STALL_S, STALL_EVERY_S, STALE_MS = 0.1, 3.0, 20.0
 FAST_S, FAST_SAMPLE_S, SPEED = 6, 0.25, 2.0
