@@ -84,9 +84,19 @@ def _key(seed: int) -> tuple[str, dict]:
     return hashlib.sha1(json.dumps(params, sort_keys=True).encode()).hexdigest()[:16], params
 
 
+COMPILE_PROCESS = "takigi-compile-chain"     # the build's second process (_build_staged)
+
+
 def default_material_set(seed: int = 0, quiet: bool = True, log=None) -> Path:
     """Path of the cached materials.json (building it first if needed)."""
     import fcntl
+    import multiprocessing as mp
+
+    if mp.current_process().name == COMPILE_PROCESS:
+        # the build's second process re-imports the caller's main module (multiprocessing's
+        # spawn); a script calling this at its top level would wait here on the build's lock
+        raise RuntimeError("default_material_set ran while its build's compile process imported the main "
+                           "module: put the script's top level under `if __name__ == '__main__':`")
 
     key, params = _key(seed)
     out = cache_root() / "btf-materials" / key
@@ -150,7 +160,7 @@ def _build_staged(part: Path, todo: list[str], seed: int, quiet: bool, log) -> N
     import threading
 
     warm = mp.get_context("spawn").Process(target=_compile_chain_kernels, args=(str(part / "kernels.work"), seed),
-                                           name="takigi-compile-chain", daemon=True)
+                                           name=COMPILE_PROCESS, daemon=True)
     warm.start()
     try:
         stores = {name: _capture_weave(part, name, WEAVES[name], seed, quiet) for name in todo}
