@@ -192,3 +192,52 @@ def test_merge_keeps_a_users_folder_named_like_its_partial(capture, tmp_path):
     with pytest.raises(InputError, match="not an unfinished observation store"):
         merge_capture(capture, tmp_path / "obs.zarr", quiet=True)
     assert _intact(victim) and not (tmp_path / "obs.zarr").exists()
+
+
+def _linked_tree(tmp_path):
+    """Folders and files reached through symlinks: a linked folder, a linked file, a link
+    to a link, a dangling link."""
+    real = tmp_path / "real"
+    (real / "images").mkdir(parents=True)
+    (real / "images" / "a.png").write_bytes(b"x")
+    (tmp_path / "via").symlink_to(real)                                  # a linked folder
+    (real / "images" / "b.png").symlink_to(real / "images" / "a.png")    # a linked file
+    (tmp_path / "c.png").symlink_to(tmp_path / "via" / "images" / "b.png")   # a link to a link
+    (tmp_path / "gone.png").symlink_to(tmp_path / "nowhere" / "x.png")   # dangling
+    return real
+
+
+def test_path_resolver_is_realpath(tmp_path, monkeypatch):
+    """takigi.atomic.PathResolver (each folder resolved once) gives os.path.realpath's answer."""
+    import os
+
+    from takigi.atomic import PathResolver
+    _linked_tree(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    paths = ["via/images/a.png", "via/images/b.png", "c.png", "gone.png", "via/images/missing.png",
+             "via/images/../images/a.png", "via/images/..", "via/", "via", ".", "a-missing-file",
+             str(tmp_path / "via" / "images" / "a.png"), tmp_path / "c.png"]
+    r = PathResolver()
+    for p in paths + paths:          # the second round from the folder cache
+        real, st = r.resolve_stat(p)
+        assert real == os.path.realpath(p), p
+        assert (st is None) == (not os.path.exists(p)), p
+        if st is not None:
+            assert (st.st_size, st.st_mtime_ns) == (os.stat(p).st_size, os.stat(p).st_mtime_ns), p
+
+
+def test_check_output_sees_through_symlinks(tmp_path):
+    """An output that is an input, holds one or lies inside one only through symlinks is
+    refused as one named directly is."""
+    real = _linked_tree(tmp_path)
+    inputs = [tmp_path / "via" / "images" / "a.png", tmp_path / "c.png"]
+    with pytest.raises(InputError, match="the output is the input"):
+        check_output(real / "images" / "a.png", OBSERVATION_STORE, inputs=inputs)
+    with pytest.raises(InputError, match="holding the input"):
+        check_output(real / "images", OBSERVATION_STORE, inputs=inputs)
+    with pytest.raises(InputError, match="holding the input"):       # c.png -> b.png -> a.png, in real/
+        check_output(real, OBSERVATION_STORE, inputs=[tmp_path / "c.png"])
+    with pytest.raises(InputError, match="inside the input"):
+        check_output(tmp_path / "via" / "obs.zarr", OBSERVATION_STORE, inputs=[real])
+    check_output(tmp_path / "obs.zarr", OBSERVATION_STORE, inputs=inputs)       # beside them is fine
+    check_output(real / "images-other", OBSERVATION_STORE, inputs=inputs)       # a name sharing a prefix

@@ -18,6 +18,7 @@ import errno
 import json
 import os
 import shutil
+import stat
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -62,6 +63,17 @@ def writing(path: str | os.PathLike):
         raise err from None
 
 
+def _temporary_beside(path: Path, suffix: str) -> tuple[int, str]:
+    """tempfile.mkstemp in path's folder, creating the folder only if that fails (a
+    simulated capture writes thousands of files into folders that exist: a mkdir each
+    would be one more system call per file)."""
+    try:
+        return tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
+    except OSError:     # the folder is missing (or mkdir below says what else is wrong)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        return tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
+
+
 @contextlib.contextmanager
 def atomic_file(path: str | os.PathLike, suffix: str | None = None):
     """Yield a temporary path beside `path`; on success move it onto `path`.
@@ -70,9 +82,7 @@ def atomic_file(path: str | os.PathLike, suffix: str | None = None):
     """
     path = Path(path)
     with writing(path):
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix or "".join(path.suffixes) or ".tmp",
-                                   dir=path.parent)
+        fd, tmp = _temporary_beside(path, suffix or "".join(path.suffixes) or ".tmp")
         os.close(fd)
     try:
         yield Path(tmp)
@@ -192,24 +202,67 @@ def output_kind(path: str | os.PathLike) -> OutputKind | None:
     return None
 
 
-def _resolved(p) -> Path:
-    return Path(os.path.abspath(os.path.realpath(os.fspath(p))))
+class PathResolver:
+    """os.path.realpath for many paths in few folders (a capture's thousands of images):
+    each folder is resolved once, and a path's own last component costs one lstat, which
+    tells whether it is a symlink (then the whole path goes through realpath) and, for a
+    file that is not one, is also its stat (`resolve_stat`)."""
+
+    def __init__(self):
+        self._folders: dict[str, str] = {}
+
+    def resolve_stat(self, path) -> tuple[str, os.stat_result | None]:
+        """(os.path.realpath(path), the os.stat of the resolved file or None if it has none)."""
+        path = os.fspath(path)
+        folder, name = os.path.split(path)
+        if name in ("", ".", ".."):
+            return self._resolve_whole(path)
+        real_folder = self._folders.get(folder)
+        if real_folder is None:
+            real_folder = self._folders[folder] = os.path.realpath(folder or os.curdir)
+        real = os.path.join(real_folder, name)
+        try:
+            st = os.lstat(real)
+        except OSError:      # realpath too takes a path it cannot lstat as it is
+            return real, None
+        if stat.S_ISLNK(st.st_mode):
+            return self._resolve_whole(path)
+        return real, st
+
+    def resolve(self, path) -> str:
+        return self.resolve_stat(path)[0]
+
+    @staticmethod
+    def _resolve_whole(path: str) -> tuple[str, os.stat_result | None]:
+        real = os.path.realpath(path)
+        try:
+            return real, os.stat(real)
+        except OSError:
+            return real, None
+
+
+def _inside(child: str, folder: str) -> bool:
+    """Whether the resolved path `child` lies strictly inside the resolved folder `folder`."""
+    prefix = folder if folder.endswith(os.sep) else folder + os.sep
+    return child != folder and child.startswith(prefix)
 
 
 def check_against_inputs(path: str | os.PathLike, inputs=()) -> None:
-    """Refuse an output equal to an input, holding one, or inside one (a directory input)."""
+    """Refuse an output equal to an input, holding one, or inside one (a directory input),
+    comparing the paths with every symlink resolved."""
     path = Path(path)
-    out = _resolved(path)
+    resolver = PathResolver()
+    out = resolver.resolve(path)
     for inp in inputs:
         if inp is None:
             continue
-        i = _resolved(inp)
+        i = resolver.resolve(inp)
         if i == out:
             raise InputError(f"the output is the input {inp}; choose another output path", path=path)
-        if out in i.parents:
+        if _inside(i, out):
             raise InputError(f"the output would replace a folder holding the input {inp}; choose an output "
                              "path outside the inputs", path=path)
-        if i in out.parents:
+        if _inside(out, i):
             raise InputError(f"the output is inside the input {inp}; choose an output path outside it",
                              path=path)
 

@@ -191,6 +191,33 @@ def test_ogm_import_with_white_and_dark_frames(tmp_path):
     assert np.allclose(obs, rho[None] * cos, rtol=3e-3)          # dark frames subtracted
 
 
+def test_merge_kernel_serial_and_parallel_agree_bit_for_bit(monkeypatch):
+    """Small images merge on one thread (merge.SERIAL_MERGE_PIXELS), large ones in a
+    parallel loop: the same bits either way, the exposures' chi^2 included."""
+    import takigi.capture.merge as merge
+    rng = np.random.default_rng(3)
+    s = Sensor(table=srgb_table(), black=0, white=255, full_well=20000, read_noise=5, saturation=0.98,
+               near_black=2, rel_var=1e-4)
+    codes = [rng.integers(0, 256, (130, 131, 3)).astype(np.uint8) for _ in range(4)]
+    z = np.stack([c.reshape(-1, 3) for c in codes])
+    assert z.shape[1] >= merge.SERIAL_MERGE_PIXELS
+    lin, qv = merge._tables(s)
+    ex = [0.001, 0.01, 0.1, 1.0]
+
+    def run(threshold):
+        monkeypatch.setattr(merge, "SERIAL_MERGE_PIXELS", threshold)
+        out = [np.empty((z.shape[1], 3), np.float32), np.empty((z.shape[1], 3), np.float32),
+               np.empty((z.shape[1], 3), np.int8), np.zeros((z.shape[1], 3))]
+        n = merge._merge_kernel(z, np.asarray(ex), lin, qv, 0.98 * 255.0, 0.0, 2.0, 20000.0, 25.0, 0.98,
+                                np.zeros((1, 1, 3), np.float32), False, *out[:3], 1e-4, out[3])
+        return n, out, merge.merge_frames(codes, ex, s)
+
+    (n_par, out_par, m_par), (n_ser, out_ser, m_ser) = run(z.shape[1]), run(z.shape[1] + 1)
+    assert n_par == n_ser
+    for a, b in zip(out_par + list(m_par[:3]), out_ser + list(m_ser[:3])):
+        assert a.tobytes() == b.tobytes()
+
+
 @pytest.mark.parametrize("linear", [False, True])
 def test_merge_kernel_matches_reference(linear):
     from takigi.capture.merge import merge_frames_reference

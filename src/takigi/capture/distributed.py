@@ -69,10 +69,7 @@ def record_batch(writer, b: int) -> None:
     if writer.keys is None:
         raise ValueError("a distributed merge needs batch keys")
     with writing(writer.part):
-        writer.done.add(b)
-        keys = dict(writer.group.attrs.get("batch_keys", {}))
-        keys[str(b)] = writer.keys[b]
-        writer.group.attrs.update({"batches_done": sorted(writer.done), "batch_keys": keys})
+        writer.record_done(b, writer.keys[b])
 
 
 def merge_on_cluster(cluster, manifest, sensor, shape, writer, pending, fmax, *, quiet: bool = False) -> dict:

@@ -145,9 +145,10 @@ def _read_png(path: Path) -> np.ndarray:
     bit_depth = head[24]
     if bit_depth != 16:
         from PIL import Image
-        with Image.open(path) as im:
+        # formats: the signature above is a PNG's, so Pillow need not try its other readers
+        with Image.open(path, formats=["PNG"]) as im:
             im.load()
-            if im.mode in ("I", "I;16"):
+            if im.mode in ("I", "I;16", "RGB"):     # (convert("RGB") of an RGB image is a copy)
                 return np.asarray(im)
             return np.asarray(im.convert("RGB"))
     return _read_png16(path)

@@ -37,6 +37,7 @@ store receives one batch of lights at a time (takigi.capture.store).
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 from concurrent.futures import ThreadPoolExecutor
@@ -254,78 +255,116 @@ def _tables(sensor: Sensor, curve: bool = True):
     return out
 
 
-@njit(parallel=True, cache=True)
-def _merge_kernel(z, t, lin, qv, sat_code, black, near_black, fw, r2, sat_frac, dark, has_dark,
-                  out_e, out_v, out_n, rv=0.0, out_chi=None):
-    n_j, n_p = z.shape[0], z.shape[1]
-    n_allsat = 0
-    for p in prange(n_p):
-        for c in range(3):
-            any_valid = False
-            last_unsat = -1
+@njit(cache=True)
+def _merge_pixel(z, t, lin, qv, sat_code, black, near_black, fw, r2, sat_frac, dark, has_dark,
+                 out_e, out_v, out_n, rv, out_chi, p):
+    """Merge pixel p's exposures, all three channels (module docstring, steps 1-3)."""
+    n_j = z.shape[0]
+    for c in range(3):
+        any_valid = False
+        last_unsat = -1
+        for j in range(n_j):
+            zz = z[j, p, c]
+            if zz < sat_code:
+                last_unsat = j
+                if zz - black > near_black:
+                    any_valid = True
+        if last_unsat < 0:
+            out_e[p, c] = fw * sat_frac / t[0]
+            out_v[p, c] = np.inf
+            out_n[p, c] = 0
+            continue
+        est = 0.0
+        var = np.inf
+        used = 0
+        for it in range(2):
+            sw = 0.0
+            swr = 0.0
+            used = 0
             for j in range(n_j):
                 zz = z[j, p, c]
-                if zz < sat_code:
-                    last_unsat = j
-                    if zz - black > near_black:
-                        any_valid = True
-            if last_unsat < 0:
-                out_e[p, c] = fw * sat_frac / t[0]
-                out_v[p, c] = np.inf
-                out_n[p, c] = 0
-                continue
-            est = 0.0
-            var = np.inf
-            used = 0
-            for it in range(2):
-                sw = 0.0
-                swr = 0.0
-                used = 0
-                for j in range(n_j):
-                    zz = z[j, p, c]
-                    ok = zz < sat_code and (zz - black > near_black if any_valid else j == last_unsat)
-                    if not ok:
-                        continue
-                    x = lin[zz, c]
-                    if has_dark:
-                        x -= dark[j, p, c]
-                    e = x * fw
-                    q = qv[zz, c]
-                    if it == 0:
-                        ve = max(e, 0.0) + r2 + q + rv * e * e
-                    else:
-                        et = est * t[j]
-                        ve = max(et, 0.0) + r2 + q + rv * et * et
-                    w = t[j] * t[j] / ve
-                    sw += w
-                    swr += w * e / t[j]
-                    used += 1
-                est = swr / sw
-                var = 1.0 / sw
-            out_e[p, c] = est
-            out_v[p, c] = var
-            out_n[p, c] = used
-            if out_chi is not None:
-                # the exposures' mutual consistency: sum w_j (e_j / t_j - E)^2 ~ chi^2_(used - 1)
-                chi = 0.0
-                for j in range(n_j):
-                    zz = z[j, p, c]
-                    if not (zz < sat_code and (zz - black > near_black if any_valid else j == last_unsat)):
-                        continue
-                    x = lin[zz, c]
-                    if has_dark:
-                        x -= dark[j, p, c]
-                    e = x * fw
+                ok = zz < sat_code and (zz - black > near_black if any_valid else j == last_unsat)
+                if not ok:
+                    continue
+                x = lin[zz, c]
+                if has_dark:
+                    x -= dark[j, p, c]
+                e = x * fw
+                q = qv[zz, c]
+                if it == 0:
+                    ve = max(e, 0.0) + r2 + q + rv * e * e
+                else:
                     et = est * t[j]
-                    ve = max(et, 0.0) + r2 + qv[zz, c] + rv * et * et
-                    d = e / t[j] - est
-                    chi += t[j] * t[j] / ve * d * d
-                out_chi[p, c] = chi
-    for p in range(n_p):
+                    ve = max(et, 0.0) + r2 + q + rv * et * et
+                w = t[j] * t[j] / ve
+                sw += w
+                swr += w * e / t[j]
+                used += 1
+            est = swr / sw
+            var = 1.0 / sw
+        out_e[p, c] = est
+        out_v[p, c] = var
+        out_n[p, c] = used
+        if out_chi is not None:
+            # the exposures' mutual consistency: sum w_j (e_j / t_j - E)^2 ~ chi^2_(used - 1)
+            chi = 0.0
+            for j in range(n_j):
+                zz = z[j, p, c]
+                if not (zz < sat_code and (zz - black > near_black if any_valid else j == last_unsat)):
+                    continue
+                x = lin[zz, c]
+                if has_dark:
+                    x -= dark[j, p, c]
+                e = x * fw
+                et = est * t[j]
+                ve = max(et, 0.0) + r2 + qv[zz, c] + rv * et * et
+                d = e / t[j] - est
+                chi += t[j] * t[j] / ve * d * d
+            out_chi[p, c] = chi
+
+
+@njit(cache=True)
+def _count_all_saturated(out_n):
+    n = 0
+    for p in range(out_n.shape[0]):
         for c in range(3):
             if out_n[p, c] == 0:
-                n_allsat += 1
-    return n_allsat
+                n += 1
+    return n
+
+
+@njit(cache=True, nogil=True)      # nogil: the merge's worker threads run their stacks at once
+def _merge_serial(z, t, lin, qv, sat_code, black, near_black, fw, r2, sat_frac, dark, has_dark,
+                  out_e, out_v, out_n, rv, out_chi):
+    for p in range(z.shape[1]):
+        _merge_pixel(z, t, lin, qv, sat_code, black, near_black, fw, r2, sat_frac, dark, has_dark,
+                     out_e, out_v, out_n, rv, out_chi, p)
+    return _count_all_saturated(out_n)
+
+
+@njit(parallel=True, cache=True)
+def _merge_parallel(z, t, lin, qv, sat_code, black, near_black, fw, r2, sat_frac, dark, has_dark,
+                    out_e, out_v, out_n, rv, out_chi):
+    for p in prange(z.shape[1]):
+        _merge_pixel(z, t, lin, qv, sat_code, black, near_black, fw, r2, sat_frac, dark, has_dark,
+                     out_e, out_v, out_n, rv, out_chi, p)
+    return _count_all_saturated(out_n)
+
+
+# Below this many pixels a merge runs on one thread: starting the parallel loop's thread
+# team costs ~2.7 ms of CPU a call on a busy 2-core machine (bench/results/merge_overhead.md),
+# more than merging a 30 x 30 stack (0.17 ms); the stacks already run on the merge's own
+# worker threads. Each pixel is computed alone, so both paths give the same bits.
+SERIAL_MERGE_PIXELS = 16384
+
+
+def _merge_kernel(z, t, lin, qv, sat_code, black, near_black, fw, r2, sat_frac, dark, has_dark,
+                  out_e, out_v, out_n, rv=0.0, out_chi=None):
+    """Merge every pixel of z (J, P, 3) into out_e, out_v, out_n (and the exposures' chi^2
+    into out_chi if given); returns the number of (pixel, channel) saturated everywhere."""
+    run = _merge_serial if z.shape[1] < SERIAL_MERGE_PIXELS else _merge_parallel
+    return run(z, t, lin, qv, sat_code, black, near_black, fw, r2, sat_frac, dark, has_dark,
+               out_e, out_v, out_n, rv, out_chi)
 
 
 def _merge_frames_kernel(codes, exposures, sensor, darks):
@@ -463,12 +502,16 @@ def calibrate_rel_var(m: Manifest, sensor: Sensor, n_stacks: int = 24, per_stack
 WHITE_TREND_PIXELS = 65536     # pixels (at most) the white's quadratic trend is fitted to
 
 
+@functools.lru_cache(maxsize=8)
 def _gauss_weights(s: float) -> np.ndarray:
-    """The 1-D weights scipy.ndimage.gaussian_filter applies at sigma s (truncate 4)."""
+    """The 1-D weights scipy.ndimage.gaussian_filter applies at sigma s (truncate 4), read-only
+    (cached: every white reference of a capture is smoothed at one sigma)."""
     r = int(4.0 * s + 0.5)
     d = np.zeros(2 * r + 1)
     d[r] = 1.0
-    return gaussian_filter1d(d, s, mode="constant")
+    g = gaussian_filter1d(d, s, mode="constant")
+    g.setflags(write=False)
+    return g
 
 
 def _smooth(a: np.ndarray, s: float) -> np.ndarray:

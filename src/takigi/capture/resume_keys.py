@@ -20,19 +20,19 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 
 import numpy as np
+
+from takigi.atomic import PathResolver
 
 SCHEME = "takigi-merge-keys-1"
 
 
-def file_identity(path) -> list:
-    """[resolved path, size, mtime_ns] of a file ([path, None, None] if it cannot be stat'ed)."""
-    p = os.path.realpath(os.fspath(path))
-    try:
-        st = os.stat(p)
-    except OSError:
+def file_identity(path, resolver: PathResolver | None = None) -> list:
+    """[resolved path, size, mtime_ns] of a file ([path, None, None] if it cannot be stat'ed).
+    resolver: one shared by the calls for a capture's files resolves each folder once."""
+    p, st = (resolver or PathResolver()).resolve_stat(path)
+    if st is None:
         return [p, None, None]
     return [p, int(st.st_size), int(st.st_mtime_ns)]
 
@@ -46,21 +46,22 @@ def settings_key(manifest, table: np.ndarray | None, dtype: str) -> str:
     return h.hexdigest()
 
 
-def stack_identity(stack) -> list:
+def stack_identity(stack, resolver: PathResolver | None = None) -> list:
     """What one light's merge reads: its key and every file with its exposure time."""
-    files = []
-    for fr in stack.frames:
-        files.append([fr.exposure_s, file_identity(fr.file), None if fr.dark is None else file_identity(fr.dark)])
-    w = stack.white
-    white = None if w is None else [w.exposure_s, file_identity(w.file),
-                                    None if w.dark is None else file_identity(w.dark)]
-    return [stack.key, files, white]
+    resolver = resolver or PathResolver()
+
+    def frame(fr) -> list:
+        return [fr.exposure_s, file_identity(fr.file, resolver),
+                None if fr.dark is None else file_identity(fr.dark, resolver)]
+
+    return [stack.key, [frame(fr) for fr in stack.frames], None if stack.white is None else frame(stack.white)]
 
 
 def batch_keys(manifest, table, dtype: str, light_chunk: int) -> list[str]:
     """One key per batch of light_chunk consecutive lights (the store's batches)."""
     base = settings_key(manifest, table, dtype)
-    ids = [stack_identity(s) for s in manifest.stacks]
+    resolver = PathResolver()
+    ids = [stack_identity(s, resolver) for s in manifest.stacks]
     out = []
     for l0 in range(0, len(ids), light_chunk):
         h = hashlib.sha256(base.encode())

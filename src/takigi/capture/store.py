@@ -75,6 +75,13 @@ def _damaged(path, what: str, exc: BaseException) -> InputError:
                       "is truncated or changed): merge it again with `takigi capture merge`", path=path)
 
 
+def _set_attributes(group, values: dict) -> None:
+    """Set several of the group's attributes in one write of its zarr.json. (`attrs.update`
+    writes the whole zarr.json once per key, and a merge's metadata makes it large: its
+    lights and response table.)"""
+    group.update_attributes(values)
+
+
 class StoreWriter:
     """Writes a store batch by batch into <path>.partial; resumes a matching partial."""
 
@@ -116,10 +123,11 @@ class StoreWriter:
                         self.done.add(b)
                     else:
                         self.recomputed.append(b)
-                g.attrs["batches_done"] = sorted(self.done)
-                g.attrs["batch_keys"] = {str(b): old_keys[str(b)] for b in sorted(self.done) if str(b) in old_keys}
+                kept = {"batches_done": sorted(self.done),
+                        "batch_keys": {str(b): old_keys[str(b)] for b in sorted(self.done) if str(b) in old_keys}}
                 if metadata is not None:
-                    g.attrs["metadata"] = metadata
+                    kept["metadata"] = metadata
+                _set_attributes(g, kept)
             else:
                 self._discard_partial()
         elif self.part.exists():
@@ -140,11 +148,11 @@ class StoreWriter:
                        compressors=c)
         g.create_array("light_dirs", data=ld, compressors=c)
         g.create_array("view_dirs", data=vd, compressors=c)
-        g.attrs.update({"format": FORMAT, "version": VERSION, "complete": False, "fingerprint": fp,
-                        "light_chunk": self.light_chunk, "tile": self.tile, "batches_done": [],
-                        "batch_keys": {},
-                        "units": "reflectance factor (docs/conventions.md)",
-                        "metadata": metadata or {}})
+        _set_attributes(g, {"format": FORMAT, "version": VERSION, "complete": False, "fingerprint": fp,
+                            "light_chunk": self.light_chunk, "tile": self.tile, "batches_done": [],
+                            "batch_keys": {},
+                            "units": "reflectance factor (docs/conventions.md)",
+                            "metadata": metadata or {}})
         self.group = g
 
     def _discard_partial(self) -> None:
@@ -173,17 +181,22 @@ class StoreWriter:
         l0, l1 = self.batch_range(b)
         self.obs[l0:l1] = obs
         self.var[l0:l1] = var
-        self.done.add(b)
-        # one attrs update: the batch and its key are recorded together
-        keys = dict(self.group.attrs.get("batch_keys", {}))
         if self.keys is not None:
-            keys[str(b)] = self.keys[b]
+            key = self.keys[b]
         else:   # no inputs to name: the batch's own data stand for it (identity below)
             h = hashlib.sha256()
             for a in (obs, var):
                 h.update(np.ascontiguousarray(a, np.float32).tobytes())
-            keys[str(b)] = "data:" + h.hexdigest()[:32]
-        self.group.attrs.update({"batches_done": sorted(self.done), "batch_keys": keys})
+            key = "data:" + h.hexdigest()[:32]
+        self.record_done(b, key)
+
+    def record_done(self, b: int, key: str) -> None:
+        """Record batch b as written, computed from `key` (the batch and its key in one write
+        of the store's metadata; takigi.capture.distributed records its workers' batches so)."""
+        self.done.add(b)
+        keys = dict(self.group.attrs.get("batch_keys", {}))
+        keys[str(b)] = key
+        _set_attributes(self.group, {"batches_done": sorted(self.done), "batch_keys": keys})
 
     def identity(self) -> str:
         """What the store holds, as a digest: its fingerprint and every batch's key (with
@@ -196,9 +209,10 @@ class StoreWriter:
         missing = self.pending()
         if missing:
             raise RuntimeError(f"store has unwritten batches {missing[:5]}")
+        final = {"complete": True, "identity": self.identity()}
         if extra_metadata:
-            self.group.attrs["metadata"] = {**self.group.attrs.get("metadata", {}), **extra_metadata}
-        self.group.attrs.update({"complete": True, "identity": self.identity()})
+            final = {"metadata": {**self.group.attrs.get("metadata", {}), **extra_metadata}, **final}
+        _set_attributes(self.group, final)
         return commit_dir(self.path, OBSERVATION_STORE, force=force)
 
 
