@@ -41,9 +41,7 @@ if [ "$rc" -eq 0 ]; then
 fi
 if [ "$rc" -eq 0 ]; then
   # one line per test, per worker (tests/conftest.py): scripts/test_timeline.py summarises it
-  # three workers on two cores: a worker waits on its browser or a clock for ~30-40 % of its
-  # time (a quiet cold run at 00d7c47 with two: 156 % CPU), which a third fills
-  TAKIGI_TEST_TIMELINE="$PWD/$LOGS" "${NICE[@]}" "$VPY" -m pytest -n "${TAKIGI_TEST_WORKERS:-3}" --durations=15 "$@" || rc=$?
+  TAKIGI_TEST_TIMELINE="$PWD/$LOGS" "${NICE[@]}" "$VPY" -m pytest -n 2 --durations=15 "$@" || rc=$?
 fi
 
 stopped=0
