@@ -169,7 +169,7 @@ def _build_staged(part: Path, todo: list[str], seed: int, quiet: bool, log) -> N
             log(f"compiling the chain's kernels beforehand failed (exit {warm.exitcode}); the fits compile them")
         cleaners = []
         for name in todo:
-            info = _fit_weave(part, name, stores[name])
+            info = _fit_weave(part, name, stores[name], quiet)
             if log:
                 log(_describe(name, info))
             # deleting the ~15,000 files of a capture folder takes ~45 s on a slow filesystem:
@@ -214,7 +214,7 @@ def _describe(name: str, info: dict) -> str:
 def _one_weave(part: Path, name: str, w: dict, seed: int, quiet: bool) -> dict:
     """simulate a capture folder -> HDR merge -> observation store -> fit -> pyramid -> web
     export (`_capture_weave`, `_fit_weave`), its work folder deleted at the end."""
-    info = _fit_weave(part, name, _capture_weave(part, name, w, seed, quiet))
+    info = _fit_weave(part, name, _capture_weave(part, name, w, seed, quiet), quiet)
     shutil.rmtree(part / f"{name}.work", ignore_errors=True)
     return info
 
@@ -235,11 +235,11 @@ def _capture_weave(part: Path, name: str, w: dict, seed: int, quiet: bool) -> di
     t1 = time.perf_counter()
     store = merge_capture(cap, work / "observations.zarr", quiet=quiet)
     t2 = time.perf_counter()
-    return {"name": name, "capture": Path(cap), "store": store, "quiet": quiet, "swatch_texels": w["size"],
+    return {"capture": Path(cap), "store": store, "swatch_texels": w["size"],
             "simulate_s": round(t1 - t0, 2), "merge_s": round(t2 - t1, 2)}
 
 
-def _fit_weave(part: Path, name: str, captured: dict) -> dict:
+def _fit_weave(part: Path, name: str, captured: dict, quiet: bool) -> dict:
     """Fit -> pyramid -> web export of a weave's store (`_capture_weave`); writes
     <part>/<name>/ and its chain.json, the weave's record in the set's provenance."""
     from takigi.btf import build_pyramid
@@ -247,7 +247,7 @@ def _fit_weave(part: Path, name: str, captured: dict) -> dict:
     from takigi.capture.store import open_store
     from takigi.fit import fit
 
-    store, quiet = captured["store"], captured["quiet"]
+    store = captured["store"]
     t2 = time.perf_counter()
     mat = fit(open_store(store), model=MODEL, quiet=quiet, source=str(store))
     t3 = time.perf_counter()
